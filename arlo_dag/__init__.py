@@ -1,0 +1,46 @@
+"""arlo_dag: automated reinforcement learning as a cached DAG of pure stages.
+
+The public API: units of the ARLO reference (hyper-parameters, datasets, environments, blocks,
+pipelines, metrics) and the engine (stores, executors, plans).  Concrete blocks and environments
+live in the ``stages`` package.
+"""
+
+from .block import Block, BlockOutput, Capabilities, stage
+from .cache import DEFAULT_CACHE_DIR, Store
+from .dag import Plan, Source, StageNode, compile_plan
+from .dataset import BaseDataSet, TabularDataSet, read_parquet, write_parquet
+from .environment import (BaseActionWrapper, BaseEnvironment, BaseObservationWrapper, BaseRewardWrapper,
+                          BaseWrapper, Box, Discrete, EnvSpec, as_env_spec, build_env)
+from .errors import (ArloError, ArloTypeError, ArloValueError, CacheError, CapabilityError, DataSetError,
+                     HyperParameterError, PipelineConsistencyError, PipelineFileError, SchedulerUnreachableError,
+                     StageError)
+from .executor import DaskExecutor, RunResult, SerialExecutor, StageRecord, make_executor
+from .hashing import Unhashable, hash_value
+from .hyperparameter import Categorical, HyperParameter, Integer, Numerical, Real
+from .kinds import DataGeneration, DataPreparation, FeatureEngineering, ModelGeneration
+from .logger import Logger
+from .metrics import DiscountedReward, Metric, SomeSpecificMetric
+from .pipeline import OfflineRLPipeline, OnlineRLPipeline, RLPipeline
+from .policy import BasePolicy
+from .unit import AbstractUnit, load
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "AbstractUnit", "load", "Logger",
+    "HyperParameter", "Numerical", "Real", "Integer", "Categorical",
+    "BaseDataSet", "TabularDataSet", "read_parquet", "write_parquet",
+    "EnvSpec", "BaseEnvironment", "BaseWrapper", "BaseObservationWrapper", "BaseActionWrapper",
+    "BaseRewardWrapper", "Box", "Discrete", "as_env_spec", "build_env",
+    "Block", "BlockOutput", "Capabilities", "stage", "BasePolicy",
+    "DataGeneration", "DataPreparation", "FeatureEngineering", "ModelGeneration",
+    "RLPipeline", "OnlineRLPipeline", "OfflineRLPipeline",
+    "Metric", "DiscountedReward", "SomeSpecificMetric",
+    "Store", "DEFAULT_CACHE_DIR", "Plan", "Source", "StageNode", "compile_plan",
+    "SerialExecutor", "DaskExecutor", "make_executor", "RunResult", "StageRecord",
+    "hash_value", "Unhashable",
+    "ArloError", "ArloTypeError", "ArloValueError", "HyperParameterError", "DataSetError",
+    "PipelineConsistencyError", "CapabilityError", "StageError", "CacheError", "PipelineFileError",
+    "SchedulerUnreachableError",
+    "__version__",
+]

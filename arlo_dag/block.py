@@ -1,0 +1,302 @@
+"""Blocks (§5), their declared capabilities, their outputs (§18) and the stage contract.
+
+A block's work is one **pure stage function**::
+
+    @stage(version="1")
+    def my_stage(params: dict, data: TabularDataSet | None, env: EnvSpec | None, seed: int) -> BlockOutput
+
+registered on the block class as ``stage_function = staticmethod(my_stage)``.  It reads nothing
+global, mutates none of its inputs and is deterministic given ``seed``.  The decorator only records
+the version; the engine hashes the function's source and the version into the stage's cache key, so
+bump the version when a helper the stage calls changes behaviour.
+"""
+
+import copy
+from dataclasses import dataclass
+
+from .environment import EnvSpec, as_env_spec
+from .errors import ArloTypeError, ArloValueError, CapabilityError
+from .hyperparameter import HyperParameter
+from .spaces import is_discrete
+from .unit import AbstractUnit
+
+__all__ = ["Capabilities", "Block", "BlockOutput", "stage", "PIPELINE_TYPES"]
+
+PIPELINE_TYPES = ("online", "offline")
+
+# Block settings that change only logging: never part of a cache key.
+UNHASHED_SETTINGS = ("block_verbosity",)
+
+
+def stage(version="1"):
+    """Record that a function is a stage, and its version.  It does nothing else."""
+
+    def record(fn):
+        fn.__arlo_stage_version__ = str(version)
+        return fn
+
+    return record
+
+
+@dataclass(frozen=True)
+class Capabilities:
+    """What kind of problem a block works on, declared once per block class."""
+
+    online: bool = True
+    offline: bool = True
+    box_actions: bool = True
+    discrete_actions: bool = True
+    box_observations: bool = True
+    discrete_observations: bool = True
+
+    def problems(self, pipeline_type, action_space, observation_space):
+        """The list of reasons this block cannot work on that problem (empty when it can)."""
+        out = []
+        if pipeline_type == "online" and not self.online:
+            out.append("it does not work on online RL")
+        if pipeline_type == "offline" and not self.offline:
+            out.append("it does not work on offline RL")
+        if action_space is not None:
+            if is_discrete(action_space) and not self.discrete_actions:
+                out.append("it does not work on Discrete action spaces")
+            if not is_discrete(action_space) and not self.box_actions:
+                out.append("it does not work on Box action spaces")
+        if observation_space is not None:
+            if is_discrete(observation_space) and not self.discrete_observations:
+                out.append("it does not work on Discrete observation spaces")
+            if not is_discrete(observation_space) and not self.box_observations:
+                out.append("it does not work on Box observation spaces")
+        return out
+
+
+class BlockOutput(AbstractUnit):
+    """What a block returns (§18).
+
+    Args:
+        obj_name (str): name of the output.
+        train_data (TabularDataSet, None), env (EnvSpec, None), policy (BasePolicy, None),
+        policy_eval (dict, None): ``{'eval_mean', 'eval_var', 'per_episode'}``.
+        extras (dict, None): further named artefacts (learning curve, selected features...).
+    """
+
+    def __init__(self, obj_name, seeder=2, log_mode="console", checkpoint_log_path=None, verbosity=3, n_jobs=1,
+                 job_type="process", train_data=None, env=None, policy=None, policy_eval=None, extras=None):
+        super().__init__(obj_name=obj_name, seeder=seeder, log_mode=log_mode,
+                         checkpoint_log_path=checkpoint_log_path, verbosity=verbosity, n_jobs=n_jobs,
+                         job_type=job_type)
+        self.train_data = train_data
+        self.env = as_env_spec(env, f"{obj_name}.env")
+        self.policy = policy
+        self.policy_eval = policy_eval
+        self.extras = dict(extras or {})
+
+    @property
+    def n_outputs(self):
+        return sum(x is not None for x in (self.train_data, self.env, self.policy, self.policy_eval))
+
+    def make_policy_deterministic(self):
+        """Turn the policy deterministic (MushroomRL ``DeterministicPolicy`` on the approximator).
+
+        Afterwards :class:`DiscountedReward` can evaluate it in batch.
+
+        Raises:
+            ArloValueError: when there is no policy or it has no approximator.
+        """
+        from mushroom_rl.policy import DeterministicPolicy
+
+        if self.policy is None or getattr(self.policy, "approximator", None) is None:
+            raise ArloValueError(f"'{self.obj_name}': the policy has no approximator: it cannot be made deterministic.")
+        approx = self.policy.approximator
+        if not isinstance(self.policy.policy, DeterministicPolicy):
+            self.policy.policy = DeterministicPolicy(approx)
+        return self
+
+    def replace(self, **changes):
+        """A shallow copy with some members replaced (stages use this to pass inputs through)."""
+        new = copy.copy(self)
+        new.extras = dict(self.extras)
+        for k, v in changes.items():
+            setattr(new, k, as_env_spec(v) if k == "env" else v)
+        return new
+
+    def __repr__(self):
+        parts = [f"{k}={type(getattr(self, k)).__name__}" for k in ("train_data", "env", "policy")
+                 if getattr(self, k) is not None]
+        if self.policy_eval is not None:
+            parts.append(f"eval_mean={self.policy_eval.get('eval_mean')!r}")
+        return f"BlockOutput({self.obj_name!r}, {', '.join(parts)})"
+
+
+class Block(AbstractUnit):
+    """Base of every block (§5).
+
+    Subclasses declare ``capabilities`` (a :class:`Capabilities`), ``is_parametrised``,
+    ``stage_function`` (a pure stage, see the module docstring) and ``stage_version``, and may
+    override :meth:`stage_settings` to pass further plain values to their stage.
+
+    Args:
+        eval_metric (Metric): the metric that ranks this block.
+        obj_name (str): name of the block (unique inside a pipeline).
+        (and the :class:`AbstractUnit` arguments)
+
+    Raises:
+        ArloTypeError: when ``eval_metric`` is not a :class:`Metric`.
+    """
+
+    capabilities = Capabilities()
+    is_parametrised = True
+    stage_version = "1"
+    stage_function = None
+
+    def __init__(self, eval_metric, obj_name, seeder=2, log_mode="console", checkpoint_log_path=None, verbosity=3,
+                 n_jobs=1, job_type="process"):
+        super().__init__(obj_name=obj_name, seeder=seeder, log_mode=log_mode,
+                         checkpoint_log_path=checkpoint_log_path, verbosity=verbosity, n_jobs=n_jobs,
+                         job_type=job_type)
+        from .metrics import Metric
+
+        if not isinstance(eval_metric, Metric):
+            raise ArloTypeError(f"Block '{obj_name}': 'eval_metric' must be a Metric, got {type(eval_metric).__name__}.")
+        self.eval_metric = eval_metric
+        self.pipeline_type = "online" if self.capabilities.online else "offline"
+        self.is_learn_successful = False
+        self.block_eval = None
+        self.algo_params = {}
+        self.last_run = None
+
+    # -- reference members derived from the declared capabilities ------------------------------------
+    works_on_online_rl = property(lambda self: self.capabilities.online)
+    works_on_offline_rl = property(lambda self: self.capabilities.offline)
+    works_on_box_action_space = property(lambda self: self.capabilities.box_actions)
+    works_on_discrete_action_space = property(lambda self: self.capabilities.discrete_actions)
+    works_on_box_observation_space = property(lambda self: self.capabilities.box_observations)
+    works_on_discrete_observation_space = property(lambda self: self.capabilities.discrete_observations)
+
+    # -- metric ---------------------------------------------------------------------------------------------
+    def get_metric(self):
+        return self.eval_metric
+
+    def set_metric(self, new_metric):
+        from .metrics import Metric
+
+        if not isinstance(new_metric, Metric):
+            raise ArloTypeError(f"Block '{self.obj_name}': 'new_metric' must be a Metric.")
+        self.eval_metric = new_metric
+        return True
+
+    def update_verbosity(self, new_verbosity):
+        super().update_verbosity(new_verbosity)
+        self.eval_metric.update_verbosity(new_verbosity)
+
+    # -- parameters -----------------------------------------------------------------------------------------
+    def get_params(self):
+        """A deep copy of the flat dict of :class:`HyperParameter` objects (``{}`` when there are none)."""
+        return copy.deepcopy(self.algo_params)
+
+    def set_params(self, new_params):
+        """Replace ``algo_params`` with ``new_params`` (a flat dict of HyperParameter objects).
+
+        Raises:
+            ArloTypeError: when ``new_params`` is not such a dict.
+        """
+        _check_flat_hp_dict(new_params, self.obj_name)
+        self.algo_params = copy.deepcopy(new_params)
+        return True
+
+    def stage_settings(self):
+        """Plain values the stage needs beyond the hyper-parameters (override to add some).
+
+        Their names start with ``block_`` so that they never clash with hyper-parameter names.
+        ``block_verbosity`` is left out of the cache key.
+        """
+        return {"block_n_jobs": self.n_jobs, "block_job_type": self.job_type, "block_verbosity": self.verbosity,
+                "block_obj_name": self.obj_name}
+
+    def stage_params(self):
+        """The plain-valued dict the stage function receives: hyper-parameter values and settings."""
+        values = {name: hp.current_actual_value for name, hp in self.algo_params.items()}
+        clash = set(values) & set(self.stage_settings())
+        if clash:
+            raise ArloValueError(f"Block '{self.obj_name}': hyper-parameter names {sorted(clash)} clash with "
+                                 "block settings.")
+        return {**values, **self.stage_settings()}
+
+    # -- checks ---------------------------------------------------------------------------------------------
+    def pre_learn_check(self, train_data=None, env=None):
+        """Check that this block fits the problem, before any work.
+
+        Raises:
+            ArloTypeError: ``train_data`` / ``env`` of the wrong type.
+            CapabilityError: the block does not work on this pipeline type or these spaces.
+        """
+        from .dataset import BaseDataSet
+
+        if self.pipeline_type not in PIPELINE_TYPES:
+            raise ArloValueError(f"Block '{self.obj_name}': 'pipeline_type' must be 'online' or 'offline', got "
+                                 f"{self.pipeline_type!r}.")
+        if train_data is None and env is None:
+            raise ArloValueError(f"Block '{self.obj_name}': 'train_data' and 'env' cannot both be None.")
+        if train_data is not None and not isinstance(train_data, BaseDataSet):
+            raise ArloTypeError(f"Block '{self.obj_name}': 'train_data' must be a BaseDataSet, got "
+                                f"{type(train_data).__name__}.")
+        if env is not None and not isinstance(env, EnvSpec):
+            env = as_env_spec(env, f"{self.obj_name}.env")
+        action_space, observation_space = _spaces_of(train_data, env)
+        problems = self.capabilities.problems(self.pipeline_type, action_space, observation_space)
+        if problems:
+            raise CapabilityError(f"Block '{self.obj_name}' ({type(self).__name__}) cannot be used here: "
+                                  + "; ".join(problems) + ".")
+        self.check_inputs(train_data, env)
+        return True
+
+    def check_inputs(self, train_data, env):
+        """Kind-specific checks of the inputs (which of train_data / env are required)."""
+
+    # -- identity for hashing -------------------------------------------------------------------------------
+    def __arlo_hash__(self):
+        params = {k: v for k, v in self.stage_params().items() if k not in UNHASHED_SETTINGS}
+        return {"class": type(self), "stage_version": self.stage_version, "params": params, "seeder": self.seeder,
+                "metric": self.eval_metric}
+
+    # -- running --------------------------------------------------------------------------------------------
+    def learn(self, train_data=None, env=None, *, store=None, executor=None, progress=False):
+        """Run this block's stage on the inputs (through the cache) and return its :class:`BlockOutput`.
+
+        Args:
+            train_data (TabularDataSet, None), env (BaseEnvironment or EnvSpec, None): the inputs.
+            store (Store, str, None, False): the cache; None uses ``$ARLO_DAG_CACHE`` or
+                ``.arlo_cache``; False runs without a cache.
+            executor (SerialExecutor or DaskExecutor, None): default serial.
+            progress (bool, False): show a progress bar.
+
+        The run's per-stage records are kept in ``self.last_run``.
+        """
+        from .pipeline import run_blocks
+
+        result = run_blocks([self], train_data=train_data, env=env, eval_metric=self._evaluation_metric(),
+                            store=store, executor=executor, progress=progress, owner=self)
+        return result.output
+
+    def _evaluation_metric(self):
+        """The metric a standalone :meth:`learn` evaluates the output with (None: no evaluation)."""
+        return None
+
+
+def _spaces_of(train_data, env):
+    if train_data is not None:
+        return train_data.action_space, train_data.observation_space
+    if env is not None:
+        built = env.build() if isinstance(env, EnvSpec) else env
+        return built.action_space, built.observation_space
+    return None, None
+
+
+def _check_flat_hp_dict(params, owner):
+    if not isinstance(params, dict):
+        raise ArloTypeError(f"Block '{owner}': parameters must be a dict, got {type(params).__name__}.")
+    for name, hp in params.items():
+        if isinstance(hp, dict):
+            raise ArloTypeError(f"Block '{owner}': parameters must be a flat dict; '{name}' is a dict.")
+        if not isinstance(hp, HyperParameter):
+            raise ArloTypeError(f"Block '{owner}': parameter '{name}' must be a HyperParameter (Real, Integer, "
+                                f"Categorical), got {type(hp).__name__}.")

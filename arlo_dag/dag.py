@@ -1,0 +1,141 @@
+"""Plans: a pipeline compiled to a DAG of stage nodes with content-hashed keys.
+
+This module only computes: it builds :class:`StageNode` objects and their cache keys from blocks,
+params, upstream keys, the environment's fingerprint and seeds.  It does no I/O; executors
+(:mod:`arlo_dag.executor`) carry a :class:`Plan` out against a store.
+"""
+
+from dataclasses import dataclass, field
+
+from .block import UNHASHED_SETTINGS
+from .hashing import Unhashable, callable_identity, hash_value, stage_key
+
+__all__ = ["StageNode", "Source", "Plan", "compile_plan"]
+
+
+@dataclass
+class Source:
+    """The inputs a plan starts from: a dataset and/or an environment spec."""
+
+    train_data: object = None
+    env: object = None
+    key: str = ""
+
+    @classmethod
+    def of(cls, train_data, env):
+        parts = {"train_data": None if train_data is None else _dataset_fingerprint(train_data),
+                 "env": None if env is None else env.fingerprint()}
+        return cls(train_data=train_data, env=env, key=hash_value(parts))
+
+
+@dataclass
+class StageNode:
+    """One stage run: a function, its params, where its inputs come from, and its cache key.
+
+    Attributes:
+        name (str): unique within the plan, e.g. ``'1:fqi'``.
+        label (str): what progress bars and tables show (block class and name).
+        fn (callable): the stage function ``fn(params, data, env, seed) -> BlockOutput``.
+        params (dict): plain values passed to ``fn``.
+        upstream (str, None): the node whose output feeds this one (None: the plan's source).
+        seed (int): the stage's seed.
+        key (str, None): the cache key, or None when the params could not be hashed.
+        inject_upstream (bool): pass the upstream BlockOutput as ``params['upstream']``
+            (evaluation nodes need the policy, not only data and env).
+        merge_into_upstream (bool): the node's output only adds ``policy_eval`` to the upstream's.
+    """
+
+    name: str
+    label: str
+    fn: object
+    params: dict
+    upstream: object
+    seed: int
+    key: object = None
+    unhashable_reason: str = ""
+    inject_upstream: bool = False
+    merge_into_upstream: bool = False
+    stage_identity: dict = field(default_factory=dict)
+
+
+@dataclass
+class Plan:
+    """A topologically ordered list of nodes and the source they start from."""
+
+    source: Source
+    nodes: list
+    output: str = ""
+
+    def node(self, name):
+        for n in self.nodes:
+            if n.name == name:
+                return n
+        raise KeyError(name)
+
+    @property
+    def keys(self):
+        return [n.key for n in self.nodes]
+
+
+def _dataset_fingerprint(ds):
+    from .spaces import space_to_dict
+
+    cols = ds.columns
+    return hash_value({"columns": cols, "obs": space_to_dict(ds.observation_space),
+                       "act": space_to_dict(ds.action_space), "gamma": ds.gamma, "horizon": ds.horizon})
+
+
+def stage_identity(owner_cls, fn, version):
+    """Block class, declared version, and the stage function's qualified name and source hash."""
+    return {"block": callable_identity(owner_cls)[0], "version": str(version),
+            "function": callable_identity(fn),
+            "function_version": getattr(fn, "__arlo_stage_version__", "0")}
+
+
+def make_node(name, label, identity, fn, params, upstream, upstream_key, env_fingerprint, seed, **flags):
+    """A node with its cache key (None when its params cannot be hashed)."""
+    hashed = {k: v for k, v in params.items() if k not in UNHASHED_SETTINGS}
+    try:
+        key = stage_key(identity, hashed, [upstream_key], env_fingerprint, seed)
+        reason = ""
+    except Unhashable as exc:
+        key, reason = None, str(exc)
+    return StageNode(name=name, label=label, fn=fn, params=params, upstream=upstream, seed=seed, key=key,
+                     unhashable_reason=reason, stage_identity=identity, **flags)
+
+
+def compile_plan(blocks, source, eval_metric=None):
+    """Compile a chain of blocks (and an optional evaluation) into a :class:`Plan`.
+
+    Args:
+        blocks (list[Block]): in pipeline order, already checked.
+        source (Source): the plan's inputs.
+        eval_metric (Metric, None): when given, a final evaluation node evaluates the last block's
+            output with it.
+
+    A node whose upstream is uncacheable is uncacheable too.
+    """
+    nodes, upstream, upstream_key = [], None, source.key
+    env_fp = None if source.env is None else source.env.fingerprint()
+    for i, block in enumerate(blocks):
+        identity = stage_identity(type(block), block.stage_function, block.stage_version)
+        node = make_node(f"{i}:{block.obj_name}", f"{type(block).__name__}({block.obj_name})", identity,
+                         block.stage_function, block.stage_params(), upstream, upstream_key, env_fp, block.seeder)
+        if upstream_key is None:
+            node.key, node.unhashable_reason = None, "an upstream stage is not cached"
+        nodes.append(node)
+        upstream, upstream_key = node.name, node.key
+    if eval_metric is not None:
+        from .metrics import evaluation_stage
+
+        last = blocks[-1] if blocks else None
+        identity = stage_identity(type(eval_metric), evaluation_stage, "1")
+        params = {"metric": eval_metric, "block": last}
+        node = make_node(f"{len(blocks)}:evaluate", f"{type(eval_metric).__name__}({eval_metric.obj_name})",
+                         identity, evaluation_stage, params, upstream, upstream_key, env_fp, eval_metric.seeder,
+                         inject_upstream=True, merge_into_upstream=True)
+        if upstream_key is None:
+            node.key, node.unhashable_reason = None, "an upstream stage is not cached"
+        nodes.append(node)
+        upstream = node.name
+    return Plan(source=source, nodes=nodes, output=upstream)

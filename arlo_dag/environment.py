@@ -1,0 +1,348 @@
+"""Environments (§20): :class:`EnvSpec`, :class:`BaseEnvironment` and the base wrappers.
+
+An environment travels between stages, processes and Dask workers as an :class:`EnvSpec`: a recipe
+made of its class and the keyword arguments it was built with (a wrapper's arguments hold the spec
+of the environment it wraps and its fitted state), plus the members later changed with
+``set_params()``.  ``spec.build(seed)`` makes a fresh, seeded environment anywhere.
+
+Every :class:`BaseEnvironment` records the arguments of its constructor, so ``env.to_spec()`` works
+for a user's own subclass defined in their own file without any extra code.
+"""
+
+import copy
+import inspect
+from abc import abstractmethod
+
+import numpy as np
+from mushroom_rl.core import MDPInfo
+from mushroom_rl.utils.spaces import Box, Discrete
+
+from .errors import ArloTypeError, ArloValueError
+from .unit import AbstractUnit
+
+__all__ = ["EnvSpec", "BaseEnvironment", "BaseWrapper", "BaseObservationWrapper", "BaseActionWrapper",
+           "BaseRewardWrapper", "as_env_spec", "build_env"]
+
+# Constructor arguments that change only logging: left out of an EnvSpec's identity.
+_UNHASHED_ENV_KWARGS = ("verbosity", "log_mode", "checkpoint_log_path", "obj_name")
+
+
+class EnvSpec:
+    """A picklable, hashable recipe for an environment.
+
+    Args:
+        factory (type): the environment class (a :class:`BaseEnvironment` subclass) or a callable.
+        kwargs (dict, None): its keyword arguments; values that are EnvSpecs are built first
+            (this is how wrappers nest).
+        params (dict, None): members set with ``set_params()`` after construction.
+    """
+
+    __slots__ = ("factory", "kwargs", "params", "_fingerprint")
+
+    def __init__(self, factory, kwargs=None, params=None):
+        if not callable(factory):
+            raise ArloTypeError(f"EnvSpec: 'factory' must be callable, got {factory!r}.")
+        self.factory = factory
+        self.kwargs = dict(kwargs or {})
+        self.params = dict(params or {})
+        self._fingerprint = None
+
+    def build(self, seed=None):
+        """Construct the environment; with ``seed``, reseed it (``seed()`` then ``set_local_prng()``)."""
+        kwargs = {k: (v.build(seed) if isinstance(v, EnvSpec) else copy.deepcopy(v)) for k, v in self.kwargs.items()}
+        env = self.factory(**kwargs)
+        if self.params:
+            env.set_params(copy.deepcopy(self.params))
+        if seed is not None:
+            env.seed(int(seed))
+            env.set_local_prng(int(seed))
+        return env
+
+    def with_params(self, **params):
+        """A new spec whose built environment also has these members set."""
+        return EnvSpec(self.factory, self.kwargs, {**self.params, **params})
+
+    def wrapped(self, wrapper_cls, **wrapper_kwargs):
+        """A new spec for ``wrapper_cls(env=<this env>, **wrapper_kwargs)``."""
+        return EnvSpec(wrapper_cls, {"env": self, **wrapper_kwargs})
+
+    @property
+    def inner(self):
+        """The spec of the wrapped environment, or None for an unwrapped one."""
+        return self.kwargs.get("env") if isinstance(self.kwargs.get("env"), EnvSpec) else None
+
+    def fingerprint(self):
+        """A stable sha256 hex digest of this recipe (class identity, arguments, params)."""
+        if self._fingerprint is None:
+            from .hashing import hash_value
+
+            kwargs = {k: v for k, v in self.kwargs.items() if k not in _UNHASHED_ENV_KWARGS}
+            self._fingerprint = hash_value({"factory": self.factory, "kwargs": kwargs, "params": self.params})
+        return self._fingerprint
+
+    def __arlo_hash__(self):
+        return self.fingerprint()
+
+    def __eq__(self, other):
+        return isinstance(other, EnvSpec) and self.fingerprint() == other.fingerprint()
+
+    def __hash__(self):
+        return hash(self.fingerprint())
+
+    def __getstate__(self):
+        return {"factory": self.factory, "kwargs": self.kwargs, "params": self.params}
+
+    def __setstate__(self, state):
+        self.factory, self.kwargs, self.params = state["factory"], state["kwargs"], state["params"]
+        self._fingerprint = None
+
+    def __repr__(self):
+        name = getattr(self.factory, "__qualname__", repr(self.factory))
+        shown = {k: v for k, v in self.kwargs.items() if k not in _UNHASHED_ENV_KWARGS}
+        return f"EnvSpec({name}, {shown}{', params=' + repr(self.params) if self.params else ''})"
+
+
+def as_env_spec(env, what="env"):
+    """Return an EnvSpec for a BaseEnvironment or EnvSpec (None stays None).
+
+    Raises:
+        ArloTypeError: for anything else.
+    """
+    if env is None or isinstance(env, EnvSpec):
+        return env
+    if isinstance(env, BaseEnvironment):
+        return env.to_spec()
+    raise ArloTypeError(f"'{what}' must be a BaseEnvironment or an EnvSpec, got {type(env).__name__}.")
+
+
+def build_env(env, seed=None):
+    """An environment instance from an EnvSpec (built fresh) or a BaseEnvironment (deep-copied)."""
+    if isinstance(env, EnvSpec):
+        return env.build(seed)
+    if isinstance(env, BaseEnvironment):
+        new = copy.deepcopy(env)
+        if seed is not None:
+            new.seed(int(seed))
+            new.set_local_prng(int(seed))
+        return new
+    raise ArloTypeError(f"'env' must be a BaseEnvironment or an EnvSpec, got {type(env).__name__}.")
+
+
+class BaseEnvironment(AbstractUnit):
+    """Base of every environment (§20.1); subclass it for your own.
+
+    A subclass sets ``observation_space`` and ``action_space`` (MushroomRL ``Box`` / ``Discrete``),
+    ``gamma`` and ``horizon``, and implements ``step(action)`` returning ``(observation, reward,
+    absorbing, info)`` and ``reset(state=None)`` returning the observation.  Every source of
+    randomness must use ``self.local_prng``; ``seed()`` calls ``set_local_prng()``.
+    Discrete actions arrive as ``numpy.array([a])``.
+    """
+
+    def __new__(cls, *args, **kwargs):
+        obj = super().__new__(cls)
+        try:
+            bound = inspect.signature(cls.__init__).bind(None, *args, **kwargs)
+            init_kwargs = dict(bound.arguments)
+            init_kwargs.pop(next(iter(inspect.signature(cls.__init__).parameters)), None)  # self
+            var_kw = [n for n, p in inspect.signature(cls.__init__).parameters.items()
+                      if p.kind is inspect.Parameter.VAR_KEYWORD]
+            for name in var_kw:
+                init_kwargs.update(init_kwargs.pop(name, {}))
+            if any(p.kind is inspect.Parameter.VAR_POSITIONAL
+                   for p in inspect.signature(cls.__init__).parameters.values()):
+                init_kwargs = None  # *args: cannot be rebuilt by keyword
+        except TypeError:
+            init_kwargs = None
+        obj._init_kwargs = init_kwargs
+        obj._param_overrides = {}
+        return obj
+
+    def __init__(self, obj_name, seeder=2, log_mode="console", checkpoint_log_path=None, verbosity=3, n_jobs=1,
+                 job_type="process"):
+        super().__init__(obj_name=obj_name, seeder=seeder, log_mode=log_mode,
+                         checkpoint_log_path=checkpoint_log_path, verbosity=verbosity, n_jobs=n_jobs,
+                         job_type=job_type)
+        for member in ("observation_space", "action_space", "gamma", "horizon"):
+            if not hasattr(self, member):
+                setattr(self, member, None)
+
+    # -- recipe -----------------------------------------------------------------------------------------
+    def to_spec(self):
+        """The :class:`EnvSpec` that rebuilds this environment (with members set by ``set_params``).
+
+        Raises:
+            ArloTypeError: when the constructor's arguments could not be recorded (``*args``).
+        """
+        if getattr(self, "_init_kwargs", None) is None:
+            raise ArloTypeError(f"Environment '{self.obj_name}' ({type(self).__name__}) cannot be turned into an "
+                                "EnvSpec: its constructor takes *args. Use keyword arguments.")
+        kwargs = {k: (v.to_spec() if isinstance(v, BaseEnvironment) else v) for k, v in self._init_kwargs.items()}
+        return EnvSpec(type(self), kwargs, self._param_overrides)
+
+    # -- MushroomRL interface --------------------------------------------------------------------------
+    @abstractmethod
+    def step(self, action):
+        """Apply ``action``; return ``(observation, reward, absorbing, info)``."""
+
+    @abstractmethod
+    def reset(self, state=None):
+        """Reset to ``state`` (or a fresh initial state) and return the observation."""
+
+    def render(self, mode="human"):
+        pass
+
+    def close(self):
+        pass
+
+    def seed(self, seed=None):
+        """Reseed: calls :meth:`set_local_prng` (every source of randomness uses ``local_prng``)."""
+        if seed is not None:
+            self.set_local_prng(seed)
+
+    def stop(self):
+        pass
+
+    def unwrapped(self):
+        return self
+
+    @property
+    def info(self):
+        """MushroomRL's ``MDPInfo``: observation space, action space, gamma, horizon."""
+        if self.observation_space is None or self.action_space is None:
+            raise ArloValueError(f"Environment '{self.obj_name}' has no observation or action space set.")
+        return MDPInfo(self.observation_space, self.action_space, self.gamma, self.horizon)
+
+    # -- sampling ----------------------------------------------------------------------------------------
+    def _sample_from_box(self, space):
+        """One sample inside a Box (uniform where bounded, as gym's ``Box.sample``)."""
+        if not isinstance(space, Box):
+            raise ArloTypeError(f"Environment '{self.obj_name}': can only sample from a Box, got "
+                                f"{type(space).__name__}.")
+        low, high = np.broadcast_to(space.low, space.shape), np.broadcast_to(space.high, space.shape)
+        lo_b, hi_b = np.isfinite(low), np.isfinite(high)
+        sample = np.empty(space.shape)
+        both, none_ = lo_b & hi_b, ~lo_b & ~hi_b
+        sample[both] = self.local_prng.uniform(low[both], high[both])
+        sample[none_] = self.local_prng.normal(size=none_.sum())
+        only_lo, only_hi = lo_b & ~hi_b, ~lo_b & hi_b
+        sample[only_lo] = low[only_lo] + self.local_prng.exponential(size=only_lo.sum())
+        sample[only_hi] = high[only_hi] - self.local_prng.exponential(size=only_hi.sum())
+        return sample
+
+    def sample_from_box_action_space(self):
+        return self._sample_from_box(self.action_space)
+
+    def sample_from_box_observation_space(self):
+        return self._sample_from_box(self.observation_space)
+
+    # -- parameters ---------------------------------------------------------------------------------------
+    def set_params(self, params_dict):
+        """Set members by name (recorded, so the environment's spec rebuilds them).
+
+        Raises:
+            ArloValueError: on a name that is not a member of this environment.
+        """
+        for name, value in params_dict.items():
+            if not hasattr(self, name):
+                raise ArloValueError(f"Environment '{self.obj_name}' has no member '{name}'.")
+            setattr(self, name, value)
+            self._param_overrides[name] = value
+
+    def get_params(self, params_names):
+        """The current values of the named members.
+
+        Raises:
+            ArloValueError: on a name that is not a member of this environment.
+        """
+        missing = [n for n in params_names if not hasattr(self, n)]
+        if missing:
+            raise ArloValueError(f"Environment '{self.obj_name}' has no member(s) {missing}.")
+        return {n: copy.deepcopy(getattr(self, n)) for n in params_names}
+
+
+class BaseWrapper(BaseEnvironment):
+    """Base of wrappers (§20.2): delegates everything to ``env``.
+
+    Args:
+        env (BaseEnvironment): the environment to wrap.
+    """
+
+    def __init__(self, env, obj_name, seeder=2, log_mode="console", checkpoint_log_path=None, verbosity=3,
+                 n_jobs=1, job_type="process"):
+        if not isinstance(env, BaseEnvironment):
+            raise ArloTypeError(f"Wrapper '{obj_name}': 'env' must be a BaseEnvironment, got {type(env).__name__}.")
+        super().__init__(obj_name=obj_name, seeder=seeder, log_mode=log_mode,
+                         checkpoint_log_path=checkpoint_log_path, verbosity=verbosity, n_jobs=n_jobs,
+                         job_type=job_type)
+        self.env = env
+        self.observation_space = env.observation_space
+        self.action_space = env.action_space
+        self.gamma = env.gamma
+        self.horizon = env.horizon
+
+    def unwrapped(self):
+        return self.env.unwrapped()
+
+    def stop(self):
+        return self.env.stop()
+
+    def step(self, action):
+        return self.env.step(action)
+
+    def reset(self, state=None):
+        return self.env.reset(state)
+
+    def render(self, mode="human"):
+        return self.env.render(mode)
+
+    def close(self):
+        return self.env.close()
+
+    def seed(self, seed=None):
+        super().seed(seed)
+        return self.env.seed(seed)
+
+    def set_local_prng(self, new_seeder):
+        super().set_local_prng(new_seeder)
+        self.env.set_local_prng(new_seeder)
+
+
+class BaseObservationWrapper(BaseWrapper):
+    """Wrap observations (§20.3): implement :meth:`observation` and set ``observation_space``."""
+
+    def reset(self, state=None):
+        return self.observation(self.env.reset(state))
+
+    def step(self, action):
+        observation, reward, absorbing, info = self.env.step(action)
+        return self.observation(observation), reward, absorbing, info
+
+    @abstractmethod
+    def observation(self, observation):
+        """Return the transformed observation."""
+
+
+class BaseActionWrapper(BaseWrapper):
+    """Wrap actions (§20.4): implement :meth:`action` and set ``action_space``."""
+
+    def step(self, action):
+        return self.env.step(self.action(action))
+
+    @abstractmethod
+    def action(self, action):
+        """Return the action the wrapped environment receives."""
+
+
+class BaseRewardWrapper(BaseWrapper):
+    """Wrap rewards (§20.5): implement :meth:`reward`."""
+
+    def step(self, action):
+        observation, reward, absorbing, info = self.env.step(action)
+        return observation, self.reward(reward), absorbing, info
+
+    @abstractmethod
+    def reward(self, reward):
+        """Return the transformed reward."""
+
+
+__all__ += ["Box", "Discrete"]

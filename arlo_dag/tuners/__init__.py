@@ -1,0 +1,2 @@
+"""Tuners: Optuna and DEAP genetic (see issue #3)."""
+__all__ = []

@@ -1,0 +1,105 @@
+"""Data generation blocks (§10): an environment enters, a dataset exits."""
+
+import numpy as np
+from joblib import Parallel, delayed
+
+from arlo_dag import BlockOutput, Capabilities, DataGeneration, Integer, TabularDataSet, stage
+from arlo_dag.environment import build_env
+from arlo_dag.spaces import is_discrete
+
+__all__ = ["DataGenerationRandomUniformPolicy", "generate_samples", "random_uniform_policy_stage"]
+
+
+def _job_seeds(seed, n):
+    return [int(s.generate_state(1)[0]) for s in np.random.SeedSequence(seed).spawn(n)]
+
+
+def generate_samples(env, n_samples, seed, policy=None):
+    """Roll ``n_samples`` transitions out of a fresh environment built from ``env``.
+
+    Args:
+        env (EnvSpec or BaseEnvironment): the environment recipe.
+        n_samples (int): transitions to collect.
+        seed (int): seeds the environment and the random policy.
+        policy (None): an object with ``draw_action(state)``; None draws uniform random actions.
+
+    Returns:
+        tuple of six arrays: states, actions, rewards, next_states, absorbing, last.
+    """
+    e = build_env(env, seed)
+    rng = np.random.default_rng(seed)
+    discrete = is_discrete(e.action_space)
+    obs_dim = int(np.prod(e.observation_space.shape))
+    act_dim = 1 if discrete else int(np.prod(e.action_space.shape))
+    states, next_states = np.empty((n_samples, obs_dim)), np.empty((n_samples, obs_dim))
+    actions = np.empty((n_samples, act_dim))
+    rewards, absorbing, last = np.empty(n_samples), np.zeros(n_samples), np.zeros(n_samples)
+    state, steps = np.asarray(e.reset(), dtype=float).ravel(), 0
+    for i in range(n_samples):
+        if policy is not None:
+            action = np.asarray(policy.draw_action(state))
+        elif discrete:
+            action = np.array([rng.integers(e.action_space.n)])
+        else:
+            action = e.sample_from_box_action_space()
+        next_state, reward, done, _ = e.step(action)
+        steps += 1
+        states[i], actions[i], rewards[i] = state, np.ravel(action), reward
+        next_states[i] = np.asarray(next_state, dtype=float).ravel()
+        absorbing[i] = float(done)
+        last[i] = float(done or steps >= e.horizon)
+        if last[i]:
+            state, steps = np.asarray(e.reset(), dtype=float).ravel(), 0
+        else:
+            state = next_states[i]
+    last[-1] = 1.0
+    if discrete:
+        actions = actions.astype(np.int64)
+    return states, actions, rewards, next_states, absorbing, last
+
+
+def dataset_from_env(env, arrays, name, seed):
+    """Wrap six arrays into a :class:`TabularDataSet` with ``env``'s spaces, gamma and horizon."""
+    e = build_env(env)
+    return TabularDataSet.from_arrays(
+        *arrays, observation_space=e.observation_space, action_space=e.action_space,
+        discrete_actions=is_discrete(e.action_space), discrete_observations=is_discrete(e.observation_space),
+        gamma=e.gamma, horizon=e.horizon, obj_name=name, seeder=seed)
+
+
+@stage(version="1")
+def random_uniform_policy_stage(params, data, env, seed):
+    """Collect ``params['n_samples']`` transitions with a uniform random policy.
+
+    The samples are split over ``block_n_jobs`` jobs, each on its own environment with its own
+    seed derived from ``seed``; the parts are concatenated in job order.
+    """
+    n_samples, n_jobs = int(params["n_samples"]), max(1, int(params["block_n_jobs"]))
+    sizes = [len(c) for c in np.array_split(np.arange(n_samples), n_jobs) if len(c)]
+    seeds = _job_seeds(seed, len(sizes))
+    if len(sizes) == 1:
+        parts = [generate_samples(env, sizes[0], seeds[0])]
+    else:
+        backend = "threading" if params["block_job_type"] == "thread" else "loky"
+        parts = Parallel(n_jobs=len(sizes), backend=backend)(
+            delayed(generate_samples)(env, n, s) for n, s in zip(sizes, seeds))
+    arrays = [np.concatenate([p[k] for p in parts]) for k in range(6)]
+    dataset = dataset_from_env(env, arrays, f"{params['block_obj_name']}_dataset", seed)
+    return BlockOutput(obj_name=params["block_obj_name"], train_data=dataset, env=env)
+
+
+class DataGenerationRandomUniformPolicy(DataGeneration):
+    """Probe the environment with a uniform random policy (§10.2).
+
+    Args:
+        eval_metric (Metric), obj_name (str), seeder (int, 2),
+        algo_params (dict, None): ``{'n_samples': Integer}``; default 10000 samples.
+        n_jobs (int, 1): the samples are collected in parallel over this many environments.
+    """
+
+    capabilities = Capabilities(online=False, offline=True)
+    stage_function = staticmethod(random_uniform_policy_stage)
+
+    def default_algo_params(self):
+        return {"n_samples": Integer(hp_name="n_samples", current_actual_value=10000, range_of_values=[1, 10**7],
+                                     obj_name=f"n_samples_{self.obj_name}")}
