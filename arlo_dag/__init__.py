@@ -19,9 +19,13 @@ from .hashing import Unhashable, hash_value
 from .hyperparameter import Categorical, HyperParameter, Integer, Numerical, Real
 from .kinds import DataGeneration, DataPreparation, FeatureEngineering, ModelGeneration
 from .logger import Logger
-from .metrics import DiscountedReward, Metric, SomeSpecificMetric
+from . import automatic, input_loaders, metrics, tuners
+from .automatic import *  # noqa: F401,F403
+from .input_loaders import *  # noqa: F401,F403
+from .metrics import *  # noqa: F401,F403
 from .pipeline import OfflineRLPipeline, OnlineRLPipeline, RLPipeline
 from .policy import BasePolicy
+from .tuners import *  # noqa: F401,F403
 from .unit import AbstractUnit, load
 
 __version__ = "0.1.0"
@@ -35,7 +39,6 @@ __all__ = [
     "Block", "BlockOutput", "Capabilities", "stage", "BasePolicy",
     "DataGeneration", "DataPreparation", "FeatureEngineering", "ModelGeneration",
     "RLPipeline", "OnlineRLPipeline", "OfflineRLPipeline",
-    "Metric", "DiscountedReward", "SomeSpecificMetric",
     "Store", "DEFAULT_CACHE_DIR", "Plan", "Source", "StageNode", "compile_plan",
     "SerialExecutor", "DaskExecutor", "make_executor", "RunResult", "StageRecord",
     "hash_value", "Unhashable",
@@ -43,4 +46,5 @@ __all__ = [
     "PipelineConsistencyError", "CapabilityError", "StageError", "CacheError", "PipelineFileError",
     "SchedulerUnreachableError",
     "__version__",
+    *metrics.__all__, *input_loaders.__all__, *automatic.__all__, *tuners.__all__,
 ]

@@ -1,12 +1,18 @@
 """The block library of arlo_dag: environments and data generation, data preparation, feature
 engineering and model generation blocks, importable by their reference names."""
 
-from . import data_generation, data_preparation, environments, feature_engineering, model_generation_offline
+from . import (data_generation, data_preparation, environments, feature_engineering, mepol,
+               model_generation_offline, model_generation_online, mujoco, networks)
 from .data_generation import *  # noqa: F401,F403
 from .data_preparation import *  # noqa: F401,F403
 from .environments import *  # noqa: F401,F403
 from .feature_engineering import *  # noqa: F401,F403
+from .mepol import *  # noqa: F401,F403
 from .model_generation_offline import *  # noqa: F401,F403
+from .model_generation_online import *  # noqa: F401,F403
+from .mujoco import *  # noqa: F401,F403
+from .networks import *  # noqa: F401,F403
 
-__all__ = [*environments.__all__, *data_generation.__all__, *data_preparation.__all__,
-           *feature_engineering.__all__, *model_generation_offline.__all__]
+__all__ = [*environments.__all__, *mujoco.__all__, *data_generation.__all__, *mepol.__all__,
+           *data_preparation.__all__, *feature_engineering.__all__, *model_generation_offline.__all__,
+           *model_generation_online.__all__, *networks.__all__]
