@@ -58,7 +58,7 @@ def execute_node(node, upstream, source, store):
 
     Args:
         node (StageNode): the node.
-        upstream (tuple, None): ``(BlockOutput, data_holder_key)`` of the upstream node.
+        upstream (tuple, None): ``(BlockOutput, data_holder_key, ...)`` of the upstream node.
         source (Source): the plan's inputs (used when the node has no upstream).
         store (Store, None): the cache; None runs without one.
 
@@ -70,7 +70,7 @@ def execute_node(node, upstream, source, store):
             the stage itself propagates unchanged, and nothing is stored.
     """
     start = time.perf_counter()
-    upstream_output, upstream_holder = upstream if upstream is not None else (None, None)
+    upstream_output, upstream_holder = (upstream[0], upstream[1]) if upstream is not None else (None, None)
     cacheable = store is not None and node.key is not None
     if cacheable:
         loaded = load_output(store, node.key)

@@ -1,0 +1,82 @@
+"""Loading pipeline files: Python modules that define what ``python -m arlo_dag run`` runs.
+
+A pipeline file defines, at module level:
+
+- ``pipeline``: an :class:`~arlo_dag.pipeline.RLPipeline` (or any :class:`~arlo_dag.block.Block`), or
+  ``pipelines``: a dict ``{name: pipeline}`` run one after another (e.g. a pipeline and its swap);
+- ``env`` (a BaseEnvironment or EnvSpec) and/or ``train_data`` (a TabularDataSet): its inputs;
+- optionally ``tuner``: an object with ``tune(...)`` run instead of the pipelines (see the tuners).
+"""
+
+import importlib.util
+import os
+import sys
+from dataclasses import dataclass, field
+
+import cloudpickle
+
+from .block import Block
+from .errors import PipelineFileError
+
+__all__ = ["PipelineFile", "load_pipeline_file", "load_default_pipeline"]
+
+
+@dataclass
+class PipelineFile:
+    """What a pipeline file defines."""
+
+    path: str
+    module: object
+    pipelines: dict = field(default_factory=dict)
+    env: object = None
+    train_data: object = None
+    tuner: object = None
+
+
+def _from_module(module, path):
+    tuner = getattr(module, "tuner", None)
+    pipelines = getattr(module, "pipelines", None)
+    single = getattr(module, "pipeline", None)
+    if pipelines is None and single is not None:
+        pipelines = {getattr(single, "obj_name", "pipeline"): single}
+    if pipelines is None and tuner is None:
+        raise PipelineFileError(f"Pipeline file {path!r} defines no 'pipeline', 'pipelines' or 'tuner'.")
+    pipelines = pipelines or {}
+    if not isinstance(pipelines, dict):
+        raise PipelineFileError(f"Pipeline file {path!r}: 'pipelines' must be a dict of name -> pipeline.")
+    for name, p in pipelines.items():
+        if not isinstance(p, Block):
+            raise PipelineFileError(f"Pipeline file {path!r}: '{name}' is a {type(p).__name__}, not a pipeline/block.")
+    return PipelineFile(path=path, module=module, pipelines=pipelines, env=getattr(module, "env", None),
+                        train_data=getattr(module, "train_data", None), tuner=tuner)
+
+
+def load_pipeline_file(path):
+    """Import the pipeline file at ``path`` and return a :class:`PipelineFile`.
+
+    The module is registered for pickling by value, so its classes and functions reach Dask workers.
+
+    Raises:
+        PipelineFileError: the file does not exist, fails to import, or defines no pipeline.
+    """
+    path = os.path.abspath(path)
+    if not os.path.isfile(path):
+        raise PipelineFileError(f"Pipeline file {path!r} does not exist.")
+    name = "arlo_pipeline_" + os.path.splitext(os.path.basename(path))[0].replace("-", "_")
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    try:
+        spec.loader.exec_module(module)
+    except Exception as exc:
+        sys.modules.pop(name, None)
+        raise PipelineFileError(f"Pipeline file {path!r} failed to import: {type(exc).__name__}: {exc}") from exc
+    cloudpickle.register_pickle_by_value(module)
+    return _from_module(module, path)
+
+
+def load_default_pipeline():
+    """The built-in default pipeline (``pipelines/default.py``)."""
+    from pipelines import default
+
+    return _from_module(default, default.__file__)

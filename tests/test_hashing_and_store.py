@@ -1,0 +1,73 @@
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from sklearn.ensemble import ExtraTreesRegressor
+
+from arlo_dag import Store, hash_value
+from arlo_dag.hashing import Unhashable
+
+
+def test_hash_is_content_based():
+    a = hash_value({"x": np.arange(3.0), "y": [1, "a", None], "est": ExtraTreesRegressor(n_estimators=3)})
+    b = hash_value({"y": [1, "a", None], "x": np.arange(3.0), "est": ExtraTreesRegressor(n_estimators=3)})
+    assert a == b
+    assert a != hash_value({"x": np.arange(3.0), "y": [1, "a", None], "est": ExtraTreesRegressor(n_estimators=4)})
+    assert hash_value(np.zeros(3, dtype=np.float32)) != hash_value(np.zeros(3, dtype=np.float64))
+    assert hash_value(1) != hash_value(1.0)
+
+
+def test_class_defined_in_main_hashes_the_same_across_runs(tmp_path):
+    script = tmp_path / "s.py"
+    script.write_text(
+        "from arlo_dag import hash_value\n"
+        "if __name__ == '__main__':\n"
+        "    class MyNet:\n"
+        "        def forward(self, x):\n"
+        "            return x\n"
+        "    print(hash_value({'net': MyNet}))\n")
+    outs = {subprocess.run([sys.executable, str(script)], capture_output=True, text=True, check=True).stdout
+            for _ in range(2)}
+    assert len(outs) == 1
+
+
+def test_unhashable_value_is_reported():
+    import threading
+
+    with pytest.raises(Unhashable):
+        hash_value(threading.Lock())
+
+
+def test_store_detects_truncated_and_corrupted_entries(tmp_path):
+    store = Store(str(tmp_path))
+    store.put("ab" * 32, {"a.bin": b"hello world"}, meta={"stage": "t"})
+    files, manifest = store.get("ab" * 32)
+    assert files["a.bin"] == b"hello world" and manifest["meta"]["stage"] == "t"
+    path = os.path.join(str(tmp_path), "entries", "ab", "ab" * 32, "a.bin")
+    with open(path, "wb") as fh:
+        fh.write(b"hello")  # truncated
+    assert store.get("ab" * 32) is None
+    assert not store.contains("ab" * 32)  # the bad entry was removed
+    store.put("cd" * 32, {"a.bin": b"12345"})
+    with open(os.path.join(str(tmp_path), "entries", "cd", "cd" * 32, "a.bin"), "wb") as fh:
+        fh.write(b"54321")  # same size, different bytes
+    assert store.get("cd" * 32) is None
+
+
+def test_half_written_entry_without_manifest_is_invisible(tmp_path):
+    store = Store(str(tmp_path))
+    half = tmp_path / "entries" / "ef" / ("ef" * 32)
+    half.mkdir(parents=True)
+    (half / "artefacts.pkl").write_bytes(b"partial")
+    assert store.get("ef" * 32) is None and store.entries() == []
+
+
+def test_store_over_fsspec_memory_url():
+    store = Store("memory://arlo-test-store")
+    store.put("12" * 32, {"x": b"abc"})
+    assert store.get("12" * 32)[0]["x"] == b"abc"
+    assert len(store.entries()) == 1
+    store.clear()
+    assert store.entries() == []
