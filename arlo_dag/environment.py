@@ -35,6 +35,12 @@ class EnvSpec:
         kwargs (dict, None): its keyword arguments; values that are EnvSpecs are built first
             (this is how wrappers nest).
         params (dict, None): members set with ``set_params()`` after construction.
+
+    For a :class:`BaseEnvironment` subclass the constructor's defaults are filled into ``kwargs``,
+    so ``EnvSpec(Cls, {...})`` and ``Cls(...).to_spec()`` have the same fingerprint.
+
+    Raises:
+        ArloTypeError: ``factory`` is not callable.
     """
 
     __slots__ = ("factory", "kwargs", "params", "_fingerprint")
@@ -44,6 +50,10 @@ class EnvSpec:
             raise ArloTypeError(f"EnvSpec: 'factory' must be callable, got {factory!r}.")
         self.factory = factory
         self.kwargs = dict(kwargs or {})
+        if isinstance(factory, type) and issubclass(factory, BaseEnvironment):
+            full = _record_init_kwargs(factory, (), self.kwargs)
+            if full is not None:
+                self.kwargs = full
         self.params = dict(params or {})
         self._fingerprint = None
 
@@ -128,6 +138,43 @@ def build_env(env, seed=None):
     raise ArloTypeError(f"'env' must be a BaseEnvironment or an EnvSpec, got {type(env).__name__}.")
 
 
+_SIGNATURES = {}
+
+
+def _init_signature(cls):
+    """``(signature of cls.__init__, name of self, names of **kwargs, has *args)``, cached per class."""
+    found = _SIGNATURES.get(cls)
+    if found is None or found[0] is not cls.__init__:
+        sig = inspect.signature(cls.__init__)
+        params = list(sig.parameters.values())
+        var_kw = tuple(p.name for p in params if p.kind is inspect.Parameter.VAR_KEYWORD)
+        var_pos = any(p.kind is inspect.Parameter.VAR_POSITIONAL for p in params)
+        found = (cls.__init__, sig, params[0].name if params else None, var_kw, var_pos)
+        _SIGNATURES[cls] = found
+    return found[1:]
+
+
+def _record_init_kwargs(cls, args, kwargs):
+    """The keyword arguments ``cls(*args, **kwargs)`` is built with, defaults included (None: not possible).
+
+    Defaults are recorded so that two environments built the same way, one spelling a default out,
+    have the same spec and fingerprint.
+    """
+    try:
+        sig, self_name, var_kw, var_pos = _init_signature(cls)
+        if var_pos:
+            return None  # *args: cannot be rebuilt by keyword
+        bound = sig.bind(None, *args, **kwargs)
+        bound.apply_defaults()
+        init_kwargs = dict(bound.arguments)
+        init_kwargs.pop(self_name, None)
+        for name in var_kw:
+            init_kwargs.update(init_kwargs.pop(name, {}))
+        return init_kwargs
+    except (TypeError, ValueError):
+        return None
+
+
 class BaseEnvironment(AbstractUnit):
     """Base of every environment (§20.1); subclass it for your own.
 
@@ -140,20 +187,7 @@ class BaseEnvironment(AbstractUnit):
 
     def __new__(cls, *args, **kwargs):
         obj = super().__new__(cls)
-        try:
-            bound = inspect.signature(cls.__init__).bind(None, *args, **kwargs)
-            init_kwargs = dict(bound.arguments)
-            init_kwargs.pop(next(iter(inspect.signature(cls.__init__).parameters)), None)  # self
-            var_kw = [n for n, p in inspect.signature(cls.__init__).parameters.items()
-                      if p.kind is inspect.Parameter.VAR_KEYWORD]
-            for name in var_kw:
-                init_kwargs.update(init_kwargs.pop(name, {}))
-            if any(p.kind is inspect.Parameter.VAR_POSITIONAL
-                   for p in inspect.signature(cls.__init__).parameters.values()):
-                init_kwargs = None  # *args: cannot be rebuilt by keyword
-        except TypeError:
-            init_kwargs = None
-        obj._init_kwargs = init_kwargs
+        obj._init_kwargs = _record_init_kwargs(cls, args, kwargs)
         obj._param_overrides = {}
         return obj
 
@@ -176,8 +210,9 @@ class BaseEnvironment(AbstractUnit):
         if getattr(self, "_init_kwargs", None) is None:
             raise ArloTypeError(f"Environment '{self.obj_name}' ({type(self).__name__}) cannot be turned into an "
                                 "EnvSpec: its constructor takes *args. Use keyword arguments.")
-        kwargs = {k: (v.to_spec() if isinstance(v, BaseEnvironment) else v) for k, v in self._init_kwargs.items()}
-        return EnvSpec(type(self), kwargs, self._param_overrides)
+        kwargs = {k: (v.to_spec() if isinstance(v, BaseEnvironment) else copy.deepcopy(v))
+                  for k, v in self._init_kwargs.items()}
+        return EnvSpec(type(self), kwargs, copy.deepcopy(self._param_overrides))
 
     # -- MushroomRL interface --------------------------------------------------------------------------
     @abstractmethod
@@ -210,7 +245,19 @@ class BaseEnvironment(AbstractUnit):
         """MushroomRL's ``MDPInfo``: observation space, action space, gamma, horizon."""
         if self.observation_space is None or self.action_space is None:
             raise ArloValueError(f"Environment '{self.obj_name}' has no observation or action space set.")
-        return MDPInfo(self.observation_space, self.action_space, self.gamma, self.horizon)
+        mdp = getattr(self, "_mdp_info", None)  # MushroomRL environments keep theirs (with their dt)
+        if (mdp is not None and mdp.observation_space is self.observation_space
+                and mdp.action_space is self.action_space and mdp.gamma == self.gamma
+                and mdp.horizon == self.horizon):
+            return mdp
+        return MDPInfo(self.observation_space, self.action_space, self.gamma, self.horizon, self._info_dt())
+
+    def _info_dt(self):
+        """The control time step reported in :attr:`info` (MushroomRL's, else ``self.dt``, else 0.1)."""
+        mdp = getattr(self, "_mdp_info", None)
+        if mdp is not None:
+            return mdp.dt
+        return getattr(self, "dt", 0.1)
 
     # -- sampling ----------------------------------------------------------------------------------------
     def _sample_from_box(self, space):
@@ -263,14 +310,26 @@ class BaseEnvironment(AbstractUnit):
 class BaseWrapper(BaseEnvironment):
     """Base of wrappers (§20.2): delegates everything to ``env``.
 
+    A wrapper travels as a recipe: ``spec.wrapped(MyWrapper, **fitted_state)`` is the spec of
+    ``MyWrapper(env=spec.build(seed), **fitted_state)``; its fitted state (arrays, fitted
+    scikit-learn transformers, ...) is part of the spec, its fingerprint and its pickle.
+
     Args:
         env (BaseEnvironment): the environment to wrap.
+        obj_name (str, None): default ``'<env.obj_name>_<WrapperClass>'``.
+        (and the :class:`AbstractUnit` arguments)
+
+    Raises:
+        ArloTypeError: ``env`` is not a BaseEnvironment.
     """
 
-    def __init__(self, env, obj_name, seeder=2, log_mode="console", checkpoint_log_path=None, verbosity=3,
+    def __init__(self, env, obj_name=None, seeder=2, log_mode="console", checkpoint_log_path=None, verbosity=3,
                  n_jobs=1, job_type="process"):
         if not isinstance(env, BaseEnvironment):
-            raise ArloTypeError(f"Wrapper '{obj_name}': 'env' must be a BaseEnvironment, got {type(env).__name__}.")
+            raise ArloTypeError(f"Wrapper '{obj_name or type(self).__name__}': 'env' must be a BaseEnvironment, got "
+                                f"{type(env).__name__}.")
+        if obj_name is None:
+            obj_name = f"{env.obj_name}_{type(self).__name__}"
         super().__init__(obj_name=obj_name, seeder=seeder, log_mode=log_mode,
                          checkpoint_log_path=checkpoint_log_path, verbosity=verbosity, n_jobs=n_jobs,
                          job_type=job_type)
@@ -282,6 +341,9 @@ class BaseWrapper(BaseEnvironment):
 
     def unwrapped(self):
         return self.env.unwrapped()
+
+    def _info_dt(self):
+        return self.env._info_dt()
 
     def stop(self):
         return self.env.stop()

@@ -6,12 +6,87 @@ an :class:`arlo_dag.EnvSpec`.
 
 import numpy as np
 import scipy.linalg
-from mushroom_rl.environments import CarOnHill
+from mushroom_rl.environments import CarOnHill, CartPole, GridWorld, InvertedPendulum
+from mushroom_rl.utils.angles import normalize_angle
+from scipy.integrate import odeint
 
 from arlo_dag import BaseEnvironment, Box
-from arlo_dag.errors import ArloValueError
+from arlo_dag.errors import ArloTypeError, ArloValueError
 
-__all__ = ["BaseCarOnHill", "LQG"]
+__all__ = ["BaseGridWorld", "BaseCarOnHill", "BaseCartPole", "BaseInvertedPendulum", "LQG"]
+
+
+def _unit_kwargs(obj_name, seeder, log_mode, checkpoint_log_path, verbosity, n_jobs, job_type):
+    return dict(obj_name=obj_name, seeder=seeder, log_mode=log_mode, checkpoint_log_path=checkpoint_log_path,
+                verbosity=verbosity, n_jobs=n_jobs, job_type=job_type)
+
+
+class _MushroomEnvironment(BaseEnvironment):
+    """Shared parts of the MushroomRL-backed environments: spaces, gamma, horizon and dt mirrored
+    from MushroomRL's ``MDPInfo``; ``seed()`` reseeds ``local_prng`` (never numpy's global generator)."""
+
+    def _mirror_mdp_info(self):
+        mdp = self._mdp_info
+        self.observation_space, self.action_space = mdp.observation_space, mdp.action_space
+        self.gamma, self.horizon, self._dt = mdp.gamma, mdp.horizon, mdp.dt
+
+    def seed(self, seed=None):
+        BaseEnvironment.seed(self, seed)
+
+    def stop(self):
+        viewer = getattr(self, "_viewer", None)
+        if viewer is not None and getattr(viewer, "_screen", None) is not None:
+            viewer.close()
+
+
+def _check_cell(name, cell, height, width, obj_name):
+    try:
+        r, c = (int(v) for v in cell)
+    except (TypeError, ValueError):
+        raise ArloTypeError(f"BaseGridWorld '{obj_name}': '{name}' must be a (row, column) pair, got {cell!r}.") from None
+    if not (0 <= r < height and 0 <= c < width):
+        raise ArloValueError(f"BaseGridWorld '{obj_name}': '{name}' {tuple(cell)} is outside the {height}x{width} grid.")
+    return r, c
+
+
+class BaseGridWorld(_MushroomEnvironment, GridWorld):
+    """MushroomRL's GridWorld (§20.6): Discrete(height*width) observations, 4 discrete actions
+    (up, down, left, right); reward 10 and absorbing at ``goal``, else 0; gamma 0.9, horizon 100.
+
+    Args:
+        height (int), width (int): the grid's size (>= 1 each, at least 2 cells).
+        goal (tuple): (row, column) of the goal.
+        obj_name (str), and the AbstractUnit arguments.
+        start (tuple, (0, 0)): (row, column) of the start.
+
+    Raises:
+        ArloValueError / ArloTypeError: a non-positive size, a goal or start off the grid, or start == goal.
+    """
+
+    def __init__(self, height, width, goal, obj_name, seeder=2, log_mode="console", checkpoint_log_path=None,
+                 verbosity=3, n_jobs=1, job_type="process", start=(0, 0)):
+        for name, v in (("height", height), ("width", width)):
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+                raise ArloValueError(f"BaseGridWorld '{obj_name}': '{name}' must be an int >= 1, got {v!r}.")
+        goal = _check_cell("goal", goal, height, width, obj_name)
+        start = _check_cell("start", start, height, width, obj_name)
+        if goal == start:
+            raise ArloValueError(f"BaseGridWorld '{obj_name}': 'start' and 'goal' are the same cell {goal}.")
+        BaseEnvironment.__init__(self, **_unit_kwargs(obj_name, seeder, log_mode, checkpoint_log_path, verbosity,
+                                                      n_jobs, job_type))
+        GridWorld.__init__(self, height=int(height), width=int(width), goal=goal, start=start)
+        self._mirror_mdp_info()
+
+    def step(self, action):
+        return GridWorld.step(self, np.asarray(action, dtype=int).reshape(-1))
+
+    def reset(self, state=None):
+        if state is not None:
+            state = np.asarray(state, dtype=int).reshape(-1)
+        return GridWorld.reset(self, state)
+
+    def render(self, mode="human"):
+        return GridWorld.render(self)
 
 
 class BaseCarOnHill(BaseEnvironment, CarOnHill):
@@ -48,6 +123,87 @@ class BaseCarOnHill(BaseEnvironment, CarOnHill):
 
     def seed(self, seed=None):
         BaseEnvironment.seed(self, seed)
+
+
+class BaseCartPole(_MushroomEnvironment, CartPole):
+    """MushroomRL's CartPole (§20.8): state (angle, angular velocity), 3 discrete actions
+    (-max_u, 0, +max_u) plus uniform noise in [-noise_u, noise_u]; reward -1 and absorbing when the
+    pole falls past 90 degrees.  The initial angle and the noise are drawn from ``local_prng``.
+
+    Args:
+        obj_name (str), the AbstractUnit arguments, m (float, 2), M (float, 8), l (float, 0.5),
+        g (float, 9.8), mu (float, 1e-2), max_u (float, 50), noise_u (float, 10),
+        horizon (int, 3000), gamma (float, 0.95).
+    """
+
+    def __init__(self, obj_name, seeder=2, log_mode="console", checkpoint_log_path=None, verbosity=3, n_jobs=1,
+                 job_type="process", m=2, M=8, l=0.5, g=9.8, mu=1e-2, max_u=50, noise_u=10, horizon=3000,
+                 gamma=0.95):
+        BaseEnvironment.__init__(self, **_unit_kwargs(obj_name, seeder, log_mode, checkpoint_log_path, verbosity,
+                                                      n_jobs, job_type))
+        CartPole.__init__(self, m=m, M=M, l=l, g=g, mu=mu, max_u=max_u, noise_u=noise_u, horizon=horizon,
+                          gamma=gamma)
+        self._mirror_mdp_info()
+
+    def reset(self, state=None):
+        if state is None:
+            self._state = np.array([self.local_prng.uniform(-np.pi / 8.0, np.pi / 8.0), 0.0])
+        else:
+            self._state = np.array(state, dtype=float).reshape(2)
+            self._state[0] = normalize_angle(self._state[0])
+        self._last_u = 0
+        return self._state.copy()
+
+    def step(self, action):
+        a = int(np.asarray(action).reshape(-1)[0])
+        u = -self._max_u if a == 0 else (0.0 if a == 1 else self._max_u)
+        self._last_u = u
+        u += self.local_prng.uniform(-self._noise_u, self._noise_u)
+        new_state = odeint(self._dynamics, self._state, [0, self._dt], (u,))
+        self._state = np.array(new_state[-1])
+        self._state[0] = normalize_angle(self._state[0])
+        if np.abs(self._state[0]) > np.pi * 0.5:
+            return self._state.copy(), -1.0, True, {}
+        return self._state.copy(), 0.0, False, {}
+
+    def render(self, mode="human"):
+        return CartPole.render(self)
+
+
+class BaseInvertedPendulum(_MushroomEnvironment, InvertedPendulum):
+    """MushroomRL's InvertedPendulum (§20.9): state (angle, angular velocity), one Box action
+    (torque in [-max_u, max_u]), reward cos(angle), dt 0.01.
+
+    Args:
+        obj_name (str), the AbstractUnit arguments, m (float, 1), l (float, 1), g (float, 9.8),
+        mu (float, 1e-2), max_u (float, 5), horizon (int, 5000), gamma (float, 0.99),
+        random_start (bool, False): MushroomRL's option, start at a uniform angle (drawn from
+        ``local_prng``) instead of pi/2.
+    """
+
+    def __init__(self, obj_name, seeder=2, log_mode="console", checkpoint_log_path=None, verbosity=3, n_jobs=1,
+                 job_type="process", m=1, l=1, g=9.8, mu=1e-2, max_u=5, horizon=5000, gamma=0.99,
+                 random_start=False):
+        BaseEnvironment.__init__(self, **_unit_kwargs(obj_name, seeder, log_mode, checkpoint_log_path, verbosity,
+                                                      n_jobs, job_type))
+        InvertedPendulum.__init__(self, random_start=random_start, m=m, l=l, g=g, mu=mu, max_u=max_u,
+                                  horizon=horizon, gamma=gamma)
+        self._mirror_mdp_info()
+
+    def reset(self, state=None):
+        if state is None:
+            angle = self.local_prng.uniform(-np.pi, np.pi) if self._random else np.pi / 2
+            self._state = np.array([angle, 0.0])
+            self._last_u = 0.0
+            return self._state.copy()
+        return InvertedPendulum.reset(self, np.array(state, dtype=float).reshape(2)).copy()
+
+    def step(self, action):
+        state, reward, absorbing, info = InvertedPendulum.step(self, np.asarray(action, dtype=float).reshape(-1))
+        return state.copy(), float(reward), absorbing, info
+
+    def render(self, mode="human"):
+        return InvertedPendulum.render(self)
 
 
 def _as_matrix(value, name):

@@ -1,3 +1,424 @@
-"""Placeholder: filled by its issue."""
+"""MuJoCo environments (§20.11-20.17) on gymnasium's v5 environments and the ``mujoco`` package.
 
-__all__ = []
+:class:`BaseMujoco` wraps any gymnasium v5 MuJoCo environment by name; :class:`BaseHalfCheetah`,
+:class:`BaseAnt`, :class:`BaseHopper`, :class:`BaseHumanoid`, :class:`BaseSwimmer` and
+:class:`BaseWalker2d` fix the name and expose the reference's keyword arguments and defaults
+(gym's v3 defaults, which gymnasium's v5 keeps).
+
+Conventions:
+
+- spaces are MushroomRL ``Box`` / ``Discrete``;
+- ``step()`` returns ``(observation, reward, absorbing, info)`` with ``absorbing`` = gymnasium's
+  ``terminated``; a step counter ends the episode at ``horizon``: the step that reaches it carries
+  ``info['horizon_reached'] = True`` (a time limit is not an absorbing state, so ``absorbing`` stays
+  gymnasium's flag; every consumer — MushroomRL's ``Core``, the data generation blocks, the metrics —
+  stops at ``horizon`` steps);
+- ``seed()`` and ``set_local_prng()`` really reseed: ``local_prng``, gymnasium's ``np_random`` (through
+  ``reset(seed=...)``) and its action space;
+- a copy or a pickle (``copy.deepcopy``, cloudpickle) rebuilds the environment from its spec and
+  restores the full simulator state, the step counter and the generators, so it continues exactly
+  as the original.
+"""
+
+import copy
+import importlib
+import os
+
+import mujoco
+import numpy as np
+from gymnasium import spaces as gym_spaces
+from gymnasium.envs.mujoco import mujoco_env as _gym_mujoco_env
+
+from arlo_dag import BaseEnvironment, Box, Discrete
+from arlo_dag.errors import ArloTypeError, ArloValueError
+from arlo_dag.unit import AbstractUnit
+
+__all__ = ["BaseMujoco", "BaseHalfCheetah", "BaseAnt", "BaseHopper", "BaseHumanoid", "BaseSwimmer",
+           "BaseWalker2d", "MUJOCO_ENVIRONMENTS", "to_mushroom_space"]
+
+# gymnasium v5 MuJoCo environments: name -> "module:Class" under gymnasium.envs.mujoco
+MUJOCO_ENVIRONMENTS = {
+    "Ant": "ant_v5:AntEnv",
+    "HalfCheetah": "half_cheetah_v5:HalfCheetahEnv",
+    "Hopper": "hopper_v5:HopperEnv",
+    "Humanoid": "humanoid_v5:HumanoidEnv",
+    "HumanoidStandup": "humanoidstandup_v5:HumanoidStandupEnv",
+    "InvertedDoublePendulum": "inverted_double_pendulum_v5:InvertedDoublePendulumEnv",
+    "InvertedPendulum": "inverted_pendulum_v5:InvertedPendulumEnv",
+    "Pusher": "pusher_v5:PusherEnv",
+    "Reacher": "reacher_v5:ReacherEnv",
+    "Swimmer": "swimmer_v5:SwimmerEnv",
+    "Walker2d": "walker2d_v5:Walker2dEnv",
+}
+
+_STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
+
+
+def to_mushroom_space(space, what="space"):
+    """MushroomRL's ``Box`` / ``Discrete`` for a gymnasium ``Box`` / ``Discrete``.
+
+    Raises:
+        ArloTypeError: any other gymnasium space.
+    """
+    if isinstance(space, gym_spaces.Box):
+        return Box(np.asarray(space.low, dtype=float), np.asarray(space.high, dtype=float))
+    if isinstance(space, gym_spaces.Discrete):
+        return Discrete(int(space.n))
+    raise ArloTypeError(f"{what}: only gymnasium Box and Discrete spaces convert to MushroomRL, got "
+                        f"{type(space).__name__}.")
+
+
+def _env_class(env_name, obj_name):
+    """The gymnasium v5 class for ``env_name`` ('Hopper' or 'Hopper-v5').
+
+    Raises:
+        ArloValueError: an unknown name, or a version other than v5.
+    """
+    if not isinstance(env_name, str):
+        raise ArloTypeError(f"BaseMujoco '{obj_name}': 'env_name' must be a str, got {env_name!r}.")
+    name, _, version = env_name.partition("-")
+    if name not in MUJOCO_ENVIRONMENTS or version not in ("", "v5"):
+        raise ArloValueError(f"BaseMujoco '{obj_name}': unknown MuJoCo environment {env_name!r}; expected one of "
+                             f"{sorted(MUJOCO_ENVIRONMENTS)} (gymnasium v5, optionally spelt '<Name>-v5').")
+    module, cls = MUJOCO_ENVIRONMENTS[name].split(":")
+    return getattr(importlib.import_module(f"gymnasium.envs.mujoco.{module}"), cls)
+
+
+def _check_xml_file(xml_file, obj_name):
+    """Resolve ``xml_file`` as gymnasium does (its assets folder unless the path starts with '.', '/'
+    or '~') and check the file exists.
+
+    Raises:
+        ArloValueError: the file does not exist.
+    """
+    if not isinstance(xml_file, str) or not xml_file:
+        raise ArloTypeError(f"BaseMujoco '{obj_name}': 'xml_file' must be a non-empty str, got {xml_file!r}.")
+    if xml_file.startswith((".", "/")):
+        full = xml_file
+    elif xml_file.startswith("~"):
+        full = os.path.expanduser(xml_file)
+    else:
+        full = os.path.join(os.path.dirname(_gym_mujoco_env.__file__), "assets", xml_file)
+    if not os.path.isfile(full):
+        raise ArloValueError(f"BaseMujoco '{obj_name}': the MuJoCo XML file {xml_file!r} does not exist "
+                             f"(looked for {full!r}).")
+
+
+def _rebuild(spec, state):
+    """Inverse of :meth:`BaseMujoco.__reduce_ex__`: a fresh environment with ``state`` restored."""
+    env = spec.build()
+    env._restore_state(state)
+    return env
+
+
+class BaseMujoco(BaseEnvironment):
+    """A gymnasium v5 MuJoCo environment as a :class:`BaseEnvironment` (§20.11).
+
+    Args:
+        obj_name (str): the name.
+        env_name (str, None): which environment ('Hopper', 'Ant', ... or 'Hopper-v5'; see
+            ``MUJOCO_ENVIRONMENTS``); subclasses set it.
+        gamma (float, 0.99): the discount factor.
+        horizon (int, 1000): episodes end after this many steps.
+        env_kwargs (dict, None): keyword arguments of the gymnasium environment (``xml_file``,
+            ``forward_reward_weight``, ...).
+        (and the :class:`AbstractUnit` arguments)
+
+    Members:
+        mujoco_env: the gymnasium environment; n_steps (int): steps since the last reset.
+
+    Raises:
+        ArloValueError: an unknown environment name, an XML file that does not exist, gamma not in
+            (0, 1], horizon < 1.
+        ArloTypeError: ``env_kwargs`` not a dict, or arguments gymnasium's class does not take.
+    """
+
+    env_name = None
+
+    def __init__(self, obj_name, seeder=2, log_mode="console", checkpoint_log_path=None, verbosity=3, n_jobs=1,
+                 job_type="process", env_name=None, gamma=0.99, horizon=1000, env_kwargs=None):
+        env_name = env_name if env_name is not None else type(self).env_name
+        if env_name is None:
+            raise ArloValueError(f"BaseMujoco '{obj_name}': 'env_name' is needed, one of {sorted(MUJOCO_ENVIRONMENTS)}.")
+        env_cls = _env_class(env_name, obj_name)
+        if env_kwargs is not None and not isinstance(env_kwargs, dict):
+            raise ArloTypeError(f"BaseMujoco '{obj_name}': 'env_kwargs' must be a dict, got {type(env_kwargs).__name__}.")
+        env_kwargs = dict(env_kwargs or {})
+        if "xml_file" in env_kwargs:
+            _check_xml_file(env_kwargs["xml_file"], obj_name)
+        if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)) or horizon < 1:
+            raise ArloValueError(f"BaseMujoco '{obj_name}': 'horizon' must be an int >= 1, got {horizon!r}.")
+        if not isinstance(gamma, (int, float, np.floating)) or not 0 < gamma <= 1:
+            raise ArloValueError(f"BaseMujoco '{obj_name}': 'gamma' must be in (0, 1], got {gamma!r}.")
+        super().__init__(obj_name=obj_name, seeder=seeder, log_mode=log_mode, checkpoint_log_path=checkpoint_log_path,
+                         verbosity=verbosity, n_jobs=n_jobs, job_type=job_type)
+        try:
+            self.mujoco_env = env_cls(**env_kwargs)
+        except TypeError as exc:
+            raise ArloTypeError(f"BaseMujoco '{obj_name}': {env_cls.__name__} rejected its arguments: {exc}") from exc
+        self.n_steps = 0
+        self._initialise_mdp_properties(gamma=gamma, horizon=horizon)
+        self._reseed(self.seeder)
+
+    def _initialise_mdp_properties(self, gamma, horizon):
+        """Set gamma and horizon and convert gymnasium's spaces to MushroomRL's."""
+        self.gamma = float(gamma)
+        self.horizon = int(horizon)
+        self.action_space = to_mushroom_space(self.mujoco_env.action_space, f"'{self.obj_name}' action space")
+        self.observation_space = to_mushroom_space(self.mujoco_env.observation_space,
+                                                   f"'{self.obj_name}' observation space")
+        self.dt = float(self.mujoco_env.dt)
+
+    # -- dynamics -------------------------------------------------------------------------------------------
+    def step(self, action):
+        """One step: ``(observation, reward, absorbing, info)``; ``info['horizon_reached']`` at the horizon."""
+        obs, reward, terminated, _, info = self.mujoco_env.step(action)
+        self.n_steps += 1
+        if self.n_steps >= self.horizon:
+            info["horizon_reached"] = True
+        return obs, reward, terminated, info
+
+    def _update_counter(self, out_step):
+        """The reference's counter on a gymnasium ``step()`` output: ``(obs, reward, absorbing, info)``."""
+        obs, reward, terminated, _, info = out_step
+        self.n_steps += 1
+        if self.n_steps >= self.horizon:
+            info["horizon_reached"] = True
+        return obs, reward, terminated, info
+
+    def reset(self, state=None):
+        """Reset the simulator (gymnasium's random initial state) and the step counter.
+
+        ``state`` is accepted for MushroomRL's signature and ignored, as in the reference: a MuJoCo
+        state is not its observation.
+        """
+        obs, _ = self.mujoco_env.reset()
+        self.n_steps = 0
+        return obs
+
+    def render(self, mode="human"):
+        return self.mujoco_env.render()
+
+    def close(self):
+        self.mujoco_env.close()
+
+    def stop(self):
+        pass
+
+    # -- seeding --------------------------------------------------------------------------------------------
+    def _reseed(self, seed):
+        seed = int(seed)
+        AbstractUnit.set_local_prng(self, seed)
+        self.mujoco_env.reset(seed=seed)
+        self.mujoco_env.action_space.seed(seed)
+        self.n_steps = 0
+
+    def seed(self, seed=None):
+        """Reseed ``local_prng``, gymnasium's generator (``reset(seed=seed)``) and its action space."""
+        if seed is not None:
+            self._reseed(seed)
+
+    def set_local_prng(self, new_seeder):
+        """As :meth:`seed`: gymnasium's environment has its own generator, reseeded here too."""
+        self._reseed(new_seeder)
+
+    # -- parameters -----------------------------------------------------------------------------------------
+    def _param_target(self, name):
+        if name in self.__dict__ or hasattr(type(self), name):
+            return self, name
+        for attr in (name, f"_{name}"):
+            if hasattr(self.mujoco_env, attr):
+                return self.mujoco_env, attr
+        return None, None
+
+    def set_params(self, params_dict):
+        """Set members of this environment or of ``mujoco_env`` (``ctrl_cost_weight`` sets gymnasium's
+        ``_ctrl_cost_weight``); recorded in the spec.
+
+        Raises:
+            ArloValueError: a name that is neither.
+        """
+        for name, value in params_dict.items():
+            target, attr = self._param_target(name)
+            if target is None:
+                raise ArloValueError(f"Environment '{self.obj_name}' has no member '{name}' (nor has its "
+                                     f"{type(self.mujoco_env).__name__}).")
+            setattr(target, attr, value)
+            self._param_overrides[name] = value
+
+    def get_params(self, params_names):
+        """The current values of members of this environment or of ``mujoco_env``.
+
+        Raises:
+            ArloValueError: a name that is neither.
+        """
+        out = {}
+        for name in params_names:
+            target, attr = self._param_target(name)
+            if target is None:
+                raise ArloValueError(f"Environment '{self.obj_name}' has no member '{name}' (nor has its "
+                                     f"{type(self.mujoco_env).__name__}).")
+            out[name] = copy.deepcopy(getattr(target, attr))
+        return out
+
+    # -- copies and pickles ---------------------------------------------------------------------------------
+    def _capture_state(self):
+        env = self.mujoco_env
+        sim = np.empty(mujoco.mj_stateSize(env.model, _STATE_SPEC))
+        mujoco.mj_getState(env.model, env.data, sim, _STATE_SPEC)
+        members = {k: v for k, v in self.__dict__.items() if k != "mujoco_env"}
+        return {"members": members, "sim": sim, "np_random": env.np_random.bit_generator.state,
+                "action_space_rng": env.action_space.np_random.bit_generator.state}
+
+    def _restore_state(self, state):
+        self.__dict__.update(state["members"])
+        env = self.mujoco_env
+        mujoco.mj_setState(env.model, env.data, state["sim"], _STATE_SPEC)
+        mujoco.mj_forward(env.model, env.data)
+        env.np_random.bit_generator.state = state["np_random"]
+        env.action_space.np_random.bit_generator.state = state["action_space_rng"]
+        for name, value in self._param_overrides.items():  # members of mujoco_env set by set_params
+            target, attr = self._param_target(name)
+            if target is env:
+                setattr(env, attr, value)
+
+    def __reduce_ex__(self, protocol):
+        return _rebuild, (self.to_spec(), self._capture_state())
+
+
+def _subclass_init(env_name, defaults_doc):
+    """Docstring helper for the named subclasses."""
+    return (f"Gymnasium's ``{env_name}-v5`` (§20).\n\n    Args:\n        obj_name (str), the AbstractUnit arguments, "
+            f"gamma (float, 0.99), horizon (int, 1000),\n        {defaults_doc}\n\n    Raises:\n        ArloValueError: "
+            "an XML file that does not exist, a bad gamma or horizon.\n    ")
+
+
+class BaseHalfCheetah(BaseMujoco):
+    __doc__ = _subclass_init("HalfCheetah", "xml_file ('half_cheetah.xml'), forward_reward_weight (1.0), "
+                             "ctrl_cost_weight (0.1), reset_noise_scale (0.1), "
+                             "exclude_current_positions_from_observation (True).")
+    env_name = "HalfCheetah"
+
+    def __init__(self, obj_name, seeder=2, log_mode="console", checkpoint_log_path=None, verbosity=3, n_jobs=1,
+                 job_type="process", gamma=0.99, horizon=1000, xml_file="half_cheetah.xml", forward_reward_weight=1.0,
+                 ctrl_cost_weight=0.1, reset_noise_scale=0.1, exclude_current_positions_from_observation=True):
+        super().__init__(obj_name=obj_name, seeder=seeder, log_mode=log_mode, checkpoint_log_path=checkpoint_log_path,
+                         verbosity=verbosity, n_jobs=n_jobs, job_type=job_type, gamma=gamma, horizon=horizon,
+                         env_kwargs=dict(xml_file=xml_file, forward_reward_weight=forward_reward_weight,
+                                         ctrl_cost_weight=ctrl_cost_weight, reset_noise_scale=reset_noise_scale,
+                                         exclude_current_positions_from_observation=
+                                         exclude_current_positions_from_observation))
+
+
+class BaseAnt(BaseMujoco):
+    __doc__ = _subclass_init("Ant", "xml_file ('ant.xml'), ctrl_cost_weight (0.5), contact_cost_weight (5e-4), "
+                             "healthy_reward (1.0), terminate_when_unhealthy (True), healthy_z_range ((0.2, 1.0)), "
+                             "contact_force_range ((-1.0, 1.0)), reset_noise_scale (0.1), "
+                             "exclude_current_positions_from_observation (True), forward_reward_weight (1.0).")
+    env_name = "Ant"
+
+    def __init__(self, obj_name, seeder=2, log_mode="console", checkpoint_log_path=None, verbosity=3, n_jobs=1,
+                 job_type="process", gamma=0.99, horizon=1000, xml_file="ant.xml", ctrl_cost_weight=0.5,
+                 contact_cost_weight=5e-4, healthy_reward=1.0, terminate_when_unhealthy=True, healthy_z_range=(0.2, 1.0),
+                 contact_force_range=(-1.0, 1.0), reset_noise_scale=0.1, exclude_current_positions_from_observation=True,
+                 forward_reward_weight=1.0):
+        super().__init__(obj_name=obj_name, seeder=seeder, log_mode=log_mode, checkpoint_log_path=checkpoint_log_path,
+                         verbosity=verbosity, n_jobs=n_jobs, job_type=job_type, gamma=gamma, horizon=horizon,
+                         env_kwargs=dict(xml_file=xml_file, forward_reward_weight=forward_reward_weight,
+                                         ctrl_cost_weight=ctrl_cost_weight, contact_cost_weight=contact_cost_weight,
+                                         healthy_reward=healthy_reward,
+                                         terminate_when_unhealthy=terminate_when_unhealthy,
+                                         healthy_z_range=tuple(healthy_z_range),
+                                         contact_force_range=tuple(contact_force_range),
+                                         reset_noise_scale=reset_noise_scale,
+                                         exclude_current_positions_from_observation=
+                                         exclude_current_positions_from_observation))
+
+
+class BaseHopper(BaseMujoco):
+    __doc__ = _subclass_init("Hopper", "xml_file ('hopper.xml'), forward_reward_weight (1.0), ctrl_cost_weight (1e-3), "
+                             "healthy_reward (1.0), terminate_when_unhealthy (True), healthy_state_range "
+                             "((-100, 100)), healthy_z_range ((0.7, inf)), healthy_angle_range ((-0.2, 0.2)), "
+                             "reset_noise_scale (5e-3), exclude_current_positions_from_observation (True).")
+    env_name = "Hopper"
+
+    def __init__(self, obj_name, seeder=2, log_mode="console", checkpoint_log_path=None, verbosity=3, n_jobs=1,
+                 job_type="process", gamma=0.99, horizon=1000, xml_file="hopper.xml", forward_reward_weight=1.0,
+                 ctrl_cost_weight=1e-3, healthy_reward=1.0, terminate_when_unhealthy=True,
+                 healthy_state_range=(-100.0, 100.0), healthy_z_range=(0.7, float("inf")),
+                 healthy_angle_range=(-0.2, 0.2), reset_noise_scale=5e-3,
+                 exclude_current_positions_from_observation=True):
+        super().__init__(obj_name=obj_name, seeder=seeder, log_mode=log_mode, checkpoint_log_path=checkpoint_log_path,
+                         verbosity=verbosity, n_jobs=n_jobs, job_type=job_type, gamma=gamma, horizon=horizon,
+                         env_kwargs=dict(xml_file=xml_file, forward_reward_weight=forward_reward_weight,
+                                         ctrl_cost_weight=ctrl_cost_weight, healthy_reward=healthy_reward,
+                                         terminate_when_unhealthy=terminate_when_unhealthy,
+                                         healthy_state_range=tuple(healthy_state_range),
+                                         healthy_z_range=tuple(healthy_z_range),
+                                         healthy_angle_range=tuple(healthy_angle_range),
+                                         reset_noise_scale=reset_noise_scale,
+                                         exclude_current_positions_from_observation=
+                                         exclude_current_positions_from_observation))
+
+
+class BaseHumanoid(BaseMujoco):
+    __doc__ = _subclass_init("Humanoid", "xml_file ('humanoid.xml'), forward_reward_weight (1.25), "
+                             "ctrl_cost_weight (0.1), contact_cost_weight (5e-7), contact_cost_range ((-inf, 10)), "
+                             "healthy_reward (5.0), terminate_when_unhealthy (True), healthy_z_range ((1.0, 2.0)), "
+                             "reset_noise_scale (1e-2), exclude_current_positions_from_observation (True).")
+    env_name = "Humanoid"
+
+    def __init__(self, obj_name, seeder=2, log_mode="console", checkpoint_log_path=None, verbosity=3, n_jobs=1,
+                 job_type="process", gamma=0.99, horizon=1000, xml_file="humanoid.xml", forward_reward_weight=1.25,
+                 ctrl_cost_weight=0.1, contact_cost_weight=5e-7, contact_cost_range=(-np.inf, 10.0),
+                 healthy_reward=5.0, terminate_when_unhealthy=True, healthy_z_range=(1.0, 2.0),
+                 reset_noise_scale=1e-2, exclude_current_positions_from_observation=True):
+        super().__init__(obj_name=obj_name, seeder=seeder, log_mode=log_mode, checkpoint_log_path=checkpoint_log_path,
+                         verbosity=verbosity, n_jobs=n_jobs, job_type=job_type, gamma=gamma, horizon=horizon,
+                         env_kwargs=dict(xml_file=xml_file, forward_reward_weight=forward_reward_weight,
+                                         ctrl_cost_weight=ctrl_cost_weight, contact_cost_weight=contact_cost_weight,
+                                         contact_cost_range=tuple(contact_cost_range), healthy_reward=healthy_reward,
+                                         terminate_when_unhealthy=terminate_when_unhealthy,
+                                         healthy_z_range=tuple(healthy_z_range), reset_noise_scale=reset_noise_scale,
+                                         exclude_current_positions_from_observation=
+                                         exclude_current_positions_from_observation))
+
+
+class BaseSwimmer(BaseMujoco):
+    __doc__ = _subclass_init("Swimmer", "xml_file ('swimmer.xml'), forward_reward_weight (1.0), ctrl_cost_weight "
+                             "(1e-4), reset_noise_scale (0.1), exclude_current_positions_from_observation (True).")
+    env_name = "Swimmer"
+
+    def __init__(self, obj_name, seeder=2, log_mode="console", checkpoint_log_path=None, verbosity=3, n_jobs=1,
+                 job_type="process", gamma=0.99, horizon=1000, xml_file="swimmer.xml", forward_reward_weight=1.0,
+                 ctrl_cost_weight=1e-4, reset_noise_scale=0.1, exclude_current_positions_from_observation=True):
+        super().__init__(obj_name=obj_name, seeder=seeder, log_mode=log_mode, checkpoint_log_path=checkpoint_log_path,
+                         verbosity=verbosity, n_jobs=n_jobs, job_type=job_type, gamma=gamma, horizon=horizon,
+                         env_kwargs=dict(xml_file=xml_file, forward_reward_weight=forward_reward_weight,
+                                         ctrl_cost_weight=ctrl_cost_weight, reset_noise_scale=reset_noise_scale,
+                                         exclude_current_positions_from_observation=
+                                         exclude_current_positions_from_observation))
+
+
+class BaseWalker2d(BaseMujoco):
+    __doc__ = _subclass_init("Walker2d", "xml_file ('walker2d.xml'), forward_reward_weight (1.0), ctrl_cost_weight "
+                             "(1e-3), healthy_reward (1.0), terminate_when_unhealthy (True), healthy_z_range "
+                             "((0.8, 2.0)), healthy_angle_range ((-1.0, 1.0)), reset_noise_scale (5e-3), "
+                             "exclude_current_positions_from_observation (True).")
+    env_name = "Walker2d"
+
+    def __init__(self, obj_name, seeder=2, log_mode="console", checkpoint_log_path=None, verbosity=3, n_jobs=1,
+                 job_type="process", gamma=0.99, horizon=1000, xml_file="walker2d.xml", forward_reward_weight=1.0,
+                 ctrl_cost_weight=1e-3, healthy_reward=1.0, terminate_when_unhealthy=True, healthy_z_range=(0.8, 2.0),
+                 healthy_angle_range=(-1.0, 1.0), reset_noise_scale=5e-3,
+                 exclude_current_positions_from_observation=True):
+        super().__init__(obj_name=obj_name, seeder=seeder, log_mode=log_mode, checkpoint_log_path=checkpoint_log_path,
+                         verbosity=verbosity, n_jobs=n_jobs, job_type=job_type, gamma=gamma, horizon=horizon,
+                         env_kwargs=dict(xml_file=xml_file, forward_reward_weight=forward_reward_weight,
+                                         ctrl_cost_weight=ctrl_cost_weight, healthy_reward=healthy_reward,
+                                         terminate_when_unhealthy=terminate_when_unhealthy,
+                                         healthy_z_range=tuple(healthy_z_range),
+                                         healthy_angle_range=tuple(healthy_angle_range),
+                                         reset_noise_scale=reset_noise_scale,
+                                         exclude_current_positions_from_observation=
+                                         exclude_current_positions_from_observation))
