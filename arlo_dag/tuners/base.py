@@ -1,0 +1,475 @@
+"""The :class:`Tuner` base (§25): checks, run directory, trial table, saves, progress, held-out seeds.
+
+A subclass implements :meth:`Tuner._search`, asking for trials with :meth:`Tuner._launch` and
+collecting them with :meth:`Tuner._collect`; everything else is shared:
+
+- only ``is_parametrised`` blocks are tuned (others are learnt once and returned);
+- every trial runs :func:`~arlo_dag.tuners.trials.run_trial` on the executor, once per seed of
+  ``n_seeds`` (its evaluation is the mean over seeds, the spread is kept);
+- every trial's params, seeds, evaluation, duration and status go to ``trials.jsonl`` (appended as
+  each trial ends, so a crash loses nothing) and ``trials.csv`` / ``trials.parquet`` in the run
+  directory;
+- the agent is saved every ``output_save_periodicity`` trials and at every new best;
+- at the end the best configuration is re-evaluated on ``n_holdout_seeds`` seeds never used in the
+  tuning, reported beside its tuning score in ``summary.json``, and the heatmap is drawn.
+"""
+
+import copy
+import json
+import math
+import os
+import time
+from abc import ABC, abstractmethod
+
+import cloudpickle
+import numpy as np
+
+from ..block import Block
+from ..errors import ArloTypeError, ArloValueError, HyperParameterError
+from ..input_loaders import InputLoader
+from ..kinds import FeatureEngineering, ModelGeneration
+from ..metrics import Metric
+from ..unit import AbstractUnit
+from .trials import TrialPool, TrialResult, run_trial
+
+__all__ = ["Tuner", "DEFAULT_RUNS_DIR"]
+
+DEFAULT_RUNS_DIR = "arlo_runs"
+
+
+def _derived_seeds(seeder, stream, n):
+    """``n`` seeds (< 2**31) from the stream ``stream`` of ``seeder``: disjoint streams for tuning/held-out."""
+    state = np.random.SeedSequence([int(seeder), int(stream)]).generate_state(max(n, 1), dtype=np.uint32)
+    return [int(s) % (2**31 - 1) for s in state[:n]]
+
+
+def _plain(value):
+    """A value for the trial table: numbers and strings as they are, others by name."""
+    if value is None or isinstance(value, (bool, str)):
+        return value
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        return float(value)
+    name = getattr(value, "__qualname__", None) or getattr(value, "__name__", None)
+    if name is not None:
+        return name
+    return type(value).__name__
+
+
+class Tuner(AbstractUnit, ABC):
+    """Base of the tuners (§25.1).
+
+    Args:
+        block_to_opt (Block): a FeatureEngineering or ModelGeneration block, or an RLPipeline.
+        eval_metric (Metric): ranks the trials (its ``direction`` is the tuning direction).
+        input_loader (InputLoader): makes each trial's ``train_data`` / ``env``.
+        obj_name (str): the tuner's name; also the name of its run directory.
+        output_save_periodicity (int, 25): save the agent every this many trials (and every new best).
+        n_seeds (int, 1): beyond ARLO: seeds per trial; the trial's evaluation is their mean.
+        n_holdout_seeds (int, 3): beyond ARLO: seeds, never used while tuning, on which the best
+            configuration is re-evaluated at the end (0: skip).
+        run_dir (str, None): the run directory; default ``<checkpoint_log_path or 'arlo_runs'>/<obj_name>``.
+            It is stable (no time stamp) so that the same command finds and resumes it.
+        create_heatmap (bool, True): draw the hyper-parameter heatmap at the end.
+        progress (bool, True): a progress bar of trials with the best value so far.
+        (and the :class:`AbstractUnit` arguments)
+
+    Raises:
+        ArloTypeError / ArloValueError: a bad argument, naming it.
+    """
+
+    def __init__(self, block_to_opt, eval_metric, input_loader, obj_name, seeder=2, log_mode="console",
+                 checkpoint_log_path=None, verbosity=3, n_jobs=1, job_type="process", output_save_periodicity=25,
+                 n_seeds=1, n_holdout_seeds=3, run_dir=None, create_heatmap=True, progress=True):
+        super().__init__(obj_name=obj_name, seeder=seeder, log_mode=log_mode,
+                         checkpoint_log_path=checkpoint_log_path, verbosity=verbosity, n_jobs=n_jobs,
+                         job_type=job_type)
+        from ..pipeline import RLPipeline
+
+        if not isinstance(block_to_opt, (FeatureEngineering, ModelGeneration, RLPipeline)):
+            raise ArloTypeError(f"Tuner '{obj_name}': 'block_to_opt' must be a FeatureEngineering block, a "
+                                f"ModelGeneration block or an RLPipeline, got {type(block_to_opt).__name__}.")
+        if not isinstance(eval_metric, Metric):
+            raise ArloTypeError(f"Tuner '{obj_name}': 'eval_metric' must be a Metric, got {type(eval_metric).__name__}.")
+        if not isinstance(input_loader, InputLoader):
+            raise ArloTypeError(f"Tuner '{obj_name}': 'input_loader' must be an InputLoader, got "
+                                f"{type(input_loader).__name__}.")
+        for name, value, low in (("output_save_periodicity", output_save_periodicity, 1), ("n_seeds", n_seeds, 1),
+                                 ("n_holdout_seeds", n_holdout_seeds, 0)):
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
+                raise ArloValueError(f"Tuner '{obj_name}': '{name}' must be an int >= {low}, got {value!r}.")
+        self.block_to_opt = block_to_opt
+        self.eval_metric = eval_metric
+        self.input_loader = input_loader
+        self.output_save_periodicity = int(output_save_periodicity)
+        self.n_seeds = int(n_seeds)
+        self.n_holdout_seeds = int(n_holdout_seeds)
+        self.run_dir = run_dir or os.path.join(checkpoint_log_path or DEFAULT_RUNS_DIR, obj_name)
+        self.create_heatmap = bool(create_heatmap)
+        self.progress = bool(progress)
+        self.is_tune_successful = False
+        self.trial_rows = []
+        self.best_trial = None
+        self.best_agent = None
+        self.best_agent_eval = None
+        self.holdout = None
+        self.heatmap_path = None
+        self.n_trials_run = 0
+
+    # -- checks (§25) ----------------------------------------------------------------------------------------
+    def is_metric_consistent_with_input_loader(self):
+        """True when the input loader returns what the metric needs (dataset and/or env)."""
+        if self.eval_metric.requires_dataset and not self.input_loader.returns_dataset:
+            return False
+        if self.eval_metric.requires_env and not self.input_loader.returns_env:
+            return False
+        return True
+
+    def tuned_hyperparameters(self):
+        """``{key: HyperParameter}`` of the ``to_mutate`` hyper-parameters of ``block_to_opt``."""
+        return {k: hp for k, hp in (self.block_to_opt.get_params() or {}).items() if hp.to_mutate}
+
+    def _check_before_tuning(self):
+        if not self.is_metric_consistent_with_input_loader():
+            need = [w for w, f in (("a dataset", self.eval_metric.requires_dataset),
+                                   ("an environment", self.eval_metric.requires_env)) if f]
+            give = [w for w, f in (("datasets", self.input_loader.returns_dataset),
+                                   ("environments", self.input_loader.returns_env)) if f] or ["nothing"]
+            raise ArloValueError(f"Tuner '{self.obj_name}': metric '{self.eval_metric.obj_name}' "
+                                 f"({type(self.eval_metric).__name__}) needs {' and '.join(need)}, but input loader "
+                                 f"'{self.input_loader.obj_name}' ({type(self.input_loader).__name__}) returns "
+                                 f"{' and '.join(give)}.")
+        if self.block_to_opt.is_parametrised and not self.tuned_hyperparameters():
+            raise HyperParameterError(f"Tuner '{self.obj_name}': block '{self.block_to_opt.obj_name}' has no "
+                                      "hyper-parameter with 'to_mutate' True: there is nothing to tune.")
+        self._check_specific()
+
+    def _check_specific(self):
+        """Tuner-specific checks before any trial (override)."""
+
+    def update_verbosity(self, new_verbosity):
+        super().update_verbosity(new_verbosity)
+        self.block_to_opt.update_verbosity(new_verbosity)
+        self.input_loader.update_verbosity(new_verbosity)
+
+    # -- entry point -----------------------------------------------------------------------------------------
+    def tune(self, train_data=None, env=None, *, executor=None, store=None, resume=True):
+        """Tune ``block_to_opt`` on inputs made by the input loader from ``train_data`` / ``env``.
+
+        Args:
+            train_data (TabularDataSet, None), env (BaseEnvironment or EnvSpec, None): the original inputs.
+            executor (SerialExecutor or DaskExecutor, None): where trials run; default serial.
+            store (Store, str, None, False): the shared cache (see :func:`arlo_dag.pipeline.resolve_store`).
+            resume (bool, True): continue what the run directory already holds (Optuna: the study).
+
+        Returns:
+            tuple: ``(best_agent, best_agent_eval)``: the best block, learnt, and its tuning score
+            (mean over seeds).  ``(None, None)`` when no trial succeeded.
+
+        Raises:
+            ArloValueError, ArloTypeError, HyperParameterError, PipelineConsistencyError,
+            CapabilityError: bad input, before any trial.
+        """
+        from ..executor import SerialExecutor
+        from ..pipeline import resolve_store
+
+        self._check_before_tuning()
+        self.store = resolve_store(store)
+        self.executor = executor or SerialExecutor(progress=False)
+        self.is_tune_successful = False
+        if not self.block_to_opt.is_parametrised:
+            self.logger.info(f"'{self.block_to_opt.obj_name}' has 'is_parametrised' False: it is learnt once.")
+            agent = copy.deepcopy(self.block_to_opt)
+            res = run_trial(0, agent, self._inputs(self._tuning_seeds(), train_data, env), self._tuning_seeds(),
+                            self.eval_metric, self.store)
+            if res.status != "complete":
+                self.logger.error(f"learning '{agent.obj_name}' failed: {res.error}")
+                return None, None
+            return self._learn_agent(agent, res, train_data, env), res.eval_mean
+        self.seeds = self._tuning_seeds()
+        self.inputs = self._inputs(self.seeds, train_data, env)
+        first_data, first_env = self.inputs[0]
+        probe = copy.deepcopy(self.block_to_opt)
+        probe.pre_learn_check(train_data=first_data, env=first_env)
+        os.makedirs(self.run_dir, exist_ok=True)
+        os.makedirs(os.path.join(self.run_dir, "agents"), exist_ok=True)
+        self._pool = TrialPool(self.executor)
+        self._shared_inputs = self._pool.share(self.inputs)
+        self._load_or_reset_rows(resume)
+        self._bar = None
+        self.n_trials_run = 0
+        self._since_save = 0
+        start = time.perf_counter()
+        try:
+            self._search()
+        finally:
+            if self._bar is not None:
+                self._bar.close()
+            self._write_tables(parquet=True)
+        self.tuning_seconds = time.perf_counter() - start
+        return self._finish(train_data, env)
+
+    # -- inputs and seeds ------------------------------------------------------------------------------------
+    def _tuning_seeds(self):
+        return _derived_seeds(self.seeder, 1, self.n_seeds)
+
+    def _holdout_seeds(self):
+        return _derived_seeds(self.seeder, 2, self.n_holdout_seeds)
+
+    def _inputs(self, seeds, train_data, env):
+        """One ``(train_data, env)`` per seed, from the input loader (the same for every trial)."""
+        out = []
+        for seed in seeds:
+            datasets, envs = self.input_loader.get_input(blocks=[self.block_to_opt], n_inputs_to_load=1,
+                                                         train_data=train_data, env=env, seed=seed)
+            out.append((datasets[0] if datasets else None, envs[0] if envs else None))
+        return out
+
+    # -- trials ----------------------------------------------------------------------------------------------
+    def make_agent(self, hps):
+        """A deep copy of ``block_to_opt`` with the hyper-parameters ``hps`` (``{key: HyperParameter}``)."""
+        agent = copy.deepcopy(self.block_to_opt)
+        params = agent.get_params()
+        for key, hp in hps.items():
+            params[key] = copy.deepcopy(hp)
+        agent.set_params(params)
+        return agent
+
+    def _launch(self, number, hps, extra=None):
+        """Submit trial ``number`` with hyper-parameters ``hps``; ``extra`` goes to its table row."""
+        agent = self.make_agent(hps)
+        self._in_flight = getattr(self, "_in_flight", {})
+        self._in_flight[number] = (agent, dict(extra or {}), time.time())
+        self._pool.submit(number, run_trial, number, agent, self._shared_inputs, self.seeds, self.eval_metric,
+                          self.store)
+
+    def _collect(self):
+        """Wait for one trial; record it; return ``(number, TrialResult)``."""
+        number, res = self._pool.next_done(failed=self._lost_trial)
+        agent, extra, started = self._in_flight.pop(number)
+        self._record(number, agent, res, extra, started)
+        return number, res
+
+    def _lost_trial(self, number, exc):
+        return TrialResult(number=number, status="failed", seeds=list(self.seeds),
+                           error=f"{type(exc).__name__}: {exc} (the task could not be run on the cluster)")
+
+    def _record(self, number, agent, res, extra, started):
+        self.n_trials_run += 1
+        params = {k: _plain(hp.current_actual_value) for k, hp in agent.get_params().items()
+                  if k in self._tuned_keys()}
+        row = {"trial": number, **extra, "status": res.status, "eval_mean": res.eval_mean,
+               "eval_std": res.eval_std, "n_seeds": len(res.seeds), "seeds": json.dumps(res.seeds),
+               "per_seed_evals": json.dumps(res.evals), "duration_s": time.time() - started,
+               "worker_seconds": res.seconds, "stage_seconds": res.stage_seconds, "cache_hits": res.hits,
+               "cache_misses": res.misses, "worker": res.worker, "error": res.error,
+               **{f"param:{k}": v for k, v in params.items()}}
+        self.trial_rows.append(row)
+        with open(os.path.join(self.run_dir, "trials.jsonl"), "a", encoding="utf-8") as fh:
+            fh.write(json.dumps(row, default=str) + "\n")
+        if res.status != "complete":
+            self.logger.warning(f"trial {number} failed: {res.error}")
+        agent.block_eval = res.eval_mean if res.status == "complete" else None
+        new_best = res.status == "complete" and (
+            self.best_trial is None or self.eval_metric.which_one_is_better(res.eval_mean,
+                                                                            self.best_trial["eval_mean"]) == 0
+            and res.eval_mean != self.best_trial["eval_mean"])
+        if new_best:
+            self.best_trial = row
+            self._best_hps = {k: copy.deepcopy(hp) for k, hp in agent.get_params().items()}
+            self._save_agent(agent, "best_agent.pkl")
+        self._since_save += 1
+        if self._since_save >= self.output_save_periodicity:
+            self._since_save = 0
+            self._save_agent(agent, os.path.join("agents", f"trial_{number:05d}.pkl"))
+            self._write_tables(parquet=True)
+        else:
+            self._write_tables(parquet=False)
+        self._tick(res)
+
+    def _tuned_keys(self):
+        if not hasattr(self, "_tuned_keys_cache"):
+            self._tuned_keys_cache = set(self.tuned_hyperparameters())
+        return self._tuned_keys_cache
+
+    def _save_agent(self, agent, name):
+        path = os.path.join(self.run_dir, name)
+        tmp = path + ".tmp"
+        with open(tmp, "wb") as fh:
+            cloudpickle.dump(agent, fh)
+        os.replace(tmp, path)
+        return path
+
+    # -- table -----------------------------------------------------------------------------------------------
+    def _load_or_reset_rows(self, resume):
+        path = os.path.join(self.run_dir, "trials.jsonl")
+        self.trial_rows, self.best_trial = [], None
+        if resume and self._resumable() and os.path.exists(path):
+            by_number = {}
+            with open(path, encoding="utf-8") as fh:
+                for line in fh:
+                    line = line.strip()
+                    if line:
+                        try:
+                            row = json.loads(line)
+                        except ValueError:  # a line cut by a crash
+                            continue
+                        by_number[row["trial"]] = row
+            self.trial_rows = [by_number[k] for k in sorted(by_number)]
+            for row in self.trial_rows:
+                if row["status"] == "complete" and (
+                        self.best_trial is None
+                        or self.eval_metric.which_one_is_better(row["eval_mean"], self.best_trial["eval_mean"]) == 0
+                        and row["eval_mean"] != self.best_trial["eval_mean"]):
+                    self.best_trial = row
+            with open(path, "w", encoding="utf-8") as fh:
+                for row in self.trial_rows:
+                    fh.write(json.dumps(row, default=str) + "\n")
+        elif os.path.exists(path):
+            os.remove(path)
+
+    def _resumable(self):
+        """True for tuners that continue a previous run of the same directory."""
+        return False
+
+    def trials_dataframe(self):
+        """The trial table as a pandas DataFrame (one row per finished trial)."""
+        import pandas as pd
+
+        df = pd.DataFrame(self.trial_rows)
+        for col in df.columns:
+            if df[col].dtype == object:
+                values = df[col].dropna()
+                if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values):
+                    df[col] = df[col].map(lambda v: None if v is None else str(v))
+        return df
+
+    def _write_tables(self, parquet):
+        if not self.trial_rows or not os.path.isdir(self.run_dir):
+            return
+        df = self.trials_dataframe()
+        tmp = os.path.join(self.run_dir, "trials.csv.tmp")
+        df.to_csv(tmp, index=False)
+        os.replace(tmp, os.path.join(self.run_dir, "trials.csv"))
+        if parquet:
+            tmp = os.path.join(self.run_dir, "trials.parquet.tmp")
+            df.to_parquet(tmp, index=False)
+            os.replace(tmp, os.path.join(self.run_dir, "trials.parquet"))
+
+    # -- progress --------------------------------------------------------------------------------------------
+    def _expected_trials(self):
+        return None
+
+    def _tick(self, res):
+        if not self.progress or self.verbosity == 0:
+            return
+        if self._bar is None:
+            from tqdm.auto import tqdm
+
+            done = len(self.trial_rows) - 1
+            self._bar = tqdm(total=self._expected_trials(), initial=done, unit="trial", desc=self.obj_name,
+                             dynamic_ncols=True)
+        self._bar.update(1)
+        if self.best_trial is not None:
+            self._bar.set_postfix(best=f"{self.best_trial['eval_mean']:.4g}", last=f"{res.eval_mean:.4g}")
+
+    # -- the search itself -----------------------------------------------------------------------------------
+    @abstractmethod
+    def _search(self):
+        """Run the trials (with :meth:`_launch` / :meth:`_collect`)."""
+
+    # -- the end ---------------------------------------------------------------------------------------------
+    def _best_hps_from_row(self, row):
+        """The tuned hyper-parameters of a table row (values matched back to ``possible_values`` by name)."""
+        from ..hyperparameter import Categorical
+
+        out = {}
+        for key, hp in self.tuned_hyperparameters().items():
+            value = row.get(f"param:{key}")
+            if isinstance(hp, Categorical):
+                matches = [v for v in hp.possible_values if _plain(v) == value]
+                if not matches:
+                    raise ArloValueError(f"Tuner '{self.obj_name}': value {value!r} of '{key}' in the trial table "
+                                         "is not one of its 'possible_values'.")
+                out[key] = hp.with_value(matches[0])
+            else:
+                out[key] = hp.with_value(value)
+        return out
+
+    def _learn_agent(self, agent, res, train_data, env):
+        """Learn ``agent`` on the first tuning seed's input (cache hits) and set its ``block_eval``."""
+        from .trials import seed_agent
+
+        data, env_ = self._inputs(self._tuning_seeds()[:1], train_data, env)[0]
+        seed_agent(agent, res.seeds[0], self.eval_metric)
+        agent.learn(train_data=data, env=env_, store=self.store, executor=None, progress=False)
+        agent.block_eval = res.eval_mean
+        return agent
+
+    def _finish(self, train_data, env):
+        if self.best_trial is None:
+            self.logger.error(f"Tuner '{self.obj_name}': no trial succeeded.")
+            return None, None
+        hps = self._best_hps_from_row(self.best_trial)
+        best = self.make_agent({k: hp for k, hp in hps.items() if k in self._tuned_keys()})
+        seeds = json.loads(self.best_trial["seeds"])
+        best_res = TrialResult(number=self.best_trial["trial"], status="complete", seeds=seeds,
+                               eval_mean=self.best_trial["eval_mean"])
+        self.best_agent = self._learn_agent(best, best_res, train_data, env)
+        self.best_agent_eval = float(self.best_trial["eval_mean"])
+        self._holdout_evaluation(best, train_data, env)
+        self._save_agent(self.best_agent, "best_agent.pkl")
+        summary = {"tuner": type(self).__name__, "obj_name": self.obj_name, "direction": self.eval_metric.direction,
+                   "n_trials": len(self.trial_rows), "n_trials_run_this_call": self.n_trials_run,
+                   "n_failed": sum(r["status"] != "complete" for r in self.trial_rows),
+                   "best_trial": self.best_trial["trial"], "best_eval_mean": self.best_agent_eval,
+                   "best_eval_std_over_seeds": self.best_trial["eval_std"], "tuning_seeds": seeds,
+                   "best_params": {k[len("param:"):]: v for k, v in self.best_trial.items() if k.startswith("param:")},
+                   "holdout": self.holdout, "tuning_seconds": getattr(self, "tuning_seconds", None)}
+        with open(os.path.join(self.run_dir, "summary.json"), "w", encoding="utf-8") as fh:
+            json.dump(summary, fh, indent=2, default=str)
+        if self.create_heatmap:
+            try:
+                self.heatmap_path = self.create_explanatory_heatmap_hyperparameters()
+            except Exception as exc:  # the heatmap is an extra: never lose the tuning for it
+                self.logger.warning(f"the heatmap could not be drawn: {type(exc).__name__}: {exc}")
+        self.is_tune_successful = True
+        self.logger.info(f"best trial {self.best_trial['trial']}: {self.best_agent_eval:.6g} (tuning), "
+                         + (f"{self.holdout['eval_mean']:.6g} +- {self.holdout['eval_std']:.3g} on "
+                            f"{len(self.holdout['seeds'])} held-out seeds" if self.holdout else "no held-out seeds"))
+        return self.best_agent, self.best_agent_eval
+
+    def _holdout_evaluation(self, best, train_data, env):
+        """Re-evaluate ``best`` on the held-out seeds, one task per seed, in parallel."""
+        self.holdout = None
+        seeds = self._holdout_seeds()
+        if not seeds:
+            return
+        inputs = self._inputs(seeds, train_data, env)
+        pool = TrialPool(self.executor)
+        for i, (seed, inp) in enumerate(zip(seeds, inputs)):
+            pool.submit(i, run_trial, -1, best, [inp], [seed], self.eval_metric, self.store)
+        results = [pool.next_done(failed=lambda tag, exc: TrialResult(number=-1, status="failed", error=str(exc)))[1]
+                   for _ in seeds]
+        evals = [r.eval_mean for r in results if r.status == "complete"]
+        self.holdout = {"seeds": seeds, "per_seed_evals": evals,
+                        "eval_mean": float(np.mean(evals)) if evals else math.nan,
+                        "eval_std": float(np.std(evals)) if evals else math.nan,
+                        "n_failed": sum(r.status != "complete" for r in results),
+                        "tuning_eval_mean": self.best_agent_eval}
+
+    def create_explanatory_heatmap_hyperparameters(self, grid_points=20):
+        """Draw ``heatmap_hyperparameters.html`` in the run directory (see :mod:`arlo_dag.tuners.heatmap`).
+
+        Returns:
+            str or None: the file written, or None when there are too few numeric tuned
+            hyper-parameters (2 needed) or complete trials (3 needed).
+        """
+        from .heatmap import create_explanatory_heatmap
+
+        best_params = {k[len("param:"):]: v for k, v in self.best_trial.items() if k.startswith("param:")}
+        return create_explanatory_heatmap(self.trial_rows, self.tuned_hyperparameters(), best_params,
+                                          os.path.join(self.run_dir, "heatmap_hyperparameters.html"),
+                                          title=f"{self.obj_name}: predicted {self.eval_metric.obj_name}",
+                                          grid_points=grid_points, seed=self.seeder, logger=self.logger)

@@ -1,0 +1,197 @@
+""":class:`TunerGenetic` (§27): a genetic algorithm on DEAP whose generations run on the executor.
+
+An individual is the flat dict of ``block_to_opt``'s hyper-parameters (a DEAP ``creator`` class with
+a fitness); mutation calls each ``to_mutate`` hyper-parameter's own ``mutate()`` with probability
+``prob_point_mutation``.  Each generation's trials are evaluated through ``toolbox.map``, which
+sends them all to the executor at once and gathers them.  A trial that fails or returns NaN gets
+the worst fitness (-inf when maximising, +inf when minimising) and its offspring start from a fresh
+first mutation of every tunable hyper-parameter.
+
+Tuning modes:
+    'no_elitism': one reserved slot for the mutated best agent of the previous generation, the other
+        slots by tournament of 3, all mutated.
+    'best_performant_elitism': as above, plus the best agent so far kept as it is (not re-run).
+    'pool_elitism': the ``pool_size`` fittest agents seen so far (previous pool and the last
+        generation together) each give ``n_agents / pool_size`` mutated offspring.
+"""
+
+import copy
+import math
+
+import numpy as np
+from deap import base, creator, tools
+
+from ..errors import ArloValueError
+from .base import Tuner
+
+__all__ = ["TunerGenetic", "TUNING_MODES"]
+
+TUNING_MODES = ("no_elitism", "best_performant_elitism", "pool_elitism")
+
+# DEAP's classes are created once, at import (creator.create warns when a name is created twice).
+if not hasattr(creator, "ArloFitnessMax"):
+    creator.create("ArloFitnessMax", base.Fitness, weights=(1.0,))
+if not hasattr(creator, "ArloFitnessMin"):
+    creator.create("ArloFitnessMin", base.Fitness, weights=(-1.0,))
+if not hasattr(creator, "ArloAgentMax"):
+    creator.create("ArloAgentMax", dict, fitness=creator.ArloFitnessMax, trial=None, failed=False)
+if not hasattr(creator, "ArloAgentMin"):
+    creator.create("ArloAgentMin", dict, fitness=creator.ArloFitnessMin, trial=None, failed=False)
+
+
+class TunerGenetic(Tuner):
+    """A genetic algorithm tuner (§27.1).
+
+    Args:
+        block_to_opt, eval_metric, input_loader, obj_name, output_save_periodicity, n_seeds,
+        n_holdout_seeds, run_dir, create_heatmap, progress: see :class:`Tuner`.
+        n_agents (int, 10): agents per generation.
+        n_generations (int, 100): generations (the first is made of first mutations).
+        prob_point_mutation (float, 0.5): probability of mutating each tunable hyper-parameter.
+        tuning_mode (str, 'best_performant_elitism'): see the module docstring.
+        pool_size (int, None): for 'pool_elitism'; it must divide ``n_agents``.
+
+    Members:
+        trial_number (int): trials run so far; population (list): the last generation;
+        hall_of_fame (deap.tools.HallOfFame): the best agent so far.
+
+    Raises:
+        ArloValueError: counts < 1, a probability outside [0, 1], an unknown mode, a missing
+            ``pool_size`` or one that does not divide ``n_agents``, 'best_performant_elitism' with
+            fewer than 2 agents.
+    """
+
+    def __init__(self, block_to_opt, eval_metric, input_loader, obj_name, seeder=2, log_mode="console",
+                 checkpoint_log_path=None, verbosity=3, n_jobs=1, job_type="process", output_save_periodicity=25,
+                 n_agents=10, n_generations=100, prob_point_mutation=0.5, tuning_mode="best_performant_elitism",
+                 pool_size=None, n_seeds=1, n_holdout_seeds=3, run_dir=None, create_heatmap=True, progress=True):
+        super().__init__(block_to_opt=block_to_opt, eval_metric=eval_metric, input_loader=input_loader,
+                         obj_name=obj_name, seeder=seeder, log_mode=log_mode,
+                         checkpoint_log_path=checkpoint_log_path, verbosity=verbosity, n_jobs=n_jobs,
+                         job_type=job_type, output_save_periodicity=output_save_periodicity, n_seeds=n_seeds,
+                         n_holdout_seeds=n_holdout_seeds, run_dir=run_dir, create_heatmap=create_heatmap,
+                         progress=progress)
+        for name, value in (("n_agents", n_agents), ("n_generations", n_generations)):
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+                raise ArloValueError(f"TunerGenetic '{obj_name}': '{name}' must be an int >= 1, got {value!r}.")
+        if not isinstance(prob_point_mutation, (int, float)) or not 0.0 <= prob_point_mutation <= 1.0:
+            raise ArloValueError(f"TunerGenetic '{obj_name}': 'prob_point_mutation' must be in [0, 1], got "
+                                 f"{prob_point_mutation!r}.")
+        if tuning_mode not in TUNING_MODES:
+            raise ArloValueError(f"TunerGenetic '{obj_name}': 'tuning_mode' must be one of {TUNING_MODES}, got "
+                                 f"{tuning_mode!r}.")
+        if tuning_mode == "pool_elitism":
+            if isinstance(pool_size, bool) or not isinstance(pool_size, (int, np.integer)) or pool_size < 1:
+                raise ArloValueError(f"TunerGenetic '{obj_name}': 'pool_elitism' needs 'pool_size', an int >= 1, got "
+                                     f"{pool_size!r}.")
+            if n_agents % pool_size:
+                raise ArloValueError(f"TunerGenetic '{obj_name}': 'pool_size' ({pool_size}) must divide 'n_agents' "
+                                     f"({n_agents}).")
+        if tuning_mode == "best_performant_elitism" and n_agents < 2:
+            raise ArloValueError(f"TunerGenetic '{obj_name}': 'best_performant_elitism' needs 'n_agents' >= 2.")
+        self.n_agents = int(n_agents)
+        self.n_generations = int(n_generations)
+        self.prob_point_mutation = float(prob_point_mutation)
+        self.tuning_mode = tuning_mode
+        self.pool_size = None if pool_size is None else int(pool_size)
+        self.trial_number = 0
+        self.population = None
+        self.hall_of_fame = None
+        self._individual = creator.ArloAgentMax if eval_metric.higher_is_better else creator.ArloAgentMin
+        self.toolbox = base.Toolbox()
+        self.toolbox.register("map", self._map_generation)
+        self.toolbox.register("mutate", self._mutate)
+
+    def _expected_trials(self):
+        per_gen = self.n_agents - (1 if self.tuning_mode == "best_performant_elitism" else 0)
+        return self.n_agents + (self.n_generations - 1) * per_gen
+
+    # -- genomes ---------------------------------------------------------------------------------------------
+    def _genome(self):
+        return self._individual(self.block_to_opt.get_params())
+
+    def _clone(self, ind):
+        new = self._individual({k: copy.deepcopy(hp) for k, hp in ind.items()})
+        new.failed = ind.failed
+        return new
+
+    def _mutate(self, ind, first_mutation=False):
+        """Mutate ``ind`` in place (each tunable hp with probability ``prob_point_mutation``).
+
+        A failed parent instead gets a fresh first mutation of every tunable hyper-parameter.
+        """
+        fresh = ind.failed
+        for hp in ind.values():
+            if hp.to_mutate and (fresh or self.local_prng.random() < self.prob_point_mutation):
+                hp.mutate(first_mutation=first_mutation or fresh, rng=self.local_prng)
+        ind.failed = False
+        del ind.fitness.values
+        ind.trial = None
+        return ind
+
+    def _worst(self):
+        return -math.inf if self.eval_metric.higher_is_better else math.inf
+
+    # -- evaluation through the executor ---------------------------------------------------------------------
+    def _map_generation(self, generation, individuals):
+        """DEAP's ``map``: every trial of the generation is submitted at once, then gathered in order."""
+        numbers = []
+        for ind in individuals:
+            number = self.trial_number
+            self.trial_number += 1
+            numbers.append(number)
+            self._launch(number, {k: hp for k, hp in ind.items() if hp.to_mutate}, extra={"generation": generation})
+        results = {}
+        for _ in numbers:
+            number, res = self._collect()
+            results[number] = res
+        fitnesses = []
+        for ind, number in zip(individuals, numbers):
+            res = results[number]
+            ind.trial = number
+            ind.failed = res.status != "complete"
+            fitnesses.append((self._worst() if ind.failed else res.eval_mean,))
+        return fitnesses
+
+    def _evaluate(self, generation, individuals):
+        todo = [ind for ind in individuals if not ind.fitness.valid]
+        for ind, fit in zip(todo, self.toolbox.map(generation, todo)):
+            ind.fitness.values = fit
+        self.hall_of_fame.update(individuals)
+
+    def _select(self, population):
+        """Tournament of 3 (fewer when the population is smaller)."""
+        k = min(3, len(population))
+        idx = self.local_prng.choice(len(population), size=k, replace=False)
+        return max((population[i] for i in idx), key=lambda ind: ind.fitness)
+
+    # -- the search ------------------------------------------------------------------------------------------
+    def _search(self):
+        self.hall_of_fame = tools.HallOfFame(1, similar=lambda a, b: a is b)
+        base_genome = self._genome()
+        population = [self._mutate(self._clone(base_genome), first_mutation=True) for _ in range(self.n_agents)]
+        self._evaluate(0, population)
+        pool = []
+        for gen in range(1, self.n_generations):
+            if self.tuning_mode == "pool_elitism":
+                pool = tools.selBest(pool + population, self.pool_size)
+                offspring = [self._mutate(self._clone(p)) for p in pool for _ in range(self.n_agents // self.pool_size)]
+                self._evaluate(gen, offspring)
+                population = offspring
+                continue
+            best_prev = tools.selBest(population, 1)[0]
+            offspring = [self._mutate(self._clone(best_prev))]
+            keep = []
+            if self.tuning_mode == "best_performant_elitism":
+                elite = self._clone(self.hall_of_fame[0])
+                elite.fitness.values = self.hall_of_fame[0].fitness.values
+                elite.trial = self.hall_of_fame[0].trial
+                keep = [elite]
+            while len(offspring) + len(keep) < self.n_agents:
+                offspring.append(self._mutate(self._clone(self._select(population))))
+            self._evaluate(gen, offspring)
+            population = keep + offspring
+        if self.tuning_mode == "pool_elitism":
+            pool = tools.selBest(pool + population, self.pool_size)
+        self.population = population
+        self.pool = pool

@@ -1,0 +1,201 @@
+"""One tuner trial as a plain, picklable task, and the pool that keeps the executor's workers busy.
+
+:func:`run_trial` is what a Dask worker runs: it learns a deep copy of a block once per seed through
+the shared store (unchanged upstream stages are cache hits) and returns a :class:`TrialResult`.  It
+never raises: a failing or non-finite trial comes back with ``status='failed'`` and the error text.
+
+:class:`TrialPool` submits trials to a :class:`~arlo_dag.executor.DaskExecutor` (``pure=False``,
+retried when a worker is lost) or runs them at once with any other executor, and hands results back
+as they finish.
+"""
+
+import copy
+import os
+import socket
+import time
+import traceback
+from collections import deque
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+__all__ = ["TrialResult", "run_trial", "TrialPool", "seed_agent", "tuned_block_indices"]
+
+
+@dataclass
+class TrialResult:
+    """What one trial produced.
+
+    Attributes:
+        number (int): the trial number; status (str): 'complete' or 'failed';
+        evals (list[float]): the evaluation on each seed; eval_mean / eval_std (float): over seeds;
+        seeds (list[int]); seconds (float): the trial's wall time on its worker;
+        stage_seconds (float): seconds spent inside stages that ran (cache misses);
+        hits / misses (int): stage cache hits and runs; records (list[list[dict]]): per seed, the
+        StageRecords; error (str); worker (str): host:pid that ran it.
+    """
+
+    number: int
+    status: str
+    evals: list = field(default_factory=list)
+    eval_mean: float = float("nan")
+    eval_std: float = float("nan")
+    seeds: list = field(default_factory=list)
+    seconds: float = 0.0
+    stage_seconds: float = 0.0
+    hits: int = 0
+    misses: int = 0
+    records: list = field(default_factory=list)
+    error: str = ""
+    worker: str = ""
+
+    def as_dict(self):
+        return asdict(self)
+
+
+def tuned_block_indices(block):
+    """Indices (in a pipeline) of the blocks that own a ``to_mutate`` hyper-parameter; [0] for a block."""
+    blocks = getattr(block, "list_of_block_objects", None)
+    if blocks is None:
+        return [0]
+    out = []
+    for i, b in enumerate(blocks):
+        if b.is_parametrised and any(hp.to_mutate for hp in (b.get_params() or {}).values()):
+            out.append(i)
+    return out
+
+
+def seed_agent(agent, seed, metric):
+    """Seed the tuned blocks of ``agent`` (all of a single block) and give it ``metric`` seeded too.
+
+    Untuned upstream blocks keep their seed, so their stages stay cache hits across trials.
+    """
+    m = copy.deepcopy(metric)
+    m.set_local_prng(int(seed))
+    blocks = getattr(agent, "list_of_block_objects", None)
+    if blocks is None:
+        agent.set_local_prng(int(seed))
+    else:
+        for i in tuned_block_indices(agent):
+            blocks[i].set_local_prng(int(seed))
+        agent.list_of_block_objects_upon_instantiation = copy.deepcopy(blocks)
+    agent.eval_metric = m
+    return agent
+
+
+def _single_torch_thread():
+    try:
+        import torch
+
+        torch.set_num_threads(1)
+    except Exception:  # pragma: no cover - torch missing
+        pass
+
+
+def _evaluation_of(out, agent, data, env, metric):
+    if out is not None and out.policy_eval is not None:
+        return float(out.policy_eval["eval_mean"])
+    m = copy.deepcopy(agent.eval_metric)
+    value = m.evaluate(block_res=out, block=agent, train_data=out.train_data if out is not None else data,
+                       env=out.env if out is not None and out.env is not None else env)
+    return float(value)
+
+
+def run_trial(number, agent, inputs, seeds, metric, store):
+    """Learn and evaluate ``agent`` on each ``(train_data, env)`` of ``inputs`` with the matching seed.
+
+    Args:
+        number (int): the trial number (returned as is).
+        agent (Block): the block or pipeline with the trial's hyper-parameters set.
+        inputs (list[tuple]): ``(train_data, env)`` per seed.
+        seeds (list[int]): one seed per input.
+        metric (Metric): the tuner's metric; each seed evaluates with a copy seeded by it.
+        store (Store, None): the shared cache.
+
+    Returns:
+        TrialResult: never raises; a failure is ``status='failed'`` with the error text.
+    """
+    from ..executor import SerialExecutor
+
+    _single_torch_thread()
+    start = time.perf_counter()
+    res = TrialResult(number=number, status="complete", seeds=[int(s) for s in seeds],
+                      worker=f"{socket.gethostname()}:{os.getpid()}")
+    try:
+        for seed, (data, env) in zip(seeds, inputs):
+            a = seed_agent(copy.deepcopy(agent), seed, metric)
+            a.update_verbosity(0) if getattr(a, "verbosity", 0) < 4 else None
+            out = a.learn(train_data=data, env=env, store=store, executor=SerialExecutor(progress=False),
+                          progress=False)
+            value = _evaluation_of(out, a, data, env, metric)
+            recs = [r.as_dict() for r in (a.last_run.records if a.last_run is not None else [])]
+            res.records.append(recs)
+            res.hits += sum(r["status"] == "hit" for r in recs)
+            res.misses += sum(r["status"] != "hit" for r in recs)
+            res.stage_seconds += sum(r["seconds"] for r in recs if r["status"] != "hit")
+            if not np.isfinite(value):
+                raise FloatingPointError(f"the evaluation is not finite ({value!r})")
+            res.evals.append(value)
+        res.eval_mean = float(np.mean(res.evals))
+        res.eval_std = float(np.std(res.evals))
+    except Exception as exc:  # a failing trial is recorded, the tuning goes on
+        res.status = "failed"
+        res.error = f"{type(exc).__name__}: {exc}"
+        res.eval_mean = res.eval_std = float("nan")
+        res.records.append([{"traceback": traceback.format_exc(limit=5)}])
+    res.seconds = time.perf_counter() - start
+    return res
+
+
+class TrialPool:
+    """Keep up to ``n_slots`` trials in flight on an executor.
+
+    Args:
+        executor: a DaskExecutor (trials become Dask tasks) or anything else (trials run at once, in
+            this process, one after another).
+    """
+
+    def __init__(self, executor):
+        self.executor = executor
+        self.is_dask = hasattr(executor, "submit") and hasattr(executor, "client")
+        self._pending = {}
+        self._ready = deque()
+
+    @property
+    def n_slots(self):
+        return max(1, int(self.executor.n_workers)) if self.is_dask else 1
+
+    def share(self, obj):
+        """Send ``obj`` to every worker once (Dask scatter); elsewhere return it unchanged."""
+        if not self.is_dask:
+            return obj
+        return self.executor.client.scatter(obj, broadcast=True, hash=False)
+
+    def submit(self, tag, fn, *args):
+        if self.is_dask:
+            fut = self.executor.submit(fn, *args, key=f"trial-{tag}-{time.time_ns()}")
+            self._pending[fut] = tag
+        else:
+            self._ready.append((tag, fn(*args)))
+
+    def __len__(self):
+        return len(self._pending) + len(self._ready)
+
+    def next_done(self, failed=None):
+        """Block until a trial finishes; return ``(tag, result)``.
+
+        A task that Dask itself could not finish (its workers kept dying) yields ``failed(tag, exc)``.
+        """
+        if self._ready:
+            return self._ready.popleft()
+        from distributed import wait
+
+        done, _ = wait(list(self._pending), return_when="FIRST_COMPLETED")
+        fut = next(iter(done))
+        tag = self._pending.pop(fut)
+        try:
+            return tag, fut.result()
+        except Exception as exc:
+            if failed is None:
+                raise
+            return tag, failed(tag, exc)
