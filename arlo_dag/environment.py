@@ -158,7 +158,7 @@ def _record_init_kwargs(cls, args, kwargs):
     """The keyword arguments ``cls(*args, **kwargs)`` is built with, defaults included (None: not possible).
 
     Defaults are recorded so that two environments built the same way, one spelling a default out,
-    have the same spec and fingerprint.
+    have the same spec and fingerprint.  Arguments are copied (see :func:`_snapshot`).
     """
     try:
         sig, self_name, var_kw, var_pos = _init_signature(cls)
@@ -170,9 +170,20 @@ def _record_init_kwargs(cls, args, kwargs):
         init_kwargs.pop(self_name, None)
         for name in var_kw:
             init_kwargs.update(init_kwargs.pop(name, {}))
-        return init_kwargs
     except (TypeError, ValueError):
         return None
+    return {k: _snapshot(v) for k, v in init_kwargs.items()}
+
+
+def _snapshot(value):
+    """A private copy of a constructor argument (environments and specs are kept as they are), so a
+    caller mutating the array it passed does not change the recipe."""
+    if isinstance(value, (BaseEnvironment, EnvSpec)) or value is None or isinstance(value, (bool, int, float, str)):
+        return value
+    try:
+        return copy.deepcopy(value)
+    except Exception:  # noqa: BLE001 - an argument that cannot be copied is recorded as it is
+        return value
 
 
 class BaseEnvironment(AbstractUnit):

@@ -152,13 +152,23 @@ class BaseMujoco(BaseEnvironment):
             raise ArloValueError(f"BaseMujoco '{obj_name}': 'gamma' must be in (0, 1], got {gamma!r}.")
         super().__init__(obj_name=obj_name, seeder=seeder, log_mode=log_mode, checkpoint_log_path=checkpoint_log_path,
                          verbosity=verbosity, n_jobs=n_jobs, job_type=job_type)
-        try:
-            self.mujoco_env = env_cls(**env_kwargs)
-        except TypeError as exc:
-            raise ArloTypeError(f"BaseMujoco '{obj_name}': {env_cls.__name__} rejected its arguments: {exc}") from exc
+        self.mujoco_env = self._make_env(env_cls, env_kwargs)
         self.n_steps = 0
         self._initialise_mdp_properties(gamma=gamma, horizon=horizon)
         self._reseed(self.seeder)
+
+    def _make_env(self, env_cls, env_kwargs):
+        """Build gymnasium's environment; MuJoCo's compiler warnings (e.g. half_cheetah.xml's deprecated
+        'settotalmass') go to this environment's logger at debug level instead of MUJOCO_LOG.TXT."""
+        previous = mujoco.get_mju_user_warning()
+        mujoco.set_mju_user_warning(lambda msg: self.logger.debug(f"MuJoCo: {msg}"))
+        try:
+            return env_cls(**env_kwargs)
+        except TypeError as exc:
+            raise ArloTypeError(f"BaseMujoco '{self.obj_name}': {env_cls.__name__} rejected its arguments: "
+                                f"{exc}") from exc
+        finally:
+            mujoco.set_mju_user_warning(previous)
 
     def _initialise_mdp_properties(self, gamma, horizon):
         """Set gamma and horizon and convert gymnasium's spaces to MushroomRL's."""
