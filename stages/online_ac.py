@@ -1,0 +1,310 @@
+"""Actor-critic online blocks (§14.3-14.6): PPO, SAC, DDPG (MushroomRL's deep actor-critic agents).
+
+Every network is a module-level class of :mod:`stages.networks` (one hidden layer of
+``n_features`` = 16 ReLU units by default), so learnt policies pickle and load in any process.
+The output approximator is a :class:`~stages.networks.TorchPredictor` giving the deterministic
+action (PPO: the Gaussian mean or the arg-max of the logits; SAC: the tanh-squashed mean; DDPG: the
+actor's output).
+"""
+
+import copy
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from mushroom_rl.policy import BoltzmannTorchPolicy, GaussianTorchPolicy, OrnsteinUhlenbeckPolicy
+
+from arlo_dag import Capabilities, Categorical, Integer, Real, stage
+from arlo_dag.errors import ArloValueError
+
+from .networks import ActorNetwork, CriticNetwork, TorchPredictor
+from .online_common import AgentBundle, ModelGenerationMushroomOnline, default_loop_params, hp, run_online_stage
+
+__all__ = ["ModelGenerationMushroomOnlineAC", "ModelGenerationMushroomOnlinePPO", "ModelGenerationMushroomOnlineSAC",
+           "ModelGenerationMushroomOnlineDDPG", "ppo_stage", "sac_stage", "ddpg_stage", "build_ppo", "build_sac",
+           "build_ddpg"]
+
+
+def _shapes(mdp_info):
+    obs = tuple(mdp_info.observation_space.shape)
+    discrete = hasattr(mdp_info.action_space, "n")
+    act = (int(mdp_info.action_space.n),) if discrete else tuple(mdp_info.action_space.shape)
+    return obs, act, discrete
+
+
+def _require_box(mdp_info, name, algo):
+    if hasattr(mdp_info.action_space, "n"):
+        raise ArloValueError(f"{algo} block '{name}' needs a Box action space, got Discrete.")
+
+
+def _optimizer(params, prefix):
+    return {"class": params[f"{prefix}_class"], "params": {"lr": float(params[f"{prefix}_lr"])}}
+
+
+def _net_weights(*networks):
+    return lambda: [p.detach().numpy() for net in networks for p in net.parameters()]
+
+
+def build_ppo(params, mdp_info, name):
+    """The PPO agent: GaussianTorchPolicy(std_0) on Box actions, BoltzmannTorchPolicy(beta) on Discrete ones."""
+    from mushroom_rl.algorithms.actor_critic import PPO
+
+    obs, act, discrete = _shapes(mdp_info)
+    n_features = int(params["n_features"])
+    policy_cls = params["policy"]
+    if policy_cls is None:
+        policy_cls = BoltzmannTorchPolicy if discrete else GaussianTorchPolicy
+    if isinstance(policy_cls, type) and issubclass(policy_cls, BoltzmannTorchPolicy):
+        policy = policy_cls(params["network"], obs, act, beta=float(params["beta"]), n_features=n_features)
+    elif isinstance(policy_cls, type):
+        policy = policy_cls(params["network"], obs, act, std_0=float(params["std_0"]), n_features=n_features)
+    else:
+        policy = copy.deepcopy(policy_cls)
+    critic_params = {"network": params["network"], "optimizer": _optimizer(params, "critic"), "loss": params["loss"],
+                     "n_features": n_features, "batch_size": int(params["batch_size"]), "input_shape": obs,
+                     "output_shape": (1,)}
+    agent = PPO(mdp_info, policy, actor_optimizer=_optimizer(params, "actor"), critic_params=critic_params,
+                n_epochs_policy=int(params["n_epochs_policy"]), batch_size=int(params["batch_size"]),
+                eps_ppo=float(params["eps_ppo"]), lam=float(params["lam"]), ent_coeff=float(params["ent_coeff"]))
+    if isinstance(policy, BoltzmannTorchPolicy):
+        network, output = policy._logits.model.network, "argmax"
+    else:
+        network, output = policy._mu.model.network, "identity"
+    n_actions = act[0] if discrete else None
+
+    def make_policy():
+        return agent.policy, TorchPredictor(network, output=output, n_actions=n_actions)
+
+    return AgentBundle(agent=agent, make_policy=make_policy, weights=_net_weights(network))
+
+
+def build_sac(params, mdp_info, name):
+    """The SAC agent (tanh-squashed Gaussian actor, twin critics)."""
+    from mushroom_rl.algorithms.actor_critic import SAC
+
+    _require_box(mdp_info, name, "SAC")
+    obs, act, _ = _shapes(mdp_info)
+    n_features = int(params["n_features"])
+    mu_params = {"network": params["actor_network_mu"], "n_features": n_features, "input_shape": obs,
+                 "output_shape": act}
+    sigma_params = {"network": params["actor_network_sigma"], "n_features": n_features, "input_shape": obs,
+                    "output_shape": act}
+    critic_params = {"network": params["critic_network"], "optimizer": _optimizer(params, "critic"),
+                     "loss": params["loss"], "n_features": n_features, "input_shape": (obs[0] + act[0],),
+                     "output_shape": (1,)}
+    target_entropy = params["target_entropy"]
+    agent = SAC(mdp_info, mu_params, sigma_params, _optimizer(params, "actor"), critic_params,
+                batch_size=int(params["batch_size"]), initial_replay_size=int(params["initial_replay_size"]),
+                max_replay_size=int(params["max_replay_size"]), warmup_transitions=int(params["warmup_transitions"]),
+                tau=float(params["tau"]), lr_alpha=float(params["lr_alpha"]),
+                log_std_min=float(params["log_std_min"]), log_std_max=float(params["log_std_max"]),
+                target_entropy=None if target_entropy is None else float(target_entropy))
+    network = agent.policy._mu_approximator.model.network
+    sigma_net = agent.policy._sigma_approximator.model.network
+    low, high = mdp_info.action_space.low, mdp_info.action_space.high
+
+    def make_policy():
+        return agent.policy, TorchPredictor(network, output="tanh", low=low, high=high)
+
+    return AgentBundle(agent=agent, make_policy=make_policy, initial_replay_size=int(params["initial_replay_size"]),
+                       weights=_net_weights(network, sigma_net))
+
+
+def build_ddpg(params, mdp_info, name):
+    """The DDPG agent; the exploration policy's ``sigma`` is ``params['sigma']`` on every action dimension."""
+    from mushroom_rl.algorithms.actor_critic import DDPG
+
+    _require_box(mdp_info, name, "DDPG")
+    obs, act, _ = _shapes(mdp_info)
+    n_features = int(params["n_features"])
+    sigma = np.broadcast_to(np.asarray(params["sigma"], dtype=float), act).copy()
+    policy_params = {"sigma": sigma, "theta": float(params["theta"]), "dt": float(params["dt"])}
+    actor_params = {"network": params["actor_network"], "n_features": n_features, "input_shape": obs,
+                    "output_shape": act}
+    critic_params = {"network": params["critic_network"], "optimizer": _optimizer(params, "critic"),
+                     "loss": params["loss"], "n_features": n_features, "input_shape": (obs[0] + act[0],),
+                     "output_shape": (1,)}
+    agent = DDPG(mdp_info, params["policy"], policy_params, actor_params, _optimizer(params, "actor"), critic_params,
+                 batch_size=int(params["batch_size"]), initial_replay_size=int(params["initial_replay_size"]),
+                 max_replay_size=int(params["max_replay_size"]), tau=float(params["tau"]),
+                 policy_delay=int(params["policy_delay"]))
+    network = agent._actor_approximator.model.network
+
+    def make_policy():
+        return agent.policy, TorchPredictor(network, output="identity")
+
+    return AgentBundle(agent=agent, make_policy=make_policy, initial_replay_size=int(params["initial_replay_size"]),
+                       weights=_net_weights(network))
+
+
+@stage(version="1")
+def ppo_stage(params, data, env, seed):
+    """PPO on ``env`` (see :func:`stages.online_common.run_online_stage`)."""
+    return run_online_stage(params, env, seed, build_ppo)
+
+
+@stage(version="1")
+def sac_stage(params, data, env, seed):
+    """SAC on ``env`` (see :func:`stages.online_common.run_online_stage`)."""
+    return run_online_stage(params, env, seed, build_sac)
+
+
+@stage(version="1")
+def ddpg_stage(params, data, env, seed):
+    """DDPG on ``env`` (see :func:`stages.online_common.run_online_stage`)."""
+    return run_online_stage(params, env, seed, build_ddpg)
+
+
+class ModelGenerationMushroomOnlineAC(ModelGenerationMushroomOnline):
+    """Base of the actor-critic blocks (§14.3); ``regressor_type`` must be 'generic_regressor'."""
+
+    supported_regressor_types = ("generic_regressor",)
+
+    def __init__(self, eval_metric, obj_name, regressor_type="generic_regressor", seeder=2, algo_params=None,
+                 log_mode="console", checkpoint_log_path=None, verbosity=3, n_jobs=1, job_type="process",
+                 deterministic_output_policy=True):
+        self.model = self._model_class()
+        super().__init__(eval_metric=eval_metric, obj_name=obj_name, regressor_type=regressor_type, seeder=seeder,
+                         algo_params=algo_params, log_mode=log_mode, checkpoint_log_path=checkpoint_log_path,
+                         verbosity=verbosity, n_jobs=n_jobs, job_type=job_type,
+                         deterministic_output_policy=deterministic_output_policy)
+
+    @staticmethod
+    def _model_class():
+        return None
+
+    def _common(self, actor_lr, critic_lr, batch_size):
+        n = self.obj_name
+        return {
+            "n_features": hp(Integer, "n_features", 16, n, range_of_values=[2, 512]),
+            "actor_class": hp(Categorical, "actor_class", torch.optim.Adam, n),
+            "actor_lr": hp(Real, "actor_lr", actor_lr, n, range_of_values=[1e-6, 1.0]),
+            "critic_class": hp(Categorical, "critic_class", torch.optim.Adam, n),
+            "critic_lr": hp(Real, "critic_lr", critic_lr, n, range_of_values=[1e-6, 1.0]),
+            "loss": hp(Categorical, "loss", F.mse_loss, n),
+            "batch_size": hp(Integer, "batch_size", batch_size, n, range_of_values=[1, 4096]),
+        }
+
+
+class ModelGenerationMushroomOnlinePPO(ModelGenerationMushroomOnlineAC):
+    """PPO (§14.4): Box or Discrete actions.
+
+    Args:
+        algo_params (dict, None): defaults (the reference's): ``policy`` None (GaussianTorchPolicy with
+            ``std_0`` 1 on Box actions, BoltzmannTorchPolicy with ``beta`` 0.001 on Discrete ones),
+            ``network`` :class:`~stages.networks.ActorNetwork` (``n_features`` 16), ``actor_class`` Adam,
+            ``actor_lr`` 3e-4, ``critic_class`` Adam, ``critic_lr`` 3e-4, ``loss`` mse_loss,
+            ``n_epochs_policy`` 10, ``batch_size`` 64, ``eps_ppo`` 0.2, ``lam`` 0.95, ``ent_coeff`` 0,
+            ``n_epochs`` 10, ``n_steps`` None, ``n_steps_per_fit`` None, ``n_episodes`` 500,
+            ``n_episodes_per_fit`` 50.
+    """
+
+    capabilities = Capabilities(online=True, offline=False)
+    stage_function = staticmethod(ppo_stage)
+    stage_version = "1"
+
+    @staticmethod
+    def _model_class():
+        from mushroom_rl.algorithms.actor_critic import PPO
+
+        return PPO
+
+    def default_algo_params(self):
+        n = self.obj_name
+        return {
+            "policy": hp(Categorical, "policy", None, n),
+            "std_0": hp(Real, "std_0", 1.0, n, range_of_values=[1e-3, 100.0]),
+            "beta": hp(Real, "beta", 0.001, n, range_of_values=[1e-4, 100.0]),
+            "network": hp(Categorical, "network", ActorNetwork, n),
+            **self._common(0.0003, 0.0003, 64),
+            "n_epochs_policy": hp(Integer, "n_epochs_policy", 10, n, range_of_values=[1, 100]),
+            "eps_ppo": hp(Real, "eps_ppo", 0.2, n, range_of_values=[0.01, 1.0]),
+            "lam": hp(Real, "lam", 0.95, n, range_of_values=[0.0, 1.0]),
+            "ent_coeff": hp(Real, "ent_coeff", 0.0, n, range_of_values=[0.0, 1.0]),
+            **default_loop_params(n),
+        }
+
+
+class ModelGenerationMushroomOnlineSAC(ModelGenerationMushroomOnlineAC):
+    """SAC (§14.5): Box actions only (Discrete ones raise :class:`arlo_dag.CapabilityError` before learning).
+
+    Args:
+        algo_params (dict, None): defaults (the reference's): ``actor_network_mu``,
+            ``actor_network_sigma`` :class:`~stages.networks.ActorNetwork`, ``critic_network``
+            :class:`~stages.networks.CriticNetwork` (``n_features`` 16), ``actor_class`` Adam,
+            ``actor_lr`` 3e-4, ``critic_class`` Adam, ``critic_lr`` 3e-4, ``loss`` mse_loss,
+            ``batch_size`` 256, ``initial_replay_size`` 50000, ``max_replay_size`` 1000000,
+            ``warmup_transitions`` 100, ``tau`` 0.005, ``lr_alpha`` 3e-4, ``log_std_min`` -20,
+            ``log_std_max`` 2, ``target_entropy`` None, ``n_epochs`` 10, ``n_steps`` None,
+            ``n_steps_per_fit`` None, ``n_episodes`` 500, ``n_episodes_per_fit`` 50.
+    """
+
+    capabilities = Capabilities(online=True, offline=False, discrete_actions=False)
+    stage_function = staticmethod(sac_stage)
+    stage_version = "1"
+
+    @staticmethod
+    def _model_class():
+        from mushroom_rl.algorithms.actor_critic import SAC
+
+        return SAC
+
+    def default_algo_params(self):
+        n = self.obj_name
+        return {
+            "actor_network_mu": hp(Categorical, "actor_network_mu", ActorNetwork, n),
+            "actor_network_sigma": hp(Categorical, "actor_network_sigma", ActorNetwork, n),
+            "critic_network": hp(Categorical, "critic_network", CriticNetwork, n),
+            **self._common(0.0003, 0.0003, 256),
+            "initial_replay_size": hp(Integer, "initial_replay_size", 50000, n, range_of_values=[1, 10**7]),
+            "max_replay_size": hp(Integer, "max_replay_size", 1000000, n, range_of_values=[1, 10**8]),
+            "warmup_transitions": hp(Integer, "warmup_transitions", 100, n, range_of_values=[0, 10**7]),
+            "tau": hp(Real, "tau", 0.005, n, range_of_values=[1e-4, 1.0]),
+            "lr_alpha": hp(Real, "lr_alpha", 0.0003, n, range_of_values=[1e-6, 1.0]),
+            "log_std_min": hp(Real, "log_std_min", -20.0, n, range_of_values=[-50.0, 0.0]),
+            "log_std_max": hp(Real, "log_std_max", 2.0, n, range_of_values=[-5.0, 10.0]),
+            "target_entropy": hp(Categorical, "target_entropy", None, n),
+            **default_loop_params(n),
+        }
+
+
+class ModelGenerationMushroomOnlineDDPG(ModelGenerationMushroomOnlineAC):
+    """DDPG (§14.6): Box actions only (Discrete ones raise :class:`arlo_dag.CapabilityError` before learning).
+
+    Args:
+        algo_params (dict, None): defaults (the reference's): ``policy`` OrnsteinUhlenbeckPolicy with
+            ``sigma`` 0.2 (on every action dimension), ``theta`` 0.15, ``dt`` 1e-2; ``actor_network``
+            :class:`~stages.networks.ActorNetwork`, ``critic_network``
+            :class:`~stages.networks.CriticNetwork` (``n_features`` 16), ``actor_class`` Adam,
+            ``actor_lr`` 1e-3, ``critic_class`` Adam, ``critic_lr`` 1e-3, ``loss`` mse_loss,
+            ``batch_size`` 100, ``initial_replay_size`` 50000, ``max_replay_size`` 1000000,
+            ``tau`` 0.005, ``policy_delay`` 1, ``n_epochs`` 10, ``n_steps`` None,
+            ``n_steps_per_fit`` None, ``n_episodes`` 500, ``n_episodes_per_fit`` 50.
+    """
+
+    capabilities = Capabilities(online=True, offline=False, discrete_actions=False)
+    stage_function = staticmethod(ddpg_stage)
+    stage_version = "1"
+
+    @staticmethod
+    def _model_class():
+        from mushroom_rl.algorithms.actor_critic import DDPG
+
+        return DDPG
+
+    def default_algo_params(self):
+        n = self.obj_name
+        return {
+            "policy": hp(Categorical, "policy", OrnsteinUhlenbeckPolicy, n),
+            "sigma": hp(Real, "sigma", 0.2, n, range_of_values=[0.0, 10.0]),
+            "theta": hp(Real, "theta", 0.15, n, range_of_values=[0.0, 10.0]),
+            "dt": hp(Real, "dt", 1e-2, n, range_of_values=[1e-4, 1.0]),
+            "actor_network": hp(Categorical, "actor_network", ActorNetwork, n),
+            "critic_network": hp(Categorical, "critic_network", CriticNetwork, n),
+            **self._common(0.001, 0.001, 100),
+            "initial_replay_size": hp(Integer, "initial_replay_size", 50000, n, range_of_values=[1, 10**7]),
+            "max_replay_size": hp(Integer, "max_replay_size", 1000000, n, range_of_values=[1, 10**8]),
+            "tau": hp(Real, "tau", 0.005, n, range_of_values=[1e-4, 1.0]),
+            "policy_delay": hp(Integer, "policy_delay", 1, n, range_of_values=[1, 100]),
+            **default_loop_params(n),
+        }

@@ -1,0 +1,119 @@
+"""ModelGenerationMushroomOnlineDQN (§14.2): MushroomRL's DQN behind the pure-stage contract."""
+
+import copy
+
+import torch
+import torch.nn.functional as F
+from mushroom_rl.approximators.parametric import TorchApproximator
+from mushroom_rl.policy import EpsGreedy
+from mushroom_rl.utils.parameters import LinearParameter, Parameter
+from mushroom_rl.utils.replay_memory import ReplayMemory
+
+from arlo_dag import Capabilities, Categorical, Integer, Real, stage
+from arlo_dag.errors import ArloValueError
+
+from .networks import DQNNetwork, TorchPredictor
+from .online_common import AgentBundle, ModelGenerationMushroomOnline, default_loop_params, hp, run_online_stage
+
+__all__ = ["ModelGenerationMushroomOnlineDQN", "dqn_stage", "build_dqn"]
+
+
+def build_dqn(params, mdp_info, name):
+    """The DQN agent of ``params`` on ``mdp_info`` (a fresh copy of every mutable value).
+
+    Raises:
+        ArloValueError: a non-Discrete action space.
+    """
+    from mushroom_rl.algorithms.value import DQN
+
+    if not hasattr(mdp_info.action_space, "n"):
+        raise ArloValueError(f"DQN block '{name}' needs a Discrete action space, got "
+                             f"{type(mdp_info.action_space).__name__}.")
+    n_actions = int(mdp_info.action_space.n)
+    epsilon = copy.deepcopy(params["epsilon"])
+    policy = params["policy"]
+    policy = policy(epsilon=epsilon) if isinstance(policy, type) else copy.deepcopy(policy)
+    approximator_params = {
+        "network": params["network"], "n_features": int(params["n_features"]),
+        "optimizer": {"class": params["optimizer"], "params": {"lr": float(params["lr"])}},
+        "loss": params["critic_loss"], "input_shape": tuple(mdp_info.observation_space.shape),
+        "output_shape": (n_actions,), "n_actions": n_actions,
+    }
+    initial, maximum = int(params["initial_replay_size"]), int(params["max_replay_size"])
+    memory = params["replay_memory"]
+    memory = memory(initial, maximum) if isinstance(memory, type) else copy.deepcopy(memory)
+    agent = DQN(mdp_info, policy, params["approximator"], approximator_params=approximator_params,
+                batch_size=int(params["batch_size"]), target_update_frequency=int(params["target_update_frequency"]),
+                replay_memory=memory, initial_replay_size=initial, max_replay_size=maximum,
+                clip_reward=bool(params["clip_reward"]))
+    network = agent.approximator.model.network
+
+    def make_policy():
+        approx = TorchPredictor(network, output="identity", n_actions=n_actions)
+        greedy = EpsGreedy(epsilon=Parameter(0.0))
+        greedy.set_q(approx)
+        return greedy, approx
+
+    return AgentBundle(agent=agent, make_policy=make_policy, initial_replay_size=initial,
+                       weights=lambda: [p.detach().numpy() for p in network.parameters()])
+
+
+@stage(version="1")
+def dqn_stage(params, data, env, seed):
+    """DQN on ``env`` (see :func:`stages.online_common.run_online_stage`); ``data`` is unused."""
+    return run_online_stage(params, env, seed, build_dqn)
+
+
+class ModelGenerationMushroomOnlineDQN(ModelGenerationMushroomOnline):
+    """DQN (§14.2), MushroomRL's ``DQN`` on ``Core``.
+
+    Works on Discrete action spaces only (a Box one raises :class:`arlo_dag.CapabilityError` before
+    learning).  ``regressor_type`` must be 'q_regressor' (the default).
+
+    Args:
+        algo_params (dict, None): flat dict of hyper-parameters; defaults (the reference's):
+            ``epsilon`` LinearParameter(value=1, threshold_value=0.01, n=1000000), ``policy`` EpsGreedy,
+            ``approximator`` TorchApproximator, ``network`` :class:`~stages.networks.DQNNetwork`
+            (one hidden layer, ``n_features`` 16 ReLU units), ``optimizer`` torch.optim.Adam, ``lr`` 1e-4,
+            ``critic_loss`` smooth_l1_loss, ``batch_size`` 32, ``target_update_frequency`` 250,
+            ``replay_memory`` ReplayMemory, ``initial_replay_size`` 50000, ``max_replay_size`` 1000000,
+            ``clip_reward`` False, ``n_epochs`` 10, ``n_steps`` None, ``n_steps_per_fit`` None,
+            ``n_episodes`` 500, ``n_episodes_per_fit`` 50.
+        (and the :class:`~stages.online_common.ModelGenerationMushroomOnline` arguments)
+    """
+
+    capabilities = Capabilities(online=True, offline=False, box_actions=False)
+    supported_regressor_types = ("q_regressor",)
+    stage_function = staticmethod(dqn_stage)
+    stage_version = "1"
+
+    def __init__(self, eval_metric, obj_name, regressor_type="q_regressor", seeder=2, algo_params=None,
+                 log_mode="console", checkpoint_log_path=None, verbosity=3, n_jobs=1, job_type="process",
+                 deterministic_output_policy=True):
+        from mushroom_rl.algorithms.value import DQN
+
+        self.model = DQN
+        super().__init__(eval_metric=eval_metric, obj_name=obj_name, regressor_type=regressor_type, seeder=seeder,
+                         algo_params=algo_params, log_mode=log_mode, checkpoint_log_path=checkpoint_log_path,
+                         verbosity=verbosity, n_jobs=n_jobs, job_type=job_type,
+                         deterministic_output_policy=deterministic_output_policy)
+
+    def default_algo_params(self):
+        n = self.obj_name
+        return {
+            "epsilon": hp(Categorical, "epsilon", LinearParameter(value=1, threshold_value=0.01, n=1000000), n),
+            "policy": hp(Categorical, "policy", EpsGreedy, n),
+            "approximator": hp(Categorical, "approximator", TorchApproximator, n),
+            "network": hp(Categorical, "network", DQNNetwork, n),
+            "n_features": hp(Integer, "n_features", 16, n, range_of_values=[2, 512]),
+            "optimizer": hp(Categorical, "optimizer", torch.optim.Adam, n),
+            "lr": hp(Real, "lr", 0.0001, n, range_of_values=[1e-6, 1.0]),
+            "critic_loss": hp(Categorical, "critic_loss", F.smooth_l1_loss, n),
+            "batch_size": hp(Integer, "batch_size", 32, n, range_of_values=[1, 4096]),
+            "target_update_frequency": hp(Integer, "target_update_frequency", 250, n, range_of_values=[1, 10**6]),
+            "replay_memory": hp(Categorical, "replay_memory", ReplayMemory, n),
+            "initial_replay_size": hp(Integer, "initial_replay_size", 50000, n, range_of_values=[1, 10**7]),
+            "max_replay_size": hp(Integer, "max_replay_size", 1000000, n, range_of_values=[1, 10**8]),
+            "clip_reward": hp(Categorical, "clip_reward", False, n, possible_values=[True, False]),
+            **default_loop_params(n),
+        }
