@@ -1,8 +1,30 @@
-"""Feature engineering blocks (§12): a dataset and/or an environment enter, modified ones exit."""
+"""Feature engineering blocks (§12): a dataset and/or an environment enter, modified ones exit.
 
-from arlo_dag import BlockOutput, Capabilities, FeatureEngineering, stage
+:class:`FeatureEngineeringRFS`, :class:`FeatureEngineeringFSCMI` and
+:class:`FeatureEngineeringNystroemMap` fit their transformation once, on the entering dataset or,
+when only an environment enters, on a dataset drawn from it by ``data_gen_block_for_env_wrap``.
+The environment leaves as ``env.wrapped(<observation wrapper>, <fitted state>)``: an
+:class:`arlo_dag.EnvSpec` recipe, so the wrapped environment rebuilds identically on any worker and
+only *applies* the fitted transformation at each step.  One-dimensional observation spaces pass
+through unchanged, as the reference says.
+"""
 
-__all__ = ["FeatureEngineeringIdentity", "identity_features_stage"]
+import copy
+
+import numpy as np
+from xgboost import XGBRegressor
+
+from arlo_dag import (BaseObservationWrapper, BlockOutput, Box, Capabilities, Categorical, DataGeneration,
+                      FeatureEngineering, Integer, Real, stage)
+from arlo_dag.environment import build_env
+from arlo_dag.errors import ArloTypeError, ArloValueError
+
+from .data_generation import DataGenerationRandomUniformPolicy
+from .feature_selection import mixed_mutual_info_forward_fs, recursive_feature_selection
+
+__all__ = ["FeatureEngineeringIdentity", "FeatureEngineeringFitted", "FeatureEngineeringRFS",
+           "FeatureEngineeringFSCMI", "FeatureEngineeringNystroemMap", "SelectedStateFeaturesWrapper",
+           "NystroemObservationWrapper", "identity_features_stage", "rfs_stage", "fscmi_stage", "nystroem_stage"]
 
 
 @stage(version="1")
@@ -29,3 +51,344 @@ class FeatureEngineeringIdentity(FeatureEngineering):
 
     def _feature_engineer_data(self, old_data):
         return old_data
+
+
+# -- wrappers the blocks produce (module level, so their specs rebuild anywhere) ------------------------------
+class SelectedStateFeaturesWrapper(BaseObservationWrapper):
+    """Keep only some state variables of the wrapped environment's observations.
+
+    Args:
+        env (BaseEnvironment): the environment to wrap (a Box observation space).
+        selected_state_features (list[int]): the indices kept, in this order.
+        obj_name (str, 'selected_state_features_wrapper'), and the AbstractUnit arguments.
+
+    Raises:
+        ArloTypeError: the observation space is not a Box.
+        ArloValueError: an empty selection or an index outside the observation space.
+    """
+
+    def __init__(self, env, selected_state_features, obj_name="selected_state_features_wrapper", seeder=2,
+                 log_mode="console", checkpoint_log_path=None, verbosity=3, n_jobs=1, job_type="process"):
+        super().__init__(env=env, obj_name=obj_name, seeder=seeder, log_mode=log_mode,
+                         checkpoint_log_path=checkpoint_log_path, verbosity=verbosity, n_jobs=n_jobs,
+                         job_type=job_type)
+        space = env.observation_space
+        if not isinstance(space, Box):
+            raise ArloTypeError(f"Wrapper '{obj_name}': needs a Box observation space, got {type(space).__name__}.")
+        idx = [int(i) for i in selected_state_features]
+        dim = int(np.prod(space.shape))
+        if not idx or any(i < 0 or i >= dim for i in idx):
+            raise ArloValueError(f"Wrapper '{obj_name}': 'selected_state_features' {idx} must be a non-empty list of "
+                                 f"indices in [0, {dim}).")
+        self.selected_state_features = idx
+        low, high = np.broadcast_to(space.low, space.shape).ravel(), np.broadcast_to(space.high, space.shape).ravel()
+        self.observation_space = Box(low=low[idx].copy(), high=high[idx].copy())
+
+    def observation(self, observation):
+        return np.asarray(observation, dtype=float).ravel()[self.selected_state_features]
+
+
+class NystroemObservationWrapper(BaseObservationWrapper):
+    """Map observations through a fitted scikit-learn ``Nystroem`` (its ``transform`` only).
+
+    Args:
+        env (BaseEnvironment): the environment to wrap (a Box observation space).
+        nystroem (sklearn.kernel_approximation.Nystroem): a fitted map.
+        obj_name (str, 'nystroem_wrapper'), and the AbstractUnit arguments.
+    """
+
+    def __init__(self, env, nystroem, obj_name="nystroem_wrapper", seeder=2, log_mode="console",
+                 checkpoint_log_path=None, verbosity=3, n_jobs=1, job_type="process"):
+        super().__init__(env=env, obj_name=obj_name, seeder=seeder, log_mode=log_mode,
+                         checkpoint_log_path=checkpoint_log_path, verbosity=verbosity, n_jobs=n_jobs,
+                         job_type=job_type)
+        self.nystroem = nystroem
+        self.observation_space = nystroem_space(nystroem)
+
+    def observation(self, observation):
+        return self.nystroem.transform(np.asarray(observation, dtype=float).reshape(1, -1))[0]
+
+
+_BOUNDED_KERNELS = ("rbf", "laplacian", "chi2", "cosine")
+
+
+def nystroem_space(nystroem):
+    """The Box of a fitted Nystroem map's outputs.
+
+    For kernels bounded in [-1, 1] (rbf, laplacian, chi2, cosine) each output is bounded by the
+    absolute row sum of ``normalization_``; for other kernels the Box is unbounded.
+    """
+    n = nystroem.normalization_.shape[0]
+    if nystroem.kernel in _BOUNDED_KERNELS:
+        bound = np.abs(nystroem.normalization_).sum(axis=1)
+        return Box(low=-bound, high=bound)
+    return Box(low=-np.inf * np.ones(n), high=np.inf * np.ones(n))
+
+
+# -- the common base -------------------------------------------------------------------------------------------
+def _obs_dim(space):
+    return int(np.prod(space.shape))
+
+
+def fitting_data(params, data, env, seed):
+    """The dataset a block fits on: ``data`` when given, else one drawn from ``env`` by the data gen block."""
+    if data is not None:
+        return data
+    gen = params["block_data_gen_for_env_wrap"]
+    out = gen.stage_function(gen.stage_params(), None, env, gen.seeder)
+    return out.train_data
+
+
+def select_states_in_data(data, selected):
+    """A new dataset keeping only the ``selected`` state variables (states, next states, space)."""
+    space = data.observation_space
+    low = np.broadcast_to(space.low, space.shape).ravel()[selected]
+    high = np.broadcast_to(space.high, space.shape).ravel()[selected]
+    states = data.get_states().reshape(len(data), -1)[:, selected]
+    next_states = data.get_next_states().reshape(len(data), -1)[:, selected]
+    return data.copy_with(states=states, next_states=next_states, observation_space=Box(low=low, high=high))
+
+
+def selection_output(params, data, env, selected, extras):
+    """The BlockOutput of a state selection: the selected data and/or the wrapped env spec.
+
+    An empty selection is the reference's failure case: the inputs are returned unchanged.
+    """
+    name = params["block_obj_name"]
+    if not selected:
+        return BlockOutput(obj_name=name, train_data=data, env=env, extras={**extras, "selection_failed": True})
+    new_data = select_states_in_data(data, selected) if data is not None else None
+    new_env = None
+    if env is not None:
+        new_env = env.wrapped(SelectedStateFeaturesWrapper, selected_state_features=list(selected),
+                              obj_name=f"{name}_wrapper")
+    return BlockOutput(obj_name=name, train_data=new_data, env=new_env, extras=extras)
+
+
+class FeatureEngineeringFitted(FeatureEngineering):
+    """Common parts of the feature engineering blocks that fit a transformation (§12.1, the Remark).
+
+    It works on a dataset, on an environment, or on both.  With a dataset it fits on that dataset;
+    with only an environment it first draws a dataset with ``data_gen_block_for_env_wrap``.
+
+    Args:
+        eval_metric (Metric), obj_name (str), seeder (int, 2), algo_params (dict, None),
+        data_gen_block_for_env_wrap (DataGeneration, None): draws the fitting dataset from an
+            environment; default ``DataGenerationRandomUniformPolicy`` with 100000 samples.
+        (and the AbstractUnit arguments)
+
+    Raises:
+        ArloTypeError: ``data_gen_block_for_env_wrap`` is not a DataGeneration block (at construction).
+        CapabilityError: a Discrete observation space (in ``learn()``, before work).
+    """
+
+    capabilities = Capabilities(online=True, offline=True, discrete_observations=False)
+    default_env_wrap_samples = 100000
+
+    def __init__(self, eval_metric, obj_name, seeder=2, algo_params=None, data_gen_block_for_env_wrap=None,
+                 log_mode="console", checkpoint_log_path=None, verbosity=3, n_jobs=1, job_type="process"):
+        super().__init__(eval_metric=eval_metric, obj_name=obj_name, seeder=seeder, algo_params=algo_params,
+                         log_mode=log_mode, checkpoint_log_path=checkpoint_log_path, verbosity=verbosity,
+                         n_jobs=n_jobs, job_type=job_type)
+        if data_gen_block_for_env_wrap is None:
+            data_gen_block_for_env_wrap = DataGenerationRandomUniformPolicy(
+                eval_metric=eval_metric, obj_name=f"{obj_name}_data_gen_for_env_wrap", seeder=seeder,
+                n_jobs=n_jobs, job_type=job_type, verbosity=verbosity)
+            hp = data_gen_block_for_env_wrap.get_params()
+            hp["n_samples"] = hp["n_samples"].with_value(self.default_env_wrap_samples)
+            data_gen_block_for_env_wrap.set_params(hp)
+        if not isinstance(data_gen_block_for_env_wrap, DataGeneration):
+            raise ArloTypeError(f"FeatureEngineering block '{obj_name}' ({type(self).__name__}): "
+                                "'data_gen_block_for_env_wrap' must be a DataGeneration block, got "
+                                f"{type(data_gen_block_for_env_wrap).__name__}.")
+        self.data_gen_block_for_env_wrap = data_gen_block_for_env_wrap
+        self.algo_params_upon_instantiation = copy.deepcopy(self.algo_params)
+
+    def stage_settings(self):
+        return {**super().stage_settings(), "block_data_gen_for_env_wrap": self.data_gen_block_for_env_wrap}
+
+    def check_inputs(self, train_data, env):
+        # Works on a dataset, on an environment or on both (learn() already refuses both None).
+        if train_data is None and env is not None:
+            if not isinstance(self.data_gen_block_for_env_wrap, DataGeneration):
+                raise ArloTypeError(f"FeatureEngineering block '{self.obj_name}': 'data_gen_block_for_env_wrap' "
+                                    "must be a DataGeneration block.")
+            self.data_gen_block_for_env_wrap.pre_learn_check(env=env)
+
+    def _fit_transform(self, train_data=None, env=None):
+        """Run the stage directly (no cache): ``(new_data, new_env_spec, extras)``."""
+        from arlo_dag import as_env_spec
+
+        out = self.stage_function(self.stage_params(), train_data, as_env_spec(env), self.seeder)
+        return out.train_data, out.env, out.extras
+
+    def _feature_engineer_data(self, old_data):
+        return self._fit_transform(train_data=old_data)[0]
+
+    def _feature_engineer_env(self, old_env):
+        return self._fit_transform(env=old_env)[1]
+
+
+def _passthrough_if_one_dimensional(params, data, env):
+    space = data.observation_space if data is not None else build_env(env).observation_space
+    if _obs_dim(space) <= 1:
+        return BlockOutput(obj_name=params["block_obj_name"], train_data=data, env=env,
+                           extras={"one_dimensional_passthrough": True})
+    return None
+
+
+# -- RFS -------------------------------------------------------------------------------------------------------
+@stage(version="1")
+def rfs_stage(params, data, env, seed):
+    """Recursive feature selection of the state variables with ``params['feature_selector']``.
+
+    Fits on ``data`` (or a dataset drawn from ``env``); returns the data with the selected state
+    variables and/or the env wrapped by :class:`SelectedStateFeaturesWrapper`.  Action variables are
+    never removed (a policy must still act on the whole action space); the important ones are
+    reported in ``extras['selected_action_features']``.
+    """
+    same = _passthrough_if_one_dimensional(params, data, env)
+    if same is not None:
+        return same
+    fit = fitting_data(params, data, env, seed)
+    selector = copy.deepcopy(params["feature_selector"])
+    if hasattr(selector, "get_params") and "random_state" in selector.get_params():
+        if selector.get_params()["random_state"] is None:
+            selector.set_params(random_state=int(seed) % 2**31)
+    selected, selected_actions, n_fits = recursive_feature_selection(
+        fit.get_states(), fit.get_actions(), fit.get_rewards(), fit.get_next_states(), selector,
+        threshold=float(params["threshold"]), n_recursions=int(params["n_recursions"]))
+    extras = {"selected_state_features": selected, "selected_action_features": selected_actions,
+              "n_fits": n_fits}
+    return selection_output(params, data, env, selected, extras)
+
+
+class FeatureEngineeringRFS(FeatureEngineeringFitted):
+    """Recursive feature selection (§12.3): reward first, then the next values of the selected states.
+
+    Args:
+        algo_params (dict, None): ``threshold`` Real(0.1), ``n_recursions`` Integer(100),
+            ``feature_selector`` Categorical(XGBRegressor(n_jobs=n_jobs, random_state=seeder)).
+        data_gen_block_for_env_wrap (DataGeneration, None): see :class:`FeatureEngineeringFitted`.
+
+    Discrete action spaces are accepted (their actions are features, never removed); Discrete
+    observation spaces are refused with CapabilityError.
+    """
+
+    capabilities = Capabilities(online=True, offline=True, discrete_observations=False)
+    stage_function = staticmethod(rfs_stage)
+
+    def default_algo_params(self):
+        n = self.obj_name
+        return {
+            "threshold": Real(hp_name="threshold", current_actual_value=0.1, range_of_values=[0.0, 1.0],
+                              obj_name=f"threshold_{n}"),
+            "n_recursions": Integer(hp_name="n_recursions", current_actual_value=100, range_of_values=[1, 1000],
+                                    obj_name=f"n_recursions_{n}"),
+            "feature_selector": Categorical(hp_name="feature_selector",
+                                            current_actual_value=XGBRegressor(n_jobs=self.n_jobs,
+                                                                              random_state=self.seeder),
+                                            obj_name=f"feature_selector_{n}"),
+        }
+
+
+# -- FSCMI -----------------------------------------------------------------------------------------------------
+@stage(version="1")
+def fscmi_stage(params, data, env, seed):
+    """Forward selection of the state variables by conditional mutual information with the next
+    state and the reward (mixed k-NN estimator); the state is selected as in :func:`rfs_stage`."""
+    same = _passthrough_if_one_dimensional(params, data, env)
+    if same is not None:
+        return same
+    fit = fitting_data(params, data, env, seed)
+    states = fit.get_states().reshape(len(fit), -1)
+    target = np.column_stack([fit.get_next_states().reshape(len(fit), -1), fit.get_rewards()])
+    order, scores = mixed_mutual_info_forward_fs(states, target, threshold=float(params["threshold"]),
+                                                 k=int(params["k"]))
+    extras = {"selected_state_features": sorted(order), "selection_order": order, "cmi_scores": scores}
+    return selection_output(params, data, env, sorted(order), extras)
+
+
+class FeatureEngineeringFSCMI(FeatureEngineeringFitted):
+    """Forward feature selection by conditional mutual information (§12.4; arXiv 1907.07384).
+
+    Args:
+        algo_params (dict, None): ``threshold`` Real(0.1, nats), ``k`` Integer(5).
+        data_gen_block_for_env_wrap (DataGeneration, None): see :class:`FeatureEngineeringFitted`.
+
+    Discrete observation spaces are refused with CapabilityError.
+    """
+
+    capabilities = Capabilities(online=True, offline=True, discrete_observations=False)
+    stage_function = staticmethod(fscmi_stage)
+
+    def default_algo_params(self):
+        n = self.obj_name
+        return {
+            "threshold": Real(hp_name="threshold", current_actual_value=0.1, range_of_values=[-10.0, 10.0],
+                              obj_name=f"threshold_{n}"),
+            "k": Integer(hp_name="k", current_actual_value=5, range_of_values=[1, 100], obj_name=f"k_{n}"),
+        }
+
+
+# -- Nystroem --------------------------------------------------------------------------------------------------
+@stage(version="1")
+def nystroem_stage(params, data, env, seed):
+    """Fit scikit-learn's ``Nystroem`` on the states (of ``data``, or drawn from ``env``) and map
+    states and next states (or wrap the env with :class:`NystroemObservationWrapper`)."""
+    from sklearn.kernel_approximation import Nystroem
+
+    name = params["block_obj_name"]
+    fit = fitting_data(params, data, env, seed)
+    states = fit.get_states().reshape(len(fit), -1).astype(float)
+    n_components = min(int(params["n_components"]), len(states))
+    kwargs = {k: params[k] for k in ("kernel", "gamma", "coef0", "degree") if k in params}
+    random_state = params.get("random_state")
+    nystroem = Nystroem(n_components=n_components, random_state=int(seed) if random_state is None else random_state,
+                        n_jobs=params.get("n_jobs"), **kwargs).fit(states)
+    extras = {"nystroem": nystroem}
+    new_data, new_env = None, None
+    if data is not None:
+        new_data = data.copy_with(states=nystroem.transform(states),
+                                  next_states=nystroem.transform(data.get_next_states().reshape(len(data), -1)),
+                                  observation_space=nystroem_space(nystroem))
+    if env is not None:
+        new_env = env.wrapped(NystroemObservationWrapper, nystroem=nystroem, obj_name=f"{name}_wrapper")
+    return BlockOutput(obj_name=name, train_data=new_data, env=new_env, extras=extras)
+
+
+class FeatureEngineeringNystroemMap(FeatureEngineeringFitted):
+    """An approximate kernel feature map of the state built on a subset of the data (§12.5).
+
+    Args:
+        algo_params (dict, None): ``kernel`` Categorical('rbf'), ``gamma`` Real(0.1),
+            ``n_components`` Integer(100), ``random_state`` Integer(seeder), ``n_jobs`` Integer(n_jobs)
+            (scikit-learn ``Nystroem`` arguments; ``coef0``/``degree`` may be added).
+        data_gen_block_for_env_wrap (DataGeneration, None): see :class:`FeatureEngineeringFitted`.
+
+    Discrete observation spaces are refused with CapabilityError.  ``n_components`` is capped at
+    the number of fitting samples.
+    """
+
+    capabilities = Capabilities(online=True, offline=True, discrete_observations=False)
+    stage_function = staticmethod(nystroem_stage)
+
+    def default_algo_params(self):
+        n = self.obj_name
+        return {
+            "kernel": Categorical(hp_name="kernel", current_actual_value="rbf",
+                                  possible_values=["rbf", "laplacian", "poly", "sigmoid", "cosine", "linear"],
+                                  obj_name=f"kernel_{n}"),
+            "gamma": Real(hp_name="gamma", current_actual_value=0.1, range_of_values=[1e-6, 100.0],
+                          obj_name=f"gamma_{n}"),
+            "n_components": Integer(hp_name="n_components", current_actual_value=100,
+                                    range_of_values=[1, 100000], obj_name=f"n_components_{n}"),
+            "random_state": Integer(hp_name="random_state", current_actual_value=self.seeder,
+                                    obj_name=f"random_state_{n}"),
+            "n_jobs": Integer(hp_name="n_jobs", current_actual_value=self.n_jobs, obj_name=f"n_jobs_{n}"),
+        }
+
+    def check_inputs(self, train_data, env):
+        super().check_inputs(train_data, env)
+        if "n_components" in self.algo_params and int(self.algo_params["n_components"].current_actual_value) < 1:
+            raise ArloValueError(f"Block '{self.obj_name}': 'n_components' must be >= 1.")
