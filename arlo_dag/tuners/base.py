@@ -154,7 +154,7 @@ class Tuner(AbstractUnit, ABC):
         self.input_loader.update_verbosity(new_verbosity)
 
     # -- entry point -----------------------------------------------------------------------------------------
-    def tune(self, train_data=None, env=None, *, executor=None, store=None, resume=True):
+    def tune(self, train_data=None, env=None, *, executor=None, store=None, resume=True, run_dir=None):
         """Tune ``block_to_opt`` on inputs made by the input loader from ``train_data`` / ``env``.
 
         Args:
@@ -162,6 +162,8 @@ class Tuner(AbstractUnit, ABC):
             executor (SerialExecutor or DaskExecutor, None): where trials run; default serial.
             store (Store, str, None, False): the shared cache (see :func:`arlo_dag.pipeline.resolve_store`).
             resume (bool, True): continue what the run directory already holds (Optuna: the study).
+            run_dir (str, None): when given, the run directory becomes ``<run_dir>/<obj_name>`` (the CLI's
+                ``--run-dir``); give the same one to resume.
 
         Returns:
             tuple: ``(best_agent, best_agent_eval)``: the best block, learnt, and its tuning score
@@ -175,6 +177,9 @@ class Tuner(AbstractUnit, ABC):
         from ..pipeline import resolve_store
 
         self._check_before_tuning()
+        if run_dir is not None:
+            self.run_dir = os.path.join(run_dir, self.obj_name)
+        self._summary = {}
         self.store = resolve_store(store)
         self.executor = executor or SerialExecutor(progress=False)
         self.is_tune_successful = False
@@ -427,6 +432,7 @@ class Tuner(AbstractUnit, ABC):
                    "best_eval_std_over_seeds": self.best_trial["eval_std"], "tuning_seeds": seeds,
                    "best_params": {k[len("param:"):]: v for k, v in self.best_trial.items() if k.startswith("param:")},
                    "holdout": self.holdout, "tuning_seconds": getattr(self, "tuning_seconds", None)}
+        self._summary = summary
         with open(os.path.join(self.run_dir, "summary.json"), "w", encoding="utf-8") as fh:
             json.dump(summary, fh, indent=2, default=str)
         if self.create_heatmap:
@@ -439,6 +445,10 @@ class Tuner(AbstractUnit, ABC):
                          + (f"{self.holdout['eval_mean']:.6g} +- {self.holdout['eval_std']:.3g} on "
                             f"{len(self.holdout['seeds'])} held-out seeds" if self.holdout else "no held-out seeds"))
         return self.best_agent, self.best_agent_eval
+
+    def summary(self):
+        """What the last :meth:`tune` found (also in ``summary.json``): best trial, params, held-out check."""
+        return dict(getattr(self, "_summary", {}) or {})
 
     def _holdout_evaluation(self, best, train_data, env):
         """Re-evaluate ``best`` on the held-out seeds, one task per seed, in parallel."""
