@@ -73,7 +73,8 @@ def execute_node(node, upstream, source, store):
     upstream_output, upstream_holder = (upstream[0], upstream[1]) if upstream is not None else (None, None)
     cacheable = store is not None and node.key is not None
     if cacheable:
-        loaded = load_output(store, node.key)
+        known = (upstream_holder, upstream_output.train_data) if upstream_holder is not None else None
+        loaded = load_output(store, node.key, known_data=known)
         if loaded is not None:
             output, holder = loaded
             output = _merge(node, upstream_output, output)

@@ -45,8 +45,13 @@ def save_output(store, key, output, meta, data_holder=None):
     return holder
 
 
-def load_output(store, key):
-    """Read the output under ``key``: ``(BlockOutput, data_holder_key)`` or None when absent/invalid."""
+def load_output(store, key, known_data=None):
+    """Read the output under ``key``: ``(BlockOutput, data_holder_key)`` or None when absent/invalid.
+
+    Args:
+        known_data (tuple, None): ``(holder_key, dataset)`` already in memory (the upstream's), used
+            instead of reading that holder's Parquet again.
+    """
     got = store.get(key)
     if got is None:
         return None
@@ -63,6 +68,8 @@ def load_output(store, key):
     if "train_data.parquet" in files:
         output.train_data = read_parquet(io.BytesIO(files["train_data.parquet"]))
         holder = key
+    elif "train_data" in refs and known_data is not None and refs["train_data"] == known_data[0]:
+        holder, output.train_data = known_data
     elif "train_data" in refs:
         holder = refs["train_data"]
         held = store.get(holder)
