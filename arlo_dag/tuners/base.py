@@ -269,6 +269,8 @@ class Tuner(AbstractUnit, ABC):
                "per_seed_evals": json.dumps(res.evals), "duration_s": time.time() - started,
                "worker_seconds": res.seconds, "stage_seconds": res.stage_seconds, "cache_hits": res.hits,
                "cache_misses": res.misses, "worker": res.worker, "error": res.error,
+               "stages_run": json.dumps([r["name"] for recs in res.records for r in recs
+                                         if "name" in r and r["status"] != "hit"]),
                **{f"param:{k}": v for k, v in params.items()}}
         self.trial_rows.append(row)
         with open(os.path.join(self.run_dir, "trials.jsonl"), "a", encoding="utf-8") as fh:
