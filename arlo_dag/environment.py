@@ -11,7 +11,7 @@ for a user's own subclass defined in their own file without any extra code.
 
 import copy
 import inspect
-from abc import abstractmethod
+from abc import ABCMeta, abstractmethod
 
 import numpy as np
 from mushroom_rl.core import MDPInfo
@@ -186,14 +186,19 @@ def _snapshot(value):
         return value
 
 
-class BaseEnvironment(AbstractUnit):
+class BaseEnvironment(AbstractUnit, metaclass=ABCMeta):
     """Base of every environment (§20.1); subclass it for your own.
 
     A subclass sets ``observation_space`` and ``action_space`` (MushroomRL ``Box`` / ``Discrete``),
     ``gamma`` and ``horizon``, and implements ``step(action)`` returning ``(observation, reward,
     absorbing, info)`` and ``reset(state=None)`` returning the observation.  Every source of
     randomness must use ``self.local_prng``; ``seed()`` calls ``set_local_prng()``.
-    Discrete actions arrive as ``numpy.array([a])``.
+    Discrete actions arrive as ``numpy.array([a])``.  It is abstract (``ABCMeta``): a subclass
+    without ``step`` or ``reset`` cannot be instantiated.
+
+    The constructor's keyword arguments (defaults included, copied) are recorded when the object is
+    created, so ``to_spec()`` needs no code in a subclass, MushroomRL multiple inheritance included
+    (``class MyEnv(BaseEnvironment, SomeMushroomEnv)``).
     """
 
     def __new__(cls, *args, **kwargs):
