@@ -88,9 +88,14 @@ def _standardise(x):
 
 
 def _counts_within(points, radius):
-    """For each point, how many points (itself included) lie within ``radius`` (max-norm, <=)."""
+    """For each point, how many points (itself included) lie closer than ``radius`` (max-norm).
+
+    Strictly closer when the radius is positive (as KSG and Frenzel-Pompe count), at distance 0
+    when it is 0 (ties of discrete values, as Gao et al. count).
+    """
     tree = KDTree(points, metric="chebyshev")
-    return tree.query_radius(points, radius, count_only=True).astype(float)
+    r = np.where(radius > 0, np.nextafter(radius, 0), 0.0)
+    return tree.query_radius(points, r, count_only=True).astype(float)
 
 
 def _knn_radius_and_k(joint, k):
@@ -112,8 +117,8 @@ def mixed_mutual_information(x, y, k=5):
 
     ``1/N sum_i [psi(k~_i) + psi(N) - psi(n_x,i) - psi(n_y,i)]`` where ``rho_i`` is the max-norm
     distance to the k-th neighbour in the joint space, ``k~_i`` is k (or the number of ties when
-    ``rho_i`` is 0) and ``n_x,i``, ``n_y,i`` count the points within ``rho_i`` in each marginal (itself
-    included).  Gao et al. write ``log``; the digamma form (as in KSG) has less small-count bias.
+    ``rho_i`` is 0) and ``n_x,i``, ``n_y,i`` count the points closer than ``rho_i`` in each marginal (itself
+    included; ties at 0 when ``rho_i`` is 0).  Gao et al. write ``log``; the digamma form (as in KSG) has less small-count bias.
     """
     x, y = _standardise(x), _standardise(y)
     n = len(x)

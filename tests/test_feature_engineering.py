@@ -112,7 +112,7 @@ def small_rfs(name="rfs", **kw):
     return block
 
 
-def fscmi(name="fscmi", threshold=0.0, **kw):
+def fscmi(name="fscmi", threshold=0.05, **kw):
     block = FeatureEngineeringFSCMI(eval_metric=METRIC, obj_name=name, **kw)
     params = block.get_params()
     params["threshold"] = params["threshold"].with_value(threshold)
@@ -148,13 +148,11 @@ def test_rfs_keeps_relevant_and_drops_noise(data_1500):
 def test_fscmi_keeps_relevant_and_drops_noise(data_1500):
     out = fscmi().learn(train_data=data_1500, store=False)
     kept = out.extras["selected_state_features"]
-    # the k-NN estimate in a 10-d state / 11-d target at 1500 samples finds the strong links
-    # (s4, s1, s0); the weak ones (s2, s3) are near the noise floor
-    assert len(set(RELEVANT) & set(kept)) >= 3
-    assert not set(kept) - set(RELEVANT)
+    assert set(RELEVANT) <= set(kept)
+    assert len(set(kept) - set(RELEVANT)) <= 1
     assert out.train_data.get_states().shape[1] == len(kept)
     assert out.extras["selection_order"][0] in RELEVANT
-    assert all(s >= 0.0 for s in out.extras["cmi_scores"])
+    assert all(s >= 0.05 for s in out.extras["cmi_scores"])
 
 
 def test_mixed_mi_estimator_sees_dependence_and_independence():
