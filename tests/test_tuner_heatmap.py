@@ -1,0 +1,36 @@
+"""The explanatory heatmap: CatBoost surrogate, every pair of numeric tuned hyper-parameters, one HTML."""
+
+import numpy as np
+
+from arlo_dag import Categorical, Integer, Real
+from arlo_dag.tuners.heatmap import create_explanatory_heatmap
+
+
+def test_heatmap_file_with_a_selector(tmp_path):
+    tuned = {"a": Real(hp_name="a", current_actual_value=0.5, range_of_values=[0, 1], to_mutate=True, obj_name="a"),
+             "b": Integer(hp_name="b", current_actual_value=3, range_of_values=[1, 9], to_mutate=True, obj_name="b"),
+             "c": Real(hp_name="c", current_actual_value=1.0, range_of_values=[0.1, 10], log=True, to_mutate=True,
+                       obj_name="c"),
+             "k": Categorical(hp_name="k", current_actual_value="x", possible_values=["x", "y"], to_mutate=True,
+                              obj_name="k")}
+    rng = np.random.default_rng(0)
+    rows = []
+    for i in range(30):
+        a, b, c, k = rng.uniform(), int(rng.integers(1, 10)), float(rng.uniform(0.1, 10)), str(rng.choice(["x", "y"]))
+        rows.append({"trial": i, "status": "complete", "eval_mean": a * b + (k == "x"),
+                     "param:a": a, "param:b": b, "param:c": c, "param:k": k})
+    rows.append({"trial": 30, "status": "failed", "eval_mean": float("nan"), "param:a": 0.1, "param:b": 2,
+                 "param:c": 1.0, "param:k": "x"})
+    path = create_explanatory_heatmap(rows, tuned, {"a": 0.9, "b": 9, "c": 1.0, "k": "x"}, str(tmp_path / "h.html"),
+                                      grid_points=8)
+    html = open(path).read()
+    assert "updatemenus" in html
+    for label in ("a vs b", "a vs c", "b vs c"):
+        assert label in html
+
+
+def test_no_heatmap_with_one_numeric_parameter(tmp_path):
+    tuned = {"a": Real(hp_name="a", current_actual_value=0.5, range_of_values=[0, 1], to_mutate=True, obj_name="a")}
+    rows = [{"trial": i, "status": "complete", "eval_mean": float(i), "param:a": i / 10} for i in range(5)]
+    assert create_explanatory_heatmap(rows, tuned, {"a": 0.4}, str(tmp_path / "h.html")) is None
+    assert not (tmp_path / "h.html").exists()
