@@ -147,6 +147,10 @@ def run_trial(number, agent, inputs, seeds, metric, store):
     return res
 
 
+def _identity(obj):
+    return obj
+
+
 class TrialPool:
     """Keep up to ``n_slots`` trials in flight on an executor.
 
@@ -166,10 +170,13 @@ class TrialPool:
         return max(1, int(self.executor.n_workers)) if self.is_dask else 1
 
     def share(self, obj):
-        """Send ``obj`` to every worker once (Dask scatter); elsewhere return it unchanged."""
+        """Send ``obj`` to the cluster once, as a task that returns it; elsewhere return it unchanged.
+
+        A task (not ``scatter``) so that the data is recomputed when the worker holding it dies.
+        """
         if not self.is_dask:
             return obj
-        return self.executor.client.scatter(obj, broadcast=True, hash=False)
+        return self.executor.submit(_identity, obj, key=f"trial-inputs-{time.time_ns()}")
 
     def submit(self, tag, fn, *args):
         if self.is_dask:
