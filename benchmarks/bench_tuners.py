@@ -1,0 +1,93 @@
+"""Tuner benchmarks: trials/min with 1 vs 2 Dask workers, data-generation runs in a 20-trial tuning,
+the framework's own time per trial (a stage that sleeps 1 s).
+
+    python benchmarks/bench_tuners.py [--trials 8]
+"""
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+import time
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+from arlo_dag import (BlockOutput, Capabilities, DaskExecutor, LoadSameEnv, ModelGeneration, Real,  # noqa: E402
+                      SomeSpecificMetric, TunerOptuna, stage)
+from pipelines.tune_problems import car_on_hill_env, car_on_hill_metric, tunable_offline_pipeline  # noqa: E402
+
+
+def _tuner(tmp, name, n_trials, metric=None, block=None, loader=None):
+    metric = metric or car_on_hill_metric(5)
+    block = block or tunable_offline_pipeline(metric, n_samples=1500, n_iterations=(8, 6, 10),
+                                              n_estimators=(10, 8, 12))
+    return TunerOptuna(block_to_opt=block, eval_metric=metric, input_loader=loader or LoadSameEnv("e"),
+                       obj_name=name, n_trials=n_trials, n_holdout_seeds=0, run_dir=os.path.join(tmp, name),
+                       verbosity=0, progress=False, create_heatmap=False)
+
+
+def trials_per_minute(tmp, n_trials):
+    out = {}
+    for workers in (1, 2):
+        with DaskExecutor(n_workers=workers) as ex:
+            ex.client.wait_for_workers(workers)
+            tuner = _tuner(tmp, f"speed{workers}", n_trials)
+            # warm the data stage so both runs time the FQI trials only
+            t0 = time.perf_counter()
+            tuner.tune(env=car_on_hill_env(), executor=ex, store=os.path.join(tmp, f"store{workers}"))
+            out[workers] = 60 * n_trials / (time.perf_counter() - t0)
+    return out
+
+
+def data_generation_runs(tmp, n_trials=20):
+    tuner = _tuner(tmp, "gen_runs", n_trials)
+    tuner.tune(env=car_on_hill_env(), store=os.path.join(tmp, "store_gen"))
+    df = tuner.trials_dataframe()
+    return sum(json.loads(x).count("0:random_data") for x in df.stages_run)
+
+
+@stage(version="1")
+def _sleep_stage(params, data, env, seed):
+    time.sleep(1.0)
+    return BlockOutput(obj_name=params["block_obj_name"], train_data=data, env=env)
+
+
+class _Sleep(ModelGeneration):
+    capabilities = Capabilities()
+    stage_function = staticmethod(_sleep_stage)
+
+    def default_algo_params(self):
+        return {"x": Real(hp_name="x", current_actual_value=0.5, range_of_values=[0, 1], to_mutate=True,
+                          obj_name="x")}
+
+
+class _Constant(SomeSpecificMetric):
+    requires_env = True
+
+    def evaluate(self, block_res, block=None, train_data=None, env=None):
+        self.eval_mean, self.eval_var = 1.0, 0.0
+        return 1.0
+
+
+def framework_time(tmp, n_trials=5):
+    metric = _Constant(obj_name="const")
+    tuner = _tuner(tmp, "overhead", n_trials, metric=metric, block=_Sleep(eval_metric=metric, obj_name="sleep"))
+    t0 = time.perf_counter()
+    tuner.tune(env=car_on_hill_env(), store=os.path.join(tmp, "store_sleep"))
+    total = time.perf_counter() - t0
+    df = tuner.trials_dataframe()
+    per_trial = df.duration_s.mean()
+    return {"per_trial_s": per_trial, "stage_s": df.stage_seconds.mean(), "overhead_s": per_trial - 1.0,
+            "tune_total_s": total}
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--trials", type=int, default=8)
+    args = ap.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        print("framework time per 1-s trial:", json.dumps(framework_time(tmp)))
+        print("data generation runs in a 20-trial tuning:", data_generation_runs(tmp))
+        tpm = trials_per_minute(tmp, args.trials)
+        print(f"trials/min: 1 worker {tpm[1]:.1f}, 2 workers {tpm[2]:.1f}, speed-up {tpm[2] / tpm[1]:.2f}x")
