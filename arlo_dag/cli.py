@@ -103,8 +103,9 @@ def _run_command(args):
         if pf.tuner is not None:
             if args.seed is not None:
                 pf.tuner.set_local_prng(args.seed)
+            # run_dir None: the tuner's own stable directory, so the same command resumes the study
             best = pf.tuner.tune(train_data=pf.train_data, env=pf.env, store=store, executor=executor,
-                                 run_dir=run_dir)
+                                 run_dir=args.run_dir)
             summary = getattr(pf.tuner, "summary", lambda: {})()
             results["tuning"] = summary
             print(json.dumps(summary, indent=2, default=str))
