@@ -14,8 +14,18 @@ import copy
 import numpy as np
 from xgboost import XGBRegressor
 
-from arlo_dag import (BaseObservationWrapper, BlockOutput, Box, Capabilities, Categorical, DataGeneration,
-                      FeatureEngineering, Integer, Real, stage)
+from arlo_dag import (
+    BaseObservationWrapper,
+    BlockOutput,
+    Box,
+    Capabilities,
+    Categorical,
+    DataGeneration,
+    FeatureEngineering,
+    Integer,
+    Real,
+    stage,
+)
 from arlo_dag.environment import build_env
 from arlo_dag.errors import ArloTypeError, ArloValueError
 
@@ -296,7 +306,8 @@ class FeatureEngineeringRFS(FeatureEngineeringFitted):
 @stage(version="1")
 def fscmi_stage(params, data, env, seed):
     """Forward selection of the state variables by conditional mutual information with the next
-    state and the reward (mixed k-NN estimator); the state is selected as in :func:`rfs_stage`."""
+    state and the reward (mixed k-NN estimator); the state is selected as in :func:`rfs_stage`.
+    The candidates of each step are scored over ``block_n_jobs`` processes."""
     same = _passthrough_if_one_dimensional(params, data, env)
     if same is not None:
         return same
@@ -304,7 +315,7 @@ def fscmi_stage(params, data, env, seed):
     states = fit.get_states().reshape(len(fit), -1)
     target = np.column_stack([fit.get_next_states().reshape(len(fit), -1), fit.get_rewards()])
     order, scores = mixed_mutual_info_forward_fs(states, target, threshold=float(params["threshold"]),
-                                                 k=int(params["k"]))
+                                                 k=int(params["k"]), n_jobs=max(1, int(params["block_n_jobs"])))
     extras = {"selected_state_features": sorted(order), "selection_order": order, "cmi_scores": scores}
     return selection_output(params, data, env, sorted(order), extras)
 

@@ -143,7 +143,7 @@ def mixed_conditional_mutual_information(x, y, z=None, k=5):
     return float(np.mean(digamma(k_tilde) - digamma(n_xz) - digamma(n_yz) + digamma(n_z)))
 
 
-def mixed_mutual_info_forward_fs(features, target, threshold=0.1, k=5):
+def mixed_mutual_info_forward_fs(features, target, threshold=0.1, k=5, n_jobs=1):
     """Forward feature selection by conditional mutual information (Beraha et al., arXiv 1907.07384).
 
     Starting from no feature, each step adds the feature ``j`` that maximises
@@ -156,6 +156,7 @@ def mixed_mutual_info_forward_fs(features, target, threshold=0.1, k=5):
         target (ndarray): ``(n, m)``, the next state and the reward.
         threshold (float, 0.1): minimum conditional mutual information (nats) of a selected feature.
         k (int, 5): neighbours of the k-NN estimator.
+        n_jobs (int, 1): the candidates of a step are scored in parallel over this many processes.
 
     Returns:
         tuple: ``(sorted_ids, scores)``: the selected feature indices in selection order and the
@@ -167,7 +168,13 @@ def mixed_mutual_info_forward_fs(features, target, threshold=0.1, k=5):
     selected, scores = [], []
     while remaining:
         z = features[:, selected] if selected else None
-        cmi = [mixed_conditional_mutual_information(features[:, [j]], target, z, k) for j in remaining]
+        if n_jobs > 1 and len(remaining) > 1:
+            from joblib import Parallel, delayed
+
+            cmi = Parallel(n_jobs=min(n_jobs, len(remaining)))(
+                delayed(mixed_conditional_mutual_information)(features[:, [j]], target, z, k) for j in remaining)
+        else:
+            cmi = [mixed_conditional_mutual_information(features[:, [j]], target, z, k) for j in remaining]
         best = int(np.argmax(cmi))
         if cmi[best] < threshold:
             break

@@ -5,10 +5,26 @@ import io
 import numpy as np
 import pytest
 
-from arlo_dag import (Box, CapabilityError, DataSetError, Discrete, Integer, OfflineRLPipeline, SomeSpecificMetric,
-                      TabularDataSet, read_parquet, write_parquet)
-from stages import (DataGenerationRandomUniformPolicy, DataPreparation1NNImputation, DataPreparationIdentity,
-                    DataPreparationMeanImputation, FeatureEngineeringIdentity, LQG)
+from arlo_dag import (
+    Box,
+    CapabilityError,
+    DataSetError,
+    Discrete,
+    Integer,
+    OfflineRLPipeline,
+    SomeSpecificMetric,
+    TabularDataSet,
+    read_parquet,
+    write_parquet,
+)
+from stages import (
+    LQG,
+    DataGenerationRandomUniformPolicy,
+    DataPreparation1NNImputation,
+    DataPreparationIdentity,
+    DataPreparationMeanImputation,
+    FeatureEngineeringIdentity,
+)
 
 METRIC = SomeSpecificMetric(obj_name="none")
 

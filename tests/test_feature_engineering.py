@@ -3,11 +3,25 @@
 import numpy as np
 import pytest
 
-from arlo_dag import (BaseEnvironment, Box, CapabilityError, Discrete, Integer, OfflineRLPipeline, Real,
-                      SomeSpecificMetric, TabularDataSet, build_env)
+from arlo_dag import (
+    BaseEnvironment,
+    Box,
+    CapabilityError,
+    Discrete,
+    Integer,
+    OfflineRLPipeline,
+    SomeSpecificMetric,
+    build_env,
+)
 from arlo_dag.errors import ArloTypeError
-from stages import (DataGenerationRandomUniformPolicy, DataPreparationIdentity, FeatureEngineeringFSCMI,
-                    FeatureEngineeringIdentity, FeatureEngineeringNystroemMap, FeatureEngineeringRFS)
+from stages import (
+    DataGenerationRandomUniformPolicy,
+    DataPreparationIdentity,
+    FeatureEngineeringFSCMI,
+    FeatureEngineeringIdentity,
+    FeatureEngineeringNystroemMap,
+    FeatureEngineeringRFS,
+)
 from stages.feature_engineering import NystroemObservationWrapper, SelectedStateFeaturesWrapper
 from stages.feature_selection import mixed_mutual_information
 

@@ -3,11 +3,24 @@
 import numpy as np
 import pytest
 
-from arlo_dag import (BaseEnvironment, Box, CapabilityError, Categorical, Integer, OfflineRLPipeline, Real,
-                      SomeSpecificMetric)
+from arlo_dag import (
+    BaseEnvironment,
+    Box,
+    CapabilityError,
+    Categorical,
+    Integer,
+    OfflineRLPipeline,
+    Real,
+    SomeSpecificMetric,
+)
 from arlo_dag.errors import ArloValueError
-from stages import (BaseCarOnHill, DataGenerationMEPOL, DataGenerationRandomUniformPolicy, DataPreparationIdentity,
-                    FeatureEngineeringIdentity)
+from stages import (
+    BaseCarOnHill,
+    DataGenerationMEPOL,
+    DataGenerationRandomUniformPolicy,
+    DataPreparationIdentity,
+    FeatureEngineeringIdentity,
+)
 from stages.mepol import knn_entropy
 
 METRIC = SomeSpecificMetric(obj_name="none")
