@@ -218,3 +218,19 @@ def test_stochastic_output_policy_and_thread_setting_restored():
     assert len(draws) > 1  # stochastic
     det = out.replace().make_policy_deterministic()
     assert float(det.policy.draw_action(state)[0]) == pytest.approx(float(out.policy.approximator.predict(state)[0]))
+
+
+@pytest.mark.parametrize("module, block_cls, env_cls", [
+    ("pipelines.online_dqn_cartpole", "ModelGenerationMushroomOnlineDQN", "BaseCartPole"),
+    ("pipelines.online_sac_pendulum", "ModelGenerationMushroomOnlineSAC", "BaseInvertedPendulum"),
+    ("pipelines.online_gpomdp_lqg", "ModelGenerationMushroomOnlineGPOMDP", "LQG"),
+])
+def test_pipeline_files_define_an_online_pipeline(module, block_cls, env_cls):
+    import importlib
+
+    mod = importlib.import_module(module)
+    assert isinstance(mod.pipeline, OnlineRLPipeline)
+    assert type(mod.pipeline.list_of_block_objects[-1]).__name__ == block_cls
+    assert type(mod.env).__name__ == env_cls and mod.train_data is None
+    mod.pipeline.pre_learn_check(env=mod.env)
+    mod.pipeline.list_of_block_objects[-1].pre_learn_check(env=mod.env)  # spaces fit, loop settings valid
