@@ -281,7 +281,17 @@ class BaseEnvironment(AbstractUnit, metaclass=ABCMeta):
         if not isinstance(space, Box):
             raise ArloTypeError(f"Environment '{self.obj_name}': can only sample from a Box, got "
                                 f"{type(space).__name__}.")
-        low, high = np.broadcast_to(space.low, space.shape), np.broadcast_to(space.high, space.shape)
+        cache = self.__dict__.setdefault("_box_sampling", {})  # id(space) -> (space, low, high, all bounded)
+        cached = cache.get(id(space))
+        if cached is None or cached[0] is not space:
+            low, high = np.broadcast_to(space.low, space.shape), np.broadcast_to(space.high, space.shape)
+            bounded = bool(np.all(np.isfinite(low)) and np.all(np.isfinite(high)))
+            if len(cache) > 8:
+                cache.clear()
+            cached = cache[id(space)] = (space, low.astype(float), high.astype(float), bounded)
+        if cached[3]:  # the usual case: every bound finite (same draws as the general path below)
+            return self.local_prng.uniform(cached[1], cached[2])
+        low, high = cached[1], cached[2]
         lo_b, hi_b = np.isfinite(low), np.isfinite(high)
         sample = np.empty(space.shape)
         both, none_ = lo_b & hi_b, ~lo_b & ~hi_b

@@ -1,6 +1,6 @@
 """Random steps per second through BaseHopper vs raw gymnasium Hopper-v5.
 
-Usage:  python benchmarks/bench_environments.py [--steps 20000] [--rounds 5]
+Usage:  python benchmarks/bench_environments.py [--steps 10000] [--rounds 10]
 
 Every variant steps the same pre-drawn uniform random actions (so only the environment's cost is
 timed) and resets when the episode terminates or reaches 1000 steps.  Variants:
@@ -63,8 +63,8 @@ def run_ours(env, actions, sample=False):
 
 def main():
     parser = argparse.ArgumentParser()
-    parser.add_argument("--steps", type=int, default=20000)
-    parser.add_argument("--rounds", type=int, default=5)
+    parser.add_argument("--steps", type=int, default=10000)
+    parser.add_argument("--rounds", type=int, default=10)
     args = parser.parse_args()
     actions = np.random.default_rng(0).uniform(-1, 1, size=(args.steps, 3))
     variants = {
@@ -87,6 +87,7 @@ def main():
     print(f"{args.steps} steps x {args.rounds} rounds, median steps/s (min-max)")
     for name, values in results.items():
         print(f"  {name:55s} {statistics.median(values):9.0f}  ({min(values):.0f}-{max(values):.0f})")
+    best = {name: max(values) for name, values in results.items()}
     raw = statistics.median(results["gymnasium HopperEnv() unwrapped"])
     ours = statistics.median(results["arlo_dag BaseHopper"])
     made = statistics.median(results["gymnasium gym.make('Hopper-v5')"])
@@ -95,6 +96,26 @@ def main():
     s_raw = statistics.median(results["gymnasium HopperEnv(), action_space.sample()"])
     s_ours = statistics.median(results["arlo_dag BaseHopper, sample_from_box_action_space()"])
     print(f"with the action drawn in the loop: {100 * (s_raw / s_ours - 1):+.1f} % time per step")
+    print(f"best rounds (least disturbed by other load): BaseHopper vs unwrapped HopperEnv "
+          f"{100 * (best['gymnasium HopperEnv() unwrapped'] / best['arlo_dag BaseHopper'] - 1):+.1f} %")
+    # the wrapper's own cost per step, timed directly: BaseHopper.step minus the gymnasium step it calls
+    env = envs["arlo_dag BaseHopper"]
+    env.reset()
+    n = min(len(actions), 5000)
+    inner, outer = [], []
+    for _ in range(args.rounds):
+        env.seed(0)
+        start = time.perf_counter()
+        for a in actions[:n]:
+            env.mujoco_env.step(a)
+        inner.append((time.perf_counter() - start) / n)
+        env.seed(0)
+        start = time.perf_counter()
+        for a in actions[:n]:
+            env.step(a)
+        outer.append((time.perf_counter() - start) / n)
+    print(f"per step, same env, no resets: gymnasium step {1e6 * min(inner):.1f} us, BaseHopper.step "
+          f"{1e6 * min(outer):.1f} us (best of {args.rounds}), difference {1e6 * (min(outer) - min(inner)):+.2f} us")
 
 
 if __name__ == "__main__":
