@@ -104,6 +104,18 @@ def test_params_and_sampling(name):
                 sample()
 
 
+def test_box_sampling_fast_path_draws_like_the_general_path():
+    env = LQG(obj_name="lqg", A=np.eye(2), B=np.eye(2), Q=np.eye(2), R=np.eye(2), env_noise=np.eye(2),
+              controller_noise=np.eye(2), max_action=3.0)
+    env.set_local_prng(4)
+    fast = [env.sample_from_box_action_space() for _ in range(3)]
+    rng = np.random.default_rng(4)
+    assert all(np.array_equal(f, rng.uniform(-3 * np.ones(2), 3 * np.ones(2))) for f in fast)
+    env.observation_space = Box(np.array([0.0, -np.inf, -1.0]), np.array([np.inf, 1.0, 1.0]))  # a new space
+    x = env.sample_from_box_observation_space()
+    assert x.shape == (3,) and x[0] >= 0 and x[1] <= 1 and -1 <= x[2] <= 1
+
+
 def test_inverted_pendulum_uses_its_own_dt():
     env = MAKERS["pendulum"]()
     env.reset()
@@ -140,8 +152,14 @@ def test_recorded_kwargs_include_defaults_and_copies():
 
 
 def test_spec_rebuilds_in_a_fresh_process(tmp_path):
+    from stages import BaseHopper
+
     spec = BaseCartPole(obj_name="cp", horizon=50).to_spec().with_params(gamma=0.8)
     (tmp_path / "spec.pkl").write_bytes(cloudpickle.dumps(spec))
+    hopper = BaseHopper(obj_name="h", horizon=20).to_spec()
+    (tmp_path / "hopper.pkl").write_bytes(cloudpickle.dumps(hopper))
+    hop = hopper.build(seed=5)
+    hopper_expected = [hop.reset()] + [hop.step(np.full(3, 0.2))[0] for _ in range(5)]
     expected = _rollout(spec.build(seed=11), 10)
     code = textwrap.dedent(f"""
         import cloudpickle, numpy as np, sys
@@ -156,15 +174,21 @@ def test_spec_rebuilds_in_a_fresh_process(tmp_path):
             if ab:
                 out.append(np.asarray(env.reset(), dtype=float))
         np.save({str(tmp_path / 'out.npy')!r}, np.array(out, dtype=object), allow_pickle=True)
-        print(spec.fingerprint(), env.gamma)
+        hopper = cloudpickle.loads(open({str(tmp_path / 'hopper.pkl')!r}, 'rb').read())
+        hop = hopper.build(seed=5)
+        np.save({str(tmp_path / 'hopper.npy')!r}, np.array([hop.reset()] + [hop.step(np.full(3, 0.2))[0]
+                                                                            for _ in range(5)]))
+        print(spec.fingerprint(), env.gamma, hopper.fingerprint())
     """)
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, cwd=str(tmp_path),
                          env={"PYTHONPATH": str(importlib.import_module("stages").__path__[0].rsplit("/", 1)[0]),
                               "PATH": "/usr/bin:/bin", "OMP_NUM_THREADS": "1"})
     assert res.returncode == 0, res.stderr
-    fingerprint, gamma = res.stdout.split()
+    fingerprint, gamma, hopper_fingerprint = res.stdout.split()
     assert fingerprint == spec.fingerprint() and float(gamma) == 0.8
     assert _same(list(np.load(tmp_path / "out.npy", allow_pickle=True)), expected)
+    assert hopper_fingerprint == hopper.fingerprint()
+    assert np.array_equal(np.load(tmp_path / "hopper.npy"), np.array(hopper_expected))
 
 
 USER_ENV = '''
