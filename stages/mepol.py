@@ -195,24 +195,45 @@ def collect_particles(envs, policy, traj_len, low, high, generator):
     return states, actions, lengths, next_states
 
 
-def _importance_weights(behavioral, target, states_t, actions_t, lengths):
+class Particles:
+    """One epoch's batch: flattened states/actions of every step, the trajectory layout, the k-NN
+    distances and indices of the visited next states, and the behavioural log-probabilities
+    (fixed within an epoch, computed once)."""
+
+    def __init__(self, behavioral, states, actions, lengths, next_states, state_filter, k):
+        from sklearn.neighbors import NearestNeighbors
+
+        torch = _torch()
+        num_traj, traj_len = actions.shape[:2]
+        pts = next_states[:, state_filter] if state_filter is not None else next_states
+        distances, indices = NearestNeighbors(n_neighbors=k + 1).fit(pts).kneighbors(pts)
+        self.states = torch.as_tensor(states[:, :traj_len].reshape(num_traj * traj_len, -1))
+        self.actions = torch.as_tensor(actions.reshape(num_traj * traj_len, -1))
+        self.shape = (num_traj, traj_len)
+        steps = np.arange(traj_len)[None, :] < np.asarray(lengths)[:, None]
+        self.mask = torch.as_tensor(steps.ravel())  # the steps that happened, in trajectory order
+        self.distances, self.indices = torch.as_tensor(distances), torch.as_tensor(indices)
+        self.ns = pts.shape[1]
+        with torch.no_grad():
+            self.behavioral_log_p = behavioral.get_log_p(self.states, self.actions)
+
+
+def _importance_weights(target, particles):
+    """Self-normalised per-particle weights: the product of the likelihood ratios up to each step."""
     torch = _torch()
-    parts = []
-    for i, n in enumerate(lengths):
-        log_ratio = target.get_log_p(states_t[i, :n], actions_t[i, :n]) - behavioral.get_log_p(states_t[i, :n],
-                                                                                                  actions_t[i, :n])
-        parts.append(torch.exp(torch.cumsum(log_ratio, dim=0)))
-    weights = torch.cat(parts)
+    log_ratio = (target.get_log_p(particles.states, particles.actions) - particles.behavioral_log_p)
+    log_ratio = torch.where(particles.mask, log_ratio, torch.zeros_like(log_ratio))  # steps after an episode end
+    weights = torch.exp(torch.cumsum(log_ratio.reshape(particles.shape), dim=1)).reshape(-1)[particles.mask]
     return weights / torch.sum(weights)
 
 
-def _entropy_and_kl(behavioral, target, particles, k, eps, with_kl=False):
+def _entropy_and_kl(target, particles, k, eps, with_kl=False):
     """The importance-weighted k-NN entropy estimate (and, optionally, the KL estimate)."""
     torch = _torch()
-    states_t, actions_t, lengths, distances, indices, ns = particles
-    weights = _importance_weights(behavioral, target, states_t, actions_t, lengths)
-    weights_sum = torch.sum(weights[indices[:, :-1]], dim=1)
-    volumes = (torch.pow(distances[:, k], ns) * np.pi ** (ns / 2)) / scipy.special.gamma(ns / 2 + 1)
+    ns = particles.ns
+    weights = _importance_weights(target, particles)
+    weights_sum = torch.sum(weights[particles.indices[:, :-1]], dim=1)
+    volumes = (torch.pow(particles.distances[:, k], ns) * np.pi ** (ns / 2)) / scipy.special.gamma(ns / 2 + 1)
     bias = np.log(k) - scipy.special.digamma(k)
     entropy = -torch.sum((weights_sum / k) * torch.log(weights_sum / (volumes + eps) + eps)) + bias
     if not with_kl:
@@ -232,16 +253,6 @@ def knn_entropy(points, k, eps=1e-15):
     distances, _ = NearestNeighbors(n_neighbors=k + 1).fit(points).kneighbors(points)
     volumes = distances[:, k] ** ns * np.pi ** (ns / 2) / scipy.special.gamma(ns / 2 + 1)
     return float(-np.mean(np.log(k / (n * (volumes + eps)) + eps)) + np.log(k) - scipy.special.digamma(k))
-
-
-def _prepare_particles(states, actions, lengths, next_states, state_filter, k):
-    from sklearn.neighbors import NearestNeighbors
-
-    torch = _torch()
-    pts = next_states[:, state_filter] if state_filter is not None else next_states
-    distances, indices = NearestNeighbors(n_neighbors=k + 1).fit(pts).kneighbors(pts)
-    return (torch.as_tensor(states), torch.as_tensor(actions), [int(n) for n in lengths],
-            torch.as_tensor(distances), torch.as_tensor(indices), pts.shape[1])
 
 
 def run_mepol(env_spec, params, seed):
@@ -296,8 +307,8 @@ def run_mepol(env_spec, params, seed):
     history = {"entropy": [], "kl": [], "off_iters": [], "backtracks": [],
                "initial_full_entropy": full_entropy(behavioral)}
     for epoch in range(int(params["num_epochs"])):
-        particles = _prepare_particles(*collect_particles(envs, behavioral, traj_len, low, high, generator),
-                                       state_filter, k)
+        particles = Particles(behavioral, *collect_particles(envs, behavioral, traj_len, low, high, generator),
+                              state_filter, k)
         last_valid.load_state_dict(behavioral.state_dict())
         lr = float(params["learning_rate"])
         for group in optimizer.param_groups:
@@ -305,7 +316,7 @@ def run_mepol(env_spec, params, seed):
         backtracks, off_iters, accepted_kl = 0, 0, 0.0
         while True:
             optimizer.zero_grad()
-            entropy, _ = _entropy_and_kl(behavioral, target, particles, k, eps)
+            entropy, _ = _entropy_and_kl(target, particles, k, eps)
             loss = -entropy
             if not torch.isfinite(loss):
                 if epoch == 0 and off_iters == 0:
@@ -316,7 +327,7 @@ def run_mepol(env_spec, params, seed):
             optimizer.step()
             off_iters += 1
             with torch.no_grad():
-                _, kl = _entropy_and_kl(behavioral, target, particles, k, eps, with_kl=True)
+                _, kl = _entropy_and_kl(target, particles, k, eps, with_kl=True)
             kl_ok = bool(torch.isfinite(kl))
             kl = max(0.0, float(kl)) if kl_ok else float("inf")
             if kl_ok and kl <= float(params["kl_threshold"]):
@@ -339,7 +350,7 @@ def run_mepol(env_spec, params, seed):
         behavioral.load_state_dict(last_valid.state_dict())
         target.load_state_dict(last_valid.state_dict())
         with torch.no_grad():
-            accepted, _ = _entropy_and_kl(behavioral, behavioral, particles, k, eps)
+            accepted, _ = _entropy_and_kl(behavioral, particles, k, eps)
         history["entropy"].append(float(accepted))
         history["kl"].append(accepted_kl)
         history["off_iters"].append(off_iters)
@@ -349,7 +360,7 @@ def run_mepol(env_spec, params, seed):
     return state, history
 
 
-@stage(version="1")
+@stage(version="2")
 def mepol_stage(params, data, env, seed):
     """Learn a maximum-entropy exploration policy with :func:`run_mepol`, then collect
     ``params['n_samples']`` transitions with it over ``block_n_jobs`` environments."""
