@@ -281,3 +281,31 @@ def test_swap_of_feature_block_reuses_upstream(store):
         out = swapped.learn(env=env, store=store, progress=False)
         assert statuses(swapped) == ["hit", "hit", "miss"]
         assert out.train_data.get_states().shape[1] != 10
+
+
+def test_online_pipeline_wraps_env_once_and_caches(store):
+    from arlo_dag import OnlineRLPipeline
+
+    def pipe():
+        block = nystroem("fe", data_gen_block_for_env_wrap=gen_block(150, name="wrap_gen"))
+        return OnlineRLPipeline(list_of_block_objects=[block], eval_metric=METRIC, obj_name="online")
+
+    first = pipe()
+    out = first.learn(env=RelevantAndNoiseEnv(), store=store, progress=False)
+    assert out.env.factory is NystroemObservationWrapper
+    again = pipe()
+    out2 = again.learn(env=RelevantAndNoiseEnv(), store=store, progress=False)
+    assert statuses(again) == ["hit"]
+    assert out2.env == out.env
+    assert np.allclose(build_env(out2.env, seed=3).reset(), build_env(out.env, seed=3).reset())
+
+
+def test_rfs_on_discrete_actions_keeps_actions():
+    from stages import BaseCarOnHill
+
+    env = BaseCarOnHill(obj_name="car", verbosity=0)
+    data = gen_block(600).learn(env=env, store=False).train_data
+    out = small_rfs().learn(train_data=data, store=False)
+    assert np.array_equal(out.train_data.get_actions(), data.get_actions())
+    assert out.train_data.discrete_actions
+    assert set(out.extras["selected_state_features"]) <= {0, 1}
