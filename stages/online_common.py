@@ -100,7 +100,10 @@ def _evaluate(metric, policy, approx, regressor_type, env, name, deterministic):
     if deterministic:
         out.make_policy_deterministic()
     m = copy.deepcopy(metric)
-    mean = m.evaluate(block_res=out, env=env)
+    try:
+        mean = m.evaluate(block_res=out, env=env)
+    except StageError as exc:
+        raise StageError(f"Block '{name}': the evaluation of the policy is not finite: {exc}") from exc
     per_episode = list(m.single_episode_evals) if m.single_episode_evals is not None else [mean]
     if mean is None or not np.isfinite(mean):
         raise StageError(f"Block '{name}': the evaluation of the learnt policy is not finite ({mean!r}): learning "
