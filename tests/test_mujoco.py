@@ -167,3 +167,26 @@ def test_random_data_from_a_mujoco_env(tmp_path):
             "n_samples": Integer(hp_name="n_samples", current_actual_value=60, obj_name="ns")})
     assert np.array_equal(again.learn(env=BaseHalfCheetah(obj_name="c", horizon=HORIZON, verbosity=0),
                                       store=False).train_data.get_states(), data.get_states())
+
+
+def test_wrapped_mujoco_spec_runs_on_a_dask_worker(tmp_path):
+    """The data generation stage runs in a Dask worker process, which rebuilds the env from its spec."""
+    from arlo_dag import BaseObservationWrapper, DaskExecutor, DiscountedReward, Integer
+    from stages import DataGenerationRandomUniformPolicy
+    from stages.feature_engineering import SelectedStateFeaturesWrapper
+
+    spec = BaseHopper(obj_name="h", horizon=HORIZON, verbosity=0).to_spec().wrapped(
+        SelectedStateFeaturesWrapper, selected_state_features=[0, 3, 5])
+    assert issubclass(spec.factory, BaseObservationWrapper)
+
+    def gen():
+        return DataGenerationRandomUniformPolicy(
+            eval_metric=DiscountedReward(obj_name="dr", n_episodes=1), obj_name="gen", algo_params={
+                "n_samples": Integer(hp_name="n_samples", current_actual_value=50, obj_name="ns")})
+
+    serial = gen().learn(env=spec, store=False).train_data
+    with DaskExecutor(n_workers=1) as executor:
+        remote = gen().learn(env=spec, store=str(tmp_path), executor=executor).train_data
+    assert remote.get_states().shape == (50, 3)
+    assert np.array_equal(remote.get_states(), serial.get_states())
+    assert np.array_equal(remote.get_rewards(), serial.get_rewards())
