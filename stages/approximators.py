@@ -6,7 +6,7 @@ scikit-learn's: XGBoost warns about them and CatBoost fails.  :class:`ShapeFreeR
 
 import numpy as np
 
-__all__ = ["ShapeFreeRegressor", "approximator_spec", "FeaturesApproximator", "build_features", "BASIS_TYPES"]
+__all__ = ["ShapeFreeRegressor", "MultiOutputQRegressor", "approximator_spec", "FeaturesApproximator", "build_features", "BASIS_TYPES"]
 
 
 class ShapeFreeRegressor:
@@ -31,8 +31,52 @@ class ShapeFreeRegressor:
         return np.asarray(self.model.predict(x, **predict_params))
 
 
-def approximator_spec(approximator, params):
-    """``(class, params)`` for MushroomRL: sklearn classes as they are, others behind the adapter."""
+class MultiOutputQRegressor:
+    """One multi-output regressor for the Q-values of every action ('q_regressor' with any regressor).
+
+    MushroomRL's ``QRegressor`` calls ``model.fit(state, action, q)``, which only torch-style models
+    understand.  This adapter takes that call: the regression targets are the model's current
+    predictions for every action (zeros before the first fit), with the taken action's entry
+    replaced by ``q``; then it fits ``model_class(**params)`` on ``(state, targets)``.  The model
+    must support multi-output regression (scikit-learn's trees and forests do; XGBoost >= 2 too).
+
+    Args:
+        model_class (type): the regressor class.
+        output_shape (tuple): ``(n_actions,)``.
+        input_shape, n_actions: ignored.
+        **params: passed to ``model_class``.
+    """
+
+    def __init__(self, model_class, input_shape=None, output_shape=None, n_actions=None, **params):
+        self.model_class = model_class
+        self.params = params
+        self.n_outputs = int(np.prod(output_shape)) if output_shape is not None else int(n_actions)
+        self.model = model_class(**params)
+        self._fitted = False
+
+    def fit(self, x, action, q, **fit_params):
+        x = np.asarray(x)
+        a = np.asarray(action).reshape(len(x), -1)[:, 0].astype(int)
+        y = self.predict(x).copy() if self._fitted else np.zeros((len(x), self.n_outputs))
+        y[np.arange(len(x)), a] = np.asarray(q, dtype=float).ravel()
+        self.model.fit(x, y, **fit_params)
+        self._fitted = True
+
+    def predict(self, x, **predict_params):
+        x = np.asarray(x)
+        if not self._fitted:
+            return np.zeros((len(x), self.n_outputs))
+        return np.asarray(self.model.predict(x, **predict_params)).reshape(len(x), self.n_outputs)
+
+
+def approximator_spec(approximator, params, regressor_type="action_regressor"):
+    """``(class, params)`` for MushroomRL's ``Regressor``.
+
+    'q_regressor': :class:`MultiOutputQRegressor` around ``approximator``; otherwise scikit-learn
+    classes as they are and others behind :class:`ShapeFreeRegressor`.
+    """
+    if regressor_type == "q_regressor" and not getattr(approximator, "__module__", "").startswith("torch"):
+        return MultiOutputQRegressor, {"model_class": approximator, **params}
     if getattr(approximator, "__module__", "").startswith("sklearn"):
         return approximator, dict(params)
     return ShapeFreeRegressor, {"model_class": approximator, **params}

@@ -123,7 +123,7 @@ def _q_policy_output(name, regressor_type, policy, approximator, data, env):
     return BlockOutput(obj_name=name, train_data=data, env=env, policy=out_policy)
 
 
-@stage(version="2")
+@stage(version="3")
 def fqi_stage(params, data, env, seed):
     """Fitted Q-Iteration (MushroomRL's ``FQI``) on ``data``; returns the greedy policy.
 
@@ -139,7 +139,8 @@ def fqi_stage(params, data, env, seed):
     name = params["block_obj_name"]
     check_finite_data(data, "FQI", name)
     model_params = _model_params(params, {"policy", "approximator", "n_iterations", "n_train_samples"})
-    approx_cls, approx_params = approximator_spec(params["approximator"], model_params)
+    approx_cls, approx_params = approximator_spec(params["approximator"], model_params,
+                                                 params["block_regressor_type"])
     approx_params.update(q_approximator_params(params["block_regressor_type"], data, name))
     policy = copy.deepcopy(params["policy"])
     agent = FQI(data.info, policy, approx_cls, n_iterations=int(params["n_iterations"]),
@@ -149,7 +150,7 @@ def fqi_stage(params, data, env, seed):
     return _q_policy_output(name, params["block_regressor_type"], agent.policy, agent.approximator, data, env)
 
 
-@stage(version="1")
+@stage(version="2")
 def double_fqi_stage(params, data, env, seed):
     """Double Fitted Q-Iteration (MushroomRL's ``DoubleFQI``) on ``data``; returns the greedy policy.
 
@@ -167,7 +168,8 @@ def double_fqi_stage(params, data, env, seed):
         raise StageError(f"DoubleFQI block '{name}' needs at least 2 samples (one half per Q-function).")
     check_finite_data(data, "DoubleFQI", name)
     model_params = _model_params(params, {"policy", "approximator", "n_iterations", "n_train_samples"})
-    approx_cls, approx_params = approximator_spec(params["approximator"], model_params)
+    approx_cls, approx_params = approximator_spec(params["approximator"], model_params,
+                                                 params["block_regressor_type"])
     approx_params.update(q_approximator_params(params["block_regressor_type"], data, name))
     policy = copy.deepcopy(params["policy"])
     agent = DoubleFQI(data.info, policy, approx_cls, n_iterations=int(params["n_iterations"]),
@@ -275,7 +277,13 @@ class ModelGenerationMushroomOfflineFQI(ModelGenerationMushroomOffline):
             ``colsample_bytree`` 0.3, ``colsample_bylevel`` 0.7, ``learning_rate`` 0.08, ``verbosity`` 0,
             ``random_state`` 3, ``n_jobs`` 1.  Any scikit-learn regressor works as ``approximator``
             with its own parameters as the other entries.
-        regressor_type (str, 'action_regressor'): or 'q_regressor' (needs a multi-output regressor).
+        regressor_type (str, 'action_regressor'): one regressor per action; or 'q_regressor' (one
+            multi-output regressor for every action, see
+            :class:`stages.approximators.MultiOutputQRegressor`).
+
+    Raises:
+        ArloValueError: 'generic_regressor' or an unknown ``regressor_type``.
+        CapabilityError (at learn): Box action spaces or an online pipeline.
     """
 
     capabilities = Capabilities(online=False, offline=True, box_actions=False)
