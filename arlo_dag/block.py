@@ -95,20 +95,27 @@ class BlockOutput(AbstractUnit):
         return sum(x is not None for x in (self.train_data, self.env, self.policy, self.policy_eval))
 
     def make_policy_deterministic(self):
-        """Turn the policy deterministic (MushroomRL ``DeterministicPolicy`` on the approximator).
+        """Turn the policy deterministic, in place (see :meth:`BasePolicy.make_deterministic`).
 
-        Afterwards :class:`DiscountedReward` can evaluate it in batch.
+        Q-regressor policies become the greedy policy of their Q-function (random tie-breaking),
+        'generic_regressor' ones output their approximator's prediction.  Afterwards
+        :class:`DiscountedReward` can evaluate it in batch.
+
+        Returns:
+            BlockOutput: self.
 
         Raises:
             ArloValueError: when there is no policy or it has no approximator.
         """
-        from mushroom_rl.policy import DeterministicPolicy
-
         if self.policy is None or getattr(self.policy, "approximator", None) is None:
             raise ArloValueError(f"'{self.obj_name}': the policy has no approximator: it cannot be made deterministic.")
-        approx = self.policy.approximator
+        if hasattr(self.policy, "make_deterministic"):
+            self.policy.make_deterministic()
+            return self
+        from mushroom_rl.policy import DeterministicPolicy
+
         if not isinstance(self.policy.policy, DeterministicPolicy):
-            self.policy.policy = DeterministicPolicy(approx)
+            self.policy.policy = DeterministicPolicy(self.policy.approximator)
         return self
 
     def replace(self, **changes):

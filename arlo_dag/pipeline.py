@@ -46,6 +46,8 @@ def run_blocks(blocks, train_data=None, env=None, eval_metric=None, store=None, 
         generates = any(isinstance(b, DataGeneration) for b in blocks)
         eval_metric.check_inputs(train_data if train_data is not None or not generates else True, env_spec,
                                  what=f"run of '{getattr(owner, 'obj_name', '')}'")
+        if blocks and hasattr(eval_metric, "check_block"):
+            eval_metric.check_block(blocks[-1])
     plan = compile_plan(blocks, Source.of(train_data, env_spec), eval_metric=eval_metric)
     executor = executor or SerialExecutor(progress=progress)
     logger = getattr(owner, "logger", None)
