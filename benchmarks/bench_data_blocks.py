@@ -70,20 +70,19 @@ def bench_mepol(epochs):
     env = LQG(obj_name="lqg2", A=np.eye(2), B=np.eye(2), Q=np.eye(2), R=np.eye(2), env_noise=0.01 * np.eye(2),
               controller_noise=np.eye(2), horizon=500).to_spec()
     block = DataGenerationMEPOL(eval_metric=SomeSpecificMetric(obj_name="none"), obj_name="mepol", verbosity=0)
-    timings = {}
-    for n_epochs in (0, epochs):
-        params = block.get_params()
-        params["num_epochs"] = Integer(hp_name="num_epochs", current_actual_value=n_epochs, obj_name="e")
-        block.set_params(params)
-        start = time.perf_counter()
-        _, history = run_mepol(env, block.stage_params(), seed=0)
-        timings[n_epochs] = time.perf_counter() - start
-        if n_epochs:
-            print(f"MEPOL off-policy steps per epoch {history['off_iters']}, backtracks {history['backtracks']}",
-                  flush=True)
-    per_epoch = (timings[epochs] - timings[0]) / epochs
-    print(f"MEPOL setup (zero-mean start 100 x 5000 + two full-entropy estimates): {timings[0]:.2f} s", flush=True)
-    print(f"MEPOL: {per_epoch:.2f} s per epoch at default sizes (mean of {epochs} epochs)", flush=True)
+    params = block.get_params()
+    params["num_epochs"] = Integer(hp_name="num_epochs", current_actual_value=epochs, obj_name="e")
+    block.set_params(params)
+    start = time.perf_counter()
+    _, history = run_mepol(env, block.stage_params(), seed=0)
+    total = time.perf_counter() - start
+    print(f"MEPOL off-policy steps per epoch {history['off_iters']}, backtracks {history['backtracks']}",
+          flush=True)
+    print(f"MEPOL setup (zero-mean start 100 x 5000 + initial full entropy): {history['setup_seconds']:.2f} s; "
+          f"whole run {total:.2f} s", flush=True)
+    seconds = ", ".join(f"{x:.2f}" for x in history["epoch_seconds"])
+    print(f"MEPOL: {np.mean(history['epoch_seconds']):.2f} s per epoch at default sizes (epochs: {seconds})",
+          flush=True)
 
 
 def main():

@@ -17,6 +17,8 @@ Then a dataset of ``n_samples`` transitions is collected with the learnt (stocha
 parallel over ``n_jobs`` environments.  Box observation and action spaces only.
 """
 
+import time
+
 import numpy as np
 import scipy.special
 from joblib import Parallel, delayed
@@ -259,7 +261,7 @@ def run_mepol(env_spec, params, seed):
     """Run MEPOL; returns ``(policy_state_dict_numpy, history)``.
 
     ``history`` holds per epoch the importance-weighted entropy of the accepted policy on the
-    epoch's batch, the KL, the off-policy steps and backtracks, and the 'full' entropy
+    epoch's batch, the KL, the off-policy steps and backtracks, the seconds, and the 'full' entropy
     (``full_entropy_k`` neighbours, ``full_entropy_traj_scale * num_traj`` fresh trajectories) of the
     initial and of the final policy.
 
@@ -267,6 +269,7 @@ def run_mepol(env_spec, params, seed):
         StageError: when the entropy or KL estimate becomes NaN or infinite at the first step.
     """
     torch = _torch()
+    start = time.perf_counter()
     torch.manual_seed(seed)
     generator = torch.Generator().manual_seed(seed)
     rng = np.random.default_rng(seed)
@@ -304,9 +307,11 @@ def run_mepol(env_spec, params, seed):
         pts = pts[:, state_filter] if state_filter is not None else pts
         return knn_entropy(pts, int(params["block_full_entropy_k"]), eps)
 
-    history = {"entropy": [], "kl": [], "off_iters": [], "backtracks": [],
+    history = {"entropy": [], "kl": [], "off_iters": [], "backtracks": [], "epoch_seconds": [],
                "initial_full_entropy": full_entropy(behavioral)}
+    setup_seconds = time.perf_counter() - start
     for epoch in range(int(params["num_epochs"])):
+        epoch_start = time.perf_counter()
         particles = Particles(behavioral, *collect_particles(envs, behavioral, traj_len, low, high, generator),
                               state_filter, k)
         last_valid.load_state_dict(behavioral.state_dict())
@@ -355,7 +360,9 @@ def run_mepol(env_spec, params, seed):
         history["kl"].append(accepted_kl)
         history["off_iters"].append(off_iters)
         history["backtracks"].append(backtracks)
+        history["epoch_seconds"].append(time.perf_counter() - epoch_start)
     history["final_full_entropy"] = full_entropy(behavioral)
+    history["setup_seconds"] = setup_seconds  # zero-mean start and the initial full entropy
     state = {key: v.detach().numpy().copy() for key, v in behavioral.state_dict().items()}
     return state, history
 
