@@ -199,3 +199,19 @@ def test_lspi_unknown_basis_refused(car):
     block.set_params(params)
     with pytest.raises(ArloValueError, match="basis"):
         block.learn(train_data=data, store=False)
+
+
+def test_offline_pipeline_example_runs():
+    import importlib.util
+    from pathlib import Path
+
+    from arlo_dag import OfflineRLPipeline
+
+    path = Path(__file__).resolve().parent.parent / "pipelines" / "offline_double_fqi.py"
+    spec = importlib.util.spec_from_file_location("offline_double_fqi_example", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    assert isinstance(module.pipeline, OfflineRLPipeline) and module.train_data is None
+    module.pipeline.list_of_block_objects[0].algo_params["n_samples"].current_actual_value = 1500
+    out = module.pipeline.learn(env=module.env, train_data=module.train_data, store=False, progress=False)
+    assert np.isfinite(out.policy_eval["eval_mean"]) and len(out.policy_eval["per_episode"]) == 50
