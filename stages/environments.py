@@ -206,6 +206,28 @@ class BaseInvertedPendulum(_MushroomEnvironment, InvertedPendulum):
         return InvertedPendulum.render(self)
 
 
+_FACTORS = {}
+
+
+def _covariance_factor(cov):
+    """A matrix L with L @ L.T == cov (cached by content; works for singular covariances too)."""
+    key = (cov.shape, cov.tobytes())
+    factor = _FACTORS.get(key)
+    if factor is None:
+        vals, vecs = np.linalg.eigh(cov)
+        factor = vecs * np.sqrt(np.clip(vals, 0.0, None))
+        if len(_FACTORS) > 256:
+            _FACTORS.clear()
+        _FACTORS[key] = factor
+    return factor
+
+
+def _gaussian(rng, cov):
+    """One draw of N(0, cov): a standard normal vector through the cached factor of ``cov``
+    (``multivariate_normal`` recomputes an SVD on every call, which dominated LQG's step time)."""
+    return _covariance_factor(cov) @ rng.standard_normal(cov.shape[0])
+
+
 def _as_matrix(value, name):
     arr = np.atleast_2d(np.asarray(value, dtype=float))
     if not np.all(np.isfinite(arr)):
@@ -259,8 +281,8 @@ class LQG(BaseEnvironment):
     def step(self, action):
         u = np.clip(np.ravel(np.atleast_1d(action)).astype(float), -self.max_action, self.max_action)
         if self.is_eval_phase:
-            u = u + self.local_prng.multivariate_normal(np.zeros(self.du), self.controller_noise)
-        noise = self.local_prng.multivariate_normal(np.zeros(self.ds), self.env_noise)
+            u = u + _gaussian(self.local_prng, self.controller_noise)
+        noise = _gaussian(self.local_prng, self.env_noise)
         s = self._state
         cost = float(s @ self.Q @ s + u @ self.R @ u)
         self._state = np.clip(self.A @ s + self.B @ u + noise, -self.max_pos, self.max_pos)
