@@ -10,7 +10,7 @@ steps with one fit per step; PPO: 10,000 steps, one fit per 1,000 steps (10 poli
 
 ``lqg``: GPOMDP, PPO, SAC and DDPG on the LQG of §20.10 (A = I2, B = [[1,0,0],[0,0,1]],
 Q = 0.7 I2, R = 0.3 I3, max_pos = max_action = 3.5, env_noise = 0.1 I2, horizon 15, gamma 0.9),
-each given about ``budget`` seconds (default 140, so the four fit in 10 minutes): epochs are
+each given about ``budget`` seconds (default 100, so the four fit in 7 minutes here): epochs are
 added until the budget is spent.  Every epoch is evaluated by DiscountedReward over 100 batch
 episodes (the same seeds throughout); the best epoch is reported beside the return of
 ``LQG.get_optimal_K()`` on the same 100 episodes.
@@ -59,7 +59,7 @@ def speed():
 def arlo_lqg():
     return stages.LQG(obj_name="lqg", A=np.eye(2), B=np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]),
                       Q=0.7 * np.eye(2), R=0.3 * np.eye(3), max_pos=3.5, max_action=3.5, env_noise=0.1 * np.eye(2),
-                      horizon=15, gamma=0.9, verbosity=0)
+                      controller_noise=0.1 * np.eye(3), horizon=15, gamma=0.9, verbosity=0)
 
 
 class _Linear:
@@ -120,6 +120,6 @@ def lqg(budget):
 if __name__ == "__main__":
     parser = argparse.ArgumentParser()
     parser.add_argument("what", choices=["speed", "lqg"])
-    parser.add_argument("--budget", type=float, default=140.0)
+    parser.add_argument("--budget", type=float, default=100.0)
     args = parser.parse_args()
     speed() if args.what == "speed" else lqg(args.budget)
