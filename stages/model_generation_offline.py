@@ -87,6 +87,10 @@ class ModelGenerationMushroomOffline(ModelGeneration):
         super().check_inputs(train_data, env)
         self._check_regressor_type()
 
+    def _hp(self, cls, name, value, **kw):
+        """A default hyper-parameter ``cls`` named ``name`` with ``value``, owned by this block."""
+        return cls(hp_name=name, current_actual_value=value, obj_name=f"{name}_{self.obj_name}", **kw)
+
     def get_params(self):
         return {**super().get_params(), "n_train_samples": copy.deepcopy(self.n_train_samples)}
 
@@ -123,6 +127,28 @@ def _q_policy_output(name, regressor_type, policy, approximator, data, env):
     return BlockOutput(obj_name=name, train_data=data, env=env, policy=out_policy)
 
 
+def _fit_fitted_q(agent_cls, algo, params, data, env):
+    """Fit MushroomRL's ``agent_cls`` (``FQI`` or ``DoubleFQI``, named ``algo`` in errors) on ``data``.
+
+    The shared body of :func:`fqi_stage` and :func:`double_fqi_stage` (after seeding).
+
+    Raises:
+        StageError: NaN/inf in the data or in the learnt Q-function.
+    """
+    name = params["block_obj_name"]
+    check_finite_data(data, algo, name)
+    model_params = _model_params(params, {"policy", "approximator", "n_iterations", "n_train_samples"})
+    approx_cls, approx_params = approximator_spec(params["approximator"], model_params,
+                                                 params["block_regressor_type"])
+    approx_params.update(q_approximator_params(params["block_regressor_type"], data, name))
+    policy = copy.deepcopy(params["policy"])
+    agent = agent_cls(data.info, policy, approx_cls, n_iterations=int(params["n_iterations"]),
+                      approximator_params=dict(approx_params), quiet=True)
+    agent.fit(data.dataset)
+    check_finite_q(agent.approximator, data.get_states(), algo, name)
+    return _q_policy_output(name, params["block_regressor_type"], agent.policy, agent.approximator, data, env)
+
+
 @stage(version="3")
 def fqi_stage(params, data, env, seed):
     """Fitted Q-Iteration (MushroomRL's ``FQI``) on ``data``; returns the greedy policy.
@@ -136,18 +162,7 @@ def fqi_stage(params, data, env, seed):
     from mushroom_rl.algorithms.value import FQI
 
     seed_global_generators(seed)
-    name = params["block_obj_name"]
-    check_finite_data(data, "FQI", name)
-    model_params = _model_params(params, {"policy", "approximator", "n_iterations", "n_train_samples"})
-    approx_cls, approx_params = approximator_spec(params["approximator"], model_params,
-                                                 params["block_regressor_type"])
-    approx_params.update(q_approximator_params(params["block_regressor_type"], data, name))
-    policy = copy.deepcopy(params["policy"])
-    agent = FQI(data.info, policy, approx_cls, n_iterations=int(params["n_iterations"]),
-                approximator_params=approx_params, quiet=True)
-    agent.fit(data.dataset)
-    check_finite_q(agent.approximator, data.get_states(), "FQI", name)
-    return _q_policy_output(name, params["block_regressor_type"], agent.policy, agent.approximator, data, env)
+    return _fit_fitted_q(FQI, "FQI", params, data, env)
 
 
 @stage(version="2")
@@ -166,17 +181,7 @@ def double_fqi_stage(params, data, env, seed):
     name = params["block_obj_name"]
     if len(data) < 2:
         raise StageError(f"DoubleFQI block '{name}' needs at least 2 samples (one half per Q-function).")
-    check_finite_data(data, "DoubleFQI", name)
-    model_params = _model_params(params, {"policy", "approximator", "n_iterations", "n_train_samples"})
-    approx_cls, approx_params = approximator_spec(params["approximator"], model_params,
-                                                 params["block_regressor_type"])
-    approx_params.update(q_approximator_params(params["block_regressor_type"], data, name))
-    policy = copy.deepcopy(params["policy"])
-    agent = DoubleFQI(data.info, policy, approx_cls, n_iterations=int(params["n_iterations"]),
-                      approximator_params=dict(approx_params), quiet=True)
-    agent.fit(data.dataset)
-    check_finite_q(agent.approximator, data.get_states(), "DoubleFQI", name)
-    return _q_policy_output(name, params["block_regressor_type"], agent.policy, agent.approximator, data, env)
+    return _fit_fitted_q(DoubleFQI, "DoubleFQI", params, data, env)
 
 
 def lspi_features(params, data):
@@ -290,10 +295,7 @@ class ModelGenerationMushroomOfflineFQI(ModelGenerationMushroomOffline):
     stage_function = staticmethod(fqi_stage)
 
     def default_algo_params(self):
-        n = self.obj_name
-
-        def hp(cls, name, value, **kw):
-            return cls(hp_name=name, current_actual_value=value, obj_name=f"{name}_{n}", **kw)
+        hp = self._hp
 
         return {
             "policy": hp(Categorical, "policy", EpsGreedy(epsilon=Parameter(value=0))),
@@ -354,10 +356,7 @@ class ModelGenerationMushroomOfflineLSPI(ModelGenerationMushroomOffline):
     stage_function = staticmethod(lspi_stage)
 
     def default_algo_params(self):
-        n = self.obj_name
-
-        def hp(cls, name, value, **kw):
-            return cls(hp_name=name, current_actual_value=value, obj_name=f"{name}_{n}", **kw)
+        hp = self._hp
 
         return {
             "policy": hp(Categorical, "policy", EpsGreedy(epsilon=Parameter(value=0))),
