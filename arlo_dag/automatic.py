@@ -140,7 +140,19 @@ def _run_tuners(owner, tuners, train_data, env, store, executor, prepare):
     return best, best_eval, best_name
 
 
-class _AutoBlockMixin:
+class _TunersOwnerMixin:
+    """The parts every automatic block (AutoModelGeneration, AutoFeatureEngineering, AutoRLPipeline) shares."""
+
+    def update_verbosity(self, new_verbosity):
+        super().update_verbosity(new_verbosity)
+        for tuner in (getattr(self, "tuner_blocks_dict", None) or {}).values():
+            tuner.update_verbosity(new_verbosity)
+
+    def analyse(self):
+        raise NotImplementedError("analyse() is not implemented in the reference either.")
+
+
+class _AutoBlockMixin(_TunersOwnerMixin):
     """The parts AutoModelGeneration and AutoFeatureEngineering share."""
 
     is_parametrised = False
@@ -171,14 +183,6 @@ class _AutoBlockMixin:
     def stage_settings(self):
         return {**super().stage_settings(), "block_tuner_blocks_dict": self.tuner_blocks_dict,
                 "block_auto_class": type(self), "block_auto_metric": self.eval_metric}
-
-    def update_verbosity(self, new_verbosity):
-        super().update_verbosity(new_verbosity)
-        for tuner in (getattr(self, "tuner_blocks_dict", None) or {}).values():
-            tuner.update_verbosity(new_verbosity)
-
-    def analyse(self):
-        raise NotImplementedError("analyse() is not implemented in the reference either.")
 
     def learn(self, train_data=None, env=None, *, store=None, executor=None, progress=False):
         """Tune every fitting tuner, relearn the best block on ``train_data`` / ``env`` and return its output.
@@ -332,7 +336,7 @@ AutoModelGeneration.stage_function = staticmethod(auto_block_stage)
 AutoFeatureEngineering.stage_function = staticmethod(auto_block_stage)
 
 
-class AutoRLPipeline(Block):
+class AutoRLPipeline(_TunersOwnerMixin, Block):
     """Jointly tune several pipelines and pick the best (§9.1).
 
     Args:
@@ -421,14 +425,6 @@ class AutoRLPipeline(Block):
         self._check_structure()
         self.tuner_blocks_dict_upon_instantiation = copy.deepcopy(self.tuner_blocks_dict)
         return True
-
-    def update_verbosity(self, new_verbosity):
-        super().update_verbosity(new_verbosity)
-        for tuner in (getattr(self, "tuner_blocks_dict", None) or {}).values():
-            tuner.update_verbosity(new_verbosity)
-
-    def analyse(self):
-        raise NotImplementedError("analyse() is not implemented in the reference either.")
 
     def learn(self, train_data=None, env=None, *, store=None, executor=None, progress=False):
         """Tune each pipeline of this task type, relearn the best on the original input, return its output.
