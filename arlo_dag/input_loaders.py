@@ -141,17 +141,21 @@ class LoadUniformSubSampleWithReplacement(InputLoader):
         return [self._subsample(train_data, self.single_split_length, rng) for _ in range(n)], None
 
 
-class LoadUniformSubSampleWithReplacementAndEnv(LoadUniformSubSampleWithReplacement):
-    """:class:`LoadUniformSubSampleWithReplacement` plus the environment (§23.5)."""
-
-    returns_dataset = True
-    returns_env = True
+class _AndEnvMixin:
+    """The "...AndEnv" loaders: their dataset loader's datasets, each paired with the environment."""
 
     def get_input(self, blocks, n_inputs_to_load, train_data=None, env=None, seed=None):
         """Returns ``(datasets, envs)``.  Raises ArloValueError when ``train_data`` or ``env`` is None."""
         spec = self._check_env(env)
         datasets, _ = super().get_input(blocks, n_inputs_to_load, train_data=train_data, seed=seed)
         return datasets, [spec] * len(datasets)
+
+
+class LoadUniformSubSampleWithReplacementAndEnv(_AndEnvMixin, LoadUniformSubSampleWithReplacement):
+    """:class:`LoadUniformSubSampleWithReplacement` plus the environment (§23.5)."""
+
+    returns_dataset = True
+    returns_env = True
 
 
 def _n_train_samples_of(block, loader_name):
@@ -200,13 +204,8 @@ class LoadDifferentSizeForEachBlock(InputLoader):
         return [self._subsample(train_data, s, rng) for s in sizes], None
 
 
-class LoadDifferentSizeForEachBlockAndEnv(LoadDifferentSizeForEachBlock):
+class LoadDifferentSizeForEachBlockAndEnv(_AndEnvMixin, LoadDifferentSizeForEachBlock):
     """:class:`LoadDifferentSizeForEachBlock` plus the environment (§23.7)."""
 
     returns_dataset = True
     returns_env = True
-
-    def get_input(self, blocks, n_inputs_to_load, train_data=None, env=None, seed=None):
-        spec = self._check_env(env)
-        datasets, _ = super().get_input(blocks, n_inputs_to_load, train_data=train_data, seed=seed)
-        return datasets, [spec] * len(datasets)
