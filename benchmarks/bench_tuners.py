@@ -18,24 +18,31 @@ from arlo_dag import (BlockOutput, Capabilities, DaskExecutor, LoadSameEnv, Mode
 from pipelines.tune_problems import car_on_hill_env, car_on_hill_metric, tunable_offline_pipeline  # noqa: E402
 
 
-def _tuner(tmp, name, n_trials, metric=None, block=None, loader=None):
+def _tuner(tmp, name, n_trials, metric=None, block=None, loader=None, sizes=None):
     metric = metric or car_on_hill_metric(5)
-    block = block or tunable_offline_pipeline(metric, n_samples=1500, n_iterations=(8, 6, 10),
-                                              n_estimators=(10, 8, 12))
+    sizes = sizes or {"n_samples": 1500, "n_iterations": (8, 6, 10), "n_estimators": (10, 8, 12)}
+    block = block or tunable_offline_pipeline(metric, **sizes)
     return TunerOptuna(block_to_opt=block, eval_metric=metric, input_loader=loader or LoadSameEnv("e"),
                        obj_name=name, n_trials=n_trials, n_holdout_seeds=0, run_dir=os.path.join(tmp, name),
                        verbosity=0, progress=False, create_heatmap=False)
 
 
+# trials of about 2-3 s each, so that scheduling is small beside the work
+SPEED_SIZES = {"n_samples": 3000, "n_iterations": (15, 12, 18), "n_estimators": (30, 25, 35)}
+
+
 def trials_per_minute(tmp, n_trials):
+    """The same study (same sampler seed) on 1 then 2 workers, each with its own store whose data
+    generation stage is warmed first, so both time the FQI trials only."""
     out = {}
     for workers in (1, 2):
         with DaskExecutor(n_workers=workers) as ex:
             ex.client.wait_for_workers(workers)
-            tuner = _tuner(tmp, f"speed{workers}", n_trials)
-            # warm the data stage so both runs time the FQI trials only
+            tuner = _tuner(tmp, f"speed{workers}", n_trials, sizes=SPEED_SIZES)
+            store = os.path.join(tmp, f"store{workers}")
+            tuner.block_to_opt.list_of_block_objects[0].learn(env=car_on_hill_env(), store=store)
             t0 = time.perf_counter()
-            tuner.tune(env=car_on_hill_env(), executor=ex, store=os.path.join(tmp, f"store{workers}"))
+            tuner.tune(env=car_on_hill_env(), executor=ex, store=store)
             out[workers] = 60 * n_trials / (time.perf_counter() - t0)
     return out
 
