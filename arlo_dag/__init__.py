@@ -5,23 +5,43 @@ pipelines, metrics) and the engine (stores, executors, plans).  Concrete blocks 
 live in the ``stages`` package.
 """
 
+from . import automatic, input_loaders, metrics, tuners
+from .automatic import *  # noqa: F401,F403
 from .block import Block, BlockOutput, Capabilities, stage
 from .cache import DEFAULT_CACHE_DIR, Store
 from .dag import Plan, Source, StageNode, compile_plan
 from .dataset import BaseDataSet, TabularDataSet, read_parquet, write_parquet
-from .environment import (BaseActionWrapper, BaseEnvironment, BaseObservationWrapper, BaseRewardWrapper,
-                          BaseWrapper, Box, Discrete, EnvSpec, as_env_spec, build_env)
-from .errors import (ArloError, ArloTypeError, ArloValueError, CacheError, CapabilityError, DataSetError,
-                     HyperParameterError, PipelineConsistencyError, PipelineFileError, SchedulerUnreachableError,
-                     StageError)
+from .environment import (
+                          BaseActionWrapper,
+                          BaseEnvironment,
+                          BaseObservationWrapper,
+                          BaseRewardWrapper,
+                          BaseWrapper,
+                          Box,
+                          Discrete,
+                          EnvSpec,
+                          as_env_spec,
+                          build_env,
+)
+from .errors import (
+                          ArloError,
+                          ArloTypeError,
+                          ArloValueError,
+                          CacheError,
+                          CapabilityError,
+                          DataSetError,
+                          HyperParameterError,
+                          PipelineConsistencyError,
+                          PipelineFileError,
+                          SchedulerUnreachableError,
+                          StageError,
+)
 from .executor import DaskExecutor, RunResult, SerialExecutor, StageRecord, make_executor
 from .hashing import Unhashable, hash_value
 from .hyperparameter import Categorical, HyperParameter, Integer, Numerical, Real
+from .input_loaders import *  # noqa: F401,F403
 from .kinds import DataGeneration, DataPreparation, FeatureEngineering, ModelGeneration
 from .logger import Logger
-from . import automatic, input_loaders, metrics, tuners
-from .automatic import *  # noqa: F401,F403
-from .input_loaders import *  # noqa: F401,F403
 from .metrics import *  # noqa: F401,F403
 from .pipeline import OfflineRLPipeline, OnlineRLPipeline, RLPipeline
 from .policy import BasePolicy

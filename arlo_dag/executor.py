@@ -208,9 +208,9 @@ class DaskExecutor:
     @property
     def client(self):
         if self._client is None:
-            from distributed import Client, LocalCluster
-
             import os
+
+            from distributed import Client, LocalCluster
 
             n = self._n_workers or os.cpu_count() or 1
             self._cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,

@@ -46,7 +46,7 @@ def callable_identity(obj):
         elif isinstance(obj, type) or callable(obj):
             src = ""  # a compiled extension class or builtin: its name identifies it
         else:
-            raise Unhashable(f"no source for {name}")
+            raise Unhashable(f"no source for {name}") from None
     return name, hashlib.sha256(src.encode()).hexdigest()
 
 

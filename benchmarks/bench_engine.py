@@ -11,6 +11,8 @@ import sys
 import tempfile
 import time
 
+import numpy as np
+
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 from arlo_dag import BlockOutput, Capabilities, DataPreparation, Store, stage  # noqa: E402
@@ -74,26 +76,33 @@ def main():
         print(per_stage_overhead(env, n, store))
 
 
-def per_stage_overhead(env, n, store):
-    """Per-stage overhead: a 1-second stage on the default dataset, run through the engine (miss, then hit)."""
+def per_stage_overhead(env, n, store, repeats=5):
+    """Per-stage overhead: a 1-second stage on the default dataset, run through the engine.
+
+    Each repeat declares a new ``stage_version`` (so it is a miss and writes its dataset), then
+    runs again (a hit).  The median of the repeats is reported.
+    """
     from arlo_dag import OfflineRLPipeline, SomeSpecificMetric
 
     ph = SomeSpecificMetric(obj_name="none")
     gen = build_pipeline(n_samples=n).list_of_block_objects[0]
     gen.set_metric(ph)
-    lines = []
-    for attempt in ("miss", "hit"):
-        pipe = OfflineRLPipeline([gen, DataPreparationSleep(eval_metric=ph, obj_name="sleep")], eval_metric=ph,
-                                 obj_name="overhead")
-        pipe.learn(env=env, store=store, progress=False)
-        rec = pipe.last_run.records[1]
-        assert rec.status == attempt, (rec.status, attempt)
-        if attempt == "miss":
-            lines.append(f"1-second stage through the engine (miss: hash + run + write {n} samples): "
-                         f"{rec.seconds:.3f} s -> overhead {(rec.seconds - 1.0) * 100:.1f} % (target < 5 %)")
-        else:
-            lines.append(f"same stage served from the store (hit): {rec.seconds * 1000:.1f} ms")
-    return "\n".join(lines)
+    misses, hits = [], []
+    for repeat in range(repeats):
+        version = f"bench-{repeat}-{time.time_ns()}"
+        for attempt, sink in (("miss", misses), ("hit", hits)):
+            sleeper = DataPreparationSleep(eval_metric=ph, obj_name="sleep")
+            sleeper.stage_version = version
+            pipe = OfflineRLPipeline([gen, sleeper], eval_metric=ph, obj_name="overhead")
+            pipe.learn(env=env, store=store, progress=False)
+            rec = pipe.last_run.records[1]
+            assert rec.status == attempt, (rec.status, attempt)
+            sink.append(rec.seconds)
+    miss, hit = float(np.median(misses)), float(np.median(hits))
+    return (f"1-second stage through the engine (miss: look-up + run + write {n} samples), median of {repeats}: "
+            f"{miss:.3f} s -> overhead {(miss - 1.0) * 100:.1f} % (target < 5 %; runs: "
+            + ", ".join(f"{m:.3f}" for m in misses) + ")\n"
+            f"same stage served from the store (hit), median: {hit * 1000:.1f} ms")
 
 
 if __name__ == "__main__":

@@ -13,8 +13,17 @@ import time
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from arlo_dag import (BlockOutput, Capabilities, DaskExecutor, LoadSameEnv, ModelGeneration, Real,  # noqa: E402
-                      SomeSpecificMetric, TunerOptuna, stage)
+from arlo_dag import (  # noqa: E402
+    BlockOutput,
+    Capabilities,
+    DaskExecutor,
+    LoadSameEnv,
+    ModelGeneration,
+    Real,
+    SomeSpecificMetric,
+    TunerOptuna,
+    stage,
+)
 from pipelines.tune_problems import car_on_hill_env, car_on_hill_metric, tunable_offline_pipeline  # noqa: E402
 
 

@@ -14,8 +14,13 @@ from mushroom_rl.utils.parameters import Parameter
 from sklearn.ensemble import ExtraTreesRegressor
 
 from arlo_dag import Categorical, DiscountedReward, Integer, OfflineRLPipeline
-from stages import (BaseCarOnHill, DataGenerationRandomUniformPolicy, DataPreparationIdentity,
-                    FeatureEngineeringIdentity, ModelGenerationMushroomOfflineFQI)
+from stages import (
+    BaseCarOnHill,
+    DataGenerationRandomUniformPolicy,
+    DataPreparationIdentity,
+    FeatureEngineeringIdentity,
+    ModelGenerationMushroomOfflineFQI,
+)
 
 
 def extra_trees_fqi_params(n_iterations=20, n_estimators=50):

@@ -1,8 +1,17 @@
 """The block library of arlo_dag: environments and data generation, data preparation, feature
 engineering and model generation blocks, importable by their reference names."""
 
-from . import (data_generation, data_preparation, environments, feature_engineering, mepol,
-               model_generation_offline, model_generation_online, mujoco, networks)
+from . import (
+               data_generation,
+               data_preparation,
+               environments,
+               feature_engineering,
+               mepol,
+               model_generation_offline,
+               model_generation_online,
+               mujoco,
+               networks,
+)
 from .data_generation import *  # noqa: F401,F403
 from .data_preparation import *  # noqa: F401,F403
 from .environments import *  # noqa: F401,F403

@@ -7,7 +7,7 @@ from mushroom_rl.policy import EpsGreedy
 from mushroom_rl.utils.parameters import Parameter
 from xgboost import XGBRegressor
 
-from arlo_dag import (BasePolicy, BlockOutput, Capabilities, Categorical, Integer, ModelGeneration, Real, stage)
+from arlo_dag import BasePolicy, BlockOutput, Capabilities, Categorical, Integer, ModelGeneration, Real, stage
 from arlo_dag.errors import ArloTypeError, ArloValueError, StageError
 
 from .approximators import BASIS_TYPES, FeaturesApproximator, approximator_spec, build_features

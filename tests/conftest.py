@@ -16,11 +16,14 @@ def store(tmp_path):
 
 def make_small_offline_pipeline(n_samples=300, n_estimators=5, n_iterations=3, n_episodes=3, name="pipe"):
     """CarOnHill → random data → identities → FQI (small extra-trees) → DiscountedReward."""
-    from sklearn.ensemble import ExtraTreesRegressor
 
-    from arlo_dag import Categorical, DiscountedReward, Integer, OfflineRLPipeline
-    from stages import (DataGenerationRandomUniformPolicy, DataPreparationIdentity, FeatureEngineeringIdentity,
-                        ModelGenerationMushroomOfflineFQI)
+    from arlo_dag import DiscountedReward, Integer, OfflineRLPipeline
+    from stages import (
+        DataGenerationRandomUniformPolicy,
+        DataPreparationIdentity,
+        FeatureEngineeringIdentity,
+        ModelGenerationMushroomOfflineFQI,
+    )
 
     metric = DiscountedReward(obj_name="dr", n_episodes=n_episodes, batch=True)
     gen = DataGenerationRandomUniformPolicy(

@@ -2,10 +2,24 @@
 
 import pytest
 
-from arlo_dag import (ArloValueError, AutoFeatureEngineering, AutoModelGeneration, AutoRLPipeline, BlockOutput,
-                      Capabilities, FeatureEngineering, LoadSameEnv, LoadSameTrainData,
-                      LoadUniformSubSampleWithReplacementAndEnv, PipelineConsistencyError, Real, SerialExecutor,
-                      TunerOptuna, automatic_model_generation_default, stage)
+from arlo_dag import (
+    ArloValueError,
+    AutoFeatureEngineering,
+    AutoModelGeneration,
+    AutoRLPipeline,
+    BlockOutput,
+    Capabilities,
+    FeatureEngineering,
+    LoadSameEnv,
+    LoadSameTrainData,
+    LoadUniformSubSampleWithReplacementAndEnv,
+    PipelineConsistencyError,
+    Real,
+    SerialExecutor,
+    TunerOptuna,
+    automatic_model_generation_default,
+    stage,
+)
 from arlo_dag.kinds import ModelGeneration
 from pipelines.tune_problems import car_on_hill_env, car_on_hill_metric, tunable_fqi, tunable_offline_pipeline
 

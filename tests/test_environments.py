@@ -11,10 +11,28 @@ import cloudpickle
 import numpy as np
 import pytest
 
-from arlo_dag import (ArloTypeError, ArloValueError, BaseEnvironment, Box, Discrete, DiscountedReward, EnvSpec,
-                      Integer, OfflineRLPipeline, as_env_spec, build_env)
-from stages import (LQG, BaseCarOnHill, BaseCartPole, BaseGridWorld, BaseInvertedPendulum,
-                    DataGenerationRandomUniformPolicy, ModelGenerationMushroomOfflineFQI)
+from arlo_dag import (
+    ArloTypeError,
+    ArloValueError,
+    BaseEnvironment,
+    Box,
+    DiscountedReward,
+    Discrete,
+    EnvSpec,
+    Integer,
+    OfflineRLPipeline,
+    as_env_spec,
+    build_env,
+)
+from stages import (
+    LQG,
+    BaseCarOnHill,
+    BaseCartPole,
+    BaseGridWorld,
+    BaseInvertedPendulum,
+    DataGenerationRandomUniformPolicy,
+    ModelGenerationMushroomOfflineFQI,
+)
 from tests.conftest import small_fqi_params
 
 MAKERS = {

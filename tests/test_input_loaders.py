@@ -4,9 +4,17 @@ import os
 
 import pytest
 
-from arlo_dag import (ArloValueError, LoadDifferentSizeForEachBlock, LoadDifferentSizeForEachBlockAndEnv,
-                      LoadSameEnv, LoadSameTrainData, LoadUniformSubSampleWithReplacement,
-                      LoadUniformSubSampleWithReplacementAndEnv, SerialExecutor, TunerOptuna)
+from arlo_dag import (
+    ArloValueError,
+    LoadDifferentSizeForEachBlock,
+    LoadDifferentSizeForEachBlockAndEnv,
+    LoadSameEnv,
+    LoadSameTrainData,
+    LoadUniformSubSampleWithReplacement,
+    LoadUniformSubSampleWithReplacementAndEnv,
+    SerialExecutor,
+    TunerOptuna,
+)
 from arlo_dag.environment import EnvSpec
 from pipelines.tune_problems import car_on_hill_env, car_on_hill_metric, tunable_fqi, tunable_offline_pipeline
 

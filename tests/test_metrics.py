@@ -5,11 +5,24 @@ import numpy as np
 import pytest
 from sklearn.ensemble import ExtraTreesRegressor
 
-from arlo_dag import (ArloValueError, BaseEnvironment, BasePolicy, BlockOutput, Box, Categorical, DiscountedReward,
-                      Discrete, Integer, ModelGeneration, OfflineRLPipeline, SomeSpecificMetric, TDError,
-                      TimeSeriesRollingAverageDiscountedReward)
+from arlo_dag import (
+    ArloValueError,
+    BaseEnvironment,
+    BasePolicy,
+    BlockOutput,
+    Box,
+    Categorical,
+    DiscountedReward,
+    Discrete,
+    Integer,
+    ModelGeneration,
+    OfflineRLPipeline,
+    SomeSpecificMetric,
+    TDError,
+    TimeSeriesRollingAverageDiscountedReward,
+)
 from arlo_dag.metrics import BatchEvaluationWarning
-from stages import (LQG, BaseCarOnHill, DataGenerationRandomUniformPolicy, ModelGenerationMushroomOfflineFQI)
+from stages import LQG, BaseCarOnHill, DataGenerationRandomUniformPolicy, ModelGenerationMushroomOfflineFQI
 
 
 class RandomStartCarOnHill(BaseCarOnHill):

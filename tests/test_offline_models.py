@@ -7,11 +7,26 @@ import numpy as np
 import pytest
 from sklearn.ensemble import ExtraTreesRegressor
 
-from arlo_dag import (ArloValueError, BasePolicy, BlockOutput, CapabilityError, Categorical, DiscountedReward,
-                      Integer, SomeSpecificMetric, StageError)
+from arlo_dag import (
+    ArloValueError,
+    BasePolicy,
+    BlockOutput,
+    CapabilityError,
+    Categorical,
+    DiscountedReward,
+    Integer,
+    SomeSpecificMetric,
+    StageError,
+)
 from arlo_dag.policy import GreedyQPolicy
-from stages import (LQG, BaseCarOnHill, DataGenerationRandomUniformPolicy, ModelGenerationMushroomOfflineDoubleFQI,
-                    ModelGenerationMushroomOfflineFQI, ModelGenerationMushroomOfflineLSPI)
+from stages import (
+    LQG,
+    BaseCarOnHill,
+    DataGenerationRandomUniformPolicy,
+    ModelGenerationMushroomOfflineDoubleFQI,
+    ModelGenerationMushroomOfflineFQI,
+    ModelGenerationMushroomOfflineLSPI,
+)
 
 
 class RandomStartCarOnHill(BaseCarOnHill):

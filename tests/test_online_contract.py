@@ -13,8 +13,17 @@ import pytest
 import torch
 
 import stages
-from arlo_dag import (ArloValueError, BaseEnvironment, Box, CapabilityError, Discrete, DiscountedReward,
-                      OnlineRLPipeline, StageError, load)
+from arlo_dag import (
+    ArloValueError,
+    BaseEnvironment,
+    Box,
+    CapabilityError,
+    DiscountedReward,
+    Discrete,
+    OnlineRLPipeline,
+    StageError,
+    load,
+)
 from arlo_dag.metrics import SomeSpecificMetric
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))

@@ -3,10 +3,25 @@
 import numpy as np
 import pytest
 
-from arlo_dag import (ArloTypeError, CapabilityError, DiscountedReward, Integer, OfflineRLPipeline, OnlineRLPipeline,
-                      PipelineConsistencyError, Real, SomeSpecificMetric)
-from stages import (LQG, BaseCarOnHill, DataGenerationRandomUniformPolicy, DataPreparationIdentity,
-                    FeatureEngineeringIdentity, ModelGenerationMushroomOfflineFQI)
+from arlo_dag import (
+    ArloTypeError,
+    CapabilityError,
+    DiscountedReward,
+    Integer,
+    OfflineRLPipeline,
+    OnlineRLPipeline,
+    PipelineConsistencyError,
+    Real,
+    SomeSpecificMetric,
+)
+from stages import (
+    LQG,
+    BaseCarOnHill,
+    DataGenerationRandomUniformPolicy,
+    DataPreparationIdentity,
+    FeatureEngineeringIdentity,
+    ModelGenerationMushroomOfflineFQI,
+)
 from tests.conftest import make_small_offline_pipeline, small_fqi_params
 
 M = DiscountedReward(obj_name="dr", n_episodes=2, batch=True)

@@ -4,7 +4,6 @@ Trials are tasks on the executor (Dask when given a :class:`~arlo_dag.executor.D
 learns through the shared store, so stages a trial did not change are cache hits.
 """
 
-from . import base, genetic, heatmap, optuna_tuner, trials
 from .base import DEFAULT_RUNS_DIR, Tuner
 from .cli import find_tuners, tune_from_namespace
 from .genetic import TUNING_MODES, TunerGenetic

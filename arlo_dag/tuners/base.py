@@ -24,7 +24,6 @@ from abc import ABC, abstractmethod
 import cloudpickle
 import numpy as np
 
-from ..block import Block
 from ..errors import ArloTypeError, ArloValueError, HyperParameterError
 from ..input_loaders import InputLoader
 from ..kinds import FeatureEngineering, ModelGeneration
