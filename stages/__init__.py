@@ -22,6 +22,12 @@ from .model_generation_online import *  # noqa: F401,F403
 from .mujoco import *  # noqa: F401,F403
 from .networks import *  # noqa: F401,F403
 
+# The metrics live in arlo_dag.metrics; issues 2 and 5 name them as importable from ``stages`` too.
+from arlo_dag.metrics import (DiscountedReward, SomeSpecificMetric, TDError,  # noqa: F401
+                              TimeSeriesRollingAverageDiscountedReward)
+
+_METRICS = ["DiscountedReward", "SomeSpecificMetric", "TDError", "TimeSeriesRollingAverageDiscountedReward"]
+
 __all__ = [*environments.__all__, *mujoco.__all__, *data_generation.__all__, *mepol.__all__,
            *data_preparation.__all__, *feature_engineering.__all__, *model_generation_offline.__all__,
-           *model_generation_online.__all__, *networks.__all__]
+           *model_generation_online.__all__, *networks.__all__, *_METRICS]
