@@ -1,6 +1,9 @@
 """The block library of arlo_dag: environments and data generation, data preparation, feature
 engineering and model generation blocks, importable by their reference names."""
 
+# The metrics live in arlo_dag.metrics; issues 2 and 5 name them as importable from ``stages`` too.
+from arlo_dag.metrics import DiscountedReward, SomeSpecificMetric, TDError, TimeSeriesRollingAverageDiscountedReward  # noqa: F401
+
 from . import (
                data_generation,
                data_preparation,
@@ -21,10 +24,6 @@ from .model_generation_offline import *  # noqa: F401,F403
 from .model_generation_online import *  # noqa: F401,F403
 from .mujoco import *  # noqa: F401,F403
 from .networks import *  # noqa: F401,F403
-
-# The metrics live in arlo_dag.metrics; issues 2 and 5 name them as importable from ``stages`` too.
-from arlo_dag.metrics import (DiscountedReward, SomeSpecificMetric, TDError,  # noqa: F401
-                              TimeSeriesRollingAverageDiscountedReward)
 
 _METRICS = ["DiscountedReward", "SomeSpecificMetric", "TDError", "TimeSeriesRollingAverageDiscountedReward"]
 
