@@ -6,7 +6,17 @@ from arlo_dag import Categorical, Integer, Real
 from arlo_dag.tuners.heatmap import create_explanatory_heatmap
 
 
-def test_heatmap_file_with_a_selector(tmp_path):
+def test_heatmap_file_with_a_selector(tmp_path, monkeypatch):
+    import plotly.graph_objects as go
+
+    figures = []
+    write_html = go.Figure.write_html
+
+    def capture(self, *args, **kwargs):
+        figures.append(self)
+        return write_html(self, *args, **kwargs)
+
+    monkeypatch.setattr(go.Figure, "write_html", capture)
     tuned = {"a": Real(hp_name="a", current_actual_value=0.5, range_of_values=[0, 1], to_mutate=True, obj_name="a"),
              "b": Integer(hp_name="b", current_actual_value=3, range_of_values=[1, 9], to_mutate=True, obj_name="b"),
              "c": Real(hp_name="c", current_actual_value=1.0, range_of_values=[0.1, 10], log=True, to_mutate=True,
@@ -27,6 +37,13 @@ def test_heatmap_file_with_a_selector(tmp_path):
     assert "updatemenus" in html
     for label in ("a vs b", "a vs c", "b vs c"):
         assert label in html
+    # the surrogate learnt the trials: eval = a * b + (k == 'x') grows along both axes of 'a vs b'
+    (fig,) = figures
+    assert [t.name for t in fig.data] == ["a vs b", "a vs c", "b vs c"]
+    z = np.asarray(fig.data[0].z, dtype=float)  # rows: b grid, columns: a grid
+    assert z.shape == (8, 8) and np.isfinite(z).all()
+    assert z[:, -1].mean() > z[:, 0].mean() + 1.0  # a from 0 to 1 at mean b ~5 adds ~5
+    assert z[-1, :].mean() > z[0, :].mean() + 1.0  # b from 1 to 9 at mean a ~0.5 adds ~4
 
 
 def test_no_heatmap_with_one_numeric_parameter(tmp_path):
