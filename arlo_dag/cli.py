@@ -91,6 +91,7 @@ def format_records(records):
 
 def _run_command(args):
     started = time.time()
+    os.environ["ARLO_DAG_CACHE"] = args.cache_dir  # a pipeline file's own learn() calls use the same store
     pf = load_default_pipeline() if args.pipeline_file is None else load_pipeline_file(args.pipeline_file)
     run_dir = args.run_dir or os.path.join("runs", datetime.datetime.now().strftime("%Y%m%d-%H%M%S-%f"))
     os.makedirs(run_dir, exist_ok=True)
