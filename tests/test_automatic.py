@@ -12,6 +12,7 @@ from arlo_dag import (
     FeatureEngineering,
     LoadSameEnv,
     LoadSameTrainData,
+    LoadUniformSubSampleWithReplacement,
     LoadUniformSubSampleWithReplacementAndEnv,
     PipelineConsistencyError,
     Real,
@@ -61,10 +62,27 @@ def test_default_dictionary_skips_what_does_not_exist_or_fit(capsys):
     assert type(tuner).__name__ == "TunerGenetic" and isinstance(tuner.input_loader,
                                                                   LoadUniformSubSampleWithReplacementAndEnv)
     assert tuner.tuned_hyperparameters() and "fqi" in type(tuner.block_to_opt).__name__.lower()
-    online = automatic_model_generation_default(env=car_on_hill_env(), online=True)  # PPO may not exist yet
-    assert set(online) <= {"online_ppo"}
-    no_env = automatic_model_generation_default(online=False)  # needs TDError
-    assert set(no_env) <= {"offline_fqi_td"}
+    online = automatic_model_generation_default(env=car_on_hill_env(), online=True)
+    assert list(online) == ["online_ppo"]
+    assert isinstance(online["online_ppo"].input_loader, LoadSameEnv) and online["online_ppo"].tuned_hyperparameters()
+    no_env = automatic_model_generation_default(online=False)
+    assert list(no_env) == ["offline_fqi_td"]
+    assert type(no_env["offline_fqi_td"].eval_metric).__name__ == "TDError"
+    assert isinstance(no_env["offline_fqi_td"].input_loader, LoadUniformSubSampleWithReplacement)
+
+
+def test_default_dictionary_skips_a_missing_block_with_a_log_line(monkeypatch):
+    import stages
+
+    monkeypatch.delattr(stages, "ModelGenerationMushroomOnlinePPO")
+    messages = []
+
+    class _Log:
+        def info(self, msg):
+            messages.append(msg)
+
+    assert automatic_model_generation_default(env=car_on_hill_env(), online=True, logger=_Log()) == {}
+    assert any("online_ppo" in m and "ModelGenerationMushroomOnlinePPO" in m for m in messages)
 
 
 def test_auto_model_generation_without_fitting_tuner_returns_empty_output(tmp_path, data):
