@@ -81,12 +81,20 @@ class Metric(AbstractUnit):
     def __arlo_hash__(self):
         return {"class": type(self), "seeder": self.seeder, "config": self.config()}
 
-    def check_inputs(self, train_data, env, what="metric"):
-        """Raise before work when the inputs this metric needs are missing."""
-        if self.requires_env and env is None:
+    def check_inputs(self, has_dataset, has_env, what="metric"):
+        """Raise before work when the inputs this metric needs are missing.
+
+        Args:
+            has_dataset (bool), has_env (bool): whether the evaluated output will have them.
+            what (str): what is being checked, for the message.
+
+        Raises:
+            ArloValueError: a required input is missing.
+        """
+        if self.requires_env and not has_env:
             raise ArloValueError(f"Metric '{self.obj_name}' ({type(self).__name__}) needs an environment, but the "
                                  f"{what} has none.")
-        if self.requires_dataset and train_data is None:
+        if self.requires_dataset and not has_dataset:
             raise ArloValueError(f"Metric '{self.obj_name}' ({type(self).__name__}) needs a dataset, but the "
                                  f"{what} has none.")
 

@@ -44,7 +44,7 @@ def run_blocks(blocks, train_data=None, env=None, eval_metric=None, store=None, 
     _check_chain(blocks, train_data, env_spec)
     if eval_metric is not None:
         generates = any(isinstance(b, DataGeneration) for b in blocks)
-        eval_metric.check_inputs(train_data if train_data is not None or not generates else True, env_spec,
+        eval_metric.check_inputs(has_dataset=train_data is not None or generates, has_env=env_spec is not None,
                                  what=f"run of '{getattr(owner, 'obj_name', '')}'")
         if blocks and hasattr(eval_metric, "check_block"):
             eval_metric.check_block(blocks[-1])
