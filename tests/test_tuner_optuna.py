@@ -66,7 +66,7 @@ def test_other_samplers(tmp_path, sampler):
             assert set(df[col]) <= {1, 8, 2, 12}
 
 
-def test_cma_es_on_categorical_only_space_falls_back(tmp_path):
+def test_cma_es_on_categorical_only_space_falls_back(tmp_path, capsys):
     from sklearn.ensemble import ExtraTreesRegressor, RandomForestRegressor
 
     from arlo_dag import Categorical
@@ -85,6 +85,8 @@ def test_cma_es_on_categorical_only_space_falls_back(tmp_path):
                         progress=False)
     tuner.tune(env=car_on_hill_env(), store=str(tmp_path / "store"))
     assert tuner.effective_sampler == "TPE"
+    out = capsys.readouterr()
+    assert "'CMA-ES' does not work on categorical" in out.out + out.err  # the fall-back is said, not silent
     df = pd.read_csv(tmp_path / "cma" / "trials.csv")
     assert set(df["param:fqi.approximator"]) <= {"ExtraTreesRegressor", "RandomForestRegressor"}
 
