@@ -3,7 +3,7 @@
 import numpy as np
 from joblib import Parallel, delayed
 
-from arlo_dag import BlockOutput, Capabilities, DataGeneration, Integer, TabularDataSet, stage
+from arlo_dag import ArloValueError, BlockOutput, Capabilities, DataGeneration, Integer, TabularDataSet, stage
 from arlo_dag.environment import build_env
 from arlo_dag.spaces import is_discrete
 
@@ -103,3 +103,11 @@ class DataGenerationRandomUniformPolicy(DataGeneration):
     def default_algo_params(self):
         return {"n_samples": Integer(hp_name="n_samples", current_actual_value=10000, range_of_values=[1, 10**7],
                                      obj_name=f"n_samples_{self.obj_name}")}
+
+    def check_inputs(self, train_data, env):
+        super().check_inputs(train_data, env)
+        hp = self.algo_params.get("n_samples")
+        value = getattr(hp, "current_actual_value", hp)
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+            raise ArloValueError(f"Block '{self.obj_name}' (DataGenerationRandomUniformPolicy): 'n_samples' must be an "
+                                 f"int >= 1, got {value!r}.")

@@ -5,6 +5,7 @@ import pytest
 
 from arlo_dag import (
     ArloTypeError,
+    ArloValueError,
     CapabilityError,
     DiscountedReward,
     Integer,
@@ -91,6 +92,17 @@ def test_wrong_argument_types():
         make_small_offline_pipeline().learn(env="CarOnHill")
     with pytest.raises(ValueError, match="regressor_type"):
         ModelGenerationMushroomOfflineFQI(eval_metric=M, obj_name="f", regressor_type="tree")
+
+
+@pytest.mark.parametrize("n_samples", [0, -1])
+def test_random_data_generation_refuses_a_bad_n_samples_before_work(n_samples):
+    block = DataGenerationRandomUniformPolicy(eval_metric=M, obj_name="gen", algo_params={
+        "n_samples": Integer(hp_name="n_samples", current_actual_value=n_samples, obj_name="n")})
+    with pytest.raises(ArloValueError, match="'gen'.*'n_samples' must be an int >= 1"):
+        block.learn(env=coh(), store=False)
+    pipe = OfflineRLPipeline([block, fqi()], eval_metric=M, obj_name="p", verbosity=0)
+    with pytest.raises(ArloValueError, match="'n_samples'"):
+        pipe.learn(env=coh(), store=False, progress=False)
 
 
 def test_metric_needing_env_without_env_is_refused(tmp_path):
