@@ -200,8 +200,13 @@ def test_td_error_of_fitted_fqi_is_lower_than_untrained(car, fitted):
     untrained = BlockOutput("zero", policy=BasePolicy(RandomPolicy(), "q_regressor", approximator=ZeroQ()))
     assert fitted_err < TDError("a", verbosity=0).evaluate(one_iteration, train_data=data)
     assert fitted_err < TDError("b", verbosity=0).evaluate(untrained, train_data=data)
-    # an exact Q-function of a tiny dataset has zero TD error
     assert fitted_err >= 0
+    # by hand: with Q = 0 the TD target is the reward, so each episode's error is its mean squared reward
+    rewards, ends = np.asarray(data.get_rewards(), dtype=float), np.flatnonzero(data.get_episode_terminals())
+    by_hand = [np.mean(rewards[i:j] ** 2) for i, j in zip(np.r_[0, ends[:-1] + 1], ends + 1)]
+    zero_td = TDError("c", verbosity=0)
+    assert zero_td.evaluate(untrained, train_data=data) == pytest.approx(np.mean(by_hand))
+    np.testing.assert_allclose(zero_td.single_episode_evals, by_hand)
 
 
 def test_td_error_refuses_generic_regressor(car):
