@@ -21,6 +21,14 @@ def _unit_kwargs(obj_name, seeder, log_mode, checkpoint_log_path, verbosity, n_j
                 verbosity=verbosity, n_jobs=n_jobs, job_type=job_type)
 
 
+def _check_mdp(cls_name, obj_name, gamma, horizon):
+    """Refuse a horizon that is not an int >= 1 or a gamma outside (0, 1], before MushroomRL sees them."""
+    if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)) or horizon < 1:
+        raise ArloValueError(f"{cls_name} '{obj_name}': 'horizon' must be an int >= 1, got {horizon!r}.")
+    if isinstance(gamma, bool) or not isinstance(gamma, (int, float, np.integer, np.floating)) or not 0 < gamma <= 1:
+        raise ArloValueError(f"{cls_name} '{obj_name}': 'gamma' must be a number in (0, 1], got {gamma!r}.")
+
+
 class _MushroomEnvironment(BaseEnvironment):
     """Shared parts of the MushroomRL-backed environments: spaces, gamma, horizon and dt mirrored
     from MushroomRL's ``MDPInfo``; ``seed()`` reseeds ``local_prng`` (never numpy's global generator)."""
@@ -98,6 +106,7 @@ class BaseCarOnHill(BaseEnvironment, CarOnHill):
 
     def __init__(self, obj_name, seeder=2, log_mode="console", checkpoint_log_path=None, verbosity=3, n_jobs=1,
                  job_type="process", horizon=100, gamma=0.95):
+        _check_mdp("BaseCarOnHill", obj_name, gamma, horizon)
         BaseEnvironment.__init__(self, obj_name=obj_name, seeder=seeder, log_mode=log_mode,
                                  checkpoint_log_path=checkpoint_log_path, verbosity=verbosity, n_jobs=n_jobs,
                                  job_type=job_type)
@@ -139,6 +148,7 @@ class BaseCartPole(_MushroomEnvironment, CartPole):
     def __init__(self, obj_name, seeder=2, log_mode="console", checkpoint_log_path=None, verbosity=3, n_jobs=1,
                  job_type="process", m=2, M=8, l=0.5, g=9.8, mu=1e-2, max_u=50, noise_u=10, horizon=3000,
                  gamma=0.95):
+        _check_mdp("BaseCartPole", obj_name, gamma, horizon)
         BaseEnvironment.__init__(self, **_unit_kwargs(obj_name, seeder, log_mode, checkpoint_log_path, verbosity,
                                                       n_jobs, job_type))
         CartPole.__init__(self, m=m, M=M, l=l, g=g, mu=mu, max_u=max_u, noise_u=noise_u, horizon=horizon,
@@ -184,6 +194,7 @@ class BaseInvertedPendulum(_MushroomEnvironment, InvertedPendulum):
     def __init__(self, obj_name, seeder=2, log_mode="console", checkpoint_log_path=None, verbosity=3, n_jobs=1,
                  job_type="process", m=1, l=1, g=9.8, mu=1e-2, max_u=5, horizon=5000, gamma=0.99,
                  random_start=False):
+        _check_mdp("BaseInvertedPendulum", obj_name, gamma, horizon)
         BaseEnvironment.__init__(self, **_unit_kwargs(obj_name, seeder, log_mode, checkpoint_log_path, verbosity,
                                                       n_jobs, job_type))
         InvertedPendulum.__init__(self, random_start=random_start, m=m, l=l, g=g, mu=mu, max_u=max_u,
@@ -255,6 +266,7 @@ class LQG(BaseEnvironment):
     def __init__(self, obj_name, A=np.eye(1), B=np.eye(1), Q=np.eye(1), R=np.eye(1), max_pos=1.0, max_action=1.0,
                  env_noise=np.eye(1), controller_noise=np.eye(1), horizon=10, gamma=0.9, seeder=2,
                  log_mode="console", checkpoint_log_path=None, verbosity=3, n_jobs=1, job_type="process"):
+        _check_mdp("LQG", obj_name, gamma, horizon)
         super().__init__(obj_name=obj_name, seeder=seeder, log_mode=log_mode, checkpoint_log_path=checkpoint_log_path,
                          verbosity=verbosity, n_jobs=n_jobs, job_type=job_type)
         self.A, self.B = _as_matrix(A, "A"), _as_matrix(B, "B")

@@ -156,6 +156,16 @@ def test_gridworld_reaches_goal_and_bad_input():
         BaseGridWorld(height=0, width=2, goal=(0, 1), obj_name="g")
 
 
+@pytest.mark.parametrize("cls", [BaseCarOnHill, BaseCartPole, BaseInvertedPendulum, LQG])
+@pytest.mark.parametrize("kwargs, match", [({"horizon": 0}, "'horizon' must be an int >= 1"),
+                                           ({"horizon": "10"}, "'horizon' must be an int >= 1"),
+                                           ({"gamma": 0.0}, r"'gamma' must be a number in \(0, 1\]"),
+                                           ({"gamma": 1.5}, "'gamma'"), ({"gamma": "x"}, "'gamma'")])
+def test_bad_gamma_or_horizon_is_refused_with_the_env_name(cls, kwargs, match):
+    with pytest.raises(ArloValueError, match=f"{cls.__name__} 'e'.*{match}"):
+        cls(obj_name="e", verbosity=0, **kwargs)
+
+
 def test_recorded_kwargs_include_defaults_and_copies():
     A = np.eye(1) * 0.9
     env = LQG(obj_name="lqg", A=A, horizon=5)
