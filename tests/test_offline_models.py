@@ -197,10 +197,7 @@ def test_nan_rewards_raise_stage_error_before_learning(car):
     _, data = car
     rewards = data.get_rewards().copy()
     rewards[3] = np.nan
-    try:
-        bad = data.copy_with(rewards=rewards)
-    except ArloValueError:
-        pytest.skip("the dataset itself refuses NaN rewards")
+    bad = data.copy_with(rewards=rewards)  # missing values are NaN in a dataset (issue 4), so this is allowed
     with pytest.raises(StageError, match="NaN"):
         ModelGenerationMushroomOfflineLSPI(eval_metric=none(), obj_name="lspi", verbosity=0).learn(
             train_data=bad, store=False)
