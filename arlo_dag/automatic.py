@@ -128,9 +128,13 @@ def _run_tuners(owner, tuners, train_data, env, store, executor, prepare):
             continue
         try:
             prepare(tuner)
-            agent, agent_eval = tuner.tune(train_data=train_data, env=env, executor=executor, store=store)
-        except ArloError as exc:
+        except ArloError as exc:  # the tuner's block does not fit this problem: skip it, as ARLO does
             owner.logger.info(f"tuner '{name}' skipped: {exc}")
+            continue
+        try:
+            agent, agent_eval = tuner.tune(train_data=train_data, env=env, executor=executor, store=store)
+        except ArloError as exc:  # a real failure while tuning: say so loudly, then go on with the others
+            owner.logger.error(f"tuner '{name}' failed while tuning: {type(exc).__name__}: {exc}")
             continue
         if agent is None:
             owner.logger.info(f"tuner '{name}' found no working configuration.")
