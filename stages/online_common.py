@@ -294,6 +294,27 @@ class ModelGenerationMushroomOnline(ModelGeneration):
             raise ArloValueError(f"Block '{obj_name}' ({type(self).__name__}): 'regressor_type' must be one of "
                                  f"{self.supported_regressor_types}, got {regressor_type!r}.")
 
+    def set_params(self, new_params):
+        """Replace the hyper-parameters; keys missing from ``new_params`` take the block's defaults.
+
+        So ``algo_params={'n_epochs': Integer(...)}`` overrides one default and keeps the others.
+        Giving one of ``n_steps`` / ``n_episodes`` (or ``n_steps_per_fit`` / ``n_episodes_per_fit``)
+        leaves the other one unset, so the pair stays unambiguous.
+
+        Raises:
+            ArloTypeError: ``new_params`` is not a flat dict of HyperParameter objects.
+        """
+        if not isinstance(new_params, dict):
+            return super().set_params(new_params)  # the base raises the clear error
+        merged = dict(new_params)
+        for a, b in (("n_steps", "n_episodes"), ("n_steps_per_fit", "n_episodes_per_fit")):
+            for given, other in ((a, b), (b, a)):
+                if given in new_params and other not in new_params:
+                    merged[other] = hp(Categorical, other, None, self.obj_name)
+        for name, default in self.default_algo_params().items():
+            merged.setdefault(name, default)
+        return super().set_params(merged)
+
     def stage_settings(self):
         return {**super().stage_settings(), "block_eval_metric": self.eval_metric,
                 "block_deterministic_output_policy": self.deterministic_output_policy}

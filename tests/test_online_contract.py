@@ -243,3 +243,18 @@ def test_pipeline_files_define_an_online_pipeline(module, block_cls, env_cls):
     assert type(mod.env).__name__ == env_cls and mod.train_data is None
     mod.pipeline.pre_learn_check(env=mod.env)
     mod.pipeline.list_of_block_objects[-1].pre_learn_check(env=mod.env)  # spaces fit, loop settings valid
+
+
+def test_partial_algo_params_keep_the_other_defaults():
+    from arlo_dag import Integer
+
+    block = stages.ModelGenerationMushroomOnlineDQN(metric(), "dqn", verbosity=0, algo_params={
+        "n_epochs": Integer(hp_name="n_epochs", current_actual_value=3, obj_name="e")})
+    defaults = stages.ModelGenerationMushroomOnlineDQN(metric(), "dqn_defaults", verbosity=0).get_params()
+    params = block.get_params()
+    assert params["n_epochs"].current_actual_value == 3
+    assert set(params) == set(defaults)
+    assert params["batch_size"].current_actual_value == defaults["batch_size"].current_actual_value
+    steps = stages.ModelGenerationMushroomOnlineDQN(metric(), "dqn_steps", verbosity=0, algo_params={
+        "n_steps": Integer(hp_name="n_steps", current_actual_value=200, obj_name="s")}).get_params()
+    assert steps["n_steps"].current_actual_value == 200 and steps["n_episodes"].current_actual_value is None
