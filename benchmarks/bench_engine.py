@@ -10,6 +10,7 @@ import os
 import sys
 import tempfile
 import time
+from functools import partial
 
 import numpy as np
 
@@ -32,6 +33,12 @@ class DataPreparationSleep(DataPreparation):
     capabilities = Capabilities(online=False, offline=True)
     is_parametrised = False
     stage_function = staticmethod(one_second_stage)
+
+
+def run_stage_alone(block, metric, data, env_spec):
+    """The block's stage and its evaluation called directly: no plan, no checks, no store."""
+    out = block.stage_function(block.stage_params(), data, env_spec, block.seeder)
+    evaluation_stage({"metric": metric, "upstream": out, "block": block}, data, env_spec, metric.seeder)
 
 
 def timed(fn):
@@ -59,19 +66,23 @@ def main():
         print(f"warm rerun, unchanged: {warm:.3f} s = {warm / cold:.4f} x cold (target <= 0.02)")
 
         metric = cold_pipe.eval_metric
-        swapped_block = ModelGenerationMushroomOfflineFQI(eval_metric=metric, obj_name="fqi_xgboost")
-        swap_pipe = build_pipeline(n_samples=n, model_block=swapped_block, name="swapped")
-        _, swap = timed(lambda: swap_pipe.learn(env=env, store=store, progress=False))
-        print("swap of the last block: " + ", ".join(f"{r.name} {r.status}" for r in swap_pipe.last_run.records))
         data, env_spec = out.train_data, out.env
-
-        def alone():
-            o = swapped_block.stage_function(swapped_block.stage_params(), data, env_spec, swapped_block.seeder)
-            evaluation_stage({"metric": metric, "upstream": o, "block": swapped_block}, data, env_spec, metric.seeder)
-
-        _, alone_t = timed(alone)
-        print(f"swapped pipeline {swap:.2f} s vs the swapped stage + its evaluation alone {alone_t:.2f} s = "
-              f"{swap / alone_t:.3f} x (target <= 1.1)")
+        swaps, alones = [], []
+        for repeat in range(3):  # each repeat declares a new stage version: the swapped stage misses
+            swapped_block = ModelGenerationMushroomOfflineFQI(eval_metric=metric, obj_name="fqi_xgboost")
+            swapped_block.stage_version = f"bench-{repeat}-{time.time_ns()}"
+            swap_pipe = build_pipeline(n_samples=n, model_block=swapped_block, name="swapped")
+            _, swap = timed(partial(swap_pipe.learn, env=env, store=store, progress=False))
+            statuses = [r.status for r in swap_pipe.last_run.records]
+            assert statuses == ["hit", "hit", "hit", "miss", "miss"], statuses
+            _, alone_t = timed(partial(run_stage_alone, swapped_block, metric, data, env_spec))
+            swaps.append(swap)
+            alones.append(alone_t)
+        print("swap of the last block: " + ", ".join(f"{r.name} {r.status}" for r in swap_pipe.last_run.records))
+        swap, alone_t = float(np.median(swaps)), float(np.median(alones))
+        print(f"swapped pipeline {swap:.2f} s vs the swapped stage + its evaluation alone {alone_t:.2f} s "
+              f"(medians of 3) = {swap / alone_t:.3f} x (target <= 1.1); runs: "
+              + ", ".join(f"{a:.2f}/{b:.2f}" for a, b in zip(swaps, alones)))
 
         print(per_stage_overhead(env, n, store))
 
