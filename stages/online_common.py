@@ -150,7 +150,10 @@ def run_online_stage(params, env, seed, builder):
     regressor_type = params["block_regressor_type"]
     metric = params.get("block_eval_metric")
     deterministic = bool(params.get("block_deterministic_output_policy", True))
-    evaluate = metric is not None and not isinstance(metric, SomeSpecificMetric)
+    # a metric that relearns the block itself (requires_block: the rolling time-series one) cannot score
+    # one epoch's policy, so such a block records no learning curve
+    evaluate = (metric is not None and not isinstance(metric, SomeSpecificMetric)
+                and not getattr(metric, "requires_block", False))
     old_threads = torch.get_num_threads()
     torch.set_num_threads(1)
     try:

@@ -279,3 +279,22 @@ def test_time_series_errors(car):
         kw = {"n_episodes_train": 2, "n_evaluations": 1, "n_episodes_eval": 1, **bad}
         with pytest.raises(ArloValueError):
             TimeSeriesRollingAverageDiscountedReward("ts", **kw)
+
+
+def test_time_series_rolling_windows_online_block():
+    """The online branch: each window relearns a PPO block on the window's episodes, then evaluates it."""
+    import stages
+    from arlo_dag import OnlineRLPipeline
+    from tests.test_online_contract import tiny
+
+    env = SeriesEnv("series")
+    ts = TimeSeriesRollingAverageDiscountedReward("ts", n_episodes_train=4, n_evaluations=2, n_episodes_eval=2,
+                                                  n_episodes_per_fit=2, verbosity=0)
+    ppo = tiny(stages.ModelGenerationMushroomOnlinePPO(ts, "ppo", verbosity=0), replay=False)
+    pipe = OnlineRLPipeline([ppo], eval_metric=ts, obj_name="p", verbosity=0)
+    SeriesEnv.starts = []
+    out = pipe.learn(env=env, store=False, progress=False)
+    assert len(out.policy_eval["per_episode"]) == 2  # one rolling average per window
+    assert np.isfinite(out.policy_eval["eval_mean"])
+    # training and evaluation episodes started inside the windows the metric set on the env
+    assert any(lo > 0 for lo, _, _ in SeriesEnv.starts)
