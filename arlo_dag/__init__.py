@@ -22,6 +22,7 @@ from .environment import (
                           EnvSpec,
                           as_env_spec,
                           build_env,
+                          env_info,
 )
 from .errors import (
                           ArloError,
@@ -55,7 +56,7 @@ __all__ = [
     "HyperParameter", "Numerical", "Real", "Integer", "Categorical",
     "BaseDataSet", "TabularDataSet", "read_parquet", "write_parquet",
     "EnvSpec", "BaseEnvironment", "BaseWrapper", "BaseObservationWrapper", "BaseActionWrapper",
-    "BaseRewardWrapper", "Box", "Discrete", "as_env_spec", "build_env",
+    "BaseRewardWrapper", "Box", "Discrete", "as_env_spec", "build_env", "env_info",
     "Block", "BlockOutput", "Capabilities", "stage", "BasePolicy",
     "DataGeneration", "DataPreparation", "FeatureEngineering", "ModelGeneration",
     "RLPipeline", "OnlineRLPipeline", "OfflineRLPipeline",

@@ -14,7 +14,7 @@ bump the version when a helper the stage calls changes behaviour.
 import copy
 from dataclasses import dataclass
 
-from .environment import EnvSpec, as_env_spec
+from .environment import EnvSpec, as_env_spec, env_info
 from .errors import ArloTypeError, ArloValueError, CapabilityError
 from .hyperparameter import HyperParameter
 from .spaces import is_discrete
@@ -293,8 +293,8 @@ def _spaces_of(train_data, env):
     if train_data is not None:
         return train_data.action_space, train_data.observation_space
     if env is not None:
-        built = env.build() if isinstance(env, EnvSpec) else env
-        return built.action_space, built.observation_space
+        info = env_info(env)
+        return info.action_space, info.observation_space
     return None, None
 
 

@@ -21,7 +21,7 @@ from .errors import ArloTypeError, ArloValueError
 from .unit import AbstractUnit
 
 __all__ = ["EnvSpec", "BaseEnvironment", "BaseWrapper", "BaseObservationWrapper", "BaseActionWrapper",
-           "BaseRewardWrapper", "as_env_spec", "build_env"]
+           "BaseRewardWrapper", "as_env_spec", "build_env", "env_info"]
 
 # Constructor arguments that change only logging: left out of an EnvSpec's identity.
 _UNHASHED_ENV_KWARGS = ("verbosity", "log_mode", "checkpoint_log_path", "obj_name")
@@ -43,7 +43,7 @@ class EnvSpec:
         ArloTypeError: ``factory`` is not callable.
     """
 
-    __slots__ = ("factory", "kwargs", "params", "_fingerprint")
+    __slots__ = ("factory", "kwargs", "params", "_fingerprint", "_info")
 
     def __init__(self, factory, kwargs=None, params=None):
         if not callable(factory):
@@ -56,6 +56,16 @@ class EnvSpec:
                 self.kwargs = full
         self.params = dict(params or {})
         self._fingerprint = None
+        self._info = None
+
+    def mdp_info(self):
+        """MushroomRL's ``MDPInfo`` (spaces, gamma, horizon) of the environment this spec builds.
+
+        The environment is built once per spec for it: a spec never changes, so neither do its spaces.
+        """
+        if self._info is None:
+            self._info = self.build().info
+        return self._info
 
     def build(self, seed=None):
         """Construct the environment; with ``seed``, reseed it (``seed()`` then ``set_local_prng()``)."""
@@ -105,6 +115,7 @@ class EnvSpec:
     def __setstate__(self, state):
         self.factory, self.kwargs, self.params = state["factory"], state["kwargs"], state["params"]
         self._fingerprint = None
+        self._info = None
 
     def __repr__(self):
         name = getattr(self.factory, "__qualname__", repr(self.factory))
@@ -123,6 +134,15 @@ def as_env_spec(env, what="env"):
     if isinstance(env, BaseEnvironment):
         return env.to_spec()
     raise ArloTypeError(f"'{what}' must be a BaseEnvironment or an EnvSpec, got {type(env).__name__}.")
+
+
+def env_info(env):
+    """The ``MDPInfo`` of an EnvSpec (built once, then remembered) or of a BaseEnvironment."""
+    if isinstance(env, EnvSpec):
+        return env.mdp_info()
+    if isinstance(env, BaseEnvironment):
+        return env.info
+    raise ArloTypeError(f"'env' must be a BaseEnvironment or an EnvSpec, got {type(env).__name__}.")
 
 
 def build_env(env, seed=None):

@@ -169,8 +169,7 @@ class DiscountedReward(Metric):
         env = env if env is not None else block_res.env
         if env is None:
             raise ArloValueError(f"DiscountedReward '{self.obj_name}' needs an environment.")
-        if not isinstance(env, EnvSpec):
-            env = as_env_spec(env) if hasattr(env, "to_spec") else env
+        env = as_env_spec(env)
         returns = self.episode_returns(block_res.policy, env, batch=self.batch, n_jobs=self.n_jobs)
         self.single_episode_evals = returns.tolist()
         self.eval_mean = float(np.mean(returns))

@@ -13,7 +13,7 @@ from .block import Block, Capabilities
 from .cache import DEFAULT_CACHE_DIR, Store
 from .dag import Source, compile_plan
 from .dataset import BaseDataSet
-from .environment import as_env_spec
+from .environment import as_env_spec, env_info
 from .errors import ArloTypeError, PipelineConsistencyError
 from .executor import SerialExecutor
 from .kinds import BLOCK_KINDS, DataGeneration, DataPreparation, ModelGeneration, kind_of
@@ -75,11 +75,11 @@ class _PendingData(BaseDataSet):
     """Stands for the dataset a DataGeneration block will produce: it carries only the spaces."""
 
     def __init__(self, env):
-        built = env.build()
-        super().__init__(observation_space=built.observation_space, action_space=built.action_space,
-                         discrete_actions=_is_discrete(built.action_space),
-                         discrete_observations=_is_discrete(built.observation_space), gamma=built.gamma,
-                         horizon=built.horizon, obj_name="pending_dataset", verbosity=0)
+        info = env_info(env)
+        super().__init__(observation_space=info.observation_space, action_space=info.action_space,
+                         discrete_actions=_is_discrete(info.action_space),
+                         discrete_observations=_is_discrete(info.observation_space), gamma=info.gamma,
+                         horizon=info.horizon, obj_name="pending_dataset", verbosity=0)
 
 
 def _is_discrete(space):
@@ -194,7 +194,7 @@ class RLPipeline(Block):
 
     def get_info_MDP(self, latest):
         """MushroomRL's ``MDPInfo`` of an environment or dataset."""
-        return latest.info if not hasattr(latest, "build") else latest.build().info
+        return latest.info if isinstance(latest, BaseDataSet) else env_info(latest)
 
     def analyse(self):
         raise NotImplementedError("analyse() is not implemented in the reference either.")

@@ -4,7 +4,7 @@ import numpy as np
 from joblib import Parallel, delayed
 
 from arlo_dag import ArloValueError, BlockOutput, Capabilities, DataGeneration, Integer, TabularDataSet, stage
-from arlo_dag.environment import build_env
+from arlo_dag.environment import build_env, env_info
 from arlo_dag.spaces import is_discrete
 
 __all__ = ["DataGenerationRandomUniformPolicy", "generate_samples", "random_uniform_policy_stage"]
@@ -60,7 +60,7 @@ def generate_samples(env, n_samples, seed, policy=None):
 
 def dataset_from_env(env, arrays, name, seed):
     """Wrap six arrays into a :class:`TabularDataSet` with ``env``'s spaces, gamma and horizon."""
-    e = build_env(env)
+    e = env_info(env)
     return TabularDataSet.from_arrays(
         *arrays, observation_space=e.observation_space, action_space=e.action_space,
         discrete_actions=is_discrete(e.action_space), discrete_observations=is_discrete(e.observation_space),

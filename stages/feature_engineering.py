@@ -26,7 +26,7 @@ from arlo_dag import (
     Real,
     stage,
 )
-from arlo_dag.environment import build_env
+from arlo_dag.environment import env_info
 from arlo_dag.errors import ArloTypeError, ArloValueError
 
 from .data_generation import DataGenerationRandomUniformPolicy
@@ -240,7 +240,7 @@ class FeatureEngineeringFitted(FeatureEngineering):
 
 
 def _passthrough_if_one_dimensional(params, data, env):
-    space = data.observation_space if data is not None else build_env(env).observation_space
+    space = data.observation_space if data is not None else env_info(env).observation_space
     if _obs_dim(space) <= 1:
         return BlockOutput(obj_name=params["block_obj_name"], train_data=data, env=env,
                            extras={"one_dimensional_passthrough": True})
