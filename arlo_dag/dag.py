@@ -93,13 +93,15 @@ def stage_identity(owner_cls, fn, version):
 
 
 def make_node(name, label, identity, fn, params, upstream, upstream_key, env_fingerprint, seed, **flags):
-    """A node with its cache key (None when its params cannot be hashed)."""
+    """A node with its cache key (None when its params, or its upstream, cannot be hashed)."""
     hashed = {k: v for k, v in params.items() if k not in UNHASHED_SETTINGS}
-    try:
-        key = stage_key(identity, hashed, [upstream_key], env_fingerprint, seed)
-        reason = ""
-    except Unhashable as exc:
-        key, reason = None, str(exc)
+    if upstream_key is None:
+        key, reason = None, "an upstream stage is not cached"
+    else:
+        try:
+            key, reason = stage_key(identity, hashed, [upstream_key], env_fingerprint, seed), ""
+        except Unhashable as exc:
+            key, reason = None, str(exc)
     return StageNode(name=name, label=label, fn=fn, params=params, upstream=upstream, seed=seed, key=key,
                      unhashable_reason=reason, stage_identity=identity, **flags)
 
@@ -121,8 +123,6 @@ def compile_plan(blocks, source, eval_metric=None):
         identity = stage_identity(type(block), block.stage_function, block.stage_version)
         node = make_node(f"{i}:{block.obj_name}", f"{type(block).__name__}({block.obj_name})", identity,
                          block.stage_function, block.stage_params(), upstream, upstream_key, env_fp, block.seeder)
-        if upstream_key is None:
-            node.key, node.unhashable_reason = None, "an upstream stage is not cached"
         nodes.append(node)
         upstream, upstream_key = node.name, node.key
     if eval_metric is not None:
@@ -134,8 +134,6 @@ def compile_plan(blocks, source, eval_metric=None):
         node = make_node(f"{len(blocks)}:evaluate", f"{type(eval_metric).__name__}({eval_metric.obj_name})",
                          identity, evaluation_stage, params, upstream, upstream_key, env_fp, eval_metric.seeder,
                          inject_upstream=True, merge_into_upstream=True)
-        if upstream_key is None:
-            node.key, node.unhashable_reason = None, "an upstream stage is not cached"
         nodes.append(node)
         upstream = node.name
     return Plan(source=source, nodes=nodes, output=upstream)
