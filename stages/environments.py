@@ -258,6 +258,8 @@ class LQG(BaseEnvironment):
         obj_name (str); A, B, Q, R (arrays, ``np.eye(1)``); max_pos (float, 1.0); max_action (float, 1.0);
         env_noise, controller_noise (covariance arrays, ``np.eye(1)``); horizon (int, 10);
         gamma (float, 0.9); and the AbstractUnit arguments.
+        env_noise_is_scale (bool, False): beyond the reference: True reads ``env_noise`` as ARLO's code does,
+            as a matrix scaling a standard normal (``w = env_noise @ N(0, I)``), to reproduce ARLO's numbers.
 
     Raises:
         ArloValueError: on shapes that do not fit together or non-positive bounds.
@@ -265,7 +267,8 @@ class LQG(BaseEnvironment):
 
     def __init__(self, obj_name, A=np.eye(1), B=np.eye(1), Q=np.eye(1), R=np.eye(1), max_pos=1.0, max_action=1.0,
                  env_noise=np.eye(1), controller_noise=np.eye(1), horizon=10, gamma=0.9, seeder=2,
-                 log_mode="console", checkpoint_log_path=None, verbosity=3, n_jobs=1, job_type="process"):
+                 log_mode="console", checkpoint_log_path=None, verbosity=3, n_jobs=1, job_type="process",
+                 env_noise_is_scale=False):
         _check_mdp("LQG", obj_name, gamma, horizon)
         super().__init__(obj_name=obj_name, seeder=seeder, log_mode=log_mode, checkpoint_log_path=checkpoint_log_path,
                          verbosity=verbosity, n_jobs=n_jobs, job_type=job_type)
@@ -288,13 +291,17 @@ class LQG(BaseEnvironment):
         self.observation_space = Box(low=-self.max_pos * np.ones(ds), high=self.max_pos * np.ones(ds))
         self.action_space = Box(low=-self.max_action * np.ones(du), high=self.max_action * np.ones(du))
         self.is_eval_phase = False
+        self.env_noise_is_scale = bool(env_noise_is_scale)
         self._state = np.zeros(ds)
 
     def step(self, action):
         u = np.clip(np.ravel(np.atleast_1d(action)).astype(float), -self.max_action, self.max_action)
         if self.is_eval_phase:
             u = u + _gaussian(self.local_prng, self.controller_noise)
-        noise = _gaussian(self.local_prng, self.env_noise)
+        if self.env_noise_is_scale:  # ARLO's code: env_noise scales a standard normal (w ~ N(0, env_noise env_noise'))
+            noise = self.env_noise @ self.local_prng.standard_normal(self.ds)
+        else:
+            noise = _gaussian(self.local_prng, self.env_noise)
         s = self._state
         cost = float(s @ self.Q @ s + u @ self.R @ u)
         self._state = np.clip(self.A @ s + self.B @ u + noise, -self.max_pos, self.max_pos)
