@@ -121,7 +121,7 @@ def test_s07_online_pipeline_learn_and_consistency():
                                 verbosity=0, n_jobs=1, job_type='process')
     out = pipeline.learn(env=env)
     assert out.policy is not None and finite(out.policy_eval['eval_mean'])
-    assert pipeline.get_info_MDP(env).action_space.n == 2
+    assert pipeline.get_info_MDP(env).action_space.n == 3
     # DataGeneration / DataPreparation blocks make an online pipeline inconsistent
     bad = OnlineRLPipeline(list_of_block_objects=[data_gen(metric), _tiny_dqn(metric)], eval_metric=metric,
                            obj_name='bad_online')
