@@ -1,12 +1,21 @@
 """Environments (§20): :class:`EnvSpec`, :class:`BaseEnvironment` and the base wrappers.
 
-An environment travels between stages, processes and Dask workers as an :class:`EnvSpec`: a recipe
-made of its class and the keyword arguments it was built with (a wrapper's arguments hold the spec
-of the environment it wraps and its fitted state), plus the members later changed with
-``set_params()``.  ``spec.build(seed)`` makes a fresh, seeded environment anywhere.
+An environment travels between stages, processes and Dask workers as an :class:`EnvSpec`, in one of
+two forms:
 
-Every :class:`BaseEnvironment` records the arguments of its constructor, so ``env.to_spec()`` works
-for a user's own subclass defined in their own file without any extra code.
+- a **snapshot** (``EnvSpec.snapshot(env)``, ``env.to_spec()``, what every ``learn()`` makes of the
+  environment it is given): a private deep copy of the environment *as it is at that moment* —
+  members changed in place after construction (``env.gamma = 0.5``, ``env.env_noise[:] *= 0.01``)
+  included.  ``build(seed)`` deep-copies it again, so the snapshot never changes; its fingerprint is
+  the content hash of the environment's class and state (:meth:`BaseEnvironment.snapshot_identity`).
+- a **recipe** (``EnvSpec(factory, kwargs, params)``, ``spec.wrapped(Wrapper, **fitted_state)``,
+  ``env.recipe_spec()``): a factory plus its keyword arguments (values that are EnvSpecs are built
+  first, which is how wrappers nest) plus members set after construction; its fingerprint hashes
+  the factory, the arguments and the members.
+
+``spec.build(seed)`` makes a fresh, seeded environment anywhere.  A spec also answers what an ARLO
+script reads from an environment (``observation_space``, ``action_space``, ``gamma``, ``horizon``,
+``info``, ``get_params``); to step one, build it.
 """
 
 import copy
@@ -17,6 +26,7 @@ import numpy as np
 from mushroom_rl.core import MDPInfo
 from mushroom_rl.utils.spaces import Box, Discrete
 
+from .code_identity import MemoDict
 from .errors import ArloTypeError, ArloValueError
 from .unit import AbstractUnit
 
@@ -26,9 +36,13 @@ __all__ = ["EnvSpec", "BaseEnvironment", "BaseWrapper", "BaseObservationWrapper"
 # Constructor arguments that change only logging: left out of an EnvSpec's identity.
 _UNHASHED_ENV_KWARGS = ("verbosity", "log_mode", "checkpoint_log_path", "obj_name")
 
+# What a BaseEnvironment has that an EnvSpec deliberately does not: an EnvSpec is immutable.
+_ENV_ONLY = ("step", "reset", "render", "close", "stop", "seed", "set_params", "set_local_prng", "unwrapped",
+             "sample_from_box_action_space", "sample_from_box_observation_space", "local_prng", "env")
+
 
 class EnvSpec:
-    """A picklable, hashable recipe for an environment.
+    """A picklable, hashable, immutable description of an environment: a snapshot or a recipe.
 
     Args:
         factory (type): the environment class (a :class:`BaseEnvironment` subclass) or a callable.
@@ -37,13 +51,18 @@ class EnvSpec:
         params (dict, None): members set with ``set_params()`` after construction.
 
     For a :class:`BaseEnvironment` subclass the constructor's defaults are filled into ``kwargs``,
-    so ``EnvSpec(Cls, {...})`` and ``Cls(...).to_spec()`` have the same fingerprint.
+    so ``EnvSpec(Cls, {...})`` and ``Cls(...).recipe_spec()`` have the same fingerprint.
+    ``EnvSpec.snapshot(env)`` makes the other kind, a snapshot of an environment instance.
+
+    Read-only members, as an environment has them (§18.1): ``observation_space``, ``action_space``,
+    ``gamma``, ``horizon``, ``info`` (MushroomRL's ``MDPInfo``, computed once per spec) and
+    ``get_params(names)``.  A spec cannot be stepped: ``build(seed)`` gives an environment that can.
 
     Raises:
         ArloTypeError: ``factory`` is not callable.
     """
 
-    __slots__ = ("factory", "kwargs", "params", "_fingerprint", "_info")
+    __slots__ = ("factory", "kwargs", "params", "_snapshot", "_fingerprint", "_mdp")
 
     def __init__(self, factory, kwargs=None, params=None):
         if not callable(factory):
@@ -55,22 +74,52 @@ class EnvSpec:
             if full is not None:
                 self.kwargs = full
         self.params = dict(params or {})
+        self._snapshot = None
         self._fingerprint = None
-        self._info = None
+        self._mdp = None
 
-    def mdp_info(self):
-        """MushroomRL's ``MDPInfo`` (spaces, gamma, horizon) of the environment this spec builds.
+    @classmethod
+    def snapshot(cls, env):
+        """The spec of ``env`` as it is now: it keeps a private deep copy (``copy.deepcopy(env)``), and
+        builds by deep-copying that copy, so later changes to ``env`` (or to a built environment) never
+        reach it.  Its fingerprint hashes the copy's class and :meth:`BaseEnvironment.snapshot_identity`.
 
-        The environment is built once per spec for it: a spec never changes, so neither do its spaces.
+        Raises:
+            ArloTypeError: ``env`` is not a BaseEnvironment.
+            ArloValueError: ``env`` cannot be deep-copied (give its class ``__deepcopy__`` or
+                ``__reduce_ex__``, as :class:`stages.mujoco.BaseMujoco` does).
         """
-        if self._info is None:
-            self._info = self.build().info
-        return self._info
+        if not isinstance(env, BaseEnvironment):
+            raise ArloTypeError(f"EnvSpec.snapshot: expected a BaseEnvironment, got {type(env).__name__}.")
+        try:
+            private = copy.deepcopy(env)
+        except Exception as exc:  # noqa: BLE001 - reported with the environment's name
+            raise ArloValueError(f"Environment '{env.obj_name}' ({type(env).__name__}) cannot be snapshotted: "
+                                 f"copy.deepcopy failed ({type(exc).__name__}: {exc}). Define __deepcopy__ or "
+                                 "__reduce_ex__ on its class to rebuild the members that cannot be copied.") from exc
+        return cls._of_snapshot(private, {})
 
+    @classmethod
+    def _of_snapshot(cls, private, params):
+        spec = object.__new__(cls)
+        spec.factory, spec.kwargs, spec.params = type(private), {}, dict(params)
+        spec._snapshot, spec._fingerprint, spec._mdp = private, None, None
+        return spec
+
+    @property
+    def is_snapshot(self):
+        """True for a snapshot of an instance, False for a recipe."""
+        return self._snapshot is not None
+
+    # -- building -------------------------------------------------------------------------------------
     def build(self, seed=None):
-        """Construct the environment; with ``seed``, reseed it (``seed()`` then ``set_local_prng()``)."""
-        kwargs = {k: (v.build(seed) if isinstance(v, EnvSpec) else copy.deepcopy(v)) for k, v in self.kwargs.items()}
-        env = self.factory(**kwargs)
+        """A fresh environment; with ``seed``, reseeded (``seed()`` then ``set_local_prng()``)."""
+        if self._snapshot is not None:
+            env = copy.deepcopy(self._snapshot)
+        else:
+            kwargs = {k: (v.build(seed) if isinstance(v, EnvSpec) else copy.deepcopy(v))
+                      for k, v in self.kwargs.items()}
+            env = self.factory(**kwargs)
         if self.params:
             env.set_params(copy.deepcopy(self.params))
         if seed is not None:
@@ -80,51 +129,139 @@ class EnvSpec:
 
     def with_params(self, **params):
         """A new spec whose built environment also has these members set."""
+        if self._snapshot is not None:
+            return EnvSpec._of_snapshot(self._snapshot, {**self.params, **params})
         return EnvSpec(self.factory, self.kwargs, {**self.params, **params})
 
     def wrapped(self, wrapper_cls, **wrapper_kwargs):
-        """A new spec for ``wrapper_cls(env=<this env>, **wrapper_kwargs)``."""
+        """A new (recipe) spec for ``wrapper_cls(env=<this env>, **wrapper_kwargs)``."""
         return EnvSpec(wrapper_cls, {"env": self, **wrapper_kwargs})
 
     @property
     def inner(self):
         """The spec of the wrapped environment, or None for an unwrapped one."""
+        if self._snapshot is not None:
+            inner = getattr(self._snapshot, "env", None) if isinstance(self._snapshot, BaseWrapper) else None
+            return None if inner is None else EnvSpec.snapshot(inner)
         return self.kwargs.get("env") if isinstance(self.kwargs.get("env"), EnvSpec) else None
 
+    # -- what a script reads from an environment ------------------------------------------------------
+    def mdp_info(self):
+        """MushroomRL's ``MDPInfo`` (spaces, gamma, horizon) of the environment this spec builds.
+
+        Computed once per spec (a snapshot without params reads its copy; otherwise the
+        environment is built once): a spec never changes, so neither does its MDP information.
+        """
+        if self._mdp is None:
+            if self._snapshot is not None and not self.params:
+                self._mdp = self._snapshot.info
+            else:
+                self._mdp = self.build().info
+        return self._mdp
+
+    @property
+    def info(self):
+        """MushroomRL's ``MDPInfo`` of the environment (as ``BaseEnvironment.info``)."""
+        return self.mdp_info()
+
+    @property
+    def observation_space(self):
+        return self.mdp_info().observation_space
+
+    @property
+    def action_space(self):
+        return self.mdp_info().action_space
+
+    @property
+    def gamma(self):
+        return self.mdp_info().gamma
+
+    @property
+    def horizon(self):
+        return self.mdp_info().horizon
+
+    def get_params(self, params_names):
+        """The values of the named members of the environment this spec builds (copies).
+
+        Raises:
+            ArloValueError: on a name that is not a member of the environment.
+        """
+        env = self._snapshot if self._snapshot is not None and not self.params else self.build()
+        return env.get_params(params_names)
+
+    def __getattr__(self, name):
+        # only called for names the class does not define: explain the ones an environment has
+        if not name.startswith("_") and (name in _ENV_ONLY or hasattr(BaseEnvironment, name)):
+            raise AttributeError(f"'EnvSpec' object has no attribute {name!r}: an EnvSpec is an immutable "
+                                 f"snapshot or recipe of an environment; call spec.build(seed) (or "
+                                 f"arlo_dag.build_env(spec, seed)) for an environment to use.")
+        raise AttributeError(f"'EnvSpec' object has no attribute {name!r}")
+
+    # -- identity -------------------------------------------------------------------------------------
     def fingerprint(self):
-        """A stable sha256 hex digest of this recipe (class identity, arguments, params)."""
+        """A stable sha256 hex digest of what this spec builds.
+
+        A snapshot: the environment's class and :meth:`BaseEnvironment.snapshot_identity`, plus the
+        params; a recipe: the factory, its arguments (logging-only ones left out) and the params.
+
+        Raises:
+            Unhashable: part of the environment's state has no stable content hash (the stages
+                that use it then run uncached).
+        """
         if self._fingerprint is None:
             from .hashing import hash_value
 
-            kwargs = {k: v for k, v in self.kwargs.items() if k not in _UNHASHED_ENV_KWARGS}
-            self._fingerprint = hash_value({"factory": self.factory, "kwargs": kwargs, "params": self.params})
+            if self._snapshot is not None:
+                self._fingerprint = hash_value({"snapshot": self._snapshot, "params": self.params})
+            else:
+                kwargs = {k: v for k, v in self.kwargs.items() if k not in _UNHASHED_ENV_KWARGS}
+                self._fingerprint = hash_value({"factory": self.factory, "kwargs": kwargs, "params": self.params})
         return self._fingerprint
 
     def __arlo_hash__(self):
         return self.fingerprint()
 
     def __eq__(self, other):
-        return isinstance(other, EnvSpec) and self.fingerprint() == other.fingerprint()
+        if self is other:
+            return True
+        if not isinstance(other, EnvSpec):
+            return False
+        from .hashing import Unhashable
+
+        try:
+            return self.fingerprint() == other.fingerprint()
+        except Unhashable:
+            return False
 
     def __hash__(self):
-        return hash(self.fingerprint())
+        from .hashing import Unhashable
+
+        try:
+            return hash(self.fingerprint())
+        except Unhashable:
+            return id(self)
 
     def __getstate__(self):
-        return {"factory": self.factory, "kwargs": self.kwargs, "params": self.params}
+        return {"factory": self.factory, "kwargs": self.kwargs, "params": self.params, "snapshot": self._snapshot}
 
     def __setstate__(self, state):
         self.factory, self.kwargs, self.params = state["factory"], state["kwargs"], state["params"]
+        self._snapshot = state.get("snapshot")
         self._fingerprint = None
-        self._info = None
+        self._mdp = None
 
     def __repr__(self):
         name = getattr(self.factory, "__qualname__", repr(self.factory))
+        params = f", params={self.params!r}" if self.params else ""
+        if self._snapshot is not None:
+            return f"EnvSpec(snapshot of {name} '{self._snapshot.obj_name}'{params})"
         shown = {k: v for k, v in self.kwargs.items() if k not in _UNHASHED_ENV_KWARGS}
-        return f"EnvSpec({name}, {shown}{', params=' + repr(self.params) if self.params else ''})"
+        return f"EnvSpec({name}, {shown}{params})"
 
 
 def as_env_spec(env, what="env"):
-    """Return an EnvSpec for a BaseEnvironment or EnvSpec (None stays None).
+    """The EnvSpec of a BaseEnvironment (a snapshot of it as it is now) or an EnvSpec (itself);
+    None stays None.
 
     Raises:
         ArloTypeError: for anything else.
@@ -132,7 +269,7 @@ def as_env_spec(env, what="env"):
     if env is None or isinstance(env, EnvSpec):
         return env
     if isinstance(env, BaseEnvironment):
-        return env.to_spec()
+        return EnvSpec.snapshot(env)
     raise ArloTypeError(f"'{what}' must be a BaseEnvironment or an EnvSpec, got {type(env).__name__}.")
 
 
@@ -158,7 +295,7 @@ def build_env(env, seed=None):
     raise ArloTypeError(f"'env' must be a BaseEnvironment or an EnvSpec, got {type(env).__name__}.")
 
 
-_SIGNATURES = {}
+_SIGNATURES = MemoDict()  # a memo: never part of a cache key
 
 
 def _init_signature(cls):
@@ -206,6 +343,15 @@ def _snapshot(value):
         return value
 
 
+def _generator_state(value):
+    """A numpy generator as the state that determines its draws (other values unchanged)."""
+    if isinstance(value, np.random.Generator):
+        return {"numpy.random.Generator": type(value.bit_generator).__name__, "state": value.bit_generator.state}
+    if isinstance(value, np.random.RandomState):
+        return {"numpy.random.RandomState": value.get_state(legacy=False)}
+    return value
+
+
 class BaseEnvironment(AbstractUnit, metaclass=ABCMeta):
     """Base of every environment (§20.1); subclass it for your own.
 
@@ -216,10 +362,32 @@ class BaseEnvironment(AbstractUnit, metaclass=ABCMeta):
     Discrete actions arrive as ``numpy.array([a])``.  It is abstract (``ABCMeta``): a subclass
     without ``step`` or ``reset`` cannot be instantiated.
 
+    **Snapshots and identity.**  ``learn()`` takes a snapshot of the environment it is given
+    (:meth:`EnvSpec.snapshot`): a ``copy.deepcopy`` of it as it is then, which every stage builds
+    from, and whose fingerprint (part of every cache key) is the content hash of the class and of
+    :meth:`snapshot_identity` — by default every member in ``__dict__`` except those named in
+    :attr:`unhashed_members`.  So a member changed in place after construction changes both the key
+    and the run.  An environment whose members cannot be deep-copied or hashed (C objects, as in
+    MuJoCo) declares how instead:
+
+    - copying: ``__deepcopy__`` / ``__reduce_ex__`` (Python's own protocol) rebuilding those members,
+      e.g. from the constructor's arguments (:meth:`recipe_spec`), then restoring the Python members;
+    - identity: override :meth:`snapshot_identity` to return plain values that determine them
+      (``stages.mujoco.BaseMujoco`` does both).
+
+    A member that cannot be hashed and is not declared makes the fingerprint raise
+    :class:`~arlo_dag.hashing.Unhashable`: the stages then run uncached, never on a guessed key.
+
     The constructor's keyword arguments (defaults included, copied) are recorded when the object is
-    created, so ``to_spec()`` needs no code in a subclass, MushroomRL multiple inheritance included
-    (``class MyEnv(BaseEnvironment, SomeMushroomEnv)``).
+    created, so :meth:`recipe_spec` needs no code in a subclass, MushroomRL multiple inheritance
+    included (``class MyEnv(BaseEnvironment, SomeMushroomEnv)``).
     """
+
+    #: Members carried into every copy but left out of the fingerprint: logging-only settings, the
+    #: constructor record (the state itself is hashed) and caches.  Extend it in a subclass with
+    #: ``unhashed_members = BaseEnvironment.unhashed_members + ("my_cache",)``.
+    unhashed_members = ("logger", "verbosity", "log_mode", "checkpoint_log_path", "obj_name", "_init_kwargs",
+                        "_param_overrides", "_box_sampling")
 
     def __new__(cls, *args, **kwargs):
         obj = super().__new__(cls)
@@ -236,9 +404,28 @@ class BaseEnvironment(AbstractUnit, metaclass=ABCMeta):
             if not hasattr(self, member):
                 setattr(self, member, None)
 
-    # -- recipe -----------------------------------------------------------------------------------------
+    # -- snapshot and recipe ---------------------------------------------------------------------------
     def to_spec(self):
-        """The :class:`EnvSpec` that rebuilds this environment (with members set by ``set_params``).
+        """The :class:`EnvSpec` of this environment as it is now: a snapshot (see :meth:`EnvSpec.snapshot`)."""
+        return EnvSpec.snapshot(self)
+
+    def snapshot_identity(self):
+        """What identifies this environment's behaviour now; hashed, with the class, into the
+        fingerprint of its snapshot.
+
+        Default: ``__dict__`` without :attr:`unhashed_members`, numpy generators by their
+        bit-generator state.  Override it when a member holds an object the hasher cannot read (a C
+        object): return plain values (numbers, strings, arrays, dicts, lists) that determine it.
+        """
+        skip = set(type(self).unhashed_members)
+        return {k: _generator_state(v) for k, v in self.__dict__.items() if k not in skip}
+
+    def __arlo_hash__(self):
+        return {"class": type(self), "state": self.snapshot_identity()}
+
+    def recipe_spec(self):
+        """The recipe :class:`EnvSpec` of the constructor's arguments and the members set with
+        ``set_params``.  Changes made to members in place are not in it: use :meth:`to_spec`.
 
         Raises:
             ArloTypeError: when the constructor's arguments could not be recorded (``*args``).
@@ -246,7 +433,7 @@ class BaseEnvironment(AbstractUnit, metaclass=ABCMeta):
         if getattr(self, "_init_kwargs", None) is None:
             raise ArloTypeError(f"Environment '{self.obj_name}' ({type(self).__name__}) cannot be turned into an "
                                 "EnvSpec: its constructor takes *args. Use keyword arguments.")
-        kwargs = {k: (v.to_spec() if isinstance(v, BaseEnvironment) else copy.deepcopy(v))
+        kwargs = {k: (v.recipe_spec() if isinstance(v, BaseEnvironment) else copy.deepcopy(v))
                   for k, v in self._init_kwargs.items()}
         return EnvSpec(type(self), kwargs, copy.deepcopy(self._param_overrides))
 
@@ -330,7 +517,7 @@ class BaseEnvironment(AbstractUnit, metaclass=ABCMeta):
 
     # -- parameters ---------------------------------------------------------------------------------------
     def set_params(self, params_dict):
-        """Set members by name (recorded, so the environment's spec rebuilds them).
+        """Set members by name (recorded, so the environment's :meth:`recipe_spec` rebuilds them).
 
         Raises:
             ArloValueError: on a name that is not a member of this environment.

@@ -11,6 +11,7 @@ from mushroom_rl.utils.angles import normalize_angle
 from scipy.integrate import odeint
 
 from arlo_dag import BaseEnvironment, Box
+from arlo_dag.code_identity import MemoDict
 from arlo_dag.errors import ArloTypeError, ArloValueError
 
 __all__ = ["BaseGridWorld", "BaseCarOnHill", "BaseCartPole", "BaseInvertedPendulum", "LQG"]
@@ -217,7 +218,7 @@ class BaseInvertedPendulum(_MushroomEnvironment, InvertedPendulum):
         return InvertedPendulum.render(self)
 
 
-_FACTORS = {}
+_FACTORS = MemoDict()  # a memo: never part of a cache key
 
 
 def _covariance_factor(cov):
@@ -240,7 +241,8 @@ def _gaussian(rng, cov):
 
 
 def _as_matrix(value, name):
-    arr = np.atleast_2d(np.asarray(value, dtype=float))
+    """A private float copy of ``value`` as a 2-d array (never the caller's or a default's array)."""
+    arr = np.atleast_2d(np.array(value, dtype=float, copy=True))
     if not np.all(np.isfinite(arr)):
         raise ArloValueError(f"LQG: '{name}' must be finite.")
     return arr

@@ -15,12 +15,18 @@ Conventions:
   stops at ``horizon`` steps);
 - ``seed()`` and ``set_local_prng()`` really reseed: ``local_prng``, gymnasium's ``np_random`` (through
   ``reset(seed=...)``) and its action space;
-- a copy or a pickle (``copy.deepcopy``, cloudpickle) rebuilds the environment from its spec and
-  restores the full simulator state, the step counter and the generators, so it continues exactly
-  as the original.
+- a copy or a pickle (``copy.deepcopy``, cloudpickle) rebuilds gymnasium's environment (its C
+  objects) from the constructor's arguments, then restores every Python member of this object and of
+  gymnasium's environment (``gamma``, ``horizon``, ``mujoco_env._ctrl_cost_weight``, ``init_qpos``,
+  ... as they are now), the full simulator state, the step counter and the generators, so it
+  continues exactly as the original; a model changed in place (``mujoco_env.model.opt.timestep``)
+  travels too;
+- the fingerprint of a snapshot (what ``learn()`` takes) hashes those Python members, the simulator
+  state, the generators' states and a digest of the compiled model (:meth:`BaseMujoco.snapshot_identity`).
 """
 
 import copy
+import hashlib
 import importlib
 import os
 
@@ -30,6 +36,7 @@ from gymnasium import spaces as gym_spaces
 from gymnasium.envs.mujoco import mujoco_env as _gym_mujoco_env
 
 from arlo_dag import BaseEnvironment, Box, Discrete
+from arlo_dag.environment import _generator_state
 from arlo_dag.errors import ArloTypeError, ArloValueError
 from arlo_dag.unit import AbstractUnit
 
@@ -51,7 +58,21 @@ MUJOCO_ENVIRONMENTS = {
     "Walker2d": "walker2d_v5:Walker2dEnv",
 }
 
-_STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
+# Members of gymnasium's environment that are not carried as values: the C objects (rebuilt from
+# the constructor's arguments, the model copied when it was changed), the renderer (display only),
+# the spaces (derived from the model) and the generators (carried by their states).
+_GYM_REBUILT = ("model", "data", "mujoco_renderer", "action_space", "observation_space", "_np_random")
+
+
+def _model_digest(model):
+    """sha256 of MuJoCo's binary (MJB) dump of a compiled model: changes with any of its values."""
+    buf = np.empty(mujoco.mj_sizeModel(model), dtype=np.uint8)
+    mujoco.mj_saveModel(model, None, buf)
+    return hashlib.sha256(buf.tobytes()).hexdigest()
+
+
+def _gym_members(env):
+    return {k: v for k, v in vars(env).items() if k not in _GYM_REBUILT}
 
 
 def to_mushroom_space(space, what="space"):
@@ -134,6 +155,8 @@ class BaseMujoco(BaseEnvironment):
     """
 
     env_name = None
+    #: ``mujoco_env`` holds C objects: copies rebuild it, :meth:`snapshot_identity` hashes what determines it.
+    unhashed_members = BaseEnvironment.unhashed_members + ("mujoco_env", "_model_digest")
 
     def __init__(self, obj_name, seeder=2, log_mode="console", checkpoint_log_path=None, verbosity=3, n_jobs=1,
                  job_type="process", env_name=None, gamma=0.99, horizon=1000, env_kwargs=None):
@@ -155,6 +178,7 @@ class BaseMujoco(BaseEnvironment):
         self.mujoco_env = self._make_env(env_cls, env_kwargs)
         self.n_steps = 0
         self._initialise_mdp_properties(gamma=gamma, horizon=horizon)
+        self._model_digest = _model_digest(self.mujoco_env.model)  # the model as the arguments compile it
         self._reseed(self.seeder)
 
     def _make_env(self, env_cls, env_kwargs):
@@ -271,29 +295,52 @@ class BaseMujoco(BaseEnvironment):
             out[name] = copy.deepcopy(getattr(target, attr))
         return out
 
-    # -- copies and pickles ---------------------------------------------------------------------------------
+    # -- copies, pickles and snapshots ----------------------------------------------------------------------
+    def _simulator_state(self):
+        env = self.mujoco_env
+        sim = np.empty(mujoco.mj_stateSize(env.model, mujoco.mjtState.mjSTATE_INTEGRATION))
+        mujoco.mj_getState(env.model, env.data, sim, mujoco.mjtState.mjSTATE_INTEGRATION)
+        return sim
+
     def _capture_state(self):
         env = self.mujoco_env
-        sim = np.empty(mujoco.mj_stateSize(env.model, _STATE_SPEC))
-        mujoco.mj_getState(env.model, env.data, sim, _STATE_SPEC)
         members = {k: v for k, v in self.__dict__.items() if k != "mujoco_env"}
-        return {"members": members, "sim": sim, "np_random": env.np_random.bit_generator.state,
-                "action_space_rng": env.action_space.np_random.bit_generator.state}
+        state = {"members": members, "gym_members": _gym_members(env), "sim": self._simulator_state(),
+                 "np_random": env.np_random.bit_generator.state,
+                 "action_space_rng": env.action_space.np_random.bit_generator.state}
+        if _model_digest(env.model) != self._model_digest:  # changed in place: carry the model itself
+            state["model"] = env.model
+        return state
 
     def _restore_state(self, state):
         self.__dict__.update(state["members"])
         env = self.mujoco_env
-        mujoco.mj_setState(env.model, env.data, state["sim"], _STATE_SPEC)
+        if "model" in state:
+            env.model = state["model"]
+            env.data = mujoco.MjData(env.model)
+            renderer = getattr(env, "mujoco_renderer", None)
+            if renderer is not None:
+                renderer.model, renderer.data = env.model, env.data
+        env.__dict__.update(state["gym_members"])
+        mujoco.mj_setState(env.model, env.data, state["sim"], mujoco.mjtState.mjSTATE_INTEGRATION)
         mujoco.mj_forward(env.model, env.data)
         env.np_random.bit_generator.state = state["np_random"]
         env.action_space.np_random.bit_generator.state = state["action_space_rng"]
-        for name, value in self._param_overrides.items():  # members of mujoco_env set by set_params
-            target, attr = self._param_target(name)
-            if target is env:
-                setattr(env, attr, value)
 
     def __reduce_ex__(self, protocol):
-        return _rebuild, (self.to_spec(), self._capture_state())
+        return _rebuild, (self.recipe_spec(), self._capture_state())
+
+    def snapshot_identity(self):
+        """The Python members of this environment and of gymnasium's (generators by state), the
+        simulator state, gymnasium's generators and a digest of the compiled model: what a copy
+        carries, so two environments with equal identities step identically."""
+        env = self.mujoco_env
+        return {"members": BaseEnvironment.snapshot_identity(self),
+                "gymnasium": {"class": type(env),
+                              "members": {k: _generator_state(v) for k, v in _gym_members(env).items()}},
+                "model": _model_digest(env.model), "simulator": self._simulator_state(),
+                "np_random": env.np_random.bit_generator.state,
+                "action_space_rng": env.action_space.np_random.bit_generator.state}
 
 
 def _subclass_init(env_name, defaults_doc):

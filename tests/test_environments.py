@@ -78,7 +78,9 @@ def test_reference_defaults():
 def test_spec_rebuilds_identically_and_seed_matters(name):
     env = MAKERS[name]()
     spec = env.to_spec()
-    assert spec.fingerprint() == EnvSpec(type(env), spec.kwargs).fingerprint()
+    recipe = env.recipe_spec()
+    assert recipe.fingerprint() == EnvSpec(type(env), recipe.kwargs).fingerprint()
+    assert spec.is_snapshot and spec == MAKERS[name]().to_spec()  # equal fresh instances: one fingerprint
     a, b, c = spec.build(seed=7), spec.build(seed=7), spec.build(seed=8)
     ra, rb, rc = _rollout(a, 40), _rollout(b, 40), _rollout(c, 40)
     assert _same(ra, rb)
@@ -170,11 +172,14 @@ def test_recorded_kwargs_include_defaults_and_copies():
     A = np.eye(1) * 0.9
     env = LQG(obj_name="lqg", A=A, horizon=5)
     A[0, 0] = 5.0  # mutating the caller's array later does not change the recipe
-    spec = env.to_spec()
-    assert spec.kwargs["A"][0, 0] == 0.9 and spec.kwargs["max_pos"] == 1.0
+    recipe = env.recipe_spec()
+    assert recipe.kwargs["A"][0, 0] == 0.9 and recipe.kwargs["max_pos"] == 1.0
+    assert recipe == LQG(obj_name="other name", A=np.eye(1) * 0.9, horizon=5, max_pos=1.0).recipe_spec()
+    assert recipe != LQG(obj_name="lqg", A=np.eye(1) * 0.9, horizon=6).recipe_spec()
+    spec = env.to_spec()  # the snapshot: the same for the same state, names left out
     assert spec == LQG(obj_name="other name", A=np.eye(1) * 0.9, horizon=5, max_pos=1.0).to_spec()
     assert spec != LQG(obj_name="lqg", A=np.eye(1) * 0.9, horizon=6).to_spec()
-    assert as_env_spec(env) == spec and build_env(spec, 1).horizon == 5
+    assert as_env_spec(env) == spec and build_env(spec, 1).horizon == 5 and spec.build().A[0, 0] == 0.9
     with pytest.raises(ArloTypeError):
         as_env_spec(object())
 
@@ -252,7 +257,7 @@ def test_user_environment_in_its_own_file_runs_through_a_pipeline(tmp_path, monk
     monkeypatch.syspath_prepend(str(tmp_path))
     module = importlib.import_module("my_user_env")
     env = module.WalkToTheRight(obj_name="walk", step_size=0.2)
-    assert env.to_spec().kwargs["step_size"] == 0.2
+    assert env.recipe_spec().kwargs["step_size"] == 0.2
 
     def make_pipeline():
         metric = DiscountedReward(obj_name="dr", n_episodes=4, batch=True)
@@ -277,7 +282,7 @@ def test_user_environment_in_its_own_file_runs_through_a_pipeline(tmp_path, monk
     assert again.policy_eval["eval_mean"] == out.policy_eval["eval_mean"]
 
 
-def test_user_environment_without_keywords_cannot_become_a_spec():
+def test_user_environment_without_keywords_has_a_snapshot_but_no_recipe():
     class Positional(BaseEnvironment):
         def __init__(self, *args):
             super().__init__(obj_name="positional")
@@ -289,4 +294,6 @@ def test_user_environment_without_keywords_cannot_become_a_spec():
             return np.zeros(1)
 
     with pytest.raises(ArloTypeError, match=r"\*args"):
-        Positional(1).to_spec()
+        Positional(1).recipe_spec()
+    spec = Positional(1).to_spec()  # a snapshot needs no constructor record
+    assert isinstance(spec.build(seed=1), Positional) and spec == Positional(2).to_spec()

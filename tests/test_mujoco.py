@@ -91,8 +91,8 @@ def test_seed_really_reseeds():
 def test_spec_copy_and_pickle_continue_identically(tmp_path):
     env = BaseWalker2d(obj_name="w", horizon=HORIZON, verbosity=0)
     env.set_params({"ctrl_cost_weight": 0.5, "horizon": 12})
+    assert env.recipe_spec().params == {"ctrl_cost_weight": 0.5, "horizon": 12}
     spec = env.to_spec()
-    assert spec.params == {"ctrl_cost_weight": 0.5, "horizon": 12}
     a, b = spec.build(seed=3), build_env(spec, 3)
     assert a.mujoco_env._ctrl_cost_weight == 0.5 and a.horizon == 12
     ra, rb = _run_episode(a, 50), _run_episode(b, 50)

@@ -136,8 +136,11 @@ def test_rebuilds_identically_fitted_state_included(wrappers):
     a, b = spec.build(seed=9), spec.build(seed=9)
     assert np.array_equal(_rollout(a), _rollout(b))
     assert not np.array_equal(_rollout(spec.build(seed=9)), _rollout(spec.build(seed=10)))
-    # the built environment's own spec is the same recipe
-    assert a.to_spec() == spec and a.to_spec().fingerprint() == spec.fingerprint()
+    # the built environment's recipe rebuilds the same chain; its snapshot rebuilds it as it is now
+    assert np.array_equal(_rollout(a.recipe_spec().build(seed=9)), _rollout(spec.build(seed=9)))
+    assert a.recipe_spec().inner.inner.inner.inner.factory is LQG
+    assert spec.build().to_spec() == spec.build().to_spec() != a.to_spec()  # a's generator was reseeded
+    assert np.array_equal(_rollout(a.to_spec().build(seed=9)), _rollout(spec.build(seed=9)))
     # copies and pickles of the spec, and of the built environment, behave the same
     again = cloudpickle.loads(cloudpickle.dumps(spec))
     assert again.fingerprint() == spec.fingerprint()
@@ -229,9 +232,16 @@ def test_wrapped_spec_feeds_a_data_generation_block(wrappers, tmp_path):
     data = first.learn(env=spec, store=str(tmp_path)).train_data
     assert data.get_states().shape == (50, 1) and data.observation_space.shape == (1,)
     second = gen()
-    again = second.learn(env=spec.build(), store=str(tmp_path)).train_data  # an instance: same spec, a cache hit
+    again = second.learn(env=spec, store=str(tmp_path)).train_data  # the same recipe: a cache hit
     assert [r.status for r in second.last_run.records] == ["hit"]
     assert np.array_equal(again.get_states(), data.get_states())
+    # an instance built from it is a snapshot: another identity (a miss) with the same data, since
+    # stages reseed; a second unseeded build has the same state, so it hits
+    for status in ("miss", "hit"):
+        block = gen()
+        built = block.learn(env=spec.build(), store=str(tmp_path)).train_data
+        assert [r.status for r in block.last_run.records] == [status]
+        assert np.array_equal(built.get_states(), data.get_states())
 
 
 def test_bad_input(wrappers):
