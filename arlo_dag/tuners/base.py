@@ -6,9 +6,13 @@ collecting them with :meth:`Tuner._collect`; everything else is shared:
 - only ``is_parametrised`` blocks are tuned (others are learnt once and returned);
 - every trial runs :func:`~arlo_dag.tuners.trials.run_trial` on the executor, once per seed of
   ``n_seeds`` (its evaluation is the mean over seeds, the spread is kept);
+- the run directory is bound to a fingerprint of the tuning problem (see
+  :mod:`arlo_dag.tuners.identity`): the same problem resumes it, a changed one moves it aside to
+  ``<run_dir>.<old fingerprint[:8]>`` (untouched) and starts afresh, saying what changed;
 - every trial's params, seeds, evaluation, duration and status go to ``trials.jsonl`` (appended as
   each trial ends, so a crash loses nothing) and ``trials.csv`` / ``trials.parquet`` in the run
-  directory;
+  directory; a categorical value is recorded by its index into ``possible_values``
+  (``param_index:<key>``) beside a readable form (``param:<key>``), and rebuilt by index;
 - the agent is saved every ``output_save_periodicity`` trials and at every new best;
 - at the end the best configuration is re-evaluated on ``n_holdout_seeds`` seeds never used in the
   tuning, reported beside its tuning score in ``summary.json``, and the heatmap is drawn.
@@ -29,6 +33,14 @@ from ..input_loaders import InputLoader
 from ..kinds import FeatureEngineering, ModelGeneration
 from ..metrics import Metric
 from ..unit import AbstractUnit
+from .identity import (
+    choice_index,
+    explain_changes,
+    problem_identity,
+    read_problem,
+    readable_choice,
+    write_problem,
+)
 from .trials import TrialPool, TrialResult, run_trial
 
 __all__ = ["Tuner", "DEFAULT_RUNS_DIR"]
@@ -42,18 +54,19 @@ def _derived_seeds(seeder, stream, n):
     return [int(s) % (2**31 - 1) for s in state[:n]]
 
 
+PARAM = "param:"
+PARAM_INDEX = "param_index:"
+
+
 def _plain(value):
-    """A value for the trial table: numbers and strings as they are, others by name."""
-    if value is None or isinstance(value, (bool, str)):
-        return value
-    if isinstance(value, (int, np.integer)):
-        return int(value)
-    if isinstance(value, (float, np.floating)):
-        return float(value)
-    name = getattr(value, "__qualname__", None) or getattr(value, "__name__", None)
-    if name is not None:
-        return name
-    return type(value).__name__
+    """The readable form of a value in the trial table (numbers stay numbers; see ``readable_choice``)."""
+    return readable_choice(value)
+
+
+def _better(metric, value, best_row):
+    """True when ``value`` is strictly better than the evaluation of ``best_row`` (or there is none)."""
+    return best_row is None or (metric.which_one_is_better(value, best_row["eval_mean"]) == 0
+                                and value != best_row["eval_mean"])
 
 
 class Tuner(AbstractUnit, ABC):
@@ -69,7 +82,9 @@ class Tuner(AbstractUnit, ABC):
         n_holdout_seeds (int, 3): beyond ARLO: seeds, never used while tuning, on which the best
             configuration is re-evaluated at the end (0: skip).
         run_dir (str, None): the run directory; default ``<checkpoint_log_path or 'arlo_runs'>/<obj_name>``.
-            It is stable (no time stamp) so that the same command finds and resumes it.
+            It is stable (no time stamp) so that the same command finds and resumes it; it always holds
+            the current problem (``problem.json``), an earlier problem's directory is moved aside to
+            ``<run_dir>.<its fingerprint[:8]>`` (and moved back if that problem is tuned again).
         create_heatmap (bool, True): draw the hyper-parameter heatmap at the end.
         progress (bool, True): a progress bar of trials with the best value so far.
         (and the :class:`AbstractUnit` arguments)
@@ -160,7 +175,9 @@ class Tuner(AbstractUnit, ABC):
             train_data (TabularDataSet, None), env (BaseEnvironment or EnvSpec, None): the original inputs.
             executor (SerialExecutor or DaskExecutor, None): where trials run; default serial.
             store (Store, str, None, False): the shared cache (see :func:`arlo_dag.pipeline.resolve_store`).
-            resume (bool, True): continue what the run directory already holds (Optuna: the study).
+            resume (bool, True): continue what the run directory already holds (the trial table and, for
+                Optuna, the study) when it was made for the same problem; False: move it aside and start
+                afresh.
             run_dir (str, None): when given, the run directory becomes ``<run_dir>/<obj_name>`` (the CLI's
                 ``--run-dir``); give the same one to resume.
 
@@ -196,7 +213,7 @@ class Tuner(AbstractUnit, ABC):
         first_data, first_env = self.inputs[0]
         probe = copy.deepcopy(self.block_to_opt)
         probe.pre_learn_check(train_data=first_data, env=first_env)
-        os.makedirs(self.run_dir, exist_ok=True)
+        self._bind_run_dir(train_data, env, resume)
         os.makedirs(os.path.join(self.run_dir, "agents"), exist_ok=True)
         self._pool = TrialPool(self.executor)
         self._shared_inputs = self._pool.share(self.inputs)
@@ -261,8 +278,7 @@ class Tuner(AbstractUnit, ABC):
 
     def _record(self, number, agent, res, extra, started):
         self.n_trials_run += 1
-        params = {k: _plain(hp.current_actual_value) for k, hp in agent.get_params().items()
-                  if k in self._tuned_keys()}
+        row_params = self._row_params({k: hp for k, hp in agent.get_params().items() if k in self._tuned_keys()})
         row = {"trial": number, **extra, "status": res.status, "eval_mean": res.eval_mean,
                "eval_std": res.eval_std, "n_seeds": len(res.seeds), "seeds": json.dumps(res.seeds),
                "per_seed_evals": json.dumps(res.evals), "duration_s": time.time() - started,
@@ -270,18 +286,12 @@ class Tuner(AbstractUnit, ABC):
                "cache_misses": res.misses, "worker": res.worker, "error": res.error,
                "stages_run": json.dumps([r["name"] for recs in res.records for r in recs
                                          if "name" in r and r["status"] != "hit"]),
-               **{f"param:{k}": v for k, v in params.items()}}
-        self.trial_rows.append(row)
-        with open(os.path.join(self.run_dir, "trials.jsonl"), "a", encoding="utf-8") as fh:
-            fh.write(json.dumps(row, default=str) + "\n")
+               **row_params}
+        self._put_row(row)
         if res.status != "complete":
             self.logger.warning(f"trial {number} failed: {res.error}")
         agent.block_eval = res.eval_mean if res.status == "complete" else None
-        new_best = res.status == "complete" and (
-            self.best_trial is None or self.eval_metric.which_one_is_better(res.eval_mean,
-                                                                            self.best_trial["eval_mean"]) == 0
-            and res.eval_mean != self.best_trial["eval_mean"])
-        if new_best:
+        if res.status == "complete" and _better(self.eval_metric, res.eval_mean, self.best_trial):
             self.best_trial = row
             self._best_hps = {k: copy.deepcopy(hp) for k, hp in agent.get_params().items()}
             self._save_agent(agent, "best_agent.pkl")
@@ -293,6 +303,36 @@ class Tuner(AbstractUnit, ABC):
         else:
             self._write_tables(parquet=False)
         self._tick(res)
+
+    def _row_params(self, hps):
+        """The table columns of the hyper-parameters ``hps``: ``param:<key>`` (numbers as they are, other
+        values in a readable form) and, for a categorical, ``param_index:<key>`` (its index into
+        ``possible_values``, what the best configuration is rebuilt from)."""
+        from ..hyperparameter import Categorical
+
+        out = {}
+        for key, hp in hps.items():
+            value = hp.current_actual_value
+            out[f"{PARAM}{key}"] = readable_choice(value)
+            if isinstance(hp, Categorical) and hp.possible_values is not None:
+                index = choice_index(hp, value)
+                if index is None:  # cannot happen for a validated value; never record a wrong index
+                    raise ArloValueError(f"Tuner '{self.obj_name}': value {value!r} of '{key}' is not one of its "
+                                         "'possible_values'.")
+                out[f"{PARAM_INDEX}{key}"] = index
+        return out
+
+    def _put_row(self, row):
+        """Add ``row`` to the table (replacing an older row of the same trial number) and append it to
+        ``trials.jsonl``."""
+        for i, old in enumerate(self.trial_rows):
+            if old["trial"] == row["trial"]:
+                self.trial_rows[i] = row
+                break
+        else:
+            self.trial_rows.append(row)
+        with open(os.path.join(self.run_dir, "trials.jsonl"), "a", encoding="utf-8") as fh:
+            fh.write(json.dumps(row, default=str) + "\n")
 
     def _tuned_keys(self):
         if not hasattr(self, "_tuned_keys_cache"):
@@ -309,6 +349,7 @@ class Tuner(AbstractUnit, ABC):
 
     # -- table -----------------------------------------------------------------------------------------------
     def _load_or_reset_rows(self, resume):
+        """Load the trial table of the run directory (bound to this problem by :meth:`_bind_run_dir`)."""
         path = os.path.join(self.run_dir, "trials.jsonl")
         self.trial_rows, self.best_trial = [], None
         if resume and self._resumable() and os.path.exists(path):
@@ -323,21 +364,101 @@ class Tuner(AbstractUnit, ABC):
                             continue
                         by_number[row["trial"]] = row
             self.trial_rows = [by_number[k] for k in sorted(by_number)]
-            for row in self.trial_rows:
-                if row["status"] == "complete" and (
-                        self.best_trial is None
-                        or self.eval_metric.which_one_is_better(row["eval_mean"], self.best_trial["eval_mean"]) == 0
-                        and row["eval_mean"] != self.best_trial["eval_mean"]):
-                    self.best_trial = row
-            with open(path, "w", encoding="utf-8") as fh:
-                for row in self.trial_rows:
-                    fh.write(json.dumps(row, default=str) + "\n")
+            self._rewrite_rows()
         elif os.path.exists(path):
             os.remove(path)
+        self._update_best_from_rows()
+
+    def _update_best_from_rows(self):
+        self.best_trial = None
+        for row in self.trial_rows:
+            if row["status"] == "complete" and _better(self.eval_metric, row["eval_mean"], self.best_trial):
+                self.best_trial = row
+
+    def _rewrite_rows(self):
+        """Write ``trials.jsonl`` again from the rows in memory (atomically)."""
+        path = os.path.join(self.run_dir, "trials.jsonl")
+        with open(path + ".tmp", "w", encoding="utf-8") as fh:
+            for row in self.trial_rows:
+                fh.write(json.dumps(row, default=str) + "\n")
+        os.replace(path + ".tmp", path)
 
     def _resumable(self):
-        """True for tuners that continue a previous run of the same directory."""
-        return False
+        """True for tuners that continue a previous run of the same problem (both tuners do)."""
+        return True
+
+    # -- the problem and its run directory -------------------------------------------------------------------
+    def _sampler_settings(self):
+        """The tuner's search settings that are part of the problem (override; JSON-able values)."""
+        return {"tuner": type(self).__name__}
+
+    def _extra_problem_parts(self):
+        """More parts of the problem, ``{name: (identity, description)}`` (override)."""
+        return {}
+
+    def problem(self, train_data=None, env=None):
+        """The fingerprint of this tuning problem and its parts (see :mod:`arlo_dag.tuners.identity`)."""
+        return problem_identity(self, train_data, env, self._sampler_settings(), self._extra_problem_parts())
+
+    def _problem_extras(self, old):
+        """Extra fields of ``problem.json`` (Optuna: the study name); ``old`` is the resumed problem or None."""
+        return {}
+
+    def _bind_run_dir(self, train_data, env, resume):
+        """Make ``self.run_dir`` hold this problem's run directory.
+
+        - no directory (or an empty one): start it;
+        - one made for the same problem (same fingerprint): resume it (unless ``resume`` is False);
+        - one made for another problem, or without ``problem.json``: move it aside, untouched, to
+          ``<run_dir>.<its fingerprint[:8]>`` (``.unversioned`` without one), say why, and start afresh
+          -- or move back the directory an earlier run of this same problem was moved aside to.
+        """
+        problem = self.problem(train_data, env)
+        self.problem_fingerprint = problem["fingerprint"]
+        if problem["unhashable"]:
+            self.logger.warning(f"Tuner '{self.obj_name}': the tuning problem cannot be fingerprinted ("
+                                + "; ".join(f"{k}: {v}" for k, v in problem["unhashable"].items())
+                                + "): it is never resumed, each run starts a new study.")
+        run_dir = os.path.normpath(self.run_dir)
+        old = read_problem(run_dir) if os.path.isdir(run_dir) else None
+        occupied = os.path.isdir(run_dir) and bool(os.listdir(run_dir))
+        if occupied and old is not None and old["fingerprint"] == problem["fingerprint"] and resume:
+            self.resumed_problem = True
+            extras = self._problem_extras(old)
+            write_problem(run_dir, {**old, **problem}, **extras)
+            return
+        if occupied:
+            moved_to = self._move_aside(run_dir, old)
+            if old is not None and old["fingerprint"] == problem["fingerprint"]:
+                self.logger.info(f"Tuner '{self.obj_name}': resume=False: the previous run of this problem was moved to "
+                                 f"'{moved_to}'; a new study starts in '{run_dir}'.")
+            else:
+                why = explain_changes(old, problem)
+                self.logger.warning(f"Tuner '{self.obj_name}': the tuning problem changed since the run in "
+                                    f"'{run_dir}' (" + "; ".join(why) + f"): that run was moved, untouched, to "
+                                    f"'{moved_to}', and a new study starts.")
+        earlier = f"{run_dir}.{problem['fingerprint'][:8]}"
+        again = read_problem(earlier) if resume and os.path.isdir(earlier) else None
+        if again is not None and again["fingerprint"] == problem["fingerprint"]:
+            if os.path.isdir(run_dir):
+                os.rmdir(run_dir)  # empty
+            os.replace(earlier, run_dir)
+            self.logger.warning(f"Tuner '{self.obj_name}': this problem was tuned before; its run directory "
+                                f"'{earlier}' is moved back to '{run_dir}' and resumed.")
+            self.resumed_problem = True
+            write_problem(run_dir, {**again, **problem}, **self._problem_extras(again))
+            return
+        os.makedirs(run_dir, exist_ok=True)
+        self.resumed_problem = False
+        write_problem(run_dir, problem, obj_name=self.obj_name, **self._problem_extras(None))
+
+    def _move_aside(self, run_dir, old):
+        stem = f"{run_dir}.{old['fingerprint'][:8]}" if old is not None else f"{run_dir}.unversioned"
+        target, k = stem, 2
+        while os.path.exists(target):
+            target, k = f"{stem}.{k}", k + 1
+        os.replace(run_dir, target)
+        return target
 
     def trials_dataframe(self):
         """The trial table as a pandas DataFrame (one row per finished trial)."""
@@ -387,21 +508,27 @@ class Tuner(AbstractUnit, ABC):
 
     # -- the end ---------------------------------------------------------------------------------------------
     def _best_hps_from_row(self, row):
-        """The tuned hyper-parameters of a table row (values matched back to ``possible_values`` by name)."""
+        """The tuned hyper-parameters of a table row: categoricals by ``param_index:<key>`` into
+        ``possible_values`` (so lists and objects are rebuilt exactly), numbers by ``param:<key>``."""
         from ..hyperparameter import Categorical
 
         out = {}
         for key, hp in self.tuned_hyperparameters().items():
-            value = row.get(f"param:{key}")
             if isinstance(hp, Categorical):
-                matches = [v for v in hp.possible_values if _plain(v) == value]
-                if not matches:
-                    raise ArloValueError(f"Tuner '{self.obj_name}': value {value!r} of '{key}' in the trial table "
-                                         "is not one of its 'possible_values'.")
-                out[key] = hp.with_value(matches[0])
+                index = row.get(f"{PARAM_INDEX}{key}")
+                if isinstance(index, bool) or not isinstance(index, (int, np.integer)) \
+                        or not 0 <= index < len(hp.possible_values):
+                    raise ArloValueError(f"Tuner '{self.obj_name}': the trial table has no valid index "
+                                         f"'{PARAM_INDEX}{key}' ({index!r}) into the {len(hp.possible_values)} "
+                                         f"'possible_values' of '{key}'.")
+                out[key] = hp.with_value(hp.possible_values[int(index)])
             else:
-                out[key] = hp.with_value(value)
+                out[key] = hp.with_value(row.get(f"{PARAM}{key}"))
         return out
+
+    def _row_params_of(self, row):
+        """``{key: readable value}`` of a table row."""
+        return {k[len(PARAM):]: v for k, v in row.items() if k.startswith(PARAM)}
 
     def _learn_agent(self, agent, res, train_data, env):
         """Learn ``agent`` on the first tuning seed's input (cache hits) and set its ``block_eval``."""
@@ -431,7 +558,10 @@ class Tuner(AbstractUnit, ABC):
                    "n_failed": sum(r["status"] != "complete" for r in self.trial_rows),
                    "best_trial": self.best_trial["trial"], "best_eval_mean": self.best_agent_eval,
                    "best_eval_std_over_seeds": self.best_trial["eval_std"], "tuning_seeds": seeds,
-                   "best_params": {k[len("param:"):]: v for k, v in self.best_trial.items() if k.startswith("param:")},
+                   "best_params": self._row_params_of(self.best_trial),
+                   "best_params_index": {k[len(PARAM_INDEX):]: v for k, v in self.best_trial.items()
+                                         if k.startswith(PARAM_INDEX)},
+                   "problem_fingerprint": getattr(self, "problem_fingerprint", None),
                    "holdout": self.holdout, "tuning_seconds": getattr(self, "tuning_seconds", None)}
         self._summary = summary
         with open(os.path.join(self.run_dir, "summary.json"), "w", encoding="utf-8") as fh:
@@ -479,7 +609,7 @@ class Tuner(AbstractUnit, ABC):
         """
         from .heatmap import create_explanatory_heatmap
 
-        best_params = {k[len("param:"):]: v for k, v in self.best_trial.items() if k.startswith("param:")}
+        best_params = self._row_params_of(self.best_trial)
         return create_explanatory_heatmap(self.trial_rows, self.tuned_hyperparameters(), best_params,
                                           os.path.join(self.run_dir, "heatmap_hyperparameters.html"),
                                           title=f"{self.obj_name}: predicted {self.eval_metric.obj_name}",

@@ -7,6 +7,12 @@ sends them all to the executor at once and gathers them.  A trial that fails or 
 the worst fitness (-inf when maximising, +inf when minimising) and its offspring start from a fresh
 first mutation of every tunable hyper-parameter.
 
+Resume: the search is deterministic given ``seeder`` (the tuner's generator is reset at each
+``tune()``), so a rerun of the same problem replays it: a trial whose row is in the table with the
+same generation and hyper-parameters takes its result from there instead of running; the first row
+that does not match (the code changed) drops it and every later row, which are run again.  Raising
+``n_generations`` therefore goes on from where the last run stopped.
+
 Tuning modes:
     'no_elitism': one reserved slot for the mutated best agent of the previous generation, the other
         slots by tournament of 3, all mutated.
@@ -22,7 +28,8 @@ import numpy as np
 from deap import base, creator, tools
 
 from ..errors import ArloValueError
-from .base import Tuner
+from .base import PARAM, Tuner
+from .trials import TrialResult
 
 __all__ = ["TunerGenetic", "TUNING_MODES"]
 
@@ -102,6 +109,10 @@ class TunerGenetic(Tuner):
         self.toolbox.register("map", self._map_generation)
         self.toolbox.register("mutate", self._mutate)
 
+    def _sampler_settings(self):
+        return {"tuner": type(self).__name__, "n_agents": self.n_agents, "prob_point_mutation": self.prob_point_mutation,
+                "tuning_mode": self.tuning_mode, "pool_size": self.pool_size}
+
     def _expected_trials(self):
         per_gen = self.n_agents - (1 if self.tuning_mode == "best_performant_elitism" else 0)
         return self.n_agents + (self.n_generations - 1) * per_gen
@@ -135,14 +146,18 @@ class TunerGenetic(Tuner):
     # -- evaluation through the executor ---------------------------------------------------------------------
     def _map_generation(self, generation, individuals):
         """DEAP's ``map``: every trial of the generation is submitted at once, then gathered in order."""
-        numbers = []
+        numbers, results = [], {}
         for ind in individuals:
             number = self.trial_number
             self.trial_number += 1
             numbers.append(number)
-            self._launch(number, {k: hp for k, hp in ind.items() if hp.to_mutate}, extra={"generation": generation})
-        results = {}
-        for _ in numbers:
+            hps = {k: hp for k, hp in ind.items() if hp.to_mutate}
+            row = self._replayable_row(number, generation, hps)
+            if row is not None:
+                results[number] = self._result_of_row(row)
+            else:
+                self._launch(number, hps, extra={"generation": generation})
+        for _ in range(len(numbers) - len(results)):
             number, res = self._collect()
             results[number] = res
         fitnesses = []
@@ -152,6 +167,39 @@ class TunerGenetic(Tuner):
             ind.failed = res.status != "complete"
             fitnesses.append((self._worst() if ind.failed else res.eval_mean,))
         return fitnesses
+
+    # -- resume: replaying the table ------------------------------------------------------------------------
+    def _identity_columns(self, hps):
+        """The columns that identify a trial's configuration: ``param_index:`` of categoricals, ``param:``
+        of numbers."""
+        cols = self._row_params(hps)
+        indexed = {k[len("param_index:"):] for k in cols if k.startswith("param_index:")}
+        return {k: v for k, v in cols.items() if not (k.startswith(PARAM) and k[len(PARAM):] in indexed)}
+
+    def _replayable_row(self, number, generation, hps):
+        """The table row of trial ``number`` when it holds this generation and configuration, else None
+        (a row that does not match drops itself and every later row: the search went another way)."""
+        row = self._replay.get(number)
+        if row is None:
+            return None
+        wanted = self._identity_columns(hps)
+        if row.get("generation") == generation and all(row.get(k) == v for k, v in wanted.items()):
+            return row
+        self.logger.warning(f"TunerGenetic '{self.obj_name}': trial {number} in the table does not match the "
+                            "replayed search (the code changed?): it and the trials after it are run again.")
+        drop = {n for n in self._replay if n >= number}
+        self._replay = {}
+        self.trial_rows = [r for r in self.trial_rows if r["trial"] not in drop]
+        self._rewrite_rows()
+        self._update_best_from_rows()
+        return None
+
+    def _result_of_row(self, row):
+        import json
+
+        return TrialResult(number=row["trial"], status=row["status"], eval_mean=row["eval_mean"],
+                           eval_std=row.get("eval_std", float("nan")), seeds=json.loads(row.get("seeds") or "[]"),
+                           evals=json.loads(row.get("per_seed_evals") or "[]"), error=row.get("error") or "")
 
     def _evaluate(self, generation, individuals):
         todo = [ind for ind in individuals if not ind.fitness.valid]
@@ -167,6 +215,10 @@ class TunerGenetic(Tuner):
 
     # -- the search ------------------------------------------------------------------------------------------
     def _search(self):
+        # the same problem gives the same search: replay what the table already holds
+        self.local_prng = np.random.default_rng(self.seeder)
+        self.trial_number = 0
+        self._replay = {row["trial"]: row for row in self.trial_rows}
         self.hall_of_fame = tools.HallOfFame(1, similar=lambda a, b: a is b)
         base_genome = self._genome()
         population = [self._mutate(self._clone(base_genome), first_mutation=True) for _ in range(self.n_agents)]

@@ -4,9 +4,12 @@ The driver keeps as many trials in flight as the executor has workers: it asks O
 whenever a worker is free and tells it the result as soon as it is back (TPE uses
 ``constant_liar`` so that trials asked together differ).  The study lives in the run directory
 (a journal file by default, or SQLite), which ``optuna-dashboard`` opens; running the same command
-again loads it and goes on until ``n_trials`` trials have finished.  A trial left running by a
-killed driver is marked failed (user attribute ``interrupted``) and its params are asked again, so
-its finished stages are cache hits.
+again loads it and goes on until ``n_trials`` trials have finished.  The study is named
+``<obj_name>-<problem fingerprint[:12]>`` (see :mod:`arlo_dag.tuners.identity`), so a changed problem
+never resumes an old study, not even in a storage URL shared by many tunings.  A trial left
+running by a killed driver is marked failed (listed in the study's user attribute
+``arlo_interrupted_trials``, and not counted) and its params are asked again, so its finished
+stages are cache hits.
 """
 
 import os
@@ -17,6 +20,7 @@ import numpy as np
 from ..errors import ArloValueError
 from ..hyperparameter import Categorical, Integer
 from .base import Tuner
+from .identity import mask_url
 
 __all__ = ["TunerOptuna", "SAMPLERS"]
 
@@ -124,8 +128,50 @@ class TunerOptuna(Tuner):
             return f"sqlite:///{os.path.abspath(os.path.join(self.run_dir, 'optuna.db'))}"
         return self.storage
 
-    def _resumable(self):
-        return True
+    # -- the problem ----------------------------------------------------------------------------------------
+    def _sampler_settings(self):
+        settings = {"tuner": type(self).__name__, "sampler": self.sampler}
+        if self.sampler == "GRID":
+            settings["grid_points"] = self.grid_points
+        return settings
+
+    def _storage_label(self):
+        if not isinstance(self.storage, str):  # an optuna storage object
+            url = getattr(self.storage, "url", None)
+            return mask_url(url) if isinstance(url, str) else f"<{type(self.storage).__name__}>"
+        return self.storage if self.storage in ("journal", "sqlite") else mask_url(self.storage)
+
+    def _extra_problem_parts(self):
+        # where the study lives: the trial table of a run directory belongs to one study in one storage
+        label = self._storage_label()
+        return {"storage": (label, label)}
+
+    def _problem_extras(self, old):
+        if old is not None and old.get("study_name"):
+            self.study_name = old["study_name"]
+        else:
+            self.study_name = self._free_study_name(f"{self.obj_name}-{self.problem_fingerprint[:12]}")
+        return {"study_name": self.study_name}
+
+    def _free_study_name(self, name):
+        """``name``, or ``name-2``, ``name-3``... when a user-given storage already holds a study of that name
+        (without this run directory's table, it is not resumed)."""
+        if self.storage in ("journal", "sqlite"):
+            return name  # the storage lives in the (new) run directory
+        import optuna
+
+        try:
+            taken = set(optuna.get_all_study_names(storage=self._make_storage()))
+        except Exception as exc:  # an unreachable storage fails again, with Optuna's message, in _search
+            self.logger.warning(f"TunerOptuna '{self.obj_name}': could not list the studies of the storage: {exc}")
+            return name
+        candidate, k = name, 2
+        while candidate in taken:
+            candidate, k = f"{name}-{k}", k + 1
+        if candidate != name:
+            self.logger.info(f"TunerOptuna '{self.obj_name}': the storage already holds a study '{name}' with no run "
+                             f"directory of its own: the new study is '{candidate}'.")
+        return candidate
 
     def _expected_trials(self):
         return self.n_trials
@@ -137,7 +183,7 @@ class TunerOptuna(Tuner):
 
         optuna.logging.set_verbosity(optuna.logging.WARNING if self.verbosity < 4 else optuna.logging.INFO)
         self.optuna_object_sampler = self._make_sampler()
-        self.study = optuna.create_study(study_name=self.obj_name, storage=self._make_storage(),
+        self.study = optuna.create_study(study_name=self.study_name, storage=self._make_storage(),
                                          sampler=self.optuna_object_sampler, direction=self.opt_direction,
                                          load_if_exists=True)
         self._recover_interrupted(TrialState)
@@ -145,7 +191,7 @@ class TunerOptuna(Tuner):
         tuned = self.tuned_hyperparameters()
         finished = self._n_finished(TrialState)
         if finished:
-            self.logger.info(f"resuming study '{self.obj_name}': {finished} of {self.n_trials} trials already done.")
+            self.logger.info(f"resuming study '{self.study_name}': {finished} of {self.n_trials} trials already done.")
         asked = {}
         start = time.perf_counter()
         while True:
@@ -172,16 +218,19 @@ class TunerOptuna(Tuner):
             self.logger.info(f"'max_time_seconds' ({self.max_time_seconds}) reached after {finished} trials.")
 
     def _n_finished(self, TrialState):
+        interrupted = set(self.study.user_attrs.get("arlo_interrupted_trials", []))
         return sum(1 for t in self.study.get_trials(deepcopy=False)
                    if t.state in (TrialState.COMPLETE, TrialState.PRUNED)
-                   or (t.state == TrialState.FAIL and not t.user_attrs.get("interrupted")))
+                   or (t.state == TrialState.FAIL and t.number not in interrupted))
 
     def _recover_interrupted(self, TrialState):
-        """Trials left RUNNING by a killed driver: fail them (``interrupted``) and ask their params again."""
-        for t in self.study.get_trials(deepcopy=False, states=(TrialState.RUNNING, TrialState.WAITING)):
-            if t.state == TrialState.RUNNING:
-                self.study._storage.set_trial_user_attr(t._trial_id, "interrupted", True)
-                self.study.tell(t.number, state=TrialState.FAIL)
-                if t.params:
-                    self.study.enqueue_trial(t.params, skip_if_exists=False)
-                self.logger.info(f"trial {t.number} was interrupted: it is asked again.")
+        """Trials left RUNNING by a killed driver: fail them, list them in the study's user attribute
+        ``arlo_interrupted_trials`` (they do not count towards ``n_trials``) and ask their params again."""
+        interrupted = set(self.study.user_attrs.get("arlo_interrupted_trials", []))
+        for t in self.study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
+            interrupted.add(t.number)
+            self.study.set_user_attr("arlo_interrupted_trials", sorted(interrupted))
+            self.study.tell(t.number, state=TrialState.FAIL)
+            if t.params:
+                self.study.enqueue_trial(t.params, skip_if_exists=False)
+            self.logger.info(f"trial {t.number} was interrupted: it is asked again.")
