@@ -7,8 +7,10 @@ A block's work is one **pure stage function**::
 
 registered on the block class as ``stage_function = staticmethod(my_stage)``.  It reads nothing
 global, mutates none of its inputs and is deterministic given ``seed``.  The decorator only records
-the version; the engine hashes the function's source and the version into the stage's cache key, so
-bump the version when a helper the stage calls changes behaviour.
+the version.  The engine hashes the function together with all the code it reaches (helpers,
+classes, module-level values; see :mod:`arlo_dag.hashing`) and the versions of the libraries it
+uses, so the version is the one knob left for what the hasher cannot see (a data file the stage
+reads, an external program it runs): bump it then.
 """
 
 import copy
@@ -29,7 +31,12 @@ UNHASHED_SETTINGS = ("block_verbosity",)
 
 
 def stage(version="1"):
-    """Record that a function is a stage, and its version.  It does nothing else."""
+    """Record that a function is a stage, and its version.  It does nothing else.
+
+    Args:
+        version (str, '1'): bump it when the stage's output changes for a reason the hasher cannot
+            see (code and library changes are seen); it is part of the stage's cache key.
+    """
 
     def record(fn):
         fn.__arlo_stage_version__ = str(version)
@@ -137,9 +144,10 @@ class BlockOutput(AbstractUnit):
 class Block(AbstractUnit):
     """Base of every block (§5).
 
-    Subclasses declare ``capabilities`` (a :class:`Capabilities`), ``is_parametrised``,
-    ``stage_function`` (a pure stage, see the module docstring) and ``stage_version``, and may
-    override :meth:`stage_settings` to pass further plain values to their stage.
+    Subclasses declare ``capabilities`` (a :class:`Capabilities`), ``is_parametrised`` and
+    ``stage_function`` (a pure stage, see the module docstring, its version given with
+    ``@stage(version=...)``), and may override :meth:`stage_settings` to pass further plain values
+    to their stage.
 
     Args:
         eval_metric (Metric): the metric that ranks this block.
@@ -152,8 +160,17 @@ class Block(AbstractUnit):
 
     capabilities = Capabilities()
     is_parametrised = True
-    stage_version = "1"
     stage_function = None
+
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        if "stage_version" in cls.__dict__:
+            raise ArloTypeError(f"Block class {cls.__qualname__} declares 'stage_version': the one version knob is "
+                                "@stage(version=...) on its stage function (code changes are seen by the hasher).")
+        fn = cls.__dict__.get("stage_function")
+        if fn is not None and not isinstance(fn, staticmethod):
+            raise ArloTypeError(f"Block class {cls.__qualname__}: 'stage_function' must be wrapped in staticmethod(), "
+                                f"e.g. stage_function = staticmethod({getattr(fn, '__name__', 'my_stage')}).")
 
     def __init__(self, eval_metric, obj_name, seeder=2, log_mode="console", checkpoint_log_path=None, verbosity=3,
                  n_jobs=1, job_type="process"):
@@ -262,11 +279,11 @@ class Block(AbstractUnit):
     # -- identity for hashing -------------------------------------------------------------------------------
     def __arlo_hash__(self):
         params = {k: v for k, v in self.stage_params().items() if k not in UNHASHED_SETTINGS}
-        return {"class": type(self), "stage_version": self.stage_version, "params": params, "seeder": self.seeder,
+        return {"class": type(self), "stage": self.stage_function, "params": params, "seeder": self.seeder,
                 "metric": self.eval_metric}
 
     # -- running --------------------------------------------------------------------------------------------
-    def learn(self, train_data=None, env=None, *, store=None, executor=None, progress=False):
+    def learn(self, train_data=None, env=None, *, store=None, executor=None, progress=False, recompute=()):
         """Run this block's stage on the inputs (through the cache) and return its :class:`BlockOutput`.
 
         Args:
@@ -275,13 +292,14 @@ class Block(AbstractUnit):
                 ``.arlo_cache``; False runs without a cache.
             executor (SerialExecutor or DaskExecutor, None): default serial.
             progress (bool, False): show a progress bar.
+            recompute (list[str], ()): run this block's stage again although stored (``[obj_name]``).
 
         The run's per-stage records are kept in ``self.last_run``.
         """
         from .pipeline import run_blocks
 
         result = run_blocks([self], train_data=train_data, env=env, eval_metric=self._evaluation_metric(),
-                            store=store, executor=executor, progress=progress, owner=self)
+                            store=store, executor=executor, progress=progress, owner=self, recompute=recompute)
         return result.output
 
     def _evaluation_metric(self):

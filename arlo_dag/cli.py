@@ -2,6 +2,7 @@
 
     python -m arlo_dag run [PIPELINE_FILE] [--cache-dir DIR] [--workers N] [--scheduler ADDRESS]
                            [--seed S] [--verbosity V] [--run-dir DIR] [--no-progress]
+                           [--explain] [--recompute STAGE ...]
     python -m arlo_dag cache {ls,size,clear} [--cache-dir DIR]
 """
 
@@ -15,8 +16,9 @@ import time
 import cloudpickle
 
 from .cache import DEFAULT_CACHE_DIR, Store
+from .dag import force_stages
 from .errors import ArloError
-from .executor import make_executor
+from .executor import check_scheduler_address, check_workers, make_executor
 from .pipeline_file import load_default_pipeline, load_pipeline_file
 
 __all__ = ["main", "build_parser"]
@@ -35,6 +37,12 @@ def build_parser():
     run.add_argument("--verbosity", type=int, default=1, choices=range(5), help="0-4 (default 1)")
     run.add_argument("--run-dir", default=None, help="where results.json goes (default runs/<timestamp>)")
     run.add_argument("--no-progress", action="store_true", help="hide progress bars")
+    run.add_argument("--explain", action="store_true",
+                     help="print the plan without running it: per stage, hit or miss and what changed since the last "
+                          "run of that pipeline")
+    run.add_argument("--recompute", action="append", default=[], metavar="STAGE",
+                     help="run this stage (a block's obj_name) and all downstream of it again, although stored "
+                          "(repeatable)")
     cache = sub.add_parser("cache", help="inspect or clear the cache")
     cache.add_argument("action", choices=["ls", "size", "clear"])
     cache.add_argument("--cache-dir", default=os.environ.get("ARLO_DAG_CACHE", DEFAULT_CACHE_DIR))
@@ -89,10 +97,32 @@ def format_records(records):
     return "\n".join(out)
 
 
+def _explain_command(pf, store, args):
+    """``run --explain``: compile each pipeline of the file and say what a run would do."""
+    from .explain import explain_plan, format_explanation
+
+    if pf.tuner is not None:
+        print(f"tuner '{pf.tuner.obj_name}': --explain shows the pipelines of a file; a tuning's trials are planned "
+              "as they are asked.")
+    for name, pipeline in pf.pipelines.items():
+        if args.seed is not None:
+            _apply_seed(pipeline, args.seed)
+        plan = pipeline.plan(train_data=pf.train_data, env=pf.env)
+        if args.recompute:
+            force_stages(plan, args.recompute)
+        print(format_explanation(explain_plan(plan, store, pipeline.obj_name), title=name))
+    return 0
+
+
 def _run_command(args):
     started = time.time()
+    check_workers(args.workers)  # before the pipeline file is imported (it may learn at import)
+    if args.scheduler is not None:
+        check_scheduler_address(args.scheduler)
     os.environ["ARLO_DAG_CACHE"] = args.cache_dir  # a pipeline file's own learn() calls use the same store
     pf = load_default_pipeline() if args.pipeline_file is None else load_pipeline_file(args.pipeline_file)
+    if args.explain:
+        return _explain_command(pf, Store(args.cache_dir), args)
     run_dir = args.run_dir or os.path.join("runs", datetime.datetime.now().strftime("%Y%m%d-%H%M%S-%f"))
     os.makedirs(run_dir, exist_ok=True)
     store = Store(args.cache_dir)
@@ -117,7 +147,7 @@ def _run_command(args):
             _apply_verbosity(pipeline, args.verbosity)
             t0 = time.perf_counter()
             output = pipeline.learn(train_data=pf.train_data, env=pf.env, store=store, executor=executor,
-                                    progress=not args.no_progress)
+                                    progress=not args.no_progress, recompute=args.recompute)
             seconds = time.perf_counter() - t0
             records = pipeline.last_run.records
             hits = sum(r.status == "hit" for r in records)

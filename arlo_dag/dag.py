@@ -8,9 +8,10 @@ params, upstream keys, the environment's fingerprint and seeds.  It does no I/O;
 from dataclasses import dataclass, field
 
 from .block import UNHASHED_SETTINGS
-from .hashing import Unhashable, callable_identity, hash_value, stage_key
+from .errors import ArloValueError
+from .hashing import KeyBuilder, Unhashable, hash_value
 
-__all__ = ["StageNode", "Source", "Plan", "compile_plan"]
+__all__ = ["StageNode", "Source", "Plan", "compile_plan", "force_stages"]
 
 
 @dataclass
@@ -43,6 +44,8 @@ class StageNode:
         inject_upstream (bool): pass the upstream BlockOutput as ``params['upstream']``
             (evaluation nodes need the policy, not only data and env).
         merge_into_upstream (bool): the node's output only adds ``policy_eval`` to the upstream's.
+        key_parts (dict): the digests the key is made of (see :func:`arlo_dag.hashing.stage_key_parts`).
+        force (bool): run the stage even when the store holds its output (``--recompute``).
     """
 
     name: str
@@ -56,6 +59,8 @@ class StageNode:
     inject_upstream: bool = False
     merge_into_upstream: bool = False
     stage_identity: dict = field(default_factory=dict)
+    key_parts: dict = field(default_factory=dict)
+    force: bool = False
 
 
 @dataclass
@@ -81,29 +86,37 @@ def _dataset_fingerprint(ds):
     from .spaces import space_to_dict
 
     cols = ds.columns
-    return hash_value({"columns": cols, "obs": space_to_dict(ds.observation_space),
+    return hash_value({"class": type(ds), "columns": cols, "discrete": [ds.discrete_actions, ds.discrete_observations],
+                       "obs": space_to_dict(ds.observation_space),
                        "act": space_to_dict(ds.action_space), "gamma": ds.gamma, "horizon": ds.horizon})
 
 
-def stage_identity(owner_cls, fn, version):
-    """Block class, declared version, and the stage function's qualified name and source hash."""
-    return {"block": callable_identity(owner_cls)[0], "version": str(version),
-            "function": callable_identity(fn),
-            "function_version": getattr(fn, "__arlo_stage_version__", "0")}
+def stage_identity(owner_cls, fn):
+    """What a stage is: its block class's name, the stage function (hashed, when the key is built,
+    with all the code it reaches) and the version declared with ``@stage(version=...)``."""
+    return {"block": f"{owner_cls.__module__}.{owner_cls.__qualname__}", "function": fn,
+            "version": getattr(fn, "__arlo_stage_version__", "0")}
 
 
-def make_node(name, label, identity, fn, params, upstream, upstream_key, env_fingerprint, seed, **flags):
-    """A node with its cache key (None when its params, or its upstream, cannot be hashed)."""
+def make_node(name, label, identity, fn, params, upstream, upstream_key, env_fingerprint, seed, keys=None, **flags):
+    """A node with its cache key (None when its params, or its upstream, cannot be hashed).
+
+    Args:
+        keys (KeyBuilder, None): the plan's key builder (shared so common code is walked once).
+    """
+    keys = keys or KeyBuilder()
     hashed = {k: v for k, v in params.items() if k not in UNHASHED_SETTINGS}
+    key, parts = None, {}
     if upstream_key is None:
-        key, reason = None, "an upstream stage is not cached"
+        reason = "an upstream stage is not cached"
     else:
         try:
-            key, reason = stage_key(identity, hashed, [upstream_key], env_fingerprint, seed), ""
+            key, parts = keys.parts(identity, hashed, [upstream_key], env_fingerprint, seed)
+            reason = ""
         except Unhashable as exc:
-            key, reason = None, str(exc)
+            reason = str(exc)
     return StageNode(name=name, label=label, fn=fn, params=params, upstream=upstream, seed=seed, key=key,
-                     unhashable_reason=reason, stage_identity=identity, **flags)
+                     unhashable_reason=reason, stage_identity=identity, key_parts=parts, **flags)
 
 
 def compile_plan(blocks, source, eval_metric=None):
@@ -118,22 +131,49 @@ def compile_plan(blocks, source, eval_metric=None):
     A node whose upstream is uncacheable is uncacheable too.
     """
     nodes, upstream, upstream_key = [], None, source.key
+    keys = KeyBuilder()
     env_fp = None if source.env is None else source.env.fingerprint()
     for i, block in enumerate(blocks):
-        identity = stage_identity(type(block), block.stage_function, block.stage_version)
+        identity = stage_identity(type(block), block.stage_function)
         node = make_node(f"{i}:{block.obj_name}", f"{type(block).__name__}({block.obj_name})", identity,
-                         block.stage_function, block.stage_params(), upstream, upstream_key, env_fp, block.seeder)
+                         block.stage_function, block.stage_params(), upstream, upstream_key, env_fp, block.seeder,
+                         keys=keys)
         nodes.append(node)
         upstream, upstream_key = node.name, node.key
     if eval_metric is not None:
         from .metrics import evaluation_stage
 
         last = blocks[-1] if blocks else None
-        identity = stage_identity(type(eval_metric), evaluation_stage, "1")
+        identity = stage_identity(type(eval_metric), evaluation_stage)
         params = {"metric": eval_metric, "block": last}
         node = make_node(f"{len(blocks)}:evaluate", f"{type(eval_metric).__name__}({eval_metric.obj_name})",
                          identity, evaluation_stage, params, upstream, upstream_key, env_fp, eval_metric.seeder,
-                         inject_upstream=True, merge_into_upstream=True)
+                         keys=keys, inject_upstream=True, merge_into_upstream=True)
         nodes.append(node)
         upstream = node.name
     return Plan(source=source, nodes=nodes, output=upstream)
+
+
+def force_stages(plan, names):
+    """Mark the nodes named in ``names`` (node names like ``'1:fqi'`` or block names like ``'fqi'``)
+    and every node downstream of them to run even when the store holds their output.
+
+    Returns:
+        list[str]: the names of the nodes marked.
+
+    Raises:
+        ArloValueError: a name that matches no node (the message lists the stages there are).
+    """
+    wanted = set(names)
+    found = {w for w in wanted for n in plan.nodes if w in (n.name, n.name.split(":", 1)[-1])}
+    missing = sorted(wanted - found)
+    if missing:
+        raise ArloValueError(f"--recompute: no stage named {missing} in this plan; its stages are "
+                       f"{[n.name.split(':', 1)[-1] for n in plan.nodes]}")
+    forced = set()
+    for node in plan.nodes:  # topological order: an upstream is always seen first
+        if node.name in forced or node.upstream in forced or node.name.split(":", 1)[-1] in wanted \
+                or node.name in wanted:
+            node.force = True
+            forced.add(node.name)
+    return [n.name for n in plan.nodes if n.name in forced]

@@ -13,18 +13,25 @@ from .block import BlockOutput
 from .errors import SchedulerUnreachableError, StageError
 from .outputs_io import load_output, save_output
 
-__all__ = ["StageRecord", "RunResult", "SerialExecutor", "DaskExecutor", "execute_node", "make_executor"]
+__all__ = ["StageRecord", "RunResult", "SerialExecutor", "DaskExecutor", "execute_node", "make_executor",
+           "check_scheduler_address", "check_workers"]
 
 
 @dataclass
 class StageRecord:
-    """What happened to one node: ``status`` is 'hit', 'miss' or 'uncached'."""
+    """What happened to one node.
+
+    Attributes:
+        status (str): 'hit', 'miss', 'forced' (run although stored: ``--recompute``) or 'uncached'.
+        reason (str): for 'uncached', why the stage could not be keyed.
+    """
 
     name: str
     label: str
     key: object
     status: str
     seconds: float
+    reason: str = ""
 
     def as_dict(self):
         return asdict(self)
@@ -72,7 +79,7 @@ def execute_node(node, upstream, source, store):
     start = time.perf_counter()
     upstream_output, upstream_holder = (upstream[0], upstream[1]) if upstream is not None else (None, None)
     cacheable = store is not None and node.key is not None
-    if cacheable:
+    if cacheable and not node.force:
         known = (upstream_holder, upstream_output.train_data) if upstream_holder is not None else None
         loaded = load_output(store, node.key, known_data=known)
         if loaded is not None:
@@ -90,11 +97,14 @@ def execute_node(node, upstream, source, store):
     holder = None
     if cacheable:
         passthrough = upstream_output is not None and output.train_data is upstream_output.train_data
+        if node.force:
+            store.delete(node.key)  # replaced only now that the new output exists
         holder = save_output(store, node.key, output, meta={"stage": node.label, "seconds": seconds},
                              data_holder=upstream_holder if passthrough else None)
     output = _merge(node, upstream_output, output)
-    status = "miss" if cacheable else "uncached"
-    return output, holder, StageRecord(node.name, node.label, node.key, status, time.perf_counter() - start)
+    status = ("forced" if node.force else "miss") if cacheable else "uncached"
+    return output, holder, StageRecord(node.name, node.label, node.key, status, time.perf_counter() - start,
+                                       reason="" if cacheable else (node.unhashable_reason or "no store"))
 
 
 def _merge(node, upstream_output, output):
@@ -197,13 +207,30 @@ class DaskExecutor:
             self._connect()
 
     def _connect(self):
+        """Check the address, ask it for its identity within ``timeout`` seconds, then connect.
+
+        The probe bounds the wait: a listener that accepts TCP connections but does not speak
+        Dask's protocol would otherwise keep ``Client()`` waiting for minutes.
+
+        Raises:
+            ArloValueError: a malformed address (see :func:`check_scheduler_address`).
+            SchedulerUnreachableError: nothing answered as a Dask scheduler within ``timeout``.
+        """
         from distributed import Client
 
+        check_scheduler_address(self.address)
+        unreachable = (f"Could not reach a Dask scheduler at {self.address!r} within {self.timeout} s (is "
+                       "`dask scheduler` running there, and is that its tcp:// address, not the dashboard's?)")
+        try:
+            identity = _probe_scheduler(self.address, self.timeout)
+        except Exception as exc:  # timeouts, refused connections, a peer speaking another protocol
+            raise SchedulerUnreachableError(f"{unreachable}: {type(exc).__name__}: {exc}") from exc
+        if not isinstance(identity, dict) or identity.get("type") != "Scheduler":
+            raise SchedulerUnreachableError(f"{unreachable}: it answered as {identity!r:.80}, not as a scheduler.")
         try:
             self._client = Client(self.address, timeout=self.timeout)
         except (OSError, TimeoutError) as exc:
-            raise SchedulerUnreachableError(f"Could not reach the Dask scheduler at {self.address!r} within "
-                                            f"{self.timeout} s: {exc}") from exc
+            raise SchedulerUnreachableError(f"{unreachable}: {exc}") from exc
 
     @property
     def client(self):
@@ -261,9 +288,76 @@ class DaskExecutor:
         raise TypeError("A DaskExecutor cannot be pickled; pass its address instead.")
 
 
+_SCHEDULER_SCHEMES = ("tcp", "tls", "ucx", "ws", "wss", "inproc")
+
+
+def check_scheduler_address(address):
+    """Raise ArloValueError unless ``address`` looks like a Dask scheduler address:
+    ``SCHEME://HOST:PORT`` with a Dask scheme (tcp, tls, ucx, ws, wss) or ``HOST:PORT``
+    (tcp implied); ``inproc://...`` addresses are accepted as they are."""
+    from .errors import ArloValueError
+
+    if not isinstance(address, str) or not address.strip():
+        raise ArloValueError(f"'scheduler' must be an address such as tcp://HOST:8786, got {address!r}.")
+    scheme, sep, rest = address.partition("://")
+    if not sep:
+        scheme, rest = "tcp", address
+    if scheme not in _SCHEDULER_SCHEMES:
+        hint = " (http:// is the dashboard's address; the scheduler's is tcp://HOST:8786)" if scheme.startswith(
+            "http") else ""
+        raise ArloValueError(f"'scheduler' {address!r}: the scheme {scheme!r} is not a Dask one; use one of "
+                             f"{[s + '://' for s in _SCHEDULER_SCHEMES]}{hint}.")
+    if scheme == "inproc":
+        return address
+    host, colon, port = rest.rstrip("/").rpartition(":")
+    if not colon or not host or not port.isdigit():
+        raise ArloValueError(f"'scheduler' {address!r} must be HOST:PORT, e.g. tcp://{rest or 'HOST'}:8786.")
+    return address
+
+
+def _probe_scheduler(address, timeout):
+    """The scheduler's ``identity()``, asked on a private event loop and given up after ``timeout`` s."""
+    import asyncio
+    import concurrent.futures
+
+    from distributed.core import rpc
+
+    async def ask():
+        async with rpc(address, timeout=timeout) as remote:
+            return await remote.identity()
+
+    async def bounded():
+        return await asyncio.wait_for(ask(), timeout)
+
+    with concurrent.futures.ThreadPoolExecutor(max_workers=1) as pool:  # works under a running loop too
+        return pool.submit(asyncio.run, bounded()).result(timeout=timeout + 5)
+
+
+def check_workers(workers):
+    """Raise ArloValueError unless ``workers`` is None or an int >= 1."""
+    from .errors import ArloValueError
+
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
+        raise ArloValueError(f"'workers' must be an int >= 1 (1: run serially), got {workers!r}.")
+    return workers
+
+
 def make_executor(workers=None, scheduler=None, progress=True):
-    """The executor the CLI options ask for: Dask when ``scheduler`` or ``workers`` > 1, else serial."""
-    if scheduler:
+    """The executor the CLI options ask for: Dask when ``scheduler`` or ``workers`` > 1, else serial.
+
+    Args:
+        workers (int, None): LocalCluster worker processes (None or 1: serial).
+        scheduler (str, None): the address of an existing scheduler (wins over ``workers``).
+        progress (bool, True): progress bars of the serial executor.
+
+    Raises:
+        ArloValueError: ``workers`` not an int >= 1; a malformed ``scheduler`` address (both
+            checked before anything starts).
+        SchedulerUnreachableError: no Dask scheduler answers at ``scheduler``.
+    """
+    check_workers(workers)
+    if scheduler is not None:
+        check_scheduler_address(scheduler)
         return DaskExecutor(address=scheduler)
     if workers is not None and workers > 1:
         return DaskExecutor(n_workers=workers)

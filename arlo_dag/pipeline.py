@@ -11,14 +11,15 @@ import os
 
 from .block import Block, Capabilities
 from .cache import DEFAULT_CACHE_DIR, Store
-from .dag import Source, compile_plan
+from .dag import Source, compile_plan, force_stages
+from .explain import record_plan
 from .dataset import BaseDataSet
 from .environment import as_env_spec, env_info
 from .errors import ArloTypeError, PipelineConsistencyError
 from .executor import SerialExecutor
 from .kinds import BLOCK_KINDS, DataGeneration, DataPreparation, ModelGeneration, kind_of
 
-__all__ = ["RLPipeline", "OnlineRLPipeline", "OfflineRLPipeline", "resolve_store", "run_blocks"]
+__all__ = ["RLPipeline", "OnlineRLPipeline", "OfflineRLPipeline", "resolve_store", "run_blocks", "plan_blocks"]
 
 
 def resolve_store(store):
@@ -30,13 +31,11 @@ def resolve_store(store):
     return store if isinstance(store, Store) else Store(store)
 
 
-def run_blocks(blocks, train_data=None, env=None, eval_metric=None, store=None, executor=None, progress=False,
-               owner=None):
-    """Check, compile and run a chain of blocks; the shared engine behind every ``learn()``.
+def plan_blocks(blocks, train_data=None, env=None, eval_metric=None, owner=None):
+    """Check a chain of blocks on its inputs (before any work) and compile it to a :class:`Plan`.
 
-    Returns:
-        RunResult: outputs by node, per-stage records, and the final output (with ``policy_eval``
-        when ``eval_metric`` is given).
+    Raises:
+        ArloTypeError, CapabilityError, PipelineConsistencyError, ArloValueError: bad input.
     """
     env_spec = as_env_spec(env)
     if train_data is not None and not isinstance(train_data, BaseDataSet):
@@ -48,10 +47,30 @@ def run_blocks(blocks, train_data=None, env=None, eval_metric=None, store=None, 
                                  what=f"run of '{getattr(owner, 'obj_name', '')}'")
         if blocks and hasattr(eval_metric, "check_block"):
             eval_metric.check_block(blocks[-1])
-    plan = compile_plan(blocks, Source.of(train_data, env_spec), eval_metric=eval_metric)
+    return compile_plan(blocks, Source.of(train_data, env_spec), eval_metric=eval_metric)
+
+
+def run_blocks(blocks, train_data=None, env=None, eval_metric=None, store=None, executor=None, progress=False,
+               owner=None, recompute=()):
+    """Check, compile and run a chain of blocks; the shared engine behind every ``learn()``.
+
+    Args:
+        recompute (list[str], ()): stages (block names) to run again even when stored, with all
+            that is downstream of them (the CLI's ``--recompute``).
+
+    Returns:
+        RunResult: outputs by node, per-stage records, and the final output (with ``policy_eval``
+        when ``eval_metric`` is given).
+    """
+    plan = plan_blocks(blocks, train_data=train_data, env=env, eval_metric=eval_metric, owner=owner)
+    if recompute:
+        force_stages(plan, recompute)
     executor = executor or SerialExecutor(progress=progress)
     logger = getattr(owner, "logger", None)
-    result = executor.run(plan, resolve_store(store), logger=logger, progress=progress)
+    store = resolve_store(store)
+    if store is not None:
+        record_plan(store, getattr(owner, "obj_name", None) or "blocks", plan)
+    result = executor.run(plan, store, logger=logger, progress=progress)
     for block in blocks:
         block.is_learn_successful = True
     if owner is not None:
@@ -206,7 +225,13 @@ class RLPipeline(Block):
         return isinstance(self.list_of_block_objects[-1], ModelGeneration) and not isinstance(
             self.eval_metric, SomeSpecificMetric)
 
-    def learn(self, train_data=None, env=None, *, store=None, executor=None, progress=True):
+    def plan(self, train_data=None, env=None):
+        """The checked, compiled :class:`Plan` a :meth:`learn` on these inputs would run (nothing runs)."""
+        self.pre_learn_check(train_data=train_data, env=env)
+        metric = self.eval_metric if self._needs_evaluation() else None
+        return plan_blocks(self.list_of_block_objects, train_data=train_data, env=env, eval_metric=metric, owner=self)
+
+    def learn(self, train_data=None, env=None, *, store=None, executor=None, progress=True, recompute=()):
         """Learn the pipeline through the cache.
 
         Args:
@@ -215,6 +240,8 @@ class RLPipeline(Block):
                 False runs without one.
             executor (SerialExecutor or DaskExecutor, None): default serial.
             progress (bool, True): show a progress bar over the stages.
+            recompute (list[str], ()): block names to run again although stored (and what is
+                downstream of them).
 
         Returns:
             BlockOutput: the last block's output (``train_data``, ``env``, ``policy``) with ``policy_eval``
@@ -227,7 +254,7 @@ class RLPipeline(Block):
         self.pre_learn_check(train_data=train_data, env=env)
         metric = self.eval_metric if self._needs_evaluation() else None
         result = run_blocks(self.list_of_block_objects, train_data=train_data, env=env, eval_metric=metric,
-                            store=store, executor=executor, progress=progress, owner=self)
+                            store=store, executor=executor, progress=progress, owner=self, recompute=recompute)
         if metric is not None and result.output.policy_eval is not None:
             metric.eval_mean = result.output.policy_eval["eval_mean"]
             metric.eval_var = result.output.policy_eval["eval_var"]
