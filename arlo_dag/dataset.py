@@ -71,6 +71,11 @@ class TabularDataSet(BaseDataSet):
             :meth:`from_arrays`).
         (and the :class:`BaseDataSet` arguments)
 
+    The columns are checked against the spaces when the dataset is built and whenever it is used
+    (:meth:`parse_data`, the ``get_*`` methods, :attr:`columns`, a block's ``learn()``), not when
+    ``dataset`` or ``observation_space`` is assigned afterwards: §19 treats them as plain members,
+    so they may be reassigned in either order.
+
     Raises:
         DataSetError: when the columns have different lengths or shapes that do not match the spaces.
     """
@@ -85,7 +90,8 @@ class TabularDataSet(BaseDataSet):
                          job_type=job_type)
         self._columns = None
         if dataset is not None:
-            self.dataset = dataset
+            self._assign_samples(dataset)
+            self.check_consistency()
 
     # -- construction -------------------------------------------------------------------------------
     @classmethod
@@ -109,6 +115,16 @@ class TabularDataSet(BaseDataSet):
                     gamma=self.gamma, horizon=self.horizon, obj_name=self.obj_name, seeder=self.seeder)
 
     def set_arrays(self, states, actions, rewards, next_states, absorbing, last):
+        """Set the six columns (checked against each other and against the observation space).
+
+        Raises:
+            DataSetError: a scalar column, columns of different lengths, states and next states of
+                different shapes, states whose shape is not the observation space's.
+        """
+        self._set_columns(states, actions, rewards, next_states, absorbing, last)
+        self.check_consistency()
+
+    def _set_columns(self, states, actions, rewards, next_states, absorbing, last):
         cols = dict(zip(COLUMNS, (states, actions, rewards, next_states, absorbing, last)))
         arrays = {}
         for name, value in cols.items():
@@ -129,11 +145,23 @@ class TabularDataSet(BaseDataSet):
         if arrays["states"].shape[1:] != arrays["next_states"].shape[1:]:
             raise DataSetError(f"'{self.obj_name}': 'states' shape {arrays['states'].shape} and 'next_states' "
                                f"shape {arrays['next_states'].shape} differ.")
-        obs_shape = self.observation_space.shape
-        if arrays["states"].shape[1:] != tuple(obs_shape) and lengths["states"] > 0:
-            raise DataSetError(f"'{self.obj_name}': states have shape {arrays['states'].shape[1:]} but the "
-                               f"observation space has shape {tuple(obs_shape)}.")
         self._columns = arrays
+
+    def check_consistency(self):
+        """Check that the states fit the current ``observation_space``.
+
+        Raises:
+            DataSetError: states (or next states) whose shape is not the observation space's.
+        """
+        if not self._columns or len(self) == 0:
+            return True
+        obs_shape = tuple(self.observation_space.shape)
+        for col in ("states", "next_states"):
+            shape = self._columns[col].shape[1:]
+            if shape != obs_shape:
+                raise DataSetError(f"'{self.obj_name}': {col} have shape {shape} but the observation space has "
+                                   f"shape {obs_shape}.")
+        return True
 
     # -- MushroomRL form ------------------------------------------------------------------------------
     @property
@@ -147,6 +175,10 @@ class TabularDataSet(BaseDataSet):
 
     @dataset.setter
     def dataset(self, value):
+        """Assign MushroomRL's list of samples; checked against the spaces when next used."""
+        self._assign_samples(value)
+
+    def _assign_samples(self, value):
         if value is None:
             self._columns = None
             return
@@ -157,7 +189,7 @@ class TabularDataSet(BaseDataSet):
         bad = [i for i, s in enumerate(value[:1000]) if len(s) != 6]
         if bad:
             raise DataSetError(f"'{self.obj_name}': sample {bad[0]} has {len(value[bad[0]])} entries, expected 6.")
-        self.set_arrays(*(np.array([s[k] for s in value], dtype=float if k >= 4 else None) for k in range(6)))
+        self._set_columns(*(np.array([s[k] for s in value], dtype=float if k >= 4 else None) for k in range(6)))
 
     def tuples_to_lists(self):
         """MushroomRL's samples as lists (the reference's mutable form)."""
@@ -179,6 +211,7 @@ class TabularDataSet(BaseDataSet):
     def _require_data(self):
         if self._columns is None:
             raise DataSetError(f"'{self.obj_name}' holds no data.")
+        self.check_consistency()
 
     def get_states(self):
         return self.parse_data()[0]
@@ -205,7 +238,23 @@ class TabularDataSet(BaseDataSet):
         return dict(self._columns)
 
     def copy_with(self, **columns):
-        """A new dataset with some columns (and/or ``observation_space``...) replaced; inputs untouched."""
+        """A new dataset with some columns (and/or ``observation_space``...) replaced; inputs untouched.
+
+        Args:
+            **columns: any of the columns ``states``, ``actions``, ``rewards``, ``next_states``,
+                ``absorbing``, ``last`` and of the initialiser's other arguments (:meth:`meta_kwargs`:
+                ``observation_space``, ``action_space``, ``discrete_actions``, ``discrete_observations``,
+                ``gamma``, ``horizon``, ``obj_name``, ``seeder``).
+
+        Raises:
+            DataSetError: an unknown name (the message lists the valid ones), or columns that do not
+                fit (see :meth:`set_arrays`).
+        """
+        allowed_meta = set(self.meta_kwargs())
+        unknown = sorted(k for k in columns if k not in COLUMNS and k not in allowed_meta)
+        if unknown:
+            raise DataSetError(f"'{self.obj_name}'.copy_with: unknown column(s) {unknown}; the columns are "
+                               f"{list(COLUMNS)} and the other arguments {sorted(allowed_meta)}.")
         meta = {k: columns.pop(k) for k in list(columns) if k not in COLUMNS}
         arrays = {**self.columns, **columns}
         return type(self).from_arrays(*(arrays[k] for k in COLUMNS), like=self, **meta)

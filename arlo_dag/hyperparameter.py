@@ -92,9 +92,14 @@ class Numerical(HyperParameter):
             are drawn in ``value * [0.8, 1.2]`` clipped to the range) or 'mutation' (always the whole
             range).
 
+    ``current_actual_value`` is a number, or None (§22.1: "it can be anything"; blocks read None
+    as "unset", e.g. SAC's ``target_entropy`` or an unused ``n_steps``).  A mutation of a None
+    value draws from the whole ``range_of_values``.
+
     Raises:
-        HyperParameterError: a range that is not two numbers, a reversed range, a value outside the
-            range, an unknown ``type_of_mutation``; each message names the hyper-parameter.
+        HyperParameterError: a range that is not two numbers, a reversed range, a value (other than
+            None) that is not a number or lies outside the range, an unknown ``type_of_mutation``;
+            each message names the hyper-parameter.
     """
 
     _kind = float
@@ -125,6 +130,8 @@ class Numerical(HyperParameter):
 
     def _validate_value(self):
         v = self.current_actual_value
+        if v is None:  # §22.1: a value can be anything; None means "unset" (SAC's target_entropy, n_steps...)
+            return
         if not _is_number(v):
             raise HyperParameterError(f"HyperParameter '{self.hp_name}': value must be a number, got {v!r}.")
         if self._kind is int and float(v) != int(v):
@@ -138,7 +145,7 @@ class Numerical(HyperParameter):
 
     def _mutation_bounds(self, first_mutation):
         low, high = self.range_of_values
-        if self.type_of_mutation == "mutation" or first_mutation:
+        if self.type_of_mutation == "mutation" or first_mutation or self.current_actual_value is None:
             return low, high
         a, b = sorted((self.current_actual_value * 0.8, self.current_actual_value * 1.2))
         return max(a, low), min(b, high)

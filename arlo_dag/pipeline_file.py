@@ -54,7 +54,9 @@ def _from_module(module, path):
 def load_pipeline_file(path):
     """Import the pipeline file at ``path`` and return a :class:`PipelineFile`.
 
-    The module is registered for pickling by value, so its classes and functions reach Dask workers.
+    The file's folder is put first on ``sys.path`` (as ``python FILE`` does), so the file may import
+    a module beside it.  The module, and the modules it imported from that folder, are registered
+    for pickling by value, so their classes and functions reach Dask workers.
 
     Raises:
         PipelineFileError: the file does not exist, fails to import, or defines no pipeline.
@@ -65,6 +67,9 @@ def load_pipeline_file(path):
     name = "arlo_pipeline_" + os.path.splitext(os.path.basename(path))[0].replace("-", "_")
     spec = importlib.util.spec_from_file_location(name, path)
     module = importlib.util.module_from_spec(spec)
+    folder = os.path.dirname(path)
+    if folder not in sys.path:
+        sys.path.insert(0, folder)
     sys.modules[name] = module
     try:
         spec.loader.exec_module(module)
@@ -72,7 +77,21 @@ def load_pipeline_file(path):
         sys.modules.pop(name, None)
         raise PipelineFileError(f"Pipeline file {path!r} failed to import: {type(exc).__name__}: {exc}") from exc
     cloudpickle.register_pickle_by_value(module)
+    for sibling in _modules_beside(folder):
+        cloudpickle.register_pickle_by_value(sibling)
     return _from_module(module, path)
+
+
+def _modules_beside(folder):
+    """The imported top-level modules whose file lies directly in ``folder`` (a pipeline file's
+    neighbours; packages beside it are left as they are, being importable by their name)."""
+    out = []
+    for mod in list(sys.modules.values()):
+        file = getattr(mod, "__file__", None)
+        if (file and "." not in mod.__name__ and os.path.basename(file) != "__init__.py"
+                and os.path.dirname(os.path.abspath(file)) == folder):
+            out.append(mod)
+    return out
 
 
 def load_default_pipeline():

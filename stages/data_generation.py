@@ -5,13 +5,35 @@ from joblib import Parallel, delayed
 
 from arlo_dag import ArloValueError, BlockOutput, Capabilities, DataGeneration, Integer, TabularDataSet, stage
 from arlo_dag.environment import build_env, env_info
+from arlo_dag.errors import DataSetError
 from arlo_dag.spaces import is_discrete
 
-__all__ = ["DataGenerationRandomUniformPolicy", "generate_samples", "random_uniform_policy_stage"]
+__all__ = ["DataGenerationRandomUniformPolicy", "generate_samples", "observation_row", "random_uniform_policy_stage"]
 
 
 def _job_seeds(seed, n):
     return [int(s.generate_state(1)[0]) for s in np.random.SeedSequence(seed).spawn(n)]
+
+
+def observation_row(obs, e, obs_dim):
+    """``obs`` (what ``e.reset`` / ``e.step`` returned) as a flat row of ``obs_dim`` floats.
+
+    An observation is stored as the environment returns it, flattened, when it has as many values
+    as the observation space: a ``(2,)`` space takes ``[x, y]`` or ``[[x], [y]]``, never a single value
+    broadcast into both columns.
+
+    Raises:
+        DataSetError: the observation has another number of values than the space (the message
+            names the environment and both shapes).
+    """
+    arr = np.asarray(obs, dtype=float)
+    if arr.size != obs_dim:
+        name = getattr(e, "obj_name", type(e).__name__)
+        raise DataSetError(f"Environment '{name}' ({type(e).__name__}) returned an observation of shape "
+                           f"{arr.shape} ({arr.size} values) but its observation_space has shape "
+                           f"{tuple(e.observation_space.shape)} ({obs_dim} values): fix its reset()/step() or "
+                           "its observation_space.")
+    return arr.ravel()
 
 
 def generate_samples(env, n_samples, seed, policy=None):
@@ -25,6 +47,10 @@ def generate_samples(env, n_samples, seed, policy=None):
 
     Returns:
         tuple of six arrays: states, actions, rewards, next_states, absorbing, last.
+
+    Raises:
+        DataSetError: the environment returns observations that do not fit its observation space
+            (see :func:`observation_row`).
     """
     e = build_env(env, seed)
     rng = np.random.default_rng(seed)
@@ -34,7 +60,7 @@ def generate_samples(env, n_samples, seed, policy=None):
     states, next_states = np.empty((n_samples, obs_dim)), np.empty((n_samples, obs_dim))
     actions = np.empty((n_samples, act_dim))
     rewards, absorbing, last = np.empty(n_samples), np.zeros(n_samples), np.zeros(n_samples)
-    state, steps = np.asarray(e.reset(), dtype=float).ravel(), 0
+    state, steps = observation_row(e.reset(), e, obs_dim), 0
     for i in range(n_samples):
         if policy is not None:
             action = np.asarray(policy.draw_action(state))
@@ -45,11 +71,11 @@ def generate_samples(env, n_samples, seed, policy=None):
         next_state, reward, done, _ = e.step(action)
         steps += 1
         states[i], actions[i], rewards[i] = state, np.ravel(action), reward
-        next_states[i] = np.asarray(next_state, dtype=float).ravel()
+        next_states[i] = observation_row(next_state, e, obs_dim)
         absorbing[i] = float(done)
         last[i] = float(done or steps >= e.horizon)
         if last[i]:
-            state, steps = np.asarray(e.reset(), dtype=float).ravel(), 0
+            state, steps = observation_row(e.reset(), e, obs_dim), 0
         else:
             state = next_states[i]
     last[-1] = 1.0

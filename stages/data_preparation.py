@@ -175,9 +175,7 @@ class DataPreparationImputation(DataPreparation):
 
     def check_inputs(self, train_data, env):
         super().check_inputs(train_data, env)
-        if isinstance(train_data, TabularDataSet):  # a dataset still to be generated is checked in the stage
-            if len(train_data) == 0:
-                raise DataSetError(f"Imputation block '{self.obj_name}': 'train_data' holds no data.")
+        if isinstance(train_data, TabularDataSet) and len(train_data):  # empty: refused by pre_learn_check
             check_imputable(train_data, self.obj_name)
 
 

@@ -327,11 +327,35 @@ class FeatureEngineeringFSCMI(FeatureEngineeringFitted):
         algo_params (dict, None): ``threshold`` Real(0.1, nats), ``k`` Integer(5).
         data_gen_block_for_env_wrap (DataGeneration, None): see :class:`FeatureEngineeringFitted`.
 
+    Members:
+        ordered_features (list, None): after :meth:`learn`, the selected state indices in the order
+            they were selected (ARLO's member; also ``extras['selection_order']`` of the output).
+            None before learning and for a one-dimensional observation space (passed through).
+
     Discrete observation spaces are refused with CapabilityError.
     """
 
     capabilities = Capabilities(online=True, offline=True, discrete_observations=False)
     stage_function = staticmethod(fscmi_stage)
+
+    def __init__(self, *args, **kwargs):
+        self.ordered_features = None
+        super().__init__(*args, **kwargs)
+
+    def learn(self, train_data=None, env=None, **kwargs):
+        """Learn (see :meth:`arlo_dag.Block.learn`) and set :attr:`ordered_features`."""
+        output = super().learn(train_data=train_data, env=env, **kwargs)
+        self._record_order(output.extras)
+        return output
+
+    def _fit_transform(self, train_data=None, env=None):
+        new_data, new_env, extras = super()._fit_transform(train_data=train_data, env=env)
+        self._record_order(extras)
+        return new_data, new_env, extras
+
+    def _record_order(self, extras):
+        order = extras.get("selection_order")
+        self.ordered_features = None if order is None else [int(i) for i in order]
 
     def default_algo_params(self):
         n = self.obj_name

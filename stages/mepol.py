@@ -446,12 +446,6 @@ class DataGenerationMEPOL(DataGeneration):
     def stage_settings(self):
         return {**super().stage_settings(), "block_full_entropy_k": int(self.full_entropy_k)}
 
-    def set_params(self, new_params):
-        """Replace the hyper-parameters; those ``new_params`` leaves out keep the reference's defaults."""
-        if isinstance(new_params, dict):
-            new_params = {**self.default_algo_params(), **new_params}
-        return super().set_params(new_params)
-
     def default_algo_params(self):
         import torch
 

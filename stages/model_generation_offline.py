@@ -14,11 +14,16 @@ from .approximators import BASIS_TYPES, FeaturesApproximator, approximator_spec,
 
 __all__ = ["ModelGenerationMushroomOffline", "ModelGenerationMushroomOfflineFQI",
            "ModelGenerationMushroomOfflineDoubleFQI", "ModelGenerationMushroomOfflineLSPI", "fqi_stage",
-           "double_fqi_stage", "lspi_stage", "q_approximator_params", "seed_global_generators"]
+           "double_fqi_stage", "lspi_stage", "q_approximator_params", "seed_global_generators",
+           "check_regressor_class", "check_estimator_keywords", "estimator_arguments"]
 
 # The regressor types MushroomRL's batch TD algorithms (FQI, DoubleFQI, LSPI) work with: they need
 # the Q-value of every action; a 'generic_regressor' cannot give it.
 OFFLINE_REGRESSOR_TYPES = ("action_regressor", "q_regressor")
+
+# The keys of an FQI / DoubleFQI algo_params that are the algorithm's own; every other key is an
+# argument of the approximator.
+FQI_ALGORITHM_KEYS = ("policy", "approximator", "n_iterations")
 
 
 def seed_global_generators(seed):
@@ -84,8 +89,40 @@ class ModelGenerationMushroomOffline(ModelGeneration):
                                  "action).")
 
     def check_inputs(self, train_data, env):
+        """Besides the kind's checks: the regressor type, and the hyper-parameters every offline
+        algorithm reads (``policy``; :attr:`positive_int_params`), before any work.
+
+        Raises:
+            ArloValueError: an unsupported ``regressor_type``; an iteration count below 1.
+            ArloTypeError: a ``policy`` that is not a MushroomRL TD policy (EpsGreedy, Boltzmann...).
+        """
         super().check_inputs(train_data, env)
         self._check_regressor_type()
+        self._check_policy()
+        for name in self.positive_int_params:
+            self._check_positive_int(name)
+
+    # the integer hyper-parameters that must be >= 1
+    positive_int_params = ()
+
+    def _value(self, name):
+        hp = self.algo_params.get(name)
+        return getattr(hp, "current_actual_value", hp)
+
+    def _check_policy(self):
+        from mushroom_rl.policy import TDPolicy
+
+        policy = self._value("policy")
+        if not isinstance(policy, TDPolicy):
+            raise ArloTypeError(f"Block '{self.obj_name}' ({type(self).__name__}): hyper-parameter 'policy' must be a "
+                                "MushroomRL TD policy object, e.g. EpsGreedy(epsilon=Parameter(value=0)), got "
+                                f"{type(policy).__name__} {policy!r:.60}.")
+
+    def _check_positive_int(self, name):
+        value = self._value(name)
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+            raise ArloValueError(f"Block '{self.obj_name}' ({type(self).__name__}): hyper-parameter '{name}' must be "
+                                 f"an int >= 1, got {value!r}.")
 
     def _hp(self, cls, name, value, **kw):
         """A default hyper-parameter ``cls`` named ``name`` with ``value``, owned by this block."""
@@ -99,6 +136,64 @@ class ModelGenerationMushroomOffline(ModelGeneration):
         if "n_train_samples" in new_params:
             self.n_train_samples = copy.deepcopy(new_params.pop("n_train_samples"))
         return super().set_params(new_params)
+
+
+def check_regressor_class(approximator, block_name, block_class):
+    """Raise ArloTypeError unless ``approximator`` is a regressor class (``fit`` and ``predict``) or a
+    torch module class."""
+    ok = isinstance(approximator, type) and (
+        (hasattr(approximator, "fit") and hasattr(approximator, "predict"))
+        or approximator.__module__.startswith("torch"))
+    if not ok:
+        raise ArloTypeError(f"Block '{block_name}' ({block_class}): hyper-parameter 'approximator' must be a "
+                            "regressor class with fit() and predict() (e.g. XGBRegressor, ExtraTreesRegressor), "
+                            f"got {type(approximator).__name__} {approximator!r:.60}.")
+
+
+def estimator_arguments(cls):
+    """``(names, open)``: the keyword arguments ``cls(...)`` takes, and whether it also takes any
+    other keyword (``**kwargs``, as XGBoost's regressors do)."""
+    import inspect
+
+    try:
+        sig = inspect.signature(cls)
+    except (TypeError, ValueError):  # a builtin or extension class without a signature
+        return set(), True
+    names = {p.name for p in sig.parameters.values()
+             if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)}
+    is_open = any(p.kind is p.VAR_KEYWORD for p in sig.parameters.values())
+    if is_open and hasattr(cls, "get_params"):
+        try:
+            names |= set(cls().get_params())
+        except Exception:  # a class that cannot be built without arguments: its signature is all we know
+            pass
+    return names, is_open
+
+
+def check_estimator_keywords(approximator, keys, block_name, block_class):
+    """Raise ArloValueError when a key of ``keys`` is not an argument of the ``approximator`` class.
+
+    For a class that takes ``**kwargs`` (XGBoost), only a key close to a known argument is refused
+    (a typo such as ``n_estimator``): others may be genuine pass-through parameters.  Torch modules
+    are not checked.
+    """
+    import difflib
+
+    if not isinstance(approximator, type) or approximator.__module__.startswith("torch"):
+        return
+    names, is_open = estimator_arguments(approximator)
+    if not names:
+        return
+    for key in keys:
+        if key in names:
+            continue
+        close = difflib.get_close_matches(key, sorted(names), n=3, cutoff=0.8 if is_open else 0.6)
+        if is_open and not close:
+            continue
+        hint = f"; did you mean {close}?" if close else ""
+        raise ArloValueError(f"Block '{block_name}' ({block_class}): 'algo_params' key {key!r} is not an argument "
+                             f"of the approximator {approximator.__name__}{hint} (its arguments: "
+                             f"{sorted(names)}).")
 
 
 def _model_params(params, reserved):
@@ -137,7 +232,7 @@ def _fit_fitted_q(agent_cls, algo, params, data, env):
     """
     name = params["block_obj_name"]
     check_finite_data(data, algo, name)
-    model_params = _model_params(params, {"policy", "approximator", "n_iterations", "n_train_samples"})
+    model_params = _model_params(params, {*FQI_ALGORITHM_KEYS, "n_train_samples"})
     approx_cls, approx_params = approximator_spec(params["approximator"], model_params,
                                                  params["block_regressor_type"])
     approx_params.update(q_approximator_params(params["block_regressor_type"], data, name))
@@ -293,14 +388,46 @@ class ModelGenerationMushroomOfflineFQI(ModelGenerationMushroomOffline):
 
     capabilities = Capabilities(online=False, offline=True, box_actions=False)
     stage_function = staticmethod(fqi_stage)
+    positive_int_params = ("n_iterations",)
+    algorithm_keys = FQI_ALGORITHM_KEYS
 
     def default_algo_params(self):
-        hp = self._hp
+        return {**self._algorithm_defaults(), **self._estimator_defaults()}
 
+    def defaults_for(self, new_params):
+        """A partial ``algo_params`` keeps the defaults it leaves out, except XGBoost's own arguments
+        when it picks another ``approximator`` (they would be passed to that regressor)."""
+        chosen = getattr(new_params.get("approximator"), "current_actual_value", XGBRegressor)
+        if chosen is XGBRegressor:
+            return self.default_algo_params()
+        return self._algorithm_defaults()
+
+    def check_inputs(self, train_data, env):
+        """Besides :meth:`ModelGenerationMushroomOffline.check_inputs`: ``approximator`` is a regressor
+        class, and every other key of ``algo_params`` is an argument it accepts.
+
+        Raises:
+            ArloTypeError: ``approximator`` is not a class with ``fit`` and ``predict``.
+            ArloValueError: a key the approximator does not take (a typo such as ``n_estimator``); the
+                message names the block, the key and the closest valid names.
+        """
+        super().check_inputs(train_data, env)
+        approximator = self._value("approximator")
+        check_regressor_class(approximator, self.obj_name, type(self).__name__)
+        check_estimator_keywords(approximator, [k for k in self.algo_params if k not in self.algorithm_keys],
+                                 self.obj_name, type(self).__name__)
+
+    def _algorithm_defaults(self):
+        hp = self._hp
         return {
             "policy": hp(Categorical, "policy", EpsGreedy(epsilon=Parameter(value=0))),
             "approximator": hp(Categorical, "approximator", XGBRegressor),
             "n_iterations": hp(Integer, "n_iterations", 10, range_of_values=[1, 1000]),
+        }
+
+    def _estimator_defaults(self):
+        hp = self._hp
+        return {
             "n_estimators": hp(Integer, "n_estimators", 300, range_of_values=[2, 1000]),
             "subsample": hp(Real, "subsample", 0.8, range_of_values=[0.1, 1.0]),
             "colsample_bytree": hp(Real, "colsample_bytree", 0.3, range_of_values=[0.1, 1.0]),
@@ -354,6 +481,7 @@ class ModelGenerationMushroomOfflineLSPI(ModelGenerationMushroomOffline):
 
     capabilities = Capabilities(online=False, offline=True, box_actions=False)
     stage_function = staticmethod(lspi_stage)
+    positive_int_params = ("max_iterations", "n_basis_per_dim")
 
     def default_algo_params(self):
         hp = self._hp

@@ -314,9 +314,7 @@ class ModelGenerationMushroomOnline(ModelGeneration):
             for given, other in ((a, b), (b, a)):
                 if given in new_params and other not in new_params:
                     merged[other] = hp(Categorical, other, None, self.obj_name)
-        for name, default in self.default_algo_params().items():
-            merged.setdefault(name, default)
-        return super().set_params(merged)
+        return super().set_params(merged)  # the kinds' base merges the other defaults
 
     def stage_settings(self):
         return {**super().stage_settings(), "block_eval_metric": self.eval_metric,
