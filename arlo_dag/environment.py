@@ -209,14 +209,36 @@ class EnvSpec:
                 that use it then run uncached).
         """
         if self._fingerprint is None:
-            from .hashing import hash_value
+            from .hashing import Unhashable, hash_value
 
-            if self._snapshot is not None:
-                self._fingerprint = hash_value({"snapshot": self._snapshot, "params": self.params})
-            else:
-                kwargs = {k: v for k, v in self.kwargs.items() if k not in _UNHASHED_ENV_KWARGS}
-                self._fingerprint = hash_value({"factory": self.factory, "kwargs": kwargs, "params": self.params})
+            try:
+                if self._snapshot is not None:
+                    self._fingerprint = hash_value({"snapshot": self._snapshot, "params": self.params})
+                else:
+                    kwargs = {k: v for k, v in self.kwargs.items() if k not in _UNHASHED_ENV_KWARGS}
+                    self._fingerprint = hash_value({"factory": self.factory, "kwargs": kwargs, "params": self.params})
+            except Unhashable as exc:
+                self._fingerprint = Unhashable(self._unhashable_reason(exc))
+        if isinstance(self._fingerprint, Exception):
+            raise self._fingerprint
         return self._fingerprint
+
+    def _unhashable_reason(self, exc):
+        """Why the fingerprint failed, naming the environment and the first member that cannot be hashed."""
+        from .hashing import Unhashable, hash_value
+
+        if self._snapshot is not None:
+            env, parts = self._snapshot, {**self._snapshot.snapshot_identity(), **self.params}
+            where = f"environment '{env.obj_name}' ({type(env).__name__})"
+        else:
+            env, parts = None, {**self.kwargs, **self.params}
+            where = f"environment recipe {getattr(self.factory, '__qualname__', repr(self.factory))}"
+        for name, value in parts.items():
+            try:
+                hash_value(value)
+            except Unhashable as inner:
+                return f"{where}: member '{name}' cannot be hashed ({inner})"
+        return f"{where}: {exc}"
 
     def __arlo_hash__(self):
         return self.fingerprint()
