@@ -176,7 +176,7 @@ def test_same_fingerprints_in_fresh_processes_under_different_hash_seeds():
         outs.append(res.stdout.split())
     assert outs[0] == outs[1] and len(outs[0]) == 5 and len(set(outs[0])) == 5
     here = {}
-    exec(code.replace("print(", "result = ("), here)  # noqa: S102 - the same code in this process
+    exec(code.replace('print(" ".join', 'result = (" ".join'), here)  # noqa: S102 - the same code in this process
     assert here["result"].split() == outs[0]
 
 
