@@ -6,7 +6,7 @@ from mushroom_rl.utils.parameters import Parameter
 from sklearn.ensemble import ExtraTreesRegressor
 
 from arlo_dag import Categorical, DiscountedReward, Integer
-from stages import BaseCarOnHill, DataGenerationRandomUniformPolicy, LQG, ModelGenerationMushroomOfflineFQI
+from stages import LQG, BaseCarOnHill, DataGenerationRandomUniformPolicy, ModelGenerationMushroomOfflineFQI
 
 
 def car_on_hill(horizon=50):

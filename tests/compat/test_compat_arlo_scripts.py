@@ -5,14 +5,31 @@ feature engineering with a custom wrapper, and a custom BaseEnvironment subclass
 import numpy as np
 import pandas as pd
 import pytest
+from arlo_style import car_on_hill, car_on_hill_data, data_gen, discounted_reward, finite, fqi
 from mushroom_rl.utils.spaces import Box, Discrete
 
-from arlo_dag import (AutoModelGeneration, BaseEnvironment, BaseObservationWrapper, BlockOutput, Capabilities,
-                      Categorical, FeatureEngineering, Integer, LoadDifferentSizeForEachBlock,
-                      LoadDifferentSizeForEachBlockAndEnv, LoadSameEnv, LoadSameTrainData,
-                      LoadUniformSubSampleWithReplacement, LoadUniformSubSampleWithReplacementAndEnv,
-                      OfflineRLPipeline, OnlineRLPipeline, Real, TDError, TunerGenetic, TunerOptuna, stage)
-from arlo_style import car_on_hill, car_on_hill_data, data_gen, discounted_reward, finite, fqi
+from arlo_dag import (
+    AutoModelGeneration,
+    BaseEnvironment,
+    BaseObservationWrapper,
+    BlockOutput,
+    Capabilities,
+    FeatureEngineering,
+    Integer,
+    LoadDifferentSizeForEachBlock,
+    LoadDifferentSizeForEachBlockAndEnv,
+    LoadSameEnv,
+    LoadSameTrainData,
+    LoadUniformSubSampleWithReplacement,
+    LoadUniformSubSampleWithReplacementAndEnv,
+    OfflineRLPipeline,
+    OnlineRLPipeline,
+    Real,
+    TDError,
+    TunerGenetic,
+    TunerOptuna,
+    stage,
+)
 from stages import BaseCartPole, FeatureEngineeringIdentity, ModelGenerationMushroomOnlineDQN
 
 LOADERS = ['LoadSameEnv', 'LoadSameTrainData', 'LoadUniformSubSampleWithReplacement',

@@ -1,15 +1,23 @@
 """§5 Block, §6 RLPipeline, §7 OnlineRLPipeline, §8 OfflineRLPipeline, §9 AutoRLPipeline."""
 
-import numpy as np
 import pytest
+from arlo_style import car_on_hill, car_on_hill_data, data_gen, discounted_reward, finite, fqi
 from mushroom_rl.core import MDPInfo
 
-from arlo_dag import (ArloError, AutoRLPipeline, BlockOutput, CapabilityError, Integer, LoadSameEnv,
-                      OfflineRLPipeline, OnlineRLPipeline, PipelineConsistencyError, SomeSpecificMetric, TunerGenetic,
-                      TunerOptuna)
-from arlo_style import car_on_hill, car_on_hill_data, data_gen, discounted_reward, finite, fqi
-from stages import (BaseCartPole, DataPreparationIdentity, FeatureEngineeringIdentity,
-                    ModelGenerationMushroomOnlineDQN)
+from arlo_dag import (
+    AutoRLPipeline,
+    BlockOutput,
+    CapabilityError,
+    Integer,
+    LoadSameEnv,
+    OfflineRLPipeline,
+    OnlineRLPipeline,
+    PipelineConsistencyError,
+    SomeSpecificMetric,
+    TunerGenetic,
+    TunerOptuna,
+)
+from stages import BaseCartPole, DataPreparationIdentity, FeatureEngineeringIdentity, ModelGenerationMushroomOnlineDQN
 
 
 # -- §5 Block -------------------------------------------------------------------------------------------------

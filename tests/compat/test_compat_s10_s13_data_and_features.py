@@ -2,14 +2,22 @@
 
 import numpy as np
 import pytest
+from arlo_style import car_on_hill, car_on_hill_data, data_gen, discounted_reward, finite, small_lqg
 from xgboost import XGBRegressor
 
 from arlo_dag import BlockOutput, Categorical, Integer, Real, TabularDataSet
-from arlo_style import car_on_hill, car_on_hill_data, data_gen, discounted_reward, finite, small_lqg
-from stages import (DataGenerationMEPOL, DataGenerationRandomUniformPolicy, DataPreparation1NNImputation,
-                    DataPreparationIdentity, DataPreparationMeanImputation, FeatureEngineeringFSCMI,
-                    FeatureEngineeringIdentity, FeatureEngineeringNystroemMap, FeatureEngineeringRFS,
-                    ModelGenerationMushroomOfflineFQI)
+from stages import (
+    DataGenerationMEPOL,
+    DataGenerationRandomUniformPolicy,
+    DataPreparation1NNImputation,
+    DataPreparationIdentity,
+    DataPreparationMeanImputation,
+    FeatureEngineeringFSCMI,
+    FeatureEngineeringIdentity,
+    FeatureEngineeringNystroemMap,
+    FeatureEngineeringRFS,
+    ModelGenerationMushroomOfflineFQI,
+)
 
 
 # -- §10 -------------------------------------------------------------------------------------------------------
@@ -167,6 +175,7 @@ def test_s13_model_generation_get_params_is_flat_deep_copy_and_walk_dict():
 def test_s13_construct_policy():
     from mushroom_rl.policy import EpsGreedy
     from mushroom_rl.utils.parameters import Parameter
+
     from arlo_dag import BasePolicy
 
     block = ModelGenerationMushroomOfflineFQI(eval_metric=discounted_reward(), obj_name='fqi', verbosity=0)

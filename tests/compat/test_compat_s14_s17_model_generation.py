@@ -3,26 +3,52 @@
 
 import os
 
-import numpy as np
-import pytest
 import torch
 import torch.nn.functional as F
+from arlo_style import (
+    car_on_hill,
+    car_on_hill_data,
+    data_gen,
+    discounted_reward,
+    finite,
+    fqi,
+    fqi_algo_params,
+    small_lqg,
+)
 from mushroom_rl.approximators.parametric import TorchApproximator
 from mushroom_rl.core import MDPInfo
 from mushroom_rl.policy import EpsGreedy
-from mushroom_rl.utils.parameters import LinearParameter, Parameter
+from mushroom_rl.utils.parameters import LinearParameter
 from mushroom_rl.utils.replay_memory import ReplayMemory
 from xgboost import XGBRegressor
 
-from arlo_dag import (AutoModelGeneration, Categorical, DiscountedReward, Integer, LoadSameEnv,
-                      LoadUniformSubSampleWithReplacement, LoadUniformSubSampleWithReplacementAndEnv,
-                      OfflineRLPipeline, Real, TDError, TunerGenetic, TunerOptuna,
-                      automatic_model_generation_default)
-from arlo_style import car_on_hill, car_on_hill_data, data_gen, discounted_reward, finite, fqi, fqi_algo_params, small_lqg
-from stages import (BaseCartPole, DQNNetwork, ModelGenerationMushroomOfflineDoubleFQI, ModelGenerationMushroomOfflineFQI,
-                    ModelGenerationMushroomOfflineLSPI, ModelGenerationMushroomOnlineDDPG, ModelGenerationMushroomOnlineDQN,
-                    ModelGenerationMushroomOnlineGPOMDP, ModelGenerationMushroomOnlinePPO,
-                    ModelGenerationMushroomOnlineSAC)
+from arlo_dag import (
+    AutoModelGeneration,
+    Categorical,
+    DiscountedReward,
+    Integer,
+    LoadSameEnv,
+    LoadUniformSubSampleWithReplacement,
+    LoadUniformSubSampleWithReplacementAndEnv,
+    OfflineRLPipeline,
+    Real,
+    TDError,
+    TunerGenetic,
+    TunerOptuna,
+    automatic_model_generation_default,
+)
+from stages import (
+    BaseCartPole,
+    DQNNetwork,
+    ModelGenerationMushroomOfflineDoubleFQI,
+    ModelGenerationMushroomOfflineFQI,
+    ModelGenerationMushroomOfflineLSPI,
+    ModelGenerationMushroomOnlineDDPG,
+    ModelGenerationMushroomOnlineDQN,
+    ModelGenerationMushroomOnlineGPOMDP,
+    ModelGenerationMushroomOnlinePPO,
+    ModelGenerationMushroomOnlineSAC,
+)
 
 
 def _cartpole():

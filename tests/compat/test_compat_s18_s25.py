@@ -6,20 +6,44 @@ import os
 
 import numpy as np
 import pytest
+from arlo_style import car_on_hill, car_on_hill_data, data_gen, discounted_reward, finite, fqi
 from mushroom_rl.core import MDPInfo
 from mushroom_rl.policy import EpsGreedy
 from mushroom_rl.utils.parameters import Parameter
 from mushroom_rl.utils.spaces import Box, Discrete
 
-from arlo_dag import (ArloError, BaseActionWrapper, BaseEnvironment, BaseObservationWrapper, BasePolicy,
-                      BaseRewardWrapper, BlockOutput, Categorical, DiscountedReward, Integer, LoadDifferentSizeForEachBlock,
-                      LoadDifferentSizeForEachBlockAndEnv, LoadSameEnv, LoadSameTrainData,
-                      LoadUniformSubSampleWithReplacement, LoadUniformSubSampleWithReplacementAndEnv, Real,
-                      SomeSpecificMetric, TabularDataSet, TDError, TimeSeriesRollingAverageDiscountedReward,
-                      TunerOptuna)
-from arlo_style import car_on_hill, car_on_hill_data, data_gen, discounted_reward, finite, fqi
-from stages import (LQG, BaseCarOnHill, BaseCartPole, BaseGridWorld, BaseHalfCheetah, BaseInvertedPendulum,
-                    BaseSwimmer, FeatureEngineeringIdentity, ModelGenerationMushroomOfflineFQI)
+from arlo_dag import (
+    BaseActionWrapper,
+    BaseEnvironment,
+    BaseObservationWrapper,
+    BasePolicy,
+    BaseRewardWrapper,
+    BlockOutput,
+    Categorical,
+    DiscountedReward,
+    Integer,
+    LoadDifferentSizeForEachBlock,
+    LoadDifferentSizeForEachBlockAndEnv,
+    LoadSameEnv,
+    LoadSameTrainData,
+    LoadUniformSubSampleWithReplacement,
+    LoadUniformSubSampleWithReplacementAndEnv,
+    Real,
+    SomeSpecificMetric,
+    TabularDataSet,
+    TDError,
+    TimeSeriesRollingAverageDiscountedReward,
+    TunerOptuna,
+)
+from stages import (
+    LQG,
+    BaseCarOnHill,
+    BaseCartPole,
+    BaseGridWorld,
+    BaseHalfCheetah,
+    BaseInvertedPendulum,
+    BaseSwimmer,
+)
 
 
 # -- §18 ---------------------------------------------------------------------------------------------------------
