@@ -209,8 +209,9 @@ class DaskExecutor:
     def _connect(self):
         """Check the address, ask it for its identity within ``timeout`` seconds, then connect.
 
-        The probe bounds the wait: a listener that accepts TCP connections but does not speak
-        Dask's protocol would otherwise keep ``Client()`` waiting for minutes.
+        The probe (tcp:// addresses; other schemes need the client's security settings) bounds the
+        wait: a listener that accepts TCP connections but does not speak Dask's protocol would
+        otherwise keep ``Client()`` waiting for minutes.
 
         Raises:
             ArloValueError: a malformed address (see :func:`check_scheduler_address`).
@@ -221,12 +222,14 @@ class DaskExecutor:
         check_scheduler_address(self.address)
         unreachable = (f"Could not reach a Dask scheduler at {self.address!r} within {self.timeout} s (is "
                        "`dask scheduler` running there, and is that its tcp:// address, not the dashboard's?)")
-        try:
-            identity = _probe_scheduler(self.address, self.timeout)
-        except Exception as exc:  # timeouts, refused connections, a peer speaking another protocol
-            raise SchedulerUnreachableError(f"{unreachable}: {type(exc).__name__}: {exc}") from exc
-        if not isinstance(identity, dict) or identity.get("type") != "Scheduler":
-            raise SchedulerUnreachableError(f"{unreachable}: it answered as {identity!r:.80}, not as a scheduler.")
+        if "://" not in self.address or self.address.startswith("tcp://"):  # tls/ucx/ws need Client's security
+            try:
+                identity = _probe_scheduler(self.address, self.timeout)
+            except Exception as exc:  # timeouts, refused connections, a peer speaking another protocol
+                raise SchedulerUnreachableError(f"{unreachable}: {type(exc).__name__}: {exc}") from exc
+            if not isinstance(identity, dict) or identity.get("type") != "Scheduler":
+                raise SchedulerUnreachableError(f"{unreachable}: it answered as {identity!r:.80}, not as a "
+                                                "scheduler.")
         try:
             self._client = Client(self.address, timeout=self.timeout)
         except (OSError, TimeoutError) as exc:
