@@ -92,11 +92,16 @@ def test_s19_dataset_and_observation_space_are_plain_members():
     # §19 treats them as members: assigning the new space first, then the new data, must work (issue 9 item 5)
     ds, _ = _tabular()
     new_states = np.ones((6, 3)) * 0.5
+    new_dataset = TabularDataSet.arrays_as_data(states=new_states, actions=ds.get_actions(),
+                                                rewards=ds.get_rewards(), next_states=new_states,
+                                                absorbings=ds.get_absorbing(), lasts=ds.get_episode_terminals())
     ds.observation_space = Box(low=-np.ones(3), high=np.ones(3))
-    ds.dataset = TabularDataSet.arrays_as_data(states=new_states, actions=ds.get_actions(),
-                                               rewards=ds.get_rewards(), next_states=new_states,
-                                               absorbings=ds.get_absorbing(), lasts=ds.get_episode_terminals())
+    ds.dataset = new_dataset
     assert ds.get_states().shape == (6, 3)
+    other, _ = _tabular()  # and the other order
+    other.dataset = new_dataset
+    other.observation_space = Box(low=-np.ones(3), high=np.ones(3))
+    assert other.get_next_states().shape == (6, 3)
 
 
 # -- §20 ---------------------------------------------------------------------------------------------------------
