@@ -10,6 +10,7 @@ import io
 import cloudpickle
 
 from .block import BlockOutput
+from .cache import CacheEntryUnreadableError
 from .dataset import TabularDataSet, read_parquet, write_parquet
 from .errors import CacheError
 
@@ -48,9 +49,20 @@ def save_output(store, key, output, meta, data_holder=None):
 def load_output(store, key, known_data=None):
     """Read the output under ``key``: ``(BlockOutput, data_holder_key)`` or None when absent/invalid.
 
+    Only an entry that fails its checksums (or, with a secret, its signature: see
+    :meth:`Store.get`), or whose referenced dataset entry is gone, reads as missing.
+
     Args:
+        store (Store): the store.
+        key (str): the entry's key.
         known_data (tuple, None): ``(holder_key, dataset)`` already in memory (the upstream's), used
             instead of reading that holder's Parquet again.
+
+    Raises:
+        CacheEntryUnreadableError: when a valid entry cannot be unpickled here, e.g. a Dask worker
+            lacks the module of a user's class (``ImportError``, ``AttributeError``); it names the
+            module and the key, and the entry is kept.
+        CacheError: when the entry does not hold a BlockOutput.
     """
     got = store.get(key)
     if got is None:
@@ -58,9 +70,8 @@ def load_output(store, key, known_data=None):
     files, manifest = got
     try:
         output = cloudpickle.loads(files["artefacts.pkl"])
-    except Exception:  # an entry from an incompatible version: treat as missing
-        store.delete(key)
-        return None
+    except Exception as exc:  # the bytes are what was written (checksums matched): keep the entry
+        raise _unreadable(store, key, exc) from exc
     if not isinstance(output, BlockOutput):
         raise CacheError(f"Cache entry {key[:12]} does not hold a BlockOutput.")
     refs = manifest.get("meta", {}).get("refs", {})
@@ -80,3 +91,17 @@ def load_output(store, key, known_data=None):
     elif "__train_data__" in output.extras:
         output.train_data = output.extras.pop("__train_data__")
     return output, holder
+
+
+def _unreadable(store, key, exc):
+    if isinstance(exc, ImportError):
+        what = f"module {exc.name!r} cannot be imported here" if exc.name else f"an import failed ({exc})"
+        hint = "install it (on every Dask worker) or make it importable"
+    elif isinstance(exc, AttributeError):
+        what = f"a name it refers to is missing here ({exc})"
+        hint = "make the same version of that module importable (on every Dask worker)"
+    else:
+        what = f"unpickling failed ({type(exc).__name__}: {exc})"
+        hint = "use the same library versions as the writer, or remove it with `python -m arlo_dag cache clear`"
+    return CacheEntryUnreadableError(
+        f"Cache entry {key} in {store.root!r} is valid but cannot be loaded: {what}. The entry is kept; {hint}.")

@@ -69,6 +69,7 @@ def run_blocks(blocks, train_data=None, env=None, eval_metric=None, store=None, 
     logger = getattr(owner, "logger", None)
     store = resolve_store(store)
     if store is not None:
+        store.check_writable()  # a read-only store fails here, before the first stage runs
         record_plan(store, getattr(owner, "obj_name", None) or "blocks", plan)
     result = executor.run(plan, store, logger=logger, progress=progress)
     for block in blocks:
