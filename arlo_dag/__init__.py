@@ -38,7 +38,7 @@ from .errors import (
                           StageError,
 )
 from .executor import DaskExecutor, RunResult, SerialExecutor, StageRecord, make_executor
-from .hashing import MemoDict, Unhashable, code_identity, hash_value, register_hasher
+from .hashing import MemoDict, Unhashable, code_fingerprint, hash_value, register_hasher
 from .hyperparameter import Categorical, HyperParameter, Integer, Numerical, Real
 from .input_loaders import *  # noqa: F401,F403
 from .kinds import DataGeneration, DataPreparation, FeatureEngineering, ModelGeneration
@@ -62,7 +62,7 @@ __all__ = [
     "RLPipeline", "OnlineRLPipeline", "OfflineRLPipeline",
     "Store", "DEFAULT_CACHE_DIR", "Plan", "Source", "StageNode", "compile_plan",
     "SerialExecutor", "DaskExecutor", "make_executor", "RunResult", "StageRecord",
-    "hash_value", "Unhashable", "register_hasher", "MemoDict", "code_identity",
+    "hash_value", "Unhashable", "register_hasher", "MemoDict", "code_fingerprint",
     "ArloError", "ArloTypeError", "ArloValueError", "HyperParameterError", "DataSetError",
     "PipelineConsistencyError", "CapabilityError", "StageError", "CacheError", "PipelineFileError",
     "SchedulerUnreachableError",

@@ -41,7 +41,8 @@ import numpy as np
 from .code_identity import MemoDict, code_references, is_library_file, library_of, runtime_identity
 from .code_identity import code_digest as _code_digest
 
-__all__ = ["hash_value", "stage_key", "stage_key_parts", "KeyBuilder", "Unhashable", "register_hasher", "MemoDict", "code_identity"]
+__all__ = ["hash_value", "stage_key", "stage_key_parts", "KeyBuilder", "Unhashable", "register_hasher",
+           "MemoDict", "code_fingerprint"]
 
 _MAX_DEPTH = 200
 _SKIPPED_CLASS_MEMBERS = frozenset({"__dict__", "__weakref__", "__module__", "__qualname__", "__doc__", "_abc_impl",
@@ -534,7 +535,7 @@ def hash_value(value):
     return hashlib.sha256(json.dumps(canon, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
 
 
-def code_identity(obj):
+def code_fingerprint(obj):
     """The digest of a function or class and every piece of code it reaches (see :func:`hash_value`).
 
     Raises:

@@ -1,6 +1,7 @@
 """Offline model generation blocks (§15) wrapping MushroomRL's batch algorithms."""
 
 import copy
+import functools
 
 import numpy as np
 from mushroom_rl.policy import EpsGreedy
@@ -139,8 +140,10 @@ class ModelGenerationMushroomOffline(ModelGeneration):
 
 
 def check_regressor_class(approximator, block_name, block_class):
-    """Raise ArloTypeError unless ``approximator`` is a regressor class (``fit`` and ``predict``) or a
-    torch module class."""
+    """Raise ArloTypeError unless ``approximator`` is a regressor class (``fit`` and ``predict``), a
+    ``functools.partial`` of one (``partial(ExtraTreesRegressor, max_depth=3)``) or a torch module class."""
+    while isinstance(approximator, functools.partial):
+        approximator = approximator.func
     ok = isinstance(approximator, type) and (
         (hasattr(approximator, "fit") and hasattr(approximator, "predict"))
         or approximator.__module__.startswith("torch"))
