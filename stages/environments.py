@@ -1,7 +1,9 @@
 """Environments of the reference (§20): MushroomRL's classic ones and the LQG.
 
-Each is a :class:`arlo_dag.BaseEnvironment`, so it records its constructor arguments and travels as
-an :class:`arlo_dag.EnvSpec`.
+Each is a :class:`arlo_dag.BaseEnvironment`: ``learn()`` takes a snapshot of it (an
+:class:`arlo_dag.EnvSpec` holding a deep copy, fingerprinted by its state), so members changed in place
+(``env.gamma = 0.5``, ``lqg.env_noise[:] *= 0.01``) reach both the cache key and the run.  Array
+arguments are copied on construction: no two environments share an array, defaults included.
 """
 
 import numpy as np

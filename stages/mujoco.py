@@ -267,7 +267,7 @@ class BaseMujoco(BaseEnvironment):
 
     def set_params(self, params_dict):
         """Set members of this environment or of ``mujoco_env`` (``ctrl_cost_weight`` sets gymnasium's
-        ``_ctrl_cost_weight``); recorded in the spec.
+        ``_ctrl_cost_weight``); recorded in :meth:`recipe_spec` (a snapshot carries them anyway).
 
         Raises:
             ArloValueError: a name that is neither.
