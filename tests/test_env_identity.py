@@ -255,3 +255,14 @@ def test_recipes_still_work():
     assert spec == EnvSpec(LQG, {"obj_name": "renamed", "horizon": 7}, {"gamma": 0.5})
     assert spec != EnvSpec(LQG, {"obj_name": "lqg", "horizon": 7}, {"gamma": 0.6})
     assert cloudpickle.loads(cloudpickle.dumps(spec)).fingerprint() == spec.fingerprint()
+
+
+@pytest.mark.xfail(raises=Unhashable, strict=True,
+                   reason="arlo_dag/dag.py (Source.of, compile_plan) does not catch Unhashable from "
+                          "env.fingerprint(): learn() raises instead of running uncached; remove this "
+                          "marker when dag.py handles it")
+def test_an_unhashable_environment_runs_uncached_and_says_why(tmp_path):
+    pipe = _data_pipeline(n_samples=20)
+    out = pipe.learn(env=_WithArray(), store=str(tmp_path), progress=False)
+    assert len(out.train_data) == 20
+    assert all(r.key is None and "blob" in r.reason for r in pipe.last_run.records)
