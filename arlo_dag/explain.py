@@ -117,7 +117,9 @@ def _reasons(node, old, store):
         elif name not in pb:
             out.append(f"param {name!r} removed")
         elif pa[name] != pb[name]:
-            out.append(f"param {name!r} changed")
+            libs = _libraries_changed((a.get("param_libraries") or {}).get(name),
+                                      (b.get("param_libraries") or {}).get(name))
+            out.append(f"param {name!r} changed" + (f" (library versions changed: {libs})" if libs else ""))
     if a.get("env") != b.get("env"):
         out.append("the environment changed")
     if a.get("upstream") != b.get("upstream"):

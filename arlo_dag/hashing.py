@@ -288,6 +288,7 @@ class _Walk:
         self.trace = {} if trace else None  # name -> {"digest", "calls"}: the user code reached
         self._calls = [[]]
         self.code_names = {}  # id(obj) -> its trace name
+        self.code_libs = {}  # id(obj) -> the distribution of a library object
         self._libs = [set()]  # per code object being walked: the distributions it uses directly
 
     def canon(self, value):
@@ -331,6 +332,10 @@ class _Walk:
         key = id(obj)
         memo = self.code_memo.get(key)
         if memo is not None:
+            self._calls[-1].append(self.code_names[key])
+            lib = self.code_libs.get(key)
+            if lib is not None:
+                self._libs[-1].add(lib)
             return memo
         if key in self.in_progress:
             return {"ref": self.in_progress[key]}
@@ -352,6 +357,7 @@ class _Walk:
         if self.trace is not None and "lib" not in form:
             self.trace[name] = {"digest": digest, "calls": sorted(set(calls)), "libs": sorted(libs)}
         elif "lib" in form:
+            self.code_libs[key] = form["lib"]
             self._libs[-1].add(form["lib"])
         return digest
 
@@ -566,22 +572,31 @@ class KeyBuilder:
         """``(key, parts)`` of one stage; see :func:`stage_key_parts`."""
         walk = self._walk
         try:
-            code = _digest(walk.canon(identity))
-            trace = _reachable(walk.trace, [walk.code_names.get(id(identity.get("function")))]
-                               if isinstance(identity, dict) else [])
-            libraries = sorted({lib for entry in trace.values() for lib in entry.get("libs", ())})
-            param_digests = {}
+            code, trace, libraries = self._traced(walk, identity)
+            param_digests, param_libraries = {}, {}
             for name in sorted(params):
                 try:
-                    param_digests[name] = _digest(walk.canon(params[name]))
+                    param_digests[name], _, libs = self._traced(walk, params[name])
                 except Unhashable as exc:
                     raise Unhashable(f"param {name!r}: {exc}") from None
+                if libs:
+                    param_libraries[name] = libs
         except RecursionError:
             raise Unhashable("value nested too deeply") from None
         parts = {"code": code, "params": param_digests, "upstream": list(upstream_keys), "env": env_fingerprint,
                  "seed": str(seed), "python": runtime_identity()}
         return _digest(parts), {**parts, "code_trace": {n: {"digest": e["digest"], "calls": e["calls"]}
-                                                        for n, e in trace.items()}, "libraries": libraries}
+                                                        for n, e in trace.items()},
+                                "libraries": libraries, "param_libraries": param_libraries}
+
+    @staticmethod
+    def _traced(walk, value):
+        """``(digest, user code reached, distributions used)`` of one value."""
+        walk._calls[0], walk._libs[0] = [], set()
+        digest = _digest(walk.canon(value))
+        trace = _reachable(walk.trace, walk._calls[0])
+        libraries = sorted(walk._libs[0].union(*(entry.get("libs", ()) for entry in trace.values())))
+        return digest, trace, libraries
 
 
 def _reachable(trace, roots):
