@@ -20,13 +20,19 @@ class Source:
 
     train_data: object = None
     env: object = None
-    key: str = ""
+    key: object = ""
+    unhashable_reason: str = ""
 
     @classmethod
     def of(cls, train_data, env):
-        parts = {"train_data": None if train_data is None else _dataset_fingerprint(train_data),
-                 "env": None if env is None else env.fingerprint()}
-        return cls(train_data=train_data, env=env, key=hash_value(parts))
+        """The source of these inputs; its key is None (every stage then runs uncached, saying why)
+        when the dataset or the environment cannot be hashed."""
+        try:
+            parts = {"train_data": None if train_data is None else _dataset_fingerprint(train_data),
+                     "env": None if env is None else env.fingerprint()}
+            return cls(train_data=train_data, env=env, key=hash_value(parts))
+        except Unhashable as exc:
+            return cls(train_data=train_data, env=env, key=None, unhashable_reason=f"the input cannot be hashed: {exc}")
 
 
 @dataclass
@@ -98,17 +104,19 @@ def stage_identity(owner_cls, fn):
             "version": getattr(fn, "__arlo_stage_version__", "0")}
 
 
-def make_node(name, label, identity, fn, params, upstream, upstream_key, env_fingerprint, seed, keys=None, **flags):
+def make_node(name, label, identity, fn, params, upstream, upstream_key, env_fingerprint, seed, keys=None,
+              upstream_reason="an upstream stage is not cached", **flags):
     """A node with its cache key (None when its params, or its upstream, cannot be hashed).
 
     Args:
         keys (KeyBuilder, None): the plan's key builder (shared so common code is walked once).
+        upstream_reason (str): what the node says when ``upstream_key`` is None.
     """
     keys = keys or KeyBuilder()
     hashed = {k: v for k, v in params.items() if k not in UNHASHED_SETTINGS}
     key, parts = None, {}
     if upstream_key is None:
-        reason = "an upstream stage is not cached"
+        reason = upstream_reason
     else:
         try:
             key, parts = keys.parts(identity, hashed, [upstream_key], env_fingerprint, seed)
@@ -132,12 +140,13 @@ def compile_plan(blocks, source, eval_metric=None):
     """
     nodes, upstream, upstream_key = [], None, source.key
     keys = KeyBuilder()
-    env_fp = None if source.env is None else source.env.fingerprint()
+    env_fp = None if source.env is None or source.key is None else source.env.fingerprint()
+    reason = source.unhashable_reason or "an upstream stage is not cached"
     for i, block in enumerate(blocks):
         identity = stage_identity(type(block), block.stage_function)
         node = make_node(f"{i}:{block.obj_name}", f"{type(block).__name__}({block.obj_name})", identity,
                          block.stage_function, block.stage_params(), upstream, upstream_key, env_fp, block.seeder,
-                         keys=keys)
+                         keys=keys, upstream_reason=reason)
         nodes.append(node)
         upstream, upstream_key = node.name, node.key
     if eval_metric is not None:
@@ -148,7 +157,7 @@ def compile_plan(blocks, source, eval_metric=None):
         params = {"metric": eval_metric, "block": last}
         node = make_node(f"{len(blocks)}:evaluate", f"{type(eval_metric).__name__}({eval_metric.obj_name})",
                          identity, evaluation_stage, params, upstream, upstream_key, env_fp, eval_metric.seeder,
-                         keys=keys, inject_upstream=True, merge_into_upstream=True)
+                         keys=keys, upstream_reason=reason, inject_upstream=True, merge_into_upstream=True)
         nodes.append(node)
         upstream = node.name
     return Plan(source=source, nodes=nodes, output=upstream)

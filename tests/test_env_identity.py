@@ -257,10 +257,6 @@ def test_recipes_still_work():
     assert cloudpickle.loads(cloudpickle.dumps(spec)).fingerprint() == spec.fingerprint()
 
 
-@pytest.mark.xfail(raises=Unhashable, strict=True,
-                   reason="arlo_dag/dag.py (Source.of, compile_plan) does not catch Unhashable from "
-                          "env.fingerprint(): learn() raises instead of running uncached; remove this "
-                          "marker when dag.py handles it")
 def test_an_unhashable_environment_runs_uncached_and_says_why(tmp_path):
     pipe = _data_pipeline(n_samples=20)
     out = pipe.learn(env=_WithArray(), store=str(tmp_path), progress=False)
