@@ -127,7 +127,11 @@ def _complete_in_study(run):
     from optuna.storages import JournalStorage
     from optuna.storages.journal import JournalFileBackend
 
-    study = optuna.load_study(study_name="resume", storage=JournalStorage(JournalFileBackend(
+    # the study is named after the tuner and the problem's fingerprint (problem.json says which)
+    with open(os.path.join(run, "problem.json")) as fh:
+        problem = json.load(fh)
+    assert problem["study_name"] == f"resume-{problem['fingerprint'][:12]}"
+    study = optuna.load_study(study_name=problem["study_name"], storage=JournalStorage(JournalFileBackend(
         os.path.join(run, "optuna_journal.log"))))
     return study, [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
 
@@ -149,14 +153,18 @@ def test_resume_after_sigkill(tmp_path):
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
     _, before = _complete_in_study(run)
-    assert 1 <= len(before) < 6
+    # a trial killed after the table got its result but before the study did is finished too: it is kept
+    rows = [json.loads(line) for line in open(table) if line.strip().endswith("}")]
+    done_before = {t.number for t in before} | {r["trial"] for r in rows if r["status"] == "complete"}
+    assert 1 <= len(done_before) < 6
     values_before = {t.number: t.value for t in before}
+    values_before.update({r["trial"]: r["eval_mean"] for r in rows if r["status"] == "complete"})
     out = subprocess.run([sys.executable, str(script)], env=env, capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr[-2000:]
     run_this_call = json.loads(out.stdout.strip().splitlines()[-1])["run_this_call"]
     study, after = _complete_in_study(run)
     assert len(after) == 6  # the study reaches n_trials
-    assert run_this_call == 6 - len(before)  # finished trials were not recomputed
+    assert run_this_call == 6 - len(done_before)  # finished trials were not recomputed
     assert all(study.trials[n].value == v for n, v in values_before.items())
     df = pd.read_csv(os.path.join(run, "trials.csv"))
     assert (df.status == "complete").sum() == 6 and df.trial.is_unique

@@ -209,13 +209,22 @@ class TunerOptuna(Tuner):
             if res.status == "complete":
                 trial.set_user_attr("eval_std", res.eval_std)
                 trial.set_user_attr("per_seed_evals", res.evals)
-                self.study.tell(trial, res.eval_mean)
+                self._tell(trial, res.eval_mean)
             else:
                 trial.set_user_attr("error", res.error[:500])
-                self.study.tell(trial, state=TrialState.FAIL)
+                self._tell(trial, state=TrialState.FAIL)
             finished += 1
         if finished < self.n_trials:
             self.logger.info(f"'max_time_seconds' ({self.max_time_seconds}) reached after {finished} trials.")
+
+    def _tell(self, trial, *args, **kwargs):
+        """``study.tell``; Optuna's GridSampler calls ``study.stop()`` once the grid is covered, which outside
+        ``optimize()`` raises after the result is stored (in a ``finally``): that is the end of the grid."""
+        try:
+            self.study.tell(trial, *args, **kwargs)
+        except RuntimeError as exc:
+            if "Study.stop" not in str(exc):
+                raise
 
     def _n_finished(self, TrialState):
         interrupted = set(self.study.user_attrs.get("arlo_interrupted_trials", []))
@@ -224,10 +233,20 @@ class TunerOptuna(Tuner):
                    or (t.state == TrialState.FAIL and t.number not in interrupted))
 
     def _recover_interrupted(self, TrialState):
-        """Trials left RUNNING by a killed driver: fail them, list them in the study's user attribute
-        ``arlo_interrupted_trials`` (they do not count towards ``n_trials``) and ask their params again."""
+        """Trials left RUNNING by a killed driver: one whose result reached the trial table is told it;
+        the others are failed, listed in the study's user attribute ``arlo_interrupted_trials`` (they do
+        not count towards ``n_trials``) and their params are asked again."""
         interrupted = set(self.study.user_attrs.get("arlo_interrupted_trials", []))
+        rows = {row["trial"]: row for row in self.trial_rows}
         for t in self.study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
+            row = rows.get(t.number)
+            if row is not None:  # killed after the table got the result but before the study did
+                if row["status"] == "complete":
+                    self._tell(t.number, row["eval_mean"])
+                else:
+                    self._tell(t.number, state=TrialState.FAIL)
+                self.logger.info(f"trial {t.number} had finished before the interruption: its result is kept.")
+                continue
             interrupted.add(t.number)
             self.study.set_user_attr("arlo_interrupted_trials", sorted(interrupted))
             self.study.tell(t.number, state=TrialState.FAIL)
