@@ -26,18 +26,15 @@ import warnings
 
 import fsspec
 
-from .errors import CacheError
+from .code_identity import MemoDict
+from .errors import CacheEntryUnreadableError, CacheError  # noqa: F401 - re-exported
 from .store_signing import UntrustedEntryWarning, resolve_secret, sign_manifest, verify_manifest
 
 __all__ = ["Store", "EntryInfo", "DEFAULT_CACHE_DIR", "CacheEntryUnreadableError", "UntrustedEntryWarning"]
 
 DEFAULT_CACHE_DIR = ".arlo_cache"
 _MANIFEST = "manifest.json"
-_WRITABLE = set()  # (protocol, base) of the stores found writable in this process
-
-
-class CacheEntryUnreadableError(CacheError):
-    """A valid entry could not be loaded here (typically a module missing on this worker); it is kept."""
+_WRITABLE = MemoDict()  # (protocol, base) -> True for the stores found writable in this process (a memo)
 
 
 class EntryInfo:
@@ -137,7 +134,15 @@ class Store:
                 self.fs.rm(probe)
         except Exception as exc:  # noqa: BLE001 - every backend has its own errors (PermissionError, ClientError...)
             raise CacheError(f"The cache store {self.root!r} is not writable: {exc}") from exc
-        _WRITABLE.add(self._writable_id)
+        _WRITABLE[self._writable_id] = True
+
+    def aux_path(self, *parts):
+        """A path on :attr:`fs`, beside the entries, for the store's own small files (plan records).
+
+        Args:
+            *parts (str): the path's components below the root, e.g. ``('plans', 'pipe.json')``.
+        """
+        return "/".join([self._base, *parts])
 
     # -- writing ----------------------------------------------------------------------------------------
     def put(self, key, files, meta=None):

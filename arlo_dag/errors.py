@@ -7,6 +7,7 @@ exception a Python user would reach for (``ValueError``, ``TypeError``, ``Runtim
 """
 
 __all__ = [
+    "CacheEntryUnreadableError",
     "ArloError",
     "ArloValueError",
     "ArloTypeError",
@@ -55,6 +56,10 @@ class StageError(ArloError, RuntimeError):
 
 class CacheError(ArloError, RuntimeError):
     """The store could not be read or written."""
+
+
+class CacheEntryUnreadableError(CacheError):
+    """A valid store entry could not be loaded here (typically a module missing on this worker); it is kept."""
 
 
 class PipelineFileError(ArloValueError):

@@ -41,7 +41,7 @@ class StageExplanation:
 
 
 def _record_path(store, plan_name):
-    return f"{store.root.rstrip('/')}/plans/{_SAFE.sub('_', plan_name) or 'pipeline'}.json"
+    return store.aux_path("plans", f"{_SAFE.sub('_', plan_name) or 'pipeline'}.json")
 
 
 def _node_record(node):
@@ -52,12 +52,9 @@ def _node_record(node):
 def record_plan(store, plan_name, plan):
     """Write ``plan``'s keys and their parts as the last run of ``plan_name`` (best effort: a store
     that cannot take it only loses the explanation, never the run)."""
-    import fsspec
-
     record = {"plan": plan_name, "nodes": {n.name: _node_record(n) for n in plan.nodes}}
-    path = _record_path(store, plan_name)
+    fs, fpath = store.fs, _record_path(store, plan_name)
     try:
-        fs, fpath = fsspec.core.url_to_fs(path)
         fs.makedirs(fpath.rsplit("/", 1)[0], exist_ok=True)
         tmp = f"{fpath}.tmp"
         with fs.open(tmp, "w") as fh:
@@ -70,10 +67,8 @@ def record_plan(store, plan_name, plan):
 
 def load_plan_record(store, plan_name):
     """The record of the last run of ``plan_name`` (None when there is none)."""
-    import fsspec
-
     try:
-        with fsspec.open(_record_path(store, plan_name), "r") as fh:
+        with store.fs.open(_record_path(store, plan_name), "r") as fh:
             return json.load(fh)
     except (OSError, ValueError):
         return None

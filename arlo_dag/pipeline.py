@@ -12,11 +12,11 @@ import os
 from .block import Block, Capabilities
 from .cache import DEFAULT_CACHE_DIR, Store
 from .dag import Source, compile_plan, force_stages
-from .explain import record_plan
 from .dataset import BaseDataSet
 from .environment import as_env_spec, env_info
 from .errors import ArloTypeError, PipelineConsistencyError
 from .executor import SerialExecutor
+from .explain import record_plan
 from .kinds import BLOCK_KINDS, DataGeneration, DataPreparation, ModelGeneration, kind_of
 
 __all__ = ["RLPipeline", "OnlineRLPipeline", "OfflineRLPipeline", "resolve_store", "run_blocks", "plan_blocks"]
