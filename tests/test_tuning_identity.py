@@ -309,3 +309,35 @@ def test_a_table_without_index_is_refused_not_guessed(tmp_path):
 
     with pytest.raises(ArloValueError, match="no valid index 'param_index:layers'"):
         tuner._best_hps_from_row(row)
+
+
+def test_a_run_directory_without_problem_json_is_moved_aside(tmp_path, capsys):
+    legacy = tmp_path / "tid"
+    legacy.mkdir()
+    (legacy / "trials.jsonl").write_text('{"trial": 0, "status": "complete", "eval_mean": 99.0, "param:k": 1}\n')
+    tuner = _optuna(tmp_path, n_trials=2)
+    _tune(tuner)
+    assert tuner.n_trials_run == 2 and tuner.best_agent_eval < 99.0  # the old row is not taken for this problem
+    assert "has no readable problem.json" in capsys.readouterr().out
+    assert (tmp_path / "tid.unversioned" / "trials.jsonl").read_text().startswith('{"trial": 0')
+
+
+def test_genetic_resumes_a_cut_table_and_reruns_from_a_row_that_does_not_match(tmp_path):
+    full = _genetic(tmp_path)
+    _tune(full)
+    rows = [dict(r) for r in full.trial_rows]
+    table = tmp_path / "tid" / "trials.jsonl"
+    lines = table.read_text().splitlines()
+    table.write_text("\n".join(lines[:3]) + "\n" + lines[3][:20])  # killed while writing trial 3
+    cut = _genetic(tmp_path)
+    _tune(cut)
+    assert cut.n_trials_run == 2 and cut.trial_rows == rows[:3] + cut.trial_rows[3:]
+    assert [r["eval_mean"] for r in cut.trial_rows] == [r["eval_mean"] for r in rows]
+    # a row that the replayed search does not produce (here: another k) is run again, with every later row
+    edited = [json.loads(line) for line in table.read_text().splitlines()]
+    edited[1]["param:k"] = 99
+    table.write_text("".join(json.dumps(r) + "\n" for r in edited))
+    again = _genetic(tmp_path)
+    _tune(again)
+    assert again.n_trials_run == len(rows) - 1
+    assert [r["param:k"] for r in again.trial_rows] == [r["param:k"] for r in rows]
