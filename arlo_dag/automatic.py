@@ -161,7 +161,6 @@ class _AutoBlockMixin(_TunersOwnerMixin):
 
     is_parametrised = False
     capabilities = _ALL
-    stage_version = "1"
 
     def get_params(self):
         """A deep copy of ``tuner_blocks_dict`` (§17)."""

@@ -201,7 +201,6 @@ class ModelGenerationMushroomOnlinePPO(ModelGenerationMushroomOnlineAC):
 
     capabilities = Capabilities(online=True, offline=False)
     stage_function = staticmethod(ppo_stage)
-    stage_version = "1"
 
     @staticmethod
     def _model_class():
@@ -241,7 +240,6 @@ class ModelGenerationMushroomOnlineSAC(ModelGenerationMushroomOnlineAC):
 
     capabilities = Capabilities(online=True, offline=False, discrete_actions=False)
     stage_function = staticmethod(sac_stage)
-    stage_version = "1"
 
     @staticmethod
     def _model_class():
@@ -284,7 +282,6 @@ class ModelGenerationMushroomOnlineDDPG(ModelGenerationMushroomOnlineAC):
 
     capabilities = Capabilities(online=True, offline=False, discrete_actions=False)
     stage_function = staticmethod(ddpg_stage)
-    stage_version = "1"
 
     @staticmethod
     def _model_class():

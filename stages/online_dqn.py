@@ -85,7 +85,6 @@ class ModelGenerationMushroomOnlineDQN(ModelGenerationMushroomOnline):
     capabilities = Capabilities(online=True, offline=False, box_actions=False)
     supported_regressor_types = ("q_regressor",)
     stage_function = staticmethod(dqn_stage)
-    stage_version = "1"
 
     def __init__(self, eval_metric, obj_name, regressor_type="q_regressor", seeder=2, algo_params=None,
                  log_mode="console", checkpoint_log_path=None, verbosity=3, n_jobs=1, job_type="process",

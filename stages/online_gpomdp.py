@@ -109,7 +109,6 @@ class ModelGenerationMushroomOnlineGPOMDP(ModelGenerationMushroomOnline):
     capabilities = Capabilities(online=True, offline=False, discrete_actions=False)
     supported_regressor_types = ("generic_regressor",)
     stage_function = staticmethod(gpomdp_stage)
-    stage_version = "1"
 
     def __init__(self, eval_metric, obj_name, regressor_type="generic_regressor", seeder=2, algo_params=None,
                  log_mode="console", checkpoint_log_path=None, verbosity=3, n_jobs=1, job_type="process",
