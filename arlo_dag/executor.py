@@ -10,7 +10,7 @@ import time
 from dataclasses import asdict, dataclass
 
 from .block import BlockOutput
-from .errors import SchedulerUnreachableError, StageError
+from .errors import ArloValueError, DataSetError, SchedulerUnreachableError, StageError
 from .outputs_io import load_output, save_output
 
 __all__ = ["StageRecord", "RunResult", "SerialExecutor", "DaskExecutor", "execute_node", "make_executor",
@@ -90,7 +90,7 @@ def execute_node(node, upstream, source, store):
     params = dict(node.params)
     if node.inject_upstream:
         params["upstream"] = upstream_output
-    output = node.fn(params, data, env, node.seed)
+    output = _call_stage(node, params, data, env)
     if not isinstance(output, BlockOutput):
         raise StageError(f"Stage {node.label} returned {type(output).__name__}, expected a BlockOutput.")
     seconds = time.perf_counter() - start
@@ -105,6 +105,23 @@ def execute_node(node, upstream, source, store):
     status = ("forced" if node.force else "miss") if cacheable else "uncached"
     return output, holder, StageRecord(node.name, node.label, node.key, status, time.perf_counter() - start,
                                        reason="" if cacheable else (node.unhashable_reason or "no store"))
+
+
+def _call_stage(node, params, data, env):
+    """Run the stage; a dataset error or a read of a param the stage was not given names the block."""
+    block = node.name.split(":", 1)[-1]
+    try:
+        return node.fn(params, data, env, node.seed)
+    except DataSetError as exc:
+        raise type(exc)(f"Block '{block}' ({node.label}): {exc}") from exc
+    except KeyError as exc:
+        missing = exc.args[0] if exc.args else None
+        if isinstance(missing, str) and missing not in params and exc.__traceback__ is not None \
+                and exc.__traceback__.tb_next is not None and exc.__traceback__.tb_next.tb_next is None:
+            raise ArloValueError(f"Block '{block}' ({node.label}): its stage reads params[{missing!r}], which is "
+                                 f"not one of its hyper-parameters or settings (it has {sorted(params)}); add it to "
+                                 "default_algo_params() or stage_settings().") from exc
+        raise
 
 
 def _merge(node, upstream_output, output):

@@ -236,8 +236,6 @@ def test_copy_with_unknown_column_lists_the_valid_ones():
         _box_data().copy_with(reward=np.zeros(5))
 
 
-@pytest.mark.xfail(strict=True, reason="needs execute_node (arlo_dag/executor.py, not this file's owner) to name the "
-                   "block when its stage raises a DataSetError: requested in issue 9's report")
 def test_column_length_error_names_the_block():
     @stage(version="1")
     def short_rewards_stage(params, data, env, seed):
@@ -271,3 +269,18 @@ def test_pipeline_file_imports_a_module_beside_it(tmp_path):
         if str(folder) in sys.path:
             sys.path.remove(str(folder))
 
+
+
+def test_stage_reading_a_param_it_was_not_given_names_the_block():
+    from arlo_dag.errors import ArloValueError
+
+    @stage(version="1")
+    def reads_missing_stage(params, data, env, seed):
+        return BlockOutput(obj_name=params["block_obj_name"], train_data=data.copy_with(
+            rewards=data.get_rewards() * params["scale"]))
+
+    class ReadsMissing(DataPreparation):
+        stage_function = staticmethod(reads_missing_stage)
+
+    with pytest.raises(ArloValueError, match="'reads'.*params\\['scale'\\]"):
+        ReadsMissing(metric(), "reads", verbosity=0).learn(train_data=_box_data(), store=False)
