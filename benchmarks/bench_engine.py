@@ -68,13 +68,13 @@ def main():
         metric = cold_pipe.eval_metric
         data, env_spec = out.train_data, out.env
         swaps, alones = [], []
-        for repeat in range(3):  # each repeat declares a new stage version: the swapped stage misses
+        for repeat in range(3):  # each repeat forces the swapped stage to run again (--recompute)
             swapped_block = ModelGenerationMushroomOfflineFQI(eval_metric=metric, obj_name="fqi_xgboost")
-            swapped_block.stage_version = f"bench-{repeat}-{time.time_ns()}"
             swap_pipe = build_pipeline(n_samples=n, model_block=swapped_block, name="swapped")
-            _, swap = timed(partial(swap_pipe.learn, env=env, store=store, progress=False))
+            _, swap = timed(partial(swap_pipe.learn, env=env, store=store, progress=False,
+                                    recompute=[] if repeat == 0 else ["fqi_xgboost"]))
             statuses = [r.status for r in swap_pipe.last_run.records]
-            assert statuses == ["hit", "hit", "hit", "miss", "miss"], statuses
+            assert statuses[:3] == ["hit", "hit", "hit"] and set(statuses[3:]) <= {"miss", "forced"}, statuses
             _, alone_t = timed(partial(run_stage_alone, swapped_block, metric, data, env_spec))
             swaps.append(swap)
             alones.append(alone_t)
@@ -90,8 +90,8 @@ def main():
 def per_stage_overhead(env, n, store, repeats=5):
     """Per-stage overhead: a 1-second stage on the default dataset, run through the engine.
 
-    Each repeat declares a new ``stage_version`` (so it is a miss and writes its dataset), then
-    runs again (a hit).  The median of the repeats is reported.
+    Each repeat forces the stage to run (``recompute``: it runs and writes its dataset), then runs
+    again (a hit).  The median of the repeats is reported.
     """
     from arlo_dag import OfflineRLPipeline, SomeSpecificMetric
 
@@ -100,12 +100,10 @@ def per_stage_overhead(env, n, store, repeats=5):
     gen.set_metric(ph)
     misses, hits = [], []
     for repeat in range(repeats):
-        version = f"bench-{repeat}-{time.time_ns()}"
-        for attempt, sink in (("miss", misses), ("hit", hits)):
+        for attempt, sink in (("forced", misses), ("hit", hits)):
             sleeper = DataPreparationSleep(eval_metric=ph, obj_name="sleep")
-            sleeper.stage_version = version
             pipe = OfflineRLPipeline([gen, sleeper], eval_metric=ph, obj_name="overhead")
-            pipe.learn(env=env, store=store, progress=False)
+            pipe.learn(env=env, store=store, progress=False, recompute=["sleep"] if attempt == "forced" else [])
             rec = pipe.last_run.records[1]
             assert rec.status == attempt, (rec.status, attempt)
             sink.append(rec.seconds)
