@@ -187,16 +187,30 @@ class Real(Numerical):
 
 class Integer(Numerical):
     """An integer hyper-parameter; :meth:`mutate` draws from a discrete uniform distribution
-    (the perturbation bounds are cast to int, as the reference says)."""
+    (the perturbation bounds are made integers, as §22.4 says, rounding outward so that a small
+    value can still change)."""
 
     _kind = int
 
     def mutate(self, first_mutation, rng=None):
+        """Draw a new integer in place.
+
+        A perturbation draws uniformly from ``[0.8 v, 1.2 v]`` with the bounds rounded *outward*
+        (floor, ceil) and clipped to ``range_of_values``; when that window holds no integer but
+        ``v`` (``v`` = 0, or a range of one value around it), it is widened by one on each side
+        (still within the range), so a small value can move whenever the range allows it.
+        (Rounding inward, as a plain cast to int of the bounds does, froze every value below 5.)
+        """
         self._check_mutable()
         rng = self.local_prng if rng is None else rng
         low, high = self._mutation_bounds(first_mutation)
-        low, high = int(np.ceil(low)), int(np.floor(high))
-        if low > high:  # the perturbation window holds no integer: keep the value
+        r_low, r_high = (int(b) for b in self.range_of_values)
+        low = max(int(np.floor(low + 1e-9)), r_low)
+        high = min(int(np.ceil(high - 1e-9)), r_high)
+        v = self.current_actual_value
+        if v is not None and low >= high:  # only the current value: widen by one where the range allows
+            low, high = max(min(low, v - 1), r_low), min(max(high, v + 1), r_high)
+        if low > high:  # cannot happen for a value inside its range; keep the value
             return
         self.current_actual_value = int(rng.integers(low, high, endpoint=True))
 

@@ -16,12 +16,15 @@ class _BlockKind(Block):
     Args:
         algo_params (dict, None): a flat dict ``{hp_name: HyperParameter}``; None: the block's
             defaults (:meth:`default_algo_params`).  A partial dict overrides those defaults and
-            keeps the others (see :meth:`set_params`).
+            keeps the others (see :meth:`set_params`); a key the block does not take is refused.
         (and the :class:`Block` arguments)
 
     Raises:
         ArloTypeError: ``algo_params`` is not None or a dict (the message names the block and
             ``algo_params``), or holds something other than HyperParameter objects.
+        ArloValueError: a key the block does not take (not a default, not in :attr:`extra_params`),
+            with the closest valid names; blocks with ``accepts_extra_params`` check their extra
+            keys themselves before any work.
     """
 
     def __init__(self, eval_metric, obj_name, seeder=2, algo_params=None, log_mode="console",
@@ -35,9 +38,45 @@ class _BlockKind(Block):
                                 f"{algo_params!r:.80}.")
         self.set_params(self.default_algo_params() if algo_params is None else algo_params)
 
+    # Names of hyper-parameters the block takes besides those of default_algo_params() (optional ones).
+    extra_params = ()
+    # True: the block takes keys beyond its defaults and checks them itself before any work (FQI: the
+    # keyword arguments of its regressor, checked against the regressor's signature in check_inputs).
+    accepts_extra_params = False
+
     def default_algo_params(self):
         """The block's default hyper-parameters (``{}`` for blocks without any)."""
         return {}
+
+    def valid_param_names(self):
+        """The ``algo_params`` keys this block takes: its defaults' names and :attr:`extra_params`, or
+        None when any key is taken (:attr:`accepts_extra_params`, or a block that declares no defaults
+        and reads what it is given)."""
+        if self.accepts_extra_params:
+            return None
+        names = set(self.default_algo_params())
+        if not names:
+            return None
+        return names | set(self.extra_params)
+
+    def _check_param_names(self, new_params):
+        """Raise ArloValueError on a key of ``new_params`` this block does not take (ARLO's
+        ``'policy_class'``, a typo such as ``'actor_lrr'``), naming the block, the key and the
+        closest valid names."""
+        import difflib
+
+        valid = self.valid_param_names()
+        if valid is None:
+            return
+        unknown = [k for k in new_params if k not in valid]
+        if not unknown:
+            return
+        parts = []
+        for key in unknown:
+            close = difflib.get_close_matches(str(key), sorted(valid), n=3, cutoff=0.6)
+            parts.append(f"{key!r}" + (f" (did you mean {', '.join(repr(c) for c in close)}?)" if close else ""))
+        raise ArloValueError(f"Block '{self.obj_name}' ({type(self).__name__}): unknown 'algo_params' key(s) "
+                             f"{', '.join(parts)}; it takes {sorted(valid)}.")
 
     def defaults_for(self, new_params):
         """The defaults that :meth:`set_params` merges ``new_params`` into (override to drop some:
@@ -51,10 +90,16 @@ class _BlockKind(Block):
         online and offline alike (§14, §15: the block builds what it is not given, e.g. FQI's
         ε-greedy policy).
 
+        A key the block does not take is refused here, before any work (see
+        :meth:`valid_param_names`).
+
         Raises:
             ArloTypeError: ``new_params`` is not a flat dict of HyperParameter objects.
+            ArloValueError: a key the block does not take; the message names the block, the key and
+                the closest valid names.
         """
         if isinstance(new_params, dict):
+            self._check_param_names(new_params)
             new_params = {**self.defaults_for(new_params), **new_params}
         return super().set_params(new_params)
 
@@ -193,6 +238,31 @@ class ModelGeneration(_BlockKind):
         self.set_params(self.default_algo_params() if self.algo_params is None else self.algo_params)
         self.fully_instantiated = True
         return True
+
+    def construct_policy(self, policy, regressor_type, approximator=None):
+        """The :class:`~arlo_dag.BasePolicy` of ``policy`` and ``approximator`` (§13.1).
+
+        Args:
+            policy: a MushroomRL policy, or any object with ``draw_action(state)``.
+            regressor_type (str): 'action_regressor', 'q_regressor' or 'generic_regressor'.
+            approximator (None): anything with ``predict()`` on one or many samples; with it the
+                policy can be evaluated in batch (see :class:`~arlo_dag.DiscountedReward`).
+
+        Returns:
+            BasePolicy: named ``<obj_name>_policy``, with this block's seeder, logging and verbosity.
+
+        Raises:
+            ArloValueError: an unknown ``regressor_type``, a policy without ``draw_action`` or an
+                approximator without ``predict`` (the message names the block).
+        """
+        from .policy import BasePolicy
+
+        try:
+            return BasePolicy(policy=policy, regressor_type=regressor_type, approximator=approximator,
+                              obj_name=f"{self.obj_name}_policy", seeder=self.seeder, log_mode=self.log_mode,
+                              checkpoint_log_path=self.checkpoint_log_path, verbosity=self.verbosity)
+        except ArloValueError as exc:
+            raise ArloValueError(f"Block '{self.obj_name}' ({type(self).__name__}): construct_policy(): {exc}") from exc
 
     def stage_settings(self):
         return {**super().stage_settings(), "block_regressor_type": self.regressor_type}

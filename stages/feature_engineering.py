@@ -407,6 +407,7 @@ class FeatureEngineeringNystroemMap(FeatureEngineeringFitted):
 
     capabilities = Capabilities(online=True, offline=True, discrete_observations=False)
     stage_function = staticmethod(nystroem_stage)
+    extra_params = ("coef0", "degree")  # optional Nystroem arguments
 
     def default_algo_params(self):
         n = self.obj_name

@@ -393,6 +393,9 @@ class ModelGenerationMushroomOfflineFQI(ModelGenerationMushroomOffline):
     stage_function = staticmethod(fqi_stage)
     positive_int_params = ("n_iterations",)
     algorithm_keys = FQI_ALGORITHM_KEYS
+    # keys beyond the algorithm's are keyword arguments of the regressor: check_inputs checks them
+    # against the regressor's signature (check_estimator_keywords) before any work
+    accepts_extra_params = True
 
     def default_algo_params(self):
         return {**self._algorithm_defaults(), **self._estimator_defaults()}
