@@ -47,7 +47,7 @@ def scalar_of(value):
         return float(np.sum(value(np.arange(3.0))))
     if isinstance(value, np.random.Generator):
         return float(copy.deepcopy(value).random())
-    if isinstance(value, (set, frozenset)):
+    if isinstance(value, (set, frozenset, list)):
         return float(sum(value))
     if isinstance(value, np.ndarray):
         return float(value.sum())
@@ -579,3 +579,53 @@ def test_39_real_hyperparameter_value(env, store):
                                  verbosity=0)
 
     assert_changed(lambda: make(0.25), lambda: make(0.5), env, store, 1)
+
+
+# -- environments built from factories, categorical values ----------------------------------------------
+def _car_factory(gamma):
+    from stages import BaseCarOnHill
+
+    def make(**kwargs):
+        env = BaseCarOnHill(obj_name="car", verbosity=0)
+        env.gamma = gamma
+        return env
+
+    return make
+
+
+def test_40_envspec_from_a_partial_or_closure_factory(store):
+    from arlo_dag import EnvSpec
+    from stages import BaseCarOnHill
+
+    def car(gamma, obj_name="car"):
+        env = BaseCarOnHill(obj_name=obj_name, verbosity=0)
+        env.gamma = gamma
+        return env
+
+    by_partial = [EnvSpec(functools.partial(car, g)) for g in (0.5, 0.99)]
+    by_closure = [EnvSpec(_car_factory(g)) for g in (0.5, 0.99)]
+    for a, b in (by_partial, by_closure):
+        assert a.fingerprint() != b.fingerprint()
+        _, before = run(shift_pipeline(1.0), a, store)
+        out, after = run(shift_pipeline(1.0), b, store)
+        assert after == ["miss", "miss"], after
+        assert out.train_data.gamma == 0.99
+
+
+def test_41_list_valued_categorical(env, store):
+    assert_changed(lambda: shift_pipeline([64.0, 64.0]), lambda: shift_pipeline([300.0, 300.0]), env, store, 1)
+
+
+def test_42_object_valued_categorical(env, store):
+    from mushroom_rl.policy import EpsGreedy
+    from mushroom_rl.utils.parameters import Parameter
+
+    def policy_scalar_pipeline(eps):
+        class EpsShift(Shift):
+            stage_function = staticmethod(stage("1")(
+                lambda p, d, e, s: shift_stage({**p, "extra": p["extra"]._epsilon.get_value()}, d, e, s)))
+
+        EpsShift.__qualname__ = "EpsShift"
+        return shift_pipeline(EpsGreedy(epsilon=Parameter(value=eps)), block_cls=EpsShift)
+
+    assert_changed(lambda: policy_scalar_pipeline(0.1), lambda: policy_scalar_pipeline(0.3), env, store, 1)
