@@ -48,6 +48,7 @@ from .metrics import *  # noqa: F401,F403
 from .pipeline import OfflineRLPipeline, OnlineRLPipeline, RLPipeline
 from .policy import BasePolicy
 from .tuners import *  # noqa: F401,F403
+from .tuners.results import load_tuning
 from .unit import AbstractUnit, load
 
 __version__ = "0.1.0"
@@ -68,6 +69,7 @@ __all__ = [
     "PipelineConsistencyError", "CapabilityError", "StageError", "CacheError", "CacheEntryUnreadableError",
     "PipelineFileError",
     "SchedulerUnreachableError",
+    "load_tuning",
     "__version__",
     *metrics.__all__, *input_loaders.__all__, *automatic.__all__, *tuners.__all__,
 ]

@@ -8,8 +8,10 @@ on the original input.  ``is_parametrised`` is False: they are not tuned themsel
 sit inside a pipeline that another tuner tunes.
 
 Inside a pipeline, :class:`AutoModelGeneration` and :class:`AutoFeatureEngineering` run as one
-stage (their tuners run serially inside it, without the store); standalone, their ``learn()`` sends
-the trials to the executor given and caches through the store given.
+stage (their tuners run serially inside it, without the store, whatever their ``n_jobs``); the stage
+is cached like any other, under a key of the tuners that determine its result.  Standalone, their
+``learn()`` sends the trials to the executor given (none: each tuner's ``n_jobs``) and caches through
+the store given.
 """
 
 import copy
@@ -327,7 +329,11 @@ def auto_block_stage(params, data, env, seed):
     block = cls(eval_metric=params["block_auto_metric"], obj_name=params["block_obj_name"], seeder=seed,
                 tuner_blocks_dict=copy.deepcopy(params["block_tuner_blocks_dict"]), verbosity=1)
     block.pipeline_type = "offline" if data is not None else "online"
-    out = block._auto_learn(data, env, store=False, executor=None)
+    from .executor import SerialExecutor
+
+    # serial, given explicitly: a tuner's n_jobs must not start a LocalCluster inside a stage (which may
+    # itself run on a Dask worker)
+    out = block._auto_learn(data, env, store=False, executor=SerialExecutor(progress=False))
     if not block.is_learn_successful:
         from .errors import StageError
 

@@ -19,6 +19,7 @@ collecting them with :meth:`Tuner._collect`; everything else is shared:
 """
 
 import copy
+import datetime
 import json
 import math
 import os
@@ -43,7 +44,7 @@ from .identity import (
 )
 from .trials import TrialPool, TrialResult, run_trial
 
-__all__ = ["Tuner", "DEFAULT_RUNS_DIR"]
+__all__ = ["Tuner", "DEFAULT_RUNS_DIR", "AGENTS_DIR"]
 
 DEFAULT_RUNS_DIR = "arlo_runs"
 
@@ -56,6 +57,7 @@ def _derived_seeds(seeder, stream, n):
 
 PARAM = "param:"
 PARAM_INDEX = "param_index:"
+AGENTS_DIR = "agents"
 
 
 def _plain(value):
@@ -67,6 +69,28 @@ def _better(metric, value, best_row):
     """True when ``value`` is strictly better than the evaluation of ``best_row`` (or there is none)."""
     return best_row is None or (metric.which_one_is_better(value, best_row["eval_mean"]) == 0
                                 and value != best_row["eval_mean"])
+
+
+def _now():
+    return datetime.datetime.now().isoformat(timespec="seconds")
+
+
+def _heatmap_flag(obj_name, create_heatmap, create_explanatory_heatmap):
+    """``create_heatmap`` or its ARLO alias ``create_explanatory_heatmap`` (default True).
+
+    Raises:
+        ArloValueError: both given, with different values.
+    """
+    given = {name: value for name, value in (("create_heatmap", create_heatmap),
+                                             ("create_explanatory_heatmap", create_explanatory_heatmap))
+             if value is not None}
+    for name, value in given.items():
+        if not isinstance(value, (bool, np.bool_)):
+            raise ArloTypeError(f"Tuner '{obj_name}': '{name}' must be a bool, got {value!r}.")
+    if len(set(bool(v) for v in given.values())) > 1:
+        raise ArloValueError(f"Tuner '{obj_name}': 'create_heatmap' ({create_heatmap!r}) and its ARLO alias "
+                             f"'create_explanatory_heatmap' ({create_explanatory_heatmap!r}) disagree; give one.")
+    return bool(next(iter(given.values()))) if given else True
 
 
 class Tuner(AbstractUnit, ABC):
@@ -85,8 +109,16 @@ class Tuner(AbstractUnit, ABC):
             It is stable (no time stamp) so that the same command finds and resumes it; it always holds
             the current problem (``problem.json``), an earlier problem's directory is moved aside to
             ``<run_dir>.<its fingerprint[:8]>`` (and moved back if that problem is tuned again).
-        create_heatmap (bool, True): draw the hyper-parameter heatmap at the end.
+        create_heatmap (bool, True): draw the hyper-parameter heatmap at the end (the reference's
+            ``tune()`` always draws it).
+        create_explanatory_heatmap (bool, None): ARLO's name for ``create_heatmap`` (ARLO's code
+            defaults it to False); giving both with different values raises.
         progress (bool, True): a progress bar of trials with the best value so far.
+        n_jobs (int, 1), job_type (str, 'process'): with no ``executor`` given to :meth:`tune`,
+            ``n_jobs > 1`` runs the trials on that many parallel worker processes (a Dask
+            ``LocalCluster`` started by ``tune()`` and closed when it returns).  ``job_type='thread'``
+            runs them on worker processes too: stages seed process-wide generators (numpy's, torch's),
+            so trials sharing a process would not be reproducible.
         (and the :class:`AbstractUnit` arguments)
 
     Raises:
@@ -95,7 +127,8 @@ class Tuner(AbstractUnit, ABC):
 
     def __init__(self, block_to_opt, eval_metric, input_loader, obj_name, seeder=2, log_mode="console",
                  checkpoint_log_path=None, verbosity=3, n_jobs=1, job_type="process", output_save_periodicity=25,
-                 n_seeds=1, n_holdout_seeds=3, run_dir=None, create_heatmap=True, progress=True):
+                 n_seeds=1, n_holdout_seeds=3, run_dir=None, create_heatmap=None, progress=True,
+                 create_explanatory_heatmap=None):
         super().__init__(obj_name=obj_name, seeder=seeder, log_mode=log_mode,
                          checkpoint_log_path=checkpoint_log_path, verbosity=verbosity, n_jobs=n_jobs,
                          job_type=job_type)
@@ -120,7 +153,7 @@ class Tuner(AbstractUnit, ABC):
         self.n_seeds = int(n_seeds)
         self.n_holdout_seeds = int(n_holdout_seeds)
         self.run_dir = run_dir or os.path.join(checkpoint_log_path or DEFAULT_RUNS_DIR, obj_name)
-        self.create_heatmap = bool(create_heatmap)
+        self.create_heatmap = _heatmap_flag(obj_name, create_heatmap, create_explanatory_heatmap)
         self.progress = bool(progress)
         self.is_tune_successful = False
         self.trial_rows = []
@@ -173,7 +206,9 @@ class Tuner(AbstractUnit, ABC):
 
         Args:
             train_data (TabularDataSet, None), env (BaseEnvironment or EnvSpec, None): the original inputs.
-            executor (SerialExecutor or DaskExecutor, None): where trials run; default serial.
+            executor (SerialExecutor or DaskExecutor, None): where trials run; default serial, or, when
+                the tuner's ``n_jobs`` > 1, a Dask ``LocalCluster`` of ``n_jobs`` worker processes started
+                here and closed before ``tune()`` returns.
             store (Store, str, None, False): the shared cache (see :func:`arlo_dag.pipeline.resolve_store`).
             resume (bool, True): continue what the run directory already holds (the trial table and, for
                 Optuna, the study) when it was made for the same problem; False: move it aside and start
@@ -197,7 +232,30 @@ class Tuner(AbstractUnit, ABC):
             self.run_dir = os.path.join(run_dir, self.obj_name)
         self._summary = {}
         self.store = resolve_store(store)
-        self.executor = executor or SerialExecutor(progress=False)
+        own = None
+        if executor is None and self.n_jobs > 1 and self.block_to_opt.is_parametrised:
+            own = self._own_executor()
+        self.executor = executor or own or SerialExecutor(progress=False)
+        try:
+            return self._tune(train_data, env, resume)
+        finally:
+            if own is not None:
+                own.close()
+                self.executor = SerialExecutor(progress=False)
+
+    def _own_executor(self):
+        """The executor of ``n_jobs`` parallel workers that :meth:`tune` starts (and closes) itself."""
+        from ..executor import DaskExecutor
+
+        if self.job_type == "thread":
+            self.logger.info(f"Tuner '{self.obj_name}': job_type 'thread': trials still run on {self.n_jobs} worker "
+                             "processes (stages seed process-wide generators, so trials sharing a process would "
+                             "not be reproducible).")
+        self.logger.info(f"Tuner '{self.obj_name}': n_jobs={self.n_jobs}: starting a Dask LocalCluster of "
+                         f"{self.n_jobs} worker processes for the trials.")
+        return DaskExecutor(n_workers=self.n_jobs)
+
+    def _tune(self, train_data, env, resume):
         self.is_tune_successful = False
         if not self.block_to_opt.is_parametrised:
             self.logger.info(f"'{self.block_to_opt.obj_name}' has 'is_parametrised' False: it is learnt once.")
@@ -214,7 +272,7 @@ class Tuner(AbstractUnit, ABC):
         probe = copy.deepcopy(self.block_to_opt)
         probe.pre_learn_check(train_data=first_data, env=first_env)
         self._bind_run_dir(train_data, env, resume)
-        os.makedirs(os.path.join(self.run_dir, "agents"), exist_ok=True)
+        os.makedirs(os.path.join(self.run_dir, AGENTS_DIR), exist_ok=True)
         self._pool = TrialPool(self.executor)
         self._shared_inputs = self._pool.share(self.inputs)
         self._load_or_reset_rows(resume)
@@ -279,6 +337,16 @@ class Tuner(AbstractUnit, ABC):
     def _record(self, number, agent, res, extra, started):
         self.n_trials_run += 1
         row_params = self._row_params({k: hp for k, hp in agent.get_params().items() if k in self._tuned_keys()})
+        if res.status != "complete":
+            self.logger.warning(f"trial {number} failed: {res.error}")
+        agent.block_eval = res.eval_mean if res.status == "complete" else None
+        is_best = res.status == "complete" and _better(self.eval_metric, res.eval_mean, self.best_trial)
+        self._since_save += 1
+        periodic = self._since_save >= self.output_save_periodicity
+        agent_file = None
+        if is_best or periodic:  # saved before its row is written: a row never names a missing file
+            agent_file = f"{AGENTS_DIR}/{self._agent_file_name(number, extra)}"
+            self._save_agent(agent, agent_file)
         row = {"trial": number, **extra, "status": res.status, "eval_mean": res.eval_mean,
                "eval_std": res.eval_std, "n_seeds": len(res.seeds), "seeds": json.dumps(res.seeds),
                "per_seed_evals": json.dumps(res.evals), "duration_s": time.time() - started,
@@ -286,23 +354,26 @@ class Tuner(AbstractUnit, ABC):
                "cache_misses": res.misses, "worker": res.worker, "error": res.error,
                "stages_run": json.dumps([r["name"] for recs in res.records for r in recs
                                          if "name" in r and r["status"] != "hit"]),
+               "finished_at": datetime.datetime.now().isoformat(timespec="seconds"), "agent_file": agent_file,
                **row_params}
         self._put_row(row)
-        if res.status != "complete":
-            self.logger.warning(f"trial {number} failed: {res.error}")
-        agent.block_eval = res.eval_mean if res.status == "complete" else None
-        if res.status == "complete" and _better(self.eval_metric, res.eval_mean, self.best_trial):
+        if is_best:
             self.best_trial = row
             self._best_hps = {k: copy.deepcopy(hp) for k, hp in agent.get_params().items()}
             self._save_agent(agent, "best_agent.pkl")
-        self._since_save += 1
-        if self._since_save >= self.output_save_periodicity:
+        if periodic:
             self._since_save = 0
-            self._save_agent(agent, os.path.join("agents", f"trial_{number:05d}.pkl"))
             self._write_tables(parquet=True)
         else:
             self._write_tables(parquet=False)
         self._tick(res)
+
+    def _agent_file_name(self, number, extra):
+        """The file name (in ``agents/``) of trial ``number``'s saved agent: ``trial_00017.pkl``, or
+        ``gen_003_agent_02_trial_00017.pkl`` for a trial with a generation and an agent index."""
+        if extra.get("generation") is not None and extra.get("agent") is not None:
+            return f"gen_{int(extra['generation']):03d}_agent_{int(extra['agent']):02d}_trial_{number:05d}.pkl"
+        return f"trial_{number:05d}.pkl"
 
     def _row_params(self, hps):
         """The table columns of the hyper-parameters ``hps``: ``param:<key>`` (numbers as they are, other
@@ -425,7 +496,7 @@ class Tuner(AbstractUnit, ABC):
         if occupied and old is not None and old["fingerprint"] == problem["fingerprint"] and resume:
             self.resumed_problem = True
             extras = self._problem_extras(old)
-            write_problem(run_dir, {**old, **problem}, **extras)
+            self.problem_record = write_problem(run_dir, {**old, **problem}, last_resumed=_now(), **extras)
             return
         if occupied:
             moved_to = self._move_aside(run_dir, old)
@@ -446,11 +517,13 @@ class Tuner(AbstractUnit, ABC):
             self.logger.warning(f"Tuner '{self.obj_name}': this problem was tuned before; its run directory "
                                 f"'{earlier}' is moved back to '{run_dir}' and resumed.")
             self.resumed_problem = True
-            write_problem(run_dir, {**again, **problem}, **self._problem_extras(again))
+            self.problem_record = write_problem(run_dir, {**again, **problem}, last_resumed=_now(),
+                                                **self._problem_extras(again))
             return
         os.makedirs(run_dir, exist_ok=True)
         self.resumed_problem = False
-        write_problem(run_dir, problem, obj_name=self.obj_name, **self._problem_extras(None))
+        self.problem_record = write_problem(run_dir, problem, obj_name=self.obj_name, created=_now(),
+                                            last_resumed=None, **self._problem_extras(None))
 
     def _move_aside(self, run_dir, old):
         stem = f"{run_dir}.{old['fingerprint'][:8]}" if old is not None else f"{run_dir}.unversioned"
@@ -544,6 +617,7 @@ class Tuner(AbstractUnit, ABC):
         if self.best_trial is None:
             self.logger.error(f"Tuner '{self.obj_name}': no trial succeeded.")
             return None, None
+        record = getattr(self, "problem_record", None) or {}
         hps = self._best_hps_from_row(self.best_trial)
         best = self.make_agent({k: hp for k, hp in hps.items() if k in self._tuned_keys()})
         seeds = json.loads(self.best_trial["seeds"])
@@ -562,7 +636,10 @@ class Tuner(AbstractUnit, ABC):
                    "best_params_index": {k[len(PARAM_INDEX):]: v for k, v in self.best_trial.items()
                                          if k.startswith(PARAM_INDEX)},
                    "problem_fingerprint": getattr(self, "problem_fingerprint", None),
-                   "holdout": self.holdout, "tuning_seconds": getattr(self, "tuning_seconds", None)}
+                   "holdout": self.holdout, "tuning_seconds": getattr(self, "tuning_seconds", None),
+                   "created": record.get("created"), "last_resumed": record.get("last_resumed"),
+                   "finished": _now(), "best_agent_file": "best_agent.pkl",
+                   "best_trial_agent_file": self.best_trial.get("agent_file")}
         self._summary = summary
         with open(os.path.join(self.run_dir, "summary.json"), "w", encoding="utf-8") as fh:
             json.dump(summary, fh, indent=2, default=str)
@@ -576,6 +653,15 @@ class Tuner(AbstractUnit, ABC):
                          + (f"{self.holdout['eval_mean']:.6g} +- {self.holdout['eval_std']:.3g} on "
                             f"{len(self.holdout['seeds'])} held-out seeds" if self.holdout else "no held-out seeds"))
         return self.best_agent, self.best_agent_eval
+
+    @property
+    def create_explanatory_heatmap(self):
+        """ARLO's name for :attr:`create_heatmap`."""
+        return self.create_heatmap
+
+    @create_explanatory_heatmap.setter
+    def create_explanatory_heatmap(self, value):
+        self.create_heatmap = bool(value)
 
     def summary(self):
         """What the last :meth:`tune` found (also in ``summary.json``): best trial, params, held-out check."""
@@ -609,6 +695,9 @@ class Tuner(AbstractUnit, ABC):
         """
         from .heatmap import create_explanatory_heatmap
 
+        if self.best_trial is None:
+            raise ArloValueError(f"Tuner '{self.obj_name}': no complete trial yet: call tune() before "
+                                 "create_explanatory_heatmap_hyperparameters().")
         best_params = self._row_params_of(self.best_trial)
         return create_explanatory_heatmap(self.trial_rows, self.tuned_hyperparameters(), best_params,
                                           os.path.join(self.run_dir, "heatmap_hyperparameters.html"),

@@ -51,7 +51,8 @@ class TunerGenetic(Tuner):
 
     Args:
         block_to_opt, eval_metric, input_loader, obj_name, output_save_periodicity, n_seeds,
-        n_holdout_seeds, run_dir, create_heatmap, progress: see :class:`Tuner`.
+        n_holdout_seeds, run_dir, create_heatmap (alias create_explanatory_heatmap), progress, n_jobs,
+        job_type: see :class:`Tuner`.
         n_agents (int, 10): agents per generation.
         n_generations (int, 100): generations (the first is made of first mutations).
         prob_point_mutation (float, 0.5): probability of mutating each tunable hyper-parameter.
@@ -71,13 +72,14 @@ class TunerGenetic(Tuner):
     def __init__(self, block_to_opt, eval_metric, input_loader, obj_name, seeder=2, log_mode="console",
                  checkpoint_log_path=None, verbosity=3, n_jobs=1, job_type="process", output_save_periodicity=25,
                  n_agents=10, n_generations=100, prob_point_mutation=0.5, tuning_mode="best_performant_elitism",
-                 pool_size=None, n_seeds=1, n_holdout_seeds=3, run_dir=None, create_heatmap=True, progress=True):
+                 pool_size=None, n_seeds=1, n_holdout_seeds=3, run_dir=None, create_heatmap=None, progress=True,
+                 create_explanatory_heatmap=None):
         super().__init__(block_to_opt=block_to_opt, eval_metric=eval_metric, input_loader=input_loader,
                          obj_name=obj_name, seeder=seeder, log_mode=log_mode,
                          checkpoint_log_path=checkpoint_log_path, verbosity=verbosity, n_jobs=n_jobs,
                          job_type=job_type, output_save_periodicity=output_save_periodicity, n_seeds=n_seeds,
                          n_holdout_seeds=n_holdout_seeds, run_dir=run_dir, create_heatmap=create_heatmap,
-                         progress=progress)
+                         progress=progress, create_explanatory_heatmap=create_explanatory_heatmap)
         for name, value in (("n_agents", n_agents), ("n_generations", n_generations)):
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
                 raise ArloValueError(f"TunerGenetic '{obj_name}': '{name}' must be an int >= 1, got {value!r}.")
@@ -144,10 +146,14 @@ class TunerGenetic(Tuner):
         return -math.inf if self.eval_metric.higher_is_better else math.inf
 
     # -- evaluation through the executor ---------------------------------------------------------------------
-    def _map_generation(self, generation, individuals):
-        """DEAP's ``map``: every trial of the generation is submitted at once, then gathered in order."""
+    def _map_generation(self, generation, individuals, offset=0):
+        """DEAP's ``map``: every trial of the generation is submitted at once, then gathered in order.
+
+        The ``agent`` column of a trial is its index in the generation's population (``offset`` +
+        its position among ``individuals``); it names the saved agent
+        (``agents/gen_<generation>_agent_<agent>_trial_<trial>.pkl``)."""
         numbers, results = [], {}
-        for ind in individuals:
+        for position, ind in enumerate(individuals):
             number = self.trial_number
             self.trial_number += 1
             numbers.append(number)
@@ -156,7 +162,7 @@ class TunerGenetic(Tuner):
             if row is not None:
                 results[number] = self._result_of_row(row)
             else:
-                self._launch(number, hps, extra={"generation": generation})
+                self._launch(number, hps, extra={"generation": generation, "agent": offset + position})
         for _ in range(len(numbers) - len(results)):
             number, res = self._collect()
             results[number] = res
@@ -201,9 +207,9 @@ class TunerGenetic(Tuner):
                            eval_std=row.get("eval_std", float("nan")), seeds=json.loads(row.get("seeds") or "[]"),
                            evals=json.loads(row.get("per_seed_evals") or "[]"), error=row.get("error") or "")
 
-    def _evaluate(self, generation, individuals):
+    def _evaluate(self, generation, individuals, offset=0):
         todo = [ind for ind in individuals if not ind.fitness.valid]
-        for ind, fit in zip(todo, self.toolbox.map(generation, todo)):
+        for ind, fit in zip(todo, self.toolbox.map(generation, todo, offset)):
             ind.fitness.values = fit
         self.hall_of_fame.update(individuals)
 
@@ -241,7 +247,7 @@ class TunerGenetic(Tuner):
                 keep = [elite]
             while len(offspring) + len(keep) < self.n_agents:
                 offspring.append(self._mutate(self._clone(self._select(population))))
-            self._evaluate(gen, offspring)
+            self._evaluate(gen, offspring, offset=len(keep))
             population = keep + offspring
         if self.tuning_mode == "pool_elitism":
             pool = tools.selBest(pool + population, self.pool_size)
