@@ -7,7 +7,7 @@ hashed runs uncached.  A stage that raises stores nothing; finished upstream ent
 """
 
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 from .block import BlockOutput
 from .errors import ArloValueError, DataSetError, SchedulerUnreachableError, StageError
@@ -276,7 +276,8 @@ class DaskExecutor:
         futures = {}
         for node in plan.nodes:
             up = futures.get(node.upstream)
-            futures[node.name] = self.client.submit(_dask_execute, node, up, plan.source, store, pure=False,
+            light = replace(node, key_parts={})  # the key's parts (code trace) stay with the driver
+            futures[node.name] = self.client.submit(_dask_execute, light, up, plan.source, store, pure=False,
                                                     retries=self.retries, key=f"stage-{node.name}-{time.time_ns()}")
         done = self.client.gather([futures[n.name] for n in plan.nodes])
         outputs = {n.name: d[0] for n, d in zip(plan.nodes, done)}
