@@ -29,7 +29,7 @@ import numpy as np
 from .code_identity import _KIND as _LIBRARY_KINDS
 from .code_identity import MemoDict, code_references, is_library_file, library_of
 from .code_identity import code_digest as _code_digest
-from .value_forms import Unhashable, canonical, instance_state, is_pure_python, register_lazy_types
+from .value_forms import LAZY_LIBRARIES, Unhashable, canonical, instance_state, is_pure_python, register_lazy_types
 
 __all__ = ["Walk", "digest_of", "CODE_TYPES"]
 
@@ -218,7 +218,7 @@ class Walk:
         custom = getattr(cls, "__arlo_hash__", None)
         if custom is not None:
             return {"custom": self.code(cls), "value": self.canon(custom(value))}
-        if cls.__module__ == "torch" or cls.__module__.startswith("torch."):
+        if cls.__module__.partition(".")[0] in LAZY_LIBRARIES:
             register_lazy_types()
             handler = canonical.dispatch(cls)
             if handler is not canonical.dispatch(object):

@@ -20,7 +20,7 @@ from .code_identity import MemoDict
 from .code_identity import code_digest as _code_digest
 
 __all__ = ["Unhashable", "register_hasher", "canonical", "instance_state", "is_pure_python", "register_lazy_types",
-           "sort_key"]
+           "sort_key", "LAZY_LIBRARIES"]
 
 
 class Unhashable(Exception):
@@ -229,8 +229,26 @@ _PURE = MemoDict()
 _PTR = struct.calcsize("P")
 
 
+LAZY_LIBRARIES = ("torch", "pandas")
+
+
 def register_lazy_types():
-    """Handlers for libraries that are imported only if the user imported them (torch)."""
+    """Handlers for libraries that are imported only if the user imported them (torch, pandas)."""
+    pd = sys.modules.get("pandas")
+    if pd is not None and not getattr(register_lazy_types, "pandas_done", False):
+        register_lazy_types.pandas_done = True
+
+        @_register(pd.DataFrame)
+        @_register(pd.Series)
+        @_register(pd.Index)
+        def _(value, walk):
+            rows = pd.util.hash_pandas_object(value, index=not isinstance(value, pd.Index)).to_numpy()
+            extra = {"columns": walk.canon([str(c) for c in value.columns]),
+                     "dtypes": [str(d) for d in value.dtypes]} if isinstance(value, pd.DataFrame) else {
+                "dtype": str(value.dtype), "name": walk.canon(getattr(value, "name", None))}
+            return {"pandas": type(value).__name__, "rows": hashlib.sha256(rows.tobytes()).hexdigest(),
+                    "shape": list(value.shape), **extra}
+
     torch = sys.modules.get("torch")
     if torch is not None and not getattr(register_lazy_types, "torch_done", False):
         register_lazy_types.torch_done = True

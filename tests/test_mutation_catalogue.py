@@ -494,6 +494,25 @@ def test_33_class_in_main_hashes_by_its_code(tmp_path):
     assert key_of(2) == key_of(2)
     assert key_of(2) != key_of(3)
 
+    def key_of_c(body):  # python -c: no file at all
+        code = ("from arlo_dag import code_fingerprint\n"
+                f"class Net:\n    def forward(self, x):\n        return x * {body}\n"
+                "print(code_fingerprint(Net))\n")
+        return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+
+    assert key_of_c(2) != key_of_c(3)
+
+
+def test_43_pandas_values(env, store):
+    import pandas as pd
+
+    from arlo_dag import hash_value
+
+    a = pd.DataFrame({"x": [1.0, 2.0]})
+    b = pd.DataFrame({"x": [1.0, 3.0]})
+    assert hash_value(a) == hash_value(a.copy()) != hash_value(b)
+    assert hash_value(pd.Series([1, 2], name="s")) != hash_value(pd.Series([1, 2], name="t"))
+
 
 # -- environment, libraries, interpreter --------------------------------------------------------------------
 def test_34_library_version_change(env, store, monkeypatch):
