@@ -94,6 +94,7 @@ def format_records(records):
     line = "  ".join(h.ljust(w) for h, w in zip(head, widths))
     out = [line, "-" * len(line)]
     out += ["  ".join(str(c).ljust(w) for c, w in zip(row, widths)) for row in rows]
+    out += [f"not cached: {r.label}: {r.reason}" for r in records if r.status == "uncached" and r.reason]
     return "\n".join(out)
 
 

@@ -99,7 +99,7 @@ def per_stage_overhead(env, n, store, repeats=5):
     gen = build_pipeline(n_samples=n).list_of_block_objects[0]
     gen.set_metric(ph)
     misses, hits = [], []
-    for repeat in range(repeats):
+    for _ in range(repeats):
         for attempt, sink in (("forced", misses), ("hit", hits)):
             sleeper = DataPreparationSleep(eval_metric=ph, obj_name="sleep")
             pipe = OfflineRLPipeline([gen, sleeper], eval_metric=ph, obj_name="overhead")

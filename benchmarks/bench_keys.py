@@ -23,6 +23,7 @@ import os
 import sys
 import tempfile
 import time
+from functools import partial
 
 import numpy as np
 
@@ -30,8 +31,9 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
 sys.path.insert(0, os.path.join(ROOT, "tests"))
 
-from arlo_dag import Store, code_walk  # noqa: E402  (the module, for its memo)
 from conftest import make_small_offline_pipeline  # noqa: E402
+
+from arlo_dag import Store, code_walk  # noqa: E402  (the module, for its memo)
 from stages import BaseCarOnHill  # noqa: E402
 
 
@@ -72,7 +74,7 @@ def main():
         warms = []
         for _ in range(5):
             warm_pipe = w1()
-            _, warm = timed(lambda: warm_pipe.learn(env=env, store=store, progress=False))
+            _, warm = timed(partial(warm_pipe.learn, env=env, store=store, progress=False))
             assert all(r.status == "hit" for r in warm_pipe.last_run.records), warm_pipe.last_run.records
             warms.append(warm)
         warm = float(np.median(warms))
