@@ -27,27 +27,19 @@ import types
 import numpy as np
 
 from .code_identity import _KIND as _LIBRARY_KINDS
-from .code_identity import MemoDict, code_references, is_library_file, library_of
 from .code_identity import code_digest as _code_digest
+from .code_identity import code_references, is_library_file, library_of
+from .code_memo import ABSENT, CODE_TYPES, REMEMBERED, Remembered, fingerprint_of, is_frozen, read_still_gives
 from .value_forms import LAZY_LIBRARIES, Unhashable, canonical, instance_state, is_pure_python, register_lazy_types
 
 __all__ = ["Walk", "digest_of", "CODE_TYPES"]
 
 _MAX_DEPTH = 200
-CODE_TYPES = (type, types.FunctionType, types.BuiltinFunctionType, types.MethodType, types.BuiltinMethodType,
-              types.MethodWrapperType, types.WrapperDescriptorType, types.MethodDescriptorType,
-              types.ClassMethodDescriptorType, staticmethod, classmethod, property, functools._lru_cache_wrapper,
-              np.ufunc)
 _SKIPPED_CLASS_MEMBERS = frozenset({"__dict__", "__weakref__", "__module__", "__qualname__", "__doc__", "_abc_impl",
                                     "__parameters__", "__orig_bases__", "__annotations__", "__firstlineno__",
                                     "__static_attributes__", "__slotnames__"})
 _DUNDER_GLOBALS = frozenset({"__builtins__", "__name__", "__file__", "__spec__", "__loader__", "__package__",
                              "__cached__", "__doc__"})
-_ABSENT = object()
-_FROZEN_TYPES = (type(None), bool, int, float, complex, str, bytes, type(Ellipsis), types.CodeType, np.dtype,
-                 types.MemberDescriptorType, types.GetSetDescriptorType, types.ModuleType, MemoDict)
-
-
 class _Node:
     """One code object of a walk: its form (with references to other nodes) and, once known, its digest."""
 
@@ -90,81 +82,11 @@ def digest_of(form):
     return hashlib.sha256(_dumps(form).encode()).hexdigest()
 
 
-# -- what a digest was read from, and whether it still holds ---------------------------------------------
-def _is_frozen(value):
-    if isinstance(value, _FROZEN_TYPES) or value is _ABSENT or isinstance(value, CODE_TYPES):
-        return True
-    if type(value) in (tuple, frozenset):
-        return all(_is_frozen(v) for v in value)
-    return False
-
-
-class _TooBig(Exception):
-    pass
-
-
-def _shape(value, budget=None):
-    """What a mutable value holds, element by element (by identity), to tell later if it changed.
-
-    Raises:
-        _TooBig: past 2,000 elements (the caller then keeps a content digest instead).
-    """
-    budget = budget if budget is not None else [2000]
-    budget[0] -= 1
-    if budget[0] < 0:
-        raise _TooBig
-    if _is_frozen(value):
-        return value if isinstance(value, (bool, int, float, str, bytes, type(None))) else ("id", id(value))
-    if isinstance(value, dict):
-        return ("dict", type(value), tuple((k if _is_frozen(k) else id(k), _shape(v, budget))
-                                           for k, v in value.items()))
-    if isinstance(value, (list, tuple)):
-        return ("seq", type(value), tuple(_shape(v, budget) for v in value))
-    if isinstance(value, (set, frozenset)):
-        return ("set", type(value), frozenset(v if _is_frozen(v) else id(v) for v in value))
-    if isinstance(value, np.ndarray):
-        if value.dtype == object:
-            return ("objarray", value.shape, tuple(_shape(v, budget) for v in value.ravel().tolist()))
-        return ("array", value.dtype.str, value.shape, hashlib.sha256(np.ascontiguousarray(value).tobytes()).digest())
-    if getattr(value, "__dict__", None) is not None or hasattr(type(value), "__slots__"):
-        return ("object", type(value), _shape(instance_state(value), budget))
-    return ("opaque", id(value))  # a C object: the walk itself decides whether it is hashable
-
-
-def _fingerprint_of(value):
-    """How a read mutable value is remembered: its shape, or for a big one its content digest."""
+def _content_digest(value):
     try:
-        return ("shape", _shape(value))
-    except _TooBig:
-        try:
-            return ("content", digest_of(Walk().canon(value)))
-        except (Unhashable, RecursionError):
-            return ("never", None)
-
-
-class _Remembered:
-    """A digest remembered across walks, with the reads it came from."""
-
-    __slots__ = ("obj", "digest", "name", "reads", "children", "libs", "trace", "component")
-
-    def __init__(self, node, trace, component):
-        self.obj, self.digest, self.name = node.obj, node.digest, node.name
-        self.reads, self.children, self.libs, self.trace = node.reads, node.children, node.libs, trace
-        self.component = component  # the objects digested together with this one (a tuple shared by them)
-
-
-def _read_still_gives(read):
-    kind, holder, name, value = read
-    if kind == "item":
-        return holder.get(name, _ABSENT) is value
-    if kind == "attr":
-        return getattr(holder, name, _ABSENT) is value
-    if kind == "keys":
-        return tuple(holder.__dict__) == value
-    return _fingerprint_of(holder) == value and value[0] != "never"  # "mutable": holder is the value
-
-
-_REMEMBERED = MemoDict()  # id(code object) -> _Remembered
+        return digest_of(Walk().canon(value))
+    except (Unhashable, RecursionError):
+        return None
 
 
 # -- the walk ---------------------------------------------------------------------------------------------
@@ -243,7 +165,7 @@ class Walk:
         node = self.nodes.get(key)
         parent = self._open[-1] if self._open else None
         if node is None:
-            remembered = _REMEMBERED.get(key)
+            remembered = REMEMBERED.get(key)
             if remembered is not None and remembered.obj is obj and self._still_valid(remembered):
                 node = self.nodes[key]
             else:
@@ -301,7 +223,7 @@ class Walk:
                          "libs": sorted(m.libs)}
                 if self.trace is not None:
                     self.trace[m.name] = entry
-            _REMEMBERED[id(m.obj)] = _Remembered(m, entry, component)
+            REMEMBERED[id(m.obj)] = Remembered(m, entry, component)
 
     def _still_valid(self, remembered):
         """True when ``remembered``, the component it was digested with, and all the code they reach
@@ -311,16 +233,16 @@ class Walk:
         key = id(component)
         if key in self.validated:
             return self.validated[key]
-        entries = [_REMEMBERED.get(id(obj)) for obj in component]
+        entries = [REMEMBERED.get(id(obj)) for obj in component]
         ok = all(e is not None and e.obj is obj and e.component is component for e, obj in zip(entries, component))
-        ok = ok and all(_read_still_gives(r) for e in entries for r in e.reads)
+        ok = ok and all(read_still_gives(r, _content_digest) for e in entries for r in e.reads)
         if ok:
             inside = {id(obj) for obj in component}
             for e in entries:
                 for child in e.children:
                     if id(child) in inside:
                         continue
-                    sub = _REMEMBERED.get(id(child))
+                    sub = REMEMBERED.get(id(child))
                     if sub is None or sub.obj is not child or not self._still_valid(sub):
                         ok = False
                         break
@@ -347,8 +269,8 @@ class Walk:
 
     def _read(self, node, kind, holder, name, value):
         node.reads.append((kind, holder, name, value))
-        if not _is_frozen(value):
-            node.reads.append(("mutable", value, None, _fingerprint_of(value)))
+        if not is_frozen(value):
+            node.reads.append(("mutable", value, None, fingerprint_of(value, _content_digest)))
 
     def _code_form(self, obj, node):
         if isinstance(obj, type):
@@ -458,7 +380,7 @@ class Walk:
                 try:
                     contents = cell.cell_contents
                 except ValueError:  # an empty cell (a name assigned later)
-                    self._read(node, "attr", cell, "cell_contents", _ABSENT)
+                    self._read(node, "attr", cell, "cell_contents", ABSENT)
                     cells.append([var, "<empty>"])
                     continue
                 self._read(node, "attr", cell, "cell_contents", contents)
@@ -468,9 +390,9 @@ class Walk:
         for name in sorted(names):
             if name in _DUNDER_GLOBALS:
                 continue
-            value = glb.get(name, _ABSENT)
+            value = glb.get(name, ABSENT)
             self._read(node, "item", glb, name, value)
-            if value is _ABSENT:
+            if value is ABSENT:
                 continue
             try:
                 reads[name] = (self.module(value, names, node) if isinstance(value, types.ModuleType)
@@ -494,7 +416,7 @@ class Walk:
             node.libs.add(lib)
             return {"import": modname, "lib": lib}
         mod = sys.modules.get(modname)
-        self._read(node, "item", sys.modules, modname, mod if mod is not None else _ABSENT)
+        self._read(node, "item", sys.modules, modname, mod if mod is not None else ABSENT)
         if mod is None:
             try:
                 mod = importlib.import_module(modname)
@@ -517,10 +439,10 @@ class Walk:
         for name in sorted(names):
             if name.startswith("__"):
                 continue
-            value = mod.__dict__.get(name, _ABSENT)
+            value = mod.__dict__.get(name, ABSENT)
             if node is not None:
                 self._read(node, "item", mod.__dict__, name, value)
-            if value is _ABSENT:
+            if value is ABSENT:
                 continue
             attrs[name] = (self.module(value, names, node, seen) if isinstance(value, types.ModuleType)
                            else self.canon(value))

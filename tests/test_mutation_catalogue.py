@@ -648,3 +648,31 @@ def test_42_object_valued_categorical(env, store):
         return shift_pipeline(EpsGreedy(epsilon=Parameter(value=eps)), block_cls=EpsShift)
 
     assert_changed(lambda: policy_scalar_pipeline(0.1), lambda: policy_scalar_pipeline(0.3), env, store, 1)
+
+
+TRANSFORMS = [lambda r: r]  # a module-level list of functions, changed in place by test 44
+
+
+@stage(version="1")
+def transforms_stage(params, data, env, seed):
+    rewards = data.get_rewards()
+    for fn in TRANSFORMS:
+        rewards = fn(rewards)
+    return BlockOutput(obj_name=params["block_obj_name"], env=env, train_data=data.copy_with(rewards=rewards))
+
+
+class Transforms(Shift):
+    stage_function = staticmethod(transforms_stage)
+
+
+def test_44_function_replaced_inside_a_module_level_list(env, store):
+    original = TRANSFORMS[0]
+    try:
+        _, before = run(shift_pipeline(0.0, block_cls=Transforms), env, store)
+        TRANSFORMS[0] = lambda r: r + 1.0  # same list object, another function in it
+        out, after = run(shift_pipeline(0.0, block_cls=Transforms), env, store)
+        assert after == ["hit", "miss"], after
+        uncached, _ = run(shift_pipeline(0.0, block_cls=Transforms), env, False)
+        assert result_of(out) == result_of(uncached)
+    finally:
+        TRANSFORMS[0] = original
