@@ -251,20 +251,22 @@ class Categorical(HyperParameter):
         self.possible_values = possible_values
         self._validate_value()
 
-    def _index_of(self, value):
+    def index_of(self, value, same_type=False):
+        """The index of ``value`` in ``possible_values``: the same object first, then an equal one
+        (of the same type too when ``same_type``, so that ``1`` does not match ``True``); None if absent."""
         for i, candidate in enumerate(self.possible_values):
             if candidate is value:
                 return i
         for i, candidate in enumerate(self.possible_values):
             try:
-                if bool(candidate == value):
+                if (not same_type or type(candidate) is type(value)) and bool(candidate == value):
                     return i
             except Exception:  # arrays, estimators: identity only
                 continue
         return None
 
     def _validate_value(self):
-        if self.possible_values is not None and self._index_of(self.current_actual_value) is None:
+        if self.possible_values is not None and self.index_of(self.current_actual_value) is None:
             raise HyperParameterError(f"HyperParameter '{self.hp_name}': value {self.current_actual_value!r} "
                                       f"is not in 'possible_values' {self.possible_values!r}.")
 

@@ -98,17 +98,8 @@ def readable_choice(value):
 
 
 def choice_index(hp, value):
-    """The index of ``value`` in ``hp.possible_values``: the same object first, then an equal one; None if absent."""
-    for i, candidate in enumerate(hp.possible_values):
-        if candidate is value:
-            return i
-    for i, candidate in enumerate(hp.possible_values):
-        try:
-            if type(candidate) is type(value) and bool(candidate == value):
-                return i
-        except Exception:  # arrays, estimators: identity only
-            continue
-    return None
+    """The index of ``value`` in the Categorical ``hp``'s ``possible_values`` (same type), None if absent."""
+    return hp.index_of(value, same_type=True)
 
 
 # -- the parts ------------------------------------------------------------------------------------------------
