@@ -22,7 +22,6 @@ import argparse
 import os
 import sys
 import tempfile
-import time
 from functools import partial
 
 import numpy as np
@@ -34,17 +33,12 @@ sys.path.insert(0, os.path.join(ROOT, "tests"))
 from conftest import make_small_offline_pipeline  # noqa: E402
 
 from arlo_dag import Store, code_walk  # noqa: E402  (the module, for its memo)
+from benchmarks.bench_engine import timed  # noqa: E402
 from stages import BaseCarOnHill  # noqa: E402
 
 
 def w1():
     return make_small_offline_pipeline(n_samples=5000, n_estimators=20, n_iterations=10, n_episodes=10, name="w1")
-
-
-def timed(fn):
-    t0 = time.perf_counter()
-    out = fn()
-    return out, time.perf_counter() - t0
 
 
 def main():
