@@ -44,21 +44,34 @@ def _record_path(store, plan_name):
     return store.aux_path("plans", f"{_SAFE.sub('_', plan_name) or 'pipeline'}.json")
 
 
-def _node_record(node):
+def _node_record(node, code):
+    """A node's key and parts; its code trace goes to the plan's shared ``code`` table (by name)."""
     parts = dict(node.key_parts)
-    return {"label": node.label, "key": node.key, "parts": parts}
+    trace = parts.pop("code_trace", None) or {}
+    for name, entry in trace.items():
+        code.setdefault(name, entry)
+    return {"label": node.label, "key": node.key, "parts": parts, "code": sorted(trace)}
+
+
+def _node_parts(record, code):
+    """A recorded node's parts with its code trace put back."""
+    parts = dict(record.get("parts") or {})
+    parts["code_trace"] = {name: code[name] for name in record.get("code", ()) if name in code}
+    return parts
 
 
 def record_plan(store, plan_name, plan):
     """Write ``plan``'s keys and their parts as the last run of ``plan_name`` (best effort: a store
     that cannot take it only loses the explanation, never the run)."""
-    record = {"plan": plan_name, "nodes": {n.name: _node_record(n) for n in plan.nodes}}
+    code = {}
+    record = {"plan": plan_name, "nodes": {n.name: _node_record(n, code) for n in plan.nodes}, "code": code}
     fs, fpath = store.fs, _record_path(store, plan_name)
+    payload = json.dumps(record, separators=(",", ":")).encode()
     try:
         fs.makedirs(fpath.rsplit("/", 1)[0], exist_ok=True)
         tmp = f"{fpath}.tmp"
-        with fs.open(tmp, "w") as fh:
-            json.dump(record, fh, sort_keys=True)
+        with fs.open(tmp, "wb") as fh:
+            fh.write(payload)
         fs.mv(tmp, fpath)
     except OSError:
         return False
@@ -90,7 +103,7 @@ def _reasons(node, old, store):
         return ["its entry is no longer in the store (removed, or damaged and dropped)"]
     if old["key"] is None:
         return ["it was not cached last time"]
-    a, b = old.get("parts") or {}, node.key_parts
+    a, b = old["parts_with_code"], node.key_parts
     out = []
     if a.get("python") != b.get("python"):
         out.append(f"the Python version changed ({a.get('python')} -> {b.get('python')})")
@@ -145,6 +158,8 @@ def explain_plan(plan, store, plan_name):
     """
     record = load_plan_record(store, plan_name) if store is not None else None
     old_nodes = (record or {}).get("nodes", {})
+    for old in old_nodes.values():
+        old["parts_with_code"] = _node_parts(old, (record or {}).get("code", {}))
     out, missed = [], set()
     for node in plan.nodes:
         if node.key is None or store is None:
