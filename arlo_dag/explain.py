@@ -14,6 +14,7 @@ This module only reads and compares; the record is written by :func:`record_plan
 
 import json
 import re
+import uuid
 
 __all__ = ["record_plan", "load_plan_record", "explain_plan", "format_explanation", "StageExplanation"]
 
@@ -69,7 +70,7 @@ def record_plan(store, plan_name, plan):
     payload = json.dumps(record, separators=(",", ":")).encode()
     try:
         fs.makedirs(fpath.rsplit("/", 1)[0], exist_ok=True)
-        tmp = f"{fpath}.tmp"
+        tmp = f"{fpath}.{uuid.uuid4().hex}.tmp"  # unique: trials on several workers record the same plan
         with fs.open(tmp, "wb") as fh:
             fh.write(payload)
         fs.mv(tmp, fpath)
