@@ -302,6 +302,14 @@ class Block(AbstractUnit):
                             store=store, executor=executor, progress=progress, owner=self, recompute=recompute)
         return result.output
 
+    def take_output(self, output):
+        """Keep on the block what ARLO keeps after learning (its own ``learn()`` or a pipeline's).
+
+        Called with the block's :class:`BlockOutput` after every run that contains it; the default
+        keeps nothing (the stage is pure: this is the one place a block's members follow a run).
+        FSCMI keeps ``ordered_features`` here.
+        """
+
     def _evaluation_metric(self):
         """The metric a standalone :meth:`learn` evaluates the output with (None: no evaluation)."""
         return None

@@ -72,8 +72,9 @@ def run_blocks(blocks, train_data=None, env=None, eval_metric=None, store=None, 
         store.check_writable()  # a read-only store fails here, before the first stage runs
         record_plan(store, getattr(owner, "obj_name", None) or "blocks", plan)
     result = executor.run(plan, store, logger=logger, progress=progress)
-    for block in blocks:
+    for block, node in zip(blocks, plan.nodes):
         block.is_learn_successful = True
+        block.take_output(result.outputs[node.name])
     if owner is not None:
         owner.last_run = result
         owner.is_learn_successful = True

@@ -328,8 +328,9 @@ class FeatureEngineeringFSCMI(FeatureEngineeringFitted):
         data_gen_block_for_env_wrap (DataGeneration, None): see :class:`FeatureEngineeringFitted`.
 
     Members:
-        ordered_features (list, None): after :meth:`learn`, the selected state indices in the order
-            they were selected (ARLO's member; also ``extras['selection_order']`` of the output).
+        ordered_features (list, None): after a :meth:`learn` of the block or of a pipeline holding
+            it, the selected state indices in the order they were selected (ARLO's member; also
+            ``extras['selection_order']`` of the output).
             None before learning and for a one-dimensional observation space (passed through).
 
     Discrete observation spaces are refused with CapabilityError.
@@ -342,11 +343,9 @@ class FeatureEngineeringFSCMI(FeatureEngineeringFitted):
         self.ordered_features = None
         super().__init__(*args, **kwargs)
 
-    def learn(self, train_data=None, env=None, **kwargs):
-        """Learn (see :meth:`arlo_dag.Block.learn`) and set :attr:`ordered_features`."""
-        output = super().learn(train_data=train_data, env=env, **kwargs)
+    def take_output(self, output):
+        """Set :attr:`ordered_features` from the output (after the block's own learn() or a pipeline's)."""
         self._record_order(output.extras)
-        return output
 
     def _fit_transform(self, train_data=None, env=None):
         new_data, new_env, extras = super()._fit_transform(train_data=train_data, env=env)

@@ -230,3 +230,21 @@ def test_offline_block_learn_on_data_alone_returns_the_policy():
     # inside a pipeline too: the last block is evaluated by the pipeline on its env
     pipe = OfflineRLPipeline([fqi], eval_metric=metric(), obj_name="p", verbosity=0)
     assert pipe.learn(train_data=data, env=env, store=False, progress=False).policy_eval is not None
+
+
+def test_fscmi_ordered_features_after_a_pipeline_learn():
+    rng = np.random.default_rng(1)
+    n = 300
+    states = rng.uniform(-1, 1, size=(n, 3))
+    actions = rng.integers(0, 2, size=(n, 1))
+    next_states = rng.uniform(-1, 1, size=(n, 3))
+    next_states[:, 0] = np.clip(states[:, 0] + 0.1 * (2 * actions[:, 0] - 1), -1, 1)
+    data = TabularDataSet.from_arrays(states, actions, next_states[:, 0], next_states, np.zeros(n), np.zeros(n),
+                                      observation_space=Box(low=-np.ones(3), high=np.ones(3)),
+                                      action_space=Discrete(2), discrete_actions=True, discrete_observations=False,
+                                      gamma=0.9, horizon=10, obj_name="d")
+    fe = stages.FeatureEngineeringFSCMI(metric(), "fscmi", verbosity=0)
+    pipe = OfflineRLPipeline(list_of_block_objects=[fe], eval_metric=metric(), obj_name="fe_pipe", verbosity=0)
+    out = pipe.learn(train_data=data, store=False, progress=False)
+    assert pipe.list_of_block_objects[0].ordered_features == list(out.extras["selection_order"])
+    assert pipe.list_of_block_objects[0].ordered_features[0] == 0
