@@ -40,6 +40,8 @@ _SKIPPED_CLASS_MEMBERS = frozenset({"__dict__", "__weakref__", "__module__", "__
                                     "__static_attributes__", "__slotnames__"})
 _DUNDER_GLOBALS = frozenset({"__builtins__", "__name__", "__file__", "__spec__", "__loader__", "__package__",
                              "__cached__", "__doc__"})
+
+
 class _Node:
     """One code object of a walk: its form (with references to other nodes) and, once known, its digest."""
 
@@ -106,10 +108,9 @@ class Walk:
         self.trace = {} if trace else None
         self._stack = []  # Tarjan's stack of nodes
         self._open = []  # nodes being walked (the call path)
-        self._objects = []  # ids of plain objects being walked (to cut their cycles), per code node
-        self._objects.append([])
+        self._objects = [[]]  # ids of plain objects being walked (to cut their cycles), per code node
         self._counter = 0
-        self.validated = {}  # id(obj) -> bool, remembered digests checked in this pass
+        self.validated = {}  # id(component) -> bool, remembered components checked in this pass
         self.top = []  # nodes referenced from outside any code (see :meth:`reached`)
 
     def reached(self, roots):
@@ -165,16 +166,10 @@ class Walk:
         node = self.nodes.get(key)
         parent = self._open[-1] if self._open else None
         if node is None:
-            remembered = REMEMBERED.get(key)
-            if remembered is not None and remembered.obj is obj and self._still_valid(remembered):
-                node = self.nodes[key]
-            else:
-                node = self._walk_node(obj)
-        elif node.on_stack and parent is not None:
-            parent.low = min(parent.low, node.index)
+            node = self.nodes[key] if self._remembered_holds(obj) else self._walk_node(obj)
         if parent is not None:
             parent.children.append(node.obj)
-            if node.on_stack:
+            if node.on_stack:  # a node of the component being built (its low is at most its index)
                 parent.low = min(parent.low, node.low)
         else:
             self.top.append(node)
@@ -210,7 +205,7 @@ class Walk:
         if len(members) == 1 and not any(c is root.obj for c in root.children):
             root.digest = hashlib.sha256(_dumps(root.form).encode()).hexdigest()
         else:
-            local = sorted((m.name, _dumps(m.form, inside), m) for m in members)
+            local = sorted(((m.name, _dumps(m.form, inside), m) for m in members), key=lambda t: t[:2])
             whole = hashlib.sha256(json.dumps([[n, f] for n, f, _ in local]).encode()).hexdigest()
             for name, form, m in local:
                 m.digest = hashlib.sha256(f"{whole}:{name}:{hashlib.sha256(form.encode()).hexdigest()}".encode()
@@ -225,6 +220,11 @@ class Walk:
                     self.trace[m.name] = entry
             REMEMBERED[id(m.obj)] = Remembered(m, entry, component)
 
+    def _remembered_holds(self, obj):
+        """True when the digest remembered for ``obj`` (if any) still holds; see :meth:`_still_valid`."""
+        remembered = REMEMBERED.get(id(obj))
+        return remembered is not None and remembered.obj is obj and self._still_valid(remembered)
+
     def _still_valid(self, remembered):
         """True when ``remembered``, the component it was digested with, and all the code they reach
         still hold; the nodes of this walk are then filled from them.  Components form a DAG, so the
@@ -234,20 +234,11 @@ class Walk:
         if key in self.validated:
             return self.validated[key]
         entries = [REMEMBERED.get(id(obj)) for obj in component]
-        ok = all(e is not None and e.obj is obj and e.component is component for e, obj in zip(entries, component))
-        ok = ok and all(read_still_gives(r, _content_digest) for e in entries for r in e.reads)
-        if ok:
-            inside = {id(obj) for obj in component}
-            for e in entries:
-                for child in e.children:
-                    if id(child) in inside:
-                        continue
-                    sub = REMEMBERED.get(id(child))
-                    if sub is None or sub.obj is not child or not self._still_valid(sub):
-                        ok = False
-                        break
-                if not ok:
-                    break
+        inside = {id(obj) for obj in component}
+        ok = (all(e is not None and e.obj is obj and e.component is component for e, obj in zip(entries, component))
+              and all(read_still_gives(r, _content_digest) for e in entries for r in e.reads)
+              and all(self._remembered_holds(child) for e in entries for child in e.children
+                      if id(child) not in inside))
         self.validated[key] = ok
         if ok:
             for e in entries:
@@ -261,7 +252,6 @@ class Walk:
         node = _Node(remembered.obj, remembered.name, -1)
         node.on_stack = False
         node.digest, node.children, node.libs = remembered.digest, remembered.children, remembered.libs
-        node.form = {"lib": True} if remembered.trace is None else {}
         self.nodes[key] = node
         self.keep.append(remembered.obj)
         if self.trace is not None and remembered.trace is not None:

@@ -68,6 +68,11 @@ class StageNode:
     key_parts: dict = field(default_factory=dict)
     force: bool = False
 
+    @property
+    def block_name(self):
+        """The name of the block (or ``'evaluate'``) this node runs: ``name`` without its index."""
+        return self.name.split(":", 1)[-1]
+
 
 @dataclass
 class Plan:
@@ -174,15 +179,13 @@ def force_stages(plan, names):
         ArloValueError: a name that matches no node (the message lists the stages there are).
     """
     wanted = set(names)
-    found = {w for w in wanted for n in plan.nodes if w in (n.name, n.name.split(":", 1)[-1])}
-    missing = sorted(wanted - found)
+    missing = sorted(wanted - {n.name for n in plan.nodes} - {n.block_name for n in plan.nodes})
     if missing:
         raise ArloValueError(f"--recompute: no stage named {missing} in this plan; its stages are "
-                       f"{[n.name.split(':', 1)[-1] for n in plan.nodes]}")
+                             f"{[n.block_name for n in plan.nodes]}")
     forced = set()
     for node in plan.nodes:  # topological order: an upstream is always seen first
-        if node.name in forced or node.upstream in forced or node.name.split(":", 1)[-1] in wanted \
-                or node.name in wanted:
+        if node.upstream in forced or {node.name, node.block_name} & wanted:
             node.force = True
             forced.add(node.name)
     return [n.name for n in plan.nodes if n.name in forced]

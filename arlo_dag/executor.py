@@ -109,7 +109,7 @@ def execute_node(node, upstream, source, store):
 
 def _call_stage(node, params, data, env):
     """Run the stage; a dataset error or a read of a param the stage was not given names the block."""
-    block = node.name.split(":", 1)[-1]
+    block = node.block_name
     try:
         return node.fn(params, data, env, node.seed)
     except DataSetError as exc:
@@ -356,8 +356,6 @@ def _probe_scheduler(address, timeout):
 
 def check_workers(workers):
     """Raise ArloValueError unless ``workers`` is None or an int >= 1."""
-    from .errors import ArloValueError
-
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
         raise ArloValueError(f"'workers' must be an int >= 1 (1: run serially), got {workers!r}.")
     return workers
@@ -378,8 +376,7 @@ def make_executor(workers=None, scheduler=None, progress=True):
     """
     check_workers(workers)
     if scheduler is not None:
-        check_scheduler_address(scheduler)
-        return DaskExecutor(address=scheduler)
+        return DaskExecutor(address=scheduler)  # its _connect checks the address before anything starts
     if workers is not None and workers > 1:
         return DaskExecutor(n_workers=workers)
     return SerialExecutor(progress=progress)

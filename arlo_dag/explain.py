@@ -97,14 +97,15 @@ def _changed_code(old_trace, new_trace):
     return leaves, removed
 
 
-def _reasons(node, old, store):
+def _reasons(node, old, old_parts):
+    """What changed since ``old`` (the node's record from the last run; ``old_parts`` its parts)."""
     if old is None:
         return ["not run before in this pipeline (no record of its previous key)"]
     if old["key"] == node.key:
         return ["its entry is no longer in the store (removed, or damaged and dropped)"]
     if old["key"] is None:
         return ["it was not cached last time"]
-    a, b = old["parts_with_code"], node.key_parts
+    a, b = old_parts, node.key_parts
     out = []
     if a.get("python") != b.get("python"):
         out.append(f"the Python version changed ({a.get('python')} -> {b.get('python')})")
@@ -158,9 +159,7 @@ def explain_plan(plan, store, plan_name):
         reason is then its upstream unless something of its own changed as well.
     """
     record = load_plan_record(store, plan_name) if store is not None else None
-    old_nodes = (record or {}).get("nodes", {})
-    for old in old_nodes.values():
-        old["parts_with_code"] = _node_parts(old, (record or {}).get("code", {}))
+    old_nodes, old_code = (record or {}).get("nodes", {}), (record or {}).get("code", {})
     out, missed = [], set()
     for node in plan.nodes:
         if node.key is None or store is None:
@@ -175,7 +174,8 @@ def explain_plan(plan, store, plan_name):
         if store.contains(node.key):
             out.append(StageExplanation(node.name, node.label, node.key, "hit", []))
             continue
-        reasons = _reasons(node, old_nodes.get(node.name), store)
+        old = old_nodes.get(node.name)
+        reasons = _reasons(node, old, None if old is None else _node_parts(old, old_code))
         if node.upstream in missed and reasons == ["an upstream stage's key changed"]:
             reasons = [f"its upstream {node.upstream} misses"]
         out.append(StageExplanation(node.name, node.label, node.key, "miss", reasons))

@@ -29,9 +29,6 @@ The registry of value forms is :mod:`arlo_dag.value_forms`; the walk over code, 
 digests across walks, is :mod:`arlo_dag.code_walk`.
 """
 
-import hashlib
-import json
-
 from .code_identity import MemoDict, runtime_identity
 from .code_walk import Walk, digest_of
 from .value_forms import Unhashable, register_hasher
@@ -63,10 +60,6 @@ def code_fingerprint(obj):
     return digest_of(walk.code(obj))
 
 
-def _digest(canon):
-    return hashlib.sha256(json.dumps(canon, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
-
-
 class KeyBuilder:
     """Builds the keys of one plan's stages with one shared walk, so that the code the stages have in
     common (the engine, the dataset class, MushroomRL's glue...) is walked once per plan — and, across
@@ -93,7 +86,7 @@ class KeyBuilder:
             raise Unhashable("value nested too deeply") from None
         parts = {"code": code, "params": param_digests, "upstream": list(upstream_keys), "env": env_fingerprint,
                  "seed": str(seed), "python": runtime_identity()}
-        return _digest(parts), {**parts, "code_trace": trace, "libraries": libraries,
+        return digest_of(parts), {**parts, "code_trace": trace, "libraries": libraries,
                                 "param_libraries": param_libraries}
 
     def _traced(self, value):
