@@ -141,7 +141,7 @@ def _run_tuners(owner, tuners, train_data, env, store, executor, prepare):
         if agent is None:
             owner.logger.info(f"tuner '{name}' found no working configuration.")
             continue
-        if best is None or owner.eval_metric.which_one_is_better(agent_eval, best_eval) == 0 and agent_eval != best_eval:
+        if best is None or owner.eval_metric.improves_on(agent_eval, best_eval):
             best, best_eval, best_name = agent, agent_eval, name
     return best, best_eval, best_name
 

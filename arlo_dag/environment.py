@@ -28,6 +28,7 @@ from mushroom_rl.utils.spaces import Box, Discrete
 
 from .code_identity import MemoDict
 from .errors import ArloTypeError, ArloValueError
+from .hashing import Unhashable, hash_value
 from .unit import AbstractUnit
 
 __all__ = ["EnvSpec", "BaseEnvironment", "BaseWrapper", "BaseObservationWrapper", "BaseActionWrapper",
@@ -209,8 +210,6 @@ class EnvSpec:
                 that use it then run uncached).
         """
         if self._fingerprint is None:
-            from .hashing import Unhashable, hash_value
-
             try:
                 if self._snapshot is not None:
                     self._fingerprint = hash_value({"snapshot": self._snapshot, "params": self.params})
@@ -225,8 +224,6 @@ class EnvSpec:
 
     def _unhashable_reason(self, exc):
         """Why the fingerprint failed, naming the environment and the first member that cannot be hashed."""
-        from .hashing import Unhashable, hash_value
-
         if self._snapshot is not None:
             env, parts = self._snapshot, {**self._snapshot.snapshot_identity(), **self.params}
             where = f"environment '{env.obj_name}' ({type(env).__name__})"
@@ -248,16 +245,12 @@ class EnvSpec:
             return True
         if not isinstance(other, EnvSpec):
             return False
-        from .hashing import Unhashable
-
         try:
             return self.fingerprint() == other.fingerprint()
         except Unhashable:
             return False
 
     def __hash__(self):
-        from .hashing import Unhashable
-
         try:
             return hash(self.fingerprint())
         except Unhashable:

@@ -1,9 +1,15 @@
 """The four kinds of pipeline block (§10-13): DataGeneration, DataPreparation, FeatureEngineering,
 ModelGeneration.  Each fixes which inputs it needs; concrete blocks live in the ``stages`` package."""
 
+import difflib
+
 from .block import Block, Capabilities
+from .dataset import TabularDataSet
+from .environment import env_info
 from .errors import ArloTypeError, ArloValueError, CapabilityError, DataSetError
-from .policy import REGRESSOR_TYPES
+from .metrics import SomeSpecificMetric
+from .policy import REGRESSOR_TYPES, BasePolicy
+from .spaces import is_discrete
 
 __all__ = ["DataGeneration", "DataPreparation", "FeatureEngineering", "ModelGeneration", "BLOCK_KINDS",
            "kind_of"]
@@ -63,8 +69,6 @@ class _BlockKind(Block):
         """Raise ArloValueError on a key of ``new_params`` this block does not take (ARLO's
         ``'policy_class'``, a typo such as ``'actor_lrr'``), naming the block, the key and the
         closest valid names."""
-        import difflib
-
         valid = self.valid_param_names()
         if valid is None:
             return
@@ -129,8 +133,6 @@ class _BlockKind(Block):
 
 def _check_dataset_usable(block, train_data):
     """Raise DataSetError when ``train_data`` (a TabularDataSet) is empty or inconsistent with its spaces."""
-    from .dataset import TabularDataSet
-
     if not isinstance(train_data, TabularDataSet):  # None, or the stand-in of a dataset not generated yet
         return
     if len(train_data) == 0:
@@ -255,8 +257,6 @@ class ModelGeneration(_BlockKind):
             ArloValueError: an unknown ``regressor_type``, a policy without ``draw_action`` or an
                 approximator without ``predict`` (the message names the block).
         """
-        from .policy import BasePolicy
-
         try:
             return BasePolicy(policy=policy, regressor_type=regressor_type, approximator=approximator,
                               obj_name=f"{self.obj_name}_policy", seeder=self.seeder, log_mode=self.log_mode,
@@ -293,9 +293,9 @@ class ModelGeneration(_BlockKind):
         if self.pipeline_type == "online" and env is None:
             raise ArloValueError(f"ModelGeneration block '{self.obj_name}' in an online pipeline needs an 'env'.")
         if train_data is not None and env is not None:
-            _check_same_spaces(self, "'train_data'", train_data, "'env'", _env_info(env))
+            _check_same_spaces(self, "'train_data'", train_data, "'env'", env_info(env))
         if self.info_MDP is not None:
-            given = train_data if train_data is not None else (None if env is None else _env_info(env))
+            given = train_data if train_data is not None else (None if env is None else env_info(env))
             if given is not None:
                 _check_same_spaces(self, "the input", given, "'info_MDP' (full_block_instantiation)", self.info_MDP)
 
@@ -313,8 +313,6 @@ class ModelGeneration(_BlockKind):
             self._standalone_inputs = None
 
     def _evaluation_metric(self):
-        from .metrics import SomeSpecificMetric
-
         metric = self.eval_metric
         if isinstance(metric, SomeSpecificMetric):
             return None
@@ -325,15 +323,7 @@ class ModelGeneration(_BlockKind):
         return metric
 
 
-def _env_info(env):
-    from .environment import env_info
-
-    return env_info(env)
-
-
 def _space_summary(space):
-    from .spaces import is_discrete
-
     if is_discrete(space):
         return ("Discrete", int(space.n))
     return ("Box", tuple(int(d) for d in space.shape))

@@ -65,6 +65,13 @@ class Metric(AbstractUnit):
             return 0 if block_1_eval >= block_2_eval else 1
         return 0 if block_1_eval <= block_2_eval else 1
 
+    def improves_on(self, value, best):
+        """True when ``value`` is strictly better than ``best`` (or there is no ``best``: None).
+
+        The tie-break of every "keep the best" loop: a tie keeps the earlier best.
+        """
+        return best is None or (self.which_one_is_better(value, best) == 0 and value != best)
+
     @property
     def direction(self):
         """'maximize' or 'minimize' (Optuna's words)."""

@@ -10,9 +10,8 @@ import io
 import cloudpickle
 
 from .block import BlockOutput
-from .cache import CacheEntryUnreadableError
 from .dataset import TabularDataSet, read_parquet, write_parquet
-from .errors import CacheError
+from .errors import CacheEntryUnreadableError, CacheError
 
 __all__ = ["save_output", "load_output"]
 

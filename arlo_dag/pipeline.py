@@ -227,10 +227,14 @@ class RLPipeline(Block):
         return isinstance(self.list_of_block_objects[-1], ModelGeneration) and not isinstance(
             self.eval_metric, SomeSpecificMetric)
 
+    def _checked_evaluation_metric(self, train_data, env):
+        """Check the pipeline on these inputs; return the metric its last stage is evaluated with (or None)."""
+        self.pre_learn_check(train_data=train_data, env=env)
+        return self.eval_metric if self._needs_evaluation() else None
+
     def plan(self, train_data=None, env=None):
         """The checked, compiled :class:`Plan` a :meth:`learn` on these inputs would run (nothing runs)."""
-        self.pre_learn_check(train_data=train_data, env=env)
-        metric = self.eval_metric if self._needs_evaluation() else None
+        metric = self._checked_evaluation_metric(train_data, env)
         return plan_blocks(self.list_of_block_objects, train_data=train_data, env=env, eval_metric=metric, owner=self)
 
     def learn(self, train_data=None, env=None, *, store=None, executor=None, progress=True, recompute=()):
@@ -253,8 +257,7 @@ class RLPipeline(Block):
         Raises:
             PipelineConsistencyError, CapabilityError, ArloTypeError, ArloValueError: before any work.
         """
-        self.pre_learn_check(train_data=train_data, env=env)
-        metric = self.eval_metric if self._needs_evaluation() else None
+        metric = self._checked_evaluation_metric(train_data, env)
         result = run_blocks(self.list_of_block_objects, train_data=train_data, env=env, eval_metric=metric,
                             store=store, executor=executor, progress=progress, owner=self, recompute=recompute)
         if metric is not None and result.output.policy_eval is not None:

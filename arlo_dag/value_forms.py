@@ -8,6 +8,7 @@ hasher their own types with :func:`register_hasher`.  A value no handler knows i
 
 import functools
 import hashlib
+import json
 import math
 import re
 import struct
@@ -66,8 +67,6 @@ def _register(cls):
 
 def sort_key(form):
     """A stable order for canonical forms (set elements, dict keys): their JSON, code by name."""
-    import json
-
     return json.dumps(form, sort_keys=True, default=lambda ref: {"ref": ref.name})
 
 

@@ -67,8 +67,7 @@ def _plain(value):
 
 def _better(metric, value, best_row):
     """True when ``value`` is strictly better than the evaluation of ``best_row`` (or there is none)."""
-    return best_row is None or (metric.which_one_is_better(value, best_row["eval_mean"]) == 0
-                                and value != best_row["eval_mean"])
+    return metric.improves_on(value, None if best_row is None else best_row["eval_mean"])
 
 
 def _now():
