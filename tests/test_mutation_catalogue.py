@@ -12,11 +12,13 @@ written to a temporary folder for the code-edit cases) and, where an estimator m
 and its evaluation.
 """
 
+import collections
 import copy
 import dataclasses
 import functools
 import importlib
 import io
+import re
 import sys
 import textwrap
 
@@ -47,12 +49,22 @@ def scalar_of(value):
         return float(np.sum(value(np.arange(3.0))))
     if isinstance(value, np.random.Generator):
         return float(copy.deepcopy(value).random())
-    if isinstance(value, (set, frozenset, list)):
+    if isinstance(value, np.random.RandomState):
+        return float(copy.deepcopy(value).random_sample())
+    if isinstance(value, (set, frozenset, list, tuple)):
         return float(sum(value))
+    if isinstance(value, dict):
+        return float(sum(value.values()))
     if isinstance(value, np.ndarray):
         return float(value.sum())
-    if hasattr(value, "state_dict"):
-        return float(sum(float(t.sum()) for t in value.state_dict().values()))
+    if isinstance(value, re.Pattern):
+        return float(len(value.pattern) + value.flags)
+    if isinstance(value, bytes):
+        return float(sum(value))
+    if isinstance(value, complex):
+        return value.real + value.imag
+    if hasattr(value, "to_numpy"):  # pandas
+        return float(value.to_numpy().sum())
     if hasattr(value, "numpy"):
         return float(value.numpy().sum())
     if dataclasses.is_dataclass(value):
@@ -676,3 +688,61 @@ def test_44_function_replaced_inside_a_module_level_list(env, store):
         assert result_of(out) == result_of(uncached)
     finally:
         TRANSFORMS[0] = original
+
+
+
+class _Point(collections.namedtuple("_Point", "x y")):
+    pass
+
+
+class _WithProperty:
+    def __init__(self):
+        self.base = 1.0
+
+    @property
+    def offset(self):
+        return 2.0
+
+    def amount(self):
+        return self.base + self.offset
+
+
+class _WithOtherProperty(_WithProperty):
+    @property
+    def offset(self):
+        return 5.0
+
+
+@functools.lru_cache(maxsize=None)
+def _cached_one(n):
+    return 1.0
+
+
+@functools.lru_cache(maxsize=None)
+def _cached_two(n):
+    return 2.0
+
+
+def _value_pairs():
+    import pandas as pd
+
+    return {
+        "pandas_dataframe": (lambda: pd.DataFrame({"x": [1.0, 2.0]}), lambda: pd.DataFrame({"x": [1.0, 3.0]})),
+        "pandas_series": (lambda: pd.Series([1.0, 2.0]), lambda: pd.Series([1.0, 4.0])),
+        "random_state": (lambda: np.random.RandomState(1), lambda: np.random.RandomState(2)),
+        "regex": (lambda: re.compile("ab"), lambda: re.compile("abc")),
+        "bytes": (lambda: b"\x01", lambda: b"\x02"),
+        "complex": (lambda: 1 + 1j, lambda: 1 + 2j),
+        "ordered_dict": (lambda: collections.OrderedDict(a=1.0), lambda: collections.OrderedDict(a=2.0)),
+        "defaultdict": (lambda: collections.defaultdict(float, a=1.0), lambda: collections.defaultdict(float, a=3.0)),
+        "namedtuple": (lambda: _Point(1.0, 2.0), lambda: _Point(1.0, 3.0)),
+        "ufunc": (lambda: np.sin, lambda: np.cos),
+        "lru_cache_function": (lambda: lambda r: r * _cached_one(0), lambda: lambda r: r * _cached_two(0)),
+        "class_with_a_property": (lambda: _WithProperty, lambda: _WithOtherProperty),
+    }
+
+
+@pytest.mark.parametrize("kind", sorted(_value_pairs()))
+def test_45_more_value_kinds(kind, env, store):
+    before, after = _value_pairs()[kind]
+    assert_changed(lambda: shift_pipeline(before()), lambda: shift_pipeline(after()), env, store, 1)
