@@ -163,6 +163,7 @@ class TrialPool:
         self.executor = executor
         self.is_dask = hasattr(executor, "submit") and hasattr(executor, "client")
         self._pending = {}
+        self._placed = {}
         self._ready = deque()
 
     @property
@@ -178,10 +179,28 @@ class TrialPool:
             return obj
         return self.executor.submit(_identity, obj, key=f"trial-inputs-{time.time_ns()}")
 
+    def _least_busy_worker(self):
+        """The worker address with the fewest of our trials in flight (None when none is known).
+
+        Trials are placed explicitly: left to itself, Dask's data locality sends every trial to the one
+        worker that holds the shared inputs, and ``n_jobs`` workers would run the trials one at a time.
+        """
+        workers = sorted(self.executor.client.scheduler_info().get("workers", {}))
+        if not workers:
+            return None
+        busy = {w: 0 for w in workers}
+        for w in self._placed.values():
+            if w in busy:
+                busy[w] += 1
+        return min(workers, key=lambda w: busy[w])
+
     def submit(self, tag, fn, *args):
         if self.is_dask:
-            fut = self.executor.submit(fn, *args, key=f"trial-{tag}-{time.time_ns()}")
+            worker = self._least_busy_worker()
+            placement = {} if worker is None else {"workers": [worker], "allow_other_workers": True}
+            fut = self.executor.submit(fn, *args, key=f"trial-{tag}-{time.time_ns()}", **placement)
             self._pending[fut] = tag
+            self._placed[fut] = worker
         else:
             self._ready.append((tag, fn(*args)))
 
@@ -200,6 +219,7 @@ class TrialPool:
         done, _ = wait(list(self._pending), return_when="FIRST_COMPLETED")
         fut = next(iter(done))
         tag = self._pending.pop(fut)
+        self._placed.pop(fut, None)
         try:
             return tag, fut.result()
         except Exception as exc:
