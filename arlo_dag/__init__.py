@@ -5,51 +5,56 @@ pipelines, metrics) and the engine (stores, executors, plans).  Concrete blocks 
 live in the ``stages`` package.
 """
 
-from . import automatic, input_loaders, metrics, tuners
-from .automatic import *  # noqa: F401,F403
-from .block import Block, BlockOutput, Capabilities, stage
-from .cache import DEFAULT_CACHE_DIR, Store
-from .dag import Plan, Source, StageNode, compile_plan
-from .dataset import BaseDataSet, TabularDataSet, read_parquet, write_parquet
-from .environment import (
-                          BaseActionWrapper,
-                          BaseEnvironment,
-                          BaseObservationWrapper,
-                          BaseRewardWrapper,
-                          BaseWrapper,
-                          Box,
-                          Discrete,
-                          EnvSpec,
-                          as_env_spec,
-                          build_env,
-                          env_info,
+from arlo_dag import tuners
+from arlo_dag.blocks import metrics
+from arlo_dag.blocks.kinds import DataGeneration, DataPreparation, FeatureEngineering, ModelGeneration
+from arlo_dag.blocks.metrics import *  # noqa: F401,F403
+from arlo_dag.blocks.pipeline import OfflineRLPipeline, OnlineRLPipeline, RLPipeline
+from arlo_dag.core.errors import (
+    ArloError,
+    ArloTypeError,
+    ArloValueError,
+    CacheEntryUnreadableError,
+    CacheError,
+    CapabilityError,
+    DataSetError,
+    HyperParameterError,
+    PipelineConsistencyError,
+    PipelineFileError,
+    SchedulerUnreachableError,
+    StageError,
 )
-from .errors import (
-                          ArloError,
-                          ArloTypeError,
-                          ArloValueError,
-                          CacheEntryUnreadableError,
-                          CacheError,
-                          CapabilityError,
-                          DataSetError,
-                          HyperParameterError,
-                          PipelineConsistencyError,
-                          PipelineFileError,
-                          SchedulerUnreachableError,
-                          StageError,
+from arlo_dag.core.logger import Logger
+from arlo_dag.core.unit import AbstractUnit, load
+from arlo_dag.engine.block import Block
+from arlo_dag.engine.cache import DEFAULT_CACHE_DIR, Store
+from arlo_dag.engine.dag import Plan, Source, StageNode, compile_plan
+from arlo_dag.engine.executor import DaskExecutor, RunResult, SerialExecutor, StageRecord, make_executor
+from arlo_dag.engine.metric import Metric, SomeSpecificMetric, evaluation_stage
+from arlo_dag.engine.output import BlockOutput, Capabilities, stage
+from arlo_dag.identity.hashing import MemoDict, Unhashable, code_fingerprint, hash_value, register_hasher
+from arlo_dag.tuners import *  # noqa: F401,F403
+from arlo_dag.tuners import automatic
+from arlo_dag.tuners.automatic import *  # noqa: F401,F403
+from arlo_dag.tuners.results import load_tuning
+from arlo_dag.units import input_loaders
+from arlo_dag.units.dataset import BaseDataSet, TabularDataSet, read_parquet, write_parquet
+from arlo_dag.units.environment import (
+    BaseActionWrapper,
+    BaseEnvironment,
+    BaseObservationWrapper,
+    BaseRewardWrapper,
+    BaseWrapper,
+    Box,
+    Discrete,
+    EnvSpec,
+    as_env_spec,
+    build_env,
+    env_info,
 )
-from .executor import DaskExecutor, RunResult, SerialExecutor, StageRecord, make_executor
-from .hashing import MemoDict, Unhashable, code_fingerprint, hash_value, register_hasher
-from .hyperparameter import Categorical, HyperParameter, Integer, Numerical, Real
-from .input_loaders import *  # noqa: F401,F403
-from .kinds import DataGeneration, DataPreparation, FeatureEngineering, ModelGeneration
-from .logger import Logger
-from .metrics import *  # noqa: F401,F403
-from .pipeline import OfflineRLPipeline, OnlineRLPipeline, RLPipeline
-from .policy import BasePolicy
-from .tuners import *  # noqa: F401,F403
-from .tuners.results import load_tuning
-from .unit import AbstractUnit, load
+from arlo_dag.units.hyperparameter import Categorical, HyperParameter, Integer, Numerical, Real
+from arlo_dag.units.input_loaders import *  # noqa: F401,F403
+from arlo_dag.units.policy import BasePolicy
 
 __version__ = "0.1.0"
 
@@ -60,6 +65,7 @@ __all__ = [
     "EnvSpec", "BaseEnvironment", "BaseWrapper", "BaseObservationWrapper", "BaseActionWrapper",
     "BaseRewardWrapper", "Box", "Discrete", "as_env_spec", "build_env", "env_info",
     "Block", "BlockOutput", "Capabilities", "stage", "BasePolicy",
+    "Metric", "SomeSpecificMetric", "evaluation_stage",
     "DataGeneration", "DataPreparation", "FeatureEngineering", "ModelGeneration",
     "RLPipeline", "OnlineRLPipeline", "OfflineRLPipeline",
     "Store", "DEFAULT_CACHE_DIR", "Plan", "Source", "StageNode", "compile_plan",

@@ -17,7 +17,7 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 from arlo_dag import BlockOutput, Capabilities, DataPreparation, Store, stage  # noqa: E402
-from arlo_dag.metrics import evaluation_stage  # noqa: E402
+from arlo_dag.engine.metric import evaluation_stage  # noqa: E402
 from pipelines.default import build_pipeline  # noqa: E402
 from stages import BaseCarOnHill, ModelGenerationMushroomOfflineFQI  # noqa: E402
 

@@ -27,7 +27,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 import stages  # noqa: E402
 from arlo_dag import BasePolicy, BlockOutput, DiscountedReward  # noqa: E402
-from arlo_dag.metrics import SomeSpecificMetric  # noqa: E402
+from arlo_dag.engine.metric import SomeSpecificMetric  # noqa: E402
 
 
 def speed():

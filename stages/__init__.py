@@ -1,8 +1,9 @@
 """The block library of arlo_dag: environments and data generation, data preparation, feature
 engineering and model generation blocks, importable by their reference names."""
 
-# The metrics live in arlo_dag.metrics; issues 2 and 5 name them as importable from ``stages`` too.
-from arlo_dag.metrics import DiscountedReward, SomeSpecificMetric, TDError, TimeSeriesRollingAverageDiscountedReward  # noqa: F401
+# The metrics live in arlo_dag.blocks.metrics; issues 2 and 5 name them as importable from ``stages`` too.
+from arlo_dag.blocks.metrics import DiscountedReward, TDError, TimeSeriesRollingAverageDiscountedReward  # noqa: F401
+from arlo_dag.engine.metric import SomeSpecificMetric  # noqa: F401
 
 from . import (
                data_generation,
@@ -24,9 +25,11 @@ from .model_generation_offline import *  # noqa: F401,F403
 from .model_generation_online import *  # noqa: F401,F403
 from .mujoco import *  # noqa: F401,F403
 from .networks import *  # noqa: F401,F403
+from . import grid_metrics  # noqa: E402  (issue 13: metrics from a grid of starting states)
+from .grid_metrics import *  # noqa: F401,F403
 
 _METRICS = ["DiscountedReward", "SomeSpecificMetric", "TDError", "TimeSeriesRollingAverageDiscountedReward"]
 
 __all__ = [*environments.__all__, *mujoco.__all__, *data_generation.__all__, *mepol.__all__,
            *data_preparation.__all__, *feature_engineering.__all__, *model_generation_offline.__all__,
-           *model_generation_online.__all__, *networks.__all__, *_METRICS]
+           *model_generation_online.__all__, *networks.__all__, *grid_metrics.__all__, *_METRICS]

@@ -4,9 +4,9 @@ import numpy as np
 from joblib import Parallel, delayed
 
 from arlo_dag import ArloValueError, BlockOutput, Capabilities, DataGeneration, Integer, TabularDataSet, stage
-from arlo_dag.environment import build_env, env_info
-from arlo_dag.errors import DataSetError
-from arlo_dag.spaces import is_discrete
+from arlo_dag.core.errors import DataSetError
+from arlo_dag.core.spaces import is_discrete
+from arlo_dag.units.environment import build_env, env_info
 
 __all__ = ["DataGenerationRandomUniformPolicy", "generate_samples", "observation_row", "random_uniform_policy_stage"]
 

@@ -9,7 +9,7 @@ any work.
 import numpy as np
 
 from arlo_dag import BlockOutput, Capabilities, DataPreparation, TabularDataSet, stage
-from arlo_dag.errors import ArloTypeError, DataSetError
+from arlo_dag.core.errors import ArloTypeError, DataSetError
 
 __all__ = ["DataPreparationIdentity", "DataPreparationImputation", "DataPreparation1NNImputation",
            "DataPreparationMeanImputation", "identity_data_stage", "knn_imputation_stage", "mean_imputation_stage",

@@ -13,8 +13,8 @@ from mushroom_rl.utils.angles import normalize_angle
 from scipy.integrate import odeint
 
 from arlo_dag import BaseEnvironment, Box
-from arlo_dag.code_identity import MemoDict
-from arlo_dag.errors import ArloTypeError, ArloValueError
+from arlo_dag.core.errors import ArloTypeError, ArloValueError
+from arlo_dag.identity.code_identity import MemoDict
 
 __all__ = ["BaseGridWorld", "BaseCarOnHill", "BaseCartPole", "BaseInvertedPendulum", "LQG"]
 

@@ -26,8 +26,8 @@ from arlo_dag import (
     Real,
     stage,
 )
-from arlo_dag.environment import env_info
-from arlo_dag.errors import ArloTypeError, ArloValueError
+from arlo_dag.core.errors import ArloTypeError, ArloValueError
+from arlo_dag.units.environment import env_info
 
 from .data_generation import DataGenerationRandomUniformPolicy
 from .feature_selection import mixed_mutual_info_forward_fs, recursive_feature_selection

@@ -24,8 +24,8 @@ import scipy.special
 from joblib import Parallel, delayed
 
 from arlo_dag import BlockOutput, Capabilities, Categorical, DataGeneration, Integer, Real, stage
-from arlo_dag.environment import build_env
-from arlo_dag.errors import ArloValueError, StageError
+from arlo_dag.core.errors import ArloValueError, StageError
+from arlo_dag.units.environment import build_env
 
 from .data_generation import _job_seeds, dataset_from_env, generate_samples
 

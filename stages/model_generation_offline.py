@@ -9,7 +9,7 @@ from mushroom_rl.utils.parameters import Parameter
 from xgboost import XGBRegressor
 
 from arlo_dag import BasePolicy, BlockOutput, Capabilities, Categorical, Integer, ModelGeneration, Real, stage
-from arlo_dag.errors import ArloTypeError, ArloValueError, StageError
+from arlo_dag.core.errors import ArloTypeError, ArloValueError, StageError
 
 from .approximators import BASIS_TYPES, FeaturesApproximator, approximator_spec, build_features
 
@@ -288,7 +288,7 @@ def lspi_features(params, data):
     Box observations: the bounds are the smallest box holding every state and next state of the
     dataset (observation spaces are often unbounded); Discrete observations: one-hot features.
     """
-    from arlo_dag.spaces import is_discrete
+    from arlo_dag.core.spaces import is_discrete
 
     if is_discrete(data.observation_space):
         return build_features(None, 1, None, None, discrete_n=int(data.observation_space.n))

@@ -36,9 +36,9 @@ from gymnasium import spaces as gym_spaces
 from gymnasium.envs.mujoco import mujoco_env as _gym_mujoco_env
 
 from arlo_dag import BaseEnvironment, Box, Discrete
-from arlo_dag.environment import _generator_state
-from arlo_dag.errors import ArloTypeError, ArloValueError
-from arlo_dag.unit import AbstractUnit
+from arlo_dag.core.errors import ArloTypeError, ArloValueError
+from arlo_dag.core.unit import AbstractUnit
+from arlo_dag.units.environment import _generator_state
 
 __all__ = ["BaseMujoco", "BaseHalfCheetah", "BaseAnt", "BaseHopper", "BaseHumanoid", "BaseSwimmer",
            "BaseWalker2d", "MUJOCO_ENVIRONMENTS", "to_mushroom_space"]

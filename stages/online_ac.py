@@ -15,7 +15,7 @@ import torch.nn.functional as F
 from mushroom_rl.policy import BoltzmannTorchPolicy, GaussianTorchPolicy, OrnsteinUhlenbeckPolicy
 
 from arlo_dag import Capabilities, Categorical, Integer, Real, stage
-from arlo_dag.errors import ArloValueError
+from arlo_dag.core.errors import ArloValueError
 
 from .networks import ActorNetwork, CriticNetwork, TorchPredictor
 from .online_common import AgentBundle, ModelGenerationMushroomOnline, default_loop_params, hp, run_online_stage

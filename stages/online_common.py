@@ -23,8 +23,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from arlo_dag import BasePolicy, BlockOutput, Capabilities, Categorical, Integer, ModelGeneration, build_env
-from arlo_dag.errors import ArloTypeError, ArloValueError, StageError
-from arlo_dag.metrics import SomeSpecificMetric
+from arlo_dag.core.errors import ArloTypeError, ArloValueError, StageError
+from arlo_dag.engine.metric import SomeSpecificMetric
 
 from .model_generation_offline import seed_global_generators
 

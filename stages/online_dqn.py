@@ -10,7 +10,7 @@ from mushroom_rl.utils.parameters import LinearParameter, Parameter
 from mushroom_rl.utils.replay_memory import ReplayMemory
 
 from arlo_dag import Capabilities, Categorical, Integer, Real, stage
-from arlo_dag.errors import ArloValueError
+from arlo_dag.core.errors import ArloValueError
 
 from .networks import DQNNetwork, TorchPredictor
 from .online_common import AgentBundle, ModelGenerationMushroomOnline, default_loop_params, hp, run_online_stage

@@ -15,7 +15,7 @@ from mushroom_rl.policy import StateStdGaussianPolicy
 from mushroom_rl.utils.optimizers import AdaptiveOptimizer
 
 from arlo_dag import Capabilities, Categorical, Real, stage
-from arlo_dag.errors import ArloValueError
+from arlo_dag.core.errors import ArloValueError
 
 from .online_common import AgentBundle, ModelGenerationMushroomOnline, default_loop_params, hp, run_online_stage
 

@@ -21,7 +21,7 @@ from arlo_dag import (
     automatic_model_generation_default,
     stage,
 )
-from arlo_dag.kinds import ModelGeneration
+from arlo_dag.blocks.kinds import ModelGeneration
 from pipelines.tune_problems import car_on_hill_env, car_on_hill_metric, tunable_fqi, tunable_offline_pipeline
 
 

@@ -27,8 +27,8 @@ from arlo_dag import (
     TabularDataSet,
     stage,
 )
-from arlo_dag.errors import ArloTypeError, ArloValueError, SchedulerUnreachableError
-from arlo_dag.executor import DaskExecutor, make_executor
+from arlo_dag.core.errors import ArloTypeError, ArloValueError, SchedulerUnreachableError
+from arlo_dag.engine.executor import DaskExecutor, make_executor
 
 
 def metric():
@@ -142,7 +142,7 @@ def test_estimator_keyword_typo_refused_before_data_generation(no_learning):
 
 @pytest.mark.parametrize("workers", [0, -3])
 def test_workers_below_one(tmp_path, capsys, workers):
-    from arlo_dag.cli import main
+    from arlo_dag.app.cli import main
 
     marker = tmp_path / "imported"
     (tmp_path / "p.py").write_text(f"open({str(marker)!r}, 'w').close()\n")
@@ -157,7 +157,7 @@ def test_workers_below_one(tmp_path, capsys, workers):
 @pytest.mark.parametrize("address, message", [("foo", "HOST:PORT"), ("http://127.0.0.1:8787", "dashboard"),
                                               ("tcp://host:port", "HOST:PORT")])
 def test_malformed_scheduler_address(tmp_path, capsys, address, message):
-    from arlo_dag.cli import main
+    from arlo_dag.app.cli import main
 
     (tmp_path / "p.py").write_text("raise SystemExit('imported')\n")
     assert main(["run", str(tmp_path / "p.py"), "--scheduler", address]) == 2
@@ -251,7 +251,7 @@ def test_column_length_error_names_the_block():
 def test_pipeline_file_imports_a_module_beside_it(tmp_path):
     import sys
 
-    from arlo_dag.pipeline_file import load_pipeline_file
+    from arlo_dag.app.pipeline_file import load_pipeline_file
 
     folder = tmp_path / "proj"
     folder.mkdir()
@@ -272,7 +272,7 @@ def test_pipeline_file_imports_a_module_beside_it(tmp_path):
 
 
 def test_stage_reading_a_param_it_was_not_given_names_the_block():
-    from arlo_dag.errors import ArloValueError
+    from arlo_dag.core.errors import ArloValueError
 
     @stage(version="1")
     def reads_missing_stage(params, data, env, seed):

@@ -17,7 +17,7 @@ from arlo_dag import (
     Real,
     TabularDataSet,
 )
-from arlo_dag.errors import ArloError
+from arlo_dag.core.errors import ArloError
 
 
 def metric(n=3):

@@ -28,8 +28,8 @@ from arlo_dag import (
     load_tuning,
     stage,
 )
-from arlo_dag.kinds import ModelGeneration
-from arlo_dag.metrics import Metric
+from arlo_dag.blocks.kinds import ModelGeneration
+from arlo_dag.engine.metric import Metric
 from pipelines.tune_problems import car_on_hill_env, car_on_hill_metric, tunable_fqi, tunable_offline_pipeline
 
 

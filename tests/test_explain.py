@@ -5,8 +5,8 @@ import textwrap
 
 import pytest
 
-from arlo_dag.cli import main
-from arlo_dag.explain import explain_plan
+from arlo_dag.app.cli import main
+from arlo_dag.engine.explain import explain_plan
 
 sys.path.insert(0, __import__("os").path.dirname(__file__))
 from test_mutation_catalogue import fqi_pipeline, shift_pipeline  # noqa: E402
@@ -59,7 +59,7 @@ def test_explain_names_the_changed_code_and_seed(env, store, monkeypatch):
 
 
 def test_explain_names_a_library_version(env, store, monkeypatch):
-    import arlo_dag.code_identity as ci
+    import arlo_dag.identity.code_identity as ci
 
     fqi_pipeline().learn(env=env, store=store, progress=False)
     for mod in [m for m in list(ci._KIND) if m == "sklearn" or m.startswith("sklearn.")]:
@@ -101,7 +101,7 @@ def test_cli_explain_runs_nothing_and_recompute_forces(tmp_path, capsys, monkeyp
 
 
 def test_recompute_of_an_unknown_stage_is_refused(env, store):
-    from arlo_dag.errors import ArloValueError
+    from arlo_dag.core.errors import ArloValueError
 
     with pytest.raises(ArloValueError, match="no stage named"):
         shift_pipeline(1.0).learn(env=env, store=store, progress=False, recompute=["nope"])

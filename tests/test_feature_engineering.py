@@ -13,7 +13,7 @@ from arlo_dag import (
     SomeSpecificMetric,
     build_env,
 )
-from arlo_dag.errors import ArloTypeError
+from arlo_dag.core.errors import ArloTypeError
 from stages import (
     DataGenerationRandomUniformPolicy,
     DataPreparationIdentity,

@@ -7,7 +7,7 @@ import pytest
 from sklearn.ensemble import ExtraTreesRegressor
 
 from arlo_dag import Store, hash_value
-from arlo_dag.hashing import Unhashable
+from arlo_dag.identity.hashing import Unhashable
 
 
 def test_hash_is_content_based():

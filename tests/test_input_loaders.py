@@ -15,7 +15,7 @@ from arlo_dag import (
     SerialExecutor,
     TunerOptuna,
 )
-from arlo_dag.environment import EnvSpec
+from arlo_dag.units.environment import EnvSpec
 from pipelines.tune_problems import car_on_hill_env, car_on_hill_metric, tunable_fqi, tunable_offline_pipeline
 
 

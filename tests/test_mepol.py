@@ -13,7 +13,7 @@ from arlo_dag import (
     Real,
     SomeSpecificMetric,
 )
-from arlo_dag.errors import ArloValueError
+from arlo_dag.core.errors import ArloValueError
 from stages import (
     BaseCarOnHill,
     DataGenerationMEPOL,

@@ -21,7 +21,7 @@ from arlo_dag import (
     TDError,
     TimeSeriesRollingAverageDiscountedReward,
 )
-from arlo_dag.metrics import BatchEvaluationWarning
+from arlo_dag.blocks.metrics import BatchEvaluationWarning
 from stages import LQG, BaseCarOnHill, DataGenerationRandomUniformPolicy, ModelGenerationMushroomOfflineFQI
 
 

@@ -35,7 +35,7 @@ from arlo_dag import (
     Real,
     stage,
 )
-from arlo_dag.hyperparameter import Categorical
+from arlo_dag.units.hyperparameter import Categorical
 
 N_SAMPLES = 120
 
@@ -318,7 +318,7 @@ def test_21_rebuilding_the_same_pipeline_is_neutral(env, store):
 USER_MODULE = '''
 import numpy as np
 from arlo_dag import BlockOutput, Capabilities, DataPreparation, stage
-from arlo_dag.hyperparameter import Categorical
+from arlo_dag.units.hyperparameter import Categorical
 from {base_module} import Base
 
 HIDDEN = {hidden}
@@ -528,7 +528,7 @@ def test_43_pandas_values(env, store):
 
 # -- environment, libraries, interpreter --------------------------------------------------------------------
 def test_34_library_version_change(env, store, monkeypatch):
-    import arlo_dag.code_identity as ci
+    import arlo_dag.identity.code_identity as ci
 
     _, before = run(fqi_pipeline(), env, store)
     sklearn_lib = ci.library_of("sklearn.ensemble._forest")
@@ -540,7 +540,7 @@ def test_34_library_version_change(env, store, monkeypatch):
 
 
 def test_35_python_version_change(env, store, monkeypatch):
-    import arlo_dag.hashing as hashing
+    import arlo_dag.identity.hashing as hashing
 
     _, before = run(shift_pipeline(1.0), env, store)
     monkeypatch.setattr(hashing, "runtime_identity", lambda: "cpython-9.9.9")

@@ -18,7 +18,7 @@ from arlo_dag import (
     SomeSpecificMetric,
     StageError,
 )
-from arlo_dag.policy import GreedyQPolicy
+from arlo_dag.units.policy import GreedyQPolicy
 from stages import (
     LQG,
     BaseCarOnHill,

@@ -24,7 +24,7 @@ from arlo_dag import (
     StageError,
     load,
 )
-from arlo_dag.metrics import SomeSpecificMetric
+from arlo_dag.engine.metric import SomeSpecificMetric
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 

@@ -7,7 +7,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
 def test_readme_example_defines_a_consistent_pipeline(tmp_path):
-    from arlo_dag.pipeline_file import load_pipeline_file
+    from arlo_dag.app.pipeline_file import load_pipeline_file
 
     text = open(os.path.join(ROOT, "README.md"), encoding="utf-8").read()
     code = re.search(r"```python\n(# my_pipeline.py.*?)```", text, re.S).group(1)

@@ -13,12 +13,12 @@ import textwrap
 
 import pytest
 
-import arlo_dag.cache as cache_module
+import arlo_dag.engine.cache as cache_module
 from arlo_dag import Store
-from arlo_dag.block import BlockOutput
-from arlo_dag.cache import CacheEntryUnreadableError
-from arlo_dag.errors import CacheError
-from arlo_dag.outputs_io import load_output, save_output
+from arlo_dag.core.errors import CacheError
+from arlo_dag.engine.cache import CacheEntryUnreadableError
+from arlo_dag.engine.output import BlockOutput
+from arlo_dag.engine.outputs_io import load_output, save_output
 
 KEY = "ab" * 32
 
@@ -92,7 +92,7 @@ def test_concurrent_writers_repairing_one_key_leave_one_complete_entry(tmp_path)
 
 
 def test_disk_full_half_way_leaves_nothing_and_names_the_store(tmp_path, monkeypatch):
-    import arlo_dag.cache as cache
+    import arlo_dag.engine.cache as cache
 
     store = Store(str(tmp_path))
     real = cache._write_synced
@@ -122,8 +122,8 @@ LIGHT_IMPORT = textwrap.dedent(f"""
     _pkg = types.ModuleType("arlo_dag")
     _pkg.__path__ = [{os.path.dirname(cache_module.__file__)!r}]
     sys.modules["arlo_dag"] = _pkg
-    import arlo_dag.cache as cache
-    from arlo_dag.cache import Store
+    import arlo_dag.engine.cache as cache
+    from arlo_dag.engine.cache import Store
 """)
 
 _KILLED_WRITER = LIGHT_IMPORT + textwrap.dedent("""
@@ -219,7 +219,7 @@ def test_check_writable_names_the_root_and_is_memoised(tmp_path):
 
 
 def test_read_only_store_fails_before_the_first_stage_runs(tmp_path, monkeypatch, small_pipeline, car_on_hill):
-    from arlo_dag.executor import SerialExecutor
+    from arlo_dag.engine.executor import SerialExecutor
 
     ran = []
     monkeypatch.setattr(SerialExecutor, "run", lambda self, *a, **k: ran.append(1))

@@ -15,8 +15,8 @@ import uuid
 
 import pytest
 
-from arlo_dag.cache import Store
-from arlo_dag.errors import CacheError
+from arlo_dag.core.errors import CacheError
+from arlo_dag.engine.cache import Store
 from tests.test_store_local import LIGHT_IMPORT
 
 KEY = "5e" * 32
@@ -115,7 +115,7 @@ def test_checksum_mismatch_drops_the_entry(s3):
 
 
 def test_failed_write_removes_its_objects_and_names_the_store(s3, monkeypatch):
-    import arlo_dag.cache as cache
+    import arlo_dag.engine.cache as cache
 
     root, opts, fs = s3
     store = Store(root, storage_options=opts)

@@ -7,11 +7,11 @@ import warnings
 
 import pytest
 
-from arlo_dag.block import BlockOutput
-from arlo_dag.cache import Store, UntrustedEntryWarning
-from arlo_dag.errors import CacheError
-from arlo_dag.outputs_io import load_output, save_output
-from arlo_dag.store_signing import KEY_FILE_ENV, SECRET_ENV
+from arlo_dag.core.errors import CacheError
+from arlo_dag.engine.cache import Store, UntrustedEntryWarning
+from arlo_dag.engine.output import BlockOutput
+from arlo_dag.engine.outputs_io import load_output, save_output
+from arlo_dag.engine.store_signing import KEY_FILE_ENV, SECRET_ENV
 
 KEY = "7a" * 32
 

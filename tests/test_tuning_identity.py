@@ -17,9 +17,9 @@ from mushroom_rl.policy import EpsGreedy
 from mushroom_rl.utils.parameters import Parameter
 
 from arlo_dag import BlockOutput, Categorical, Integer, LoadSameEnv, OfflineRLPipeline, TunerGenetic, TunerOptuna
-from arlo_dag.block import Capabilities, stage
-from arlo_dag.kinds import ModelGeneration
-from arlo_dag.metrics import Metric
+from arlo_dag.blocks.kinds import ModelGeneration
+from arlo_dag.engine.metric import Metric
+from arlo_dag.engine.output import Capabilities, stage
 from pipelines.tune_problems import car_on_hill_env
 from stages import DataGenerationRandomUniformPolicy
 
@@ -237,7 +237,7 @@ def test_shared_storage_url_never_mixes_problems(tmp_path):
 
 def test_unhashable_problem_is_never_resumed_and_says_why(tmp_path, capsys, monkeypatch):
     import arlo_dag.tuners.identity as identity
-    from arlo_dag.hashing import Unhashable
+    from arlo_dag.identity.hashing import Unhashable
 
     real = identity.hash_value
 

@@ -29,12 +29,15 @@ from abc import ABC, abstractmethod
 import cloudpickle
 import numpy as np
 
-from ..errors import ArloTypeError, ArloValueError, HyperParameterError
-from ..input_loaders import InputLoader
-from ..kinds import FeatureEngineering, ModelGeneration
-from ..metrics import Metric
-from ..unit import AbstractUnit
-from .identity import (
+from arlo_dag.blocks.kinds import FeatureEngineering, ModelGeneration
+from arlo_dag.blocks.pipeline import RLPipeline
+from arlo_dag.core.errors import ArloTypeError, ArloValueError, HyperParameterError
+from arlo_dag.core.unit import AbstractUnit
+from arlo_dag.engine.executor import DaskExecutor, SerialExecutor
+from arlo_dag.engine.metric import Metric
+from arlo_dag.engine.run import resolve_store
+from arlo_dag.tuners.heatmap import create_explanatory_heatmap
+from arlo_dag.tuners.identity import (
     choice_index,
     explain_changes,
     problem_identity,
@@ -42,7 +45,9 @@ from .identity import (
     readable_choice,
     write_problem,
 )
-from .trials import TrialPool, TrialResult, run_trial
+from arlo_dag.tuners.trials import TrialPool, TrialResult, run_trial, seed_agent
+from arlo_dag.units.hyperparameter import Categorical
+from arlo_dag.units.input_loaders import InputLoader
 
 __all__ = ["Tuner", "DEFAULT_RUNS_DIR", "AGENTS_DIR"]
 
@@ -131,7 +136,6 @@ class Tuner(AbstractUnit, ABC):
         super().__init__(obj_name=obj_name, seeder=seeder, log_mode=log_mode,
                          checkpoint_log_path=checkpoint_log_path, verbosity=verbosity, n_jobs=n_jobs,
                          job_type=job_type)
-        from ..pipeline import RLPipeline
 
         if not isinstance(block_to_opt, (FeatureEngineering, ModelGeneration, RLPipeline)):
             raise ArloTypeError(f"Tuner '{obj_name}': 'block_to_opt' must be a FeatureEngineering block, a "
@@ -208,7 +212,7 @@ class Tuner(AbstractUnit, ABC):
             executor (SerialExecutor or DaskExecutor, None): where trials run; default serial, or, when
                 the tuner's ``n_jobs`` > 1, a Dask ``LocalCluster`` of ``n_jobs`` worker processes started
                 here and closed before ``tune()`` returns.
-            store (Store, str, None, False): the shared cache (see :func:`arlo_dag.pipeline.resolve_store`).
+            store (Store, str, None, False): the shared cache (see :func:`arlo_dag.blocks.pipeline.resolve_store`).
             resume (bool, True): continue what the run directory already holds (the trial table and, for
                 Optuna, the study) when it was made for the same problem; False: move it aside and start
                 afresh.
@@ -223,8 +227,6 @@ class Tuner(AbstractUnit, ABC):
             ArloValueError, ArloTypeError, HyperParameterError, PipelineConsistencyError,
             CapabilityError: bad input, before any trial.
         """
-        from ..executor import SerialExecutor
-        from ..pipeline import resolve_store
 
         self._check_before_tuning()
         if run_dir is not None:
@@ -244,7 +246,6 @@ class Tuner(AbstractUnit, ABC):
 
     def _own_executor(self):
         """The executor of ``n_jobs`` parallel workers that :meth:`tune` starts (and closes) itself."""
-        from ..executor import DaskExecutor
 
         if self.job_type == "thread":
             self.logger.info(f"Tuner '{self.obj_name}': job_type 'thread': trials still run on {self.n_jobs} worker "
@@ -378,7 +379,6 @@ class Tuner(AbstractUnit, ABC):
         """The table columns of the hyper-parameters ``hps``: ``param:<key>`` (numbers as they are, other
         values in a readable form) and, for a categorical, ``param_index:<key>`` (its index into
         ``possible_values``, what the best configuration is rebuilt from)."""
-        from ..hyperparameter import Categorical
 
         out = {}
         for key, hp in hps.items():
@@ -582,7 +582,6 @@ class Tuner(AbstractUnit, ABC):
     def _best_hps_from_row(self, row):
         """The tuned hyper-parameters of a table row: categoricals by ``param_index:<key>`` into
         ``possible_values`` (so lists and objects are rebuilt exactly), numbers by ``param:<key>``."""
-        from ..hyperparameter import Categorical
 
         out = {}
         for key, hp in self.tuned_hyperparameters().items():
@@ -604,7 +603,6 @@ class Tuner(AbstractUnit, ABC):
 
     def _learn_agent(self, agent, res, train_data, env):
         """Learn ``agent`` on the first tuning seed's input (cache hits) and set its ``block_eval``."""
-        from .trials import seed_agent
 
         data, env_ = self._inputs(self._tuning_seeds()[:1], train_data, env)[0]
         seed_agent(agent, res.seeds[0], self.eval_metric)
@@ -692,7 +690,6 @@ class Tuner(AbstractUnit, ABC):
             str or None: the file written, or None when there are too few numeric tuned
             hyper-parameters (2 needed) or complete trials (3 needed).
         """
-        from .heatmap import create_explanatory_heatmap
 
         if self.best_trial is None:
             raise ArloValueError(f"Tuner '{self.obj_name}': no complete trial yet: call tune() before "

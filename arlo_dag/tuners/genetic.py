@@ -27,9 +27,9 @@ import math
 import numpy as np
 from deap import base, creator, tools
 
-from ..errors import ArloValueError
-from .base import PARAM, Tuner
-from .trials import TrialResult
+from arlo_dag.core.errors import ArloValueError
+from arlo_dag.tuners.base import PARAM, Tuner
+from arlo_dag.tuners.trials import TrialResult
 
 __all__ = ["TunerGenetic", "TUNING_MODES"]
 

@@ -11,7 +11,7 @@ import itertools
 
 import numpy as np
 
-from ..hyperparameter import Categorical, Integer, Real
+from arlo_dag.units.hyperparameter import Categorical, Integer, Real
 
 __all__ = ["create_explanatory_heatmap"]
 

@@ -1,7 +1,7 @@
 """The identity of a tuning problem: what binds a run directory (and its Optuna study) to a tuning.
 
 A tuning resumes only what was started for the *same problem*.  The problem is split into parts,
-each with its own fingerprint (:func:`arlo_dag.hashing.hash_value`) and a readable description:
+each with its own fingerprint (:func:`arlo_dag.identity.hashing.hash_value`) and a readable description:
 
 - ``block``: the classes, code versions, settings and seeders of the tuned block (of every block of a
   pipeline), and their metrics;
@@ -18,7 +18,7 @@ to report it (verbosity, progress, ``output_save_periodicity``, ``n_holdout_seed
 the problem: raising ``n_trials`` resumes and goes on.
 
 The whole fingerprint is the hash of the parts' fingerprints.  A part that cannot be hashed
-(:class:`~arlo_dag.hashing.Unhashable`) gets a fresh random fingerprint, so that such a problem is
+(:class:`~arlo_dag.identity.hashing.Unhashable`) gets a fresh random fingerprint, so that such a problem is
 never resumed (it is always treated as new) and the reason is recorded.
 
 ``problem.json`` in the run directory holds the fingerprint, the parts and their descriptions;
@@ -34,7 +34,9 @@ import uuid
 
 import numpy as np
 
-from ..hashing import Unhashable, hash_value
+from arlo_dag.identity.hashing import Unhashable, hash_value
+from arlo_dag.units.environment import as_env_spec
+from arlo_dag.units.hyperparameter import Categorical
 
 __all__ = ["PROBLEM_FILE", "FORMAT", "readable", "readable_choice", "choice_index", "problem_identity",
            "read_problem", "write_problem", "explain_changes", "mask_url"]
@@ -104,7 +106,6 @@ def choice_index(hp, value):
 
 # -- the parts ------------------------------------------------------------------------------------------------
 def _hp_part(hp):
-    from ..hyperparameter import Categorical
 
     ident = {"type": type(hp), "value": hp.current_actual_value, "to_mutate": bool(hp.to_mutate)}
     desc = {"type": type(hp).__name__, "value": readable(hp.current_actual_value), "to_mutate": bool(hp.to_mutate)}
@@ -157,7 +158,6 @@ def problem_identity(tuner, train_data, env, sampler_settings, extra_parts=None)
         sampler_settings (dict): the tuner's search settings (JSON-able values).
         extra_parts (dict, None): ``{name: (identity, description)}`` of more parts (Optuna: ``storage``).
     """
-    from ..environment import as_env_spec
 
     metric, loader = tuner.eval_metric, tuner.input_loader
     raw = {}

@@ -17,10 +17,10 @@ import time
 
 import numpy as np
 
-from ..errors import ArloValueError
-from ..hyperparameter import Categorical, Integer
-from .base import Tuner
-from .identity import mask_url
+from arlo_dag.core.errors import ArloValueError
+from arlo_dag.tuners.base import Tuner
+from arlo_dag.tuners.identity import mask_url
+from arlo_dag.units.hyperparameter import Categorical, Integer
 
 __all__ = ["TunerOptuna", "SAMPLERS"]
 

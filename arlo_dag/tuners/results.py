@@ -24,7 +24,8 @@ import json
 import os
 import re
 
-from ..errors import ArloValueError
+from arlo_dag.core.errors import ArloValueError
+from arlo_dag.core.unit import load
 
 __all__ = ["TuningRun", "load_tuning"]
 
@@ -137,7 +138,6 @@ class TuningRun:
             ArloValueError: no such trial, or its agent was not saved (agents are saved every
                 ``output_save_periodicity`` trials and at every new best).
         """
-        from ..unit import load
 
         paths = self.agent_paths()
         if int(trial) not in paths:
@@ -157,7 +157,6 @@ class TuningRun:
         Raises:
             ArloValueError: the tuning has not finished (no ``best_agent.pkl``).
         """
-        from ..unit import load
 
         if self.best_agent_path is None:
             raise ArloValueError(f"load_tuning('{self.run_dir}'): there is no best_agent.pkl (has the tuning "

@@ -4,7 +4,7 @@
 the shared store (unchanged upstream stages are cache hits) and returns a :class:`TrialResult`.  It
 never raises: a failing or non-finite trial comes back with ``status='failed'`` and the error text.
 
-:class:`TrialPool` submits trials to a :class:`~arlo_dag.executor.DaskExecutor` (``pure=False``,
+:class:`TrialPool` submits trials to a :class:`~arlo_dag.engine.executor.DaskExecutor` (``pure=False``,
 retried when a worker is lost) or runs them at once with any other executor, and hands results back
 as they finish.
 """
@@ -18,6 +18,8 @@ from collections import deque
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
+
+from arlo_dag.engine.executor import SerialExecutor
 
 __all__ = ["TrialResult", "run_trial", "TrialPool", "seed_agent", "tuned_block_indices"]
 
@@ -115,7 +117,6 @@ def run_trial(number, agent, inputs, seeds, metric, store):
     Returns:
         TrialResult: never raises; a failure is ``status='failed'`` with the error text.
     """
-    from ..executor import SerialExecutor
 
     _single_torch_thread()
     start = time.perf_counter()

@@ -1,0 +1,84 @@
+"""The :class:`Logger` of the reference (§3): verbosity 0-4, console and/or file output.
+
+Messages look like ``[18-12-2021, 16:39:48][INFO, OnlinePipeline]: Learning the online RL pipeline...``.
+"""
+
+import datetime
+import os
+import sys
+
+from arlo_dag.core.errors import ArloValueError
+
+__all__ = ["Logger"]
+
+# The minimum verbosity at which each level is written (§3.1).
+_LEVEL_THRESHOLD = {"EXCEPTION": 0, "INFO": 1, "WARNING": 2, "ERROR": 3, "DEBUG": 4}
+_MODES = ("console", "file", "both")
+
+
+class Logger:
+    """Log messages of one object at a chosen verbosity.
+
+    Args:
+        name_obj_logging (str): name of the object being logged; it appears in every message.
+        verbosity (int, 3): 0 logs only exceptions, >=1 adds infos, >=2 warnings, >=3 errors,
+            >=4 debug messages.
+        mode (str, 'console'): 'console', 'file' or 'both'.
+        log_path (str, None): folder of the log file (mode 'file' or 'both'); without it no file
+            is written.  The file is named ``ARLO_<H_M_S_d_m_Y>.log``.
+
+    Raises:
+        ArloValueError: on a verbosity outside 0-4 or an unknown mode.
+    """
+
+    def __init__(self, name_obj_logging, verbosity=3, mode="console", log_path=None):
+
+        if not isinstance(verbosity, int) or isinstance(verbosity, bool) or not 0 <= verbosity <= 4:
+            raise ArloValueError(f"Logger of '{name_obj_logging}': 'verbosity' must be an int in 0..4, got {verbosity!r}.")
+        if mode not in _MODES:
+            raise ArloValueError(f"Logger of '{name_obj_logging}': 'mode' must be one of {_MODES}, got {mode!r}.")
+        self.name_obj_logging = str(name_obj_logging)
+        self.verbosity = verbosity
+        self.mode = mode
+        self.log_path = log_path
+        self._file_name = None
+        if mode in ("file", "both") and log_path is not None:
+            stamp = datetime.datetime.now().strftime("%H_%M_%S_%d_%m_%Y")
+            self._file_name = os.path.join(log_path, f"ARLO_{stamp}.log")
+
+    def _format(self, msg, log_level):
+        now = datetime.datetime.now().strftime("%d-%m-%Y, %H:%M:%S")
+        return f"[{now}][{log_level}, {self.name_obj_logging}]: {msg}"
+
+    def _to_console(self, msg, log_level):
+        print(self._format(msg, log_level), file=sys.stderr if log_level in ("ERROR", "EXCEPTION") else sys.stdout)
+
+    def _to_file(self, msg, log_level):
+        if self._file_name is None:
+            return
+        os.makedirs(os.path.dirname(self._file_name), exist_ok=True)
+        with open(self._file_name, "a", encoding="utf-8") as fh:
+            fh.write(self._format(msg, log_level) + "\n")
+
+    def _log(self, msg, log_level):
+        if self.verbosity < _LEVEL_THRESHOLD[log_level]:
+            return
+        if self.mode in ("console", "both"):
+            self._to_console(msg, log_level)
+        if self.mode in ("file", "both"):
+            self._to_file(msg, log_level)
+
+    def info(self, msg):
+        self._log(msg, "INFO")
+
+    def warning(self, msg):
+        self._log(msg, "WARNING")
+
+    def error(self, msg):
+        self._log(msg, "ERROR")
+
+    def debug(self, msg):
+        self._log(msg, "DEBUG")
+
+    def exception(self, msg):
+        self._log(msg, "EXCEPTION")

@@ -1,0 +1,381 @@
+"""Executors carry a :class:`~arlo_dag.engine.dag.Plan` out: :class:`SerialExecutor` in this process,
+:class:`DaskExecutor` on a Dask cluster (a ``LocalCluster`` by default, or one at an address).
+
+Both run every node through :func:`execute_node`: load the node's entry from the store when it is
+there (a *hit*), else run the stage and store its output (a *miss*).  A node whose params cannot be
+hashed runs uncached.  A stage that raises stores nothing; finished upstream entries stay.
+"""
+
+import time
+from dataclasses import asdict, dataclass, replace
+
+from arlo_dag.core.errors import ArloValueError, DataSetError, SchedulerUnreachableError, StageError
+from arlo_dag.engine.output import BlockOutput
+from arlo_dag.engine.outputs_io import load_output, save_output
+
+__all__ = ["StageRecord", "RunResult", "SerialExecutor", "DaskExecutor", "execute_node", "make_executor",
+           "check_scheduler_address", "check_workers"]
+
+
+@dataclass
+class StageRecord:
+    """What happened to one node.
+
+    Attributes:
+        status (str): 'hit', 'miss', 'forced' (run although stored: ``--recompute``) or 'uncached'.
+        reason (str): for 'uncached', why the stage could not be keyed.
+    """
+
+    name: str
+    label: str
+    key: object
+    status: str
+    seconds: float
+    reason: str = ""
+
+    def as_dict(self):
+        return asdict(self)
+
+
+@dataclass
+class RunResult:
+    """The outputs of a run (by node name), its records in plan order, and the final output."""
+
+    outputs: dict
+    records: list
+    output: object
+
+    @property
+    def hits(self):
+        return [r.name for r in self.records if r.status == "hit"]
+
+    @property
+    def misses(self):
+        return [r.name for r in self.records if r.status != "hit"]
+
+
+def _inputs(node, upstream_output, source):
+    if upstream_output is None:
+        return source.train_data, source.env
+    return upstream_output.train_data, upstream_output.env
+
+
+def execute_node(node, upstream, source, store):
+    """Run (or load) one node.
+
+    Args:
+        node (StageNode): the node.
+        upstream (tuple, None): ``(BlockOutput, data_holder_key, ...)`` of the upstream node.
+        source (Source): the plan's inputs (used when the node has no upstream).
+        store (Store, None): the cache; None runs without one.
+
+    Returns:
+        tuple: ``(BlockOutput, data_holder_key, StageRecord)``.
+
+    Raises:
+        StageError: when the stage returns something that is not a BlockOutput; any exception of
+            the stage itself propagates unchanged, and nothing is stored.
+    """
+    start = time.perf_counter()
+    upstream_output, upstream_holder = (upstream[0], upstream[1]) if upstream is not None else (None, None)
+    cacheable = store is not None and node.key is not None
+    if cacheable and not node.force:
+        known = (upstream_holder, upstream_output.train_data) if upstream_holder is not None else None
+        loaded = load_output(store, node.key, known_data=known)
+        if loaded is not None:
+            output, holder = loaded
+            output = _merge(node, upstream_output, output)
+            return output, holder, StageRecord(node.name, node.label, node.key, "hit", time.perf_counter() - start)
+    data, env = _inputs(node, upstream_output, source)
+    params = dict(node.params)
+    if node.inject_upstream:
+        params["upstream"] = upstream_output
+    output = _call_stage(node, params, data, env)
+    if not isinstance(output, BlockOutput):
+        raise StageError(f"Stage {node.label} returned {type(output).__name__}, expected a BlockOutput.")
+    seconds = time.perf_counter() - start
+    holder = None
+    if cacheable:
+        passthrough = upstream_output is not None and output.train_data is upstream_output.train_data
+        if node.force:
+            store.delete(node.key)  # replaced only now that the new output exists
+        holder = save_output(store, node.key, output, meta={"stage": node.label, "seconds": seconds},
+                             data_holder=upstream_holder if passthrough else None)
+    output = _merge(node, upstream_output, output)
+    status = ("forced" if node.force else "miss") if cacheable else "uncached"
+    return output, holder, StageRecord(node.name, node.label, node.key, status, time.perf_counter() - start,
+                                       reason="" if cacheable else (node.unhashable_reason or "no store"))
+
+
+def _call_stage(node, params, data, env):
+    """Run the stage; a dataset error or a read of a param the stage was not given names the block."""
+    block = node.block_name
+    try:
+        return node.fn(params, data, env, node.seed)
+    except DataSetError as exc:
+        raise type(exc)(f"Block '{block}' ({node.label}): {exc}") from exc
+    except KeyError as exc:
+        missing = exc.args[0] if exc.args else None
+        if isinstance(missing, str) and missing not in params and exc.__traceback__ is not None \
+                and exc.__traceback__.tb_next is not None and exc.__traceback__.tb_next.tb_next is None:
+            raise ArloValueError(f"Block '{block}' ({node.label}): its stage reads params[{missing!r}], which is "
+                                 f"not one of its hyper-parameters or settings (it has {sorted(params)}); add it to "
+                                 "default_algo_params() or stage_settings().") from exc
+        raise
+
+
+def _merge(node, upstream_output, output):
+    if node.merge_into_upstream and upstream_output is not None:
+        return upstream_output.replace(policy_eval=output.policy_eval)
+    return output
+
+
+def _warn_uncached(plan, logger):
+    for node in plan.nodes:
+        if node.key is None and logger is not None:
+            logger.warning(f"Stage {node.label} is not cached: {node.unhashable_reason}.")
+
+
+class SerialExecutor:
+    """Run a plan's nodes one after another in this process.
+
+    Args:
+        progress (bool, True): show a progress bar over the stages.
+    """
+
+    n_workers = 1
+
+    def __init__(self, progress=True):
+        self.progress = progress
+
+    def run(self, plan, store, logger=None, progress=None):
+        """Run ``plan`` against ``store`` (None: no cache) and return a :class:`RunResult`."""
+        _warn_uncached(plan, logger)
+        show = self.progress if progress is None else progress
+        outputs, records, results = {}, [], {}
+        bar = _progress(len(plan.nodes), show, "stages")
+        for node in plan.nodes:
+            if bar is not None:
+                bar.set_postfix_str(node.label)
+            up = results.get(node.upstream)
+            output, holder, record = execute_node(node, up, plan.source, store)
+            results[node.name] = (output, holder)
+            outputs[node.name] = output
+            records.append(record)
+            if bar is not None:
+                bar.update(1)
+        if bar is not None:
+            bar.close()
+        return RunResult(outputs=outputs, records=records, output=outputs[plan.output] if plan.nodes else None)
+
+    def map(self, fn, *iterables):
+        """``[fn(*args) for args in zip(*iterables)]`` (the tuners' interface)."""
+        return [fn(*args) for args in zip(*iterables)]
+
+    def close(self):
+        pass
+
+
+def _progress(total, show, unit):
+    if not show:
+        return None
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, unit=unit, leave=False, dynamic_ncols=True)
+
+
+def _single_torch_thread():
+    try:
+        import torch
+
+        torch.set_num_threads(1)
+    except Exception:  # torch missing or already configured
+        pass
+
+
+def _dask_execute(node, upstream, source, store):
+    _single_torch_thread()
+    return execute_node(node, upstream, source, store)
+
+
+class DaskExecutor:
+    """Run plans and tuner trials on Dask.
+
+    Args:
+        address (str, None): a scheduler address (``tcp://host:port``); None starts a
+            ``distributed.LocalCluster`` with ``n_workers`` processes of one thread each.
+        n_workers (int, None): workers of the local cluster (default: the number of cores).
+        client (distributed.Client, None): an existing client to use instead.
+        timeout (float, 10): seconds to wait for the scheduler.
+        retries (int, 2): times a task lost with its worker is retried elsewhere.
+
+    Raises:
+        SchedulerUnreachableError: the scheduler at ``address`` did not answer (the message names it).
+    """
+
+    def __init__(self, address=None, n_workers=None, client=None, timeout=10, retries=2):
+        self.address = address
+        self._n_workers = n_workers
+        self.timeout = timeout
+        self.retries = retries
+        self._client = client
+        self._cluster = None
+        if address is not None and client is None:
+            self._connect()
+
+    def _connect(self):
+        """Check the address, ask it for its identity within ``timeout`` seconds, then connect.
+
+        The probe (tcp:// addresses; other schemes need the client's security settings) bounds the
+        wait: a listener that accepts TCP connections but does not speak Dask's protocol would
+        otherwise keep ``Client()`` waiting for minutes.
+
+        Raises:
+            ArloValueError: a malformed address (see :func:`check_scheduler_address`).
+            SchedulerUnreachableError: nothing answered as a Dask scheduler within ``timeout``.
+        """
+        from distributed import Client
+
+        check_scheduler_address(self.address)
+        unreachable = (f"Could not reach a Dask scheduler at {self.address!r} within {self.timeout} s (is "
+                       "`dask scheduler` running there, and is that its tcp:// address, not the dashboard's?)")
+        if "://" not in self.address or self.address.startswith("tcp://"):  # tls/ucx/ws need Client's security
+            try:
+                identity = _probe_scheduler(self.address, self.timeout)
+            except Exception as exc:  # timeouts, refused connections, a peer speaking another protocol
+                raise SchedulerUnreachableError(f"{unreachable}: {type(exc).__name__}: {exc}") from exc
+            if not isinstance(identity, dict) or identity.get("type") != "Scheduler":
+                raise SchedulerUnreachableError(f"{unreachable}: it answered as {identity!r:.80}, not as a "
+                                                "scheduler.")
+        try:
+            self._client = Client(self.address, timeout=self.timeout)
+        except (OSError, TimeoutError) as exc:
+            raise SchedulerUnreachableError(f"{unreachable}: {exc}") from exc
+
+    @property
+    def client(self):
+        if self._client is None:
+            import os
+
+            from distributed import Client, LocalCluster
+
+            n = self._n_workers or os.cpu_count() or 1
+            self._cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                         dashboard_address=None)
+            self._client = Client(self._cluster)
+        return self._client
+
+    @property
+    def n_workers(self):
+        info = self.client.scheduler_info()
+        return max(1, sum(w.get("nthreads", 1) for w in info.get("workers", {}).values()))
+
+    def run(self, plan, store, logger=None, progress=None):
+        """Run ``plan`` with each node as a Dask task chained to its upstream's future."""
+        _warn_uncached(plan, logger)
+        futures = {}
+        for node in plan.nodes:
+            up = futures.get(node.upstream)
+            light = replace(node, key_parts={})  # the key's parts (code trace) stay with the driver
+            futures[node.name] = self.client.submit(_dask_execute, light, up, plan.source, store, pure=False,
+                                                    retries=self.retries, key=f"stage-{node.name}-{time.time_ns()}")
+        done = self.client.gather([futures[n.name] for n in plan.nodes])
+        outputs = {n.name: d[0] for n, d in zip(plan.nodes, done)}
+        records = [d[2] for d in done]
+        return RunResult(outputs=outputs, records=records, output=outputs[plan.output] if plan.nodes else None)
+
+    def submit(self, fn, *args, **kwargs):
+        """Submit one task (``pure=False``, retried if its worker is lost); returns a future."""
+        return self.client.submit(fn, *args, pure=False, retries=self.retries, **kwargs)
+
+    def map(self, fn, *iterables):
+        """Run ``fn`` over the iterables on the cluster and gather the results (DEAP's ``map``)."""
+        return self.client.gather(self.client.map(fn, *iterables, pure=False, retries=self.retries))
+
+    def close(self):
+        if self._client is not None:
+            self._client.close()
+        if self._cluster is not None:
+            self._cluster.close()
+        self._client = self._cluster = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def __getstate__(self):
+        raise TypeError("A DaskExecutor cannot be pickled; pass its address instead.")
+
+
+_SCHEDULER_SCHEMES = ("tcp", "tls", "ucx", "ws", "wss", "inproc")
+
+
+def check_scheduler_address(address):
+    """Raise ArloValueError unless ``address`` looks like a Dask scheduler address:
+    ``SCHEME://HOST:PORT`` with a Dask scheme (tcp, tls, ucx, ws, wss) or ``HOST:PORT``
+    (tcp implied); ``inproc://...`` addresses are accepted as they are."""
+
+    if not isinstance(address, str) or not address.strip():
+        raise ArloValueError(f"'scheduler' must be an address such as tcp://HOST:8786, got {address!r}.")
+    scheme, sep, rest = address.partition("://")
+    if not sep:
+        scheme, rest = "tcp", address
+    if scheme not in _SCHEDULER_SCHEMES:
+        hint = " (http:// is the dashboard's address; the scheduler's is tcp://HOST:8786)" if scheme.startswith(
+            "http") else ""
+        raise ArloValueError(f"'scheduler' {address!r}: the scheme {scheme!r} is not a Dask one; use one of "
+                             f"{[s + '://' for s in _SCHEDULER_SCHEMES]}{hint}.")
+    if scheme == "inproc":
+        return address
+    host, colon, port = rest.rstrip("/").rpartition(":")
+    if not colon or not host or not port.isdigit():
+        raise ArloValueError(f"'scheduler' {address!r} must be HOST:PORT, e.g. tcp://{rest or 'HOST'}:8786.")
+    return address
+
+
+def _probe_scheduler(address, timeout):
+    """The scheduler's ``identity()``, asked on a private event loop and given up after ``timeout`` s."""
+    import asyncio
+    import concurrent.futures
+
+    from distributed.core import rpc
+
+    async def ask():
+        async with rpc(address, timeout=timeout) as remote:
+            return await remote.identity()
+
+    async def bounded():
+        return await asyncio.wait_for(ask(), timeout)
+
+    with concurrent.futures.ThreadPoolExecutor(max_workers=1) as pool:  # works under a running loop too
+        return pool.submit(asyncio.run, bounded()).result(timeout=timeout + 5)
+
+
+def check_workers(workers):
+    """Raise ArloValueError unless ``workers`` is None or an int >= 1."""
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
+        raise ArloValueError(f"'workers' must be an int >= 1 (1: run serially), got {workers!r}.")
+    return workers
+
+
+def make_executor(workers=None, scheduler=None, progress=True):
+    """The executor the CLI options ask for: Dask when ``scheduler`` or ``workers`` > 1, else serial.
+
+    Args:
+        workers (int, None): LocalCluster worker processes (None or 1: serial).
+        scheduler (str, None): the address of an existing scheduler (wins over ``workers``).
+        progress (bool, True): progress bars of the serial executor.
+
+    Raises:
+        ArloValueError: ``workers`` not an int >= 1; a malformed ``scheduler`` address (both
+            checked before anything starts).
+        SchedulerUnreachableError: no Dask scheduler answers at ``scheduler``.
+    """
+    check_workers(workers)
+    if scheduler is not None:
+        return DaskExecutor(address=scheduler)  # its _connect checks the address before anything starts
+    if workers is not None and workers > 1:
+        return DaskExecutor(n_workers=workers)
+    return SerialExecutor(progress=progress)

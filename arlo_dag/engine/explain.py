@@ -1,0 +1,193 @@
+"""``--explain``: what a run would do, and why each miss misses.
+
+Every run records its plan — per stage, the key and the digests it is made of (see
+:func:`arlo_dag.identity.hashing.stage_key_parts`) — in the store, under ``plans/<pipeline name>.json``.
+:func:`explain_plan` compares a new plan with that record and the store's contents, without running
+anything: a stage is a hit when the store holds its key; for a miss it names what changed since the
+last run of that pipeline — which code (the functions and classes whose own code or module-level
+values changed, not their callers), which param, the environment, an upstream stage, the seed, the
+Python version — or says that the stage was never run, was forced, cannot be keyed, or that its
+entry has left the store.
+
+This module only reads and compares; the record is written by :func:`record_plan`.
+"""
+
+import json
+import re
+import uuid
+
+__all__ = ["record_plan", "load_plan_record", "explain_plan", "format_explanation", "StageExplanation"]
+
+_SAFE = re.compile(r"[^A-Za-z0-9_.-]+")
+
+
+class StageExplanation:
+    """What ``--explain`` says of one stage.
+
+    Attributes:
+        name (str): the node name; label (str): block class and name; key (str, None);
+        status (str): 'hit', 'miss', 'forced' or 'uncached'; reasons (list[str]): for a miss, what changed.
+    """
+
+    __slots__ = ("name", "label", "key", "status", "reasons")
+
+    def __init__(self, name, label, key, status, reasons):
+        self.name, self.label, self.key, self.status, self.reasons = name, label, key, status, list(reasons)
+
+    def as_dict(self):
+        return {s: getattr(self, s) for s in self.__slots__}
+
+    def __repr__(self):
+        return f"StageExplanation({self.name}, {self.status}, {self.reasons})"
+
+
+def _record_path(store, plan_name):
+    return store.aux_path("plans", f"{_SAFE.sub('_', plan_name) or 'pipeline'}.json")
+
+
+def _node_record(node, code):
+    """A node's key and parts; its code trace goes to the plan's shared ``code`` table (by name)."""
+    parts = dict(node.key_parts)
+    trace = parts.pop("code_trace", None) or {}
+    for name, entry in trace.items():
+        code.setdefault(name, entry)
+    return {"label": node.label, "key": node.key, "parts": parts, "code": sorted(trace)}
+
+
+def _node_parts(record, code):
+    """A recorded node's parts with its code trace put back."""
+    parts = dict(record.get("parts") or {})
+    parts["code_trace"] = {name: code[name] for name in record.get("code", ()) if name in code}
+    return parts
+
+
+def record_plan(store, plan_name, plan):
+    """Write ``plan``'s keys and their parts as the last run of ``plan_name`` (best effort: a store
+    that cannot take it only loses the explanation, never the run)."""
+    code = {}
+    record = {"plan": plan_name, "nodes": {n.name: _node_record(n, code) for n in plan.nodes}, "code": code}
+    fs, fpath = store.fs, _record_path(store, plan_name)
+    payload = json.dumps(record, separators=(",", ":")).encode()
+    try:
+        fs.makedirs(fpath.rsplit("/", 1)[0], exist_ok=True)
+        tmp = f"{fpath}.{uuid.uuid4().hex}.tmp"  # unique: trials on several workers record the same plan
+        with fs.open(tmp, "wb") as fh:
+            fh.write(payload)
+        fs.mv(tmp, fpath)
+    except OSError:
+        return False
+    return True
+
+
+def load_plan_record(store, plan_name):
+    """The record of the last run of ``plan_name`` (None when there is none)."""
+    try:
+        with store.fs.open(_record_path(store, plan_name), "r") as fh:
+            return json.load(fh)
+    except (OSError, ValueError):
+        return None
+
+
+def _changed_code(old_trace, new_trace):
+    """Names of the user functions and classes that changed themselves (not only through a callee)."""
+    old_trace, new_trace = old_trace or {}, new_trace or {}
+    changed = {n for n, v in new_trace.items() if n not in old_trace or old_trace[n]["digest"] != v["digest"]}
+    leaves = [n for n in sorted(changed) if not any(c in changed for c in new_trace[n]["calls"] if c != n)]
+    removed = sorted(set(old_trace) - set(new_trace))
+    return leaves, removed
+
+
+def _reasons(node, old, old_parts):
+    """What changed since ``old`` (the node's record from the last run; ``old_parts`` its parts)."""
+    if old is None:
+        return ["not run before in this pipeline (no record of its previous key)"]
+    if old["key"] == node.key:
+        return ["its entry is no longer in the store (removed, or damaged and dropped)"]
+    if old["key"] is None:
+        return ["it was not cached last time"]
+    a, b = old_parts, node.key_parts
+    out = []
+    if a.get("python") != b.get("python"):
+        out.append(f"the Python version changed ({a.get('python')} -> {b.get('python')})")
+    if a.get("code") != b.get("code"):
+        leaves, removed = _changed_code(a.get("code_trace"), b.get("code_trace"))
+        libs = _libraries_changed(a.get("libraries"), b.get("libraries"))
+        what = []
+        if leaves:
+            what.append("code changed: " + ", ".join(leaves[:8]) + (" ..." if len(leaves) > 8 else ""))
+        if removed:
+            what.append("code no longer reached: " + ", ".join(removed[:5]))
+        if libs:
+            what.append(f"library versions changed: {libs}")
+        out.extend(what or ["code changed: the declared stage version"])
+    pa, pb = a.get("params") or {}, b.get("params") or {}
+    for name in sorted(set(pa) | set(pb)):
+        if name not in pa:
+            out.append(f"param {name!r} added")
+        elif name not in pb:
+            out.append(f"param {name!r} removed")
+        elif pa[name] != pb[name]:
+            libs = _libraries_changed((a.get("param_libraries") or {}).get(name),
+                                      (b.get("param_libraries") or {}).get(name))
+            out.append(f"param {name!r} changed" + (f" (library versions changed: {libs})" if libs else ""))
+    if a.get("env") != b.get("env"):
+        out.append("the environment changed")
+    if a.get("upstream") != b.get("upstream"):
+        out.append("an upstream stage's key changed")
+    if a.get("seed") != b.get("seed"):
+        out.append(f"the seed changed ({a.get('seed')} -> {b.get('seed')})")
+    return out or ["its key changed"]
+
+
+def _libraries_changed(old, new):
+    """``'scikit-learn==1.9.1 -> scikit-learn==1.9.2'``-style text for the distributions that changed."""
+    old, new = set(old or ()), set(new or ())
+    gone, came = sorted(old - new), sorted(new - old)
+    return ", ".join(gone) + (" -> " if gone and came else "") + ", ".join(came) if (gone or came) else ""
+
+
+def explain_plan(plan, store, plan_name):
+    """Say, per stage of ``plan``, whether it would hit the store and, for a miss, why.
+
+    Args:
+        plan (Plan): a compiled plan (nothing is run).
+        store (Store, None): the store the run would use (None: every stage runs uncached).
+        plan_name (str): the pipeline's name, whose last recorded run the plan is compared with.
+
+    Returns:
+        list[StageExplanation]: in plan order.  A stage downstream of a miss misses too; its
+        reason is then its upstream unless something of its own changed as well.
+    """
+    record = load_plan_record(store, plan_name) if store is not None else None
+    old_nodes, old_code = (record or {}).get("nodes", {}), (record or {}).get("code", {})
+    out, missed = [], set()
+    for node in plan.nodes:
+        if node.key is None or store is None:
+            reason = node.unhashable_reason or "no store"
+            out.append(StageExplanation(node.name, node.label, node.key, "uncached", [reason]))
+            missed.add(node.name)
+            continue
+        if node.force:
+            out.append(StageExplanation(node.name, node.label, node.key, "forced", ["--recompute"]))
+            missed.add(node.name)
+            continue
+        if store.contains(node.key):
+            out.append(StageExplanation(node.name, node.label, node.key, "hit", []))
+            continue
+        old = old_nodes.get(node.name)
+        reasons = _reasons(node, old, None if old is None else _node_parts(old, old_code))
+        if node.upstream in missed and reasons == ["an upstream stage's key changed"]:
+            reasons = [f"its upstream {node.upstream} misses"]
+        out.append(StageExplanation(node.name, node.label, node.key, "miss", reasons))
+        missed.add(node.name)
+    return out
+
+
+def format_explanation(explanations, title=""):
+    """A text table of :func:`explain_plan`'s answer."""
+    lines = [f"== {title}: plan (nothing run)"] if title else []
+    width = max((len(e.label) for e in explanations), default=5)
+    for e in explanations:
+        head = f"  {e.label.ljust(width)}  {e.status:<8}  {(e.key or '-')[:12]}"
+        lines.append(head + ("  " + "; ".join(e.reasons) if e.reasons else ""))
+    return "\n".join(lines)

@@ -1,0 +1,120 @@
+"""The :class:`Metric` base (§24), the :class:`SomeSpecificMetric` placeholder and the evaluation
+stage that runs a metric on a block's output inside the DAG."""
+
+import copy
+
+import numpy as np
+
+from arlo_dag.core.errors import ArloValueError, StageError
+from arlo_dag.core.unit import AbstractUnit
+from arlo_dag.engine.output import BlockOutput, stage
+
+__all__ = ["Metric", "SomeSpecificMetric", "evaluation_stage"]
+
+
+def _check_n(value, what, owner, minimum=1):
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
+        raise ArloValueError(f"{owner}: '{what}' must be an int >= {minimum}, got {value!r}.")
+    return int(value)
+
+
+class Metric(AbstractUnit):
+    """Base of every metric.
+
+    Members:
+        requires_dataset (bool), requires_env (bool): what :meth:`evaluate` needs.
+        higher_is_better (bool): the direction tuners optimise.
+        eval_mean, eval_var (float, None): the last evaluation.
+    """
+
+    requires_dataset = False
+    requires_env = False
+    higher_is_better = True
+
+    def __init__(self, obj_name, seeder=2, log_mode="console", checkpoint_log_path=None, verbosity=3, n_jobs=1,
+                 job_type="process"):
+        super().__init__(obj_name=obj_name, seeder=seeder, log_mode=log_mode,
+                         checkpoint_log_path=checkpoint_log_path, verbosity=verbosity, n_jobs=n_jobs,
+                         job_type=job_type)
+        self.eval_mean = None
+        self.eval_var = None
+        self.single_episode_evals = None
+
+    def evaluate(self, block_res, block=None, train_data=None, env=None):
+        """Evaluate ``block_res``; set ``eval_mean``/``eval_var`` and return ``eval_mean``."""
+        raise NotImplementedError
+
+    def which_one_is_better(self, block_1_eval, block_2_eval):
+        """0 if the first evaluation is better (ties go to the first), else 1."""
+        if self.higher_is_better:
+            return 0 if block_1_eval >= block_2_eval else 1
+        return 0 if block_1_eval <= block_2_eval else 1
+
+    def improves_on(self, value, best):
+        """True when ``value`` is strictly better than ``best`` (or there is no ``best``: None).
+
+        The tie-break of every "keep the best" loop: a tie keeps the earlier best.
+        """
+        return best is None or (self.which_one_is_better(value, best) == 0 and value != best)
+
+    @property
+    def direction(self):
+        """'maximize' or 'minimize' (Optuna's words)."""
+        return "maximize" if self.higher_is_better else "minimize"
+
+    def config(self):
+        """The settings that determine this metric's result (part of cache keys)."""
+        return {}
+
+    def check_block(self, block):
+        """Raise before any learning when ``block`` (the model generation block whose output this metric
+        will evaluate) cannot be evaluated by it.  The base accepts every block."""
+
+    def __arlo_hash__(self):
+        return {"class": type(self), "seeder": self.seeder, "config": self.config()}
+
+    def check_inputs(self, has_dataset, has_env, what="metric"):
+        """Raise before work when the inputs this metric needs are missing.
+
+        Args:
+            has_dataset (bool), has_env (bool): whether the evaluated output will have them.
+            what (str): what is being checked, for the message.
+
+        Raises:
+            ArloValueError: a required input is missing.
+        """
+        if self.requires_env and not has_env:
+            raise ArloValueError(f"Metric '{self.obj_name}' ({type(self).__name__}) needs an environment, but the "
+                                 f"{what} has none.")
+        if self.requires_dataset and not has_dataset:
+            raise ArloValueError(f"Metric '{self.obj_name}' ({type(self).__name__}) needs a dataset, but the "
+                                 f"{what} has none.")
+
+
+class SomeSpecificMetric(Metric):
+    """A placeholder metric for blocks that need none (§24.5); evaluating with it is an error."""
+
+    def evaluate(self, block_res, block=None, train_data=None, env=None):
+        raise ArloValueError(f"'{self.obj_name}' is a SomeSpecificMetric placeholder: it cannot evaluate anything.")
+
+
+@stage(version="1")
+def evaluation_stage(params, data, env, seed):
+    """Evaluate the upstream block output with ``params['metric']`` (the DAG's evaluation node).
+
+    ``params['upstream']`` is the output being evaluated; ``params['block']`` the block that made it
+    (metrics such as the rolling time-series one relearn it).
+    """
+
+    metric = copy.deepcopy(params["metric"])
+    upstream = params["upstream"]
+    metric.set_local_prng(seed)
+    mean = metric.evaluate(block_res=upstream, block=params.get("block"), train_data=data, env=env)
+    if mean is None or not np.isfinite(mean):
+
+        raise StageError(f"Metric '{metric.obj_name}' returned a non-finite evaluation ({mean!r}).")
+    evaluation = {"eval_mean": float(mean), "eval_var": float(metric.eval_var if metric.eval_var is not None else 0.0),
+                  "per_episode": list(getattr(metric, "single_episode_evals", None) or [])}
+    return BlockOutput(obj_name=f"{metric.obj_name}_evaluation", policy_eval=evaluation)
+
+

@@ -1,0 +1,106 @@
+"""How a :class:`BlockOutput` becomes the files of a store entry, and back.
+
+The dataset goes to ``train_data.parquet``; everything else (env spec, policy, evaluation, extras)
+to ``artefacts.pkl`` with cloudpickle.  A dataset passed through unchanged from upstream is not
+written again: the entry records the key of the entry that holds it (``refs.train_data``).
+"""
+
+import io
+
+import cloudpickle
+
+from arlo_dag.core.errors import CacheEntryUnreadableError, CacheError
+from arlo_dag.engine.output import BlockOutput
+from arlo_dag.units.dataset import TabularDataSet, read_parquet, write_parquet
+
+__all__ = ["save_output", "load_output"]
+
+
+def save_output(store, key, output, meta, data_holder=None):
+    """Write ``output`` under ``key``.
+
+    Args:
+        data_holder (str, None): key of an entry already holding ``output.train_data``
+            (the dataset was passed through); then the dataset is referenced, not copied.
+
+    Returns:
+        str or None: the key of the entry that holds this output's dataset.
+    """
+    files, refs = {}, {}
+    data = output.train_data
+    holder = None
+    if data is not None:
+        if data_holder is not None:
+            refs["train_data"] = holder = data_holder
+        elif isinstance(data, TabularDataSet):
+            buf = io.BytesIO()
+            write_parquet(data, buf)
+            files["train_data.parquet"] = buf.getvalue()
+            holder = key
+    rest = output.replace(train_data=None)
+    if data is not None and not isinstance(data, TabularDataSet):
+        rest.extras = {**rest.extras, "__train_data__": data}
+    files["artefacts.pkl"] = cloudpickle.dumps(rest)
+    store.put(key, files, meta={**meta, "refs": refs})
+    return holder
+
+
+def load_output(store, key, known_data=None):
+    """Read the output under ``key``: ``(BlockOutput, data_holder_key)`` or None when absent/invalid.
+
+    Only an entry that fails its checksums (or, with a secret, its signature: see
+    :meth:`Store.get`), or whose referenced dataset entry is gone, reads as missing.
+
+    Args:
+        store (Store): the store.
+        key (str): the entry's key.
+        known_data (tuple, None): ``(holder_key, dataset)`` already in memory (the upstream's), used
+            instead of reading that holder's Parquet again.
+
+    Raises:
+        CacheEntryUnreadableError: when a valid entry cannot be unpickled here, e.g. a Dask worker
+            lacks the module of a user's class (``ImportError``, ``AttributeError``); it names the
+            module and the key, and the entry is kept.
+        CacheError: when the entry does not hold a BlockOutput.
+    """
+    got = store.get(key)
+    if got is None:
+        return None
+    files, manifest = got
+    try:
+        output = cloudpickle.loads(files["artefacts.pkl"])
+    except Exception as exc:  # the bytes are what was written (checksums matched): keep the entry
+        raise _unreadable(store, key, exc) from exc
+    if not isinstance(output, BlockOutput):
+        raise CacheError(f"Cache entry {key[:12]} does not hold a BlockOutput.")
+    refs = manifest.get("meta", {}).get("refs", {})
+    holder = None
+    if "train_data.parquet" in files:
+        output.train_data = read_parquet(io.BytesIO(files["train_data.parquet"]))
+        holder = key
+    elif "train_data" in refs and known_data is not None and refs["train_data"] == known_data[0]:
+        holder, output.train_data = known_data
+    elif "train_data" in refs:
+        holder = refs["train_data"]
+        held = store.get(holder)
+        if held is None or "train_data.parquet" not in held[0]:
+            store.delete(key)  # its dataset is gone: recompute
+            return None
+        output.train_data = read_parquet(io.BytesIO(held[0]["train_data.parquet"]))
+    elif "__train_data__" in output.extras:
+        output.train_data = output.extras.pop("__train_data__")
+    return output, holder
+
+
+def _unreadable(store, key, exc):
+    if isinstance(exc, ImportError):
+        what = f"module {exc.name!r} cannot be imported here" if exc.name else f"an import failed ({exc})"
+        hint = "install it (on every Dask worker) or make it importable"
+    elif isinstance(exc, AttributeError):
+        what = f"a name it refers to is missing here ({exc})"
+        hint = "make the same version of that module importable (on every Dask worker)"
+    else:
+        what = f"unpickling failed ({type(exc).__name__}: {exc})"
+        hint = "use the same library versions as the writer, or remove it with `python -m arlo_dag cache clear`"
+    return CacheEntryUnreadableError(
+        f"Cache entry {key} in {store.root!r} is valid but cannot be loaded: {what}. The entry is kept; {hint}.")

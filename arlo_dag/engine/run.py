@@ -1,0 +1,103 @@
+"""The engine's entry point: check a chain of blocks, compile it to a plan and run it on an executor
+with a store (:func:`run_blocks`, the shared engine behind every ``learn()``)."""
+
+import os
+
+from arlo_dag.core.errors import ArloTypeError
+from arlo_dag.core.spaces import is_discrete
+from arlo_dag.engine.cache import DEFAULT_CACHE_DIR, Store
+from arlo_dag.engine.dag import Source, compile_plan, force_stages
+from arlo_dag.engine.executor import SerialExecutor
+from arlo_dag.engine.explain import record_plan
+from arlo_dag.units.dataset import BaseDataSet
+from arlo_dag.units.environment import as_env_spec, env_info
+
+__all__ = ["resolve_store", "plan_blocks", "run_blocks"]
+
+
+def resolve_store(store):
+    """A :class:`Store` from a Store, a path/URL, None (``$ARLO_DAG_CACHE`` or ``.arlo_cache``) or False (none)."""
+    if store is False:
+        return None
+    if store is None:
+        return Store(os.environ.get("ARLO_DAG_CACHE", DEFAULT_CACHE_DIR))
+    return store if isinstance(store, Store) else Store(store)
+
+
+def plan_blocks(blocks, train_data=None, env=None, eval_metric=None, owner=None):
+    """Check a chain of blocks on its inputs (before any work) and compile it to a :class:`Plan`.
+
+    Raises:
+        ArloTypeError, CapabilityError, PipelineConsistencyError, ArloValueError: bad input.
+    """
+    env_spec = as_env_spec(env)
+    if train_data is not None and not isinstance(train_data, BaseDataSet):
+        raise ArloTypeError(f"'train_data' must be a TabularDataSet, got {type(train_data).__name__}.")
+    _check_chain(blocks, train_data, env_spec)
+    if eval_metric is not None:
+        generates = any(b.generates_data for b in blocks)
+        eval_metric.check_inputs(has_dataset=train_data is not None or generates, has_env=env_spec is not None,
+                                 what=f"run of '{getattr(owner, 'obj_name', '')}'")
+        if blocks and hasattr(eval_metric, "check_block"):
+            eval_metric.check_block(blocks[-1])
+    return compile_plan(blocks, Source.of(train_data, env_spec), eval_metric=eval_metric)
+
+
+def run_blocks(blocks, train_data=None, env=None, eval_metric=None, store=None, executor=None, progress=False,
+               owner=None, recompute=()):
+    """Check, compile and run a chain of blocks; the shared engine behind every ``learn()``.
+
+    Args:
+        recompute (list[str], ()): stages (block names) to run again even when stored, with all
+            that is downstream of them (the CLI's ``--recompute``).
+
+    Returns:
+        RunResult: outputs by node, per-stage records, and the final output (with ``policy_eval``
+        when ``eval_metric`` is given).
+    """
+    plan = plan_blocks(blocks, train_data=train_data, env=env, eval_metric=eval_metric, owner=owner)
+    if recompute:
+        force_stages(plan, recompute)
+    executor = executor or SerialExecutor(progress=progress)
+    logger = getattr(owner, "logger", None)
+    store = resolve_store(store)
+    if store is not None:
+        store.check_writable()  # a read-only store fails here, before the first stage runs
+        record_plan(store, getattr(owner, "obj_name", None) or "blocks", plan)
+    result = executor.run(plan, store, logger=logger, progress=progress)
+    for block, node in zip(blocks, plan.nodes):
+        block.is_learn_successful = True
+        block.take_output(result.outputs[node.name])
+    if owner is not None:
+        owner.last_run = result
+        owner.is_learn_successful = True
+        if result.output is not None and result.output.policy_eval is not None:
+            owner.block_eval = result.output.policy_eval["eval_mean"]
+    return result
+
+
+def _check_chain(blocks, train_data, env_spec):
+    """Run every block's ``pre_learn_check`` on the inputs it will see (spaces carried along)."""
+    data, env = train_data, env_spec
+    for block in blocks:
+        block.pre_learn_check(train_data=data, env=env)
+        if block.generates_data:
+            data = _PendingData(env)
+
+
+class _PendingData(BaseDataSet):
+    """Stands for the dataset a data generation block will produce: it carries only the spaces."""
+
+    def __init__(self, env):
+        info = env_info(env)
+        super().__init__(observation_space=info.observation_space, action_space=info.action_space,
+                         discrete_actions=_is_discrete(info.action_space),
+                         discrete_observations=_is_discrete(info.observation_space), gamma=info.gamma,
+                         horizon=info.horizon, obj_name="pending_dataset", verbosity=0)
+
+
+def _is_discrete(space):
+
+    return is_discrete(space)
+
+

@@ -1,0 +1,268 @@
+"""How values look to the hasher: a :func:`functools.singledispatch` registry of canonical forms.
+
+Each handler turns a value into plain JSON-able data; containers hand their elements back to the
+walk (``walk.canon``), code goes to ``walk.code`` (see :mod:`arlo_dag.identity.code_walk`).  Users teach the
+hasher their own types with :func:`register_hasher`.  A value no handler knows is hashed by
+``walk.generic``: a pure-Python object by its class and state, anything else is :class:`Unhashable`.
+"""
+
+import functools
+import hashlib
+import json
+import math
+import re
+import struct
+import sys
+import types
+
+import numpy as np
+
+from arlo_dag.identity.code_identity import MemoDict
+from arlo_dag.identity.code_identity import code_digest as _code_digest
+
+__all__ = ["Unhashable", "register_hasher", "canonical", "instance_state", "is_pure_python", "register_lazy_types",
+           "sort_key", "LAZY_LIBRARIES"]
+
+
+class Unhashable(Exception):
+    """A value has no stable content hash (the message says which part and why)."""
+
+
+# -- the registry -----------------------------------------------------------------------------------------
+@functools.singledispatch
+def canonical(value, walk):
+    """The canonical form of ``value`` (dispatched on its type)."""
+    return walk.generic(value)
+
+
+def register_hasher(cls, fn=None):
+    """Teach the hasher a type: ``fn(value)`` returns plain data (hashed in turn) that identifies it.
+
+    Args:
+        cls (type): the type (subclasses too).
+        fn (callable, None): ``fn(value) -> data``; without it, use as a decorator.
+
+    Returns:
+        callable: ``fn``.
+
+    Example::
+
+        @register_hasher(MyGrid)
+        def _(grid):
+            return {"cells": grid.cells_array(), "size": grid.size}
+    """
+    if fn is None:
+        return lambda f: register_hasher(cls, f)
+
+    def canon(value, walk):
+        return {"registered": walk.code(type(value)), "value": walk.canon(fn(value))}
+
+    canonical.register(cls)(canon)
+    return fn
+
+
+def _register(cls):
+    return canonical.register(cls)
+
+
+def sort_key(form):
+    """A stable order for canonical forms (set elements, dict keys): their JSON, code by name."""
+    return json.dumps(form, sort_keys=True, default=lambda ref: {"ref": ref.name})
+
+
+@_register(type(Ellipsis))
+@_register(type(NotImplemented))
+def _(value, walk):
+    return {"const": repr(value)}
+
+
+@_register(type(None))
+@_register(bool)
+@_register(str)
+def _(value, walk):
+    return value
+
+
+@_register(np.bool_)
+def _(value, walk):
+    return {"np.bool": bool(value)}
+
+
+@_register(int)
+@_register(np.integer)
+def _(value, walk):
+    return {"int": str(int(value))}
+
+
+@_register(float)
+@_register(np.floating)
+def _(value, walk):
+    f = float(value)
+    return {"float": "nan" if math.isnan(f) else repr(f), "t": type(value).__name__}
+
+
+@_register(complex)
+@_register(np.complexfloating)
+def _(value, walk):
+    return {"complex": repr(complex(value))}
+
+
+@_register(bytes)
+@_register(bytearray)
+def _(value, walk):
+    return {type(value).__name__: hashlib.sha256(bytes(value)).hexdigest()}
+
+
+@_register(np.ndarray)
+def _(value, walk):
+    if value.dtype == object:
+        return {"objarray": [walk.canon(v) for v in value.ravel().tolist()], "shape": list(value.shape)}
+    arr = np.ascontiguousarray(value)
+    return {"ndarray": hashlib.sha256(arr.tobytes()).hexdigest(), "dtype": arr.dtype.str, "shape": list(arr.shape)}
+
+
+@_register(np.dtype)
+def _(value, walk):
+    return {"dtype": value.str}
+
+
+@_register(list)
+@_register(tuple)
+def _(value, walk):
+    body = [walk.canon(v) for v in value]
+    if type(value) not in (list, tuple):  # a namedtuple or list subclass: its class matters too
+        return {"seq": walk.code(type(value)), "items": body, "state": walk.canon(instance_state(value))}
+    return {type(value).__name__: body}
+
+
+@_register(set)
+@_register(frozenset)
+def _(value, walk):
+    return {"set": sorted((walk.canon(v) for v in value), key=sort_key)}
+
+
+@_register(dict)
+def _(value, walk):
+    if isinstance(value, MemoDict):
+        return {"memo": walk.code(type(value))}
+    keyed = sorted(((walk.canon(k), k) for k in value), key=lambda kv: sort_key(kv[0]))
+    body = [[ck, walk.canon(value[k])] for ck, k in keyed]
+    if type(value) is not dict:  # OrderedDict, defaultdict, user subclasses
+        extra = {"default_factory": value.default_factory} if hasattr(value, "default_factory") else {}
+        return {"mapping": walk.code(type(value)), "items": body, "extra": walk.canon(extra)}
+    return {"dict": body}
+
+
+@_register(types.MappingProxyType)
+def _(value, walk):
+    return {"mappingproxy": walk.canon(dict(value))}
+
+
+@_register(types.ModuleType)
+def _(value, walk):
+    return walk.module(value, frozenset())
+
+
+@_register(functools.partial)
+def _(value, walk):
+    return {"partial": walk.canon(value.func), "args": walk.canon(list(value.args)),
+            "keywords": walk.canon(dict(value.keywords)), "state": walk.canon(dict(getattr(value, "__dict__", {})))}
+
+
+@_register(types.CodeType)
+def _(value, walk):
+    return {"code_object": _code_digest(value)}
+
+
+@_register(np.random.Generator)
+def _(value, walk):
+    return {"generator": walk.canon(value.bit_generator.state)}
+
+
+@_register(np.random.RandomState)
+def _(value, walk):
+    return {"random_state": walk.canon(value.get_state(legacy=False))}
+
+
+@_register(re.Pattern)
+def _(value, walk):
+    return {"regex": value.pattern if isinstance(value.pattern, str) else repr(value.pattern), "flags": value.flags}
+
+
+@_register(range)
+@_register(slice)
+def _(value, walk):
+    return {type(value).__name__: [walk.canon(value.start), walk.canon(value.stop), walk.canon(value.step)]}
+
+
+def instance_state(value):
+    state = dict(getattr(value, "__dict__", {}) or {})
+    for cls in type(value).__mro__:
+        slots = cls.__dict__.get("__slots__", ())
+        for s in ([slots] if isinstance(slots, str) else slots):
+            if s not in ("__dict__", "__weakref__") and hasattr(value, s):
+                state[f"slot:{s}"] = getattr(value, s)
+    return state
+
+
+def is_pure_python(cls):
+    """True when instances keep all their state in ``__dict__`` and ``__slots__`` (no C fields).
+
+    The instance layout tells: a class made only of Python classes is as big as ``object`` plus one
+    pointer per slot, plus its ``__dict__`` and ``__weakref__`` pointers; a C base (a lock, a
+    tensor, an exception) makes it bigger.
+    """
+    found = _PURE.get(cls)
+    if found is None:
+        n_slots = 0
+        for base in cls.__mro__:
+            slots = base.__dict__.get("__slots__", ())
+            n_slots += sum(1 for s in ([slots] if isinstance(slots, str) else slots)
+                           if s not in ("__dict__", "__weakref__"))
+        found = cls.__itemsize__ == 0 and cls.__basicsize__ <= object.__basicsize__ + _PTR * (n_slots + 2)
+        _PURE[cls] = found
+    return found
+
+
+_PURE = MemoDict()
+_PTR = struct.calcsize("P")
+
+
+LAZY_LIBRARIES = ("torch", "pandas")
+
+
+def register_lazy_types():
+    """Handlers for libraries that are imported only if the user imported them (torch, pandas)."""
+    pd = sys.modules.get("pandas")
+    if pd is not None and not getattr(register_lazy_types, "pandas_done", False):
+        register_lazy_types.pandas_done = True
+
+        @_register(pd.DataFrame)
+        @_register(pd.Series)
+        @_register(pd.Index)
+        def _(value, walk):
+            rows = pd.util.hash_pandas_object(value, index=not isinstance(value, pd.Index)).to_numpy()
+            extra = {"columns": walk.canon([str(c) for c in value.columns]),
+                     "dtypes": [str(d) for d in value.dtypes]} if isinstance(value, pd.DataFrame) else {
+                "dtype": str(value.dtype), "name": walk.canon(getattr(value, "name", None))}
+            return {"pandas": type(value).__name__, "rows": hashlib.sha256(rows.tobytes()).hexdigest(),
+                    "shape": list(value.shape), **extra}
+
+    torch = sys.modules.get("torch")
+    if torch is not None and not getattr(register_lazy_types, "torch_done", False):
+        register_lazy_types.torch_done = True
+
+        @_register(torch.Tensor)
+        def _(value, walk):
+            t = value.detach().cpu().contiguous()
+            try:
+                data = t.numpy().tobytes() if t.dtype != torch.bfloat16 else t.view(torch.int16).numpy().tobytes()
+            except (TypeError, RuntimeError) as exc:
+                raise Unhashable(f"cannot hash a torch tensor of dtype {t.dtype}: {exc}") from None
+            return {"tensor": hashlib.sha256(data).hexdigest(), "dtype": str(t.dtype), "shape": list(t.shape),
+                    "class": walk.code(type(value)), "requires_grad": bool(value.requires_grad)}
+
+        @_register(torch.dtype)
+        @_register(torch.device)
+        def _(value, walk):
+            return {"torch": str(value)}
