@@ -10,6 +10,7 @@ from . import (
                data_preparation,
                environments,
                feature_engineering,
+               grid_metrics,
                mepol,
                model_generation_offline,
                model_generation_online,
@@ -20,13 +21,12 @@ from .data_generation import *  # noqa: F401,F403
 from .data_preparation import *  # noqa: F401,F403
 from .environments import *  # noqa: F401,F403
 from .feature_engineering import *  # noqa: F401,F403
+from .grid_metrics import *  # noqa: F401,F403
 from .mepol import *  # noqa: F401,F403
 from .model_generation_offline import *  # noqa: F401,F403
 from .model_generation_online import *  # noqa: F401,F403
 from .mujoco import *  # noqa: F401,F403
 from .networks import *  # noqa: F401,F403
-from . import grid_metrics  # noqa: E402  (issue 13: metrics from a grid of starting states)
-from .grid_metrics import *  # noqa: F401,F403
 
 _METRICS = ["DiscountedReward", "SomeSpecificMetric", "TDError", "TimeSeriesRollingAverageDiscountedReward"]
 
