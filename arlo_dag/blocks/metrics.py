@@ -15,6 +15,7 @@ from joblib import Parallel, delayed
 
 from arlo_dag.blocks.kinds import DataGeneration
 from arlo_dag.core.errors import ArloTypeError, ArloValueError, StageError
+from arlo_dag.core.seeding import spawn_seeds
 from arlo_dag.engine.metric import Metric, SomeSpecificMetric, _check_n
 from arlo_dag.engine.output import BlockOutput
 from arlo_dag.units.dataset import TabularDataSet
@@ -29,8 +30,7 @@ class BatchEvaluationWarning(UserWarning):
     """Batch evaluation was asked of a policy without an approximator: non-batch mode is used."""
 
 
-def _episode_seeds(seed, n):
-    return [int(s.generate_state(1)[0]) for s in np.random.SeedSequence(seed).spawn(n)]
+_episode_seeds = spawn_seeds
 
 
 class DiscountedReward(Metric):

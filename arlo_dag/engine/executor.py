@@ -10,6 +10,7 @@ import time
 from dataclasses import asdict, dataclass, replace
 
 from arlo_dag.core.errors import ArloValueError, DataSetError, SchedulerUnreachableError, StageError
+from arlo_dag.core.threads import use_one_torch_thread
 from arlo_dag.engine.output import BlockOutput
 from arlo_dag.engine.outputs_io import load_output, save_output
 
@@ -184,17 +185,10 @@ def _progress(total, show, unit):
     return tqdm(total=total, unit=unit, leave=False, dynamic_ncols=True)
 
 
-def _single_torch_thread():
-    try:
-        import torch
-
-        torch.set_num_threads(1)
-    except Exception:  # torch missing or already configured
-        pass
 
 
 def _dask_execute(node, upstream, source, store):
-    _single_torch_thread()
+    use_one_torch_thread()
     return execute_node(node, upstream, source, store)
 
 

@@ -19,6 +19,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from arlo_dag.core.threads import use_one_torch_thread
 from arlo_dag.engine.executor import SerialExecutor
 
 __all__ = ["TrialResult", "run_trial", "TrialPool", "seed_agent", "tuned_block_indices"]
@@ -85,13 +86,6 @@ def seed_agent(agent, seed, metric):
     return agent
 
 
-def _single_torch_thread():
-    try:
-        import torch
-
-        torch.set_num_threads(1)
-    except Exception:  # pragma: no cover - torch missing
-        pass
 
 
 def _evaluation_of(out, agent, data, env, metric):
@@ -118,7 +112,7 @@ def run_trial(number, agent, inputs, seeds, metric, store):
         TrialResult: never raises; a failure is ``status='failed'`` with the error text.
     """
 
-    _single_torch_thread()
+    use_one_torch_thread()
     start = time.perf_counter()
     res = TrialResult(number=number, status="complete", seeds=[int(s) for s in seeds],
                       worker=f"{socket.gethostname()}:{os.getpid()}")
