@@ -1,0 +1,129 @@
+"""The tuned search space in the plain form the plots need (issue 12): :class:`ParamSpec`.
+
+Built either from the tuner's hyper-parameters (:func:`space_of_hyperparameters`) or from a run
+directory's ``problem.json`` (:func:`space_of_problem`, each ``param:<key>`` part's description), so
+that a report can be drawn again for an old run directory without the tuner.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from arlo_dag.core.errors import ArloTypeError
+from arlo_dag.tuners.identity import readable_choice
+from arlo_dag.units.hyperparameter import Categorical, Integer, Real
+
+__all__ = ["ParamSpec", "space_of", "space_of_hyperparameters", "space_of_problem", "varying_keys"]
+
+PARAM = "param:"
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """One tuned hyper-parameter: ``kind`` ('int', 'real' or 'categorical'), ``low``/``high`` (numbers),
+    ``log`` (a log scale), ``choices`` (categorical: the readable possible values, or None)."""
+
+    kind: str
+    low: float = None
+    high: float = None
+    log: bool = False
+    choices: tuple = None
+
+    @property
+    def numeric(self):
+        return self.kind in ("int", "real")
+
+    def grid(self, n):
+        """``n`` points over the range (integers: at most one per integer)."""
+        if self.kind == "int":
+            return np.unique(np.round(np.linspace(self.low, self.high, min(n, int(self.high - self.low) + 1)))
+                             .astype(int))
+        if self.log and self.low > 0:
+            return np.geomspace(self.low, self.high, n)
+        return np.linspace(self.low, self.high, n)
+
+
+def space_of_hyperparameters(tuned):
+    """``{key: ParamSpec}`` of ``{key: HyperParameter}`` (Integer, Real, Categorical)."""
+    out = {}
+    for key, hp in tuned.items():
+        if isinstance(hp, Categorical):
+            values = None if hp.possible_values is None else tuple(readable_choice(v) for v in hp.possible_values)
+            out[key] = ParamSpec("categorical", choices=values)
+        elif isinstance(hp, (Integer, Real)):
+            low, high = hp.range_of_values
+            out[key] = ParamSpec("int" if isinstance(hp, Integer) else "real", float(low), float(high),
+                                 bool(getattr(hp, "log", False)))
+        else:
+            raise ArloTypeError(f"space_of_hyperparameters(): '{key}' is a {type(hp).__name__}, not an Integer, Real "
+                                "or Categorical.")
+    return out
+
+
+def space_of_problem(problem, rows=()):
+    """``{key: ParamSpec}`` of the tuned (``to_mutate``) hyper-parameters described in ``problem.json``.
+
+    Args:
+        problem (dict): the run directory's ``problem.json``.
+        rows (list[dict], ()): trial rows: a key whose description is missing or has no range gets one
+            from the values the trials took.
+    """
+    parts = (problem or {}).get("parts") or {}
+    out = {}
+    for name, part in parts.items():
+        if not name.startswith(PARAM):
+            continue
+        desc = part.get("description") or {}
+        if not desc.get("to_mutate", True):
+            continue
+        key = name[len(PARAM):]
+        kind = {"Integer": "int", "Real": "real", "Categorical": "categorical"}.get(desc.get("type"))
+        if kind == "categorical":
+            values = desc.get("possible_values")
+            out[key] = ParamSpec("categorical", choices=None if values is None else tuple(values))
+        elif kind is not None:
+            rng = desc.get("range_of_values")
+            if isinstance(rng, (list, tuple)) and len(rng) == 2 and all(isinstance(v, (int, float)) for v in rng):
+                out[key] = ParamSpec(kind, float(rng[0]), float(rng[1]), bool(desc.get("log", False)))
+            else:
+                out[key] = _spec_from_values(key, rows, kind)
+    if not out:  # an old or foreign problem.json: every param column of the table, ranges as observed
+        keys = sorted({k[len(PARAM):] for r in rows for k in r if k.startswith(PARAM)})
+        out = {k: _spec_from_values(k, rows) for k in keys}
+    return out
+
+
+def _spec_from_values(key, rows, kind=None):
+    values = [r.get(PARAM + key) for r in rows if r.get(PARAM + key) is not None]
+    numbers = [v for v in values if isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)]
+    if values and len(numbers) == len(values) and kind != "categorical":
+        if kind is None:
+            kind = "int" if all(float(v).is_integer() for v in numbers) else "real"
+        return ParamSpec(kind, float(min(numbers)), float(max(numbers)))
+    return ParamSpec("categorical", choices=tuple(dict.fromkeys(values)))
+
+
+def space_of(tuned=None, problem=None, rows=()):
+    """The space of ``tuned`` ({key: HyperParameter or ParamSpec}) when given, else of ``problem``."""
+    if tuned:
+        if all(isinstance(v, ParamSpec) for v in tuned.values()):
+            return dict(tuned)
+        return space_of_hyperparameters(tuned)
+    return space_of_problem(problem, rows)
+
+
+def varying_keys(space, rows):
+    """``(varying, constant)``: the keys of ``space`` whose value differs between ``rows``, and the others
+    as ``{key: the one value}`` (None when no row has it)."""
+    varying, constant = [], {}
+    for key in space:
+        seen = []
+        for r in rows:
+            v = r.get(PARAM + key)
+            if v is not None and not (isinstance(v, float) and np.isnan(v)) and v not in seen:
+                seen.append(v)
+        if len(seen) > 1:
+            varying.append(key)
+        else:
+            constant[key] = seen[0] if seen else None
+    return varying, constant
