@@ -1,0 +1,132 @@
+"""Shared helpers of the reproduction scripts (issue 13): statistics over seeds, the printed
+comparison with a published figure, learning-curve HTML and the result files.
+
+Every script writes under ``benchmarks/reproduce/out/`` (ignored by git): ``<row>.json`` (the
+figures and the command), ``<row>_*.html`` (plotly; the HTML files share one ``plotly.min.js``
+written beside them, not a copy embedded in each) and the store (``out/store``) that makes a
+killed run, rerun, continue from its finished seeds.
+"""
+
+import json
+import os
+import shlex
+import sys
+import time
+
+import numpy as np
+from scipy import stats
+
+__all__ = ["OUT_DIR", "Summary", "summarise", "print_comparison", "write_curves", "write_result", "base_parser",
+           "command_line", "seconds_since"]
+
+OUT_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "out")
+
+
+class Summary(dict):
+    """The statistics of one figure over seeds: ``n``, ``mean``, ``std`` (ddof 1), ``se``,
+    ``ci95`` (t-interval), ``values``."""
+
+
+def summarise(values):
+    """Mean, sample standard deviation, standard error and the 95 % t confidence interval of ``values``.
+
+    With one value the spread is unknown: ``std``, ``se`` and the interval are NaN.
+    """
+    v = np.asarray(values, dtype=float)
+    n = v.size
+    mean = float(v.mean())
+    if n < 2:
+        return Summary(n=n, mean=mean, std=float("nan"), se=float("nan"), ci95=(float("nan"), float("nan")),
+                       values=v.tolist())
+    std = float(v.std(ddof=1))
+    se = std / np.sqrt(n)
+    half = float(stats.t.ppf(0.975, n - 1) * se)
+    return Summary(n=n, mean=mean, std=std, se=float(se), ci95=(mean - half, mean + half), values=v.tolist())
+
+
+def _reference_bounds(reference):
+    if isinstance(reference, (tuple, list)):
+        return float(reference[0]), float(reference[1])
+    return float(reference), float(reference)
+
+
+def difference_in_se(summary, reference):
+    """``(ours - reference) / se`` (a range: to its nearest end, 0 inside it); NaN without a spread."""
+    lo, hi = _reference_bounds(reference)
+    gap = summary["mean"] - min(max(summary["mean"], lo), hi)
+    se = summary["se"]
+    return float(gap / se) if se and np.isfinite(se) and se > 0 else float("nan")
+
+
+def print_comparison(label, summary, reference, reference_text, unit=""):
+    """Print ours (mean ± std, 95 % CI, seeds) beside the published figure and the gap in standard errors."""
+    lo, hi = summary["ci95"]
+    gap = difference_in_se(summary, reference)
+    inside = _reference_bounds(reference)
+    covered = lo <= inside[1] and hi >= inside[0]
+    print(f"{label}: ours {summary['mean']:.4g} ± {summary['std']:.3g}{unit} (95 % CI [{lo:.4g}, {hi:.4g}], "
+          f"{summary['n']} seeds); reference {reference_text}; difference {gap:+.2f} SE; "
+          f"CI {'overlaps' if covered else 'misses'} the reference", flush=True)
+    print("    per seed: " + ", ".join(f"{x:.4g}" for x in summary["values"]), flush=True)
+    return gap
+
+
+def write_curves(path, title, curves, y_title="evaluation", x_title="environment steps", reference=None,
+                 reference_text=None):
+    """One HTML file of learning curves: one line per seed, the mean over seeds, the reference.
+
+    Args:
+        path (str): the HTML file (its folder gets one shared ``plotly.min.js``).
+        curves (dict): ``{seed: {x: y}}``.
+        reference (float or (lo, hi), None): drawn as a horizontal line (a band for a range).
+    """
+    import plotly.graph_objects as go
+
+    fig = go.Figure()
+    for seed, curve in sorted(curves.items()):
+        xs = sorted(curve)
+        fig.add_trace(go.Scatter(x=xs, y=[curve[x] for x in xs], mode="lines", name=f"seed {seed}",
+                                 opacity=0.45))
+    common = sorted(set.intersection(*[set(c) for c in curves.values()])) if curves else []
+    if common:
+        fig.add_trace(go.Scatter(x=common, y=[float(np.mean([c[x] for c in curves.values()])) for x in common],
+                                 mode="lines+markers", name="mean over seeds", line={"width": 3}))
+    if reference is not None:
+        lo, hi = _reference_bounds(reference)
+        if lo == hi:
+            fig.add_hline(y=lo, line_dash="dash", annotation_text=reference_text or "reference")
+        else:
+            fig.add_hrect(y0=lo, y1=hi, opacity=0.2, annotation_text=reference_text or "reference")
+    fig.update_layout(title=title, xaxis_title=x_title, yaxis_title=y_title)
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    fig.write_html(path, include_plotlyjs="directory")
+    return path
+
+
+def write_result(row, payload):
+    """Write ``out/<row>.json`` and return its path."""
+    os.makedirs(OUT_DIR, exist_ok=True)
+    path = os.path.join(OUT_DIR, f"{row}.json")
+    with open(path, "w") as f:
+        json.dump(payload, f, indent=2, default=float)
+    return path
+
+
+def base_parser(description, seeds=3):
+    """An argparse parser with ``--seeds N`` (seeds 0..N-1) and ``--store DIR``."""
+    import argparse
+
+    parser = argparse.ArgumentParser(description=description)
+    parser.add_argument("--seeds", type=int, default=seeds, help=f"number of seeds, 0..N-1 (default {seeds})")
+    parser.add_argument("--store", default=os.path.join(OUT_DIR, "store"),
+                        help="the arlo_dag store: finished seeds are served from it on a rerun")
+    return parser
+
+
+def command_line():
+    """The command that is running (for the result file and the README table)."""
+    return "python " + " ".join(shlex.quote(a) for a in sys.argv)
+
+
+def seconds_since(start):
+    return round(time.perf_counter() - start, 1)

@@ -1,0 +1,134 @@
+"""Row (b) of issue 13: GPOMDP on an LQR-like LQG, against mushroom-rl-benchmark's LQR figure.
+
+    nice -n 15 python benchmarks/reproduce/gpomdp_lqr.py --seeds 5
+
+The reference (mushroom-rl-benchmark, ``cfg/env/LQR.yaml``, 25 runs, J about -1.5 at the end) is
+MushroomRL's ``LQR.generate(dimensions=3, max_pos=1., max_action=1.)``: A = B = I3,
+Q = diag(0.9, 0.1, 0.1), R = diag(0.1, 0.9, 0.9) (``eps`` 0.1, ``index`` 0), gamma 0.9, horizon 50,
+no noise, state and action clipped to [-1, 1], every episode from (0.9, 0.9, 0.9); 100 epochs of
+100 episodes, a fit every 25 episodes; GPOMDP with ``AdaptiveOptimizer(eps=1e-2)`` on a
+``StateStdGaussianPolicy`` (linear mean from 0, linear std with every weight 0.25); J is the mean
+discounted return of 10 test episodes of that (stochastic) policy after each epoch.
+
+Ours: ``FixedStartLQG`` (``stages.LQG`` with those matrices, ``env_noise`` and ``controller_noise``
+zero, and that fixed start: our LQG otherwise starts uniformly in [-max_pos, max_pos]) and
+``ModelGenerationMushroomOnlineGPOMDP`` in an ``OnlineRLPipeline`` with the same policy object,
+optimizer and loop; ``deterministic_output_policy=False`` so that each epoch's
+``DiscountedReward`` (10 episodes) scores the stochastic policy, as the benchmark does.  Printed
+beside: the Riccati optimum (``LQG.get_optimal_K()``) from the same start.
+
+Each seed is its own pipeline run through the store: a rerun serves finished seeds.  Writes
+``out/gpomdp_lqr.json`` and ``out/gpomdp_lqr_curves.html``.
+"""
+
+import os
+import sys
+import time
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))))
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+
+from common import (  # noqa: E402
+    OUT_DIR,
+    base_parser,
+    command_line,
+    print_comparison,
+    seconds_since,
+    summarise,
+    write_curves,
+    write_result,
+)
+from fixed_start_lqg import FixedStartLQG, lqr_generate_matrices  # noqa: E402
+from mushroom_rl.approximators import Regressor  # noqa: E402
+from mushroom_rl.approximators.parametric import LinearApproximator  # noqa: E402
+from mushroom_rl.policy import DeterministicPolicy, StateStdGaussianPolicy  # noqa: E402
+from mushroom_rl.utils.optimizers import AdaptiveOptimizer  # noqa: E402
+
+from arlo_dag import BasePolicy, BlockOutput, Categorical, DiscountedReward, OnlineRLPipeline  # noqa: E402
+from stages import ModelGenerationMushroomOnlineGPOMDP  # noqa: E402
+
+REFERENCE = -1.5
+REFERENCE_TEXT = "about -1.5 (mushroom-rl-benchmark GPOMDP on LQR, 25 runs, 100 epochs)"
+
+
+def make_env():
+    A, B, Q, R = lqr_generate_matrices(3)
+    zero = np.zeros((3, 3))
+    return FixedStartLQG("lqr3", initial_state=[0.9, 0.9, 0.9], A=A, B=B, Q=Q, R=R, max_pos=1.0, max_action=1.0,
+                         env_noise=zero, controller_noise=zero, horizon=50, gamma=0.9, verbosity=0)
+
+
+def benchmark_policy(dim=3):
+    """mushroom-rl-benchmark's PolicyGradientBuilder policy: linear mean (zeros), linear std (weights 0.25)."""
+    mu = Regressor(LinearApproximator, input_shape=(dim,), output_shape=(dim,))
+    sigma = Regressor(LinearApproximator, input_shape=(dim,), output_shape=(dim,))
+    sigma.set_weights(0.25 * np.ones(sigma.weights_size))
+    return StateStdGaussianPolicy(mu, sigma)
+
+
+def make_pipeline(seed, metric, n_epochs, n_episodes):
+    block = ModelGenerationMushroomOnlineGPOMDP(metric, "gpomdp", seeder=seed, verbosity=0,
+                                                deterministic_output_policy=False)
+    block.set_param_values(n_epochs=n_epochs, n_episodes=n_episodes, n_episodes_per_fit=25, n_steps=None,
+                           n_steps_per_fit=None)
+    params = block.get_params()
+    params["policy"] = Categorical(hp_name="policy", current_actual_value=benchmark_policy(), obj_name="policy_gpomdp")
+    params["optimizer"] = Categorical(hp_name="optimizer", current_actual_value=AdaptiveOptimizer(eps=1e-2),
+                                      obj_name="optimizer_gpomdp")
+    block.set_params(params)
+    return OnlineRLPipeline(list_of_block_objects=[block], eval_metric=metric, obj_name=f"gpomdp_lqr_seed{seed}",
+                            seeder=seed, verbosity=0)
+
+
+class _Gain:
+    def __init__(self, K):
+        self.K = np.asarray(K)
+
+    def predict(self, x):
+        x = np.asarray(x, dtype=float)
+        return x @ self.K.T if x.ndim > 1 else self.K @ x
+
+
+def riccati_value(env, metric):
+    gain = _Gain(env.get_optimal_K())
+    out = BlockOutput("riccati", env=env, policy=BasePolicy(DeterministicPolicy(gain), "generic_regressor", gain))
+    return metric.evaluate(out)
+
+
+def main():
+    parser = base_parser(__doc__.splitlines()[0], seeds=5)
+    parser.add_argument("--epochs", type=int, default=100)
+    parser.add_argument("--episodes", type=int, default=100, help="episodes per epoch (default 100)")
+    args = parser.parse_args()
+    env = make_env()
+    metric = DiscountedReward("J", n_episodes=10, batch=False, verbosity=0)
+    optimum = riccati_value(env, metric)
+    print(f"Riccati optimum from (0.9, 0.9, 0.9): {optimum:.4f}", flush=True)
+    curves, finals, wall = {}, {}, {}
+    for seed in range(args.seeds):
+        start = time.perf_counter()
+        pipe = make_pipeline(seed, metric, args.epochs, args.episodes)
+        out = pipe.learn(env=env, store=args.store, progress=False)
+        dict_of_evals = out.extras["dict_of_evals"]
+        curves[seed] = {int(s): float(np.mean(v)) for s, v in dict_of_evals.items()}
+        finals[seed] = curves[seed][max(curves[seed])]
+        wall[seed] = seconds_since(start)
+        status = "/".join(r.status for r in pipe.last_run.records)
+        print(f"seed {seed}: final J {finals[seed]:.4f}, best {max(curves[seed].values()):.4f} ({wall[seed]} s, "
+              f"stages {status})", flush=True)
+    summary = summarise([finals[s] for s in sorted(finals)])
+    gap = print_comparison(f"GPOMDP LQR (J after {args.epochs} epochs)", summary, REFERENCE, REFERENCE_TEXT)
+    html = write_curves(os.path.join(OUT_DIR, "gpomdp_lqr_curves.html"), "GPOMDP on the LQR-like LQG (J per epoch)",
+                        curves, y_title="J (10 episodes)", reference=REFERENCE, reference_text="benchmark ~ -1.5")
+    path = write_result("gpomdp_lqr", {"row": "GPOMDP on LQR-like LQG", "summary": summary, "reference": REFERENCE,
+                                       "reference_text": REFERENCE_TEXT, "difference_se": gap,
+                                       "riccati_optimum": optimum, "epochs": args.epochs,
+                                       "episodes_per_epoch": args.episodes, "seconds": wall,
+                                       "command": command_line(), "html": html, "curves": curves})
+    print(f"wrote {path} and {html}")
+
+
+if __name__ == "__main__":
+    main()
