@@ -4,6 +4,7 @@ import copy
 
 from arlo_dag.core.errors import ArloTypeError, ArloValueError, CapabilityError
 from arlo_dag.core.unit import AbstractUnit
+from arlo_dag.engine.dag import NodeSpec
 from arlo_dag.engine.metric import Metric
 from arlo_dag.engine.output import PIPELINE_TYPES, UNHASHED_SETTINGS, Capabilities
 from arlo_dag.engine.run import run_blocks
@@ -118,6 +119,18 @@ class Block(AbstractUnit):
             raise ArloValueError(f"Block '{self.obj_name}': hyper-parameter names {sorted(clash)} clash with "
                                  "block settings.")
         return {**values, **self.stage_settings()}
+
+    def plan_nodes(self, ctx):
+        """The nodes this block contributes to a plan (the node-expansion protocol of
+        :mod:`arlo_dag.engine.dag`): by default one node running :attr:`stage_function` on
+        :meth:`stage_params`, reading what enters the block.  A composite block overrides this and
+        returns several :class:`~arlo_dag.engine.dag.NodeSpec`; the last one is the block's output.
+
+        Args:
+            ctx (PlanContext): the run's pipeline type, whether a dataset / an environment reach the
+                block, its index in the chain.
+        """
+        return [NodeSpec(name="", fn=self.stage_function, params=self.stage_params(), seed=self.seeder)]
 
     # -- checks ---------------------------------------------------------------------------------------------
     def pre_learn_check(self, train_data=None, env=None):

@@ -3,17 +3,41 @@
 This module only computes: it builds :class:`StageNode` objects and their cache keys from blocks,
 params, upstream keys, the environment's fingerprint and seeds.  It does no I/O; executors
 (:mod:`arlo_dag.engine.executor`) carry a :class:`Plan` out against a store.
+
+**Node expansion.**  A block (or the evaluation metric) contributes its nodes to a plan through
+``plan_nodes(ctx) -> list[NodeSpec]`` (a metric: ``plan_nodes(ctx, block)``), where ``ctx`` is a
+:class:`PlanContext` (the run's pipeline type, whether a dataset and an environment reach the block,
+its index).  The default (:meth:`arlo_dag.engine.block.Block.plan_nodes`) is one node running the
+block's ``stage_function`` on its ``stage_params()``.  A composite block returns several specs:
+
+- each :class:`NodeSpec` names a stage function, its params and seed, its ``upstream`` (the local
+  name of an earlier spec of the same block, or :data:`UPSTREAM`: what enters the block) and its
+  ``inputs`` (more local names; the stage then gets ``params['inputs'] = {local_name: BlockOutput}``);
+- the specs are listed in a topological order (a spec refers only to earlier ones), local names
+  unique; the **last** spec is the block's output (the node the next block reads);
+- the plan names the last node ``'<i>:<obj_name>'`` (as a one-node block's) and the others
+  ``'<i>:<obj_name>/<local name>'``; every node runs, is cached and shows in ``last_run.records``.
+
+A node's key covers its stage's identity (the owner class, the function with all the code it
+reaches, its ``@stage`` version), its hashed params, the keys of its upstream and of every input,
+the environment's fingerprint and its seed; a node one of whose upstreams is uncacheable is
+uncacheable too.
 """
 
 from dataclasses import dataclass, field
+from dataclasses import replace as _replace
 
-from arlo_dag.core.errors import ArloValueError
+from arlo_dag.core.errors import ArloTypeError, ArloValueError
 from arlo_dag.core.spaces import space_to_dict
-from arlo_dag.engine.metric import evaluation_stage
-from arlo_dag.engine.output import UNHASHED_SETTINGS
+from arlo_dag.engine.output import PIPELINE_TYPES, UNHASHED_SETTINGS
 from arlo_dag.identity.hashing import KeyBuilder, Unhashable, hash_value
 
-__all__ = ["StageNode", "Source", "Plan", "compile_plan", "force_stages"]
+__all__ = ["StageNode", "Source", "Plan", "NodeSpec", "PlanContext", "UPSTREAM", "compile_plan", "force_stages",
+           "graft_specs"]
+
+UPSTREAM = "<upstream>"
+"""The ``upstream`` (or an ``inputs`` entry) of a :class:`NodeSpec` that means: what enters the block
+(the previous block's output, or the plan's source for the first block)."""
 
 
 @dataclass
@@ -37,18 +61,98 @@ class Source:
             return cls(train_data=train_data, env=env, key=None, unhashable_reason=f"the input cannot be hashed: {exc}")
 
 
+@dataclass(frozen=True)
+class PlanContext:
+    """What a block knows when it contributes its nodes (``plan_nodes(ctx)``).
+
+    Attributes:
+        pipeline_type (str): 'online' or 'offline': the run's, passed in (never read off the block).
+        has_data (bool): a dataset reaches the block (given, or made by an upstream data generation).
+        has_env (bool): an environment reaches the block.
+        index (int): the block's position in the chain.
+    """
+
+    pipeline_type: str
+    has_data: bool = False
+    has_env: bool = False
+    index: int = 0
+
+    def __post_init__(self):
+        if self.pipeline_type not in PIPELINE_TYPES:
+            raise ArloValueError(f"PlanContext: 'pipeline_type' must be one of {PIPELINE_TYPES}, got "
+                                 f"{self.pipeline_type!r}.")
+
+    def replace(self, **changes):
+        """A copy with some members changed."""
+        return _replace(self, **changes)
+
+
+@dataclass
+class NodeSpec:
+    """One node a block contributes to a plan (see the module docstring).
+
+    Attributes:
+        name (str): local name, unique among the block's specs ('' is fine for the last, output spec).
+        fn (callable): the stage ``fn(params, data, env, seed) -> BlockOutput``.
+        params (dict): plain values passed to ``fn`` (``block_verbosity`` is not hashed).
+        seed (int): the stage's seed.
+        upstream (str): :data:`UPSTREAM` or the local name of an earlier spec: where ``data``/``env`` come from.
+        inputs (tuple[str]): further local names (or :data:`UPSTREAM`) whose outputs the stage gets as
+            ``params['inputs']``, a dict keyed by those names.
+        owner (type, None): the class named in the stage's identity (default: the block's class).
+        label (str): what progress bars show (default: ``Class(obj_name/name)``).
+        inject_upstream (bool): also pass the upstream BlockOutput as ``params['upstream']``.
+        merge_into_upstream (bool): the output only adds ``policy_eval`` to the upstream's output.
+    """
+
+    name: str
+    fn: object
+    params: dict
+    seed: object
+    upstream: str = UPSTREAM
+    inputs: tuple = ()
+    owner: object = None
+    label: str = ""
+    inject_upstream: bool = False
+    merge_into_upstream: bool = False
+
+
+def graft_specs(specs, prefix, upstream=UPSTREAM):
+    """Specs of another block re-rooted inside a composite block's specs.
+
+    Local names get ``prefix + '/'`` (the last spec, the grafted block's output, is named ``prefix``)
+    and what entered the grafted block (:data:`UPSTREAM`) becomes ``upstream``: a local name of the
+    composite, or :data:`UPSTREAM`.
+    """
+    specs = list(specs)
+
+    def rename(ref):
+        return upstream if ref == UPSTREAM else f"{prefix}/{ref}"
+
+    out = []
+    for pos, spec in enumerate(specs):
+        name = prefix if pos == len(specs) - 1 else f"{prefix}/{spec.name}"
+        out.append(_replace(spec, name=name, upstream=rename(spec.upstream),
+                            inputs=tuple(rename(r) for r in spec.inputs)))
+    return out
+
+
 @dataclass
 class StageNode:
     """One stage run: a function, its params, where its inputs come from, and its cache key.
 
     Attributes:
-        name (str): unique within the plan, e.g. ``'1:fqi'``.
+        name (str): unique within the plan, e.g. ``'1:fqi'`` or ``'1:rfs/data_gen'``.
         label (str): what progress bars and tables show (block class and name).
         fn (callable): the stage function ``fn(params, data, env, seed) -> BlockOutput``.
         params (dict): plain values passed to ``fn``.
         upstream (str, None): the node whose output feeds this one (None: the plan's source).
         seed (int): the stage's seed.
         key (str, None): the cache key, or None when the params could not be hashed.
+        inputs (dict): ``{local_name: node_name}`` of further nodes whose outputs the stage gets as
+            ``params['inputs']`` (``{local_name: BlockOutput}``).
+        group (str): the block (``obj_name``) or ``'evaluate'`` this node belongs to.
+        pipeline (str): the name of the plan's owner (set by the run, recorded in the entry's metadata).
         inject_upstream (bool): pass the upstream BlockOutput as ``params['upstream']``
             (evaluation nodes need the policy, not only data and env).
         merge_into_upstream (bool): the node's output only adds ``policy_eval`` to the upstream's.
@@ -69,26 +173,45 @@ class StageNode:
     stage_identity: dict = field(default_factory=dict)
     key_parts: dict = field(default_factory=dict)
     force: bool = False
+    inputs: dict = field(default_factory=dict)
+    group: str = ""
+    pipeline: str = ""
+    pipeline: str = ""  # the pipeline (or block) run; kept in the entry's metadata, not in its key
 
     @property
     def block_name(self):
-        """The name of the block (or ``'evaluate'``) this node runs: ``name`` without its index."""
-        return self.name.split(":", 1)[-1]
+        """The name of the block (or ``'evaluate'``) this node belongs to."""
+        return self.group or self.name.split(":", 1)[-1]
+
+    @property
+    def upstreams(self):
+        """The names of every node this one reads (its upstream first; None: the source)."""
+        return [self.upstream, *self.inputs.values()]
 
 
 @dataclass
 class Plan:
-    """A topologically ordered list of nodes and the source they start from."""
+    """A topologically ordered list of nodes and the source they start from.
+
+    Attributes:
+        output (str): the name of the node whose output is the run's.
+        block_outputs (list[str]): for each block of the chain, the node that is its output.
+    """
 
     source: Source
     nodes: list
     output: str = ""
+    block_outputs: list = field(default_factory=list)
 
     def node(self, name):
         for n in self.nodes:
             if n.name == name:
                 return n
         raise KeyError(name)
+
+    def group(self, block_name):
+        """The nodes a block (by ``obj_name``, or ``'evaluate'``) contributed, in plan order."""
+        return [n for n in self.nodes if n.block_name == block_name]
 
     @property
     def keys(self):
@@ -111,21 +234,23 @@ def stage_identity(owner_cls, fn):
 
 
 def make_node(name, label, identity, fn, params, upstream, upstream_key, env_fingerprint, seed, keys=None,
-              upstream_reason="an upstream stage is not cached", **flags):
-    """A node with its cache key (None when its params, or its upstream, cannot be hashed).
+              upstream_reason="an upstream stage is not cached", input_keys=(), **flags):
+    """A node with its cache key (None when its params, or one of its upstreams, cannot be hashed).
 
     Args:
         keys (KeyBuilder, None): the plan's key builder (shared so common code is walked once).
-        upstream_reason (str): what the node says when ``upstream_key`` is None.
+        upstream_reason (str): what the node says when an upstream key is None.
+        input_keys (tuple): the keys of the node's further inputs (after ``upstream_key``).
     """
     keys = keys or KeyBuilder()
     hashed = {k: v for k, v in params.items() if k not in UNHASHED_SETTINGS}
     key, parts = None, {}
-    if upstream_key is None:
+    upstream_keys = [upstream_key, *input_keys]
+    if any(k is None for k in upstream_keys):
         reason = upstream_reason
     else:
         try:
-            key, parts = keys.parts(identity, hashed, [upstream_key], env_fingerprint, seed)
+            key, parts = keys.parts(identity, hashed, upstream_keys, env_fingerprint, seed)
             reason = ""
         except Unhashable as exc:
             reason = str(exc)
@@ -133,44 +258,96 @@ def make_node(name, label, identity, fn, params, upstream, upstream_key, env_fin
                      unhashable_reason=reason, stage_identity=identity, key_parts=parts, **flags)
 
 
-def compile_plan(blocks, source, eval_metric=None):
+class _Builder:
+    """Turns each block's specs into keyed nodes, appended in topological order."""
+
+    def __init__(self, source):
+        self.source = source
+        self.keys = KeyBuilder()
+        self.env_fp = None if source.env is None or source.key is None else source.env.fingerprint()
+        self.reason = source.unhashable_reason or "an upstream stage is not cached"
+        self.nodes = []
+        self.key_of = {None: source.key}
+
+    def add_group(self, index, base, owner, specs, upstream):
+        """Add one block's specs; return the name of its output node."""
+        what = f"'{base}' ({type(owner).__name__})"
+        if not isinstance(specs, (list, tuple)) or not specs or not all(isinstance(s, NodeSpec) for s in specs):
+            raise ArloTypeError(f"{what}: plan_nodes() must return a non-empty list of NodeSpec, got {specs!r:.100}.")
+        local = {UPSTREAM: upstream}
+        for pos, spec in enumerate(specs):
+            last = pos == len(specs) - 1
+            if spec.name in local or (not spec.name and not last):
+                raise ArloValueError(f"{what}: node spec name {spec.name!r} is empty or repeated; each spec but the "
+                                     "last needs a unique local name.")
+            refs = [spec.upstream, *spec.inputs]
+            unknown = [r for r in refs if r not in local]
+            if unknown:
+                raise ArloValueError(f"{what}: node spec {spec.name!r} reads {unknown}, which is neither UPSTREAM nor "
+                                     f"an earlier spec (earlier: {[k for k in local if k != UPSTREAM]}).")
+            if any(local[r] is None for r in spec.inputs):
+                raise ArloValueError(f"{what}: node spec {spec.name!r} lists the plan's source among its 'inputs'; "
+                                     "read it as 'upstream' instead.")
+            if spec.seed is None:
+                raise ArloValueError(f"{what}: node spec {spec.name!r} has no seed.")
+            name = f"{index}:{base}" if last else f"{index}:{base}/{spec.name}"
+            cls = spec.owner or type(owner)
+            label = spec.label or (f"{type(owner).__name__}({base})" if last else
+                                   f"{type(owner).__name__}({base}/{spec.name})")
+            up = local[spec.upstream]
+            inputs = {r: local[r] for r in spec.inputs}
+            node = make_node(name, label, stage_identity(cls, spec.fn), spec.fn, spec.params, up, self.key_of[up],
+                             self.env_fp, spec.seed, keys=self.keys, upstream_reason=self.reason,
+                             input_keys=tuple(self.key_of[n] for n in inputs.values()),
+                             inject_upstream=spec.inject_upstream, merge_into_upstream=spec.merge_into_upstream,
+                             inputs=inputs, group=base)
+            self.nodes.append(node)
+            self.key_of[name] = node.key
+            local[spec.name] = name
+        return self.nodes[-1].name
+
+
+def compile_plan(blocks, source, eval_metric=None, pipeline_type=None):
     """Compile a chain of blocks (and an optional evaluation) into a :class:`Plan`.
 
     Args:
-        blocks (list[Block]): in pipeline order, already checked.
+        blocks (list[Block]): in pipeline order, already checked; each contributes the nodes of its
+            ``plan_nodes(ctx)`` (one node by default).
         source (Source): the plan's inputs.
-        eval_metric (Metric, None): when given, a final evaluation node evaluates the last block's
-            output with it.
+        eval_metric (Metric, None): when given, its ``plan_nodes(ctx, last_block)`` (one evaluation
+            node by default) evaluate the last block's output.
+        pipeline_type (str, None): 'online' or 'offline', given to every block in its
+            :class:`PlanContext`; None: each block's own ``pipeline_type``.
 
     A node whose upstream is uncacheable is uncacheable too.
-    """
-    nodes, upstream, upstream_key = [], None, source.key
-    keys = KeyBuilder()
-    env_fp = None if source.env is None or source.key is None else source.env.fingerprint()
-    reason = source.unhashable_reason or "an upstream stage is not cached"
-    for i, block in enumerate(blocks):
-        identity = stage_identity(type(block), block.stage_function)
-        node = make_node(f"{i}:{block.obj_name}", f"{type(block).__name__}({block.obj_name})", identity,
-                         block.stage_function, block.stage_params(), upstream, upstream_key, env_fp, block.seeder,
-                         keys=keys, upstream_reason=reason)
-        nodes.append(node)
-        upstream, upstream_key = node.name, node.key
-    if eval_metric is not None:
 
+    Raises:
+        ArloTypeError / ArloValueError: a block's ``plan_nodes`` returns malformed specs.
+    """
+    builder = _Builder(source)
+    upstream = None
+    has_data, has_env = source.train_data is not None, source.env is not None
+    block_outputs = []
+    last_type = pipeline_type
+    for i, block in enumerate(blocks):
+        last_type = pipeline_type or block.pipeline_type
+        ctx = PlanContext(pipeline_type=last_type, has_data=has_data, has_env=has_env, index=i)
+        upstream = builder.add_group(i, block.obj_name, block, block.plan_nodes(ctx), upstream)
+        block_outputs.append(upstream)
+        has_data = has_data or bool(block.generates_data)
+    if eval_metric is not None:
         last = blocks[-1] if blocks else None
-        identity = stage_identity(type(eval_metric), evaluation_stage)
-        params = {"metric": eval_metric, "block": last}
-        node = make_node(f"{len(blocks)}:evaluate", f"{type(eval_metric).__name__}({eval_metric.obj_name})",
-                         identity, evaluation_stage, params, upstream, upstream_key, env_fp, eval_metric.seeder,
-                         keys=keys, upstream_reason=reason, inject_upstream=True, merge_into_upstream=True)
-        nodes.append(node)
-        upstream = node.name
-    return Plan(source=source, nodes=nodes, output=upstream)
+        ctx = PlanContext(pipeline_type=last_type or "offline", has_data=has_data, has_env=has_env,
+                          index=len(blocks))
+        upstream = builder.add_group(len(blocks), "evaluate", eval_metric, eval_metric.plan_nodes(ctx, last),
+                                     upstream)
+    return Plan(source=source, nodes=builder.nodes, output=upstream, block_outputs=block_outputs)
 
 
 def force_stages(plan, names):
-    """Mark the nodes named in ``names`` (node names like ``'1:fqi'`` or block names like ``'fqi'``)
-    and every node downstream of them to run even when the store holds their output.
+    """Mark the nodes named in ``names`` (node names like ``'1:fqi'`` or block names like ``'fqi'``,
+    which mark every node of that block) and every node downstream of them to run even when the
+    store holds their output.
 
     Returns:
         list[str]: the names of the nodes marked.
@@ -182,10 +359,10 @@ def force_stages(plan, names):
     missing = sorted(wanted - {n.name for n in plan.nodes} - {n.block_name for n in plan.nodes})
     if missing:
         raise ArloValueError(f"--recompute: no stage named {missing} in this plan; its stages are "
-                             f"{[n.block_name for n in plan.nodes]}")
+                             f"{list(dict.fromkeys(n.block_name for n in plan.nodes))}")
     forced = set()
     for node in plan.nodes:  # topological order: an upstream is always seen first
-        if node.upstream in forced or {node.name, node.block_name} & wanted:
+        if any(u in forced for u in node.upstreams) or {node.name, node.block_name} & wanted:
             node.force = True
             forced.add(node.name)
     return [n.name for n in plan.nodes if n.name in forced]

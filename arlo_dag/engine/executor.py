@@ -61,7 +61,7 @@ def _inputs(node, upstream_output, source):
     return upstream_output.train_data, upstream_output.env
 
 
-def execute_node(node, upstream, source, store):
+def execute_node(node, upstream, source, store, inputs=None):
     """Run (or load) one node.
 
     Args:
@@ -69,6 +69,8 @@ def execute_node(node, upstream, source, store):
         upstream (tuple, None): ``(BlockOutput, data_holder_key, ...)`` of the upstream node.
         source (Source): the plan's inputs (used when the node has no upstream).
         store (Store, None): the cache; None runs without one.
+        inputs (dict, None): ``{local_name: (BlockOutput, ...)}`` of the node's further inputs
+            (``node.inputs``); the stage gets ``params['inputs'] = {local_name: BlockOutput}``.
 
     Returns:
         tuple: ``(BlockOutput, data_holder_key, StageRecord)``.
@@ -91,6 +93,8 @@ def execute_node(node, upstream, source, store):
     params = dict(node.params)
     if node.inject_upstream:
         params["upstream"] = upstream_output
+    if node.inputs:
+        params["inputs"] = {name: (inputs or {})[name][0] for name in node.inputs}
     output = _call_stage(node, params, data, env)
     if not isinstance(output, BlockOutput):
         raise StageError(f"Stage {node.label} returned {type(output).__name__}, expected a BlockOutput.")
@@ -100,7 +104,8 @@ def execute_node(node, upstream, source, store):
         passthrough = upstream_output is not None and output.train_data is upstream_output.train_data
         if node.force:
             store.delete(node.key)  # replaced only now that the new output exists
-        holder = save_output(store, node.key, output, meta={"stage": node.label, "seconds": seconds},
+        holder = save_output(store, node.key, output, meta={"stage": node.label, "seconds": seconds,
+                                                                "pipeline": getattr(node, "pipeline", "")},
                              data_holder=upstream_holder if passthrough else None)
     output = _merge(node, upstream_output, output)
     status = ("forced" if node.force else "miss") if cacheable else "uncached"
@@ -159,7 +164,8 @@ class SerialExecutor:
             if bar is not None:
                 bar.set_postfix_str(node.label)
             up = results.get(node.upstream)
-            output, holder, record = execute_node(node, up, plan.source, store)
+            ins = {k: results[v] for k, v in node.inputs.items()}
+            output, holder, record = execute_node(node, up, plan.source, store, ins)
             results[node.name] = (output, holder)
             outputs[node.name] = output
             records.append(record)
@@ -187,9 +193,9 @@ def _progress(total, show, unit):
 
 
 
-def _dask_execute(node, upstream, source, store):
+def _dask_execute(node, upstream, source, store, inputs=None):
     use_one_torch_thread()
-    return execute_node(node, upstream, source, store)
+    return execute_node(node, upstream, source, store, inputs)
 
 
 class DaskExecutor:
@@ -271,7 +277,8 @@ class DaskExecutor:
         for node in plan.nodes:
             up = futures.get(node.upstream)
             light = replace(node, key_parts={})  # the key's parts (code trace) stay with the driver
-            futures[node.name] = self.client.submit(_dask_execute, light, up, plan.source, store, pure=False,
+            ins = {k: futures[v] for k, v in node.inputs.items()}
+            futures[node.name] = self.client.submit(_dask_execute, light, up, plan.source, store, ins, pure=False,
                                                     retries=self.retries, key=f"stage-{node.name}-{time.time_ns()}")
         done = self.client.gather([futures[n.name] for n in plan.nodes])
         outputs = {n.name: d[0] for n, d in zip(plan.nodes, done)}

@@ -7,6 +7,7 @@ import numpy as np
 
 from arlo_dag.core.errors import ArloValueError, StageError
 from arlo_dag.core.unit import AbstractUnit
+from arlo_dag.engine.dag import NodeSpec
 from arlo_dag.engine.output import BlockOutput, stage
 
 __all__ = ["Metric", "SomeSpecificMetric", "evaluation_stage"]
@@ -65,6 +66,18 @@ class Metric(AbstractUnit):
     def config(self):
         """The settings that determine this metric's result (part of cache keys)."""
         return {}
+
+    def plan_nodes(self, ctx, block=None):
+        """The nodes that evaluate ``block``'s output (see :mod:`arlo_dag.engine.dag`): by default one
+        :func:`evaluation_stage` node reading that output; the last spec's output is the run's.
+
+        Args:
+            ctx (PlanContext): the run's pipeline type and what reaches the evaluation.
+            block (Block, None): the block whose output is evaluated.
+        """
+        return [NodeSpec(name="", fn=evaluation_stage, params={"metric": self, "block": block}, seed=self.seeder,
+                         owner=type(self), label=f"{type(self).__name__}({self.obj_name})", inject_upstream=True,
+                         merge_into_upstream=True)]
 
     def check_block(self, block):
         """Raise before any learning when ``block`` (the model generation block whose output this metric

@@ -63,11 +63,14 @@ def run_blocks(blocks, train_data=None, env=None, eval_metric=None, store=None, 
     store = resolve_store(store)
     if store is not None:
         store.check_writable()  # a read-only store fails here, before the first stage runs
-        record_plan(store, getattr(owner, "obj_name", None) or "blocks", plan)
+        plan_name = getattr(owner, "obj_name", None) or "blocks"
+        for node in plan.nodes:
+            node.pipeline = plan_name  # recorded in each entry's metadata (``cache ls``)
+        record_plan(store, plan_name, plan)
     result = executor.run(plan, store, logger=logger, progress=progress)
-    for block, node in zip(blocks, plan.nodes):
+    for block, name in zip(blocks, plan.block_outputs):
         block.is_learn_successful = True
-        block.take_output(result.outputs[node.name])
+        block.take_output(result.outputs[name])
     if owner is not None:
         owner.last_run = result
         owner.is_learn_successful = True

@@ -1,0 +1,123 @@
+"""Composite blocks as real nodes (issue 10): the node-expansion protocol of arlo_dag.engine.dag, and the
+blocks that use it (feature engineering with an env-wrap data generation, the rolling time-series metric,
+automatic blocks)."""
+
+import numpy as np
+import pytest
+
+from arlo_dag import BlockOutput, DaskExecutor, DataPreparation, DiscountedReward, Integer, stage
+from arlo_dag.core.errors import ArloValueError
+from arlo_dag.engine.dag import UPSTREAM, NodeSpec, PlanContext, graft_specs
+
+
+def statuses(unit):
+    return [r.status for r in unit.last_run.records]
+
+
+def names(unit):
+    return [r.name for r in unit.last_run.records]
+
+
+# -- the protocol, on a toy composite block -------------------------------------------------------------------
+@stage(version="1")
+def scale_stage(params, data, env, seed):
+    return BlockOutput(obj_name=params["name"], train_data=data.copy_with(rewards=data.get_rewards() * params["k"]),
+                       env=env)
+
+
+@stage(version="1")
+def sum_stage(params, data, env, seed):
+    """Adds the rewards of every input to its upstream's."""
+    rewards = data.get_rewards() + sum(o.train_data.get_rewards() for o in params["inputs"].values())
+    return BlockOutput(obj_name=params["name"], train_data=data.copy_with(rewards=rewards), env=env)
+
+
+class ScaleTwiceAndSum(DataPreparation):
+    """Three nodes: ``double`` and ``triple`` read what enters the block; the output adds them up."""
+
+    is_parametrised = True
+
+    def default_algo_params(self):
+        return {"k": Integer(hp_name="k", current_actual_value=2, range_of_values=[1, 10], obj_name="k")}
+
+    def plan_nodes(self, ctx):
+        k = self.algo_params["k"].current_actual_value
+        return [NodeSpec("double", scale_stage, {"name": "double", "k": k}, seed=self.seeder),
+                NodeSpec("triple", scale_stage, {"name": "triple", "k": 3}, seed=self.seeder),
+                NodeSpec("", sum_stage, {"name": self.obj_name}, seed=self.seeder, upstream="double",
+                         inputs=("triple",))]
+
+
+def _dataset(car_on_hill):
+    from stages import DataGenerationRandomUniformPolicy
+
+    gen = DataGenerationRandomUniformPolicy(eval_metric=DiscountedReward(obj_name="dr", n_episodes=1),
+                                            obj_name="gen", algo_params={"n_samples": Integer(
+                                                hp_name="n_samples", current_actual_value=50, obj_name="ns")})
+    return gen.learn(env=car_on_hill, store=False).train_data
+
+
+def _toy(k=2):
+    block = ScaleTwiceAndSum(eval_metric=DiscountedReward(obj_name="dr", n_episodes=1), obj_name="toy")
+    params = block.get_params()
+    params["k"] = params["k"].with_value(k)
+    block.set_params(params)
+    return block
+
+
+def test_protocol_every_node_runs_is_recorded_and_hits(store, car_on_hill):
+    data = _dataset(car_on_hill)
+    block = _toy()
+    out = block.learn(train_data=data, store=store)
+    np.testing.assert_allclose(out.train_data.get_rewards(), 5 * data.get_rewards())
+    assert names(block) == ["0:toy/double", "0:toy/triple", "0:toy"]
+    assert statuses(block) == ["miss"] * 3
+    again = _toy()
+    again.learn(train_data=data, store=store)
+    assert statuses(again) == ["hit"] * 3
+    changed = _toy(k=4)  # only 'double' and what reads it change
+    out = changed.learn(train_data=data, store=store)
+    assert statuses(changed) == ["miss", "hit", "miss"]
+    np.testing.assert_allclose(out.train_data.get_rewards(), 7 * data.get_rewards())
+
+
+def test_protocol_keys_cover_every_upstream(store, car_on_hill):
+    from arlo_dag.engine.run import plan_blocks
+
+    data = _dataset(car_on_hill)
+    plan = plan_blocks([_toy()], train_data=data)
+    out = plan.node("0:toy")
+    assert out.upstream == "0:toy/double" and out.inputs == {"triple": "0:toy/triple"}
+    assert out.key_parts["upstream"] == [plan.node("0:toy/double").key, plan.node("0:toy/triple").key]
+    assert plan.block_outputs == ["0:toy"]
+    assert [n.block_name for n in plan.nodes] == ["toy"] * 3
+
+
+def test_protocol_on_dask(store, car_on_hill):
+    data = _dataset(car_on_hill)
+    with DaskExecutor(n_workers=1) as ex:
+        block = _toy()
+        out = block.learn(train_data=data, store=store, executor=ex)
+        assert statuses(block) == ["miss"] * 3
+    np.testing.assert_allclose(out.train_data.get_rewards(), 5 * data.get_rewards())
+
+
+def test_protocol_refuses_malformed_specs(car_on_hill):
+    data = _dataset(car_on_hill)
+
+    class Bad(ScaleTwiceAndSum):
+        def plan_nodes(self, ctx):
+            return [NodeSpec("", sum_stage, {"name": "x"}, seed=1, upstream="nowhere")]
+
+    bad = Bad(eval_metric=DiscountedReward(obj_name="dr", n_episodes=1), obj_name="bad")
+    with pytest.raises(ArloValueError, match="nowhere"):
+        bad.learn(train_data=data, store=False)
+
+
+def test_graft_specs_reroots_another_blocks_nodes():
+    specs = [NodeSpec("a", scale_stage, {}, seed=1), NodeSpec("", sum_stage, {}, seed=1, upstream="a",
+                                                                   inputs=(UPSTREAM,))]
+    grafted = graft_specs(specs, "w0", upstream="env")
+    assert [(s.name, s.upstream, s.inputs) for s in grafted] == [("w0/a", "env", ()), ("w0", "w0/a", ("env",))]
+    with pytest.raises(ArloValueError):
+        PlanContext(pipeline_type="sideways")
