@@ -1,6 +1,10 @@
 """The :class:`Logger` of the reference (§3): verbosity 0-4, console and/or file output.
 
 Messages look like ``[18-12-2021, 16:39:48][INFO, OnlinePipeline]: Learning the online RL pipeline...``.
+
+One deliberate difference from the reference: errors are written at every verbosity >= 1 (the
+reference writes them only at >= 3).  Automatic blocks run their tuners at verbosity 1, and an error a
+block means to say loudly must not be silent there; verbosity 0 still writes only exceptions.
 """
 
 import datetime
@@ -9,11 +13,25 @@ import sys
 
 from arlo_dag.core.errors import ArloValueError
 
-__all__ = ["Logger"]
+__all__ = ["Logger", "LEVEL_THRESHOLD", "check_verbosity", "check_log_mode"]
 
-# The minimum verbosity at which each level is written (§3.1).
-_LEVEL_THRESHOLD = {"EXCEPTION": 0, "INFO": 1, "WARNING": 2, "ERROR": 3, "DEBUG": 4}
+# The minimum verbosity at which each level is written (§3.1, except ERROR: 1 here, 3 in the reference).
+LEVEL_THRESHOLD = {"EXCEPTION": 0, "INFO": 1, "ERROR": 1, "WARNING": 2, "DEBUG": 4}
 _MODES = ("console", "file", "both")
+
+
+def check_verbosity(verbosity, owner):
+    """Return ``verbosity`` if it is an int in 0..4, else raise ArloValueError naming ``owner``."""
+    if not isinstance(verbosity, int) or isinstance(verbosity, bool) or not 0 <= verbosity <= 4:
+        raise ArloValueError(f"{owner}: 'verbosity' must be an int in 0..4, got {verbosity!r}.")
+    return verbosity
+
+
+def check_log_mode(mode, owner, what="log_mode"):
+    """Return ``mode`` if it is 'console', 'file' or 'both', else raise ArloValueError naming ``owner``."""
+    if mode not in _MODES:
+        raise ArloValueError(f"{owner}: '{what}' must be one of {_MODES}, got {mode!r}.")
+    return mode
 
 
 class Logger:
@@ -21,8 +39,8 @@ class Logger:
 
     Args:
         name_obj_logging (str): name of the object being logged; it appears in every message.
-        verbosity (int, 3): 0 logs only exceptions, >=1 adds infos, >=2 warnings, >=3 errors,
-            >=4 debug messages.
+        verbosity (int, 3): 0 logs only exceptions, >=1 adds infos and errors, >=2 warnings,
+            >=4 debug messages (3 adds nothing over 2 here: the reference's errors-at-3 moved to 1).
         mode (str, 'console'): 'console', 'file' or 'both'.
         log_path (str, None): folder of the log file (mode 'file' or 'both'); without it no file
             is written.  The file is named ``ARLO_<H_M_S_d_m_Y>.log``.
@@ -33,10 +51,8 @@ class Logger:
 
     def __init__(self, name_obj_logging, verbosity=3, mode="console", log_path=None):
 
-        if not isinstance(verbosity, int) or isinstance(verbosity, bool) or not 0 <= verbosity <= 4:
-            raise ArloValueError(f"Logger of '{name_obj_logging}': 'verbosity' must be an int in 0..4, got {verbosity!r}.")
-        if mode not in _MODES:
-            raise ArloValueError(f"Logger of '{name_obj_logging}': 'mode' must be one of {_MODES}, got {mode!r}.")
+        check_verbosity(verbosity, f"Logger of '{name_obj_logging}'")
+        check_log_mode(mode, f"Logger of '{name_obj_logging}'", what="mode")
         self.name_obj_logging = str(name_obj_logging)
         self.verbosity = verbosity
         self.mode = mode
@@ -61,7 +77,7 @@ class Logger:
             fh.write(self._format(msg, log_level) + "\n")
 
     def _log(self, msg, log_level):
-        if self.verbosity < _LEVEL_THRESHOLD[log_level]:
+        if self.verbosity < LEVEL_THRESHOLD[log_level]:
             return
         if self.mode in ("console", "both"):
             self._to_console(msg, log_level)

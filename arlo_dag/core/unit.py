@@ -1,4 +1,14 @@
-""":class:`AbstractUnit` (§4): name, seeding, logging, parallel settings, save/load with cloudpickle."""
+""":class:`AbstractUnit` (§4): name, seeding, logging, parallel settings, save/load with cloudpickle.
+
+**The unit arguments in one place.**  Every unit takes the same six-argument tail (``seeder``,
+``log_mode``, ``checkpoint_log_path``, ``verbosity``, ``n_jobs``, ``job_type``, defaults in
+:data:`UNIT_DEFAULTS`).  Only :class:`AbstractUnit` (and the reference's base classes whose
+initialiser it documents) spells them out; a subclass that adds no meaning to them takes
+``**unit_args`` and passes them on (``super().__init__(obj_name=obj_name, **unit_args)``), so a
+script passes them by keyword as in ARLO, and a misspelt one is refused by ``AbstractUnit``.  A unit
+that builds another with its own settings passes ``**self.unit_args()``.  :func:`check_unit_args`
+is the one validation of the tail (hyper-parameters, which keep no logger, use it too).
+"""
 
 import datetime
 import os
@@ -7,11 +17,15 @@ import cloudpickle
 import numpy as np
 
 from arlo_dag.core.errors import ArloTypeError, ArloValueError
-from arlo_dag.core.logger import Logger
+from arlo_dag.core.logger import Logger, check_log_mode, check_verbosity
 
-__all__ = ["AbstractUnit", "load"]
+__all__ = ["AbstractUnit", "load", "UNIT_DEFAULTS", "check_unit_args", "check_seed"]
 
 _JOB_TYPES = {"process": ("loky", "processes"), "thread": ("threading", "threads")}
+
+#: The unit arguments every unit takes after ``obj_name``, with the reference's defaults (§4.1).
+UNIT_DEFAULTS = {"seeder": 2, "log_mode": "console", "checkpoint_log_path": None, "verbosity": 3, "n_jobs": 1,
+                 "job_type": "process"}
 
 
 def check_seed(seed, what="seeder"):
@@ -19,6 +33,36 @@ def check_seed(seed, what="seeder"):
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ArloValueError(f"'{what}' must be a non-negative int, got {seed!r}.")
     return int(seed)
+
+
+def check_unit_args(obj_name, seeder=2, log_mode="console", checkpoint_log_path=None, verbosity=3, n_jobs=1,
+                    job_type="process", owner=None):
+    """Validate the unit arguments; return them as a dict (``seeder`` and ``n_jobs`` as plain ints).
+
+    Args:
+        obj_name (str): the unit's name (non-empty).
+        seeder, log_mode, checkpoint_log_path, verbosity, n_jobs, job_type: see :class:`AbstractUnit`.
+        owner (str, None): the class named in messages.
+
+    Raises:
+        ArloTypeError: ``obj_name`` is not a non-empty str, ``checkpoint_log_path`` is not None or a str.
+        ArloValueError: a negative or non-int ``seeder``, ``n_jobs`` < 1, an unknown ``job_type`` or
+            ``log_mode``, a ``verbosity`` outside 0..4; each message names the argument.
+    """
+    if not isinstance(obj_name, str) or not obj_name:
+        raise ArloTypeError(f"{owner or 'AbstractUnit'}: 'obj_name' must be a non-empty str, got {obj_name!r}.")
+    where = f"'{obj_name}'"
+    seeder = check_seed(seeder, f"{obj_name}.seeder")
+    if isinstance(n_jobs, bool) or not isinstance(n_jobs, (int, np.integer)) or n_jobs < 1:
+        raise ArloValueError(f"{where}: 'n_jobs' must be an int >= 1, got {n_jobs!r}.")
+    if job_type not in _JOB_TYPES:
+        raise ArloValueError(f"{where}: 'job_type' must be 'process' or 'thread', got {job_type!r}.")
+    check_log_mode(log_mode, where)
+    check_verbosity(verbosity, where)
+    if checkpoint_log_path is not None and not isinstance(checkpoint_log_path, (str, os.PathLike)):
+        raise ArloTypeError(f"{where}: 'checkpoint_log_path' must be None or a path, got {checkpoint_log_path!r}.")
+    return {"seeder": seeder, "log_mode": log_mode, "checkpoint_log_path": checkpoint_log_path,
+            "verbosity": verbosity, "n_jobs": int(n_jobs), "job_type": job_type}
 
 
 class AbstractUnit:
@@ -34,21 +78,17 @@ class AbstractUnit:
         job_type (str, 'process'): 'process' or 'thread'.
 
     Raises:
-        ArloTypeError / ArloValueError: on a bad argument, naming it.
+        ArloTypeError / ArloValueError: on a bad argument, naming it (see :func:`check_unit_args`).
     """
 
     def __init__(self, obj_name, seeder=2, log_mode="console", checkpoint_log_path=None, verbosity=3,
                  n_jobs=1, job_type="process"):
-        if not isinstance(obj_name, str) or not obj_name:
-            raise ArloTypeError(f"{type(self).__name__}: 'obj_name' must be a non-empty str, got {obj_name!r}.")
+        args = check_unit_args(obj_name, seeder=seeder, log_mode=log_mode, checkpoint_log_path=checkpoint_log_path,
+                               verbosity=verbosity, n_jobs=n_jobs, job_type=job_type, owner=type(self).__name__)
         self.obj_name = obj_name
-        self.seeder = check_seed(seeder, f"{obj_name}.seeder")
+        self.seeder = args["seeder"]
         self.local_prng = np.random.default_rng(self.seeder)
-        if isinstance(n_jobs, bool) or not isinstance(n_jobs, (int, np.integer)) or n_jobs < 1:
-            raise ArloValueError(f"'{obj_name}': 'n_jobs' must be an int >= 1, got {n_jobs!r}.")
-        self.n_jobs = int(n_jobs)
-        if job_type not in _JOB_TYPES:
-            raise ArloValueError(f"'{obj_name}': 'job_type' must be 'process' or 'thread', got {job_type!r}.")
+        self.n_jobs = args["n_jobs"]
         self.job_type = job_type
         self.backend, self.prefer = _JOB_TYPES[job_type]
         self.log_mode = log_mode
@@ -56,6 +96,15 @@ class AbstractUnit:
         self.verbosity = verbosity
         self.logger = Logger(name_obj_logging=obj_name, verbosity=verbosity, mode=log_mode,
                              log_path=checkpoint_log_path)
+
+    def unit_args(self, **overrides):
+        """This unit's six unit arguments as a dict (``overrides`` replace some), for building another
+        unit with the same settings: ``BasePolicy(..., obj_name=..., **self.unit_args())``."""
+        args = {name: getattr(self, name) for name in UNIT_DEFAULTS}
+        unknown = set(overrides) - set(UNIT_DEFAULTS)
+        if unknown:
+            raise ArloTypeError(f"{type(self).__name__}.unit_args(): not unit arguments: {sorted(unknown)}.")
+        return {**args, **overrides}
 
     def set_local_prng(self, new_seeder):
         """Set ``seeder`` to ``new_seeder`` and create a new local PRNG from it."""
