@@ -121,3 +121,43 @@ def test_graft_specs_reroots_another_blocks_nodes():
     assert [(s.name, s.upstream, s.inputs) for s in grafted] == [("w0/a", "env", ()), ("w0", "w0/a", ("env",))]
     with pytest.raises(ArloValueError):
         PlanContext(pipeline_type="sideways")
+
+
+# -- item 5: the pipeline type is passed in, never written from outside ----------------------------------------
+def test_standalone_feature_engineering_identity_learns_on_a_dataset(car_on_hill, store):
+    from stages import FeatureEngineeringIdentity
+
+    data = _dataset(car_on_hill)
+    fe = FeatureEngineeringIdentity(eval_metric=DiscountedReward(obj_name="dr", n_episodes=1), obj_name="fe")
+    assert fe.pipeline_type == "online"  # its default: it works online
+    out = fe.learn(train_data=data, store=store)
+    assert out.train_data is data or out.train_data == data
+    assert fe.is_learn_successful and statuses(fe) == ["miss"]
+    assert fe.pipeline_type == "online"  # the run did not write it
+    assert fe.learn(env=car_on_hill, store=False).env is not None  # and online on an environment
+
+
+def test_pipeline_type_cannot_be_assigned_and_in_pipeline_binds_a_copy():
+    from arlo_dag.core.errors import ArloTypeError
+    from stages import FeatureEngineeringIdentity
+
+    fe = FeatureEngineeringIdentity(eval_metric=DiscountedReward(obj_name="dr", n_episodes=1), obj_name="fe")
+    with pytest.raises(ArloTypeError, match="in_pipeline"):
+        fe.pipeline_type = "offline"
+    bound = fe.in_pipeline("offline")
+    assert bound is not fe and bound.pipeline_type == "offline" and fe.pipeline_type == "online"
+    assert bound.in_pipeline("offline") is bound
+    with pytest.raises(ArloValueError, match="pipeline_type"):
+        fe.in_pipeline("batch")
+
+
+def test_a_pipeline_passes_its_type_to_its_blocks(car_on_hill, store):
+    from arlo_dag import OfflineRLPipeline
+    from stages import FeatureEngineeringIdentity
+
+    data = _dataset(car_on_hill)
+    fe = FeatureEngineeringIdentity(eval_metric=DiscountedReward(obj_name="dr", n_episodes=1), obj_name="fe")
+    pipe = OfflineRLPipeline(list_of_block_objects=[fe], eval_metric=fe.eval_metric, obj_name="p")
+    assert pipe.plan(train_data=data).nodes[0].name == "0:fe"
+    pipe.learn(train_data=data, store=store, progress=False)
+    assert fe.pipeline_type == "online" and fe.is_learn_successful  # the block itself is untouched

@@ -215,7 +215,6 @@ def test_td_error_refuses_generic_regressor(car):
     with pytest.raises(ArloValueError, match="generic_regressor"):
         TDError("td").evaluate(out, train_data=data)
     generic = ModelGeneration(eval_metric=TDError("td"), obj_name="generic", regressor_type="generic_regressor")
-    generic.pipeline_type = "offline"
     with pytest.raises(ArloValueError, match="generic_regressor"):
         generic.learn(train_data=data, store=False)
 
@@ -235,7 +234,6 @@ def test_time_series_rolling_windows_offline():
     ts = TimeSeriesRollingAverageDiscountedReward("ts", n_episodes_train=20, n_evaluations=3, n_episodes_eval=4,
                                                   data_gen_block=gen(200), verbosity=0)
     block = fqi(5, ts)
-    block.pipeline_type = "offline"
     SeriesEnv.starts = []
     value = ts.evaluate(BlockOutput("unused", env=env), block=block, env=env)
     assert ts.windows == [(0, 100, 101, 121), (0, 120, 121, 141), (0, 140, 141, 161)]
@@ -253,7 +251,6 @@ def test_time_series_parallel_windows_match_serial_and_pipeline_passes_block():
     serial = TimeSeriesRollingAverageDiscountedReward("ts", **kw)
     threads = TimeSeriesRollingAverageDiscountedReward("ts", n_jobs=2, job_type="thread", **kw)
     block = fqi(3, serial)
-    block.pipeline_type = "offline"
     a = serial.evaluate(BlockOutput("u", env=env), block=block, env=env)
     b = threads.evaluate(BlockOutput("u", env=env), block=block, env=env)
     assert a == pytest.approx(b)
@@ -267,7 +264,6 @@ def test_time_series_errors(car):
     ts = TimeSeriesRollingAverageDiscountedReward("ts", n_episodes_train=2, n_evaluations=1, n_episodes_eval=1,
                                                   data_gen_block=gen(50), verbosity=0)
     block = fqi(1, ts)
-    block.pipeline_type = "offline"
     with pytest.raises(ArloValueError, match="min_time_step_for_time_series_evaluation"):
         ts.evaluate(BlockOutput("u", env=env), block=block, env=env)
     no_gen = TimeSeriesRollingAverageDiscountedReward("ts", n_episodes_train=2, n_evaluations=1, n_episodes_eval=1)

@@ -6,7 +6,6 @@ import difflib
 from arlo_dag.core.errors import ArloTypeError, ArloValueError, CapabilityError, DataSetError
 from arlo_dag.core.spaces import is_discrete
 from arlo_dag.engine.block import Block
-from arlo_dag.engine.metric import SomeSpecificMetric
 from arlo_dag.engine.output import Capabilities
 from arlo_dag.units.dataset import TabularDataSet
 from arlo_dag.units.environment import env_info
@@ -316,7 +315,7 @@ class ModelGeneration(_BlockKind):
 
     def _evaluation_metric(self):
         metric = self.eval_metric
-        if isinstance(metric, SomeSpecificMetric):
+        if not metric.can_evaluate:
             return None
         if self._standalone_inputs is not None:
             has_data, has_env = self._standalone_inputs

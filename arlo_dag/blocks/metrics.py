@@ -447,7 +447,6 @@ class TimeSeriesRollingAverageDiscountedReward(Metric):
         n_train = self.n_episodes_train + self.n_episodes_eval * idx
         if local.pipeline_type == "offline":
             gen = copy.deepcopy(self.data_gen_block)
-            gen.pipeline_type = "offline"
             gen.pre_learn_check(env=train_env)
             data = gen.learn(env=train_env, store=False).train_data
             res = local.learn(train_data=data, env=train_env, store=False)

@@ -11,7 +11,6 @@ import copy
 from arlo_dag.blocks.kinds import BLOCK_KINDS, DataGeneration, DataPreparation, ModelGeneration, kind_of
 from arlo_dag.core.errors import ArloTypeError, PipelineConsistencyError
 from arlo_dag.engine.block import Block
-from arlo_dag.engine.metric import SomeSpecificMetric
 from arlo_dag.engine.output import Capabilities
 from arlo_dag.engine.run import plan_blocks, run_blocks
 from arlo_dag.units.dataset import BaseDataSet
@@ -42,7 +41,6 @@ class RLPipeline(Block):
         if not isinstance(list_of_block_objects, (list, tuple)):
             raise ArloTypeError(f"Pipeline '{obj_name}': 'list_of_block_objects' must be a list of blocks.")
         self.list_of_block_objects = list(list_of_block_objects)
-        self.pipeline_type = self.pipeline_kind
         self.list_of_block_objects_upon_instantiation = copy.deepcopy(self.list_of_block_objects)
 
     # -- consistency ----------------------------------------------------------------------------------------
@@ -74,10 +72,13 @@ class RLPipeline(Block):
             raise PipelineConsistencyError(f"Pipeline '{name}': block names must be unique, {dup} repeat.")
         return True
 
+    def default_pipeline_type(self):
+        """A pipeline's type is its kind ('online' or 'offline'); it passes it to its blocks when it runs."""
+        return self.pipeline_kind
+
     def pre_learn_check(self, train_data=None, env=None):
+        """The consistency rules (§6); the blocks are checked, as steps of this pipeline's type, in :meth:`learn`."""
         self.consistency_check(train_data=train_data, env=env)
-        for block in self.list_of_block_objects:
-            block.pipeline_type = self.pipeline_type
         return True
 
     # -- params -------------------------------------------------------------------------------------------------
@@ -134,8 +135,7 @@ class RLPipeline(Block):
     # -- learning ------------------------------------------------------------------------------------------------
     def _needs_evaluation(self):
 
-        return isinstance(self.list_of_block_objects[-1], ModelGeneration) and not isinstance(
-            self.eval_metric, SomeSpecificMetric)
+        return isinstance(self.list_of_block_objects[-1], ModelGeneration) and self.eval_metric.can_evaluate
 
     def _checked_evaluation_metric(self, train_data, env):
         """Check the pipeline on these inputs; return the metric its last stage is evaluated with (or None)."""
@@ -145,7 +145,8 @@ class RLPipeline(Block):
     def plan(self, train_data=None, env=None):
         """The checked, compiled :class:`Plan` a :meth:`learn` on these inputs would run (nothing runs)."""
         metric = self._checked_evaluation_metric(train_data, env)
-        return plan_blocks(self.list_of_block_objects, train_data=train_data, env=env, eval_metric=metric, owner=self)
+        return plan_blocks(self.list_of_block_objects, train_data=train_data, env=env, eval_metric=metric, owner=self,
+                           pipeline_type=self.pipeline_type)
 
     def learn(self, train_data=None, env=None, *, store=None, executor=None, progress=True, recompute=()):
         """Learn the pipeline through the cache.
@@ -169,7 +170,8 @@ class RLPipeline(Block):
         """
         metric = self._checked_evaluation_metric(train_data, env)
         result = run_blocks(self.list_of_block_objects, train_data=train_data, env=env, eval_metric=metric,
-                            store=store, executor=executor, progress=progress, owner=self, recompute=recompute)
+                            store=store, executor=executor, progress=progress, owner=self, recompute=recompute,
+                            pipeline_type=self.pipeline_type)
         if metric is not None and result.output.policy_eval is not None:
             metric.eval_mean = result.output.policy_eval["eval_mean"]
             metric.eval_var = result.output.policy_eval["eval_var"]

@@ -7,7 +7,7 @@ from arlo_dag.core.unit import AbstractUnit
 from arlo_dag.engine.dag import NodeSpec
 from arlo_dag.engine.metric import Metric
 from arlo_dag.engine.output import PIPELINE_TYPES, UNHASHED_SETTINGS, Capabilities
-from arlo_dag.engine.run import run_blocks
+from arlo_dag.engine.run import infer_pipeline_type, run_blocks
 from arlo_dag.units.dataset import BaseDataSet
 from arlo_dag.units.environment import EnvSpec, as_env_spec, env_info
 from arlo_dag.units.hyperparameter import HyperParameter
@@ -38,6 +38,7 @@ class Block(AbstractUnit):
     is_parametrised = True
     generates_data = False
     stage_function = None
+    _pipeline_type = None  # set only by in_pipeline(), on the copy it returns
 
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)
@@ -58,7 +59,6 @@ class Block(AbstractUnit):
         if not isinstance(eval_metric, Metric):
             raise ArloTypeError(f"Block '{obj_name}': 'eval_metric' must be a Metric, got {type(eval_metric).__name__}.")
         self.eval_metric = eval_metric
-        self.pipeline_type = "online" if self.capabilities.online else "offline"
         self.is_learn_successful = False
         self.block_eval = None
         self.algo_params = {}
@@ -71,6 +71,51 @@ class Block(AbstractUnit):
     works_on_discrete_action_space = property(lambda self: self.capabilities.discrete_actions)
     works_on_box_observation_space = property(lambda self: self.capabilities.box_observations)
     works_on_discrete_observation_space = property(lambda self: self.capabilities.discrete_observations)
+
+    # -- pipeline type: passed in by the run, never written from outside ------------------------------------
+    @property
+    def pipeline_type(self):
+        """'online' or 'offline': the type this block is checked and planned for.
+
+        The type a run passed in (see :meth:`in_pipeline`), else :meth:`default_pipeline_type`.
+        It cannot be assigned: a pipeline or a run passes its type in, e.g. ``block.in_pipeline('offline')``.
+        """
+        return self._pipeline_type or self.default_pipeline_type()
+
+    @pipeline_type.setter
+    def pipeline_type(self, value):
+        raise ArloTypeError(f"Block '{self.obj_name}': 'pipeline_type' is passed in by the run, not assigned; use "
+                            f"block.in_pipeline({value!r}) for a copy bound to that type.")
+
+    def default_pipeline_type(self):
+        """The type of a block no run has bound: 'online' when it works online, else 'offline'."""
+        return "online" if self.capabilities.online else "offline"
+
+    @property
+    def bound_pipeline_type(self):
+        """The type passed in with :meth:`in_pipeline` (None when none was)."""
+        return self._pipeline_type
+
+    def in_pipeline(self, pipeline_type):
+        """This block as a step of a ``pipeline_type`` run: a shallow copy bound to that type (``self``
+        when already bound to it).  ``self`` is not changed.
+
+        Raises:
+            ArloValueError: ``pipeline_type`` is not 'online' or 'offline'.
+        """
+        if pipeline_type not in PIPELINE_TYPES:
+            raise ArloValueError(f"Block '{self.obj_name}': 'pipeline_type' must be 'online' or 'offline', got "
+                                 f"{pipeline_type!r}.")
+        if self._pipeline_type == pipeline_type:
+            return self
+        bound = copy.copy(self)
+        bound._pipeline_type = pipeline_type
+        return bound
+
+    def infer_pipeline_type(self, train_data=None, env=None):
+        """The type a standalone run on these inputs has: the bound one; else the one type the block
+        works on; else 'offline' when a dataset is given, 'online' otherwise."""
+        return infer_pipeline_type([self], train_data)
 
     # -- metric ---------------------------------------------------------------------------------------------
     def get_metric(self):
@@ -141,9 +186,10 @@ class Block(AbstractUnit):
             CapabilityError: the block does not work on this pipeline type or these spaces.
         """
 
-        if self.pipeline_type not in PIPELINE_TYPES:
-            raise ArloValueError(f"Block '{self.obj_name}': 'pipeline_type' must be 'online' or 'offline', got "
-                                 f"{self.pipeline_type!r}.")
+        if self._pipeline_type is None:  # standalone: the inputs say which type of run this is
+            inferred = self.infer_pipeline_type(train_data, env)
+            if inferred != self.pipeline_type:
+                return self.in_pipeline(inferred).pre_learn_check(train_data=train_data, env=env)
         if train_data is None and env is None:
             raise ArloValueError(f"Block '{self.obj_name}': 'train_data' and 'env' cannot both be None.")
         if train_data is not None and not isinstance(train_data, BaseDataSet):
@@ -166,7 +212,7 @@ class Block(AbstractUnit):
     def __arlo_hash__(self):
         params = {k: v for k, v in self.stage_params().items() if k not in UNHASHED_SETTINGS}
         return {"class": type(self), "stage": self.stage_function, "params": params, "seeder": self.seeder,
-                "metric": self.eval_metric}
+                "metric": self.eval_metric, "pipeline_type": self.pipeline_type}
 
     # -- running --------------------------------------------------------------------------------------------
     def learn(self, train_data=None, env=None, *, store=None, executor=None, progress=False, recompute=()):

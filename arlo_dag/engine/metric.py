@@ -25,12 +25,15 @@ class Metric(AbstractUnit):
     Members:
         requires_dataset (bool), requires_env (bool): what :meth:`evaluate` needs.
         higher_is_better (bool): the direction tuners optimise.
+        can_evaluate (bool, True): False for a placeholder (:class:`SomeSpecificMetric`): blocks and
+            pipelines then fit without an evaluation node.
         eval_mean, eval_var (float, None): the last evaluation.
     """
 
     requires_dataset = False
     requires_env = False
     higher_is_better = True
+    can_evaluate = True
 
     def __init__(self, obj_name, seeder=2, log_mode="console", checkpoint_log_path=None, verbosity=3, n_jobs=1,
                  job_type="process"):
@@ -105,7 +108,10 @@ class Metric(AbstractUnit):
 
 
 class SomeSpecificMetric(Metric):
-    """A placeholder metric for blocks that need none (§24.5); evaluating with it is an error."""
+    """A placeholder metric for blocks that need none (§24.5); evaluating with it is an error
+    (``can_evaluate`` is False: nothing plans an evaluation with it)."""
+
+    can_evaluate = False
 
     def evaluate(self, block_res, block=None, train_data=None, env=None):
         raise ArloValueError(f"'{self.obj_name}' is a SomeSpecificMetric placeholder: it cannot evaluate anything.")

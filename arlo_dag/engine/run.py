@@ -3,16 +3,17 @@ with a store (:func:`run_blocks`, the shared engine behind every ``learn()``).""
 
 import os
 
-from arlo_dag.core.errors import ArloTypeError
+from arlo_dag.core.errors import ArloTypeError, ArloValueError
 from arlo_dag.core.spaces import is_discrete
 from arlo_dag.engine.cache import DEFAULT_CACHE_DIR, Store
 from arlo_dag.engine.dag import Source, compile_plan, force_stages
 from arlo_dag.engine.executor import SerialExecutor
 from arlo_dag.engine.explain import record_plan
+from arlo_dag.engine.output import PIPELINE_TYPES
 from arlo_dag.units.dataset import BaseDataSet
 from arlo_dag.units.environment import as_env_spec, env_info
 
-__all__ = ["resolve_store", "plan_blocks", "run_blocks"]
+__all__ = ["resolve_store", "plan_blocks", "run_blocks", "infer_pipeline_type"]
 
 
 def resolve_store(store):
@@ -24,8 +25,13 @@ def resolve_store(store):
     return store if isinstance(store, Store) else Store(store)
 
 
-def plan_blocks(blocks, train_data=None, env=None, eval_metric=None, owner=None):
+def plan_blocks(blocks, train_data=None, env=None, eval_metric=None, owner=None, pipeline_type=None):
     """Check a chain of blocks on its inputs (before any work) and compile it to a :class:`Plan`.
+
+    Args:
+        pipeline_type (str, None): 'online' or 'offline', passed to every block (each is checked and
+            planned as :meth:`Block.in_pipeline` of it; the blocks themselves are not changed);
+            None: :func:`infer_pipeline_type`.
 
     Raises:
         ArloTypeError, CapabilityError, PipelineConsistencyError, ArloValueError: bad input.
@@ -33,29 +39,51 @@ def plan_blocks(blocks, train_data=None, env=None, eval_metric=None, owner=None)
     env_spec = as_env_spec(env)
     if train_data is not None and not isinstance(train_data, BaseDataSet):
         raise ArloTypeError(f"'train_data' must be a TabularDataSet, got {type(train_data).__name__}.")
-    _check_chain(blocks, train_data, env_spec)
+    if pipeline_type is not None and pipeline_type not in PIPELINE_TYPES:
+        raise ArloValueError(f"'pipeline_type' must be one of {PIPELINE_TYPES}, got {pipeline_type!r}.")
+    pipeline_type = pipeline_type or infer_pipeline_type(blocks, train_data)
+    bound = [b.in_pipeline(pipeline_type) for b in blocks]
+    _check_chain(bound, train_data, env_spec)
     if eval_metric is not None:
-        generates = any(b.generates_data for b in blocks)
+        generates = any(b.generates_data for b in bound)
         eval_metric.check_inputs(has_dataset=train_data is not None or generates, has_env=env_spec is not None,
                                  what=f"run of '{getattr(owner, 'obj_name', '')}'")
-        if blocks and hasattr(eval_metric, "check_block"):
-            eval_metric.check_block(blocks[-1])
-    return compile_plan(blocks, Source.of(train_data, env_spec), eval_metric=eval_metric)
+        if bound and hasattr(eval_metric, "check_block"):
+            eval_metric.check_block(bound[-1])
+    return compile_plan(bound, Source.of(train_data, env_spec), eval_metric=eval_metric, pipeline_type=pipeline_type)
+
+
+def infer_pipeline_type(blocks, train_data=None):
+    """The pipeline type of a run of ``blocks`` that names none.
+
+    The type the blocks were bound to (:meth:`Block.in_pipeline`) when they agree on one; else the
+    one type all of them work on; else 'offline' when a dataset is given and 'online' otherwise
+    (the checks then say which block does not fit).
+    """
+    bound = {b.bound_pipeline_type for b in blocks} - {None}
+    if len(bound) == 1:
+        return bound.pop()
+    works = [t for t in PIPELINE_TYPES if all(getattr(b.capabilities, t) for b in blocks)]
+    if len(works) == 1:
+        return works[0]
+    return "offline" if train_data is not None else "online"
 
 
 def run_blocks(blocks, train_data=None, env=None, eval_metric=None, store=None, executor=None, progress=False,
-               owner=None, recompute=()):
+               owner=None, recompute=(), pipeline_type=None):
     """Check, compile and run a chain of blocks; the shared engine behind every ``learn()``.
 
     Args:
         recompute (list[str], ()): stages (block names) to run again even when stored, with all
             that is downstream of them (the CLI's ``--recompute``).
+        pipeline_type (str, None): the run's type, passed to the blocks (see :func:`plan_blocks`).
 
     Returns:
         RunResult: outputs by node, per-stage records, and the final output (with ``policy_eval``
         when ``eval_metric`` is given).
     """
-    plan = plan_blocks(blocks, train_data=train_data, env=env, eval_metric=eval_metric, owner=owner)
+    plan = plan_blocks(blocks, train_data=train_data, env=env, eval_metric=eval_metric, owner=owner,
+                       pipeline_type=pipeline_type)
     if recompute:
         force_stages(plan, recompute)
     executor = executor or SerialExecutor(progress=progress)

@@ -154,6 +154,14 @@ def _run_tuners(owner, tuners, train_data, env, store, executor, prepare):
     return best, best_eval, best_name
 
 
+def _check_tuned_block(block, train_data, env, pipeline_type):
+    """Check a tuner's block on the problem as a step of a ``pipeline_type`` run (a pipeline checks its own rules)."""
+    if isinstance(block, RLPipeline):
+        block.pre_learn_check(train_data=train_data, env=env)
+    else:
+        block.in_pipeline(pipeline_type).pre_learn_check(train_data=train_data, env=env)
+
+
 class _TunersOwnerMixin:
     """The parts every automatic block (AutoModelGeneration, AutoFeatureEngineering, AutoRLPipeline) shares."""
 
@@ -208,28 +216,20 @@ class _AutoBlockMixin(_TunersOwnerMixin):
             empty BlockOutput when no tuner succeeded (``is_learn_successful`` stays False).
         """
         self.pre_learn_check(train_data=train_data, env=env)
-        self.pipeline_type = "offline" if train_data is not None else "online"
-        return self._auto_learn(train_data, env, store, executor)
+        pipeline_type = "offline" if train_data is not None else "online"
+        return self._auto_learn(train_data, env, store, executor, pipeline_type)
 
-    def _prepare(self, tuner, train_data, env):
-        block = tuner.block_to_opt
-        targets = getattr(block, "list_of_block_objects", None) or [block]
-        for b in targets:
-            b.pipeline_type = self.pipeline_type
-        if hasattr(block, "list_of_block_objects"):
-            block.pipeline_type = self.pipeline_type
-        block.pre_learn_check(train_data=train_data, env=env)
-
-    def _auto_learn(self, train_data, env, store, executor):
+    def _auto_learn(self, train_data, env, store, executor, pipeline_type):
         self.is_learn_successful = False
         tuners = self.tuner_blocks_dict
         if tuners is None:
-            tuners = self._default_tuners(train_data, env)
+            tuners = self._default_tuners(train_data, env, pipeline_type)
         if not tuners:
             self.logger.error(f"'{self.obj_name}': no tuner fits the problem.")
             return BlockOutput(obj_name=self.obj_name)
         best, best_eval, name = _run_tuners(self, tuners, train_data, env, store, executor,
-                                            lambda t: self._prepare(t, train_data, env))
+                                            lambda t: _check_tuned_block(t.block_to_opt, train_data, env,
+                                                                         pipeline_type))
         if best is None:
             self.logger.error(f"'{self.obj_name}': no tuner was tuned successfully.")
             return BlockOutput(obj_name=self.obj_name)
@@ -240,7 +240,7 @@ class _AutoBlockMixin(_TunersOwnerMixin):
         self.logger.info(f"'{self.obj_name}': best is tuner '{name}' ({best_eval:.6g} while tuning).")
         return out
 
-    def _default_tuners(self, train_data, env):
+    def _default_tuners(self, train_data, env, pipeline_type):
         return {}
 
 
@@ -275,9 +275,9 @@ class AutoModelGeneration(_AutoBlockMixin, ModelGeneration):
         self.fully_instantiated = True
         return True
 
-    def _default_tuners(self, train_data, env):
+    def _default_tuners(self, train_data, env, pipeline_type):
         return automatic_model_generation_default(train_data=train_data, env=env,
-                                                  online=self.pipeline_type == "online", seeder=self.seeder,
+                                                  online=pipeline_type == "online", seeder=self.seeder,
                                                   logger=self.logger)
 
     def _relearn(self, best, train_data, env, store):
@@ -336,11 +336,10 @@ def auto_block_stage(params, data, env, seed):
     cls = params["block_auto_class"]
     block = cls(eval_metric=params["block_auto_metric"], obj_name=params["block_obj_name"], seeder=seed,
                 tuner_blocks_dict=copy.deepcopy(params["block_tuner_blocks_dict"]), verbosity=1)
-    block.pipeline_type = "offline" if data is not None else "online"
-
     # serial, given explicitly: a tuner's n_jobs must not start a LocalCluster inside a stage (which may
     # itself run on a Dask worker)
-    out = block._auto_learn(data, env, store=False, executor=SerialExecutor(progress=False))
+    out = block._auto_learn(data, env, store=False, executor=SerialExecutor(progress=False),
+                            pipeline_type="offline" if data is not None else "online")
     if not block.is_learn_successful:
 
         raise StageError(f"{cls.__name__} '{params['block_obj_name']}': no tuner was tuned successfully.")
@@ -379,10 +378,12 @@ class AutoRLPipeline(_TunersOwnerMixin, Block):
         if not isinstance(online_task, bool):
             raise ArloTypeError(f"AutoRLPipeline '{obj_name}': 'online_task' must be a bool, got {online_task!r}.")
         self.online_task = online_task
-        self.pipeline_type = "online" if online_task else "offline"
         self.tuner_blocks_dict = _check_tuner_dict(self, tuner_blocks_dict, allow_none=False)
         self._check_structure()
         self.tuner_blocks_dict_upon_instantiation = copy.deepcopy(self.tuner_blocks_dict)
+
+    def default_pipeline_type(self):
+        return "online" if self.online_task else "offline"
 
     works_on_online_rl = property(lambda self: self.online_task)
     works_on_offline_rl = property(lambda self: not self.online_task)
