@@ -38,7 +38,7 @@ from gymnasium.envs.mujoco import mujoco_env as _gym_mujoco_env
 from arlo_dag import BaseEnvironment, Box, Discrete
 from arlo_dag.core.errors import ArloTypeError, ArloValueError
 from arlo_dag.core.unit import AbstractUnit
-from arlo_dag.units.environment import _generator_state
+from arlo_dag.units.env_recording import generator_state
 
 __all__ = ["BaseMujoco", "BaseHalfCheetah", "BaseAnt", "BaseHopper", "BaseHumanoid", "BaseSwimmer",
            "BaseWalker2d", "MUJOCO_ENVIRONMENTS", "to_mushroom_space"]
@@ -337,7 +337,7 @@ class BaseMujoco(BaseEnvironment):
         env = self.mujoco_env
         return {"members": BaseEnvironment.snapshot_identity(self),
                 "gymnasium": {"class": type(env),
-                              "members": {k: _generator_state(v) for k, v in _gym_members(env).items()}},
+                              "members": {k: generator_state(v) for k, v in _gym_members(env).items()}},
                 "model": _model_digest(env.model), "simulator": self._simulator_state(),
                 "np_random": env.np_random.bit_generator.state,
                 "action_space_rng": env.action_space.np_random.bit_generator.state}

@@ -1,0 +1,110 @@
+"""The base wrappers (§20.2-20.5): :class:`BaseWrapper` delegates to the wrapped environment;
+:class:`BaseObservationWrapper`, :class:`BaseActionWrapper` and :class:`BaseRewardWrapper` change one
+part of a step."""
+
+from abc import abstractmethod
+
+from arlo_dag.core.errors import ArloTypeError
+from arlo_dag.units.env_base import BaseEnvironment
+
+__all__ = ["BaseWrapper", "BaseObservationWrapper", "BaseActionWrapper", "BaseRewardWrapper"]
+
+
+class BaseWrapper(BaseEnvironment):
+    """Base of wrappers (§20.2): delegates everything to ``env``.
+
+    A wrapper travels as a recipe: ``spec.wrapped(MyWrapper, **fitted_state)`` is the spec of
+    ``MyWrapper(env=spec.build(seed), **fitted_state)``; its fitted state (arrays, fitted
+    scikit-learn transformers, ...) is part of the spec, its fingerprint and its pickle.
+
+    Args:
+        env (BaseEnvironment): the environment to wrap.
+        obj_name (str, None): default ``'<env.obj_name>_<WrapperClass>'``.
+        (and the :class:`AbstractUnit` arguments)
+
+    Raises:
+        ArloTypeError: ``env`` is not a BaseEnvironment.
+    """
+
+    def __init__(self, env, obj_name=None, seeder=2, log_mode="console", checkpoint_log_path=None, verbosity=3,
+                 n_jobs=1, job_type="process"):
+        if not isinstance(env, BaseEnvironment):
+            raise ArloTypeError(f"Wrapper '{obj_name or type(self).__name__}': 'env' must be a BaseEnvironment, got "
+                                f"{type(env).__name__}.")
+        if obj_name is None:
+            obj_name = f"{env.obj_name}_{type(self).__name__}"
+        super().__init__(obj_name=obj_name, seeder=seeder, log_mode=log_mode,
+                         checkpoint_log_path=checkpoint_log_path, verbosity=verbosity, n_jobs=n_jobs,
+                         job_type=job_type)
+        self.env = env
+        self.observation_space = env.observation_space
+        self.action_space = env.action_space
+        self.gamma = env.gamma
+        self.horizon = env.horizon
+
+    def unwrapped(self):
+        return self.env.unwrapped()
+
+    def _info_dt(self):
+        return self.env._info_dt()
+
+    def stop(self):
+        return self.env.stop()
+
+    def step(self, action):
+        return self.env.step(action)
+
+    def reset(self, state=None):
+        return self.env.reset(state)
+
+    def render(self, mode="human"):
+        return self.env.render(mode)
+
+    def close(self):
+        return self.env.close()
+
+    def seed(self, seed=None):
+        super().seed(seed)
+        return self.env.seed(seed)
+
+    def set_local_prng(self, new_seeder):
+        super().set_local_prng(new_seeder)
+        self.env.set_local_prng(new_seeder)
+
+
+class BaseObservationWrapper(BaseWrapper):
+    """Wrap observations (§20.3): implement :meth:`observation` and set ``observation_space``."""
+
+    def reset(self, state=None):
+        return self.observation(self.env.reset(state))
+
+    def step(self, action):
+        observation, reward, absorbing, info = self.env.step(action)
+        return self.observation(observation), reward, absorbing, info
+
+    @abstractmethod
+    def observation(self, observation):
+        """Return the transformed observation."""
+
+
+class BaseActionWrapper(BaseWrapper):
+    """Wrap actions (§20.4): implement :meth:`action` and set ``action_space``."""
+
+    def step(self, action):
+        return self.env.step(self.action(action))
+
+    @abstractmethod
+    def action(self, action):
+        """Return the action the wrapped environment receives."""
+
+
+class BaseRewardWrapper(BaseWrapper):
+    """Wrap rewards (§20.5): implement :meth:`reward`."""
+
+    def step(self, action):
+        observation, reward, absorbing, info = self.env.step(action)
+        return observation, self.reward(reward), absorbing, info
+
+    @abstractmethod
+    def reward(self, reward):
+        """Return the transformed reward."""
