@@ -87,9 +87,26 @@ def space_of_problem(problem, rows=()):
                 out[key] = ParamSpec(kind, float(rng[0]), float(rng[1]), bool(desc.get("log", False)))
             else:
                 out[key] = _spec_from_values(key, rows, kind)
-    if not out:  # an old or foreign problem.json: every param column of the table, ranges as observed
-        keys = sorted({k[len(PARAM):] for r in rows for k in r if k.startswith(PARAM)})
-        out = {k: _spec_from_values(k, rows) for k in keys}
+    return _matched_to_table(out, rows)
+
+
+def _matched_to_table(space, rows):
+    """``space`` with its keys renamed to the trial table's ``param:<key>`` columns (a table may name a key
+    ``fqi.x`` where ``problem.json`` says ``x``, or the other way round); a column no key matches gets a
+    spec from the values the trials took."""
+    columns = list(dict.fromkeys(k[len(PARAM):] for r in rows for k in r if k.startswith(PARAM)))
+    if not columns:
+        return space
+    out = {}
+    for key, spec in space.items():
+        if key in columns:
+            out[key] = spec
+            continue
+        near = [c for c in columns if c.endswith("." + key) or key.endswith("." + c)]
+        out[near[0] if len(near) == 1 else key] = spec
+    for column in columns:
+        if column not in out:
+            out[column] = _spec_from_values(column, rows)
     return out
 
 

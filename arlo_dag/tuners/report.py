@@ -1,0 +1,189 @@
+"""A tuning's report: ``report.html`` in its run directory (issue 12), from what the directory holds.
+
+:func:`write_report` reads the run directory back (:func:`~arlo_dag.tuners.results.load_tuning`:
+``trials.*``, ``summary.json``, ``problem.json``, ``best_agent.pkl``) and writes one page with
+
+- a summary (tuner, trials complete / pruned / failed, the best trial, its params and scores);
+- the optimisation history (every trial, the best so far, the best trial);
+- the parameter importances (Optuna's fANOVA, with at least 5 complete trials; else a note);
+- parallel coordinates of the complete trials;
+- the hyper-parameter heatmap (a CatBoost surrogate, the trials and the best one drawn over it;
+  hyper-parameters that never varied left out, with a note);
+- the best trial's learning curve when the best agent is an online block (its ``dict_of_evals``);
+- the held-out re-evaluation of the best configuration with its spread (``n_holdout_seeds``).
+
+Every tuner writes it at the end of ``tune()``; ``write_report(run_dir)`` draws it again for any
+run directory, an old one included.  Plotly comes from one ``plotly.min.js`` in the run directory
+(shared with ``heatmap_hyperparameters.html``) or from a CDN (``plotly_js='cdn'``).
+"""
+
+import html
+import math
+import os
+
+from arlo_dag.core.errors import ArloValueError
+from arlo_dag.tuners.heatmap import complete_rows, heatmap_figure
+from arlo_dag.tuners.learning_curve import find_dict_of_evals, learning_curve_figure
+from arlo_dag.tuners.param_space import PARAM, space_of_problem
+from arlo_dag.tuners.plotly_page import check_plotly_js, figure_div, note_html, write_page
+from arlo_dag.tuners.plots import history_figure, holdout_figure, importance_figure, parallel_figure, per_seed
+from arlo_dag.tuners.results import load_tuning
+
+__all__ = ["REPORT_FILE", "write_report"]
+
+REPORT_FILE = "report.html"
+
+
+def _desc(problem, part, field, default=None):
+    return (((problem.get("parts") or {}).get(part) or {}).get("description") or {}).get(field, default)
+
+
+def _clean(row):
+    """A table row with pandas' NaN for a missing value turned into None."""
+    return {k: (None if isinstance(v, float) and math.isnan(v) and k != "eval_mean" else v) for k, v in row.items()}
+
+
+def _best_row(rows, summary, direction):
+    number = summary.get("best_trial")
+    for r in rows:
+        if number is not None and r.get("trial") == number:
+            return r
+    done = complete_rows(rows)
+    if not done:
+        return None
+    pick = max if direction == "maximize" else min
+    return pick(done, key=lambda r: r["eval_mean"])
+
+
+def _fmt(value):
+    if isinstance(value, float):
+        return f"{value:.6g}"
+    return str(value)
+
+
+def _summary_table(run, rows, best, direction, metric_name):
+    s = run.summary
+    counts = {k: sum(r.get("status") == k for r in rows) for k in ("complete", "pruned")}
+    items = [("tuner", s.get("tuner") or (run.problem.get("parts", {}).get("sampler", {}).get("description") or {})
+              .get("tuner")),
+             ("name", s.get("obj_name") or run.problem.get("obj_name")), ("metric", f"{metric_name} ({direction})"),
+             ("trials", f"{len(rows)}: {counts['complete']} complete, {counts['pruned']} pruned, "
+                        f"{len(rows) - counts['complete'] - counts['pruned']} failed")]
+    if best is not None:
+        params = {k[len(PARAM):]: v for k, v in best.items() if k.startswith(PARAM)}
+        spread = per_seed(best.get("per_seed_evals"))
+        items += [("best trial", best.get("trial")),
+                  ("best score (tuning)", f"{_fmt(best.get('eval_mean'))} ± {_fmt(best.get('eval_std'))} over "
+                                          f"{len(spread) or best.get('n_seeds')} seed(s)"),
+                  ("best params", ", ".join(f"{k}={v!r}" for k, v in params.items()))]
+    holdout = s.get("holdout")
+    if holdout and per_seed(holdout.get("per_seed_evals")):
+        items.append(("held-out score", f"{_fmt(holdout.get('eval_mean'))} ± {_fmt(holdout.get('eval_std'))} on "
+                                        f"{len(per_seed(holdout['per_seed_evals']))} seed(s)"))
+    for key in ("tuning_seconds", "created", "last_resumed", "finished"):
+        if s.get(key) is not None:
+            items.append((key.replace("_", " "), _fmt(s[key])))
+    if not s:
+        items.append(("state", "unfinished (no summary.json yet)"))
+    body = "".join(f"<tr><td>{html.escape(str(k))}</td><td>{html.escape(str(v))}</td></tr>" for k, v in items)
+    return f'<table class="kv">{body}</table>'
+
+
+def _links(run_dir, path):
+    names = [n for n in ("heatmap_hyperparameters.html", "trials.csv", "trials.parquet", "summary.json",
+                         "problem.json", "optuna_journal.log", "best_agent.pkl") if os.path.exists(os.path.join(run_dir, n))]
+    rel = os.path.relpath(run_dir, os.path.dirname(os.path.abspath(path)))
+    links = ", ".join(f'<a href="{html.escape(os.path.join(rel, n))}">{html.escape(n)}</a>' for n in names)
+    return f"<p>files: {links}</p>" if links else ""
+
+
+def _best_learning_curve(run, best):
+    """``(dict_of_evals or None, note)`` of the best configuration: ``summary.json``'s, else the best
+    agent's (``best_agent.pkl``, else the best trial's saved agent)."""
+    stored = run.summary.get("best_learning_curve")
+    if isinstance(stored, dict) and stored:
+        return stored, None
+    if isinstance(stored, list) and stored:
+        return {p["steps"]: p["evals"] for p in stored}, None
+    try:
+        if run.best_agent_path is not None:
+            agent = run.load_best_agent()
+        elif best is not None and int(best["trial"]) in run.agent_paths():
+            agent = run.load_agent(best["trial"])
+        else:
+            return None, "no learning curve: no saved best agent."
+    except Exception as exc:  # an old pickle whose classes moved: the rest of the report still stands
+        return None, f"no learning curve: the best agent could not be loaded ({type(exc).__name__}: {exc})."
+    evals = find_dict_of_evals(agent)
+    if evals is None:
+        return None, "no learning curve: the best agent holds no dict_of_evals (not an online block)."
+    return evals, None
+
+
+def _section(parts, title, build, logger):
+    parts.append(f"<h2>{html.escape(title)}</h2>")
+    try:
+        fig, notes = build()
+    except Exception as exc:  # one plot that fails must not lose the others
+        fig, notes = None, [f"could not be drawn: {type(exc).__name__}: {exc}"]
+        if logger is not None:
+            logger.warning(f"report: {title} could not be drawn: {type(exc).__name__}: {exc}")
+    if fig is not None:
+        parts.append(figure_div(fig, "plot-" + "-".join(title.lower().split())))
+    parts.extend(note_html(n) for n in notes)
+    return fig is not None
+
+
+def write_report(run_dir, path=None, plotly_js="file", heatmap=True, grid_points=20, seed=None, logger=None):
+    """Write the report page of the tuning in ``run_dir`` (see the module).
+
+    Args:
+        run_dir (str): a tuner's run directory.
+        path (str, None): the page (default ``<run_dir>/report.html``).
+        plotly_js (str, 'file'): ``'file'``: load Plotly from ``plotly.min.js`` beside the page (written
+            once, from the installed plotly package; opens offline), or ``'cdn'``: from cdn.plot.ly.
+        heatmap (bool, True): draw the heatmap section (a CatBoost fit).
+        grid_points (int, 20): the heatmap's grid size per axis.
+        seed (int, None): the heatmap's CatBoost seed (default the tuner's ``seeder`` from ``problem.json``).
+        logger (Logger, None): told about a section that could not be drawn.
+
+    Returns:
+        str: the page written.
+
+    Raises:
+        ArloValueError: ``run_dir`` is not a tuner's run directory, or a bad ``plotly_js`` / ``grid_points``.
+    """
+    check_plotly_js(plotly_js)
+    if isinstance(grid_points, bool) or not isinstance(grid_points, int) or grid_points < 2:
+        raise ArloValueError(f"write_report(): 'grid_points' must be an int >= 2, not {grid_points!r}.")
+    run = load_tuning(run_dir)
+    path = os.path.join(run.run_dir, REPORT_FILE) if path is None else os.fspath(path)
+    rows = [_clean(r) for r in run.records()]
+    direction = run.summary.get("direction") or "maximize"
+    metric_name = _desc(run.problem, "metric", "obj_name") or "evaluation"
+    space = space_of_problem(run.problem, rows)
+    best = _best_row(rows, run.summary, direction)
+    best_params = {k[len(PARAM):]: v for k, v in (best or {}).items() if k.startswith(PARAM)}
+    if seed is None:
+        seed = _desc(run.problem, "seeds", "seeder", 0) or 0
+    name = run.summary.get("obj_name") or run.problem.get("obj_name") or os.path.basename(run.run_dir)
+    parts = [f"<h1>Tuning report: {html.escape(str(name))}</h1>", _summary_table(run, rows, best, direction, metric_name),
+             _links(run.run_dir, path)]
+    best_number = None if best is None else best.get("trial")
+    _section(parts, "Optimisation history", lambda: history_figure(rows, direction, metric_name, best_number), logger)
+    _section(parts, "Parameter importances", lambda: importance_figure(rows, space, direction, seed=int(seed)), logger)
+    _section(parts, "Parallel coordinates", lambda: parallel_figure(rows, space, metric_name), logger)
+    if heatmap:
+        _section(parts, "Hyper-parameter heatmap", lambda: heatmap_figure(
+            rows, space, best_params, title=f"predicted {metric_name}", grid_points=grid_points, seed=int(seed)),
+            logger)
+
+    def curve():
+        evals, note = _best_learning_curve(run, best)
+        if evals is None:
+            return None, [note]
+        return learning_curve_figure(evals, title=f"learning curve of the best configuration (trial {best_number})"), []
+
+    _section(parts, "Learning curve of the best trial", curve, logger)
+    _section(parts, "Held-out re-evaluation", lambda: holdout_figure(run.summary.get("holdout"), best), logger)
+    return write_page(path, f"tuning report: {name}", parts, plotly_js=plotly_js)
