@@ -18,7 +18,8 @@ from arlo_dag import Capabilities, Categorical, Integer, Real, stage
 from arlo_dag.core.errors import ArloValueError
 
 from .networks import ActorNetwork, CriticNetwork, TorchPredictor
-from .online_common import AgentBundle, ModelGenerationMushroomOnline, default_loop_params, hp, run_online_stage
+from .online_common import ModelGenerationMushroomOnline, default_loop_params, hp
+from .online_loop import AgentBundle, run_online_training
 
 __all__ = ["ModelGenerationMushroomOnlineAC", "ModelGenerationMushroomOnlinePPO", "ModelGenerationMushroomOnlineSAC",
            "ModelGenerationMushroomOnlineDDPG", "ppo_stage", "sac_stage", "ddpg_stage", "build_ppo", "build_sac",
@@ -139,20 +140,20 @@ def build_ddpg(params, mdp_info, name):
 
 @stage(version="1")
 def ppo_stage(params, data, env, seed):
-    """PPO on ``env`` (see :func:`stages.online_common.run_online_stage`)."""
-    return run_online_stage(params, env, seed, build_ppo)
+    """PPO on ``env`` (see :func:`stages.online_loop.run_online_training`)."""
+    return run_online_training(params, env, seed, build_ppo)
 
 
 @stage(version="1")
 def sac_stage(params, data, env, seed):
-    """SAC on ``env`` (see :func:`stages.online_common.run_online_stage`)."""
-    return run_online_stage(params, env, seed, build_sac)
+    """SAC on ``env`` (see :func:`stages.online_loop.run_online_training`)."""
+    return run_online_training(params, env, seed, build_sac)
 
 
 @stage(version="1")
 def ddpg_stage(params, data, env, seed):
-    """DDPG on ``env`` (see :func:`stages.online_common.run_online_stage`)."""
-    return run_online_stage(params, env, seed, build_ddpg)
+    """DDPG on ``env`` (see :func:`stages.online_loop.run_online_training`)."""
+    return run_online_training(params, env, seed, build_ddpg)
 
 
 class ModelGenerationMushroomOnlineAC(ModelGenerationMushroomOnline):

@@ -1,205 +1,84 @@
-"""Common parts of the online model generation blocks (§14.1): the block base class, the learning
-loop on MushroomRL's ``Core`` with its learning curve (``dict_of_evals``), and its plot.
+"""Common parts of the online model generation blocks (§14.1): the block base class, the evaluation
+node that turns the training's stored policies into the learning curve (``dict_of_evals``), and its
+plot.
 
-The stage of every online block is ``run_online_stage(params, env, seed, builder)`` where
-``builder(params, mdp_info, name)`` returns an :class:`AgentBundle` (the MushroomRL agent and how to
-read its current policy).  The loop:
+An online block contributes two nodes to a plan (:meth:`ModelGenerationMushroomOnline.plan_nodes`):
 
-1. builds a fresh, seeded environment from the ``EnvSpec`` (its ``info`` is the MDP information:
-   no second initialisation step), seeds numpy/torch, sets torch to one thread (restored after);
-2. evaluates the untrained policy with the block's ``eval_metric`` (``dict_of_evals[0]``);
-3. for agents with a replay buffer, fills it with ``initial_replay_size`` steps (counted in the
-   steps) and evaluates again;
-4. runs ``n_epochs`` of ``core.learn(n_steps | n_episodes, n_steps_per_fit | n_episodes_per_fit)``,
-   evaluating after each; the key is the number of environment steps so far.
+- ``<i>:<name>/train`` runs the block's stage (:func:`stages.online_loop.run_online_training`):
+  its params are the hyper-parameters and settings, never the metric; it stores the policy at each
+  point where ARLO evaluates (untrained, after the replay fill, after each epoch);
+- ``<i>:<name>`` (the block's output) runs :func:`online_evaluation_stage`: its params are the
+  block's ``eval_metric``; it evaluates every stored policy and outputs the final policy with
+  ``extras['dict_of_evals']``.
 
-A non-finite weight or evaluation raises :class:`arlo_dag.StageError`.
+So swapping the metric re-runs only the evaluation, and the training is a store hit.
 """
 
 import copy
 import os
-from dataclasses import dataclass, field
 
 import numpy as np
 
-from arlo_dag import BasePolicy, BlockOutput, Capabilities, Categorical, Integer, ModelGeneration, build_env
+from arlo_dag import BlockOutput, Capabilities, Categorical, Integer, ModelGeneration, stage
 from arlo_dag.core.errors import ArloTypeError, ArloValueError, StageError
-from arlo_dag.engine.metric import SomeSpecificMetric
+from arlo_dag.engine.dag import NodeSpec
 
-from .model_generation_offline import seed_global_generators
+from .online_loop import LOOP_KEYS, check_loop_params
 
-__all__ = ["ModelGenerationMushroomOnline", "AgentBundle", "run_online_stage", "plot_dict_of_evals",
-           "loop_params", "check_loop_params"]
-
-LOOP_KEYS = ("n_epochs", "n_steps", "n_steps_per_fit", "n_episodes", "n_episodes_per_fit")
+__all__ = ["ModelGenerationMushroomOnline", "online_evaluation_stage", "plot_dict_of_evals", "scores_policies"]
 
 
-@dataclass
-class AgentBundle:
-    """What a block's builder returns.
+def scores_policies(metric):
+    """True when ``metric`` can score one stored policy (so the block records a learning curve).
 
-    Attributes:
-        agent: the MushroomRL agent.
-        make_policy (callable): ``make_policy()`` -> (policy, approximator) of the agent's current
-            state; the approximator must be picklable (a :class:`~stages.networks.TorchPredictor` or
-            a numpy regressor) and fit :meth:`arlo_dag.BasePolicy.greedy_actions`.
-        initial_replay_size (int): steps of the initial replay fill (0: no replay buffer).
-        weights (callable, None): ``weights()`` -> list of arrays checked for NaN after each epoch.
-        extras (dict): anything else worth recording.
+    A placeholder (``can_evaluate`` False: :class:`~arlo_dag.SomeSpecificMetric`) cannot, nor a
+    metric that relearns the block itself (``requires_block``: the rolling time-series one).
     """
-
-    agent: object
-    make_policy: object
-    initial_replay_size: int = 0
-    weights: object = None
-    extras: dict = field(default_factory=dict)
+    return (metric is not None and getattr(metric, "can_evaluate", True)
+            and not getattr(metric, "requires_block", False))
 
 
-def loop_params(params):
-    """The five loop settings from ``params`` (ints or None)."""
-    out = {}
-    for k in LOOP_KEYS:
-        v = params.get(k)
-        out[k] = None if v is None else int(v)
-    return out
-
-
-def check_loop_params(params, name):
-    """Raise :class:`ArloValueError` unless the loop settings are usable by ``Core.learn``.
-
-    Exactly one of ``n_steps`` / ``n_episodes`` and exactly one of ``n_steps_per_fit`` /
-    ``n_episodes_per_fit`` must be set (>= 1); ``n_epochs`` must be >= 1.
-    """
-    p = loop_params(params)
-    if p["n_epochs"] is None or p["n_epochs"] < 1:
-        raise ArloValueError(f"Block '{name}': 'n_epochs' must be an int >= 1, got {params.get('n_epochs')!r}.")
-    for a, b in (("n_steps", "n_episodes"), ("n_steps_per_fit", "n_episodes_per_fit")):
-        if (p[a] is None) == (p[b] is None):
-            raise ArloValueError(f"Block '{name}': exactly one of '{a}' and '{b}' must be set, got {a}={p[a]!r}, "
-                                 f"{b}={p[b]!r}.")
-        for k in (a, b):
-            if p[k] is not None and p[k] < 1:
-                raise ArloValueError(f"Block '{name}': '{k}' must be >= 1, got {p[k]!r}.")
-    return p
-
-
-class _StepCounter:
-    """Core's ``callback_step``: counts environment steps across ``learn`` calls."""
-
-    def __init__(self):
-        self.steps = 0
-
-    def __call__(self, samples):
-        self.steps += len(samples)
-
-
-def _evaluate(metric, policy, approx, regressor_type, env, name, deterministic):
-    out = BlockOutput(obj_name=f"{name}_epoch_output", env=env, verbosity=0,
-                      policy=BasePolicy(policy=policy, regressor_type=regressor_type, approximator=approx,
-                                        obj_name=f"{name}_policy", verbosity=0))
-    if deterministic:
-        out.make_policy_deterministic()
+def _evaluate(metric, policy, env, name):
+    """The per-episode evaluations of one stored policy (a copy is evaluated: its generators start fresh)."""
+    out = BlockOutput(obj_name=f"{name}_epoch_output", env=env, verbosity=0, policy=copy.deepcopy(policy))
     m = copy.deepcopy(metric)
     try:
         mean = m.evaluate(block_res=out, env=env)
     except StageError as exc:
         raise StageError(f"Block '{name}': the evaluation of the policy is not finite: {exc}") from exc
-    per_episode = list(m.single_episode_evals) if m.single_episode_evals is not None else [mean]
     if mean is None or not np.isfinite(mean):
         raise StageError(f"Block '{name}': the evaluation of the learnt policy is not finite ({mean!r}): learning "
                          "produced NaN or inf.")
-    return per_episode
+    return list(m.single_episode_evals) if m.single_episode_evals is not None else [mean]
 
 
-def _check_weights(bundle, name, when):
-    if bundle.weights is None:
-        return
-    for w in bundle.weights():
-        if not np.all(np.isfinite(np.asarray(w, dtype=float))):
-            raise StageError(f"Block '{name}': learning produced NaN or inf weights ({when}).")
-
-
-def _is_nan_failure(exc):
-    text = str(exc).lower()
-    return any(word in text for word in ("nan", "inf", "invalid values", "must be positive"))
-
-
-def run_online_stage(params, env, seed, builder):
-    """The shared online learning stage (see the module docstring).
+@stage(version="1")
+def online_evaluation_stage(params, data, env, seed):
+    """An online block's evaluation node: ``dict_of_evals`` from the training node's stored policies.
 
     Args:
-        params (dict): hyper-parameter values and block settings (``block_obj_name``,
-            ``block_regressor_type``, ``block_eval_metric``, ``block_deterministic_output_policy``).
-        env (EnvSpec): the environment.
-        seed (int): the stage's seed.
-        builder (callable): ``builder(params, mdp_info, name) -> AgentBundle``.
+        params (dict): ``metric`` (the block's ``eval_metric``), ``block_obj_name`` and ``upstream``
+            (the training node's BlockOutput, injected by the engine).
+        data: unused; env (EnvSpec): the environment the policies are evaluated on; seed: unused
+            (every metric seeds its episodes from its own ``seeder``).
 
     Returns:
-        BlockOutput: ``env`` passed through, ``policy`` (a BasePolicy), ``extras['dict_of_evals']``
-        ({steps: [per-episode evaluations]}) and ``extras['n_steps_total']``.
+        BlockOutput: ``env``, the final ``policy``, ``extras['dict_of_evals']`` (``{steps:
+        [per-episode evaluations]}``, empty when the metric cannot score a policy, see
+        :func:`scores_policies`) and the training's other extras (``n_steps_total``...).
 
     Raises:
-        ArloValueError: bad loop settings (before learning).
-        StageError: learning produced NaN or inf.
+        StageError: an evaluation is NaN or inf.
     """
-    import torch
-    from mushroom_rl.core import Core
-
-    name = params["block_obj_name"]
-    loop = check_loop_params(params, name)
-    regressor_type = params["block_regressor_type"]
-    metric = params.get("block_eval_metric")
-    deterministic = bool(params.get("block_deterministic_output_policy", True))
-    # a metric that relearns the block itself (requires_block: the rolling time-series one) cannot score
-    # one epoch's policy, so such a block records no learning curve
-    evaluate = (metric is not None and not isinstance(metric, SomeSpecificMetric)
-                and not getattr(metric, "requires_block", False))
-    old_threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
-        seed_global_generators(seed)
-        mdp = build_env(env, seed)
-        bundle = builder(params, mdp.info, name)
-        counter = _StepCounter()
-        core = Core(bundle.agent, mdp, callback_step=counter)
-        dict_of_evals = {}
-
-        def record():
-            policy, approx = bundle.make_policy()
-            if evaluate:
-                dict_of_evals[counter.steps] = _evaluate(metric, policy, approx, regressor_type, env, name,
-                                                         deterministic)
-
-        def learn(**kw):
-            try:
-                core.learn(quiet=True, **kw)
-            except (ValueError, RuntimeError, AssertionError) as exc:
-                if _is_nan_failure(exc):
-                    raise StageError(f"Block '{name}': learning failed on non-finite values: {exc}") from exc
-                raise
-
-        record()
-        if bundle.initial_replay_size > 0:
-            learn(n_steps=bundle.initial_replay_size, n_steps_per_fit=bundle.initial_replay_size)
-            _check_weights(bundle, name, "after the initial replay fill")
-            record()
-        run = {k: loop[k] for k in ("n_steps", "n_steps_per_fit", "n_episodes", "n_episodes_per_fit")
-               if loop[k] is not None}
-        for epoch in range(loop["n_epochs"]):
-            learn(**run)
-            _check_weights(bundle, name, f"epoch {epoch}")
-            record()
-        policy, approx = bundle.make_policy()
-        out_policy = BasePolicy(policy=policy, regressor_type=regressor_type, approximator=approx,
-                                obj_name=f"{name}_policy")
-        output = BlockOutput(obj_name=name, env=env, policy=out_policy,
-                             extras={"dict_of_evals": dict_of_evals, "n_steps_total": counter.steps,
-                                     **bundle.extras})
-        if deterministic:
-            output.make_policy_deterministic()
-        return output
-    finally:
-        torch.set_num_threads(old_threads)
+    upstream, metric, name = params["upstream"], params["metric"], params["block_obj_name"]
+    extras = dict(upstream.extras)
+    points = extras.pop("evaluation_points")
+    dict_of_evals = {}
+    if scores_policies(metric):
+        for point in points:
+            dict_of_evals[point.steps] = _evaluate(metric, point.policy, env, name)
+    return BlockOutput(obj_name=name, env=env, policy=upstream.policy,
+                       extras={"dict_of_evals": dict_of_evals, **extras})
 
 
 def plot_dict_of_evals(dict_of_evals, path, title="Learning curve"):
@@ -259,16 +138,18 @@ class ModelGenerationMushroomOnline(ModelGeneration):
     """Base of the online MushroomRL blocks (§14.1).
 
     Args:
-        eval_metric (Metric): ranks the block and evaluates it after each epoch (``dict_of_evals``).
+        eval_metric (Metric): ranks the block and evaluates it at each evaluation point
+            (``dict_of_evals``); it is the evaluation node's param, not the training's.
         obj_name (str); regressor_type (str); seeder (int, 2); algo_params (dict, None: the block's
             defaults); the AbstractUnit arguments;
         deterministic_output_policy (bool, True): make the output policy deterministic (then
             :class:`DiscountedReward` can evaluate it in batch).
 
     Members:
-        dict_of_evals (dict): ``{steps: [per-episode evaluations]}`` of the last :meth:`learn`.
+        dict_of_evals (dict): ``{steps: [per-episode evaluations]}`` of the last run containing the
+            block (its :meth:`learn` or a pipeline's).
         core, algo_object (None): kept for the reference's interface; the agent and core live only
-            inside the stage, so :meth:`save` never stores a replay buffer or a core.
+            inside the training stage, so :meth:`save` never stores a replay buffer or a core.
         model: the MushroomRL algorithm class.
 
     Raises:
@@ -317,8 +198,19 @@ class ModelGenerationMushroomOnline(ModelGeneration):
         return super().set_params(merged)  # the kinds' base merges the other defaults
 
     def stage_settings(self):
-        return {**super().stage_settings(), "block_eval_metric": self.eval_metric,
-                "block_deterministic_output_policy": self.deterministic_output_policy}
+        """The block settings of the training node (the metric is the evaluation node's)."""
+        return {**super().stage_settings(), "block_deterministic_output_policy": self.deterministic_output_policy}
+
+    def plan_nodes(self, ctx):
+        """Two nodes: ``train`` (the block's stage on its params) and the evaluation node (the block's
+        output: :func:`online_evaluation_stage` with the block's ``eval_metric``).
+
+        Args:
+            ctx (PlanContext): unused (an online block always trains on the entering environment).
+        """
+        return [NodeSpec(name="train", fn=self.stage_function, params=self.stage_params(), seed=self.seeder),
+                NodeSpec(name="", fn=online_evaluation_stage, upstream="train", inject_upstream=True,
+                         params={"metric": self.eval_metric, "block_obj_name": self.obj_name}, seed=self.seeder)]
 
     def check_inputs(self, train_data, env):
         super().check_inputs(train_data, env)
@@ -352,14 +244,15 @@ class ModelGenerationMushroomOnline(ModelGeneration):
         self.set_params(params)
         return self
 
-    def learn(self, train_data=None, env=None, *, store=None, executor=None, progress=False):
-        """Learn on ``env`` (see :meth:`arlo_dag.Block.learn`); also sets :attr:`dict_of_evals`."""
-        output = super().learn(train_data=train_data, env=env, store=store, executor=executor, progress=progress)
-        self.dict_of_evals = dict(output.extras.get("dict_of_evals", {}))
-        return output
+    def take_output(self, output):
+        """Keep the learning curve of a run containing this block (its own ``learn()`` or a pipeline's)."""
+        self.dict_of_evals = {}
+        for steps, evals in output.extras.get("dict_of_evals", {}).items():
+            self.update_dict_of_evals(steps, evals)
 
     def update_dict_of_evals(self, current_epoch, single_episodes_eval, env=None):
-        """Record ``single_episodes_eval`` under ``current_epoch`` (steps so far); the stage does this."""
+        """Record ``single_episodes_eval`` under ``current_epoch`` (steps so far); :meth:`take_output`
+        calls it for every point of the evaluation node's ``dict_of_evals``."""
         self.dict_of_evals[int(current_epoch)] = list(single_episodes_eval)
 
     def plot_dict_of_evals(self, path=None, dict_of_evals=None):
@@ -367,8 +260,7 @@ class ModelGenerationMushroomOnline(ModelGeneration):
 
         Args:
             path (str, None): default ``<checkpoint_log_path or cwd>/<obj_name>_dict_of_evals.html``.
-            dict_of_evals (dict, None): default :attr:`dict_of_evals` (in a pipeline, pass
-                ``output.extras['dict_of_evals']``).
+            dict_of_evals (dict, None): default :attr:`dict_of_evals`.
 
         Returns:
             str: the path written.
@@ -380,9 +272,7 @@ class ModelGenerationMushroomOnline(ModelGeneration):
 
     def _save_copy(self):
         new = copy.copy(self)
-        new.core = None
-        new.algo_object = None
-        new.last_run = None
+        new.last_run = None  # the run's outputs (every stored policy) stay in the store
         return new
 
     def analyse(self):

@@ -13,7 +13,8 @@ from arlo_dag import Capabilities, Categorical, Integer, Real, stage
 from arlo_dag.core.errors import ArloValueError
 
 from .networks import DQNNetwork, TorchPredictor
-from .online_common import AgentBundle, ModelGenerationMushroomOnline, default_loop_params, hp, run_online_stage
+from .online_common import ModelGenerationMushroomOnline, default_loop_params, hp
+from .online_loop import AgentBundle, run_online_training
 
 __all__ = ["ModelGenerationMushroomOnlineDQN", "dqn_stage", "build_dqn"]
 
@@ -60,8 +61,8 @@ def build_dqn(params, mdp_info, name):
 
 @stage(version="1")
 def dqn_stage(params, data, env, seed):
-    """DQN on ``env`` (see :func:`stages.online_common.run_online_stage`); ``data`` is unused."""
-    return run_online_stage(params, env, seed, build_dqn)
+    """DQN on ``env`` (see :func:`stages.online_loop.run_online_training`); ``data`` is unused."""
+    return run_online_training(params, env, seed, build_dqn)
 
 
 class ModelGenerationMushroomOnlineDQN(ModelGenerationMushroomOnline):

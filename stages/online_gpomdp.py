@@ -17,7 +17,8 @@ from mushroom_rl.utils.optimizers import AdaptiveOptimizer
 from arlo_dag import Capabilities, Categorical, Real, stage
 from arlo_dag.core.errors import ArloValueError
 
-from .online_common import AgentBundle, ModelGenerationMushroomOnline, default_loop_params, hp, run_online_stage
+from .online_common import ModelGenerationMushroomOnline, default_loop_params, hp
+from .online_loop import AgentBundle, run_online_training
 
 __all__ = ["ModelGenerationMushroomOnlineGPOMDP", "AffineStd", "gpomdp_stage", "build_gpomdp"]
 
@@ -92,8 +93,8 @@ def build_gpomdp(params, mdp_info, name):
 
 @stage(version="1")
 def gpomdp_stage(params, data, env, seed):
-    """GPOMDP on ``env`` (see :func:`stages.online_common.run_online_stage`)."""
-    return run_online_stage(params, env, seed, build_gpomdp)
+    """GPOMDP on ``env`` (see :func:`stages.online_loop.run_online_training`)."""
+    return run_online_training(params, env, seed, build_gpomdp)
 
 
 class ModelGenerationMushroomOnlineGPOMDP(ModelGenerationMushroomOnline):
