@@ -236,3 +236,57 @@ def test_the_browser_check_fails_on_a_script_error_or_a_missing_plotly(optuna_ru
     dom, log = _render(str(lost / "report.html"), tmp_path)
     assert "could not load" in dom and "Plotly is not defined" in " ".join(_page_errors(dom, log))
     assert '<div class="plot-container' not in dom
+
+
+# -- the command line: an online run's learning curve in results.json -------------------------------------------
+_ONLINE_FILE = '''
+from arlo_dag import BlockOutput, Capabilities, OnlineRLPipeline, stage
+from arlo_dag.blocks.kinds import ModelGeneration
+from arlo_dag.engine.metric import Metric
+from pipelines.tune_problems import car_on_hill_env
+
+
+@stage(version="1")
+def _curve(params, data, env, seed):
+    return BlockOutput(obj_name=params["block_obj_name"], env=env,
+                       extras={"score": 2.0, "dict_of_evals": {0: [0.0, 0.5], 10: [1.0, 1.5], 20: [2.0, 2.0]}})
+
+
+class Curve(ModelGeneration):
+    capabilities = Capabilities(online=True, offline=False)
+    stage_function = staticmethod(_curve)
+
+    def default_algo_params(self):
+        return {}
+
+
+class Score(Metric):
+    def config(self):
+        return {}
+
+    def evaluate(self, block_res, block=None, train_data=None, env=None):
+        self.eval_mean = block_res.extras["score"]
+        return self.eval_mean
+
+
+metric = Score(obj_name="score")
+pipeline = OnlineRLPipeline(list_of_block_objects=[Curve(eval_metric=metric, obj_name="curve")], eval_metric=metric,
+                            obj_name="online")
+env = car_on_hill_env()
+'''
+
+
+def test_an_online_run_writes_its_learning_curve_into_results_json(tmp_path):
+    from arlo_dag.app.cli import main
+
+    (tmp_path / "online.py").write_text(_ONLINE_FILE)
+    run_dir = tmp_path / "run"
+    assert main(["run", str(tmp_path / "online.py"), "--run-dir", str(run_dir), "--cache-dir", str(tmp_path / "c"),
+                 "--no-progress"]) == 0
+    (entry,) = json.load(open(run_dir / "results.json"))["runs"]
+    curve = entry["learning_curve"]
+    assert [p["steps"] for p in curve["points"]] == [0, 10, 20]
+    assert [p["mean"] for p in curve["points"]] == [0.25, 1.25, 2.0]
+    page = open(curve["html"]).read()
+    assert os.path.dirname(os.path.abspath(curve["html"])) == str(run_dir)
+    assert f'<script src="{PLOTLY_JS_FILE}"' in page and (run_dir / PLOTLY_JS_FILE).exists()
