@@ -5,14 +5,11 @@ from joblib import Parallel, delayed
 
 from arlo_dag import ArloValueError, BlockOutput, Capabilities, DataGeneration, Integer, TabularDataSet, stage
 from arlo_dag.core.errors import DataSetError
+from arlo_dag.core.seeding import spawn_seeds
 from arlo_dag.core.spaces import is_discrete
 from arlo_dag.units.environment import build_env, env_info
 
 __all__ = ["DataGenerationRandomUniformPolicy", "generate_samples", "observation_row", "random_uniform_policy_stage"]
-
-
-def _job_seeds(seed, n):
-    return [int(s.generate_state(1)[0]) for s in np.random.SeedSequence(seed).spawn(n)]
 
 
 def observation_row(obs, e, obs_dim):
@@ -102,7 +99,7 @@ def random_uniform_policy_stage(params, data, env, seed):
     """
     n_samples, n_jobs = int(params["n_samples"]), max(1, int(params["block_n_jobs"]))
     sizes = [len(c) for c in np.array_split(np.arange(n_samples), n_jobs) if len(c)]
-    seeds = _job_seeds(seed, len(sizes))
+    seeds = spawn_seeds(seed, len(sizes))
     if len(sizes) == 1:
         parts = [generate_samples(env, sizes[0], seeds[0])]
     else:
