@@ -10,6 +10,7 @@ through unchanged, as the reference says.
 """
 
 import copy
+from dataclasses import replace
 
 import numpy as np
 from xgboost import XGBRegressor
@@ -27,6 +28,8 @@ from arlo_dag import (
     stage,
 )
 from arlo_dag.core.errors import ArloTypeError, ArloValueError
+from arlo_dag.engine.dag import NodeSpec, graft_specs
+from arlo_dag.engine.run import run_blocks
 from arlo_dag.units.environment import env_info
 
 from .data_generation import DataGenerationRandomUniformPolicy
@@ -140,13 +143,23 @@ def _obs_dim(space):
     return int(np.prod(space.shape))
 
 
+DATA_GEN_NODE = "data_gen"
+
+
 def fitting_data(params, data, env, seed):
-    """The dataset a block fits on: ``data`` when given, else one drawn from ``env`` by the data gen block."""
+    """The dataset a block fits on: ``data`` when given, else the one its data-generation node drew
+    from ``env`` (``params['inputs']['data_gen']``, see :meth:`FeatureEngineeringFitted.plan_nodes`).
+
+    Raises:
+        ArloValueError: neither is there (the stage was called outside a plan).
+    """
     if data is not None:
         return data
-    gen = params["block_data_gen_for_env_wrap"]
-    out = gen.stage_function(gen.stage_params(), None, env, gen.seeder)
-    return out.train_data
+    drawn = (params.get("inputs") or {}).get(DATA_GEN_NODE)
+    if drawn is None or drawn.train_data is None:
+        raise ArloValueError(f"Block '{params['block_obj_name']}': no dataset entered and no data-generation node "
+                             "drew one from the environment; run the block with learn() or inside a pipeline.")
+    return drawn.train_data
 
 
 def select_states_in_data(data, selected):
@@ -179,7 +192,9 @@ class FeatureEngineeringFitted(FeatureEngineering):
     """Common parts of the feature engineering blocks that fit a transformation (§12.1, the Remark).
 
     It works on a dataset, on an environment, or on both.  With a dataset it fits on that dataset;
-    with only an environment it first draws a dataset with ``data_gen_block_for_env_wrap``.
+    with only an environment, ``data_gen_block_for_env_wrap`` draws one first, as a node of its own
+    (``'<i>:<obj_name>/data_gen'``, see :meth:`plan_nodes`): cached, and reused by every pipeline
+    that draws the same data from the same environment.
 
     Args:
         eval_metric (Metric), obj_name (str), seeder (int, 2), algo_params (dict, None),
@@ -214,8 +229,17 @@ class FeatureEngineeringFitted(FeatureEngineering):
         self.data_gen_block_for_env_wrap = data_gen_block_for_env_wrap
         self.algo_params_upon_instantiation = copy.deepcopy(self.algo_params)
 
-    def stage_settings(self):
-        return {**super().stage_settings(), "block_data_gen_for_env_wrap": self.data_gen_block_for_env_wrap}
+    def plan_nodes(self, ctx):
+        """One node when a dataset reaches the block; else a data-generation node (the
+        ``data_gen_block_for_env_wrap``'s own nodes, on the entering environment) and the feature
+        node, which fits on that node's dataset (``params['inputs']['data_gen']``)."""
+        if ctx.has_data:
+            return super().plan_nodes(ctx)
+        gen = self.data_gen_block_for_env_wrap.in_pipeline("offline")
+        drawn = graft_specs(gen.plan_nodes(ctx.replace(pipeline_type="offline")), DATA_GEN_NODE)
+        drawn = [replace(s, label=s.label or f"{type(gen).__name__}({gen.obj_name})") for s in drawn]
+        return [*drawn, NodeSpec("", self.stage_function, self.stage_params(), seed=self.seeder,
+                                 inputs=(DATA_GEN_NODE,))]
 
     def check_inputs(self, train_data, env):
         # Works on a dataset, on an environment or on both (learn() already refuses both None).
@@ -226,10 +250,8 @@ class FeatureEngineeringFitted(FeatureEngineering):
             self.data_gen_block_for_env_wrap.pre_learn_check(env=env)
 
     def _fit_transform(self, train_data=None, env=None):
-        """Run the stage directly (no cache): ``(new_data, new_env_spec, extras)``."""
-        from arlo_dag import as_env_spec
-
-        out = self.stage_function(self.stage_params(), train_data, as_env_spec(env), self.seeder)
+        """Fit on these inputs through the engine, without a cache: ``(new_data, new_env_spec, extras)``."""
+        out = run_blocks([self], train_data=train_data, env=env, store=False).output
         return out.train_data, out.env, out.extras
 
     def _feature_engineer_data(self, old_data):
@@ -344,16 +366,8 @@ class FeatureEngineeringFSCMI(FeatureEngineeringFitted):
         super().__init__(*args, **kwargs)
 
     def take_output(self, output):
-        """Set :attr:`ordered_features` from the output (after the block's own learn() or a pipeline's)."""
-        self._record_order(output.extras)
-
-    def _fit_transform(self, train_data=None, env=None):
-        new_data, new_env, extras = super()._fit_transform(train_data=train_data, env=env)
-        self._record_order(extras)
-        return new_data, new_env, extras
-
-    def _record_order(self, extras):
-        order = extras.get("selection_order")
+        """Set :attr:`ordered_features` from the output (after any run of the block: its learn(), a pipeline's)."""
+        order = output.extras.get("selection_order")
         self.ordered_features = None if order is None else [int(i) for i in order]
 
     def default_algo_params(self):

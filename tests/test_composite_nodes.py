@@ -161,3 +161,52 @@ def test_a_pipeline_passes_its_type_to_its_blocks(car_on_hill, store):
     assert pipe.plan(train_data=data).nodes[0].name == "0:fe"
     pipe.learn(train_data=data, store=store, progress=False)
     assert fe.pipeline_type == "online" and fe.is_learn_successful  # the block itself is untouched
+
+
+# -- item 1: feature engineering that wraps an environment is a data-generation node + a feature node -----------
+def test_env_wrap_feature_block_has_a_data_generation_node_reused_by_another_pipeline(store):
+    from arlo_dag import OnlineRLPipeline
+    from stages import NystroemObservationWrapper, SelectedStateFeaturesWrapper
+    from tests.test_feature_engineering import RelevantAndNoiseEnv, gen_block, nystroem, small_rfs
+
+    env = RelevantAndNoiseEnv(n_noise=3)
+    first = OnlineRLPipeline(list_of_block_objects=[nystroem("fe", data_gen_block_for_env_wrap=gen_block(
+        150, name="wrap_gen"))], eval_metric=DiscountedReward(obj_name="dr", n_episodes=1), obj_name="one")
+    out = first.learn(env=env, store=store, progress=False)
+    assert names(first) == ["0:fe/data_gen", "0:fe"] and statuses(first) == ["miss", "miss"]
+    assert first.last_run.records[0].label == "DataGenerationRandomUniformPolicy(wrap_gen)"
+    assert out.env.factory is NystroemObservationWrapper
+    drawn = first.last_run.outputs["0:fe/data_gen"].train_data
+    assert len(drawn) == 150
+    # another feature block (another class, another name) drawing the same data: the data-generation node hits
+    second = OnlineRLPipeline(list_of_block_objects=[small_rfs("rfs", data_gen_block_for_env_wrap=gen_block(
+        150, name="wrap_gen"))], eval_metric=DiscountedReward(obj_name="dr", n_episodes=1), obj_name="two")
+    out2 = second.learn(env=env, store=store, progress=False)
+    assert names(second) == ["0:rfs/data_gen", "0:rfs"] and statuses(second) == ["hit", "miss"]
+    assert out2.env.factory is SelectedStateFeaturesWrapper
+    assert second.last_run.outputs["0:rfs/data_gen"].train_data == drawn
+    # a different data generation is a different node
+    third = OnlineRLPipeline(list_of_block_objects=[small_rfs("rfs", data_gen_block_for_env_wrap=gen_block(
+        120, name="wrap_gen"))], eval_metric=DiscountedReward(obj_name="dr", n_episodes=1), obj_name="three")
+    third.learn(env=env, store=store, progress=False)
+    assert statuses(third) == ["miss", "miss"]
+
+
+def test_feature_block_on_a_dataset_has_no_data_generation_node(store):
+    from tests.test_feature_engineering import dataset, nystroem
+
+    block = nystroem("fe")
+    block.learn(train_data=dataset(200), store=store)
+    assert names(block) == ["0:fe"]
+    # the reference's direct methods run through the engine too (the data-generation node included)
+    from tests.test_feature_engineering import RelevantAndNoiseEnv, gen_block
+
+    wrapped = nystroem("fe", data_gen_block_for_env_wrap=gen_block(100))._feature_engineer_env(RelevantAndNoiseEnv())
+    assert wrapped.factory.__name__ == "NystroemObservationWrapper"
+
+
+def test_feature_stage_called_outside_a_plan_says_so(car_on_hill):
+    from stages import nystroem_stage
+
+    with pytest.raises(ArloValueError, match="data-generation node"):
+        nystroem_stage({"block_obj_name": "fe", "n_components": 3}, None, car_on_hill.to_spec(), 0)

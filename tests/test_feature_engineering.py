@@ -295,7 +295,7 @@ def test_online_pipeline_wraps_env_once_and_caches(store):
     assert out.env.factory is NystroemObservationWrapper
     again = pipe()
     out2 = again.learn(env=RelevantAndNoiseEnv(), store=store, progress=False)
-    assert statuses(again) == ["hit"]
+    assert statuses(again) == ["hit", "hit"]  # the data-generation node and the feature node
     assert out2.env == out.env
     assert np.allclose(build_env(out2.env, seed=3).reset(), build_env(out.env, seed=3).reset())
 

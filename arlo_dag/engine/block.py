@@ -175,7 +175,8 @@ class Block(AbstractUnit):
             ctx (PlanContext): the run's pipeline type, whether a dataset / an environment reach the
                 block, its index in the chain.
         """
-        return [NodeSpec(name="", fn=self.stage_function, params=self.stage_params(), seed=self.seeder)]
+        return [NodeSpec(name="", fn=self.stage_function, params=self.stage_params(), seed=self.seeder,
+                         owner=type(self))]
 
     # -- checks ---------------------------------------------------------------------------------------------
     def pre_learn_check(self, train_data=None, env=None):
