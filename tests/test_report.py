@@ -123,6 +123,17 @@ def test_write_report_draws_an_old_run_directory_again(optuna_run, tmp_path):
     assert not (tmp_path / PLOTLY_JS_FILE).exists()
 
 
+def test_an_unfinished_run_gets_a_report_too(optuna_run, tmp_path):
+    half = str(tmp_path / "half")
+    shutil.copytree(optuna_run, half)
+    os.remove(os.path.join(half, "summary.json"))  # killed before the end: no summary, no best agent
+    os.remove(os.path.join(half, "best_agent.pkl"))
+    page = open(write_report(half, heatmap=False), encoding="utf-8").read()
+    assert "unfinished (no summary.json yet)" in page and 'id="plot-optimisation-history"' in page
+    assert "holds no dict_of_evals" in page and "trial agents are saved unlearnt" in page
+    assert "no held-out re-evaluation (n_holdout_seeds=0)" in page
+
+
 def test_report_arguments_are_checked(optuna_run, tmp_path):
     with pytest.raises(ArloValueError, match="plotly_js"):
         write_report(optuna_run, plotly_js="inline")

@@ -107,16 +107,17 @@ def _best_learning_curve(run, best):
         return {p["steps"]: p["evals"] for p in stored}, None
     try:
         if run.best_agent_path is not None:
-            agent = run.load_best_agent()
+            agent, which = run.load_best_agent(), "the best agent (best_agent.pkl)"
         elif best is not None and int(best["trial"]) in run.agent_paths():
             agent = run.load_agent(best["trial"])
+            which = f"trial {best['trial']}'s saved agent (trial agents are saved unlearnt; no best_agent.pkl yet)"
         else:
-            return None, "no learning curve: no saved best agent."
+            return None, "no learning curve: no best_agent.pkl (the tuning has not finished)."
     except Exception as exc:  # an old pickle whose classes moved: the rest of the report still stands
         return None, f"no learning curve: the best agent could not be loaded ({type(exc).__name__}: {exc})."
     evals = find_dict_of_evals(agent)
     if evals is None:
-        return None, "no learning curve: the best agent holds no dict_of_evals (not an online block)."
+        return None, f"no learning curve: {which} holds no dict_of_evals (only a learnt online block has one)."
     return evals, None
 
 
