@@ -174,6 +174,29 @@ def test_few_trials_give_a_note_instead_of_importances():
     assert fig is not None and notes == [] and fig.data[0].y == ("a",)
 
 
+def test_history_and_parallel_coordinates_from_rows():
+    from arlo_dag.tuners.param_space import ParamSpec
+    from arlo_dag.tuners.plots import history_figure, parallel_figure
+
+    rows = [{"trial": 3, "status": "complete", "eval_mean": 1.0, "param:lr": 0.01, "param:net": "small"},
+            {"trial": 0, "status": "complete", "eval_mean": 3.0, "param:lr": 0.1, "param:net": "big"},
+            {"trial": 1, "status": "pruned", "eval_mean": -2.0, "param:lr": 1.0, "param:net": "big"},
+            {"trial": 2, "status": "failed", "eval_mean": float("nan"), "param:lr": 0.5, "param:net": "small"},
+            {"trial": 4, "status": "complete", "eval_mean": 2.0, "param:lr": 0.001, "param:net": "small"}]
+    fig, notes = history_figure(rows, "minimize", "loss", best_trial=3)
+    by_name = {t.name: t for t in fig.data}
+    assert by_name["complete trial"].x == (0, 3, 4)  # in trial order
+    assert by_name["best so far"].y == (3.0, 1.0, 1.0)  # minimised
+    assert by_name["pruned trial (last report)"].x == (1,) and by_name["best trial"].x == (3,)
+    assert notes == ["1 trial(s) pruned.", "1 trial(s) failed: 2 (see the 'error' column of trials.csv)."]
+    space = {"lr": ParamSpec("real", 1e-4, 1.0, log=True), "net": ParamSpec("categorical", choices=("small", "big"))}
+    fig, _ = parallel_figure(rows, space, "loss")
+    dims = fig.data[0].dimensions
+    assert [d.label for d in dims] == ["log10(lr)", "net", "loss"]
+    assert np.allclose(dims[0].values, [-2.0, -1.0, -3.0]) and dims[1].ticktext == ("small", "big")
+    assert dims[1].values == (0, 1, 0)
+
+
 # -- an online run's learning curve -----------------------------------------------------------------------------
 def test_learning_curve_points_and_page(tmp_path):
     evals = {"20": [1.0, 3.0], 0: [0.0], 10: np.array([1.0, 1.0, 4.0])}  # keys as read back from JSON too
