@@ -52,10 +52,8 @@ class _CurveBlock(ModelGeneration):
                 "c": Categorical(hp_name="c", current_actual_value="a", possible_values=["a", "b"], to_mutate=True,
                                  obj_name="c")}
 
-    def learn(self, *args, **kwargs):  # as an online block does (stages/online_common.py)
-        output = super().learn(*args, **kwargs)
+    def take_output(self, output):  # as an online block does (stages/online_common.py)
         self.dict_of_evals = dict(output.extras["dict_of_evals"])
-        return output
 
 
 class _ScoreMetric(Metric):
