@@ -293,13 +293,15 @@ def test_item14_genetic_agents_are_named_by_generation_agent_and_trial(tmp_path)
     assert summary["created"] == problem["created"] and summary["finished"] >= summary["created"]
 
     run = load_tuning(run_dir)
-    assert len(run) == 5 and {"trial", "generation", "agent", "eval_mean", "param:k", "param:c"} <= set(run.trials)
+    # one naming for every tuner: param:<flat name>, '<block obj_name>.<key>' (issue 12)
+    assert len(run) == 5 and {"trial", "generation", "agent", "eval_mean", "param:score_block.k",
+                              "param:score_block.c"} <= set(run.trials)
     assert run.trials["agent_path"].notna().all()
     row = run.trials.iloc[3]
     agent = run.load_agent(int(row["trial"]))
-    assert agent.get_params()["k"].current_actual_value == row["param:k"]
+    assert agent.get_params()["k"].current_actual_value == row["param:score_block.k"]
     assert agent.block_eval == row["eval_mean"]
-    assert run.params[int(row["trial"])]["c"] == row["param:c"]
+    assert run.params[int(row["trial"])]["score_block.c"] == row["param:score_block.c"]
     assert run.summary["best_trial"] == tuner.best_trial["trial"]
     assert run.load_best_agent().get_params()["k"].current_actual_value == best.get_params()["k"].current_actual_value
     assert len(run.agents()) == 5

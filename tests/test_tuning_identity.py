@@ -131,9 +131,9 @@ def test_same_problem_resumes_and_more_trials_go_on(tmp_path, capsys):
     problem = _problem(run)
     assert first.n_trials_run == 2 and problem["fingerprint"] == first.problem_fingerprint
     assert problem["study_name"] == f"tid-{problem['fingerprint'][:12]}"
-    assert {"block", "metric", "input_loader", "inputs", "seeds", "sampler", "param:layers", "param:k"} \
+    assert {"block", "metric", "input_loader", "inputs", "seeds", "sampler", "param:score_block.layers", "param:score_block.k"} \
         <= set(problem["parts"])
-    assert problem["parts"]["param:k"]["description"]["range_of_values"] == [1, 5]
+    assert problem["parts"]["param:score_block.k"]["description"]["range_of_values"] == [1, 5]
     again = _optuna(tmp_path, n_trials=2, verbosity=0, progress=True, output_save_periodicity=7)  # neutral changes
     _tune(again)
     assert again.n_trials_run == 0 and again.problem_fingerprint == first.problem_fingerprint
@@ -232,7 +232,7 @@ def test_shared_storage_url_never_mixes_problems(tmp_path):
     assert len(optuna.load_study(study_name=b.study_name, storage=url).trials) == 2
     assert len(optuna.load_study(study_name=a.study_name, storage=url).trials) == 2
     # the study of the range-[2, 7] problem only holds values of that range
-    assert all(2 <= t.params["k"] <= 7 for t in optuna.load_study(study_name=b.study_name, storage=url).trials)
+    assert all(2 <= t.params["score_block.k"] <= 7 for t in optuna.load_study(study_name=b.study_name, storage=url).trials)
 
 
 def test_unhashable_problem_is_never_resumed_and_says_why(tmp_path, capsys, monkeypatch):
@@ -261,10 +261,10 @@ def test_unhashable_problem_is_never_resumed_and_says_why(tmp_path, capsys, monk
 def _check_best_rebuilt(tuner, best):
     row = tuner.best_trial
     params = best.get_params()
-    assert params["layers"].current_actual_value == LAYERS[row["param_index:layers"]]
-    assert _epsilon(params["policy"].current_actual_value) == [0.5, 0.01][row["param_index:policy"]]
-    assert params["k"].current_actual_value == row["param:k"]
-    assert row["param:layers"] == json.dumps(LAYERS[row["param_index:layers"]])
+    assert params["layers"].current_actual_value == LAYERS[row["param_index:score_block.layers"]]
+    assert _epsilon(params["policy"].current_actual_value) == [0.5, 0.01][row["param_index:score_block.policy"]]
+    assert params["k"].current_actual_value == row["param:score_block.k"]
+    assert row["param:score_block.layers"] == json.dumps(LAYERS[row["param_index:score_block.layers"]])
     # the score of the rebuilt agent is the best trial's score
     expected = sum(params["layers"].current_actual_value) / 100 - 10 * _epsilon(params["policy"].current_actual_value) \
         + 0.01 * params["k"].current_actual_value
@@ -282,16 +282,16 @@ def test_list_and_object_categoricals_rebuild_the_best_agent_exactly(tmp_path, t
     best, best_eval = _tune(tuner)
     row = tuner.best_trial
     # the best is the second of each list: rebuilding from the first match would give the wrong agent
-    assert row["param_index:layers"] == 1 and row["param_index:policy"] == 1
+    assert row["param_index:score_block.layers"] == 1 and row["param_index:score_block.policy"] == 1
     assert best_eval == max(r["eval_mean"] for r in tuner.trial_rows)
     _check_best_rebuilt(tuner, best)
     summary = tuner.summary()
-    assert summary["best_params_index"] == {"layers": 1, "policy": 1}
-    assert summary["best_params"]["layers"] == "[300, 300]"
-    assert summary["best_params"]["policy"].startswith("EpsGreedy#")
+    assert summary["best_params_index"] == {"score_block.layers": 1, "score_block.policy": 1}
+    assert summary["best_params"]["score_block.layers"] == "[300, 300]"
+    assert summary["best_params"]["score_block.policy"].startswith("EpsGreedy#")
     # every row's readable form and index agree
     for r in tuner.trial_rows:
-        assert r["param:layers"] == json.dumps(LAYERS[r["param_index:layers"]])
+        assert r["param:score_block.layers"] == json.dumps(LAYERS[r["param_index:score_block.layers"]])
     # the table round-trips through trials.jsonl: a resumed tuning rebuilds the same best agent
     rows = [dict(r) for r in tuner.trial_rows]
     resumed = make()
@@ -304,17 +304,17 @@ def test_list_and_object_categoricals_rebuild_the_best_agent_exactly(tmp_path, t
 
 def test_a_table_without_index_is_refused_not_guessed(tmp_path):
     tuner = _optuna(tmp_path, n_trials=1)
-    row = {"param:layers": "[300, 300]", "param:policy": "EpsGreedy", "param:k": 2}
+    row = {"param:score_block.layers": "[300, 300]", "param:score_block.policy": "EpsGreedy", "param:score_block.k": 2}
     from arlo_dag import ArloValueError
 
-    with pytest.raises(ArloValueError, match="no valid index 'param_index:layers'"):
+    with pytest.raises(ArloValueError, match="no valid index 'param_index:score_block.layers'"):
         tuner._best_hps_from_row(row)
 
 
 def test_a_run_directory_without_problem_json_is_moved_aside(tmp_path, capsys):
     legacy = tmp_path / "tid"
     legacy.mkdir()
-    (legacy / "trials.jsonl").write_text('{"trial": 0, "status": "complete", "eval_mean": 99.0, "param:k": 1}\n')
+    (legacy / "trials.jsonl").write_text('{"trial": 0, "status": "complete", "eval_mean": 99.0, "param:score_block.k": 1}\n')
     tuner = _optuna(tmp_path, n_trials=2)
     _tune(tuner)
     assert tuner.n_trials_run == 2 and tuner.best_agent_eval < 99.0  # the old row is not taken for this problem
@@ -335,9 +335,9 @@ def test_genetic_resumes_a_cut_table_and_reruns_from_a_row_that_does_not_match(t
     assert [r["eval_mean"] for r in cut.trial_rows] == [r["eval_mean"] for r in rows]
     # a row that the replayed search does not produce (here: another k) is run again, with every later row
     edited = [json.loads(line) for line in table.read_text().splitlines()]
-    edited[1]["param:k"] = 99
+    edited[1]["param:score_block.k"] = 99
     table.write_text("".join(json.dumps(r) + "\n" for r in edited))
     again = _genetic(tmp_path)
     _tune(again)
     assert again.n_trials_run == len(rows) - 1
-    assert [r["param:k"] for r in again.trial_rows] == [r["param:k"] for r in rows]
+    assert [r["param:score_block.k"] for r in again.trial_rows] == [r["param:score_block.k"] for r in rows]

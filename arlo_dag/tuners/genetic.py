@@ -2,8 +2,12 @@
 
 An individual is the flat dict of ``block_to_opt``'s hyper-parameters (a DEAP ``creator`` class with
 a fitness); mutation calls each ``to_mutate`` hyper-parameter's own ``mutate()`` with probability
-``prob_point_mutation``.  Each generation's trials are evaluated through ``toolbox.map``, which
-sends them all to the executor at once and gathers them.  A trial that fails or returns NaN gets
+``prob_point_mutation``.  The search is a :class:`GeneticStrategy` (see :mod:`arlo_dag.tuners.strategy`):
+each ``ask`` hands the driver a whole generation, which it runs longest-first on every worker, an
+agent equal to another (same hyper-parameters) evaluated once; the next generation is bred once every
+agent of this one is told its result.  Every trial is also recorded in an Optuna study (user
+attributes ``generation``, ``agent``, ``arlo_trial``; see :mod:`arlo_dag.tuners.studies`), so
+``optuna-dashboard`` shows the genetic tuner too.  A trial that fails or returns NaN gets
 the worst fitness (-inf when maximising, +inf when minimising) and its offspring start from a fresh
 first mutation of every tunable hyper-parameter.
 
@@ -27,11 +31,12 @@ import math
 import numpy as np
 from deap import base, creator, tools
 
-from arlo_dag.core.errors import ArloValueError
-from arlo_dag.tuners.base import PARAM, Tuner
-from arlo_dag.tuners.trials import TrialResult
+from arlo_dag.core.errors import ArloValueError, HyperParameterError
+from arlo_dag.tuners.base import Tuner
+from arlo_dag.tuners.strategy import Candidate, SearchStrategy
+from arlo_dag.tuners.studies import StudyRecord, open_study
 
-__all__ = ["TunerGenetic", "TUNING_MODES"]
+__all__ = ["TunerGenetic", "GeneticStrategy", "TUNING_MODES"]
 
 TUNING_MODES = ("no_elitism", "best_performant_elitism", "pool_elitism")
 
@@ -53,6 +58,7 @@ class TunerGenetic(Tuner):
         block_to_opt, eval_metric, input_loader, obj_name, output_save_periodicity, n_seeds,
         n_holdout_seeds, run_dir, create_heatmap (alias create_explanatory_heatmap), progress, n_jobs,
         job_type: see :class:`Tuner`.
+        storage (str, 'journal'): where the Optuna study that records the trials lives (see :class:`Tuner`).
         n_agents (int, 10): agents per generation.
         n_generations (int, 100): generations (the first is made of first mutations).
         prob_point_mutation (float, 0.5): probability of mutating each tunable hyper-parameter.
@@ -61,7 +67,7 @@ class TunerGenetic(Tuner):
 
     Members:
         trial_number (int): trials run so far; population (list): the last generation;
-        hall_of_fame (deap.tools.HallOfFame): the best agent so far.
+        hall_of_fame (deap.tools.HallOfFame): the best agent so far; study (optuna.Study): the record.
 
     Raises:
         ArloValueError: counts < 1, a probability outside [0, 1], an unknown mode, a missing
@@ -73,13 +79,13 @@ class TunerGenetic(Tuner):
                  checkpoint_log_path=None, verbosity=3, n_jobs=1, job_type="process", output_save_periodicity=25,
                  n_agents=10, n_generations=100, prob_point_mutation=0.5, tuning_mode="best_performant_elitism",
                  pool_size=None, n_seeds=1, n_holdout_seeds=3, run_dir=None, create_heatmap=None, progress=True,
-                 create_explanatory_heatmap=None):
+                 create_explanatory_heatmap=None, storage="journal"):
         super().__init__(block_to_opt=block_to_opt, eval_metric=eval_metric, input_loader=input_loader,
                          obj_name=obj_name, seeder=seeder, log_mode=log_mode,
                          checkpoint_log_path=checkpoint_log_path, verbosity=verbosity, n_jobs=n_jobs,
                          job_type=job_type, output_save_periodicity=output_save_periodicity, n_seeds=n_seeds,
                          n_holdout_seeds=n_holdout_seeds, run_dir=run_dir, create_heatmap=create_heatmap,
-                         progress=progress, create_explanatory_heatmap=create_explanatory_heatmap)
+                         progress=progress, create_explanatory_heatmap=create_explanatory_heatmap, storage=storage)
         for name, value in (("n_agents", n_agents), ("n_generations", n_generations)):
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
                 raise ArloValueError(f"TunerGenetic '{obj_name}': '{name}' must be an int >= 1, got {value!r}.")
@@ -106,9 +112,12 @@ class TunerGenetic(Tuner):
         self.trial_number = 0
         self.population = None
         self.hall_of_fame = None
+        self.pool = []
         self._individual = creator.ArloAgentMax if eval_metric.higher_is_better else creator.ArloAgentMin
         self.toolbox = base.Toolbox()
-        self.toolbox.register("map", self._map_generation)
+        self.study = None
+        self._study_record = None
+        self._replay = {}
         self.toolbox.register("mutate", self._mutate)
 
     def _sampler_settings(self):
@@ -145,73 +154,53 @@ class TunerGenetic(Tuner):
     def _worst(self):
         return -math.inf if self.eval_metric.higher_is_better else math.inf
 
-    # -- evaluation through the executor ---------------------------------------------------------------------
-    def _map_generation(self, generation, individuals, offset=0):
-        """DEAP's ``map``: every trial of the generation is submitted at once, then gathered in order.
+    # -- the generations, as a generator of batches -------------------------------------------------------
+    def _evaluate(self, generation, individuals, offset=0):
+        """Yield the candidates of ``individuals`` without a fitness (at most once); an agent whose row the
+        table already holds for this generation and configuration takes its result from there.
 
-        The ``agent`` column of a trial is its index in the generation's population (``offset`` +
-        its position among ``individuals``); it names the saved agent
+        The ``agent`` column of a trial is its index in the generation's population (``offset`` + its
+        position among the individuals to evaluate); it names the saved agent
         (``agents/gen_<generation>_agent_<agent>_trial_<trial>.pkl``)."""
-        numbers, results = [], {}
-        for position, ind in enumerate(individuals):
+        todo = [ind for ind in individuals if not ind.fitness.valid]
+        batch = []
+        for position, ind in enumerate(todo):
             number = self.trial_number
             self.trial_number += 1
-            numbers.append(number)
+            ind.trial = number
             hps = {k: hp for k, hp in ind.items() if hp.to_mutate}
             row = self._replayable_row(number, generation, hps)
             if row is not None:
-                results[number] = self._result_of_row(row)
+                self._set_fitness(ind, row["status"] == "complete", row["eval_mean"])
             else:
-                self._launch(number, hps, extra={"generation": generation, "agent": offset + position})
-        for _ in range(len(numbers) - len(results)):
-            number, res = self._collect()
-            results[number] = res
-        fitnesses = []
-        for ind, number in zip(individuals, numbers):
-            res = results[number]
-            ind.trial = number
-            ind.failed = res.status != "complete"
-            fitnesses.append((self._worst() if ind.failed else res.eval_mean,))
-        return fitnesses
+                batch.append(Candidate(number=number, hps=hps, handle=ind,
+                                       extra={"generation": generation, "agent": offset + position}))
+        if batch:
+            yield batch
+        self.hall_of_fame.update(individuals)
+
+    def _set_fitness(self, ind, complete, value):
+        ind.failed = not complete
+        ind.fitness.values = (value if complete else self._worst(),)
 
     # -- resume: replaying the table ------------------------------------------------------------------------
-    def _identity_columns(self, hps):
-        """The columns that identify a trial's configuration: ``param_index:`` of categoricals, ``param:``
-        of numbers."""
-        cols = self._row_params(hps)
-        indexed = {k[len("param_index:"):] for k in cols if k.startswith("param_index:")}
-        return {k: v for k, v in cols.items() if not (k.startswith(PARAM) and k[len(PARAM):] in indexed)}
-
     def _replayable_row(self, number, generation, hps):
         """The table row of trial ``number`` when it holds this generation and configuration, else None
         (a row that does not match drops itself and every later row: the search went another way)."""
         row = self._replay.get(number)
         if row is None:
             return None
-        wanted = self._identity_columns(hps)
-        if row.get("generation") == generation and all(row.get(k) == v for k, v in wanted.items()):
+        if row.get("generation") == generation and self.ledger.row_identity(row) == \
+                self.ledger.identity(hps, row.get("seeds") or []):
             return row
         self.logger.warning(f"TunerGenetic '{self.obj_name}': trial {number} in the table does not match the "
                             "replayed search (the code changed?): it and the trials after it are run again.")
-        drop = {n for n in self._replay if n >= number}
         self._replay = {}
-        self.trial_rows = [r for r in self.trial_rows if r["trial"] not in drop]
-        self._rewrite_rows()
-        self._update_best_from_rows()
+        self.ledger.drop_from(number)
+        self._study_record.restart(self.storage, self.run_dir, self.eval_metric.direction, self.eval_metric.obj_name)
+        self.study = self._study_record.study
+        self._sync_study()
         return None
-
-    def _result_of_row(self, row):
-        import json
-
-        return TrialResult(number=row["trial"], status=row["status"], eval_mean=row["eval_mean"],
-                           eval_std=row.get("eval_std", float("nan")), seeds=json.loads(row.get("seeds") or "[]"),
-                           evals=json.loads(row.get("per_seed_evals") or "[]"), error=row.get("error") or "")
-
-    def _evaluate(self, generation, individuals, offset=0):
-        todo = [ind for ind in individuals if not ind.fitness.valid]
-        for ind, fit in zip(todo, self.toolbox.map(generation, todo, offset)):
-            ind.fitness.values = fit
-        self.hall_of_fame.update(individuals)
 
     def _select(self, population):
         """Tournament of 3 (fewer when the population is smaller)."""
@@ -220,21 +209,44 @@ class TunerGenetic(Tuner):
         return max((population[i] for i in idx), key=lambda ind: ind.fitness)
 
     # -- the search ------------------------------------------------------------------------------------------
-    def _search(self):
+    def _make_strategy(self):
+        import optuna
+
+        optuna.logging.set_verbosity(optuna.logging.WARNING if self.verbosity < 4 else optuna.logging.INFO)
+        self.study = open_study(self.study_name, self.storage, self.run_dir, self.eval_metric.direction,
+                                self.eval_metric.obj_name)
+        self._study_record = StudyRecord(self.study, self.flat_names())
+        self._sync_study()
+        return GeneticStrategy(self)
+
+    def _sync_study(self):
+        """Record in the study the rows of the table it does not hold yet (a resumed or cut table)."""
+        for row in self.ledger.rows:
+            try:
+                hps = self.ledger.hps_of_row(row)
+            except (ArloValueError, HyperParameterError):  # a row the replay will drop (edited, older code)
+                continue
+            self._study_record.record(row, hps)
+
+    def _on_row(self, row, candidate):
+        self._study_record.record(row, candidate.hps)
+
+    def _generations(self):
+        """The genetic algorithm, yielding each generation's candidates (see :class:`GeneticStrategy`)."""
         # the same problem gives the same search: replay what the table already holds
         self.local_prng = np.random.default_rng(self.seeder)
         self.trial_number = 0
-        self._replay = {row["trial"]: row for row in self.trial_rows}
+        self._replay = {row["trial"]: row for row in self.ledger.rows}
         self.hall_of_fame = tools.HallOfFame(1, similar=lambda a, b: a is b)
         base_genome = self._genome()
         population = [self._mutate(self._clone(base_genome), first_mutation=True) for _ in range(self.n_agents)]
-        self._evaluate(0, population)
+        yield from self._evaluate(0, population)
         pool = []
         for gen in range(1, self.n_generations):
             if self.tuning_mode == "pool_elitism":
                 pool = tools.selBest(pool + population, self.pool_size)
                 offspring = [self._mutate(self._clone(p)) for p in pool for _ in range(self.n_agents // self.pool_size)]
-                self._evaluate(gen, offspring)
+                yield from self._evaluate(gen, offspring)
                 population = offspring
                 continue
             best_prev = tools.selBest(population, 1)[0]
@@ -247,9 +259,43 @@ class TunerGenetic(Tuner):
                 keep = [elite]
             while len(offspring) + len(keep) < self.n_agents:
                 offspring.append(self._mutate(self._clone(self._select(population))))
-            self._evaluate(gen, offspring, offset=len(keep))
+            yield from self._evaluate(gen, offspring, offset=len(keep))
             population = keep + offspring
         if self.tuning_mode == "pool_elitism":
             pool = tools.selBest(pool + population, self.pool_size)
         self.population = population
         self.pool = pool
+
+
+class GeneticStrategy(SearchStrategy):
+    """The genetic search as ask/tell (see :mod:`arlo_dag.tuners.strategy`): ``ask`` returns the next
+    generation's agents to evaluate (all at once), or nothing while some of them wait for their result.
+
+    Args:
+        tuner (TunerGenetic): its ``_generations()`` breeds the generations.
+    """
+
+    def __init__(self, tuner):
+        self.tuner = tuner
+        self.expected_trials = tuner._expected_trials()
+        self._generations = tuner._generations()
+        self._outstanding = 0
+        self._done = False
+
+    def is_done(self):
+        return self._done
+
+    def ask(self, n_free):
+        if self._done or self._outstanding:
+            return []
+        try:
+            batch = next(self._generations)
+        except StopIteration:
+            self._done = True
+            return []
+        self._outstanding = len(batch)
+        return batch
+
+    def tell(self, candidate, result):
+        self.tuner._set_fitness(candidate.handle, result.status == "complete", result.eval_mean)
+        self._outstanding -= 1

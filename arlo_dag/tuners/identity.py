@@ -5,7 +5,7 @@ each with its own fingerprint (:func:`arlo_dag.identity.hashing.hash_value`) and
 
 - ``block``: the classes, code versions, settings and seeders of the tuned block (of every block of a
   pipeline), and their metrics;
-- ``param:<key>``: one part per hyper-parameter: its type, value, range or possible values,
+- ``param:<flat name>``: one part per hyper-parameter (``<block obj_name>.<key>``, see :func:`flat_names`): its type, value, range or possible values,
   ``to_mutate``, ``type_of_mutation`` (and ``log``);
 - ``metric``: the tuner's metric (class, seeder, ``config()``);
 - ``input_loader``: its class and settings;
@@ -38,15 +38,23 @@ from arlo_dag.identity.hashing import Unhashable, hash_value
 from arlo_dag.units.environment import as_env_spec
 from arlo_dag.units.hyperparameter import Categorical
 
-__all__ = ["PROBLEM_FILE", "FORMAT", "readable", "readable_choice", "choice_index", "problem_identity",
+__all__ = ["PROBLEM_FILE", "FORMAT", "flat_names", "readable", "readable_choice", "choice_index", "problem_identity",
            "read_problem", "write_problem", "explain_changes", "mask_url"]
 
 PROBLEM_FILE = "problem.json"
-FORMAT = 1
+# 2: the trial table names params by flat name ('<block>.<key>') for every tuner and holds lists as lists
+FORMAT = 2
 
 # AbstractUnit plumbing: how an object logs and runs, not what it computes.
 _PLUMBING = {"logger", "local_prng", "verbosity", "log_mode", "checkpoint_log_path", "n_jobs", "job_type", "backend",
              "prefer", "obj_name"}
+
+
+def flat_names(block, keys):
+    """``{key: flat name}`` of hyper-parameter keys of ``block``: a pipeline's keys (``'<block>.<hp>'``) as they
+    are, a block's as ``'<obj_name>.<key>'``: the one naming of the problem, the trial table and the studies."""
+    is_pipeline = isinstance(getattr(block, "list_of_block_objects", None), list)
+    return {k: k if is_pipeline else f"{block.obj_name}.{k}" for k in keys}
 
 
 def _qualname(value):
@@ -163,8 +171,10 @@ def problem_identity(tuner, train_data, env, sampler_settings, extra_parts=None)
     raw = {}
     block_ident, block_desc = _block_part(tuner.block_to_opt)
     raw["block"] = (block_ident, block_desc)
-    for key, hp in sorted((tuner.block_to_opt.get_params() or {}).items()):
-        raw[f"param:{key}"] = _hp_part(hp)
+    params = tuner.block_to_opt.get_params() or {}
+    flat = flat_names(tuner.block_to_opt, params)
+    for key, hp in sorted(params.items()):
+        raw[f"param:{flat[key]}"] = _hp_part(hp)
     raw["metric"] = (metric, {"class": type(metric).__name__, "obj_name": metric.obj_name, "seeder": metric.seeder,
                               "config": readable(metric.config())})
     settings = _loader_settings(loader)
@@ -236,6 +246,9 @@ def explain_changes(old, new):
     if old is None:
         return ["the run directory has no readable problem.json (it was made by an earlier version, or damaged)"]
     reasons = []
+    if old.get("format") != new.get("format"):
+        reasons.append(f"the run directory was made by an earlier version of the tuners (format {old.get('format')}, "
+                       f"now {new.get('format')})")
     if old.get("unhashable"):
         reasons.append("the previous problem could not be fingerprinted (" + "; ".join(
             f"{k}: {v}" for k, v in old["unhashable"].items()) + "), so it is never resumed")

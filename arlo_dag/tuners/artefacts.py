@@ -1,0 +1,128 @@
+"""What a tuning leaves behind besides its table: saved agents, ``summary.json``, the plots, the progress bar.
+
+- agents: ``agents/trial_00017.pkl`` (Optuna) or ``agents/gen_003_agent_02_trial_00017.pkl`` (genetic),
+  every ``output_save_periodicity`` trials and at every new best (saved before the row naming them is
+  written, so a row never names a missing file); ``best_agent.pkl`` at the end, learnt;
+- ``summary.json``: the best trial, its params, the held-out re-evaluation, dates;
+- :func:`draw_plots`: the one place where the end-of-tuning plots are drawn (the heatmap, and the
+  run's report);
+- :class:`TuningProgress`: the trial bar (tqdm), shown only with ``progress`` True and ``verbosity`` > 0.
+"""
+
+import json
+import os
+
+import cloudpickle
+import numpy as np
+
+from arlo_dag.core.errors import ArloTypeError, ArloValueError
+from arlo_dag.tuners.report import write_report
+
+__all__ = ["AGENTS_DIR", "heatmap_flag", "save_pickle", "agent_file_name", "write_summary", "draw_plots", "TuningProgress"]
+
+AGENTS_DIR = "agents"
+
+
+def save_pickle(run_dir, name, obj):
+    """cloudpickle ``obj`` to ``run_dir/name`` atomically; return the path."""
+    path = os.path.join(run_dir, name)
+    tmp = path + ".tmp"
+    with open(tmp, "wb") as fh:
+        cloudpickle.dump(obj, fh)
+    os.replace(tmp, path)
+    return path
+
+
+def agent_file_name(number, extra):
+    """The path (under the run directory) of trial ``number``'s saved agent: ``agents/trial_00017.pkl``, or
+    ``agents/gen_003_agent_02_trial_00017.pkl`` for a trial with a generation and an agent index."""
+    if extra.get("generation") is not None and extra.get("agent") is not None:
+        name = f"gen_{int(extra['generation']):03d}_agent_{int(extra['agent']):02d}_trial_{number:05d}.pkl"
+    else:
+        name = f"trial_{number:05d}.pkl"
+    return f"{AGENTS_DIR}/{name}"
+
+
+def write_summary(run_dir, summary):
+    """Write ``summary.json`` atomically."""
+    path = os.path.join(run_dir, "summary.json")
+    with open(path + ".tmp", "w", encoding="utf-8") as fh:
+        json.dump(summary, fh, indent=2, default=str)
+    os.replace(path + ".tmp", path)
+
+
+def draw_plots(tuner):
+    """Draw the end-of-tuning plots of ``tuner`` in its run directory; never raises (they are extras).
+
+    Returns:
+        dict: ``{name: path}`` of the files written (``'heatmap'``).
+    """
+    files = {}
+    if tuner.create_heatmap:
+        try:
+            path = tuner.create_explanatory_heatmap_hyperparameters()
+            if path is not None:
+                files["heatmap"] = path
+        except Exception as exc:  # never lose the tuning for a plot
+            tuner.logger.warning(f"the heatmap could not be drawn: {type(exc).__name__}: {exc}")
+    try:  # the run's report (arlo_dag.tuners.report), from what the run directory now holds
+        files["report"] = write_report(tuner.run_dir, plotly_js=tuner.plotly_js,
+                                       heatmap=tuner.create_heatmap, seed=tuner.seeder, logger=tuner.logger)
+    except Exception as exc:  # never lose the tuning for a plot
+        tuner.logger.warning(f"the report could not be written: {type(exc).__name__}: {exc}")
+    return files
+
+
+def heatmap_flag(obj_name, create_heatmap, create_explanatory_heatmap):
+    """``create_heatmap`` or its ARLO alias ``create_explanatory_heatmap`` (default True).
+
+    Raises:
+        ArloValueError: both given, with different values.
+    """
+    given = {name: value for name, value in (("create_heatmap", create_heatmap),
+                                             ("create_explanatory_heatmap", create_explanatory_heatmap))
+             if value is not None}
+    for name, value in given.items():
+        if not isinstance(value, (bool, np.bool_)):
+            raise ArloTypeError(f"Tuner '{obj_name}': '{name}' must be a bool, got {value!r}.")
+    if len(set(bool(v) for v in given.values())) > 1:
+        raise ArloValueError(f"Tuner '{obj_name}': 'create_heatmap' ({create_heatmap!r}) and its ARLO alias "
+                             f"'create_explanatory_heatmap' ({create_explanatory_heatmap!r}) disagree; give one.")
+    return bool(next(iter(given.values()))) if given else True
+
+
+class TuningProgress:
+    """The trials bar of a tuning, started before the first trial so that its first rate is a real one.
+
+    Args:
+        enabled (bool): False shows nothing (``progress`` False or ``verbosity`` 0).
+        total (int, None): the trials the search will reach; initial (int): trials already in the table.
+        desc (str): the bar's label.
+    """
+
+    def __init__(self, enabled, total, initial, desc):
+        self.enabled = bool(enabled)
+        self.bar = None
+        if self.enabled:
+            from tqdm.auto import tqdm
+
+            initial = min(initial, total) if total is not None else initial
+            self.bar = tqdm(total=total, initial=initial, unit="trial", desc=desc, dynamic_ncols=True)
+
+    def tick(self, best=None, last=None):
+        """One more trial; ``best`` / ``last`` evaluations go to the bar's postfix."""
+        if self.bar is None:
+            return
+        self.bar.update(1)
+        post = {}
+        if best is not None:
+            post["best"] = f"{best:.4g}"
+        if last is not None:
+            post["last"] = f"{last:.4g}"
+        if post:
+            self.bar.set_postfix(post)
+
+    def close(self):
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None

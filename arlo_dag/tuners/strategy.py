@@ -1,0 +1,112 @@
+"""The search-strategy protocol of the tuners, and the cost estimate that orders a batch.
+
+A tuner is three jobs: a **search strategy** (which configurations to try: Optuna's samplers, a DEAP
+genetic algorithm), a **trial ledger** (:mod:`arlo_dag.tuners.ledger`) and **artefacts**
+(:mod:`arlo_dag.tuners.artefacts`); the driver (:mod:`arlo_dag.tuners.driver`) runs the trials in between.
+A strategy implements three methods::
+
+    ask(n_free) -> list[Candidate]   # configurations to evaluate now; [] while it waits for results
+    tell(candidate, result)          # the TrialResult of a candidate it asked for
+    is_done() -> bool                # True once it will ask for nothing more
+
+- ``ask`` may return fewer than ``n_free`` candidates (Optuna: at most ``n_free``, one per free worker)
+  or more (the genetic tuner: a whole generation at once; the driver queues them longest-first and
+  keeps every worker busy);
+- every candidate is told exactly once; a candidate whose configuration and seeds equal another one's
+  is evaluated once and both are told the same result (the second one's row has ``duplicate_of``);
+- ``is_done`` True stops the asking; trials in flight still finish and are told.
+
+To add a strategy: subclass :class:`SearchStrategy`, and give a :class:`~arlo_dag.tuners.base.Tuner`
+subclass a ``_make_strategy()`` that returns it (see ``TunerOptuna`` and ``TunerGenetic``).
+"""
+
+import math
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from arlo_dag.units.hyperparameter import Integer, Numerical
+
+__all__ = ["Candidate", "SearchStrategy", "estimate_costs"]
+
+
+@dataclass
+class Candidate:
+    """A configuration to evaluate.
+
+    Attributes:
+        number (int): its trial number (the table's ``trial``).
+        hps (dict): ``{key: HyperParameter}`` of the tuned hyper-parameters.
+        extra (dict): more columns of its row (genetic: ``generation``, ``agent``).
+        handle (object): the strategy's own object for it (an Optuna trial, a DEAP individual).
+    """
+
+    number: int
+    hps: dict
+    extra: dict = field(default_factory=dict)
+    handle: object = None
+
+
+class SearchStrategy(ABC):
+    """The protocol above.  ``expected_trials`` (int or None): the table's length when the search ends
+    (the progress bar's total)."""
+
+    expected_trials = None
+
+    @abstractmethod
+    def ask(self, n_free):
+        """Candidates to evaluate now (a list, possibly empty)."""
+
+    @abstractmethod
+    def tell(self, candidate, result):
+        """The :class:`~arlo_dag.tuners.trials.TrialResult` of ``candidate``."""
+
+    @abstractmethod
+    def is_done(self):
+        """True once no candidate will be asked any more."""
+
+
+def _features(hps):
+    """``{key: log(1 + |value|)}`` of the numeric hyper-parameters."""
+    return {k: math.log1p(abs(float(hp.current_actual_value))) for k, hp in hps.items()
+            if isinstance(hp, Numerical) and hp.current_actual_value is not None}
+
+
+def _budget(hps):
+    """The product of the Integer hyper-parameters >= 1 (counts: estimators, iterations, epochs)."""
+    out = 1.0
+    for hp in hps.values():
+        if isinstance(hp, Integer) and hp.current_actual_value is not None and hp.current_actual_value >= 1:
+            out *= float(hp.current_actual_value)
+    return out
+
+
+def estimate_costs(candidates, history):
+    """A relative cost of each candidate (larger: longer), to submit the longest first.
+
+    Args:
+        candidates (list[Candidate]): the batch.
+        history (list[tuple[dict, float]]): ``(hps, seconds)`` of earlier trials that ran (not duplicates).
+
+    Returns:
+        list[float]: with 3 or more earlier trials, their seconds fitted log-linearly on the
+        ``log(1 + value)`` of the numeric hyper-parameters (least squares, a small ridge); with fewer, the
+        budget: the product of the Integer hyper-parameters.
+    """
+    if len(history) < 3:
+        return [_budget(c.hps) for c in candidates]
+    keys = sorted(set().union(*(_features(h).keys() for h, _ in history)))
+    if not keys:
+        return [_budget(c.hps) for c in candidates]
+
+    def row(hps):
+        f = _features(hps)
+        return [1.0] + [f.get(k, 0.0) for k in keys]
+
+    x = np.array([row(h) for h, _ in history])
+    y = np.log(np.maximum([s for _, s in history], 1e-6))
+    ridge = 1e-3 * np.eye(x.shape[1])
+    ridge[0, 0] = 0.0
+    coef = np.linalg.solve(x.T @ x + ridge, x.T @ y)
+    return [float(np.exp(np.clip(np.array(row(c.hps)) @ coef, -50, 50))) for c in candidates]
