@@ -21,7 +21,8 @@ FLAG_COLUMNS = ("absorbing", "last")
 
 @stage(version="1")
 def identity_data_stage(params, data, env, seed):
-    """Pass ``data`` and ``env`` through unchanged."""
+    """Pass ``data`` and ``env`` through unchanged: the one identity stage (DataPreparationIdentity's,
+    and FeatureEngineeringIdentity's, which imports it)."""
     return BlockOutput(obj_name=params["block_obj_name"], train_data=data, env=env)
 
 
@@ -31,12 +32,6 @@ class DataPreparationIdentity(DataPreparation):
     capabilities = Capabilities(online=False, offline=True)
     is_parametrised = False
     stage_function = staticmethod(identity_data_stage)
-
-    def __init__(self, eval_metric, obj_name, seeder=2, log_mode="console", checkpoint_log_path=None, verbosity=3,
-                 n_jobs=1, job_type="process"):
-        super().__init__(eval_metric=eval_metric, obj_name=obj_name, seeder=seeder, log_mode=log_mode,
-                         checkpoint_log_path=checkpoint_log_path, verbosity=verbosity, n_jobs=n_jobs,
-                         job_type=job_type)
 
 
 # -- helpers shared by the imputation stages ------------------------------------------------------------
@@ -162,12 +157,6 @@ class DataPreparationImputation(DataPreparation):
 
     capabilities = Capabilities(online=False, offline=True)
     is_parametrised = False
-
-    def __init__(self, eval_metric, obj_name, seeder=2, log_mode="console", checkpoint_log_path=None, verbosity=3,
-                 n_jobs=1, job_type="process"):
-        super().__init__(eval_metric=eval_metric, obj_name=obj_name, seeder=seeder, log_mode=log_mode,
-                         checkpoint_log_path=checkpoint_log_path, verbosity=verbosity, n_jobs=n_jobs,
-                         job_type=job_type)
 
     def _transform_data_for_imputation(self, train_data):
         """The reference's name for :func:`stack_for_imputation` (returns the matrix only)."""

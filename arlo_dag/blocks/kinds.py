@@ -23,7 +23,8 @@ class _BlockKind(Block):
         algo_params (dict, None): a flat dict ``{hp_name: HyperParameter}``; None: the block's
             defaults (:meth:`default_algo_params`).  A partial dict overrides those defaults and
             keeps the others (see :meth:`set_params`); a key the block does not take is refused.
-        (and the :class:`Block` arguments)
+        (and the :class:`Block` arguments: ``log_mode``, ``checkpoint_log_path``, ``verbosity``,
+        ``n_jobs``, ``job_type`` by keyword, passed on as ``**unit_args``)
 
     Raises:
         ArloTypeError: ``algo_params`` is not None or a dict (the message names the block and
@@ -33,11 +34,8 @@ class _BlockKind(Block):
             keys themselves before any work.
     """
 
-    def __init__(self, eval_metric, obj_name, seeder=2, algo_params=None, log_mode="console",
-                 checkpoint_log_path=None, verbosity=3, n_jobs=1, job_type="process"):
-        super().__init__(eval_metric=eval_metric, obj_name=obj_name, seeder=seeder, log_mode=log_mode,
-                         checkpoint_log_path=checkpoint_log_path, verbosity=verbosity, n_jobs=n_jobs,
-                         job_type=job_type)
+    def __init__(self, eval_metric, obj_name, seeder=2, algo_params=None, **unit_args):
+        super().__init__(eval_metric=eval_metric, obj_name=obj_name, seeder=seeder, **unit_args)
         if algo_params is not None and not isinstance(algo_params, dict):
             raise ArloTypeError(f"Block '{obj_name}' ({type(self).__name__}): 'algo_params' must be None or a flat "
                                 f"dict {{hp_name: HyperParameter}}, got {type(algo_params).__name__} "
@@ -206,7 +204,7 @@ class ModelGeneration(_BlockKind):
     """
 
     def __init__(self, eval_metric, obj_name, regressor_type="action_regressor", seeder=2, algo_params=None,
-                 log_mode="console", checkpoint_log_path=None, verbosity=3, n_jobs=1, job_type="process"):
+                 **unit_args):
         if regressor_type not in REGRESSOR_TYPES:
             raise ArloValueError(f"ModelGeneration block '{obj_name}': 'regressor_type' must be one of "
                                  f"{REGRESSOR_TYPES}, got {regressor_type!r}.")
@@ -215,8 +213,7 @@ class ModelGeneration(_BlockKind):
         self.info_MDP = None
         self._standalone_inputs = None
         super().__init__(eval_metric=eval_metric, obj_name=obj_name, seeder=seeder, algo_params=algo_params,
-                         log_mode=log_mode, checkpoint_log_path=checkpoint_log_path, verbosity=verbosity,
-                         n_jobs=n_jobs, job_type=job_type)
+                         **unit_args)
 
     def full_block_instantiation(self, info_MDP):
         """The reference's second initialisation step (§14.5, §15.2): record ``info_MDP`` and set the
@@ -252,7 +249,8 @@ class ModelGeneration(_BlockKind):
                 policy can be evaluated in batch (see :class:`~arlo_dag.DiscountedReward`).
 
         Returns:
-            BasePolicy: named ``<obj_name>_policy``, with this block's seeder, logging and verbosity.
+            BasePolicy: named ``<obj_name>_policy``, with this block's unit arguments (seeder, logging,
+            verbosity, jobs).
 
         Raises:
             ArloValueError: an unknown ``regressor_type``, a policy without ``draw_action`` or an
@@ -260,8 +258,7 @@ class ModelGeneration(_BlockKind):
         """
         try:
             return BasePolicy(policy=policy, regressor_type=regressor_type, approximator=approximator,
-                              obj_name=f"{self.obj_name}_policy", seeder=self.seeder, log_mode=self.log_mode,
-                              checkpoint_log_path=self.checkpoint_log_path, verbosity=self.verbosity)
+                              obj_name=f"{self.obj_name}_policy", **self.unit_args())
         except ArloValueError as exc:
             raise ArloValueError(f"Block '{self.obj_name}' ({type(self).__name__}): construct_policy(): {exc}") from exc
 

@@ -20,22 +20,20 @@ class BaseWrapper(BaseEnvironment):
     Args:
         env (BaseEnvironment): the environment to wrap.
         obj_name (str, None): default ``'<env.obj_name>_<WrapperClass>'``.
-        (and the :class:`AbstractUnit` arguments)
+        seeder (int, 2), and the other :class:`AbstractUnit` arguments by keyword (``**unit_args``;
+            their defaults are recorded in the wrapper's recipe as if spelt out).
 
     Raises:
         ArloTypeError: ``env`` is not a BaseEnvironment.
     """
 
-    def __init__(self, env, obj_name=None, seeder=2, log_mode="console", checkpoint_log_path=None, verbosity=3,
-                 n_jobs=1, job_type="process"):
+    def __init__(self, env, obj_name=None, seeder=2, **unit_args):
         if not isinstance(env, BaseEnvironment):
             raise ArloTypeError(f"Wrapper '{obj_name or type(self).__name__}': 'env' must be a BaseEnvironment, got "
                                 f"{type(env).__name__}.")
         if obj_name is None:
             obj_name = f"{env.obj_name}_{type(self).__name__}"
-        super().__init__(obj_name=obj_name, seeder=seeder, log_mode=log_mode,
-                         checkpoint_log_path=checkpoint_log_path, verbosity=verbosity, n_jobs=n_jobs,
-                         job_type=job_type)
+        super().__init__(obj_name=obj_name, seeder=seeder, **unit_args)
         self.env = env
         self.observation_space = env.observation_space
         self.action_space = env.action_space

@@ -269,7 +269,8 @@ class Numerical(HyperParameter):
         type_of_mutation (str, 'perturbation'): 'perturbation' (after the first mutation, new values
             are drawn in ``value * [0.8, 1.2]`` clipped to the range) or 'mutation' (always the whole
             range).
-        (and the :class:`HyperParameter` arguments)
+        (and the :class:`HyperParameter` arguments; ``log_mode``, ``checkpoint_log_path``,
+        ``verbosity``, ``n_jobs``, ``job_type`` by keyword, as ``**unit_args``)
 
     ``current_actual_value`` is a number, or None (§22.1: "it can be anything"; blocks read None
     as "unset", e.g. SAC's ``target_entropy`` or an unused ``n_steps``).  A mutation of a None
@@ -284,10 +285,8 @@ class Numerical(HyperParameter):
     _kind = float
 
     def __init__(self, hp_name, current_actual_value, obj_name, range_of_values=None,
-                 type_of_mutation="perturbation", to_mutate=False, seeder=2, log_mode="console",
-                 checkpoint_log_path=None, verbosity=3, n_jobs=1, job_type="process"):
-        super().__init__(hp_name, current_actual_value, obj_name, seeder, log_mode, checkpoint_log_path, verbosity,
-                         n_jobs, job_type, to_mutate)
+                 type_of_mutation="perturbation", to_mutate=False, seeder=2, **unit_args):
+        super().__init__(hp_name, current_actual_value, obj_name, seeder=seeder, to_mutate=to_mutate, **unit_args)
         if type_of_mutation not in _MUTATION_TYPES:
             raise HyperParameterError(f"HyperParameter '{hp_name}': 'type_of_mutation' must be one of "
                                       f"{_MUTATION_TYPES}, got {type_of_mutation!r}.")
@@ -351,10 +350,9 @@ class Real(Numerical):
     _kind = float
 
     def __init__(self, hp_name, current_actual_value, obj_name, range_of_values=None,
-                 type_of_mutation="perturbation", to_mutate=False, seeder=2, log_mode="console",
-                 checkpoint_log_path=None, verbosity=3, n_jobs=1, job_type="process", log=False):
+                 type_of_mutation="perturbation", to_mutate=False, seeder=2, log=False, **unit_args):
         super().__init__(hp_name, current_actual_value, obj_name, range_of_values, type_of_mutation, to_mutate,
-                         seeder, log_mode, checkpoint_log_path, verbosity, n_jobs, job_type)
+                         seeder, **unit_args)
         if not isinstance(log, (bool, np.bool_)):
             raise HyperParameterError(f"HyperParameter '{hp_name}': 'log' must be a bool, got {log!r}.")
         if log and (self.range_of_values is None or self.range_of_values[0] <= 0):
@@ -424,17 +422,15 @@ class Categorical(HyperParameter):
 
     Args:
         possible_values (list, None): every value it may take; required when ``to_mutate`` is True.
-        (and the :class:`HyperParameter` arguments)
+        (and the :class:`HyperParameter` arguments; the unit arguments after ``seeder`` by keyword)
 
     Raises:
         HyperParameterError: an empty list, or a value not in ``possible_values``.
     """
 
     def __init__(self, hp_name, current_actual_value, obj_name, possible_values=None, to_mutate=False,
-                 seeder=2, log_mode="console", checkpoint_log_path=None, verbosity=3, n_jobs=1,
-                 job_type="process"):
-        super().__init__(hp_name, current_actual_value, obj_name, seeder, log_mode, checkpoint_log_path, verbosity,
-                         n_jobs, job_type, to_mutate)
+                 seeder=2, **unit_args):
+        super().__init__(hp_name, current_actual_value, obj_name, seeder=seeder, to_mutate=to_mutate, **unit_args)
         if possible_values is not None:
             if isinstance(possible_values, (str, bytes, dict)) or not hasattr(possible_values, "__iter__"):
                 raise HyperParameterError(f"HyperParameter '{hp_name}': 'possible_values' must be a list, got "

@@ -114,6 +114,7 @@ class LoadUniformSubSampleWithReplacement(InputLoader):
 
     Args:
         single_split_length (int): samples in each sub-sampled dataset (>= 1).
+        (and the :class:`InputLoader` arguments: ``seeder``, then the others by keyword)
 
     Raises:
         ArloValueError: ``single_split_length`` not an int >= 1.
@@ -122,11 +123,8 @@ class LoadUniformSubSampleWithReplacement(InputLoader):
     returns_dataset = True
     returns_env = False
 
-    def __init__(self, obj_name, single_split_length, seeder=2, log_mode="console", checkpoint_log_path=None,
-                 verbosity=3, n_jobs=1, job_type="process"):
-        super().__init__(obj_name=obj_name, seeder=seeder, log_mode=log_mode,
-                         checkpoint_log_path=checkpoint_log_path, verbosity=verbosity, n_jobs=n_jobs,
-                         job_type=job_type)
+    def __init__(self, obj_name, single_split_length, seeder=2, **unit_args):
+        super().__init__(obj_name=obj_name, seeder=seeder, **unit_args)
         if isinstance(single_split_length, bool) or not isinstance(single_split_length, (int, np.integer)) \
                 or single_split_length < 1:
             raise ArloValueError(f"InputLoader '{obj_name}': 'single_split_length' must be an int >= 1, got "

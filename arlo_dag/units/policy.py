@@ -81,18 +81,16 @@ class BasePolicy(AbstractUnit):
         approximator (None): the approximator (anything with ``predict()`` on one or many samples);
             with it, :class:`DiscountedReward` can evaluate in batch.  For Q-regressor types it must
             return the Q-values of every action, shape ``(n_states, n_actions)``.
-        obj_name (str, 'policy'), and the :class:`AbstractUnit` arguments.
+        obj_name (str, 'policy'), seeder (int, 2), and the other :class:`AbstractUnit` arguments by
+            keyword (``**unit_args``).
 
     Raises:
         ArloValueError: on an unknown ``regressor_type``, a policy without ``draw_action`` or an
             approximator without ``predict``.
     """
 
-    def __init__(self, policy, regressor_type, approximator=None, obj_name="policy", seeder=2, log_mode="console",
-                 checkpoint_log_path=None, verbosity=3, n_jobs=1, job_type="process"):
-        super().__init__(obj_name=obj_name, seeder=seeder, log_mode=log_mode,
-                         checkpoint_log_path=checkpoint_log_path, verbosity=verbosity, n_jobs=n_jobs,
-                         job_type=job_type)
+    def __init__(self, policy, regressor_type, approximator=None, obj_name="policy", seeder=2, **unit_args):
+        super().__init__(obj_name=obj_name, seeder=seeder, **unit_args)
         if regressor_type not in REGRESSOR_TYPES:
             raise ArloValueError(f"BasePolicy '{obj_name}': 'regressor_type' must be one of {REGRESSOR_TYPES}, "
                                  f"got {regressor_type!r}.")
