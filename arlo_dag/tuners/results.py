@@ -1,18 +1,9 @@
 """Reading a tuner's run directory back: :func:`load_tuning`.
 
-A run directory (``<checkpoint_log_path or 'arlo_runs'>/<obj_name>/``, see :class:`~arlo_dag.Tuner`)
-holds::
-
-    problem.json              the problem's fingerprint and description; 'created', 'last_resumed'
-    trials.jsonl              one line per finished trial (appended as each ends)
-    trials.csv, trials.parquet  the same table
-    agents/                   saved agents: trial_00017.pkl (Optuna),
-                              gen_003_agent_02_trial_00017.pkl (genetic: generation, agent index)
-    best_agent.pkl            the best agent, learnt
-    summary.json              best trial, params, held-out check, 'created', 'last_resumed', 'finished'
-    heatmap_hyperparameters.html, optuna_journal.log (Optuna)
-
-so that a plotting script reads a whole tuning in a few lines::
+A run directory (see :mod:`arlo_dag.tuners.rundir` for where it is and what it holds) has the trial
+table (:mod:`arlo_dag.tuners.ledger`: one row per trial in trial order, ``param:<flat name>`` columns,
+lists as lists), ``summary.json``, ``problem.json``, the saved agents and the Optuna study, so that a
+plotting script reads a whole tuning in a few lines::
 
     run = arlo_dag.load_tuning("arlo_runs/my_tuner")
     df = run.trials                                   # one row per trial, with 'agent_path'
@@ -26,6 +17,7 @@ import re
 
 from arlo_dag.core.errors import ArloValueError
 from arlo_dag.core.unit import load
+from arlo_dag.tuners.ledger import LIST_COLUMNS, PARAM, read_jsonl_rows
 
 __all__ = ["TuningRun", "load_tuning"]
 
@@ -41,28 +33,23 @@ def _read_json(path):
 
 
 def _read_rows(run_dir):
-    """The trial rows of ``trials.jsonl`` (the last line of a trial number wins; a line cut by a
-    crash is skipped), else of ``trials.parquet`` / ``trials.csv``."""
+    """The trial rows of ``trials.jsonl`` (see :func:`~arlo_dag.tuners.ledger.read_jsonl_rows`), else of
+    ``trials.parquet`` / ``trials.csv`` (list columns as lists)."""
     path = os.path.join(run_dir, "trials.jsonl")
     if os.path.exists(path):
-        by_number = {}
-        with open(path, encoding="utf-8") as fh:
-            for line in fh:
-                line = line.strip()
-                if not line:
-                    continue
-                try:
-                    row = json.loads(line)
-                except ValueError:
-                    continue
-                by_number[row["trial"]] = row
-        return [by_number[k] for k in sorted(by_number)]
+        return read_jsonl_rows(path)
     import pandas as pd
 
     for name, read in (("trials.parquet", pd.read_parquet), ("trials.csv", pd.read_csv)):
         path = os.path.join(run_dir, name)
         if os.path.exists(path):
-            return read(path).to_dict("records")
+            rows = read(path).to_dict("records")
+            for row in rows:
+                for col in LIST_COLUMNS:
+                    if col in row:
+                        value = row[col]
+                        row[col] = json.loads(value) if isinstance(value, str) else list(value)
+            return rows
     return []
 
 
@@ -73,10 +60,11 @@ class TuningRun:
         run_dir (str): the directory.
         trials (pandas.DataFrame): one row per finished trial: ``trial``, ``generation`` and ``agent``
             (genetic tuner), ``status``, ``eval_mean``, ``eval_std``, per-seed evaluations, timings,
-            ``worker``, ``finished_at``, ``param:<key>`` (readable value) and ``param_index:<key>``
-            (index into a categorical's ``possible_values``), ``agent_file`` (relative, as written)
+            ``worker``, ``finished_at``, ``duplicate_of``, ``param:<flat name>`` (readable value) and
+            ``param_index:<flat name>`` (index into a categorical's ``possible_values``), ``seeds`` /
+            ``per_seed_evals`` / ``stages_run`` (lists), ``agent_file`` (relative, as written)
             and ``agent_path`` (absolute; None when that trial's agent was not saved).
-        params (dict): ``{trial: {key: readable value}}``.
+        params (dict): ``{trial: {flat name: readable value}}``.
         problem (dict): ``problem.json`` (fingerprint, description, 'created', 'last_resumed').
         summary (dict): ``summary.json`` ({} before a tuning finished).
         best_agent_path (str or None): ``best_agent.pkl``.
@@ -97,7 +85,7 @@ class TuningRun:
             path = os.path.join(self.run_dir, rel) if isinstance(rel, str) and rel else None
             row["agent_path"] = path if path is not None and os.path.exists(path) else None
         self.trials = pd.DataFrame(rows)
-        self.params = {int(r["trial"]): {k[len("param:"):]: v for k, v in r.items() if k.startswith("param:")}
+        self.params = {int(r["trial"]): {k[len(PARAM):]: v for k, v in r.items() if k.startswith(PARAM)}
                        for r in rows}
         best = os.path.join(self.run_dir, "best_agent.pkl")
         self.best_agent_path = best if os.path.exists(best) else None
