@@ -1,81 +1,82 @@
 """arlo_dag: automated reinforcement learning as a cached DAG of pure stages.
 
 The public API: units of the ARLO reference (hyper-parameters, datasets, environments, blocks,
-pipelines, metrics) and the engine (stores, executors, plans).  Concrete blocks and environments
-live in the ``stages`` package.
+pipelines, metrics, tuners) and the engine (stores, executors, plans).  Concrete blocks and
+environments live in the ``stages`` package.
+
+The public names load lazily (PEP 562): ``import arlo_dag`` imports none of its modules (nor torch,
+MushroomRL, Dask or Optuna); ``arlo_dag.X`` or ``from arlo_dag import X`` imports the module that
+defines ``X`` on first use.  :data:`__all__` and ``dir(arlo_dag)`` list every public name.
 """
 
-from arlo_dag import tuners
-from arlo_dag.blocks import metrics
-from arlo_dag.blocks.kinds import DataGeneration, DataPreparation, FeatureEngineering, ModelGeneration
-from arlo_dag.blocks.metrics import *  # noqa: F401,F403
-from arlo_dag.blocks.pipeline import OfflineRLPipeline, OnlineRLPipeline, RLPipeline
-from arlo_dag.core.errors import (
-    ArloError,
-    ArloTypeError,
-    ArloValueError,
-    CacheEntryUnreadableError,
-    CacheError,
-    CapabilityError,
-    DataSetError,
-    HyperParameterError,
-    PipelineConsistencyError,
-    PipelineFileError,
-    SchedulerUnreachableError,
-    StageError,
-)
-from arlo_dag.core.logger import Logger
-from arlo_dag.core.unit import AbstractUnit, load
-from arlo_dag.engine.block import Block
-from arlo_dag.engine.cache import DEFAULT_CACHE_DIR, Store
-from arlo_dag.engine.dag import Plan, Source, StageNode, compile_plan
-from arlo_dag.engine.executor import DaskExecutor, RunResult, SerialExecutor, StageRecord, make_executor
-from arlo_dag.engine.metric import Metric, SomeSpecificMetric, evaluation_stage
-from arlo_dag.engine.output import BlockOutput, Capabilities, stage
-from arlo_dag.identity.hashing import MemoDict, Unhashable, code_fingerprint, hash_value, register_hasher
-from arlo_dag.tuners import *  # noqa: F401,F403
-from arlo_dag.tuners import automatic
-from arlo_dag.tuners.automatic import *  # noqa: F401,F403
-from arlo_dag.tuners.results import load_tuning
-from arlo_dag.units import input_loaders
-from arlo_dag.units.dataset import BaseDataSet, TabularDataSet, read_parquet, write_parquet
-from arlo_dag.units.environment import (
-    BaseActionWrapper,
-    BaseEnvironment,
-    BaseObservationWrapper,
-    BaseRewardWrapper,
-    BaseWrapper,
-    Box,
-    Discrete,
-    EnvSpec,
-    as_env_spec,
-    build_env,
-    env_info,
-)
-from arlo_dag.units.hyperparameter import Categorical, HyperParameter, Integer, Numerical, Real
-from arlo_dag.units.input_loaders import *  # noqa: F401,F403
-from arlo_dag.units.policy import BasePolicy
+import importlib
 
 __version__ = "0.1.0"
 
-__all__ = [
-    "AbstractUnit", "load", "Logger",
-    "HyperParameter", "Numerical", "Real", "Integer", "Categorical",
-    "BaseDataSet", "TabularDataSet", "read_parquet", "write_parquet",
-    "EnvSpec", "BaseEnvironment", "BaseWrapper", "BaseObservationWrapper", "BaseActionWrapper",
-    "BaseRewardWrapper", "Box", "Discrete", "as_env_spec", "build_env", "env_info",
-    "Block", "BlockOutput", "Capabilities", "stage", "BasePolicy",
-    "Metric", "SomeSpecificMetric", "evaluation_stage",
-    "DataGeneration", "DataPreparation", "FeatureEngineering", "ModelGeneration",
-    "RLPipeline", "OnlineRLPipeline", "OfflineRLPipeline",
-    "Store", "DEFAULT_CACHE_DIR", "Plan", "Source", "StageNode", "compile_plan",
-    "SerialExecutor", "DaskExecutor", "make_executor", "RunResult", "StageRecord",
-    "hash_value", "Unhashable", "register_hasher", "MemoDict", "code_fingerprint",
-    "ArloError", "ArloTypeError", "ArloValueError", "HyperParameterError", "DataSetError",
-    "PipelineConsistencyError", "CapabilityError", "StageError", "CacheError", "CacheEntryUnreadableError",
-    "PipelineFileError",
-    "SchedulerUnreachableError",
-    "load_tuning",
-    "__version__",
-    *metrics.__all__, *input_loaders.__all__, *automatic.__all__, *tuners.__all__,
-]
+# module -> the public names it defines (a module of the package listed by its own name is exported too)
+_EXPORTS = {
+    "arlo_dag.core.errors": [
+        "ArloError", "ArloTypeError", "ArloValueError", "HyperParameterError", "DataSetError",
+        "PipelineConsistencyError", "CapabilityError", "StageError", "CacheError", "CacheEntryUnreadableError",
+        "PipelineFileError", "SchedulerUnreachableError",
+    ],
+    "arlo_dag.core.logger": ["Logger"],
+    "arlo_dag.core.unit": ["AbstractUnit", "load"],
+    "arlo_dag.units.hyperparameter": ["HyperParameter", "Numerical", "Real", "Integer", "Categorical"],
+    "arlo_dag.units.dataset": ["BaseDataSet", "TabularDataSet", "read_parquet", "write_parquet"],
+    "arlo_dag.units.environment": [
+        "EnvSpec", "BaseEnvironment", "BaseWrapper", "BaseObservationWrapper", "BaseActionWrapper",
+        "BaseRewardWrapper", "Box", "Discrete", "as_env_spec", "build_env", "env_info",
+    ],
+    "arlo_dag.units.policy": ["BasePolicy"],
+    "arlo_dag.units.input_loaders": [
+        "InputLoader", "LoadSameEnv", "LoadSameTrainData", "LoadUniformSubSampleWithReplacement",
+        "LoadUniformSubSampleWithReplacementAndEnv", "LoadDifferentSizeForEachBlock",
+        "LoadDifferentSizeForEachBlockAndEnv",
+    ],
+    "arlo_dag.engine.block": ["Block"],
+    "arlo_dag.engine.output": ["BlockOutput", "Capabilities", "stage"],
+    "arlo_dag.engine.metric": ["Metric", "SomeSpecificMetric", "evaluation_stage"],
+    "arlo_dag.engine.cache": ["Store", "DEFAULT_CACHE_DIR"],
+    "arlo_dag.engine.dag": ["Plan", "Source", "StageNode", "compile_plan", "NodeSpec", "PlanContext", "UPSTREAM",
+                            "graft_specs"],
+    "arlo_dag.engine.executor": ["SerialExecutor", "DaskExecutor", "make_executor", "RunResult", "StageRecord"],
+    "arlo_dag.identity.hashing": ["hash_value", "Unhashable", "register_hasher", "MemoDict", "code_fingerprint"],
+    "arlo_dag.blocks.kinds": ["DataGeneration", "DataPreparation", "FeatureEngineering", "ModelGeneration"],
+    "arlo_dag.blocks.metrics": ["DiscountedReward", "TDError", "batch_actions", "BatchEvaluationWarning"],
+    "arlo_dag.blocks.time_series": ["TimeSeriesRollingAverageDiscountedReward"],
+    "arlo_dag.blocks.pipeline": ["RLPipeline", "OnlineRLPipeline", "OfflineRLPipeline"],
+    "arlo_dag.tuners": [
+        "Tuner", "TunerOptuna", "TunerGenetic", "SAMPLERS", "TUNING_MODES", "DEFAULT_RUNS_DIR", "TrialResult",
+        "TrialPool", "run_trial", "create_explanatory_heatmap",
+    ],
+    "arlo_dag.tuners.automatic": [
+        "AutoModelGeneration", "AutoFeatureEngineering", "AutoRLPipeline", "automatic_model_generation_default",
+        "auto_block_stage",
+    ],
+    "arlo_dag.tuners.results": ["load_tuning"],
+}
+# the modules exported under a short name (``arlo_dag.metrics`` as before the layout of issue 10)
+_MODULES = {"metrics": "arlo_dag.blocks.metrics", "input_loaders": "arlo_dag.units.input_loaders",
+            "automatic": "arlo_dag.tuners.automatic", "tuners": "arlo_dag.tuners"}
+
+_WHERE = {name: module for module, names in _EXPORTS.items() for name in names}
+
+__all__ = [*_WHERE, "__version__"]
+
+
+def __getattr__(name):
+    """Import the module defining the public ``name`` on first use (PEP 562) and keep the value here."""
+    module = _WHERE.get(name)
+    if module is not None:
+        value = getattr(importlib.import_module(module), name)
+    elif name in _MODULES:
+        value = importlib.import_module(_MODULES[name])
+    else:
+        raise AttributeError(f"module 'arlo_dag' has no attribute {name!r}")
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__) | set(_MODULES))

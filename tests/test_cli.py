@@ -34,7 +34,7 @@ def test_run_twice_second_is_all_hits(tmp_path):
         (tmp_path / "r1" / "results.json").read_text())["runs"][0]["evaluation"]["eval_mean"]
     ls = run_cli("cache", "ls", "--cache-dir", "c", cwd=tmp_path)
     assert "5 entries" in ls.stdout
-    clear = run_cli("cache", "clear", "--cache-dir", "c", cwd=tmp_path)
+    clear = run_cli("cache", "clear", "--yes", "--cache-dir", "c", cwd=tmp_path)
     assert "cleared 5" in clear.stdout
     assert "0 entries" in run_cli("cache", "size", "--cache-dir", "c", cwd=tmp_path).stdout
 

@@ -1,180 +1,129 @@
-"""``python -m arlo_dag``: run pipeline files and manage the cache.
+"""``python -m arlo_dag``: run pipeline files, manage the cache, export datasets.
 
     python -m arlo_dag run [PIPELINE_FILE] [--cache-dir DIR] [--workers N] [--scheduler ADDRESS]
                            [--seed S] [--verbosity V] [--run-dir DIR] [--no-progress]
                            [--explain] [--recompute STAGE ...]
-    python -m arlo_dag cache {ls,size,clear} [--cache-dir DIR]
+                           [--n-trials N] [--sampler {TPE,CMA-ES,RANDOM,GRID}] [--n-seeds K]
+                           [--eval-episodes E] [--study-name NAME] [--storage URL]
+                           [--pruner {none,median,halving,hyperband}]
+                           [--set NAME=VALUE ...] [--params FILE.yaml]
+    python -m arlo_dag cache {ls,size,gc,rm,clear} [--cache-dir DIR] [--older-than 7d] [KEY ...] [--yes]
+    python -m arlo_dag export STAGE_OR_KEY OUT.parquet|OUT.h5 [--cache-dir DIR] [--pipeline NAME]
+    python -m arlo_dag --version
+
+This module imports only :mod:`argparse`: each subcommand imports what it needs when it runs, so
+``--help``, ``--version`` and ``cache`` never load torch, MushroomRL, Dask or Optuna.
 """
 
 import argparse
-import datetime
-import json
 import os
 import sys
-import time
-
-import cloudpickle
-
-from arlo_dag.app.pipeline_file import load_default_pipeline, load_pipeline_file
-from arlo_dag.core.errors import ArloError
-from arlo_dag.engine.cache import DEFAULT_CACHE_DIR, Store
-from arlo_dag.engine.dag import force_stages
-from arlo_dag.engine.executor import check_scheduler_address, check_workers, make_executor
-from arlo_dag.engine.explain import explain_plan, format_explanation
 
 __all__ = ["main", "build_parser"]
 
+_DEFAULT_CACHE_DIR = ".arlo_cache"  # arlo_dag.engine.cache.DEFAULT_CACHE_DIR (not imported: start-up time)
+_SAMPLERS = ("TPE", "CMA-ES", "RANDOM", "GRID")  # arlo_dag.tuners.optuna_tuner.SAMPLERS
+_PRUNERS = ("none", "median", "halving", "hyperband")  # arlo_dag.app.overrides.PRUNERS
 
-def build_parser():
-    parser = argparse.ArgumentParser(prog="python -m arlo_dag", description="arlo_dag: cached AutoRL pipelines.")
-    sub = parser.add_subparsers(dest="command", required=True)
+
+def _cache_dir_option(parser):
+    parser.add_argument("--cache-dir", default=os.environ.get("ARLO_DAG_CACHE", _DEFAULT_CACHE_DIR),
+                        help="cache directory or fsspec URL (default: $ARLO_DAG_CACHE or .arlo_cache)")
+
+
+def _run_parser(sub):
     run = sub.add_parser("run", help="run a pipeline file (default: the built-in offline pipeline)")
-    run.add_argument("pipeline_file", nargs="?", default=None, help="a Python file defining 'pipeline'")
-    run.add_argument("--cache-dir", default=os.environ.get("ARLO_DAG_CACHE", DEFAULT_CACHE_DIR),
-                     help="cache directory or fsspec URL (default: $ARLO_DAG_CACHE or .arlo_cache)")
+    run.add_argument("pipeline_file", nargs="?", default=None, help="a Python file defining 'pipeline' or 'tuner'")
+    _cache_dir_option(run)
     run.add_argument("--workers", type=int, default=1, help="Dask LocalCluster workers (1: run serially)")
     run.add_argument("--scheduler", default=None, help="address of an existing Dask scheduler (tcp://HOST:PORT)")
     run.add_argument("--seed", type=int, default=None, help="seed every block and the metric with this value")
-    run.add_argument("--verbosity", type=int, default=1, choices=range(5), help="0-4 (default 1)")
-    run.add_argument("--run-dir", default=None, help="where results.json goes (default runs/<timestamp>)")
-    run.add_argument("--no-progress", action="store_true", help="hide progress bars")
+    run.add_argument("--verbosity", type=int, default=1, choices=range(5), help="0-4 (default 1), tuners too")
+    run.add_argument("--run-dir", default=None,
+                     help="the run directory: results.json, outputs and the tuner's files (default "
+                          "runs/<timestamp>; give an earlier run's directory to resume its tuning)")
+    run.add_argument("--no-progress", action="store_true", help="hide progress bars (tuners too)")
     run.add_argument("--explain", action="store_true",
                      help="print the plan without running it: per stage, hit or miss and what changed since the last "
                           "run of that pipeline")
     run.add_argument("--recompute", action="append", default=[], metavar="STAGE",
                      help="run this stage (a block's obj_name) and all downstream of it again, although stored "
                           "(repeatable)")
-    cache = sub.add_parser("cache", help="inspect or clear the cache")
-    cache.add_argument("action", choices=["ls", "size", "clear"])
-    cache.add_argument("--cache-dir", default=os.environ.get("ARLO_DAG_CACHE", DEFAULT_CACHE_DIR))
+    tune = run.add_argument_group("overrides of the file's tuner and metric")
+    tune.add_argument("--n-trials", type=int, default=None, help="the tuner's n_trials")
+    tune.add_argument("--sampler", choices=_SAMPLERS, default=None, help="the Optuna tuner's sampler")
+    tune.add_argument("--n-seeds", type=int, default=None, help="seeds per trial (the tuner's n_seeds)")
+    tune.add_argument("--eval-episodes", type=int, default=None, help="the evaluation metric's n_episodes")
+    tune.add_argument("--study-name", default=None, help="the name of a new Optuna study")
+    tune.add_argument("--storage", default=None, help="the Optuna tuner's storage: journal, sqlite or a URL")
+    tune.add_argument("--pruner", choices=_PRUNERS, default=None, help="the Optuna tuner's pruner")
+    hps = run.add_argument_group("hyper-parameters (flat names '<block obj_name>.<hp_name>')")
+    hps.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                     help="set a hyper-parameter's value (fqi.n_estimators=30), a numerical one's range "
+                          "(fqi.n_estimators=10:200) or a categorical one's values (x=[a,b]); ranges and values "
+                          "are tuned (repeatable)")
+    hps.add_argument("--params", default=None, metavar="FILE.yaml",
+                     help="the same from a YAML mapping of names to values (rl-zoo style); --set wins")
+
+
+def _cache_parser(sub):
+    cache = sub.add_parser("cache", help="inspect or prune the cache")
+    actions = cache.add_subparsers(dest="action", required=True)
+    for name, what in (("ls", "list each entry: key, stage, pipeline, size, last use"),
+                       ("size", "the total size")):
+        _cache_dir_option(actions.add_parser(name, help=what))
+    gc = actions.add_parser("gc", help="remove the entries unused for a while")
+    gc.add_argument("--older-than", required=True, metavar="AGE", help="e.g. 90s, 30m, 12h, 7d, 2w")
+    _cache_dir_option(gc)
+    rm = actions.add_parser("rm", help="remove entries by key (or a unique prefix, as 'ls' shows them)")
+    rm.add_argument("keys", nargs="+", metavar="KEY")
+    _cache_dir_option(rm)
+    clear = actions.add_parser("clear", help="remove every entry (asks first)")
+    clear.add_argument("--yes", "-y", action="store_true", help="do not ask")
+    _cache_dir_option(clear)
+
+
+def _export_parser(sub):
+    export = sub.add_parser("export", help="write a cached dataset to Parquet or HDF5 (D4RL/Minari keys)")
+    export.add_argument("target", metavar="STAGE_OR_KEY",
+                        help="a cache key (or unique prefix), or a stage (block obj_name) of a recorded run")
+    export.add_argument("out", metavar="OUT", help="the file to write: .parquet, or .h5/.hdf5")
+    export.add_argument("--pipeline", default=None, help="the pipeline whose last run names the stage (default: "
+                                                         "the most recent plan record holding that stage)")
+    _cache_dir_option(export)
+
+
+def build_parser():
+    """The argument parser of ``python -m arlo_dag`` (imports nothing beyond argparse)."""
+    from arlo_dag import __version__
+
+    parser = argparse.ArgumentParser(prog="python -m arlo_dag", description="arlo_dag: cached AutoRL pipelines.")
+    parser.add_argument("--version", action="version", version=f"arlo_dag {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True)
+    _run_parser(sub)
+    _cache_parser(sub)
+    _export_parser(sub)
     return parser
 
 
-def _human(n):
-    for unit in ("B", "KiB", "MiB", "GiB"):
-        if n < 1024 or unit == "GiB":
-            return f"{n:.1f} {unit}" if unit != "B" else f"{n} B"
-        n /= 1024
-    return f"{n} B"
-
-
-def _cache_command(args):
-    store = Store(args.cache_dir)
-    if args.action == "ls":
-        entries = store.entries()
-        for e in entries:
-            when = datetime.datetime.fromtimestamp(e.created).strftime("%Y-%m-%d %H:%M:%S")
-            print(f"{e.key[:16]}  {when}  {_human(e.size):>10}  {e.stage}")
-        print(f"{len(entries)} entries, {_human(sum(e.size for e in entries))} in {store.root}")
-    elif args.action == "size":
-        entries = store.entries()
-        print(f"{_human(sum(e.size for e in entries))} in {len(entries)} entries ({store.root})")
-    else:
-        n = len(store.entries())
-        store.clear()
-        print(f"cleared {n} entries from {store.root}")
-    return 0
-
-
-def _apply_seed(block, seed):
-    block.set_local_prng(seed)
-    block.eval_metric.set_local_prng(seed)
-    for inner in getattr(block, "list_of_block_objects", []):
-        _apply_seed(inner, seed)
-
-
-def _apply_verbosity(block, verbosity):
-    block.update_verbosity(verbosity)
-
-
-def format_records(records):
-    """A text table of stage records."""
-    rows = [(r.label, r.status, f"{r.seconds:.3f}", (r.key or "-")[:12]) for r in records]
-    head = ("stage", "cache", "seconds", "key")
-    widths = [max(len(str(x)) for x in col) for col in zip(head, *rows)]
-    line = "  ".join(h.ljust(w) for h, w in zip(head, widths))
-    out = [line, "-" * len(line)]
-    out += ["  ".join(str(c).ljust(w) for c, w in zip(row, widths)) for row in rows]
-    out += [f"not cached: {r.label}: {r.reason}" for r in records if r.status == "uncached" and r.reason]
-    return "\n".join(out)
-
-
-def _explain_command(pf, store, args):
-    """``run --explain``: compile each pipeline of the file and say what a run would do."""
-
-    if pf.tuner is not None:
-        print(f"tuner '{pf.tuner.obj_name}': --explain shows the pipelines of a file; a tuning's trials are planned "
-              "as they are asked.")
-    for name, pipeline in pf.pipelines.items():
-        if args.seed is not None:
-            _apply_seed(pipeline, args.seed)
-        plan = pipeline.plan(train_data=pf.train_data, env=pf.env)
-        if args.recompute:
-            force_stages(plan, args.recompute)
-        print(format_explanation(explain_plan(plan, store, pipeline.obj_name), title=name))
-    return 0
-
-
-def _run_command(args):
-    started = time.time()
-    check_workers(args.workers)  # before the pipeline file is imported (it may learn at import)
-    if args.scheduler is not None:
-        check_scheduler_address(args.scheduler)
-    os.environ["ARLO_DAG_CACHE"] = args.cache_dir  # a pipeline file's own learn() calls use the same store
-    pf = load_default_pipeline() if args.pipeline_file is None else load_pipeline_file(args.pipeline_file)
-    if args.explain:
-        return _explain_command(pf, Store(args.cache_dir), args)
-    run_dir = args.run_dir or os.path.join("runs", datetime.datetime.now().strftime("%Y%m%d-%H%M%S-%f"))
-    os.makedirs(run_dir, exist_ok=True)
-    store = Store(args.cache_dir)
-    executor = make_executor(workers=args.workers, scheduler=args.scheduler, progress=not args.no_progress)
-    results = {"pipeline_file": pf.path, "cache_dir": store.root, "seed": args.seed, "workers": args.workers,
-               "scheduler": args.scheduler, "started": datetime.datetime.fromtimestamp(started).isoformat(),
-               "runs": []}
-    try:
-        if pf.tuner is not None:
-            if args.seed is not None:
-                pf.tuner.set_local_prng(args.seed)
-            # run_dir None: the tuner's own stable directory, so the same command resumes the study
-            best = pf.tuner.tune(train_data=pf.train_data, env=pf.env, store=store, executor=executor,
-                                 run_dir=args.run_dir)
-            summary = getattr(pf.tuner, "summary", lambda: {})()
-            results["tuning"] = summary
-            print(json.dumps(summary, indent=2, default=str))
-            del best
-        for name, pipeline in pf.pipelines.items():
-            if args.seed is not None:
-                _apply_seed(pipeline, args.seed)
-            _apply_verbosity(pipeline, args.verbosity)
-            t0 = time.perf_counter()
-            output = pipeline.learn(train_data=pf.train_data, env=pf.env, store=store, executor=executor,
-                                    progress=not args.no_progress, recompute=args.recompute)
-            seconds = time.perf_counter() - t0
-            records = pipeline.last_run.records
-            hits = sum(r.status == "hit" for r in records)
-            print(f"\n== {name}: {hits}/{len(records)} stages from the cache, {seconds:.2f} s")
-            print(format_records(records))
-            if output.policy_eval is not None:
-                ev = output.policy_eval
-                print(f"evaluation ({type(pipeline.eval_metric).__name__}): mean {ev['eval_mean']:.6g}, "
-                      f"var {ev['eval_var']:.6g} over {len(ev.get('per_episode', []))} episodes")
-            with open(os.path.join(run_dir, f"{name}_output.pkl"), "wb") as fh:
-                cloudpickle.dump(output, fh)
-            results["runs"].append({"name": name, "seconds": seconds, "stages": [r.as_dict() for r in records],
-                                    "evaluation": output.policy_eval})
-    finally:
-        executor.close()
-    results["seconds"] = time.time() - started
-    with open(os.path.join(run_dir, "results.json"), "w") as fh:
-        json.dump(results, fh, indent=2, default=str)
-    print(f"\nresults: {os.path.join(run_dir, 'results.json')}")
-    return 0
-
-
 def main(argv=None):
+    """Parse ``argv`` (default ``sys.argv[1:]``) and run the subcommand; return its exit status
+    (2 with the message on stderr for an arlo_dag error)."""
     args = build_parser().parse_args(argv)
+    from arlo_dag.core.errors import ArloError
+
     try:
-        return _cache_command(args) if args.command == "cache" else _run_command(args)
+        if args.command == "cache":
+            from arlo_dag.app.cache_command import cache_command
+
+            return cache_command(args)
+        if args.command == "export":
+            from arlo_dag.app.export_command import export_command
+
+            return export_command(args)
+        from arlo_dag.app.run_command import run_command
+
+        return run_command(args)
     except ArloError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

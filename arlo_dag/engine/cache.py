@@ -14,6 +14,10 @@ secret configured, the manifest's HMAC verifies: see :mod:`arlo_dag.engine.store
 
 Reading checks every checksum: a truncated or corrupted entry is reported as missing and removed,
 never returned.  A failed write removes what it wrote and raises :class:`CacheError`.
+
+Each read that returns an entry touches ``<root>/used/<key[:2]>/<key>`` (an empty marker whose
+modification time is the entry's last use: ``cache ls`` shows it and ``cache gc --older-than`` goes
+by it).  The marker is outside the entry, so it never changes what an entry holds or its signature.
 """
 
 import hashlib
@@ -27,6 +31,7 @@ import warnings
 import fsspec
 
 from arlo_dag.core.errors import CacheEntryUnreadableError, CacheError  # noqa: F401 - re-exported
+from arlo_dag.engine import cache_admin
 from arlo_dag.engine.store_signing import UntrustedEntryWarning, resolve_secret, sign_manifest, verify_manifest
 from arlo_dag.identity.code_identity import MemoDict
 
@@ -38,12 +43,20 @@ _WRITABLE = MemoDict()  # (protocol, base) -> True for the stores found writable
 
 
 class EntryInfo:
-    """What ``arlo_dag cache ls`` shows of one entry."""
+    """What ``arlo_dag cache ls`` shows of one entry.
 
-    __slots__ = ("key", "stage", "size", "created", "files")
+    Attributes:
+        key (str), stage (str: the stage's label, '?' when unrecorded), pipeline (str: the pipeline or
+        block whose run wrote it, '' when unrecorded), size (int: bytes), created (float: epoch seconds),
+        last_used (float: the last read, or ``created`` when never read), files (list[str]).
+    """
 
-    def __init__(self, key, stage, size, created, files):
+    __slots__ = ("key", "stage", "size", "created", "files", "pipeline", "last_used")
+
+    def __init__(self, key, stage, size, created, files, pipeline="", last_used=None):
         self.key, self.stage, self.size, self.created, self.files = key, stage, size, created, files
+        self.pipeline = pipeline
+        self.last_used = created if last_used is None else max(created, last_used)
 
     def __repr__(self):
         return f"EntryInfo({self.key[:12]}, {self.stage}, {self.size} B)"
@@ -111,6 +124,25 @@ class Store:
     # -- paths ------------------------------------------------------------------------------------------
     def _entry_dir(self, key):
         return f"{self._base}/entries/{key[:2]}/{key}"
+
+    def _used_marker(self, key):
+        return f"{self._base}/used/{key[:2]}/{key}"
+
+    def _touch_used(self, key):
+        """Record a use of ``key`` (best effort: a store that cannot take it only loses the date)."""
+        marker = self._used_marker(key)
+        try:
+            if self._local:
+                try:
+                    os.utime(marker)
+                except FileNotFoundError:
+                    os.makedirs(os.path.dirname(marker), exist_ok=True)
+                    with open(marker, "ab"):
+                        pass
+            else:
+                self.fs.pipe_file(marker, b"")
+        except Exception:  # noqa: BLE001 - every backend has its own errors; the date is not worth a failed read
+            pass
 
     def check_writable(self):
         """Make sure entries can be written here, before any stage runs (memoised per process).
@@ -275,6 +307,7 @@ class Store:
         if files is None:
             self.delete(key)
             return None
+        self._touch_used(key)
         return files, manifest
 
     def contains(self, key):
@@ -284,28 +317,40 @@ class Store:
     # -- housekeeping -----------------------------------------------------------------------------------
     def delete(self, key):
         """Remove the entry of ``key`` (nothing happens when it is absent)."""
-        try:
-            self.fs.rm(self._entry_dir(key), recursive=True)
-        except (FileNotFoundError, OSError):
-            pass
+        for path in (self._entry_dir(key), self._used_marker(key)):
+            try:
+                self.fs.rm(path, recursive=True)
+            except (FileNotFoundError, OSError):
+                pass
 
     def entries(self):
-        """Every complete, trusted entry, oldest first, as :class:`EntryInfo`."""
+        """Every complete, trusted entry, oldest first, as :class:`EntryInfo` (with its stage and pipeline
+        from its metadata, and its last use)."""
         out = []
         try:
             self.fs.invalidate_cache()
             manifests = self.fs.glob(f"{self._base}/entries/*/*/{_MANIFEST}")
         except (FileNotFoundError, OSError):
             return out
+        used = cache_admin.last_uses(self)
         for path in manifests:
             key = path.rstrip("/").split("/")[-2]
             m = self._read_manifest(key)
             if m is None:
                 continue
             size = sum(f["size"] for f in m["files"].values())
-            out.append(EntryInfo(key, m.get("meta", {}).get("stage", "?"), size, m.get("created", 0.0),
-                                 sorted(m["files"])))
+            meta = m.get("meta", {})
+            out.append(EntryInfo(key, meta.get("stage", "?"), size, m.get("created", 0.0), sorted(m["files"]),
+                                 pipeline=meta.get("pipeline") or "", last_used=used.get(key)))
         return sorted(out, key=lambda e: e.created)
+
+    def resolve_key(self, prefix):
+        """The full key of the one entry whose key starts with ``prefix`` (see :func:`cache_admin.resolve_key`)."""
+        return cache_admin.resolve_key(self, prefix)
+
+    def gc(self, older_than, now=None):
+        """Remove the entries unused for ``older_than`` seconds (see :func:`cache_admin.gc`)."""
+        return cache_admin.gc(self, older_than, now=now)
 
     def size(self):
         """Total bytes of the complete entries."""
@@ -313,7 +358,7 @@ class Store:
 
     def clear(self):
         """Remove every entry (and leftovers of interrupted writes)."""
-        for sub in ("entries", "tmp"):
+        for sub in ("entries", "tmp", "used"):
             try:
                 self.fs.rm(f"{self._base}/{sub}", recursive=True)
             except (FileNotFoundError, OSError):

@@ -338,8 +338,9 @@ class Tuner(AbstractUnit, ABC):
         if old is not None and old.get("study_name"):
             self.study_name = old["study_name"]
         else:
-            self.study_name = free_study_name(f"{self.obj_name}-{self.problem_fingerprint[:12]}", self.storage,
-                                              self.run_dir, self.logger, self.obj_name)
+            wanted = getattr(self, "requested_study_name", None)  # the CLI's --study-name
+            self.study_name = free_study_name(wanted or f"{self.obj_name}-{self.problem_fingerprint[:12]}",
+                                              self.storage, self.run_dir, self.logger, self.obj_name)
         return {"study_name": self.study_name}
 
     # -- the table -------------------------------------------------------------------------------------------

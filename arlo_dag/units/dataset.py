@@ -2,8 +2,14 @@
 
 A :class:`TabularDataSet` holds six column arrays (states, actions, rewards, next_states, absorbing,
 last) with the spaces, gamma and horizon of the MDP.  ``dataset`` gives MushroomRL's list-of-tuples
-form and accepts one.  :func:`write_parquet` / :func:`read_parquet` round-trip it exactly (dtypes,
-shapes, NaN for missing values), one scalar column per state/action dimension.
+form and accepts one; :meth:`TabularDataSet.from_episodes` / :meth:`TabularDataSet.to_episodes` the
+Minari / D4RL layout (see :mod:`arlo_dag.units.episodes`; Minari and HDF5 files:
+:mod:`arlo_dag.units.dataset_io`).  :func:`write_parquet` / :func:`read_parquet` round-trip it
+exactly (dtypes, shapes, NaN for missing values), one scalar column per state/action dimension.
+
+The ``absorbing`` and ``last`` flags are booleans: 0/1 values given in another dtype (float64, as
+older cache entries hold them) are stored as booleans; flags holding NaN (missing) are kept as
+floats, for a data-preparation block to refuse; any other value is refused.
 """
 
 import json
@@ -14,8 +20,9 @@ import pyarrow.parquet as pq
 from mushroom_rl.core import MDPInfo
 
 from arlo_dag.core.errors import ArloTypeError, DataSetError
-from arlo_dag.core.spaces import check_space, is_discrete, space_from_dict, space_to_dict
+from arlo_dag.core.spaces import Discrete, check_space, is_discrete, space_from_dict, space_to_dict
 from arlo_dag.core.unit import AbstractUnit
+from arlo_dag.units.episodes import arrays_from_episodes, as_flags, box_around, episodes_from_arrays, flat_from_arrays
 
 __all__ = ["BaseDataSet", "TabularDataSet", "write_parquet", "read_parquet"]
 
@@ -108,6 +115,59 @@ class TabularDataSet(BaseDataSet):
         out.set_arrays(states, actions, rewards, next_states, absorbing, last)
         return out
 
+    @classmethod
+    def from_episodes(cls, observations, actions, rewards, terminations=None, truncations=None, *,
+                      next_observations=None, observation_space=None, action_space=None, gamma=0.99, horizon=None,
+                      obj_name="episodes", seeder=2, **kwargs):
+        """Build a dataset from episodes in the Minari / D4RL layout (:mod:`arlo_dag.units.episodes`).
+
+        Args:
+            observations, actions, rewards: per-episode lists (Minari: ``T + 1`` observations per
+                episode) or flat arrays (D4RL).
+            terminations, truncations (None): per step; they become ``absorbing`` (terminations)
+                and ``last`` (either).  None: all False.
+            next_observations (None): flat layout: the next states (D4RL's ``next_observations``).
+            observation_space, action_space (mushroom_rl Box/Discrete, None): None: a Box spanning
+                the observed states; for actions, a Discrete over ``0..max`` when they are integers,
+                else a Box spanning them.
+            gamma (float, 0.99), horizon (int, None: the longest episode), obj_name ('episodes'),
+                seeder (2), and any other initialiser argument.
+
+        Raises:
+            DataSetError: rows that do not line up, flags that are not booleans, no transitions, or
+                data outside the given spaces' shapes.
+        """
+        cols = arrays_from_episodes(observations, actions, rewards, terminations, truncations, next_observations)
+        states, acts = cols[0], cols[1]
+        if observation_space is None:
+            observation_space = box_around(np.concatenate([states, cols[3]]))
+        if action_space is None:
+            action_space = Discrete(int(acts.max()) + 1) if np.issubdtype(acts.dtype, np.integer) else \
+                box_around(acts)
+        if horizon is None:
+            ends = np.flatnonzero(cols[5])
+            horizon = int(np.diff(np.concatenate([[-1], ends])).max()) if len(ends) else len(states)
+        return cls.from_arrays(*cols, observation_space=observation_space, action_space=action_space,
+                               discrete_actions=is_discrete(action_space),
+                               discrete_observations=is_discrete(observation_space), gamma=gamma, horizon=horizon,
+                               obj_name=obj_name, seeder=seeder, **kwargs)
+
+    def to_episodes(self, flat=False):
+        """The transitions in the Minari layout (a list of per-episode dicts) or, with ``flat``, the
+        D4RL one (a dict of arrays with ``next_observations``); see :mod:`arlo_dag.units.episodes`.
+
+        Discrete actions of shape ``(N, 1)`` are given as ``(N,)`` (Minari's and Gymnasium's form).
+
+        Raises:
+            DataSetError: no data; for the Minari layout, transitions that do not chain into episodes.
+        """
+        states, actions, rewards, next_states, absorbing, last = self.parse_data()
+        if self.discrete_actions and actions.ndim == 2 and actions.shape[1] == 1:
+            actions = actions[:, 0]
+        if flat:
+            return flat_from_arrays(states, actions, rewards, next_states, absorbing, last)
+        return episodes_from_arrays(states, actions, rewards, next_states, absorbing, last)
+
     def meta_kwargs(self):
         """The initialiser keyword arguments other than ``dataset``."""
         return dict(observation_space=self.observation_space, action_space=self.action_space,
@@ -138,6 +198,8 @@ class TabularDataSet(BaseDataSet):
                 if arr.shape[1] != 1:
                     raise DataSetError(f"'{self.obj_name}': column '{name}' must be one value per sample.")
                 arr = arr[:, 0]
+            if name in ("absorbing", "last"):
+                arr = as_flags(arr, name, self.obj_name)
             arrays[name] = arr
         lengths = {k: len(v) for k, v in arrays.items()}
         if len(set(lengths.values())) != 1:
@@ -189,7 +251,7 @@ class TabularDataSet(BaseDataSet):
         bad = [i for i, s in enumerate(value[:1000]) if len(s) != 6]
         if bad:
             raise DataSetError(f"'{self.obj_name}': sample {bad[0]} has {len(value[bad[0]])} entries, expected 6.")
-        self._set_columns(*(np.array([s[k] for s in value], dtype=float if k >= 4 else None) for k in range(6)))
+        self._set_columns(*(np.array([s[k] for s in value], dtype=None) for k in range(6)))
 
     def tuples_to_lists(self):
         """MushroomRL's samples as lists (the reference's mutable form)."""

@@ -1,0 +1,141 @@
+"""``python -m arlo_dag run``: load a pipeline file, apply the command line's overrides, run it.
+
+One run directory per run (``--run-dir``, default ``runs/<timestamp>/``) holds ``results.json``,
+each pipeline's output and, for a tuning, the tuner's own directory ``<run dir>/<tuner obj_name>/``
+(its trial table, study, agents and summary).  Running again with the same ``--run-dir`` resumes
+a tuning; a new run directory starts a new study, whose finished trials are still cache hits.
+"""
+
+import datetime
+import json
+import os
+import time
+
+from arlo_dag.app.overrides import apply_overrides
+from arlo_dag.app.pipeline_file import load_default_pipeline, load_pipeline_file
+from arlo_dag.engine.cache import Store
+from arlo_dag.engine.dag import force_stages
+from arlo_dag.engine.executor import check_scheduler_address, check_workers, make_executor
+from arlo_dag.tuners.learning_curve import learning_curve_html, learning_curve_points
+
+__all__ = ["run_command", "format_records", "new_run_dir"]
+
+
+def new_run_dir(root="runs"):
+    """``<root>/<YYYYmmdd-HHMMSS-ffffff>``: a fresh run directory name (not created)."""
+    return os.path.join(root, datetime.datetime.now().strftime("%Y%m%d-%H%M%S-%f"))
+
+
+def _apply_seed(block, seed):
+    block.set_local_prng(seed)
+    block.eval_metric.set_local_prng(seed)
+    for inner in getattr(block, "list_of_block_objects", []):
+        _apply_seed(inner, seed)
+
+
+def format_records(records):
+    """A text table of stage records."""
+    rows = [(r.label, r.status, f"{r.seconds:.3f}", (r.key or "-")[:12]) for r in records]
+    head = ("stage", "cache", "seconds", "key")
+    widths = [max(len(str(x)) for x in col) for col in zip(head, *rows)]
+    line = "  ".join(h.ljust(w) for h, w in zip(head, widths))
+    out = [line, "-" * len(line)]
+    out += ["  ".join(str(c).ljust(w) for c, w in zip(row, widths)) for row in rows]
+    out += [f"not cached: {r.label}: {r.reason}" for r in records if r.status == "uncached" and r.reason]
+    return "\n".join(out)
+
+
+def _explain(pf, store, args):
+    """``run --explain``: compile each pipeline of the file and say what a run would do."""
+    from arlo_dag.engine.explain import explain_plan, format_explanation
+
+    if pf.tuner is not None:
+        print(f"tuner '{pf.tuner.obj_name}': --explain shows the pipelines of a file; a tuning's trials are planned "
+              "as they are asked.")
+    for name, pipeline in pf.pipelines.items():
+        if args.seed is not None:
+            _apply_seed(pipeline, args.seed)
+        plan = pipeline.plan(train_data=pf.train_data, env=pf.env)
+        if args.recompute:
+            force_stages(plan, args.recompute)
+        print(format_explanation(explain_plan(plan, store, pipeline.obj_name), title=name))
+    return 0
+
+
+def _tune(pf, args, store, executor, run_dir, results):
+    tuner = pf.tuner
+    if args.seed is not None:
+        tuner.set_local_prng(args.seed)
+    tuner.tune(train_data=pf.train_data, env=pf.env, store=store, executor=executor, run_dir=run_dir)
+    summary = getattr(tuner, "summary", lambda: {})()
+    results["tuning"] = summary
+    results["tuner_dir"] = getattr(tuner, "run_dir", None)
+    print(json.dumps(summary, indent=2, default=str))
+
+
+def _learn(name, pipeline, pf, args, store, executor, run_dir, results):
+    import cloudpickle
+
+    if args.seed is not None:
+        _apply_seed(pipeline, args.seed)
+    pipeline.update_verbosity(args.verbosity)
+    t0 = time.perf_counter()
+    output = pipeline.learn(train_data=pf.train_data, env=pf.env, store=store, executor=executor,
+                            progress=not args.no_progress, recompute=args.recompute)
+    seconds = time.perf_counter() - t0
+    records = pipeline.last_run.records
+    hits = sum(r.status == "hit" for r in records)
+    print(f"\n== {name}: {hits}/{len(records)} stages from the cache, {seconds:.2f} s")
+    print(format_records(records))
+    if output.policy_eval is not None:
+        ev = output.policy_eval
+        print(f"evaluation ({type(pipeline.eval_metric).__name__}): mean {ev['eval_mean']:.6g}, "
+              f"var {ev['eval_var']:.6g} over {len(ev.get('per_episode', []))} episodes")
+    with open(os.path.join(run_dir, f"{name}_output.pkl"), "wb") as fh:
+        cloudpickle.dump(output, fh)
+    entry = {"name": name, "seconds": seconds, "stages": [r.as_dict() for r in records],
+             "evaluation": output.policy_eval}
+    evals = (getattr(output, "extras", None) or {}).get("dict_of_evals")
+    if evals:  # an online run's learning curve: a page beside results.json, and its points in it
+        page = learning_curve_html(evals, os.path.join(run_dir, f"{name}_learning_curve.html"),
+                                   title=f"{name}: learning curve")
+        entry["learning_curve"] = {"html": page, "points": learning_curve_points(evals)}
+        print(f"learning curve: {page}")
+    results["runs"].append(entry)
+
+
+def run_command(args):
+    """Run ``args.pipeline_file`` (the default pipeline when None) as the parsed ``run`` arguments say.
+
+    Raises:
+        PipelineFileError, ArloValueError, SchedulerUnreachableError: before any stage runs.
+    """
+    started = time.time()
+    check_workers(args.workers)  # before the pipeline file is imported (it may learn at import)
+    if args.scheduler is not None:
+        check_scheduler_address(args.scheduler)
+    os.environ["ARLO_DAG_CACHE"] = args.cache_dir  # a pipeline file's own learn() calls use the same store
+    pf = load_default_pipeline() if args.pipeline_file is None else load_pipeline_file(args.pipeline_file)
+    for note in apply_overrides(pf, args):
+        print(f"override: {note}")
+    store = Store(args.cache_dir)
+    if args.explain:
+        return _explain(pf, store, args)
+    run_dir = args.run_dir or new_run_dir()
+    os.makedirs(run_dir, exist_ok=True)
+    executor = make_executor(workers=args.workers, scheduler=args.scheduler, progress=not args.no_progress)
+    results = {"pipeline_file": pf.path, "cache_dir": store.root, "seed": args.seed, "workers": args.workers,
+               "scheduler": args.scheduler, "run_dir": run_dir,
+               "started": datetime.datetime.fromtimestamp(started).isoformat(), "runs": []}
+    try:
+        if pf.tuner is not None:
+            _tune(pf, args, store, executor, run_dir, results)
+        for name, pipeline in pf.pipelines.items():
+            _learn(name, pipeline, pf, args, store, executor, run_dir, results)
+    finally:
+        executor.close()
+    results["seconds"] = time.time() - started
+    with open(os.path.join(run_dir, "results.json"), "w") as fh:
+        json.dump(results, fh, indent=2, default=str)
+    print(f"\nresults: {os.path.join(run_dir, 'results.json')}")
+    return 0
