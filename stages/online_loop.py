@@ -21,9 +21,13 @@ global generator, which MushroomRL explores with); here it cannot.
 
 Each point is an :class:`EvaluationPoint`: the environment steps so far, the epochs completed and
 the policy as the block outputs it (made deterministic when the block says so): a copy, small
-(networks are pickled as state dicts, see :class:`stages.networks.TorchPredictor`) and exact.  The
-loop is a sequence of epochs over one :class:`_Training` state (agent, core, step counter), so a
-later budget continuation (issue 14) can store that state beside a point and resume from it.
+(networks are pickled as state dicts, see :class:`stages.networks.TorchPredictor`) and exact.
+
+The loop is a sequence of epochs over one :class:`_Training` state.  Every ``Core.learn`` call
+starts a new episode, so the state at an epoch's end is the agent (networks, optimisers, replay
+memory, parameter schedules), the environment's generator, numpy's and torch's global generators
+and the step counter: what a budget continuation (issue 14) stores beside a point to resume
+``epoch()`` from it with the same result as an uninterrupted run.
 
 A non-finite transition (reward or state), non-finite weights after a fit, or a numerical failure
 (``ValueError``, ``RuntimeError``, ``FloatingPointError``, ``AssertionError``) that leaves non-finite
@@ -42,13 +46,14 @@ from arlo_dag.core.threads import one_torch_thread
 
 from .model_generation_offline import seed_global_generators
 
-__all__ = ["AgentBundle", "EvaluationPoint", "run_online_training", "loop_params", "check_loop_params"]
+__all__ = ["AgentBundle", "EvaluationPoint", "run_online_training", "loop_params", "check_loop_params", "output_policy",
+           "NonFiniteTransition"]
 
 LOOP_KEYS = ("n_epochs", "n_steps", "n_steps_per_fit", "n_episodes", "n_episodes_per_fit")
 
 # What a numerical failure inside MushroomRL or torch raises (torch's distributions: ValueError on a
 # NaN parameter; numpy's choice: ValueError on NaN probabilities; LAPACK: LinAlgError, a ValueError).
-NUMERICAL_FAILURES = (ValueError, RuntimeError, FloatingPointError, AssertionError)
+_NUMERICAL_FAILURES = (ValueError, RuntimeError, FloatingPointError, AssertionError)
 
 
 @dataclass
@@ -171,11 +176,11 @@ class _Training:
     def learn(self, when, **kw):
         try:
             self.core.learn(quiet=True, **kw)
-        except NUMERICAL_FAILURES as exc:
+        except _NUMERICAL_FAILURES as exc:
             if self._weights_finite():
                 raise
             raise StageError(f"Block '{self.name}': learning produced NaN or inf weights ({when}): "
-                             f"{type(exc).__name__}: {exc}") from exc
+                             f"{type(exc).__name__}: {str(exc)[:200]}") from exc
         if not self._weights_finite():
             raise StageError(f"Block '{self.name}': learning produced NaN or inf weights ({when}).")
 

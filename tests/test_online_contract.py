@@ -129,6 +129,21 @@ def test_nan_during_learning_raises_stage_error():
         gp.learn(env=NaNLQG("nan_lqg", horizon=5, verbosity=0), store=False)
 
 
+class HugeRewardLQG(stages.LQG):
+    """An LQG whose reward (1e300) is finite but overflows float32: the networks' weights go NaN."""
+
+    def step(self, action):
+        state, _, absorbing, info = super().step(action)
+        return state, 1e300, absorbing, info
+
+
+def test_weights_gone_nan_inside_a_fit_raise_stage_error():
+    # torch raises ValueError (a Normal with a NaN mean) mid-epoch; the weights, not the message, classify it
+    sac = tiny(stages.ModelGenerationMushroomOnlineSAC(metric(), "sac", verbosity=0))
+    with pytest.raises(StageError, match="'sac': learning produced NaN or inf weights .*ValueError"):
+        sac.learn(env=HugeRewardLQG("huge", horizon=5, verbosity=0), store=False)
+
+
 # -- policies: module-level networks, pickling, cache, fresh process --------------------------------------
 
 def test_default_networks_are_module_level_classes():
