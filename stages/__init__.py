@@ -2,7 +2,8 @@
 engineering and model generation blocks, importable by their reference names."""
 
 # The metrics live in arlo_dag.blocks.metrics; issues 2 and 5 name them as importable from ``stages`` too.
-from arlo_dag.blocks.metrics import DiscountedReward, TDError, TimeSeriesRollingAverageDiscountedReward  # noqa: F401
+from arlo_dag.blocks.metrics import DiscountedReward, TDError  # noqa: F401
+from arlo_dag.blocks.time_series import TimeSeriesRollingAverageDiscountedReward  # noqa: F401
 from arlo_dag.engine.metric import SomeSpecificMetric  # noqa: F401
 
 from . import (

@@ -210,3 +210,52 @@ def test_feature_stage_called_outside_a_plan_says_so(car_on_hill):
 
     with pytest.raises(ArloValueError, match="data-generation node"):
         nystroem_stage({"block_obj_name": "fe", "n_components": 3}, None, car_on_hill.to_spec(), 0)
+
+
+# -- item 2: the rolling time-series metric is one learn node and one evaluation node per window -----------------
+def _rolling_pipeline(n_evaluations=2, n_estimators_note=3):
+    from arlo_dag import OfflineRLPipeline, TimeSeriesRollingAverageDiscountedReward
+    from tests.test_metrics import fqi, gen
+
+    ts = TimeSeriesRollingAverageDiscountedReward("ts", n_episodes_train=10, n_evaluations=n_evaluations,
+                                                  n_episodes_eval=3, data_gen_block=gen(100), verbosity=0)
+    return OfflineRLPipeline([gen(100), fqi(n_estimators_note, ts)], eval_metric=ts, obj_name="p", verbosity=0), ts
+
+
+def test_rolling_metric_windows_are_nodes_and_a_rerun_hits_them_all(store):
+    from tests.test_metrics import SeriesEnv, fqi
+
+    pipe, ts = _rolling_pipeline()
+    env = SeriesEnv("series")
+    SeriesEnv.starts = []  # a class-level record of the starts: part of the environment's fingerprint
+    out = pipe.learn(env=env, store=store, progress=False)
+    expected = ["0:gen", "1:fqi"]
+    for i in range(2):
+        expected += [f"2:evaluate/window_{i}/env", f"2:evaluate/window_{i}/data", f"2:evaluate/window_{i}/learn",
+                     f"2:evaluate/window_{i}"]
+    assert names(pipe) == [*expected, "2:evaluate"]
+    assert set(statuses(pipe)) == {"miss"}
+    labels = {r.name: r.label for r in pipe.last_run.records}
+    assert labels["2:evaluate/window_1/learn"] == "ModelGenerationMushroomOfflineFQI(fqi/window_1)"
+    assert labels["2:evaluate/window_0/data"] == "DataGenerationRandomUniformPolicy(gen/window_0)"
+    # the windows learn on different data (growing training windows) and evaluate on their own steps
+    w0, w1 = (pipe.last_run.outputs[f"2:evaluate/window_{i}"] for i in range(2))
+    assert w0.extras["bounds"] == (0, 50, 51, 66) and w1.extras["bounds"] == (0, 65, 66, 81)
+    assert len(out.policy_eval["per_episode"]) == 2
+    assert out.policy_eval["eval_mean"] == pytest.approx(np.mean([w0.policy_eval["eval_mean"],
+                                                                  w1.policy_eval["eval_mean"]]))
+    # the same as the direct evaluate() (which runs the same window nodes without a cache)
+    direct = ts.evaluate(None, block=fqi(3, ts), env=env)
+    assert direct == pytest.approx(out.policy_eval["eval_mean"]) and ts.windows == [(0, 50, 51, 66), (0, 65, 66, 81)]
+    again, _ = _rolling_pipeline()
+    SeriesEnv.starts = []
+    out2 = again.learn(env=env, store=store, progress=False)
+    assert statuses(again) == ["hit"] * len(expected + [""])
+    assert out2.policy_eval == out.policy_eval
+    # one more window: the first two windows' nodes are reused
+    more, _ = _rolling_pipeline(n_evaluations=3)
+    SeriesEnv.starts = []
+    more.learn(env=env, store=store, progress=False)
+    status = dict(zip(names(more), statuses(more)))
+    assert all(status[n] == "hit" for n in expected)
+    assert status["2:evaluate/window_2/learn"] == "miss" and status["2:evaluate"] == "miss"

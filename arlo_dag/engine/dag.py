@@ -33,7 +33,7 @@ from arlo_dag.engine.output import PIPELINE_TYPES, UNHASHED_SETTINGS
 from arlo_dag.identity.hashing import KeyBuilder, Unhashable, hash_value
 
 __all__ = ["StageNode", "Source", "Plan", "NodeSpec", "PlanContext", "UPSTREAM", "compile_plan", "force_stages",
-           "graft_specs"]
+           "graft_specs", "plan_of_specs"]
 
 UPSTREAM = "<upstream>"
 """The ``upstream`` (or an ``inputs`` entry) of a :class:`NodeSpec` that means: what enters the block
@@ -175,7 +175,6 @@ class StageNode:
     force: bool = False
     inputs: dict = field(default_factory=dict)
     group: str = ""
-    pipeline: str = ""
     pipeline: str = ""  # the pipeline (or block) run; kept in the entry's metadata, not in its key
 
     @property
@@ -342,6 +341,14 @@ def compile_plan(blocks, source, eval_metric=None, pipeline_type=None):
         upstream = builder.add_group(len(blocks), "evaluate", eval_metric, eval_metric.plan_nodes(ctx, last),
                                      upstream)
     return Plan(source=source, nodes=builder.nodes, output=upstream, block_outputs=block_outputs)
+
+
+def plan_of_specs(owner, base, specs, source):
+    """A :class:`Plan` of one group of specs (a metric's or a block's own nodes, run on ``source``):
+    how a unit runs its nodes outside a pipeline (e.g. a metric's direct ``evaluate()``)."""
+    builder = _Builder(source)
+    output = builder.add_group(0, base, owner, specs, None)
+    return Plan(source=source, nodes=builder.nodes, output=output)
 
 
 def force_stages(plan, names):
