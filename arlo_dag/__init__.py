@@ -24,6 +24,7 @@ _EXPORTS = {
     "arlo_dag.core.unit": ["AbstractUnit", "load"],
     "arlo_dag.units.hyperparameter": ["HyperParameter", "Numerical", "Real", "Integer", "Categorical"],
     "arlo_dag.units.dataset": ["BaseDataSet", "TabularDataSet", "read_parquet", "write_parquet"],
+    "arlo_dag.units.dataset_io": ["read_minari", "write_minari", "read_hdf5", "write_hdf5"],
     "arlo_dag.units.environment": [
         "EnvSpec", "BaseEnvironment", "BaseWrapper", "BaseObservationWrapper", "BaseActionWrapper",
         "BaseRewardWrapper", "Box", "Discrete", "as_env_spec", "build_env", "env_info",
@@ -48,7 +49,8 @@ _EXPORTS = {
     "arlo_dag.blocks.pipeline": ["RLPipeline", "OnlineRLPipeline", "OfflineRLPipeline"],
     "arlo_dag.tuners": [
         "Tuner", "TunerOptuna", "TunerGenetic", "SAMPLERS", "TUNING_MODES", "DEFAULT_RUNS_DIR", "TrialResult",
-        "TrialPool", "run_trial", "create_explanatory_heatmap",
+        "TrialPool", "run_trial", "create_explanatory_heatmap", "SearchStrategy", "Candidate", "OptunaStrategy",
+        "GeneticStrategy", "TrialLedger",
     ],
     "arlo_dag.tuners.automatic": [
         "AutoModelGeneration", "AutoFeatureEngineering", "AutoRLPipeline", "automatic_model_generation_default",
