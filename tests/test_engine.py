@@ -82,6 +82,10 @@ def test_sigkill_mid_run_leaves_only_readable_entries(tmp_path):
         fqi = pipe.list_of_block_objects[-1]
         original = fqi.stage_function
         def slow(params, data, env, seed):
+            from arlo_dag import Store
+            t = time.time()  # upstream entries are written in the background while this stage runs
+            while len(Store({str(cache)!r}).entries()) < 3 and time.time() - t < 30:
+                time.sleep(0.05)
             print('FQI-STARTED', flush=True)
             time.sleep(60)
             return original(params, data, env, seed)

@@ -1,41 +1,25 @@
 """Executors carry a :class:`~arlo_dag.engine.dag.Plan` out: :class:`SerialExecutor` in this process,
 :class:`DaskExecutor` on a Dask cluster (a ``LocalCluster`` by default, or one at an address).
 
-Both run every node through :func:`execute_node`: load the node's entry from the store when it is
-there (a *hit*), else run the stage and store its output (a *miss*).  A node whose params cannot be
-hashed runs uncached.  A stage that raises stores nothing; finished upstream entries stay.
+Both run every node through :func:`~arlo_dag.engine.node_run.execute_node`: load the node's entry from
+the store when it is there (a *hit*), else run the stage and store its output (a *miss*).  A node whose
+params cannot be hashed runs uncached.  A stage that raises stores nothing; finished upstream entries
+stay.  The serial executor writes each entry in the background while the next stage runs and waits
+for the writes before it returns; a Dask stage task writes its entry before it returns, and tasks are
+keyed by cache key so that concurrent runs on one cluster share identical stages.
 """
 
+import hashlib
 import time
-from dataclasses import asdict, dataclass, replace
+from dataclasses import dataclass, replace
 
-from arlo_dag.core.errors import ArloValueError, DataSetError, SchedulerUnreachableError, StageError
+from arlo_dag.core.errors import ArloValueError, SchedulerUnreachableError
 from arlo_dag.core.threads import use_one_torch_thread
-from arlo_dag.engine.output import BlockOutput
-from arlo_dag.engine.outputs_io import load_output, save_output
+from arlo_dag.engine.node_run import StageRecord, execute_node
+from arlo_dag.engine.writer import PendingWrites
 
 __all__ = ["StageRecord", "RunResult", "SerialExecutor", "DaskExecutor", "execute_node", "make_executor",
            "check_scheduler_address", "check_workers"]
-
-
-@dataclass
-class StageRecord:
-    """What happened to one node.
-
-    Attributes:
-        status (str): 'hit', 'miss', 'forced' (run although stored: ``--recompute``) or 'uncached'.
-        reason (str): for 'uncached', why the stage could not be keyed.
-    """
-
-    name: str
-    label: str
-    key: object
-    status: str
-    seconds: float
-    reason: str = ""
-
-    def as_dict(self):
-        return asdict(self)
 
 
 @dataclass
@@ -53,87 +37,6 @@ class RunResult:
     @property
     def misses(self):
         return [r.name for r in self.records if r.status != "hit"]
-
-
-def _inputs(node, upstream_output, source):
-    if upstream_output is None:
-        return source.train_data, source.env
-    return upstream_output.train_data, upstream_output.env
-
-
-def execute_node(node, upstream, source, store, inputs=None):
-    """Run (or load) one node.
-
-    Args:
-        node (StageNode): the node.
-        upstream (tuple, None): ``(BlockOutput, data_holder_key, ...)`` of the upstream node.
-        source (Source): the plan's inputs (used when the node has no upstream).
-        store (Store, None): the cache; None runs without one.
-        inputs (dict, None): ``{local_name: (BlockOutput, ...)}`` of the node's further inputs
-            (``node.inputs``); the stage gets ``params['inputs'] = {local_name: BlockOutput}``.
-
-    Returns:
-        tuple: ``(BlockOutput, data_holder_key, StageRecord)``.
-
-    Raises:
-        StageError: when the stage returns something that is not a BlockOutput; any exception of
-            the stage itself propagates unchanged, and nothing is stored.
-    """
-    start = time.perf_counter()
-    upstream_output, upstream_holder = (upstream[0], upstream[1]) if upstream is not None else (None, None)
-    cacheable = store is not None and node.key is not None
-    if cacheable and not node.force:
-        known = (upstream_holder, upstream_output.train_data) if upstream_holder is not None else None
-        loaded = load_output(store, node.key, known_data=known)
-        if loaded is not None:
-            output, holder = loaded
-            output = _merge(node, upstream_output, output)
-            return output, holder, StageRecord(node.name, node.label, node.key, "hit", time.perf_counter() - start)
-    data, env = _inputs(node, upstream_output, source)
-    params = dict(node.params)
-    if node.inject_upstream:
-        params["upstream"] = upstream_output
-    if node.inputs:
-        params["inputs"] = {name: (inputs or {})[name][0] for name in node.inputs}
-    output = _call_stage(node, params, data, env)
-    if not isinstance(output, BlockOutput):
-        raise StageError(f"Stage {node.label} returned {type(output).__name__}, expected a BlockOutput.")
-    seconds = time.perf_counter() - start
-    holder = None
-    if cacheable:
-        passthrough = upstream_output is not None and output.train_data is upstream_output.train_data
-        if node.force:
-            store.delete(node.key)  # replaced only now that the new output exists
-        holder = save_output(store, node.key, output, meta={"stage": node.label, "seconds": seconds,
-                                                                "pipeline": getattr(node, "pipeline", "")},
-                             data_holder=upstream_holder if passthrough else None)
-    output = _merge(node, upstream_output, output)
-    status = ("forced" if node.force else "miss") if cacheable else "uncached"
-    return output, holder, StageRecord(node.name, node.label, node.key, status, time.perf_counter() - start,
-                                       reason="" if cacheable else (node.unhashable_reason or "no store"))
-
-
-def _call_stage(node, params, data, env):
-    """Run the stage; a dataset error or a read of a param the stage was not given names the block."""
-    block = node.block_name
-    try:
-        return node.fn(params, data, env, node.seed)
-    except DataSetError as exc:
-        raise type(exc)(f"Block '{block}' ({node.label}): {exc}") from exc
-    except KeyError as exc:
-        missing = exc.args[0] if exc.args else None
-        if isinstance(missing, str) and missing not in params and exc.__traceback__ is not None \
-                and exc.__traceback__.tb_next is not None and exc.__traceback__.tb_next.tb_next is None:
-            raise ArloValueError(f"Block '{block}' ({node.label}): its stage reads params[{missing!r}], which is "
-                                 f"not one of its hyper-parameters or settings (it has {sorted(params)}); add it to "
-                                 "default_algo_params() or stage_settings().") from exc
-        raise
-
-
-def _merge(node, upstream_output, output):
-    if node.merge_into_upstream and upstream_output is not None:
-        return upstream_output.replace(policy_eval=output.policy_eval)
-    return output
 
 
 def _warn_uncached(plan, logger):
@@ -160,19 +63,26 @@ class SerialExecutor:
         show = self.progress if progress is None else progress
         outputs, records, results = {}, [], {}
         bar = _progress(len(plan.nodes), show, "stages")
-        for node in plan.nodes:
+        writes = PendingWrites()  # each entry is written while the next stage runs
+        try:
+            for node in plan.nodes:
+                if bar is not None:
+                    bar.set_postfix_str(node.label)
+                up = results.get(node.upstream)
+                ins = {k: results[v] for k, v in node.inputs.items()}
+                output, holder, record = execute_node(node, up, plan.source, store, ins, writes=writes)
+                results[node.name] = (output, holder)
+                outputs[node.name] = output
+                records.append(record)
+                if bar is not None:
+                    bar.update(1)
+        except BaseException:
+            writes.wait(raise_errors=False)  # the finished upstream entries stay; the stage's error is raised
+            raise
+        finally:
             if bar is not None:
-                bar.set_postfix_str(node.label)
-            up = results.get(node.upstream)
-            ins = {k: results[v] for k, v in node.inputs.items()}
-            output, holder, record = execute_node(node, up, plan.source, store, ins)
-            results[node.name] = (output, holder)
-            outputs[node.name] = output
-            records.append(record)
-            if bar is not None:
-                bar.update(1)
-        if bar is not None:
-            bar.close()
+                bar.close()
+        writes.wait()
         return RunResult(outputs=outputs, records=records, output=outputs[plan.output] if plan.nodes else None)
 
     def map(self, fn, *iterables):
@@ -195,7 +105,17 @@ def _progress(total, show, unit):
 
 def _dask_execute(node, upstream, source, store, inputs=None):
     use_one_torch_thread()
-    return execute_node(node, upstream, source, store, inputs)
+    # written before the task returns: the worker may be shut down as soon as it has
+    return execute_node(node, upstream, source, store, inputs, writes=PendingWrites(background=False))
+
+
+def _task_key(node, store):
+    """The Dask key of a node's task: from its cache key and the store when it is cached (so concurrent
+    runs share the task), else unique."""
+    if store is None or node.key is None or node.force:
+        return f"stage-{node.name}-{time.time_ns()}"
+    where = hashlib.sha256(repr(store).encode()).hexdigest()[:8]
+    return f"stage-{node.key}-{where}"
 
 
 class DaskExecutor:
@@ -271,7 +191,12 @@ class DaskExecutor:
         return max(1, sum(w.get("nthreads", 1) for w in info.get("workers", {}).values()))
 
     def run(self, plan, store, logger=None, progress=None):
-        """Run ``plan`` with each node as a Dask task chained to its upstream's future."""
+        """Run ``plan`` with each node as a Dask task chained to its upstream's future.
+
+        A cached node's task is keyed by its cache key (and the store), so runs in flight at the same
+        time on this cluster that need the same stage share one task: it runs once.  Uncached and
+        forced nodes get keys of their own.
+        """
         _warn_uncached(plan, logger)
         futures = {}
         for node in plan.nodes:
@@ -279,10 +204,10 @@ class DaskExecutor:
             light = replace(node, key_parts={})  # the key's parts (code trace) stay with the driver
             ins = {k: futures[v] for k, v in node.inputs.items()}
             futures[node.name] = self.client.submit(_dask_execute, light, up, plan.source, store, ins, pure=False,
-                                                    retries=self.retries, key=f"stage-{node.name}-{time.time_ns()}")
+                                                    retries=self.retries, key=_task_key(node, store))
         done = self.client.gather([futures[n.name] for n in plan.nodes])
         outputs = {n.name: d[0] for n, d in zip(plan.nodes, done)}
-        records = [d[2] for d in done]
+        records = [replace(d[2], name=n.name, label=n.label) for n, d in zip(plan.nodes, done)]
         return RunResult(outputs=outputs, records=records, output=outputs[plan.output] if plan.nodes else None)
 
     def submit(self, fn, *args, **kwargs):

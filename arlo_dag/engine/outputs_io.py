@@ -1,11 +1,13 @@
 """How a :class:`BlockOutput` becomes the files of a store entry, and back.
 
 The dataset goes to ``train_data.parquet``; everything else (env spec, policy, evaluation, extras)
-to ``artefacts.pkl`` with cloudpickle.  A dataset passed through unchanged from upstream is not
+to ``artefacts.pkl`` with cloudpickle (or ``artefacts.pkl.zlib``, the same bytes zlib-compressed, when
+the store policy found compressing cheaper than writing and reading it whole).  A dataset passed through unchanged from upstream is not
 written again: the entry records the key of the entry that holds it (``refs.train_data``).
 """
 
 import io
+import zlib
 
 import cloudpickle
 
@@ -13,18 +15,23 @@ from arlo_dag.core.errors import CacheEntryUnreadableError, CacheError
 from arlo_dag.engine.output import BlockOutput
 from arlo_dag.units.dataset import TabularDataSet, read_parquet, write_parquet
 
-__all__ = ["save_output", "load_output"]
+__all__ = ["save_output", "load_output", "serialise_output", "compress_artefacts", "ARTEFACTS", "ARTEFACTS_ZLIB"]
+
+ARTEFACTS = "artefacts.pkl"
+ARTEFACTS_ZLIB = "artefacts.pkl.zlib"  # the same pickle, zlib-compressed (see arlo_dag.engine.store_policy)
 
 
-def save_output(store, key, output, meta, data_holder=None):
-    """Write ``output`` under ``key``.
+def serialise_output(output, key, data_holder=None):
+    """The files of ``output``'s entry: ``(files, refs, holder)``.
 
     Args:
-        data_holder (str, None): key of an entry already holding ``output.train_data``
-            (the dataset was passed through); then the dataset is referenced, not copied.
+        output (BlockOutput): the stage's output.
+        key (str): the entry's key (the holder of its own dataset).
+        data_holder (str, None): key of an entry already holding ``output.train_data`` (the dataset was
+            passed through); then the dataset is referenced (``refs['train_data']``), not copied.
 
     Returns:
-        str or None: the key of the entry that holds this output's dataset.
+        tuple: ``(files: {name: bytes}, refs: dict, holder: key of the entry holding the dataset, or None)``.
     """
     files, refs = {}, {}
     data = output.train_data
@@ -40,7 +47,25 @@ def save_output(store, key, output, meta, data_holder=None):
     rest = output.replace(train_data=None)
     if data is not None and not isinstance(data, TabularDataSet):
         rest.extras = {**rest.extras, "__train_data__": data}
-    files["artefacts.pkl"] = cloudpickle.dumps(rest)
+    files[ARTEFACTS] = cloudpickle.dumps(rest)
+    return files, refs, holder
+
+
+def compress_artefacts(files, level=1):
+    """``files`` with ``artefacts.pkl`` replaced by its zlib form ``artefacts.pkl.zlib`` (the Parquet file
+    is compressed by its own codec already)."""
+    out = {k: v for k, v in files.items() if k != ARTEFACTS}
+    out[ARTEFACTS_ZLIB] = zlib.compress(files[ARTEFACTS], level)
+    return out
+
+
+def save_output(store, key, output, meta, data_holder=None):
+    """Write ``output`` under ``key`` now (see :func:`serialise_output`).
+
+    Returns:
+        str or None: the key of the entry that holds this output's dataset.
+    """
+    files, refs, holder = serialise_output(output, key, data_holder)
     store.put(key, files, meta={**meta, "refs": refs})
     return holder
 
@@ -68,7 +93,10 @@ def load_output(store, key, known_data=None):
         return None
     files, manifest = got
     try:
-        output = cloudpickle.loads(files["artefacts.pkl"])
+        if ARTEFACTS_ZLIB in files:
+            output = cloudpickle.loads(zlib.decompress(files[ARTEFACTS_ZLIB]))
+        else:
+            output = cloudpickle.loads(files[ARTEFACTS])
     except Exception as exc:  # the bytes are what was written (checksums matched): keep the entry
         raise _unreadable(store, key, exc) from exc
     if not isinstance(output, BlockOutput):

@@ -1,0 +1,144 @@
+"""Leases in a local store: identical work computed once across concurrent runs (issue 11).
+
+Before a stage runs on a miss, its runner takes the lease ``<root>/leases/<key[:2]>/<key>`` (a file
+created with ``O_EXCL``, holding ``host pid``).  Another run that misses the same key meanwhile finds
+the lease taken and waits for the entry instead of computing it too; the holder releases the lease
+once the entry is committed (or the write skipped, or the stage failed).  Two trials on two Dask
+workers that need the same data-generation stage therefore run it once.
+
+A lease never decides what is served: the waiter loads the entry through the usual checked read, and
+when there is none after the lease is gone (the holder failed, or skipped storing) it computes
+itself.  A lease whose holder died is broken: at once when the holder was a process of this host that
+no longer exists, else when its file has not been refreshed (a heartbeat thread touches held leases
+every ``HEARTBEAT_S``) for ``STALE_S`` seconds.  Stores other than a local directory take no lease
+(:func:`acquire` always succeeds there): object stores have no atomic create.
+"""
+
+import os
+import socket
+import threading
+import time
+
+from arlo_dag.identity.code_identity import MemoDict
+
+__all__ = ["Lease", "acquire", "wait_released", "STALE_S", "HEARTBEAT_S"]
+
+STALE_S = 60.0
+HEARTBEAT_S = 5.0
+_HOST = socket.gethostname()
+_HELD = MemoDict()  # path -> Lease, for the heartbeat (process state, never part of a cache key)
+_STATE = MemoDict(lock=threading.Lock(), heart=None)
+
+
+def _is_local(store):
+    protocols = store.fs.protocol if isinstance(store.fs.protocol, tuple) else (store.fs.protocol,)
+    return "file" in protocols or "local" in protocols
+
+
+def _path(store, key):
+    return store.aux_path("leases", key[:2], key)
+
+
+class Lease:
+    """A held lease (or, for a non-local store, a stand-in that holds nothing); :meth:`release` is idempotent."""
+
+    def __init__(self, path):
+        self.path = path
+
+    def release(self):
+        if self.path is None:
+            return
+        with _STATE["lock"]:
+            _HELD.pop(self.path, None)
+        try:
+            os.remove(self.path)
+        except FileNotFoundError:
+            pass
+        self.path = None
+
+
+def _heartbeat():
+    while True:
+        time.sleep(HEARTBEAT_S)
+        with _STATE["lock"]:
+            paths = list(_HELD)
+        for p in paths:
+            try:
+                os.utime(p)
+            except OSError:
+                pass
+
+
+def _start_heartbeat():
+    with _STATE["lock"]:
+        heart = _STATE["heart"]
+        if heart is None or not heart.is_alive():
+            _STATE["heart"] = threading.Thread(target=_heartbeat, name="arlo-lease-heartbeat", daemon=True)
+            _STATE["heart"].start()
+
+
+def acquire(store, key):
+    """Take the lease of ``key``: a :class:`Lease`, or None when another run holds it (and it is not stale)."""
+    if not _is_local(store):
+        return Lease(None)
+    path = _path(store, key)
+    for _ in range(3):
+        try:
+            os.makedirs(os.path.dirname(path), exist_ok=True)
+            fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+        except FileExistsError:
+            if not _break_if_stale(path):
+                return None
+            continue
+        except OSError:
+            return Lease(None)  # a store we cannot take leases in: compute as before
+        with os.fdopen(fd, "w") as fh:
+            fh.write(f"{_HOST} {os.getpid()}\n")
+        lease = Lease(path)
+        with _STATE["lock"]:
+            _HELD[path] = lease
+        _start_heartbeat()
+        return lease
+    return None
+
+
+def _holder_dead(path):
+    try:
+        with open(path) as fh:
+            host, pid = fh.read().split()
+        if host != _HOST:
+            return False
+        os.kill(int(pid), 0)
+        return False
+    except ProcessLookupError:
+        return True
+    except (OSError, ValueError):
+        return False  # unreadable or being written: judge by age
+
+
+def _break_if_stale(path):
+    """Remove the lease at ``path`` when its holder is gone; True when it was removed (or already gone)."""
+    try:
+        age = time.time() - os.stat(path).st_mtime
+    except FileNotFoundError:
+        return True
+    if age > STALE_S or _holder_dead(path):
+        try:
+            os.remove(path)
+        except FileNotFoundError:
+            pass
+        return True
+    return False
+
+
+def wait_released(store, key, poll=0.02, max_poll=0.5):
+    """Wait until the lease of ``key`` is released or found stale (and broken); returns the seconds waited."""
+    if not _is_local(store):
+        return 0.0
+    path = _path(store, key)
+    start = time.perf_counter()
+    delay = poll
+    while os.path.exists(path) and not _break_if_stale(path):
+        time.sleep(delay)
+        delay = min(max_poll, delay * 1.5)
+    return time.perf_counter() - start
