@@ -14,14 +14,10 @@ from scipy.integrate import odeint
 
 from arlo_dag import BaseEnvironment, Box
 from arlo_dag.core.errors import ArloTypeError, ArloValueError
+from arlo_dag.core.unit import unit_args_from
 from arlo_dag.identity.code_identity import MemoDict
 
 __all__ = ["BaseGridWorld", "BaseCarOnHill", "BaseCartPole", "BaseInvertedPendulum", "LQG"]
-
-
-def _unit_kwargs(obj_name, seeder, log_mode, checkpoint_log_path, verbosity, n_jobs, job_type):
-    return dict(obj_name=obj_name, seeder=seeder, log_mode=log_mode, checkpoint_log_path=checkpoint_log_path,
-                verbosity=verbosity, n_jobs=n_jobs, job_type=job_type)
 
 
 def _check_mdp(cls_name, obj_name, gamma, horizon):
@@ -83,8 +79,7 @@ class BaseGridWorld(_MushroomEnvironment, GridWorld):
         start = _check_cell("start", start, height, width, obj_name)
         if goal == start:
             raise ArloValueError(f"BaseGridWorld '{obj_name}': 'start' and 'goal' are the same cell {goal}.")
-        BaseEnvironment.__init__(self, **_unit_kwargs(obj_name, seeder, log_mode, checkpoint_log_path, verbosity,
-                                                      n_jobs, job_type))
+        BaseEnvironment.__init__(self, **unit_args_from(locals()))
         GridWorld.__init__(self, height=int(height), width=int(width), goal=goal, start=start)
         self._mirror_mdp_info()
 
@@ -110,9 +105,7 @@ class BaseCarOnHill(BaseEnvironment, CarOnHill):
     def __init__(self, obj_name, seeder=2, log_mode="console", checkpoint_log_path=None, verbosity=3, n_jobs=1,
                  job_type="process", horizon=100, gamma=0.95):
         _check_mdp("BaseCarOnHill", obj_name, gamma, horizon)
-        BaseEnvironment.__init__(self, obj_name=obj_name, seeder=seeder, log_mode=log_mode,
-                                 checkpoint_log_path=checkpoint_log_path, verbosity=verbosity, n_jobs=n_jobs,
-                                 job_type=job_type)
+        BaseEnvironment.__init__(self, **unit_args_from(locals()))
         CarOnHill.__init__(self, horizon=horizon, gamma=gamma)
         self.observation_space = self._mdp_info.observation_space
         self.action_space = self._mdp_info.action_space
@@ -152,8 +145,7 @@ class BaseCartPole(_MushroomEnvironment, CartPole):
                  job_type="process", m=2, M=8, l=0.5, g=9.8, mu=1e-2, max_u=50, noise_u=10, horizon=3000,
                  gamma=0.95):
         _check_mdp("BaseCartPole", obj_name, gamma, horizon)
-        BaseEnvironment.__init__(self, **_unit_kwargs(obj_name, seeder, log_mode, checkpoint_log_path, verbosity,
-                                                      n_jobs, job_type))
+        BaseEnvironment.__init__(self, **unit_args_from(locals()))
         CartPole.__init__(self, m=m, M=M, l=l, g=g, mu=mu, max_u=max_u, noise_u=noise_u, horizon=horizon,
                           gamma=gamma)
         self._mirror_mdp_info()
@@ -198,8 +190,7 @@ class BaseInvertedPendulum(_MushroomEnvironment, InvertedPendulum):
                  job_type="process", m=1, l=1, g=9.8, mu=1e-2, max_u=5, horizon=5000, gamma=0.99,
                  random_start=False):
         _check_mdp("BaseInvertedPendulum", obj_name, gamma, horizon)
-        BaseEnvironment.__init__(self, **_unit_kwargs(obj_name, seeder, log_mode, checkpoint_log_path, verbosity,
-                                                      n_jobs, job_type))
+        BaseEnvironment.__init__(self, **unit_args_from(locals()))
         InvertedPendulum.__init__(self, random_start=random_start, m=m, l=l, g=g, mu=mu, max_u=max_u,
                                   horizon=horizon, gamma=gamma)
         self._mirror_mdp_info()
@@ -274,8 +265,7 @@ class LQG(BaseEnvironment):
                  log_mode="console", checkpoint_log_path=None, verbosity=3, n_jobs=1, job_type="process",
                  env_noise_is_scale=False):
         _check_mdp("LQG", obj_name, gamma, horizon)
-        super().__init__(obj_name=obj_name, seeder=seeder, log_mode=log_mode, checkpoint_log_path=checkpoint_log_path,
-                         verbosity=verbosity, n_jobs=n_jobs, job_type=job_type)
+        super().__init__(**unit_args_from(locals()))
         self.A, self.B = _as_matrix(A, "A"), _as_matrix(B, "B")
         self.Q, self.R = _as_matrix(Q, "Q"), _as_matrix(R, "R")
         self.env_noise = _as_matrix(env_noise, "env_noise")

@@ -34,7 +34,7 @@ from gymnasium.envs.mujoco import mujoco_env as _gym_mujoco_env
 
 from arlo_dag import BaseEnvironment, Box, Discrete
 from arlo_dag.core.errors import ArloTypeError, ArloValueError
-from arlo_dag.core.unit import UNIT_DEFAULTS, AbstractUnit
+from arlo_dag.core.unit import UNIT_DEFAULTS, AbstractUnit, unit_args_from
 from arlo_dag.units.env_recording import generator_state
 
 __all__ = ["BaseMujoco", "MUJOCO_ENVIRONMENTS", "to_mushroom_space", "mujoco_init_args"]
@@ -169,8 +169,7 @@ class BaseMujoco(BaseEnvironment):
             raise ArloValueError(f"BaseMujoco '{obj_name}': 'horizon' must be an int >= 1, got {horizon!r}.")
         if not isinstance(gamma, (int, float, np.floating)) or not 0 < gamma <= 1:
             raise ArloValueError(f"BaseMujoco '{obj_name}': 'gamma' must be in (0, 1], got {gamma!r}.")
-        super().__init__(obj_name=obj_name, seeder=seeder, log_mode=log_mode, checkpoint_log_path=checkpoint_log_path,
-                         verbosity=verbosity, n_jobs=n_jobs, job_type=job_type)
+        super().__init__(**unit_args_from(locals()))
         self.mujoco_env = self._make_env(env_cls, env_kwargs)
         self.n_steps = 0
         self._initialise_mdp_properties(gamma=gamma, horizon=horizon)

@@ -4,7 +4,7 @@ import pytest
 
 from arlo_dag import ArloTypeError, ArloValueError, BasePolicy, BaseRewardWrapper, DiscountedReward, EnvSpec
 from arlo_dag.core.logger import Logger
-from arlo_dag.core.unit import UNIT_DEFAULTS, AbstractUnit, check_unit_args
+from arlo_dag.core.unit import UNIT_DEFAULTS, AbstractUnit, check_unit_args, unit_args_from
 from stages import BaseCarOnHill, DataPreparationIdentity, ModelGenerationMushroomOfflineFQI
 
 
@@ -94,3 +94,12 @@ def test_blocks_and_policies_forward_the_unit_arguments():
 class _Drawer:
     def draw_action(self, state):
         return 0
+
+
+def test_unit_args_from_picks_the_unit_arguments_by_name():
+    ns = {"obj_name": "e", **UNIT_DEFAULTS, "gamma": 0.9, "self": None}
+    assert unit_args_from(ns) == {"obj_name": "e", **UNIT_DEFAULTS}
+    with pytest.raises(ArloTypeError, match="verbosity"):
+        unit_args_from({k: v for k, v in ns.items() if k != "verbosity"})
+    env = BaseCarOnHill(obj_name="car", seeder=7, verbosity=0, n_jobs=3)  # a documented signature, passed on
+    assert (env.seeder, env.verbosity, env.n_jobs, env.gamma) == (7, 0, 3, 0.95)

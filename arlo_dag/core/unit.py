@@ -19,7 +19,7 @@ import numpy as np
 from arlo_dag.core.errors import ArloTypeError, ArloValueError
 from arlo_dag.core.logger import Logger, check_log_mode, check_verbosity
 
-__all__ = ["AbstractUnit", "load", "UNIT_DEFAULTS", "check_unit_args", "check_seed"]
+__all__ = ["AbstractUnit", "load", "UNIT_DEFAULTS", "check_unit_args", "check_seed", "unit_args_from"]
 
 _JOB_TYPES = {"process": ("loky", "processes"), "thread": ("threading", "threads")}
 
@@ -63,6 +63,21 @@ def check_unit_args(obj_name, seeder=2, log_mode="console", checkpoint_log_path=
         raise ArloTypeError(f"{where}: 'checkpoint_log_path' must be None or a path, got {checkpoint_log_path!r}.")
     return {"seeder": seeder, "log_mode": log_mode, "checkpoint_log_path": checkpoint_log_path,
             "verbosity": verbosity, "n_jobs": int(n_jobs), "job_type": job_type}
+
+
+def unit_args_from(namespace):
+    """``obj_name`` and the six unit arguments picked by name out of ``namespace`` (a dict, typically an
+    ``__init__``'s ``locals()``): how a unit whose documented signature spells the arguments out (the
+    environments of §20, with their own arguments after the tail) passes them on without restating
+    them: ``BaseEnvironment.__init__(self, **unit_args_from(locals()))``.
+
+    Raises:
+        ArloTypeError: a name missing from ``namespace``.
+    """
+    missing = [k for k in ("obj_name", *UNIT_DEFAULTS) if k not in namespace]
+    if missing:
+        raise ArloTypeError(f"unit_args_from(): {missing} missing from the namespace.")
+    return {k: namespace[k] for k in ("obj_name", *UNIT_DEFAULTS)}
 
 
 class AbstractUnit:

@@ -29,7 +29,8 @@ class InputLoader(AbstractUnit, ABC):
     """Base of the input loaders (§23.1).
 
     Args:
-        obj_name (str): name of the loader; and the :class:`AbstractUnit` arguments.
+        obj_name (str): name of the loader; and the :class:`AbstractUnit` arguments (its initialiser,
+            the same as the reference's §23.1).
 
     Members:
         returns_dataset (bool), returns_env (bool): what :meth:`get_input` returns.
@@ -37,12 +38,6 @@ class InputLoader(AbstractUnit, ABC):
 
     returns_dataset = False
     returns_env = False
-
-    def __init__(self, obj_name, seeder=2, log_mode="console", checkpoint_log_path=None, verbosity=3, n_jobs=1,
-                 job_type="process"):
-        super().__init__(obj_name=obj_name, seeder=seeder, log_mode=log_mode,
-                         checkpoint_log_path=checkpoint_log_path, verbosity=verbosity, n_jobs=n_jobs,
-                         job_type=job_type)
 
     @abstractmethod
     def get_input(self, blocks, n_inputs_to_load, train_data=None, env=None, seed=None):
