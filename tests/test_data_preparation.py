@@ -143,7 +143,7 @@ def test_imputed_dataset_survives_parquet(block, tmp_path):
 @pytest.mark.parametrize("block", blocks(), ids=["knn", "mean"])
 def test_nan_in_flags_is_refused(block, flag):
     data = box_data()
-    flags = data.columns[flag].copy()
+    flags = data.columns[flag].astype(float)  # flags are booleans: NaN (missing) needs floats
     flags[4] = np.nan
     bad = data.copy_with(**{flag: flags})
     with pytest.raises(DataSetError, match=f"'{flag}' flags"):
