@@ -70,7 +70,7 @@ def _tune(tuner, **kw):
 
 class _SimulatedPool:
     """A cluster of ``n_slots`` workers in simulated time: a trial runs at once (in this process) and
-    finishes ``k`` time units after it started, ``k`` being its hyper-parameter."""
+    finishes ``k`` time units after it started (its ``seconds``), ``k`` being its hyper-parameter."""
 
     def __init__(self, executor, n_slots):
         self.n_slots, self.clock, self.running, self.submitted, self.max_in_flight = n_slots, 0.0, [], [], 0
@@ -81,7 +81,9 @@ class _SimulatedPool:
 
     def submit(self, tag, fn, *args):
         k = args[1].get_params()["k"].current_actual_value
-        self.running.append((self.clock + k, tag, fn(*args)))
+        res = fn(*args)
+        res.seconds = float(k)  # what the driver's estimates learn from
+        self.running.append((self.clock + k, tag, res))
         self.submitted.append((tag, k))
         self.max_in_flight = max(self.max_in_flight, len(self.running))
 

@@ -16,9 +16,10 @@ import cloudpickle
 import numpy as np
 
 from arlo_dag.core.errors import ArloTypeError, ArloValueError
+from arlo_dag.tuners.heatmap import create_explanatory_heatmap
 from arlo_dag.tuners.report import write_report
 
-__all__ = ["AGENTS_DIR", "heatmap_flag", "save_pickle", "agent_file_name", "write_summary", "draw_plots", "TuningProgress"]
+__all__ = ["AGENTS_DIR", "heatmap_flag", "draw_heatmap", "save_pickle", "agent_file_name", "write_summary", "draw_plots", "TuningProgress"]
 
 AGENTS_DIR = "agents"
 
@@ -71,6 +72,25 @@ def draw_plots(tuner):
     except Exception as exc:  # never lose the tuning for a plot
         tuner.logger.warning(f"the report could not be written: {type(exc).__name__}: {exc}")
     return files
+
+
+def draw_heatmap(tuner, grid_points=20):
+    """Draw ``heatmap_hyperparameters.html`` in ``tuner``'s run directory (see :mod:`arlo_dag.tuners.heatmap`):
+    the table's flat names, the best trial's values; returns the file, or None when nothing could be drawn.
+
+    Raises:
+        ArloValueError: the tuner has no complete trial yet.
+    """
+    if tuner.best_trial is None:
+        raise ArloValueError(f"Tuner '{tuner.obj_name}': no complete trial yet: call tune() before "
+                             "create_explanatory_heatmap_hyperparameters().")
+    flat = tuner.flat_names()
+    tuned = {flat[k]: hp for k, hp in tuner.tuned_hyperparameters().items()}
+    return create_explanatory_heatmap(tuner.trial_rows, tuned, tuner.ledger.params_of_row(tuner.best_trial),
+                                      os.path.join(tuner.run_dir, "heatmap_hyperparameters.html"),
+                                      title=f"{tuner.obj_name}: predicted {tuner.eval_metric.obj_name}",
+                                      grid_points=grid_points, seed=tuner.seeder, logger=tuner.logger,
+                                      plotly_js=tuner.plotly_js)
 
 
 def heatmap_flag(obj_name, create_heatmap, create_explanatory_heatmap):

@@ -33,10 +33,9 @@ from arlo_dag.core.unit import AbstractUnit
 from arlo_dag.engine.executor import DaskExecutor, SerialExecutor
 from arlo_dag.engine.metric import Metric
 from arlo_dag.engine.run import resolve_store
-from arlo_dag.tuners.artefacts import AGENTS_DIR, TuningProgress, heatmap_flag
+from arlo_dag.tuners.artefacts import AGENTS_DIR, TuningProgress, draw_heatmap, heatmap_flag
 from arlo_dag.tuners.driver import TrialDriver
 from arlo_dag.tuners.finish import finish, learn_agent
-from arlo_dag.tuners.heatmap import create_explanatory_heatmap
 from arlo_dag.tuners.identity import flat_names, problem_identity
 from arlo_dag.tuners.ledger import PARAM, PARAM_INDEX, TrialLedger
 from arlo_dag.tuners.rundir import bind_run_dir
@@ -89,7 +88,8 @@ class Tuner(AbstractUnit, ABC):
     Members:
         trial_rows (list[dict]): the trial table, in trial order; best_trial (dict or None): its best row;
         n_trials_run (int): rows written by the last ``tune()`` (duplicates included);
-        n_evaluations_run (int): trials it actually ran on a worker.
+        n_evaluations_run (int): trials it actually ran on a worker; study_name (str): the study's name
+        (``<obj_name>-<problem fingerprint[:12]>``, or ``requested_study_name`` when set before a new study).
 
     Raises:
         ArloTypeError / ArloValueError: a bad argument, naming it.
@@ -140,6 +140,7 @@ class Tuner(AbstractUnit, ABC):
         self.problem_record = {}
         self.resumed_problem = False
         self.study_name = None
+        self.requested_study_name = None  # the CLI's --study-name: the name of a new study (a resumed one keeps its)
         self.seeds, self.inputs, self.shared_inputs = [], [], None
         self.store, self.executor, self.trial_pool = None, SerialExecutor(progress=False), None
         self.progress_bar = TuningProgress(False, None, 0, obj_name)
@@ -338,8 +339,8 @@ class Tuner(AbstractUnit, ABC):
         if old is not None and old.get("study_name"):
             self.study_name = old["study_name"]
         else:
-            wanted = getattr(self, "requested_study_name", None)  # the CLI's --study-name
-            self.study_name = free_study_name(wanted or f"{self.obj_name}-{self.problem_fingerprint[:12]}",
+            self.study_name = free_study_name(self.requested_study_name
+                                              or f"{self.obj_name}-{self.problem_fingerprint[:12]}",
                                               self.storage, self.run_dir, self.logger, self.obj_name)
         return {"study_name": self.study_name}
 
@@ -384,20 +385,13 @@ class Tuner(AbstractUnit, ABC):
         return dict(self._summary)
 
     def create_explanatory_heatmap_hyperparameters(self, grid_points=20):
-        """Draw ``heatmap_hyperparameters.html`` in the run directory (see :mod:`arlo_dag.tuners.heatmap`).
+        """Draw ``heatmap_hyperparameters.html`` in the run directory (see :func:`artefacts.draw_heatmap`).
 
         Returns:
-            str or None: the file written, or None when there are too few numeric tuned
-            hyper-parameters (2 needed) or complete trials (3 needed).
-        """
+            str or None: the file written, or None when too few numeric tuned hyper-parameters varied or
+            too few trials completed.
 
-        if self.best_trial is None:
-            raise ArloValueError(f"Tuner '{self.obj_name}': no complete trial yet: call tune() before "
-                                 "create_explanatory_heatmap_hyperparameters().")
-        flat = self.flat_names()
-        tuned = {flat[k]: hp for k, hp in self.tuned_hyperparameters().items()}
-        return create_explanatory_heatmap(self.trial_rows, tuned, self.ledger.params_of_row(self.best_trial),
-                                          os.path.join(self.run_dir, "heatmap_hyperparameters.html"),
-                                          title=f"{self.obj_name}: predicted {self.eval_metric.obj_name}",
-                                          grid_points=grid_points, seed=self.seeder, logger=self.logger,
-                                          plotly_js=self.plotly_js)
+        Raises:
+            ArloValueError: before any complete trial.
+        """
+        return draw_heatmap(self, grid_points)

@@ -34,7 +34,7 @@ from deap import base, creator, tools
 from arlo_dag.core.errors import ArloValueError, HyperParameterError
 from arlo_dag.tuners.base import Tuner
 from arlo_dag.tuners.strategy import Candidate, SearchStrategy
-from arlo_dag.tuners.studies import StudyRecord, open_study
+from arlo_dag.tuners.studies import StudyRecord, open_study, optuna_log_level
 
 __all__ = ["TunerGenetic", "GeneticStrategy", "TUNING_MODES"]
 
@@ -212,7 +212,7 @@ class TunerGenetic(Tuner):
     def _make_strategy(self):
         import optuna
 
-        optuna.logging.set_verbosity(optuna.logging.WARNING if self.verbosity < 4 else optuna.logging.INFO)
+        optuna.logging.set_verbosity(optuna_log_level(self.verbosity))
         self.study = open_study(self.study_name, self.storage, self.run_dir, self.eval_metric.direction,
                                 self.eval_metric.obj_name)
         self._study_record = StudyRecord(self.study, self.flat_names())

@@ -17,7 +17,7 @@ import numpy as np
 from arlo_dag.core.errors import ArloValueError
 from arlo_dag.tuners.base import Tuner
 from arlo_dag.tuners.strategy import Candidate, SearchStrategy
-from arlo_dag.tuners.studies import open_study, storage_label
+from arlo_dag.tuners.studies import open_study, optuna_log_level, storage_label
 from arlo_dag.units.hyperparameter import Categorical, Integer, Real
 
 __all__ = ["TunerOptuna", "OptunaStrategy", "SAMPLERS"]
@@ -194,7 +194,7 @@ class TunerOptuna(Tuner):
         import optuna
         from optuna.trial import TrialState
 
-        optuna.logging.set_verbosity(optuna.logging.WARNING if self.verbosity < 4 else optuna.logging.INFO)
+        optuna.logging.set_verbosity(optuna_log_level(self.verbosity))
         self.optuna_object_sampler = self._make_sampler()
         self.study = open_study(self.study_name, self.storage, self.run_dir, self.opt_direction,
                                 self.eval_metric.obj_name, sampler=self.optuna_object_sampler)

@@ -26,11 +26,20 @@ import warnings
 from arlo_dag.tuners.identity import mask_url
 from arlo_dag.units.hyperparameter import Categorical
 
-__all__ = ["make_storage", "storage_label", "free_study_name", "open_study", "to_optuna_value", "StudyRecord",
+__all__ = ["optuna_log_level", "make_storage", "storage_label", "free_study_name", "open_study", "to_optuna_value", "StudyRecord",
            "SQLITE_TIMEOUT_S", "STORAGES"]
 
 SQLITE_TIMEOUT_S = 60
 STORAGES = ("journal", "sqlite")
+
+
+def optuna_log_level(verbosity):
+    """Optuna's logging level for a tuner's ``verbosity``: errors only at 0, warnings up to 3, infos at 4."""
+    import optuna
+
+    if verbosity <= 0:
+        return optuna.logging.ERROR
+    return optuna.logging.WARNING if verbosity < 4 else optuna.logging.INFO
 
 
 def make_storage(storage, run_dir):
