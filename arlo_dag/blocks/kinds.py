@@ -105,6 +105,21 @@ class _BlockKind(Block):
             new_params = {**self.defaults_for(new_params), **new_params}
         return super().set_params(new_params)
 
+    def _walk_dict_to_flatten_it(self, structured_dict, dict_to_fill):
+        """The reference's helper (§13.1): copy the leaves of a nested dict into ``dict_to_fill``."""
+        for key, value in structured_dict.items():
+            if isinstance(value, dict):
+                self._walk_dict_to_flatten_it(value, dict_to_fill)
+            else:
+                dict_to_fill[key] = value
+        return dict_to_fill
+
+    def _select_current_actual_value_from_hp_classes(self, params_structured_dict):
+        """The reference's helper (§12.1, §13.1): ``{name: hp.current_actual_value}`` of a (possibly
+        nested) dict of hyper-parameters."""
+        flat = self._walk_dict_to_flatten_it(params_structured_dict, {})
+        return {k: v.current_actual_value for k, v in flat.items()}
+
     def pre_learn_check(self, train_data=None, env=None):
         """:meth:`Block.pre_learn_check`, then the hyper-parameters and the entering dataset.
 
@@ -171,9 +186,6 @@ class FeatureEngineering(_BlockKind):
     """
 
     capabilities = Capabilities(online=True, offline=True)
-
-    def _select_current_actual_value_from_hp_classes(self, params_objects_dict):
-        return {k: v.current_actual_value for k, v in params_objects_dict.items()}
 
     def check_inputs(self, train_data, env):
         if self.pipeline_type == "online" and env is None:
@@ -264,18 +276,6 @@ class ModelGeneration(_BlockKind):
 
     def stage_settings(self):
         return {**super().stage_settings(), "block_regressor_type": self.regressor_type}
-
-    def _walk_dict_to_flatten_it(self, structured_dict, dict_to_fill):
-        for key, value in structured_dict.items():
-            if isinstance(value, dict):
-                self._walk_dict_to_flatten_it(value, dict_to_fill)
-            else:
-                dict_to_fill[key] = value
-        return dict_to_fill
-
-    def _select_current_actual_value_from_hp_classes(self, params_structured_dict):
-        flat = self._walk_dict_to_flatten_it(params_structured_dict, {})
-        return {k: v.current_actual_value for k, v in flat.items()}
 
     def check_inputs(self, train_data, env):
         """Offline: ``train_data`` needed; online: ``env`` needed.  When both are given, or an
