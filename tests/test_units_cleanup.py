@@ -103,3 +103,50 @@ def test_unit_args_from_picks_the_unit_arguments_by_name():
         unit_args_from({k: v for k, v in ns.items() if k != "verbosity"})
     env = BaseCarOnHill(obj_name="car", seeder=7, verbosity=0, n_jobs=3)  # a documented signature, passed on
     assert (env.seeder, env.verbosity, env.n_jobs, env.gamma) == (7, 0, 3, 0.95)
+
+
+# -- the splits keep every public name where it was ------------------------------------------------------
+_OLD_NAMES = {
+    "arlo_dag.units.environment": ["EnvSpec", "BaseEnvironment", "BaseWrapper", "BaseObservationWrapper",
+                                   "BaseActionWrapper", "BaseRewardWrapper", "as_env_spec", "build_env", "env_info",
+                                   "Box", "Discrete"],
+    "stages.mujoco": ["BaseMujoco", "BaseHalfCheetah", "BaseAnt", "BaseHopper", "BaseHumanoid", "BaseSwimmer",
+                      "BaseWalker2d", "MUJOCO_ENVIRONMENTS", "to_mushroom_space"],
+    "stages.mepol": ["DataGenerationMEPOL", "GaussianPolicy", "MEPOLPolicy", "mepol_stage", "run_mepol",
+                     "knn_entropy", "collect_particles"],
+    "stages.model_generation_offline": [
+        "ModelGenerationMushroomOffline", "ModelGenerationMushroomOfflineFQI", "ModelGenerationMushroomOfflineDoubleFQI",
+        "ModelGenerationMushroomOfflineLSPI", "fqi_stage", "double_fqi_stage", "lspi_stage", "q_approximator_params",
+        "seed_global_generators", "check_regressor_class", "check_estimator_keywords", "estimator_arguments"],
+    "arlo_dag.units.hyperparameter": ["HyperParameter", "Numerical", "Real", "Integer", "Categorical"],
+}
+
+
+@pytest.mark.parametrize("module", sorted(_OLD_NAMES))
+def test_split_modules_keep_their_public_names(module):
+    import importlib
+
+    mod = importlib.import_module(module)
+    assert set(_OLD_NAMES[module]) <= set(mod.__all__)
+    assert all(hasattr(mod, name) for name in _OLD_NAMES[module])
+    if module.startswith("stages."):
+        import stages
+
+        assert all(getattr(stages, n) is getattr(mod, n) for n in _OLD_NAMES[module]
+                   if n in stages.__all__)
+
+
+def test_mujoco_step_goes_through_the_reference_counter():
+    from stages.mujoco import BaseHopper
+
+    class Counted(BaseHopper):
+        calls = 0
+
+        def _update_counter(self, out_step):
+            Counted.calls += 1
+            return super()._update_counter(out_step)
+
+    env = Counted(obj_name="h", horizon=2)
+    env.reset()
+    infos = [env.step(env.sample_from_box_action_space())[3] for _ in range(2)]
+    assert Counted.calls == 2 and infos[-1].get("horizon_reached") and env.n_steps == 2
