@@ -156,7 +156,8 @@ class HyperParameter:
         ``possible_values``, ``type_of_mutation``, ``log``, ``block_owner_flag``, the draw count (so a
         rebuilt hyper-parameter continues the same draws) and the value.  Values (the current one and
         each possible one) may be None, bools, ints, floats (``inf``/``nan`` included), strs, and
-        lists, tuples and str-keyed dicts of those (tuples stay tuples); and classes or functions
+        lists, tuples and str-keyed dicts of those (tuples stay tuples; numpy scalars come back as
+        Python numbers, so a Categorical holding them compares unequal after the trip); and classes or functions
         importable by their module and qualified name (``ExtraTreesRegressor``, ``torch.optim.Adam``,
         ``EpsGreedy``), written as ``{"__import__": "module:qualname"}`` and imported again on the way
         back.  The logging and parallel arguments are not written (a hyper-parameter does not keep them).
