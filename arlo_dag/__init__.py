@@ -54,8 +54,9 @@ _EXPORTS = {
     ],
     "arlo_dag.tuners.automatic": [
         "AutoModelGeneration", "AutoFeatureEngineering", "AutoRLPipeline", "automatic_model_generation_default",
-        "auto_block_stage",
     ],
+    "arlo_dag.tuners.auto_nodes": ["tuner_stage", "selection_stage"],
+    "arlo_dag.blocks.registry": ["register_default_tuners"],
     "arlo_dag.tuners.results": ["load_tuning"],
 }
 # the modules exported under a short name (``arlo_dag.metrics`` as before the layout of issue 10)

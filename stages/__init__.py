@@ -9,6 +9,7 @@ from arlo_dag.engine.metric import SomeSpecificMetric  # noqa: F401
 from . import (
                data_generation,
                data_preparation,
+               default_tuners,  # noqa: F401  (registers the default tuners of §16 with arlo_dag.blocks.registry)
                environments,
                feature_engineering,
                grid_metrics,

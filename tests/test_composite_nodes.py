@@ -259,3 +259,112 @@ def test_rolling_metric_windows_are_nodes_and_a_rerun_hits_them_all(store):
     status = dict(zip(names(more), statuses(more)))
     assert all(status[n] == "hit" for n in expected)
     assert status["2:evaluate/window_2/learn"] == "miss" and status["2:evaluate"] == "miss"
+
+
+# -- item 3: an automatic block is its tuners' nodes plus a selection node ---------------------------------------
+def _auto_pipeline(tmp_path, n_trials=2, names=("small", "big")):
+    from arlo_dag import AutoModelGeneration, LoadUniformSubSampleWithReplacementAndEnv, OfflineRLPipeline, TunerOptuna
+    from pipelines.tune_problems import car_on_hill_metric, tunable_fqi, tunable_offline_pipeline
+
+    metric = car_on_hill_metric(2)
+    gen = tunable_offline_pipeline(metric, n_samples=200).list_of_block_objects[0]
+    ranges = {"small": (2, 1, 3), "big": (6, 4, 8)}
+    tuners = {n: TunerOptuna(block_to_opt=tunable_fqi(metric, name=n, n_iterations=ranges[n]), eval_metric=metric,
+                             input_loader=LoadUniformSubSampleWithReplacementAndEnv("sub", single_split_length=150),
+                             obj_name=n, n_trials=n_trials, n_holdout_seeds=0, sampler="RANDOM",
+                             run_dir=str(tmp_path / "runs" / n), verbosity=0, progress=False, create_heatmap=False)
+              for n in names}
+    auto = AutoModelGeneration(eval_metric=metric, obj_name="auto", tuner_blocks_dict=tuners, verbosity=0)
+    return OfflineRLPipeline(list_of_block_objects=[gen, auto], eval_metric=metric, obj_name="p", verbosity=0), auto
+
+
+def test_automatic_block_is_tuner_nodes_and_a_selection_node(tmp_path):
+    from pipelines.tune_problems import car_on_hill_env
+
+    store = str(tmp_path / "store")
+    pipe, auto = _auto_pipeline(tmp_path)
+    out = pipe.learn(env=car_on_hill_env(), store=store, progress=False)
+    gen_name = pipe.list_of_block_objects[0].obj_name
+    assert names(pipe) == [f"0:{gen_name}", "1:auto/tuner_small", "1:auto/tuner_big", "1:auto", "2:evaluate"]
+    assert set(statuses(pipe)) == {"miss"}
+    tuned = {n: pipe.last_run.outputs[f"1:auto/tuner_{n}"].extras["agent_eval"] for n in ("small", "big")}
+    best = max(tuned, key=tuned.get)  # DiscountedReward: higher is better
+    assert auto.best_tuner_name == best and auto.best_tuned_eval == tuned[best]  # kept by take_output
+    assert out.policy is not None and out.policy_eval is not None
+    again, _ = _auto_pipeline(tmp_path)
+    again.learn(env=car_on_hill_env(), store=store, progress=False)
+    assert statuses(again) == ["hit"] * 5
+    # another tuner setting recomputes that tuner's node and the selection, not the other tuner
+    changed, _ = _auto_pipeline(tmp_path, names=("small", "big"), n_trials=3)
+    changed.learn(env=car_on_hill_env(), store=store, progress=False)
+    assert statuses(changed)[:1] == ["hit"] and set(statuses(changed)[1:]) == {"miss"}
+
+
+def test_selection_keeps_the_earlier_of_tied_tuners_and_says_why_none_succeeded():
+    from arlo_dag.core.errors import StageError
+    from arlo_dag.tuners.auto_nodes import TunerOutcome, select_best, selection_stage
+
+    metric = DiscountedReward(obj_name="dr", n_episodes=1)
+    a, b = TunerOutcome("a", agent="A", agent_eval=1.0), TunerOutcome("b", agent="B", agent_eval=1.0)
+    assert select_best(metric, [a, b]) is a
+    assert select_best(metric, [TunerOutcome("x", skipped="no"), b]) is b
+    assert select_best(metric, [TunerOutcome("x", skipped="no")]) is None
+    inputs = {"tuner_x": BlockOutput("x", extras={"tuner_name": "x", "agent": None, "agent_eval": None,
+                                                  "skipped": "its metric and input loader are not consistent",
+                                                  "failed": ""})}
+    with pytest.raises(StageError, match="not consistent"):
+        selection_stage({"inputs": inputs, "metric": metric, "owner": "AutoModelGeneration 'auto'", "kind": "x",
+                         "pipeline_type": "offline", "block_obj_name": "auto"}, None, None, 0)
+
+
+# -- item 4: the framework never imports its library; the library registers its defaults -----------------------
+def test_framework_imports_neither_stages_nor_pipelines():
+    import ast
+    import pathlib
+
+    import arlo_dag
+
+    root = pathlib.Path(arlo_dag.__file__).parent
+    bad = []
+    for path in root.rglob("*.py"):
+        tree = ast.parse(path.read_text())
+        for node in ast.walk(tree):
+            names_ = [a.name for a in node.names] if isinstance(node, ast.Import) else \
+                [node.module or ""] if isinstance(node, ast.ImportFrom) and node.level == 0 else []
+            bad += [f"{path.relative_to(root)}: {n}" for n in names_ if n.split(".")[0] in ("stages", "pipelines")]
+            if isinstance(node, ast.Call) and getattr(node.func, "attr", getattr(node.func, "id", "")) in (
+                    "import_module", "__import__") and node.args and isinstance(node.args[0], ast.Constant):
+                if str(node.args[0].value).split(".")[0] in ("stages", "pipelines"):
+                    bad.append(f"{path.relative_to(root)}: imports {node.args[0].value!r} dynamically")
+    assert bad == []
+
+
+def test_default_tuners_come_from_the_registry(monkeypatch):
+    from arlo_dag import automatic_model_generation_default
+    from arlo_dag.blocks import registry
+    from arlo_dag.core.errors import ArloTypeError
+
+    monkeypatch.setattr(registry, "_DEFAULT_TUNERS", registry.MemoDict())
+    messages = []
+
+    class _Log:
+        def info(self, msg):
+            messages.append(msg)
+
+    assert automatic_model_generation_default(online=True, logger=_Log()) == {}
+    assert "no default tuners are registered for 'online'" in messages[0]
+    registry.register_default_tuners("online", lambda seeder, n_agents, n_generations, logger: {"x": 1})
+    with pytest.raises(ArloTypeError, match="dict"):
+        automatic_model_generation_default(online=True)
+    with pytest.raises(ArloValueError, match="kind"):
+        registry.register_default_tuners("sideways", lambda **kw: {})
+    with pytest.raises(ArloTypeError, match="callable"):
+        registry.register_default_tuners("online", None)
+    assert registry.default_tuner_kind(online=False, has_env=True) == "offline_env"
+
+
+def test_placeholder_metric_declares_it_cannot_evaluate():
+    from arlo_dag import Metric, SomeSpecificMetric
+
+    assert Metric.can_evaluate and not SomeSpecificMetric.can_evaluate
+    assert DiscountedReward(obj_name="dr", n_episodes=1).can_evaluate

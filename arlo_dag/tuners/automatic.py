@@ -3,42 +3,46 @@
 
 Each holds a ``tuner_blocks_dict`` (``{name: Tuner}``), runs every tuner that fits the problem
 (skipping, with a log line, those whose block does not fit or whose metric and input loader do
-not agree), keeps the best result according to its own ``eval_metric`` and relearns the best block
-on the original input.  ``is_parametrised`` is False: they are not tuned themselves, so they can
-sit inside a pipeline that another tuner tunes.
+not agree), keeps the best result according to its own ``eval_metric`` (:meth:`Metric.improves_on`:
+a tie keeps the earlier tuner) and relearns the best block on the original input.
+``is_parametrised`` is False: they are not tuned themselves, so they can sit inside a pipeline that
+another tuner tunes.
 
-Inside a pipeline, :class:`AutoModelGeneration` and :class:`AutoFeatureEngineering` run as one
-stage (their tuners run serially inside it, without the store, whatever their ``n_jobs``); the stage
-is cached like any other, under a key of the tuners that determine its result.  Standalone, their
-``learn()`` sends the trials to the executor given (none: each tuner's ``n_jobs``) and caches through
-the store given.
+Inside a pipeline, :class:`AutoModelGeneration` and :class:`AutoFeatureEngineering` are real nodes
+(:meth:`AutoModelGeneration.plan_nodes`): one node per tuner (its trials run serially inside it,
+without the store, whatever the tuner's ``n_jobs``) and a selection node that keeps the best and
+relearns it; each is cached like any stage.  Standalone, their ``learn()`` sends the trials to the
+executor given (none: each tuner's ``n_jobs``) and caches them through the store given.
 """
 
 import copy
-import importlib
 
-from arlo_dag.blocks import metrics
 from arlo_dag.blocks.kinds import FeatureEngineering, ModelGeneration, kind_of
 from arlo_dag.blocks.pipeline import RLPipeline
-from arlo_dag.core.errors import ArloError, ArloTypeError, ArloValueError, PipelineConsistencyError, StageError
+from arlo_dag.blocks.registry import default_tuner_factory, default_tuner_kind
+from arlo_dag.core.errors import ArloTypeError, ArloValueError, PipelineConsistencyError
 from arlo_dag.engine.block import Block
-from arlo_dag.engine.executor import SerialExecutor
-from arlo_dag.engine.output import BlockOutput, Capabilities, stage
-from arlo_dag.tuners.base import Tuner
-from arlo_dag.tuners.genetic import TunerGenetic
-from arlo_dag.units.hyperparameter import Integer, Real
-from arlo_dag.units.input_loaders import (
-    LoadSameEnv,
-    LoadUniformSubSampleWithReplacement,
-    LoadUniformSubSampleWithReplacementAndEnv,
+from arlo_dag.engine.dag import NodeSpec
+from arlo_dag.engine.output import BlockOutput, Capabilities
+from arlo_dag.tuners.auto_nodes import (
+    FEATURE_ENGINEERING,
+    MODEL_GENERATION,
+    check_tuned_block,
+    feature_block_of,
+    log_outcomes,
+    relearn,
+    run_tuner,
+    select_best,
+    selection_stage,
+    tuner_stage,
 )
+from arlo_dag.tuners.base import Tuner
 
 __all__ = ["AutoModelGeneration", "AutoFeatureEngineering", "AutoRLPipeline", "automatic_model_generation_default",
-           "auto_block_stage"]
+           "default_tuners"]
 
 _ALL = Capabilities(online=True, offline=True, box_actions=True, discrete_actions=True, box_observations=True,
                     discrete_observations=True)
-_NOT_TUNED = ("verbosity", "random_state", "n_jobs", "seed", "n_train_samples")
 
 
 def _check_tuner_dict(owner, tuner_blocks_dict, allow_none):
@@ -57,109 +61,46 @@ def _check_tuner_dict(owner, tuner_blocks_dict, allow_none):
     return dict(tuner_blocks_dict)
 
 
-def _tunable_default(block):
-    """Mark the ranged numeric hyper-parameters of a default block ``to_mutate`` (model ids, seeds excluded)."""
-    params = block.get_params()
-    for name, hp in params.items():
-        if isinstance(hp, (Real, Integer)) and hp.range_of_values is not None and name not in _NOT_TUNED:
-            hp.to_mutate = True
-    block.set_params(params)
-    return block
-
-
 def automatic_model_generation_default(train_data=None, env=None, online=None, seeder=2, logger=None,
                                        n_agents=10, n_generations=10):
-    """The default tuner dictionary of §16, built for the problem at hand.
+    """The default tuner dictionary of §16 for the problem at hand, built by the factory the block
+    library registered for its kind (:mod:`arlo_dag.blocks.registry`; ``stages`` registers
+    FQI / DiscountedReward or TDError / PPO with genetic tuners): 'online', 'offline_env' (offline
+    with an ``env``) or 'offline_dataset'.
 
-    - offline with an env: ``ModelGenerationMushroomOfflineFQI`` / ``DiscountedReward`` (10 episodes) /
-      ``TunerGenetic`` / ``LoadUniformSubSampleWithReplacementAndEnv`` (10000 samples);
-    - offline without env: FQI / ``TDError`` / ``TunerGenetic`` / ``LoadUniformSubSampleWithReplacement``;
-    - online: ``ModelGenerationMushroomOnlinePPO`` / ``DiscountedReward`` (10 episodes) / ``TunerGenetic`` /
-      ``LoadSameEnv``.
-
-    Entries whose block or metric class does not exist (yet) in ``stages`` / ``arlo_dag.blocks.metrics``, or
-    that do not fit the problem, are skipped with a log line.  The genetic tuners use ``n_agents`` and
-    ``n_generations`` (ARLO's class defaults, 10 and 100, are hours of work).
+    Args:
+        train_data, env: the problem's inputs (only whether they are given matters).
+        online (bool, None): the problem is online; None: when no ``train_data`` is given.
+        seeder (int, 2), logger (None or an object with ``info``): passed to the factory.
+        n_agents, n_generations (int, 10): for the genetic tuners (ARLO's class defaults, 10 and 100,
+            are hours of work).
 
     Returns:
-        dict: ``{name: TunerGenetic}`` (possibly empty).
+        dict: ``{name: Tuner}`` (empty, with a log line, when no library registered this kind).
+
+    Raises:
+        ArloTypeError: the registered factory returned something other than a dict of Tuners.
     """
-
-
-    def log(msg):
-        if logger is not None:
-            logger.info(msg)
-
-    try:
-        library = importlib.import_module("stages")
-    except ImportError:
-        log("the 'stages' block library is not importable: no default tuner.")
-        return {}
     if online is None:
         online = train_data is None
-    wanted = []
-    if not online and env is not None:
-        wanted.append(("offline_fqi_env", "ModelGenerationMushroomOfflineFQI", "DiscountedReward",
-                       LoadUniformSubSampleWithReplacementAndEnv))
-    if not online and env is None:
-        wanted.append(("offline_fqi_td", "ModelGenerationMushroomOfflineFQI", "TDError",
-                       LoadUniformSubSampleWithReplacement))
-    if online:
-        wanted.append(("online_ppo", "ModelGenerationMushroomOnlinePPO", "DiscountedReward", LoadSameEnv))
-    out = {}
-    for name, block_name, metric_name, loader_cls in wanted:
-        block_cls = getattr(library, block_name, None)
-        metric_cls = getattr(metrics, metric_name, None)
-        if block_cls is None or metric_cls is None:
-            log(f"default tuner '{name}' skipped: {block_name if block_cls is None else metric_name} does not exist.")
-            continue
-        try:
-            metric = (metric_cls(obj_name=f"{name}_metric", n_episodes=10, batch=True, seeder=seeder)
-                      if metric_name == "DiscountedReward" else metric_cls(obj_name=f"{name}_metric", seeder=seeder))
-            block = _tunable_default(block_cls(eval_metric=metric, obj_name=f"{name}_block", seeder=seeder))
-            loader = (loader_cls(obj_name=f"{name}_loader", seeder=seeder) if loader_cls is LoadSameEnv
-                      else loader_cls(obj_name=f"{name}_loader", single_split_length=10000, seeder=seeder))
-            out[name] = TunerGenetic(block_to_opt=block, eval_metric=metric, input_loader=loader, obj_name=name,
-                                     seeder=seeder, n_agents=n_agents, n_generations=n_generations, verbosity=1)
-        except ArloError as exc:
-            log(f"default tuner '{name}' skipped: {exc}")
-    return out
+    return default_tuners(online, env is not None, seeder=seeder, logger=logger, n_agents=n_agents,
+                          n_generations=n_generations)
 
 
-def _run_tuners(owner, tuners, train_data, env, store, executor, prepare):
-    """Tune every fitting tuner; return ``(best_agent, best_eval, best_name)`` (Nones when none succeeded).
-
-    ``prepare(tuner)`` checks the tuner's block on the problem and raises ArloError to skip it.
-    """
-    best, best_eval, best_name = None, None, None
-    for name, tuner in tuners.items():
-        if not tuner.is_metric_consistent_with_input_loader():
-            owner.logger.info(f"tuner '{name}' skipped: its metric and input loader are not consistent.")
-            continue
-        try:
-            prepare(tuner)
-        except ArloError as exc:  # the tuner's block does not fit this problem: skip it, as ARLO does
-            owner.logger.info(f"tuner '{name}' skipped: {exc}")
-            continue
-        try:
-            agent, agent_eval = tuner.tune(train_data=train_data, env=env, executor=executor, store=store)
-        except ArloError as exc:  # a real failure while tuning: say so loudly, then go on with the others
-            owner.logger.error(f"tuner '{name}' failed while tuning: {type(exc).__name__}: {exc}")
-            continue
-        if agent is None:
-            owner.logger.info(f"tuner '{name}' found no working configuration.")
-            continue
-        if best is None or owner.eval_metric.improves_on(agent_eval, best_eval):
-            best, best_eval, best_name = agent, agent_eval, name
-    return best, best_eval, best_name
-
-
-def _check_tuned_block(block, train_data, env, pipeline_type):
-    """Check a tuner's block on the problem as a step of a ``pipeline_type`` run (a pipeline checks its own rules)."""
-    if isinstance(block, RLPipeline):
-        block.pre_learn_check(train_data=train_data, env=env)
-    else:
-        block.in_pipeline(pipeline_type).pre_learn_check(train_data=train_data, env=env)
+def default_tuners(online, has_env, seeder=2, logger=None, n_agents=10, n_generations=10):
+    """:func:`automatic_model_generation_default` for a problem described by two flags."""
+    kind = default_tuner_kind(online, has_env)
+    factory = default_tuner_factory(kind)
+    if factory is None:
+        if logger is not None:
+            logger.info(f"no default tuners are registered for '{kind}' problems (import the block library, e.g. "
+                        "`import stages`).")
+        return {}
+    tuners = factory(seeder=seeder, n_agents=n_agents, n_generations=n_generations, logger=logger)
+    if not isinstance(tuners, dict) or not all(isinstance(t, Tuner) for t in tuners.values()):
+        raise ArloTypeError(f"the default tuner factory registered for '{kind}' returned {tuners!r:.80}; expected "
+                            "a dict {name: Tuner}.")
+    return dict(tuners)
 
 
 class _TunersOwnerMixin:
@@ -202,9 +143,37 @@ class _AutoBlockMixin(_TunersOwnerMixin):
         return True
 
     def stage_settings(self):
-        return {**super().stage_settings(), "block_tuner_blocks_dict": self.tuner_blocks_dict,
-                "block_auto_class": type(self), "block_auto_metric": self.eval_metric}
+        return {**super().stage_settings(), "block_tuner_blocks_dict": self.tuner_blocks_dict}
 
+    # -- in a plan: the tuners' nodes and a selection node --------------------------------------------------
+    def plan_nodes(self, ctx):
+        """One :func:`~arlo_dag.tuners.auto_nodes.tuner_stage` node per tuner (``'<i>:<name>/tuner_<tuner>'``,
+        in dictionary order; without a ``tuner_blocks_dict``, the default tuners for ``ctx``) and the
+        :func:`~arlo_dag.tuners.auto_nodes.selection_stage` node (``'<i>:<name>'``), which reads them all."""
+        tuners = self.tuner_blocks_dict
+        if tuners is None:
+            tuners = self._default_tuners(ctx.pipeline_type, ctx.has_env)
+        owner = f"{type(self).__name__} '{self.obj_name}'"
+        specs = [NodeSpec(f"tuner_{name}", tuner_stage, {
+            "tuner": tuner, "tuner_name": name, "pipeline_type": ctx.pipeline_type, "block_obj_name": self.obj_name,
+            "block_verbosity": self.verbosity}, seed=self.seeder, owner=type(self),
+            label=f"{type(tuner).__name__}({self.obj_name}/{name})") for name, tuner in tuners.items()]
+        specs.append(NodeSpec("", selection_stage, {
+            "metric": self.eval_metric, "kind": self._kind, "pipeline_type": ctx.pipeline_type, "owner": owner,
+            "block_obj_name": self.obj_name, "block_verbosity": self.verbosity}, seed=self.seeder, owner=type(self),
+            inputs=tuple(f"tuner_{name}" for name in tuners)))
+        return specs
+
+    def take_output(self, output):
+        """After a run of a plan holding this block: keep which tuner was best, its agent and its score."""
+        extras = output.extras
+        if "best_tuner_name" in extras:
+            self.best_tuner_name = extras["best_tuner_name"]
+            self.best_tuned_block = extras["best_tuned_block"]
+            self.best_tuned_eval = extras["best_tuned_eval"]
+            self.block_eval = self.best_tuned_eval
+
+    # -- standalone ---------------------------------------------------------------------------------------------
     def learn(self, train_data=None, env=None, *, store=None, executor=None, progress=False):
         """Tune every fitting tuner, relearn the best block on ``train_data`` / ``env`` and return its output.
 
@@ -216,31 +185,30 @@ class _AutoBlockMixin(_TunersOwnerMixin):
             empty BlockOutput when no tuner succeeded (``is_learn_successful`` stays False).
         """
         self.pre_learn_check(train_data=train_data, env=env)
-        pipeline_type = "offline" if train_data is not None else "online"
-        return self._auto_learn(train_data, env, store, executor, pipeline_type)
-
-    def _auto_learn(self, train_data, env, store, executor, pipeline_type):
         self.is_learn_successful = False
+        pipeline_type = "offline" if train_data is not None else "online"
         tuners = self.tuner_blocks_dict
         if tuners is None:
-            tuners = self._default_tuners(train_data, env, pipeline_type)
+            tuners = self._default_tuners(pipeline_type, env is not None)
         if not tuners:
             self.logger.error(f"'{self.obj_name}': no tuner fits the problem.")
             return BlockOutput(obj_name=self.obj_name)
-        best, best_eval, name = _run_tuners(self, tuners, train_data, env, store, executor,
-                                            lambda t: _check_tuned_block(t.block_to_opt, train_data, env,
-                                                                         pipeline_type))
+        outcomes = [run_tuner(name, tuner, train_data, env,
+                              lambda t: check_tuned_block(t.block_to_opt, train_data, env, pipeline_type),
+                              store=store, executor=executor) for name, tuner in tuners.items()]
+        log_outcomes(self.logger, f"'{self.obj_name}'", outcomes)
+        best = select_best(self.eval_metric, outcomes)
         if best is None:
             self.logger.error(f"'{self.obj_name}': no tuner was tuned successfully.")
             return BlockOutput(obj_name=self.obj_name)
-        self.best_tuner_name, self.best_tuned_block, self.best_tuned_eval = name, best, best_eval
-        out = self._relearn(best, train_data, env, store)
-        self.block_eval = best_eval if out.policy_eval is None else out.policy_eval["eval_mean"]
+        self.best_tuner_name, self.best_tuned_block, self.best_tuned_eval = best.name, best.agent, best.agent_eval
+        out = relearn(self._kind, best.agent, self.eval_metric, train_data, env, store=store)
+        self.block_eval = best.agent_eval if out.policy_eval is None else out.policy_eval["eval_mean"]
         self.is_learn_successful = True
-        self.logger.info(f"'{self.obj_name}': best is tuner '{name}' ({best_eval:.6g} while tuning).")
+        self.logger.info(f"'{self.obj_name}': best is tuner '{best.name}' ({best.agent_eval:.6g} while tuning).")
         return out
 
-    def _default_tuners(self, train_data, env, pipeline_type):
+    def _default_tuners(self, pipeline_type, has_env):
         return {}
 
 
@@ -269,21 +237,16 @@ class AutoModelGeneration(_AutoBlockMixin, ModelGeneration):
         self.info_MDP = None
         self._ready = True
 
+    _kind = MODEL_GENERATION
+
     def full_block_instantiation(self, info_MDP):
         """Set ``info_MDP``; always True (§17)."""
         self.info_MDP = info_MDP
         self.fully_instantiated = True
         return True
 
-    def _default_tuners(self, train_data, env, pipeline_type):
-        return automatic_model_generation_default(train_data=train_data, env=env,
-                                                  online=pipeline_type == "online", seeder=self.seeder,
-                                                  logger=self.logger)
-
-    def _relearn(self, best, train_data, env, store):
-        agent = copy.deepcopy(best)
-        agent.eval_metric = copy.deepcopy(self.eval_metric)
-        return agent.learn(train_data=train_data, env=env, store=store, progress=False)
+    def _default_tuners(self, pipeline_type, has_env):
+        return default_tuners(pipeline_type == "online", has_env, seeder=self.seeder, logger=self.logger)
 
 
 class AutoFeatureEngineering(_AutoBlockMixin, FeatureEngineering):
@@ -309,45 +272,14 @@ class AutoFeatureEngineering(_AutoBlockMixin, FeatureEngineering):
                          job_type=job_type)
         self.tuner_blocks_dict = _check_tuner_dict(self, tuner_blocks_dict, allow_none=False)
         for name, tuner in self.tuner_blocks_dict.items():
-            if self._fe_of(tuner.block_to_opt) is None:
+            if feature_block_of(tuner.block_to_opt) is None:
                 raise ArloValueError(f"AutoFeatureEngineering '{obj_name}': tuner {name!r} tunes "
                                      f"{type(tuner.block_to_opt).__name__}; expected a FeatureEngineering block or "
                                      "a pipeline starting with one.")
         self.tuner_blocks_dict_upon_instantiation = copy.deepcopy(self.tuner_blocks_dict)
         self._ready = True
 
-    @staticmethod
-    def _fe_of(block):
-        if isinstance(block, FeatureEngineering):
-            return block
-        blocks = getattr(block, "list_of_block_objects", None)
-        if blocks and isinstance(blocks[0], FeatureEngineering):
-            return blocks[0]
-        return None
-
-    def _relearn(self, best, train_data, env, store):
-        fe = copy.deepcopy(self._fe_of(best))
-        return fe.learn(train_data=train_data, env=env, store=store, progress=False)
-
-
-@stage(version="1")
-def auto_block_stage(params, data, env, seed):
-    """An automatic block inside a pipeline: rebuild it and run its tuners serially, without the store."""
-    cls = params["block_auto_class"]
-    block = cls(eval_metric=params["block_auto_metric"], obj_name=params["block_obj_name"], seeder=seed,
-                tuner_blocks_dict=copy.deepcopy(params["block_tuner_blocks_dict"]), verbosity=1)
-    # serial, given explicitly: a tuner's n_jobs must not start a LocalCluster inside a stage (which may
-    # itself run on a Dask worker)
-    out = block._auto_learn(data, env, store=False, executor=SerialExecutor(progress=False),
-                            pipeline_type="offline" if data is not None else "online")
-    if not block.is_learn_successful:
-
-        raise StageError(f"{cls.__name__} '{params['block_obj_name']}': no tuner was tuned successfully.")
-    return out.replace(obj_name=params["block_obj_name"])
-
-
-AutoModelGeneration.stage_function = staticmethod(auto_block_stage)
-AutoFeatureEngineering.stage_function = staticmethod(auto_block_stage)
+    _kind = FEATURE_ENGINEERING
 
 
 class AutoRLPipeline(_TunersOwnerMixin, Block):
@@ -455,20 +387,24 @@ class AutoRLPipeline(_TunersOwnerMixin, Block):
         self.consistency_check(train_data=train_data, env=env)
         self.is_learn_successful = False
 
-        def prepare(tuner):
+        def check(tuner):
             if tuner.block_to_opt.pipeline_kind != self.pipeline_type:
                 raise ArloValueError(f"pipeline '{tuner.block_to_opt.obj_name}' is {tuner.block_to_opt.pipeline_kind}"
                                      f", the task is {self.pipeline_type}")
 
-        best, best_eval, name = _run_tuners(self, self.tuner_blocks_dict, train_data, env, store, executor, prepare)
+        outcomes = [run_tuner(name, tuner, train_data, env, check, store=store, executor=executor)
+                    for name, tuner in self.tuner_blocks_dict.items()]
+        log_outcomes(self.logger, f"AutoRLPipeline '{self.obj_name}'", outcomes)
+        best = select_best(self.eval_metric, outcomes)
         if best is None:
             self.logger.error(f"AutoRLPipeline '{self.obj_name}': no tuner was tuned successfully.")
             return BlockOutput(obj_name=self.obj_name)
-        self.best_tuner_name, self.best_pipeline, self.best_pipeline_eval = name, best, best_eval
-        agent = copy.deepcopy(best)
-        agent.eval_metric = copy.deepcopy(self.eval_metric)
+        self.best_tuner_name, self.best_pipeline, self.best_pipeline_eval = best.name, best.agent, best.agent_eval
+        agent = copy.deepcopy(best.agent)
+        agent.set_metric(copy.deepcopy(self.eval_metric))
         out = agent.learn(train_data=train_data, env=env, store=store, progress=False)
-        self.block_eval = best_eval if out.policy_eval is None else out.policy_eval["eval_mean"]
+        self.block_eval = best.agent_eval if out.policy_eval is None else out.policy_eval["eval_mean"]
         self.is_learn_successful = True
-        self.logger.info(f"AutoRLPipeline '{self.obj_name}': best is tuner '{name}' ({best_eval:.6g} while tuning).")
+        self.logger.info(f"AutoRLPipeline '{self.obj_name}': best is tuner '{best.name}' ({best.agent_eval:.6g} while "
+                         "tuning).")
         return out
