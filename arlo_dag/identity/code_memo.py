@@ -17,7 +17,8 @@ import numpy as np
 from arlo_dag.identity.code_identity import MemoDict
 from arlo_dag.identity.value_forms import instance_state
 
-__all__ = ["ABSENT", "CODE_TYPES", "REMEMBERED", "Remembered", "is_frozen", "fingerprint_of", "read_still_gives"]
+__all__ = ["ABSENT", "CODE_TYPES", "REMEMBERED", "Remembered", "ComponentChecks", "is_frozen", "fingerprint_of",
+           "read_still_gives"]
 
 ABSENT = object()
 CODE_TYPES = (type, types.FunctionType, types.BuiltinFunctionType, types.MethodType, types.BuiltinMethodType,
@@ -80,14 +81,79 @@ def fingerprint_of(value, content_digest):
 
 
 class Remembered:
-    """A digest remembered across walks, with the reads it came from."""
+    """A digest remembered across walks, with the reads it came from.
 
-    __slots__ = ("obj", "digest", "name", "reads", "children", "libs", "trace", "component")
+    ``checks`` (a :class:`ComponentChecks`, shared by the members of one component) is set once the
+    whole component is remembered.
+    """
+
+    __slots__ = ("obj", "digest", "name", "reads", "children", "libs", "trace", "component", "checks")
 
     def __init__(self, node, trace, component):
         self.obj, self.digest, self.name = node.obj, node.digest, node.name
         self.reads, self.children, self.libs, self.trace = node.reads, node.children, node.libs, trace
         self.component = component  # the objects digested together with this one (a tuple shared by them)
+        self.checks = None
+
+
+class ComponentChecks:
+    """Everything that must still hold for a remembered component, flattened once when it is remembered
+    (so that re-checking an unchanged component is a few tight loops of identity tests).
+
+    Attributes:
+        members (tuple): ``(id(obj), Remembered)`` of each member: each must still be what
+            ``REMEMBERED`` holds for its object.
+        items / attrs (tuple): ``(holder, name, value)`` of the "item" / "attr" reads.
+        keys (tuple): ``(cls, names)`` of the "keys" reads.
+        mutables (tuple): ``(value, fingerprint)`` of the "mutable" reads.
+        children (tuple): the code objects outside the component that its members reach.
+    """
+
+    __slots__ = ("members", "items", "attrs", "keys", "mutables", "children")
+
+    def __init__(self, entries):
+        inside = {id(e.obj) for e in entries}
+        self.members = tuple((id(e.obj), e) for e in entries)
+        items, attrs, keys, mutables = [], [], [], []
+        for e in entries:
+            for kind, holder, name, value in e.reads:
+                if kind == "item":
+                    items.append((holder, name, value))
+                elif kind == "attr":
+                    attrs.append((holder, name, value))
+                elif kind == "keys":
+                    keys.append((holder, value))
+                else:
+                    mutables.append((holder, value))
+        self.items, self.attrs, self.keys, self.mutables = tuple(items), tuple(attrs), tuple(keys), tuple(mutables)
+        seen, children = set(inside), []
+        for e in entries:
+            for child in e.children:
+                if id(child) not in seen:
+                    seen.add(id(child))
+                    children.append(child)
+        self.children = tuple(children)
+
+    def own_reads_hold(self, content_digest):
+        """True when every member is still the remembered one and every read still gives what it gave
+        (the same test as :func:`read_still_gives` on each read); the children are the caller's."""
+        get = REMEMBERED.get
+        for oid, entry in self.members:
+            if get(oid) is not entry:
+                return False
+        for holder, name, value in self.items:
+            if holder.get(name, ABSENT) is not value:
+                return False
+        for holder, name, value in self.attrs:
+            if getattr(holder, name, ABSENT) is not value:
+                return False
+        for holder, names in self.keys:
+            if tuple(holder.__dict__) != names:
+                return False
+        for holder, fingerprint in self.mutables:
+            if fingerprint[0] == "never" or fingerprint_of(holder, content_digest) != fingerprint:
+                return False
+        return True
 
 
 def read_still_gives(read, content_digest):

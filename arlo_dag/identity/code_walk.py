@@ -33,10 +33,10 @@ from arlo_dag.identity.code_memo import (
     ABSENT,
     CODE_TYPES,
     REMEMBERED,
+    ComponentChecks,
     Remembered,
     fingerprint_of,
     is_frozen,
-    read_still_gives,
 )
 from arlo_dag.identity.value_forms import (
     LAZY_LIBRARIES,
@@ -226,6 +226,7 @@ class Walk:
                 m.digest = hashlib.sha256(f"{whole}:{name}:{hashlib.sha256(form.encode()).hexdigest()}".encode()
                                           ).hexdigest()
         component = tuple(m.obj for m in members)
+        entries = []
         for m in members:
             entry = None
             if "lib" not in m.form:
@@ -233,7 +234,11 @@ class Walk:
                          "libs": sorted(m.libs)}
                 if self.trace is not None:
                     self.trace[m.name] = entry
-            REMEMBERED[id(m.obj)] = Remembered(m, entry, component)
+            entries.append(Remembered(m, entry, component))
+        checks = ComponentChecks(entries)
+        for e in entries:
+            e.checks = checks
+            REMEMBERED[id(e.obj)] = e
 
     def _remembered_holds(self, obj):
         """True when the digest remembered for ``obj`` (if any) still holds; see :meth:`_still_valid`."""
@@ -246,17 +251,20 @@ class Walk:
         check recurses over it without cycles."""
         component = remembered.component
         key = id(component)
-        if key in self.validated:
-            return self.validated[key]
-        entries = [REMEMBERED.get(id(obj)) for obj in component]
-        inside = {id(obj) for obj in component}
-        ok = (all(e is not None and e.obj is obj and e.component is component for e, obj in zip(entries, component))
-              and all(read_still_gives(r, _content_digest) for e in entries for r in e.reads)
-              and all(self._remembered_holds(child) for e in entries for child in e.children
-                      if id(child) not in inside))
+        done = self.validated.get(key)
+        if done is not None:
+            return done
+        checks = remembered.checks
+        ok = checks is not None and checks.own_reads_hold(_content_digest)
+        if ok:
+            holds = self._remembered_holds
+            for child in checks.children:
+                if not holds(child):
+                    ok = False
+                    break
         self.validated[key] = ok
         if ok:
-            for e in entries:
+            for _, e in checks.members:
                 self._adopt(e)
         return ok
 
