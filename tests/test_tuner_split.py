@@ -16,7 +16,7 @@ import pyarrow.parquet as pq
 import pytest
 
 import arlo_dag.tuners.base as tuner_base
-from arlo_dag import BlockOutput, Categorical, Integer, LoadSameEnv, TunerGenetic, TunerOptuna
+from arlo_dag import BlockOutput, Categorical, Integer, LoadSameEnv, TunerGenetic, TunerOptuna, load_tuning
 from arlo_dag.blocks.kinds import ModelGeneration
 from arlo_dag.engine.metric import Metric
 from arlo_dag.engine.output import Capabilities, stage
@@ -225,6 +225,9 @@ def test_one_table_layout_for_both_tuners(tmp_path):
     assert cols["opt"] == cols["gen"] == {"param:sb.k", "param:sb.c", "param_index:sb.c"}
     problem = json.load(open(tmp_path / "gen" / "problem.json"))
     assert {"param:sb.k", "param:sb.c"} <= set(problem["parts"])
+    os.remove(tmp_path / "gen" / "trials.jsonl")  # load_tuning from the parquet alone: lists stay lists
+    run = load_tuning(str(tmp_path / "gen"))
+    assert run.trials.seeds.map(len).eq(2).all() and set(run.params[0]) == {"sb.k", "sb.c"}
 
 
 def test_the_genetic_trials_are_an_optuna_study_named_after_the_metric(tmp_path):
