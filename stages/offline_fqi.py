@@ -15,6 +15,7 @@ from arlo_dag import Capabilities, Categorical, Integer, Real, stage
 from arlo_dag.core.errors import ArloTypeError, ArloValueError, StageError
 
 from .approximators import approximator_spec
+from .budget_state import fit_fitted_q_iterations
 from .offline_base import (
     ModelGenerationMushroomOffline,
     check_finite_data,
@@ -110,7 +111,8 @@ def _fit_fitted_q(agent_cls, algo, params, data, env):
     policy = copy.deepcopy(params["policy"])
     agent = agent_cls(data.info, policy, approx_cls, n_iterations=int(params["n_iterations"]),
                       approximator_params=dict(approx_params), quiet=True)
-    agent.fit(data.dataset)
+    # issue 14: one iteration at a time, each a budget point (resumed from the largest stored one)
+    agent = fit_fitted_q_iterations(agent, data.dataset, int(params["n_iterations"]), params)
     check_finite_q(agent.approximator, data.get_states(), algo, name)
     return q_policy_output(name, params["block_regressor_type"], agent.policy, agent.approximator, data, env)
 
@@ -171,6 +173,7 @@ class ModelGenerationMushroomOfflineFQI(ModelGenerationMushroomOffline):
     capabilities = Capabilities(online=False, offline=True, box_actions=False)
     stage_function = staticmethod(fqi_stage)
     positive_int_params = ("n_iterations",)
+    budget_params = ("n_iterations",)  # issue 14: a longer run continues from a stored shorter one
     algorithm_keys = FQI_ALGORITHM_KEYS
     # keys beyond the algorithm's are keyword arguments of the regressor: check_inputs checks them
     # against the regressor's signature (check_estimator_keywords) before any work

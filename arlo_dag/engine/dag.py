@@ -29,6 +29,7 @@ from dataclasses import replace as _replace
 
 from arlo_dag.core.errors import ArloTypeError, ArloValueError
 from arlo_dag.core.spaces import space_to_dict
+from arlo_dag.engine.continuation import node_budget
 from arlo_dag.engine.output import PIPELINE_TYPES, UNHASHED_SETTINGS
 from arlo_dag.identity.hashing import KeyBuilder, Unhashable, hash_value
 
@@ -176,6 +177,7 @@ class StageNode:
     inputs: dict = field(default_factory=dict)
     group: str = ""
     pipeline: str = ""  # the pipeline (or block) run; kept in the entry's metadata, not in its key
+    budget: object = None  # issue 14: its continuation.Budget (budget param, value, family key) or None
 
     @property
     def block_name(self):
@@ -300,6 +302,7 @@ class _Builder:
                              input_keys=tuple(self.key_of[n] for n in inputs.values()),
                              inject_upstream=spec.inject_upstream, merge_into_upstream=spec.merge_into_upstream,
                              inputs=inputs, group=base)
+            node.budget = node_budget(cls, spec.params, node.key_parts)  # issue 14: budget continuation
             self.nodes.append(node)
             self.key_of[name] = node.key
             local[spec.name] = name

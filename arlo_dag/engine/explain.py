@@ -16,6 +16,8 @@ import json
 import re
 import uuid
 
+from arlo_dag.engine import continuation
+
 __all__ = ["record_plan", "load_plan_record", "explain_plan", "format_explanation", "StageExplanation"]
 
 _SAFE = re.compile(r"[^A-Za-z0-9_.-]+")
@@ -178,6 +180,9 @@ def explain_plan(plan, store, plan_name):
         reasons = _reasons(node, old, None if old is None else _node_parts(old, old_code))
         if node.upstream in missed and reasons == ["an upstream stage's key changed"]:
             reasons = [f"its upstream {node.upstream} misses"]
+        note = continuation.explain_note(node, store)  # issue 14: the stored point it would resume from
+        if note:
+            reasons.append(note)
         out.append(StageExplanation(node.name, node.label, node.key, "miss", reasons))
         missed.add(node.name)
     return out

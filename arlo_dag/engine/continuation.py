@@ -1,0 +1,260 @@
+"""Budget continuation (issue 14): a longer run resumes where a shorter one stopped.
+
+A block class declares the hyper-parameter that is its *budget* (how far it trains), e.g.::
+
+    class ModelGenerationMushroomOfflineFQI(...):
+        budget_params = ("n_iterations",)
+
+Then, for a node of that block whose params hold the budget (an int):
+
+- its **family key** is its cache key with the budget left out (the same code, other params,
+  upstream keys, environment and seed: :func:`node_budget`); the plan keeps it in ``StageNode.budget``;
+- the stage hands the engine its state at each evaluation point (after each FQI iteration, each
+  epoch) through :func:`offer_point`; the engine stores each point as an ordinary store entry under
+  ``point_key(family, value)`` (signed and checksummed like every entry) and indexes it with an empty
+  marker ``<root>/points/<family[:2]>/<family>/<value>``;
+- on a miss, the engine looks for the largest stored point ``<= B`` of the node's family and gives it
+  to the stage as ``params['block_resume_from']`` (a :class:`ResumePoint`; read it with
+  :func:`resume_point`).  It is not part of the key: **the stage's result must be the one a run from
+  scratch with budget B gives** (bitwise), which is the stage's contract when its class declares a
+  budget.  So a state stored at ``k`` must not depend on the budget of the run that stored it
+  (no schedule spread over ``B``), and it must hold every random generator the rest of the run reads.
+
+Stages stay pure: they only read ``block_resume_from`` and call ``block_checkpoint`` (what
+:func:`offer_point` does); the engine, not the stage, writes.  A point is serialised when offered (a
+later mutation of the live state does not change it) and written in the background with the run's
+other entries; a killed run leaves its points up to the last one committed, and a rerun continues
+from there.  A forced node (``--recompute``) never resumes, but still offers its points.
+
+The record of a continued node says ``continued from n_iterations=15`` (``StageRecord.reason``) and
+``--explain`` says which point a miss would continue from (:func:`explain_note`).
+
+Setting ``$ARLO_DAG_NO_CONTINUATION=1`` turns the mechanism off (points neither stored nor read:
+benchmarks compare with it); results and keys are the same either way.
+"""
+
+import numbers
+import os
+import re
+from dataclasses import dataclass
+
+import cloudpickle
+
+from arlo_dag.core.errors import ArloTypeError
+from arlo_dag.identity.hashing import hash_value
+
+__all__ = ["Budget", "ResumePoint", "node_budget", "point_key", "stored_values", "latest_point", "prepare",
+           "resume_point", "offer_point", "explain_note", "continued_from", "enabled", "RESUME_PARAM",
+           "CHECKPOINT_PARAM", "DISABLE_ENV"]
+
+RESUME_PARAM = "block_resume_from"
+CHECKPOINT_PARAM = "block_checkpoint"
+DISABLE_ENV = "ARLO_DAG_NO_CONTINUATION"
+_STATE_FILE = "state.pkl"
+_NOTE = re.compile(r"continued from (?P<name>\w+)=(?P<value>\d+)")
+
+
+@dataclass(frozen=True)
+class Budget:
+    """A node's budget: the param's name, this node's value and the checkpoint family's key."""
+
+    name: str
+    value: int
+    family: str
+
+
+@dataclass(frozen=True)
+class ResumePoint:
+    """What a stage resumes from: the budget ``value`` reached and the ``state`` it offered there."""
+
+    value: int
+    state: object
+
+
+def enabled():
+    """False when ``$ARLO_DAG_NO_CONTINUATION`` is set to a true value (1, true, yes)."""
+    return os.environ.get(DISABLE_ENV, "").strip().lower() not in ("1", "true", "yes")
+
+
+def _declared(owner_cls):
+    names = getattr(owner_cls, "budget_params", ())
+    if isinstance(names, str) or not isinstance(names, (tuple, list)) or not all(isinstance(n, str) for n in names):
+        raise ArloTypeError(f"{owner_cls.__qualname__}.budget_params must be a tuple of hyper-parameter names, got "
+                            f"{names!r:.80}.")
+    if len(names) > 1:
+        raise ArloTypeError(f"{owner_cls.__qualname__}.budget_params names {list(names)}: a block has one budget "
+                            "(the counter its points are ordered by); the others belong in the family key.")
+    return tuple(names)
+
+
+def node_budget(owner_cls, params, key_parts):
+    """The :class:`Budget` of a node whose class declares ``budget_params``, or None.
+
+    Args:
+        owner_cls (type): the class named in the node's identity.
+        params (dict): the node's params (its budget must be a plain int >= 0 there).
+        key_parts (dict): the node's key digests (``{}`` when it has no key: no budget then).
+
+    Raises:
+        ArloTypeError: ``budget_params`` is not a tuple of at most one name.
+    """
+    names = _declared(owner_cls)
+    if not names or not key_parts or names[0] not in params:
+        return None
+    name, value = names[0], params[names[0]]
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 0:
+        return None
+    family_parts = {k: key_parts.get(k) for k in ("code", "upstream", "env", "seed", "python")}
+    family_parts["params"] = {k: v for k, v in (key_parts.get("params") or {}).items() if k != name}
+    return Budget(name=name, value=int(value), family=hash_value({"budget_family": name, **family_parts}))
+
+
+def point_key(family, value):
+    """The store key of the point at ``value`` of ``family``."""
+    return hash_value({"budget_point": family, "value": int(value)})
+
+
+def _index_dir(store, family):
+    return store.aux_path("points", family[:2], family)
+
+
+def stored_values(store, family):
+    """The budget values indexed for ``family`` (sorted; an entry may still have left the store)."""
+    path = _index_dir(store, family)
+    try:
+        if getattr(store, "_local", False):
+            names = os.listdir(path)
+        else:
+            store.fs.invalidate_cache(path)
+            names = [p.rstrip("/").rsplit("/", 1)[-1] for p in store.fs.ls(path, detail=False)]
+    except (FileNotFoundError, NotADirectoryError, OSError):
+        return []
+    return sorted(int(n) for n in names if n.isdigit())
+
+
+def latest_point(store, budget, limit=None):
+    """The :class:`ResumePoint` of the largest stored point ``<= limit`` (default: the budget's value)
+    of ``budget``'s family, or None.  Points whose entry is gone or unreadable are passed over."""
+    limit = budget.value if limit is None else limit
+    for value in reversed([v for v in stored_values(store, budget.family) if v <= limit]):
+        got = store.get(point_key(budget.family, value))
+        if got is None:
+            continue
+        files, _manifest = got
+        try:
+            return ResumePoint(value=value, state=cloudpickle.loads(files[_STATE_FILE]))
+        except Exception:  # noqa: BLE001 - an entry whose state no longer unpickles (a class gone): try lower
+            continue
+    return None
+
+
+class _IndexMarker:
+    """Handed to the writer as the write's "lease": released after the commit, it indexes the point
+    (only when the entry is there, so an index never names a failed write)."""
+
+    def __init__(self, store, family, value, key):
+        self.store, self.family, self.value, self.key = store, family, value, key
+
+    def release(self):
+        if not self.store.contains(self.key):
+            return
+        path = f"{_index_dir(self.store, self.family)}/{self.value}"
+        try:
+            if getattr(self.store, "_local", False):
+                os.makedirs(os.path.dirname(path), exist_ok=True)
+                with open(path, "ab"):
+                    pass
+            else:
+                self.store.fs.pipe_file(path, b"")
+        except OSError:  # best effort: an unindexed point is only not reused
+            pass
+
+
+class _PointSink:
+    """``params['block_checkpoint']``: stores each point the stage offers."""
+
+    def __init__(self, node, store, writes):
+        self.node, self.store, self.writes = node, store, writes
+        self.offered = 0
+
+    def __call__(self, value, state):
+        budget = self.node.budget
+        value = int(value)
+        key = point_key(budget.family, value)
+        self.offered += 1
+        if value in _known(self):
+            return
+        files = {_STATE_FILE: cloudpickle.dumps(state)}  # now: the live state goes on changing
+        meta = {"stage": f"{self.node.label} @{budget.name}={value}", "pipeline": getattr(self.node, "pipeline", ""),
+                "continuation": {"family": budget.family, "budget": budget.name, "value": value}}
+        marker = _IndexMarker(self.store, budget.family, value, key)
+        if self.writes is not None:
+            self.writes.put(self.store, key, files, meta, marker)
+        else:
+            self.store.put(key, files, meta=meta)
+            marker.release()
+
+
+def _known(sink):
+    if not hasattr(sink, "_values"):
+        sink._values = set(stored_values(sink.store, sink.node.budget.family))
+    return sink._values
+
+
+def prepare(node, store, params, writes=None):
+    """Give a node about to run its continuation params; return the record's note ('' when none).
+
+    Adds ``params['block_checkpoint']`` (stores the points the stage offers) and, when the store holds
+    a point of the node's family at or below its budget and the node is not forced,
+    ``params['block_resume_from']`` (a :class:`ResumePoint`).  Nothing happens for a node without a
+    budget, without a store, or with continuation turned off.
+
+    Args:
+        node (StageNode), store (Store, None), params (dict: the copy the stage gets, changed in place),
+        writes (PendingWrites, None): where the points are written (None: at once).
+
+    Returns:
+        str: ``'continued from <name>=<value>'`` or ''.
+    """
+    budget = getattr(node, "budget", None)
+    if budget is None or store is None or node.key is None or not enabled():
+        return ""
+    params[CHECKPOINT_PARAM] = _PointSink(node, store, writes)
+    if node.force:
+        return ""
+    found = latest_point(store, budget)
+    if found is None:
+        return ""
+    params[RESUME_PARAM] = found
+    return f"continued from {budget.name}={found.value}"
+
+
+def resume_point(params):
+    """The :class:`ResumePoint` a stage resumes from, or None (start from scratch)."""
+    return params.get(RESUME_PARAM)
+
+
+def offer_point(params, value, state):
+    """Hand the engine the stage's ``state`` at budget ``value`` (a no-op without a store).  The state
+    is serialised at once; it must be what :func:`resume_point` gives back to continue from ``value``."""
+    sink = params.get(CHECKPOINT_PARAM)
+    if sink is not None:
+        sink(value, state)
+
+
+def explain_note(node, store):
+    """What ``--explain`` says of a miss that would continue: ``'would continue from n_iterations=15'``."""
+    budget = getattr(node, "budget", None)
+    if budget is None or store is None or node.key is None or node.force or not enabled():
+        return ""
+    values = [v for v in stored_values(store, budget.family) if v <= budget.value]
+    for value in reversed(values):
+        if store.contains(point_key(budget.family, value)):
+            return f"would continue from {budget.name}={value} (a stored point of its budget family)"
+    return ""
+
+
+def continued_from(record):
+    """The budget value a :class:`StageRecord` continued from (None: it did not continue)."""
+    match = _NOTE.search(getattr(record, "reason", "") or "")
+    return None if match is None else int(match["value"])

@@ -1,0 +1,122 @@
+"""Budget continuation (issue 14): a longer run resumes from the store's shorter one, with the result of
+a run from scratch; a change to another param starts a new family; a killed run resumes from its last
+stored point."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from arlo_dag import Store
+from arlo_dag.engine.continuation import continued_from, stored_values
+from arlo_dag.engine.explain import explain_plan
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, HERE)
+
+from continuation_helpers import SlowExtraTrees, car, fqi_pipeline  # noqa: E402
+
+STATES = np.random.default_rng(0).uniform([-1.0, -3.0], [1.0, 3.0], size=(64, 2))
+
+
+def learn(pipe, store):
+    out = pipe.learn(env=car(), store=store, progress=False)
+    return out, {r.name: r for r in pipe.last_run.records}
+
+
+def fqi_node(pipe):
+    return next(n for n in pipe.plan(env=car()).nodes if n.block_name == "fqi")
+
+
+def q_values(out):
+    return np.asarray(out.policy.approximator.predict(STATES))
+
+
+@pytest.mark.parametrize("double", [False, True], ids=["FQI", "DoubleFQI"])
+@pytest.mark.parametrize("random_state", [0, None], ids=["seeded-trees", "global-rng-trees"])
+def test_longer_budget_continues_and_equals_scratch(tmp_path, double, random_state):
+    store = Store(str(tmp_path / "c"))
+    learn(fqi_pipeline(2, double=double, random_state=random_state), store)
+    longer, rec = learn(fqi_pipeline(5, double=double, random_state=random_state), store)
+    assert rec["1:fqi"].status == "miss" and rec["1:fqi"].reason == "continued from n_iterations=2"
+    assert continued_from(rec["1:fqi"]) == 2
+    scratch, rec_s = learn(fqi_pipeline(5, double=double, random_state=random_state), Store(str(tmp_path / "s")))
+    assert continued_from(rec_s["1:fqi"]) is None
+    assert np.array_equal(q_values(longer), q_values(scratch))  # bitwise
+    assert longer.policy_eval == scratch.policy_eval
+    assert stored_values(store, fqi_node(fqi_pipeline(5, double=double, random_state=random_state)).budget.family) \
+        == [1, 2, 3, 4, 5]
+
+
+def test_shorter_budget_from_longer_run_and_explain(tmp_path):
+    store = Store(str(tmp_path / "c"))
+    learn(fqi_pipeline(4), store)
+    pipe = fqi_pipeline(3)
+    [why] = [e for e in explain_plan(pipe.plan(env=car()), store, "cont") if e.name == "1:fqi"]
+    assert why.status == "miss" and any("would continue from n_iterations=3" in r for r in why.reasons)
+    shorter, rec = learn(pipe, store)
+    assert rec["1:fqi"].reason == "continued from n_iterations=3"  # the point at 3 itself: nothing refitted
+    scratch, _ = learn(fqi_pipeline(3), Store(str(tmp_path / "s")))
+    assert np.array_equal(q_values(shorter), q_values(scratch))
+
+
+def test_non_budget_params_make_new_families(tmp_path):
+    base = fqi_node(fqi_pipeline(5)).budget
+    assert base.name == "n_iterations" and base.value == 5
+    assert fqi_node(fqi_pipeline(9)).budget.family == base.family  # only the budget differs
+    assert fqi_node(fqi_pipeline(9)).key != fqi_node(fqi_pipeline(5)).key
+    others = [fqi_pipeline(5, n_estimators=5), fqi_pipeline(5, random_state=1), fqi_pipeline(5, double=True),
+              fqi_pipeline(5, n_samples=201)]
+    assert len({base.family, *(fqi_node(p).budget.family for p in others)}) == 5
+    store = Store(str(tmp_path / "c"))
+    learn(fqi_pipeline(2), store)
+    _, rec = learn(fqi_pipeline(4, n_estimators=5), store)
+    assert rec["1:fqi"].reason == ""  # another family: from scratch
+
+
+def test_evaluation_node_and_uncached_runs_have_no_budget(tmp_path):
+    nodes = fqi_pipeline(3).plan(env=car()).nodes
+    assert [n.name for n in nodes if n.budget is not None] == ["1:fqi"]
+    out = fqi_pipeline(3).learn(env=car(), store=False, progress=False)
+    scratch, _ = learn(fqi_pipeline(3), Store(str(tmp_path / "s")))
+    assert np.array_equal(q_values(out), q_values(scratch))
+
+
+def test_turned_off_stores_and_reads_no_points(tmp_path, monkeypatch):
+    monkeypatch.setenv("ARLO_DAG_NO_CONTINUATION", "1")
+    store = Store(str(tmp_path / "c"))
+    learn(fqi_pipeline(2), store)
+    _, rec = learn(fqi_pipeline(3), store)
+    assert rec["1:fqi"].reason == "" and stored_values(store, fqi_node(fqi_pipeline(3)).budget.family) == []
+
+
+def test_killed_continuation_resumes_from_its_last_point(tmp_path):
+    root = str(tmp_path / "c")
+    budget = 8
+    family = fqi_node(fqi_pipeline(budget, approximator=SlowExtraTrees)).budget.family
+    env = {**os.environ, "ARLO_TEST_FIT_SLEEP": "0.4", "PYTHONPATH": os.pathsep.join([HERE, os.getcwd()])}
+    code = f"import continuation_helpers as h; h.main({root!r}, {budget})"  # the same module name as here
+    proc = subprocess.Popen([sys.executable, "-c", code],
+                            env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    deadline = time.time() + 240
+    try:
+        while len(stored_values(Store(root), family)) < 3:
+            assert proc.poll() is None, f"the run ended before it was killed: {proc.stderr.read()[-2000:]!r}"
+            assert time.time() < deadline, "no points stored in time"
+            time.sleep(0.05)
+        os.kill(proc.pid, signal.SIGKILL)  # during the fit of a later iteration (each fit sleeps 0.4 s)
+        proc.wait(30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == -signal.SIGKILL
+    left = stored_values(Store(root), family)
+    assert 3 <= max(left) < budget
+    out, rec = learn(fqi_pipeline(budget, approximator=SlowExtraTrees), Store(root))
+    assert 3 <= continued_from(rec["1:fqi"]) < budget
+    scratch, _ = learn(fqi_pipeline(budget, approximator=SlowExtraTrees), Store(str(tmp_path / "s")))
+    assert np.array_equal(q_values(out), q_values(scratch))
