@@ -10,6 +10,7 @@ import time
 from dataclasses import asdict, dataclass
 
 from arlo_dag.core.errors import ArloValueError, DataSetError, StageError
+from arlo_dag.engine import continuation
 from arlo_dag.engine.lease import acquire as acquire_lease
 from arlo_dag.engine.lease import wait_released
 from arlo_dag.engine.output import BlockOutput
@@ -100,6 +101,8 @@ def execute_node(node, upstream, source, store, inputs=None, writes=None):
             params["upstream"] = upstream_output
         if node.inputs:
             params["inputs"] = {name: (inputs or {})[name][0] for name in node.inputs}
+        # issue 14: a budget node resumes from its family's largest stored point and offers its own
+        continued = continuation.prepare(node, store if cacheable else None, params, writes)
         output = _call_stage(node, params, data, env)
         if not isinstance(output, BlockOutput):
             raise StageError(f"Stage {node.label} returned {type(output).__name__}, expected a BlockOutput.")
@@ -114,7 +117,7 @@ def execute_node(node, upstream, source, store, inputs=None, writes=None):
     output = _merge(node, upstream_output, output)
     status = ("forced" if node.force else "miss") if cacheable else "uncached"
     return output, holder, StageRecord(node.name, node.label, node.key, status, time.perf_counter() - start,
-                                       reason="" if cacheable else (node.unhashable_reason or "no store"),
+                                       reason=continued if cacheable else (node.unhashable_reason or "no store"),
                                        stored=stored)
 
 
