@@ -34,6 +34,7 @@ import uuid
 
 import numpy as np
 
+from arlo_dag.blocks.pipeline import RLPipeline
 from arlo_dag.identity.hashing import Unhashable, hash_value
 from arlo_dag.units.environment import as_env_spec
 from arlo_dag.units.hyperparameter import Categorical
@@ -53,8 +54,7 @@ _PLUMBING = {"logger", "local_prng", "verbosity", "log_mode", "checkpoint_log_pa
 def flat_names(block, keys):
     """``{key: flat name}`` of hyper-parameter keys of ``block``: a pipeline's keys (``'<block>.<hp>'``) as they
     are, a block's as ``'<obj_name>.<key>'``: the one naming of the problem, the trial table and the studies."""
-    is_pipeline = isinstance(getattr(block, "list_of_block_objects", None), list)
-    return {k: k if is_pipeline else f"{block.obj_name}.{k}" for k in keys}
+    return {k: k if isinstance(block, RLPipeline) else f"{block.obj_name}.{k}" for k in keys}
 
 
 def _qualname(value):
