@@ -60,7 +60,7 @@ def data_generation_runs(tmp, n_trials=20):
     tuner = _tuner(tmp, "gen_runs", n_trials)
     tuner.tune(env=car_on_hill_env(), store=os.path.join(tmp, "store_gen"))
     df = tuner.trials_dataframe()
-    return sum(json.loads(x).count("0:random_data") for x in df.stages_run)
+    return sum(list(x).count("0:random_data") for x in df.stages_run)
 
 
 @stage(version="1")
