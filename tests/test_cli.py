@@ -1,5 +1,6 @@
 import json
 import os
+import re
 import subprocess
 import sys
 
@@ -33,9 +34,12 @@ def test_run_twice_second_is_all_hits(tmp_path):
     assert results["runs"][0]["evaluation"]["eval_mean"] == json.loads(
         (tmp_path / "r1" / "results.json").read_text())["runs"][0]["evaluation"]["eval_mean"]
     ls = run_cli("cache", "ls", "--cache-dir", "c", cwd=tmp_path)
-    assert "5 entries" in ls.stdout
+    n = int(re.search(r"(\d+) entries", ls.stdout).group(1))
+    assert n >= 5  # a stage may keep more than its output (FQI keeps its iterations)
+    for record in results["runs"][0]["stages"]:
+        assert record["key"][:16] in ls.stdout
     clear = run_cli("cache", "clear", "--yes", "--cache-dir", "c", cwd=tmp_path)
-    assert "cleared 5" in clear.stdout
+    assert f"cleared {n}" in clear.stdout
     assert "0 entries" in run_cli("cache", "size", "--cache-dir", "c", cwd=tmp_path).stdout
 
 
