@@ -173,3 +173,24 @@ def test_run_with_flags_writes_the_tuning_inside_the_run_directory(tmp_path):
     assert df[column].between(6, 8).all()
     assert not (tmp_path / "arlo_runs").exists()  # one run directory per run
     assert (tmp_path / "r" / "results.json").exists()
+
+
+def test_readme_command_line_names_only_real_flags():
+    import re
+
+    text = open(os.path.join(ROOT, "README.md"), encoding="utf-8").read()
+    block = text.split("## Command line")[1].split("```")[1]
+    documented = set(re.findall(r"--[a-z][a-z-]+", block))
+    parser = build_parser()
+    known = set()
+    for action in parser._actions:  # the top level, then each subcommand's (and cache's sub-subcommands)
+        known |= set(action.option_strings)
+        for sub in getattr(action, "choices", None) or {}:
+            sub_parser = action.choices[sub] if isinstance(action.choices, dict) else None
+            for a in getattr(sub_parser, "_actions", []):
+                known |= set(a.option_strings)
+                for subsub in (a.choices or {}) if isinstance(a.choices, dict) else {}:
+                    known |= {o for b in a.choices[subsub]._actions for o in b.option_strings}
+    assert documented and documented <= known, documented - known
+    for flag in ("--n-trials", "--sampler", "--set", "--params", "--pruner", "--eval-episodes", "--yes"):
+        assert flag in documented
