@@ -242,3 +242,26 @@ def test_two_concurrent_trials_on_two_workers_run_a_shared_stage_once(tmp_path, 
         assert len(fh.read().split()) == 1  # the stage ran once
     statuses = sorted(r.records[0][0]["status"] for r in results.values())
     assert statuses == ["hit", "miss"]
+
+
+def test_trial_pool_places_one_trial_per_free_worker_and_asks_the_cluster_once_per_ttl():
+    class Client:
+        calls = 0
+
+        def nthreads(self):
+            Client.calls += 1
+            return {"tcp://b:1": 1, "tcp://a:1": 2}
+
+    class Executor:
+        client = Client()
+
+        def submit(self, fn, *args, key=None, **placement):
+            return (key, placement["workers"][0])
+
+    pool = TrialPool(Executor())
+    assert pool.n_slots == 3
+    for tag in range(3):
+        pool.submit(tag, print)
+    placed = sorted(fut[1] for fut in pool._pending)
+    assert placed == ["tcp://a:1", "tcp://a:1", "tcp://b:1"]  # by free threads: a has two
+    assert pool.n_slots == 3 and Client.calls == 1

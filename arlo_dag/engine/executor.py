@@ -187,8 +187,8 @@ class DaskExecutor:
 
     @property
     def n_workers(self):
-        info = self.client.scheduler_info()
-        return max(1, sum(w.get("nthreads", 1) for w in info.get("workers", {}).values()))
+        """The cluster's worker threads now (``client.nthreads()``: a light call)."""
+        return max(1, sum(int(n) for n in self.client.nthreads().values()))
 
     def run(self, plan, store, logger=None, progress=None):
         """Run ``plan`` with each node as a Dask task chained to its upstream's future.

@@ -147,12 +147,18 @@ def _identity(obj):
 
 
 class TrialPool:
-    """Keep up to ``n_slots`` trials in flight on an executor.
+    """Keep up to ``n_slots`` trials in flight on an executor, one per worker thread.
 
     Args:
         executor: a DaskExecutor (trials become Dask tasks) or anything else (trials run at once, in
             this process, one after another).
+
+    The cluster's workers (``client.nthreads()``: one light call, not the scheduler's full worker
+    report) are looked up at most every ``WORKERS_TTL`` seconds, so that asking ``n_slots`` and
+    placing each trial costs no round trip per trial on a large cluster.
     """
+
+    WORKERS_TTL = 2.0
 
     def __init__(self, executor):
         self.executor = executor
@@ -160,10 +166,20 @@ class TrialPool:
         self._pending = {}
         self._placed = {}
         self._ready = deque()
+        self._workers_seen = None
+        self._workers_at = 0.0
+
+    def _workers(self):
+        """``{address: threads}`` of the cluster's workers (refreshed every ``WORKERS_TTL`` seconds)."""
+        now = time.monotonic()
+        if self._workers_seen is None or now - self._workers_at > self.WORKERS_TTL:
+            self._workers_seen = dict(self.executor.client.nthreads())
+            self._workers_at = now
+        return self._workers_seen
 
     @property
     def n_slots(self):
-        return max(1, int(self.executor.n_workers)) if self.is_dask else 1
+        return max(1, sum(int(n) for n in self._workers().values())) if self.is_dask else 1
 
     def share(self, obj):
         """Send ``obj`` to the cluster once, as a task that returns it; elsewhere return it unchanged.
@@ -175,19 +191,19 @@ class TrialPool:
         return self.executor.submit(_identity, obj, key=f"trial-inputs-{time.time_ns()}")
 
     def _least_busy_worker(self):
-        """The worker address with the fewest of our trials in flight (None when none is known).
+        """The worker address with the most free threads for our trials (None when none is known).
 
         Trials are placed explicitly: left to itself, Dask's data locality sends every trial to the one
         worker that holds the shared inputs, and ``n_jobs`` workers would run the trials one at a time.
         """
-        workers = sorted(self.executor.client.scheduler_info().get("workers", {}))
+        workers = self._workers()
         if not workers:
             return None
-        busy = {w: 0 for w in workers}
+        busy = dict.fromkeys(workers, 0)
         for w in self._placed.values():
             if w in busy:
                 busy[w] += 1
-        return min(workers, key=lambda w: busy[w])
+        return min(sorted(workers), key=lambda w: busy[w] - int(workers[w]))
 
     def submit(self, tag, fn, *args):
         if self.is_dask:
