@@ -198,11 +198,16 @@ def test_longest_first_estimates():
 
 def test_optuna_keeps_one_trial_per_worker_in_flight(tmp_path, simulated):
     pools = simulated(3)
-    tuner = _tuner(TunerOptuna, tmp_path, n_trials=7, sampler="TPE")
+    tuner = _tuner(TunerOptuna, tmp_path, block=_block((1, 2)), n_trials=7, sampler="TPE")
     _tune(tuner)
     assert pools[0].max_in_flight == 3
     assert len(tuner.trial_rows) == 7 and tuner.optuna_object_sampler is not None
     assert [t.state.name for t in tuner.study.trials] == ["COMPLETE"] * 7
+    # 7 trials in a space of 4 configurations: the repeats ran once, the study says which they repeat
+    dups = {r["trial"]: r["duplicate_of"] for r in tuner.trial_rows if r["duplicate_of"] is not None}
+    assert len(dups) >= 3 and len(pools[0].submitted) == 7 - len(dups)
+    assert {t.number: t.user_attrs["duplicate_of"] for t in tuner.study.trials if "duplicate_of" in t.user_attrs} \
+        == dups
 
 
 # -- the table and the studies ---------------------------------------------------------------------------

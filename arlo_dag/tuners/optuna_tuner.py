@@ -205,6 +205,13 @@ class TunerOptuna(Tuner):
         return OptunaStrategy(self.study, self.tuned_hyperparameters(), self.flat_names(), self.n_trials, finished,
                               self.max_time_seconds, self.seeds, self.logger)
 
+    def _on_row(self, row, candidate):
+        import optuna
+
+        # a repeat of an earlier configuration says so in the study too (before it is told: it still runs)
+        if row["duplicate_of"] is not None and isinstance(candidate.handle, optuna.trial.Trial):
+            candidate.handle.set_user_attr("duplicate_of", int(row["duplicate_of"]))
+
     def _n_finished(self, TrialState):
         interrupted = set(self.study.user_attrs.get("arlo_interrupted_trials", []))
         return sum(1 for t in self.study.get_trials(deepcopy=False)
