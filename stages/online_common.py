@@ -160,6 +160,10 @@ class ModelGenerationMushroomOnline(ModelGeneration):
 
     capabilities = Capabilities(online=True, offline=False)
     supported_regressor_types = ("generic_regressor",)
+    # issue 14: n_epochs is the budget: a run continues from a stored run with fewer epochs (the state at
+    # each epoch's end, see stages.online_loop); a block whose continuation cannot equal a run from
+    # scratch sets budget_params = () and COMPATIBILITY.md says why
+    budget_params = ("n_epochs",)
     model = None
 
     def __init__(self, eval_metric, obj_name, regressor_type="generic_regressor", seeder=2, algo_params=None,

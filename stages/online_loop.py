@@ -43,7 +43,9 @@ from mushroom_rl.core import Core
 from arlo_dag import BasePolicy, BlockOutput, build_env
 from arlo_dag.core.errors import ArloValueError, StageError
 from arlo_dag.core.threads import one_torch_thread
+from arlo_dag.engine.continuation import offer_point, resume_point
 
+from .budget_state import global_rng_states, set_global_rng_states
 from .model_generation_offline import seed_global_generators
 
 __all__ = ["AgentBundle", "EvaluationPoint", "run_online_training", "loop_params", "check_loop_params", "output_policy",
@@ -218,14 +220,34 @@ def run_online_training(params, env, seed, builder):
         StageError: learning met or produced NaN or inf.
     """
     with one_torch_thread():
-        run = _Training(params, env, seed, builder)
-        points = [run.point()]
-        if run.bundle.initial_replay_size > 0:
-            run.fill_replay()
-            points.append(run.point())
-        for _ in range(run.loop["n_epochs"]):
+        run, points = _start(params, env, seed, builder)
+        while run.epochs < run.loop["n_epochs"]:
             run.epoch()
             points.append(run.point())
+            # issue 14: the state at this epoch's end is a budget point (see budget_state)
+            offer_point(params, run.epochs, {"run": run, "points": points, "rng": global_rng_states()})
         return BlockOutput(obj_name=run.name, env=env, policy=run.policy(),
                            extras={"evaluation_points": points, "n_steps_total": run.counter.steps,
                                    **run.bundle.extras})
+
+
+def _start(params, env, seed, builder):
+    """``(training, points so far)``: resumed from the engine's budget point (issue 14) when it gives
+    one, else fresh: the untrained policy's point and, for a replay buffer, the point after its fill.
+
+    A resumed training is the one stored at the end of an epoch (agent, core with its environment, step
+    counter, evaluation points) with the global generators set back as they were then; its loop
+    settings are this run's (the family key fixes all of them but ``n_epochs``)."""
+    resumed = resume_point(params)
+    loop = check_loop_params(params, params["block_obj_name"])
+    if resumed is not None and resumed.value <= loop["n_epochs"]:
+        run, points = resumed.state["run"], list(resumed.state["points"])
+        set_global_rng_states(resumed.state["rng"])
+        run.loop = loop
+        return run, points
+    run = _Training(params, env, seed, builder)
+    points = [run.point()]
+    if run.bundle.initial_replay_size > 0:
+        run.fill_replay()
+        points.append(run.point())
+    return run, points

@@ -120,3 +120,61 @@ def test_killed_continuation_resumes_from_its_last_point(tmp_path):
     assert 3 <= continued_from(rec["1:fqi"]) < budget
     scratch, _ = learn(fqi_pipeline(budget, approximator=SlowExtraTrees), Store(str(tmp_path / "s")))
     assert np.array_equal(q_values(out), q_values(scratch))
+
+
+# -- online blocks: n_epochs ---------------------------------------------------------------------------------------
+def _online_cases():
+    from mushroom_rl.utils.parameters import Parameter
+
+    import stages
+
+    def lqg():
+        return stages.LQG("lqg", R=0.1 * np.eye(1), max_pos=3.0, max_action=3.0, env_noise=0.01 * np.eye(1),
+                          horizon=20, gamma=0.9, verbosity=0)
+
+    def cartpole():
+        return stages.BaseCartPole("cartpole", horizon=50, verbosity=0)
+
+    steps = dict(n_episodes=None, n_episodes_per_fit=None)
+    return {
+        "DQN": (stages.ModelGenerationMushroomOnlineDQN, cartpole,
+                dict(initial_replay_size=50, n_steps=60, n_steps_per_fit=1, lr=1e-2, epsilon=Parameter(0.1),
+                     target_update_frequency=20, batch_size=8, **steps)),
+        "PPO": (stages.ModelGenerationMushroomOnlinePPO, cartpole, dict(n_steps=60, n_steps_per_fit=30, **steps)),
+        "SAC": (stages.ModelGenerationMushroomOnlineSAC, lqg,
+                dict(initial_replay_size=40, batch_size=16, n_steps=40, n_steps_per_fit=1, **steps)),
+        "DDPG": (stages.ModelGenerationMushroomOnlineDDPG, lqg,
+                 dict(initial_replay_size=40, batch_size=16, n_steps=40, n_steps_per_fit=1, **steps)),
+        "GPOMDP": (stages.ModelGenerationMushroomOnlineGPOMDP, lqg, dict(n_episodes=4, n_episodes_per_fit=2)),
+    }
+
+
+@pytest.mark.parametrize("algo", ["DQN", "PPO", "SAC", "DDPG", "GPOMDP"])
+def test_online_more_epochs_continue_and_equal_scratch(tmp_path, algo):
+    from arlo_dag import DiscountedReward
+
+    cls, make_env, settings = _online_cases()[algo]
+
+    def block(n_epochs):
+        b = cls(DiscountedReward("dr", n_episodes=2, batch=True, verbosity=0), "online", verbosity=0)
+        return b.set_param_values(n_epochs=n_epochs, **settings)
+
+    def run(b, store):
+        b.learn(env=make_env(), store=store, progress=False)
+        [train] = [r for r in b.last_run.records if r.name.endswith("/train")]
+        return b.last_run.outputs[train.name], train
+
+    store = Store(str(tmp_path / "c"))
+    run(block(2), store)
+    longer, rec = run(block(4), store)
+    assert rec.reason == "continued from n_epochs=2"
+    scratch_block = block(4)
+    scratch, rec_s = run(scratch_block, Store(str(tmp_path / "s")))
+    assert rec_s.reason == ""
+    x = np.random.default_rng(0).uniform(-1, 1, size=(16, make_env().info.observation_space.shape[0]))
+    assert np.array_equal(np.asarray(longer.policy.approximator.predict(x)),
+                          np.asarray(scratch.policy.approximator.predict(x)))  # bitwise
+    assert longer.extras["n_steps_total"] == scratch.extras["n_steps_total"]
+    for a, b in zip(longer.extras["evaluation_points"], scratch.extras["evaluation_points"], strict=True):
+        assert (a.steps, a.epochs) == (b.steps, b.epochs)
+        assert np.array_equal(np.asarray(a.policy.approximator.predict(x)), np.asarray(b.policy.approximator.predict(x)))
