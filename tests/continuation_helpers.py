@@ -24,7 +24,8 @@ def car():
     return BaseCarOnHill(obj_name="car", verbosity=0)
 
 
-def fqi_pipeline(n_iterations, double=False, n_estimators=4, random_state=0, approximator=None, n_samples=200):
+def fqi_pipeline(n_iterations, double=False, n_estimators=4, random_state=0, approximator=None, n_samples=200,
+                 it_range=(1, 60)):
     """CarOnHill random data -> FQI (or DoubleFQI) -> batch DiscountedReward (3 episodes)."""
     from mushroom_rl.policy import EpsGreedy
     from mushroom_rl.utils.parameters import Parameter
@@ -45,8 +46,8 @@ def fqi_pipeline(n_iterations, double=False, n_estimators=4, random_state=0, app
                               obj_name="p"),
         "approximator": Categorical(hp_name="approximator", current_actual_value=approximator or ExtraTreesRegressor,
                                     obj_name="a"),
-        "n_iterations": Integer(hp_name="n_iterations", current_actual_value=n_iterations, range_of_values=[1, 60],
-                                obj_name="it", to_mutate=True),
+        "n_iterations": Integer(hp_name="n_iterations", current_actual_value=n_iterations,
+                                range_of_values=list(it_range), obj_name="it", to_mutate=True),
         "n_estimators": Integer(hp_name="n_estimators", current_actual_value=n_estimators, range_of_values=[2, 50],
                                 obj_name="ne"),
         "random_state": Categorical(hp_name="random_state", current_actual_value=random_state, obj_name="rs"),

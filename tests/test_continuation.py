@@ -177,4 +177,30 @@ def test_online_more_epochs_continue_and_equal_scratch(tmp_path, algo):
     assert longer.extras["n_steps_total"] == scratch.extras["n_steps_total"]
     for a, b in zip(longer.extras["evaluation_points"], scratch.extras["evaluation_points"], strict=True):
         assert (a.steps, a.epochs) == (b.steps, b.epochs)
-        assert np.array_equal(np.asarray(a.policy.approximator.predict(x)), np.asarray(b.policy.approximator.predict(x)))
+        qa, qb = a.policy.approximator.predict(x), b.policy.approximator.predict(x)
+        assert np.array_equal(np.asarray(qa), np.asarray(qb))
+
+
+# -- tuners: trials differing only in the budget share their prefixes --------------------------------------------
+def test_optuna_trials_over_the_budget_share_prefixes(tmp_path, monkeypatch):
+    import pandas as pd
+
+    from arlo_dag import LoadSameEnv, TunerOptuna
+    from arlo_dag.engine import continuation
+
+    def tune(name, store):
+        pipe = fqi_pipeline(3, it_range=(1, 8))
+        tuner = TunerOptuna(block_to_opt=pipe, eval_metric=pipe.eval_metric, input_loader=LoadSameEnv("same"),
+                            obj_name=name, run_dir=str(tmp_path / name), sampler="RANDOM", n_trials=5,
+                            n_holdout_seeds=0, create_heatmap=False, verbosity=0, progress=False)
+        before = continuation.points_offered()
+        _, best = tuner.tune(env=car(), store=str(store))
+        df = pd.read_csv(tmp_path / name / "trials.csv")
+        return best, [int(v) for v in df["param:fqi.n_iterations"]], continuation.points_offered() - before
+
+    best, budgets, fitted = tune("with", tmp_path / "s1")
+    assert fitted == max(budgets)  # each iteration of the family fitted once
+    monkeypatch.setenv("ARLO_DAG_NO_CONTINUATION", "1")
+    best_off, budgets_off, fitted_off = tune("without", tmp_path / "s2")
+    assert budgets_off == budgets and best_off == best
+    assert fitted_off == sum(set(budgets))  # a repeated budget is a plain cache hit

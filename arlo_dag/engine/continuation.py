@@ -29,8 +29,8 @@ from there.  A forced node (``--recompute``) never resumes, but still offers its
 The record of a continued node says ``continued from n_iterations=15`` (``StageRecord.reason``) and
 ``--explain`` says which point a miss would continue from (:func:`explain_note`).
 
-Setting ``$ARLO_DAG_NO_CONTINUATION=1`` turns the mechanism off (points neither stored nor read:
-benchmarks compare with it); results and keys are the same either way.
+Setting ``$ARLO_DAG_NO_CONTINUATION=1`` turns the mechanism off (points neither stored nor read, only
+counted by :func:`points_offered`: benchmarks compare with it); results and keys are the same either way.
 """
 
 import numbers
@@ -41,16 +41,18 @@ from dataclasses import dataclass
 import cloudpickle
 
 from arlo_dag.core.errors import ArloTypeError
+from arlo_dag.identity.code_identity import MemoDict
 from arlo_dag.identity.hashing import hash_value
 
 __all__ = ["Budget", "ResumePoint", "node_budget", "point_key", "stored_values", "latest_point", "prepare",
-           "resume_point", "offer_point", "explain_note", "continued_from", "enabled", "RESUME_PARAM",
+           "resume_point", "offer_point", "explain_note", "continued_from", "points_offered", "enabled", "RESUME_PARAM",
            "CHECKPOINT_PARAM", "DISABLE_ENV"]
 
 RESUME_PARAM = "block_resume_from"
 CHECKPOINT_PARAM = "block_checkpoint"
 DISABLE_ENV = "ARLO_DAG_NO_CONTINUATION"
 _STATE_FILE = "state.pkl"
+_TALLY = MemoDict(offered=0)  # process state (what benchmarks count), never part of a key
 _NOTE = re.compile(r"continued from (?P<name>\w+)=(?P<value>\d+)")
 
 
@@ -171,18 +173,17 @@ class _IndexMarker:
 
 
 class _PointSink:
-    """``params['block_checkpoint']``: stores each point the stage offers."""
+    """``params['block_checkpoint']``: stores each point the stage offers (``keep=False``: only counts it)."""
 
-    def __init__(self, node, store, writes):
-        self.node, self.store, self.writes = node, store, writes
-        self.offered = 0
+    def __init__(self, node, store, writes, keep=True):
+        self.node, self.store, self.writes, self.keep = node, store, writes, keep
 
     def __call__(self, value, state):
         budget = self.node.budget
         value = int(value)
         key = point_key(budget.family, value)
-        self.offered += 1
-        if value in _known(self):
+        _TALLY["offered"] += 1
+        if not self.keep or value in _known(self):
             return
         files = {_STATE_FILE: cloudpickle.dumps(state)}  # now: the live state goes on changing
         meta = {"stage": f"{self.node.label} @{budget.name}={value}", "pipeline": getattr(self.node, "pipeline", ""),
@@ -217,10 +218,10 @@ def prepare(node, store, params, writes=None):
         str: ``'continued from <name>=<value>'`` or ''.
     """
     budget = getattr(node, "budget", None)
-    if budget is None or store is None or node.key is None or not enabled():
+    if budget is None or store is None or node.key is None:
         return ""
-    params[CHECKPOINT_PARAM] = _PointSink(node, store, writes)
-    if node.force:
+    params[CHECKPOINT_PARAM] = _PointSink(node, store, writes, keep=enabled())
+    if node.force or not enabled():
         return ""
     found = latest_point(store, budget)
     if found is None:
@@ -252,6 +253,12 @@ def explain_note(node, store):
         if store.contains(point_key(budget.family, value)):
             return f"would continue from {budget.name}={value} (a stored point of its budget family)"
     return ""
+
+
+def points_offered():
+    """How many budget points the stages of this process offered (one per FQI iteration or online epoch
+    run, stored or not): what benchmarks count as the work done."""
+    return _TALLY["offered"]
 
 
 def continued_from(record):
