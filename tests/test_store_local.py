@@ -238,3 +238,30 @@ def test_store_with_storage_options_pickles(tmp_path):
     assert Store(copy).storage_options == {"auto_mkdir": True}
     with pytest.raises(CacheError, match="storage_options"):
         Store(str(tmp_path), storage_options=["x"])
+
+
+def test_last_use_is_recorded_outside_the_entry_and_keeps_it_signed(tmp_path):
+    key = "ef" + "0" * 62
+    store = Store(str(tmp_path / "c"), secret="s3cret")
+    store.put(key, {"a": b"payload"}, meta={"stage": "S(s)", "pipeline": "p"})
+    entry = store._entry_dir(key)
+    before = sorted(os.listdir(entry))
+    assert store.get(key) is not None
+    assert sorted(os.listdir(entry)) == before  # the marker lives under used/, not in the entry
+    assert os.path.exists(store._used_marker(key))
+    assert store.get(key) is not None  # still verifies with the secret
+    store.delete(key)
+    assert not os.path.exists(store._used_marker(key))
+
+
+def test_a_read_only_used_folder_does_not_fail_a_read(tmp_path, monkeypatch):
+    key = "ef" + "1" * 62
+    store = Store(str(tmp_path / "c"))
+    store.put(key, {"a": b"x"})
+
+    def refuse(*args, **kwargs):
+        raise PermissionError("read-only")
+
+    monkeypatch.setattr(os, "utime", refuse)
+    monkeypatch.setattr(os, "makedirs", refuse)
+    assert store.get(key) is not None
