@@ -38,7 +38,7 @@ def lspi_features(params, data):
     return build_features(params["basis"], params["n_basis_per_dim"], states.min(axis=0), states.max(axis=0))
 
 
-def make_bounded_lspi(max_iterations):
+def make_bounded_lspi(max_iterations, params=None):
     """MushroomRL's ``LSPI`` with at most ``max_iterations`` policy iterations.
 
     MushroomRL's LSPI iterates until the weights change by less than ``epsilon``; with function
@@ -46,10 +46,15 @@ def make_bounded_lspi(max_iterations):
     same iteration (LSTD-Q on the greedy next actions, ``pinv`` when the matrix is singular; unlike
     MushroomRL, absorbing next states contribute no future value, as LSTD-Q requires) and
     stops after ``max_iterations`` as well.  The features are computed once, in batch.
+
+    With the stage's ``params``, each iteration's weights are a budget point of ``max_iterations``
+    (issue 14): the fit resumes from the point the engine gives and offers its own.
     """
     from mushroom_rl.algorithms.value import LSPI
     from mushroom_rl.features import get_action_features
     from mushroom_rl.utils.dataset import parse_dataset
+
+    from arlo_dag.engine.continuation import offer_point, resume_point
 
     class BoundedLSPI(LSPI):
         def fit(self, dataset, **info):
@@ -59,6 +64,10 @@ def make_bounded_lspi(max_iterations):
             phi_state_action = get_action_features(phi_state, action, n_actions)
             self.n_fit_iterations = 0
             norm = np.inf
+            point = resume_point(params or {})  # issue 14: the weights after point.value iterations
+            if point is not None:
+                self.approximator.set_weights(point.state["w"])
+                norm, self.n_fit_iterations = point.state["norm"], point.value
             while norm > self._epsilon() and self.n_fit_iterations < max_iterations:
                 q = self.approximator.predict(phi_next_state)
                 if np.any(absorbing):
@@ -77,6 +86,7 @@ def make_bounded_lspi(max_iterations):
                 self.approximator.set_weights(w)
                 norm = np.linalg.norm(w - old_w)
                 self.n_fit_iterations += 1
+                offer_point(params or {}, self.n_fit_iterations, {"w": w, "norm": norm})
 
     return BoundedLSPI
 
@@ -95,7 +105,7 @@ def lspi_stage(params, data, env, seed):
     seed_global_generators(seed)
     name = params["block_obj_name"]
     check_finite_data(data, "LSPI", name)
-    LSPI = make_bounded_lspi(int(params["max_iterations"]))
+    LSPI = make_bounded_lspi(int(params["max_iterations"]), params)
     features, size = lspi_features(params, data)
     n_actions = int(data.action_space.n)
     out_shape = (1,) if params["block_regressor_type"] == "action_regressor" else (n_actions,)
@@ -137,6 +147,7 @@ class ModelGenerationMushroomOfflineLSPI(ModelGenerationMushroomOffline):
     capabilities = Capabilities(online=False, offline=True, box_actions=False)
     stage_function = staticmethod(lspi_stage)
     positive_int_params = ("max_iterations", "n_basis_per_dim")
+    budget_params = ("max_iterations",)  # issue 14: a larger cap continues from a stored smaller one
 
     def default_algo_params(self):
         hp = self._hp

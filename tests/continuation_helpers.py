@@ -64,3 +64,19 @@ def main(store_root, n_iterations):
     fqi_pipeline(int(n_iterations), approximator=SlowExtraTrees).learn(env=car(), store=Store(store_root),
                                                                        progress=False)
 
+
+
+def lspi_pipeline(max_iterations, epsilon=1e-9):
+    """CarOnHill random data -> LSPI (Gaussian RBF features, 3 per dimension) -> batch DiscountedReward."""
+    from arlo_dag import DiscountedReward, Integer, OfflineRLPipeline, Real
+    from stages import DataGenerationRandomUniformPolicy, ModelGenerationMushroomOfflineLSPI
+
+    metric = DiscountedReward(obj_name="dr", n_episodes=3, batch=True, verbosity=0)
+    gen = DataGenerationRandomUniformPolicy(
+        eval_metric=metric, obj_name="gen", verbosity=0,
+        algo_params={"n_samples": Integer(hp_name="n_samples", current_actual_value=200, obj_name="ns")})
+    lspi = ModelGenerationMushroomOfflineLSPI(eval_metric=metric, obj_name="lspi", verbosity=0, algo_params={
+        "max_iterations": Integer(hp_name="max_iterations", current_actual_value=max_iterations, obj_name="mi"),
+        "epsilon": Real(hp_name="epsilon", current_actual_value=epsilon, obj_name="eps"),
+        "n_basis_per_dim": Integer(hp_name="n_basis_per_dim", current_actual_value=3, obj_name="nb")})
+    return OfflineRLPipeline(list_of_block_objects=[gen, lspi], eval_metric=metric, obj_name="cont_lspi", verbosity=0)

@@ -18,7 +18,7 @@ from arlo_dag.engine.explain import explain_plan
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
 
-from continuation_helpers import SlowExtraTrees, car, fqi_pipeline  # noqa: E402
+from continuation_helpers import SlowExtraTrees, car, fqi_pipeline, lspi_pipeline  # noqa: E402
 
 STATES = np.random.default_rng(0).uniform([-1.0, -3.0], [1.0, 3.0], size=(64, 2))
 
@@ -120,6 +120,17 @@ def test_killed_continuation_resumes_from_its_last_point(tmp_path):
     assert 3 <= continued_from(rec["1:fqi"]) < budget
     scratch, _ = learn(fqi_pipeline(budget, approximator=SlowExtraTrees), Store(str(tmp_path / "s")))
     assert np.array_equal(q_values(out), q_values(scratch))
+
+
+def test_lspi_larger_cap_continues_and_equals_scratch(tmp_path):
+    store = Store(str(tmp_path / "c"))
+    learn(lspi_pipeline(2), store)
+    longer, rec = learn(lspi_pipeline(6), store)
+    assert rec["1:lspi"].reason == "continued from max_iterations=2"
+    scratch, rec_s = learn(lspi_pipeline(6), Store(str(tmp_path / "s")))
+    assert rec_s["1:lspi"].reason == ""
+    assert np.array_equal(q_values(longer), q_values(scratch))
+    assert longer.policy_eval == scratch.policy_eval
 
 
 # -- online blocks: n_epochs ---------------------------------------------------------------------------------------
