@@ -60,6 +60,9 @@ def test_shorter_budget_from_longer_run_and_explain(tmp_path):
     assert why.status == "miss" and any("would continue from n_iterations=3" in r for r in why.reasons)
     shorter, rec = learn(pipe, store)
     assert rec["1:fqi"].reason == "continued from n_iterations=3"  # the point at 3 itself: nothing refitted
+    from arlo_dag.app.run_command import format_records
+
+    assert "continued from n_iterations=3: " in format_records(pipe.last_run.records)  # what `run` prints
     scratch, _ = learn(fqi_pipeline(3), Store(str(tmp_path / "s")))
     assert np.array_equal(q_values(shorter), q_values(scratch))
 
