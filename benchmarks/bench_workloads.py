@@ -5,8 +5,11 @@
 - W1: 5,000 random CarOnHill samples -> identity -> identity -> FQI (scikit-learn extra-trees, 20 trees,
   10 iterations, greedy policy) -> DiscountedReward (10 episodes, batch), learnt in process: the cold
   first learn(), an unchanged second learn() (all hits) and a swap of FQI's n_estimators 20 -> 30.
-  Plain: MushroomRL Core + a uniform random policy, FQI, a lock-step greedy evaluation; the swap's
-  baseline is the swapped stage alone (FQI with 30 trees + its evaluation on the data in memory).
+  Plain: MushroomRL Core + a uniform random policy (5,000 steps, timed), FQI, a lock-step greedy
+  evaluation; the swap's baseline is the swapped stage alone (FQI with 30 trees + its evaluation on the
+  data in memory).  The plain FQI fits the framework's own samples (and W3's plain trials the tuner's
+  own sub-sample), so that both learn the same policies and evaluate episodes of the same lengths: the
+  cost of an evaluation depends on how soon the learnt policy reaches the goal.
 - W2: TunerGenetic, 4 agents x 3 generations ('no_elitism'), on W1's pipeline with LoadSameEnv; FQI's
   n_estimators in [10, 50] and n_iterations in [5, 20] tuned; serial (1 worker) and on a Dask
   LocalCluster of 1 and 2 worker processes.  Plain: the data generated once, then every trial's FQI
@@ -20,7 +23,8 @@
 Tuners run with n_holdout_seeds=0, no heatmap, no progress bar, a fresh store and run directory per
 run.  Figures are in-process seconds, medians of ``--repeats`` runs (plain and framework interleaved);
 a first W1 learn in the process (first key walk, first Parquet write) is reported apart, as is the
-start of each Dask cluster (workers up and arlo_dag/stages imported there).  One BLAS/torch thread.
+start of each Dask cluster (workers up, and on each worker the imports, the first key walk and a tiny
+W1 learn without a store: what the serial runs already paid in this process).  One BLAS/torch thread.
 """
 
 import os
@@ -116,9 +120,17 @@ def w1_pipeline(cfg, n_estimators=None, tuned=False):
 
 
 # -- W1 ------------------------------------------------------------------------------------------------------------
-def plain_w1(cfg):
-    mdp, data = plain.generate(cfg["n_samples"])
-    return plain.trial(mdp, data, cfg["n_estimators"], cfg["n_iterations"], cfg["n_episodes"]), (mdp, data)
+def plain_w1(cfg, samples):
+    """W1 on MushroomRL: generate 5,000 samples (timed, as the work), then FQI on ``samples`` (the framework's
+    own samples, so that both learn the same policy and evaluate the same episodes) and the evaluation."""
+    mdp, _ = plain.generate(cfg["n_samples"])
+    return plain.trial(mdp, samples, cfg["n_estimators"], cfg["n_iterations"], cfg["n_episodes"]), mdp
+
+
+def generated_samples(pipe):
+    """The MushroomRL samples of the data-generation stage of a learnt pipeline."""
+    run = pipe.last_run
+    return run.outputs[run.records[0].name].train_data.dataset
 
 
 def w1(cfg, repeats, tmp):
@@ -129,8 +141,6 @@ def w1(cfg, repeats, tmp):
     first = None
     for r in range(repeats + 1):  # run 0: the first learn in the process, reported apart
         store = Store(os.path.join(tmp, f"w1_store_{r}"))
-        (_, (mdp, data)), t_plain = timed(plain_w1, cfg)
-        _, t_plain_swap = timed(plain.trial, mdp, data, cfg["swap_to"], cfg["n_iterations"], cfg["n_episodes"])
         cold_pipe = w1_pipeline(cfg)
         _, cold = timed(cold_pipe.learn, env=env, store=store, progress=False)
         warm_pipe = w1_pipeline(cfg)
@@ -138,6 +148,9 @@ def w1(cfg, repeats, tmp):
         assert all(rec.status == "hit" for rec in warm_pipe.last_run.records), warm_pipe.last_run.records
         swap_pipe = w1_pipeline(cfg, n_estimators=cfg["swap_to"])
         _, swap = timed(swap_pipe.learn, env=env, store=store, progress=False)
+        samples = generated_samples(cold_pipe)
+        (_, mdp), t_plain = timed(plain_w1, cfg, samples)
+        _, t_plain_swap = timed(plain.trial, mdp, samples, cfg["swap_to"], cfg["n_iterations"], cfg["n_episodes"])
         if r == 0:
             first = {"cold": cold, "records": cold_pipe.last_run.records}
             continue
@@ -155,15 +168,21 @@ def w1(cfg, repeats, tmp):
 
 
 # -- W2 / W3: tuners --------------------------------------------------------------------------------------------------
+WARM_UP = dict(n_samples=60, n_estimators=2, n_iterations=1, n_episodes=1, ne_range=(2, 3), it_range=(1, 2))
+
+
 def _warm_worker():
+    """What a worker pays once: imports, the first key walk, the first stage runs (a tiny W1, no store)."""
     import arlo_dag  # noqa: F401
     import stages  # noqa: F401
 
+    w1_pipeline(WARM_UP).learn(env=car_on_hill(), store=False, progress=False)
     return os.getpid()
 
 
 def start_cluster(n):
-    """A DaskExecutor of ``n`` workers, ready (workers up, arlo_dag and stages imported): (executor, seconds)."""
+    """A DaskExecutor of ``n`` workers, ready: workers up, and on each the imports, the first key walk and a
+    tiny W1 learn done (what the serial runs already paid in this process): ``(executor, seconds)``."""
     from arlo_dag import DaskExecutor
 
     t = time.perf_counter()
@@ -205,16 +224,16 @@ def _tuner_runs(name, cfg, repeats, tmp, make_tuner, tune_kwargs, plain_fn, work
     starts = {w: [] for w in worker_counts if w}
     plain_runs, n_trials = [], None
     for r in range(repeats):
-        params = None
+        params = first = None
         for w in worker_counts:
             tuner, secs, start = run_tuner(make_tuner, tune_kwargs, w, tmp, f"{name}_{w}_{r}")
             runs[w].append(secs)
             if w:
                 starts[w].append(start)
             if params is None:
-                params = trial_params(tuner)
+                params, first = trial_params(tuner), tuner
                 n_trials = len(params)
-        _, t_plain = timed(plain_fn, params)
+        _, t_plain = timed(plain_fn, params, first)
         plain_runs.append(t_plain)
         print(f"{name} run {r}: " + ", ".join(f"{w or 'serial'}: {runs[w][-1]:.2f}s" for w in worker_counts)
               + f", plain {t_plain:.2f}s; params {params}")
@@ -234,6 +253,9 @@ def w2(cfg, repeats, tmp, worker_counts):
     from arlo_dag import LoadSameEnv, TunerGenetic
 
     env = car_on_hill()
+    w1 = w1_pipeline(cfg)
+    w1.learn(env=env, store=False, progress=False)
+    samples = generated_samples(w1)  # what every trial's data-generation stage gives (it is not tuned)
 
     def make(run_dir):
         pipe = w1_pipeline(cfg, tuned=True)
@@ -242,10 +264,10 @@ def w2(cfg, repeats, tmp, worker_counts):
                             tuning_mode="no_elitism", n_holdout_seeds=0, create_heatmap=False, progress=False,
                             verbosity=0, run_dir=run_dir)
 
-    def plain_fn(params):
-        mdp, data = plain.generate(cfg["n_samples"])
+    def plain_fn(params, tuner):
+        mdp, _ = plain.generate(cfg["n_samples"])  # the work of the data generation, done once
         for ne, it in params:
-            plain.trial(mdp, data, ne, it, cfg["n_episodes"])
+            plain.trial(mdp, samples, ne, it, cfg["n_episodes"])
 
     return _tuner_runs("W2", cfg, repeats, tmp, make, {"env": env}, plain_fn, worker_counts)
 
@@ -255,7 +277,7 @@ def w3(cfg, repeats, tmp, worker_counts):
 
     env = car_on_hill()
     data = gen_block(cfg, metric(cfg)).learn(env=env, store=False, progress=False).train_data
-    mdp, plain_data = plain.generate(cfg["n_samples"])
+    mdp, _ = plain.generate(cfg["n_samples"])
 
     def make(run_dir):
         m = metric(cfg)
@@ -265,10 +287,11 @@ def w3(cfg, repeats, tmp, worker_counts):
                            obj_name="w3", sampler="TPE", n_trials=cfg["n_trials"], n_holdout_seeds=0,
                            create_heatmap=False, progress=False, verbosity=0, run_dir=run_dir)
 
-    def plain_fn(params):
-        sample = plain.subsample(plain_data, cfg["n_samples"], seed=1)
+    def plain_fn(params, tuner):
+        samples = tuner.inputs[0][0].dataset  # the tuner's own sub-sample: the same FQI inputs
+        plain.subsample(samples, cfg["n_samples"], seed=1)  # the work of sub-sampling (its result unused)
         for ne, it in params:
-            plain.trial(mdp, sample, ne, it, cfg["n_episodes"])
+            plain.trial(mdp, samples, ne, it, cfg["n_episodes"])
 
     return _tuner_runs("W3", cfg, repeats, tmp, make, {"train_data": data, "env": env}, plain_fn, worker_counts)
 
