@@ -93,6 +93,17 @@ def test_protocol_keys_cover_every_upstream(store, car_on_hill):
     assert [n.block_name for n in plan.nodes] == ["toy"] * 3
 
 
+def test_recompute_by_block_name_forces_every_node_of_the_block(store, car_on_hill):
+    data = _dataset(car_on_hill)
+    _toy().learn(train_data=data, store=store)
+    again = _toy()
+    again.learn(train_data=data, store=store, recompute=["toy"])
+    assert statuses(again) == ["forced"] * 3
+    one = _toy()
+    one.learn(train_data=data, store=store, recompute=["0:toy/triple"])  # a node, and what reads it
+    assert statuses(one) == ["hit", "forced", "forced"]
+
+
 def test_protocol_on_dask(store, car_on_hill):
     data = _dataset(car_on_hill)
     with DaskExecutor(n_workers=1) as ex:

@@ -122,15 +122,14 @@ def evaluation_stage(params, data, env, seed):
     """Evaluate the upstream block output with ``params['metric']`` (the DAG's evaluation node).
 
     ``params['upstream']`` is the output being evaluated; ``params['block']`` the block that made it
-    (metrics such as the rolling time-series one relearn it).
+    (given to :meth:`Metric.evaluate`; a metric that relearns the block contributes its own nodes
+    instead, see :meth:`Metric.plan_nodes`).
     """
-
     metric = copy.deepcopy(params["metric"])
     upstream = params["upstream"]
     metric.set_local_prng(seed)
     mean = metric.evaluate(block_res=upstream, block=params.get("block"), train_data=data, env=env)
     if mean is None or not np.isfinite(mean):
-
         raise StageError(f"Metric '{metric.obj_name}' returned a non-finite evaluation ({mean!r}).")
     evaluation = {"eval_mean": float(mean), "eval_var": float(metric.eval_var if metric.eval_var is not None else 0.0),
                   "per_episode": list(getattr(metric, "single_episode_evals", None) or [])}

@@ -1,5 +1,6 @@
-"""What automatic blocks are made of: tuning one tuner, keeping the best, relearning it, and the
-two stages an automatic block contributes to a plan (see
+"""What automatic blocks are made of: the default tuners (from :mod:`arlo_dag.blocks.registry`),
+tuning one tuner, keeping the best, relearning it, and the two stages an automatic block contributes
+to a plan (see
 :meth:`arlo_dag.tuners.automatic.AutoModelGeneration.plan_nodes`):
 
 - :func:`tuner_stage`, one node per tuner: it tunes that tuner on the entering data / environment
@@ -14,16 +15,60 @@ import copy
 
 from arlo_dag.blocks.kinds import FeatureEngineering
 from arlo_dag.blocks.pipeline import RLPipeline
-from arlo_dag.core.errors import ArloError, StageError
+from arlo_dag.blocks.registry import default_tuner_factory, default_tuner_kind
+from arlo_dag.core.errors import ArloError, ArloTypeError, StageError
 from arlo_dag.engine.executor import SerialExecutor
 from arlo_dag.engine.output import BlockOutput, stage
 from arlo_dag.engine.run import run_blocks
+from arlo_dag.tuners.base import Tuner
 
-__all__ = ["TunerOutcome", "check_tuned_block", "run_tuner", "select_best", "feature_block_of", "relearn",
+__all__ = ["automatic_model_generation_default", "default_tuners", "TunerOutcome", "check_tuned_block", "run_tuner", "select_best", "feature_block_of", "relearn",
            "tuner_stage", "selection_stage"]
 
 MODEL_GENERATION = "model_generation"
 FEATURE_ENGINEERING = "feature_engineering"
+
+
+def automatic_model_generation_default(train_data=None, env=None, online=None, seeder=2, logger=None,
+                                       n_agents=10, n_generations=10):
+    """The default tuner dictionary of §16 for the problem at hand, built by the factory the block
+    library registered for its kind (:mod:`arlo_dag.blocks.registry`; ``stages`` registers
+    FQI / DiscountedReward or TDError / PPO with genetic tuners): 'online', 'offline_env' (offline
+    with an ``env``) or 'offline_dataset'.
+
+    Args:
+        train_data, env: the problem's inputs (only whether they are given matters).
+        online (bool, None): the problem is online; None: when no ``train_data`` is given.
+        seeder (int, 2), logger (None or an object with ``info``): passed to the factory.
+        n_agents, n_generations (int, 10): for the genetic tuners (ARLO's class defaults, 10 and 100,
+            are hours of work).
+
+    Returns:
+        dict: ``{name: Tuner}`` (empty, with a log line, when no library registered this kind).
+
+    Raises:
+        ArloTypeError: the registered factory returned something other than a dict of Tuners.
+    """
+    if online is None:
+        online = train_data is None
+    return default_tuners(online, env is not None, seeder=seeder, logger=logger, n_agents=n_agents,
+                          n_generations=n_generations)
+
+
+def default_tuners(online, has_env, seeder=2, logger=None, n_agents=10, n_generations=10):
+    """:func:`automatic_model_generation_default` for a problem described by two flags."""
+    kind = default_tuner_kind(online, has_env)
+    factory = default_tuner_factory(kind)
+    if factory is None:
+        if logger is not None:
+            logger.info(f"no default tuners are registered for '{kind}' problems (import the block library, e.g. "
+                        "`import stages`).")
+        return {}
+    tuners = factory(seeder=seeder, n_agents=n_agents, n_generations=n_generations, logger=logger)
+    if not isinstance(tuners, dict) or not all(isinstance(t, Tuner) for t in tuners.values()):
+        raise ArloTypeError(f"the default tuner factory registered for '{kind}' returned {tuners!r:.80}; expected "
+                            "a dict {name: Tuner}.")
+    return dict(tuners)
 
 
 class TunerOutcome:

@@ -19,7 +19,6 @@ import copy
 
 from arlo_dag.blocks.kinds import FeatureEngineering, ModelGeneration, kind_of
 from arlo_dag.blocks.pipeline import RLPipeline
-from arlo_dag.blocks.registry import default_tuner_factory, default_tuner_kind
 from arlo_dag.core.errors import ArloTypeError, ArloValueError, PipelineConsistencyError
 from arlo_dag.engine.block import Block
 from arlo_dag.engine.dag import NodeSpec
@@ -27,7 +26,9 @@ from arlo_dag.engine.output import BlockOutput, Capabilities
 from arlo_dag.tuners.auto_nodes import (
     FEATURE_ENGINEERING,
     MODEL_GENERATION,
+    automatic_model_generation_default,
     check_tuned_block,
+    default_tuners,
     feature_block_of,
     log_outcomes,
     relearn,
@@ -59,48 +60,6 @@ def _check_tuner_dict(owner, tuner_blocks_dict, allow_none):
             raise ArloTypeError(f"{type(owner).__name__} '{owner.obj_name}': entry {name!r} of 'tuner_blocks_dict' "
                                 f"must be a Tuner, got {type(tuner).__name__}.")
     return dict(tuner_blocks_dict)
-
-
-def automatic_model_generation_default(train_data=None, env=None, online=None, seeder=2, logger=None,
-                                       n_agents=10, n_generations=10):
-    """The default tuner dictionary of §16 for the problem at hand, built by the factory the block
-    library registered for its kind (:mod:`arlo_dag.blocks.registry`; ``stages`` registers
-    FQI / DiscountedReward or TDError / PPO with genetic tuners): 'online', 'offline_env' (offline
-    with an ``env``) or 'offline_dataset'.
-
-    Args:
-        train_data, env: the problem's inputs (only whether they are given matters).
-        online (bool, None): the problem is online; None: when no ``train_data`` is given.
-        seeder (int, 2), logger (None or an object with ``info``): passed to the factory.
-        n_agents, n_generations (int, 10): for the genetic tuners (ARLO's class defaults, 10 and 100,
-            are hours of work).
-
-    Returns:
-        dict: ``{name: Tuner}`` (empty, with a log line, when no library registered this kind).
-
-    Raises:
-        ArloTypeError: the registered factory returned something other than a dict of Tuners.
-    """
-    if online is None:
-        online = train_data is None
-    return default_tuners(online, env is not None, seeder=seeder, logger=logger, n_agents=n_agents,
-                          n_generations=n_generations)
-
-
-def default_tuners(online, has_env, seeder=2, logger=None, n_agents=10, n_generations=10):
-    """:func:`automatic_model_generation_default` for a problem described by two flags."""
-    kind = default_tuner_kind(online, has_env)
-    factory = default_tuner_factory(kind)
-    if factory is None:
-        if logger is not None:
-            logger.info(f"no default tuners are registered for '{kind}' problems (import the block library, e.g. "
-                        "`import stages`).")
-        return {}
-    tuners = factory(seeder=seeder, n_agents=n_agents, n_generations=n_generations, logger=logger)
-    if not isinstance(tuners, dict) or not all(isinstance(t, Tuner) for t in tuners.values()):
-        raise ArloTypeError(f"the default tuner factory registered for '{kind}' returned {tuners!r:.80}; expected "
-                            "a dict {name: Tuner}.")
-    return dict(tuners)
 
 
 class _TunersOwnerMixin:
