@@ -341,3 +341,18 @@ def test_genetic_resumes_a_cut_table_and_reruns_from_a_row_that_does_not_match(t
     _tune(again)
     assert again.n_trials_run == len(rows) - 1
     assert [r["param:score_block.k"] for r in again.trial_rows] == [r["param:score_block.k"] for r in rows]
+
+
+def test_a_run_directory_of_an_earlier_table_format_is_moved_aside_and_says_why(tmp_path, capsys):
+    first = _optuna(tmp_path, n_trials=1)
+    _tune(first)
+    problem = _problem(tmp_path / "tid")
+    problem["format"] = 1  # a run directory written before the one-naming table (format 2): its fingerprint
+    problem["fingerprint"] = "f1" + problem["fingerprint"][2:]  # hashed the format too
+    with open(tmp_path / "tid" / "problem.json", "w", encoding="utf-8") as fh:
+        json.dump(problem, fh)
+    capsys.readouterr()
+    again = _optuna(tmp_path, n_trials=1)
+    _tune(again)
+    assert again.n_trials_run == 1
+    assert "made by an earlier version of the tuners (format 1, now 2)" in capsys.readouterr().out
