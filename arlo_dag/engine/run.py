@@ -122,13 +122,6 @@ class _PendingData(BaseDataSet):
     def __init__(self, env):
         info = env_info(env)
         super().__init__(observation_space=info.observation_space, action_space=info.action_space,
-                         discrete_actions=_is_discrete(info.action_space),
-                         discrete_observations=_is_discrete(info.observation_space), gamma=info.gamma,
+                         discrete_actions=is_discrete(info.action_space),
+                         discrete_observations=is_discrete(info.observation_space), gamma=info.gamma,
                          horizon=info.horizon, obj_name="pending_dataset", verbosity=0)
-
-
-def _is_discrete(space):
-
-    return is_discrete(space)
-
-
