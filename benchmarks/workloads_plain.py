@@ -63,8 +63,12 @@ def fit_fqi(mdp_info, dataset, n_estimators, n_iterations, random_state=0):
     return agent.approximator
 
 
-def _greedy(q):
-    return np.argmax(np.asarray(q).reshape(q.shape[0], -1), axis=1)
+def _greedy(q, rng=np.random.default_rng(0)):
+    """Argmax actions with ties broken at random, as MushroomRL's ``EpsGreedy(0)`` does (on an untrained or
+    small Q-function ties are frequent, and a fixed choice would end episodes at other times)."""
+    q = np.asarray(q).reshape(q.shape[0], -1)
+    best = q == q.max(axis=1, keepdims=True)
+    return np.array([rng.choice(np.flatnonzero(row)) if row.sum() > 1 else int(np.argmax(row)) for row in best])
 
 
 def _gamma_horizon(e):
