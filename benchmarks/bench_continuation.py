@@ -1,0 +1,140 @@
+"""Budget continuation (issue 14): a TPE tuning of FQI's ``n_iterations`` alone, with and without continuation.
+
+    OMP_NUM_THREADS=1 nice -n 10 python benchmarks/bench_continuation.py [--quick] [--repeats 1]
+
+The problem: W1's pipeline (5,000 random CarOnHill samples -> identity -> identity -> FQI with scikit-learn
+extra-trees, ``n_estimators`` fixed at 20, ``random_state`` 0 -> DiscountedReward, 10 episodes, batch), tuned
+by TunerOptuna TPE (12 trials, ``n_iterations`` in [5, 40], LoadSameEnv, no hold-out seeds, no heatmap),
+serially, on a fresh store and run directory per run.
+
+Each mode runs in its own Python process (both pay the same imports and first key walk): "with" is the
+engine's default, "without" sets ``$ARLO_DAG_NO_CONTINUATION=1`` (points neither stored nor read).
+Recorded per mode: the tuning's seconds, the FQI iterations fitted (the budget points the stages offered,
+:func:`arlo_dag.engine.continuation.points_offered`), the trials' ``n_iterations``, the best score and the
+store's size.  The targets (issue 14): with continuation at most 0.25x the iterations and 0.35x the
+seconds, at the same best score.
+"""
+
+import os
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+import tempfile  # noqa: E402
+import time  # noqa: E402
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, ROOT)
+
+SIZES = {
+    "full": dict(n_samples=5000, n_estimators=20, it_range=(5, 40), n_trials=12, n_episodes=10),
+    "quick": dict(n_samples=800, n_estimators=5, it_range=(2, 10), n_trials=6, n_episodes=3),
+}
+TARGETS = {"iterations": 0.25, "seconds": 0.35}
+
+
+def pipeline(cfg):
+    """W1's pipeline with only FQI's ``n_iterations`` tunable."""
+    from mushroom_rl.policy import EpsGreedy
+    from mushroom_rl.utils.parameters import Parameter
+    from sklearn.ensemble import ExtraTreesRegressor
+
+    from arlo_dag import Categorical, DiscountedReward, Integer, OfflineRLPipeline
+    from stages import (
+        DataGenerationRandomUniformPolicy,
+        DataPreparationIdentity,
+        FeatureEngineeringIdentity,
+        ModelGenerationMushroomOfflineFQI,
+    )
+
+    m = DiscountedReward(obj_name="dr", n_episodes=cfg["n_episodes"], batch=True, verbosity=0)
+    low, high = cfg["it_range"]
+    params = {
+        "policy": Categorical(hp_name="policy", current_actual_value=EpsGreedy(epsilon=Parameter(value=0)),
+                              obj_name="policy"),
+        "approximator": Categorical(hp_name="approximator", current_actual_value=ExtraTreesRegressor,
+                                    obj_name="approximator"),
+        "n_iterations": Integer(hp_name="n_iterations", current_actual_value=low, range_of_values=[low, high],
+                                to_mutate=True, obj_name="n_iterations"),
+        "n_estimators": Integer(hp_name="n_estimators", current_actual_value=cfg["n_estimators"],
+                                obj_name="n_estimators"),
+        "random_state": Integer(hp_name="random_state", current_actual_value=0, obj_name="random_state"),
+    }
+    gen = DataGenerationRandomUniformPolicy(
+        eval_metric=m, obj_name="gen", verbosity=0,
+        algo_params={"n_samples": Integer(hp_name="n_samples", current_actual_value=cfg["n_samples"], obj_name="ns")})
+    blocks = [gen, DataPreparationIdentity(eval_metric=m, obj_name="prep", verbosity=0),
+              FeatureEngineeringIdentity(eval_metric=m, obj_name="fe", verbosity=0),
+              ModelGenerationMushroomOfflineFQI(eval_metric=m, obj_name="fqi", algo_params=params, verbosity=0)]
+    return OfflineRLPipeline(list_of_block_objects=blocks, eval_metric=m, obj_name="w1", verbosity=0), m
+
+
+def one_mode(cfg, tmp):
+    """Tune once in this process; the figures as a dict."""
+    from arlo_dag import LoadSameEnv, Store, TunerOptuna
+    from arlo_dag.engine import continuation
+    from stages import BaseCarOnHill
+
+    pipe, m = pipeline(cfg)
+    tuner = TunerOptuna(block_to_opt=pipe, eval_metric=m, input_loader=LoadSameEnv("same_env", verbosity=0),
+                        obj_name="cont", sampler="TPE", n_trials=cfg["n_trials"], n_holdout_seeds=0,
+                        create_heatmap=False, progress=False, verbosity=0, run_dir=os.path.join(tmp, "run"))
+    store = Store(os.path.join(tmp, "store"))
+    env = BaseCarOnHill(obj_name="car_on_hill", verbosity=0)
+    before = continuation.points_offered()
+    t = time.perf_counter()
+    _, best = tuner.tune(env=env, store=store)
+    seconds = time.perf_counter() - t
+    df = tuner.trials_dataframe()
+    col = next(c for c in df.columns if c.startswith("param:") and c.endswith("n_iterations"))
+    return {"seconds": seconds, "iterations": continuation.points_offered() - before, "best": float(best),
+            "trials": [int(v) for v in df[col]], "store_mb": store.size() / 2**20}
+
+
+def run_mode(mode, quick):
+    """Run one mode in a fresh Python process and return its figures."""
+    env = dict(os.environ)
+    env.pop("ARLO_DAG_NO_CONTINUATION", None)
+    if mode == "without":
+        env["ARLO_DAG_NO_CONTINUATION"] = "1"
+    cmd = [sys.executable, os.path.abspath(__file__), "--child"] + (["--quick"] if quick else [])
+    out = subprocess.run(cmd, env=env, check=True, capture_output=True, text=True, cwd=ROOT)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="a small problem (800 samples, 6 trials in [2, 10])")
+    ap.add_argument("--repeats", type=int, default=1, help="runs per mode (interleaved); medians reported")
+    ap.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    cfg = SIZES["quick" if args.quick else "full"]
+    if args.child:
+        with tempfile.TemporaryDirectory() as tmp:
+            print(json.dumps(one_mode(cfg, tmp)))
+        return
+    runs = {"without": [], "with": []}
+    for r in range(args.repeats):
+        for mode in ("without", "with"):
+            res = run_mode(mode, args.quick)
+            runs[mode].append(res)
+            print(f"run {r} {mode:>7}: {res['seconds']:.1f} s, {res['iterations']} iterations fitted, best "
+                  f"{res['best']:.4f}, store {res['store_mb']:.1f} MiB, trials n_iterations {res['trials']}",
+                  flush=True)
+
+    def med(mode, key):
+        xs = sorted(x[key] for x in runs[mode])
+        return xs[len(xs) // 2]
+
+    ratios = {k: med("with", k) / med("without", k) for k in ("iterations", "seconds")}
+    same = all(a["best"] == b["best"] and a["trials"] == b["trials"] for a, b in zip(runs["with"], runs["without"]))
+    print(f"with / without: iterations {ratios['iterations']:.3f}x (target <= {TARGETS['iterations']}), "
+          f"seconds {ratios['seconds']:.3f}x (target <= {TARGETS['seconds']}); same trials and best score: {same}")
+
+
+if __name__ == "__main__":
+    main()
