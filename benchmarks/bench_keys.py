@@ -28,17 +28,16 @@ import numpy as np
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
-sys.path.insert(0, os.path.join(ROOT, "tests"))
 
-from conftest import make_small_offline_pipeline  # noqa: E402
-
-from arlo_dag import Store, code_walk  # noqa: E402  (the module, for its memo)
+from arlo_dag import Store  # noqa: E402
+from arlo_dag.identity.code_memo import REMEMBERED  # noqa: E402  (the memo itself: forgotten for "walk only")
 from benchmarks.bench_engine import timed  # noqa: E402
+from benchmarks.bench_workloads import SIZES, w1_pipeline  # noqa: E402
 from stages import BaseCarOnHill  # noqa: E402
 
 
 def w1():
-    return make_small_offline_pipeline(n_samples=5000, n_estimators=20, n_iterations=10, n_episodes=10, name="w1")
+    return w1_pipeline(SIZES["full"])
 
 
 def main():
@@ -51,7 +50,7 @@ def main():
     n_nodes = len(plan.nodes)
     walks = []
     for _ in range(5):
-        code_walk._REMEMBERED.clear()
+        REMEMBERED.clear()
         walks.append(timed(lambda: w1().plan(env=env))[1])
     w1().plan(env=env)
     memo = [timed(lambda: w1().plan(env=env))[1] for _ in range(args.repeats)]
