@@ -13,6 +13,7 @@ MushroomRL, which imports torch: a cached run cannot avoid that one).
 import argparse
 import os
 import re
+import resource
 import statistics
 import subprocess
 import sys
@@ -23,23 +24,32 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 TARGETS = {"--help": 1.0, "cache ls": 1.0, "--version": None, "cached default run": 2.5}
 
 
+def _cpu():
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
 def _timed(argv, cwd, env):
-    start = time.perf_counter()
+    """``(wall seconds, CPU seconds of the child, stdout)`` of one run."""
+    cpu, start = _cpu(), time.perf_counter()
     out = subprocess.run(argv, capture_output=True, text=True, cwd=cwd, env=env)
-    seconds = time.perf_counter() - start
+    seconds, cpu = time.perf_counter() - start, _cpu() - cpu
     if out.returncode != 0:
         raise RuntimeError(f"{' '.join(argv)} failed ({out.returncode}):\n{out.stderr[-2000:]}")
-    return seconds, out.stdout
+    return seconds, cpu, out.stdout
 
 
 def _median(argv, repeats, cwd, env, check=None):
-    times, bad = [], 0
+    """Medians of wall and CPU time over ``repeats`` runs, the fastest wall time, and how many runs failed
+    ``check`` (their stdout)."""
+    walls, cpus, bad = [], [], 0
     for _ in range(repeats):
-        seconds, stdout = _timed(argv, cwd, env)
-        times.append(seconds)
+        seconds, cpu, stdout = _timed(argv, cwd, env)
+        walls.append(seconds)
+        cpus.append(cpu)
         if check is not None and not check(stdout):
             bad += 1
-    return statistics.median(times), min(times), bad
+    return statistics.median(walls), statistics.median(cpus), min(walls), bad
 
 
 def main(argv=None):
@@ -53,7 +63,7 @@ def main(argv=None):
     cache = args.cache_dir or os.path.join(work, "cache")
     py = sys.executable
     run = [py, "-m", "arlo_dag", "run", "--cache-dir", cache, "--run-dir", os.path.join(work, "run"), "--no-progress"]
-    fill, _ = _timed(run, work, env)
+    fill = _timed(run, work, env)[0]
     print(f"fill run (untimed in the table): {fill:.1f} s")
 
     def all_hits(stdout):
@@ -65,19 +75,18 @@ def main(argv=None):
                              ("--version", [py, "-m", "arlo_dag", "--version"], None),
                              ("cache ls", [py, "-m", "arlo_dag", "cache", "ls", "--cache-dir", cache], None),
                              ("cached default run", run, all_hits)):
-        med, best, bad = _median(cmd, args.repeats, work, env, check)
-        rows.append((name, med, best, bad))
-    context = [("python -c pass", _median([py, "-c", "pass"], args.repeats, work, env)[0]),
-               ("python -c 'import torch'", _median([py, "-c", "import torch"], args.repeats, work, env)[0])]
-    print(f"\nwhole processes, median of {args.repeats} (min in brackets):")
-    for name, med, best, bad in rows:
-        target = TARGETS[name]
-        verdict = "" if target is None else f"  target < {target:.1f} s: {'yes' if med < target else 'NO'}"
-        note = f"  ({bad} runs were not all cache hits!)" if bad else ""
-        print(f"  {name:<22} {med:6.3f} s  ({best:.3f}){verdict}{note}")
-    print("context:")
-    for name, med in context:
-        print(f"  {name:<26} {med:6.3f} s")
+        rows.append((name, *_median(cmd, args.repeats, work, env, check)))
+    for name, cmd in (("python -c pass", [py, "-c", "pass"]), ("python -c 'import torch'", [py, "-c", "import torch"]),
+                      ("import the default file", [py, "-c", "import pipelines.default"])):
+        rows.append((name, *_median(cmd, args.repeats, ROOT, env)[:3], "context"))
+    print(f"\nwhole processes, median of {args.repeats}: wall (fastest), CPU (user+sys of the process; on a loaded "
+          "machine the better guide to a quiet wall time)")
+    for name, wall, cpu, best, bad in rows:
+        target = TARGETS.get(name)
+        verdict = "" if target is None else f"  target < {target:.1f} s: wall {'yes' if wall < target else 'NO'}, " \
+                                            f"CPU {'yes' if cpu < target else 'NO'}"
+        note = "  (context)" if bad == "context" else (f"  ({bad} runs were not all cache hits!)" if bad else "")
+        print(f"  {name:<26} wall {wall:6.3f} s ({best:.3f})  CPU {cpu:6.3f} s{verdict}{note}")
     return 0
 
 

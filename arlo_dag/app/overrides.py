@@ -97,16 +97,16 @@ def _apply_pruner(tuner, kind, value, notes):
                      "(trials run to the end)")
 
 
+def _targets(pf):
+    """What the file tunes or runs: the tuner's block (or pipeline), then the file's pipelines."""
+    return ([pf.tuner.block_to_opt] if pf.tuner is not None else []) + list(pf.pipelines.values())
+
+
 def _metrics(pf):
     """The evaluation metrics of the file, the main ones first (distinct objects)."""
-    main, extra = [], []
-    if pf.tuner is not None:
-        main.append(pf.tuner.eval_metric)
-        targets = [pf.tuner.block_to_opt]
-    else:
-        targets = list(pf.pipelines.values())
-        main += [p.eval_metric for p in targets]
-    for target in targets:
+    main = ([pf.tuner.eval_metric] if pf.tuner is not None else []) + [p.eval_metric for p in pf.pipelines.values()]
+    extra = []
+    for target in _targets(pf):
         extra.append(getattr(target, "eval_metric", None))
         extra += [getattr(b, "eval_metric", None) for b in getattr(target, "list_of_block_objects", [])]
     seen, out = set(), []
@@ -304,7 +304,7 @@ def apply_overrides(pf, args):
         name, value = parse_assignment(text)
         settings[name] = _parse_text(value) if value else value
     if settings:
-        targets = [pf.tuner.block_to_opt] if pf.tuner is not None else list(pf.pipelines.values())
+        targets = _targets(pf)
         known = set().union(*(_flat_params(t) for t in targets)) if targets else set()
         unknown = sorted(set(settings) - known)
         if unknown:
