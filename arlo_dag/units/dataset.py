@@ -17,7 +17,6 @@ import json
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
-from mushroom_rl.core import MDPInfo
 
 from arlo_dag.core.errors import ArloTypeError, DataSetError
 from arlo_dag.core.spaces import Discrete, check_space, is_discrete, space_from_dict, space_to_dict
@@ -66,6 +65,8 @@ class BaseDataSet(AbstractUnit):
     @property
     def info(self):
         """MushroomRL's ``MDPInfo`` for this dataset's MDP."""
+        from mushroom_rl.core import MDPInfo  # mushroom_rl.core imports torch: only when asked
+
         return MDPInfo(self.observation_space, self.action_space, self.gamma, self.horizon)
 
 
