@@ -34,7 +34,8 @@ def _records(store):
                 record = json.load(fh)
         except (OSError, ValueError):
             continue
-        dated.append((float(getattr(mtime, "timestamp", lambda: mtime)()), record.get("plan", ""), record))
+        when = mtime.timestamp() if hasattr(mtime, "timestamp") else float(mtime)
+        dated.append((when, record.get("plan", ""), record))
     return [(name, record) for _, name, record in sorted(dated, key=lambda t: -t[0])]
 
 
