@@ -123,3 +123,15 @@ def test_clear_asks_on_a_terminal(tmp_path, monkeypatch, capsys):
     monkeypatch.setattr("builtins.input", lambda prompt: "y")
     assert main(["cache", "clear", "--cache-dir", store.root]) == 0
     assert store.entries() == []
+
+
+def test_ls_falls_back_on_plan_records_for_older_entries(tmp_path, capsys):
+    import json
+
+    store = _filled(tmp_path)
+    os.makedirs(os.path.dirname(store.aux_path("plans", "old_pipe.json")), exist_ok=True)
+    with open(store.aux_path("plans", "old_pipe.json"), "w") as fh:
+        json.dump({"plan": "old_pipe", "nodes": {"0:old": {"key": K3}}, "code": {}}, fh)
+    assert main(["cache", "ls", "--cache-dir", store.root]) == 0
+    line = next(x for x in capsys.readouterr().out.splitlines() if x.startswith(K3[:16]))
+    assert "old_pipe" in line
