@@ -83,7 +83,9 @@ class Tuner(AbstractUnit, ABC):
             ``LocalCluster`` started by ``tune()`` and closed when it returns).  ``job_type='thread'``
             runs them on worker processes too: stages seed process-wide generators (numpy's, torch's),
             so trials sharing a process would not be reproducible.
-        (and the :class:`AbstractUnit` arguments)
+        seeder (int, 2), and the other :class:`AbstractUnit` arguments (``log_mode``,
+            ``checkpoint_log_path``, ``verbosity``, ``n_jobs``, ``job_type``) by keyword, passed on as
+            ``**unit_args``.
 
     Members:
         trial_rows (list[dict]): the trial table, in trial order; best_trial (dict or None): its best row;
@@ -95,13 +97,10 @@ class Tuner(AbstractUnit, ABC):
         ArloTypeError / ArloValueError: a bad argument, naming it.
     """
 
-    def __init__(self, block_to_opt, eval_metric, input_loader, obj_name, seeder=2, log_mode="console",
-                 checkpoint_log_path=None, verbosity=3, n_jobs=1, job_type="process", output_save_periodicity=25,
+    def __init__(self, block_to_opt, eval_metric, input_loader, obj_name, seeder=2, output_save_periodicity=25,
                  n_seeds=1, n_holdout_seeds=3, run_dir=None, create_heatmap=None, progress=True,
-                 create_explanatory_heatmap=None, storage="journal"):
-        super().__init__(obj_name=obj_name, seeder=seeder, log_mode=log_mode,
-                         checkpoint_log_path=checkpoint_log_path, verbosity=verbosity, n_jobs=n_jobs,
-                         job_type=job_type)
+                 create_explanatory_heatmap=None, storage="journal", **unit_args):
+        super().__init__(obj_name=obj_name, seeder=seeder, **unit_args)
 
         if not isinstance(block_to_opt, (FeatureEngineering, ModelGeneration, RLPipeline)):
             raise ArloTypeError(f"Tuner '{obj_name}': 'block_to_opt' must be a FeatureEngineering block, a "
@@ -123,7 +122,7 @@ class Tuner(AbstractUnit, ABC):
         self.output_save_periodicity = int(output_save_periodicity)
         self.n_seeds = int(n_seeds)
         self.n_holdout_seeds = int(n_holdout_seeds)
-        self.run_dir = run_dir or os.path.join(checkpoint_log_path or DEFAULT_RUNS_DIR, obj_name)
+        self.run_dir = run_dir or os.path.join(self.checkpoint_log_path or DEFAULT_RUNS_DIR, obj_name)
         self.create_heatmap = heatmap_flag(obj_name, create_heatmap, create_explanatory_heatmap)
         self.progress = bool(progress)
         self.storage = storage

@@ -56,8 +56,9 @@ class TunerGenetic(Tuner):
 
     Args:
         block_to_opt, eval_metric, input_loader, obj_name, output_save_periodicity, n_seeds,
-        n_holdout_seeds, run_dir, create_heatmap (alias create_explanatory_heatmap), progress, n_jobs,
-        job_type: see :class:`Tuner`.
+        n_holdout_seeds, run_dir, create_heatmap (alias create_explanatory_heatmap), progress, seeder,
+        and the unit arguments by keyword (``log_mode``, ``checkpoint_log_path``, ``verbosity``, ``n_jobs``,
+        ``job_type``, passed on as ``**unit_args``): see :class:`Tuner`.
         storage (str, 'journal'): where the Optuna study that records the trials lives (see :class:`Tuner`).
         n_agents (int, 10): agents per generation.
         n_generations (int, 100): generations (the first is made of first mutations).
@@ -75,17 +76,15 @@ class TunerGenetic(Tuner):
             fewer than 2 agents.
     """
 
-    def __init__(self, block_to_opt, eval_metric, input_loader, obj_name, seeder=2, log_mode="console",
-                 checkpoint_log_path=None, verbosity=3, n_jobs=1, job_type="process", output_save_periodicity=25,
+    def __init__(self, block_to_opt, eval_metric, input_loader, obj_name, seeder=2, output_save_periodicity=25,
                  n_agents=10, n_generations=100, prob_point_mutation=0.5, tuning_mode="best_performant_elitism",
                  pool_size=None, n_seeds=1, n_holdout_seeds=3, run_dir=None, create_heatmap=None, progress=True,
-                 create_explanatory_heatmap=None, storage="journal"):
+                 create_explanatory_heatmap=None, storage="journal", **unit_args):
         super().__init__(block_to_opt=block_to_opt, eval_metric=eval_metric, input_loader=input_loader,
-                         obj_name=obj_name, seeder=seeder, log_mode=log_mode,
-                         checkpoint_log_path=checkpoint_log_path, verbosity=verbosity, n_jobs=n_jobs,
-                         job_type=job_type, output_save_periodicity=output_save_periodicity, n_seeds=n_seeds,
-                         n_holdout_seeds=n_holdout_seeds, run_dir=run_dir, create_heatmap=create_heatmap,
-                         progress=progress, create_explanatory_heatmap=create_explanatory_heatmap, storage=storage)
+                         obj_name=obj_name, seeder=seeder, output_save_periodicity=output_save_periodicity,
+                         n_seeds=n_seeds, n_holdout_seeds=n_holdout_seeds, run_dir=run_dir,
+                         create_heatmap=create_heatmap, progress=progress,
+                         create_explanatory_heatmap=create_explanatory_heatmap, storage=storage, **unit_args)
         for name, value in (("n_agents", n_agents), ("n_generations", n_generations)):
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
                 raise ArloValueError(f"TunerGenetic '{obj_name}': '{name}' must be an int >= 1, got {value!r}.")

@@ -95,7 +95,8 @@ class TunerOptuna(Tuner):
     Args:
         block_to_opt, eval_metric, input_loader, obj_name, output_save_periodicity, n_seeds,
         n_holdout_seeds, run_dir, create_heatmap (alias create_explanatory_heatmap), progress, storage,
-        n_jobs, job_type: see :class:`Tuner`.
+        seeder, and the unit arguments by keyword (``log_mode``, ``checkpoint_log_path``, ``verbosity``,
+        ``n_jobs``, ``job_type``, passed on as ``**unit_args``): see :class:`Tuner`.
         sampler (str, 'TPE'): 'TPE', 'CMA-ES', 'RANDOM' or 'GRID'.  'CMA-ES' on a space with only
             categorical hyper-parameters warns and uses TPE.
         n_trials (int, 100): finished trials (complete or failed) the study must reach.
@@ -110,17 +111,15 @@ class TunerOptuna(Tuner):
         ArloValueError: an unknown sampler, ``n_trials`` / ``max_time_seconds`` / ``grid_points`` < 1.
     """
 
-    def __init__(self, block_to_opt, eval_metric, input_loader, obj_name, seeder=2, log_mode="console",
-                 checkpoint_log_path=None, verbosity=3, n_jobs=1, job_type="process", output_save_periodicity=25,
+    def __init__(self, block_to_opt, eval_metric, input_loader, obj_name, seeder=2, output_save_periodicity=25,
                  sampler="TPE", n_trials=100, max_time_seconds=3600, n_seeds=1, n_holdout_seeds=3, run_dir=None,
                  create_heatmap=None, progress=True, storage="journal", grid_points=5,
-                 create_explanatory_heatmap=None):
+                 create_explanatory_heatmap=None, **unit_args):
         super().__init__(block_to_opt=block_to_opt, eval_metric=eval_metric, input_loader=input_loader,
-                         obj_name=obj_name, seeder=seeder, log_mode=log_mode,
-                         checkpoint_log_path=checkpoint_log_path, verbosity=verbosity, n_jobs=n_jobs,
-                         job_type=job_type, output_save_periodicity=output_save_periodicity, n_seeds=n_seeds,
-                         n_holdout_seeds=n_holdout_seeds, run_dir=run_dir, create_heatmap=create_heatmap,
-                         progress=progress, create_explanatory_heatmap=create_explanatory_heatmap, storage=storage)
+                         obj_name=obj_name, seeder=seeder, output_save_periodicity=output_save_periodicity,
+                         n_seeds=n_seeds, n_holdout_seeds=n_holdout_seeds, run_dir=run_dir,
+                         create_heatmap=create_heatmap, progress=progress,
+                         create_explanatory_heatmap=create_explanatory_heatmap, storage=storage, **unit_args)
         if sampler not in SAMPLERS:
             raise ArloValueError(f"TunerOptuna '{obj_name}': 'sampler' must be one of {SAMPLERS}, got {sampler!r}.")
         for name, value in (("n_trials", n_trials), ("max_time_seconds", max_time_seconds),
