@@ -127,17 +127,34 @@ class Walk:
         self._counter = 0
         self.validated = {}  # id(component) -> bool, remembered components checked in this pass
         self.top = []  # nodes referenced from outside any code (see :meth:`reached`)
+        self._closures = {}  # id(top node's object) -> {id(obj): node} of all it reaches, this walk
 
     def reached(self, roots):
-        """The nodes reachable from ``roots`` (nodes), each once."""
-        out, todo = {}, list(roots)
+        """The nodes reachable from ``roots`` (nodes), each once.
+
+        The closure of each root is computed once per walk and remembered (``roots`` are top-level
+        nodes, fully walked when they are returned, so their closures no longer change): the stages
+        of one plan share most of their code, and each asks for its own roots' closure.
+        """
+        out = {}
+        closures = self._closures
+        for root in roots:
+            closure = closures.get(id(root.obj))
+            if closure is None:
+                closure = closures[id(root.obj)] = self._closure_of(root)
+            out.update(closure)
+        return list(out.values())
+
+    def _closure_of(self, root):
+        out, todo, nodes = {}, [root], self.nodes
         while todo:
             node = todo.pop()
-            if id(node.obj) in out:
+            key = id(node.obj)
+            if key in out:
                 continue
-            out[id(node.obj)] = node
-            todo.extend(self.nodes[id(c)] for c in node.children if id(c) in self.nodes)
-        return list(out.values())
+            out[key] = node
+            todo.extend(nodes[id(c)] for c in node.children if id(c) in nodes)
+        return out
 
     # -- values -----------------------------------------------------------------------------------------
     def canon(self, value):
