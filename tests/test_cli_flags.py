@@ -164,6 +164,7 @@ def test_run_with_flags_writes_the_tuning_inside_the_run_directory(tmp_path):
     (tmp_path / "tune.py").write_text(TUNER_FILE)
     out = _run("-m", "arlo_dag", "run", "tune.py", "--cache-dir", "c", "--run-dir", "r", "--no-progress",
                "--n-trials", "2", "--sampler", "RANDOM", "--set", "fqi.n_estimators=6:8", "--verbosity", "0",
+               "--study-name", "my_study",
                cwd=tmp_path, timeout=400)
     assert out.returncode == 0, out.stderr[-3000:]
     assert "override:" in out.stdout and "n_trials = 2" in out.stdout
@@ -173,6 +174,11 @@ def test_run_with_flags_writes_the_tuning_inside_the_run_directory(tmp_path):
     assert df[column].between(6, 8).all()
     assert not (tmp_path / "arlo_runs").exists()  # one run directory per run
     assert (tmp_path / "r" / "results.json").exists()
+    import optuna
+
+    storage = optuna.storages.JournalStorage(optuna.storages.journal.JournalFileBackend(
+        str(tmp_path / "r" / "cli_flags" / "optuna_journal.log")))
+    assert optuna.get_all_study_names(storage) == ["my_study"]
 
 
 def test_readme_command_line_names_only_real_flags():
