@@ -157,18 +157,20 @@ def ddpg_stage(params, data, env, seed):
 
 
 class ModelGenerationMushroomOnlineAC(ModelGenerationMushroomOnline):
-    """Base of the actor-critic blocks (§14.3); ``regressor_type`` must be 'generic_regressor'."""
+    """Base of the actor-critic blocks (§14.3); ``regressor_type`` must be 'generic_regressor'.
+
+    Args: those of :class:`~stages.online_common.ModelGenerationMushroomOnline`; the unit arguments after
+    ``seeder`` by keyword, passed on as ``**unit_args``.
+    """
 
     supported_regressor_types = ("generic_regressor",)
 
     def __init__(self, eval_metric, obj_name, regressor_type="generic_regressor", seeder=2, algo_params=None,
-                 log_mode="console", checkpoint_log_path=None, verbosity=3, n_jobs=1, job_type="process",
-                 deterministic_output_policy=True):
+                 deterministic_output_policy=True, **unit_args):
         self.model = self._model_class()
         super().__init__(eval_metric=eval_metric, obj_name=obj_name, regressor_type=regressor_type, seeder=seeder,
-                         algo_params=algo_params, log_mode=log_mode, checkpoint_log_path=checkpoint_log_path,
-                         verbosity=verbosity, n_jobs=n_jobs, job_type=job_type,
-                         deterministic_output_policy=deterministic_output_policy)
+                         algo_params=algo_params, deterministic_output_policy=deterministic_output_policy,
+                         **unit_args)
 
     @staticmethod
     def _model_class():

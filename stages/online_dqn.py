@@ -80,7 +80,8 @@ class ModelGenerationMushroomOnlineDQN(ModelGenerationMushroomOnline):
             ``replay_memory`` ReplayMemory, ``initial_replay_size`` 50000, ``max_replay_size`` 1000000,
             ``clip_reward`` False, ``n_epochs`` 10, ``n_steps`` None, ``n_steps_per_fit`` None,
             ``n_episodes`` 500, ``n_episodes_per_fit`` 50.
-        (and the :class:`~stages.online_common.ModelGenerationMushroomOnline` arguments)
+        (and the :class:`~stages.online_common.ModelGenerationMushroomOnline` arguments; the unit
+        arguments after ``seeder`` by keyword, passed on as ``**unit_args``)
     """
 
     capabilities = Capabilities(online=True, offline=False, box_actions=False)
@@ -88,15 +89,13 @@ class ModelGenerationMushroomOnlineDQN(ModelGenerationMushroomOnline):
     stage_function = staticmethod(dqn_stage)
 
     def __init__(self, eval_metric, obj_name, regressor_type="q_regressor", seeder=2, algo_params=None,
-                 log_mode="console", checkpoint_log_path=None, verbosity=3, n_jobs=1, job_type="process",
-                 deterministic_output_policy=True):
+                 deterministic_output_policy=True, **unit_args):
         from mushroom_rl.algorithms.value import DQN
 
         self.model = DQN
         super().__init__(eval_metric=eval_metric, obj_name=obj_name, regressor_type=regressor_type, seeder=seeder,
-                         algo_params=algo_params, log_mode=log_mode, checkpoint_log_path=checkpoint_log_path,
-                         verbosity=verbosity, n_jobs=n_jobs, job_type=job_type,
-                         deterministic_output_policy=deterministic_output_policy)
+                         algo_params=algo_params, deterministic_output_policy=deterministic_output_policy,
+                         **unit_args)
 
     def default_algo_params(self):
         n = self.obj_name

@@ -105,6 +105,8 @@ class ModelGenerationMushroomOnlineGPOMDP(ModelGenerationMushroomOnline):
             ``approximator`` LinearApproximator (the mean), ``optimizer`` AdaptiveOptimizer, ``eps`` 1e-2,
             ``std_0`` 1.0 (initial standard deviation, an arlo_dag addition), ``n_epochs`` 10,
             ``n_steps`` None, ``n_steps_per_fit`` None, ``n_episodes`` 500, ``n_episodes_per_fit`` 50.
+        (and the :class:`~stages.online_common.ModelGenerationMushroomOnline` arguments; the unit
+        arguments after ``seeder`` by keyword, passed on as ``**unit_args``)
     """
 
     capabilities = Capabilities(online=True, offline=False, discrete_actions=False)
@@ -112,15 +114,13 @@ class ModelGenerationMushroomOnlineGPOMDP(ModelGenerationMushroomOnline):
     stage_function = staticmethod(gpomdp_stage)
 
     def __init__(self, eval_metric, obj_name, regressor_type="generic_regressor", seeder=2, algo_params=None,
-                 log_mode="console", checkpoint_log_path=None, verbosity=3, n_jobs=1, job_type="process",
-                 deterministic_output_policy=True):
+                 deterministic_output_policy=True, **unit_args):
         from mushroom_rl.algorithms.policy_search import GPOMDP
 
         self.model = GPOMDP
         super().__init__(eval_metric=eval_metric, obj_name=obj_name, regressor_type=regressor_type, seeder=seeder,
-                         algo_params=algo_params, log_mode=log_mode, checkpoint_log_path=checkpoint_log_path,
-                         verbosity=verbosity, n_jobs=n_jobs, job_type=job_type,
-                         deterministic_output_policy=deterministic_output_policy)
+                         algo_params=algo_params, deterministic_output_policy=deterministic_output_policy,
+                         **unit_args)
 
     def default_algo_params(self):
         n = self.obj_name
