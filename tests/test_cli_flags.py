@@ -102,6 +102,8 @@ def test_tuner_flags_set_the_tuner_and_metric():
     assert (t.n_trials, t.sampler, t.n_seeds, t.storage) == (3, "RANDOM", 2, "sqlite")
     assert t.requested_study_name == "mine"
     assert type(t.pruner).__name__ == "MedianPruner"
+    apply_overrides(pf, _args("--pruner", "none"))
+    assert t.pruner is None
     assert t.eval_metric.n_episodes == 4 and t.block_to_opt.eval_metric.n_episodes == 4
     assert t.progress is False and t.verbosity == 0
     assert any("pruner" in n for n in notes)

@@ -34,7 +34,7 @@ def _flag(name):
 
 
 def make_pruner(name):
-    """The Optuna pruner for ``--pruner NAME`` ('none', 'median', 'halving', 'hyperband').
+    """The Optuna pruner for ``--pruner NAME`` ('none': ``NopPruner``, 'median', 'halving', 'hyperband').
 
     Raises:
         ArloValueError: an unknown name.
@@ -89,12 +89,15 @@ def _apply_tuner_flags(pf, args, notes):
 def _apply_pruner(tuner, kind, value, notes):
     if not (hasattr(tuner, "sampler") or _takes(tuner, "pruner")):
         raise PipelineFileError(f"--pruner: the {kind} takes no Optuna pruner.")
-    tuner.pruner = make_pruner(value)
+    pruner = None if value == "none" else make_pruner(value)  # None: no pruning (as TunerOptuna(pruner=None))
+    label = "none" if pruner is None else type(pruner).__name__
+    tuner.pruner = pruner
+    if hasattr(tuner, "pruner_label"):
+        tuner.pruner_label = label
     if _takes(tuner, "pruner"):
-        notes.append(f"{kind}: pruner = {type(tuner.pruner).__name__}")
+        notes.append(f"{kind}: pruner = {label}")
     else:
-        notes.append(f"{kind}: pruner set to {type(tuner.pruner).__name__}, but this tuner does not prune yet "
-                     "(trials run to the end)")
+        notes.append(f"{kind}: pruner set to {label}, but this tuner does not prune yet (trials run to the end)")
 
 
 def _targets(pf):
