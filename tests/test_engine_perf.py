@@ -265,3 +265,18 @@ def test_trial_pool_places_one_trial_per_free_worker_and_asks_the_cluster_once_p
     placed = sorted(fut[1] for fut in pool._pending)
     assert placed == ["tcp://a:1", "tcp://a:1", "tcp://b:1"]  # by free threads: a has two
     assert pool.n_slots == 3 and Client.calls == 1
+
+
+def test_dask_stage_tasks_are_keyed_by_cache_key_and_store_unless_forced_or_uncached(tmp_path):
+    from types import SimpleNamespace
+
+    from arlo_dag.engine.executor import _task_key
+
+    node = SimpleNamespace(name="0:gen", key="f" * 64, force=False)
+    store_a, store_b = Store(str(tmp_path / "a")), Store(str(tmp_path / "b"))
+    assert _task_key(node, store_a) == _task_key(node, store_a)  # two runs share the task
+    assert _task_key(node, store_a) != _task_key(node, store_b)
+    forced = SimpleNamespace(name="0:gen", key="f" * 64, force=True)
+    uncached = SimpleNamespace(name="0:gen", key=None, force=False)
+    for n, store in ((forced, store_a), (uncached, store_a), (node, None)):
+        assert _task_key(n, store) != _task_key(n, store)  # a task of its own
