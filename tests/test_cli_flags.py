@@ -102,11 +102,11 @@ def test_tuner_flags_set_the_tuner_and_metric():
     assert (t.n_trials, t.sampler, t.n_seeds, t.storage) == (3, "RANDOM", 2, "sqlite")
     assert t.requested_study_name == "mine"
     assert type(t.pruner).__name__ == "MedianPruner"
-    apply_overrides(pf, _args("--pruner", "none"))
-    assert t.pruner is None
     assert t.eval_metric.n_episodes == 4 and t.block_to_opt.eval_metric.n_episodes == 4
     assert t.progress is False and t.verbosity == 0
     assert any("pruner" in n for n in notes)
+    apply_overrides(pf, _args("--pruner", "none"))
+    assert t.pruner is None and t.verbosity == 1  # the command line's default verbosity reaches the tuner too
 
 
 def test_a_flag_the_file_cannot_take_is_refused(small_pipeline):
