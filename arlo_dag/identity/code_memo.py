@@ -42,6 +42,9 @@ class _TooBig(Exception):
     pass
 
 
+_SCALARS = frozenset({bool, int, float, str, bytes, type(None)})
+
+
 def _shape(value, budget=None):
     """What a mutable value holds, element by element (by identity), to tell later if it changed.
 
@@ -52,10 +55,12 @@ def _shape(value, budget=None):
     budget[0] -= 1
     if budget[0] < 0:
         raise _TooBig
+    if type(value) in _SCALARS:  # the common leaves, frozen: the same answer as below, sooner
+        return value
     if is_frozen(value):
         return value if isinstance(value, (bool, int, float, str, bytes, type(None))) else ("id", id(value))
     if isinstance(value, dict):
-        return ("dict", type(value), tuple((k if is_frozen(k) else id(k), _shape(v, budget))
+        return ("dict", type(value), tuple((k if type(k) in _SCALARS or is_frozen(k) else id(k), _shape(v, budget))
                                            for k, v in value.items()))
     if isinstance(value, (list, tuple)):
         return ("seq", type(value), tuple(_shape(v, budget) for v in value))
