@@ -9,7 +9,8 @@ serially, on a fresh store and run directory per run.
 
 Each mode runs in its own Python process (both pay the same imports and first key walk): "with" is the
 engine's default, "without" sets ``$ARLO_DAG_NO_CONTINUATION=1`` (points neither stored nor read).
-Recorded per mode: the tuning's seconds, the FQI iterations fitted (the budget points the stages offered,
+Recorded per mode: the tuning's seconds (wall and this process's CPU: on a loaded machine the CPU
+seconds are the steadier figure), the FQI iterations fitted (the budget points the stages offered,
 :func:`arlo_dag.engine.continuation.points_offered`), the trials' ``n_iterations``, the best score and the
 store's size.  The targets (issue 14): with continuation at most 0.25x the iterations and 0.35x the
 seconds, at the same best score.
@@ -86,12 +87,12 @@ def one_mode(cfg, tmp):
     store = Store(os.path.join(tmp, "store"))
     env = BaseCarOnHill(obj_name="car_on_hill", verbosity=0)
     before = continuation.points_offered()
-    t = time.perf_counter()
+    t, cpu = time.perf_counter(), time.process_time()
     _, best = tuner.tune(env=env, store=store)
-    seconds = time.perf_counter() - t
+    seconds, cpu = time.perf_counter() - t, time.process_time() - cpu
     df = tuner.trials_dataframe()
     col = next(c for c in df.columns if c.startswith("param:") and c.endswith("n_iterations"))
-    return {"seconds": seconds, "iterations": continuation.points_offered() - before, "best": float(best),
+    return {"seconds": seconds, "cpu_seconds": cpu, "iterations": continuation.points_offered() - before, "best": float(best),
             "trials": [int(v) for v in df[col]], "store_mb": store.size() / 2**20}
 
 
@@ -122,7 +123,7 @@ def main():
         for mode in ("without", "with"):
             res = run_mode(mode, args.quick)
             runs[mode].append(res)
-            print(f"run {r} {mode:>7}: {res['seconds']:.1f} s, {res['iterations']} iterations fitted, best "
+            print(f"run {r} {mode:>7}: {res['seconds']:.1f} s ({res['cpu_seconds']:.1f} s CPU), {res['iterations']} iterations fitted, best "
                   f"{res['best']:.4f}, store {res['store_mb']:.1f} MiB, trials n_iterations {res['trials']}",
                   flush=True)
 
@@ -130,10 +131,11 @@ def main():
         xs = sorted(x[key] for x in runs[mode])
         return xs[len(xs) // 2]
 
-    ratios = {k: med("with", k) / med("without", k) for k in ("iterations", "seconds")}
+    ratios = {k: med("with", k) / med("without", k) for k in ("iterations", "seconds", "cpu_seconds")}
     same = all(a["best"] == b["best"] and a["trials"] == b["trials"] for a, b in zip(runs["with"], runs["without"]))
     print(f"with / without: iterations {ratios['iterations']:.3f}x (target <= {TARGETS['iterations']}), "
-          f"seconds {ratios['seconds']:.3f}x (target <= {TARGETS['seconds']}); same trials and best score: {same}")
+          f"seconds {ratios['seconds']:.3f}x (target <= {TARGETS['seconds']}; CPU seconds {ratios['cpu_seconds']:.3f}x), "
+          f"medians {med('without', 'seconds'):.1f} s -> {med('with', 'seconds'):.1f} s; same trials and best score: {same}")
 
 
 if __name__ == "__main__":

@@ -52,6 +52,17 @@ def test_longer_budget_continues_and_equals_scratch(tmp_path, double, random_sta
         == [1, 2, 3, 4, 5]
 
 
+def test_xgboost_default_regressor_continues_bitwise(tmp_path):
+    from xgboost import XGBRegressor
+
+    store = Store(str(tmp_path / "c"))
+    learn(fqi_pipeline(2, approximator=XGBRegressor, random_state=3), store)
+    longer, rec = learn(fqi_pipeline(4, approximator=XGBRegressor, random_state=3), store)
+    assert rec["1:fqi"].reason == "continued from n_iterations=2"
+    scratch, _ = learn(fqi_pipeline(4, approximator=XGBRegressor, random_state=3), Store(str(tmp_path / "s")))
+    assert np.array_equal(q_values(longer), q_values(scratch))
+
+
 def test_shorter_budget_from_longer_run_and_explain(tmp_path):
     store = Store(str(tmp_path / "c"))
     learn(fqi_pipeline(4), store)
