@@ -39,8 +39,7 @@ from arlo_dag.tuners.auto_nodes import (
 )
 from arlo_dag.tuners.base import Tuner
 
-__all__ = ["AutoModelGeneration", "AutoFeatureEngineering", "AutoRLPipeline", "automatic_model_generation_default",
-           "default_tuners"]
+__all__ = ["AutoModelGeneration", "AutoFeatureEngineering", "AutoRLPipeline", "automatic_model_generation_default"]
 
 _ALL = Capabilities(online=True, offline=True, box_actions=True, discrete_actions=True, box_observations=True,
                     discrete_observations=True)
