@@ -1,6 +1,6 @@
 """Budget continuation (issue 14): a TPE tuning of FQI's ``n_iterations`` alone, with and without continuation.
 
-    OMP_NUM_THREADS=1 nice -n 10 python benchmarks/bench_continuation.py [--quick] [--repeats 1]
+    OMP_NUM_THREADS=1 nice -n 10 python benchmarks/bench_continuation.py [--quick] [--repeats 1] [--problem w3]
 
 The problem: W1's pipeline (5,000 random CarOnHill samples -> identity -> identity -> FQI with scikit-learn
 extra-trees, ``n_estimators`` fixed at 20, ``random_state`` 0 -> DiscountedReward, 10 episodes, batch), tuned
@@ -14,6 +14,9 @@ seconds are the steadier figure), the FQI iterations fitted (the budget points t
 :func:`arlo_dag.engine.continuation.points_offered`), the trials' ``n_iterations``, the best score and the
 store's size.  The targets (issue 14): with continuation at most 0.25x the iterations and 0.35x the
 seconds, at the same best score.
+
+``--problem w3`` tunes W3's ranges instead (``n_estimators`` in [10, 50] too, ``n_iterations`` in [5, 20]) on
+the same pipeline: trials then share a family only when they draw the same ``n_estimators``.
 """
 
 import os
@@ -35,6 +38,8 @@ SIZES = {
     "full": dict(n_samples=5000, n_estimators=20, it_range=(5, 40), n_trials=12, n_episodes=10),
     "quick": dict(n_samples=800, n_estimators=5, it_range=(2, 10), n_trials=6, n_episodes=3),
 }
+# --problem w3: the W3 ranges of bench_workloads.py (n_estimators tuned too) on the same pipeline
+W3 = {"full": dict(it_range=(5, 20), ne_range=(10, 50)), "quick": dict(it_range=(2, 6), ne_range=(3, 8))}
 TARGETS = {"iterations": 0.25, "seconds": 0.35}
 
 
@@ -62,7 +67,8 @@ def pipeline(cfg):
         "n_iterations": Integer(hp_name="n_iterations", current_actual_value=low, range_of_values=[low, high],
                                 to_mutate=True, obj_name="n_iterations"),
         "n_estimators": Integer(hp_name="n_estimators", current_actual_value=cfg["n_estimators"],
-                                obj_name="n_estimators"),
+                                range_of_values=list(cfg.get("ne_range") or [2, 1000]),
+                                to_mutate="ne_range" in cfg, obj_name="n_estimators"),
         "random_state": Integer(hp_name="random_state", current_actual_value=0, obj_name="random_state"),
     }
     gen = DataGenerationRandomUniformPolicy(
@@ -91,18 +97,21 @@ def one_mode(cfg, tmp):
     _, best = tuner.tune(env=env, store=store)
     seconds, cpu = time.perf_counter() - t, time.process_time() - cpu
     df = tuner.trials_dataframe()
-    col = next(c for c in df.columns if c.startswith("param:") and c.endswith("n_iterations"))
-    return {"seconds": seconds, "cpu_seconds": cpu, "iterations": continuation.points_offered() - before, "best": float(best),
-            "trials": [int(v) for v in df[col]], "store_mb": store.size() / 2**20}
+    cols = [c for c in df.columns if c.startswith("param:") and c.endswith(("n_iterations", "n_estimators"))
+            and df[c].nunique() > 1]
+    trials = [tuple(int(row[c]) for c in cols) for _, row in df.iterrows()]
+    return {"seconds": seconds, "cpu_seconds": cpu, "iterations": continuation.points_offered() - before,
+            "best": float(best), "trials": [t[0] if len(t) == 1 else list(t) for t in trials],
+            "params": [c.split(".")[-1] for c in cols], "store_mb": store.size() / 2**20}
 
 
-def run_mode(mode, quick):
+def run_mode(mode, quick, problem="n_iterations"):
     """Run one mode in a fresh Python process and return its figures."""
     env = dict(os.environ)
     env.pop("ARLO_DAG_NO_CONTINUATION", None)
     if mode == "without":
         env["ARLO_DAG_NO_CONTINUATION"] = "1"
-    cmd = [sys.executable, os.path.abspath(__file__), "--child"] + (["--quick"] if quick else [])
+    cmd = [sys.executable, os.path.abspath(__file__), "--child", "--problem", problem] + (["--quick"] if quick else [])
     out = subprocess.run(cmd, env=env, check=True, capture_output=True, text=True, cwd=ROOT)
     return json.loads(out.stdout.strip().splitlines()[-1])
 
@@ -111,9 +120,12 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="a small problem (800 samples, 6 trials in [2, 10])")
     ap.add_argument("--repeats", type=int, default=1, help="runs per mode (interleaved); medians reported")
+    ap.add_argument("--problem", choices=("n_iterations", "w3"), default="n_iterations",
+                    help="n_iterations: the budget alone in [5, 40]; w3: W3's ranges, n_estimators [10, 50] tuned too")
     ap.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
-    cfg = SIZES["quick" if args.quick else "full"]
+    size = "quick" if args.quick else "full"
+    cfg = {**SIZES[size], **(W3[size] if args.problem == "w3" else {})}
     if args.child:
         with tempfile.TemporaryDirectory() as tmp:
             print(json.dumps(one_mode(cfg, tmp)))
@@ -121,10 +133,10 @@ def main():
     runs = {"without": [], "with": []}
     for r in range(args.repeats):
         for mode in ("without", "with"):
-            res = run_mode(mode, args.quick)
+            res = run_mode(mode, args.quick, args.problem)
             runs[mode].append(res)
             print(f"run {r} {mode:>7}: {res['seconds']:.1f} s ({res['cpu_seconds']:.1f} s CPU), {res['iterations']} iterations fitted, best "
-                  f"{res['best']:.4f}, store {res['store_mb']:.1f} MiB, trials n_iterations {res['trials']}",
+                  f"{res['best']:.4f}, store {res['store_mb']:.1f} MiB, trials {res['params']} {res['trials']}",
                   flush=True)
 
     def med(mode, key):
@@ -133,9 +145,10 @@ def main():
 
     ratios = {k: med("with", k) / med("without", k) for k in ("iterations", "seconds", "cpu_seconds")}
     same = all(a["best"] == b["best"] and a["trials"] == b["trials"] for a, b in zip(runs["with"], runs["without"]))
-    print(f"with / without: iterations {ratios['iterations']:.3f}x (target <= {TARGETS['iterations']}), "
-          f"seconds {ratios['seconds']:.3f}x (target <= {TARGETS['seconds']}; CPU seconds {ratios['cpu_seconds']:.3f}x), "
-          f"medians {med('without', 'seconds'):.1f} s -> {med('with', 'seconds'):.1f} s; same trials and best score: {same}")
+    tgt = {k: f" (target <= {v})" if args.problem == "n_iterations" else "" for k, v in TARGETS.items()}
+    print(f"with / without: iterations {ratios['iterations']:.3f}x{tgt['iterations']}, seconds "
+          f"{ratios['seconds']:.3f}x{tgt['seconds']} (CPU seconds {ratios['cpu_seconds']:.3f}x), medians "
+          f"{med('without', 'seconds'):.1f} s -> {med('with', 'seconds'):.1f} s; same trials and best score: {same}")
 
 
 if __name__ == "__main__":
