@@ -44,6 +44,7 @@ from arlo_dag import BasePolicy, BlockOutput, build_env
 from arlo_dag.core.errors import ArloValueError, StageError
 from arlo_dag.core.threads import one_torch_thread
 from arlo_dag.engine.continuation import offer_point, resume_point
+from arlo_dag.tuners.pruning import report_epoch
 
 from .budget_state import global_rng_states, set_global_rng_states
 from .model_generation_offline import seed_global_generators
@@ -226,6 +227,8 @@ def run_online_training(params, env, seed, builder):
             points.append(run.point())
             # issue 14: the state at this epoch's end is a budget point (see budget_state)
             offer_point(params, run.epochs, {"run": run, "points": points, "rng": global_rng_states()})
+            # issue 12: a tuner's pruner may stop the trial here (a run-time hook, no part of the key)
+            report_epoch(run.epochs, points[-1].policy, env, n_epochs=run.loop["n_epochs"])
         return BlockOutput(obj_name=run.name, env=env, policy=run.policy(),
                            extras={"evaluation_points": points, "n_steps_total": run.counter.steps,
                                    **run.bundle.extras})

@@ -110,8 +110,10 @@ class TrialDriver:
         tuner = self.tuner
         agent = tuner.make_agent(candidate.hps)
         self.in_flight[candidate.number] = (candidate, agent, identity, time.time())
+        make_reporter = getattr(tuner, "epoch_reporter", None)  # TunerOptuna with a pruner (tuners.pruning)
+        reporter = make_reporter(candidate) if make_reporter is not None else None
         self.pool.submit(candidate.number, run_trial, candidate.number, agent, tuner.shared_inputs, tuner.seeds,
-                         tuner.eval_metric, tuner.store)
+                         tuner.eval_metric, tuner.store, reporter)
 
     def _lost_trial(self, number, exc):
         return TrialResult(number=number, status="failed", seeds=list(self.tuner.seeds),
@@ -122,7 +124,9 @@ class TrialDriver:
         """Write ``res``'s row (saving its agent first when due), then tell the strategy."""
         tuner, ledger = self.tuner, self.ledger
         tuner.n_trials_run += 1
-        if res.status != "complete":
+        if res.status == "pruned":
+            tuner.logger.info(f"trial {candidate.number} pruned at step {res.pruned_step} ({res.eval_mean:.6g}).")
+        elif res.status != "complete":
             tuner.logger.warning(f"trial {candidate.number} failed: {res.error}")
         agent = agent if agent is not None else tuner.make_agent(candidate.hps)
         agent.block_eval = res.eval_mean if res.status == "complete" else None
@@ -140,7 +144,8 @@ class TrialDriver:
                "cache_misses": res.misses, "worker": res.worker, "error": res.error,
                "stages_run": [r["name"] for recs in res.records for r in recs
                               if "name" in r and r["status"] != "hit"],
-               "duplicate_of": duplicate_of, "finished_at": now(), "agent_file": agent_file,
+               "duplicate_of": duplicate_of, "pruned_step": res.pruned_step, "finished_at": now(),
+               "agent_file": agent_file,
                **ledger.param_columns(candidate.hps)}
         ledger.put(row)
         if is_best:

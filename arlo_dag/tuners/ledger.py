@@ -3,8 +3,10 @@
 One row per finished trial, kept **in trial order** (``trial`` ascending, whatever order trials finish
 in).  The columns:
 
-- ``trial`` (int), ``generation`` / ``agent`` (genetic tuner), ``status`` ('complete' or 'failed'),
-  ``eval_mean``, ``eval_std``, ``n_seeds``;
+- ``trial`` (int), ``generation`` / ``agent`` (genetic tuner), ``status`` ('complete', 'failed' or
+  'pruned': stopped by the Optuna tuner's pruner, see :mod:`arlo_dag.tuners.pruning`), ``eval_mean``
+  (a pruned trial's: its last reported value; only complete trials can be the best), ``eval_std``,
+  ``n_seeds``, ``pruned_step`` (int or None: the step of a pruned trial's last report);
 - lists: ``seeds``, ``per_seed_evals``, ``stages_run`` (stages that ran, not cache hits);
 - ``duration_s`` (driver wall time), ``worker_seconds``, ``stage_seconds``, ``cache_hits``,
   ``cache_misses``, ``worker``, ``error``, ``finished_at``, ``agent_file``;

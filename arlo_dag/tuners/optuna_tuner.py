@@ -8,6 +8,10 @@ same command again loads it and goes on until ``n_trials`` trials have finished.
 the table's flat names and its objective is named after the metric.  A trial left running by a killed
 driver is marked failed (listed in the study's user attribute ``arlo_interrupted_trials``, and not
 counted) and its params are asked again, so its finished stages are cache hits.
+
+With a ``pruner``, each trial reports its online block's epochs from its worker to the study and the
+pruner may stop it (:mod:`arlo_dag.tuners.pruning`): the study gets it as PRUNED, the table as
+``status='pruned'`` and ``summary.json`` counts it (``n_pruned``).
 """
 
 import time
@@ -16,6 +20,7 @@ import numpy as np
 
 from arlo_dag.core.errors import ArloValueError
 from arlo_dag.tuners.base import Tuner
+from arlo_dag.tuners.pruning import EpochReporter, make_pruner, pruner_name, reporter_storage
 from arlo_dag.tuners.strategy import Candidate, SearchStrategy
 from arlo_dag.tuners.studies import open_study, optuna_log_level, storage_label
 from arlo_dag.units.hyperparameter import Categorical, Integer, Real
@@ -82,6 +87,9 @@ class OptunaStrategy(SearchStrategy):
             trial.set_user_attr("eval_std", result.eval_std)
             trial.set_user_attr("per_seed_evals", list(result.evals))
             _tell(self.study, trial, result.eval_mean)
+        elif result.status == "pruned":  # the study holds its reports; Optuna keeps the last as its value
+            trial.set_user_attr("pruned_step", result.pruned_step)
+            _tell(self.study, trial, state=TrialState.PRUNED)
         else:
             trial.set_user_attr("error", result.error[:500])
             _tell(self.study, trial, state=TrialState.FAIL)
@@ -99,22 +107,28 @@ class TunerOptuna(Tuner):
         ``n_jobs``, ``job_type``, passed on as ``**unit_args``): see :class:`Tuner`.
         sampler (str, 'TPE'): 'TPE', 'CMA-ES', 'RANDOM' or 'GRID'.  'CMA-ES' on a space with only
             categorical hyper-parameters warns and uses TPE.
-        n_trials (int, 100): finished trials (complete or failed) the study must reach.
+        n_trials (int, 100): finished trials (complete, pruned or failed) the study must reach.
         max_time_seconds (int, 3600): no new trial is asked after this many seconds.
         grid_points (int, 5): values per Real (and wide Integer) hyper-parameter for 'GRID'.
+        pruner (None, str or optuna.pruners.BasePruner, None): stop unpromising online trials from their
+            epochs' evaluations (see :mod:`arlo_dag.tuners.pruning`): None / 'none' (no pruning),
+            'median', 'halving', 'hyperband' or an Optuna pruner.  It is not part of the tuning problem: a
+            resumed study may prune differently (its pruned rows stay pruned).
 
     Members:
         optuna_object_sampler (optuna.samplers.BaseSampler), opt_direction (str), study (optuna.Study),
         effective_sampler (str): the sampler used (after a CMA-ES fall-back).
 
     Raises:
-        ArloValueError: an unknown sampler, ``n_trials`` / ``max_time_seconds`` / ``grid_points`` < 1.
+        ArloValueError: an unknown sampler, ``n_trials`` / ``max_time_seconds`` / ``grid_points`` < 1, an
+            unknown pruner name, or (at ``tune()``) a pruner with a storage object Dask workers cannot reach.
+        ArloTypeError: a ``pruner`` that is neither a name nor an Optuna pruner.
     """
 
     def __init__(self, block_to_opt, eval_metric, input_loader, obj_name, seeder=2, output_save_periodicity=25,
                  sampler="TPE", n_trials=100, max_time_seconds=3600, n_seeds=1, n_holdout_seeds=3, run_dir=None,
                  create_heatmap=None, progress=True, storage="journal", grid_points=5,
-                 create_explanatory_heatmap=None, **unit_args):
+                 create_explanatory_heatmap=None, pruner=None, **unit_args):
         super().__init__(block_to_opt=block_to_opt, eval_metric=eval_metric, input_loader=input_loader,
                          obj_name=obj_name, seeder=seeder, output_save_periodicity=output_save_periodicity,
                          n_seeds=n_seeds, n_holdout_seeds=n_holdout_seeds, run_dir=run_dir,
@@ -130,6 +144,11 @@ class TunerOptuna(Tuner):
         self.n_trials = int(n_trials)
         self.max_time_seconds = max_time_seconds
         self.grid_points = int(grid_points)
+        if pruner is not None:
+            make_pruner(pruner, f"TunerOptuna '{obj_name}'")  # checked now; made again at tune() (the CLI sets it)
+        self.pruner = pruner
+        self.pruner_label = pruner_name(pruner)
+        self._active_pruner, self._reporter_storage = None, None
         self.opt_direction = eval_metric.direction
         self.optuna_object_sampler = None
         self.effective_sampler = None
@@ -198,11 +217,25 @@ class TunerOptuna(Tuner):
         self.study = open_study(self.study_name, self.storage, self.run_dir, self.opt_direction,
                                 self.eval_metric.obj_name, sampler=self.optuna_object_sampler)
         self._recover_interrupted(TrialState)
+        self._active_pruner = make_pruner(self.pruner, f"TunerOptuna '{self.obj_name}'")
+        self.pruner_label = pruner_name(self.pruner)
+        if self._active_pruner is not None:
+            self._reporter_storage = reporter_storage(self.storage, self.run_dir, not self.trial_pool.is_dask)
         finished = self._n_finished(TrialState)
         if finished:
             self.logger.info(f"resuming study '{self.study_name}': {finished} of {self.n_trials} trials already done.")
         return OptunaStrategy(self.study, self.tuned_hyperparameters(), self.flat_names(), self.n_trials, finished,
                               self.max_time_seconds, self.seeds, self.logger)
+
+    def epoch_reporter(self, candidate):
+        """The :class:`~arlo_dag.tuners.pruning.EpochReporter` of ``candidate``'s trial (None without a pruner
+        or for a candidate the study did not ask)."""
+        import optuna
+
+        if self._active_pruner is None or not isinstance(candidate.handle, optuna.trial.Trial):
+            return None
+        return EpochReporter(self.study_name, self._reporter_storage, self.run_dir, candidate.handle._trial_id,
+                             candidate.number, self._active_pruner)
 
     def _on_row(self, row, candidate):
         import optuna
@@ -227,6 +260,8 @@ class TunerOptuna(Tuner):
             if row is not None:  # killed after the table got the result but before the study did
                 if row["status"] == "complete":
                     _tell(self.study, t.number, row["eval_mean"])
+                elif row["status"] == "pruned":
+                    _tell(self.study, t.number, state=TrialState.PRUNED)
                 else:
                     _tell(self.study, t.number, state=TrialState.FAIL)
                 self.logger.info(f"trial {t.number} had finished before the interruption: its result is kept.")

@@ -21,6 +21,7 @@ import numpy as np
 
 from arlo_dag.core.threads import use_one_torch_thread
 from arlo_dag.engine.executor import SerialExecutor
+from arlo_dag.tuners.pruning import is_pruned, reporting
 
 __all__ = ["TrialResult", "run_trial", "TrialPool", "seed_agent", "tuned_block_indices"]
 
@@ -30,12 +31,14 @@ class TrialResult:
     """What one trial produced.
 
     Attributes:
-        number (int): the trial number; status (str): 'complete' or 'failed';
+        number (int): the trial number; status (str): 'complete', 'failed' or 'pruned' (stopped by the
+        tuner's pruner, see :mod:`arlo_dag.tuners.pruning`; ``eval_mean`` is then its last reported value);
         evals (list[float]): the evaluation on each seed; eval_mean / eval_std (float): over seeds;
         seeds (list[int]); seconds (float): the trial's wall time on its worker;
         stage_seconds (float): seconds spent inside stages that ran (cache misses);
         hits / misses (int): stage cache hits and runs; records (list[list[dict]]): per seed, the
-        StageRecords; error (str); worker (str): host:pid that ran it.
+        StageRecords; error (str); worker (str): host:pid that ran it;
+        pruned_step (int, None): for a pruned trial, the step of its last report.
     """
 
     number: int
@@ -51,6 +54,7 @@ class TrialResult:
     records: list = field(default_factory=list)
     error: str = ""
     worker: str = ""
+    pruned_step: int = None
 
     def as_dict(self):
         return asdict(self)
@@ -97,7 +101,7 @@ def _evaluation_of(out, agent, data, env, metric):
     return float(value)
 
 
-def run_trial(number, agent, inputs, seeds, metric, store):
+def run_trial(number, agent, inputs, seeds, metric, store, reporter=None):
     """Learn and evaluate ``agent`` on each ``(train_data, env)`` of ``inputs`` with the matching seed.
 
     Args:
@@ -107,6 +111,9 @@ def run_trial(number, agent, inputs, seeds, metric, store):
         seeds (list[int]): one seed per input.
         metric (Metric): the tuner's metric; each seed evaluates with a copy seeded by it.
         store (Store, None): the shared cache.
+        reporter (EpochReporter, None): installed while each seed learns (see
+            :mod:`arlo_dag.tuners.pruning`): the online training reports its epochs to it and its pruner
+            may stop the trial (``status='pruned'``).
 
     Returns:
         TrialResult: never raises; a failure is ``status='failed'`` with the error text.
@@ -117,11 +124,12 @@ def run_trial(number, agent, inputs, seeds, metric, store):
     res = TrialResult(number=number, status="complete", seeds=[int(s) for s in seeds],
                       worker=f"{socket.gethostname()}:{os.getpid()}")
     try:
-        for seed, (data, env) in zip(seeds, inputs):
+        for i, (seed, (data, env)) in enumerate(zip(seeds, inputs)):
             a = seed_agent(copy.deepcopy(agent), seed, metric)
             a.update_verbosity(0) if getattr(a, "verbosity", 0) < 4 else None
-            out = a.learn(train_data=data, env=env, store=store, executor=SerialExecutor(progress=False),
-                          progress=False)
+            with reporting(None if reporter is None else reporter.for_seed(i, a.eval_metric, len(seeds))):
+                out = a.learn(train_data=data, env=env, store=store, executor=SerialExecutor(progress=False),
+                              progress=False)
             value = _evaluation_of(out, a, data, env, metric)
             recs = [r.as_dict() for r in (a.last_run.records if a.last_run is not None else [])]
             res.records.append(recs)
@@ -134,6 +142,10 @@ def run_trial(number, agent, inputs, seeds, metric, store):
         res.eval_mean = float(np.mean(res.evals))
         res.eval_std = float(np.std(res.evals))
     except Exception as exc:  # a failing trial is recorded, the tuning goes on
+        if reporter is not None and is_pruned(exc):  # stopped by the pruner: its finished epochs stay stored
+            res.status, res.pruned_step, res.eval_mean = "pruned", reporter.last_step, reporter.last_value
+            res.eval_std, res.seconds = float("nan"), time.perf_counter() - start
+            return res
         res.status = "failed"
         res.error = f"{type(exc).__name__}: {exc}"
         res.eval_mean = res.eval_std = float("nan")
