@@ -17,6 +17,8 @@ seconds, at the same best score.
 
 ``--problem w3`` tunes W3's ranges instead (``n_estimators`` in [10, 50] too, ``n_iterations`` in [5, 20]) on
 the same pipeline: trials then share a family only when they draw the same ``n_estimators``.
+``--problem dqn`` tunes DQN's ``n_epochs`` alone in [1, 12] on CartPole (8 trials, 300 steps per epoch after a
+100-step replay fill, DiscountedReward 5 episodes batch): "iterations" are then epochs.
 """
 
 import os
@@ -40,6 +42,9 @@ SIZES = {
 }
 # --problem w3: the W3 ranges of bench_workloads.py (n_estimators tuned too) on the same pipeline
 W3 = {"full": dict(it_range=(5, 20), ne_range=(10, 50)), "quick": dict(it_range=(2, 6), ne_range=(3, 8))}
+# --problem dqn: DQN on CartPole (horizon 100), n_epochs alone tuned, 300 steps per epoch
+DQN = {"full": dict(epoch_range=(1, 12), n_steps=300, n_trials=8, n_episodes=5),
+       "quick": dict(epoch_range=(1, 4), n_steps=60, n_trials=4, n_episodes=2)}
 TARGETS = {"iterations": 0.25, "seconds": 0.35}
 
 
@@ -80,24 +85,47 @@ def pipeline(cfg):
     return OfflineRLPipeline(list_of_block_objects=blocks, eval_metric=m, obj_name="w1", verbosity=0), m
 
 
+def dqn_block(cfg):
+    """DQN on CartPole with only ``n_epochs`` tunable (small replay fill, epsilon 0.1, lr 1e-2)."""
+    from mushroom_rl.utils.parameters import Parameter
+
+    from arlo_dag import DiscountedReward, Integer
+    from stages import ModelGenerationMushroomOnlineDQN
+
+    m = DiscountedReward(obj_name="dr", n_episodes=cfg["n_episodes"], batch=True, verbosity=0)
+    block = ModelGenerationMushroomOnlineDQN(m, "dqn", verbosity=0)
+    block.set_param_values(initial_replay_size=100, n_episodes=None, n_episodes_per_fit=None, n_steps=cfg["n_steps"],
+                           n_steps_per_fit=1, lr=1e-2, epsilon=Parameter(0.1), target_update_frequency=100)
+    params = block.get_params()
+    low, high = cfg["epoch_range"]
+    params["n_epochs"] = Integer(hp_name="n_epochs", current_actual_value=low, range_of_values=[low, high],
+                                 to_mutate=True, obj_name="n_epochs_dqn")
+    block.set_params(params)
+    return block, m
+
+
 def one_mode(cfg, tmp):
     """Tune once in this process; the figures as a dict."""
     from arlo_dag import LoadSameEnv, Store, TunerOptuna
     from arlo_dag.engine import continuation
-    from stages import BaseCarOnHill
+    from stages import BaseCarOnHill, BaseCartPole
 
-    pipe, m = pipeline(cfg)
+    if "epoch_range" in cfg:
+        pipe, m = dqn_block(cfg)
+        env = BaseCartPole("cartpole", horizon=100, verbosity=0)
+    else:
+        pipe, m = pipeline(cfg)
+        env = BaseCarOnHill(obj_name="car_on_hill", verbosity=0)
     tuner = TunerOptuna(block_to_opt=pipe, eval_metric=m, input_loader=LoadSameEnv("same_env", verbosity=0),
                         obj_name="cont", sampler="TPE", n_trials=cfg["n_trials"], n_holdout_seeds=0,
                         create_heatmap=False, progress=False, verbosity=0, run_dir=os.path.join(tmp, "run"))
     store = Store(os.path.join(tmp, "store"))
-    env = BaseCarOnHill(obj_name="car_on_hill", verbosity=0)
     before = continuation.points_offered()
     t, cpu = time.perf_counter(), time.process_time()
     _, best = tuner.tune(env=env, store=store)
     seconds, cpu = time.perf_counter() - t, time.process_time() - cpu
     df = tuner.trials_dataframe()
-    cols = [c for c in df.columns if c.startswith("param:") and c.endswith(("n_iterations", "n_estimators"))
+    cols = [c for c in df.columns if c.startswith("param:") and c.endswith(("n_iterations", "n_estimators", "n_epochs"))
             and df[c].nunique() > 1]
     trials = [tuple(int(row[c]) for c in cols) for _, row in df.iterrows()]
     return {"seconds": seconds, "cpu_seconds": cpu, "iterations": continuation.points_offered() - before,
@@ -120,12 +148,13 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="a small problem (800 samples, 6 trials in [2, 10])")
     ap.add_argument("--repeats", type=int, default=1, help="runs per mode (interleaved); medians reported")
-    ap.add_argument("--problem", choices=("n_iterations", "w3"), default="n_iterations",
-                    help="n_iterations: the budget alone in [5, 40]; w3: W3's ranges, n_estimators [10, 50] tuned too")
+    ap.add_argument("--problem", choices=("n_iterations", "w3", "dqn"), default="n_iterations",
+                    help="n_iterations: the budget alone in [5, 40]; w3: W3's ranges, n_estimators [10, 50] tuned "
+                         "too; dqn: DQN's n_epochs in [1, 12] on CartPole")
     ap.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
     size = "quick" if args.quick else "full"
-    cfg = {**SIZES[size], **(W3[size] if args.problem == "w3" else {})}
+    cfg = {**SIZES[size], **{"w3": W3, "dqn": DQN}.get(args.problem, {}).get(size, {})}
     if args.child:
         with tempfile.TemporaryDirectory() as tmp:
             print(json.dumps(one_mode(cfg, tmp)))
