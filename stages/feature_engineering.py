@@ -16,7 +16,6 @@ import numpy as np
 from xgboost import XGBRegressor
 
 from arlo_dag import (
-    BaseObservationWrapper,
     BlockOutput,
     Box,
     Capabilities,
@@ -34,6 +33,7 @@ from arlo_dag.units.environment import env_info
 
 from .data_generation import DataGenerationRandomUniformPolicy
 from .feature_selection import mixed_mutual_info_forward_fs, recursive_feature_selection
+from .feature_wrappers import NystroemObservationWrapper, SelectedStateFeaturesWrapper, nystroem_space
 
 __all__ = ["FeatureEngineeringIdentity", "FeatureEngineeringFitted", "FeatureEngineeringRFS",
            "FeatureEngineeringFSCMI", "FeatureEngineeringNystroemMap", "SelectedStateFeaturesWrapper",
@@ -64,78 +64,6 @@ class FeatureEngineeringIdentity(FeatureEngineering):
 
     def _feature_engineer_data(self, old_data):
         return old_data
-
-
-# -- wrappers the blocks produce (module level, so their specs rebuild anywhere) ------------------------------
-class SelectedStateFeaturesWrapper(BaseObservationWrapper):
-    """Keep only some state variables of the wrapped environment's observations.
-
-    Args:
-        env (BaseEnvironment): the environment to wrap (a Box observation space).
-        selected_state_features (list[int]): the indices kept, in this order.
-        obj_name (str, 'selected_state_features_wrapper'), and the AbstractUnit arguments.
-
-    Raises:
-        ArloTypeError: the observation space is not a Box.
-        ArloValueError: an empty selection or an index outside the observation space.
-    """
-
-    def __init__(self, env, selected_state_features, obj_name="selected_state_features_wrapper", seeder=2,
-                 log_mode="console", checkpoint_log_path=None, verbosity=3, n_jobs=1, job_type="process"):
-        super().__init__(env=env, obj_name=obj_name, seeder=seeder, log_mode=log_mode,
-                         checkpoint_log_path=checkpoint_log_path, verbosity=verbosity, n_jobs=n_jobs,
-                         job_type=job_type)
-        space = env.observation_space
-        if not isinstance(space, Box):
-            raise ArloTypeError(f"Wrapper '{obj_name}': needs a Box observation space, got {type(space).__name__}.")
-        idx = [int(i) for i in selected_state_features]
-        dim = int(np.prod(space.shape))
-        if not idx or any(i < 0 or i >= dim for i in idx):
-            raise ArloValueError(f"Wrapper '{obj_name}': 'selected_state_features' {idx} must be a non-empty list of "
-                                 f"indices in [0, {dim}).")
-        self.selected_state_features = idx
-        low, high = np.broadcast_to(space.low, space.shape).ravel(), np.broadcast_to(space.high, space.shape).ravel()
-        self.observation_space = Box(low=low[idx].copy(), high=high[idx].copy())
-
-    def observation(self, observation):
-        return np.asarray(observation, dtype=float).ravel()[self.selected_state_features]
-
-
-class NystroemObservationWrapper(BaseObservationWrapper):
-    """Map observations through a fitted scikit-learn ``Nystroem`` (its ``transform`` only).
-
-    Args:
-        env (BaseEnvironment): the environment to wrap (a Box observation space).
-        nystroem (sklearn.kernel_approximation.Nystroem): a fitted map.
-        obj_name (str, 'nystroem_wrapper'), and the AbstractUnit arguments.
-    """
-
-    def __init__(self, env, nystroem, obj_name="nystroem_wrapper", seeder=2, log_mode="console",
-                 checkpoint_log_path=None, verbosity=3, n_jobs=1, job_type="process"):
-        super().__init__(env=env, obj_name=obj_name, seeder=seeder, log_mode=log_mode,
-                         checkpoint_log_path=checkpoint_log_path, verbosity=verbosity, n_jobs=n_jobs,
-                         job_type=job_type)
-        self.nystroem = nystroem
-        self.observation_space = nystroem_space(nystroem)
-
-    def observation(self, observation):
-        return self.nystroem.transform(np.asarray(observation, dtype=float).reshape(1, -1))[0]
-
-
-_BOUNDED_KERNELS = ("rbf", "laplacian", "chi2", "cosine")
-
-
-def nystroem_space(nystroem):
-    """The Box of a fitted Nystroem map's outputs.
-
-    For kernels bounded in [-1, 1] (rbf, laplacian, chi2, cosine) each output is bounded by the
-    absolute row sum of ``normalization_``; for other kernels the Box is unbounded.
-    """
-    n = nystroem.normalization_.shape[0]
-    if nystroem.kernel in _BOUNDED_KERNELS:
-        bound = np.abs(nystroem.normalization_).sum(axis=1)
-        return Box(low=-bound, high=bound)
-    return Box(low=-np.inf * np.ones(n), high=np.inf * np.ones(n))
 
 
 # -- the common base -------------------------------------------------------------------------------------------
