@@ -11,7 +11,7 @@ defines ``X`` on first use.  :data:`__all__` and ``dir(arlo_dag)`` list every pu
 
 import importlib
 
-__version__ = "0.1.0"
+from arlo_dag.core.version import __version__
 
 # module -> the public names it defines (a module of the package listed by its own name is exported too)
 _EXPORTS = {

@@ -19,6 +19,8 @@ import argparse
 import os
 import sys
 
+from arlo_dag.core.version import __version__
+
 __all__ = ["main", "build_parser"]
 
 _DEFAULT_CACHE_DIR = ".arlo_cache"  # arlo_dag.engine.cache.DEFAULT_CACHE_DIR (not imported: start-up time)
@@ -95,7 +97,6 @@ def _export_parser(sub):
 
 def build_parser():
     """The argument parser of ``python -m arlo_dag`` (imports nothing beyond argparse)."""
-    from arlo_dag import __version__
 
     parser = argparse.ArgumentParser(prog="python -m arlo_dag", description="arlo_dag: cached AutoRL pipelines.")
     parser.add_argument("--version", action="version", version=f"arlo_dag {__version__}")
