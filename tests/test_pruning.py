@@ -125,3 +125,41 @@ def test_pruner_arguments_and_the_hook_without_a_reporter(tmp_path):
         with reporting(None):
             report_epoch(1, None, None, n_epochs=2)  # switched off inside
     assert reporter.reports == []
+
+
+class _StubTrial:
+    """Stands in for the Optuna trial: records reports, prunes when told."""
+
+    def __init__(self, prune):
+        self.prune, self.reported, self.asked = prune, [], 0
+
+    def report(self, value, step):
+        self.reported.append((step, value))
+
+    def should_prune(self):
+        self.asked += 1
+        return self.prune
+
+
+class _FixedValue(EpochReporter):
+    def evaluate(self, policy, env):
+        return -float(self.seed_index)
+
+
+def test_steps_across_seeds_and_the_last_epoch_is_never_pruned(tmp_path):
+    reporter = _FixedValue("s", "journal", str(tmp_path), 0, 7, optuna.pruners.MedianPruner())
+    reporter._trial = _StubTrial(prune=False)
+    with reporting(reporter.for_seed(0, None, n_seeds=2)):
+        for epoch in (1, 2, 3):
+            report_epoch(epoch, None, None, n_epochs=3)
+    with reporting(reporter.for_seed(1, None, n_seeds=2)):
+        for epoch in (1, 2, 3):
+            report_epoch(epoch, None, None, n_epochs=3)
+    assert reporter._trial.reported == [(1, 0.0), (2, 0.0), (3, 0.0), (4, -1.0), (5, -1.0), (6, -1.0)]
+    assert reporter._trial.asked == 5  # not at the trial's very last epoch (seed 1, epoch 3)
+    reporter._trial = _StubTrial(prune=True)
+    with reporting(reporter.for_seed(0, None, n_seeds=1)):
+        with pytest.raises(optuna.TrialPruned, match="trial 7 pruned at step 1"):
+            report_epoch(1, None, None, n_epochs=3)
+        report_epoch(3, None, None, n_epochs=3)  # the last epoch completes
+    assert (reporter.last_step, reporter.last_value) == (3, 0.0)
