@@ -222,6 +222,9 @@ def run_online_training(params, env, seed, builder):
     """
     with one_torch_thread():
         run, points = _start(params, env, seed, builder)
+        for point in points:  # issue 12 x 14: a resumed run reports the epochs it takes from the store
+            if point.epochs >= 1:
+                report_epoch(point.epochs, point.policy, env, n_epochs=run.loop["n_epochs"])
         while run.epochs < run.loop["n_epochs"]:
             run.epoch()
             points.append(run.point())

@@ -92,6 +92,20 @@ def test_non_budget_params_make_new_families(tmp_path):
     assert rec["1:fqi"].reason == ""  # another family: from scratch
 
 
+def test_a_point_gone_from_the_store_is_passed_over_and_stored_again(tmp_path):
+    from arlo_dag.engine.continuation import point_key
+
+    store = Store(str(tmp_path / "c"))
+    learn(fqi_pipeline(3), store)
+    family = fqi_node(fqi_pipeline(3)).budget.family
+    store.delete(point_key(family, 3))  # e.g. cache gc; its index marker stays
+    out, rec = learn(fqi_pipeline(4), store)
+    assert rec["1:fqi"].reason == "continued from n_iterations=2"
+    assert store.contains(point_key(family, 3)) and store.contains(point_key(family, 4))
+    scratch, _ = learn(fqi_pipeline(4), Store(str(tmp_path / "s")))
+    assert np.array_equal(q_values(out), q_values(scratch))
+
+
 def test_evaluation_node_and_uncached_runs_have_no_budget(tmp_path):
     nodes = fqi_pipeline(3).plan(env=car()).nodes
     assert [n.name for n in nodes if n.budget is not None] == ["1:fqi"]
@@ -229,3 +243,19 @@ def test_optuna_trials_over_the_budget_share_prefixes(tmp_path, monkeypatch):
     best_off, budgets_off, fitted_off = tune("without", tmp_path / "s2")
     assert budgets_off == budgets and best_off == best
     assert fitted_off == sum(set(budgets))  # a repeated budget is a plain cache hit
+
+
+def test_a_resumed_online_run_reports_every_epoch_to_the_pruning_hook(tmp_path, monkeypatch):
+    import stages.online_loop as loop
+    from arlo_dag import DiscountedReward
+
+    reported = []
+    monkeypatch.setattr(loop, "report_epoch", lambda epoch, policy, env, n_epochs=None: reported.append(epoch))
+    cls, make_env, settings = _online_cases()["GPOMDP"]
+    store = Store(str(tmp_path / "c"))
+    for n_epochs in (2, 4):
+        reported.clear()
+        block = cls(DiscountedReward("dr", n_episodes=2, batch=True, verbosity=0), "online", verbosity=0)
+        block.set_param_values(n_epochs=n_epochs, **settings).learn(env=make_env(), store=store, progress=False)
+    assert [r.reason for r in block.last_run.records if r.name.endswith("/train")] == ["continued from n_epochs=2"]
+    assert reported == [1, 2, 3, 4]  # epochs 1-2 from the store, 3-4 trained

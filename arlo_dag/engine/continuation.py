@@ -177,13 +177,19 @@ class _PointSink:
 
     def __init__(self, node, store, writes, keep=True):
         self.node, self.store, self.writes, self.keep = node, store, writes, keep
+        self._indexed = None  # the family's indexed values, listed at the first offer
+
+    def _stored(self, value, key):
+        if self._indexed is None:
+            self._indexed = set(stored_values(self.store, self.node.budget.family))
+        return value in self._indexed and self.store.contains(key)  # indexed, and still there
 
     def __call__(self, value, state):
         budget = self.node.budget
         value = int(value)
         key = point_key(budget.family, value)
         _TALLY["offered"] += 1
-        if not self.keep or value in _known(self):
+        if not self.keep or self._stored(value, key):
             return
         files = {_STATE_FILE: cloudpickle.dumps(state)}  # now: the live state goes on changing
         meta = {"stage": f"{self.node.label} @{budget.name}={value}", "pipeline": getattr(self.node, "pipeline", ""),
@@ -194,12 +200,6 @@ class _PointSink:
         else:
             self.store.put(key, files, meta=meta)
             marker.release()
-
-
-def _known(sink):
-    if not hasattr(sink, "_values"):
-        sink._values = set(stored_values(sink.store, sink.node.budget.family))
-    return sink._values
 
 
 def prepare(node, store, params, writes=None):
