@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-from conftest import small_fqi_params
 
 from arlo_dag import (
     ArloTypeError,
@@ -20,6 +19,7 @@ from stages import (
     GridStartsDiscountedReward,
     ModelGenerationMushroomOfflineFQI,
 )
+from tests.conftest import small_fqi_params
 
 
 class RandomPolicy:
