@@ -20,9 +20,10 @@ key** and never changes what a stage computes.
 **Steps.**  Seeds of a trial train one after another; seed ``k``'s epoch ``e`` of a block trained for
 ``n_epochs`` is step ``k * n_epochs + e`` (the epochs the trial has trained so far; with one seed the
 step is the epoch, 1 for the first).  The trial's very last epoch is reported but never pruned: its
-work is done, and stopping it there would only throw the finished training away.  A training continued from a stored point (issue 14) reports
-the epochs it takes from the store first (their policies are in the point), then its new ones; a training that is a cache hit reports nothing (it is never pruned).  A
-metric that cannot score one policy (a :class:`~arlo_dag.SomeSpecificMetric`, the rolling
+work is done, and stopping it there would only throw the finished training away.  A training
+continued from a stored point (issue 14) reports the epochs it takes from the store first (their
+policies are in the point), then its new ones; a training that is a cache hit reports nothing (it is
+never pruned).  A metric that cannot score one policy (a :class:`~arlo_dag.SomeSpecificMetric`, the rolling
 time-series one) or an evaluation that fails or is not finite reports nothing for that epoch.
 
 **What a pruned trial leaves.**  The stage raising ``TrialPruned`` stores no output (so no entry
