@@ -21,8 +21,10 @@ import numpy as np
 
 from arlo_dag import BlockOutput, Capabilities, Categorical, Integer, ModelGeneration, stage
 from arlo_dag.core.errors import ArloTypeError, ArloValueError, StageError
+from arlo_dag.engine.continuation import offer_point, resume_point
 from arlo_dag.engine.dag import NodeSpec
 
+from .budget_state import global_rng_states, set_global_rng_states
 from .online_loop import LOOP_KEYS, check_loop_params
 
 __all__ = ["ModelGenerationMushroomOnline", "online_evaluation_stage", "plot_dict_of_evals", "scores_policies"]
@@ -73,10 +75,18 @@ def online_evaluation_stage(params, data, env, seed):
     upstream, metric, name = params["upstream"], params["metric"], params["block_obj_name"]
     extras = dict(upstream.extras)
     points = extras.pop("evaluation_points")
-    dict_of_evals = {}
+    dict_of_evals, done = {}, -1
+    resumed = resume_point(params)  # issue 14: the evaluations up to an epoch, from a run with fewer epochs
+    if resumed is not None:
+        dict_of_evals, done = dict(resumed.state["evals"]), resumed.value
+        set_global_rng_states(resumed.state["rng"])
     if scores_policies(metric):
         for point in points:
+            if point.epochs <= done:
+                continue
             dict_of_evals[point.steps] = _evaluate(metric, point.policy, env, name)
+            if point.epochs >= 1:  # one point per epoch after the first: each a budget point
+                offer_point(params, point.epochs, {"evals": dict_of_evals, "rng": global_rng_states()})
     return BlockOutput(obj_name=name, env=env, policy=upstream.policy,
                        extras={"dict_of_evals": dict_of_evals, **extras})
 

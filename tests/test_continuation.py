@@ -205,8 +205,11 @@ def test_online_more_epochs_continue_and_equal_scratch(tmp_path, algo):
 
     store = Store(str(tmp_path / "c"))
     run(block(2), store)
-    longer, rec = run(block(4), store)
+    longer_block = block(4)
+    longer, rec = run(longer_block, store)
     assert rec.reason == "continued from n_epochs=2"
+    [evaluation] = [r for r in longer_block.last_run.records if r.name == "0:online"]
+    assert evaluation.reason == "continued from n_epochs=2"  # the evaluation node follows its training node
     scratch_block = block(4)
     scratch, rec_s = run(scratch_block, Store(str(tmp_path / "s")))
     assert rec_s.reason == ""
@@ -214,6 +217,7 @@ def test_online_more_epochs_continue_and_equal_scratch(tmp_path, algo):
     assert np.array_equal(np.asarray(longer.policy.approximator.predict(x)),
                           np.asarray(scratch.policy.approximator.predict(x)))  # bitwise
     assert longer.extras["n_steps_total"] == scratch.extras["n_steps_total"]
+    assert longer_block.dict_of_evals == scratch_block.dict_of_evals and len(scratch_block.dict_of_evals) >= 5
     for a, b in zip(longer.extras["evaluation_points"], scratch.extras["evaluation_points"], strict=True):
         assert (a.steps, a.epochs) == (b.steps, b.epochs)
         qa, qb = a.policy.approximator.predict(x), b.policy.approximator.predict(x)

@@ -89,25 +89,41 @@ def _declared(owner_cls):
     return tuple(names)
 
 
-def node_budget(owner_cls, params, key_parts):
+def node_budget(owner_cls, params, key_parts, upstream_budget=None):
     """The :class:`Budget` of a node whose class declares ``budget_params``, or None.
+
+    A node has a budget when its params hold the declared one (a plain int >= 0), or when it does not
+    but its upstream has that budget (the evaluation node of an online block follows its training
+    node: it has the training's budget value).  In the family key an upstream with the same budget
+    (name and value) is represented by its family: the upstream's output at any budget is a function
+    of its family and that budget, so the node's points at ``k`` are too.
 
     Args:
         owner_cls (type): the class named in the node's identity.
-        params (dict): the node's params (its budget must be a plain int >= 0 there).
+        params (dict): the node's params.
         key_parts (dict): the node's key digests (``{}`` when it has no key: no budget then).
+        upstream_budget (Budget, None): the budget of the node's upstream, if any.
 
     Raises:
         ArloTypeError: ``budget_params`` is not a tuple of at most one name.
     """
     names = _declared(owner_cls)
-    if not names or not key_parts or names[0] not in params:
+    if not names or not key_parts:
         return None
-    name, value = names[0], params[names[0]]
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 0:
+    name = names[0]
+    follows = upstream_budget is not None and upstream_budget.name == name
+    if name in params:
+        value = params[name]
+        if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 0:
+            return None
+    elif follows:
+        value = upstream_budget.value
+    else:
         return None
     family_parts = {k: key_parts.get(k) for k in ("code", "upstream", "env", "seed", "python")}
     family_parts["params"] = {k: v for k, v in (key_parts.get("params") or {}).items() if k != name}
+    if follows and upstream_budget.value == int(value) and family_parts["upstream"]:
+        family_parts["upstream"] = [{"family": upstream_budget.family}, *family_parts["upstream"][1:]]
     return Budget(name=name, value=int(value), family=hash_value({"budget_family": name, **family_parts}))
 
 

@@ -269,6 +269,7 @@ class _Builder:
         self.reason = source.unhashable_reason or "an upstream stage is not cached"
         self.nodes = []
         self.key_of = {None: source.key}
+        self.budget_of = {}  # node name -> its continuation.Budget (issue 14)
 
     def add_group(self, index, base, owner, specs, upstream):
         """Add one block's specs; return the name of its output node."""
@@ -302,9 +303,11 @@ class _Builder:
                              input_keys=tuple(self.key_of[n] for n in inputs.values()),
                              inject_upstream=spec.inject_upstream, merge_into_upstream=spec.merge_into_upstream,
                              inputs=inputs, group=base)
-            node.budget = node_budget(cls, spec.params, node.key_parts)  # issue 14: budget continuation
+            node.budget = node_budget(cls, spec.params, node.key_parts,  # issue 14: budget continuation
+                                      self.budget_of.get(up))
             self.nodes.append(node)
             self.key_of[name] = node.key
+            self.budget_of[name] = node.budget
             local[spec.name] = name
         return self.nodes[-1].name
 
