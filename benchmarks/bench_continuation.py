@@ -120,7 +120,8 @@ def one_mode(cfg, tmp):
                         obj_name="cont", sampler="TPE", n_trials=cfg["n_trials"], n_holdout_seeds=0,
                         create_heatmap=False, progress=False, verbosity=0, run_dir=os.path.join(tmp, "run"))
     store = Store(os.path.join(tmp, "store"))
-    before = continuation.points_offered()
+    counted = "/train" if "epoch_range" in cfg else None  # an online block's evaluation node offers points too
+    before = continuation.points_offered(counted)
     t, cpu = time.perf_counter(), time.process_time()
     _, best = tuner.tune(env=env, store=store)
     seconds, cpu = time.perf_counter() - t, time.process_time() - cpu
@@ -128,7 +129,7 @@ def one_mode(cfg, tmp):
     cols = [c for c in df.columns if c.startswith("param:") and c.endswith(("n_iterations", "n_estimators", "n_epochs"))
             and df[c].nunique() > 1]
     trials = [tuple(int(row[c]) for c in cols) for _, row in df.iterrows()]
-    return {"seconds": seconds, "cpu_seconds": cpu, "iterations": continuation.points_offered() - before,
+    return {"seconds": seconds, "cpu_seconds": cpu, "iterations": continuation.points_offered(counted) - before,
             "best": float(best), "trials": [t[0] if len(t) == 1 else list(t) for t in trials],
             "params": [c.split(".")[-1] for c in cols], "store_mb": store.size() / 2**20}
 

@@ -52,7 +52,7 @@ RESUME_PARAM = "block_resume_from"
 CHECKPOINT_PARAM = "block_checkpoint"
 DISABLE_ENV = "ARLO_DAG_NO_CONTINUATION"
 _STATE_FILE = "state.pkl"
-_TALLY = MemoDict(offered=0)  # process state (what benchmarks count), never part of a key
+_TALLY = MemoDict(offered=0, by_label={})  # process state (what benchmarks count), never part of a key
 _NOTE = re.compile(r"continued from (?P<name>\w+)=(?P<value>\d+)")
 
 
@@ -205,6 +205,7 @@ class _PointSink:
         value = int(value)
         key = point_key(budget.family, value)
         _TALLY["offered"] += 1
+        _TALLY["by_label"][self.node.label] = _TALLY["by_label"].get(self.node.label, 0) + 1
         if not self.keep or self._stored(value, key):
             return
         files = {_STATE_FILE: cloudpickle.dumps(state)}  # now: the live state goes on changing
@@ -271,10 +272,17 @@ def explain_note(node, store):
     return ""
 
 
-def points_offered():
+def points_offered(label_part=None):
     """How many budget points the stages of this process offered (one per FQI iteration or online epoch
-    run, stored or not): what benchmarks count as the work done."""
-    return _TALLY["offered"]
+    run, stored or not): what benchmarks count as the work done.
+
+    Args:
+        label_part (str, None): count only the nodes whose label holds it (e.g. ``'/train'``: an online
+            block's training node, not its evaluation node); None: every node.
+    """
+    if label_part is None:
+        return _TALLY["offered"]
+    return sum(n for label, n in _TALLY["by_label"].items() if label_part in label)
 
 
 def continued_from(record):
