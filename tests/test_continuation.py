@@ -263,3 +263,13 @@ def test_a_resumed_online_run_reports_every_epoch_to_the_pruning_hook(tmp_path, 
         block.set_param_values(n_epochs=n_epochs, **settings).learn(env=make_env(), store=store, progress=False)
     assert [r.reason for r in block.last_run.records if r.name.endswith("/train")] == ["continued from n_epochs=2"]
     assert reported == [1, 2, 3, 4]  # epochs 1-2 from the store, 3-4 trained
+
+
+def test_continuation_on_an_object_store_layout():
+    import uuid
+
+    store = Store(f"memory://continuation-{uuid.uuid4().hex}")  # the non-local write path (no rename)
+    learn(fqi_pipeline(2), store)
+    _, rec = learn(fqi_pipeline(3), store)
+    assert rec["1:fqi"].reason == "continued from n_iterations=2"
+    assert stored_values(store, fqi_node(fqi_pipeline(3)).budget.family) == [1, 2, 3]
