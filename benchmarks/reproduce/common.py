@@ -113,11 +113,12 @@ def write_result(row, payload):
 
 
 def base_parser(description, seeds=3):
-    """An argparse parser with ``--seeds N`` (seeds 0..N-1) and ``--store DIR``."""
+    """An argparse parser with ``--seeds N`` (seeds 0..N-1; ``--first-seed F``: F..F+N-1) and ``--store DIR``."""
     import argparse
 
     parser = argparse.ArgumentParser(description=description)
     parser.add_argument("--seeds", type=int, default=seeds, help=f"number of seeds, 0..N-1 (default {seeds})")
+    parser.add_argument("--first-seed", type=int, default=0, help="run seeds FIRST..FIRST+N-1 instead (default 0)")
     parser.add_argument("--store", default=os.path.join(OUT_DIR, "store"),
                         help="the arlo_dag store: finished seeds are served from it on a rerun")
     return parser

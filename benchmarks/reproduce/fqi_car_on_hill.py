@@ -101,7 +101,7 @@ def main():
     env = BaseCarOnHill(obj_name="car_on_hill", verbosity=0)
     metric = GridStartsDiscountedReward("ernst_289_starts", verbosity=0)
     scores, returns, wall = {}, [], {}
-    for seed in range(args.seeds):
+    for seed in range(args.first_seed, args.first_seed + args.seeds):
         start = time.perf_counter()
         pipe = make_pipeline(seed, metric, n_samples=args.n_samples)
         out = pipe.learn(env=env, store=args.store, progress=False)

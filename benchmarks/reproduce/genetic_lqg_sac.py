@@ -100,7 +100,7 @@ def main():
     optimum = riccati_value(env, metric)
     print(f"Riccati optimum (100 episodes): {optimum:.4f}", flush=True)
     holdout, tuning_best, curves, wall, best_params = {}, {}, {}, {}, {}
-    for seed in range(args.seeds):
+    for seed in range(args.first_seed, args.first_seed + args.seeds):
         start = time.perf_counter()
         tuner = TunerGenetic(block_to_opt=tunable_sac(metric, args.steps), eval_metric=metric,
                              input_loader=LoadSameEnv(obj_name="same_env", verbosity=0),

@@ -107,7 +107,7 @@ def main():
     optimum = riccati_value(env, metric)
     print(f"Riccati optimum from (0.9, 0.9, 0.9): {optimum:.4f}", flush=True)
     curves, finals, wall = {}, {}, {}
-    for seed in range(args.seeds):
+    for seed in range(args.first_seed, args.first_seed + args.seeds):
         start = time.perf_counter()
         pipe = make_pipeline(seed, metric, args.epochs, args.episodes)
         out = pipe.learn(env=env, store=args.store, progress=False)

@@ -88,7 +88,7 @@ def main():
     results = {}
     for algo in algos:
         curves, finals, wall = {}, {}, {}
-        for seed in range(args.seeds):
+        for seed in range(args.first_seed, args.first_seed + args.seeds):
             start = time.perf_counter()
             block = configure(algo, metric, seed, args.epoch_steps, n_epochs)
             pipe = OnlineRLPipeline(list_of_block_objects=[block], eval_metric=metric,
@@ -103,12 +103,13 @@ def main():
         ref, text = REFERENCES[algo]
         summary = summarise([finals[s] for s in sorted(finals)])
         gap = print_comparison(f"{algo.upper()} Hopper-v5 at {args.steps} steps", summary, ref, text)
-        html = write_curves(os.path.join(OUT_DIR, f"mujoco_hopper_{algo}_curves.html"),
+        suffix = f"_from_seed{args.first_seed}" if args.first_seed else ""
+        html = write_curves(os.path.join(OUT_DIR, f"mujoco_hopper_{algo}{suffix}_curves.html"),
                             f"{algo.upper()} on BaseHopper (v5): undiscounted return, 10 episodes", curves,
                             y_title="return", reference=ref, reference_text="benchmark at 300k steps")
         results[algo] = {"summary": summary, "reference": ref, "reference_text": text, "difference_se": gap,
                          "seconds": wall, "html": html, "curves": curves}
-    path = write_result("mujoco_hopper_" + "_".join(algos), {"row": "PPO/SAC on BaseHopper v5", "steps": args.steps,
+    path = write_result("mujoco_hopper_" + "_".join(algos) + suffix, {"row": "PPO/SAC on BaseHopper v5", "steps": args.steps,
                                           "epoch_steps": args.epoch_steps, "results": results,
                                           "command": command_line()})
     print(f"wrote {path}")
