@@ -40,6 +40,11 @@ class _BlockKind(Block):
             raise ArloTypeError(f"Block '{obj_name}' ({type(self).__name__}): 'algo_params' must be None or a flat "
                                 f"dict {{hp_name: HyperParameter}}, got {type(algo_params).__name__} "
                                 f"{algo_params!r:.80}.")
+        self._init_params(algo_params)
+
+    def _init_params(self, algo_params):
+        """Set the block's parameters at construction (the automatic blocks, whose parameters are a
+        tuner dictionary, set theirs in their own constructor instead)."""
         self.set_params(self.default_algo_params() if algo_params is None else algo_params)
 
     # Names of hyper-parameters the block takes besides those of default_algo_params() (optional ones).

@@ -83,11 +83,12 @@ class _AutoBlockMixin(_TunersOwnerMixin):
         """A deep copy of ``tuner_blocks_dict`` (§17)."""
         return copy.deepcopy(getattr(self, "tuner_blocks_dict", None) or {})
 
+    def _init_params(self, algo_params):
+        """An automatic block has no hyper-parameters of its own: its constructor sets the tuner dictionary."""
+        self.algo_params = {}
+
     def set_params(self, new_params):
         """Replace ``tuner_blocks_dict`` (and its copy upon instantiation) with ``new_params``."""
-        if not getattr(self, "_ready", False):  # the kind's __init__ sets its (empty) default params
-            self.algo_params = {}
-            return True
         self.tuner_blocks_dict = _check_tuner_dict(self, new_params, allow_none=False)
         self.tuner_blocks_dict_upon_instantiation = copy.deepcopy(self.tuner_blocks_dict)
         return True
@@ -193,7 +194,6 @@ class AutoModelGeneration(_AutoBlockMixin, ModelGeneration):
         self.tuner_blocks_dict_upon_instantiation = copy.deepcopy(self.tuner_blocks_dict)
         self.fully_instantiated = False
         self.info_MDP = None
-        self._ready = True
 
     _kind = MODEL_GENERATION
 
@@ -235,7 +235,6 @@ class AutoFeatureEngineering(_AutoBlockMixin, FeatureEngineering):
                                      f"{type(tuner.block_to_opt).__name__}; expected a FeatureEngineering block or "
                                      "a pipeline starting with one.")
         self.tuner_blocks_dict_upon_instantiation = copy.deepcopy(self.tuner_blocks_dict)
-        self._ready = True
 
     _kind = FEATURE_ENGINEERING
 
