@@ -3,8 +3,8 @@
     OMP_NUM_THREADS=1 nice -n 10 python benchmarks/bench_pruning.py [--quick] [--sampler RANDOM] [--repeats 1]
 
 The problem: GPOMDP (``StateStdGaussianPolicy``, linear approximator, ``AdaptiveOptimizer``) on a 1-d LQG
-(horizon 20, gamma 0.9), ``n_epochs`` 10 of 10 episodes (one fit per epoch), its step size ``eps`` tuned
-on a log scale in [1e-4, 1] by TunerOptuna (24 trials, LoadSameEnv, one tuning seed, no hold-out seeds,
+(horizon 20, gamma 0.9), ``n_epochs`` 10 of 50 episodes (``--episodes``; one fit per epoch), its step size
+``eps`` tuned on a log scale in [1e-4, 1] by TunerOptuna (24 trials, LoadSameEnv, one tuning seed, no hold-out seeds,
 no heatmap), DiscountedReward over 10 episodes (batch) as the objective, on a distributed LocalCluster
 of 2 worker processes (one thread each), a fresh store and run directory per run.
 
@@ -31,7 +31,7 @@ import tempfile  # noqa: E402
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
 
-SIZES = {"full": dict(n_trials=24, n_epochs=10, n_episodes=10, eval_episodes=10, startup=5, warmup=3),
+SIZES = {"full": dict(n_trials=24, n_epochs=10, n_episodes=50, eval_episodes=10, startup=5, warmup=3),
          "quick": dict(n_trials=8, n_epochs=4, n_episodes=10, eval_episodes=5, startup=2, warmup=1)}
 
 
@@ -94,17 +94,20 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="8 trials of 4 epochs (a smoke run)")
     ap.add_argument("--sampler", default="RANDOM", choices=("RANDOM", "TPE"))
+    ap.add_argument("--episodes", type=int, help="episodes per epoch (default 50; --quick: 10)")
     ap.add_argument("--repeats", type=int, default=1, help="runs per mode (alternating), the median is reported")
     ap.add_argument("--mode", choices=("none", "median"), help=argparse.SUPPRESS)  # one mode, in this process
     args = ap.parse_args()
     size = "quick" if args.quick else "full"
+    if args.episodes:
+        SIZES[size]["n_episodes"] = args.episodes
     if args.mode:
         return one_mode(size, args.mode, args.sampler)
     results = {"none": [], "median": []}
     for _ in range(args.repeats):
         for mode in ("none", "median"):
-            cmd = [sys.executable, os.path.abspath(__file__), "--mode", mode, "--sampler", args.sampler] + \
-                  (["--quick"] if args.quick else [])
+            cmd = [sys.executable, os.path.abspath(__file__), "--mode", mode, "--sampler", args.sampler,
+                   "--episodes", str(SIZES[size]["n_episodes"])] + (["--quick"] if args.quick else [])
             done = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, check=False)
             line = [x for x in done.stdout.splitlines() if x.startswith("{")]
             if done.returncode != 0 or not line:
@@ -113,8 +116,8 @@ def main():
             print(line[-1], flush=True)
 
     cfg = SIZES[size]
-    print(f"\n{args.sampler}, {cfg['n_trials']} trials x {cfg['n_epochs']} epochs, 2 workers, {args.repeats} "
-          "repeat(s), each mode in its own process (loaded machine)\n")
+    print(f"\n{args.sampler}, {cfg['n_trials']} trials x {cfg['n_epochs']} epochs of {cfg['n_episodes']} episodes, "
+          f"2 workers, {args.repeats} repeat(s), each mode in its own process (loaded machine)\n")
     print("| repeat | mode | tuning s | worker s | epochs trained | complete / pruned | best score (trial, eps) |")
     print("|---|---|---|---|---|---|---|")
     for k in range(args.repeats):
@@ -124,15 +127,15 @@ def main():
                   f"{r['complete']} / {r['pruned']} | {r['best']:.4f} ({r['best_trial']}, {r['best_eps']:.3g}) |")
     ratios = sorted(m["seconds"] / n["seconds"] for n, m in zip(results["none"], results["median"]))
     epochs = sorted(m["epochs"] / n["epochs"] for n, m in zip(results["none"], results["median"]))
-    equal = all(m["best"] == n["best"] for n, m in zip(results["none"], results["median"]))
+    equal = sum(m["best"] == n["best"] for n, m in zip(results["none"], results["median"]))
     # the reporter's own cost: worker seconds of the trials that completed in both modes (RANDOM: the same ones),
     # leaving out trials 0 and 1 (the first on each worker pays its first key walk)
     both = [(n, m) for nr, mr in zip(results["none"], results["median"])
             for i, (n, m) in enumerate(zip(nr["per_trial"], mr["per_trial"])) if i >= 2 and n[0] == m[0] == "complete"]
     overhead = sum(m[2] for _, m in both) / max(sum(n[2] for n, _ in both), 1e-9)
     print(f"\npruning: {', '.join(f'{x:.2f}' for x in ratios)}x the tuning seconds (per repeat, sorted), "
-          f"{', '.join(f'{x:.2f}' for x in epochs)}x the epochs; best score {'equal' if equal else 'differs'} in "
-          f"every repeat; a trial complete in both modes took {overhead:.2f}x the worker seconds with the reporter")
+          f"{', '.join(f'{x:.2f}' for x in epochs)}x the epochs; best score equal in {equal} of {args.repeats} "
+          f"repeat(s); a trial complete in both modes took {overhead:.2f}x the worker seconds with the reporter")
 
 
 if __name__ == "__main__":

@@ -1,7 +1,8 @@
 """Pruning (issue 12): an online trial reports each epoch's evaluation and an Optuna pruner may stop it.
 
 The reporter is a run-time companion of a trial, like a progress bar: it is **no part of any cache
-key** and never changes what a stage computes.
+key** and never changes what a stage computes (the training stage's key covers the few lines of
+:func:`report_epoch`, as it covers any code a stage calls, never the reporter it finds installed).
 
 - :class:`TunerOptuna` with a ``pruner`` gives each trial an :class:`EpochReporter` (picklable: the
   study's name, a storage the workers can reach, the trial's id, the pruner);
