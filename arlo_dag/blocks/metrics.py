@@ -39,6 +39,9 @@ class DiscountedReward(Metric):
         batch (bool, False): roll all episodes out in lock-step, one ``predict`` on every episode's
             state per step (needs a policy with an approximator; otherwise a warning and the
             non-batch mode).  Non-batch mode splits the episodes over ``n_jobs``.
+        seeder (int, 2), and the other :class:`~arlo_dag.core.unit.AbstractUnit` arguments (``log_mode``,
+            ``checkpoint_log_path``, ``verbosity``, ``n_jobs``, ``job_type``) by keyword, passed on as
+            ``**unit_args``.
 
     Episode ``i`` always runs on an environment seeded from ``(seeder, i)``, so both modes see the
     same episodes.
@@ -49,11 +52,8 @@ class DiscountedReward(Metric):
 
     requires_env = True
 
-    def __init__(self, obj_name, n_episodes, env_dict_of_params=None, batch=False, seeder=2, log_mode="console",
-                 checkpoint_log_path=None, verbosity=3, n_jobs=1, job_type="process"):
-        super().__init__(obj_name=obj_name, seeder=seeder, log_mode=log_mode,
-                         checkpoint_log_path=checkpoint_log_path, verbosity=verbosity, n_jobs=n_jobs,
-                         job_type=job_type)
+    def __init__(self, obj_name, n_episodes, env_dict_of_params=None, batch=False, seeder=2, **unit_args):
+        super().__init__(obj_name=obj_name, seeder=seeder, **unit_args)
         _check_n(n_episodes, "n_episodes", f"DiscountedReward '{obj_name}'")
         if env_dict_of_params is not None and not isinstance(env_dict_of_params, dict):
             raise ArloValueError(f"DiscountedReward '{obj_name}': 'env_dict_of_params' must be a dict or None.")

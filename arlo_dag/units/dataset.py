@@ -77,7 +77,10 @@ class TabularDataSet(BaseDataSet):
         dataset (list, None): MushroomRL's list of ``(state, action, reward, next_state, absorbing,
             last)`` tuples; or None for an empty dataset filled later (``dataset = ...`` or
             :meth:`from_arrays`).
-        (and the :class:`BaseDataSet` arguments)
+        observation_space, action_space, discrete_actions, discrete_observations, gamma, horizon,
+            obj_name, seeder (int, 2): see :class:`BaseDataSet`; the other unit arguments (``log_mode``,
+            ``checkpoint_log_path``, ``verbosity``, ``n_jobs``, ``job_type``) by keyword, passed on as
+            ``**unit_args``.
 
     The columns are checked against the spaces when the dataset is built and whenever it is used
     (:meth:`parse_data`, the ``get_*`` methods, :attr:`columns`, a block's ``learn()``), not when
@@ -89,13 +92,10 @@ class TabularDataSet(BaseDataSet):
     """
 
     def __init__(self, dataset, observation_space, action_space, discrete_actions, discrete_observations, gamma,
-                 horizon, obj_name, seeder=2, log_mode="console", checkpoint_log_path=None, verbosity=3, n_jobs=1,
-                 job_type="process"):
+                 horizon, obj_name, seeder=2, **unit_args):
         super().__init__(observation_space=observation_space, action_space=action_space,
                          discrete_actions=discrete_actions, discrete_observations=discrete_observations,
-                         gamma=gamma, horizon=horizon, obj_name=obj_name, seeder=seeder, log_mode=log_mode,
-                         checkpoint_log_path=checkpoint_log_path, verbosity=verbosity, n_jobs=n_jobs,
-                         job_type=job_type)
+                         gamma=gamma, horizon=horizon, obj_name=obj_name, seeder=seeder, **unit_args)
         self._columns = None
         if dataset is not None:
             self._assign_samples(dataset)
