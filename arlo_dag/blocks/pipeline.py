@@ -27,17 +27,16 @@ class RLPipeline(Block):
             ModelGeneration blocks, in that order.
         eval_metric (Metric): the pipeline's metric (§28: the same as its last block's).
         obj_name (str): the pipeline's name.
-        (and the :class:`AbstractUnit` arguments)
+        seeder (int, 2), and the other :class:`AbstractUnit` arguments (``log_mode``,
+            ``checkpoint_log_path``, ``verbosity``, ``n_jobs``, ``job_type``) by keyword, passed on as
+            ``**unit_args`` to :class:`Block`.
     """
 
     capabilities = Capabilities()
     pipeline_kind = None
 
-    def __init__(self, list_of_block_objects, eval_metric, obj_name, seeder=2, log_mode="console",
-                 checkpoint_log_path=None, verbosity=3, n_jobs=1, job_type="process"):
-        super().__init__(eval_metric=eval_metric, obj_name=obj_name, seeder=seeder, log_mode=log_mode,
-                         checkpoint_log_path=checkpoint_log_path, verbosity=verbosity, n_jobs=n_jobs,
-                         job_type=job_type)
+    def __init__(self, list_of_block_objects, eval_metric, obj_name, seeder=2, **unit_args):
+        super().__init__(eval_metric=eval_metric, obj_name=obj_name, seeder=seeder, **unit_args)
         if not isinstance(list_of_block_objects, (list, tuple)):
             raise ArloTypeError(f"Pipeline '{obj_name}': 'list_of_block_objects' must be a list of blocks.")
         self.list_of_block_objects = list(list_of_block_objects)

@@ -134,7 +134,9 @@ class TimeSeriesRollingAverageDiscountedReward(Metric):
         env_dict_of_params (dict, None): as :class:`DiscountedReward`.
         batch (bool, False): kept for the reference's signature; as in the reference, each window is
             evaluated in batch whenever the learnt policy has an approximator.
-        (and the :class:`AbstractUnit` arguments)
+        seeder (int, 2), and the other :class:`AbstractUnit` arguments (``log_mode``,
+            ``checkpoint_log_path``, ``verbosity``, ``n_jobs``, ``job_type``) by keyword, passed on as
+            ``**unit_args``.
 
     Raises:
         ArloValueError: a count < 1, ``env_dict_of_params`` not a dict.
@@ -146,11 +148,8 @@ class TimeSeriesRollingAverageDiscountedReward(Metric):
     requires_block = True
 
     def __init__(self, obj_name, n_episodes_train, n_evaluations, n_episodes_eval, n_episodes_per_fit=None,
-                 data_gen_block=None, env_dict_of_params=None, batch=False, seeder=2, log_mode="console",
-                 checkpoint_log_path=None, verbosity=3, n_jobs=1, job_type="process"):
-        super().__init__(obj_name=obj_name, seeder=seeder, log_mode=log_mode,
-                         checkpoint_log_path=checkpoint_log_path, verbosity=verbosity, n_jobs=n_jobs,
-                         job_type=job_type)
+                 data_gen_block=None, env_dict_of_params=None, batch=False, seeder=2, **unit_args):
+        super().__init__(obj_name=obj_name, seeder=seeder, **unit_args)
         owner = self._owner_text()
         self.n_episodes_train = _check_n(n_episodes_train, "n_episodes_train", owner)
         self.n_evaluations = _check_n(n_evaluations, "n_evaluations", owner)

@@ -179,17 +179,15 @@ class AutoModelGeneration(_AutoBlockMixin, ModelGeneration):
         obj_name (str); seeder (int, 2);
         tuner_blocks_dict (dict, None): ``{name: Tuner}`` over ModelGeneration blocks; None: the
             default dictionary of §16 (:func:`automatic_model_generation_default`) for the problem.
-        (and the AbstractUnit arguments)
+        the other unit arguments (``log_mode``, ``checkpoint_log_path``, ``verbosity``, ``n_jobs``,
+            ``job_type``) by keyword, passed on as ``**unit_args``.
 
     Raises:
         ArloTypeError: a ``tuner_blocks_dict`` that is not a dict of Tuners.
     """
 
-    def __init__(self, eval_metric, obj_name, seeder=2, tuner_blocks_dict=None, log_mode="console",
-                 checkpoint_log_path=None, verbosity=3, n_jobs=1, job_type="process"):
-        super().__init__(eval_metric=eval_metric, obj_name=obj_name, seeder=seeder, log_mode=log_mode,
-                         checkpoint_log_path=checkpoint_log_path, verbosity=verbosity, n_jobs=n_jobs,
-                         job_type=job_type)
+    def __init__(self, eval_metric, obj_name, seeder=2, tuner_blocks_dict=None, **unit_args):
+        super().__init__(eval_metric=eval_metric, obj_name=obj_name, seeder=seeder, **unit_args)
         self.tuner_blocks_dict = _check_tuner_dict(self, tuner_blocks_dict, allow_none=True)
         self.tuner_blocks_dict_upon_instantiation = copy.deepcopy(self.tuner_blocks_dict)
         self.fully_instantiated = False
@@ -217,17 +215,16 @@ class AutoFeatureEngineering(_AutoBlockMixin, FeatureEngineering):
 
     Args:
         eval_metric (Metric), obj_name (str), seeder (int, 2), tuner_blocks_dict (dict): required.
+        the other unit arguments (``log_mode``, ``checkpoint_log_path``, ``verbosity``, ``n_jobs``,
+            ``job_type``) by keyword, passed on as ``**unit_args``.
 
     Raises:
         ArloValueError / ArloTypeError: a missing or malformed ``tuner_blocks_dict``, a tuner whose
             block is not (and does not start with) a FeatureEngineering block.
     """
 
-    def __init__(self, eval_metric, obj_name, seeder=2, tuner_blocks_dict=None, log_mode="console",
-                 checkpoint_log_path=None, verbosity=3, n_jobs=1, job_type="process"):
-        super().__init__(eval_metric=eval_metric, obj_name=obj_name, seeder=seeder, log_mode=log_mode,
-                         checkpoint_log_path=checkpoint_log_path, verbosity=verbosity, n_jobs=n_jobs,
-                         job_type=job_type)
+    def __init__(self, eval_metric, obj_name, seeder=2, tuner_blocks_dict=None, **unit_args):
+        super().__init__(eval_metric=eval_metric, obj_name=obj_name, seeder=seeder, **unit_args)
         self.tuner_blocks_dict = _check_tuner_dict(self, tuner_blocks_dict, allow_none=False)
         for name, tuner in self.tuner_blocks_dict.items():
             if feature_block_of(tuner.block_to_opt) is None:
@@ -247,7 +244,8 @@ class AutoRLPipeline(_TunersOwnerMixin, Block):
         obj_name (str); online_task (bool, False): the problem is online (True) or offline;
         tuner_blocks_dict (dict): ``{name: Tuner}`` whose ``block_to_opt`` are RLPipelines with
             ``is_parametrised`` True; pipelines of the other type (online/offline) are skipped.
-        (and the AbstractUnit arguments)
+        seeder (int, 2), and the other unit arguments (``log_mode``, ``checkpoint_log_path``,
+            ``verbosity``, ``n_jobs``, ``job_type``) by keyword, passed on as ``**unit_args``.
 
     Raises:
         ArloValueError: no ``tuner_blocks_dict``, a tuned block that is not a pipeline or has
@@ -259,11 +257,8 @@ class AutoRLPipeline(_TunersOwnerMixin, Block):
     is_parametrised = False
     capabilities = _ALL
 
-    def __init__(self, eval_metric, obj_name, online_task=False, seeder=2, tuner_blocks_dict=None, log_mode="console",
-                 checkpoint_log_path=None, verbosity=3, n_jobs=1, job_type="process"):
-        super().__init__(eval_metric=eval_metric, obj_name=obj_name, seeder=seeder, log_mode=log_mode,
-                         checkpoint_log_path=checkpoint_log_path, verbosity=verbosity, n_jobs=n_jobs,
-                         job_type=job_type)
+    def __init__(self, eval_metric, obj_name, online_task=False, seeder=2, tuner_blocks_dict=None, **unit_args):
+        super().__init__(eval_metric=eval_metric, obj_name=obj_name, seeder=seeder, **unit_args)
         if not isinstance(online_task, bool):
             raise ArloTypeError(f"AutoRLPipeline '{obj_name}': 'online_task' must be a bool, got {online_task!r}.")
         self.online_task = online_task
