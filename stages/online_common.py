@@ -151,9 +151,11 @@ class ModelGenerationMushroomOnline(ModelGeneration):
         eval_metric (Metric): ranks the block and evaluates it at each evaluation point
             (``dict_of_evals``); it is the evaluation node's param, not the training's.
         obj_name (str); regressor_type (str); seeder (int, 2); algo_params (dict, None: the block's
-            defaults); the AbstractUnit arguments;
+            defaults);
         deterministic_output_policy (bool, True): make the output policy deterministic (then
             :class:`DiscountedReward` can evaluate it in batch).
+        the other unit arguments (``log_mode``, ``checkpoint_log_path``, ``verbosity``, ``n_jobs``,
+            ``job_type``) by keyword, passed on as ``**unit_args``.
 
     Members:
         dict_of_evals (dict): ``{steps: [per-episode evaluations]}`` of the last run containing the
@@ -177,8 +179,7 @@ class ModelGenerationMushroomOnline(ModelGeneration):
     model = None
 
     def __init__(self, eval_metric, obj_name, regressor_type="generic_regressor", seeder=2, algo_params=None,
-                 log_mode="console", checkpoint_log_path=None, verbosity=3, n_jobs=1, job_type="process",
-                 deterministic_output_policy=True):
+                 deterministic_output_policy=True, **unit_args):
         if not isinstance(deterministic_output_policy, bool):
             raise ArloTypeError(f"Block '{obj_name}': 'deterministic_output_policy' must be a bool.")
         self.deterministic_output_policy = deterministic_output_policy
@@ -186,8 +187,7 @@ class ModelGenerationMushroomOnline(ModelGeneration):
         self.algo_object = None
         self.dict_of_evals = {}
         super().__init__(eval_metric=eval_metric, obj_name=obj_name, regressor_type=regressor_type, seeder=seeder,
-                         algo_params=algo_params, log_mode=log_mode, checkpoint_log_path=checkpoint_log_path,
-                         verbosity=verbosity, n_jobs=n_jobs, job_type=job_type)
+                         algo_params=algo_params, **unit_args)
         if regressor_type not in self.supported_regressor_types:
             raise ArloValueError(f"Block '{obj_name}' ({type(self).__name__}): 'regressor_type' must be one of "
                                  f"{self.supported_regressor_types}, got {regressor_type!r}.")
