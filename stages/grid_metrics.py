@@ -22,6 +22,7 @@ from arlo_dag import (
     batch_actions,
     build_env,
 )
+from arlo_dag.core.seeding import spawn_seeds
 
 __all__ = ["GridStartsDiscountedReward", "grid_of_states"]
 
@@ -86,7 +87,8 @@ class GridStartsDiscountedReward(Metric):
             the coordinates of the (unwrapped) environment's state.
         n_points (int or sequence of ints, 17): points per dimension.
         seeder (int, 2): seeds the tie-breaking of greedy actions and the environment of each start.
-        (and the :class:`arlo_dag.AbstractUnit` arguments)
+        the other :class:`arlo_dag.AbstractUnit` arguments (``log_mode``, ``checkpoint_log_path``,
+            ``verbosity``, ``n_jobs``, ``job_type``) by keyword, passed on as ``**unit_args``.
 
     A policy with an approximator is evaluated in batch (one ``predict`` per step on every running
     episode's state, greedy or the approximator's output, as ``DiscountedReward(batch=True)``);
@@ -100,8 +102,7 @@ class GridStartsDiscountedReward(Metric):
 
     requires_env = True
 
-    def __init__(self, obj_name, low=(-1.0, -3.0), high=(1.0, 3.0), n_points=17, seeder=2, log_mode="console",
-                 checkpoint_log_path=None, verbosity=3, n_jobs=1, job_type="process"):
+    def __init__(self, obj_name, low=(-1.0, -3.0), high=(1.0, 3.0), n_points=17, seeder=2, **unit_args):
         owner = f"GridStartsDiscountedReward '{obj_name}'"
         low, high = _as_vector(low, "low", owner), _as_vector(high, "high", owner)
         if low.size != high.size:
@@ -110,9 +111,7 @@ class GridStartsDiscountedReward(Metric):
             raise ArloValueError(f"{owner}: 'low' must be <= 'high' in every dimension, got low={low.tolist()}, "
                                  f"high={high.tolist()}.")
         counts = _as_counts(n_points, low.size, owner)
-        super().__init__(obj_name=obj_name, seeder=seeder, log_mode=log_mode,
-                         checkpoint_log_path=checkpoint_log_path, verbosity=verbosity, n_jobs=n_jobs,
-                         job_type=job_type)
+        super().__init__(obj_name=obj_name, seeder=seeder, **unit_args)
         self.low, self.high, self.n_points = low, high, counts
 
     def config(self):
@@ -160,8 +159,7 @@ class GridStartsDiscountedReward(Metric):
         """
         owner = f"GridStartsDiscountedReward '{self.obj_name}'"
         starts = self.starting_states()
-        seeds = [int(s.generate_state(1)[0]) for s in np.random.SeedSequence(self.seeder).spawn(len(starts))]
-        envs = [build_env(env, s) for s in seeds]
+        envs = [build_env(env, s) for s in spawn_seeds(self.seeder, len(starts))]
         state_shape = getattr(envs[0].unwrapped().observation_space, "shape", None)
         if state_shape is None or int(np.prod(state_shape)) != starts.shape[1]:
             raise ArloValueError(f"{owner}: the grid has {starts.shape[1]} dimensions but the environment "
