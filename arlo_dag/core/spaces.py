@@ -1,27 +1,82 @@
-"""Helpers for MushroomRL's ``Box`` and ``Discrete`` spaces: plain descriptions and checks."""
+"""Helpers for MushroomRL's ``Box`` and ``Discrete`` spaces: plain descriptions and checks.
+
+MushroomRL is imported only when a space is built (:func:`space_from_dict`, or the ``Box`` / ``Discrete``
+names read from this module): ``import mushroom_rl.utils.spaces`` runs MushroomRL's package import, which
+loads torch, scikit-learn, gymnasium, mujoco and OpenCV (~400 MiB per process). The checks need no import:
+a value can only be an instance of MushroomRL's classes once their module is loaded, so while
+``mushroom_rl.utils.spaces`` is absent from ``sys.modules`` nothing is a MushroomRL space, and once it is
+there the checks are the same ``isinstance`` tests as before. A Dask worker that unpickles a trial (which
+imports the engine and the tuners) so stays small unless a stage really uses MushroomRL.
+"""
+
+import importlib
+import sys
+from typing import TYPE_CHECKING
 
 import numpy as np
-from mushroom_rl.utils.spaces import Box, Discrete
 
 from arlo_dag.core.errors import ArloTypeError
 
-__all__ = ["Box", "Discrete", "space_to_dict", "space_from_dict", "is_discrete", "check_space", "sample_box"]
+if TYPE_CHECKING:  # at run time, read through __getattr__ below
+    from mushroom_rl.utils.spaces import Box, Discrete
+
+__all__ = ["Box", "Discrete", "make_box", "make_discrete", "space_to_dict", "space_from_dict", "is_discrete",
+           "check_space", "sample_box"]
+
+_SPACES_MODULE = "mushroom_rl.utils.spaces"
+
+
+def _loaded_spaces():
+    """MushroomRL's spaces module if some code has imported it already, else None (nothing is a space)."""
+    return sys.modules.get(_SPACES_MODULE)
+
+
+def _spaces():
+    """MushroomRL's spaces module, imported on first use (to build a space)."""
+    return _loaded_spaces() or importlib.import_module(_SPACES_MODULE)
+
+
+def __getattr__(name):
+    """``Box`` and ``Discrete``: MushroomRL's classes, imported when first read (PEP 562)."""
+    if name in ("Box", "Discrete"):
+        return getattr(_spaces(), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def make_box(low, high, shape=None):
+    """MushroomRL's ``Box(low, high, shape)`` (imports MushroomRL)."""
+    return _spaces().Box(low, high, shape)
+
+
+def make_discrete(n):
+    """MushroomRL's ``Discrete(n)`` (imports MushroomRL)."""
+    return _spaces().Discrete(n)
+
+
+def _is_instance(space, *names):
+    module = _loaded_spaces()
+    return module is not None and isinstance(space, tuple(getattr(module, n) for n in names))
 
 
 def check_space(space, what):
-    """Raise ArloTypeError unless ``space`` is a MushroomRL Box or Discrete."""
-    if not isinstance(space, (Box, Discrete)):
+    """Return ``space``; raise ArloTypeError (naming ``what``) unless it is a MushroomRL Box or Discrete."""
+    if not _is_instance(space, "Box", "Discrete"):
         raise ArloTypeError(f"'{what}' must be a mushroom_rl Box or Discrete space, got {type(space).__name__}.")
     return space
 
 
 def is_discrete(space):
-    return isinstance(space, Discrete)
+    """Whether ``space`` is a MushroomRL ``Discrete`` space."""
+    return _is_instance(space, "Discrete")
 
 
 def space_to_dict(space):
-    """A JSON-able description of a space (used in Parquet metadata and in cache keys)."""
-    if isinstance(space, Discrete):
+    """A JSON-able description of a space (used in Parquet metadata and in cache keys).
+
+    Raises:
+        ArloTypeError: ``space`` is not a MushroomRL Box or Discrete.
+    """
+    if is_discrete(space):
         return {"type": "Discrete", "n": int(space.n)}
     check_space(space, "space")
     return {"type": "Box", "low": np.asarray(space.low, dtype=float).tolist(),
@@ -29,9 +84,10 @@ def space_to_dict(space):
 
 
 def space_from_dict(d):
+    """The MushroomRL space :func:`space_to_dict` described (imports MushroomRL)."""
     if d["type"] == "Discrete":
-        return Discrete(d["n"])
-    return Box(np.asarray(d["low"], dtype=float), np.asarray(d["high"], dtype=float))
+        return make_discrete(d["n"])
+    return make_box(np.asarray(d["low"], dtype=float), np.asarray(d["high"], dtype=float))
 
 
 def sample_box(space, rng, cache, owner="space"):
@@ -48,7 +104,7 @@ def sample_box(space, rng, cache, owner="space"):
     Raises:
         ArloTypeError: ``space`` is not a Box.
     """
-    if not isinstance(space, Box):
+    if not _is_instance(space, "Box"):
         raise ArloTypeError(f"{owner}: can only sample from a Box, got {type(space).__name__}.")
     cached = cache.get(id(space))
     if cached is None or cached[0] is not space:

@@ -19,7 +19,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from arlo_dag.core.errors import ArloTypeError, DataSetError
-from arlo_dag.core.spaces import Discrete, check_space, is_discrete, space_from_dict, space_to_dict
+from arlo_dag.core.spaces import check_space, is_discrete, make_discrete, space_from_dict, space_to_dict
 from arlo_dag.core.unit import AbstractUnit
 from arlo_dag.units.episodes import arrays_from_episodes, as_flags, box_around, episodes_from_arrays, flat_from_arrays
 
@@ -143,7 +143,7 @@ class TabularDataSet(BaseDataSet):
         if observation_space is None:
             observation_space = box_around(np.concatenate([states, cols[3]]))
         if action_space is None:
-            action_space = Discrete(int(acts.max()) + 1) if np.issubdtype(acts.dtype, np.integer) else \
+            action_space = make_discrete(int(acts.max()) + 1) if np.issubdtype(acts.dtype, np.integer) else \
                 box_around(acts)
         if horizon is None:
             ends = np.flatnonzero(cols[5])

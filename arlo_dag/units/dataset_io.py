@@ -17,7 +17,7 @@ import json
 import numpy as np
 
 from arlo_dag.core.errors import DataSetError
-from arlo_dag.core.spaces import Box, Discrete, space_from_dict, space_to_dict
+from arlo_dag.core.spaces import is_discrete, make_box, make_discrete, space_from_dict, space_to_dict
 from arlo_dag.units.dataset import TabularDataSet
 from arlo_dag.units.episodes import normalise_flat_keys
 
@@ -46,16 +46,16 @@ def from_gym_space(space):
     if isinstance(space, gym_spaces.Discrete):
         if int(space.start) != 0:
             raise DataSetError(f"A Discrete space starting at {space.start} has no MushroomRL form.")
-        return Discrete(int(space.n))
+        return make_discrete(int(space.n))
     if isinstance(space, gym_spaces.Box):
-        return Box(np.asarray(space.low, dtype=float), np.asarray(space.high, dtype=float))
+        return make_box(np.asarray(space.low, dtype=float), np.asarray(space.high, dtype=float))
     raise DataSetError(f"A {type(space).__name__} space is not tabular: only Box and Discrete are read.")
 
 
 def to_gym_space(space):
     """The Gymnasium form of a MushroomRL ``Box`` or ``Discrete``."""
     gym_spaces = _need("gymnasium.spaces")
-    if isinstance(space, Discrete):
+    if is_discrete(space):
         return gym_spaces.Discrete(int(space.n))
     return gym_spaces.Box(np.asarray(space.low, dtype=np.float64), np.asarray(space.high, dtype=np.float64),
                           dtype=np.float64)
@@ -85,7 +85,7 @@ def read_minari(dataset, gamma=0.99, horizon=None, obj_name=None):
         raise DataSetError(f"Minari dataset {dataset.spec.dataset_id!r} holds no episodes.")
     obs_space, act_space = from_gym_space(dataset.observation_space), from_gym_space(dataset.action_space)
     actions = [np.asarray(e.actions) for e in episodes]
-    if isinstance(act_space, Discrete):
+    if is_discrete(act_space):
         actions = [a.reshape(-1, 1).astype(np.int64) for a in actions]
     return TabularDataSet.from_episodes(
         observations=[np.asarray(e.observations) for e in episodes], actions=actions,

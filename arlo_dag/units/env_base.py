@@ -3,8 +3,6 @@
 import copy
 from abc import abstractmethod
 
-from mushroom_rl.core import MDPInfo
-
 from arlo_dag.core.errors import ArloTypeError, ArloValueError
 from arlo_dag.core.spaces import sample_box
 from arlo_dag.core.unit import AbstractUnit
@@ -135,6 +133,8 @@ class BaseEnvironment(AbstractUnit, AbstractEnvironment):
                 and mdp.action_space is self.action_space and mdp.gamma == self.gamma
                 and mdp.horizon == self.horizon):
             return mdp
+        from mushroom_rl.core import MDPInfo  # mushroom_rl.core imports torch: only when asked
+
         return MDPInfo(self.observation_space, self.action_space, self.gamma, self.horizon, self._info_dt())
 
     def _info_dt(self):

@@ -23,11 +23,22 @@ script reads from an environment (``observation_space``, ``action_space``, ``gam
 ``info``, ``get_params``); to step one, build it.
 """
 
-from mushroom_rl.utils.spaces import Box, Discrete
+from typing import TYPE_CHECKING
 
+from arlo_dag.core import spaces as _spaces
 from arlo_dag.units.env_base import BaseEnvironment
 from arlo_dag.units.env_spec import AbstractEnvironment, EnvSpec, as_env_spec, build_env, env_info
 from arlo_dag.units.env_wrappers import BaseActionWrapper, BaseObservationWrapper, BaseRewardWrapper, BaseWrapper
 
+if TYPE_CHECKING:  # at run time, read through __getattr__ below
+    from arlo_dag.core.spaces import Box, Discrete
+
 __all__ = ["EnvSpec", "BaseEnvironment", "BaseWrapper", "BaseObservationWrapper", "BaseActionWrapper",
            "BaseRewardWrapper", "as_env_spec", "build_env", "env_info", "AbstractEnvironment", "Box", "Discrete"]
+
+
+def __getattr__(name):
+    """``Box`` and ``Discrete``: MushroomRL's spaces, imported on first use (see :mod:`arlo_dag.core.spaces`)."""
+    if name in ("Box", "Discrete"):
+        return getattr(_spaces, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -18,7 +18,7 @@ truncated.
 import numpy as np
 
 from arlo_dag.core.errors import DataSetError
-from arlo_dag.core.spaces import Box
+from arlo_dag.core.spaces import make_box
 
 __all__ = ["as_flags", "box_around", "arrays_from_episodes", "episodes_from_arrays", "flat_from_arrays", "normalise_flat_keys", "FLAT_KEYS"]
 
@@ -187,4 +187,4 @@ def box_around(arr):
     flat = np.asarray(arr, dtype=float).reshape(len(arr), -1)
     low, high = np.nanmin(flat, axis=0), np.nanmax(flat, axis=0)
     shape = np.asarray(arr).shape[1:] or (1,)
-    return Box(low.reshape(shape), high.reshape(shape))
+    return make_box(low.reshape(shape), high.reshape(shape))
