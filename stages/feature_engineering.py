@@ -32,32 +32,29 @@ from arlo_dag.engine.run import run_blocks
 from arlo_dag.units.environment import env_info
 
 from .data_generation import DataGenerationRandomUniformPolicy
+from .data_preparation import identity_data_stage
 from .feature_selection import mixed_mutual_info_forward_fs, recursive_feature_selection
 from .feature_wrappers import NystroemObservationWrapper, SelectedStateFeaturesWrapper, nystroem_space
 
 __all__ = ["FeatureEngineeringIdentity", "FeatureEngineeringFitted", "FeatureEngineeringRFS",
            "FeatureEngineeringFSCMI", "FeatureEngineeringNystroemMap", "SelectedStateFeaturesWrapper",
-           "NystroemObservationWrapper", "identity_features_stage", "rfs_stage", "fscmi_stage", "nystroem_stage"]
-
-
-@stage(version="1")
-def identity_features_stage(params, data, env, seed):
-    """Pass ``data`` and ``env`` through unchanged."""
-    return BlockOutput(obj_name=params["block_obj_name"], train_data=data, env=env)
+           "NystroemObservationWrapper", "rfs_stage", "fscmi_stage", "nystroem_stage"]
 
 
 class FeatureEngineeringIdentity(FeatureEngineering):
-    """Return the dataset and the environment as they are (§12.2).  No parameters."""
+    """Return the dataset and the environment as they are (§12.2).  No parameters.
+
+    Args:
+        eval_metric (Metric), obj_name (str), seeder (int, 2), and the other unit arguments by keyword:
+            see :class:`arlo_dag.FeatureEngineering` (its initialiser is this block's).
+
+    Its stage is :func:`stages.data_preparation.identity_data_stage`, the one identity stage; a node's
+    key names the block's class too, so its entries are never another block's.
+    """
 
     capabilities = Capabilities(online=True, offline=True)
     is_parametrised = False
-    stage_function = staticmethod(identity_features_stage)
-
-    def __init__(self, eval_metric, obj_name, seeder=2, log_mode="console", checkpoint_log_path=None, verbosity=3,
-                 n_jobs=1, job_type="process"):
-        super().__init__(eval_metric=eval_metric, obj_name=obj_name, seeder=seeder, log_mode=log_mode,
-                         checkpoint_log_path=checkpoint_log_path, verbosity=verbosity, n_jobs=n_jobs,
-                         job_type=job_type)
+    stage_function = staticmethod(identity_data_stage)
 
     def _feature_engineer_env(self, old_env):
         return old_env
@@ -127,8 +124,10 @@ class FeatureEngineeringFitted(FeatureEngineering):
     Args:
         eval_metric (Metric), obj_name (str), seeder (int, 2), algo_params (dict, None),
         data_gen_block_for_env_wrap (DataGeneration, None): draws the fitting dataset from an
-            environment; default ``DataGenerationRandomUniformPolicy`` with 100000 samples.
-        (and the AbstractUnit arguments)
+            environment; default ``DataGenerationRandomUniformPolicy`` with 100000 samples (with this
+            block's ``seeder``, ``n_jobs``, ``job_type`` and ``verbosity``).
+        the other unit arguments (``log_mode``, ``checkpoint_log_path``, ``verbosity``, ``n_jobs``,
+            ``job_type``) by keyword, passed on as ``**unit_args``.
 
     Raises:
         ArloTypeError: ``data_gen_block_for_env_wrap`` is not a DataGeneration block (at construction).
@@ -139,14 +138,14 @@ class FeatureEngineeringFitted(FeatureEngineering):
     default_env_wrap_samples = 100000
 
     def __init__(self, eval_metric, obj_name, seeder=2, algo_params=None, data_gen_block_for_env_wrap=None,
-                 log_mode="console", checkpoint_log_path=None, verbosity=3, n_jobs=1, job_type="process"):
+                 **unit_args):
         super().__init__(eval_metric=eval_metric, obj_name=obj_name, seeder=seeder, algo_params=algo_params,
-                         log_mode=log_mode, checkpoint_log_path=checkpoint_log_path, verbosity=verbosity,
-                         n_jobs=n_jobs, job_type=job_type)
+                         **unit_args)
         if data_gen_block_for_env_wrap is None:
+            # the default block shares the seed and the parallel and verbosity settings (not the log ones)
             data_gen_block_for_env_wrap = DataGenerationRandomUniformPolicy(
-                eval_metric=eval_metric, obj_name=f"{obj_name}_data_gen_for_env_wrap", seeder=seeder,
-                n_jobs=n_jobs, job_type=job_type, verbosity=verbosity)
+                eval_metric=eval_metric, obj_name=f"{obj_name}_data_gen_for_env_wrap", seeder=self.seeder,
+                n_jobs=self.n_jobs, job_type=self.job_type, verbosity=self.verbosity)
             hp = data_gen_block_for_env_wrap.get_params()
             hp["n_samples"] = hp["n_samples"].with_value(self.default_env_wrap_samples)
             data_gen_block_for_env_wrap.set_params(hp)

@@ -16,7 +16,8 @@ class SelectedStateFeaturesWrapper(BaseObservationWrapper):
     Args:
         env (BaseEnvironment): the environment to wrap (a Box observation space).
         selected_state_features (list[int]): the indices kept, in this order.
-        obj_name (str, 'selected_state_features_wrapper'), and the AbstractUnit arguments.
+        obj_name (str, 'selected_state_features_wrapper'), seeder (int, 2), and the other AbstractUnit
+            arguments by keyword, passed on as ``**unit_args``.
 
     Raises:
         ArloTypeError: the observation space is not a Box.
@@ -24,10 +25,8 @@ class SelectedStateFeaturesWrapper(BaseObservationWrapper):
     """
 
     def __init__(self, env, selected_state_features, obj_name="selected_state_features_wrapper", seeder=2,
-                 log_mode="console", checkpoint_log_path=None, verbosity=3, n_jobs=1, job_type="process"):
-        super().__init__(env=env, obj_name=obj_name, seeder=seeder, log_mode=log_mode,
-                         checkpoint_log_path=checkpoint_log_path, verbosity=verbosity, n_jobs=n_jobs,
-                         job_type=job_type)
+                 **unit_args):
+        super().__init__(env=env, obj_name=obj_name, seeder=seeder, **unit_args)
         space = env.observation_space
         if not isinstance(space, Box):
             raise ArloTypeError(f"Wrapper '{obj_name}': needs a Box observation space, got {type(space).__name__}.")
@@ -50,14 +49,12 @@ class NystroemObservationWrapper(BaseObservationWrapper):
     Args:
         env (BaseEnvironment): the environment to wrap (a Box observation space).
         nystroem (sklearn.kernel_approximation.Nystroem): a fitted map.
-        obj_name (str, 'nystroem_wrapper'), and the AbstractUnit arguments.
+        obj_name (str, 'nystroem_wrapper'), seeder (int, 2), and the other AbstractUnit arguments by
+            keyword, passed on as ``**unit_args``.
     """
 
-    def __init__(self, env, nystroem, obj_name="nystroem_wrapper", seeder=2, log_mode="console",
-                 checkpoint_log_path=None, verbosity=3, n_jobs=1, job_type="process"):
-        super().__init__(env=env, obj_name=obj_name, seeder=seeder, log_mode=log_mode,
-                         checkpoint_log_path=checkpoint_log_path, verbosity=verbosity, n_jobs=n_jobs,
-                         job_type=job_type)
+    def __init__(self, env, nystroem, obj_name="nystroem_wrapper", seeder=2, **unit_args):
+        super().__init__(env=env, obj_name=obj_name, seeder=seeder, **unit_args)
         self.nystroem = nystroem
         self.observation_space = nystroem_space(nystroem)
 
