@@ -13,7 +13,8 @@ rl-zoo's choice).  With the default RANDOM sampler both modes try the same 24 co
 sampler's draws do not depend on the results), so the only difference is the pruning; ``--sampler TPE``
 lets the search itself react to the pruned trials.  Each mode runs in its own process (both pay the
 same imports and cluster start, which are not counted): recorded are the tuning's seconds (the driver
-loop, ``tuner.tuning_seconds``), the workers' seconds summed over trials, the epochs trained, the
+loop, ``tuner.tuning_seconds``), its CPU seconds (the driver's and both workers', the steadier figure on
+a loaded machine), the workers' seconds summed over trials, the epochs trained, the
 trials complete / pruned, and the best score with its trial and ``eps``.
 """
 
@@ -66,6 +67,14 @@ def _warm_up():
     import stages  # noqa: F401
 
 
+def _cpu_seconds():
+    """User + system CPU seconds of this process so far (a worker's, when run there)."""
+    import resource
+
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    return usage.ru_utime + usage.ru_stime
+
+
 def one_mode(size, mode, sampler):
     """Run one tuning in this process; print its figures as one JSON line."""
     from arlo_dag import DaskExecutor
@@ -75,10 +84,12 @@ def one_mode(size, mode, sampler):
         ex.client.wait_for_workers(2, timeout=120)
         ex.client.run(_warm_up)  # the workers' imports are not counted (the same for both modes)
         tuner, env = make_tuner(cfg, mode, sampler, os.path.join(tmp, "run"))
+        before = sum(ex.client.run(_cpu_seconds).values()) + _cpu_seconds()
         tuner.tune(env=env, store=os.path.join(tmp, "store"), executor=ex)
+        cpu = sum(ex.client.run(_cpu_seconds).values()) + _cpu_seconds() - before
         rows = tuner.trial_rows
         best = tuner.best_trial
-        out = {"mode": mode, "sampler": sampler, "seconds": tuner.tuning_seconds,
+        out = {"mode": mode, "sampler": sampler, "seconds": tuner.tuning_seconds, "cpu_seconds": cpu,
                "worker_seconds": sum(r["worker_seconds"] for r in rows),
                "epochs": sum(cfg["n_epochs"] if r["status"] == "complete" else (r["pruned_step"] or 0) for r in rows),
                "complete": sum(r["status"] == "complete" for r in rows),
@@ -118,14 +129,16 @@ def main():
     cfg = SIZES[size]
     print(f"\n{args.sampler}, {cfg['n_trials']} trials x {cfg['n_epochs']} epochs of {cfg['n_episodes']} episodes, "
           f"2 workers, {args.repeats} repeat(s), each mode in its own process (loaded machine)\n")
-    print("| repeat | mode | tuning s | worker s | epochs trained | complete / pruned | best score (trial, eps) |")
-    print("|---|---|---|---|---|---|---|")
+    print("| repeat | mode | tuning s | CPU s | worker s | epochs trained | complete / pruned | best score (trial, eps) |")
+    print("|---|---|---|---|---|---|---|---|")
     for k in range(args.repeats):
         for mode in ("none", "median"):
             r = results[mode][k]
-            print(f"| {k + 1} | {mode} | {r['seconds']:.1f} | {r['worker_seconds']:.1f} | {r['epochs']} | "
+            print(f"| {k + 1} | {mode} | {r['seconds']:.1f} | {r['cpu_seconds']:.1f} | {r['worker_seconds']:.1f} | "
+                  f"{r['epochs']} | "
                   f"{r['complete']} / {r['pruned']} | {r['best']:.4f} ({r['best_trial']}, {r['best_eps']:.3g}) |")
     ratios = sorted(m["seconds"] / n["seconds"] for n, m in zip(results["none"], results["median"]))
+    cpus = sorted(m["cpu_seconds"] / n["cpu_seconds"] for n, m in zip(results["none"], results["median"]))
     epochs = sorted(m["epochs"] / n["epochs"] for n, m in zip(results["none"], results["median"]))
     equal = sum(m["best"] == n["best"] for n, m in zip(results["none"], results["median"]))
     # the reporter's own cost: worker seconds of the trials that completed in both modes (RANDOM: the same ones),
@@ -133,7 +146,8 @@ def main():
     both = [(n, m) for nr, mr in zip(results["none"], results["median"])
             for i, (n, m) in enumerate(zip(nr["per_trial"], mr["per_trial"])) if i >= 2 and n[0] == m[0] == "complete"]
     overhead = sum(m[2] for _, m in both) / max(sum(n[2] for n, _ in both), 1e-9)
-    print(f"\npruning: {', '.join(f'{x:.2f}' for x in ratios)}x the tuning seconds (per repeat, sorted), "
+    print(f"\npruning: {', '.join(f'{x:.2f}' for x in ratios)}x the tuning seconds, "
+          f"{', '.join(f'{x:.2f}' for x in cpus)}x the CPU seconds (per repeat, sorted), "
           f"{', '.join(f'{x:.2f}' for x in epochs)}x the epochs; best score equal in {equal} of {args.repeats} "
           f"repeat(s); a trial complete in both modes took {overhead:.2f}x the worker seconds with the reporter")
 
