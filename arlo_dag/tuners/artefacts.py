@@ -5,7 +5,9 @@
   written, so a row never names a missing file); ``best_agent.pkl`` at the end, learnt;
 - ``summary.json``: the best trial, its params, the held-out re-evaluation, dates;
 - :func:`draw_plots`: the one place where the end-of-tuning plots are drawn (the heatmap, and the
-  run's report);
+  run's report); with ``create_heatmap`` False the report leaves out its two fitted sections (the
+  heatmap's CatBoost surrogate and the fANOVA importances, 0.4-3 s together), which
+  ``write_report(run_dir)`` draws later for any run directory;
 - :class:`TuningProgress`: the trial bar (tqdm), shown only with ``progress`` True and ``verbosity`` > 0.
 """
 
@@ -68,7 +70,8 @@ def draw_plots(tuner):
             tuner.logger.warning(f"the heatmap could not be drawn: {type(exc).__name__}: {exc}")
     try:  # the run's report (arlo_dag.tuners.report), from what the run directory now holds
         files["report"] = write_report(tuner.run_dir, plotly_js=tuner.plotly_js,
-                                       heatmap=tuner.create_heatmap, seed=tuner.seeder, logger=tuner.logger)
+                                       heatmap=tuner.create_heatmap, importances=tuner.create_heatmap,
+                                       seed=tuner.seeder, logger=tuner.logger)
     except Exception as exc:  # never lose the tuning for a plot
         tuner.logger.warning(f"the report could not be written: {type(exc).__name__}: {exc}")
     return files

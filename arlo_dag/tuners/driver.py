@@ -152,7 +152,7 @@ class TrialDriver:
             save_pickle(tuner.run_dir, "best_agent.pkl", agent)
         if periodic:
             self._since_save = 0
-        ledger.write_tables(parquet=periodic)
+        ledger.write_tables_if_due()  # trials.jsonl (put above) is the record; the tables are views
         tuner._on_row(row, candidate)
         tuner.progress_bar.tick(None if ledger.best is None else ledger.best["eval_mean"], res.eval_mean)
         self.strategy.tell(candidate, res)

@@ -19,12 +19,17 @@ in).  The columns:
 
 Files in the run directory: ``trials.jsonl`` (appended as each trial ends: a crash loses nothing;
 the last line of a trial number wins, a line cut by a crash is skipped), ``trials.csv`` (lists as
-JSON text) and ``trials.parquet`` (lists as list columns).
+JSON text) and ``trials.parquet`` (lists as list columns).  The two tables are derived views: rewriting
+them costs ~30 ms per trial and grows with the table, so during a tuning they are written at most every
+:data:`TABLE_WRITE_INTERVAL_S` seconds (:meth:`TrialLedger.write_tables_if_due`) and always when the
+tuning ends or is interrupted; resume, :func:`~arlo_dag.tuners.results.load_tuning` and the report read
+``trials.jsonl`` first.
 """
 
 import bisect
 import json
 import os
+import time
 
 import numpy as np
 
@@ -32,12 +37,13 @@ from arlo_dag.core.errors import ArloValueError
 from arlo_dag.tuners.identity import choice_index, readable_choice
 from arlo_dag.units.hyperparameter import Categorical
 
-__all__ = ["TrialLedger", "PARAM", "PARAM_INDEX", "LIST_COLUMNS", "read_jsonl_rows"]
+__all__ = ["TrialLedger", "PARAM", "PARAM_INDEX", "LIST_COLUMNS", "read_jsonl_rows", "TABLE_WRITE_INTERVAL_S"]
 
 PARAM = "param:"
 PARAM_INDEX = "param_index:"
 LIST_COLUMNS = ("seeds", "per_seed_evals", "stages_run")
 TABLE = "trials.jsonl"
+TABLE_WRITE_INTERVAL_S = 10.0  # trials.csv / trials.parquet during a tuning: at most this often
 
 
 def _as_list(value):
@@ -93,6 +99,7 @@ class TrialLedger:
         self.rows = []
         self.best = None
         self._like = None  # {identity: first complete row}, built on first use
+        self._tables_written = None  # time.monotonic() of the last write_tables (None: not yet)
 
     # -- rows ------------------------------------------------------------------------------------------------
     @property
@@ -256,8 +263,18 @@ class TrialLedger:
                     df[col] = df[col].map(lambda v: None if v is None else str(v))
         return df
 
+    def write_tables_if_due(self, interval_s=None):
+        """:meth:`write_tables` (both tables) unless they were written in the last ``interval_s`` seconds
+        (default :data:`TABLE_WRITE_INTERVAL_S`).  Returns whether it wrote."""
+        interval_s = TABLE_WRITE_INTERVAL_S if interval_s is None else interval_s
+        if self._tables_written is not None and time.monotonic() - self._tables_written < interval_s:
+            return False
+        self.write_tables(parquet=True)
+        return True
+
     def write_tables(self, parquet=True):
         """Write ``trials.csv`` (lists as JSON text) and, when ``parquet``, ``trials.parquet`` (list columns)."""
+        self._tables_written = time.monotonic()
         if not self.rows or not os.path.isdir(self.run_dir):
             return
         df = self.dataframe()

@@ -135,7 +135,8 @@ def _section(parts, title, build, logger):
     return fig is not None
 
 
-def write_report(run_dir, path=None, plotly_js="file", heatmap=True, grid_points=20, seed=None, logger=None):
+def write_report(run_dir, path=None, plotly_js="file", heatmap=True, grid_points=20, seed=None, logger=None,
+                 importances=True):
     """Write the report page of the tuning in ``run_dir`` (see the module).
 
     Args:
@@ -147,6 +148,8 @@ def write_report(run_dir, path=None, plotly_js="file", heatmap=True, grid_points
         grid_points (int, 20): the heatmap's grid size per axis.
         seed (int, None): the heatmap's CatBoost seed (default the tuner's ``seeder`` from ``problem.json``).
         logger (Logger, None): told about a section that could not be drawn.
+        importances (bool, True): draw the parameter importances section (Optuna's fANOVA: a random
+            forest fitted to the trials, 0.4-3 s); a tuner passes its ``create_heatmap``.
 
     Returns:
         str: the page written.
@@ -172,7 +175,9 @@ def write_report(run_dir, path=None, plotly_js="file", heatmap=True, grid_points
              _links(run.run_dir, path)]
     best_number = None if best is None else best.get("trial")
     _section(parts, "Optimisation history", lambda: history_figure(rows, direction, metric_name, best_number), logger)
-    _section(parts, "Parameter importances", lambda: importance_figure(rows, space, direction, seed=int(seed)), logger)
+    if importances:
+        _section(parts, "Parameter importances", lambda: importance_figure(rows, space, direction, seed=int(seed)),
+                 logger)
     _section(parts, "Parallel coordinates", lambda: parallel_figure(rows, space, metric_name), logger)
     if heatmap:
         _section(parts, "Hyper-parameter heatmap", lambda: heatmap_figure(

@@ -4,7 +4,12 @@ Storage (the ``storage`` argument of both tuners):
 
 - ``'journal'`` (default): ``optuna_journal.log`` in the run directory, a
   :class:`~optuna.storages.JournalStorage` on a :class:`~optuna.storages.journal.JournalFileBackend`
-  with an open-lock (it works on network file systems; any number of processes may share it);
+  with an open-lock (it works on network file systems; any number of processes may share it), whose
+  appends are not fsynced (:class:`UnsyncedJournalFileBackend`: Optuna's fsync of each of the ~7 records
+  a trial writes cost ~30 ms of the driver per trial; a killed process loses nothing, since what it
+  wrote is in the kernel's page cache, as for ``trials.jsonl``; only a crash of the machine itself may
+  lose the last records, and resume then re-runs those trials). For an fsync per record, pass
+  ``optuna.storages.JournalStorage(JournalFileBackend(path))`` or use ``'sqlite'``;
 - ``'sqlite'``: ``optuna.db`` in the run directory, opened with a 60 s busy timeout
   (:data:`SQLITE_TIMEOUT_S`) so that concurrent writers wait instead of failing with "database is locked";
 - any other string: an Optuna storage URL (``sqlite:///...`` also gets the timeout); or an Optuna
@@ -20,6 +25,7 @@ with the user attributes ``arlo_trial``, ``generation``, ``agent`` (and ``duplic
 ``optuna-dashboard <run_dir>/optuna_journal.log`` shows either tuner.
 """
 
+import json
 import os
 import warnings
 
@@ -27,7 +33,7 @@ from arlo_dag.tuners.identity import mask_url
 from arlo_dag.units.hyperparameter import Categorical
 
 __all__ = ["optuna_log_level", "make_storage", "storage_label", "free_study_name", "open_study", "to_optuna_value", "StudyRecord",
-           "SQLITE_TIMEOUT_S", "STORAGES"]
+           "SQLITE_TIMEOUT_S", "STORAGES", "UnsyncedJournalFileBackend"]
 
 SQLITE_TIMEOUT_S = 60
 STORAGES = ("journal", "sqlite")
@@ -42,14 +48,43 @@ def optuna_log_level(verbosity):
     return optuna.logging.WARNING if verbosity < 4 else optuna.logging.INFO
 
 
+class UnsyncedJournalFileBackend:
+    """Optuna's journal file backend (``JournalFileBackend`` with a ``JournalFileOpenLock``: the same file,
+    format and lock, readable by Optuna and optuna-dashboard) whose appends skip the ``fsync``.
+
+    Args:
+        path (str): the journal file (created when missing).
+        grace_period (int, 30): seconds after which a lock that was never released is broken.
+    """
+
+    def __init__(self, path, grace_period=30):
+        from optuna.storages.journal import JournalFileBackend, JournalFileOpenLock
+
+        self.path = path
+        self._lock = JournalFileOpenLock(path, grace_period=grace_period)
+        self._file = JournalFileBackend(path, lock_obj=self._lock)
+
+    def read_logs(self, log_number_from):
+        """The records from number ``log_number_from`` on (Optuna's reader)."""
+        return self._file.read_logs(log_number_from)
+
+    def append_logs(self, logs):
+        """Append ``logs`` under the lock, as one write, without fsync."""
+        text = "".join(json.dumps(log, separators=(",", ":")) + "\n" for log in logs)
+        self._lock.acquire()
+        try:
+            with open(self.path, "ab") as fh:
+                fh.write(text.encode("utf-8"))
+        finally:
+            self._lock.release()
+
+
 def make_storage(storage, run_dir):
     """The Optuna storage for the ``storage`` argument (see the module docstring)."""
     from optuna.storages import JournalStorage, RDBStorage
-    from optuna.storages.journal import JournalFileBackend, JournalFileOpenLock
 
     if storage == "journal":
-        path = os.path.join(run_dir, "optuna_journal.log")
-        return JournalStorage(JournalFileBackend(path, lock_obj=JournalFileOpenLock(path, grace_period=30)))
+        return JournalStorage(UnsyncedJournalFileBackend(os.path.join(run_dir, "optuna_journal.log")))
     if storage == "sqlite":
         storage = f"sqlite:///{os.path.abspath(os.path.join(run_dir, 'optuna.db'))}"
     if isinstance(storage, str) and storage.startswith("sqlite:"):
