@@ -6,9 +6,10 @@
 Each trial is a real tuner trial on the project's own code path: the tuner asks for it, the TrialPool
 (arlo_dag.tuners.trials) submits ``run_trial`` to a DaskExecutor, the worker learns a trivial block
 through the shared store (key, miss, write) and evaluates it; only the block's stage does no work: it
-sleeps ``--seconds``.  The trial itself imports nothing heavy (no torch, no scikit-learn); whatever
-the workers import comes from arlo_dag's own import chain, and the script reports it (``torch`` in
-the workers' modules, their resident memory).
+sleeps ``--seconds``.  The script reports what the workers import (``torch`` in their modules, their
+resident memory) after arlo_dag's own import chain (``arlo_dag.tuners.trials``: no torch, scikit-learn
+or MushroomRL since issue 11) and after a first trial: its environment (``stages.BaseCarOnHill``, as in
+a real tuning) is a MushroomRL environment with MushroomRL spaces, whose import loads torch.
 
 - TunerOptuna: TPE (constant liar), ``--n-trials`` trials, the journal storage in the run directory.
 - TunerGenetic: ``n_agents`` = the number of workers (a generation fills the cluster), ``no_elitism``,
@@ -94,6 +95,7 @@ def run_size(n_workers, args, tmp, rss_estimate):
         ex.client.wait_for_workers(n_workers)
         bare = ex.client.run(_worker_state)
         ex.client.run(_warm)
+        imported = ex.client.run(_worker_state)  # arlo_dag's own import chain, before any trial
         warm_up = time.perf_counter()
         run_one("genetic", 0.0, n_workers, args, tmp, ex, n_trials=n_workers, quiet=True)  # a first trial per worker
         warm_up = time.perf_counter() - warm_up
@@ -101,9 +103,12 @@ def run_size(n_workers, args, tmp, rss_estimate):
         warmed = ex.client.run(_worker_state)
         print(f"{n_workers:>3} workers: cluster start {start:.1f} s (incl. importing arlo_dag on every worker and a "
               f"warm-up tuning of one sleepless trial per worker: {warm_up:.1f} s); "
-              f"worker RSS bare {max(s['rss'] for s in bare.values()) / 2**20:.0f} MiB, after import "
-              f"{max(s['rss'] for s in warmed.values()) / 2**20:.0f} MiB, torch imported on "
-              f"{sum(s['torch'] for s in warmed.values())}/{n_workers}")
+              f"worker RSS bare {max(s['rss'] for s in bare.values()) / 2**20:.0f} MiB, after importing "
+              f"arlo_dag.tuners.trials {max(s['rss'] for s in imported.values()) / 2**20:.0f} MiB (torch on "
+              f"{sum(s['torch'] for s in imported.values())}/{n_workers}), after the warm-up trial "
+              f"{max(s['rss'] for s in warmed.values()) / 2**20:.0f} MiB (torch on "
+              f"{sum(s['torch'] for s in warmed.values())}/{n_workers}: the trial's environment, a MushroomRL "
+              "one, imports MushroomRL and so torch)")
         for seconds in args.seconds:
             for kind in args.tuners:
                 rows.append(run_one(kind, seconds, n_workers, args, tmp, ex))
