@@ -70,7 +70,8 @@ class Tuner(AbstractUnit, ABC):
             (see :mod:`arlo_dag.tuners.rundir`; ``tune(run_dir=D)`` makes it ``D/<obj_name>``).  It is
             stable (no time stamp) so that the same command finds and resumes it.
         create_heatmap (bool, True): draw the hyper-parameter heatmap at the end (the reference's
-            ``tune()`` always draws it).
+            ``tune()`` always draws it); False also leaves the heatmap and the fANOVA importances out of
+            ``report.html`` (its two fitted sections; ``write_report(run_dir)`` draws them later).
         create_explanatory_heatmap (bool, None): ARLO's name for ``create_heatmap`` (ARLO's code
             defaults it to False); giving both with different values raises.
         progress (bool, True): a progress bar of trials with the best value so far (never shown at
