@@ -14,7 +14,6 @@ from arlo_dag import (
     ArloValueError,
     AutoModelGeneration,
     BasePolicy,
-    BlockOutput,
     Capabilities,
     Categorical,
     Integer,
@@ -26,37 +25,12 @@ from arlo_dag import (
     TunerGenetic,
     TunerOptuna,
     load_tuning,
-    stage,
 )
 from arlo_dag.blocks.kinds import ModelGeneration
-from arlo_dag.engine.metric import Metric
 from pipelines.tune_problems import car_on_hill_env, car_on_hill_metric, tunable_fqi, tunable_offline_pipeline
-
-
-# -- a cheap block whose score depends only on its hyper-parameters ------------------------------------------------
-@stage(version="1")
-def _score_stage(params, data, env, seed):
-    score = float(params["k"]) + (1.0 if params["c"] == "b" else 0.0)
-    return BlockOutput(obj_name=params["block_obj_name"], train_data=data, env=env, extras={"score": score})
-
-
-class _ScoreBlock(ModelGeneration):
-    capabilities = Capabilities(online=True, offline=True)
-    stage_function = staticmethod(_score_stage)
-
-    def default_algo_params(self):
-        return {"k": Integer(hp_name="k", current_actual_value=2, range_of_values=[1, 9], to_mutate=True, obj_name="k"),
-                "c": Categorical(hp_name="c", current_actual_value="a", possible_values=["a", "b"], to_mutate=True,
-                                 obj_name="c")}
-
-
-class _ScoreMetric(Metric):
-    def config(self):
-        return {}
-
-    def evaluate(self, block_res, block=None, train_data=None, env=None):
-        self.eval_mean = block_res.extras["score"]
-        return self.eval_mean
+from tests.score_toys import ScoreBlock as _ScoreBlock  # noqa: E402
+from tests.score_toys import ScoreMetric as _ScoreMetric  # noqa: E402
+from tests.score_toys import score_stage as _score_stage  # noqa: E402
 
 
 def _score_tuner(cls, tmp_path, name="t", **kw):

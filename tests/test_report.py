@@ -24,7 +24,6 @@ from arlo_dag import (
     stage,
 )
 from arlo_dag.blocks.kinds import ModelGeneration
-from arlo_dag.engine.metric import Metric
 from arlo_dag.tuners.learning_curve import learning_curve_html, learning_curve_points
 from arlo_dag.tuners.plotly_page import PLOTLY_JS_FILE, write_page
 from arlo_dag.tuners.plots import importance_figure
@@ -56,13 +55,7 @@ class _CurveBlock(ModelGeneration):
         self.dict_of_evals = dict(output.extras["dict_of_evals"])
 
 
-class _ScoreMetric(Metric):
-    def config(self):
-        return {}
-
-    def evaluate(self, block_res, block=None, train_data=None, env=None):
-        self.eval_mean = block_res.extras["score"]
-        return self.eval_mean
+from tests.score_toys import ScoreMetric as _ScoreMetric  # noqa: E402
 
 
 def _tune(cls, run_dir, **kw):

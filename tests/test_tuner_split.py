@@ -16,38 +16,12 @@ import pyarrow.parquet as pq
 import pytest
 
 import arlo_dag.tuners.base as tuner_base
-from arlo_dag import BlockOutput, Categorical, Integer, LoadSameEnv, TunerGenetic, TunerOptuna, load_tuning
-from arlo_dag.blocks.kinds import ModelGeneration
-from arlo_dag.engine.metric import Metric
-from arlo_dag.engine.output import Capabilities, stage
+from arlo_dag import Integer, LoadSameEnv, TunerGenetic, TunerOptuna, load_tuning
 from arlo_dag.tuners.strategy import Candidate, SearchStrategy, estimate_costs
 from arlo_dag.tuners.studies import make_storage
 from pipelines.tune_problems import car_on_hill_env
-
-
-@stage(version="1")
-def _score_stage(params, data, env, seed):
-    score = float(params["k"]) + (1.0 if params["c"] == "b" else 0.0)
-    return BlockOutput(obj_name=params["block_obj_name"], train_data=data, env=env, extras={"score": score})
-
-
-class _ScoreBlock(ModelGeneration):
-    capabilities = Capabilities(online=True, offline=True)
-    stage_function = staticmethod(_score_stage)
-
-    def default_algo_params(self):
-        return {"k": Integer(hp_name="k", current_actual_value=1, range_of_values=[1, 9], to_mutate=True, obj_name="k"),
-                "c": Categorical(hp_name="c", current_actual_value="a", possible_values=["a", "b"], to_mutate=True,
-                                 obj_name="c")}
-
-
-class _ScoreMetric(Metric):
-    def config(self):
-        return {}
-
-    def evaluate(self, block_res, block=None, train_data=None, env=None):
-        self.eval_mean = block_res.extras["score"]
-        return self.eval_mean
+from tests.score_toys import ScoreBlock as _ScoreBlock  # noqa: E402
+from tests.score_toys import ScoreMetric as _ScoreMetric  # noqa: E402
 
 
 def _block(k_range=(1, 9)):
