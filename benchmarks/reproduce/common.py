@@ -131,3 +131,25 @@ def command_line():
 
 def seconds_since(start):
     return round(time.perf_counter() - start, 1)
+
+
+class _Gain:
+    """The linear gain ``u = K x`` as a regressor (``predict``), for a Riccati controller's policy."""
+
+    def __init__(self, K):
+        self.K = np.asarray(K)
+
+    def predict(self, x):
+        x = np.asarray(x, dtype=float)
+        return x @ self.K.T if x.ndim > 1 else self.K @ x
+
+
+def riccati_value(env, metric):
+    """``metric``'s evaluation of ``env``'s optimal (Riccati) linear controller ``env.get_optimal_K()``."""
+    from mushroom_rl.policy import DeterministicPolicy
+
+    from arlo_dag import BasePolicy, BlockOutput
+
+    gain = _Gain(env.get_optimal_K())
+    out = BlockOutput("riccati", env=env, policy=BasePolicy(DeterministicPolicy(gain), "generic_regressor", gain))
+    return metric.evaluate(out)

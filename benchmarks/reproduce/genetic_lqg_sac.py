@@ -34,16 +34,14 @@ from common import (  # noqa: E402
     base_parser,
     command_line,
     print_comparison,
+    riccati_value,
     seconds_since,
     summarise,
     write_curves,
     write_result,
 )
-from mushroom_rl.policy import DeterministicPolicy  # noqa: E402
 
 from arlo_dag import (  # noqa: E402
-    BasePolicy,
-    BlockOutput,
     DiscountedReward,
     Integer,
     LoadSameEnv,
@@ -72,21 +70,6 @@ def tunable_sac(metric, steps):
                                    to_mutate=True, obj_name="n_features_sac")
     block.set_params(params)
     return block
-
-
-class _Gain:
-    def __init__(self, K):
-        self.K = np.asarray(K)
-
-    def predict(self, x):
-        x = np.asarray(x, dtype=float)
-        return x @ self.K.T if x.ndim > 1 else self.K @ x
-
-
-def riccati_value(env, metric):
-    gain = _Gain(env.get_optimal_K())
-    out = BlockOutput("riccati", env=env, policy=BasePolicy(DeterministicPolicy(gain), "generic_regressor", gain))
-    return metric.evaluate(out)
 
 
 def main():

@@ -35,6 +35,7 @@ from common import (  # noqa: E402
     base_parser,
     command_line,
     print_comparison,
+    riccati_value,
     seconds_since,
     summarise,
     write_curves,
@@ -43,10 +44,10 @@ from common import (  # noqa: E402
 from fixed_start_lqg import FixedStartLQG, lqr_generate_matrices  # noqa: E402
 from mushroom_rl.approximators import Regressor  # noqa: E402
 from mushroom_rl.approximators.parametric import LinearApproximator  # noqa: E402
-from mushroom_rl.policy import DeterministicPolicy, StateStdGaussianPolicy  # noqa: E402
+from mushroom_rl.policy import StateStdGaussianPolicy  # noqa: E402
 from mushroom_rl.utils.optimizers import AdaptiveOptimizer  # noqa: E402
 
-from arlo_dag import BasePolicy, BlockOutput, Categorical, DiscountedReward, OnlineRLPipeline  # noqa: E402
+from arlo_dag import Categorical, DiscountedReward, OnlineRLPipeline  # noqa: E402
 from stages import ModelGenerationMushroomOnlineGPOMDP  # noqa: E402
 
 REFERENCE = -1.5
@@ -80,21 +81,6 @@ def make_pipeline(seed, metric, n_epochs, n_episodes):
     block.set_params(params)
     return OnlineRLPipeline(list_of_block_objects=[block], eval_metric=metric, obj_name=f"gpomdp_lqr_seed{seed}",
                             seeder=seed, verbosity=0)
-
-
-class _Gain:
-    def __init__(self, K):
-        self.K = np.asarray(K)
-
-    def predict(self, x):
-        x = np.asarray(x, dtype=float)
-        return x @ self.K.T if x.ndim > 1 else self.K @ x
-
-
-def riccati_value(env, metric):
-    gain = _Gain(env.get_optimal_K())
-    out = BlockOutput("riccati", env=env, policy=BasePolicy(DeterministicPolicy(gain), "generic_regressor", gain))
-    return metric.evaluate(out)
 
 
 def main():
