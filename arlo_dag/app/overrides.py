@@ -94,10 +94,7 @@ def _apply_pruner(tuner, kind, value, notes):
     tuner.pruner = pruner
     if hasattr(tuner, "pruner_label"):
         tuner.pruner_label = label
-    if _takes(tuner, "pruner"):
-        notes.append(f"{kind}: pruner = {label}")
-    else:
-        notes.append(f"{kind}: pruner set to {label}, but this tuner does not prune yet (trials run to the end)")
+    notes.append(f"{kind}: pruner = {label}")
 
 
 def _targets(pf):
