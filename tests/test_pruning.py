@@ -85,8 +85,8 @@ def test_median_pruner_on_two_dask_workers(tmp_path, two_workers):
     # a pruned trial left no training entry claiming to be its result, but its finished epochs stay: the same
     # configuration learnt again continues from the last one
     # (a later run, in a fresh process as a user's next command would be: in this long-lived test process,
-    # after the whole suite, the plan's key has been seen to differ from the workers' - a miss, never a
-    # wrong hit - which the closing note of this change records as open)
+    # after the whole suite, the plan's training key was seen to differ from the one the workers computed,
+    # so the relearn missed the stored points; the cause is not found yet and is recorded as open)
     row = pruned[0]
     agent = seed_agent(t.make_agent(t.ledger.hps_of_row(row)), t.seeds[0], t.eval_metric)
     agent_file = tmp_path / "pruned_agent.pkl"
