@@ -22,6 +22,7 @@ from arlo_dag import (
     batch_actions,
     build_env,
 )
+from arlo_dag.blocks.metrics import step_together
 from arlo_dag.core.seeding import spawn_seeds
 
 __all__ = ["GridStartsDiscountedReward", "grid_of_states"]
@@ -172,21 +173,13 @@ class GridStartsDiscountedReward(Metric):
         batch = getattr(policy, "approximator", None) is not None
         if not batch:
             np.random.seed(self.seeder % 2**32)  # MushroomRL policies draw from numpy's global generator
-        for _ in range(horizon):
-            idx = np.flatnonzero(active)
-            if idx.size == 0:
-                break
+
+        def act(idx):
             if batch:
-                actions = batch_actions(policy, np.stack([states[i].ravel() for i in idx]), rng)
-            else:
-                actions = [policy.draw_action(states[i]) for i in idx]
-            for j, i in enumerate(idx):
-                state, reward, absorbing, _ = envs[i].step(actions[j])
-                states[i] = np.asarray(state, dtype=float)
-                returns[i] += discount[i] * reward
-                discount[i] *= gamma
-                if absorbing:
-                    active[i] = False
+                return batch_actions(policy, np.stack([states[i].ravel() for i in idx]), rng)
+            return [policy.draw_action(states[i]) for i in idx]
+
+        step_together(envs, states, act, gamma, horizon, returns, discount, active, dtype=float)
         if not np.all(np.isfinite(returns)):
             raise StageError(f"{owner}: an episode's return is NaN or inf (the policy or the environment produced "
                              "non-finite values).")

@@ -20,7 +20,7 @@ from arlo_dag.units.dataset import TabularDataSet
 from arlo_dag.units.environment import as_env_spec, build_env
 from arlo_dag.units.policy import Q_REGRESSOR_TYPES
 
-__all__ = ["DiscountedReward", "TDError", "batch_actions", "BatchEvaluationWarning"]
+__all__ = ["DiscountedReward", "TDError", "batch_actions", "step_together", "BatchEvaluationWarning"]
 
 
 class BatchEvaluationWarning(UserWarning):
@@ -151,19 +151,33 @@ class DiscountedReward(Metric):
         returns, discount = np.zeros(n), np.ones(n)
         active = np.ones(n, dtype=bool)
         rng = np.random.default_rng(self.seeder)
-        for _ in range(int(horizon)):
-            idx = np.flatnonzero(active)
-            if idx.size == 0:
-                break
-            actions = batch_actions(policy, np.stack([states[i].ravel() for i in idx]), rng)
-            for j, i in enumerate(idx):
-                state, reward, absorbing, _ = envs[i].step(actions[j])
-                states[i] = np.asarray(state)
-                returns[i] += discount[i] * reward
-                discount[i] *= gamma
-                if absorbing:
-                    active[i] = False
+        step_together(envs, states, lambda idx: batch_actions(policy, np.stack([states[i].ravel() for i in idx]), rng),
+                      gamma, horizon, returns, discount, active)
         return returns.tolist()
+
+
+def step_together(envs, states, act, gamma, horizon, returns, discount, active, dtype=None):
+    """Step many episodes in lockstep until each is absorbed or ``horizon`` steps have passed.
+
+    Args:
+        envs (list), states (list of arrays): the environments and their current states (updated in place).
+        act (callable): ``act(idx)`` -> the actions of the still-active episodes ``idx`` (one batch per step).
+        gamma (float), horizon (int): the discount and the episode length.
+        returns, discount, active (arrays): per episode, updated in place.
+        dtype (None or dtype): the dtype states are kept in (None: as the environment returns them).
+    """
+    for _ in range(int(horizon)):
+        idx = np.flatnonzero(active)
+        if idx.size == 0:
+            break
+        actions = act(idx)
+        for j, i in enumerate(idx):
+            state, reward, absorbing, _ = envs[i].step(actions[j])
+            states[i] = np.asarray(state, dtype=dtype)
+            returns[i] += discount[i] * reward
+            discount[i] *= gamma
+            if absorbing:
+                active[i] = False
 
 
 def batch_actions(policy, states, rng):
