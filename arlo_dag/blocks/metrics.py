@@ -20,7 +20,7 @@ from arlo_dag.units.dataset import TabularDataSet
 from arlo_dag.units.environment import as_env_spec, build_env
 from arlo_dag.units.policy import Q_REGRESSOR_TYPES
 
-__all__ = ["DiscountedReward", "TDError", "batch_actions", "step_together", "BatchEvaluationWarning"]
+__all__ = ["DiscountedReward", "TDError", "batch_actions", "BatchEvaluationWarning"]
 
 
 class BatchEvaluationWarning(UserWarning):
