@@ -746,3 +746,40 @@ def _value_pairs():
 def test_45_more_value_kinds(kind, env, store):
     before, after = _value_pairs()[kind]
     assert_changed(lambda: shift_pipeline(before()), lambda: shift_pipeline(after()), env, store, 1)
+
+
+# -- a caller's remembered digest after its callee was digested again by another walk ------------------------
+CALLEE_FACTOR = 1.0
+
+
+def _callee(r):
+    return r * CALLEE_FACTOR
+
+
+def _caller(r):
+    return _callee(r) + 0.0
+
+
+def test_46_callers_memo_is_not_reused_after_its_callee_was_digested_again(env, store):
+    """The constant ``_callee`` reads changes, and a walk that reaches ``_callee`` first (here: keying
+    ``_callee`` itself) digests it again before the pipeline's walk reaches ``_caller``: the caller's
+    remembered digest embeds the callee's old one and must not be reused (it was, in a long-lived
+    process: a wrong hit for a changed helper, or a miss after it changed back)."""
+    global CALLEE_FACTOR
+    from arlo_dag import hash_value
+
+    try:
+        _, before = run(shift_pipeline(_caller), env, store)
+        assert before == ["miss", "miss"]
+        CALLEE_FACTOR = 3.0
+        hash_value(_callee)  # another stage, or another plan, that reaches the callee directly
+        out, after = run(shift_pipeline(_caller), env, store)
+        assert after == ["hit", "miss"], after
+        uncached, _ = run(shift_pipeline(_caller), env, False)
+        assert result_of(out) == result_of(uncached)
+        CALLEE_FACTOR = 1.0
+        hash_value(_callee)
+        _, back = run(shift_pipeline(_caller), env, store)
+        assert back == ["hit", "hit"], back  # changed back: the first run's entry again, not a miss
+    finally:
+        CALLEE_FACTOR = 1.0

@@ -3,11 +3,7 @@ the unpromising ones; pruned trials are recorded as pruned (table, study, summar
 epochs stay in the store; the reporter changes no result and no cache key."""
 
 import json
-import os
-import subprocess
-import sys
 
-import cloudpickle
 import numpy as np
 import optuna
 import pytest
@@ -83,24 +79,15 @@ def test_median_pruner_on_two_dask_workers(tmp_path, two_workers):
     assert summary["best_trial"] == max(complete, key=lambda r: r["eval_mean"])["trial"]
     assert t.trials_dataframe().status.value_counts()["pruned"] == len(pruned)
     # a pruned trial left no training entry claiming to be its result, but its finished epochs stay: the same
-    # configuration learnt again continues from the last one
-    # (a later run, in a fresh process as a user's next command would be: in this long-lived test process,
-    # after the whole suite, the plan's training key was seen to differ from the one the workers computed,
-    # so the relearn missed the stored points; the cause is not found yet and is recorded as open)
+    # configuration learnt again, here in the test's long-lived process, continues from the last one (this
+    # once missed after the whole suite: a caller's remembered code digest embedded a callee's stale one,
+    # see test_mutation_catalogue.test_46)
     row = pruned[0]
     agent = seed_agent(t.make_agent(t.ledger.hps_of_row(row)), t.seeds[0], t.eval_metric)
-    agent_file = tmp_path / "pruned_agent.pkl"
-    agent_file.write_bytes(cloudpickle.dumps(agent))
-    script = ("import sys, cloudpickle\n"
-              f"sys.path.insert(0, {os.path.dirname(os.path.abspath(__file__))!r})\n"
-              "from test_pruning import lqg\n"
-              f"agent = cloudpickle.loads(open({str(agent_file)!r}, 'rb').read())\n"
-              f"agent.learn(env=lqg(), store={store!r}, progress=False)\n"
-              "train = next(r for r in agent.last_run.records if r.name.endswith('/train'))\n"
-              "print('RECORD', train.status, '|', train.reason)\n")
-    res = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300)
-    assert res.returncode == 0, res.stderr[-2000:]
-    assert f"RECORD miss | continued from n_epochs={row['pruned_step']}" in res.stdout, res.stdout[-500:]
+    agent.learn(env=lqg(), store=store, progress=False)
+    train = next(r for r in agent.last_run.records if r.name.endswith("/train"))
+    assert train.status == "miss" and train.reason.startswith(f"continued from n_epochs={row['pruned_step']}"), \
+        (train.status, train.reason)
 
 
 def test_a_storage_the_workers_cannot_reach_is_refused(tmp_path, two_workers):

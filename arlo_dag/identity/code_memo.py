@@ -111,12 +111,15 @@ class ComponentChecks:
         items / attrs (tuple): ``(holder, name, value)`` of the "item" / "attr" reads.
         keys (tuple): ``(cls, names)`` of the "keys" reads.
         mutables (tuple): ``(value, fingerprint)`` of the "mutable" reads.
-        children (tuple): the code objects outside the component that its members reach.
+        children (tuple): ``(obj, digest)`` of each code object outside the component that its members
+            reach, with the digest the component was digested with: a child digested again since (by a
+            walk that reached it first, after a read of it changed) must still give that digest, or the
+            component's own digests embed a stale one.
     """
 
     __slots__ = ("members", "items", "attrs", "keys", "mutables", "children")
 
-    def __init__(self, entries):
+    def __init__(self, entries, digest_of_child):
         inside = {id(e.obj) for e in entries}
         self.members = tuple((id(e.obj), e) for e in entries)
         items, attrs, keys, mutables = [], [], [], []
@@ -136,7 +139,7 @@ class ComponentChecks:
             for child in e.children:
                 if id(child) not in seen:
                     seen.add(id(child))
-                    children.append(child)
+                    children.append((child, digest_of_child(child)))
         self.children = tuple(children)
 
     def own_reads_hold(self, content_digest):

@@ -10,7 +10,9 @@ digest of a piece of code is the same wherever the walk reached it from, and can
 Digests are remembered across walks, for the life of the process, with what they were read from:
 each global, class member, default, closure cell and module attribute (by identity) and, for a
 mutable value, its shape (its elements by identity).  A remembered digest is reused only when every
-one of those reads still gives the same thing, for it and for all the code it reaches — so a
+one of those reads still gives the same thing, for it and for all the code it reaches, and each
+piece of code it reaches still has the digest it was digested with (another walk may have digested
+it again since, after one of its reads changed) — so a
 module constant rebound in a notebook, a dict changed in place or a method patched onto a class is
 seen, and an unchanged pipeline's keys cost a few identity checks.
 """
@@ -236,7 +238,8 @@ class Walk(CodeForms):
                 if self.trace is not None:
                     self.trace[m.name] = entry
             entries.append(Remembered(m, entry, component))
-        checks = ComponentChecks(entries)
+        nodes = self.nodes
+        checks = ComponentChecks(entries, lambda child: nodes[id(child)].digest)
         for e in entries:
             e.checks = checks
             REMEMBERED[id(e.obj)] = e
@@ -258,9 +261,9 @@ class Walk(CodeForms):
         checks = remembered.checks
         ok = checks is not None and checks.own_reads_hold(_content_digest)
         if ok:
-            holds = self._remembered_holds
-            for child in checks.children:
-                if not holds(child):
+            holds, remembered_now = self._remembered_holds, REMEMBERED.get
+            for child, digest in checks.children:
+                if not holds(child) or remembered_now(id(child)).digest != digest:
                     ok = False
                     break
         self.validated[key] = ok
