@@ -20,8 +20,10 @@ Throughput is trials per second over the whole ``tune()`` call (from the first a
 against the ideal ``n_workers / trial_seconds``.  The cluster is started once per size (workers up,
 arlo_dag imported on each, then a warm-up tuning of one sleepless trial per worker, which pays each
 worker's first key walk and first store write) and that start is reported apart.  Memory guard: a size is skipped,
-with the estimate printed, when its workers (at the resident size measured on the previous size)
-would take more than ``--max-memory-fraction`` of the memory available now.
+with the estimate printed, when its workers (at the private memory, USS, of one worker measured on the
+previous size: the shared libraries' pages are mapped once for all) would take more than
+``--max-memory-fraction`` of the memory available now.  ``--max-run-seconds`` caps a run's trials at what
+the ideal throughput finishes in that time (the summary shows the trials each run had).
 """
 
 import argparse
@@ -69,7 +71,8 @@ def _warm():
 def _worker_state():
     import psutil
 
-    return {"rss": psutil.Process().memory_info().rss, "torch": "torch" in sys.modules,
+    mem = psutil.Process().memory_full_info()
+    return {"rss": mem.rss, "uss": mem.uss, "torch": "torch" in sys.modules,
             "sklearn": "sklearn" in sys.modules}
 
 
@@ -80,10 +83,14 @@ def available_bytes():
 
 
 def run_size(n_workers, args, tmp, rss_estimate):
+    """Start ``n_workers``, run every (seconds, tuner) row on them; ``rss_estimate`` is the private memory (USS:
+    the shared libraries' pages, torch's among them, are mapped once for all workers) of one worker measured
+    on the previous size, which the memory guard multiplies."""
     need = n_workers * rss_estimate
     avail = available_bytes()
     if rss_estimate and need > args.max_memory_fraction * avail:
-        print(f"{n_workers:>3} workers: SKIPPED: {n_workers} x {rss_estimate / 2**20:.0f} MiB = {need / 2**30:.1f} GiB "
+        print(f"{n_workers:>3} workers: SKIPPED: {n_workers} x {rss_estimate / 2**20:.0f} MiB private = "
+              f"{need / 2**30:.1f} GiB "
               f"> {args.max_memory_fraction:.0%} of the {avail / 2**30:.1f} GiB available")
         return [], rss_estimate
     from arlo_dag import DaskExecutor
@@ -107,15 +114,20 @@ def run_size(n_workers, args, tmp, rss_estimate):
               f"arlo_dag.tuners.trials {max(s['rss'] for s in imported.values()) / 2**20:.0f} MiB (torch on "
               f"{sum(s['torch'] for s in imported.values())}/{n_workers}), after the warm-up trial "
               f"{max(s['rss'] for s in warmed.values()) / 2**20:.0f} MiB (torch on "
-              f"{sum(s['torch'] for s in warmed.values())}/{n_workers}: the trial's environment, a MushroomRL "
+              f"{sum(s['torch'] for s in warmed.values())}/{n_workers}, private "
+              f"{max(s['uss'] for s in warmed.values()) / 2**20:.0f} MiB: the trial's environment, a MushroomRL "
               "one, imports MushroomRL and so torch)")
         for seconds in args.seconds:
+            n_trials = args.n_trials
+            if args.max_run_seconds:
+                n_trials = min(n_trials, max(2 * n_workers, math.ceil(args.max_run_seconds * n_workers / seconds)))
             for kind in args.tuners:
-                rows.append(run_one(kind, seconds, n_workers, args, tmp, ex))
+                rows.append(run_one(kind, seconds, n_workers, args, tmp, ex, n_trials=n_trials))
         after = ex.client.run(_worker_state)
-        rss_estimate = max(s["rss"] for s in after.values())
+        rss_estimate = max(s["uss"] for s in after.values())
         for r in rows:
-            r["worker_rss_mib"] = rss_estimate / 2**20
+            r["worker_rss_mib"] = max(s["rss"] for s in after.values()) / 2**20
+            r["worker_uss_mib"] = rss_estimate / 2**20
             r["torch_workers"] = sum(s["torch"] for s in after.values())
             r["cluster_start_s"] = start
     finally:
@@ -154,14 +166,14 @@ def run_one(kind, seconds, n_workers, args, tmp, ex, n_trials=None, quiet=False)
 
 def summary(rows):
     lines = ["| tuner | workers | trial s | trials | wall s | trials/s | ideal/s | % of ideal | target | met | "
-             "worker RSS MiB | torch on workers |",
+             "worker RSS / private MiB | torch on workers |",
              "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for r in rows:
         target = TARGETS.get((r["workers"], float(r["trial_s"])))
         met = "" if target is None else ("yes" if r["efficiency"] >= target else "**no**")
         lines.append(f"| {r['tuner']} | {r['workers']} | {r['trial_s']:g} | {r['trials']} | {r['wall_s']:.1f} | "
                      f"{r['throughput']:.2f} | {r['ideal']:.2f} | {r['efficiency']:.1%} | "
-                     f"{'' if target is None else f'>= {target:.0%}'} | {met} | {r['worker_rss_mib']:.0f} | "
+                     f"{'' if target is None else f'>= {target:.0%}'} | {met} | {r['worker_rss_mib']:.0f} / {r['worker_uss_mib']:.0f} | "
                      f"{r['torch_workers']}/{r['workers']} |")
     return "\n".join(lines)
 
@@ -173,7 +185,11 @@ def main(argv=None):
     ap.add_argument("--tuners", default="optuna,genetic")
     ap.add_argument("--n-trials", type=int, default=500)
     ap.add_argument("--quick", action="store_true", help="4 and 8 workers, 0.5 s trials, 24 trials: a smoke run")
-    ap.add_argument("--max-memory-fraction", type=float, default=0.6)
+    ap.add_argument("--max-memory-fraction", type=float, default=0.6,
+                    help="skip a size whose workers' private memory would exceed this fraction of what is available")
+    ap.add_argument("--max-run-seconds", type=float, default=0,
+                    help="cap a run's trials at what the ideal throughput finishes in this time (0: no cap; the "
+                         "issue's 500 trials of 5 s on 4 workers are 625 s per tuner)")
     args = ap.parse_args(argv)
     if args.quick:
         args.workers, args.seconds, args.n_trials = "4,8", "0.5", min(args.n_trials, 24)

@@ -47,3 +47,15 @@ def test_the_spaces_import_mushroom_rl_when_first_built():
             "import arlo_dag\nassert arlo_dag.Box is Box\nprint('ok')\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.stdout.strip() == "ok", out.stderr
+
+
+def test_one_torch_thread_is_asked_for_without_importing_torch():
+    """A worker asks for one torch thread before each trial: that alone imports no torch (it was 450 MiB per
+    worker), and torch imported later, by a stage, starts with one thread; loaded already, it is set at once."""
+    code = ("import os, sys\nos.environ.pop('OMP_NUM_THREADS', None)\n"
+            "from arlo_dag.core.threads import use_one_torch_thread\n"
+            "use_one_torch_thread(); use_one_torch_thread()\nassert 'torch' not in sys.modules\n"
+            "import torch.nn\nassert torch.get_num_threads() == 1, torch.get_num_threads()\n"
+            "torch.set_num_threads(2); use_one_torch_thread()\nassert torch.get_num_threads() == 1\nprint('ok')\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.stdout.strip() == "ok", out.stderr

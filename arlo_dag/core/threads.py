@@ -2,21 +2,52 @@
 running a trial must not oversubscribe its core."""
 
 import contextlib
+import importlib.abc
+import importlib.machinery
 import sys
 
 __all__ = ["use_one_torch_thread", "one_torch_thread"]
 
 
+def _set_one_thread(torch):
+    torch.set_num_threads(1)
+
+
+class _OneThreadOnImport(importlib.abc.MetaPathFinder):
+    """Finds nothing itself: when ``torch`` is first imported, wraps its loader so that the module,
+    once executed, is set to one thread (so asking for one thread does not import torch)."""
+
+    def find_spec(self, name, path=None, target=None):
+        if name != "torch":
+            return None
+        sys.meta_path.remove(self)  # once: torch is being imported now
+        spec = importlib.machinery.PathFinder.find_spec(name, path)
+        if spec is None or spec.loader is None or not hasattr(spec.loader, "exec_module"):
+            return spec
+        loader_exec = spec.loader.exec_module
+
+        def exec_module(module):
+            loader_exec(module)
+            _set_one_thread(module)
+
+        spec.loader.exec_module = exec_module
+        return spec
+
+
+_HOOK = _OneThreadOnImport()
+
+
 def use_one_torch_thread():
     """Set torch to one intra-op thread for the rest of this process (a worker's setting).
 
-    Does nothing when torch is not installed.  Torch is imported only here, when it is needed.
+    Torch is not imported for it: when it is loaded already it is set now, otherwise when (and if) it
+    is first imported.  Does nothing more when torch is not installed.
     """
-    try:
-        import torch
-    except ImportError:
-        return
-    torch.set_num_threads(1)
+    torch = sys.modules.get("torch")
+    if torch is not None:
+        _set_one_thread(torch)
+    elif _HOOK not in sys.meta_path:
+        sys.meta_path.insert(0, _HOOK)
 
 
 @contextlib.contextmanager
