@@ -273,3 +273,79 @@ def test_continuation_on_an_object_store_layout():
     _, rec = learn(fqi_pipeline(3), store)
     assert rec["1:fqi"].reason == "continued from n_iterations=2"
     assert stored_values(store, fqi_node(fqi_pipeline(3)).budget.family) == [1, 2, 3]
+
+
+# -- which points are stored: every k-th, the run's last, the last before an early stop; no fsync ----------------
+def test_sparser_points_store_every_kth_and_the_last_and_equal_scratch(tmp_path, monkeypatch):
+    monkeypatch.setenv("ARLO_DAG_POINT_EVERY", "3")
+    store = Store(str(tmp_path / "c"))
+    family = fqi_node(fqi_pipeline(7)).budget.family
+    learn(fqi_pipeline(7), store)
+    assert stored_values(store, family) == [3, 6, 7]  # multiples of 3 and the run's own budget
+    shorter, rec = learn(fqi_pipeline(5), store)
+    assert rec["1:fqi"].reason == "continued from n_iterations=3"  # 4 was not stored: 4 and 5 refitted
+    assert stored_values(store, family) == [3, 5, 6, 7]
+    longer, rec = learn(fqi_pipeline(11), store)
+    assert rec["1:fqi"].reason == "continued from n_iterations=7"
+    assert stored_values(store, family) == [3, 5, 6, 7, 9, 11]
+    monkeypatch.delenv("ARLO_DAG_POINT_EVERY")
+    for out, n in ((shorter, 5), (longer, 11)):
+        scratch, _ = learn(fqi_pipeline(n), Store(str(tmp_path / f"s{n}")))
+        assert np.array_equal(q_values(out), q_values(scratch))  # bitwise, whichever point it continued from
+
+
+def test_point_spacing_must_be_a_positive_int(monkeypatch):
+    from arlo_dag.core.errors import ArloValueError
+    from arlo_dag.engine.continuation import point_every
+
+    assert point_every() == 1
+    monkeypatch.setenv("ARLO_DAG_POINT_EVERY", "0")
+    with pytest.raises(ArloValueError, match="ARLO_DAG_POINT_EVERY must be an integer >= 1"):
+        point_every()
+
+
+def _stop_at_epoch_3(epoch, policy, env, n_epochs=None):
+    if epoch == 3 and os.environ.get("ARLO_TEST_STOP_AT_3"):
+        raise RuntimeError("stopped after epoch 3 (a pruner's stop, in this test)")
+
+
+def test_a_run_stopped_early_keeps_the_last_point_it_reached(tmp_path, monkeypatch):
+    import stages.online_loop as loop
+    from arlo_dag import DiscountedReward
+
+    monkeypatch.setattr(loop, "report_epoch", _stop_at_epoch_3)
+    monkeypatch.setenv("ARLO_DAG_POINT_EVERY", "2")
+    cls, make_env, settings = _online_cases()["GPOMDP"]
+
+    def block(n_epochs):
+        b = cls(DiscountedReward("dr", n_episodes=2, batch=True, verbosity=0), "online", verbosity=0)
+        return b.set_param_values(n_epochs=n_epochs, **settings)
+
+    store = Store(str(tmp_path / "c"))
+    monkeypatch.setenv("ARLO_TEST_STOP_AT_3", "1")
+    stopped = block(6)
+    with pytest.raises(Exception, match="stopped after epoch 3"):
+        stopped.learn(env=make_env(), store=store, progress=False)
+    families = [f for d in os.listdir(store.aux_path("points")) for f in os.listdir(store.aux_path("points", d))]
+    assert [stored_values(store, f) for f in families] == [[2, 3]]  # the training's: on the grid, where it stopped
+    monkeypatch.delenv("ARLO_TEST_STOP_AT_3")
+    resumed = block(6)
+    resumed.learn(env=make_env(), store=store, progress=False)
+    assert [r.reason for r in resumed.last_run.records if r.name.endswith("/train")] == ["continued from n_epochs=3"]
+    scratch = block(6)
+    scratch.learn(env=make_env(), store=Store(str(tmp_path / "s")), progress=False)
+    assert resumed.dict_of_evals == scratch.dict_of_evals
+
+
+def test_points_are_written_without_fsync(tmp_path, monkeypatch):
+    from arlo_dag.engine import cache
+
+    synced = []
+    real = cache.os.fsync
+    monkeypatch.setattr(cache.os, "fsync", lambda fd: (synced.append(fd), real(fd)))
+    learn(fqi_pipeline(3), Store(str(tmp_path / "on")))
+    with_points = len(synced)
+    synced.clear()
+    monkeypatch.setenv("ARLO_DAG_NO_CONTINUATION", "1")
+    learn(fqi_pipeline(3), Store(str(tmp_path / "off")))
+    assert with_points == len(synced) > 0  # the 3 points add no fsync; the stage entries are still synced

@@ -177,13 +177,16 @@ class Store:
         return "/".join([self._base, *parts])
 
     # -- writing ----------------------------------------------------------------------------------------
-    def put(self, key, files, meta=None):
+    def put(self, key, files, meta=None, durable=True):
         """Store ``files`` under ``key``, atomically; a valid existing entry is kept, a broken one replaced.
 
         Args:
             key (str): the cache key (hex).
             files (dict[str, bytes]): the entry's files, by name.
             meta (dict, None): JSON-able facts kept in the manifest (stage name, seconds...).
+            durable (bool, True): False skips the fsyncs of a local write (budget points, issue 14): the
+                rename still protects against a killed process, and after an OS crash a file not yet on
+                disk fails its checksum, so the entry reads as missing, never as a wrong one.
 
         Raises:
             CacheError: naming the store when the entry cannot be written (disk full, read-only...);
@@ -198,20 +201,20 @@ class Store:
         payload = json.dumps(sign_manifest(manifest, self._secret), sort_keys=True).encode()
         try:
             if self._local:
-                self._put_local(key, files, payload, token)
+                self._put_local(key, files, payload, token, durable)
             else:
                 self._put_remote(key, files, manifest, payload)
         except OSError as exc:
             raise CacheError(f"Could not write cache entry {key[:12]} in the store {self.root!r}: {exc}") from exc
 
-    def _put_local(self, key, files, payload, token):
+    def _put_local(self, key, files, payload, token, durable=True):
         tmp = f"{self._base}/tmp/{key}.{token}"
         final = self._entry_dir(key)
         try:
             os.makedirs(tmp)
             for name, data in files.items():
-                _write_synced(os.path.join(tmp, name), data)
-            _write_synced(os.path.join(tmp, _MANIFEST), payload)
+                _write_synced(os.path.join(tmp, name), data, durable)
+            _write_synced(os.path.join(tmp, _MANIFEST), payload, durable)
             error = None
             for _ in range(8):  # each turn loses at most one race with a concurrent writer or repairer
                 os.makedirs(os.path.dirname(final), exist_ok=True)
@@ -372,11 +375,12 @@ def _well_formed(manifest):
                for i in manifest["files"].values())
 
 
-def _write_synced(path, data):
+def _write_synced(path, data, sync=True):
     with open(path, "wb") as fh:
         fh.write(data)
-        fh.flush()
-        os.fsync(fh.fileno())
+        if sync:
+            fh.flush()
+            os.fsync(fh.fileno())
 
 
 _CHUNK = 4 * 2**20

@@ -23,8 +23,17 @@ Then, for a node of that block whose params hold the budget (an int):
 Stages stay pure: they only read ``block_resume_from`` and call ``block_checkpoint`` (what
 :func:`offer_point` does); the engine, not the stage, writes.  A point is serialised when offered (a
 later mutation of the live state does not change it) and written in the background with the run's
-other entries; a killed run leaves its points up to the last one committed, and a rerun continues
-from there.  A forced node (``--recompute``) never resumes, but still offers its points.
+other entries, without fsync (``Store.put(durable=False)``: the rename into place still protects
+against a killed process, and after an OS crash a point whose bytes never reached the disk fails its
+checksum and reads as missing; a point is only ever a shortcut).  A killed run leaves its points up to
+the last one committed, and a rerun continues from there.  A forced node (``--recompute``) never
+resumes, but still offers its points.
+
+Which points are stored: with ``$ARLO_DAG_POINT_EVERY=k`` (default 1: every point) only the values
+that are multiples of ``k``, the run's own budget, and the last point a stage offered before it stopped
+early (pruned, failed: :func:`finish`); the others are counted, not written.  Fewer points take less
+store and fewer writes, and a later run refits up to ``k - 1`` more steps from the nearest point below
+its budget; its result is the same (any point continues bitwise).
 
 The record of a continued node says ``continued from n_iterations=15`` (``StageRecord.reason``) and
 ``--explain`` says which point a miss would continue from (:func:`explain_note`).
@@ -40,17 +49,18 @@ from dataclasses import dataclass
 
 import cloudpickle
 
-from arlo_dag.core.errors import ArloTypeError
+from arlo_dag.core.errors import ArloTypeError, ArloValueError
 from arlo_dag.identity.code_identity import MemoDict
 from arlo_dag.identity.hashing import hash_value
 
 __all__ = ["Budget", "ResumePoint", "node_budget", "point_key", "stored_values", "latest_point", "prepare",
            "resume_point", "offer_point", "explain_note", "continued_from", "points_offered", "enabled", "RESUME_PARAM",
-           "CHECKPOINT_PARAM", "DISABLE_ENV"]
+           "CHECKPOINT_PARAM", "DISABLE_ENV", "point_every", "finish", "POINT_EVERY_ENV"]
 
 RESUME_PARAM = "block_resume_from"
 CHECKPOINT_PARAM = "block_checkpoint"
 DISABLE_ENV = "ARLO_DAG_NO_CONTINUATION"
+POINT_EVERY_ENV = "ARLO_DAG_POINT_EVERY"
 _STATE_FILE = "state.pkl"
 _TALLY = MemoDict(offered=0, by_label={})  # process state (what benchmarks count), never part of a key
 _NOTE = re.compile(r"continued from (?P<name>\w+)=(?P<value>\d+)")
@@ -76,6 +86,21 @@ class ResumePoint:
 def enabled():
     """False when ``$ARLO_DAG_NO_CONTINUATION`` is set to a true value (1, true, yes)."""
     return os.environ.get(DISABLE_ENV, "").strip().lower() not in ("1", "true", "yes")
+
+
+def point_every():
+    """The spacing of the stored points: ``$ARLO_DAG_POINT_EVERY`` (an int >= 1; default 1, every point).
+
+    Raises:
+        ArloValueError: the variable is set to something else than an int >= 1.
+    """
+    raw = os.environ.get(POINT_EVERY_ENV, "").strip()
+    if not raw:
+        return 1
+    if not raw.isdigit() or int(raw) < 1:
+        raise ArloValueError(f"${POINT_EVERY_ENV} must be an integer >= 1 (store every k-th budget point), got "
+                             f"{raw!r}.")
+    return int(raw)
 
 
 def _declared(owner_cls):
@@ -189,11 +214,13 @@ class _IndexMarker:
 
 
 class _PointSink:
-    """``params['block_checkpoint']``: stores each point the stage offers (``keep=False``: only counts it)."""
+    """``params['block_checkpoint']``: stores the points the stage offers (``keep=False``: only counts
+    them), every ``every``-th one and the run's last (see the module docstring)."""
 
-    def __init__(self, node, store, writes, keep=True):
-        self.node, self.store, self.writes, self.keep = node, store, writes, keep
+    def __init__(self, node, store, writes, keep=True, every=1):
+        self.node, self.store, self.writes, self.keep, self.every = node, store, writes, keep, every
         self._indexed = None  # the family's indexed values, listed at the first offer
+        self._pending = None  # (value, key, files) of the last point offered and not written (every > 1)
 
     def _stored(self, value, key):
         if self._indexed is None:
@@ -206,16 +233,30 @@ class _PointSink:
         key = point_key(budget.family, value)
         _TALLY["offered"] += 1
         _TALLY["by_label"][self.node.label] = _TALLY["by_label"].get(self.node.label, 0) + 1
+        self._pending = None
         if not self.keep or self._stored(value, key):
             return
         files = {_STATE_FILE: cloudpickle.dumps(state)}  # now: the live state goes on changing
+        if value % self.every and value < budget.value:
+            self._pending = (value, key, files)  # written only if the stage stops here (finish)
+            return
+        self._write(value, key, files)
+
+    def finish(self):
+        """Write the last offered point when it was held back (the stage stopped before its budget)."""
+        pending, self._pending = self._pending, None
+        if pending is not None:
+            self._write(*pending)
+
+    def _write(self, value, key, files):
+        budget = self.node.budget
         meta = {"stage": f"{self.node.label} @{budget.name}={value}", "pipeline": getattr(self.node, "pipeline", ""),
                 "continuation": {"family": budget.family, "budget": budget.name, "value": value}}
         marker = _IndexMarker(self.store, budget.family, value, key)
         if self.writes is not None:
-            self.writes.put(self.store, key, files, meta, marker)
+            self.writes.put(self.store, key, files, meta, marker, durable=False)
         else:
-            self.store.put(key, files, meta=meta)
+            self.store.put(key, files, meta=meta, durable=False)
             marker.release()
 
 
@@ -237,7 +278,7 @@ def prepare(node, store, params, writes=None):
     budget = getattr(node, "budget", None)
     if budget is None or store is None or node.key is None:
         return ""
-    params[CHECKPOINT_PARAM] = _PointSink(node, store, writes, keep=enabled())
+    params[CHECKPOINT_PARAM] = _PointSink(node, store, writes, keep=enabled(), every=point_every())
     if node.force or not enabled():
         return ""
     found = latest_point(store, budget)
@@ -245,6 +286,14 @@ def prepare(node, store, params, writes=None):
         return ""
     params[RESUME_PARAM] = found
     return f"continued from {budget.name}={found.value}"
+
+
+def finish(params):
+    """After the stage of a node :func:`prepare` gave params to returned or raised: write the last point
+    it offered when the spacing held it back (a pruned or failed run keeps the state it reached)."""
+    sink = params.get(CHECKPOINT_PARAM)
+    if sink is not None:
+        sink.finish()
 
 
 def resume_point(params):

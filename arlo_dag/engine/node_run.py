@@ -103,7 +103,10 @@ def execute_node(node, upstream, source, store, inputs=None, writes=None):
             params["inputs"] = {name: (inputs or {})[name][0] for name in node.inputs}
         # issue 14: a budget node resumes from its family's largest stored point and offers its own
         continued = continuation.prepare(node, store if cacheable else None, params, writes)
-        output = _call_stage(node, params, data, env)
+        try:
+            output = _call_stage(node, params, data, env)
+        finally:
+            continuation.finish(params)  # a stage stopped early (pruned) keeps the last point it reached
         if not isinstance(output, BlockOutput):
             raise StageError(f"Stage {node.label} returned {type(output).__name__}, expected a BlockOutput.")
         seconds = time.perf_counter() - start

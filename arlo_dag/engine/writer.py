@@ -29,11 +29,14 @@ def _pool():
         return _STATE["pool"]
 
 
-def _commit(store, key, files, meta, lease):
+def _commit(store, key, files, meta, lease, durable=True):
     try:
         t = time.perf_counter()
-        store.put(key, files, meta=meta)
-        note_write(store, sum(len(b) for b in files.values()), time.perf_counter() - t)
+        if durable:
+            store.put(key, files, meta=meta)
+            note_write(store, sum(len(b) for b in files.values()), time.perf_counter() - t)
+        else:  # not fsynced (budget points): not what the store policy's bandwidth estimate is about
+            store.put(key, files, meta=meta, durable=False)
     finally:
         if lease is not None:
             lease.release()
@@ -51,12 +54,13 @@ class PendingWrites:
         self.background = background
         self._futures = []
 
-    def put(self, store, key, files, meta, lease=None):
-        """Commit ``files`` under ``key`` (now, or in the background); ``lease`` is released afterwards."""
+    def put(self, store, key, files, meta, lease=None, durable=True):
+        """Commit ``files`` under ``key`` (now, or in the background); ``lease`` is released afterwards;
+        ``durable=False``: without fsync (see :meth:`Store.put`)."""
         if not self.background:
-            _commit(store, key, files, meta, lease)
+            _commit(store, key, files, meta, lease, durable)
             return
-        self._futures.append(_pool().submit(_commit, store, key, files, meta, lease))
+        self._futures.append(_pool().submit(_commit, store, key, files, meta, lease, durable))
 
     def wait(self, raise_errors=True):
         """Block until every write of this run is committed; raise the first error (unless told not to)."""
