@@ -159,6 +159,18 @@ def test_store_policy_compresses_when_that_is_cheaper(tmp_path, env, monkeypatch
     assert np.array_equal(out.extras["blob"], np.zeros(300_000))
 
 
+def test_store_policy_compresses_the_whole_entry_only_when_the_sample_says_it_pays():
+    files = {"artefacts.pkl": bytes(3 * 2**20)}  # compressible
+    asked = []
+    policy = StorePolicy()
+    assert policy._compressed(files, lambda seconds, size: asked.append((seconds, size)) or False) is None
+    (seconds, size), = asked  # estimated from the 1 MiB sample: ~3x its time, well under a third of the bytes
+    assert seconds > 0 and size < 2**20
+    packed, _ = policy._compressed(files, lambda seconds, size: True)
+    assert "artefacts.pkl.zlib" in packed and len(packed["artefacts.pkl.zlib"]) < 2**20
+    assert policy._compressed({"artefacts.pkl": np.random.default_rng(0).bytes(3 * 2**20)}, lambda s, n: True) is None
+
+
 def keys_of(b, env, root):
     b.learn(env=env, store=Store(str(root)))
     return [r.key for r in b.last_run.records]

@@ -83,7 +83,8 @@ class StorePolicy:
         write, read = self.bandwidths(store)
         whole = 2 * serialise_seconds + size / write + size / read
         best, best_files, best_name = whole, files, "stored"
-        packed = self._compressed(files)
+        packed = self._compressed(files, lambda c_seconds, c_size: 2 * serialise_seconds + c_seconds * 4 / 3
+                                  + c_size / write + c_size / read < 0.8 * whole)
         if packed is not None:
             c_files, c_seconds = packed
             c_size = sum(len(b) for b in c_files.values())
@@ -96,13 +97,22 @@ class StorePolicy:
                           "store+load")
         return best_files, best_name
 
-    def _compressed(self, files):
-        """``(compressed files, seconds)`` when the pickle shrinks by a third on a 4 MiB sample, else None."""
+    def _compressed(self, files, worth):
+        """``(compressed files, seconds)``, or None when a 1 MiB sample says it does not pay.
+
+        The sample (the pickle's first MiB) is compressed and timed first; the whole entry is compressed
+        only when it shrinks by a third and ``worth(estimated seconds, estimated bytes)`` says that
+        compressing, writing and reading it would beat storing it whole (often not on a fast local disk:
+        then no more time is spent on it).
+        """
         blob = files.get(ARTEFACTS)
         if blob is None or len(blob) < self.min_bytes:
             return None
-        sample = blob[: 4 * _MiB]
-        if len(zlib.compress(sample, self.compress_level)) > 0.67 * len(sample):
+        sample = blob[:_MiB]
+        t = time.perf_counter()
+        ratio = len(zlib.compress(sample, self.compress_level)) / len(sample)
+        scale = len(blob) / len(sample)
+        if ratio > 0.67 or not worth((time.perf_counter() - t) * scale, ratio * len(blob)):
             return None
         t = time.perf_counter()
         out = compress_artefacts(files, self.compress_level)
