@@ -1,6 +1,7 @@
 """Budget continuation (issue 14): a TPE tuning of FQI's ``n_iterations`` alone, with and without continuation.
 
     OMP_NUM_THREADS=1 nice -n 10 python benchmarks/bench_continuation.py [--quick] [--repeats 1] [--problem w3]
+        [--point-every 1,4]
 
 The problem: W1's pipeline (5,000 random CarOnHill samples -> identity -> identity -> FQI with scikit-learn
 extra-trees, ``n_estimators`` fixed at 20, ``random_state`` 0 -> DiscountedReward, 10 episodes, batch), tuned
@@ -14,6 +15,9 @@ seconds are the steadier figure), the FQI iterations fitted (the budget points t
 :func:`arlo_dag.engine.continuation.points_offered`), the trials' ``n_iterations``, the best score and the
 store's size.  The targets (issue 14): with continuation at most 0.25x the iterations and 0.35x the
 seconds, at the same best score.
+
+``--point-every 1,4`` runs "with" once per spacing of the stored points (``$ARLO_DAG_POINT_EVERY``: every
+k-th point and each run's last; default 1, every point), each interleaved with the others and "without".
 
 ``--problem w3`` tunes W3's ranges instead (``n_estimators`` in [10, 50] too, ``n_iterations`` in [5, 20]) on
 the same pipeline: trials then share a family only when they draw the same ``n_estimators``.
@@ -134,10 +138,11 @@ def one_mode(cfg, tmp):
             "params": [c.split(".")[-1] for c in cols], "store_mb": store.size() / 2**20}
 
 
-def run_mode(mode, quick, problem="n_iterations"):
-    """Run one mode in a fresh Python process and return its figures."""
+def run_mode(mode, quick, problem="n_iterations", every=1):
+    """Run one mode in a fresh Python process and return its figures (``every``: the point spacing)."""
     env = dict(os.environ)
     env.pop("ARLO_DAG_NO_CONTINUATION", None)
+    env["ARLO_DAG_POINT_EVERY"] = str(every)
     if mode == "without":
         env["ARLO_DAG_NO_CONTINUATION"] = "1"
     cmd = [sys.executable, os.path.abspath(__file__), "--child", "--problem", problem] + (["--quick"] if quick else [])
@@ -152,18 +157,22 @@ def main():
     ap.add_argument("--problem", choices=("n_iterations", "w3", "dqn"), default="n_iterations",
                     help="n_iterations: the budget alone in [5, 40]; w3: W3's ranges, n_estimators [10, 50] tuned "
                          "too; dqn: DQN's n_epochs in [1, 12] on CartPole")
+    ap.add_argument("--point-every", default="1", help="comma-separated spacings of the stored points, one 'with' "
+                    "run each (default 1: every point)")
     ap.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
+    spacings = [int(k) for k in args.point_every.split(",")]
     size = "quick" if args.quick else "full"
     cfg = {**SIZES[size], **{"w3": W3, "dqn": DQN}.get(args.problem, {}).get(size, {})}
     if args.child:
         with tempfile.TemporaryDirectory() as tmp:
             print(json.dumps(one_mode(cfg, tmp)))
         return
-    runs = {"without": [], "with": []}
+    modes = ["without"] + [("with" if k == 1 and len(spacings) == 1 else f"with k={k}") for k in spacings]
+    runs = {mode: [] for mode in modes}
     for r in range(args.repeats):
-        for mode in ("without", "with"):
-            res = run_mode(mode, args.quick, args.problem)
+        for mode, every in zip(modes, [1, *spacings]):
+            res = run_mode("without" if mode == "without" else "with", args.quick, args.problem, every)
             runs[mode].append(res)
             print(f"run {r} {mode:>7}: {res['seconds']:.1f} s ({res['cpu_seconds']:.1f} s CPU), {res['iterations']} iterations fitted, best "
                   f"{res['best']:.4f}, store {res['store_mb']:.1f} MiB, trials {res['params']} {res['trials']}",
@@ -173,12 +182,15 @@ def main():
         xs = sorted(x[key] for x in runs[mode])
         return xs[len(xs) // 2]
 
-    ratios = {k: med("with", k) / med("without", k) for k in ("iterations", "seconds", "cpu_seconds")}
-    same = all(a["best"] == b["best"] and a["trials"] == b["trials"] for a, b in zip(runs["with"], runs["without"]))
-    tgt = {k: f" (target <= {v})" if args.problem == "n_iterations" else "" for k, v in TARGETS.items()}
-    print(f"with / without: iterations {ratios['iterations']:.3f}x{tgt['iterations']}, seconds "
-          f"{ratios['seconds']:.3f}x{tgt['seconds']} (CPU seconds {ratios['cpu_seconds']:.3f}x), medians "
-          f"{med('without', 'seconds'):.1f} s -> {med('with', 'seconds'):.1f} s; same trials and best score: {same}")
+    for mode in modes[1:]:
+        ratios = {k: med(mode, k) / med("without", k) for k in ("iterations", "seconds", "cpu_seconds")}
+        same = all(a["best"] == b["best"] and a["trials"] == b["trials"] for a, b in zip(runs[mode], runs["without"]))
+        tgt = {k: f" (target <= {v})" if args.problem == "n_iterations" else "" for k, v in TARGETS.items()}
+        print(f"{mode} / without: iterations {ratios['iterations']:.3f}x{tgt['iterations']}, seconds "
+              f"{ratios['seconds']:.3f}x{tgt['seconds']} (CPU seconds {ratios['cpu_seconds']:.3f}x), medians "
+              f"{med('without', 'seconds'):.1f} s -> {med(mode, 'seconds'):.1f} s, CPU {med('without', 'cpu_seconds'):.1f}"
+              f" s -> {med(mode, 'cpu_seconds'):.1f} s, store {med(mode, 'store_mb'):.0f} MiB; same trials and best "
+              f"score: {same}")
 
 
 if __name__ == "__main__":
