@@ -213,8 +213,8 @@ class Store:
         try:
             os.makedirs(tmp)
             for name, data in files.items():
-                _write_synced(os.path.join(tmp, name), data, durable)
-            _write_synced(os.path.join(tmp, _MANIFEST), payload, durable)
+                (_write_synced if durable else _write_plain)(os.path.join(tmp, name), data)
+            (_write_synced if durable else _write_plain)(os.path.join(tmp, _MANIFEST), payload)
             error = None
             for _ in range(8):  # each turn loses at most one race with a concurrent writer or repairer
                 os.makedirs(os.path.dirname(final), exist_ok=True)
@@ -375,12 +375,17 @@ def _well_formed(manifest):
                for i in manifest["files"].values())
 
 
-def _write_synced(path, data, sync=True):
+def _write_synced(path, data):
     with open(path, "wb") as fh:
         fh.write(data)
-        if sync:
-            fh.flush()
-            os.fsync(fh.fileno())
+        fh.flush()
+        os.fsync(fh.fileno())
+
+
+def _write_plain(path, data):
+    """Write without fsync (``Store.put(durable=False)``)."""
+    with open(path, "wb") as fh:
+        fh.write(data)
 
 
 _CHUNK = 4 * 2**20
