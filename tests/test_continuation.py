@@ -349,3 +349,44 @@ def test_points_are_written_without_fsync(tmp_path, monkeypatch):
     monkeypatch.setenv("ARLO_DAG_NO_CONTINUATION", "1")
     learn(fqi_pipeline(3), Store(str(tmp_path / "off")))
     assert with_points == len(synced) > 0  # the 3 points add no fsync; the stage entries are still synced
+
+
+@pytest.mark.parametrize("double", [False, True], ids=["FQI", "DoubleFQI"])
+def test_iteration_by_iteration_fit_equals_mushroom_rl_in_one_call_and_parses_once(monkeypatch, double):
+    """fit_fitted_q_iterations (one FQI.fit per iteration, the dataset parsed once for all of them) gives
+    bitwise the Q-function of MushroomRL's own fit with all the iterations in one call."""
+    import mushroom_rl.utils.dataset as mushroom_dataset
+    from mushroom_rl.algorithms.value import FQI, DoubleFQI
+    from mushroom_rl.policy import EpsGreedy
+    from mushroom_rl.utils.parameters import Parameter
+    from sklearn.ensemble import ExtraTreesRegressor
+
+    from stages.budget_state import fit_fitted_q_iterations
+
+    mdp = car().info
+    rng = np.random.default_rng(1)
+    states = rng.uniform([-1.0, -3.0], [1.0, 3.0], size=(300, 2))
+    actions = rng.integers(2, size=(300, 1))
+    next_states = np.clip(states + rng.normal(0, 0.1, size=states.shape), -1, 1)
+    dataset = [(s, a, float(s[0] > 0.5), ss, bool(s[0] > 0.9), False)
+               for s, a, ss in zip(states, actions, next_states)]
+
+    def agent():
+        cls = DoubleFQI if double else FQI
+        params = {"input_shape": (2,), "n_actions": 2, "output_shape": (1,), "n_estimators": 3, "random_state": 0}
+        return cls(mdp, EpsGreedy(epsilon=Parameter(0)), ExtraTreesRegressor, n_iterations=6,
+                   approximator_params=params, quiet=True)
+
+    np.random.seed(3)
+    whole = agent()
+    whole.fit(dataset)
+    calls = []
+    original = mushroom_dataset.parse_dataset
+    monkeypatch.setattr(mushroom_dataset, "parse_dataset", lambda *a, **k: calls.append(1) or original(*a, **k))
+    np.random.seed(3)
+    stepped = fit_fitted_q_iterations(agent(), dataset, 6, {})
+    kw = [{"idx": i} for i in range(2)] if double else [{}]
+    for k in kw:
+        assert np.array_equal(whole.approximator.predict(STATES, **k), stepped.approximator.predict(STATES, **k))
+    if not double:  # FQI: parsed once; DoubleFQI parses its two halves at each call, as before (its own import)
+        assert len(calls) == 1
