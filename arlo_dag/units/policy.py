@@ -10,6 +10,7 @@ import numpy as np
 
 from arlo_dag.core.errors import ArloValueError
 from arlo_dag.core.unit import AbstractUnit
+from arlo_dag.units.forest_predict import forest_q_values
 
 __all__ = ["BasePolicy", "GreedyQPolicy", "ApproximatorPolicy", "REGRESSOR_TYPES", "Q_REGRESSOR_TYPES",
            "greedy_from_q"]
@@ -121,7 +122,10 @@ class BasePolicy(AbstractUnit):
                                  f"policy with an approximator (this one: {self.regressor_type!r}, approximator "
                                  f"{'set' if self.approximator is not None else 'None'}).")
         states = np.asarray(states, dtype=float)
-        return np.asarray(self.approximator.predict(states), dtype=float).reshape(len(states), -1)
+        q = forest_q_values(self.approximator, states)  # scikit-learn forests: the same values, sooner
+        if q is None:
+            q = np.asarray(self.approximator.predict(states), dtype=float)
+        return q.reshape(len(states), -1)
 
     def greedy_actions(self, states, rng):
         """The deterministic actions of many states with one ``predict`` (batch evaluation).
