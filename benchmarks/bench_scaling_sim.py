@@ -96,7 +96,7 @@ def run_size(n_workers, args, tmp, rss_estimate):
     from arlo_dag import DaskExecutor
 
     t = time.perf_counter()
-    ex = DaskExecutor(n_workers=n_workers)
+    ex = DaskExecutor(n_workers=n_workers, memory_limit=args.memory_limit)
     rows = []
     try:
         ex.client.wait_for_workers(n_workers)
@@ -187,6 +187,9 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="4 and 8 workers, 0.5 s trials, 24 trials: a smoke run")
     ap.add_argument("--max-memory-fraction", type=float, default=0.6,
                     help="skip a size whose workers' private memory would exceed this fraction of what is available")
+    ap.add_argument("--memory-limit", default=None,
+                    help="each worker's memory limit (DaskExecutor's memory_limit, e.g. 1GiB or 0 for none; default: "
+                         "Dask's, the machine's memory over the workers: too little for 64 MushroomRL workers here)")
     ap.add_argument("--max-run-seconds", type=float, default=0,
                     help="cap a run's trials at what the ideal throughput finishes in this time (0: no cap; the "
                          "issue's 500 trials of 5 s on 4 workers are 625 s per tuner)")

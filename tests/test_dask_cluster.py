@@ -23,6 +23,18 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 DASK = shutil.which("dask") or os.path.join(os.path.dirname(sys.executable), "dask")
 
 
+def test_local_cluster_memory_limit_per_worker():
+    """A local cluster's per-worker memory limit is ours to set (Dask's default, the machine's memory over the
+    workers, is below a MushroomRL worker's size on a small machine with many workers)."""
+    from arlo_dag import ArloValueError
+
+    with DaskExecutor(n_workers=1, memory_limit="1GiB") as ex:
+        limits = [w["memory_limit"] for w in ex.client.scheduler_info()["workers"].values()]
+    assert limits == [2**30]
+    with pytest.raises(ArloValueError, match="memory_limit"):
+        DaskExecutor(address="tcp://127.0.0.1:1", memory_limit="1GiB")
+
+
 def test_unreachable_scheduler_fails_fast_with_the_address():
     start = time.perf_counter()
     with pytest.raises(SchedulerUnreachableError, match="tcp://127.0.0.1:9"):

@@ -128,12 +128,22 @@ class DaskExecutor:
         client (distributed.Client, None): an existing client to use instead.
         timeout (float, 10): seconds to wait for the scheduler.
         retries (int, 2): times a task lost with its worker is retried elsewhere.
+        memory_limit (str, int, float, None): the local cluster's memory limit per worker, as
+            ``LocalCluster`` takes it (``'2GiB'``, bytes, a fraction of the machine, ``0``: none); None
+            keeps Dask's default, the machine's memory divided by the workers, which on a small machine
+            with many workers is below what a worker that imports MushroomRL occupies (~480 MiB
+            resident, much of it torch's shared pages): Dask's nannies then restart it.
 
     Raises:
         SchedulerUnreachableError: the scheduler at ``address`` did not answer (the message names it).
+        ArloValueError: ``memory_limit`` given with ``address`` or ``client`` (it sizes a local cluster).
     """
 
-    def __init__(self, address=None, n_workers=None, client=None, timeout=10, retries=2):
+    def __init__(self, address=None, n_workers=None, client=None, timeout=10, retries=2, memory_limit=None):
+        if memory_limit is not None and (address is not None or client is not None):
+            raise ArloValueError("DaskExecutor: 'memory_limit' sizes the workers of a local cluster; it cannot "
+                                 "be given with 'address' or 'client' (set it where that cluster's workers start).")
+        self.memory_limit = memory_limit
         self.address = address
         self._n_workers = n_workers
         self.timeout = timeout
@@ -180,8 +190,9 @@ class DaskExecutor:
             from distributed import Client, LocalCluster
 
             n = self._n_workers or os.cpu_count() or 1
+            limits = {} if self.memory_limit is None else {"memory_limit": self.memory_limit}
             self._cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                         dashboard_address=None)
+                                         dashboard_address=None, **limits)
             self._client = Client(self._cluster)
         return self._client
 
