@@ -212,9 +212,10 @@ class Store:
         final = self._entry_dir(key)
         try:
             os.makedirs(tmp)
+            write = _write_synced if durable else _write_plain
             for name, data in files.items():
-                (_write_synced if durable else _write_plain)(os.path.join(tmp, name), data)
-            (_write_synced if durable else _write_plain)(os.path.join(tmp, _MANIFEST), payload)
+                write(os.path.join(tmp, name), data)
+            write(os.path.join(tmp, _MANIFEST), payload)
             error = None
             for _ in range(8):  # each turn loses at most one race with a concurrent writer or repairer
                 os.makedirs(os.path.dirname(final), exist_ok=True)

@@ -12,9 +12,9 @@ each global, class member, default, closure cell and module attribute (by identi
 mutable value, its shape (its elements by identity).  A remembered digest is reused only when every
 one of those reads still gives the same thing, for it and for all the code it reaches, and each
 piece of code it reaches still has the digest it was digested with (another walk may have digested
-it again since, after one of its reads changed) — so a
-module constant rebound in a notebook, a dict changed in place or a method patched onto a class is
-seen, and an unchanged pipeline's keys cost a few identity checks.
+it again since, after one of its reads changed) — so a module constant rebound in a notebook, a dict
+changed in place or a method patched onto a class is seen, and an unchanged pipeline's keys cost a
+few identity checks.
 """
 
 import hashlib
