@@ -40,6 +40,8 @@ import time  # noqa: E402
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
 
+from benchmarks.bench_pruning import _cpu_seconds, _warm_up  # noqa: E402  (the same probes, on the workers too)
+
 SIZES = {"full": dict(n_trials=20, epoch_range=(2, 16), n_episodes=20, eval_episodes=10, startup=4, warmup=2),
          "quick": dict(n_trials=6, epoch_range=(1, 4), n_episodes=5, eval_episodes=3, startup=2, warmup=1)}
 EPS = [0.003, 0.03, 0.3]
@@ -70,21 +72,6 @@ def make_tuner(cfg, run_dir):
                         sampler="RANDOM", n_trials=cfg["n_trials"], n_holdout_seeds=0, run_dir=run_dir, verbosity=0,
                         progress=False, create_heatmap=False, pruner=pruner)
     return tuner, env
-
-
-def _warm_up():
-    import optuna  # noqa: F401
-
-    import arlo_dag.tuners  # noqa: F401
-    import stages  # noqa: F401
-
-
-def _cpu_seconds():
-    """User + system CPU seconds of this process so far (a worker's, when run there)."""
-    import resource
-
-    usage = resource.getrusage(resource.RUSAGE_SELF)
-    return usage.ru_utime + usage.ru_stime
 
 
 def _epochs_trained():
