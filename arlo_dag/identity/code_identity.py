@@ -20,7 +20,6 @@ Nothing here imports a module to classify it: a module that is not imported yet 
 
 import dis
 import hashlib
-import importlib.metadata
 import importlib.util
 import os
 import site
@@ -28,17 +27,13 @@ import sys
 import sysconfig
 import types
 
+from arlo_dag.identity.distributions import distribution_names, distribution_version
+from arlo_dag.identity.memo_dict import MemoDict
+
 __all__ = ["library_of", "is_library_file", "code_digest", "code_references", "runtime_identity", "MemoDict",
            "PYTHON"]
 
 PYTHON = f"{sys.implementation.name}-{sys.version_info.major}.{sys.version_info.minor}.{sys.version_info.micro}"
-
-
-class MemoDict(dict):
-    """A dict used as a memo cache at module level: the hasher skips its contents.
-
-    Use it only for caches whose contents never change a result (memoised signatures, factors...).
-    """
 
 
 def _library_dirs():
@@ -68,27 +63,12 @@ _LIB_DIRS = _library_dirs()
 _STDLIB_DIRS = _stdlib_dirs()
 _SITE_MARKERS = (os.sep + "site-packages" + os.sep, os.sep + "dist-packages" + os.sep)
 _KIND = MemoDict()  # module name -> None (user code) or "dist==version"
-_DISTS = MemoDict()  # top-level package -> distribution names (filled once)
-_VERSIONS = MemoDict()
 _LIB_FILES = MemoDict()  # file name -> bool
 
 
 def _distribution_of(top):
-    if not _DISTS:
-        try:
-            _DISTS.update(importlib.metadata.packages_distributions())
-        except Exception:  # noqa: BLE001 - broken metadata: fall back to the package name
-            _DISTS["?"] = []
-    names = sorted(set(_DISTS.get(top, ()))) or [top]
-    out = []
-    for name in names:
-        if name not in _VERSIONS:
-            try:
-                _VERSIONS[name] = importlib.metadata.version(name)
-            except Exception:  # noqa: BLE001 - no metadata: the name alone
-                _VERSIONS[name] = "?"
-        out.append(f"{name}=={_VERSIONS[name]}")
-    return ",".join(out)
+    names = distribution_names(top) or [top]
+    return ",".join(f"{name}=={distribution_version(name)}" for name in names)
 
 
 def _origin(modname):
@@ -161,6 +141,7 @@ def runtime_identity():
 # -- code objects --------------------------------------------------------------------------------------------
 _CODE_DIGESTS = MemoDict()  # (id(code), skip_doc) -> (code, digest, references); the code object is kept so its id is not reused
 _IMPORT_OPS = {"IMPORT_NAME"}
+_IMPORT_NAME = dis.opmap["IMPORT_NAME"]
 
 
 def _const_form(const):
@@ -183,7 +164,9 @@ def _analyse(code, skip_doc=False):
     names = set(code.co_names)
     imports = []
     last_consts = []
-    for ins in dis.get_instructions(code):
+    # the instructions are read only for the imports: code without an IMPORT_NAME opcode (at the even
+    # offsets of its word code) has none, and is not disassembled
+    for ins in (dis.get_instructions(code) if _IMPORT_NAME in code.co_code[::2] else ()):
         if ins.opname == "LOAD_CONST":
             last_consts = (last_consts + [ins.argval])[-2:]
         elif ins.opname in _IMPORT_OPS:

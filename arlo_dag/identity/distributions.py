@@ -1,0 +1,119 @@
+"""Which installed distributions provide a top-level module, and their versions, remembered across processes.
+
+A library module is identified by its distribution's name and version (see
+:func:`arlo_dag.identity.code_identity.library_of`).  Finding them with ``importlib.metadata`` means reading
+the metadata of every installed distribution (``packages_distributions()``: each one's ``METADATA``, and the
+``RECORD`` of those without a ``top_level.txt``), about 0.3-0.5 s here, paid by every process that builds a
+key: each command, each Dask worker.
+
+The answers depend only on what is installed where Python looks, so they are kept in a small JSON file
+under ``$XDG_CACHE_HOME/arlo_dag`` (``~/.cache/arlo_dag``; ``$ARLO_DAG_DIST_CACHE`` names another
+directory, ``off`` keeps nothing) named after a digest of that installation: the interpreter and, in the order of ``sys.path``, each of
+its directories with its ``*.dist-info`` / ``*.egg-info`` entries and their modification times.
+Installing, removing, upgrading or reinstalling a distribution adds, removes or rewrites such an entry, so
+it names another file and the answers are read afresh.  A file that cannot be read or written is passed
+over (the answers are then computed, as without it).
+"""
+
+import hashlib
+import importlib.metadata
+import json
+import os
+import sys
+import tempfile
+
+from arlo_dag.identity.memo_dict import MemoDict
+
+__all__ = ["distribution_names", "distribution_version", "installation_digest"]
+
+_INFO_SUFFIXES = (".dist-info", ".egg-info")
+_STATE = MemoDict()  # "file": path or None, "dists": {top: [names]}, "versions": {name: version}, "dirty": bool
+
+
+def installation_digest():
+    """A digest of what ``importlib.metadata`` can see: the interpreter and, in the order of ``sys.path``,
+    each entry that holds distribution metadata (``*.dist-info``, ``*.egg-info``, with their mtimes) or is a
+    file (a zip archive).  Entries without metadata (a script's folder) are left out: they add no
+    distribution."""
+    parts = [sys.executable, sys.version]
+    for entry in sys.path:
+        try:
+            with os.scandir(entry or ".") as it:
+                infos = sorted((e.name, e.stat(follow_symlinks=False).st_mtime_ns) for e in it
+                               if e.name.endswith(_INFO_SUFFIXES))
+        except NotADirectoryError:  # a zip archive
+            try:
+                infos = [("<file>", os.stat(entry).st_mtime_ns)]
+            except OSError:
+                infos = []
+        except OSError:  # gone
+            infos = []
+        if infos:
+            parts.append(f"{entry}\0{infos!r}")
+    return hashlib.sha256("\0".join(parts).encode()).hexdigest()
+
+
+def _cache_file():
+    where = os.environ.get("ARLO_DAG_DIST_CACHE")
+    if where == "off":
+        return None
+    if not where:
+        base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+        where = os.path.join(base, "arlo_dag")
+    return os.path.join(where, f"distributions-{installation_digest()[:24]}.json")
+
+
+def _state():
+    if not _STATE:
+        path = _cache_file()
+        saved = {}
+        if path is not None:
+            try:
+                with open(path) as fh:
+                    saved = json.load(fh)
+            except (OSError, ValueError):
+                saved = {}
+        _STATE.update(file=path, dists=saved.get("dists"), versions=dict(saved.get("versions") or {}), dirty=False)
+    return _STATE
+
+
+def _save(state):
+    if state["file"] is None or not state["dirty"]:
+        return
+    folder = os.path.dirname(state["file"])
+    try:
+        os.makedirs(folder, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=folder, prefix=".distributions-")
+        with os.fdopen(fd, "w") as fh:
+            json.dump({"dists": state["dists"], "versions": state["versions"]}, fh)
+        os.replace(tmp, state["file"])
+        state["dirty"] = False
+    except OSError:  # a read-only home: the answers are simply not kept
+        pass
+
+
+def distribution_names(top):
+    """The sorted names of the distributions that provide the top-level module ``top`` (``[]`` when none
+    does, e.g. a module of the standard library), as ``importlib.metadata.packages_distributions()`` says."""
+    state = _state()
+    if state["dists"] is None:
+        try:
+            state["dists"] = {k: sorted(set(v)) for k, v in importlib.metadata.packages_distributions().items()}
+        except Exception:  # noqa: BLE001 - broken metadata: every module falls back to its own name
+            state["dists"] = {}
+        state["dirty"] = True
+        _save(state)
+    return list(state["dists"].get(top, ()))
+
+
+def distribution_version(name):
+    """``importlib.metadata.version(name)``, or ``'?'`` when the distribution has no metadata."""
+    state = _state()
+    if name not in state["versions"]:
+        try:
+            state["versions"][name] = importlib.metadata.version(name)
+        except Exception:  # noqa: BLE001 - no metadata: the name alone
+            state["versions"][name] = "?"
+        state["dirty"] = True
+        _save(state)
+    return state["versions"][name]
