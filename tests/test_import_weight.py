@@ -45,8 +45,7 @@ def test_the_spaces_import_mushroom_rl_when_first_built():
             "assert isinstance(box, Box) and spaces.Box is Box and spaces.Discrete is Discrete\n"
             "assert spaces.is_discrete(spaces.make_discrete(3)) and not spaces.is_discrete(box)\n"
             "import arlo_dag\nassert arlo_dag.Box is Box\nprint('ok')\n")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
-    assert out.stdout.strip() == "ok", out.stderr
+    _prints_ok(code)
 
 
 def test_one_torch_thread_is_asked_for_without_importing_torch():
@@ -57,5 +56,10 @@ def test_one_torch_thread_is_asked_for_without_importing_torch():
             "use_one_torch_thread(); use_one_torch_thread()\nassert 'torch' not in sys.modules\n"
             "import torch.nn\nassert torch.get_num_threads() == 1, torch.get_num_threads()\n"
             "torch.set_num_threads(2); use_one_torch_thread()\nassert torch.get_num_threads() == 1\nprint('ok')\n")
+    _prints_ok(code)
+
+
+def _prints_ok(code):
+    """Run ``code`` in a fresh interpreter; it must print 'ok' (its asserts fail it otherwise)."""
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.stdout.strip() == "ok", out.stderr
