@@ -16,10 +16,11 @@ return the benchmark reports as R) over 10 episodes; our output policy is determ
 mean action), the benchmark scores its stochastic policy.
 
 Resume: each (algorithm, seed) is its own ``OnlineRLPipeline`` learnt through the store, so a
-killed run, rerun, serves every finished (algorithm, seed) from the store and relearns the one
-that was running from step 0: the block learns all its epochs in one stage (the agent and its
-replay buffer live only inside the stage), so the unit that resumes is the whole run of one seed,
-not an epoch.  Writes ``out/mujoco_hopper_<algos>.json`` and ``out/mujoco_hopper_<algo>_curves.html``.
+killed run, rerun, serves every finished (algorithm, seed) from the store, and the one that was
+running continues from its last finished epoch: PPO and SAC declare ``n_epochs`` as their budget
+(issue 14), so the training stage stores its whole state (networks, optimisers, replay memory,
+generators) after each epoch and a rerun resumes from the largest stored one.  Writes
+``out/mujoco_hopper_<algos>.json`` and ``out/mujoco_hopper_<algo>_curves.html``.
 """
 
 import os
