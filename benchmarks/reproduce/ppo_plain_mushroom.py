@@ -24,7 +24,7 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))))
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
-from common import OUT_DIR, base_parser, command_line, print_comparison, summarise, write_result  # noqa: E402
+from common import base_parser, command_line, print_comparison, summarise, write_result  # noqa: E402
 from two_hidden import TwoHiddenActor  # noqa: E402
 
 REFERENCE = (1264.0, "about 1,264 (mushroom-rl-benchmark Hopper-v3 PPO, 300k steps, 25 runs)")
