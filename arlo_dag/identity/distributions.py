@@ -27,7 +27,7 @@ from arlo_dag.identity.memo_dict import MemoDict
 __all__ = ["distribution_names", "distribution_version", "installation_digest"]
 
 _INFO_SUFFIXES = (".dist-info", ".egg-info")
-_STATE = MemoDict()  # "file": path or None, "dists": {top: [names]}, "versions": {name: version}, "dirty": bool
+_STATE = MemoDict()  # "file": path or None, "dists": {top: [names]} or None, "versions": {name: version}
 
 
 def installation_digest():
@@ -73,12 +73,13 @@ def _state():
                     saved = json.load(fh)
             except (OSError, ValueError):
                 saved = {}
-        _STATE.update(file=path, dists=saved.get("dists"), versions=dict(saved.get("versions") or {}), dirty=False)
+        _STATE.update(file=path, dists=saved.get("dists"), versions=dict(saved.get("versions") or {}))
     return _STATE
 
 
 def _save(state):
-    if state["file"] is None or not state["dirty"]:
+    """Write the answers found so far (called when one was added)."""
+    if state["file"] is None:
         return
     folder = os.path.dirname(state["file"])
     try:
@@ -87,7 +88,6 @@ def _save(state):
         with os.fdopen(fd, "w") as fh:
             json.dump({"dists": state["dists"], "versions": state["versions"]}, fh)
         os.replace(tmp, state["file"])
-        state["dirty"] = False
     except OSError:  # a read-only home: the answers are simply not kept
         pass
 
@@ -101,7 +101,6 @@ def distribution_names(top):
             state["dists"] = {k: sorted(set(v)) for k, v in importlib.metadata.packages_distributions().items()}
         except Exception:  # noqa: BLE001 - broken metadata: every module falls back to its own name
             state["dists"] = {}
-        state["dirty"] = True
         _save(state)
     return list(state["dists"].get(top, ()))
 
@@ -114,6 +113,5 @@ def distribution_version(name):
             state["versions"][name] = importlib.metadata.version(name)
         except Exception:  # noqa: BLE001 - no metadata: the name alone
             state["versions"][name] = "?"
-        state["dirty"] = True
         _save(state)
     return state["versions"][name]
