@@ -317,7 +317,7 @@ def nystroem_stage(params, data, env, seed):
     fit = fitting_data(params, data, env, seed)
     states = fit.get_states().reshape(len(fit), -1).astype(float)
     n_components = min(int(params["n_components"]), len(states))
-    kwargs = {k: params[k] for k in ("kernel", "gamma", "coef0", "degree") if k in params}
+    kwargs = {k: params[k] for k in ("kernel", "gamma", "coef0", "degree", "kernel_params") if k in params}
     random_state = params.get("random_state")
     nystroem = Nystroem(n_components=n_components, random_state=int(seed) if random_state is None else random_state,
                         n_jobs=params.get("n_jobs"), **kwargs).fit(states)
@@ -338,7 +338,8 @@ class FeatureEngineeringNystroemMap(FeatureEngineeringFitted):
     Args:
         algo_params (dict, None): ``kernel`` Categorical('rbf'), ``gamma`` Real(0.1),
             ``n_components`` Integer(100), ``random_state`` Integer(seeder), ``n_jobs`` Integer(n_jobs)
-            (scikit-learn ``Nystroem`` arguments; ``coef0``/``degree`` may be added).
+            (scikit-learn ``Nystroem`` arguments; ``coef0``, ``degree`` and ``kernel_params`` may be
+            added: every argument of ``Nystroem`` is taken, as ARLO's code passes them all).
         data_gen_block_for_env_wrap (DataGeneration, None): see :class:`FeatureEngineeringFitted`.
 
     Discrete observation spaces are refused with CapabilityError.  ``n_components`` is capped at
@@ -347,7 +348,7 @@ class FeatureEngineeringNystroemMap(FeatureEngineeringFitted):
 
     capabilities = Capabilities(online=True, offline=True, discrete_observations=False)
     stage_function = staticmethod(nystroem_stage)
-    extra_params = ("coef0", "degree")  # optional Nystroem arguments
+    extra_params = ("coef0", "degree", "kernel_params")  # optional Nystroem arguments
 
     def default_algo_params(self):
         n = self.obj_name

@@ -87,7 +87,8 @@ class DataGenerationMEPOL(DataGeneration):
 
     Members:
         full_entropy_k (int, 4): neighbours of the 'full entropy' reported for the initial and final
-            policies (``output.extras['mepol_history']``).
+            policies (``output.extras['mepol_history']``).  ``algo_params`` may also give it, as
+            ARLO's code reads it there (``'full_entropy_k': Integer(...)``): that value is used then.
 
     Raises (in ``learn()``, before work):
         CapabilityError: a Discrete observation or action space.
@@ -102,8 +103,19 @@ class DataGenerationMEPOL(DataGeneration):
         super().__init__(eval_metric=eval_metric, obj_name=obj_name, seeder=seeder, algo_params=algo_params,
                          **unit_args)
 
+    # ARLO's code reads full_entropy_k from algo_params; here it is a member, which such a value sets
+    extra_params = ("full_entropy_k",)
+
     def stage_settings(self):
-        return {**super().stage_settings(), "block_full_entropy_k": int(self.full_entropy_k)}
+        given = self.algo_params.get("full_entropy_k") if isinstance(self.algo_params, dict) else None
+        value = self.full_entropy_k if given is None else given.current_actual_value
+        return {**super().stage_settings(), "block_full_entropy_k": int(value)}
+
+    def stage_params(self):
+        """The stage's params; an ``algo_params['full_entropy_k']`` reaches it as ``block_full_entropy_k``."""
+        params = super().stage_params()
+        params.pop("full_entropy_k", None)
+        return params
 
     def default_algo_params(self):
         torch = torch_module()

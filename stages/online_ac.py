@@ -112,14 +112,17 @@ def build_sac(params, mdp_info, name):
 
 
 def build_ddpg(params, mdp_info, name):
-    """The DDPG agent; the exploration policy's ``sigma`` is ``params['sigma']`` on every action dimension."""
+    """The DDPG agent; the exploration policy (``params['policy']``, MushroomRL's ``policy_class``) gets
+    ``params['policy_params']`` (when given) with ``sigma`` (``params['sigma']`` on every action
+    dimension), ``theta`` and ``dt``."""
     from mushroom_rl.algorithms.actor_critic import DDPG
 
     _require_box(mdp_info, name, "DDPG")
     obs, act, _ = _shapes(mdp_info)
     n_features = int(params["n_features"])
     sigma = np.broadcast_to(np.asarray(params["sigma"], dtype=float), act).copy()
-    policy_params = {"sigma": sigma, "theta": float(params["theta"]), "dt": float(params["dt"])}
+    policy_params = {**copy.deepcopy(params.get("policy_params") or {}),
+                     "sigma": sigma, "theta": float(params["theta"]), "dt": float(params["dt"])}
     actor_params = {"network": params["actor_network"], "n_features": n_features, "input_shape": obs,
                     "output_shape": act}
     critic_params = {"network": params["critic_network"], "optimizer": _optimizer(params, "critic"),
@@ -199,11 +202,13 @@ class ModelGenerationMushroomOnlinePPO(ModelGenerationMushroomOnlineAC):
             ``actor_lr`` 3e-4, ``critic_class`` Adam, ``critic_lr`` 3e-4, ``loss`` mse_loss,
             ``n_epochs_policy`` 10, ``batch_size`` 64, ``eps_ppo`` 0.2, ``lam`` 0.95, ``ent_coeff`` 0,
             ``n_epochs`` 10, ``n_steps`` None, ``n_steps_per_fit`` None, ``n_episodes`` 500,
-            ``n_episodes_per_fit`` 50.
+            ``n_episodes_per_fit`` 50.  ARLO's code names the Gaussian policy's initial standard
+            deviation ``'std'``: that key is taken for ``std_0``.
     """
 
     capabilities = Capabilities(online=True, offline=False)
     stage_function = staticmethod(ppo_stage)
+    param_aliases = {"std": "std_0"}  # the name ARLO's code maps
 
     @staticmethod
     def _model_class():
@@ -281,10 +286,43 @@ class ModelGenerationMushroomOnlineDDPG(ModelGenerationMushroomOnlineAC):
             ``batch_size`` 100, ``initial_replay_size`` 50000, ``max_replay_size`` 1000000,
             ``tau`` 0.005, ``policy_delay`` 1, ``n_epochs`` 10, ``n_steps`` None,
             ``n_steps_per_fit`` None, ``n_episodes`` 500, ``n_episodes_per_fit`` 50.
+            As ARLO's code, it also takes ``'policy_class'`` (the key of MushroomRL's DDPG argument)
+            for ``policy``, and ``'policy_params'`` (optional, a dict): further keyword arguments of
+            the policy class (e.g. ``x0``), to which ``sigma``, ``theta`` and ``dt`` are added, as
+            ARLO builds them.
+
+    Raises:
+        ArloValueError: ``policy_params`` not a dict, or setting ``sigma``, ``theta`` or ``dt`` to
+            another value than those hyper-parameters (set the hyper-parameters instead): at
+            construction or ``set_params()``.
     """
 
     capabilities = Capabilities(online=True, offline=False, discrete_actions=False)
     stage_function = staticmethod(ddpg_stage)
+    param_aliases = {"policy_class": "policy"}  # the name ARLO's code (and MushroomRL's DDPG) uses
+    extra_params = ("policy_params",)
+
+    def set_params(self, new_params):
+        ok = super().set_params(new_params)
+        self._check_policy_params()
+        return ok
+
+    def _check_policy_params(self):
+        given = self.algo_params.get("policy_params")
+        extra = getattr(given, "current_actual_value", None)
+        if extra is None:
+            return
+        if not isinstance(extra, dict):
+            raise ArloValueError(f"DDPG block '{self.obj_name}': 'policy_params' must be a dict of keyword arguments "
+                                 f"of the policy class, got {type(extra).__name__} {extra!r:.60}.")
+        for key in ("sigma", "theta", "dt"):
+            if key not in extra:
+                continue
+            own = self.algo_params[key].current_actual_value
+            if not np.allclose(np.asarray(extra[key], dtype=float), np.asarray(own, dtype=float)):
+                raise ArloValueError(f"DDPG block '{self.obj_name}': 'policy_params' sets {key!r} to {extra[key]!r} "
+                                     f"but the block builds the policy's {key!r} from its {key!r} hyper-parameter "
+                                     f"({own!r}), as ARLO does: set algo_params[{key!r}] instead.")
 
     @staticmethod
     def _model_class():

@@ -164,8 +164,15 @@ class ModelGenerationMushroomOnline(ModelGeneration):
             inside the training stage, so :meth:`save` never stores a replay buffer or a core.
         model: the MushroomRL algorithm class.
 
+    A block of your own subclasses this with a ``stage_function`` (its training: usually
+    ``run_online_training(params, env, seed, builder)`` of :mod:`stages.online_loop`) and a
+    ``default_algo_params()`` holding the loop settings (:func:`default_loop_params`); CONTRIBUTING.md
+    shows the smallest one.
+
     Raises:
-        ArloTypeError: ``deterministic_output_policy`` not a bool.
+        ArloTypeError: ``deterministic_output_policy`` not a bool; a subclass that defines no
+            ``stage_function``, or whose ``default_algo_params()`` lacks a loop setting (the message
+            names what to implement; raised at construction).
         ArloValueError: a ``regressor_type`` the algorithm does not support, bad loop settings
             (both raised before learning).
     """
@@ -191,6 +198,26 @@ class ModelGenerationMushroomOnline(ModelGeneration):
         if regressor_type not in self.supported_regressor_types:
             raise ArloValueError(f"Block '{obj_name}' ({type(self).__name__}): 'regressor_type' must be one of "
                                  f"{self.supported_regressor_types}, got {regressor_type!r}.")
+
+    def undefined_algorithm(self):
+        """What an online block's class still has to implement (see
+        :meth:`arlo_dag.blocks.kinds._BlockKind.undefined_algorithm`): its ``stage_function`` (the
+        training node's stage) and a ``default_algo_params()`` with the five loop settings."""
+        if self.stage_function is None:
+            return (f"its class defines no algorithm. A {ModelGenerationMushroomOnline.__name__} subclass sets the "
+                    "class attribute 'stage_function = staticmethod(my_stage)', where my_stage(params, data, env, "
+                    "seed) trains on env and returns a BlockOutput (for a MushroomRL agent: 'return "
+                    "run_online_training(params, env, seed, build_my_agent)' from stages.online_loop, "
+                    "build_my_agent(params, mdp_info, name) returning an AgentBundle), and defines "
+                    "default_algo_params() returning its hyper-parameters with the loop settings "
+                    f"{list(LOOP_KEYS)} (stages.online_common.default_loop_params(obj_name) gives them). "
+                    "CONTRIBUTING.md shows the smallest working online block.")
+        missing = [k for k in LOOP_KEYS if k not in self.default_algo_params()]
+        if missing:
+            return (f"its default_algo_params() lacks the loop setting(s) {missing}, which every online block's "
+                    "training reads: add **stages.online_common.default_loop_params(self.obj_name) (or your own "
+                    "Integer hyper-parameters under those names) to the dict it returns.")
+        return None
 
     def set_params(self, new_params):
         """Replace the hyper-parameters; keys missing from ``new_params`` take the block's defaults.

@@ -79,7 +79,9 @@ class ModelGenerationMushroomOnlineDQN(ModelGenerationMushroomOnline):
             ``critic_loss`` smooth_l1_loss, ``batch_size`` 32, ``target_update_frequency`` 250,
             ``replay_memory`` ReplayMemory, ``initial_replay_size`` 50000, ``max_replay_size`` 1000000,
             ``clip_reward`` False, ``n_epochs`` 10, ``n_steps`` None, ``n_steps_per_fit`` None,
-            ``n_episodes`` 500, ``n_episodes_per_fit`` 50.
+            ``n_episodes`` 500, ``n_episodes_per_fit`` 50.  ARLO's code names the optimizer
+            ``'class'`` and the loss ``'loss'``: those keys are taken for ``optimizer`` and
+            ``critic_loss``.
         (and the :class:`~stages.online_common.ModelGenerationMushroomOnline` arguments; the unit
         arguments after ``seeder`` by keyword, passed on as ``**unit_args``)
     """
@@ -87,6 +89,7 @@ class ModelGenerationMushroomOnlineDQN(ModelGenerationMushroomOnline):
     capabilities = Capabilities(online=True, offline=False, box_actions=False)
     supported_regressor_types = ("q_regressor",)
     stage_function = staticmethod(dqn_stage)
+    param_aliases = {"class": "optimizer", "loss": "critic_loss"}  # the names ARLO's code maps
 
     def __init__(self, eval_metric, obj_name, regressor_type="q_regressor", seeder=2, algo_params=None,
                  deterministic_output_policy=True, **unit_args):

@@ -7,6 +7,7 @@ origin, where the LQG spends its time.  Both are plain numpy, so the policy pick
 """
 
 import copy
+import inspect
 
 import numpy as np
 from mushroom_rl.approximators import Regressor
@@ -18,9 +19,14 @@ from arlo_dag import Capabilities, Categorical, Real, stage
 from arlo_dag.core.errors import ArloValueError
 
 from .online_common import ModelGenerationMushroomOnline, default_loop_params, hp
-from .online_loop import AgentBundle, run_online_training
+from .online_loop import LOOP_KEYS, AgentBundle, run_online_training
 
-__all__ = ["ModelGenerationMushroomOnlineGPOMDP", "AffineStd", "gpomdp_stage", "build_gpomdp"]
+__all__ = ["ModelGenerationMushroomOnlineGPOMDP", "AffineStd", "gpomdp_stage", "build_gpomdp", "optimizer_keywords",
+           "GPOMDP_OWN_KEYS"]
+
+# The keys of a GPOMDP algo_params that are the block's own; every other one (``eps`` included) is a
+# keyword argument of the optimizer class.
+GPOMDP_OWN_KEYS = ("policy", "approximator", "optimizer", "std_0", *LOOP_KEYS)
 
 
 class AffineStd:
@@ -81,7 +87,16 @@ def build_gpomdp(params, mdp_info, name):
     else:
         policy = copy.deepcopy(policy)
     optimizer = params["optimizer"]
-    optimizer = optimizer(eps=float(params["eps"])) if isinstance(optimizer, type) else copy.deepcopy(optimizer)
+    if isinstance(optimizer, type):
+        kwargs = optimizer_keywords(params)
+        if "eps" in kwargs:
+            if _takes_keyword(optimizer, "eps"):
+                kwargs["eps"] = float(kwargs["eps"])
+            else:  # the default 'eps' of an optimizer class that has none (AdamOptimizer takes lr)
+                del kwargs["eps"]
+        optimizer = optimizer(**kwargs)
+    else:
+        optimizer = copy.deepcopy(optimizer)
     agent = GPOMDP(mdp_info, policy, optimizer)
     mu = policy._mu_approximator
 
@@ -89,6 +104,20 @@ def build_gpomdp(params, mdp_info, name):
         return copy.deepcopy(policy), copy.deepcopy(mu)
 
     return AgentBundle(agent=agent, make_policy=make_policy, weights=lambda: [policy.get_weights()])
+
+
+def _takes_keyword(cls, name):
+    try:
+        sig = inspect.signature(cls)
+    except (TypeError, ValueError):
+        return True
+    return name in sig.parameters or any(p.kind is p.VAR_KEYWORD for p in sig.parameters.values())
+
+
+def optimizer_keywords(params):
+    """The keyword arguments of GPOMDP's optimizer class in ``params``: ``eps`` and every key that is
+    not one of the block's own (as ARLO's code, which passes them all to the optimizer)."""
+    return {k: v for k, v in params.items() if k not in GPOMDP_OWN_KEYS and not k.startswith("block_")}
 
 
 @stage(version="1")
@@ -105,13 +134,35 @@ class ModelGenerationMushroomOnlineGPOMDP(ModelGenerationMushroomOnline):
             ``approximator`` LinearApproximator (the mean), ``optimizer`` AdaptiveOptimizer, ``eps`` 1e-2,
             ``std_0`` 1.0 (initial standard deviation, an arlo_dag addition), ``n_epochs`` 10,
             ``n_steps`` None, ``n_steps_per_fit`` None, ``n_episodes`` 500, ``n_episodes_per_fit`` 50.
+            As in ARLO's code, ``eps`` and any other key that is a keyword argument of the
+            ``optimizer`` class (AdaptiveOptimizer's ``maximize``) go to the optimizer.
         (and the :class:`~stages.online_common.ModelGenerationMushroomOnline` arguments; the unit
         arguments after ``seeder`` by keyword, passed on as ``**unit_args``)
+
+    Raises:
+        ArloValueError: a key that is neither the block's nor an argument of its optimizer class
+            (with the closest names), at construction or ``set_params()``.
     """
 
     capabilities = Capabilities(online=True, offline=False, discrete_actions=False)
     supported_regressor_types = ("generic_regressor",)
     stage_function = staticmethod(gpomdp_stage)
+
+    def valid_param_names_for(self, new_params):
+        """The defaults' names plus the keyword arguments of the optimizer class given (or the
+        default one); None (any key) for a class that takes ``**kwargs``."""
+        defaults = self.default_algo_params()
+        optimizer = getattr(new_params.get("optimizer", defaults["optimizer"]), "current_actual_value", None)
+        names = set(defaults)
+        if isinstance(optimizer, type):
+            try:
+                sig = inspect.signature(optimizer)
+            except (TypeError, ValueError):
+                return None
+            if any(p.kind is p.VAR_KEYWORD for p in sig.parameters.values()):
+                return None
+            names |= {p.name for p in sig.parameters.values() if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)}
+        return names
 
     def __init__(self, eval_metric, obj_name, regressor_type="generic_regressor", seeder=2, algo_params=None,
                  deterministic_output_policy=True, **unit_args):

@@ -32,6 +32,9 @@ class _BlockKind(Block):
         ArloValueError: a key the block does not take (not a default, not in :attr:`extra_params`),
             with the closest valid names; blocks with ``accepts_extra_params`` check their extra
             keys themselves before any work.
+        ArloTypeError: a subclass that leaves its work undefined (no ``stage_function`` and no
+            ``plan_nodes()`` of its own, e.g. an empty subclass of a block base): the message names
+            what to implement (see :meth:`undefined_algorithm`).
     """
 
     def __init__(self, eval_metric, obj_name, seeder=2, algo_params=None, **unit_args):
@@ -40,7 +43,26 @@ class _BlockKind(Block):
             raise ArloTypeError(f"Block '{obj_name}' ({type(self).__name__}): 'algo_params' must be None or a flat "
                                 f"dict {{hp_name: HyperParameter}}, got {type(algo_params).__name__} "
                                 f"{algo_params!r:.80}.")
+        missing = self.undefined_algorithm()
+        if missing:
+            raise ArloTypeError(f"Block '{obj_name}' ({type(self).__name__}) cannot be built: {missing}")
         self._init_params(algo_params)
+
+    def undefined_algorithm(self):
+        """What this block's class still has to implement before it can do any work, as a sentence
+        naming it, or None when nothing is missing.
+
+        The four kinds themselves are not checked (they are the bases a block subclasses).  A subclass
+        must set ``stage_function = staticmethod(my_stage)`` unless it overrides ``plan_nodes()``;
+        block bases with more needs (the online MushroomRL base: the loop hyper-parameters) extend this.
+        """
+        defined = self.stage_function is not None or type(self).plan_nodes is not Block.plan_nodes
+        if defined or type(self) in BLOCK_KINDS:
+            return None
+        return ("its class defines no algorithm. Set the class attribute 'stage_function = "
+                "staticmethod(my_stage)', where my_stage(params, data, env, seed) returns a BlockOutput (params: "
+                "the hyper-parameter values of default_algo_params() and the block_* settings), or override "
+                "plan_nodes(ctx). CONTRIBUTING.md shows the smallest working block.")
 
     def _init_params(self, algo_params):
         """Set the block's parameters at construction (the automatic blocks, whose parameters are a
@@ -52,6 +74,9 @@ class _BlockKind(Block):
     # True: the block takes keys beyond its defaults and checks them itself before any work (FQI: the
     # keyword arguments of its regressor, checked against the regressor's signature in check_inputs).
     accepts_extra_params = False
+    # Other names ARLO's code takes for some hyper-parameters, {other name: this block's name} (DQN's
+    # 'class' for 'optimizer'): set_params() files a value given under such a name under the block's own.
+    param_aliases = {}
 
     def default_algo_params(self):
         """The block's default hyper-parameters (``{}`` for blocks without any)."""
@@ -68,11 +93,36 @@ class _BlockKind(Block):
             return None
         return names | set(self.extra_params)
 
+    def valid_param_names_for(self, new_params):
+        """The keys this block takes in ``new_params`` (default :meth:`valid_param_names`); a block
+        whose valid keys depend on a value given (GPOMDP: its optimizer's keyword arguments) overrides
+        this."""
+        return self.valid_param_names()
+
+    def _resolve_aliases(self, new_params):
+        """``new_params`` with every key of :attr:`param_aliases` renamed to the block's own name (the
+        hyper-parameter object is kept as given).
+
+        Raises:
+            ArloValueError: a value given under both names (``'class'`` and ``'optimizer'``).
+        """
+        aliases = type(self).param_aliases
+        if not aliases or not any(k in aliases for k in new_params):
+            return new_params
+        out = {}
+        for key, value in new_params.items():
+            own = aliases.get(key, key)
+            if own != key and own in new_params:
+                raise ArloValueError(f"Block '{self.obj_name}' ({type(self).__name__}): 'algo_params' gives both "
+                                     f"{key!r} and {own!r}, two names of one hyper-parameter; give one of them.")
+            out[own] = value
+        return out
+
     def _check_param_names(self, new_params):
-        """Raise ArloValueError on a key of ``new_params`` this block does not take (ARLO's
-        ``'policy_class'``, a typo such as ``'actor_lrr'``), naming the block, the key and the
-        closest valid names."""
-        valid = self.valid_param_names()
+        """Raise ArloValueError on a key of ``new_params`` this block does not take (a typo such as
+        ``'actor_lrr'``), naming the block, the key and the closest valid names (ARLO's other names
+        of :attr:`param_aliases` included)."""
+        valid = self.valid_param_names_for(new_params)
         if valid is None:
             return
         unknown = [k for k in new_params if k not in valid]
@@ -80,7 +130,8 @@ class _BlockKind(Block):
             return
         parts = []
         for key in unknown:
-            close = difflib.get_close_matches(str(key), sorted(valid), n=3, cutoff=0.6)
+            close = difflib.get_close_matches(str(key), sorted(valid | set(type(self).param_aliases)), n=3,
+                                              cutoff=0.6)
             parts.append(f"{key!r}" + (f" (did you mean {', '.join(repr(c) for c in close)}?)" if close else ""))
         raise ArloValueError(f"Block '{self.obj_name}' ({type(self).__name__}): unknown 'algo_params' key(s) "
                              f"{', '.join(parts)}; it takes {sorted(valid)}.")
@@ -98,14 +149,16 @@ class _BlockKind(Block):
         ε-greedy policy).
 
         A key the block does not take is refused here, before any work (see
-        :meth:`valid_param_names`).
+        :meth:`valid_param_names`).  A key of :attr:`param_aliases` (a name ARLO's code uses for
+        one of the block's hyper-parameters) is filed under the block's own name.
 
         Raises:
             ArloTypeError: ``new_params`` is not a flat dict of HyperParameter objects.
             ArloValueError: a key the block does not take; the message names the block, the key and
-                the closest valid names.
+                the closest valid names.  A value given under both an alias and the block's own name.
         """
         if isinstance(new_params, dict):
+            new_params = self._resolve_aliases(new_params)
             self._check_param_names(new_params)
             new_params = {**self.defaults_for(new_params), **new_params}
         return super().set_params(new_params)
