@@ -49,7 +49,10 @@ W3 = {"full": dict(it_range=(5, 20), ne_range=(10, 50)), "quick": dict(it_range=
 # --problem dqn: DQN on CartPole (horizon 100), n_epochs alone tuned, 300 steps per epoch
 DQN = {"full": dict(epoch_range=(1, 12), n_steps=300, n_trials=8, n_episodes=5),
        "quick": dict(epoch_range=(1, 4), n_steps=60, n_trials=4, n_episodes=2)}
-TARGETS = {"iterations": 0.25, "seconds": 0.35}
+# --problem cheap: the same tuning with cheap fits (3 small trees on 300 samples): the points' own cost counts
+CHEAP = {"full": dict(n_samples=500, n_estimators=5, it_range=(1, 100), n_trials=12, n_episodes=3),
+         "quick": dict(n_samples=200, n_estimators=2, it_range=(2, 10), n_trials=6, n_episodes=2)}
+TARGETS = {"n_iterations": {"iterations": 0.2, "seconds": 0.25}, "cheap": {"seconds": 0.5}}
 
 
 def pipeline(cfg):
@@ -154,16 +157,17 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="a small problem (800 samples, 6 trials in [2, 10])")
     ap.add_argument("--repeats", type=int, default=1, help="runs per mode (interleaved); medians reported")
-    ap.add_argument("--problem", choices=("n_iterations", "w3", "dqn"), default="n_iterations",
+    ap.add_argument("--problem", choices=("n_iterations", "w3", "dqn", "cheap"), default="n_iterations",
                     help="n_iterations: the budget alone in [5, 40]; w3: W3's ranges, n_estimators [10, 50] tuned "
-                         "too; dqn: DQN's n_epochs in [1, 12] on CartPole")
+                         "too; dqn: DQN's n_epochs in [1, 12] on CartPole; cheap: the budget alone with cheap fits "
+                         "(3 trees, 300 samples)")
     ap.add_argument("--point-every", default="1", help="comma-separated spacings of the stored points, one 'with' "
                     "run each (default 1: every point)")
     ap.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
     spacings = [int(k) for k in args.point_every.split(",")]
     size = "quick" if args.quick else "full"
-    cfg = {**SIZES[size], **{"w3": W3, "dqn": DQN}.get(args.problem, {}).get(size, {})}
+    cfg = {**SIZES[size], **{"w3": W3, "dqn": DQN, "cheap": CHEAP}.get(args.problem, {}).get(size, {})}
     if args.child:
         with tempfile.TemporaryDirectory() as tmp:
             print(json.dumps(one_mode(cfg, tmp)))
@@ -185,7 +189,8 @@ def main():
     for mode in modes[1:]:
         ratios = {k: med(mode, k) / med("without", k) for k in ("iterations", "seconds", "cpu_seconds")}
         same = all(a["best"] == b["best"] and a["trials"] == b["trials"] for a, b in zip(runs[mode], runs["without"]))
-        tgt = {k: f" (target <= {v})" if args.problem == "n_iterations" else "" for k, v in TARGETS.items()}
+        goals = TARGETS.get(args.problem, {})
+        tgt = {k: f" (target <= {goals[k]})" if k in goals else "" for k in ("iterations", "seconds")}
         print(f"{mode} / without: iterations {ratios['iterations']:.3f}x{tgt['iterations']}, seconds "
               f"{ratios['seconds']:.3f}x{tgt['seconds']} (CPU seconds {ratios['cpu_seconds']:.3f}x), medians "
               f"{med('without', 'seconds'):.1f} s -> {med(mode, 'seconds'):.1f} s, CPU {med('without', 'cpu_seconds'):.1f}"

@@ -1,5 +1,5 @@
-"""What the budget-declaring stages (issue 14) keep at each point besides their model: the global
-random generators' states, and FQI's iteration-by-iteration fit.
+"""What the budget-declaring stages keep at each budget point besides their own state: the global random
+generators' states, and FQI's iteration-by-iteration fit with its lean points.
 
 A continued run must give the result of a run from scratch (see :mod:`arlo_dag.engine.continuation`).
 MushroomRL and scikit-learn draw from numpy's global generator (a regressor with ``random_state=None``,
@@ -8,17 +8,13 @@ holds all three (:func:`global_rng_states`), and a resumed run sets them back
 (:func:`set_global_rng_states`) before its first step.
 """
 
-import contextlib
 import random
 
 import numpy as np
 
-from arlo_dag import MemoDict
-from arlo_dag.engine.continuation import offer_point, resume_point
+from arlo_dag.engine.continuation import offer_point, onward, resume_point
 
-__all__ = ["global_rng_states", "set_global_rng_states", "fit_fitted_q_iterations", "parsed_once"]
-
-_PARSED = MemoDict()  # id(dataset) -> (dataset, its parse): only while a fit of it runs (see parsed_once)
+__all__ = ["global_rng_states", "set_global_rng_states", "fit_fitted_q_iterations", "fits_afresh"]
 
 
 def global_rng_states():
@@ -40,14 +36,112 @@ def set_global_rng_states(states):
         torch.set_rng_state(states["torch"])
 
 
-def fit_fitted_q_iterations(agent, dataset, n_iterations, params):
-    """Fit a MushroomRL ``FQI`` / ``DoubleFQI`` agent for ``n_iterations``, one iteration per call of
-    its ``fit`` (the same loop body as one call with all the iterations), offering the state after
-    each iteration as a budget point and resuming from the point the engine gives.
+def _models(approximator):
+    """The regressors inside a MushroomRL ``Regressor`` (through its action regressor, Q-regressor and
+    ensembles)."""
+    from mushroom_rl.approximators import Regressor
+    from mushroom_rl.approximators._implementations.action_regressor import ActionRegressor
+    from mushroom_rl.approximators._implementations.ensemble import Ensemble
+    from mushroom_rl.approximators._implementations.q_regressor import QRegressor
 
-    The state at iteration ``k`` is the agent (its regressors and its last targets: everything the
-    next iteration reads) and the global generators: so a run continued from ``k`` refits exactly
-    what a run from scratch would (bitwise), whatever the regressor's ``random_state``.
+    if isinstance(approximator, Regressor):
+        yield from _models(approximator._impl)
+    elif isinstance(approximator, ActionRegressor):
+        for model in approximator.model:
+            yield from _models(model)
+    elif isinstance(approximator, Ensemble):
+        for model in approximator._model:
+            yield from _models(model)
+    elif isinstance(approximator, QRegressor):
+        yield from _models(approximator.model)
+    else:
+        yield approximator
+
+
+def _fits_afresh(model):
+    from .approximators import MultiOutputQRegressor, ShapeFreeRegressor
+
+    if isinstance(model, ShapeFreeRegressor):
+        model = model.model
+    if isinstance(model, MultiOutputQRegressor) or type(model).__module__.startswith("torch"):
+        return False  # fitted on its own previous predictions / trained on from its weights
+    get_params = getattr(model, "get_params", None)
+    if get_params is None:
+        return False
+    try:
+        settings = get_params()
+    except Exception:  # noqa: BLE001 - an estimator that cannot say: treat its fit as stateful
+        return False
+    return not settings.get("warm_start", False)
+
+
+def fits_afresh(approximator):
+    """Whether every regressor in a MushroomRL ``approximator`` learns each ``fit`` from that call's data
+    alone (and the global generators): scikit-learn-style estimators (``get_params``, scikit-learn's
+    contract that ``fit`` starts over) without ``warm_start`` (XGBoost, CatBoost and the like included).
+    Not torch models (trained on from their weights) nor :class:`~stages.approximators.MultiOutputQRegressor`
+    (its targets are its own previous predictions)."""
+    return all(_fits_afresh(m) for m in _models(approximator))
+
+
+def _parsed(dataset, double):
+    """``[(state, action, reward, next_state, absorbing)]``: the whole dataset (FQI) or its two halves in
+    order (DoubleFQI), parsed once for every iteration as MushroomRL parses them at each."""
+    from mushroom_rl.utils import dataset as mushroom_dataset
+
+    if not double:
+        return [mushroom_dataset.parse_dataset(dataset)[:5]]
+    half = len(dataset) // 2
+    return [mushroom_dataset.parse_dataset(dataset[i * half:(i + 1) * half])[:5] for i in range(2)]
+
+
+def _next_targets(agent, parts, double):
+    """The regression targets of the next iteration from the current Q-function (MushroomRL's ``FQI.fit``
+    / ``DoubleFQI.fit`` loop body, operation for operation)."""
+    gamma = agent.mdp_info.gamma
+    if not double:
+        _state, _action, reward, next_state, absorbing = parts[0]
+        q = agent.approximator.predict(next_state)
+        if np.any(absorbing):
+            q *= 1 - absorbing.reshape(-1, 1)
+        max_q = np.max(q, axis=1)
+        return [reward + gamma * max_q]
+    targets = []
+    for i in range(2):
+        _state, _action, reward, next_state, absorbing = parts[i]
+        q_i = agent.approximator.predict(next_state, idx=i)
+        amax_q = np.expand_dims(np.argmax(q_i, axis=1), axis=1)
+        max_q = agent.approximator.predict(next_state, amax_q, idx=1 - i)
+        if np.any(absorbing):
+            max_q *= 1 - absorbing
+        targets.append(reward + gamma * max_q)
+    return targets
+
+
+def _fit(agent, parts, targets, double):
+    for i, (state, action, _reward, _next_state, _absorbing) in enumerate(parts):
+        if double:
+            agent.approximator.fit(state, action, targets[i], idx=i, **agent._fit_params)
+        else:
+            agent.approximator.fit(state, action, targets[i], **agent._fit_params)
+    agent._target = list(targets) if double else targets[0]
+
+
+def fit_fitted_q_iterations(agent, dataset, n_iterations, params):
+    """Fit a MushroomRL ``FQI`` / ``DoubleFQI`` agent for ``n_iterations`` (MushroomRL's loop body, one
+    iteration at a time on a dataset parsed once), offering the state after each iteration as a budget
+    point and resuming from the point the engine gives.
+
+    Iteration ``k + 1`` reads only its regression targets (computed from the Q-function of iteration
+    ``k``: one float per sample) and the global generators, when every regressor learns each fit afresh
+    (:func:`fits_afresh`: scikit-learn's regressors, XGBoost...).  Then the point at ``k`` holds just
+    those: ``onward({'targets': [array per dataset part], 'rng': ...})`` (an onward point: it continues a
+    run with a larger budget, and the fitted Q-function at ``k`` is the output of the node whose budget
+    is ``k``).  A resumed run builds its agent fresh, as from scratch, and fits iteration ``k + 1`` on the
+    stored targets.  Otherwise (a torch regressor trained on from its weights, a q_regressor fitted on its
+    own predictions, a ``warm_start`` estimator) the point holds the whole agent and the generators.
+    Either way a continued run refits exactly what a run from scratch would (bitwise), whatever the
+    regressor's ``random_state``.
 
     Args:
         agent: a fresh MushroomRL FQI or DoubleFQI agent (built after seeding, as from scratch).
@@ -56,56 +150,33 @@ def fit_fitted_q_iterations(agent, dataset, n_iterations, params):
         params (dict): the stage's params (``block_resume_from`` / ``block_checkpoint`` read here).
 
     Returns:
-        the fitted agent (the given one, or the resumed one when the run continued).
+        the fitted agent (the given one, or the resumed one when the run continued from a whole agent).
     """
-    from mushroom_rl.utils.parameters import to_parameter
+    from mushroom_rl.algorithms.value import DoubleFQI
 
-    start = 0
+    double = isinstance(agent, DoubleFQI)
+    parts = _parsed(dataset, double)
+    lean = fits_afresh(agent.approximator)
+    start, targets = 0, None
     point = resume_point(params)
     if point is not None and point.value <= n_iterations:
-        agent, start = point.state["agent"], point.value
-        set_global_rng_states(point.state["rng"])
-    agent._n_iterations = to_parameter(1)
-    with parsed_once(agent, dataset):
-        for done in range(start + 1, n_iterations + 1):
-            agent.fit(dataset)
+        if lean and point.onward and point.value < n_iterations and "targets" in point.state:
+            start, targets = point.value, list(point.state["targets"])
+            set_global_rng_states(point.state["rng"])
+        elif not lean and not point.onward and "agent" in point.state:
+            from mushroom_rl.utils.parameters import to_parameter
+
+            agent, start = point.state["agent"], point.value
+            agent._n_iterations = to_parameter(n_iterations)  # the storing run's budget otherwise
+            set_global_rng_states(point.state["rng"])
+    for done in range(start + 1, n_iterations + 1):
+        if targets is None:  # the first iteration fits the rewards; a resumed whole agent its own next targets
+            targets = [part[2] for part in parts] if done == 1 else _next_targets(agent, parts, double)
+        _fit(agent, parts, targets, double)
+        if lean:
+            targets = _next_targets(agent, parts, double)
+            offer_point(params, done, onward({"targets": targets, "rng": global_rng_states()}))
+        else:
+            targets = None
             offer_point(params, done, {"agent": agent, "rng": global_rng_states()})
-    agent._n_iterations = to_parameter(n_iterations)
     return agent
-
-
-def _parse_dataset_once(dataset, features=None):
-    """MushroomRL's ``parse_dataset``, answered from :data:`_PARSED` for a dataset registered there."""
-    from mushroom_rl.utils.dataset import parse_dataset
-
-    known = _PARSED.get(id(dataset)) if features is None else None
-    if known is not None and known[0] is dataset:
-        return known[1]
-    return parse_dataset(dataset, features)
-
-
-@contextlib.contextmanager
-def parsed_once(agent, dataset):
-    """While the block runs, MushroomRL's ``FQI.fit`` gets ``dataset`` parsed once instead of at each call
-    (for an ``agent`` whose ``fit`` is FQI's own; any other, DoubleFQI included, is left as it is).
-
-    ``FQI.fit`` parses its whole dataset into arrays at every call (13 ms for 5,000 samples here, 15 % of
-    an iteration), and :func:`fit_fitted_q_iterations` calls it once per iteration.  The arrays are the same
-    each time and FQI never changes them in place (it builds each target anew), so the parse is made once
-    and handed back for this very list (by identity) until the block ends; any other dataset (DoubleFQI's
-    halves, another thread's FQI) is parsed as before.  The name is replaced once in MushroomRL's ``fqi``
-    module by :func:`_parse_dataset_once`, which falls through to the original.
-    """
-    from mushroom_rl.algorithms.value.batch_td import fqi
-    from mushroom_rl.utils.dataset import parse_dataset
-
-    if type(agent).fit is not fqi.FQI.fit:
-        yield
-        return
-    fqi.parse_dataset = _parse_dataset_once
-    key = id(dataset)
-    _PARSED[key] = (dataset, parse_dataset(dataset))
-    try:
-        yield
-    finally:
-        _PARSED.pop(key, None)

@@ -111,13 +111,13 @@ def _fit_fitted_q(agent_cls, algo, params, data, env):
     policy = copy.deepcopy(params["policy"])
     agent = agent_cls(data.info, policy, approx_cls, n_iterations=int(params["n_iterations"]),
                       approximator_params=dict(approx_params), quiet=True)
-    # issue 14: one iteration at a time, each a budget point (resumed from the largest stored one)
+    # one iteration at a time, each a budget point (resumed from the largest stored one)
     agent = fit_fitted_q_iterations(agent, data.dataset, int(params["n_iterations"]), params)
     check_finite_q(agent.approximator, data.get_states(), algo, name)
     return q_policy_output(name, params["block_regressor_type"], agent.policy, agent.approximator, data, env)
 
 
-@stage(version="3")
+@stage(version="4")
 def fqi_stage(params, data, env, seed):
     """Fitted Q-Iteration (MushroomRL's ``FQI``) on ``data``; returns the greedy policy.
 
@@ -133,7 +133,7 @@ def fqi_stage(params, data, env, seed):
     return _fit_fitted_q(FQI, "FQI", params, data, env)
 
 
-@stage(version="2")
+@stage(version="3")
 def double_fqi_stage(params, data, env, seed):
     """Double Fitted Q-Iteration (MushroomRL's ``DoubleFQI``) on ``data``; returns the greedy policy.
 
@@ -165,6 +165,16 @@ class ModelGenerationMushroomOfflineFQI(ModelGenerationMushroomOffline):
             multi-output regressor for every action, see
             :class:`stages.approximators.MultiOutputQRegressor`).
 
+    Budget points (``n_iterations`` is the budget: a longer run continues from a stored shorter one):
+    iteration ``k + 1`` reads only the regression targets computed from the Q-function of iteration
+    ``k`` and the global random generators, so with a regressor whose ``fit`` starts afresh
+    (scikit-learn's, XGBoost: :func:`stages.budget_state.fits_afresh`) the point after iteration ``k``
+    holds those targets (one float per sample, ~0.4 MB for 50,000 samples) and the generators' states,
+    not the forest; it continues runs with more iterations, and the fitted Q-function is stored once, as
+    the output of the node at its own budget (a shorter run refits its last iteration from the point
+    below it).  With a regressor trained on from its weights (torch), a ``warm_start`` one or the
+    'q_regressor' adapter (fitted on its own predictions) the point holds the whole agent.
+
     Raises:
         ArloValueError: 'generic_regressor' or an unknown ``regressor_type``.
         CapabilityError (at learn): Box action spaces or an online pipeline.
@@ -173,7 +183,7 @@ class ModelGenerationMushroomOfflineFQI(ModelGenerationMushroomOffline):
     capabilities = Capabilities(online=False, offline=True, box_actions=False)
     stage_function = staticmethod(fqi_stage)
     positive_int_params = ("n_iterations",)
-    budget_params = ("n_iterations",)  # issue 14: a longer run continues from a stored shorter one
+    budget_params = ("n_iterations",)  # a longer run continues from a stored shorter one (see the docstring)
     algorithm_keys = FQI_ALGORITHM_KEYS
     # keys beyond the algorithm's are keyword arguments of the regressor: check_inputs checks them
     # against the regressor's signature (check_estimator_keywords) before any work
@@ -236,6 +246,10 @@ class ModelGenerationMushroomOfflineDoubleFQI(ModelGenerationMushroomOfflineFQI)
             ``n_estimators`` 300, ...); any scikit-learn regressor works as ``approximator``.
         regressor_type (str, 'action_regressor'): or 'q_regressor' (needs a multi-output regressor).
         n_train_samples (Integer, None): see :class:`ModelGenerationMushroomOffline`.
+
+    Budget points as :class:`ModelGenerationMushroomOfflineFQI`'s: after iteration ``k``, the next
+    regression targets of both Q-functions (each computed from both: one float per sample of its half)
+    and the generators' states when the regressor fits afresh, else the whole agent.
 
     Raises:
         ArloValueError: 'generic_regressor' or an unknown ``regressor_type``.

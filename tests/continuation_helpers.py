@@ -25,7 +25,7 @@ def car():
 
 
 def fqi_pipeline(n_iterations, double=False, n_estimators=4, random_state=0, approximator=None, n_samples=200,
-                 it_range=(1, 60)):
+                 it_range=(1, 60), regressor_type="action_regressor"):
     """CarOnHill random data -> FQI (or DoubleFQI) -> batch DiscountedReward (3 episodes)."""
     from mushroom_rl.policy import EpsGreedy
     from mushroom_rl.utils.parameters import Parameter
@@ -53,7 +53,7 @@ def fqi_pipeline(n_iterations, double=False, n_estimators=4, random_state=0, app
         "random_state": Categorical(hp_name="random_state", current_actual_value=random_state, obj_name="rs"),
     }
     cls = ModelGenerationMushroomOfflineDoubleFQI if double else ModelGenerationMushroomOfflineFQI
-    fqi = cls(eval_metric=metric, obj_name="fqi", algo_params=params, verbosity=0)
+    fqi = cls(eval_metric=metric, obj_name="fqi", algo_params=params, verbosity=0, regressor_type=regressor_type)
     return OfflineRLPipeline(list_of_block_objects=[gen, fqi], eval_metric=metric, obj_name="cont", verbosity=0)
 
 

@@ -1,6 +1,9 @@
-"""Budget continuation (issue 14): a longer run resumes from the store's shorter one, with the result of
-a run from scratch; a change to another param starts a new family; a killed run resumes from its last
-stored point."""
+"""Budget continuation: a longer run resumes from the store's shorter one, with the result of a run from
+scratch; a change to another param starts a new family; a killed run resumes from its last stored point;
+points hold only what continuing needs, and a point costlier to write than to refit is skipped.
+
+Most tests set ``$ARLO_DAG_POINT_EVERY=1`` (every point stored, so that they can name the points); the
+default rule, by measured cost, has its own tests."""
 
 import os
 import signal
@@ -21,6 +24,11 @@ sys.path.insert(0, HERE)
 from continuation_helpers import SlowExtraTrees, car, fqi_pipeline, lspi_pipeline  # noqa: E402
 
 STATES = np.random.default_rng(0).uniform([-1.0, -3.0], [1.0, 3.0], size=(64, 2))
+
+
+@pytest.fixture(autouse=True)
+def every_point(monkeypatch):
+    monkeypatch.setenv("ARLO_DAG_POINT_EVERY", "1")
 
 
 def learn(pipe, store):
@@ -68,12 +76,13 @@ def test_shorter_budget_from_longer_run_and_explain(tmp_path):
     learn(fqi_pipeline(4), store)
     pipe = fqi_pipeline(3)
     [why] = [e for e in explain_plan(pipe.plan(env=car()), store, "cont") if e.name == "1:fqi"]
-    assert why.status == "miss" and any("would continue from n_iterations=3" in r for r in why.reasons)
+    # FQI's point at 3 holds the targets of iteration 4, not the forest of 3: iteration 3 is refitted from 2
+    assert why.status == "miss" and any("would continue from n_iterations=2" in r for r in why.reasons)
     shorter, rec = learn(pipe, store)
-    assert rec["1:fqi"].reason == "continued from n_iterations=3"  # the point at 3 itself: nothing refitted
+    assert rec["1:fqi"].reason == "continued from n_iterations=2"
     from arlo_dag.app.run_command import format_records
 
-    assert "continued from n_iterations=3: " in format_records(pipe.last_run.records)  # what `run` prints
+    assert "continued from n_iterations=2: " in format_records(pipe.last_run.records)  # what `run` prints
     scratch, _ = learn(fqi_pipeline(3), Store(str(tmp_path / "s")))
     assert np.array_equal(q_values(shorter), q_values(scratch))
 
@@ -242,7 +251,14 @@ def test_optuna_trials_over_the_budget_share_prefixes(tmp_path, monkeypatch):
         return best, [int(v) for v in df["param:fqi.n_iterations"]], continuation.points_offered() - before
 
     best, budgets, fitted = tune("with", tmp_path / "s1")
-    assert fitted == max(budgets)  # each iteration of the family fitted once
+    # each iteration of the family fitted once, and a shorter trial's last iteration again (FQI's points hold
+    # the next targets, not the forest); a repeated budget is a plain hit
+    expected, seen = 0, set()
+    for b in budgets:
+        if b not in seen:
+            expected += b - max([v for v in range(b) if any(s >= v for s in seen)], default=0)
+            seen.add(b)
+    assert fitted == expected
     monkeypatch.setenv("ARLO_DAG_NO_CONTINUATION", "1")
     best_off, budgets_off, fitted_off = tune("without", tmp_path / "s2")
     assert budgets_off == budgets and best_off == best
@@ -299,6 +315,8 @@ def test_point_spacing_must_be_a_positive_int(monkeypatch):
     from arlo_dag.engine.continuation import point_every
 
     assert point_every() == 1
+    monkeypatch.delenv("ARLO_DAG_POINT_EVERY")
+    assert point_every() is None  # unset: the points worth their write
     monkeypatch.setenv("ARLO_DAG_POINT_EVERY", "0")
     with pytest.raises(ArloValueError, match="ARLO_DAG_POINT_EVERY must be an integer >= 1"):
         point_every()
@@ -390,3 +408,155 @@ def test_iteration_by_iteration_fit_equals_mushroom_rl_in_one_call_and_parses_on
         assert np.array_equal(whole.approximator.predict(STATES, **k), stepped.approximator.predict(STATES, **k))
     if not double:  # FQI: parsed once; DoubleFQI parses its two halves at each call, as before (its own import)
         assert len(calls) == 1
+
+
+# -- what a point holds: the least that continues bitwise -----------------------------------------------------------
+def _point_state(store, family, value):
+    import cloudpickle
+
+    from arlo_dag.engine.continuation import point_key
+
+    files, manifest = store.get(point_key(family, value))
+    return cloudpickle.loads(files["state.pkl"]), len(files["state.pkl"]), manifest["meta"]
+
+
+@pytest.mark.parametrize("double", [False, True], ids=["FQI", "DoubleFQI"])
+def test_fqi_points_hold_the_next_targets_not_the_forest(tmp_path, double):
+    from arlo_dag.engine.continuation import Onward
+
+    store = Store(str(tmp_path / "c"))
+    out, _ = learn(fqi_pipeline(3, double=double, n_samples=300), store)
+    family = fqi_node(fqi_pipeline(3, double=double, n_samples=300)).budget.family
+    state, size, meta = _point_state(store, family, 2)
+    assert isinstance(state, Onward) and sorted(state.state) == ["rng", "targets"]
+    targets = state.state["targets"]
+    assert [t.shape for t in targets] == ([(150,), (150,)] if double else [(300,)])  # one float per sample
+    assert size < 20_000 and meta["continuation"]["onward"] is True and meta["continuation"]["value"] == 2
+    # the targets are the ones iteration 3 fitted: recomputed from the Q-function of 2 (a run of budget 2)
+    assert np.all(np.isfinite(np.concatenate(targets)))
+    assert os.listdir(store.aux_path("points", family[:2], family)) and all(
+        n.endswith(".onward") for n in os.listdir(store.aux_path("points", family[:2], family)))
+
+
+def test_a_stateful_regressor_keeps_the_whole_agent_and_continues_bitwise(tmp_path):
+    """'q_regressor' fits one multi-output forest on its own previous predictions: its point holds the agent."""
+    store = Store(str(tmp_path / "c"))
+    learn(fqi_pipeline(2, regressor_type="q_regressor"), store)
+    family = fqi_node(fqi_pipeline(2, regressor_type="q_regressor")).budget.family
+    state, _size, meta = _point_state(store, family, 2)
+    assert sorted(state) == ["agent", "rng"] and meta["continuation"]["onward"] is False
+    pipe = fqi_pipeline(2, regressor_type="q_regressor")
+    [why] = [e for e in explain_plan(pipe.plan(env=car()), store, "cont") if e.name == "1:fqi"]
+    assert why.status == "hit"
+    longer, rec = learn(fqi_pipeline(4, regressor_type="q_regressor"), store)
+    assert rec["1:fqi"].reason == "continued from n_iterations=2"
+    shorter, rec = learn(fqi_pipeline(3, regressor_type="q_regressor"), store)
+    assert rec["1:fqi"].reason == "continued from n_iterations=3"  # a whole point serves its own budget
+    for out, n in ((longer, 4), (shorter, 3)):
+        scratch, _ = learn(fqi_pipeline(n, regressor_type="q_regressor"), Store(str(tmp_path / f"s{n}")))
+        assert np.array_equal(q_values(out), q_values(scratch))
+
+
+def test_which_regressors_fit_afresh():
+    from mushroom_rl.approximators import Regressor
+    from sklearn.ensemble import ExtraTreesRegressor
+    from sklearn.neural_network import MLPRegressor
+    from xgboost import XGBRegressor
+
+    from stages.approximators import MultiOutputQRegressor, ShapeFreeRegressor
+    from stages.budget_state import fits_afresh
+
+    def q(cls, n_models=None, **params):
+        return Regressor(cls, input_shape=(2,), n_actions=2, output_shape=(1,), n_models=n_models, **params)
+
+    assert fits_afresh(q(ExtraTreesRegressor, n_estimators=2))
+    assert fits_afresh(q(ExtraTreesRegressor, n_models=2, n_estimators=2))  # DoubleFQI's ensembles
+    assert fits_afresh(q(ShapeFreeRegressor, model_class=XGBRegressor, n_estimators=2))
+    assert not fits_afresh(q(ExtraTreesRegressor, n_estimators=2, warm_start=True))
+    assert not fits_afresh(q(MLPRegressor, warm_start=True))
+    multi = Regressor(MultiOutputQRegressor, input_shape=(2,), n_actions=2, output_shape=(2,),
+                      model_class=ExtraTreesRegressor, n_estimators=2)
+    assert not fits_afresh(multi)
+
+
+# -- which points are written: those worth their write (measured), off the stage's thread ---------------------------
+def test_by_default_a_point_costlier_to_write_than_to_refit_is_skipped(tmp_path, monkeypatch):
+    from arlo_dag.engine import continuation
+
+    monkeypatch.delenv("ARLO_DAG_POINT_EVERY")
+    family = fqi_node(fqi_pipeline(6)).budget.family
+    monkeypatch.setattr(continuation, "_write_seconds", lambda store, n_bytes: 60.0)  # a very slow store
+    store = Store(str(tmp_path / "c"))
+    learn(fqi_pipeline(6), store)
+    assert stored_values(store, family) == [1]  # the first is written (its serialisation is measured), no other
+    monkeypatch.setattr(continuation, "_write_seconds", lambda store, n_bytes: 0.0)  # a free one
+    longer, rec = learn(fqi_pipeline(9), store)
+    assert rec["1:fqi"].reason == "continued from n_iterations=1"
+    assert stored_values(store, family) == list(range(1, 10))
+    scratch, _ = learn(fqi_pipeline(9), Store(str(tmp_path / "s")))
+    assert np.array_equal(q_values(longer), q_values(scratch))
+
+
+def test_the_write_cost_is_measured_per_store(tmp_path, monkeypatch):
+    from arlo_dag.engine import continuation
+
+    monkeypatch.delenv("ARLO_DAG_POINT_EVERY")
+    store = Store(str(tmp_path / "c"))
+    assert continuation._write_seconds(store, 1000) is None  # nothing measured yet: points are written
+    learn(fqi_pipeline(3), store)
+    small = continuation._write_seconds(store, 1000)
+    assert small is not None and 0 < small < 5
+    assert continuation._write_seconds(store, 10 * 2**20) is None  # no large write measured
+
+
+def test_points_are_written_off_a_synchronous_runs_thread_and_waited_for(tmp_path, monkeypatch):
+    """A Dask stage task writes its entries synchronously: its points go to a writer thread of their own,
+    and finish() returns once they are committed."""
+    import threading
+    from types import SimpleNamespace
+
+    from arlo_dag.engine import continuation
+    from arlo_dag.engine.writer import PendingWrites
+
+    store = Store(str(tmp_path / "c"))
+    threads = []
+    real_put = Store.put
+    monkeypatch.setattr(Store, "put", lambda self, *a, **k: (threads.append(threading.current_thread().name),
+                                                           time.sleep(0.2), real_put(self, *a, **k))[-1])
+    budget = continuation.Budget(name="n_iterations", value=2, family="f" * 64)
+    node = SimpleNamespace(budget=budget, key="k" * 64, force=False, label="fqi", pipeline="p")
+    params = {}
+    assert continuation.prepare(node, store, params, writes=PendingWrites(background=False)) == ""
+    t = time.perf_counter()
+    continuation.offer_point(params, 1, {"x": 1})
+    continuation.offer_point(params, 2, continuation.onward({"x": 2}))
+    assert time.perf_counter() - t < 0.15  # the stage did not wait for the writes
+    continuation.finish(params)
+    assert threads and all(n.startswith("arlo-store-writer") for n in threads)
+    assert stored_values(store, budget.family) == [1, 2]
+    later = continuation.Budget(name="n_iterations", value=2, family=budget.family)
+    assert continuation.latest_point(store, later).value == 1  # the onward point at 2 serves budgets above 2
+    assert continuation.latest_point(store, continuation.Budget("n_iterations", 3, budget.family)).state == {"x": 2}
+
+
+def test_a_point_that_cannot_be_written_does_not_fail_the_run(tmp_path, monkeypatch):
+    import warnings
+
+    from arlo_dag.core.errors import CacheError
+
+    real_put = Store.put
+
+    def put(self, key, files, meta=None, durable=True):
+        if not durable:
+            raise CacheError("disk full (in this test)")
+        return real_put(self, key, files, meta=meta, durable=durable)
+
+    monkeypatch.setattr(Store, "put", put)
+    store = Store(str(tmp_path / "c"))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the writer names the entries it could not store
+        out, rec = learn(fqi_pipeline(3), store)
+    assert rec["1:fqi"].status == "miss" and stored_values(store, fqi_node(fqi_pipeline(3)).budget.family) == []
+    monkeypatch.setattr(Store, "put", real_put)
+    scratch, _ = learn(fqi_pipeline(3), Store(str(tmp_path / "s")))
+    assert np.array_equal(q_values(out), q_values(scratch))

@@ -1,4 +1,4 @@
-"""Budget continuation (issue 14): a longer run resumes where a shorter one stopped.
+"""Budget continuation: a longer run resumes where a shorter one stopped.
 
 A block class declares the hyper-parameter that is its *budget* (how far it trains), e.g.::
 
@@ -12,28 +12,41 @@ Then, for a node of that block whose params hold the budget (an int):
 - the stage hands the engine its state at each evaluation point (after each FQI iteration, each
   epoch) through :func:`offer_point`; the engine stores each point as an ordinary store entry under
   ``point_key(family, value)`` (signed and checksummed like every entry) and indexes it with an empty
-  marker ``<root>/points/<family[:2]>/<family>/<value>``;
-- on a miss, the engine looks for the largest stored point ``<= B`` of the node's family and gives it
-  to the stage as ``params['block_resume_from']`` (a :class:`ResumePoint`; read it with
-  :func:`resume_point`).  It is not part of the key: **the stage's result must be the one a run from
-  scratch with budget B gives** (bitwise), which is the stage's contract when its class declares a
-  budget.  So a state stored at ``k`` must not depend on the budget of the run that stored it
+  marker ``<root>/points/<family[:2]>/<family>/<value>`` (``<value>.onward`` for an :func:`onward` point);
+- on a miss, the engine looks for the largest stored point ``<= B`` of the node's family (``< B`` for
+  an onward point) and gives it to the stage as ``params['block_resume_from']`` (a :class:`ResumePoint`;
+  read it with :func:`resume_point`).  It is not part of the key: **the stage's result must be the one a
+  run from scratch with budget B gives** (bitwise), which is the stage's contract when its class
+  declares a budget.  So a state stored at ``k`` must not depend on the budget of the run that stored it
   (no schedule spread over ``B``), and it must hold every random generator the rest of the run reads.
+
+**A point holds what continuing needs, not the result.**  A stage offers the least state from which the
+rest of its run is computed bitwise; each block's docstring says what that is.  When that state is
+enough to go on from ``k`` but not to return the result at ``k`` (FQI's next regression targets, one
+float per sample, instead of its fitted forest), the stage wraps it in :func:`onward`: such a point only
+serves runs with a larger budget.  The result at a node's own budget is its ordinary output entry.
 
 Stages stay pure: they only read ``block_resume_from`` and call ``block_checkpoint`` (what
 :func:`offer_point` does); the engine, not the stage, writes.  A point is serialised when offered (a
-later mutation of the live state does not change it) and written in the background with the run's
-other entries, without fsync (``Store.put(durable=False)``: the rename into place still protects
-against a killed process, and after an OS crash a point whose bytes never reached the disk fails its
-checksum and reads as missing; a point is only ever a shortcut).  A killed run leaves its points up to
-the last one committed, and a rerun continues from there.  A forced node (``--recompute``) never
-resumes, but still offers its points.
+later mutation of the live state does not change it) and written in the background, beside the stage
+(with the run's other entries, or on a writer of its own that :func:`finish` waits for when the run
+writes synchronously, as a Dask task does), without fsync (``Store.put(durable=False)``: the rename into
+place still protects against a killed process, and after an OS crash a point whose bytes never reached
+the disk fails its checksum and reads as missing; a point is only ever a shortcut).  A killed run leaves its points up to the last
+one committed, and a rerun continues from there.  A forced node (``--recompute``) never resumes, but
+still offers its points.
 
-Which points are stored: with ``$ARLO_DAG_POINT_EVERY=k`` (default 1: every point) only the values
-that are multiples of ``k``, the run's own budget, and the last point a stage offered before it stopped
-early (pruned, failed: :func:`finish`); the others are counted, not written.  Fewer points take less
-store and fewer writes, and a later run refits up to ``k - 1`` more steps from the nearest point below
-its budget; its result is the same (any point continues bitwise).
+Which points are stored: by default, **a point whose write costs more than refitting it is skipped**.
+The engine measures both: the stage's seconds since the last point it stored (what a later run refits
+from that point if this one is missing) against this node's last serialisation time plus the store's
+measured seconds per point write (a moving average per store, from the completed writes, for the
+point's size).  Until a write has been measured, points are written (that is the measurement).  So a
+cheap fit stores every few iterations and an expensive epoch stores each one.  With
+``$ARLO_DAG_POINT_EVERY=k`` (the manual override) exactly the values that are multiples of ``k``, the
+run's own budget, and the last point a stage offered before it stopped early (pruned, failed:
+:func:`finish`) are stored; ``k = 1`` stores every point.  The points not written are counted, not
+stored.  Fewer points take less store and fewer writes, and a later run refits a few more steps from
+the nearest point below its budget; its result is the same (any point continues bitwise).
 
 The record of a continued node says ``continued from n_iterations=15`` (``StageRecord.reason``) and
 ``--explain`` says which point a miss would continue from (:func:`explain_note`).
@@ -45,6 +58,8 @@ counted by :func:`points_offered`: benchmarks compare with it); results and keys
 import numbers
 import os
 import re
+import threading
+import time
 from dataclasses import dataclass
 
 import cloudpickle
@@ -53,16 +68,21 @@ from arlo_dag.core.errors import ArloTypeError, ArloValueError
 from arlo_dag.identity.code_identity import MemoDict
 from arlo_dag.identity.hashing import hash_value
 
-__all__ = ["Budget", "ResumePoint", "node_budget", "point_key", "stored_values", "latest_point", "prepare",
-           "resume_point", "offer_point", "explain_note", "continued_from", "points_offered", "enabled", "RESUME_PARAM",
-           "CHECKPOINT_PARAM", "DISABLE_ENV", "point_every", "finish", "POINT_EVERY_ENV"]
+__all__ = ["Budget", "ResumePoint", "Onward", "onward", "node_budget", "point_key", "stored_values", "latest_point",
+           "prepare", "resume_point", "offer_point", "explain_note", "continued_from", "points_offered", "points_written",
+           "enabled", "RESUME_PARAM", "CHECKPOINT_PARAM", "DISABLE_ENV", "point_every", "finish", "POINT_EVERY_ENV"]
 
 RESUME_PARAM = "block_resume_from"
 CHECKPOINT_PARAM = "block_checkpoint"
 DISABLE_ENV = "ARLO_DAG_NO_CONTINUATION"
 POINT_EVERY_ENV = "ARLO_DAG_POINT_EVERY"
 _STATE_FILE = "state.pkl"
-_TALLY = MemoDict(offered=0, by_label={})  # process state (what benchmarks count), never part of a key
+_ONWARD = ".onward"  # the suffix of an onward point's index marker
+# process state (what benchmarks count, the measured point writes), never part of a key
+_TALLY = MemoDict(offered=0, by_label={}, written=0)
+_WRITE_COST = MemoDict()  # store root -> {"small": s per small point write, "bps": bytes/s of large ones}
+_COST_LOCK = threading.Lock()
+_SMALL = 256 * 1024  # writes below this many bytes measure the per-write overhead, the others the bandwidth
 _NOTE = re.compile(r"continued from (?P<name>\w+)=(?P<value>\d+)")
 
 
@@ -77,10 +97,30 @@ class Budget:
 
 @dataclass(frozen=True)
 class ResumePoint:
-    """What a stage resumes from: the budget ``value`` reached and the ``state`` it offered there."""
+    """What a stage resumes from: the budget ``value`` reached and the ``state`` it offered there
+    (``onward``: the state was offered through :func:`onward`; then ``value`` is below the node's budget)."""
 
     value: int
     state: object
+    onward: bool = False
+
+
+@dataclass(frozen=True)
+class Onward:
+    """A point's state that continues a run past its value but does not hold the result at it (see
+    :func:`onward`)."""
+
+    state: object
+
+
+def onward(state):
+    """Mark an offered ``state`` as enough to continue past its value but not to return the result at it.
+
+    ``offer_point(params, k, onward(state))``: the point at ``k`` is then only given to runs whose budget is
+    larger than ``k`` (:func:`resume_point` returns ``state`` itself).  FQI offers its next regression
+    targets this way instead of the forest it fitted at ``k``.
+    """
+    return Onward(state)
 
 
 def enabled():
@@ -89,14 +129,15 @@ def enabled():
 
 
 def point_every():
-    """The spacing of the stored points: ``$ARLO_DAG_POINT_EVERY`` (an int >= 1; default 1, every point).
+    """The spacing of the stored points set by ``$ARLO_DAG_POINT_EVERY`` (an int >= 1), or None when it is
+    unset: then the engine stores the points worth their write (see the module docstring).
 
     Raises:
         ArloValueError: the variable is set to something else than an int >= 1.
     """
     raw = os.environ.get(POINT_EVERY_ENV, "").strip()
     if not raw:
-        return 1
+        return None
     if not raw.isdigit() or int(raw) < 1:
         raise ArloValueError(f"${POINT_EVERY_ENV} must be an integer >= 1 (store every k-th budget point), got "
                              f"{raw!r}.")
@@ -161,8 +202,12 @@ def _index_dir(store, family):
     return store.aux_path("points", family[:2], family)
 
 
-def stored_values(store, family):
-    """The budget values indexed for ``family`` (sorted; an entry may still have left the store)."""
+def _marker_name(value, is_onward):
+    return f"{int(value)}{_ONWARD if is_onward else ''}"
+
+
+def _indexed(store, family):
+    """``{value: onward}`` of the points indexed for ``family`` (a value indexed both ways counts as whole)."""
     path = _index_dir(store, family)
     try:
         if getattr(store, "_local", False):
@@ -171,93 +216,205 @@ def stored_values(store, family):
             store.fs.invalidate_cache(path)
             names = [p.rstrip("/").rsplit("/", 1)[-1] for p in store.fs.ls(path, detail=False)]
     except (FileNotFoundError, NotADirectoryError, OSError):
-        return []
-    return sorted(int(n) for n in names if n.isdigit())
+        return {}
+    out = {}
+    for name in names:
+        base = name[: -len(_ONWARD)] if name.endswith(_ONWARD) else name
+        if base.isdigit():
+            out[int(base)] = out.get(int(base), True) and name.endswith(_ONWARD)
+    return out
+
+
+def stored_values(store, family):
+    """The budget values indexed for ``family`` (sorted; an entry may still have left the store)."""
+    return sorted(_indexed(store, family))
+
+
+def _candidates(store, budget, limit=None):
+    """The indexed values a run of ``budget`` could resume from, largest first: ``<= limit`` (default: the
+    budget's value), an onward point only below it."""
+    limit = budget.value if limit is None else limit
+    indexed = _indexed(store, budget.family)
+    return [v for v in sorted(indexed, reverse=True) if v < limit or (v == limit and not indexed[v])]
 
 
 def latest_point(store, budget, limit=None):
-    """The :class:`ResumePoint` of the largest stored point ``<= limit`` (default: the budget's value)
-    of ``budget``'s family, or None.  Points whose entry is gone or unreadable are passed over."""
-    limit = budget.value if limit is None else limit
-    for value in reversed([v for v in stored_values(store, budget.family) if v <= limit]):
+    """The :class:`ResumePoint` of the largest stored point ``<= limit`` (default: the budget's value; an
+    :func:`onward` point only ``< limit``) of ``budget``'s family, or None.  Points whose entry is gone or
+    unreadable are passed over."""
+    for value in _candidates(store, budget, limit):
         got = store.get(point_key(budget.family, value))
         if got is None:
             continue
         files, _manifest = got
         try:
-            return ResumePoint(value=value, state=cloudpickle.loads(files[_STATE_FILE]))
+            state = cloudpickle.loads(files[_STATE_FILE])
         except Exception:  # noqa: BLE001 - an entry whose state no longer unpickles (a class gone): try lower
             continue
+        if isinstance(state, Onward):
+            if value >= (budget.value if limit is None else limit):
+                continue
+            return ResumePoint(value=value, state=state.state, onward=True)
+        return ResumePoint(value=value, state=state)
     return None
 
 
-class _IndexMarker:
-    """Handed to the writer as the write's "lease": released after the commit, it indexes the point
-    (only when the entry is there, so an index never names a failed write)."""
+def _note_point_write(store, n_bytes, seconds):
+    """Record a completed point write of ``n_bytes`` in ``seconds`` (its put and its index marker)."""
+    with _COST_LOCK:
+        cost = _WRITE_COST.setdefault(store.root, {})
+        if n_bytes < _SMALL:
+            old = cost.get("small")
+            cost["small"] = seconds if old is None else 0.7 * old + 0.3 * seconds
+        elif seconds > 0:
+            old, bps = cost.get("bps"), n_bytes / seconds
+            cost["bps"] = bps if old is None else 0.7 * old + 0.3 * bps
 
-    def __init__(self, store, family, value, key):
-        self.store, self.family, self.value, self.key = store, family, value, key
+
+def _write_seconds(store, n_bytes):
+    """The measured seconds of a point write of ``n_bytes`` to ``store``, or None before it is known."""
+    with _COST_LOCK:
+        cost = dict(_WRITE_COST.get(store.root) or {})
+    if n_bytes < _SMALL:
+        return cost.get("small")
+    if cost.get("bps") is None:
+        return None
+    return (cost.get("small") or 0.0) + n_bytes / cost["bps"]
+
+
+class _PointWrite:
+    """One point's write.  The writer (:class:`~arlo_dag.engine.writer.PendingWrites`) gets :attr:`store`, the
+    store as it is but for a timed ``put``, and this object as the write's lease: released after the
+    commit, it indexes the point (only when the put succeeded, so an index never names a failed write) and
+    records the write's seconds, its put and index marker together, as the store's point write cost."""
+
+    def __init__(self, store, family, value, key, is_onward, n_bytes):
+        self.family, self.value, self.key, self.is_onward, self.n_bytes = family, value, key, is_onward, n_bytes
+        self.real = store
+        self.store = _TimedPut(store, self)
+        self.ok, self.start = False, None
 
     def release(self):
-        if not self.store.contains(self.key):
+        if not self.ok:
             return
-        path = f"{_index_dir(self.store, self.family)}/{self.value}"
+        path = f"{_index_dir(self.real, self.family)}/{_marker_name(self.value, self.is_onward)}"
         try:
-            if getattr(self.store, "_local", False):
+            if getattr(self.real, "_local", False):
                 os.makedirs(os.path.dirname(path), exist_ok=True)
                 with open(path, "ab"):
                     pass
             else:
-                self.store.fs.pipe_file(path, b"")
+                self.real.fs.pipe_file(path, b"")
         except OSError:  # best effort: an unindexed point is only not reused
-            pass
+            return
+        _TALLY["written"] += 1
+        if self.start is not None:
+            _note_point_write(self.real, self.n_bytes, time.perf_counter() - self.start)
+
+
+class _TimedPut:
+    """A store whose ``put`` notes when it started and whether it succeeded (everything else is the store's)."""
+
+    def __init__(self, store, write):
+        self._real, self._write = store, write
+
+    def __getattr__(self, name):
+        return getattr(self._real, name)
+
+    def put(self, key, files, meta=None, durable=True):
+        self._write.start = time.perf_counter()
+        self._real.put(key, files, meta=meta, durable=durable)
+        self._write.ok = True
 
 
 class _PointSink:
     """``params['block_checkpoint']``: stores the points the stage offers (``keep=False``: only counts
-    them), every ``every``-th one and the run's last (see the module docstring)."""
+    them); ``every=None``: those worth their write, else every ``every``-th one and the run's last (see the
+    module docstring)."""
 
-    def __init__(self, node, store, writes, keep=True, every=1):
-        self.node, self.store, self.writes, self.keep, self.every = node, store, writes, keep, every
+    def __init__(self, node, store, writes, keep=True, every=None):
+        self.node, self.store, self.keep, self.every = node, store, keep, every
+        # a synchronous run (a Dask task) gets a writer of its own, waited for by finish()
+        self._own = writes is None or not getattr(writes, "background", True)
+        if self._own:
+            from arlo_dag.engine.writer import PendingWrites
+
+            writes = PendingWrites(background=True)
+        self.writes = writes
         self._indexed = None  # the family's indexed values, listed at the first offer
-        self._pending = None  # (value, key, files) of the last point offered and not written (every > 1)
+        self._pending = None  # (value, key, files, onward) of the last point offered and not written (every > 1)
+        self._last = time.perf_counter()  # when the stage last offered (or started)
+        self._unstored = 0.0  # the stage's seconds since its last stored point: what skipping this one costs
+        self._dump_seconds, self._n_bytes = None, None  # this node's last serialisation
+        self.skipped = 0
+
+    def started(self):
+        """The stage starts now (its seconds count from here)."""
+        self._last = time.perf_counter()
 
     def _stored(self, value, key):
         if self._indexed is None:
             self._indexed = set(stored_values(self.store, self.node.budget.family))
         return value in self._indexed and self.store.contains(key)  # indexed, and still there
 
+    def _worth_writing(self):
+        """Whether the next point's write (serialisation and put, as last measured) costs less than the
+        refit it saves (the stage's seconds since its last stored point).  Unmeasured: yes."""
+        if self._dump_seconds is None:
+            return True
+        put = _write_seconds(self.store, self._n_bytes)
+        if put is None:
+            return True
+        return self._unstored >= self._dump_seconds + put
+
     def __call__(self, value, state):
         budget = self.node.budget
         value = int(value)
         key = point_key(budget.family, value)
+        self._unstored += time.perf_counter() - self._last
         _TALLY["offered"] += 1
         _TALLY["by_label"][self.node.label] = _TALLY["by_label"].get(self.node.label, 0) + 1
         self._pending = None
-        if not self.keep or self._stored(value, key):
-            return
-        files = {_STATE_FILE: cloudpickle.dumps(state)}  # now: the live state goes on changing
-        if value % self.every and value < budget.value:
-            self._pending = (value, key, files)  # written only if the stage stops here (finish)
-            return
-        self._write(value, key, files)
+        try:
+            if not self.keep:
+                return
+            if self._stored(value, key):
+                self._unstored = 0.0
+                return
+            if self.every is None and not self._worth_writing():
+                self.skipped += 1
+                return
+            is_onward = isinstance(state, Onward)
+            t = time.perf_counter()
+            files = {_STATE_FILE: cloudpickle.dumps(state)}  # now: the live state goes on changing
+            self._dump_seconds, self._n_bytes = time.perf_counter() - t, len(files[_STATE_FILE])
+            if self.every is not None and value % self.every and value < budget.value:
+                self._pending = (value, key, files, is_onward)  # written only if the stage stops here (finish)
+                return
+            self._write(value, key, files, is_onward)
+        finally:
+            self._last = time.perf_counter()  # the sink's own time is not the stage's
 
     def finish(self):
-        """Write the last offered point when it was held back (the stage stopped before its budget)."""
+        """Write the last offered point when it was held back (the stage stopped before its budget), and
+        wait for this node's own writer (when it has one)."""
         pending, self._pending = self._pending, None
         if pending is not None:
             self._write(*pending)
+        if self._own:
+            self.writes.wait(raise_errors=False)
 
-    def _write(self, value, key, files):
+    def _meta(self, value, is_onward):
+        """The point entry's manifest facts (a dict other checks may add to)."""
         budget = self.node.budget
-        meta = {"stage": f"{self.node.label} @{budget.name}={value}", "pipeline": getattr(self.node, "pipeline", ""),
-                "continuation": {"family": budget.family, "budget": budget.name, "value": value}}
-        marker = _IndexMarker(self.store, budget.family, value, key)
-        if self.writes is not None:
-            self.writes.put(self.store, key, files, meta, marker, durable=False)
-        else:
-            self.store.put(key, files, meta=meta, durable=False)
-            marker.release()
+        return {"stage": f"{self.node.label} @{budget.name}={value}", "pipeline": getattr(self.node, "pipeline", ""),
+                "continuation": {"family": budget.family, "budget": budget.name, "value": value,
+                                 "onward": is_onward}}
+
+    def _write(self, value, key, files, is_onward):
+        self._unstored = 0.0
+        write = _PointWrite(self.store, self.node.budget.family, value, key, is_onward, self._n_bytes or 0)
+        self.writes.put(write.store, key, files, self._meta(value, is_onward), write, durable=False)
 
 
 def prepare(node, store, params, writes=None):
@@ -270,7 +427,9 @@ def prepare(node, store, params, writes=None):
 
     Args:
         node (StageNode), store (Store, None), params (dict: the copy the stage gets, changed in place),
-        writes (PendingWrites, None): where the points are written (None: at once).
+        writes (PendingWrites, None): the run's writes, where the points go when they are written in the
+            background (None, or synchronous writes: on a writer of the node's own, which :func:`finish`
+            waits for).
 
     Returns:
         str: ``'continued from <name>=<value>'`` or ''.
@@ -278,10 +437,11 @@ def prepare(node, store, params, writes=None):
     budget = getattr(node, "budget", None)
     if budget is None or store is None or node.key is None:
         return ""
-    params[CHECKPOINT_PARAM] = _PointSink(node, store, writes, keep=enabled(), every=point_every())
+    sink = params[CHECKPOINT_PARAM] = _PointSink(node, store, writes, keep=enabled(), every=point_every())
     if node.force or not enabled():
         return ""
     found = latest_point(store, budget)
+    sink.started()  # reading the point is not the stage's work
     if found is None:
         return ""
     params[RESUME_PARAM] = found
@@ -290,7 +450,9 @@ def prepare(node, store, params, writes=None):
 
 def finish(params):
     """After the stage of a node :func:`prepare` gave params to returned or raised: write the last point
-    it offered when the spacing held it back (a pruned or failed run keeps the state it reached)."""
+    it offered when the spacing held it back (a pruned or failed run keeps the state it reached), and wait
+    for the node's own point writer when it has one (a synchronous run: its points are committed when the
+    node's output is)."""
     sink = params.get(CHECKPOINT_PARAM)
     if sink is not None:
         sink.finish()
@@ -314,8 +476,7 @@ def explain_note(node, store):
     budget = getattr(node, "budget", None)
     if budget is None or store is None or node.key is None or node.force or not enabled():
         return ""
-    values = [v for v in stored_values(store, budget.family) if v <= budget.value]
-    for value in reversed(values):
+    for value in _candidates(store, budget):
         if store.contains(point_key(budget.family, value)):
             return f"would continue from {budget.name}={value} (a stored point of its budget family)"
     return ""
@@ -332,6 +493,11 @@ def points_offered(label_part=None):
     if label_part is None:
         return _TALLY["offered"]
     return sum(n for label, n in _TALLY["by_label"].items() if label_part in label)
+
+
+def points_written():
+    """How many budget points this process has written to a store (committed and indexed)."""
+    return _TALLY["written"]
 
 
 def continued_from(record):
