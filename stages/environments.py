@@ -241,6 +241,25 @@ def _as_matrix(value, name):
     return arr
 
 
+def _check_cost_matrix(mat, name, obj_name):
+    """Raise ArloValueError unless the cost matrix ``mat`` is symmetric and positive definite.
+
+    Symmetric: ``|M - M'| <= 1e-8 * max(1, |M|)`` entry-wise; positive definite: its smallest eigenvalue
+    is above ``1e-12 * max(1, |largest eigenvalue|)`` (a positive semi-definite matrix is refused: the
+    cost must be negative for every non-zero state and action).
+    """
+    scale = max(1.0, float(np.max(np.abs(mat))))
+    asym = float(np.max(np.abs(mat - mat.T)))
+    if asym > 1e-8 * scale:
+        raise ArloValueError(f"LQG '{obj_name}': '{name}' must be a symmetric matrix (the reward is -(s'Qs + a'Ra)); "
+                             f"got {mat.tolist()}, which differs from its transpose by up to {asym:.3g}.")
+    eig = np.linalg.eigvalsh(mat)
+    if eig.min() <= 1e-12 * max(1.0, float(np.max(np.abs(eig)))):
+        raise ArloValueError(f"LQG '{obj_name}': '{name}' must be positive definite (every eigenvalue > 0, so that "
+                             f"every reward is negative); got {mat.tolist()}, whose smallest eigenvalue is "
+                             f"{eig.min():.3g}.")
+
+
 class LQG(BaseEnvironment):
     """A Linear-Quadratic Gaussian control problem (§20.10), after potion's ``lq.py``.
 
@@ -256,8 +275,9 @@ class LQG(BaseEnvironment):
         env_noise_is_scale (bool, False): beyond the reference: True reads ``env_noise`` as ARLO's code does,
             as a matrix scaling a standard normal (``w = env_noise @ N(0, I)``), to reproduce ARLO's numbers.
 
-    Raises:
-        ArloValueError: on shapes that do not fit together or non-positive bounds.
+    Raises (at construction, before any work):
+        ArloValueError: on shapes that do not fit together, non-positive bounds, or a ``Q`` or ``R``
+            that is not symmetric positive definite (e.g. ``Q=-np.eye(2)``).
     """
 
     def __init__(self, obj_name, A=np.eye(1), B=np.eye(1), Q=np.eye(1), R=np.eye(1), max_pos=1.0, max_action=1.0,
@@ -277,6 +297,8 @@ class LQG(BaseEnvironment):
             if mat.shape != shape:
                 raise ArloValueError(f"LQG '{obj_name}': '{name}' has shape {mat.shape}, expected {shape} "
                                      f"(B is {self.B.shape}).")
+        _check_cost_matrix(self.Q, "Q", obj_name)
+        _check_cost_matrix(self.R, "R", obj_name)
         if max_pos <= 0 or max_action <= 0:
             raise ArloValueError(f"LQG '{obj_name}': 'max_pos' and 'max_action' must be > 0.")
         self.max_pos, self.max_action = float(max_pos), float(max_action)
