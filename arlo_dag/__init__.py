@@ -29,6 +29,7 @@ _EXPORTS = {
         "EnvSpec", "BaseEnvironment", "BaseWrapper", "BaseObservationWrapper", "BaseActionWrapper",
         "BaseRewardWrapper", "Box", "Discrete", "as_env_spec", "build_env", "env_info",
     ],
+    "arlo_dag.units.env_gym": ["GymEnvironment"],
     "arlo_dag.units.policy": ["BasePolicy"],
     "arlo_dag.units.input_loaders": [
         "InputLoader", "LoadSameEnv", "LoadSameTrainData", "LoadUniformSubSampleWithReplacement",

@@ -13,6 +13,7 @@ A spec is one of two forms (see :mod:`arlo_dag.units.environment` for the whole 
 """
 
 import copy
+import sys
 from abc import ABCMeta, abstractmethod
 
 from arlo_dag.core.errors import ArloTypeError, ArloValueError
@@ -291,7 +292,17 @@ def as_env_spec(env, what="env"):
         return env
     if isinstance(env, AbstractEnvironment):
         return EnvSpec.snapshot(env)
+    if _is_gym_env(env):
+        raise ArloTypeError(f"'{what}' must be a BaseEnvironment or an EnvSpec, got the gym environment "
+                            f"{type(env).__name__}: wrap it, arlo_dag.GymEnvironment(obj_name, env=..., gamma=..., "
+                            "horizon=...) (a classic gym one runs through shimmy: pip install 'arlo_dag[gym]').")
     raise ArloTypeError(f"'{what}' must be a BaseEnvironment or an EnvSpec, got {type(env).__name__}.")
+
+
+def _is_gym_env(env):
+    """Whether ``env`` is a gymnasium or classic gym environment (neither package is imported here)."""
+    return any(mod is not None and isinstance(env, getattr(mod, "Env", ()))
+               for mod in (sys.modules.get("gymnasium"), sys.modules.get("gym")))
 
 
 def env_info(env):
