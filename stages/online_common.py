@@ -204,7 +204,7 @@ class ModelGenerationMushroomOnline(ModelGeneration):
         :meth:`arlo_dag.blocks.kinds._BlockKind.undefined_algorithm`): its ``stage_function`` (the
         training node's stage) and a ``default_algo_params()`` with the five loop settings."""
         if self.stage_function is None:
-            return (f"its class defines no algorithm. A {ModelGenerationMushroomOnline.__name__} subclass sets the "
+            return ("its class defines no algorithm. A ModelGenerationMushroomOnline subclass sets the "
                     "class attribute 'stage_function = staticmethod(my_stage)', where my_stage(params, data, env, "
                     "seed) trains on env and returns a BlockOutput (for a MushroomRL agent: 'return "
                     "run_online_training(params, env, seed, build_my_agent)' from stages.online_loop, "

@@ -56,8 +56,10 @@ class _BlockKind(Block):
         must set ``stage_function = staticmethod(my_stage)`` unless it overrides ``plan_nodes()``;
         block bases with more needs (the online MushroomRL base: the loop hyper-parameters) extend this.
         """
-        defined = self.stage_function is not None or type(self).plan_nodes is not Block.plan_nodes
-        if defined or type(self) in BLOCK_KINDS:
+        # by names, not by the classes: a block is hashed by its code, which must not reach the engine's
+        plan_owner = next(c for c in type(self).__mro__ if "plan_nodes" in c.__dict__)
+        defined = self.stage_function is not None or plan_owner.__module__ != "arlo_dag.engine.block"
+        if defined or type(self).__module__ == "arlo_dag.blocks.kinds":  # the kinds themselves
             return None
         return ("its class defines no algorithm. Set the class attribute 'stage_function = "
                 "staticmethod(my_stage)', where my_stage(params, data, env, seed) returns a BlockOutput (params: "
