@@ -24,6 +24,7 @@ from arlo_dag import (
 from arlo_dag.engine import lease, store_policy
 from arlo_dag.engine.outputs_io import save_output
 from arlo_dag.engine.store_policy import StorePolicy
+from arlo_dag.engine.writer import EntriesNotStoredWarning, not_stored
 from arlo_dag.tuners.trials import TrialPool, run_trial
 
 EVENTS = MemoDict()  # what the stages saw, per test (a memo: never part of a cache key)
@@ -101,7 +102,7 @@ class SlowStore(Store):
 
 class FailingStore(Store):
     def put(self, key, files, meta=None):
-        raise CacheError(f"disk full (test) writing {key[:8]}")
+        raise CacheError(f"disk full (test) writing {key[:8]}")  # what Store.put raises for ENOSPC
 
 
 def test_the_next_stage_runs_while_the_entry_is_written_and_learn_waits_for_it(tmp_path, env):
@@ -115,10 +116,13 @@ def test_the_next_stage_runs_while_the_entry_is_written_and_learn_waits_for_it(t
     assert [r.status for r in again.last_run.records] == ["hit", "hit"]
 
 
-def test_a_failed_background_write_raises_and_leaves_no_entry(tmp_path, env):
+def test_a_failed_background_write_warns_returns_the_result_and_leaves_no_entry(tmp_path, env):
     store = FailingStore(str(tmp_path / "cache"))
-    with pytest.raises(CacheError, match="disk full"):
-        block().learn(env=env, store=store)
+    b = block()
+    with pytest.warns(EntriesNotStoredWarning, match=r"2 entries .* not stored: PerfBlock\(perf\) .*disk full"):
+        out = b.learn(env=env, store=store)  # the run finishes: the stage's result is returned
+    assert isinstance(out, BlockOutput) and out.policy_eval["eval_mean"] == 1.0
+    assert {r.key for r in b.last_run.records} <= {key for key, _, _ in not_stored()}
     assert Store(str(tmp_path / "cache")).entries() == []
     rerun = block()
     rerun.learn(env=env, store=Store(str(tmp_path / "cache")))
@@ -145,30 +149,32 @@ def test_store_policy_skips_an_output_dearer_to_store_than_to_recompute(tmp_path
     assert np.array_equal(out.extras["blob"], again_out.extras["blob"])
 
 
-def test_store_policy_compresses_when_that_is_cheaper(tmp_path, env, monkeypatch):
+def test_store_policy_says_when_the_store_will_compress_and_the_entry_reads_back(tmp_path, env, monkeypatch):
     monkeypatch.setattr(store_policy.DEFAULT_POLICY, "local_write_bps", 5e6)
     store = Store(str(tmp_path / "cache"))
     b = block(seconds=1.0, payload="zeros")  # 2.4 MB of zeros, 1 s to compute
     b.learn(env=env, store=store)
     assert b.last_run.records[0].stored.startswith("compressed (")
-    entry = [e for e in store.entries() if "artefacts.pkl.zlib" in e.files]
-    assert len(entry) == 1 and entry[0].size < 100_000
+    entry = [e for e in store.entries() if e.raw_size > 2_000_000]
+    assert len(entry) == 1 and entry[0].size < 100_000 and entry[0].files == ["artefacts.pkl"]
     again = block(seconds=1.0, payload="zeros")
     out = again.learn(env=env, store=store)
     assert [r.status for r in again.last_run.records] == ["hit", "hit"]
     assert np.array_equal(out.extras["blob"], np.zeros(300_000))
 
 
-def test_store_policy_compresses_the_whole_entry_only_when_the_sample_says_it_pays():
-    files = {"artefacts.pkl": bytes(3 * 2**20)}  # compressible
-    asked = []
-    policy = StorePolicy()
-    assert policy._compressed(files, lambda seconds, size: asked.append((seconds, size)) or False) is None
-    (seconds, size), = asked  # estimated from the 1 MiB sample: ~3x its time, well under a third of the bytes
-    assert seconds > 0 and size < 2**20
-    packed, _ = policy._compressed(files, lambda seconds, size: True)
-    assert "artefacts.pkl.zlib" in packed and len(packed["artefacts.pkl.zlib"]) < 2**20
-    assert policy._compressed({"artefacts.pkl": np.random.default_rng(0).bytes(3 * 2**20)}, lambda s, n: True) is None
+def test_an_entry_zlib_compressed_by_an_older_version_still_reads(tmp_path):
+    import zlib
+
+    import cloudpickle
+
+    from arlo_dag.engine.outputs_io import load_output
+
+    store = Store(str(tmp_path / "cache"))
+    blob = cloudpickle.dumps(BlockOutput(obj_name="old", extras={"blob": np.zeros(1000)}))
+    store.put("ab" * 32, {"artefacts.pkl.zlib": zlib.compress(blob, 1)}, meta={"stage": "Old(old)", "refs": {}})
+    out, _ = load_output(store, "ab" * 32)
+    assert out.obj_name == "old" and np.array_equal(out.extras["blob"], np.zeros(1000))
 
 
 def keys_of(b, env, root):

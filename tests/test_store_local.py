@@ -6,6 +6,7 @@ import json
 import multiprocessing
 import os
 import pickle
+import random
 import signal
 import subprocess
 import sys
@@ -127,6 +128,7 @@ LIGHT_IMPORT = textwrap.dedent(f"""
 """)
 
 _KILLED_WRITER = LIGHT_IMPORT + textwrap.dedent("""
+    import random
 
     def slow_write(path, data):  # a write hook: stops half-way through the big file, flushed to disk
         with open(path, "wb") as fh:
@@ -138,7 +140,8 @@ _KILLED_WRITER = LIGHT_IMPORT + textwrap.dedent("""
             fh.write(data)
 
     cache._write_synced = slow_write
-    Store(sys.argv[1]).put(sys.argv[2], {"small.bin": b"s" * 10, "big.bin": b"b" * (8 * 2**20)})
+    big = random.Random(0).randbytes(8 * 2**20)  # incompressible: written as it is, in one big file
+    Store(sys.argv[1]).put(sys.argv[2], {"small.bin": b"s" * 10, "big.bin": big})
     print("DONE", flush=True)
 """)
 
@@ -156,8 +159,9 @@ def test_writer_killed_mid_write_leaves_a_missing_entry_and_a_rerun_writes_it(tm
     proc.stdout.close()
     store = Store(str(tmp_path))
     assert store.get(KEY) is None and not store.contains(KEY) and store.entries() == []
-    store.put(KEY, {"small.bin": b"s" * 10, "big.bin": b"b" * (8 * 2**20)})
-    assert store.get(KEY)[0]["big.bin"] == b"b" * (8 * 2**20)
+    big = random.Random(0).randbytes(8 * 2**20)
+    store.put(KEY, {"small.bin": b"s" * 10, "big.bin": big})
+    assert store.get(KEY)[0]["big.bin"] == big
     store.clear()
     assert _tmp_leftovers(tmp_path) == []  # the killed writer's leftovers go with clear()
 

@@ -5,6 +5,7 @@ import errno
 import importlib.util
 import os
 import pickle
+import random
 import signal
 import socket
 import subprocess
@@ -142,6 +143,7 @@ def test_missing_bucket_is_found_by_check_writable(s3):
 
 _KILLED_WRITER = LIGHT_IMPORT + textwrap.dedent("""
     import json
+    import random
 
     def slow_write(fs, path, data):  # a write hook: uploads part of the big file, then is killed
         with fs.open(path, "wb") as fh:
@@ -154,7 +156,8 @@ _KILLED_WRITER = LIGHT_IMPORT + textwrap.dedent("""
 
     cache._write_object = slow_write
     store = Store(sys.argv[1], storage_options=json.loads(sys.argv[2]))
-    store.put(sys.argv[3], {"small.bin": b"s" * 10, "big.bin": b"b" * (12 * 2**20)})
+    big = random.Random(0).randbytes(12 * 2**20)  # incompressible: uploaded as it is, in parts
+    store.put(sys.argv[3], {"small.bin": b"s" * 10, "big.bin": big})
     print("DONE", flush=True)
 """)
 
@@ -183,6 +186,7 @@ def test_worker_killed_mid_write_leaves_a_missing_entry_and_a_rerun_writes_it(s3
     assert len(left) == 1 and left[0].startswith("small.bin.")  # the small file was written, no manifest
     store = Store(root, storage_options=opts)
     assert store.get(KEY) is None and not store.contains(KEY) and store.entries() == []
-    store.put(KEY, {"small.bin": b"s" * 10, "big.bin": b"b" * (12 * 2**20)})
+    big = random.Random(0).randbytes(12 * 2**20)
+    store.put(KEY, {"small.bin": b"s" * 10, "big.bin": big})
     files, _ = Store(root, storage_options=opts).get(KEY)
-    assert files["big.bin"] == b"b" * (12 * 2**20) and files["small.bin"] == b"s" * 10
+    assert files["big.bin"] == big and files["small.bin"] == b"s" * 10

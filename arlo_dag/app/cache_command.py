@@ -1,8 +1,16 @@
-"""``python -m arlo_dag cache {ls,size,gc,rm,clear}``: inspect and prune the store.
+"""``python -m arlo_dag cache {ls,size,show,gc,pin,unpin,rm,clear}``: inspect and prune the store.
 
-- ``ls``: each entry's key, stage, pipeline, size and last use (oldest use first);
-- ``size``: the total;
-- ``gc --older-than 7d``: remove the entries not used (read or written) for that long;
+- ``ls``: each entry's key, kind, stage, pipeline, size and last use (oldest use first; ``*``: pinned),
+  then the bytes per kind;
+- ``size``: the total, the bytes per kind (datasets, models, points, evaluations, the store's own
+  records) and the size cap;
+- ``show KEY``: one entry's manifest: its files (size, format, compression), metadata and the run-time
+  inputs it was recorded with;
+- ``gc --older-than 7d``: remove the entries not used (read or written) for that long; ``gc --max-size
+  SIZE [--dry-run]``: evict as the size cap does (budget points first, least recently used first;
+  never pinned, leased or just-used entries) until the store holds at most SIZE;
+- ``pin NAME|KEY ...`` / ``unpin``: keep a pipeline's entries (or one entry) from eviction; ``pin``
+  alone lists the pins;
 - ``rm KEY [KEY ...]``: remove entries by key (a prefix of 8 or more digits, as ``ls`` shows them);
 - ``clear``: remove everything, after asking (``--yes`` skips the question; without a terminal on
   stdin, ``--yes`` is required).
@@ -12,12 +20,12 @@ is read: no pipeline code is imported.
 """
 
 import datetime
-import json
 import sys
 
 from arlo_dag.core.errors import CacheError
+from arlo_dag.engine import cache_admin, store_cap
 from arlo_dag.engine.cache import Store
-from arlo_dag.engine.cache_admin import parse_duration
+from arlo_dag.engine.cache_admin import parse_duration, parse_size
 
 __all__ = ["cache_command", "human_size"]
 
@@ -35,37 +43,180 @@ def _when(t):
     return datetime.datetime.fromtimestamp(t).strftime("%Y-%m-%d %H:%M")
 
 
-def _pipelines_from_records(store):
-    """``{key: pipeline}`` from the plan records under ``<store>/plans/`` (older entries lack the name)."""
-    out = {}
-    try:
-        paths = store.fs.glob(store.aux_path("plans", "*.json"))
-    except (FileNotFoundError, OSError):
-        return out
-    for path in paths:
-        try:
-            with store.fs.open(path, "r") as fh:
-                record = json.load(fh)
-        except (OSError, ValueError):
-            continue
-        for node in (record.get("nodes") or {}).values():
-            if isinstance(node, dict) and node.get("key"):
-                out.setdefault(node["key"], record.get("plan", ""))
-    return out
+def _table(head, rows, right=()):
+    widths = [max(len(str(x)) for x in col) for col in zip(head, *rows)]
+    lines = ["  ".join(str(h).ljust(w) for h, w in zip(head, widths)).rstrip()]
+    for row in rows:
+        lines.append("  ".join(str(c).rjust(w) if i in right else str(c).ljust(w)
+                               for i, (c, w) in enumerate(zip(row, widths))).rstrip())
+    return lines
+
+
+def _by_kind(inv):
+    """Lines: the bytes (and entries) of each kind."""
+    rows = [(kind, "" if n is None else str(n), human_size(size)) for kind, (n, size) in inv.by_kind().items()]
+    return _table(("kind", "entries", "size"), rows, right=(1, 2)) if rows else []
+
+
+def _cap_line(store):
+    cap = store.max_size
+    return "size cap: none" if not cap else f"size cap: {human_size(cap)} ({cap} bytes)"
 
 
 def _ls(store):
-    entries = sorted(store.entries(), key=lambda e: e.last_used)
+    inv = store_cap.scan(store)
+    entries = sorted(inv.entries, key=lambda e: e.last_used)
     if entries:
-        from_records = _pipelines_from_records(store) if any(not e.pipeline for e in entries) else {}
-        rows = [(e.key[:16], e.stage, e.pipeline or from_records.get(e.key, "-"), human_size(e.size),
-                 _when(e.last_used)) for e in entries]
-        head = ("key", "stage", "pipeline", "size", "last use")
-        widths = [max(len(x) for x in col) for col in zip(head, *rows)]
-        print("  ".join(h.ljust(w) for h, w in zip(head, widths)).rstrip())
-        for row in rows:
-            print("  ".join(c.rjust(w) if i == 3 else c.ljust(w) for i, (c, w) in enumerate(zip(row, widths))).rstrip())
-    print(f"{len(entries)} entries, {human_size(sum(e.size for e in entries))} in {store.root}")
+        from_records = cache_admin.pipelines_from_records(store) if any(not e.pipeline for e in entries) else {}
+        rows = [(e.key[:16] + ("*" if inv.pins.pinned(e) else ""), e.kind, e.stage,
+                 e.pipeline or from_records.get(e.key, "-"), human_size(e.size), _when(e.last_used)) for e in entries]
+        for line in _table(("key", "kind", "stage", "pipeline", "size", "last use"), rows, right=(4,)):
+            print(line)
+        print()
+        for line in _by_kind(inv):
+            print(line)
+    pinned = " (*: pinned, never evicted)" if inv.pins and any(inv.pins.pinned(e) for e in entries) else ""
+    print(f"{len(entries)} entries, {human_size(sum(e.size for e in entries))} in {store.root}{pinned}")
+    return 0
+
+
+def _size(store):
+    inv = store_cap.scan(store)
+    print(f"{human_size(inv.total)} in {len(inv.entries)} entries ({store.root})")
+    for line in _by_kind(inv):
+        print(f"  {line}")
+    print(_cap_line(store))
+    return 0
+
+
+def _format_of(name, info):
+    """What a stored file is: its format and how it is compressed."""
+    fmt = ("Parquet" if name.endswith(".parquet") else "cloudpickle" if ".pkl" in name else
+           name.rsplit(".", 1)[-1] if "." in name else "bytes")
+    if info.get("codec"):
+        return f"{fmt}, {info['codec']} ({info['raw_size'] / max(info['size'], 1):.1f}x, {human_size(info['raw_size'])} raw)"
+    if name.endswith(".zlib"):
+        return f"{fmt}, zlib"
+    if name.endswith(".parquet"):
+        return f"{fmt} (its own codec)"
+    return f"{fmt}, uncompressed"
+
+
+def _describe_observed(item):
+    if not isinstance(item, dict):
+        return repr(item)
+    try:
+        from arlo_dag.identity.observed import describe_input
+    except ImportError:
+        describe_input = None
+    if describe_input is not None:
+        try:
+            return describe_input(item)
+        except (KeyError, TypeError, ValueError):
+            pass
+    kind = item.get("kind", "input")
+    rest = ", ".join(f"{k}={v}" for k, v in item.items() if k != "kind")
+    return f"{kind}: {rest}"
+
+
+def _show(store, prefix):
+    key = store.resolve_key(prefix)
+    manifest = store.manifest(key)
+    if manifest is None:
+        raise CacheError(f"Cache entry {key} in {store.root!r} has no trusted manifest (damaged, or not signed with "
+                         "the configured secret).")
+    meta = dict(manifest.get("meta") or {})
+    used = cache_admin.last_uses(store).get(key)
+    info = store_cap.scan(store)
+    entry = next((e for e in info.entries if e.key == key), None)
+    print(f"key       {key}")
+    print(f"kind      {cache_admin.entry_kind(manifest)}" + ("  (pinned)" if entry and info.pins.pinned(entry) else ""))
+    print(f"stage     {meta.pop('stage', '?')}")
+    print(f"pipeline  {meta.pop('pipeline', '') or '-'}")
+    seconds = meta.pop("seconds", None)
+    if isinstance(seconds, (int, float)):
+        print(f"seconds   {seconds:.3f} (to compute)")
+    print(f"created   {_when(manifest.get('created', 0.0))}")
+    print(f"last use  {_when(max(used, manifest.get('created', 0.0))) if used else 'never read'}")
+    if manifest.get("hmac"):
+        print("signed    yes (HMAC-SHA256, verified)")
+    print("files")
+    rows = [(name, human_size(i["size"]), _format_of(name, i), i["sha256"][:16])
+            for name, i in sorted(manifest["files"].items())]
+    for line in _table(("  name", "size", "format", "sha256"), [("  " + r[0], *r[1:]) for r in rows], right=(1,)):
+        print(line)
+    observed = meta.pop("observed", None)
+    for name, value in sorted(meta.items()):
+        if name == "refs" and not value:
+            continue
+        if name == "refs" and isinstance(value, dict):
+            value = ", ".join(f"{k} -> {str(v)[:16]}" for k, v in value.items())
+        if name == "continuation" and isinstance(value, dict):
+            value = f"budget point {value.get('budget')}={value.get('value')} of family {str(value.get('family'))[:16]}"
+        print(f"{name:9} {value}")
+    if observed is not None:
+        if isinstance(observed, list) and observed:
+            print(f"observed  {len(observed)} run-time input{'s' if len(observed) != 1 else ''}")
+            for item in observed:
+                print(f"  - {_describe_observed(item)}")
+        else:
+            print(f"observed  {observed if observed else 'none'}")
+    return 0
+
+
+def _gc(store, args):
+    if args.older_than is None and args.max_size is None:
+        raise CacheError("cache gc: give --older-than AGE, --max-size SIZE, or both.")
+    removed = []
+    if args.older_than is not None:
+        if args.dry_run:
+            import time
+
+            limit = time.time() - parse_duration(args.older_than)
+            old = [e for e in store.entries() if e.last_used < limit]
+        else:
+            old = store.gc(parse_duration(args.older_than))
+        removed += old
+        print(f"{'would remove' if args.dry_run else 'removed'} {len(old)} entries "
+              f"({human_size(sum(e.size for e in old))}) unused for {args.older_than} from {store.root}")
+    if args.max_size is not None:
+        target = parse_size(args.max_size, "--max-size") or 0
+        inv = store_cap.scan(store)
+        if args.dry_run and removed:
+            gone = {e.key for e in removed}
+            inv.entries = [e for e in inv.entries if e.key not in gone]
+        before = inv.total
+        evicted = store_cap.evict(store, inv, target, dry_run=args.dry_run) if target else []
+        after = before - sum(e.size for e in evicted)
+        for e in evicted:
+            print(f"  {'would evict' if args.dry_run else 'evicted'} {e.key[:16]}  {e.kind:11} {e.stage}  "
+                  f"{human_size(e.size)}, last use {_when(e.last_used)}")
+        print(f"{'would evict' if args.dry_run else 'evicted'} {len(evicted)} entries "
+              f"({human_size(before - after)}): {human_size(after)} left, for a --max-size of "
+              f"{human_size(target)} ({store.root})")
+        if after > target:
+            print(f"the rest is pinned, being computed, or used in the last {store_cap._grace(store):.0f} s")
+    return 0
+
+
+def _pin(store, args):
+    if args.unpin:
+        for name in args.names:
+            kind, target = cache_admin.unpin(store, name)
+            print(f"unpinned {'pipeline' if kind == 'pipelines' else 'entry'} {target}")
+        return 0
+    if not args.names:
+        current = cache_admin.pins(store)
+        for name in sorted(current.pipelines):
+            print(f"pipeline  {name}")
+        for key in sorted(current.keys):
+            print(f"entry     {key}")
+        if not current:
+            print(f"nothing is pinned in {store.root}")
+        return 0
+    for name in args.names:
+        kind, target = cache_admin.pin(store, name)
+        print(f"pinned {'pipeline' if kind == 'pipelines' else 'entry'} {target}: never evicted by the size cap")
     return 0
 
 
@@ -83,22 +234,22 @@ def cache_command(args):
     """Run the parsed ``cache`` arguments.
 
     Raises:
-        CacheError: a bad duration, a key that matches no entry (or several), ``clear`` without ``--yes``
-            and no terminal.
+        CacheError: a bad duration or size, a key that matches no entry (or several), ``clear`` without
+            ``--yes`` and no terminal.
     """
     store = Store(args.cache_dir)
     action = args.action
     if action == "ls":
         return _ls(store)
     if action == "size":
-        entries = store.entries()
-        print(f"{human_size(sum(e.size for e in entries))} in {len(entries)} entries ({store.root})")
-        return 0
+        return _size(store)
+    if action == "show":
+        return _show(store, args.key)
     if action == "gc":
-        removed = store.gc(parse_duration(args.older_than))
-        print(f"removed {len(removed)} entries ({human_size(sum(e.size for e in removed))}) unused for "
-              f"{args.older_than} from {store.root}")
-        return 0
+        return _gc(store, args)
+    if action in ("pin", "unpin"):
+        args.unpin = action == "unpin"
+        return _pin(store, args)
     if action == "rm":
         keys = [store.resolve_key(k) for k in args.keys]  # all resolved before any is removed
         for key in keys:

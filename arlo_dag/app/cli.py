@@ -1,13 +1,15 @@
 """``python -m arlo_dag``: run pipeline files, manage the cache, export datasets.
 
-    python -m arlo_dag run [PIPELINE_FILE] [--cache-dir DIR] [--workers N] [--scheduler ADDRESS]
+    python -m arlo_dag run [PIPELINE_FILE] [--cache-dir DIR] [--cache-max-size SIZE] [--workers N]
+                           [--scheduler ADDRESS]
                            [--seed S] [--verbosity V] [--run-dir DIR] [--no-progress]
                            [--explain] [--recompute STAGE ...]
                            [--n-trials N] [--sampler {TPE,CMA-ES,RANDOM,GRID}] [--n-seeds K]
                            [--eval-episodes E] [--study-name NAME] [--storage URL]
                            [--pruner {none,median,halving,hyperband}]
                            [--set NAME=VALUE ...] [--params FILE.yaml]
-    python -m arlo_dag cache {ls,size,gc,rm,clear} [--cache-dir DIR] [--older-than 7d] [KEY ...] [--yes]
+    python -m arlo_dag cache {ls,size,show KEY,gc,pin,unpin,rm,clear} [--cache-dir DIR]
+                             [--older-than 7d] [--max-size SIZE] [--dry-run] [KEY|PIPELINE ...] [--yes]
     python -m arlo_dag export STAGE_OR_KEY OUT.parquet|OUT.h5 [--cache-dir DIR] [--pipeline NAME]
     python -m arlo_dag --version
 
@@ -37,6 +39,10 @@ def _run_parser(sub):
     run = sub.add_parser("run", help="run a pipeline file (default: the built-in offline pipeline)")
     run.add_argument("pipeline_file", nargs="?", default=None, help="a Python file defining 'pipeline' or 'tuner'")
     _cache_dir_option(run)
+    run.add_argument("--cache-max-size", default=None, metavar="SIZE",
+                     help="the store's size cap for this run: 500M, 5G, 5GiB, 0 for none (default: "
+                          "$ARLO_DAG_CACHE_MAX_SIZE, else max_size in <cache>/config.toml, else 5GiB); least recently "
+                          "used entries are evicted past it, budget points first")
     run.add_argument("--workers", type=int, default=1, help="Dask LocalCluster workers (1: run serially)")
     run.add_argument("--scheduler", default=None, help="address of an existing Dask scheduler (tcp://HOST:PORT)")
     run.add_argument("--seed", type=int, default=None, help="seed every block and the metric with this value")
@@ -71,12 +77,24 @@ def _run_parser(sub):
 def _cache_parser(sub):
     cache = sub.add_parser("cache", help="inspect or prune the cache")
     actions = cache.add_subparsers(dest="action", required=True)
-    for name, what in (("ls", "list each entry: key, stage, pipeline, size, last use"),
-                       ("size", "the total size")):
+    for name, what in (("ls", "list each entry: key, kind, stage, pipeline, size, last use; the bytes per kind"),
+                       ("size", "the total size, the bytes per kind (datasets, models, points...) and the size cap")):
         _cache_dir_option(actions.add_parser(name, help=what))
-    gc = actions.add_parser("gc", help="remove the entries unused for a while")
-    gc.add_argument("--older-than", required=True, metavar="AGE", help="e.g. 90s, 30m, 12h, 7d, 2w")
+    show = actions.add_parser("show", help="one entry's manifest: files, formats, metadata, observed inputs")
+    show.add_argument("key", metavar="KEY", help="a cache key or a unique prefix, as 'ls' shows them")
+    _cache_dir_option(show)
+    gc = actions.add_parser("gc", help="remove entries unused for a while, or evict down to a size")
+    gc.add_argument("--older-than", default=None, metavar="AGE", help="e.g. 90s, 30m, 12h, 7d, 2w")
+    gc.add_argument("--max-size", default=None, metavar="SIZE",
+                    help="evict as the size cap does (budget points first, least recently used first) down to "
+                         "SIZE: 500M, 5G, 5GiB")
+    gc.add_argument("--dry-run", action="store_true", help="only say what would be removed")
     _cache_dir_option(gc)
+    for name, what in (("pin", "keep a pipeline's entries (or one entry, by key) from eviction; alone: list pins"),
+                       ("unpin", "undo 'pin'")):
+        pin = actions.add_parser(name, help=what)
+        pin.add_argument("names", nargs="*" if name == "pin" else "+", metavar="PIPELINE|KEY")
+        _cache_dir_option(pin)
     rm = actions.add_parser("rm", help="remove entries by key (or a unique prefix, as 'ls' shows them)")
     rm.add_argument("keys", nargs="+", metavar="KEY")
     _cache_dir_option(rm)

@@ -14,8 +14,11 @@ import time
 from arlo_dag.app.overrides import apply_overrides
 from arlo_dag.app.pipeline_file import load_default_pipeline, load_pipeline_file
 from arlo_dag.engine.cache import Store
+from arlo_dag.engine.cache_admin import parse_size
 from arlo_dag.engine.dag import force_stages
 from arlo_dag.engine.executor import check_scheduler_address, check_workers, make_executor
+from arlo_dag.engine.store_cap import MAX_SIZE_ENV, enforce
+from arlo_dag.engine.writer import not_stored as writer_not_stored
 from arlo_dag.tuners.learning_curve import learning_curve_html, learning_curve_points
 
 __all__ = ["run_command", "format_records", "new_run_dir"]
@@ -105,6 +108,21 @@ def _learn(name, pipeline, pf, args, store, executor, run_dir, results):
     results["runs"].append(entry)
 
 
+def _enforce_cap(store, results):
+    """The size cap, once the run is over (see :func:`arlo_dag.engine.store_cap.enforce`)."""
+    from arlo_dag.app.cache_command import human_size
+
+    evicted = enforce(store, final=True)
+    not_stored = [{"key": key, "stage": stage, "reason": reason} for key, stage, reason in writer_not_stored()]
+    results["store"] = {"max_size": store.max_size, "evicted": len(evicted), "not_stored": not_stored}
+    if evicted:
+        print(f"\nsize cap {human_size(store.max_size)}: evicted {len(evicted)} least recently used entries "
+              f"({human_size(sum(e.size for e in evicted))}) from {store.root}")
+    if not_stored:
+        print(f"\nnot stored ({len(not_stored)}, the store could not take them; computed again next time): "
+              + "; ".join(f"{n['stage']} ({n['key'][:12]})" for n in not_stored))
+
+
 def run_command(args):
     """Run ``args.pipeline_file`` (the default pipeline when None) as the parsed ``run`` arguments say.
 
@@ -116,10 +134,14 @@ def run_command(args):
     if args.scheduler is not None:
         check_scheduler_address(args.scheduler)
     os.environ["ARLO_DAG_CACHE"] = args.cache_dir  # a pipeline file's own learn() calls use the same store
+    cap = getattr(args, "cache_max_size", None)
+    if cap is not None:
+        parse_size(cap, "--cache-max-size")  # a bad size fails before the file is imported
+        os.environ[MAX_SIZE_ENV] = str(cap)  # ... and the same cap (local Dask workers inherit it too)
     pf = load_default_pipeline() if args.pipeline_file is None else load_pipeline_file(args.pipeline_file)
     for note in apply_overrides(pf, args):
         print(f"override: {note}")
-    store = Store(args.cache_dir)
+    store = Store(args.cache_dir, max_size=cap)
     if args.explain:
         return _explain(pf, store, args)
     run_dir = args.run_dir or new_run_dir()
@@ -135,6 +157,7 @@ def run_command(args):
             _learn(name, pipeline, pf, args, store, executor, run_dir, results)
     finally:
         executor.close()
+    _enforce_cap(store, results)
     results["seconds"] = time.time() - started
     with open(os.path.join(run_dir, "results.json"), "w") as fh:
         json.dump(results, fh, indent=2, default=str)

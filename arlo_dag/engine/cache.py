@@ -12,14 +12,28 @@ secret configured, the manifest's HMAC verifies: see :mod:`arlo_dag.engine.store
   names unique to this write, then the manifest, which names them, in one final write.  A killed
   writer leaves objects that no manifest names: the entry reads as missing.
 
-Reading checks every checksum: a truncated or corrupted entry is reported as missing and removed,
-never returned.  A failed write removes what it wrote and raises :class:`CacheError`.
+Files of 64 KiB or more are written zstd-compressed when that saves a tenth of them (Parquet keeps its
+own codec: :mod:`arlo_dag.engine.store_codec`).  The manifest's ``size`` and ``sha256`` are those of
+the stored bytes, checked before anything is decompressed; ``codec`` and ``raw_size`` say how to get
+the original back, and :meth:`Store.get` always returns the original bytes.
 
-Each read that returns an entry touches ``<root>/used/<key[:2]>/<key>`` (an empty marker whose
-modification time is the entry's last use: ``cache ls`` shows it and ``cache gc --older-than`` goes
-by it).  The marker is outside the entry, so it never changes what an entry holds or its signature.
+Reading checks every checksum: a truncated or corrupted entry is reported as missing and removed,
+never returned.  A failed write removes what it wrote and raises :class:`CacheError`; a write that
+finds the disk full first has the size cap evict entries to make room (:mod:`arlo_dag.engine.store_cap`)
+and tries once more.
+
+Each read touches ``<root>/used/<key[:2]>/<key>`` before it reads the entry's files (an empty marker
+whose modification time is the entry's last use; no fsync): ``cache ls`` shows it, ``cache gc
+--older-than`` and the size cap's least-recently-used eviction go by it, and an entry read in the last
+seconds is not evicted.  The marker is outside the entry, so it never changes what an entry holds or
+its signature.
+
+Removing an entry (``cache rm``, ``gc``, eviction) makes it vanish at once for readers: on a local disk
+its directory is renamed aside before it is deleted, elsewhere its manifest is deleted first.  A reader
+that loses that race finds the entry missing (a recomputation), never a partial one.
 """
 
+import errno
 import hashlib
 import json
 import os
@@ -31,7 +45,8 @@ import warnings
 import fsspec
 
 from arlo_dag.core.errors import CacheEntryUnreadableError, CacheError  # noqa: F401 - re-exported
-from arlo_dag.engine import cache_admin
+from arlo_dag.engine import cache_admin, store_cap, store_codec
+from arlo_dag.engine.store_policy import note_write
 from arlo_dag.engine.store_signing import UntrustedEntryWarning, resolve_secret, sign_manifest, verify_manifest
 from arlo_dag.identity.code_identity import MemoDict
 
@@ -40,6 +55,7 @@ __all__ = ["Store", "EntryInfo", "DEFAULT_CACHE_DIR", "CacheEntryUnreadableError
 DEFAULT_CACHE_DIR = ".arlo_cache"
 _MANIFEST = "manifest.json"
 _WRITABLE = MemoDict()  # (protocol, base) -> True for the stores found writable in this process (a memo)
+_NO_SPACE = (errno.ENOSPC, errno.EDQUOT)
 
 
 class EntryInfo:
@@ -47,16 +63,33 @@ class EntryInfo:
 
     Attributes:
         key (str), stage (str: the stage's label, '?' when unrecorded), pipeline (str: the pipeline or
-        block whose run wrote it, '' when unrecorded), size (int: bytes), created (float: epoch seconds),
-        last_used (float: the last read, or ``created`` when never read), files (list[str]).
+        block whose run wrote it, '' when unrecorded), size (int: bytes as stored, compressed or not),
+        created (float: epoch seconds), last_used (float: the last read, or ``created`` when never read),
+        files (list[str]), kind (str: 'datasets', 'models', 'points', 'evaluations' or 'other': see
+        :func:`~arlo_dag.engine.cache_admin.entry_kind`), raw_size (int: bytes once decompressed),
+        meta (dict: the manifest's metadata).
     """
 
-    __slots__ = ("key", "stage", "size", "created", "files", "pipeline", "last_used")
+    __slots__ = ("key", "stage", "size", "created", "files", "pipeline", "last_used", "kind", "raw_size", "meta")
 
-    def __init__(self, key, stage, size, created, files, pipeline="", last_used=None):
+    def __init__(self, key, stage, size, created, files, pipeline="", last_used=None, kind="other", raw_size=None,
+                 meta=None):
         self.key, self.stage, self.size, self.created, self.files = key, stage, size, created, files
         self.pipeline = pipeline
         self.last_used = created if last_used is None else max(created, last_used)
+        self.kind = kind
+        self.raw_size = size if raw_size is None else raw_size
+        self.meta = meta or {}
+
+    @classmethod
+    def of(cls, key, manifest, last_used=None):
+        """The EntryInfo of a (well-formed) manifest."""
+        files = manifest["files"]
+        meta = manifest.get("meta") or {}
+        return cls(key, meta.get("stage", "?"), sum(f["size"] for f in files.values()), manifest.get("created", 0.0),
+                   sorted(files), pipeline=meta.get("pipeline") or "", last_used=last_used,
+                   kind=cache_admin.entry_kind(manifest),
+                   raw_size=sum(f.get("raw_size", f["size"]) for f in files.values()), meta=meta)
 
     def __repr__(self):
         return f"EntryInfo({self.key[:12]}, {self.stage}, {self.size} B)"
@@ -73,19 +106,29 @@ class Store:
         secret (str | bytes, None): the key that signs and verifies manifests; None reads
             ``$ARLO_DAG_CACHE_SECRET`` or the file named by ``$ARLO_DAG_CACHE_KEY_FILE``, and with
             neither entries are unsigned (see :mod:`arlo_dag.engine.store_signing`).
+        max_size (int | str, None): the size cap, in bytes or as ``'5GiB'``, ``'500M'`` (``0`` or
+            ``'none'``: no cap); None reads ``$ARLO_DAG_CACHE_MAX_SIZE``, then ``max_size`` in
+            ``<root>/config.toml``, else 5 GiB (see :mod:`arlo_dag.engine.store_cap`).
+
+    Attributes:
+        eviction_grace (float, None): seconds during which an entry just written or read is safe from
+            eviction (None: :data:`arlo_dag.engine.store_cap.GRACE_S`).
 
     Raises:
-        CacheError: for a root that is not a path or URL, storage options that are not a dict, or a
-            configured secret that cannot be read.
+        CacheError: for a root that is not a path or URL, storage options that are not a dict, a
+            configured secret that cannot be read, or a ``max_size`` that is not a size.
 
-    The store is picklable: it travels to Dask workers (with its storage options and secret) and
-    reopens its filesystem there.
+    The store is picklable: it travels to Dask workers (with its storage options, secret, size cap
+    and grace) and reopens its filesystem there.
     """
 
-    def __init__(self, root=DEFAULT_CACHE_DIR, storage_options=None, secret=None):
+    def __init__(self, root=DEFAULT_CACHE_DIR, storage_options=None, secret=None, max_size=None):
+        grace = None
         if isinstance(root, Store):
             storage_options = root.storage_options if storage_options is None else storage_options
             secret = root._secret if secret is None else secret
+            max_size = root._max_size_arg if max_size is None else max_size
+            grace = root.eviction_grace
             root = root.root
         if not isinstance(root, (str, os.PathLike)) or not str(root):
             raise CacheError(f"Store: 'root' must be a path or fsspec URL, got {root!r}.")
@@ -94,7 +137,14 @@ class Store:
         self.root = str(root)
         self.storage_options = dict(storage_options or {})
         self._secret = resolve_secret(secret)
+        self._set_max_size(max_size)
+        self.eviction_grace = grace
         self._open()
+
+    def _set_max_size(self, max_size):
+        self._max_size_arg = max_size
+        self._max_size_known = max_size is not None
+        self._max_size = None if max_size is None else cache_admin.parse_size(max_size, "Store: 'max_size'")
 
     def _open(self):
         self.fs, path = fsspec.core.url_to_fs(self.root, **self.storage_options)
@@ -104,13 +154,17 @@ class Store:
         self._writable_id = (protocols[0], self._base, json.dumps(self.storage_options, sort_keys=True, default=repr))
 
     def __getstate__(self):
+        # the cap travels resolved: a worker of a remote cluster has neither the driver's environment nor,
+        # necessarily, the same view of the config file
         return {"root": self.root if not self._local else self._base, "storage_options": self.storage_options,
-                "secret": self._secret}
+                "secret": self._secret, "max_size": self.max_size or 0, "eviction_grace": self.eviction_grace}
 
     def __setstate__(self, state):
         self.root = state["root"]
         self.storage_options = state.get("storage_options") or {}
         self._secret = resolve_secret(state.get("secret"))
+        self._set_max_size(state.get("max_size"))
+        self.eviction_grace = state.get("eviction_grace")
         self._open()
 
     def __repr__(self):
@@ -120,6 +174,14 @@ class Store:
     def signed(self):
         """True when manifests are signed and verified with a secret."""
         return self._secret is not None
+
+    @property
+    def max_size(self):
+        """The size cap in bytes (None: no cap), resolved at first use (see the ``max_size`` argument)."""
+        if not self._max_size_known:
+            self._max_size = store_cap.resolve_max_size(self)
+            self._max_size_known = True
+        return self._max_size
 
     # -- paths ------------------------------------------------------------------------------------------
     def _entry_dir(self, key):
@@ -147,23 +209,33 @@ class Store:
     def check_writable(self):
         """Make sure entries can be written here, before any stage runs (memoised per process).
 
-        Creates and removes a probe file under ``<root>/tmp/``.
+        Creates and removes a probe file under ``<root>/tmp/``.  A full disk passes: the run goes on and
+        stores what it can (see :meth:`put`).  The size cap is resolved here too, so that a bad setting
+        fails before the first stage.
 
         Raises:
-            CacheError: naming the root, when the probe cannot be written or removed.
+            CacheError: naming the root, when the probe cannot be written or removed; a size cap setting
+                that is not a size.
         """
+        self.max_size  # noqa: B018 - resolved now: a bad setting fails here, not in the background writer
         if self._writable_id in _WRITABLE:
             return
         probe = f"{self._base}/tmp/probe.{uuid.uuid4().hex}"
         try:
             if self._local:
                 os.makedirs(os.path.dirname(probe), exist_ok=True)
-                with open(probe, "wb") as fh:
-                    fh.write(b"probe")
-                os.remove(probe)
+                try:
+                    with open(probe, "wb") as fh:
+                        fh.write(b"probe")
+                finally:
+                    if os.path.exists(probe):
+                        os.remove(probe)
             else:
                 self.fs.pipe_file(probe, b"probe")
                 self.fs.rm(probe)
+        except OSError as exc:
+            if exc.errno not in _NO_SPACE:
+                raise CacheError(f"The cache store {self.root!r} is not writable: {exc}") from exc
         except Exception as exc:  # noqa: BLE001 - every backend has its own errors (PermissionError, ClientError...)
             raise CacheError(f"The cache store {self.root!r} is not writable: {exc}") from exc
         _WRITABLE[self._writable_id] = True
@@ -180,34 +252,48 @@ class Store:
     def put(self, key, files, meta=None, durable=True):
         """Store ``files`` under ``key``, atomically; a valid existing entry is kept, a broken one replaced.
 
+        Large files are compressed (see the module docstring); :meth:`get` returns them as given.
+
         Args:
             key (str): the cache key (hex).
             files (dict[str, bytes]): the entry's files, by name.
             meta (dict, None): JSON-able facts kept in the manifest (stage name, seconds...).
-            durable (bool, True): False skips the fsyncs of a local write (budget points, issue 14): the
-                rename still protects against a killed process, and after an OS crash a file not yet on
-                disk fails its checksum, so the entry reads as missing, never as a wrong one.
+            durable (bool, True): False skips the fsyncs of a local write (budget points): the rename still
+                protects against a killed process, and after an OS crash a file not yet on disk fails
+                its checksum, so the entry reads as missing, never as a wrong one.
 
         Raises:
-            CacheError: naming the store when the entry cannot be written (disk full, read-only...);
-                nothing of the failed write is left behind.
+            CacheError: naming the store when the entry cannot be written (disk full even after evicting
+                what the size cap may evict, read-only...); nothing of the failed write is left behind.
         """
         token = uuid.uuid4().hex
-        manifest = {"key": key, "created": time.time(), "meta": meta or {},
-                    "files": {n: {"size": len(b), "sha256": hashlib.sha256(b).hexdigest()} for n, b in files.items()}}
-        if not self._local:
-            for name in files:
-                manifest["files"][name]["object"] = f"{name}.{token[:16]}"
+        stored, infos = {}, {}
+        for name, data in files.items():
+            blob, codec = store_codec.encode(name, data)
+            stored[name] = blob
+            infos[name] = {"size": len(blob), "sha256": hashlib.sha256(blob).hexdigest()}
+            if codec is not None:
+                infos[name].update(codec=codec, raw_size=len(data))
+            if not self._local:
+                infos[name]["object"] = f"{name}.{token[:16]}"
+        manifest = {"key": key, "created": time.time(), "meta": meta or {}, "files": infos}
         payload = json.dumps(sign_manifest(manifest, self._secret), sort_keys=True).encode()
+        write = self._put_local if self._local else self._put_remote
         try:
-            if self._local:
-                self._put_local(key, files, payload, token, durable)
-            else:
-                self._put_remote(key, files, manifest, payload)
+            try:
+                t = time.perf_counter()
+                write(key, stored, manifest, payload, token, durable)
+                if durable:  # the bandwidth the store policy weighs (unsynced writes are not what it is about)
+                    note_write(self, sum(len(b) for b in stored.values()), time.perf_counter() - t)
+            except OSError as exc:
+                needed = sum(len(b) for b in stored.values()) + len(payload)
+                if exc.errno not in _NO_SPACE or not store_cap.make_room(self, needed):
+                    raise
+                write(key, stored, manifest, payload, uuid.uuid4().hex, durable)  # once more, with room made
         except OSError as exc:
             raise CacheError(f"Could not write cache entry {key[:12]} in the store {self.root!r}: {exc}") from exc
 
-    def _put_local(self, key, files, payload, token, durable=True):
+    def _put_local(self, key, files, manifest, payload, token, durable=True):
         tmp = f"{self._base}/tmp/{key}.{token}"
         final = self._entry_dir(key)
         try:
@@ -239,7 +325,7 @@ class Store:
             if os.path.exists(tmp):
                 shutil.rmtree(tmp, ignore_errors=True)
 
-    def _put_remote(self, key, files, manifest, payload):
+    def _put_remote(self, key, files, manifest, payload, token=None, durable=True):
         final = self._entry_dir(key)
         if self._valid_entry(key):
             return  # a concurrent writer stored this key first: keep theirs
@@ -279,22 +365,30 @@ class Store:
             return None
         return manifest
 
-    def _read_files(self, key, manifest):
+    def _read_files(self, key, manifest, decode=True):
+        """``(files, damaged)``: the entry's files (decompressed unless ``decode`` is False), or None and
+        whether the entry is damaged (a file fails its checksum) rather than gone (a file is missing:
+        removed meanwhile)."""
         files = {}
         for name, info in manifest["files"].items():
             try:
                 with self.fs.open(f"{self._entry_dir(key)}/{info.get('object', name)}", "rb") as fh:
                     data = fh.read()
             except (FileNotFoundError, OSError):
-                return None
+                return None, False
             if len(data) != info["size"] or hashlib.sha256(data).hexdigest() != info["sha256"]:
-                return None
+                return None, True
+            if decode:
+                try:
+                    data = store_codec.decode(info.get("codec"), data, info.get("raw_size"))
+                except ValueError:
+                    return None, True
             files[name] = data
-        return files
+        return files, False
 
     def _valid_entry(self, key):
         manifest = self._read_manifest(key)
-        return manifest is not None and self._read_files(key, manifest) is not None
+        return manifest is not None and self._read_files(key, manifest, decode=False)[0] is not None
 
     def get(self, key):
         """Return ``(files, manifest)`` for ``key``, or None when absent, truncated, corrupted or untrusted.
@@ -302,50 +396,84 @@ class Store:
         An entry whose files do not match their checksums is removed.  With a secret configured, an
         entry whose manifest is unsigned or wrongly signed is never unpickled by its caller: None is
         returned (the entry is left for the next write to replace) and an
-        :class:`UntrustedEntryWarning` names the key.
+        :class:`UntrustedEntryWarning` names the key.  The entry's use is recorded before its files
+        are read (so that the size cap does not evict it meanwhile).
         """
         manifest = self._read_manifest(key, warn=True)
         if manifest is None:
             return None
-        files = self._read_files(key, manifest)
-        if files is None:
-            self.delete(key)
-            return None
         self._touch_used(key)
+        files, damaged = self._read_files(key, manifest)
+        if files is None:
+            if damaged:
+                self.delete(key)
+            return None
         return files, manifest
 
     def contains(self, key):
         """True when a complete, trusted manifest exists for ``key`` (checksums are checked by :meth:`get`)."""
         return self._read_manifest(key) is not None
 
+    def manifest(self, key):
+        """The trusted manifest of ``key`` (its files unread), or None."""
+        return self._read_manifest(key)
+
     # -- housekeeping -----------------------------------------------------------------------------------
     def delete(self, key):
-        """Remove the entry of ``key`` (nothing happens when it is absent)."""
-        for path in (self._entry_dir(key), self._used_marker(key)):
+        """Remove the entry of ``key`` (nothing happens when it is absent); readers see it vanish at once."""
+        entry = self._entry_dir(key)
+        if self._local:
+            trash = f"{self._base}/tmp/{key}.{uuid.uuid4().hex}.removed"
             try:
-                self.fs.rm(path, recursive=True)
-            except (FileNotFoundError, OSError):
+                os.makedirs(os.path.dirname(trash), exist_ok=True)
+                os.rename(entry, trash)
+            except FileNotFoundError:
                 pass
+            except OSError:  # no room for the trash folder, say: remove it in place
+                shutil.rmtree(entry, ignore_errors=True)
+            else:
+                shutil.rmtree(trash, ignore_errors=True)
+        else:
+            for path in (f"{entry}/{_MANIFEST}", entry):  # the commit marker first
+                try:
+                    self.fs.rm(path, recursive=path == entry)
+                except (FileNotFoundError, OSError):
+                    pass
+        try:
+            self.fs.rm(self._used_marker(key))
+        except (FileNotFoundError, OSError):
+            pass
 
-    def entries(self):
-        """Every complete, trusted entry, oldest first, as :class:`EntryInfo` (with its stage and pipeline
-        from its metadata, and its last use)."""
-        out = []
+    def entries(self, memo=None):
+        """Every complete, trusted entry, oldest first, as :class:`EntryInfo` (with its stage, pipeline and
+        kind from its manifest, and its last use).
+
+        Args:
+            memo (dict, None): ``{key: EntryInfo}`` of manifests already read (entries never change once
+                committed): only the keys missing from it are read, and it is updated (the size cap's scans).
+        """
         try:
             self.fs.invalidate_cache()
             manifests = self.fs.glob(f"{self._base}/entries/*/*/{_MANIFEST}")
         except (FileNotFoundError, OSError):
-            return out
+            return []
         used = cache_admin.last_uses(self)
+        out = []
         for path in manifests:
             key = path.rstrip("/").split("/")[-2]
-            m = self._read_manifest(key)
-            if m is None:
-                continue
-            size = sum(f["size"] for f in m["files"].values())
-            meta = m.get("meta", {})
-            out.append(EntryInfo(key, meta.get("stage", "?"), size, m.get("created", 0.0), sorted(m["files"]),
-                                 pipeline=meta.get("pipeline") or "", last_used=used.get(key)))
+            info = memo.get(key) if memo is not None else None
+            if info is None:
+                m = self._read_manifest(key)
+                if m is None:
+                    continue
+                info = EntryInfo.of(key, m)
+                if memo is not None:
+                    memo[key] = info
+            out.append(EntryInfo(info.key, info.stage, info.size, info.created, info.files, info.pipeline,
+                                 used.get(key), info.kind, info.raw_size, info.meta))
+        if memo is not None:
+            for gone in set(memo) - {e.key for e in out}:
+                del memo[gone]
         return sorted(out, key=lambda e: e.created)
 
     def resolve_key(self, prefix):
@@ -357,16 +485,18 @@ class Store:
         return cache_admin.gc(self, older_than, now=now)
 
     def size(self):
-        """Total bytes of the complete entries."""
+        """Total bytes of the complete entries (as stored)."""
         return sum(e.size for e in self.entries())
 
     def clear(self):
-        """Remove every entry (and leftovers of interrupted writes)."""
-        for sub in ("entries", "tmp", "used"):
+        """Remove every entry, their budget point and observed-input indexes, and leftovers of interrupted
+        writes (pins, plan records and ``config.toml`` stay)."""
+        for sub in ("entries", "tmp", "used", "points", "observed"):
             try:
                 self.fs.rm(f"{self._base}/{sub}", recursive=True)
             except (FileNotFoundError, OSError):
                 pass
+        store_cap.forget(self)
 
 
 def _well_formed(manifest):

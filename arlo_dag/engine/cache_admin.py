@@ -1,18 +1,43 @@
-"""Housekeeping of a :class:`~arlo_dag.engine.cache.Store`: last uses, key prefixes, garbage collection.
+"""Housekeeping of a :class:`~arlo_dag.engine.cache.Store`: last uses, key prefixes, garbage collection,
+sizes and durations, the kind of an entry, and pins.
 
-Used by ``python -m arlo_dag cache ls|rm|gc``; each function takes the store.
+Used by ``python -m arlo_dag cache ...`` and by the size cap (:mod:`arlo_dag.engine.store_cap`); each
+function takes the store.
+
+**Kinds.** An entry's kind is read from its manifest (no pipeline code is imported): ``points`` (a
+budget point: its metadata has a ``continuation`` section), ``datasets`` (it holds a Parquet file, or
+the stage's block class is a DataGeneration, DataPreparation or FeatureEngineering block by ARLO's
+names, automatic ones included), ``models`` (a ModelGeneration block, ``AutoModelGeneration``,
+``AutoRLPipeline``), ``evaluations`` (a metric's result, what a
+tuning's trials score: ``DiscountedReward``, ``TDError``...), else ``other``; a ``kind`` in the metadata
+wins.  Beside the entries the store holds its own records: ``plan records`` (``plans/``, what
+``--explain`` compares with) and the ``observed index`` (``observed/``, the run-time inputs of stages).
+
+**Pins.** ``pins/pipelines/<name>`` and ``pins/keys/<key>`` (empty markers) keep a pipeline's entries
+(its budget points too), or one entry, from eviction by the size cap; ``cache gc --older-than`` and
+``cache rm`` still remove them.
 """
 
 import os
+import re
 import shutil
 import time
+import urllib.parse
 
 from arlo_dag.core.errors import CacheError
 
-__all__ = ["last_uses", "resolve_key", "gc", "parse_duration"]
+__all__ = ["last_uses", "resolve_key", "gc", "parse_duration", "parse_size", "entry_kind", "KINDS", "AUX_KINDS",
+           "aux_sizes", "Pins", "pins", "pin", "unpin", "pipelines_from_records"]
 
 _MANIFEST = "manifest.json"
 _UNITS = {"s": 1, "m": 60, "h": 3600, "d": 86400, "w": 7 * 86400}
+KINDS = ("datasets", "models", "points", "evaluations", "other")
+AUX_KINDS = {"plan records": "plans", "observed index": "observed"}  # kind -> folder under the root
+_DATASET_CLASSES = ("DataGeneration", "DataPreparation", "FeatureEngineering")
+_MODEL_CLASSES = ("ModelGeneration", "AutoRL")
+_METRIC_SUFFIXES = ("Reward", "Error", "Metric", "Return")
+_SIZE = re.compile(r"^\s*(\d+(?:\.\d*)?|\.\d+)\s*([kmgt]?)(i?)b?\s*$", re.IGNORECASE)
+_POWERS = {"": 0, "k": 1, "m": 2, "g": 3, "t": 4}
 
 
 def parse_duration(text):
@@ -33,6 +58,30 @@ def parse_duration(text):
     return value * _UNITS[unit]
 
 
+def parse_size(text, what="size"):
+    """Bytes in a size as ccache writes them: ``'5G'``/``'5GB'`` (10^9), ``'5Gi'``/``'5GiB'`` (2^30), ``k``, ``M``,
+    ``T`` likewise, a bare number in bytes; ``0``, ``'none'``, ``'off'`` or ``'unlimited'``: no limit (None).
+
+    Raises:
+        CacheError: naming ``what`` and the text, when it is not such a size.
+    """
+    if isinstance(text, bool):
+        raise CacheError(f"{what}: {text!r} is not a size such as 500M, 5G or 5GiB.")
+    if isinstance(text, (int, float)):
+        if text < 0:
+            raise CacheError(f"{what}: {text!r} is not a size (bytes >= 0).")
+        return int(text) or None
+    raw = str(text).strip()
+    if raw.lower() in ("none", "off", "unlimited", "0"):
+        return None
+    match = _SIZE.match(raw)
+    if match is None:
+        raise CacheError(f"{what}: {text!r} is not a size such as 500M, 5G or 5GiB (0 or 'none': no limit).")
+    number, prefix, binary = match.groups()
+    base = 1024 if binary else 1000
+    return int(float(number) * base ** _POWERS[prefix.lower()]) or None
+
+
 def last_uses(store):
     """``{key: epoch seconds}`` of every recorded use."""
     out = {}
@@ -42,12 +91,48 @@ def last_uses(store):
     except (FileNotFoundError, OSError):
         return out
     for path, info in listing.items():
-        when = info.get("mtime", info.get("LastModified", info.get("created")))
-        if hasattr(when, "timestamp"):
-            when = when.timestamp()
-        if isinstance(when, (int, float)):
-            out[path.rstrip("/").rsplit("/", 1)[-1]] = float(when)
+        when = _mtime(info)
+        if when is not None:
+            out[path.rstrip("/").rsplit("/", 1)[-1]] = when
     return out
+
+
+def _mtime(info):
+    when = info.get("mtime", info.get("LastModified", info.get("created")))
+    if hasattr(when, "timestamp"):
+        when = when.timestamp()
+    return float(when) if isinstance(when, (int, float)) else None
+
+
+def aux_sizes(store):
+    """``{'plan records': bytes, 'observed index': bytes}``: the store's own records beside the entries."""
+    out = {}
+    for kind, folder in AUX_KINDS.items():
+        try:
+            listing = store.fs.find(store.aux_path(folder), detail=True)
+        except (FileNotFoundError, OSError):
+            listing = {}
+        out[kind] = sum(int(info.get("size") or 0) for info in listing.values())
+    return out
+
+
+def entry_kind(manifest):
+    """The kind of the entry of ``manifest``: one of :data:`KINDS` (see the module docstring)."""
+    meta = manifest.get("meta") or {}
+    if isinstance(meta.get("kind"), str) and meta["kind"]:
+        return meta["kind"]
+    if "continuation" in meta:
+        return "points"
+    if any(name.endswith(".parquet") for name in manifest.get("files") or {}):
+        return "datasets"
+    cls = str(meta.get("stage", "")).split("(", 1)[0].strip()
+    if any(name in cls for name in _DATASET_CLASSES):  # AutoFeatureEngineering too
+        return "datasets"
+    if any(name in cls for name in _MODEL_CLASSES):
+        return "models"
+    if cls.endswith(_METRIC_SUFFIXES):
+        return "evaluations"
+    return "other"
 
 
 def resolve_key(store, prefix):
@@ -103,3 +188,123 @@ def gc(store, older_than, now=None):
                 pass
     return removed
 
+
+def pipelines_from_records(store):
+    """``{key: pipeline}`` from the plan records under ``<store>/plans/`` (older entries lack the name)."""
+    import json
+
+    out = {}
+    try:
+        paths = store.fs.glob(store.aux_path("plans", "*.json"))
+    except (FileNotFoundError, OSError):
+        return out
+    for path in paths:
+        try:
+            with store.fs.open(path, "r") as fh:
+                record = json.load(fh)
+        except (OSError, ValueError):
+            continue
+        for node in (record.get("nodes") or {}).values():
+            if isinstance(node, dict) and node.get("key"):
+                out.setdefault(node["key"], record.get("plan", ""))
+    return out
+
+
+# -- pins ------------------------------------------------------------------------------------------------------
+class Pins:
+    """The pinned pipelines and keys of a store; ``pinned(entry)`` says whether an entry is kept."""
+
+    __slots__ = ("pipelines", "keys", "_from_records", "_store")
+
+    def __init__(self, pipelines=(), keys=(), store=None):
+        self.pipelines, self.keys = set(pipelines), set(keys)
+        self._from_records, self._store = None, store
+
+    def __bool__(self):
+        return bool(self.pipelines or self.keys)
+
+    def pinned(self, entry):
+        if entry.key in self.keys:
+            return True
+        if not self.pipelines:
+            return False
+        pipeline = entry.pipeline
+        if not pipeline and self._store is not None:  # an older entry: its pipeline from the plan records
+            if self._from_records is None:
+                self._from_records = pipelines_from_records(self._store)
+            pipeline = self._from_records.get(entry.key, "")
+        return pipeline in self.pipelines
+
+
+def _pin_path(store, kind, name):
+    return store.aux_path("pins", kind, urllib.parse.quote(name, safe=""))
+
+
+def pins(store):
+    """The store's :class:`Pins` (none when it has no ``pins/`` folder)."""
+    found = {"pipelines": set(), "keys": set()}
+    try:
+        store.fs.invalidate_cache()
+        paths = store.fs.find(store.aux_path("pins"))
+    except (FileNotFoundError, OSError):
+        paths = []
+    for path in paths:
+        kind, name = path.rstrip("/").split("/")[-2:]
+        if kind in found:
+            found[kind].add(urllib.parse.unquote(name))
+    return Pins(found["pipelines"], found["keys"], store=store)
+
+
+def _target(store, name):
+    """``('pipelines', name)`` when some entry or plan record names that pipeline, else ``('keys', key)``
+    for a key prefix that names one entry."""
+    known = {e.pipeline for e in store.entries()} | set(pipelines_from_records(store).values())
+    if name in known - {""}:
+        return "pipelines", name
+    try:
+        return "keys", store.resolve_key(name)
+    except CacheError:
+        names = ", ".join(sorted(known - {""})[:8]) or "none"
+        raise CacheError(f"{name!r} is neither a pipeline with entries in {store.root!r} (those: {names}) nor "
+                         "the key (or unique prefix) of an entry.") from None
+
+
+def pin(store, name):
+    """Pin the pipeline ``name`` (every entry it wrote and writes) or the entry whose key starts with ``name``.
+
+    Returns:
+        tuple: ``('pipelines', name)`` or ``('keys', full key)``.
+
+    Raises:
+        CacheError: ``name`` is neither; the marker cannot be written.
+    """
+    kind, target = _target(store, name)
+    path = _pin_path(store, kind, target)
+    try:
+        store.fs.makedirs(path.rsplit("/", 1)[0], exist_ok=True)
+        store.fs.pipe_file(path, b"")
+    except OSError as exc:
+        raise CacheError(f"Could not pin {target!r} in {store.root!r}: {exc}") from exc
+    return kind, target
+
+
+def unpin(store, name):
+    """Remove the pin of the pipeline or key ``name`` (a key prefix too); returns what was unpinned.
+
+    Raises:
+        CacheError: nothing of that name is pinned.
+    """
+    current = pins(store)
+    if name in current.pipelines:
+        kind, target = "pipelines", name
+    else:
+        keys = [k for k in current.keys if k.startswith(name)]
+        if len(keys) != 1:
+            raise CacheError(f"{name!r} is not pinned in {store.root!r} (pinned: pipelines "
+                             f"{sorted(current.pipelines)}, keys {sorted(k[:16] for k in current.keys)}).")
+        kind, target = "keys", keys[0]
+    try:
+        store.fs.rm(_pin_path(store, kind, target))
+    except (FileNotFoundError, OSError):
+        pass
+    return kind, target

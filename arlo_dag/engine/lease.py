@@ -12,6 +12,9 @@ itself.  A lease whose holder died is broken: at once when the holder was a proc
 no longer exists, else when its file has not been refreshed (a heartbeat thread touches held leases
 every ``HEARTBEAT_S``) for ``STALE_S`` seconds.  Stores other than a local directory take no lease
 (:func:`acquire` always succeeds there): object stores have no atomic create.
+
+The size cap (:mod:`arlo_dag.engine.store_cap`) never evicts a key whose lease is held (:func:`held`),
+and takes the lease named ``eviction`` so that one process at a time evicts from a local store.
 """
 
 import os
@@ -21,7 +24,7 @@ import time
 
 from arlo_dag.identity.code_identity import MemoDict
 
-__all__ = ["Lease", "acquire", "wait_released", "STALE_S", "HEARTBEAT_S"]
+__all__ = ["Lease", "acquire", "wait_released", "held", "is_held", "STALE_S", "HEARTBEAT_S"]
 
 STALE_S = 60.0
 HEARTBEAT_S = 5.0
@@ -129,6 +132,39 @@ def _break_if_stale(path):
             pass
         return True
     return False
+
+
+def _live(path):
+    """True when the lease file at ``path`` exists and is neither stale nor held by a dead process."""
+    try:
+        age = time.time() - os.stat(path).st_mtime
+    except FileNotFoundError:
+        return False
+    return age <= STALE_S and not _holder_dead(path)
+
+
+def is_held(store, key):
+    """True when a live lease of ``key`` exists (always False on a store that takes no leases)."""
+    return _is_local(store) and _live(_path(store, key))
+
+
+def held(store):
+    """The keys whose lease is held now (the empty set on a store that takes no leases)."""
+    if not _is_local(store):
+        return set()
+    root = store.aux_path("leases")
+    out = set()
+    try:
+        subdirs = os.listdir(root)
+    except OSError:
+        return out
+    for sub in subdirs:
+        try:
+            names = os.listdir(os.path.join(root, sub))
+        except OSError:
+            continue
+        out.update(n for n in names if _live(os.path.join(root, sub, n)))
+    return out
 
 
 def wait_released(store, key, poll=0.02, max_poll=0.5):

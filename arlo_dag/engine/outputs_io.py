@@ -1,9 +1,10 @@
 """How a :class:`BlockOutput` becomes the files of a store entry, and back.
 
 The dataset goes to ``train_data.parquet``; everything else (env spec, policy, evaluation, extras)
-to ``artefacts.pkl`` with cloudpickle (or ``artefacts.pkl.zlib``, the same bytes zlib-compressed, when
-the store policy found compressing cheaper than writing and reading it whole).  A dataset passed through unchanged from upstream is not
-written again: the entry records the key of the entry that holds it (``refs.train_data``).
+to ``artefacts.pkl`` with cloudpickle (which the store compresses when it is large:
+:mod:`arlo_dag.engine.store_codec`; entries of older versions may hold ``artefacts.pkl.zlib`` instead,
+the same bytes zlib-compressed, and still read).  A dataset passed through unchanged from upstream is
+not written again: the entry records the key of the entry that holds it (``refs.train_data``).
 """
 
 import io
@@ -15,10 +16,10 @@ from arlo_dag.core.errors import CacheEntryUnreadableError, CacheError
 from arlo_dag.engine.output import BlockOutput
 from arlo_dag.units.dataset import TabularDataSet, read_parquet, write_parquet
 
-__all__ = ["save_output", "load_output", "serialise_output", "compress_artefacts", "ARTEFACTS", "ARTEFACTS_ZLIB"]
+__all__ = ["save_output", "load_output", "serialise_output", "ARTEFACTS", "ARTEFACTS_ZLIB"]
 
 ARTEFACTS = "artefacts.pkl"
-ARTEFACTS_ZLIB = "artefacts.pkl.zlib"  # the same pickle, zlib-compressed (see arlo_dag.engine.store_policy)
+ARTEFACTS_ZLIB = "artefacts.pkl.zlib"  # the same pickle, zlib-compressed: what older versions wrote, still read
 
 
 def serialise_output(output, key, data_holder=None):
@@ -49,14 +50,6 @@ def serialise_output(output, key, data_holder=None):
         rest.extras = {**rest.extras, "__train_data__": data}
     files[ARTEFACTS] = cloudpickle.dumps(rest)
     return files, refs, holder
-
-
-def compress_artefacts(files, level=1):
-    """``files`` with ``artefacts.pkl`` replaced by its zlib form ``artefacts.pkl.zlib`` (the Parquet file
-    is compressed by its own codec already)."""
-    out = {k: v for k, v in files.items() if k != ARTEFACTS}
-    out[ARTEFACTS_ZLIB] = zlib.compress(files[ARTEFACTS], level)
-    return out
 
 
 def save_output(store, key, output, meta, data_holder=None):

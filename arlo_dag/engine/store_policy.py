@@ -1,20 +1,20 @@
-"""Whether a stage's output is worth storing: stored whole, compressed, or skipped (issue 11).
+"""Whether a stage's output is worth storing: stored, or skipped.
 
 An entry pays for itself when reading it back is cheaper than running the stage again.  The decision
-is made from measured figures: the stage's compute seconds, the entry's bytes, the seconds it took to
-serialise them (reading costs about as much again to deserialise) and the store's write and read
+is made from measured figures: the stage's compute seconds, the entry's bytes as the store will write
+them (its large files compressed: :mod:`arlo_dag.engine.store_codec`, whose ratio is estimated on a
+1 MiB sample of each), the seconds it took to serialise them (reading costs about as much again to
+deserialise), the seconds compressing and decompressing them take, and the store's write and read
 bandwidths (each completed write updates the write estimate of its store; reads are assumed at least
 as fast).  A skipped output is simply not written: the next run misses it and recomputes, never a wrong
 hit.  Small entries (below ``min_bytes``) are always stored: their cost is noise.
 
 The decision is recorded on the stage's :class:`~arlo_dag.engine.executor.StageRecord` (``stored``):
-``'stored'``, ``'compressed (3.2x)'`` or ``'skipped: 91 MiB, 0.40 s to compute vs 1.20 s to store+load'``.
+``'stored'``, ``'compressed (2.9x)'`` (the estimated ratio: the store compresses in the background
+writer) or ``'skipped: 91 MiB, 0.40 s to compute vs 1.20 s to store+load'``.
 """
 
-import time
-import zlib
-
-from arlo_dag.engine.outputs_io import ARTEFACTS, compress_artefacts
+from arlo_dag.engine import store_codec
 from arlo_dag.identity.code_identity import MemoDict
 
 __all__ = ["StorePolicy", "DEFAULT_POLICY", "note_write"]
@@ -40,16 +40,18 @@ class StorePolicy:
         local_write_bps / local_read_bps (float, 200e6 / 800e6): bandwidths assumed for a local store
             until a write has been measured; remote_write_bps / remote_read_bps (float, 30e6 / 60e6): the
             same for other fsspec stores.
-        compress_level (int, 1): zlib level of compressed entries.
-        enabled (bool, True): False stores everything whole (the behaviour before issue 11).
+        codec_bps (float, 150e6): raw bytes per second that the store's codec compresses and then
+            decompresses (zstd level 1 did 170-250 MB/s for both on pickled forests here:
+            ``benchmarks/bench_store_codecs.py``; a little less is assumed).
+        enabled (bool, True): False stores everything (never skips).
     """
 
     def __init__(self, min_bytes=_MiB, local_write_bps=200e6, local_read_bps=800e6, remote_write_bps=30e6,
-                 remote_read_bps=60e6, compress_level=1, enabled=True):
+                 remote_read_bps=60e6, codec_bps=150e6, enabled=True):
         self.min_bytes = int(min_bytes)
         self.local_write_bps, self.local_read_bps = float(local_write_bps), float(local_read_bps)
         self.remote_write_bps, self.remote_read_bps = float(remote_write_bps), float(remote_read_bps)
-        self.compress_level = int(compress_level)
+        self.codec_bps = float(codec_bps)
         self.enabled = bool(enabled)
 
     def __arlo_hash__(self):
@@ -73,7 +75,7 @@ class StorePolicy:
 
         Args:
             store (Store): where it would go.
-            files (dict[str, bytes]): the serialised entry.
+            files (dict[str, bytes]): the serialised entry (the store compresses what pays when it writes).
             compute_seconds (float): what running the stage took.
             serialise_seconds (float): what serialising its output took.
         """
@@ -81,42 +83,12 @@ class StorePolicy:
         if not self.enabled or size < self.min_bytes:
             return files, "stored"
         write, read = self.bandwidths(store)
-        whole = 2 * serialise_seconds + size / write + size / read
-        best, best_files, best_name = whole, files, "stored"
-        packed = self._compressed(files, lambda c_seconds, c_size: 2 * serialise_seconds + c_seconds * 4 / 3
-                                  + c_size / write + c_size / read < 0.8 * whole)
-        if packed is not None:
-            c_files, c_seconds = packed
-            c_size = sum(len(b) for b in c_files.values())
-            # compressing once, decompressing at each load (about a third of compressing with zlib)
-            cost = 2 * serialise_seconds + c_seconds * 4 / 3 + c_size / write + c_size / read
-            if cost < 0.8 * whole:
-                best, best_files, best_name = cost, c_files, f"compressed ({size / max(c_size, 1):.1f}x)"
-        if best > compute_seconds:
-            return None, (f"skipped: {size / _MiB:.0f} MiB, {compute_seconds:.2f} s to compute vs {best:.2f} s to "
+        stored, packed = store_codec.estimate(files)
+        cost = 2 * serialise_seconds + packed / self.codec_bps + stored / write + stored / read
+        if cost > compute_seconds:
+            return None, (f"skipped: {size / _MiB:.0f} MiB, {compute_seconds:.2f} s to compute vs {cost:.2f} s to "
                           "store+load")
-        return best_files, best_name
-
-    def _compressed(self, files, worth):
-        """``(compressed files, seconds)``, or None when a 1 MiB sample says it does not pay.
-
-        The sample (the pickle's first MiB) is compressed and timed first; the whole entry is compressed
-        only when it shrinks by a third and ``worth(estimated seconds, estimated bytes)`` says that
-        compressing, writing and reading it would beat storing it whole (often not on a fast local disk:
-        then no more time is spent on it).
-        """
-        blob = files.get(ARTEFACTS)
-        if blob is None or len(blob) < self.min_bytes:
-            return None
-        sample = blob[:_MiB]
-        t = time.perf_counter()
-        ratio = len(zlib.compress(sample, self.compress_level)) / len(sample)
-        scale = len(blob) / len(sample)
-        if ratio > 0.67 or not worth((time.perf_counter() - t) * scale, ratio * len(blob)):
-            return None
-        t = time.perf_counter()
-        out = compress_artefacts(files, self.compress_level)
-        return out, time.perf_counter() - t
+        return files, "stored" if not packed else f"compressed ({size / max(stored, 1):.1f}x)"
 
 
 DEFAULT_POLICY = StorePolicy()

@@ -1,4 +1,4 @@
-"""Store writes that do not stall the next stage (issue 11).
+"""Store writes that do not stall the next stage, and that never fail a run.
 
 A stage's output is serialised at once (so what is written is the output as the stage returned it),
 then :meth:`PendingWrites.put` hands the bytes to one background thread per process, which commits the
@@ -6,20 +6,39 @@ entry with :meth:`Store.put` (files in a temporary directory, fsynced, renamed i
 killed write never leaves a readable partial entry) while the next stage runs.  The writes of a process
 go through that one thread in submission order, so an upstream entry is committed before the entries
 that refer to its dataset.  A run waits for its own pending writes before it returns
-(:meth:`PendingWrites.wait`), which raises the first write error (a :class:`CacheError`) as a
-synchronous write would have.
+(:meth:`PendingWrites.wait`).
+
+An entry that cannot be written (the disk is full even after the size cap made room, the store became
+read-only...: a :class:`CacheError` from :meth:`Store.put`) is left out, as ccache carries on uncached:
+the stage's result is returned all the same, nothing of the write stays behind, and the run ends with
+an :class:`EntriesNotStoredWarning` naming each entry not stored (a write made at once, as a Dask stage
+task makes it, warns at once).  A later run computes those stages again.  After each entry committed,
+the size cap is enforced when this process's estimate of the store's size says so
+(:func:`arlo_dag.engine.store_cap.after_write`).
 """
 
 import threading
-import time
+import warnings
 from concurrent.futures import ThreadPoolExecutor, wait
 
-from arlo_dag.engine.store_policy import note_write
+from arlo_dag.core.errors import CacheError
+from arlo_dag.engine import store_cap
 from arlo_dag.identity.code_identity import MemoDict
 
-__all__ = ["PendingWrites"]
+__all__ = ["PendingWrites", "EntriesNotStoredWarning", "not_stored"]
 
-_STATE = MemoDict(lock=threading.Lock(), pool=None)  # process state, never part of a cache key
+_STATE = MemoDict(lock=threading.Lock(), pool=None, not_stored=[])  # process state, never part of a cache key
+
+
+class EntriesNotStoredWarning(UserWarning):
+    """Stage outputs could not be written to the store: the run went on with them, uncached."""
+
+
+def not_stored():
+    """``[(key, stage label, reason)]`` of every entry this process could not write (what benchmarks and
+    tests read; the warnings say the same)."""
+    with _STATE["lock"]:
+        return list(_STATE["not_stored"])
 
 
 def _pool():
@@ -29,17 +48,43 @@ def _pool():
         return _STATE["pool"]
 
 
+def _describe(store, failed):
+    names = "; ".join(f"{stage or '?'} ({key[:12]})" for key, stage, _ in failed)
+    reason = failed[0][2]
+    return (f"{len(failed)} entr{'y' if len(failed) == 1 else 'ies'} could not be written to the store "
+            f"{store.root!r} and {'was' if len(failed) == 1 else 'were'} not stored: {names}. The run's results "
+            f"are complete; a later run computes {'it' if len(failed) == 1 else 'them'} again. First error: {reason}")
+
+
 def _commit(store, key, files, meta, lease, durable=True):
+    """Write one entry; returns ``(key, stage, reason)`` when it could not be stored, else None."""
+    committed = False
     try:
-        t = time.perf_counter()
-        if durable:
-            store.put(key, files, meta=meta)
-            note_write(store, sum(len(b) for b in files.values()), time.perf_counter() - t)
-        else:  # not fsynced (budget points): not what the store policy's bandwidth estimate is about
-            store.put(key, files, meta=meta, durable=False)
+        try:
+            if durable:
+                store.put(key, files, meta=meta)
+            else:  # not fsynced (budget points)
+                store.put(key, files, meta=meta, durable=False)
+        except CacheError as exc:
+            failed = (key, (meta or {}).get("stage", ""), str(exc))
+            with _STATE["lock"]:
+                _STATE["not_stored"].append(failed)
+            return failed
+        committed = True
     finally:
         if lease is not None:
             lease.release()
+        if committed:  # after the lease: a run waiting for this entry goes on meanwhile
+            _enforce_cap(store, sum(len(b) for b in files.values()))
+    return None
+
+
+def _enforce_cap(store, n_bytes):
+    try:
+        store_cap.after_write(store, n_bytes)
+    except (CacheError, OSError) as exc:  # the cap is housekeeping: it never fails a run
+        warnings.warn(f"The size cap of the store {store.root!r} could not be enforced: {exc}", RuntimeWarning,
+                      stacklevel=2)
 
 
 class PendingWrites:
@@ -53,21 +98,29 @@ class PendingWrites:
     def __init__(self, background=True):
         self.background = background
         self._futures = []
+        self._store = None
 
     def put(self, store, key, files, meta, lease=None, durable=True):
         """Commit ``files`` under ``key`` (now, or in the background); ``lease`` is released afterwards;
         ``durable=False``: without fsync (see :meth:`Store.put`)."""
         if not self.background:
-            _commit(store, key, files, meta, lease, durable)
+            failed = _commit(store, key, files, meta, lease, durable)
+            if failed is not None:
+                warnings.warn(_describe(store, [failed]), EntriesNotStoredWarning, stacklevel=2)
             return
+        self._store = store
         self._futures.append(_pool().submit(_commit, store, key, files, meta, lease, durable))
 
     def wait(self, raise_errors=True):
-        """Block until every write of this run is committed; raise the first error (unless told not to)."""
+        """Block until every write of this run is done; warn once, naming them, about entries that could
+        not be stored; raise the first other error (unless told not to)."""
         futures, self._futures = self._futures, []
         if not futures:
             return
         wait(futures)
+        failed = [f.result() for f in futures if f.exception() is None and f.result() is not None]
+        if failed:
+            warnings.warn(_describe(self._store, failed), EntriesNotStoredWarning, stacklevel=2)
         if raise_errors:
             for f in futures:
                 exc = f.exception()
