@@ -135,3 +135,39 @@ def test_ls_falls_back_on_plan_records_for_older_entries(tmp_path, capsys):
     assert main(["cache", "ls", "--cache-dir", store.root]) == 0
     line = next(x for x in capsys.readouterr().out.splitlines() if x.startswith(K3[:16]))
     assert "old_pipe" in line
+
+
+def test_ls_and_size_break_the_store_down_by_kind(tmp_path, capsys):
+    store = _filled(tmp_path)
+    store.put("ef" + "4" * 62, {"state.pkl": b"p" * 300}, meta={"stage": "FQI(fqi) @n_iterations=2",
+                                                              "continuation": {"family": "f" * 64, "value": 2}})
+    store.put("ef" + "5" * 62, {"train_data.parquet": b"d" * 500}, meta={"stage": "Gen(gen)"})
+    store.put("ef" + "6" * 62, {"artefacts.pkl": b"e" * 7}, meta={"stage": "DiscountedReward(dr)"})
+    os.makedirs(store.aux_path("observed", "ab"), exist_ok=True)
+    with open(store.aux_path("observed", "ab", K1 + ".json"), "w") as fh:
+        fh.write("{}" * 20)
+    assert main(["cache", "size", "--cache-dir", store.root]) == 0
+    out = capsys.readouterr().out
+    rows = {line.split()[0]: line.split()[1:] for line in out.splitlines()[2:] if line.strip()}
+    assert rows["datasets"][:2] == ["1", "500"] and rows["points"][:2] == ["1", "300"]
+    assert rows["evaluations"][:2] == ["1", "7"] and rows["other"] == ["3", "2.0", "KiB"]
+    assert "observed index" in out and "40 B" in out and "size cap: 5.0 GiB" in out
+    assert main(["cache", "ls", "--cache-dir", store.root]) == 0
+    out = capsys.readouterr().out
+    assert "kind" in out and "points" in out and "6 entries" in out
+
+
+def test_show_prints_an_entry_s_manifest_and_its_observed_inputs(tmp_path, capsys):
+    store = Store(str(tmp_path / "c"))
+    observed = [{"kind": "file", "path": "/data/x.csv", "size": 12, "mtime_ns": 1, "sha256": "a" * 64},
+                {"kind": "env", "name": "MY_FLAG", "digest": None}]
+    store.put(K1, {"artefacts.pkl": b"0123456789abcdef" * 8192, "train_data.parquet": b"d" * 10},
+              meta={"stage": "FQI(fqi)", "pipeline": "pipe", "seconds": 1.25, "refs": {}, "observed": observed})
+    assert main(["cache", "show", K1[:10], "--cache-dir", store.root]) == 0
+    out = capsys.readouterr().out
+    assert K1 in out and "FQI(fqi)" in out and "pipe" in out and "1.250" in out
+    line = next(x for x in out.splitlines() if "artefacts.pkl" in x)
+    assert "cloudpickle, zstd" in line and "128.0 KiB raw" in line
+    assert "Parquet (its own codec)" in out
+    assert "2 run-time inputs" in out and "/data/x.csv" in out and "MY_FLAG" in out
+    assert main(["cache", "show", "ff", "--cache-dir", store.root]) == 2  # no such key

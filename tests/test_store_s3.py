@@ -190,3 +190,50 @@ def test_worker_killed_mid_write_leaves_a_missing_entry_and_a_rerun_writes_it(s3
     store.put(KEY, {"small.bin": b"s" * 10, "big.bin": big})
     files, _ = Store(root, storage_options=opts).get(KEY)
     assert files["big.bin"] == big and files["small.bin"] == b"s" * 10
+
+
+def test_compression_and_eviction_on_s3(s3):
+    from arlo_dag.engine import cache_admin, store_cap
+
+    root, opts, fs = s3
+    store = Store(root, storage_options=opts)
+    store.eviction_grace = 0
+    big = b"0123456789abcdef" * (2**20 // 16) * 2
+    for i, (pipeline, point) in enumerate([("keep", None), ("p", None), ("p", None), ("p", "f" * 64), ("p", "f" * 64)]):
+        meta = {"stage": "ModelGenerationX(x)", "pipeline": pipeline, "refs": {}}
+        if point:
+            meta["continuation"] = {"family": point, "budget": "n", "value": i}
+        store.put(f"{i:02x}" * 32, {"artefacts.pkl": big}, meta=meta)
+    manifest = store.get("00" * 32)[1]
+    assert manifest["files"]["artefacts.pkl"]["codec"] == "zstd" and store.get("00" * 32)[0]["artefacts.pkl"] == big
+    assert cache_admin.pin(store, "keep") == ("pipelines", "keep")
+    inv = store_cap.scan(store)
+    assert inv.by_kind()["points"][0] == 2 and inv.by_kind()["models"][0] == 3
+    one = inv.entries[0].size
+    removed = store_cap.evict(store, inv, target=inv.total - 3 * one, now=time.time() + 100)
+    assert [e.kind for e in removed] == ["points", "points", "models"]  # budget points first
+    left = {e.key for e in store.entries()}
+    assert "00" * 32 in left and len(left) == 2
+    for e in removed:  # the manifest went first: a reader sees the entry missing
+        assert store.get(e.key) is None and not fs.exists(f"{store._entry_dir(e.key)}/manifest.json")
+    assert {e.key for e in store_cap.evict(store, store_cap.scan(store), target=0, now=time.time() + 100)} \
+        == left - {"00" * 32}  # the pinned pipeline's entry stays
+
+
+def test_a_reader_losing_the_race_with_eviction_on_s3_reads_a_miss(s3):
+    from arlo_dag.engine import store_cap
+
+    root, opts, fs = s3
+    store = Store(root, storage_options=opts)
+    store.put(KEY, {"a.bin": b"x" * 1000})
+
+    class EvictedMidRead(Store):
+        def _read_files(self, key, manifest, decode=True):
+            other = Store(root, storage_options=opts)
+            other.eviction_grace = 0
+            assert [e.key for e in store_cap.evict(other, store_cap.scan(other), target=0)] == [KEY]
+            return super()._read_files(key, manifest, decode)
+
+    assert EvictedMidRead(root, storage_options=opts).get(KEY) is None
+    store.put(KEY, {"a.bin": b"x" * 1000})
+    assert store.get(KEY)[0] == {"a.bin": b"x" * 1000}

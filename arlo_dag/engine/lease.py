@@ -95,8 +95,15 @@ def acquire(store, key):
             continue
         except OSError:
             return Lease(None)  # a store we cannot take leases in: compute as before
-        with os.fdopen(fd, "w") as fh:
-            fh.write(f"{_HOST} {os.getpid()}\n")
+        try:
+            with os.fdopen(fd, "w") as fh:
+                fh.write(f"{_HOST} {os.getpid()}\n")
+        except OSError:  # a full disk: no lease (computed as without one), and no empty lease file left
+            try:
+                os.remove(path)
+            except OSError:
+                pass
+            return Lease(None)
         lease = Lease(path)
         with _STATE["lock"]:
             _HELD[path] = lease

@@ -6,7 +6,7 @@ entry with :meth:`Store.put` (files in a temporary directory, fsynced, renamed i
 killed write never leaves a readable partial entry) while the next stage runs.  The writes of a process
 go through that one thread in submission order, so an upstream entry is committed before the entries
 that refer to its dataset.  A run waits for its own pending writes before it returns
-(:meth:`PendingWrites.wait`).
+(:meth:`PendingWrites.wait`), and then enforces the store's size cap from a fresh look at the store.
 
 An entry that cannot be written (the disk is full even after the size cap made room, the store became
 read-only...: a :class:`CacheError` from :meth:`Store.put`) is left out, as ccache carries on uncached:
@@ -80,8 +80,9 @@ def _commit(store, key, files, meta, lease, durable=True):
 
 
 def _enforce_cap(store, n_bytes):
+    """After a write of ``n_bytes`` (None: at the end of a run, which looks at the store again)."""
     try:
-        store_cap.after_write(store, n_bytes)
+        store_cap.after_write(store, n_bytes) if n_bytes is not None else store_cap.enforce(store)
     except (CacheError, OSError) as exc:  # the cap is housekeeping: it never fails a run
         warnings.warn(f"The size cap of the store {store.root!r} could not be enforced: {exc}", RuntimeWarning,
                       stacklevel=2)
@@ -121,6 +122,8 @@ class PendingWrites:
         failed = [f.result() for f in futures if f.exception() is None and f.result() is not None]
         if failed:
             warnings.warn(_describe(self._store, failed), EntriesNotStoredWarning, stacklevel=2)
+        if len(failed) < len(futures):  # the end of a run that wrote: the cap, from a fresh look at the store
+            _enforce_cap(self._store, None)
         if raise_errors:
             for f in futures:
                 exc = f.exception()
