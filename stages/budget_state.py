@@ -12,7 +12,7 @@ import random
 
 import numpy as np
 
-from arlo_dag.engine.continuation import offer_point, onward, resume_point
+from arlo_dag.engine.continuation import offer_point, onward, point_wanted, resume_point
 
 __all__ = ["global_rng_states", "set_global_rng_states", "fit_fitted_q_iterations", "fits_afresh"]
 
@@ -173,7 +173,9 @@ def fit_fitted_q_iterations(agent, dataset, n_iterations, params):
         if targets is None:  # the first iteration fits the rewards; a resumed whole agent its own next targets
             targets = [part[2] for part in parts] if done == 1 else _next_targets(agent, parts, double)
         _fit(agent, parts, targets, double)
-        if lean:
+        if lean and done == n_iterations and not point_wanted(params, done):
+            offer_point(params, done, None)  # the targets after the last iteration serve only a point
+        elif lean:
             targets = _next_targets(agent, parts, double)
             offer_point(params, done, onward({"targets": targets, "rng": global_rng_states()}))
         else:

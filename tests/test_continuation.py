@@ -560,3 +560,22 @@ def test_a_point_that_cannot_be_written_does_not_fail_the_run(tmp_path, monkeypa
     monkeypatch.setattr(Store, "put", real_put)
     scratch, _ = learn(fqi_pipeline(3), Store(str(tmp_path / "s")))
     assert np.array_equal(q_values(out), q_values(scratch))
+
+
+def test_the_targets_after_the_last_iteration_are_computed_only_for_a_point_to_store(tmp_path, monkeypatch):
+    import stages.budget_state as budget_state
+
+    calls = []
+    real = budget_state._next_targets
+    monkeypatch.setattr(budget_state, "_next_targets", lambda *a: calls.append(1) or real(*a))
+    store = Store(str(tmp_path / "c"))
+    learn(fqi_pipeline(4), store)
+    assert len(calls) == 4  # after iterations 1-3 for the next fit, after 4 for the point at 4
+    calls.clear()
+    shorter, rec = learn(fqi_pipeline(3), store)
+    assert rec["1:fqi"].reason == "continued from n_iterations=2" and calls == []  # the point at 3 is stored
+    monkeypatch.setenv("ARLO_DAG_NO_CONTINUATION", "1")
+    learn(fqi_pipeline(2), Store(str(tmp_path / "off")))
+    assert len(calls) == 1  # no point is stored: only the targets iteration 2 fits
+    scratch, _ = learn(fqi_pipeline(3), Store(str(tmp_path / "s")))
+    assert np.array_equal(q_values(shorter), q_values(scratch))

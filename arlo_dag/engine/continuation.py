@@ -69,8 +69,8 @@ from arlo_dag.identity.code_identity import MemoDict
 from arlo_dag.identity.hashing import hash_value
 
 __all__ = ["Budget", "ResumePoint", "Onward", "onward", "node_budget", "point_key", "stored_values", "latest_point",
-           "prepare", "resume_point", "offer_point", "explain_note", "continued_from", "points_offered", "points_written",
-           "enabled", "RESUME_PARAM", "CHECKPOINT_PARAM", "DISABLE_ENV", "point_every", "finish", "POINT_EVERY_ENV"]
+           "prepare", "resume_point", "offer_point", "point_wanted", "explain_note", "continued_from", "points_offered",
+           "points_written", "enabled", "RESUME_PARAM", "CHECKPOINT_PARAM", "DISABLE_ENV", "point_every", "finish", "POINT_EVERY_ENV"]
 
 RESUME_PARAM = "block_resume_from"
 CHECKPOINT_PARAM = "block_checkpoint"
@@ -346,6 +346,7 @@ class _PointSink:
         self._last = time.perf_counter()  # when the stage last offered (or started)
         self._unstored = 0.0  # the stage's seconds since its last stored point: what skipping this one costs
         self._dump_seconds, self._n_bytes = None, None  # this node's last serialisation
+        self._decision = None  # (value, decision) made by wants() for the next offer
         self.skipped = 0
 
     def started(self):
@@ -367,22 +368,46 @@ class _PointSink:
             return True
         return self._unstored >= self._dump_seconds + put
 
+    def _decide(self, value, key):
+        """``'stored'`` (already in the store), ``'skip'`` (not kept, or not worth its write) or ``'write'``,
+        made once per value (:meth:`wants` may ask before the stage builds the state)."""
+        if self._decision is not None and self._decision[0] == value:
+            return self._decision[1]
+        self._unstored += time.perf_counter() - self._last
+        self._last = time.perf_counter()
+        if not self.keep:
+            decision = "skip"
+        elif self._stored(value, key):
+            decision = "stored"
+        elif self.every is None and not self._worth_writing():
+            decision = "skip"
+        else:
+            decision = "write"
+        self._decision = (value, decision)
+        self._last = time.perf_counter()  # the sink's own time is not the stage's
+        return decision
+
+    def wants(self, value):
+        """Whether a point offered at ``value`` now would be serialised (to be written, or held for
+        :meth:`finish`)."""
+        value = int(value)
+        return self._decide(value, point_key(self.node.budget.family, value)) == "write"
+
     def __call__(self, value, state):
         budget = self.node.budget
         value = int(value)
         key = point_key(budget.family, value)
-        self._unstored += time.perf_counter() - self._last
+        decision = self._decide(value, key)
+        self._decision = None
         _TALLY["offered"] += 1
         _TALLY["by_label"][self.node.label] = _TALLY["by_label"].get(self.node.label, 0) + 1
         self._pending = None
         try:
-            if not self.keep:
-                return
-            if self._stored(value, key):
+            if decision == "stored":
                 self._unstored = 0.0
-                return
-            if self.every is None and not self._worth_writing():
-                self.skipped += 1
+            if decision != "write":
+                if decision == "skip" and self.keep:
+                    self.skipped += 1
                 return
             is_onward = isinstance(state, Onward)
             t = time.perf_counter()
@@ -461,6 +486,15 @@ def finish(params):
 def resume_point(params):
     """The :class:`ResumePoint` a stage resumes from, or None (start from scratch)."""
     return params.get(RESUME_PARAM)
+
+
+def point_wanted(params, value):
+    """Whether the engine would store a point offered at ``value`` now (False without a store, with
+    continuation turned off, when the store holds it already or when it is not worth its write).  A stage
+    may ask before building a state that only the point needs (FQI's targets after its last iteration),
+    and then offer ``None`` instead: the offer is still counted."""
+    sink = params.get(CHECKPOINT_PARAM)
+    return sink is not None and sink.wants(value)
 
 
 def offer_point(params, value, state):
