@@ -6,15 +6,23 @@ MushroomRL and scikit-learn draw from numpy's global generator (a regressor with
 an ``EpsGreedy`` policy), torch from its own and a few libraries from Python's ``random``: a point
 holds all three (:func:`global_rng_states`), and a resumed run sets them back
 (:func:`set_global_rng_states`) before its first step.
+
+MushroomRL's ``ReplayMemory`` is written in points without its empty slots and with its entries stacked
+into arrays (:func:`compact_replay_memory`, registered with
+:func:`arlo_dag.engine.continuation.register_point_reducer`): a memory of ``max_replay_size`` 10^6
+otherwise pickles a million ``None`` per field, and each transition's arrays one by one.
 """
 
 import random
 
 import numpy as np
 
-from arlo_dag.engine.continuation import offer_point, onward, point_wanted, resume_point
+from arlo_dag.engine.continuation import offer_point, onward, point_wanted, register_point_reducer, resume_point
 
-__all__ = ["global_rng_states", "set_global_rng_states", "fit_fitted_q_iterations", "fits_afresh"]
+__all__ = ["global_rng_states", "set_global_rng_states", "fit_fitted_q_iterations", "fits_afresh",
+           "compact_replay_memory"]
+
+_MEMORY_FIELDS = ("_states", "_actions", "_rewards", "_next_states", "_absorbing", "_last")
 
 
 def global_rng_states():
@@ -182,3 +190,59 @@ def fit_fitted_q_iterations(agent, dataset, n_iterations, params):
             targets = None
             offer_point(params, done, {"agent": agent, "rng": global_rng_states()})
     return agent
+
+
+def _pack(entries):
+    """``entries`` (a list) as compactly as they come back exactly: arrays of one dtype and shape stacked,
+    scalars of one type (Python's or numpy's) in one array, anything else as the list itself."""
+    if entries and all(type(e) is np.ndarray for e in entries):
+        first = entries[0]
+        if all(e.dtype == first.dtype and e.shape == first.shape for e in entries):
+            return ("rows", np.stack(entries))
+    if entries:
+        kind = type(entries[0])
+        if (kind in (float, bool, int) or issubclass(kind, np.generic)) and all(type(e) is kind for e in entries):
+            packed = np.array(entries)
+            if packed.dtype != object and (kind is not int or packed.dtype.kind == "i"):
+                return ("python" if kind in (float, bool, int) else "numpy", packed)
+    return ("list", list(entries))
+
+
+def _unpack(packed):
+    kind, data = packed
+    if kind == "rows":
+        return list(data)  # views of the stacked rows: the same dtype, shape and values
+    if kind == "python":
+        return data.tolist()  # Python floats, bools or ints again
+    if kind == "numpy":
+        return list(data)  # numpy scalars of the same type
+    return data
+
+
+def _rebuild_replay_memory(cls, state, packed, n_filled):
+    memory = cls.__new__(cls)
+    memory.__dict__.update(state)
+    for name, fields in packed.items():
+        setattr(memory, name, _unpack(fields) + [None] * (memory._max_size - n_filled))
+    return memory
+
+
+def compact_replay_memory(memory):
+    """How a MushroomRL ``ReplayMemory`` is written in a budget point (a ``__reduce__`` tuple): only its
+    filled slots (``[0, idx)``, or all of them once it is full), each field's transitions stacked when
+    they are arrays of one dtype and shape (or scalars of one type); the empty slots are put back as
+    ``None`` when it is read.  The rebuilt memory holds equal values of the same types in the same slots,
+    so it samples and returns exactly what the original would."""
+    n_filled = memory._max_size if memory._full else memory._idx
+    state = dict(vars(memory))
+    packed = {name: _pack(state.pop(name)[:n_filled]) for name in _MEMORY_FIELDS}
+    return _rebuild_replay_memory, (type(memory), state, packed, n_filled)
+
+
+def _register():
+    from mushroom_rl.utils.replay_memory import ReplayMemory
+
+    register_point_reducer(ReplayMemory, compact_replay_memory)
+
+
+_register()

@@ -579,3 +579,31 @@ def test_the_targets_after_the_last_iteration_are_computed_only_for_a_point_to_s
     assert len(calls) == 1  # no point is stored: only the targets iteration 2 fits
     scratch, _ = learn(fqi_pipeline(3), Store(str(tmp_path / "s")))
     assert np.array_equal(q_values(shorter), q_values(scratch))
+
+
+def test_a_replay_memory_is_written_without_its_empty_slots_and_samples_the_same():
+    import cloudpickle
+    from mushroom_rl.utils.replay_memory import ReplayMemory
+
+    import stages.budget_state  # noqa: F401 - registers the replay memory's point reducer (as the online stages do)
+    from arlo_dag.engine import continuation
+
+    rng = np.random.default_rng(0)
+    memory = ReplayMemory(10, 100_000)
+    memory.add([(rng.normal(size=3), np.array([int(rng.integers(2))]), float(rng.normal()), rng.normal(size=3),
+                 bool(rng.random() < 0.1), bool(rng.random() < 0.1)) for _ in range(300)])
+    compact = continuation._dumps({"memory": memory})
+    assert len(compact) < len(cloudpickle.dumps(memory)) / 10  # no 100,000 Nones per field
+    back = cloudpickle.loads(compact)["memory"]
+    assert back.size == memory.size == 300 and len(back._states) == 100_000 and back._states[300] is None
+    assert [type(back._rewards[0]), type(back._absorbing[0])] == [float, bool]
+    np.random.seed(1)
+    expected = memory.get(32)
+    np.random.seed(1)
+    for a, b in zip(expected, back.get(32), strict=True):
+        assert a.dtype == b.dtype and np.array_equal(a, b)
+    full = ReplayMemory(1, 50)
+    full.add([(np.full(2, i, float), np.array([0]), 1.0, np.zeros(2), False, False) for i in range(70)])  # wrapped
+    again = cloudpickle.loads(continuation._dumps(full))
+    assert again._full and again._idx == full._idx == 20
+    assert all(np.array_equal(a, b) for a, b in zip(again._states, full._states, strict=True))

@@ -55,6 +55,7 @@ Setting ``$ARLO_DAG_NO_CONTINUATION=1`` turns the mechanism off (points neither 
 counted by :func:`points_offered`: benchmarks compare with it); results and keys are the same either way.
 """
 
+import io
 import numbers
 import os
 import re
@@ -70,7 +71,7 @@ from arlo_dag.identity.hashing import hash_value
 
 __all__ = ["Budget", "ResumePoint", "Onward", "onward", "node_budget", "point_key", "stored_values", "latest_point",
            "prepare", "resume_point", "offer_point", "point_wanted", "explain_note", "continued_from", "points_offered",
-           "points_written", "enabled", "RESUME_PARAM", "CHECKPOINT_PARAM", "DISABLE_ENV", "point_every", "finish", "POINT_EVERY_ENV"]
+           "points_written", "register_point_reducer", "enabled", "RESUME_PARAM", "CHECKPOINT_PARAM", "DISABLE_ENV", "point_every", "finish", "POINT_EVERY_ENV"]
 
 RESUME_PARAM = "block_resume_from"
 CHECKPOINT_PARAM = "block_checkpoint"
@@ -83,6 +84,31 @@ _TALLY = MemoDict(offered=0, by_label={}, written=0)
 _WRITE_COST = MemoDict()  # store root -> {"small": s per small point write, "bps": bytes/s of large ones}
 _COST_LOCK = threading.Lock()
 _SMALL = 256 * 1024  # writes below this many bytes measure the per-write overhead, the others the bandwidth
+_REDUCERS = {}  # type -> how its objects are written in a point (register_point_reducer); process state
+
+
+def register_point_reducer(cls, reduce):
+    """Write the objects of exactly ``cls`` in budget points as ``reduce(obj)`` says (a ``__reduce__``
+    tuple ``(rebuild, args)``; ``rebuild`` importable), e.g. a replay memory without its empty slots.
+    Only points use it: stage outputs and keys are not concerned.  ``rebuild(*args)`` must give back an
+    object that behaves exactly as ``obj`` did (bitwise continuation)."""
+    _REDUCERS[cls] = reduce
+
+
+class _PointPickler(cloudpickle.CloudPickler):
+    """cloudpickle, with the reducers registered for points."""
+
+    def reducer_override(self, obj):
+        reduce = _REDUCERS.get(type(obj))
+        if reduce is not None:
+            return reduce(obj)
+        return super().reducer_override(obj)
+
+
+def _dumps(state):
+    buffer = io.BytesIO()
+    _PointPickler(buffer, protocol=cloudpickle.DEFAULT_PROTOCOL).dump(state)
+    return buffer.getvalue()
 _NOTE = re.compile(r"continued from (?P<name>\w+)=(?P<value>\d+)")
 
 
@@ -411,7 +437,7 @@ class _PointSink:
                 return
             is_onward = isinstance(state, Onward)
             t = time.perf_counter()
-            files = {_STATE_FILE: cloudpickle.dumps(state)}  # now: the live state goes on changing
+            files = {_STATE_FILE: _dumps(state)}  # now: the live state goes on changing
             self._dump_seconds, self._n_bytes = time.perf_counter() - t, len(files[_STATE_FILE])
             if self.every is not None and value % self.every and value < budget.value:
                 self._pending = (value, key, files, is_onward)  # written only if the stage stops here (finish)
