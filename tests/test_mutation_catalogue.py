@@ -301,13 +301,15 @@ def test_19_order_of_algo_params_is_neutral(env, store):
     assert set(s2) == {"hit"}
 
 
-def test_20_dict_param_key_order_is_neutral(env, store):
-    class DictShift(Shift):
+def test_20_dict_param_key_order_is_part_of_the_key(env, store):
+    """A stage that iterates a dict sees its insertion order (``list(d)[0]``, a float sum in order): the
+    order is part of the key, and the result equals an uncached run."""
+    class FirstKeyShift(Shift):
         stage_function = staticmethod(stage("1")(
-            lambda p, d, e, s: shift_stage({**p, "extra": sum(p["extra"].values())}, d, e, s)))
+            lambda p, d, e, s: shift_stage({**p, "extra": list(p["extra"].values())[0]}, d, e, s)))
 
-    assert_neutral(lambda: shift_pipeline({"a": 1.0, "b": 2.0}, block_cls=DictShift),
-                   lambda: shift_pipeline({"b": 2.0, "a": 1.0}, block_cls=DictShift), env, store)
+    assert_changed(lambda: shift_pipeline({"a": 1.0, "b": 2.0}, block_cls=FirstKeyShift),
+                   lambda: shift_pipeline({"b": 2.0, "a": 1.0}, block_cls=FirstKeyShift), env, store, 1)
 
 
 def test_21_rebuilding_the_same_pipeline_is_neutral(env, store):

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-__all__ = ["spawn_seeds"]
+__all__ = ["spawn_seeds", "seeded_global_generators"]
 
 
 def spawn_seeds(seed, n):
@@ -13,3 +13,50 @@ def spawn_seeds(seed, n):
         n (int): how many child seeds.
     """
     return [int(s.generate_state(1)[0]) for s in np.random.SeedSequence(seed).spawn(int(n))]
+
+
+class seeded_global_generators:  # noqa: N801 - used like a function: ``with seeded_global_generators(seed):``
+    """Seed Python's ``random``, NumPy's global generator and, when it is imported, torch's from ``seed``
+    for the duration of a ``with`` block, then put back the states they had.
+
+    A stage that draws from a global generator (a MushroomRL policy drawing from ``np.random``, a
+    user's ``random.random()``) then gives what its seed determines, whoever ran before it and
+    whatever the pipeline file seeded: its output is a function of its cache key, and code after the
+    stage sees the same global states whether the stage ran or was a cache hit.
+
+    Args:
+        seed (int, None): the stage's seed (reduced modulo 2**32); None leaves the generators as they are.
+    """
+
+    def __init__(self, seed):
+        self.seed = None if seed is None else int(seed) % 2**32
+        self._saved = None
+
+    def __enter__(self):
+        if self.seed is None:
+            return self
+        import random
+        import sys
+
+        torch = sys.modules.get("torch")
+        self._saved = (random.getstate(), np.random.get_state(),
+                       torch.random.get_rng_state() if torch is not None else None)
+        random.seed(self.seed)
+        np.random.seed(self.seed)
+        if torch is not None:
+            torch.random.manual_seed(self.seed)
+        return self
+
+    def __exit__(self, *exc):
+        if self._saved is not None:
+            import random
+            import sys
+
+            py_state, np_state, torch_state = self._saved
+            random.setstate(py_state)
+            np.random.set_state(np_state)
+            torch = sys.modules.get("torch")
+            if torch is not None and torch_state is not None:
+                torch.random.set_rng_state(torch_state)
+            self._saved = None
+        return False

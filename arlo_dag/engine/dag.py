@@ -177,7 +177,8 @@ class StageNode:
     inputs: dict = field(default_factory=dict)
     group: str = ""
     pipeline: str = ""  # the pipeline (or block) run; kept in the entry's metadata, not in its key
-    budget: object = None  # issue 14: its continuation.Budget (budget param, value, family key) or None
+    budget: object = None  # its continuation.Budget (budget param, value, family key) or None
+    observe: dict = field(default_factory=dict)  # what recording its run needs (see hashing.KeyBuilder.parts)
 
     @property
     def block_name(self):
@@ -255,8 +256,9 @@ def make_node(name, label, identity, fn, params, upstream, upstream_key, env_fin
             reason = ""
         except Unhashable as exc:
             reason = str(exc)
+    observe = parts.get("observe") or {}
     return StageNode(name=name, label=label, fn=fn, params=params, upstream=upstream, seed=seed, key=key,
-                     unhashable_reason=reason, stage_identity=identity, key_parts=parts, **flags)
+                     unhashable_reason=reason, stage_identity=identity, key_parts=parts, observe=observe, **flags)
 
 
 class _Builder:

@@ -71,7 +71,7 @@ class SerialExecutor:
                 up = results.get(node.upstream)
                 ins = {k: results[v] for k, v in node.inputs.items()}
                 output, holder, record = execute_node(node, up, plan.source, store, ins, writes=writes)
-                results[node.name] = (output, holder)
+                results[node.name] = (output, holder, record)
                 outputs[node.name] = output
                 records.append(record)
                 if bar is not None:

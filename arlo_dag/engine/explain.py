@@ -16,7 +16,8 @@ import json
 import re
 import uuid
 
-from arlo_dag.engine import continuation
+from arlo_dag.engine import continuation, observed_index
+from arlo_dag.identity.observed import describe_input
 
 __all__ = ["record_plan", "load_plan_record", "explain_plan", "format_explanation", "StageExplanation"]
 
@@ -28,13 +29,18 @@ class StageExplanation:
 
     Attributes:
         name (str): the node name; label (str): block class and name; key (str, None);
-        status (str): 'hit', 'miss', 'forced' or 'uncached'; reasons (list[str]): for a miss, what changed.
+        status (str): 'hit', 'miss', 'forced' or 'uncached'; reasons (list[str]): for a miss, what changed;
+        observed (list[dict]): for a hit on an entry whose stage read files, variables or modules at run
+        time, those inputs (checked again: each still holds); widened (list[dict]): the run-time lookups
+        found in the stage's code (``where``, ``what``, ``action``).
     """
 
-    __slots__ = ("name", "label", "key", "status", "reasons")
+    __slots__ = ("name", "label", "key", "status", "reasons", "observed", "widened")
 
-    def __init__(self, name, label, key, status, reasons):
+    def __init__(self, name, label, key, status, reasons, observed=(), widened=()):
         self.name, self.label, self.key, self.status, self.reasons = name, label, key, status, list(reasons)
+        self.observed = list(observed)  # the run-time inputs of the entry a hit would load
+        self.widened = list(widened)  # the run-time lookups the key was widened for, with what was done
 
     def as_dict(self):
         return {s: getattr(self, s) for s in self.__slots__}
@@ -163,27 +169,47 @@ def explain_plan(plan, store, plan_name):
     record = load_plan_record(store, plan_name) if store is not None else None
     old_nodes, old_code = (record or {}).get("nodes", {}), (record or {}).get("code", {})
     out, missed = [], set()
+    found = {}  # node name -> (key its output would be found under, plan key)
     for node in plan.nodes:
+        widened = (node.observe or {}).get("dynamic", [])
         if node.key is None or store is None:
             reason = node.unhashable_reason or "no store"
-            out.append(StageExplanation(node.name, node.label, node.key, "uncached", [reason]))
+            out.append(StageExplanation(node.name, node.label, node.key, "uncached", [reason], widened=widened))
             missed.add(node.name)
             continue
         if node.force:
-            out.append(StageExplanation(node.name, node.label, node.key, "forced", ["--recompute"]))
+            out.append(StageExplanation(node.name, node.label, node.key, "forced", ["--recompute"], widened=widened))
             missed.add(node.name)
             continue
-        if store.contains(node.key):
-            out.append(StageExplanation(node.name, node.label, node.key, "hit", []))
+        ups = [found[u] for u in node.upstreams if u in found]
+        looked_up = observed_index.rebased(node, ups)
+        upstream_missed = [u for u in node.upstreams if u in missed]
+        if upstream_missed:  # its upstream's new output, and so its key, is known only once that runs
+            old = old_nodes.get(node.name)
+            own = [r for r in _reasons(node, old, None if old is None else _node_parts(old, old_code))
+                   if r not in ("an upstream stage's key changed", "its key changed",
+                                "its entry is no longer in the store (removed, or damaged and dropped)")]
+            out.append(StageExplanation(node.name, node.label, looked_up.key, "miss",
+                                        own or [f"its upstream {upstream_missed[0]} misses"], widened=widened))
+            missed.add(node.name)
+            continue
+        if store.contains(looked_up.key):
+            found[node.name] = (looked_up.key, node.key)
+            out.append(StageExplanation(node.name, node.label, looked_up.key, "hit", [], widened=widened))
+            continue
+        key, observed, changes = observed_index.matching_variant(store, looked_up.key)
+        if key is not None and store.contains(key):
+            found[node.name] = (key, node.key)
+            out.append(StageExplanation(node.name, node.label, key, "hit", [], observed=observed, widened=widened))
             continue
         old = old_nodes.get(node.name)
-        reasons = _reasons(node, old, None if old is None else _node_parts(old, old_code))
-        if node.upstream in missed and reasons == ["an upstream stage's key changed"]:
-            reasons = [f"its upstream {node.upstream} misses"]
-        note = continuation.explain_note(node, store)  # issue 14: the stored point it would resume from
+        reasons = [f"an input it read at run time changed: {c}" for c in changes[:3]]
+        if not reasons:
+            reasons = _reasons(node, old, None if old is None else _node_parts(old, old_code))
+        note = continuation.explain_note(looked_up, store)  # the stored point it would resume from
         if note:
             reasons.append(note)
-        out.append(StageExplanation(node.name, node.label, node.key, "miss", reasons))
+        out.append(StageExplanation(node.name, node.label, looked_up.key, "miss", reasons, widened=widened))
         missed.add(node.name)
     return out
 
@@ -195,4 +221,9 @@ def format_explanation(explanations, title=""):
     for e in explanations:
         head = f"  {e.label.ljust(width)}  {e.status:<8}  {(e.key or '-')[:12]}"
         lines.append(head + ("  " + "; ".join(e.reasons) if e.reasons else ""))
+        pad = " " * (width + 4)
+        for item in e.observed:
+            lines.append(f"{pad}read at run time: {describe_input(item)}")
+        for d in e.widened:
+            lines.append(f"{pad}looked up at run time: {d['what']} at {d['where']}: {d['action']}")
     return "\n".join(lines)

@@ -8,6 +8,7 @@ import builtins
 import functools
 import importlib
 import importlib.util
+import os
 import sys
 import types
 
@@ -15,7 +16,7 @@ import numpy as np
 
 from arlo_dag.identity.code_identity import _KIND as _LIBRARY_KINDS
 from arlo_dag.identity.code_identity import code_digest as _code_digest
-from arlo_dag.identity.code_identity import code_references, is_library_file, library_of
+from arlo_dag.identity.code_identity import code_references, dynamic_lookups, is_library_file, library_of
 from arlo_dag.identity.code_memo import (
     ABSENT,
 )
@@ -28,6 +29,7 @@ __all__ = ["CodeForms"]
 _SKIPPED_CLASS_MEMBERS = frozenset({"__dict__", "__weakref__", "__module__", "__qualname__", "__doc__", "_abc_impl",
                                     "__parameters__", "__orig_bases__", "__annotations__", "__firstlineno__",
                                     "__static_attributes__", "__slotnames__"})
+_FRAMEWORK = "arlo_dag"
 _DUNDER_GLOBALS = frozenset({"__builtins__", "__name__", "__file__", "__spec__", "__loader__", "__package__",
                              "__cached__", "__doc__"})
 
@@ -90,7 +92,7 @@ class CodeForms:
             for member in obj.__dict__.values():
                 fn = getattr(member, "__func__", member)
                 code = getattr(fn, "__code__", None)
-                if code is not None and not is_library_file(code.co_filename):
+                if code is not None and _made_outside_library(code.co_filename):
                     return None
             if module == "builtins" and getattr(builtins, obj.__qualname__, None) is not obj:
                 return None
@@ -126,13 +128,25 @@ class CodeForms:
         lib = self._library_form(fn, module, node) if module else None
         if lib is not None:
             node.libs.add(lib["lib"])
-            return lib
-        for attr in ("__code__", "__defaults__", "__kwdefaults__", "__closure__"):
+            carried = self._carried(fn, node)
+            return {**lib, "carries": carried} if carried else lib
+        for attr in ("__code__", "__defaults__", "__kwdefaults__", "__closure__", "__dict__"):
             self._read(node, "attr", fn, attr, getattr(fn, attr))
         code = fn.__code__
         skip_doc = fn.__doc__ is not None and bool(code.co_consts) and code.co_consts[0] is fn.__doc__
         names, imports = code_references(code)
         form = {"function": _qualname(fn), "code": _code_digest(code, skip_doc)}
+        dynamic = self._dynamic_form(fn, code, glb, node)
+        if dynamic is not None:
+            more_names, more_imports, widened = dynamic
+            names, imports = names | more_names, (*imports, *more_imports)
+            if widened:
+                form["widened"] = widened
+        if fn.__dict__:
+            try:
+                form["attrs"] = self.canon(dict(fn.__dict__))
+            except Unhashable as exc:
+                raise Unhashable(f"{_qualname(fn)} carries an attribute that cannot be hashed: {exc}") from None
         if fn.__defaults__:
             form["defaults"] = self.canon(list(fn.__defaults__))
         if fn.__kwdefaults__:
@@ -167,6 +181,131 @@ class CodeForms:
         if imports:
             form["imports"] = [self._import_form(mod, level, glb, names, node) for mod, level in imports]
         return form
+
+    def _carried(self, fn, node):
+        """The user code a library function holds: a decorator's wrapper (``functools.wraps``' ``__wrapped__``,
+        torch's ``no_grad``, ``contextlib.contextmanager``), a dispatch registry (``singledispatch``), a
+        closure cell or an attribute holding user functions or classes.  Library state beside them (locks,
+        caches) is left out."""
+        out = {}
+        attrs = getattr(fn, "__dict__", None) or {}
+        for k in sorted(attrs):
+            v = attrs[k]
+            if k == "__wrapped__" or _carries_user_code(v):
+                self._read(node, "item", attrs, k, v)
+                out.setdefault("attrs", {})[k] = self.canon(v)
+        if getattr(fn, "__closure__", None):
+            for var, cell in zip(fn.__code__.co_freevars, fn.__closure__):
+                try:
+                    contents = cell.cell_contents
+                except ValueError:
+                    continue
+                if _carries_user_code(contents):
+                    self._read(node, "attr", cell, "cell_contents", contents)
+                    out.setdefault("closure", []).append([var, self.canon(contents)])
+        return out
+
+    def _dynamic_form(self, fn, code, glb, node):
+        """What a function's run-time lookups add to its key (see :func:`dynamic_lookups`), or None.
+
+        Returns ``(names, imports, widened)``: names spelled out as literals (``getattr(mod, 'f')``,
+        ``globals()['X']``, the names of an ``eval`` of a literal string) join the names the code reads;
+        a module imported by a literal name (``importlib.import_module('pkg.mod')``) joins its imports;
+        a computed name on a known module hashes that whole module (``widened``); a computed name whose
+        target cannot be known (``importlib.import_module(name)``, ``eval(text)``) hashes the function's
+        whole module and asks the engine to record every user module loaded while the stage runs.
+        Each widening is noted on the node (``--explain`` shows it).
+        """
+        module = glb.get("__name__") or ""
+        if module.partition(".")[0] == _FRAMEWORK:
+            return None  # the engine's own lookups (the hasher importing what it hashes) read nothing a stage depends on
+        lookups = dynamic_lookups(code)
+        if not lookups:
+            return None
+        names, imports, widened = set(), [], {}
+        where_fn = f"{glb.get('__name__') or '?'}.{_qualname(fn)}"
+        for d in lookups:
+            where = f"{where_fn} (line {d.line})"
+            if d.kind in ("getattr", "setattr", "hasattr", "delattr", "vars"):
+                if isinstance(d.name, str):
+                    names.add(d.name)
+                elif d.target is not None:
+                    target = _resolve(glb, d.target)
+                    if isinstance(target, types.ModuleType) and library_of(target.__name__) is None:
+                        label = ".".join(d.target)
+                        if label not in widened:
+                            widened[label] = self.module_whole(target, node)
+                            node.dynamic.append({"where": where, "what": f"{d.kind}({label}, <computed name>)",
+                                                 "action": f"the whole module {target.__name__} is in the key"})
+            elif d.kind == "globals":
+                if isinstance(d.name, str):
+                    names.add(d.name)
+                elif "<globals>" not in widened:
+                    widened["<globals>"] = self._whole_globals(fn, glb, node)
+                    node.dynamic.append({"where": where, "what": "globals()[<computed name>]",
+                                         "action": "every module-level value of its module is in the key"})
+            elif d.kind in ("import_module", "__import__"):
+                name = d.name
+                if isinstance(name, tuple):
+                    value = glb.get(name[1], ABSENT)
+                    self._read(node, "item", glb, name[1], value)
+                    name = value if isinstance(value, str) else None
+                if isinstance(name, str) and not name.startswith("."):
+                    imports.append((name, 0))
+                else:
+                    node.dynamic.append({"where": where, "what": f"{d.kind}(<computed name>)",
+                                         "action": "every user module loaded when the stage ends is recorded",
+                                         "observe": True})
+            else:  # eval / exec
+                compiled = None
+                if isinstance(d.name, str):
+                    try:
+                        compiled = compile(d.name, "<string>", "eval" if d.kind == "eval" else "exec")
+                    except (SyntaxError, ValueError):
+                        compiled = None
+                if compiled is not None:
+                    more, more_imports = code_references(compiled)
+                    names |= more
+                    imports.extend(more_imports)
+                    continue
+                if "<globals>" not in widened:
+                    widened["<globals>"] = self._whole_globals(fn, glb, node)
+                node.dynamic.append({"where": where, "what": f"{d.kind}(<computed source>)",
+                                     "action": "its module's values are in the key and every user module loaded "
+                                               "when the stage ends is recorded", "observe": True})
+        return names, imports, widened
+
+    def module_whole(self, mod, node):
+        """A user module by every one of its module-level values (for code that looks names up in it by a
+        computed name); a library module by its distribution."""
+        lib = self._library(node, mod.__name__)
+        if lib is not None:
+            node.libs.add(lib)
+            return {"module": mod.__name__, "lib": lib}
+        node.reads.append(("keys", mod, None, tuple(mod.__dict__)))
+        return {"module": mod.__name__, "whole": self._values_of(mod.__dict__, node, f"module {mod.__name__}")}
+
+    def _whole_globals(self, fn, glb, node):
+        mod = sys.modules.get(glb.get("__name__") or "")
+        if mod is not None and getattr(mod, "__dict__", None) is glb:
+            node.reads.append(("keys", mod, None, tuple(glb)))
+        else:
+            node.reads.append(("mutable", glb, None, ("shape", ("keys", tuple(glb)))))
+        return self._values_of(glb, node, f"the globals of {_qualname(fn)}")
+
+    def _values_of(self, namespace, node, what):
+        out = {}
+        for k in sorted(namespace):
+            if k in _DUNDER_GLOBALS or (k.startswith("__") and k != "__getattr__"):
+                continue
+            v = namespace[k]
+            self._read(node, "item", namespace, k, v)
+            try:
+                out[k] = self.module(v, frozenset(), node) if isinstance(v, types.ModuleType) else self.canon(v)
+            except Unhashable as exc:
+                raise Unhashable(f"{what} is hashed whole (a name is looked up in it at run time), and its value "
+                                 f"{k!r} cannot be hashed: {exc}") from None
+        return out
 
     def _import_form(self, modname, level, glb, names, node):
         if level:
@@ -206,10 +345,64 @@ class CodeForms:
             if node is not None:
                 self._read(node, "item", mod.__dict__, name, value)
             if value is ABSENT:
+                hook = mod.__dict__.get("__getattr__", ABSENT)  # PEP 562: the module computes the name
+                if node is not None:
+                    self._read(node, "item", mod.__dict__, "__getattr__", hook)
+                if hook is not ABSENT:
+                    attrs[name] = {"module_getattr": self.canon(hook)}
                 continue
             attrs[name] = (self.module(value, names, node, seen) if isinstance(value, types.ModuleType)
                            else self.canon(value))
         return {"module": mod.__name__, "attrs": attrs}
+
+
+def _resolve(namespace, dotted):
+    """The object a dotted global names in ``namespace`` (``('pkg', 'sub')`` -> ``namespace['pkg'].sub``),
+    or None."""
+    value = namespace.get(dotted[0], ABSENT)
+    for attr in dotted[1:]:
+        if value is ABSENT:
+            break
+        value = getattr(value, attr, ABSENT)
+    return None if value is ABSENT else value
+
+
+def _made_outside_library(filename):
+    """True for the file name of code made by ``exec`` or a notebook (``<string>``) or in a user file; False
+    for library files and for the relative source names compiled extensions give (Cython's ``pkg/x.pyx``)."""
+    if not isinstance(filename, str) or not filename:
+        return True
+    if filename.startswith("<"):
+        return not filename.startswith("<frozen ")
+    return os.path.isabs(filename) and not is_library_file(filename)
+
+
+def _is_user_code(value):
+    if isinstance(value, types.FunctionType):
+        return not is_library_file(value.__code__.co_filename)
+    if isinstance(value, type):
+        return library_of(value.__module__) is None
+    if isinstance(value, (types.MethodType, staticmethod, classmethod)):
+        return _is_user_code(value.__func__)
+    if isinstance(value, functools.partial):
+        return _is_user_code(value.func)
+    return False
+
+
+def _carries_user_code(value, depth=0):
+    """True when ``value`` is, or holds one level down, a user function or class (or a library function
+    that itself wraps one)."""
+    if _is_user_code(value):
+        return True
+    if isinstance(value, types.FunctionType) and "__wrapped__" in getattr(value, "__dict__", {}):
+        return True
+    if depth < 2 and isinstance(value, (dict, types.MappingProxyType)):
+        return any(_carries_user_code(k, depth + 1) or _carries_user_code(v, depth + 1) for k, v in value.items())
+    if depth < 2 and isinstance(value, (list, tuple, set, frozenset)):
+        return any(_carries_user_code(v, depth + 1) for v in value)
+    cls = type(value)
+    return not isinstance(value, type) and getattr(cls, "__module__", None) not in (None, "builtins") \
+        and library_of(cls.__module__) is None
 
 
 def _qualname(obj):

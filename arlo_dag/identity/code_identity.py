@@ -27,10 +27,11 @@ import sys
 import sysconfig
 import types
 
-from arlo_dag.identity.distributions import distribution_names, distribution_version
+from arlo_dag.identity.distributions import distribution_files_digest, distribution_names, distribution_version
 from arlo_dag.identity.memo_dict import MemoDict
 
 __all__ = ["library_of", "is_library_file", "code_digest", "code_references", "runtime_identity", "MemoDict",
+           "dynamic_lookups", "DynamicLookup",
            "PYTHON"]
 
 PYTHON = f"{sys.implementation.name}-{sys.version_info.major}.{sys.version_info.minor}.{sys.version_info.micro}"
@@ -67,8 +68,14 @@ _LIB_FILES = MemoDict()  # file name -> bool
 
 
 def _distribution_of(top):
+    """``name==version`` of each distribution providing ``top``, with a digest of its installed files
+    (``name==version#digest``) so that a reinstall with other code under the same version is seen."""
     names = distribution_names(top) or [top]
-    return ",".join(f"{name}=={distribution_version(name)}" for name in names)
+    out = []
+    for name in names:
+        files = distribution_files_digest(name)
+        out.append(f"{name}=={distribution_version(name)}" + (f"#{files}" if files else ""))
+    return ",".join(out)
 
 
 def _origin(modname):
@@ -124,7 +131,9 @@ def is_library_file(path):
     """True when ``path`` (a module file or a code object's ``co_filename``) lies in a library directory."""
     found = _LIB_FILES.get(path)
     if found is None:
-        if not path or not os.path.isabs(path):
+        if path and path.startswith("<frozen "):  # a module frozen into the interpreter (_collections_abc...)
+            found = True
+        elif not path or not os.path.isabs(path):
             found = False
         else:
             real = os.path.realpath(path)
@@ -206,3 +215,157 @@ def code_references(code):
     of the ``import`` statements in its body (``level`` > 0 for relative imports).
     """
     return _analyse(code)[2]
+
+
+# -- names looked up by a computed name ------------------------------------------------------------------------
+_DYNAMIC_CALLS = frozenset({"getattr", "setattr", "hasattr", "delattr", "globals", "vars", "eval", "exec",
+                            "__import__", "import_module"})
+_ATTR_CALLS = frozenset({"getattr", "setattr", "hasattr", "delattr"})
+_LOADS = frozenset({"LOAD_GLOBAL", "LOAD_NAME"})
+_CALL_OPS = frozenset({"PRECALL", "CALL", "CALL_FUNCTION", "CALL_FUNCTION_EX", "CALL_METHOD", "KW_NAMES"})
+_DYNAMIC = MemoDict()  # id(code) -> (code, lookups)
+_MAX_CALL_SCAN = 200
+
+
+class DynamicLookup(tuple):
+    """One call that looks a name or module up at run time: ``(kind, target, name, line)``.
+
+    ``kind`` is the builtin called (``'getattr'``, ``'globals'``, ``'import_module'``, ``'eval'``...);
+    ``target`` the dotted global it is called on (``('helpers',)``, ``('pkg', 'sub')``) or None when
+    that is a local value or an expression; ``name`` the literal name (or module, or source string)
+    when the code spells it out, a ``('global', NAME)`` pair when it is a module-level constant, and
+    None when it is computed; ``line`` the source line.
+    """
+
+    __slots__ = ()
+
+    kind = property(lambda self: self[0])
+    target = property(lambda self: self[1])
+    name = property(lambda self: self[2])
+    line = property(lambda self: self[3])
+
+
+def _stack_effect(ins):
+    try:
+        return dis.stack_effect(ins.opcode, ins.arg if ins.opcode >= dis.HAVE_ARGUMENT else None, jump=False)
+    except ValueError:
+        return None
+
+
+def _call_arguments(instrs, after):
+    """The instructions of each positional argument of the call whose callable was loaded just before
+    ``instrs[after]``, and the index of the instruction after the call; None when the shape is not a
+    plain call (a jump inside, starred arguments, too long).
+
+    The call is the first ``PRECALL``/``CALL`` met at a stack depth equal to its argument count (a
+    call nested in an argument sits deeper); argument ``j`` ends at the last instruction after which
+    the depth is ``j + 1`` and never falls below it again before the call."""
+    depths, body = [], []
+    depth = 0
+    for k in range(after, min(len(instrs), after + _MAX_CALL_SCAN)):
+        ins = instrs[k]
+        if ins.opname in ("PRECALL", "CALL") and depth == ins.arg:
+            end = k + 1
+            while end < len(instrs) and instrs[end].opname in _CALL_OPS:
+                end += 1
+            args = _split_arguments(body, depths, ins.arg)
+            return None if args is None else (args, end)
+        if "JUMP" in ins.opname or ins.opname in ("FOR_ITER", "SEND", "CALL_FUNCTION_EX"):
+            return None
+        effect = 0 if ins.opname == "KW_NAMES" else _stack_effect(ins)
+        if effect is None:
+            return None
+        depth += effect
+        if depth < 0:
+            return None
+        body.append(ins)
+        depths.append(depth)
+    return None
+
+
+def _split_arguments(body, depths, n):
+    args, start = [], 0
+    for j in range(n):
+        end = None
+        for k in range(start, len(body)):
+            if depths[k] == j + 1 and all(d >= j + 1 for d in depths[k:]):
+                end = k
+        if end is None:
+            return None
+        args.append(body[start:end + 1])
+        start = end + 1
+    return args
+
+
+def _target_of(arg):
+    """``('mod', 'attr', ...)`` when an argument is a global followed by attribute loads, else None."""
+    if not arg or arg[0].opname not in _LOADS or any(i.opname not in ("LOAD_ATTR", "LOAD_METHOD") for i in arg[1:]):
+        return None
+    return tuple(i.argval for i in arg)
+
+
+def _name_of_arg(arg):
+    if len(arg) == 1 and arg[0].opname == "LOAD_CONST" and isinstance(arg[0].argval, str):
+        return arg[0].argval
+    if len(arg) == 1 and arg[0].opname in _LOADS:
+        return ("global", arg[0].argval)
+    return None
+
+
+def _subscript_name(instrs, end):
+    """The literal key of ``<call>()[KEY]`` or ``<call>().get(KEY...)`` right after a call, else None."""
+    if end + 1 < len(instrs) and instrs[end].opname == "LOAD_CONST" and isinstance(instrs[end].argval, str) \
+            and instrs[end + 1].opname == "BINARY_SUBSCR":
+        return instrs[end].argval
+    if end + 1 < len(instrs) and instrs[end].opname in ("LOAD_METHOD", "LOAD_ATTR") and instrs[end].argval == "get" \
+            and instrs[end + 1].opname == "LOAD_CONST" and isinstance(instrs[end + 1].argval, str):
+        return instrs[end + 1].argval
+    return None
+
+
+def _scan_dynamic(code):
+    out = []
+    instrs = list(dis.get_instructions(code))
+    for i, ins in enumerate(instrs):
+        kind = None
+        if ins.opname in _LOADS and ins.argval in _DYNAMIC_CALLS and ins.argval != "import_module":
+            kind = ins.argval
+        elif ins.opname in ("LOAD_ATTR", "LOAD_METHOD") and ins.argval == "import_module":
+            kind = "import_module"
+        if kind is None:
+            continue
+        line = ins.positions.lineno if ins.positions is not None else None
+        parsed = _call_arguments(instrs, i + 1)
+        if parsed is None:
+            out.append(DynamicLookup((kind, None, None, line)))
+            continue
+        args, end = parsed
+        if kind in _ATTR_CALLS:
+            target = _target_of(args[0]) if args else None
+            name = _name_of_arg(args[1]) if len(args) > 1 else None
+            out.append(DynamicLookup((kind, target, name if isinstance(name, str) else None, line)))
+        elif kind == "vars":
+            target = _target_of(args[0]) if args else None
+            out.append(DynamicLookup((kind, target, _subscript_name(instrs, end), line)))
+        elif kind == "globals":
+            out.append(DynamicLookup((kind, None, _subscript_name(instrs, end), line)))
+        else:  # import_module, __import__, eval, exec: the first argument says what
+            out.append(DynamicLookup((kind, None, _name_of_arg(args[0]) if args else None, line)))
+    return out
+
+
+def dynamic_lookups(code):
+    """The :class:`DynamicLookup` calls of a code object and the code nested in it (memoised)."""
+    entry = _DYNAMIC.get(id(code))
+    if entry is not None and entry[0] is code:
+        return entry[1]
+    names = set(code.co_names)
+    found = []
+    if names & _DYNAMIC_CALLS:
+        found.extend(_scan_dynamic(code))
+    for const in code.co_consts:
+        if isinstance(const, types.CodeType):
+            found.extend(dynamic_lookups(const))
+    found = tuple(found)
+    _DYNAMIC[id(code)] = (code, found)
+    return found

@@ -43,6 +43,7 @@ class _TooBig(Exception):
 
 
 _SCALARS = frozenset({bool, int, float, str, bytes, type(None)})
+_CONTENT_LIBRARIES = frozenset({"torch", "pandas"})
 
 
 def _shape(value, budget=None):
@@ -57,6 +58,8 @@ def _shape(value, budget=None):
         raise _TooBig
     if type(value) in _SCALARS:  # the common leaves, frozen: the same answer as below, sooner
         return value
+    if type(value).__module__.partition(".")[0] in _CONTENT_LIBRARIES:
+        raise _TooBig  # a tensor or a frame changes in place where no identity shows it: keep its content digest
     if is_frozen(value):
         return value if isinstance(value, (bool, int, float, str, bytes, type(None))) else ("id", id(value))
     if isinstance(value, dict):

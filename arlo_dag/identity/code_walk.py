@@ -46,13 +46,14 @@ _MAX_DEPTH = 200
 class _Node:
     """One code object of a walk: its form (with references to other nodes) and, once known, its digest."""
 
-    __slots__ = ("obj", "name", "form", "digest", "index", "low", "on_stack", "reads", "children", "libs")
+    __slots__ = ("obj", "name", "form", "digest", "index", "low", "on_stack", "reads", "children", "libs", "dynamic")
 
     def __init__(self, obj, name, index):
         self.obj, self.name, self.index, self.low = obj, name, index, index
         self.form = self.digest = None
         self.on_stack = True
         self.reads, self.children, self.libs = [], [], set()
+        self.dynamic = []  # the run-time lookups its code makes and what the walk did about each
 
 
 class _Ref:
@@ -234,7 +235,9 @@ class Walk(CodeForms):
             entry = None
             if "lib" not in m.form:
                 entry = {"digest": m.digest, "calls": sorted({_name_of(c) for c in m.children}),
-                         "libs": sorted(m.libs)}
+                         "libs": sorted(m.libs), "module": getattr(m.obj, "__module__", None)}
+                if m.dynamic:
+                    entry["dynamic"] = m.dynamic
                 if self.trace is not None:
                     self.trace[m.name] = entry
             entries.append(Remembered(m, entry, component))

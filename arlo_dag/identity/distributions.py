@@ -24,7 +24,7 @@ import tempfile
 
 from arlo_dag.identity.memo_dict import MemoDict
 
-__all__ = ["distribution_names", "distribution_version", "installation_digest"]
+__all__ = ["distribution_names", "distribution_version", "distribution_files_digest", "installation_digest"]
 
 _INFO_SUFFIXES = (".dist-info", ".egg-info")
 _STATE = MemoDict()  # "file": path or None, "dists": {top: [names]} or None, "versions": {name: version}
@@ -73,7 +73,8 @@ def _state():
                     saved = json.load(fh)
             except (OSError, ValueError):
                 saved = {}
-        _STATE.update(file=path, dists=saved.get("dists"), versions=dict(saved.get("versions") or {}))
+        _STATE.update(file=path, dists=saved.get("dists"), versions=dict(saved.get("versions") or {}),
+                      records=dict(saved.get("records") or {}))
     return _STATE
 
 
@@ -86,7 +87,7 @@ def _save(state):
         os.makedirs(folder, exist_ok=True)
         fd, tmp = tempfile.mkstemp(dir=folder, prefix=".distributions-")
         with os.fdopen(fd, "w") as fh:
-            json.dump({"dists": state["dists"], "versions": state["versions"]}, fh)
+            json.dump({"dists": state["dists"], "versions": state["versions"], "records": state["records"]}, fh)
         os.replace(tmp, state["file"])
     except OSError:  # a read-only home: the answers are simply not kept
         pass
@@ -115,3 +116,17 @@ def distribution_version(name):
             state["versions"][name] = "?"
         _save(state)
     return state["versions"][name]
+
+
+def distribution_files_digest(name):
+    """A short digest of the distribution's ``RECORD`` (the list of its files with their hashes), ``''``
+    when it has none: a package reinstalled with other code under the same version has another one."""
+    state = _state()
+    if name not in state["records"]:
+        try:
+            record = importlib.metadata.distribution(name).read_text("RECORD") or ""
+        except Exception:  # noqa: BLE001 - no metadata: the version alone
+            record = ""
+        state["records"][name] = hashlib.sha256(record.encode()).hexdigest()[:12] if record else ""
+        _save(state)
+    return state["records"][name]

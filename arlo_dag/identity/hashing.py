@@ -31,6 +31,7 @@ digests across walks, is :mod:`arlo_dag.identity.code_walk`.
 
 from arlo_dag.identity.code_identity import MemoDict, runtime_identity
 from arlo_dag.identity.code_walk import Walk, digest_of
+from arlo_dag.identity.patches import library_patches
 from arlo_dag.identity.value_forms import Unhashable, register_hasher
 
 __all__ = ["hash_value", "stage_key", "stage_key_parts", "KeyBuilder", "Unhashable", "register_hasher",
@@ -69,25 +70,47 @@ class KeyBuilder:
 
     def __init__(self):
         self._walk = Walk(trace=True)
+        self._patches = None
 
     def parts(self, identity, params, upstream_keys, env_fingerprint, seed):
         """``(key, parts)`` of one stage; see :func:`stage_key_parts`."""
         try:
             code, trace, libraries = self._traced(identity)
             param_digests, param_libraries = {}, {}
+            param_traces = [trace]
             for name in sorted(params):
                 try:
-                    param_digests[name], _, libs = self._traced(params[name])
+                    param_digests[name], param_trace, libs = self._traced(params[name])
                 except Unhashable as exc:
                     raise Unhashable(f"param {name!r}: {exc}") from None
+                param_traces.append(param_trace)
                 if libs:
                     param_libraries[name] = libs
+            patches = self._patch_digest()
         except RecursionError:
             raise Unhashable("value nested too deeply") from None
         parts = {"code": code, "params": param_digests, "upstream": list(upstream_keys), "env": env_fingerprint,
                  "seed": str(seed), "python": runtime_identity()}
+        if patches is not None:
+            parts["patches"] = patches
         return digest_of(parts), {**parts, "code_trace": trace, "libraries": libraries,
-                                "param_libraries": param_libraries}
+                                "param_libraries": param_libraries, "observe": _observe_info(param_traces,
+                                                                                            libraries, param_libraries)}
+
+    def _patch_digest(self):
+        """The digest of the library attributes user modules replace at import time (None when none do)."""
+        if self._patches is None:
+            self._patches = library_patches()
+        if not self._patches:
+            return None
+        forms = []
+        for patch in self._patches:
+            try:
+                forms.append([patch.where, patch.target, self._walk.canon(patch.value())])
+            except Unhashable as exc:
+                raise Unhashable(f"{patch.where} replaces {patch.target} at import time with a value that cannot "
+                                 f"be hashed: {exc}") from None
+        return digest_of(forms)
 
     def _traced(self, value):
         """``(digest, user code reached with its digests and calls, distributions used)`` of one value."""
@@ -98,6 +121,23 @@ class KeyBuilder:
         trace = {n.name: walk.trace[n.name] for n in reached if n.name in walk.trace}
         libraries = sorted({lib for n in reached for lib in n.libs if lib})
         return digest, trace, libraries
+
+
+def _observe_info(traces, libraries, param_libraries):
+    """What the engine's recording of a stage's run needs from its static key: the user modules and the
+    distributions the key already covers, the run-time lookups the walk widened or could not resolve, and
+    whether those ask for every loaded user module to be recorded."""
+    modules, dynamic = set(), []
+    for trace in traces:
+        for entry in trace.values():
+            if entry.get("module"):
+                modules.add(entry["module"])
+            dynamic.extend(entry.get("dynamic", ()))
+    libs = set(libraries)
+    for more in param_libraries.values():
+        libs.update(more)
+    return {"modules": sorted(modules), "libraries": sorted(libs), "dynamic": dynamic,
+            "all_user_modules": any(d.get("observe") for d in dynamic)}
 
 
 def stage_key_parts(identity, params, upstream_keys, env_fingerprint, seed):

@@ -9,10 +9,12 @@ hasher their own types with :func:`register_hasher`.  A value no handler knows i
 import functools
 import hashlib
 import json
+import logging
 import math
 import re
 import struct
 import sys
+import threading
 import types
 
 import numpy as np
@@ -141,12 +143,24 @@ def _(value, walk):
     return {"set": sorted((walk.canon(v) for v in value), key=sort_key)}
 
 
+class StateDict(dict):
+    """An object's attributes (what :func:`instance_state` returns): hashed in sorted order, since the
+    order in which attributes were set does not change what the object does."""
+
+
+@_register(StateDict)
+def _(value, walk):
+    keyed = sorted(((walk.canon(k), k) for k in value), key=lambda kv: sort_key(kv[0]))
+    return {"state": [[ck, walk.canon(value[k])] for ck, k in keyed]}
+
+
 @_register(dict)
 def _(value, walk):
+    """Dicts in insertion order: a stage that iterates one (``list(d)[0]``, a sum of floats in order)
+    gives what that order gives."""
     if isinstance(value, MemoDict):
         return {"memo": walk.code(type(value))}
-    keyed = sorted(((walk.canon(k), k) for k in value), key=lambda kv: sort_key(kv[0]))
-    body = [[ck, walk.canon(value[k])] for ck, k in keyed]
+    body = [[walk.canon(k), walk.canon(v)] for k, v in value.items()]
     if type(value) is not dict:  # OrderedDict, defaultdict, user subclasses
         extra = {"default_factory": value.default_factory} if hasattr(value, "default_factory") else {}
         return {"mapping": walk.code(type(value)), "items": body, "extra": walk.canon(extra)}
@@ -195,8 +209,50 @@ def _(value, walk):
     return {type(value).__name__: [walk.canon(value.start), walk.canon(value.stop), walk.canon(value.step)]}
 
 
+@_register(functools.cached_property)
+def _(value, walk):
+    return {"cached_property": walk.canon(value.func), "name": value.attrname}
+
+
+@_register(logging.Logger)
+@_register(logging.LoggerAdapter)
+def _(value, walk):
+    """A logger by its name: what it writes never changes a result (its handlers hold locks)."""
+    logger = value.logger if isinstance(value, logging.LoggerAdapter) else value
+    return {"logger": logger.name}
+
+
+@_register(type(threading.Lock()))
+@_register(type(threading.RLock()))
+def _(value, walk):
+    """A lock by its kind: whether it is held at the moment never changes a result."""
+    return {"lock": type(value).__name__}
+
+
+@_register(np.ma.MaskedArray)
+def _(value, walk):
+    return {"masked": walk.canon(np.ma.getdata(value)), "mask": walk.canon(np.ma.getmaskarray(value)),
+            "fill_value": walk.canon(value.fill_value), "class": walk.code(type(value))}
+
+
+def _cached_names(cls):
+    found = _CACHED.get(cls)
+    if found is None:
+        found = frozenset(v.attrname for base in cls.__mro__ for v in base.__dict__.values()
+                          if isinstance(v, functools.cached_property) and v.attrname)
+        _CACHED[cls] = found
+    return found
+
+
+_CACHED = MemoDict()
+
+
 def instance_state(value):
-    state = dict(getattr(value, "__dict__", {}) or {})
+    """An object's attributes and slots, without the values ``functools.cached_property`` cached (they are
+    derived from the rest), as a :class:`StateDict`."""
+    state = StateDict(getattr(value, "__dict__", {}) or {})
+    for name in _cached_names(type(value)):
+        state.pop(name, None)
     for cls in type(value).__mro__:
         slots = cls.__dict__.get("__slots__", ())
         for s in ([slots] if isinstance(slots, str) else slots):

@@ -1,0 +1,115 @@
+"""The entries of one stage that differ only in what it read while it ran, found from its static key.
+
+A stage that read nothing outside its static key (the common case) is stored under that key.  A stage
+that read files, environment variables or modules (see :mod:`arlo_dag.identity.observed`) is stored
+under a *variant key*, the digest of the static key and of those inputs, and the static key's small
+index file ``<root>/observed/<key[:2]>/<key>.json`` lists its variants, newest first, each with its
+inputs.  A lookup re-checks each variant's inputs against the machine as it is now and loads the first
+that holds, so entries that differ only in an input coexist: a file edited back finds its old entry.
+
+The index is only a hint: a variant's key is recomputed from the static key and the inputs it lists
+before it is used, so an index that was tampered with can point only at the entry those very inputs
+would have produced (which, in a signed store, its manifest's signature vouches for).  It keeps the
+:data:`MAX_VARIANTS` newest variants; an index lost in a race between two writers costs a recomputation,
+never a wrong hit.
+"""
+
+import hashlib
+import json
+import uuid
+from dataclasses import replace
+
+from arlo_dag.identity.observed import check_inputs, inputs_digest
+
+__all__ = ["variant_key", "read_variants", "add_variant", "matching_variant", "rebased", "MAX_VARIANTS",
+           "index_path"]
+
+MAX_VARIANTS = 16
+
+
+def variant_key(base, inputs):
+    """The store key of the entry of static key ``base`` whose run read ``inputs``."""
+    return hashlib.sha256(f"observed:{base}:{inputs_digest(inputs)}".encode()).hexdigest()
+
+
+def index_path(store, base):
+    """Where the index of ``base``'s variants lives in ``store``."""
+    return store.aux_path("observed", base[:2], f"{base}.json")
+
+
+def read_variants(store, base):
+    """The variants indexed for ``base``, newest first: ``[{'key', 'inputs'}]`` (``[]`` when none).
+
+    Variants whose key does not match their inputs are dropped.
+    """
+    path = index_path(store, base)
+    try:
+        if not getattr(store, "_local", True):
+            store.fs.invalidate_cache(path)
+        with store.fs.open(path, "rb") as fh:
+            record = json.loads(fh.read())
+    except (FileNotFoundError, OSError, ValueError):
+        return []
+    variants = record.get("variants") if isinstance(record, dict) else None
+    if not isinstance(variants, list):
+        return []
+    out = []
+    for v in variants:
+        if isinstance(v, dict) and isinstance(v.get("inputs"), list) and v.get("key") == variant_key(base, v["inputs"]):
+            out.append(v)
+    return out
+
+
+def add_variant(store, base, key, inputs):
+    """Put the variant ``key`` (with its ``inputs``) first in ``base``'s index (best effort: an index that
+    cannot be written costs a later recomputation, never the run)."""
+    variants = [v for v in read_variants(store, base) if v["key"] != key]
+    variants.insert(0, {"key": key, "inputs": inputs})
+    payload = json.dumps({"base": base, "variants": variants[:MAX_VARIANTS]}, separators=(",", ":")).encode()
+    path = index_path(store, base)
+    tmp = f"{path}.{uuid.uuid4().hex}.tmp"
+    try:
+        store.fs.makedirs(path.rsplit("/", 1)[0], exist_ok=True)
+        with store.fs.open(tmp, "wb") as fh:
+            fh.write(payload)
+        store.fs.mv(tmp, path)
+    except OSError:
+        try:
+            store.fs.rm(tmp)
+        except OSError:
+            pass
+        return False
+    return True
+
+
+def matching_variant(store, base):
+    """``(key, inputs, changes)``: the newest variant of ``base`` whose inputs all hold now (``key`` None
+    when none does) and, for each variant passed over, the sentence saying what changed."""
+    changes = []
+    for v in read_variants(store, base):
+        why = check_inputs(v["inputs"])
+        if why is None:
+            return v["key"], v["inputs"], changes
+        changes.append(why)
+    return None, None, changes
+
+
+def rebased(node, upstream_keys):
+    """``node`` keyed on the keys its upstreams' outputs were found under, when one differs from the plan's.
+
+    Args:
+        node (StageNode): a node with a key.
+        upstream_keys (list[tuple]): ``(key found, plan key)`` of each upstream and input.
+
+    The plan keys a node on its upstreams' plan keys; an upstream whose stage read files or variables is
+    stored under a variant key, and its downstream nodes are keyed on that (so a change of what it read
+    reaches them).  A budget node's family moves with its key, so no point of the old family is continued
+    from.
+    """
+    if all(found == planned for found, planned in upstream_keys):
+        return node
+    digest = hashlib.sha256(f"rebased:{node.key}:{[found for found, _ in upstream_keys]}".encode()).hexdigest()
+    budget = node.budget
+    if budget is not None:
+        budget = replace(budget, family=hashlib.sha256(f"rebased:{budget.family}:{digest}".encode()).hexdigest())
+    return replace(node, key=digest, budget=budget)

@@ -1,0 +1,467 @@
+"""Inputs a stage reads while it runs, recorded as it runs and checked again before a hit.
+
+The static key (:mod:`arlo_dag.identity.hashing`) covers the code a stage reaches and the values it is
+given.  What a stage reads at run time from outside Python — a file, an environment variable, a
+module imported by a computed name — is recorded here while the stage runs, the way ``gcc -MD``
+writes a depfile and ccache keeps a manifest per entry:
+
+- **files opened for reading**, seen by an audit hook (:func:`sys.addaudithook`) on the ``open``
+  event, which ``open``, ``io.open``, ``os.open``, ``np.load``, ``pd.read_csv``, ``torch.load``,
+  ``json.load(open(...))`` and ``yaml.safe_load(open(...))`` all raise; also directory listings
+  (``os.listdir``, ``os.scandir``, ``glob``).  A file is fingerprinted by its size, ``mtime_ns``
+  and content digest: a later check that finds the same size and ``mtime_ns`` trusts them; a
+  touched file whose bytes did not change still matches.  Left out: the store's own files, the
+  standard library and installed distributions (identified by name and version), Python source
+  and bytecode (the code walk covers code), ``/proc``, ``/sys``, ``/dev`` and the user's cache
+  folder (``$XDG_CACHE_HOME`` or ``~/.cache``), and files the stage itself wrote;
+- **environment variables read** (``os.environ[...]``, ``.get``, ``os.getenv``, ``in``), through a
+  recording subclass that :data:`os.environ` takes for the duration of the stage (its class is
+  swapped, so ``from os import environ`` is recorded too), each with a digest of its value or
+  "absent".  Iterating the whole environment records every variable.  ``ARLO_DAG_*`` variables,
+  the engine's own settings, which never change a result, are left out;
+- **modules imported while the stage runs** (the ``import`` audit event): a user module (any
+  module that is not part of the standard library or an installed distribution: a file beside the
+  pipeline, an editable install, a C extension the user builds) by a digest of its source with
+  comments, formatting and docstrings left out (a C extension by its bytes); a library by
+  ``name==version``.  Modules the static walk already covers are left out, so an edit to one of
+  their functions that the stage never reaches still hits.  A stage whose code looks a module or
+  name up in a way the walk cannot resolve (``importlib.import_module(name)`` with a computed
+  name, ``eval`` of a computed string) also records every user module loaded when it ends.
+
+Recording is process-wide while a stage runs: reads from other threads of the process (a Dask
+worker's, a library's thread pool) are recorded too, which can only add inputs, never hide one.
+Reads made by child processes or by C code that opens files itself (HDF5, Arrow's native
+readers) are not seen: see the cache documentation's known limits.
+
+:class:`Recording` is used by the engine (:mod:`arlo_dag.engine.node_run`); :func:`check_inputs`
+re-checks a recorded list against the machine as it is now.
+"""
+
+import ast
+import hashlib
+import os
+import sys
+import threading
+
+from arlo_dag.identity.code_identity import _LIB_DIRS, library_of
+from arlo_dag.identity.memo_dict import MemoDict
+
+__all__ = ["Recording", "check_inputs", "inputs_digest", "describe_input", "UnstableInput", "source_digest"]
+
+_ENGINE_ENV_PREFIX = "ARLO_DAG_"
+_SOURCE_SUFFIXES = (".py", ".pyc", ".pyo")
+_WRITE_FLAGS = os.O_WRONLY | os.O_RDWR | os.O_APPEND | os.O_CREAT | os.O_TRUNC
+_HASH_CHUNK = 1 << 20
+_FRAMEWORK = "arlo_dag"  # its own modules: what of them a stage uses is reached by the static walk
+_PYTHON_PREFIXES = ("cpython-", "pypy-")
+_MAIN_NAMES = frozenset({"__main__", "__mp_main__"})  # the script: the static walk covers what a stage reaches of it
+
+
+class UnstableInput(Exception):
+    """A file the stage read changed while the stage ran: its output matches no state of the file."""
+
+
+def _user_cache_dir():
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return os.path.realpath(base) + os.sep
+
+
+def _excluded_prefixes(extra=()):
+    return tuple(sorted({*_LIB_DIRS, "/proc/", "/sys/", "/dev/", _user_cache_dir(),
+                         os.path.realpath(sys.prefix) + os.sep, os.path.realpath(sys.base_prefix) + os.sep,
+                         *(os.path.realpath(p) + os.sep for p in extra if p)}))
+
+
+# -- the process-wide recorder ------------------------------------------------------------------------------
+class _Recorder:
+    """The recordings active in this process, the audit hook that feeds them and the environment swap.
+
+    One instance per process (:data:`_RECORDER`): an audit hook cannot be removed once added, so it is
+    added on first use and does nothing while no recording is active.
+    """
+
+    def __arlo_hash__(self):
+        """What the hasher sees of the recorder: nothing (its state never changes a result)."""
+        return "observed-inputs-recorder"
+
+    def __init__(self):
+        self.active = []
+        self.lock = threading.Lock()
+        self.hooked = False
+        self.environ_class = None
+
+    def start(self, recording):
+        with self.lock:
+            if not self.hooked:
+                sys.addaudithook(self.audit)
+                self.hooked = True
+            if not self.active:
+                self.environ_class = type(os.environ)
+                if self.environ_class is not _RecordingEnviron:
+                    os.environ.__class__ = _recording_environ_class(self.environ_class)
+            self.active.append(recording)
+
+    def stop(self, recording):
+        with self.lock:
+            if recording in self.active:
+                self.active.remove(recording)
+            if not self.active and self.environ_class is not None:
+                os.environ.__class__ = self.environ_class
+                self.environ_class = None
+
+    def audit(self, event, args):
+        active = self.active
+        if not active:
+            return
+        if event == "open":
+            path, mode, flags = args[0], args[1], args[2]
+            if isinstance(path, int) or path is None:
+                return
+            try:
+                path = os.path.abspath(os.fsdecode(path))
+            except (TypeError, ValueError):
+                return
+            if isinstance(mode, str):
+                writing = any(c in mode for c in "wax+")
+            else:
+                writing = bool((flags or 0) & _WRITE_FLAGS)
+            for rec in active:
+                rec.note_open(path, writing)
+        elif event == "import":
+            for rec in active:
+                rec.imports.add(args[0])
+        elif event in ("os.listdir", "os.scandir"):
+            path = args[0]
+            if isinstance(path, int):
+                return
+            try:
+                path = os.path.abspath(os.fsdecode(path if path is not None else "."))
+            except (TypeError, ValueError):
+                return
+            for rec in active:
+                rec.note_listing(path)
+
+    def note_env(self, name, value):
+        if isinstance(name, str) and not name.startswith(_ENGINE_ENV_PREFIX):
+            for rec in self.active:
+                if name not in rec.env and name not in rec.env_written:
+                    rec.env[name] = value
+
+    def note_env_written(self, name):
+        for rec in self.active:
+            rec.env_written.add(name)
+
+    def note_env_iterated(self):
+        for rec in self.active:
+            rec.env_iterated = True
+
+
+_RECORDER = _Recorder()
+
+
+class _RecordingEnviron(os._Environ):
+    """``os.environ`` while a stage runs: reads are noted (see the module docstring)."""
+
+    def __getitem__(self, key):
+        try:
+            value = super().__getitem__(key)
+        except KeyError:
+            _RECORDER.note_env(key, None)
+            raise
+        _RECORDER.note_env(key, value)
+        return value
+
+    def __setitem__(self, key, value):
+        _RECORDER.note_env_written(key)
+        super().__setitem__(key, value)
+
+    def __delitem__(self, key):
+        _RECORDER.note_env_written(key)
+        super().__delitem__(key)
+
+    def __iter__(self):
+        _RECORDER.note_env_iterated()
+        return super().__iter__()
+
+
+def _recording_environ_class(base):
+    """The recording class for ``os.environ`` (whose class is ``os._Environ`` unless a tool replaced it)."""
+    if base is os._Environ:
+        return _RecordingEnviron
+    return type("_RecordingEnviron", (_RecordingEnviron, base), {})
+
+
+# -- one stage's recording --------------------------------------------------------------------------------------
+class Recording:
+    """What one stage run reads outside its static key (use as a context manager around the stage).
+
+    Args:
+        exclude (tuple[str]): more folders whose files are never inputs (the store's root).
+        static_modules (set[str]): modules the static key already covers (left out of the imports).
+        static_libraries (set[str]): the ``name==version`` strings the static key already holds.
+        all_user_modules (bool, False): also record every user module loaded when the stage ends (for
+            a stage whose code looks names up in a way the static walk cannot resolve).
+        seed_inputs (list[dict], ()): inputs recorded earlier for the same result (those of a budget
+            point the stage continues from), kept in :meth:`inputs`.
+    """
+
+    def __init__(self, exclude=(), static_modules=(), static_libraries=(), all_user_modules=False, seed_inputs=()):
+        self.excluded = _excluded_prefixes(exclude)
+        self.static_modules = set(static_modules)
+        self.static_libraries = set(static_libraries)
+        self.all_user_modules = all_user_modules
+        self.seed_inputs = list(seed_inputs)
+        self.files = {}  # path -> (size, mtime_ns) at its first read, or None when it did not exist
+        self.written = set()
+        self.listings = set()
+        self.env = {}
+        self.env_written = set()
+        self.env_iterated = False
+        self.imports = set()
+
+    def __enter__(self):
+        _RECORDER.start(self)
+        return self
+
+    def __exit__(self, *exc):
+        _RECORDER.stop(self)
+        return False
+
+    def note_open(self, path, writing):
+        if writing:
+            self.written.add(path)
+            return
+        if path in self.files or path in self.written or self._excluded(path):
+            return
+        self.files[path] = _stat(path)
+
+    def note_listing(self, path):
+        if not self._excluded(path + os.sep):
+            self.listings.add(path)
+
+    def _excluded(self, path):
+        return (path.startswith(self.excluded) or path.endswith(_SOURCE_SUFFIXES)
+                or f"{os.sep}__pycache__{os.sep}" in path)
+
+    def inputs(self):
+        """The recorded inputs as JSON-able dicts, sorted (see :func:`describe_input`).
+
+        Raises:
+            UnstableInput: a file read by the stage changed while it ran.
+        """
+        out = {}
+        for item in self.seed_inputs:
+            out[_input_id(item)] = item
+        for path, first in self.files.items():
+            if path in self.written:
+                continue
+            now = _stat(path)
+            if now != first:
+                raise UnstableInput(f"the file {path} changed while the stage ran")
+            item = _file_input(path, now)
+            if item is not None:
+                out[_input_id(item)] = item
+        for path in self.listings:
+            item = _listing_input(path)
+            if item is not None:
+                out[_input_id(item)] = item
+        env = dict(self.env)
+        if self.env_iterated:
+            env.update({k: v for k, v in os.environ.copy().items() if not k.startswith(_ENGINE_ENV_PREFIX)})
+        for name, value in env.items():
+            if name not in self.env_written:
+                item = {"kind": "env", "name": name, "digest": _text_digest(value)}
+                out[_input_id(item)] = item
+        for item in self._module_inputs():
+            out[_input_id(item)] = item
+        return [out[k] for k in sorted(out)]
+
+    def _module_inputs(self):
+        names = set(self.imports)
+        if self.all_user_modules:
+            names.update(n for n, m in list(sys.modules.items()) if m is not None and library_of(n) is None)
+        libraries, items = {}, []
+        for name in sorted(names):
+            top = name.partition(".")[0]
+            if name in self.static_modules or name in _MAIN_NAMES or top == _FRAMEWORK:
+                continue
+            lib = library_of(name) or (library_of(top) if top != name else None)
+            if lib is not None:
+                if not lib.startswith(_PYTHON_PREFIXES) and lib not in self.static_libraries:
+                    libraries.setdefault(top, lib)
+                continue
+            item = _module_input(name)
+            if item is not None:
+                items.append(item)
+        items.extend({"kind": "library", "name": top, "dist": lib} for top, lib in libraries.items())
+        return items
+
+
+def _input_id(item):
+    return f"{item['kind']}:{item.get('path') or item.get('name')}"
+
+
+def _stat(path):
+    try:
+        st = os.stat(path)
+    except OSError:
+        return None
+    return (st.st_size, st.st_mtime_ns, st.st_mode >> 12)
+
+
+def _file_digest(path):
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        while True:
+            chunk = fh.read(_HASH_CHUNK)
+            if not chunk:
+                break
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def _text_digest(value):
+    return None if value is None else hashlib.sha256(value.encode("utf-8", "surrogateescape")).hexdigest()
+
+
+def _file_input(path, stat):
+    if stat is None:
+        return {"kind": "file", "path": path, "absent": True}
+    size, mtime_ns, fmt = stat
+    if fmt != 0o10:  # not a regular file (a directory opened with os.open, a FIFO): nothing to fingerprint
+        return None
+    try:
+        digest = _file_digest(path)
+    except OSError:
+        return None
+    return {"kind": "file", "path": path, "size": size, "mtime_ns": mtime_ns, "sha256": digest}
+
+
+def _listing_input(path):
+    try:
+        names = sorted(os.listdir(path))
+    except OSError:
+        return {"kind": "listing", "path": path, "absent": True}
+    return {"kind": "listing", "path": path, "digest": hashlib.sha256("\0".join(names).encode(
+        "utf-8", "surrogateescape")).hexdigest()}
+
+
+def _module_file(name):
+    mod = sys.modules.get(name)
+    path = getattr(mod, "__file__", None) if mod is not None else None
+    return os.path.abspath(path) if isinstance(path, str) else None
+
+
+def _module_input(name):
+    path = _module_file(name)
+    if path is None:
+        return None  # no file (a namespace package, code made by exec): the static walk covers what it reaches
+    return {"kind": "module", "name": name, "path": path, "digest": source_digest(path)}
+
+
+_SOURCE_DIGESTS = MemoDict()  # (path, size, mtime_ns) -> digest
+
+
+def source_digest(path):
+    """A digest of a module file: for Python source, of its syntax tree without docstrings (a comment,
+    a blank line or a docstring does not change it); for anything else (a C extension), of its bytes;
+    None when it cannot be read."""
+    stat = _stat(path)
+    if stat is None:
+        return None
+    memo_key = (path, stat[0], stat[1])
+    found = _SOURCE_DIGESTS.get(memo_key)
+    if found is not None:
+        return found
+    try:
+        if path.endswith(".py"):
+            with open(path, "rb") as fh:
+                tree = ast.parse(fh.read())
+            digest = hashlib.sha256(ast.dump(_without_docstrings(tree)).encode()).hexdigest()
+        else:
+            digest = _file_digest(path)
+    except (OSError, SyntaxError, ValueError):
+        return None
+    _SOURCE_DIGESTS[memo_key] = digest
+    return digest
+
+
+def _without_docstrings(tree):
+    for node in ast.walk(tree):
+        if isinstance(node, (ast.Module, ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+            body = node.body
+            if body and isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant) \
+                    and isinstance(body[0].value.value, str):
+                node.body = body[1:] or [ast.Pass()]
+    return tree
+
+
+# -- checking --------------------------------------------------------------------------------------------------
+def inputs_digest(inputs):
+    """The digest of a list of recorded inputs (what tells two entries of one stage apart)."""
+    parts = []
+    for item in inputs:
+        parts.append({k: v for k, v in sorted(item.items()) if k not in ("size", "mtime_ns")})
+    return hashlib.sha256(repr(parts).encode()).hexdigest()
+
+
+def _still(item):
+    """``None`` when ``item`` holds now, else a sentence saying what changed."""
+    kind = item.get("kind")
+    if kind == "file":
+        path = item["path"]
+        stat = _stat(path)
+        if item.get("absent"):
+            return None if stat is None else f"the file {path} now exists"
+        if stat is None:
+            return f"the file {path} is gone"
+        if stat[0] == item["size"] and stat[1] == item["mtime_ns"]:
+            return None
+        try:
+            same = _file_digest(path) == item["sha256"]
+        except OSError:
+            return f"the file {path} cannot be read"
+        return None if same else f"the file {path} changed"
+    if kind == "listing":
+        now = _listing_input(item["path"])
+        return None if now == item else f"the folder {item['path']} lists other files"
+    if kind == "env":
+        value = os.environ.get(item["name"])
+        if _text_digest(value) == item["digest"]:
+            return None
+        if item["digest"] is None:
+            return f"the environment variable {item['name']} is now set"
+        return f"the environment variable {item['name']} {'is unset' if value is None else 'changed'}"
+    if kind == "module":
+        if source_digest(item["path"]) == item["digest"]:
+            return None
+        return f"the module {item['name']} ({item['path']}) changed"
+    if kind == "library":
+        top = item["name"]
+        return None if library_of(top) == item["dist"] else f"the library {top} is no longer {item['dist']}"
+    return f"an input of an unknown kind ({kind!r})"
+
+
+def check_inputs(inputs):
+    """``None`` when every recorded input still holds, else a sentence naming the first that changed."""
+    for item in inputs:
+        why = _still(item)
+        if why is not None:
+            return why
+    return None
+
+
+def describe_input(item):
+    """One line for ``--explain`` and ``cache show``: the kind and what it names."""
+    kind = item.get("kind")
+    if kind in ("file", "listing"):
+        what = "absent" if item.get("absent") else (f"{item.get('size')} B, sha256 {item['sha256'][:12]}"
+                                                      if kind == "file" else f"names {item['digest'][:12]}")
+        return f"{kind} {item['path']} ({what})"
+    if kind == "env":
+        return f"env {item['name']} ({'unset' if item['digest'] is None else 'sha256 ' + item['digest'][:12]})"
+    if kind == "module":
+        return f"module {item['name']} ({item['path']})"
+    if kind == "library":
+        return f"library {item['name']} ({item['dist']})"
+    return repr(item)
