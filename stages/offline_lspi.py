@@ -47,8 +47,8 @@ def make_bounded_lspi(max_iterations, params=None):
     MushroomRL, absorbing next states contribute no future value, as LSTD-Q requires) and
     stops after ``max_iterations`` as well.  The features are computed once, in batch.
 
-    With the stage's ``params``, each iteration's weights are a budget point of ``max_iterations``
-    (issue 14): the fit resumes from the point the engine gives and offers its own.
+    With the stage's ``params``, each iteration's weights are a budget point of ``max_iterations``: the
+    fit resumes from the point the engine gives and offers its own.
     """
     from mushroom_rl.algorithms.value import LSPI
     from mushroom_rl.features import get_action_features
@@ -64,7 +64,7 @@ def make_bounded_lspi(max_iterations, params=None):
             phi_state_action = get_action_features(phi_state, action, n_actions)
             self.n_fit_iterations = 0
             norm = np.inf
-            point = resume_point(params or {})  # issue 14: the weights after point.value iterations
+            point = resume_point(params or {})  # the weights after point.value iterations
             if point is not None:
                 self.approximator.set_weights(point.state["w"])
                 norm, self.n_fit_iterations = point.state["norm"], point.value
@@ -139,6 +139,12 @@ class ModelGenerationMushroomOfflineLSPI(ModelGenerationMushroomOffline):
             linear model with an output per action (same fit).
         n_train_samples (Integer, None): see :class:`ModelGenerationMushroomOffline`.
 
+    Budget points (``max_iterations`` is the budget: a larger cap continues from a stored smaller one):
+    after policy iteration ``k``, the linear weights (one float per feature and action) and the last
+    change of the weights (the stopping test), nothing else: an iteration reads only the previous weights
+    (LSTD-Q on the dataset's fixed features; no random generator is drawn), and the weights at ``k`` are
+    also the result of a run capped at ``k``, so such a point serves its own budget too.
+
     Raises:
         ArloValueError: 'generic_regressor' or an unknown ``regressor_type``.
         CapabilityError (at learn): Box action spaces or an online pipeline.
@@ -147,7 +153,7 @@ class ModelGenerationMushroomOfflineLSPI(ModelGenerationMushroomOffline):
     capabilities = Capabilities(online=False, offline=True, box_actions=False)
     stage_function = staticmethod(lspi_stage)
     positive_int_params = ("max_iterations", "n_basis_per_dim")
-    budget_params = ("max_iterations",)  # issue 14: a larger cap continues from a stored smaller one
+    budget_params = ("max_iterations",)  # a larger cap continues from a stored smaller one (see the docstring)
 
     def default_algo_params(self):
         hp = self._hp

@@ -204,6 +204,10 @@ class ModelGenerationMushroomOnlinePPO(ModelGenerationMushroomOnlineAC):
             ``n_epochs`` 10, ``n_steps`` None, ``n_steps_per_fit`` None, ``n_episodes`` 500,
             ``n_episodes_per_fit`` 50.  ARLO's code names the Gaussian policy's initial standard
             deviation ``'std'``: that key is taken for ``std_0``.
+
+    Budget points (see :class:`~stages.online_common.ModelGenerationMushroomOnline`): the policy and
+    value networks with their optimisers' state and the iteration counter (PPO has no replay memory: each
+    fit uses only its own epoch's transitions), beside the environment, step counter and generators.
     """
 
     capabilities = Capabilities(online=True, offline=False)
@@ -244,6 +248,11 @@ class ModelGenerationMushroomOnlineSAC(ModelGenerationMushroomOnlineAC):
             ``warmup_transitions`` 100, ``tau`` 0.005, ``lr_alpha`` 3e-4, ``log_std_min`` -20,
             ``log_std_max`` 2, ``target_entropy`` None, ``n_epochs`` 10, ``n_steps`` None,
             ``n_steps_per_fit`` None, ``n_episodes`` 500, ``n_episodes_per_fit`` 50.
+
+    Budget points (see :class:`~stages.online_common.ModelGenerationMushroomOnline`): the actor, the
+    twin critics and their target networks, the optimisers' state, the entropy temperature
+    (``log_alpha``) with its optimiser, and the replay memory (filled slots only), beside the
+    environment, step counter and generators.
     """
 
     capabilities = Capabilities(online=True, offline=False, discrete_actions=False)
@@ -290,6 +299,11 @@ class ModelGenerationMushroomOnlineDDPG(ModelGenerationMushroomOnlineAC):
             for ``policy``, and ``'policy_params'`` (optional, a dict): further keyword arguments of
             the policy class (e.g. ``x0``), to which ``sigma``, ``theta`` and ``dt`` are added, as
             ARLO builds them.
+
+    Budget points (see :class:`~stages.online_common.ModelGenerationMushroomOnline`): the actor and
+    critic with their target networks, the optimisers' state, the fit counter (for ``policy_delay``),
+    the exploration policy with its Ornstein-Uhlenbeck noise state, and the replay memory (filled slots
+    only), beside the environment, step counter and generators.
 
     Raises:
         ArloValueError: ``policy_params`` not a dict, or setting ``sigma``, ``theta`` or ``dt`` to

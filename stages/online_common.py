@@ -164,6 +164,14 @@ class ModelGenerationMushroomOnline(ModelGeneration):
             inside the training stage, so :meth:`save` never stores a replay buffer or a core.
         model: the MushroomRL algorithm class.
 
+    Budget points (``n_epochs`` is the budget): after each epoch the training node stores the least
+    that continues bitwise, the whole training state: the agent (its networks and target networks, the
+    optimisers' moments, the replay memory, exploration schedules and counters), the environment with
+    its generator, the step counter and the global generators (:mod:`stages.online_loop`); the replay
+    memory is written without its empty slots and the evaluation points so far each once, as their own
+    entries.  The evaluation node stores the evaluations so far and the generators.  Each block's
+    docstring names what its agent adds.
+
     A block of your own subclasses this with a ``stage_function`` (its training: usually
     ``run_online_training(params, env, seed, builder)`` of :mod:`stages.online_loop`) and a
     ``default_algo_params()`` holding the loop settings (:func:`default_loop_params`); CONTRIBUTING.md
@@ -179,9 +187,9 @@ class ModelGenerationMushroomOnline(ModelGeneration):
 
     capabilities = Capabilities(online=True, offline=False)
     supported_regressor_types = ("generic_regressor",)
-    # issue 14: n_epochs is the budget: a run continues from a stored run with fewer epochs (the state at
-    # each epoch's end, see stages.online_loop); a block whose continuation cannot equal a run from
-    # scratch sets budget_params = () and COMPATIBILITY.md says why
+    # n_epochs is the budget: a run continues from a stored run with fewer epochs (the state at each
+    # epoch's end, see the class docstring); a block whose continuation cannot equal a run from scratch
+    # sets budget_params = () and COMPATIBILITY.md says why
     budget_params = ("n_epochs",)
     model = None
 

@@ -84,6 +84,11 @@ class ModelGenerationMushroomOnlineDQN(ModelGenerationMushroomOnline):
             ``critic_loss``.
         (and the :class:`~stages.online_common.ModelGenerationMushroomOnline` arguments; the unit
         arguments after ``seeder`` by keyword, passed on as ``**unit_args``)
+
+    Budget points (see :class:`~stages.online_common.ModelGenerationMushroomOnline`): the Q-network and
+    its target network (they differ between target updates), the optimiser's state, the replay memory
+    (filled slots only), the epsilon schedule and the update counter, beside the environment, step
+    counter and generators; the epoch's greedy policy once, as an evaluation point.
     """
 
     capabilities = Capabilities(online=True, offline=False, box_actions=False)

@@ -139,6 +139,11 @@ class ModelGenerationMushroomOnlineGPOMDP(ModelGenerationMushroomOnline):
         (and the :class:`~stages.online_common.ModelGenerationMushroomOnline` arguments; the unit
         arguments after ``seeder`` by keyword, passed on as ``**unit_args``)
 
+    Budget points (see :class:`~stages.online_common.ModelGenerationMushroomOnline`): the policy's
+    weights, the optimiser's state and the gradient estimate's running sums and baselines (an epoch
+    whose episodes are not a multiple of ``n_episodes_per_fit`` leaves a partial batch for the next),
+    beside the environment, step counter and generators: a few kilobytes, no replay memory.
+
     Raises:
         ArloValueError: a key that is neither the block's nor an argument of its optimizer class
             (with the closest names), at construction or ``set_params()``.

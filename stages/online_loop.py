@@ -25,9 +25,14 @@ the policy as the block outputs it (made deterministic when the block says so): 
 
 The loop is a sequence of epochs over one :class:`_Training` state.  Every ``Core.learn`` call
 starts a new episode, so the state at an epoch's end is the agent (networks, optimisers, replay
-memory, parameter schedules), the environment's generator, numpy's and torch's global generators
-and the step counter: what a budget continuation (issue 14) stores beside a point to resume
-``epoch()`` from it with the same result as an uninterrupted run.
+memory, parameter schedules), the environment's generator, numpy's, torch's and Python's global
+generators and the step counter: what a budget point holds to resume ``epoch()`` from it with the same
+result as an uninterrupted run.  Nothing less continues bitwise: the next epoch samples the replay
+memory, steps the optimisers from their moments, explores with the schedules and the generators.  It is
+written compactly: a replay memory without its empty slots and with its transitions stacked
+(:func:`stages.budget_state.compact_replay_memory`), and the evaluation points so far, which the output
+needs but training does not, each once as its own entry (:func:`arlo_dag.engine.continuation.itemised`),
+not again in every later point (which would grow as the square of the epochs).
 
 A non-finite transition (reward or state), non-finite weights after a fit, or a numerical failure
 (``ValueError``, ``RuntimeError``, ``FloatingPointError``, ``AssertionError``) that leaves non-finite
@@ -43,7 +48,7 @@ from mushroom_rl.core import Core
 from arlo_dag import BasePolicy, BlockOutput, build_env
 from arlo_dag.core.errors import ArloValueError, StageError
 from arlo_dag.core.threads import one_torch_thread
-from arlo_dag.engine.continuation import offer_point, resume_point
+from arlo_dag.engine.continuation import itemised, offer_point, resume_point
 from arlo_dag.tuners.pruning import report_epoch
 
 from .budget_state import global_rng_states, set_global_rng_states
@@ -228,8 +233,9 @@ def run_online_training(params, env, seed, builder):
         while run.epochs < run.loop["n_epochs"]:
             run.epoch()
             points.append(run.point())
-            # issue 14: the state at this epoch's end is a budget point (see budget_state)
-            offer_point(params, run.epochs, {"run": run, "points": points, "rng": global_rng_states()})
+            # the state at this epoch's end is a budget point (see the module docstring); each evaluation
+            # point is written once (itemised), not again in every later point
+            offer_point(params, run.epochs, {"run": run, "points": itemised(points), "rng": global_rng_states()})
             # issue 12: a tuner's pruner may stop the trial here (a run-time hook, no part of the key)
             report_epoch(run.epochs, points[-1].policy, env, n_epochs=run.loop["n_epochs"])
         return BlockOutput(obj_name=run.name, env=env, policy=run.policy(),

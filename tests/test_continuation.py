@@ -607,3 +607,53 @@ def test_a_replay_memory_is_written_without_its_empty_slots_and_samples_the_same
     again = cloudpickle.loads(continuation._dumps(full))
     assert again._full and again._idx == full._idx == 20
     assert all(np.array_equal(a, b) for a, b in zip(again._states, full._states, strict=True))
+
+
+def test_an_itemised_list_is_written_once_item_by_item(tmp_path, monkeypatch):
+    from types import SimpleNamespace
+
+    from arlo_dag.engine import continuation
+
+    store = Store(str(tmp_path / "c"))
+    puts = []
+    real_put = Store.put
+    monkeypatch.setattr(Store, "put", lambda self, key, files, **kw: (puts.append(kw["meta"]), real_put(
+        self, key, files, **kw))[-1])
+    family = "e" * 64
+
+    def run(budget, offers):
+        node = SimpleNamespace(budget=continuation.Budget("n_epochs", budget, family), key="k" * 64, force=False,
+                               label="online/train", pipeline="p")
+        params = {}
+        continuation.prepare(node, store, params)
+        found = continuation.resume_point(params)
+        for value, items in offers:
+            continuation.offer_point(params, value, {"points": continuation.itemised(items), "n": value})
+        continuation.finish(params)
+        return found
+
+    assert run(2, [(1, ["p0", "p1"]), (2, ["p0", "p1", "p2"])]) is None
+    items = [m["continuation"]["index"] for m in puts if "item" in m["continuation"]]
+    assert items == [0, 1, 2]  # each item once, not again with the point at 2
+    found = run(3, [(3, ["p0", "p1", "p2", "p3"])])
+    assert found.value == 2 and found.state == {"points": ["p0", "p1", "p2"], "n": 2} and found.items == {"points": 3}
+    assert [m["continuation"]["index"] for m in puts if "item" in m["continuation"]] == [0, 1, 2, 3]
+    store.delete(continuation.item_key(family, "points", 1))
+    gone = continuation.latest_point(store, continuation.Budget("n_epochs", 9, family))
+    assert gone is None  # every point refers to item 1: none can be rebuilt
+
+
+def test_online_points_hold_the_training_not_every_earlier_policy(tmp_path):
+    from arlo_dag import DiscountedReward
+    from arlo_dag.engine.continuation import item_key
+
+    cls, make_env, settings = _online_cases()["GPOMDP"]
+    block = cls(DiscountedReward("dr", n_episodes=2, batch=True, verbosity=0), "online", verbosity=0)
+    block.set_param_values(n_epochs=3, **settings)
+    store = Store(str(tmp_path / "c"))
+    block.learn(env=make_env(), store=store, progress=False)
+    families = [f for d in os.listdir(store.aux_path("points")) for f in os.listdir(store.aux_path("points", d))]
+    [(family, state)] = [(f, s) for f in families for s in [_point_state(store, f, 3)[0]] if "run" in s]
+    assert type(state["points"]).__name__ == "_ItemRefs" and state["points"].n == 4  # untrained + 3 epochs
+    assert all(store.contains(item_key(family, "points", i)) for i in range(4))
+    assert not store.contains(item_key(family, "points", 4))

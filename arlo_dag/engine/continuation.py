@@ -69,9 +69,10 @@ from arlo_dag.core.errors import ArloTypeError, ArloValueError
 from arlo_dag.identity.code_identity import MemoDict
 from arlo_dag.identity.hashing import hash_value
 
-__all__ = ["Budget", "ResumePoint", "Onward", "onward", "node_budget", "point_key", "stored_values", "latest_point",
-           "prepare", "resume_point", "offer_point", "point_wanted", "explain_note", "continued_from", "points_offered",
-           "points_written", "register_point_reducer", "enabled", "RESUME_PARAM", "CHECKPOINT_PARAM", "DISABLE_ENV", "point_every", "finish", "POINT_EVERY_ENV"]
+__all__ = ["Budget", "ResumePoint", "Onward", "onward", "Itemised", "itemised", "item_key", "node_budget", "point_key",
+           "stored_values", "latest_point", "prepare", "resume_point", "offer_point", "point_wanted", "explain_note",
+           "continued_from", "points_offered", "points_written", "register_point_reducer", "enabled", "RESUME_PARAM",
+           "CHECKPOINT_PARAM", "DISABLE_ENV", "point_every", "finish", "POINT_EVERY_ENV"]
 
 RESUME_PARAM = "block_resume_from"
 CHECKPOINT_PARAM = "block_checkpoint"
@@ -129,6 +130,7 @@ class ResumePoint:
     value: int
     state: object
     onward: bool = False
+    items: object = None  # {name: length} of its itemised lists (what the resumed run need not write again)
 
 
 @dataclass(frozen=True)
@@ -137,6 +139,38 @@ class Onward:
     :func:`onward`)."""
 
     state: object
+
+
+@dataclass(frozen=True)
+class Itemised:
+    """A list in a point's state that only grows from one point to the next (see :func:`itemised`)."""
+
+    items: list
+
+
+@dataclass(frozen=True)
+class _ItemRefs:
+    """What a point's state holds in place of an :class:`Itemised` list: its name and length."""
+
+    name: str
+    n: int
+
+
+def itemised(items):
+    """Mark a list of an offered dict state (a value of its top level) as one that only grows by appending:
+    each item is written once, as its own entry, and a point holds only how many there are.
+
+    ``offer_point(params, k, {"run": run, "points": itemised(points)})``: without it the point at ``k``
+    would hold every item again (the online loop's evaluation points: ``k`` policies at epoch ``k``, so the
+    points of a run would grow as ``k**2``).  :func:`resume_point` gives the list back (a point whose items
+    are not all in the store is passed over).  Items must not change once offered.
+    """
+    return Itemised(list(items))
+
+
+def item_key(family, name, index):
+    """The store key of item ``index`` of the :func:`itemised` list ``name`` of ``family``'s points."""
+    return hash_value({"budget_item": family, "name": name, "index": int(index)})
 
 
 def onward(state):
@@ -277,12 +311,38 @@ def latest_point(store, budget, limit=None):
             state = cloudpickle.loads(files[_STATE_FILE])
         except Exception:  # noqa: BLE001 - an entry whose state no longer unpickles (a class gone): try lower
             continue
-        if isinstance(state, Onward):
+        is_onward = isinstance(state, Onward)
+        if is_onward:
             if value >= (budget.value if limit is None else limit):
                 continue
-            return ResumePoint(value=value, state=state.state, onward=True)
-        return ResumePoint(value=value, state=state)
+            state = state.state
+        state, items = _with_items(store, budget.family, state)
+        if state is None:
+            continue  # an item left the store: this point cannot be rebuilt
+        return ResumePoint(value=value, state=state, onward=is_onward, items=items)
     return None
+
+
+def _with_items(store, family, state):
+    """``(state, {name: length})`` with its itemised lists read back, or ``(None, None)`` when one item is
+    missing or unreadable."""
+    if not isinstance(state, dict) or not any(isinstance(v, _ItemRefs) for v in state.values()):
+        return state, {}
+    state, counts = dict(state), {}
+    for name, refs in list(state.items()):
+        if not isinstance(refs, _ItemRefs):
+            continue
+        items = []
+        for index in range(refs.n):
+            got = store.get(item_key(family, refs.name, index))
+            if got is None:
+                return None, None
+            try:
+                items.append(cloudpickle.loads(got[0][_STATE_FILE]))
+            except Exception:  # noqa: BLE001 - an item that no longer unpickles
+                return None, None
+        state[name], counts[refs.name] = items, refs.n
+    return state, counts
 
 
 def _note_point_write(store, n_bytes, seconds):
@@ -373,6 +433,7 @@ class _PointSink:
         self._unstored = 0.0  # the stage's seconds since its last stored point: what skipping this one costs
         self._dump_seconds, self._n_bytes = None, None  # this node's last serialisation
         self._decision = None  # (value, decision) made by wants() for the next offer
+        self._items_written = {}  # {name: n}: the items of the itemised lists already written (or read)
         self.skipped = 0
 
     def started(self):
@@ -437,12 +498,13 @@ class _PointSink:
                 return
             is_onward = isinstance(state, Onward)
             t = time.perf_counter()
-            files = {_STATE_FILE: _dumps(state)}  # now: the live state goes on changing
+            inner, new_items = self._split_items(state.state if is_onward else state)
+            files = {_STATE_FILE: _dumps(Onward(inner) if is_onward else inner)}  # now: the live state changes on
             self._dump_seconds, self._n_bytes = time.perf_counter() - t, len(files[_STATE_FILE])
             if self.every is not None and value % self.every and value < budget.value:
-                self._pending = (value, key, files, is_onward)  # written only if the stage stops here (finish)
+                self._pending = (value, key, files, is_onward, new_items)  # written if the stage stops here (finish)
                 return
-            self._write(value, key, files, is_onward)
+            self._write(value, key, files, is_onward, new_items)
         finally:
             self._last = time.perf_counter()  # the sink's own time is not the stage's
 
@@ -462,9 +524,34 @@ class _PointSink:
                 "continuation": {"family": budget.family, "budget": budget.name, "value": value,
                                  "onward": is_onward}}
 
-    def _write(self, value, key, files, is_onward):
+    def resumed(self, found):
+        """The run resumes from ``found``: its itemised lists' items are in the store already."""
+        self._items_written = dict(found.items or {})
+
+    def _split_items(self, state):
+        """``(state with _ItemRefs for its itemised lists, [(name, index, bytes)] of the items not written
+        yet)``, serialised now (the items of a list that only grows do not change)."""
+        if not isinstance(state, dict) or not any(isinstance(v, Itemised) for v in state.values()):
+            return state, []
+        state, new = dict(state), []
+        for name, value in list(state.items()):
+            if isinstance(value, Itemised):
+                done = min(self._items_written.get(name, 0), len(value.items))
+                new.extend((name, i, _dumps(value.items[i])) for i in range(done, len(value.items)))
+                state[name] = _ItemRefs(name=name, n=len(value.items))
+        return state, new
+
+    def _write(self, value, key, files, is_onward, new_items=()):
         self._unstored = 0.0
-        write = _PointWrite(self.store, self.node.budget.family, value, key, is_onward, self._n_bytes or 0)
+        family = self.node.budget.family
+        for name, index, blob in new_items:  # committed before the point (one writer, in order)
+            meta = {"stage": f"{self.node.label} @{name}[{index}]", "pipeline": getattr(self.node, "pipeline", ""),
+                    "continuation": {"family": family, "budget": self.node.budget.name, "item": name,
+                                     "index": index}}
+            self.writes.put(self.store, item_key(family, name, index), {_STATE_FILE: blob}, meta, None,
+                            durable=False)
+            self._items_written[name] = max(self._items_written.get(name, 0), index + 1)
+        write = _PointWrite(self.store, family, value, key, is_onward, self._n_bytes or 0)
         self.writes.put(write.store, key, files, self._meta(value, is_onward), write, durable=False)
 
 
@@ -495,6 +582,7 @@ def prepare(node, store, params, writes=None):
     sink.started()  # reading the point is not the stage's work
     if found is None:
         return ""
+    sink.resumed(found)
     params[RESUME_PARAM] = found
     return f"continued from {budget.name}={found.value}"
 
