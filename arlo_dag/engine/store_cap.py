@@ -9,8 +9,9 @@ of the store's own records (plan records, the observed-input index).
 
 **When.**  After each entry a process writes, from what it knows: the total at its last look plus what
 it wrote since (kept per process, :class:`_Ledger`).  It looks again (a listing of the store, reading
-only manifests it has not seen) when that estimate passes the cap, or every :data:`RESCAN_S` seconds
-once it is past half of it, so that the entries of other processes and Dask workers count too.  Past
+only manifests it has not seen) when that estimate passes the cap, every :data:`RESCAN_S` seconds once
+it is past half of it, and at the end of a run that wrote (at most every :data:`RUN_RESCAN_S` seconds),
+so that the entries of other processes and Dask workers, and the store's own records, count too.  Past
 the cap, entries are evicted down to :data:`LOW_WATER` of it (so that not every write evicts).  The CLI
 checks once more at the end of each run (:func:`enforce` with ``final=True``); ``cache gc --max-size
 SIZE [--dry-run]`` evicts down to a size on demand.  A write that finds the disk full has room made
@@ -43,13 +44,14 @@ from arlo_dag.engine import cache_admin, lease
 from arlo_dag.identity.code_identity import MemoDict
 
 __all__ = ["DEFAULT_MAX_SIZE", "MAX_SIZE_ENV", "CONFIG_FILE", "GRACE_S", "RESCAN_S", "LOW_WATER", "resolve_max_size",
-           "read_config", "scan", "Inventory", "evict", "enforce", "make_room", "after_write", "forget"]
+           "read_config", "scan", "Inventory", "evict", "enforce", "make_room", "after_write", "after_run", "forget"]
 
 DEFAULT_MAX_SIZE = 5 * 2**30
 MAX_SIZE_ENV = "ARLO_DAG_CACHE_MAX_SIZE"
 CONFIG_FILE = "config.toml"
 GRACE_S = 10.0
 RESCAN_S = 30.0
+RUN_RESCAN_S = 5.0
 LOW_WATER = 0.9
 EVICTION_LEASE = "eviction"
 _LEDGERS = MemoDict(lock=threading.Lock(), by_store={})  # store identity -> _Ledger: process state, never hashed
@@ -309,6 +311,18 @@ def make_room(store, n_bytes):
     inv = scan(store)
     margin = max(n_bytes // 10, 2**20)
     return bool(evict(store, inv, max(0, inv.total - n_bytes - margin)))
+
+
+def after_run(store):
+    """At the end of a run that wrote: enforce the cap from a fresh look at the store (what the run's plan
+    record and observed index added is not in the per-write estimate), at most every :data:`RUN_RESCAN_S`
+    seconds per process (a tuning's trials each end a run; an object store's listing is not free)."""
+    if not store.max_size:
+        return []
+    led = _ledger(store)
+    with led.lock:
+        due = led.estimate is None or led.estimate > store.max_size or time.monotonic() - led.scanned > RUN_RESCAN_S
+    return enforce(store) if due else []
 
 
 def after_write(store, n_bytes):

@@ -13,7 +13,7 @@ as they are.
 
 Why zstd level 1: on the files of real entries (a budget point and the final model of the default
 FQI pipeline, ~91 MiB of pickled forests each) it stores 2.8-2.9x smaller, lz4 2.2-2.3x; it costs
-~0.3 s more per 100 MB to compress and decompress, in the background writer for the former
+0.2-0.8 s more per 100 MB to compress and decompress, the compression in the background writer
 (``benchmarks/bench_store_codecs.py``; figures in ``benchmarks/README.md``).  Under a size cap the
 bytes are what counts.
 """

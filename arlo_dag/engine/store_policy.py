@@ -41,8 +41,8 @@ class StorePolicy:
             until a write has been measured; remote_write_bps / remote_read_bps (float, 30e6 / 60e6): the
             same for other fsspec stores.
         codec_bps (float, 150e6): raw bytes per second that the store's codec compresses and then
-            decompresses (zstd level 1 did 170-250 MB/s for both on pickled forests here:
-            ``benchmarks/bench_store_codecs.py``; a little less is assumed).
+            decompresses (zstd level 1 took 0.57-1.34 s per 100 MB for both on pickled forests on a
+            loaded 2-core VM: ``benchmarks/bench_store_codecs.py``).
         enabled (bool, True): False stores everything (never skips).
     """
 

@@ -82,7 +82,7 @@ def _commit(store, key, files, meta, lease, durable=True):
 def _enforce_cap(store, n_bytes):
     """After a write of ``n_bytes`` (None: at the end of a run, which looks at the store again)."""
     try:
-        store_cap.after_write(store, n_bytes) if n_bytes is not None else store_cap.enforce(store)
+        store_cap.after_write(store, n_bytes) if n_bytes is not None else store_cap.after_run(store)
     except (CacheError, OSError) as exc:  # the cap is housekeeping: it never fails a run
         warnings.warn(f"The size cap of the store {store.root!r} could not be enforced: {exc}", RuntimeWarning,
                       stacklevel=2)
