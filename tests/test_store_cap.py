@@ -237,14 +237,15 @@ def _noting_evict(store, inv, target, **kw):
 def test_eviction_during_a_run_keeps_the_store_under_its_cap_and_the_run_whole(tmp_path, monkeypatch, small_pipeline,
                                                                                 car_on_hill):
     root = str(tmp_path / "c")
-    first = small_pipeline(name="first")
+    first = small_pipeline(name="pipe")
     first.learn(env=car_on_hill, store=root)
     old = _keys(Store(root))
-    store = Store(root, max_size=int(1.2 * store_cap.scan(Store(root)).total))  # its plan record included
+    inv = store_cap.scan(Store(root))  # the second run's plan record replaces the first's: the same pipeline
+    store = Store(root, max_size=int(sum(inv.aux.values()) + 1.5 * sum(e.size for e in inv.entries)))
     store.eviction_grace = 0
     SEEN.clear()
     monkeypatch.setattr(store_cap, "evict", _noting_evict)  # kept for the rerun too: engine code is in its keys
-    second = small_pipeline(n_samples=200, name="second")  # other keys, about as many bytes
+    second = small_pipeline(n_samples=200, name="pipe")  # other keys, about as many bytes
     out = second.learn(env=car_on_hill, store=store)
     assert [r.status for r in second.last_run.records] == ["miss"] * 5 and np.isfinite(out.policy_eval["eval_mean"])
     new = {r.key for r in second.last_run.records}
@@ -252,7 +253,7 @@ def test_eviction_during_a_run_keeps_the_store_under_its_cap_and_the_run_whole(t
     inv = store_cap.scan(store)
     assert old - _keys(store) and new <= _keys(store)  # the first run's entries went, least recently used first
     assert inv.total <= store.max_size
-    again = small_pipeline(n_samples=200, name="second")
+    again = small_pipeline(n_samples=200, name="pipe")
     again.learn(env=car_on_hill, store=store)
     assert [r.status for r in again.last_run.records] == ["hit"] * 5
 
