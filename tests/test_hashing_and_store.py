@@ -12,8 +12,10 @@ from arlo_dag.identity.hashing import Unhashable
 
 def test_hash_is_content_based():
     a = hash_value({"x": np.arange(3.0), "y": [1, "a", None], "est": ExtraTreesRegressor(n_estimators=3)})
-    b = hash_value({"y": [1, "a", None], "x": np.arange(3.0), "est": ExtraTreesRegressor(n_estimators=3)})
+    b = hash_value({"x": np.arange(3.0), "y": [1, "a", None], "est": ExtraTreesRegressor(n_estimators=3)})
     assert a == b
+    # a dict's insertion order is part of it (a stage may iterate it)
+    assert a != hash_value({"y": [1, "a", None], "x": np.arange(3.0), "est": ExtraTreesRegressor(n_estimators=3)})
     assert a != hash_value({"x": np.arange(3.0), "y": [1, "a", None], "est": ExtraTreesRegressor(n_estimators=4)})
     assert hash_value(np.zeros(3, dtype=np.float32)) != hash_value(np.zeros(3, dtype=np.float64))
     assert hash_value(1) != hash_value(1.0)
@@ -35,9 +37,11 @@ def test_class_defined_in_main_hashes_the_same_across_runs(tmp_path):
 
 def test_unhashable_value_is_reported():
     import threading
+    import zlib
 
     with pytest.raises(Unhashable):
-        hash_value(threading.Lock())
+        hash_value(zlib.compressobj())  # its state lives in C
+    assert hash_value(threading.Lock()) == hash_value(threading.Lock())  # a lock never changes a result
 
 
 def test_store_detects_truncated_and_corrupted_entries(tmp_path):

@@ -15,8 +15,8 @@ version.  Every run is a fresh Python process against one store:
 The file and environment cases also run through a Dask worker.
 """
 
-import hashlib
 import base64
+import hashlib
 import json
 import os
 import shutil

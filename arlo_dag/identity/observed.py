@@ -33,25 +33,32 @@ worker's, a library's thread pool) are recorded too, which can only add inputs, 
 Reads made by child processes or by C code that opens files itself (HDF5, Arrow's native
 readers) are not seen: see the cache documentation's known limits.
 
-:class:`Recording` is used by the engine (:mod:`arlo_dag.engine.node_run`); :func:`check_inputs`
-re-checks a recorded list against the machine as it is now.
+:class:`Recording` is used by the engine (:mod:`arlo_dag.engine.node_run`); the fingerprints, and
+:func:`check_inputs`, which re-checks a recorded list against the machine as it is now, are in
+:mod:`arlo_dag.identity.input_fingerprints`.
 """
 
-import ast
-import hashlib
 import os
 import sys
 import threading
 
 from arlo_dag.identity.code_identity import _LIB_DIRS, library_of
-from arlo_dag.identity.memo_dict import MemoDict
+from arlo_dag.identity.input_fingerprints import (
+    check_inputs,
+    describe_input,
+    file_input,
+    inputs_digest,
+    listing_input,
+    module_input,
+    stat_of,
+    text_digest,
+)
 
-__all__ = ["Recording", "check_inputs", "inputs_digest", "describe_input", "UnstableInput", "source_digest"]
+__all__ = ["Recording", "check_inputs", "inputs_digest", "describe_input", "UnstableInput"]
 
 _ENGINE_ENV_PREFIX = "ARLO_DAG_"
 _SOURCE_SUFFIXES = (".py", ".pyc", ".pyo")
 _WRITE_FLAGS = os.O_WRONLY | os.O_RDWR | os.O_APPEND | os.O_CREAT | os.O_TRUNC
-_HASH_CHUNK = 1 << 20
 _FRAMEWORK = "arlo_dag"  # its own modules: what of them a stage uses is reached by the static walk
 _PYTHON_PREFIXES = ("cpython-", "pypy-")
 _MAIN_NAMES = frozenset({"__main__", "__mp_main__"})  # the script: the static walk covers what a stage reaches of it
@@ -233,7 +240,7 @@ class Recording:
             return
         if path in self.files or path in self.written or self._excluded(path):
             return
-        self.files[path] = _stat(path)
+        self.files[path] = stat_of(path)
 
     def note_listing(self, path):
         if not self._excluded(path + os.sep):
@@ -255,14 +262,14 @@ class Recording:
         for path, first in self.files.items():
             if path in self.written:
                 continue
-            now = _stat(path)
+            now = stat_of(path)
             if now != first:
                 raise UnstableInput(f"the file {path} changed while the stage ran")
-            item = _file_input(path, now)
+            item = file_input(path, now)
             if item is not None:
                 out[_input_id(item)] = item
         for path in self.listings:
-            item = _listing_input(path)
+            item = listing_input(path)
             if item is not None:
                 out[_input_id(item)] = item
         env = dict(self.env)
@@ -270,7 +277,7 @@ class Recording:
             env.update({k: v for k, v in os.environ.copy().items() if not k.startswith(_ENGINE_ENV_PREFIX)})
         for name, value in env.items():
             if name not in self.env_written:
-                item = {"kind": "env", "name": name, "digest": _text_digest(value)}
+                item = {"kind": "env", "name": name, "digest": text_digest(value)}
                 out[_input_id(item)] = item
         for item in self._module_inputs():
             out[_input_id(item)] = item
@@ -290,7 +297,7 @@ class Recording:
                 if not lib.startswith(_PYTHON_PREFIXES) and lib not in self.static_libraries:
                     libraries.setdefault(top, lib)
                 continue
-            item = _module_input(name)
+            item = module_input(name)
             if item is not None:
                 items.append(item)
         items.extend({"kind": "library", "name": top, "dist": lib} for top, lib in libraries.items())
@@ -301,167 +308,3 @@ def _input_id(item):
     return f"{item['kind']}:{item.get('path') or item.get('name')}"
 
 
-def _stat(path):
-    try:
-        st = os.stat(path)
-    except OSError:
-        return None
-    return (st.st_size, st.st_mtime_ns, st.st_mode >> 12)
-
-
-def _file_digest(path):
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        while True:
-            chunk = fh.read(_HASH_CHUNK)
-            if not chunk:
-                break
-            h.update(chunk)
-    return h.hexdigest()
-
-
-def _text_digest(value):
-    return None if value is None else hashlib.sha256(value.encode("utf-8", "surrogateescape")).hexdigest()
-
-
-def _file_input(path, stat):
-    if stat is None:
-        return {"kind": "file", "path": path, "absent": True}
-    size, mtime_ns, fmt = stat
-    if fmt != 0o10:  # not a regular file (a directory opened with os.open, a FIFO): nothing to fingerprint
-        return None
-    try:
-        digest = _file_digest(path)
-    except OSError:
-        return None
-    return {"kind": "file", "path": path, "size": size, "mtime_ns": mtime_ns, "sha256": digest}
-
-
-def _listing_input(path):
-    try:
-        names = sorted(os.listdir(path))
-    except OSError:
-        return {"kind": "listing", "path": path, "absent": True}
-    return {"kind": "listing", "path": path, "digest": hashlib.sha256("\0".join(names).encode(
-        "utf-8", "surrogateescape")).hexdigest()}
-
-
-def _module_file(name):
-    mod = sys.modules.get(name)
-    path = getattr(mod, "__file__", None) if mod is not None else None
-    return os.path.abspath(path) if isinstance(path, str) else None
-
-
-def _module_input(name):
-    path = _module_file(name)
-    if path is None:
-        return None  # no file (a namespace package, code made by exec): the static walk covers what it reaches
-    return {"kind": "module", "name": name, "path": path, "digest": source_digest(path)}
-
-
-_SOURCE_DIGESTS = MemoDict()  # (path, size, mtime_ns) -> digest
-
-
-def source_digest(path):
-    """A digest of a module file: for Python source, of its syntax tree without docstrings (a comment,
-    a blank line or a docstring does not change it); for anything else (a C extension), of its bytes;
-    None when it cannot be read."""
-    stat = _stat(path)
-    if stat is None:
-        return None
-    memo_key = (path, stat[0], stat[1])
-    found = _SOURCE_DIGESTS.get(memo_key)
-    if found is not None:
-        return found
-    try:
-        if path.endswith(".py"):
-            with open(path, "rb") as fh:
-                tree = ast.parse(fh.read())
-            digest = hashlib.sha256(ast.dump(_without_docstrings(tree)).encode()).hexdigest()
-        else:
-            digest = _file_digest(path)
-    except (OSError, SyntaxError, ValueError):
-        return None
-    _SOURCE_DIGESTS[memo_key] = digest
-    return digest
-
-
-def _without_docstrings(tree):
-    for node in ast.walk(tree):
-        if isinstance(node, (ast.Module, ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
-            body = node.body
-            if body and isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant) \
-                    and isinstance(body[0].value.value, str):
-                node.body = body[1:] or [ast.Pass()]
-    return tree
-
-
-# -- checking --------------------------------------------------------------------------------------------------
-def inputs_digest(inputs):
-    """The digest of a list of recorded inputs (what tells two entries of one stage apart)."""
-    parts = []
-    for item in inputs:
-        parts.append({k: v for k, v in sorted(item.items()) if k not in ("size", "mtime_ns")})
-    return hashlib.sha256(repr(parts).encode()).hexdigest()
-
-
-def _still(item):
-    """``None`` when ``item`` holds now, else a sentence saying what changed."""
-    kind = item.get("kind")
-    if kind == "file":
-        path = item["path"]
-        stat = _stat(path)
-        if item.get("absent"):
-            return None if stat is None else f"the file {path} now exists"
-        if stat is None:
-            return f"the file {path} is gone"
-        if stat[0] == item["size"] and stat[1] == item["mtime_ns"]:
-            return None
-        try:
-            same = _file_digest(path) == item["sha256"]
-        except OSError:
-            return f"the file {path} cannot be read"
-        return None if same else f"the file {path} changed"
-    if kind == "listing":
-        now = _listing_input(item["path"])
-        return None if now == item else f"the folder {item['path']} lists other files"
-    if kind == "env":
-        value = os.environ.get(item["name"])
-        if _text_digest(value) == item["digest"]:
-            return None
-        if item["digest"] is None:
-            return f"the environment variable {item['name']} is now set"
-        return f"the environment variable {item['name']} {'is unset' if value is None else 'changed'}"
-    if kind == "module":
-        if source_digest(item["path"]) == item["digest"]:
-            return None
-        return f"the module {item['name']} ({item['path']}) changed"
-    if kind == "library":
-        top = item["name"]
-        return None if library_of(top) == item["dist"] else f"the library {top} is no longer {item['dist']}"
-    return f"an input of an unknown kind ({kind!r})"
-
-
-def check_inputs(inputs):
-    """``None`` when every recorded input still holds, else a sentence naming the first that changed."""
-    for item in inputs:
-        why = _still(item)
-        if why is not None:
-            return why
-    return None
-
-
-def describe_input(item):
-    """One line for ``--explain`` and ``cache show``: the kind and what it names."""
-    kind = item.get("kind")
-    if kind in ("file", "listing"):
-        what = "absent" if item.get("absent") else (f"{item.get('size')} B, sha256 {item['sha256'][:12]}"
-                                                      if kind == "file" else f"names {item['digest'][:12]}")
-        return f"{kind} {item['path']} ({what})"
-    if kind == "env":
-        return f"env {item['name']} ({'unset' if item['digest'] is None else 'sha256 ' + item['digest'][:12]})"
-    if kind == "module":
-        return f"module {item['name']} ({item['path']})"
-    if kind == "library":
-        return f"library {item['name']} ({item['dist']})"
-    return repr(item)

@@ -44,7 +44,7 @@ class Patch:
 
 
 def _bindings(tree):
-    """Top-level names bound by ``import``: ``{name: True}``."""
+    """The top-level names an ``import`` statement binds (``import a.b`` binds ``a``)."""
     names = set()
     for node in _top_level(tree.body):
         if isinstance(node, ast.Import):
