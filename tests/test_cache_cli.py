@@ -171,3 +171,11 @@ def test_show_prints_an_entry_s_manifest_and_its_observed_inputs(tmp_path, capsy
     assert "Parquet (its own codec)" in out
     assert "2 run-time inputs" in out and "/data/x.csv" in out and "MY_FLAG" in out
     assert main(["cache", "show", "ff", "--cache-dir", store.root]) == 2  # no such key
+
+
+def test_gc_older_than_dry_run_removes_nothing_and_gc_needs_a_criterion(tmp_path, capsys):
+    store = _filled(tmp_path)
+    assert main(["cache", "gc", "--older-than", "0s", "--dry-run", "--cache-dir", store.root]) == 0
+    assert "would remove 3 entries" in capsys.readouterr().out and len(store.entries()) == 3
+    assert main(["cache", "gc", "--cache-dir", store.root]) == 2
+    assert "--older-than AGE, --max-size SIZE" in capsys.readouterr().err

@@ -24,7 +24,7 @@ import sys
 
 from arlo_dag.core.errors import CacheError
 from arlo_dag.engine import cache_admin, store_cap
-from arlo_dag.engine.cache import Store
+from arlo_dag.engine.cache import EntryInfo, Store
 from arlo_dag.engine.cache_admin import parse_duration, parse_size
 
 __all__ = ["cache_command", "human_size"]
@@ -126,18 +126,20 @@ def _show(store, prefix):
         raise CacheError(f"Cache entry {key} in {store.root!r} has no trusted manifest (damaged, or not signed with "
                          "the configured secret).")
     meta = dict(manifest.get("meta") or {})
-    used = cache_admin.last_uses(store).get(key)
-    info = store_cap.scan(store)
-    entry = next((e for e in info.entries if e.key == key), None)
+    try:
+        used = cache_admin._mtime(store.fs.info(store._used_marker(key)))
+    except (FileNotFoundError, OSError):
+        used = None
+    entry = EntryInfo.of(key, manifest, last_used=used)
     print(f"key       {key}")
-    print(f"kind      {cache_admin.entry_kind(manifest)}" + ("  (pinned)" if entry and info.pins.pinned(entry) else ""))
+    print(f"kind      {entry.kind}" + ("  (pinned)" if cache_admin.pins(store).pinned(entry) else ""))
     print(f"stage     {meta.pop('stage', '?')}")
     print(f"pipeline  {meta.pop('pipeline', '') or '-'}")
     seconds = meta.pop("seconds", None)
     if isinstance(seconds, (int, float)):
         print(f"seconds   {seconds:.3f} (to compute)")
     print(f"created   {_when(manifest.get('created', 0.0))}")
-    print(f"last use  {_when(max(used, manifest.get('created', 0.0))) if used else 'never read'}")
+    print(f"last use  {_when(entry.last_used) if used else 'never read'}")
     if manifest.get("hmac"):
         print("signed    yes (HMAC-SHA256, verified)")
     print("files")
@@ -169,13 +171,7 @@ def _gc(store, args):
         raise CacheError("cache gc: give --older-than AGE, --max-size SIZE, or both.")
     removed = []
     if args.older_than is not None:
-        if args.dry_run:
-            import time
-
-            limit = time.time() - parse_duration(args.older_than)
-            old = [e for e in store.entries() if e.last_used < limit]
-        else:
-            old = store.gc(parse_duration(args.older_than))
+        old = store.gc(parse_duration(args.older_than), dry_run=args.dry_run)
         removed += old
         print(f"{'would remove' if args.dry_run else 'removed'} {len(old)} entries "
               f"({human_size(sum(e.size for e in old))}) unused for {args.older_than} from {store.root}")

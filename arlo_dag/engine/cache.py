@@ -480,9 +480,9 @@ class Store:
         """The full key of the one entry whose key starts with ``prefix`` (see :func:`cache_admin.resolve_key`)."""
         return cache_admin.resolve_key(self, prefix)
 
-    def gc(self, older_than, now=None):
+    def gc(self, older_than, now=None, dry_run=False):
         """Remove the entries unused for ``older_than`` seconds (see :func:`cache_admin.gc`)."""
-        return cache_admin.gc(self, older_than, now=now)
+        return cache_admin.gc(self, older_than, now=now, dry_run=dry_run)
 
     def size(self):
         """Total bytes of the complete entries (as stored)."""

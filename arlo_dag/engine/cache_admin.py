@@ -157,16 +157,17 @@ def resolve_key(store, prefix):
     return keys[0]
 
 
-def gc(store, older_than, now=None):
+def gc(store, older_than, now=None, dry_run=False):
     """Remove the entries not used (read or written) for ``older_than`` seconds, and leftovers of
     interrupted writes as old.
 
     Args:
         older_than (float): seconds; must be >= 0.
         now (float, None): the current epoch time (tests); None: ``time.time()``.
+        dry_run (bool, False): only say which entries would be removed.
 
     Returns:
-        list[EntryInfo]: the entries removed.
+        list[EntryInfo]: the entries removed (or that would be).
 
     Raises:
         CacheError: a negative or non-numeric ``older_than``.
@@ -175,6 +176,8 @@ def gc(store, older_than, now=None):
         raise CacheError(f"Store.gc: 'older_than' must be a number of seconds >= 0, got {older_than!r}.")
     limit = (time.time() if now is None else now) - older_than
     removed = [e for e in store.entries() if e.last_used < limit]
+    if dry_run:
+        return removed
     for e in removed:
         store.delete(e.key)
     if store._local:
