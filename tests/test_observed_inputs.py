@@ -194,7 +194,7 @@ STALE = [
     Case("import_module_literal", 'return importlib.import_module("plugin_{case}").VALUE', "miss",
          imports="import importlib", files={"plugin_{case}.py": "VALUE = 1.0\n"},
          mutate=_edit("plugin_{case}.py", "VALUE = 1.0", "VALUE = 2.0")),
-    Case("import_module_computed", 'return importlib.import_module("plugin_" + "{case}").VALUE', "miss",
+    Case("import_module_computed", 'return importlib.import_module("".join(["plugin_", "{case}"])).VALUE', "miss",
          imports="import importlib", files={"plugin_{case}.py": "VALUE = 1.0\n"},
          mutate=_edit("plugin_{case}.py", "VALUE = 1.0", "VALUE = 2.0")),
     Case("decorated_lru_cache", "return helper()", "miss", imports="import functools",
@@ -491,3 +491,39 @@ def test_dynamic_lookups_are_found_in_bytecode(source, expected):
     exec(compile(source, "<case>", "exec"), namespace)
     found = [tuple(d[:3]) for d in dynamic_lookups(namespace["f"].__code__)]
     assert found == [expected]
+
+
+def test_explain_lists_the_inputs_read_and_names_the_one_that_changed(tmp_path, store):
+    from arlo_dag.engine.explain import explain_plan, format_explanation
+    from stages import BaseCarOnHill
+
+    path = tmp_path / "shift.txt"
+    path.write_text("1.0")
+    block = _shift_block(lambda: float(path.read_text()))
+    env = BaseCarOnHill(obj_name="car", verbosity=0)
+    pipeline = _in_process_pipeline(block)
+    pipeline.learn(env=env, store=store, progress=False)
+    hit = explain_plan(_in_process_pipeline(block).plan(env=env), store, "in_process")
+    assert [e.status for e in hit] == ["hit", "hit"]
+    assert [i["path"] for i in hit[-1].observed] == [str(path)]
+    assert f"read at run time: file {path}" in format_explanation(hit)
+    path.write_text("2.0")
+    miss = explain_plan(_in_process_pipeline(block).plan(env=env), store, "in_process")
+    assert miss[-1].status == "miss" and miss[-1].reasons == [
+        f"an input it read at run time changed: the file {path} changed"]
+
+
+def test_explain_names_the_line_of_a_computed_lookup(store):
+    import importlib
+
+    from arlo_dag.engine.explain import explain_plan, format_explanation
+    from stages import BaseCarOnHill
+
+    def computed_import():
+        return float(len(importlib.import_module("".join(["js", "on"])).__name__))
+
+    pipeline = _in_process_pipeline(_shift_block(computed_import))
+    plan = pipeline.plan(env=BaseCarOnHill(obj_name="car", verbosity=0))
+    text = format_explanation(explain_plan(plan, store, "in_process"))
+    assert "import_module(<computed name>)" in text and "computed_import" in text
+    assert plan.nodes[-1].observe["all_user_modules"] is True
