@@ -99,9 +99,14 @@ def execute_node(node, upstream, source, store, inputs=None, writes=None):
     upstream_output, upstream_holder = (upstream[0], upstream[1]) if upstream is not None else (None, None)
     cacheable = store is not None and node.key is not None
     static_key = node.key
+    unkeyed_upstream = ""
     if cacheable:
-        ups = [upstream, *((inputs or {}).get(n) for n in node.inputs)]
-        node = observed_index.rebased(node, [(u[2].key, u[2].static_key) for u in ups if u is not None and len(u) > 2])
+        records = [u[2] for u in [upstream, *((inputs or {}).get(n) for n in node.inputs)]
+                   if u is not None and len(u) > 2]
+        if any(r.key is None for r in records):  # an upstream ran uncached (a file changed as it read it)
+            cacheable, unkeyed_upstream = False, "an upstream stage is not cached"
+        else:
+            node = observed_index.rebased(node, [(r.key, r.static_key) for r in records])
     lease = None
     changes = []
     if cacheable and not node.force:
@@ -145,20 +150,21 @@ def execute_node(node, upstream, source, store, inputs=None, writes=None):
         if cacheable and not unstable:
             if observed:
                 entry_key = observed_index.variant_key(node.key, observed)
-                observed_index.add_variant(store, node.key, entry_key, observed)
             holder, stored = _store(node, store, output, upstream_output, upstream_holder, seconds, writes, lease,
                                     entry_key, observed)
             lease = None  # the write releases it
+            if observed and not stored.startswith("skipped"):
+                observed_index.add_variant(store, node.key, entry_key, observed)
     finally:
         if lease is not None:
             lease.release()
     output = _merge(node, upstream_output, output)
     status = ("forced" if node.force else "miss") if cacheable and not unstable else "uncached"
     if not cacheable:
-        reason = node.unhashable_reason or "no store"
+        reason = unkeyed_upstream or node.unhashable_reason or "no store"
     else:
         reason = "; ".join(r for r in (unstable, continued, *changes[:1]) if r)
-    return output, holder, StageRecord(node.name, node.label, entry_key if not unstable else None, status,
+    return output, holder, StageRecord(node.name, node.label, entry_key if cacheable and not unstable else None, status,
                                        time.perf_counter() - start, reason=reason, stored=stored,
                                        static_key=static_key, observed=observed)
 
