@@ -657,3 +657,14 @@ def test_online_points_hold_the_training_not_every_earlier_policy(tmp_path):
     assert type(state["points"]).__name__ == "_ItemRefs" and state["points"].n == 4  # untrained + 3 epochs
     assert all(store.contains(item_key(family, "points", i)) for i in range(4))
     assert not store.contains(item_key(family, "points", 4))
+
+
+def test_marker_path_names_a_points_index_marker_from_its_entry(tmp_path):
+    from arlo_dag.engine.continuation import marker_path, point_key
+
+    store = Store(str(tmp_path / "c"))
+    learn(fqi_pipeline(2), store)
+    family = fqi_node(fqi_pipeline(2)).budget.family
+    meta = store.get(point_key(family, 2))[1]["meta"]["continuation"]
+    assert os.path.exists(marker_path(store, meta)) and marker_path(store, meta).endswith("/2.onward")
+    assert marker_path(store, {"family": family, "item": "points", "index": 0}) is None

@@ -70,8 +70,8 @@ from arlo_dag.identity.code_identity import MemoDict
 from arlo_dag.identity.hashing import hash_value
 
 __all__ = ["Budget", "ResumePoint", "Onward", "onward", "Itemised", "itemised", "item_key", "node_budget", "point_key",
-           "stored_values", "latest_point", "prepare", "resume_point", "offer_point", "point_wanted", "explain_note",
-           "continued_from", "points_offered", "points_written", "register_point_reducer", "enabled", "RESUME_PARAM",
+           "marker_path", "stored_values", "latest_point", "prepare", "resume_point", "offer_point", "point_wanted",
+           "explain_note", "continued_from", "points_offered", "points_written", "register_point_reducer", "enabled", "RESUME_PARAM",
            "CHECKPOINT_PARAM", "DISABLE_ENV", "point_every", "finish", "POINT_EVERY_ENV"]
 
 RESUME_PARAM = "block_resume_from"
@@ -285,6 +285,15 @@ def _indexed(store, family):
     return out
 
 
+def marker_path(store, meta):
+    """The index marker of the point whose entry's manifest ``meta['continuation']`` is ``meta`` (what an
+    eviction removes with the entry), or None for an entry that has no marker (an :func:`itemised` item)."""
+    if not isinstance(meta, dict) or not isinstance(meta.get("family"), str) or meta.get("value") is None:
+        return None
+    family = meta["family"]
+    return f"{_index_dir(store, family)}/{_marker_name(meta['value'], bool(meta.get('onward')))}"
+
+
 def stored_values(store, family):
     """The budget values indexed for ``family`` (sorted; an entry may still have left the store)."""
     return sorted(_indexed(store, family))
@@ -383,7 +392,7 @@ class _PointWrite:
     def release(self):
         if not self.ok:
             return
-        path = f"{_index_dir(self.real, self.family)}/{_marker_name(self.value, self.is_onward)}"
+        path = marker_path(self.real, {"family": self.family, "value": self.value, "onward": self.is_onward})
         try:
             if getattr(self.real, "_local", False):
                 os.makedirs(os.path.dirname(path), exist_ok=True)
