@@ -527,3 +527,56 @@ def test_explain_names_the_line_of_a_computed_lookup(store):
     text = format_explanation(explain_plan(plan, store, "in_process"))
     assert "import_module(<computed name>)" in text and "computed_import" in text
     assert plan.nodes[-1].observe["all_user_modules"] is True
+
+
+def test_a_budget_point_is_not_continued_from_once_a_file_it_read_changed(tmp_path, store, monkeypatch):
+    from arlo_dag import BlockOutput, Capabilities, DataPreparation, Integer, stage
+    from arlo_dag.engine.continuation import offer_point, resume_point
+    from stages import BaseCarOnHill
+
+    monkeypatch.setenv("ARLO_DAG_POINT_EVERY", "1")  # store every point, however cheap to refit
+    path = tmp_path / "scale.txt"
+    path.write_text("1.0")
+
+    @stage(version="1")
+    def accumulate(params, data, env, seed):
+        start = resume_point(params)
+        k0, total = (start.value, start.state) if start is not None else (0, 0.0)
+        scale = float(path.read_text())
+        for k in range(k0 + 1, params["n_iterations"] + 1):
+            total += scale
+            offer_point(params, k, total)
+        return BlockOutput(obj_name=params["block_obj_name"], env=env,
+                           train_data=data.copy_with(rewards=data.get_rewards() * 0 + total))
+
+    class Accumulate(DataPreparation):
+        capabilities = Capabilities(online=False, offline=True)
+        stage_function = staticmethod(accumulate)
+        budget_params = ("n_iterations",)
+
+        def default_algo_params(self):
+            return {"n_iterations": Integer(hp_name="n_iterations", current_actual_value=3, obj_name="it")}
+
+    env = BaseCarOnHill(obj_name="car", verbosity=0)
+
+    def run(n):
+        from arlo_dag import DiscountedReward, OfflineRLPipeline
+        from stages import DataGenerationRandomUniformPolicy
+
+        metric = DiscountedReward(obj_name="dr", n_episodes=1, batch=True, verbosity=0)
+        gen = DataGenerationRandomUniformPolicy(
+            eval_metric=metric, obj_name="gen", seeder=2, verbosity=0,
+            algo_params={"n_samples": Integer(hp_name="n_samples", current_actual_value=120, obj_name="ns")})
+        block = Accumulate(eval_metric=metric, obj_name="acc", verbosity=0, algo_params={
+            "n_iterations": Integer(hp_name="n_iterations", current_actual_value=n, obj_name="it")})
+        pipeline = OfflineRLPipeline(list_of_block_objects=[gen, block], eval_metric=metric, obj_name="budget",
+                                     verbosity=0)
+        out = pipeline.learn(env=env, store=store, progress=False)
+        return float(out.train_data.get_rewards()[0]), pipeline.last_run.records[-1]
+
+    assert run(3)[0] == 3.0
+    total, record = run(4)  # the file is unchanged: continues from the point at 3
+    assert total == 4.0 and "continued from n_iterations=3" in record.reason, record
+    path.write_text("2.0")
+    total, record = run(5)  # the points were made with the old scale: none may be continued from
+    assert total == 10.0 and "continued" not in record.reason, record

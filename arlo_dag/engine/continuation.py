@@ -68,6 +68,7 @@ import cloudpickle
 from arlo_dag.core.errors import ArloTypeError, ArloValueError
 from arlo_dag.identity.code_identity import MemoDict
 from arlo_dag.identity.hashing import hash_value
+from arlo_dag.identity.input_fingerprints import check_inputs
 
 __all__ = ["Budget", "ResumePoint", "Onward", "onward", "Itemised", "itemised", "item_key", "node_budget", "point_key",
            "marker_path", "stored_values", "latest_point", "prepare", "resume_point", "offer_point", "point_wanted",
@@ -131,6 +132,7 @@ class ResumePoint:
     state: object
     onward: bool = False
     items: object = None  # {name: length} of its itemised lists (what the resumed run need not write again)
+    observed: tuple = ()  # the run-time inputs the run that stored it had read (they still hold)
 
 
 @dataclass(frozen=True)
@@ -315,7 +317,10 @@ def latest_point(store, budget, limit=None):
         got = store.get(point_key(budget.family, value))
         if got is None:
             continue
-        files, _manifest = got
+        files, manifest = got
+        observed = (manifest.get("meta") or {}).get("observed") or []
+        if observed and check_inputs(observed) is not None:
+            continue  # a file or variable the run that stored it read has changed since: not this point
         try:
             state = cloudpickle.loads(files[_STATE_FILE])
         except Exception:  # noqa: BLE001 - an entry whose state no longer unpickles (a class gone): try lower
@@ -328,7 +333,7 @@ def latest_point(store, budget, limit=None):
         state, items = _with_items(store, budget.family, state)
         if state is None:
             continue  # an item left the store: this point cannot be rebuilt
-        return ResumePoint(value=value, state=state, onward=is_onward, items=items)
+        return ResumePoint(value=value, state=state, onward=is_onward, items=items, observed=tuple(observed))
     return None
 
 
@@ -444,6 +449,7 @@ class _PointSink:
         self._decision = None  # (value, decision) made by wants() for the next offer
         self._items_written = {}  # {name: n}: the items of the itemised lists already written (or read)
         self.skipped = 0
+        self.recording = None  # the stage's Recording of its run-time inputs (set by prepare)
 
     def started(self):
         """The stage starts now (its seconds count from here)."""
@@ -529,9 +535,13 @@ class _PointSink:
     def _meta(self, value, is_onward):
         """The point entry's manifest facts (a dict other checks may add to)."""
         budget = self.node.budget
-        return {"stage": f"{self.node.label} @{budget.name}={value}", "pipeline": getattr(self.node, "pipeline", ""),
+        meta = {"stage": f"{self.node.label} @{budget.name}={value}", "pipeline": getattr(self.node, "pipeline", ""),
                 "continuation": {"family": budget.family, "budget": budget.name, "value": value,
                                  "onward": is_onward}}
+        if self.recording is not None:  # what the run had read by now: a later run continues only if it holds
+            observed = self.recording.inputs_so_far()
+            meta["observed"] = observed if observed is not None else [{"kind": "changed while the stage ran"}]
+        return meta
 
     def resumed(self, found):
         """The run resumes from ``found``: its itemised lists' items are in the store already."""
@@ -564,7 +574,7 @@ class _PointSink:
         self.writes.put(write.store, key, files, self._meta(value, is_onward), write, durable=False)
 
 
-def prepare(node, store, params, writes=None):
+def prepare(node, store, params, writes=None, recording=None):
     """Give a node about to run its continuation params; return the record's note ('' when none).
 
     Adds ``params['block_checkpoint']`` (stores the points the stage offers) and, when the store holds
@@ -577,6 +587,10 @@ def prepare(node, store, params, writes=None):
         writes (PendingWrites, None): the run's writes, where the points go when they are written in the
             background (None, or synchronous writes: on a writer of the node's own, which :func:`finish`
             waits for).
+        recording (Recording, None): the stage's recording of its run-time inputs: each point's entry keeps
+            what had been read when it was written, a point whose inputs have changed since is passed
+            over, and a run that continues from a point takes over its inputs (it will not read them
+            again).
 
     Returns:
         str: ``'continued from <name>=<value>'`` or ''.
@@ -585,12 +599,15 @@ def prepare(node, store, params, writes=None):
     if budget is None or store is None or node.key is None:
         return ""
     sink = params[CHECKPOINT_PARAM] = _PointSink(node, store, writes, keep=enabled(), every=point_every())
+    sink.recording = recording
     if node.force or not enabled():
         return ""
     found = latest_point(store, budget)
     sink.started()  # reading the point is not the stage's work
     if found is None:
         return ""
+    if recording is not None:
+        recording.seed_inputs.extend(found.observed)
     sink.resumed(found)
     params[RESUME_PARAM] = found
     return f"continued from {budget.name}={found.value}"

@@ -132,8 +132,8 @@ def execute_node(node, upstream, source, store, inputs=None, writes=None):
         if node.inputs:
             params["inputs"] = {name: (inputs or {})[name][0] for name in node.inputs}
         # a budget node resumes from its family's largest stored point and offers its own
-        continued = continuation.prepare(node, store if cacheable else None, params, writes)
         recording = _recording(node, store) if cacheable else None
+        continued = continuation.prepare(node, store if cacheable else None, params, writes, recording=recording)
         try:
             output = _call_stage(node, params, data, env, recording)
         finally:

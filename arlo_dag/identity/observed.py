@@ -259,7 +259,7 @@ class Recording:
         out = {}
         for item in self.seed_inputs:
             out[_input_id(item)] = item
-        for path, first in self.files.items():
+        for path, first in list(self.files.items()):  # a copy: the hook may add to it from another thread
             if path in self.written:
                 continue
             now = stat_of(path)
@@ -268,11 +268,11 @@ class Recording:
             item = file_input(path, now)
             if item is not None:
                 out[_input_id(item)] = item
-        for path in self.listings:
+        for path in list(self.listings):
             item = listing_input(path)
             if item is not None:
                 out[_input_id(item)] = item
-        env = dict(self.env)
+        env = dict(list(self.env.items()))
         if self.env_iterated:
             env.update({k: v for k, v in os.environ.copy().items() if not k.startswith(_ENGINE_ENV_PREFIX)})
         for name, value in env.items():
@@ -283,8 +283,16 @@ class Recording:
             out[_input_id(item)] = item
         return [out[k] for k in sorted(out)]
 
+    def inputs_so_far(self):
+        """:meth:`inputs` while the stage still runs (what a budget point offered now depends on), or None
+        when a file read has changed since."""
+        try:
+            return self.inputs()
+        except UnstableInput:
+            return None
+
     def _module_inputs(self):
-        names = set(self.imports)
+        names = set(list(self.imports))
         if self.all_user_modules:
             names.update(n for n, m in list(sys.modules.items()) if m is not None and library_of(n) is None)
         libraries, items = {}, []
