@@ -24,7 +24,10 @@ Then, for a node of that block whose params hold the budget (an int):
 rest of its run is computed bitwise; each block's docstring says what that is.  When that state is
 enough to go on from ``k`` but not to return the result at ``k`` (FQI's next regression targets, one
 float per sample, instead of its fitted forest), the stage wraps it in :func:`onward`: such a point only
-serves runs with a larger budget.  The result at a node's own budget is its ordinary output entry.
+serves runs with a larger budget.  The result at a node's own budget is its ordinary output entry.  A
+list of the state that only grows (an online run's evaluation points) is marked :func:`itemised`: each
+item is written once, as its own entry, not again in every later point.  A type may say how it is
+written in points (:func:`register_point_reducer`: MushroomRL's replay memory without its empty slots).
 
 Stages stay pure: they only read ``block_resume_from`` and call ``block_checkpoint`` (what
 :func:`offer_point` does); the engine, not the stage, writes.  A point is serialised when offered (a
@@ -32,9 +35,10 @@ later mutation of the live state does not change it) and written in the backgrou
 (with the run's other entries, or on a writer of its own that :func:`finish` waits for when the run
 writes synchronously, as a Dask task does), without fsync (``Store.put(durable=False)``: the rename into
 place still protects against a killed process, and after an OS crash a point whose bytes never reached
-the disk fails its checksum and reads as missing; a point is only ever a shortcut).  A killed run leaves its points up to the last
-one committed, and a rerun continues from there.  A forced node (``--recompute``) never resumes, but
-still offers its points.
+the disk fails its checksum and reads as missing; a point is only ever a shortcut, and one that cannot
+be written is left out like any entry).  A killed run leaves its points up to the last one committed,
+and a rerun continues from there.  A forced node (``--recompute``) never resumes, but still offers its
+points.
 
 Which points are stored: by default, **a point whose write costs more than refitting it is skipped**.
 The engine measures both: the stage's seconds since the last point it stored (what a later run refits
