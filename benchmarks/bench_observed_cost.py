@@ -108,10 +108,9 @@ def main():
     ap.add_argument("--dqn-steps", type=int, default=5000)
     args = ap.parse_args()
 
+    from arlo_dag import DiscountedReward
     from pipelines.default import build_pipeline, extra_trees_fqi_params
     from stages import BaseCarOnHill, BaseCartPole, ModelGenerationMushroomOfflineFQI, ModelGenerationMushroomOnlineDQN
-
-    from arlo_dag import DiscountedReward
 
     env = BaseCarOnHill(obj_name="car_on_hill", verbosity=0)
     if args.quick:

@@ -17,8 +17,11 @@ writes a depfile and ccache keeps a manifest per entry:
 - **environment variables read** (``os.environ[...]``, ``.get``, ``os.getenv``, ``in``), through a
   recording subclass that :data:`os.environ` takes for the duration of the stage (its class is
   swapped, so ``from os import environ`` is recorded too), each with a digest of its value or
-  "absent".  Iterating the whole environment records every variable.  ``ARLO_DAG_*`` variables,
-  the engine's own settings, which never change a result, are left out;
+  "absent".  Iterating the whole environment records every variable.  Only reads made by user code
+  count: a library reading its own settings (torch's compiler reading its ``TORCHINDUCTOR_*``
+  variables when it is first imported, ``getpass`` reading ``USER``) is identified with that
+  library, by version, and the engine's own settings (``ARLO_DAG_*``, and any variable the
+  framework itself reads) never change a result;
 - **modules imported while the stage runs** (the ``import`` audit event): a user module (any
   module that is not part of the standard library or an installed distribution: a file beside the
   pipeline, an editable install, a C extension the user builds) by a digest of its source with
@@ -41,8 +44,9 @@ readers) are not seen: see the cache documentation's known limits.
 import os
 import sys
 import threading
+from collections.abc import Mapping
 
-from arlo_dag.identity.code_identity import _LIB_DIRS, library_of
+from arlo_dag.identity.code_identity import _LIB_DIRS, is_library_file, library_of
 from arlo_dag.identity.input_fingerprints import (
     check_inputs,
     describe_input,
@@ -149,7 +153,7 @@ class _Recorder:
                 rec.note_listing(path)
 
     def note_env(self, name, value):
-        if isinstance(name, str) and not name.startswith(_ENGINE_ENV_PREFIX):
+        if isinstance(name, str) and not name.startswith(_ENGINE_ENV_PREFIX) and _read_by_user_code():
             for rec in self.active:
                 if name not in rec.env and name not in rec.env_written:
                     rec.env[name] = value
@@ -159,11 +163,28 @@ class _Recorder:
             rec.env_written.add(name)
 
     def note_env_iterated(self):
+        if not _read_by_user_code():
+            return
         for rec in self.active:
             rec.env_iterated = True
 
 
 _RECORDER = _Recorder()
+_ENVIRON_PLUMBING = frozenset({__file__, os.__file__, getattr(os.getenv, "__code__", None) and os.getenv.__code__.co_filename,
+                               Mapping.get.__code__.co_filename})
+_FRAMEWORK_DIR = os.path.dirname(os.path.dirname(os.path.abspath(__file__))) + os.sep
+
+
+def _read_by_user_code():
+    """True when the code reading ``os.environ`` (past ``os.getenv`` and ``Mapping.get``) is user code: a
+    library's or the engine's reads of its own settings are identified with that code (by version)."""
+    frame = sys._getframe(2)
+    while frame is not None and frame.f_code.co_filename in _ENVIRON_PLUMBING:
+        frame = frame.f_back
+    if frame is None:
+        return True
+    filename = frame.f_code.co_filename
+    return not (is_library_file(filename) or filename.startswith(_FRAMEWORK_DIR))
 
 
 class _RecordingEnviron(os._Environ):
