@@ -169,7 +169,7 @@ def explain_plan(plan, store, plan_name):
     record = load_plan_record(store, plan_name) if store is not None else None
     old_nodes, old_code = (record or {}).get("nodes", {}), (record or {}).get("code", {})
     out, missed = [], set()
-    found = {}  # node name -> (key its output would be found under, plan key)
+    found = {}  # node name -> the lineage of the run-time inputs its stored output depends on
     for node in plan.nodes:
         widened = (node.observe or {}).get("dynamic", [])
         if node.key is None or store is None:
@@ -194,12 +194,12 @@ def explain_plan(plan, store, plan_name):
             missed.add(node.name)
             continue
         if store.contains(looked_up.key):
-            found[node.name] = (looked_up.key, node.key)
+            found[node.name] = observed_index.lineage([], ups)
             out.append(StageExplanation(node.name, node.label, looked_up.key, "hit", [], widened=widened))
             continue
         key, observed, changes = observed_index.matching_variant(store, looked_up.key)
         if key is not None and store.contains(key):
-            found[node.name] = (key, node.key)
+            found[node.name] = observed_index.lineage(observed, ups)
             out.append(StageExplanation(node.name, node.label, key, "hit", [], observed=observed, widened=widened))
             continue
         old = old_nodes.get(node.name)

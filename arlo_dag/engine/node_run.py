@@ -40,6 +40,8 @@ class StageRecord:
         static_key (str, None): the node's key as the plan computed it.
         observed (list[dict]): the run-time inputs the output depends on (files, environment
             variables, modules: see :mod:`arlo_dag.identity.observed`).
+        lineage (str): the digest of the run-time inputs the output depends on, its own and its
+            upstreams' (:func:`arlo_dag.engine.observed_index.lineage`); ``""`` when there are none.
     """
 
     name: str
@@ -51,6 +53,7 @@ class StageRecord:
     stored: str = ""
     static_key: object = None
     observed: list = None
+    lineage: str = ""
 
     def as_dict(self):
         return asdict(self)
@@ -100,23 +103,25 @@ def execute_node(node, upstream, source, store, inputs=None, writes=None):
     cacheable = store is not None and node.key is not None
     static_key = node.key
     unkeyed_upstream = ""
+    upstream_lineages = []
     if cacheable:
         records = [u[2] for u in [upstream, *((inputs or {}).get(n) for n in node.inputs)]
                    if u is not None and len(u) > 2]
         if any(r.key is None for r in records):  # an upstream ran uncached (a file changed as it read it)
             cacheable, unkeyed_upstream = False, "an upstream stage is not cached"
         else:
-            node = observed_index.rebased(node, [(r.key, r.static_key) for r in records])
+            upstream_lineages = [r.lineage for r in records]
+            node = observed_index.rebased(node, upstream_lineages)
     lease = None
     changes = []
     if cacheable and not node.force:
-        hit = _hit(node, store, upstream_output, upstream_holder, start, static_key, changes=changes)
+        hit = _hit(node, store, upstream_output, upstream_holder, start, static_key, upstream_lineages, changes=changes)
         if hit is not None:
             return hit
         lease = acquire_lease(store, node.key)
         if lease is None:  # another run is computing this very entry: wait for it
             waited = wait_released(store, node.key)
-            hit = _hit(node, store, upstream_output, upstream_holder, start, static_key,
+            hit = _hit(node, store, upstream_output, upstream_holder, start, static_key, upstream_lineages,
                        reason=f"computed meanwhile by another run (waited {waited:.2f} s)")
             if hit is not None:
                 return hit
@@ -166,7 +171,8 @@ def execute_node(node, upstream, source, store, inputs=None, writes=None):
         reason = "; ".join(r for r in (unstable, continued, *changes[:1]) if r)
     return output, holder, StageRecord(node.name, node.label, entry_key if cacheable and not unstable else None, status,
                                        time.perf_counter() - start, reason=reason, stored=stored,
-                                       static_key=static_key, observed=observed)
+                                       static_key=static_key, observed=observed,
+                                       lineage=observed_index.lineage(observed, upstream_lineages))
 
 
 def _recording(node, store):
@@ -178,7 +184,8 @@ def _recording(node, store):
                      all_user_modules=bool(observe.get("all_user_modules")))
 
 
-def _hit(node, store, upstream_output, upstream_holder, start, static_key, reason="", changes=None):
+def _hit(node, store, upstream_output, upstream_holder, start, static_key, upstream_lineages, reason="",
+         changes=None):
     """``(output, holder, record)`` of the node's stored entry, or None when there is none.
 
     The entry under the node's key comes first; then the newest variant whose recorded inputs hold
@@ -197,7 +204,8 @@ def _hit(node, store, upstream_output, upstream_holder, start, static_key, reaso
     output, holder = loaded
     output = _merge(node, upstream_output, output)
     return output, holder, StageRecord(node.name, node.label, key, "hit", time.perf_counter() - start,
-                                       reason=reason, static_key=static_key, observed=observed or [])
+                                       reason=reason, static_key=static_key, observed=observed or [],
+                                       lineage=observed_index.lineage(observed, upstream_lineages))
 
 
 def _store(node, store, output, upstream_output, upstream_holder, seconds, writes, lease, key, observed):

@@ -21,7 +21,7 @@ from dataclasses import replace
 
 from arlo_dag.identity.observed import check_inputs, inputs_digest
 
-__all__ = ["variant_key", "read_variants", "add_variant", "matching_variant", "rebased", "MAX_VARIANTS",
+__all__ = ["variant_key", "read_variants", "add_variant", "matching_variant", "rebased", "lineage", "MAX_VARIANTS",
            "index_path"]
 
 MAX_VARIANTS = 16
@@ -94,22 +94,37 @@ def matching_variant(store, base):
     return None, None, changes
 
 
-def rebased(node, upstream_keys):
-    """``node`` keyed on the keys its upstreams' outputs were found under, when one differs from the plan's.
+def lineage(observed, upstream_lineages):
+    """The digest of every run-time input an output depends on: the inputs its own stage read
+    (``observed``) and its upstreams' lineages; ``""`` when there are none (the common case).
+
+    It does not depend on the node's own key, so the nodes of one budget family (which differ only in
+    the budget) share it when they read the same inputs.
+    """
+    if not observed and not any(upstream_lineages):
+        return ""
+    own = inputs_digest(observed) if observed else ""
+    return hashlib.sha256(f"lineage:{own}:{list(upstream_lineages)}".encode()).hexdigest()
+
+
+def rebased(node, upstream_lineages):
+    """``node`` keyed on what its upstreams read at run time, when one of them read anything.
 
     Args:
         node (StageNode): a node with a key.
-        upstream_keys (list[tuple]): ``(key found, plan key)`` of each upstream and input.
+        upstream_lineages (list[str]): the :func:`lineage` of each upstream's and input's output.
 
-    The plan keys a node on its upstreams' plan keys; an upstream whose stage read files or variables is
-    stored under a variant key, and its downstream nodes are keyed on that (so a change of what it read
-    reaches them).  A budget node's family moves with its key, so no point of the old family is continued
-    from.
+    The plan keys a node on its upstreams' plan keys; an upstream whose stage (or one of its own
+    upstreams) read files or variables is stored under a variant key, and its downstream nodes are keyed
+    on the lineage of those inputs too, so a change of what it read reaches them.  A budget node's family
+    moves with the lineage only (not with the budget's value), so the points of one family are continued
+    from while the inputs hold, and not once they change.
     """
-    if all(found == planned for found, planned in upstream_keys):
+    if not any(upstream_lineages):
         return node
-    digest = hashlib.sha256(f"rebased:{node.key}:{[found for found, _ in upstream_keys]}".encode()).hexdigest()
+    upstream = list(upstream_lineages)
+    digest = hashlib.sha256(f"rebased:{node.key}:{upstream}".encode()).hexdigest()
     budget = node.budget
     if budget is not None:
-        budget = replace(budget, family=hashlib.sha256(f"rebased:{budget.family}:{digest}".encode()).hexdigest())
+        budget = replace(budget, family=hashlib.sha256(f"rebased:{budget.family}:{upstream}".encode()).hexdigest())
     return replace(node, key=digest, budget=budget)
