@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from arlo_dag import Store
+from arlo_dag.engine import point_sink
 from arlo_dag.engine.continuation import continued_from, stored_values
 from arlo_dag.engine.explain import explain_plan
 
@@ -131,7 +132,7 @@ def test_turned_off_stores_and_reads_no_points(tmp_path, monkeypatch):
     assert rec["1:fqi"].reason == "" and stored_values(store, fqi_node(fqi_pipeline(3)).budget.family) == []
 
 
-def test_killed_continuation_resumes_from_its_last_point(tmp_path):
+def test_killed_continuation_resumes_from_its_last_point(tmp_path, monkeypatch):
     root = str(tmp_path / "c")
     budget = 8
     family = fqi_node(fqi_pipeline(budget, approximator=SlowExtraTrees)).budget.family
@@ -153,6 +154,8 @@ def test_killed_continuation_resumes_from_its_last_point(tmp_path):
     assert proc.returncode == -signal.SIGKILL
     left = stored_values(Store(root), family)
     assert 3 <= max(left) < budget
+    # the killed run's fits read $ARLO_TEST_FIT_SLEEP: its points are continued from only where it is the same
+    monkeypatch.setenv("ARLO_TEST_FIT_SLEEP", "0.4")
     out, rec = learn(fqi_pipeline(budget, approximator=SlowExtraTrees), Store(root))
     assert 3 <= continued_from(rec["1:fqi"]) < budget
     scratch, _ = learn(fqi_pipeline(budget, approximator=SlowExtraTrees), Store(str(tmp_path / "s")))
@@ -322,16 +325,18 @@ def test_point_spacing_must_be_a_positive_int(monkeypatch):
         point_every()
 
 
-def _stop_at_epoch_3(epoch, policy, env, n_epochs=None):
-    if epoch == 3 and os.environ.get("ARLO_TEST_STOP_AT_3"):
-        raise RuntimeError("stopped after epoch 3 (a pruner's stop, in this test)")
+class _StopAtEpoch3:
+    """A trial reporter that stops the training after its third epoch, as a pruner would."""
+
+    def report(self, epoch, policy, env, n_epochs=None):
+        if epoch == 3:
+            raise RuntimeError("stopped after epoch 3 (a pruner's stop, in this test)")
 
 
 def test_a_run_stopped_early_keeps_the_last_point_it_reached(tmp_path, monkeypatch):
-    import stages.online_loop as loop
     from arlo_dag import DiscountedReward
+    from arlo_dag.tuners.pruning import reporting
 
-    monkeypatch.setattr(loop, "report_epoch", _stop_at_epoch_3)
     monkeypatch.setenv("ARLO_DAG_POINT_EVERY", "2")
     cls, make_env, settings = _online_cases()["GPOMDP"]
 
@@ -340,13 +345,11 @@ def test_a_run_stopped_early_keeps_the_last_point_it_reached(tmp_path, monkeypat
         return b.set_param_values(n_epochs=n_epochs, **settings)
 
     store = Store(str(tmp_path / "c"))
-    monkeypatch.setenv("ARLO_TEST_STOP_AT_3", "1")
     stopped = block(6)
-    with pytest.raises(Exception, match="stopped after epoch 3"):
+    with pytest.raises(Exception, match="stopped after epoch 3"), reporting(_StopAtEpoch3()):
         stopped.learn(env=make_env(), store=store, progress=False)
     families = [f for d in os.listdir(store.aux_path("points")) for f in os.listdir(store.aux_path("points", d))]
     assert [stored_values(store, f) for f in families] == [[2, 3]]  # the training's: on the grid, where it stopped
-    monkeypatch.delenv("ARLO_TEST_STOP_AT_3")
     resumed = block(6)
     resumed.learn(env=make_env(), store=store, progress=False)
     assert [r.reason for r in resumed.last_run.records if r.name.endswith("/train")] == ["continued from n_epochs=3"]
@@ -356,7 +359,7 @@ def test_a_run_stopped_early_keeps_the_last_point_it_reached(tmp_path, monkeypat
 
 
 def test_points_are_written_without_fsync(tmp_path, monkeypatch):
-    from arlo_dag.engine import cache
+    from arlo_dag.engine import store_files as cache
 
     synced = []
     real = cache.os.fsync
@@ -481,15 +484,14 @@ def test_which_regressors_fit_afresh():
 
 # -- which points are written: those worth their write (measured), off the stage's thread ---------------------------
 def test_by_default_a_point_costlier_to_write_than_to_refit_is_skipped(tmp_path, monkeypatch):
-    from arlo_dag.engine import continuation
 
     monkeypatch.delenv("ARLO_DAG_POINT_EVERY")
     family = fqi_node(fqi_pipeline(6)).budget.family
-    monkeypatch.setattr(continuation, "_write_seconds", lambda store, n_bytes: 60.0)  # a very slow store
+    monkeypatch.setattr(point_sink, "write_seconds", lambda store, n_bytes: 60.0)  # a very slow store
     store = Store(str(tmp_path / "c"))
     learn(fqi_pipeline(6), store)
     assert stored_values(store, family) == [1]  # the first is written (its serialisation is measured), no other
-    monkeypatch.setattr(continuation, "_write_seconds", lambda store, n_bytes: 0.0)  # a free one
+    monkeypatch.setattr(point_sink, "write_seconds", lambda store, n_bytes: 0.0)  # a free one
     longer, rec = learn(fqi_pipeline(9), store)
     assert rec["1:fqi"].reason == "continued from n_iterations=1"
     assert stored_values(store, family) == list(range(1, 10))
@@ -498,15 +500,14 @@ def test_by_default_a_point_costlier_to_write_than_to_refit_is_skipped(tmp_path,
 
 
 def test_the_write_cost_is_measured_per_store(tmp_path, monkeypatch):
-    from arlo_dag.engine import continuation
 
     monkeypatch.delenv("ARLO_DAG_POINT_EVERY")
     store = Store(str(tmp_path / "c"))
-    assert continuation._write_seconds(store, 1000) is None  # nothing measured yet: points are written
+    assert point_sink.write_seconds(store, 1000) is None  # nothing measured yet: points are written
     learn(fqi_pipeline(3), store)
-    small = continuation._write_seconds(store, 1000)
+    small = point_sink.write_seconds(store, 1000)
     assert small is not None and 0 < small < 5
-    assert continuation._write_seconds(store, 10 * 2**20) is None  # no large write measured
+    assert point_sink.write_seconds(store, 10 * 2**20) is None  # no large write measured
 
 
 def test_points_are_written_off_a_synchronous_runs_thread_and_waited_for(tmp_path, monkeypatch):
@@ -586,13 +587,12 @@ def test_a_replay_memory_is_written_without_its_empty_slots_and_samples_the_same
     from mushroom_rl.utils.replay_memory import ReplayMemory
 
     import stages.budget_state  # noqa: F401 - registers the replay memory's point reducer (as the online stages do)
-    from arlo_dag.engine import continuation
 
     rng = np.random.default_rng(0)
     memory = ReplayMemory(10, 100_000)
     memory.add([(rng.normal(size=3), np.array([int(rng.integers(2))]), float(rng.normal()), rng.normal(size=3),
                  bool(rng.random() < 0.1), bool(rng.random() < 0.1)) for _ in range(300)])
-    compact = continuation._dumps({"memory": memory})
+    compact = point_sink.dumps({"memory": memory})
     assert len(compact) < len(cloudpickle.dumps(memory)) / 10  # no 100,000 Nones per field
     back = cloudpickle.loads(compact)["memory"]
     assert back.size == memory.size == 300 and len(back._states) == 100_000 and back._states[300] is None
@@ -604,7 +604,7 @@ def test_a_replay_memory_is_written_without_its_empty_slots_and_samples_the_same
         assert a.dtype == b.dtype and np.array_equal(a, b)
     full = ReplayMemory(1, 50)
     full.add([(np.full(2, i, float), np.array([0]), 1.0, np.zeros(2), False, False) for i in range(70)])  # wrapped
-    again = cloudpickle.loads(continuation._dumps(full))
+    again = cloudpickle.loads(point_sink.dumps(full))
     assert again._full and again._idx == full._idx == 20
     assert all(np.array_equal(a, b) for a, b in zip(again._states, full._states, strict=True))
 

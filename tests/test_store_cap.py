@@ -16,7 +16,7 @@ import uuid
 import numpy as np
 import pytest
 
-import arlo_dag.engine.cache as cache_module
+import arlo_dag.engine.store_files as store_files
 from arlo_dag import (
     BlockOutput,
     CacheError,
@@ -381,13 +381,13 @@ def test_a_dask_cluster_of_two_workers_under_a_cap(tmp_path, env, always_store):
 
 # -- a full disk ------------------------------------------------------------------------------------------------
 class _SmallDisk:
-    """``_write_synced`` / ``_write_plain`` that fail with ENOSPC (after writing what fits) once the files
+    """``store_files.write_synced`` / ``write_plain`` that fail with ENOSPC (after writing what fits) once the files
     under ``root`` would pass ``capacity`` bytes: a small filesystem, simulated at the write layer."""
 
     def __init__(self, root, capacity, monkeypatch):
         self.root, self.capacity = root, capacity
-        for name in ("_write_synced", "_write_plain"):
-            monkeypatch.setattr(cache_module, name, self._write(getattr(cache_module, name)))
+        for name in ("write_synced", "write_plain"):
+            monkeypatch.setattr(store_files, name, self._write(getattr(store_files, name)))
 
     def used(self):
         return sum(os.path.getsize(os.path.join(d, f)) for d, _, fs in os.walk(self.root) for f in fs

@@ -93,10 +93,10 @@ def test_concurrent_writers_repairing_one_key_leave_one_complete_entry(tmp_path)
 
 
 def test_disk_full_half_way_leaves_nothing_and_names_the_store(tmp_path, monkeypatch):
-    import arlo_dag.engine.cache as cache
+    import arlo_dag.engine.store_files as cache
 
     store = Store(str(tmp_path))
-    real = cache._write_synced
+    real = cache.write_synced
     calls = []
 
     def full_disk(path, data):
@@ -107,12 +107,12 @@ def test_disk_full_half_way_leaves_nothing_and_names_the_store(tmp_path, monkeyp
             raise OSError(errno.ENOSPC, "No space left on device")
         real(path, data)
 
-    monkeypatch.setattr(cache, "_write_synced", full_disk)
+    monkeypatch.setattr(cache, "write_synced", full_disk)
     with pytest.raises(CacheError, match=str(tmp_path)) as info:
         store.put(KEY, {"a.bin": b"x" * 1000, "b.bin": b"y" * 1000})
     assert isinstance(info.value.__cause__, OSError) and info.value.__cause__.errno == errno.ENOSPC
     assert _tmp_leftovers(tmp_path) == [] and not os.path.exists(_entry(tmp_path))
-    monkeypatch.setattr(cache, "_write_synced", real)
+    monkeypatch.setattr(cache, "write_synced", real)
     store.put(KEY, {"a.bin": b"x"})
     assert store.get(KEY)[0] == {"a.bin": b"x"}
 
@@ -123,7 +123,7 @@ LIGHT_IMPORT = textwrap.dedent(f"""
     _pkg = types.ModuleType("arlo_dag")
     _pkg.__path__ = [{os.path.dirname(cache_module.__file__)!r}]
     sys.modules["arlo_dag"] = _pkg
-    import arlo_dag.engine.cache as cache
+    import arlo_dag.engine.store_files as cache
     from arlo_dag.engine.cache import Store
 """)
 
@@ -139,7 +139,7 @@ _KILLED_WRITER = LIGHT_IMPORT + textwrap.dedent("""
                 sys.stdin.readline()  # killed here, in the middle of the write
             fh.write(data)
 
-    cache._write_synced = slow_write
+    cache.write_synced = slow_write
     big = random.Random(0).randbytes(8 * 2**20)  # incompressible: written as it is, in one big file
     Store(sys.argv[1]).put(sys.argv[2], {"small.bin": b"s" * 10, "big.bin": big})
     print("DONE", flush=True)

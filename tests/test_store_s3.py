@@ -116,11 +116,11 @@ def test_checksum_mismatch_drops_the_entry(s3):
 
 
 def test_failed_write_removes_its_objects_and_names_the_store(s3, monkeypatch):
-    import arlo_dag.engine.cache as cache
+    import arlo_dag.engine.store_files as cache
 
     root, opts, fs = s3
     store = Store(root, storage_options=opts)
-    real, calls = cache._write_object, []
+    real, calls = cache.write_object, []
 
     def full(fs_, path, data):
         calls.append(path)
@@ -128,7 +128,7 @@ def test_failed_write_removes_its_objects_and_names_the_store(s3, monkeypatch):
             raise OSError(errno.ENOSPC, "No space left on device")
         real(fs_, path, data)
 
-    monkeypatch.setattr(cache, "_write_object", full)
+    monkeypatch.setattr(cache, "write_object", full)
     with pytest.raises(CacheError, match=root):
         store.put(KEY, {"a.bin": b"a", "b.bin": b"b"})
     fs.invalidate_cache()
@@ -154,7 +154,7 @@ _KILLED_WRITER = LIGHT_IMPORT + textwrap.dedent("""
                 sys.stdin.readline()  # killed here, in the middle of the write
             fh.write(data)
 
-    cache._write_object = slow_write
+    cache.write_object = slow_write
     store = Store(sys.argv[1], storage_options=json.loads(sys.argv[2]))
     big = random.Random(0).randbytes(12 * 2**20)  # incompressible: uploaded as it is, in parts
     store.put(sys.argv[3], {"small.bin": b"s" * 10, "big.bin": big})

@@ -45,7 +45,8 @@ import warnings
 import fsspec
 
 from arlo_dag.core.errors import CacheEntryUnreadableError, CacheError  # noqa: F401 - re-exported
-from arlo_dag.engine import cache_admin, store_cap, store_codec
+from arlo_dag.engine import cache_admin, store_cap, store_codec, store_files
+from arlo_dag.engine.store_files import EntryInfo
 from arlo_dag.engine.store_policy import note_write
 from arlo_dag.engine.store_signing import UntrustedEntryWarning, resolve_secret, sign_manifest, verify_manifest
 from arlo_dag.identity.code_identity import MemoDict
@@ -53,46 +54,8 @@ from arlo_dag.identity.code_identity import MemoDict
 __all__ = ["Store", "EntryInfo", "DEFAULT_CACHE_DIR", "CacheEntryUnreadableError", "UntrustedEntryWarning"]
 
 DEFAULT_CACHE_DIR = ".arlo_cache"
-_MANIFEST = "manifest.json"
 _WRITABLE = MemoDict()  # (protocol, base) -> True for the stores found writable in this process (a memo)
 _NO_SPACE = (errno.ENOSPC, errno.EDQUOT)
-
-
-class EntryInfo:
-    """What ``arlo_dag cache ls`` shows of one entry.
-
-    Attributes:
-        key (str), stage (str: the stage's label, '?' when unrecorded), pipeline (str: the pipeline or
-        block whose run wrote it, '' when unrecorded), size (int: bytes as stored, compressed or not),
-        created (float: epoch seconds), last_used (float: the last read, or ``created`` when never read),
-        files (list[str]), kind (str: 'datasets', 'models', 'points', 'evaluations' or 'other': see
-        :func:`~arlo_dag.engine.cache_admin.entry_kind`), raw_size (int: bytes once decompressed),
-        meta (dict: the manifest's metadata).
-    """
-
-    __slots__ = ("key", "stage", "size", "created", "files", "pipeline", "last_used", "kind", "raw_size", "meta")
-
-    def __init__(self, key, stage, size, created, files, pipeline="", last_used=None, kind="other", raw_size=None,
-                 meta=None):
-        self.key, self.stage, self.size, self.created, self.files = key, stage, size, created, files
-        self.pipeline = pipeline
-        self.last_used = created if last_used is None else max(created, last_used)
-        self.kind = kind
-        self.raw_size = size if raw_size is None else raw_size
-        self.meta = meta or {}
-
-    @classmethod
-    def of(cls, key, manifest, last_used=None):
-        """The EntryInfo of a (well-formed) manifest."""
-        files = manifest["files"]
-        meta = manifest.get("meta") or {}
-        return cls(key, meta.get("stage", "?"), sum(f["size"] for f in files.values()), manifest.get("created", 0.0),
-                   sorted(files), pipeline=meta.get("pipeline") or "", last_used=last_used,
-                   kind=cache_admin.entry_kind(manifest),
-                   raw_size=sum(f.get("raw_size", f["size"]) for f in files.values()), meta=meta)
-
-    def __repr__(self):
-        return f"EntryInfo({self.key[:12]}, {self.stage}, {self.size} B)"
 
 
 class Store:
@@ -192,19 +155,7 @@ class Store:
 
     def _touch_used(self, key):
         """Record a use of ``key`` (best effort: a store that cannot take it only loses the date)."""
-        marker = self._used_marker(key)
-        try:
-            if self._local:
-                try:
-                    os.utime(marker)
-                except FileNotFoundError:
-                    os.makedirs(os.path.dirname(marker), exist_ok=True)
-                    with open(marker, "ab"):
-                        pass
-            else:
-                self.fs.pipe_file(marker, b"")
-        except Exception:  # noqa: BLE001 - every backend has its own errors; the date is not worth a failed read
-            pass
+        store_files.touch_marker(self.fs, self._local, self._used_marker(key))
 
     def check_writable(self):
         """Make sure entries can be written here, before any stage runs (memoised per process).
@@ -220,19 +171,8 @@ class Store:
         self.max_size  # noqa: B018 - resolved now: a bad setting fails here, not in the background writer
         if self._writable_id in _WRITABLE:
             return
-        probe = f"{self._base}/tmp/probe.{uuid.uuid4().hex}"
         try:
-            if self._local:
-                os.makedirs(os.path.dirname(probe), exist_ok=True)
-                try:
-                    with open(probe, "wb") as fh:
-                        fh.write(b"probe")
-                finally:
-                    if os.path.exists(probe):
-                        os.remove(probe)
-            else:
-                self.fs.pipe_file(probe, b"probe")
-                self.fs.rm(probe)
+            store_files.probe(self.fs, self._local, f"{self._base}/tmp/probe.{uuid.uuid4().hex}")
         except OSError as exc:
             if exc.errno not in _NO_SPACE:
                 raise CacheError(f"The cache store {self.root!r} is not writable: {exc}") from exc
@@ -294,36 +234,8 @@ class Store:
             raise CacheError(f"Could not write cache entry {key[:12]} in the store {self.root!r}: {exc}") from exc
 
     def _put_local(self, key, files, manifest, payload, token, durable=True):
-        tmp = f"{self._base}/tmp/{key}.{token}"
-        final = self._entry_dir(key)
-        try:
-            os.makedirs(tmp)
-            write = _write_synced if durable else _write_plain
-            for name, data in files.items():
-                write(os.path.join(tmp, name), data)
-            write(os.path.join(tmp, _MANIFEST), payload)
-            error = None
-            for _ in range(8):  # each turn loses at most one race with a concurrent writer or repairer
-                os.makedirs(os.path.dirname(final), exist_ok=True)
-                try:
-                    os.rename(tmp, final)
-                    return
-                except OSError as exc:
-                    error = exc
-                    if not os.path.isdir(final):
-                        continue  # moved aside or cleared meanwhile (or a real error: raised after the turns)
-                if self._valid_entry(key):
-                    return  # a concurrent writer stored this key first: keep theirs
-                trash = f"{self._base}/tmp/{key}.{token}.broken"
-                try:
-                    os.rename(final, trash)  # readers now see the entry as missing, as it is
-                except FileNotFoundError:
-                    continue  # another writer moved it first
-                shutil.rmtree(trash, ignore_errors=True)
-            raise error
-        finally:
-            if os.path.exists(tmp):
-                shutil.rmtree(tmp, ignore_errors=True)
+        store_files.commit_local_entry(f"{self._base}/tmp/{key}.{token}", self._entry_dir(key), files, payload,
+                                       durable, lambda: self._valid_entry(key))
 
     def _put_remote(self, key, files, manifest, payload, token=None, durable=True):
         final = self._entry_dir(key)
@@ -335,8 +247,8 @@ class Store:
             for name, data in files.items():
                 path = f"{final}/{manifest['files'][name]['object']}"
                 written.append(path)
-                _write_object(self.fs, path, data)
-            _write_object(self.fs, f"{final}/{_MANIFEST}", payload)  # the commit
+                store_files.write_object(self.fs, path, data)
+            store_files.write_object(self.fs, f"{final}/{store_files.MANIFEST}", payload)  # the commit
         except BaseException:
             for path in written:
                 try:
@@ -352,11 +264,11 @@ class Store:
         if not self._local:
             self.fs.invalidate_cache(entry)  # another process may have written it since we listed
         try:
-            with self.fs.open(f"{entry}/{_MANIFEST}", "rb") as fh:
+            with self.fs.open(f"{entry}/{store_files.MANIFEST}", "rb") as fh:
                 manifest = json.loads(fh.read())
         except (FileNotFoundError, OSError, ValueError):
             return None
-        if not _well_formed(manifest) or manifest.get("key") != key:
+        if not store_files.well_formed(manifest) or manifest.get("key") != key:
             return None
         if not verify_manifest(manifest, key, self._secret):
             if warn:
@@ -434,7 +346,7 @@ class Store:
             else:
                 shutil.rmtree(trash, ignore_errors=True)
         else:
-            for path in (f"{entry}/{_MANIFEST}", entry):  # the commit marker first
+            for path in (f"{entry}/{store_files.MANIFEST}", entry):  # the commit marker first
                 try:
                     self.fs.rm(path, recursive=path == entry)
                 except (FileNotFoundError, OSError):
@@ -454,7 +366,7 @@ class Store:
         """
         try:
             self.fs.invalidate_cache()
-            manifests = self.fs.glob(f"{self._base}/entries/*/*/{_MANIFEST}")
+            manifests = self.fs.glob(f"{self._base}/entries/*/*/{store_files.MANIFEST}")
         except (FileNotFoundError, OSError):
             return []
         used = cache_admin.last_uses(self)
@@ -466,10 +378,10 @@ class Store:
                 m = self._read_manifest(key)
                 if m is None:
                     continue
-                info = EntryInfo.of(key, m)
+                info = store_files.EntryInfo.of(key, m)
                 if memo is not None:
                     memo[key] = info
-            out.append(EntryInfo(info.key, info.stage, info.size, info.created, info.files, info.pipeline,
+            out.append(store_files.EntryInfo(info.key, info.stage, info.size, info.created, info.files, info.pipeline,
                                  used.get(key), info.kind, info.raw_size, info.meta))
         if memo is not None:
             for gone in set(memo) - {e.key for e in out}:
@@ -497,33 +409,3 @@ class Store:
             except (FileNotFoundError, OSError):
                 pass
         store_cap.forget(self)
-
-
-def _well_formed(manifest):
-    if not isinstance(manifest, dict) or not isinstance(manifest.get("files"), dict):
-        return False
-    return all(isinstance(i, dict) and isinstance(i.get("size"), int) and isinstance(i.get("sha256"), str)
-               for i in manifest["files"].values())
-
-
-def _write_synced(path, data):
-    with open(path, "wb") as fh:
-        fh.write(data)
-        fh.flush()
-        os.fsync(fh.fileno())
-
-
-def _write_plain(path, data):
-    """Write without fsync (``Store.put(durable=False)``)."""
-    with open(path, "wb") as fh:
-        fh.write(data)
-
-
-_CHUNK = 4 * 2**20
-
-
-def _write_object(fs, path, data):
-    """Write ``data`` to ``path`` on a (remote) fsspec filesystem, in chunks."""
-    with fs.open(path, "wb") as fh:
-        for start in range(0, len(data), _CHUNK):
-            fh.write(data[start:start + _CHUNK])

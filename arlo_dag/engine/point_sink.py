@@ -1,0 +1,275 @@
+"""How budget points are written: serialised when offered, written in the background, and only when
+worth it.
+
+:class:`PointSink` is what a stage gets as ``params['block_checkpoint']`` (see
+:mod:`arlo_dag.engine.continuation` for the contract).  A point is serialised at once (with the reducers
+registered by :func:`register_point_reducer`), handed to the run's writer, and indexed once its put has
+committed.  Each completed write is timed, per store, so the sink can skip a point whose write would
+cost more than refitting it.
+"""
+
+import io
+import os
+import threading
+import time
+
+import cloudpickle
+
+from arlo_dag.engine.point_index import (
+    STATE_FILE,
+    TALLY,
+    Itemised,
+    ItemRefs,
+    Onward,
+    item_key,
+    marker_path,
+    point_key,
+    stored_values,
+)
+from arlo_dag.identity.code_identity import MemoDict
+
+__all__ = ["PointSink", "register_point_reducer", "dumps", "write_seconds"]
+
+_WRITE_COST = MemoDict()  # store root -> {"small": s per small point write, "bps": bytes/s of large ones}
+_COST_LOCK = threading.Lock()
+_SMALL = 256 * 1024  # writes below this many bytes measure the per-write overhead, the others the bandwidth
+_REDUCERS = {}  # type -> how its objects are written in a point (register_point_reducer); process state
+
+
+def register_point_reducer(cls, reduce):
+    """Write the objects of exactly ``cls`` in budget points as ``reduce(obj)`` says (a ``__reduce__``
+    tuple ``(rebuild, args)``; ``rebuild`` importable), e.g. a replay memory without its empty slots.
+    Only points use it: stage outputs and keys are not concerned.  ``rebuild(*args)`` must give back an
+    object that behaves exactly as ``obj`` did (bitwise continuation)."""
+    _REDUCERS[cls] = reduce
+
+
+class _PointPickler(cloudpickle.CloudPickler):
+    """cloudpickle, with the reducers registered for points."""
+
+    def reducer_override(self, obj):
+        reduce = _REDUCERS.get(type(obj))
+        if reduce is not None:
+            return reduce(obj)
+        return super().reducer_override(obj)
+
+
+def dumps(state):
+    buffer = io.BytesIO()
+    _PointPickler(buffer, protocol=cloudpickle.DEFAULT_PROTOCOL).dump(state)
+    return buffer.getvalue()
+
+
+def _note_point_write(store, n_bytes, seconds):
+    """Record a completed point write of ``n_bytes`` in ``seconds`` (its put and its index marker)."""
+    with _COST_LOCK:
+        cost = _WRITE_COST.setdefault(store.root, {})
+        if n_bytes < _SMALL:
+            old = cost.get("small")
+            cost["small"] = seconds if old is None else 0.7 * old + 0.3 * seconds
+        elif seconds > 0:
+            old, bps = cost.get("bps"), n_bytes / seconds
+            cost["bps"] = bps if old is None else 0.7 * old + 0.3 * bps
+
+
+def write_seconds(store, n_bytes):
+    """The measured seconds of a point write of ``n_bytes`` to ``store``, or None before it is known."""
+    with _COST_LOCK:
+        cost = dict(_WRITE_COST.get(store.root) or {})
+    if n_bytes < _SMALL:
+        return cost.get("small")
+    if cost.get("bps") is None:
+        return None
+    return (cost.get("small") or 0.0) + n_bytes / cost["bps"]
+
+
+class _PointWrite:
+    """One point's write.  The writer (:class:`~arlo_dag.engine.writer.PendingWrites`) gets :attr:`store`, the
+    store as it is but for a timed ``put``, and this object as the write's lease: released after the
+    commit, it indexes the point (only when the put succeeded, so an index never names a failed write) and
+    records the write's seconds, its put and index marker together, as the store's point write cost."""
+
+    def __init__(self, store, family, value, key, is_onward, n_bytes):
+        self.family, self.value, self.key, self.is_onward, self.n_bytes = family, value, key, is_onward, n_bytes
+        self.real = store
+        self.store = _TimedPut(store, self)
+        self.ok, self.start = False, None
+
+    def release(self):
+        if not self.ok:
+            return
+        path = marker_path(self.real, {"family": self.family, "value": self.value, "onward": self.is_onward})
+        try:
+            if getattr(self.real, "_local", False):
+                os.makedirs(os.path.dirname(path), exist_ok=True)
+                with open(path, "ab"):
+                    pass
+            else:
+                self.real.fs.pipe_file(path, b"")
+        except OSError:  # best effort: an unindexed point is only not reused
+            return
+        TALLY["written"] += 1
+        if self.start is not None:
+            _note_point_write(self.real, self.n_bytes, time.perf_counter() - self.start)
+
+
+class _TimedPut:
+    """A store whose ``put`` notes when it started and whether it succeeded (everything else is the store's)."""
+
+    def __init__(self, store, write):
+        self._real, self._write = store, write
+
+    def __getattr__(self, name):
+        return getattr(self._real, name)
+
+    def put(self, key, files, meta=None, durable=True):
+        self._write.start = time.perf_counter()
+        self._real.put(key, files, meta=meta, durable=durable)
+        self._write.ok = True
+
+
+class PointSink:
+    """``params['block_checkpoint']``: stores the points the stage offers (``keep=False``: only counts
+    them); ``every=None``: those worth their write, else every ``every``-th one and the run's last (see the
+    module docstring)."""
+
+    def __init__(self, node, store, writes, keep=True, every=None):
+        self.node, self.store, self.keep, self.every = node, store, keep, every
+        # a synchronous run (a Dask task) gets a writer of its own, waited for by finish()
+        self._own = writes is None or not getattr(writes, "background", True)
+        if self._own:
+            from arlo_dag.engine.writer import PendingWrites
+
+            writes = PendingWrites(background=True)
+        self.writes = writes
+        self._indexed = None  # the family's indexed values, listed at the first offer
+        self._pending = None  # (value, key, files, onward) of the last point offered and not written (every > 1)
+        self._last = time.perf_counter()  # when the stage last offered (or started)
+        self._unstored = 0.0  # the stage's seconds since its last stored point: what skipping this one costs
+        self._dump_seconds, self._n_bytes = None, None  # this node's last serialisation
+        self._decision = None  # (value, decision) made by wants() for the next offer
+        self._items_written = {}  # {name: n}: the items of the itemised lists already written (or read)
+        self.skipped = 0
+        self.recording = None  # the stage's Recording of its run-time inputs (set by prepare)
+
+    def started(self):
+        """The stage starts now (its seconds count from here)."""
+        self._last = time.perf_counter()
+
+    def _stored(self, value, key):
+        if self._indexed is None:
+            self._indexed = set(stored_values(self.store, self.node.budget.family))
+        return value in self._indexed and self.store.contains(key)  # indexed, and still there
+
+    def _worth_writing(self):
+        """Whether the next point's write (serialisation and put, as last measured) costs less than the
+        refit it saves (the stage's seconds since its last stored point).  Unmeasured: yes."""
+        if self._dump_seconds is None:
+            return True
+        put = write_seconds(self.store, self._n_bytes)
+        if put is None:
+            return True
+        return self._unstored >= self._dump_seconds + put
+
+    def _decide(self, value, key):
+        """``'stored'`` (already in the store), ``'skip'`` (not kept, or not worth its write) or ``'write'``,
+        made once per value (:meth:`wants` may ask before the stage builds the state)."""
+        if self._decision is not None and self._decision[0] == value:
+            return self._decision[1]
+        self._unstored += time.perf_counter() - self._last
+        self._last = time.perf_counter()
+        if not self.keep:
+            decision = "skip"
+        elif self._stored(value, key):
+            decision = "stored"
+        elif self.every is None and not self._worth_writing():
+            decision = "skip"
+        else:
+            decision = "write"
+        self._decision = (value, decision)
+        self._last = time.perf_counter()  # the sink's own time is not the stage's
+        return decision
+
+    def wants(self, value):
+        """Whether a point offered at ``value`` now would be serialised (to be written, or held for
+        :meth:`finish`)."""
+        value = int(value)
+        return self._decide(value, point_key(self.node.budget.family, value)) == "write"
+
+    def __call__(self, value, state):
+        budget = self.node.budget
+        value = int(value)
+        key = point_key(budget.family, value)
+        decision = self._decide(value, key)
+        self._decision = None
+        TALLY["offered"] += 1
+        TALLY["by_label"][self.node.label] = TALLY["by_label"].get(self.node.label, 0) + 1
+        self._pending = None
+        try:
+            if decision == "stored":
+                self._unstored = 0.0
+            if decision != "write":
+                if decision == "skip" and self.keep:
+                    self.skipped += 1
+                return
+            is_onward = isinstance(state, Onward)
+            t = time.perf_counter()
+            inner, new_items = self._split_items(state.state if is_onward else state)
+            files = {STATE_FILE: dumps(Onward(inner) if is_onward else inner)}  # now: the live state changes on
+            self._dump_seconds, self._n_bytes = time.perf_counter() - t, len(files[STATE_FILE])
+            if self.every is not None and value % self.every and value < budget.value:
+                self._pending = (value, key, files, is_onward, new_items)  # written if the stage stops here (finish)
+                return
+            self._write(value, key, files, is_onward, new_items)
+        finally:
+            self._last = time.perf_counter()  # the sink's own time is not the stage's
+
+    def finish(self):
+        """Write the last offered point when it was held back (the stage stopped before its budget), and
+        wait for this node's own writer (when it has one)."""
+        pending, self._pending = self._pending, None
+        if pending is not None:
+            self._write(*pending)
+        if self._own:
+            self.writes.wait(raise_errors=False)
+
+    def _meta(self, value, is_onward):
+        """The point entry's manifest facts (a dict other checks may add to)."""
+        budget = self.node.budget
+        meta = {"stage": f"{self.node.label} @{budget.name}={value}", "pipeline": getattr(self.node, "pipeline", ""),
+                "continuation": {"family": budget.family, "budget": budget.name, "value": value,
+                                 "onward": is_onward}}
+        if self.recording is not None:  # what the run had read by now: a later run continues only if it holds
+            observed = self.recording.inputs_so_far()
+            meta["observed"] = observed if observed is not None else [{"kind": "changed while the stage ran"}]
+        return meta
+
+    def resumed(self, found):
+        """The run resumes from ``found``: its itemised lists' items are in the store already."""
+        self._items_written = dict(found.items or {})
+
+    def _split_items(self, state):
+        """``(state with ItemRefs for its itemised lists, [(name, index, bytes)] of the items not written
+        yet)``, serialised now (the items of a list that only grows do not change)."""
+        if not isinstance(state, dict) or not any(isinstance(v, Itemised) for v in state.values()):
+            return state, []
+        state, new = dict(state), []
+        for name, value in list(state.items()):
+            if isinstance(value, Itemised):
+                done = min(self._items_written.get(name, 0), len(value.items))
+                new.extend((name, i, dumps(value.items[i])) for i in range(done, len(value.items)))
+                state[name] = ItemRefs(name=name, n=len(value.items))
+        return state, new
+
+    def _write(self, value, key, files, is_onward, new_items=()):
+        self._unstored = 0.0
+        family = self.node.budget.family
+        for name, index, blob in new_items:  # committed before the point (one writer, in order)
+            meta = {"stage": f"{self.node.label} @{name}[{index}]", "pipeline": getattr(self.node, "pipeline", ""),
+                    "continuation": {"family": family, "budget": self.node.budget.name, "item": name,
+                                     "index": index}}
+            self.writes.put(self.store, item_key(family, name, index), {STATE_FILE: blob}, meta, None,
+                            durable=False)
+            self._items_written[name] = max(self._items_written.get(name, 0), index + 1)
+        write = _PointWrite(self.store, family, value, key, is_onward, self._n_bytes or 0)
+        self.writes.put(write.store, key, files, self._meta(value, is_onward), write, durable=False)
