@@ -40,6 +40,7 @@ _EXPORTS = {
     "arlo_dag.engine.output": ["BlockOutput", "Capabilities", "stage"],
     "arlo_dag.engine.metric": ["Metric", "SomeSpecificMetric", "evaluation_stage"],
     "arlo_dag.engine.cache": ["Store", "DEFAULT_CACHE_DIR"],
+    "arlo_dag.engine.writer": ["EntriesNotStoredWarning"],
     "arlo_dag.engine.dag": ["Plan", "Source", "StageNode", "compile_plan", "NodeSpec", "PlanContext", "UPSTREAM",
                             "graft_specs"],
     "arlo_dag.engine.executor": ["SerialExecutor", "DaskExecutor", "make_executor", "RunResult", "StageRecord"],

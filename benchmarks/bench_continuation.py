@@ -1,7 +1,7 @@
-"""Budget continuation (issue 14): a TPE tuning of FQI's ``n_iterations`` alone, with and without continuation.
+"""Budget continuation: a TPE tuning of FQI's ``n_iterations`` alone, with and without continuation.
 
     OMP_NUM_THREADS=1 nice -n 10 python benchmarks/bench_continuation.py [--quick] [--repeats 1] [--problem w3]
-        [--point-every 1,4]
+        [--point-every auto,1,4]
 
 The problem: W1's pipeline (5,000 random CarOnHill samples -> identity -> identity -> FQI with scikit-learn
 extra-trees, ``n_estimators`` fixed at 20, ``random_state`` 0 -> DiscountedReward, 10 episodes, batch), tuned
@@ -12,17 +12,21 @@ Each mode runs in its own Python process (both pay the same imports and first ke
 engine's default, "without" sets ``$ARLO_DAG_NO_CONTINUATION=1`` (points neither stored nor read).
 Recorded per mode: the tuning's seconds (wall and this process's CPU: on a loaded machine the CPU
 seconds are the steadier figure), the FQI iterations fitted (the budget points the stages offered,
-:func:`arlo_dag.engine.continuation.points_offered`), the trials' ``n_iterations``, the best score and the
-store's size.  The targets (issue 14): with continuation at most 0.25x the iterations and 0.35x the
-seconds, at the same best score.
+:func:`arlo_dag.engine.continuation.points_offered`), the trials' ``n_iterations``, every trial's score,
+the best score and the store's size.  The targets: with continuation at most 0.2x the iterations and 0.25x
+the seconds, with the same trials and scores.
 
-``--point-every 1,4`` runs "with" once per spacing of the stored points (``$ARLO_DAG_POINT_EVERY``: every
-k-th point and each run's last; default 1, every point), each interleaved with the others and "without".
+``--point-every auto,1,4`` runs "with" once per spacing of the stored points: ``auto`` (the default) leaves
+``$ARLO_DAG_POINT_EVERY`` unset (the engine stores the points worth their measured write), ``k`` sets it
+(every k-th point and each run's last), each interleaved with the others and "without".
 
 ``--problem w3`` tunes W3's ranges instead (``n_estimators`` in [10, 50] too, ``n_iterations`` in [5, 20]) on
 the same pipeline: trials then share a family only when they draw the same ``n_estimators``.
 ``--problem dqn`` tunes DQN's ``n_epochs`` alone in [1, 12] on CartPole (8 trials, 300 steps per epoch after a
 100-step replay fill, DiscountedReward 5 episodes batch): "iterations" are then epochs.
+``--problem cheap`` tunes ``n_iterations`` alone in [1, 100] with cheap fits (5 extra-trees on 500 samples,
+DiscountedReward 3 episodes): an iteration costs about as much as a few point writes, so what the points
+cost shows; the target there is at most 0.5x the seconds.
 """
 
 import os
@@ -138,14 +142,18 @@ def one_mode(cfg, tmp):
     trials = [tuple(int(row[c]) for c in cols) for _, row in df.iterrows()]
     return {"seconds": seconds, "cpu_seconds": cpu, "iterations": continuation.points_offered(counted) - before,
             "best": float(best), "trials": [t[0] if len(t) == 1 else list(t) for t in trials],
+            "scores": [float(v) for v in df["eval_mean"]],
             "params": [c.split(".")[-1] for c in cols], "store_mb": store.size() / 2**20}
 
 
-def run_mode(mode, quick, problem="n_iterations", every=1):
-    """Run one mode in a fresh Python process and return its figures (``every``: the point spacing)."""
+def run_mode(mode, quick, problem="n_iterations", every="auto"):
+    """Run one mode in a fresh Python process and return its figures (``every``: the point spacing,
+    'auto' for the engine's own choice)."""
     env = dict(os.environ)
     env.pop("ARLO_DAG_NO_CONTINUATION", None)
-    env["ARLO_DAG_POINT_EVERY"] = str(every)
+    env.pop("ARLO_DAG_POINT_EVERY", None)
+    if every != "auto":
+        env["ARLO_DAG_POINT_EVERY"] = str(every)
     if mode == "without":
         env["ARLO_DAG_NO_CONTINUATION"] = "1"
     cmd = [sys.executable, os.path.abspath(__file__), "--child", "--problem", problem] + (["--quick"] if quick else [])
@@ -161,25 +169,26 @@ def main():
                     help="n_iterations: the budget alone in [5, 40]; w3: W3's ranges, n_estimators [10, 50] tuned "
                          "too; dqn: DQN's n_epochs in [1, 12] on CartPole; cheap: the budget alone with cheap fits "
                          "(3 trees, 300 samples)")
-    ap.add_argument("--point-every", default="1", help="comma-separated spacings of the stored points, one 'with' "
-                    "run each (default 1: every point)")
+    ap.add_argument("--point-every", default="auto", help="comma-separated spacings of the stored points, one "
+                    "'with' run each: 'auto' (default: the engine's choice by measured cost) or k (every k-th)")
     ap.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
-    spacings = [int(k) for k in args.point_every.split(",")]
+    spacings = [k if k == "auto" else int(k) for k in args.point_every.split(",")]
     size = "quick" if args.quick else "full"
     cfg = {**SIZES[size], **{"w3": W3, "dqn": DQN, "cheap": CHEAP}.get(args.problem, {}).get(size, {})}
     if args.child:
         with tempfile.TemporaryDirectory() as tmp:
             print(json.dumps(one_mode(cfg, tmp)))
         return
-    modes = ["without"] + [("with" if k == 1 and len(spacings) == 1 else f"with k={k}") for k in spacings]
+    modes = ["without"] + [("with" if k == "auto" else f"with k={k}") for k in spacings]
     runs = {mode: [] for mode in modes}
     for r in range(args.repeats):
-        for mode, every in zip(modes, [1, *spacings]):
+        for mode, every in zip(modes, ["auto", *spacings]):
             res = run_mode("without" if mode == "without" else "with", args.quick, args.problem, every)
             runs[mode].append(res)
             print(f"run {r} {mode:>7}: {res['seconds']:.1f} s ({res['cpu_seconds']:.1f} s CPU), {res['iterations']} iterations fitted, best "
-                  f"{res['best']:.4f}, store {res['store_mb']:.1f} MiB, trials {res['params']} {res['trials']}",
+                  f"{res['best']:.4f}, store {res['store_mb']:.1f} MiB, trials {res['params']} {res['trials']}, "
+                  f"{len(set(res['scores']))} distinct scores",
                   flush=True)
 
     def med(mode, key):
@@ -188,14 +197,15 @@ def main():
 
     for mode in modes[1:]:
         ratios = {k: med(mode, k) / med("without", k) for k in ("iterations", "seconds", "cpu_seconds")}
-        same = all(a["best"] == b["best"] and a["trials"] == b["trials"] for a, b in zip(runs[mode], runs["without"]))
+        same = all(a["best"] == b["best"] and a["trials"] == b["trials"] and a["scores"] == b["scores"]
+                   for a, b in zip(runs[mode], runs["without"]))
         goals = TARGETS.get(args.problem, {})
         tgt = {k: f" (target <= {goals[k]})" if k in goals else "" for k in ("iterations", "seconds")}
         print(f"{mode} / without: iterations {ratios['iterations']:.3f}x{tgt['iterations']}, seconds "
               f"{ratios['seconds']:.3f}x{tgt['seconds']} (CPU seconds {ratios['cpu_seconds']:.3f}x), medians "
               f"{med('without', 'seconds'):.1f} s -> {med(mode, 'seconds'):.1f} s, CPU {med('without', 'cpu_seconds'):.1f}"
-              f" s -> {med(mode, 'cpu_seconds'):.1f} s, store {med(mode, 'store_mb'):.0f} MiB; same trials and best "
-              f"score: {same}")
+              f" s -> {med(mode, 'cpu_seconds'):.1f} s, store {med(mode, 'store_mb'):.0f} MiB; same trials, scores and "
+              f"best score: {same}")
 
 
 if __name__ == "__main__":

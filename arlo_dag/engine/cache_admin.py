@@ -5,12 +5,12 @@ Used by ``python -m arlo_dag cache ...`` and by the size cap (:mod:`arlo_dag.eng
 function takes the store.
 
 **Kinds.** An entry's kind is read from its manifest (no pipeline code is imported): ``points`` (a
-budget point: its metadata has a ``continuation`` section), ``datasets`` (it holds a Parquet file, or
-the stage's block class is a DataGeneration, DataPreparation or FeatureEngineering block by ARLO's
-names, automatic ones included), ``models`` (a ModelGeneration block, ``AutoModelGeneration``,
-``AutoRLPipeline``), ``evaluations`` (a metric's result, what a
-tuning's trials score: ``DiscountedReward``, ``TDError``...), else ``other``; a ``kind`` in the metadata
-wins.  Beside the entries the store holds its own records: ``plan records`` (``plans/``, what
+budget point: its metadata has a ``continuation`` section), ``datasets`` (the stage's block class is a
+DataGeneration, DataPreparation or FeatureEngineering block by ARLO's names, automatic ones included,
+or another stage's entry that holds a Parquet file), ``models`` (a ModelGeneration block,
+``AutoModelGeneration``, ``AutoRLPipeline``: with the dataset it learnt on when it holds that too),
+``evaluations`` (a metric's result, what a tuning's trials score: ``DiscountedReward``,
+``TDError``...), else ``other``; a ``kind`` in the metadata wins.  Beside the entries the store holds its own records: ``plan records`` (``plans/``, what
 ``--explain`` compares with) and the ``observed index`` (``observed/``, the run-time inputs of stages).
 
 **Pins.** ``pins/pipelines/<name>`` and ``pins/keys/<key>`` (empty markers) keep a pipeline's entries
@@ -123,13 +123,13 @@ def entry_kind(manifest):
         return meta["kind"]
     if "continuation" in meta:
         return "points"
-    if any(name.endswith(".parquet") for name in manifest.get("files") or {}):
-        return "datasets"
     cls = str(meta.get("stage", "")).split("(", 1)[0].strip()
     if any(name in cls for name in _DATASET_CLASSES):  # AutoFeatureEngineering too
         return "datasets"
-    if any(name in cls for name in _MODEL_CLASSES):
+    if any(name in cls for name in _MODEL_CLASSES):  # a model that holds the dataset it learnt on too
         return "models"
+    if any(name.endswith(".parquet") for name in manifest.get("files") or {}):
+        return "datasets"
     if cls.endswith(_METRIC_SUFFIXES):
         return "evaluations"
     return "other"
