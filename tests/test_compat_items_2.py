@@ -247,17 +247,17 @@ def test_item13_auto_model_generation_in_a_pipeline_is_cached(tmp_path):
 
 
 # -- item 14: saved agents, dates, load_tuning ---------------------------------------------------------------------
-def test_item14_genetic_agents_are_named_by_generation_agent_and_trial(tmp_path):
+def test_item14_genetic_agents_are_named_by_block_generation_agent_and_trial(tmp_path):
     tuner = _score_tuner(TunerGenetic, tmp_path, name="gen", n_agents=3, n_generations=2,
                          output_save_periodicity=1)
     best, best_eval = tuner.tune(env=car_on_hill_env(), store=False)
     run_dir = tuner.run_dir
     names = sorted(os.listdir(os.path.join(run_dir, "agents")))
     df = tuner.trials_dataframe()
-    expected = sorted(f"gen_{int(g):03d}_agent_{int(a):02d}_trial_{int(t):05d}.pkl"
+    expected = sorted(f"{tuner.block_to_opt.obj_name}_Gen_{int(g)}_Agent_{int(a)}_trial_{int(t):05d}.pkl"
                       for g, a, t in zip(df.generation, df.agent, df.trial))
     assert names == expected and len(names) == len(df) == 5  # 3 + (3 - 1 elite kept)
-    assert names[0] == "gen_000_agent_00_trial_00000.pkl"
+    assert names[0] == "score_block_Gen_0_Agent_0_trial_00000.pkl"
     # best_performant_elitism: slot 0 of generation 1 is the elite (not re-run): offspring are agents 1, 2
     assert sorted(df[df.generation == 1].agent) == [1, 2]
 

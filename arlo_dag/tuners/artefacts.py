@@ -1,6 +1,6 @@
 """What a tuning leaves behind besides its table: saved agents, ``summary.json``, the plots, the progress bar.
 
-- agents: ``agents/trial_00017.pkl`` (Optuna) or ``agents/gen_003_agent_02_trial_00017.pkl`` (genetic),
+- agents: ``agents/trial_00017.pkl`` (Optuna) or ``agents/my_ddpg_Gen_3_Agent_2_trial_00017.pkl`` (genetic),
   every ``output_save_periodicity`` trials and at every new best (saved before the row naming them is
   written, so a row never names a missing file); ``best_agent.pkl`` at the end, learnt;
 - ``summary.json``: the best trial, its params, the held-out re-evaluation, dates;
@@ -13,6 +13,7 @@
 
 import json
 import os
+import re
 
 import cloudpickle
 import numpy as np
@@ -36,11 +37,15 @@ def save_pickle(run_dir, name, obj):
     return path
 
 
-def agent_file_name(number, extra):
-    """The path (under the run directory) of trial ``number``'s saved agent: ``agents/trial_00017.pkl``, or
-    ``agents/gen_003_agent_02_trial_00017.pkl`` for a trial with a generation and an agent index."""
+def agent_file_name(number, extra, block_name=""):
+    """The path (under the run directory) of trial ``number``'s saved agent: ``agents/trial_00017.pkl``, or,
+    for a trial with a generation and an agent index, ARLO's name for it with the trial number added:
+    ``agents/my_ddpg_Gen_3_Agent_2_trial_00017.pkl`` (``block_name``: the tuned block's ``obj_name``, its
+    characters other than letters, digits, ``-`` and ``.`` written ``_``), so that scripts which pick a
+    tuning's agents by block name and ``Gen_<g>_`` (ARLO's plotting scripts) find them."""
     if extra.get("generation") is not None and extra.get("agent") is not None:
-        name = f"gen_{int(extra['generation']):03d}_agent_{int(extra['agent']):02d}_trial_{number:05d}.pkl"
+        stem = re.sub(r"[^A-Za-z0-9.-]", "_", str(block_name or "agent"))
+        name = f"{stem}_Gen_{int(extra['generation'])}_Agent_{int(extra['agent'])}_trial_{number:05d}.pkl"
     else:
         name = f"trial_{number:05d}.pkl"
     return f"{AGENTS_DIR}/{name}"

@@ -135,7 +135,7 @@ class TrialDriver:
         periodic = self._since_save >= tuner.output_save_periodicity
         agent_file = None
         if is_best or periodic:  # saved before its row is written: a row never names a missing file
-            agent_file = agent_file_name(candidate.number, candidate.extra)
+            agent_file = agent_file_name(candidate.number, candidate.extra, tuner.block_to_opt.obj_name)
             save_pickle(tuner.run_dir, agent_file, agent)
         row = {"trial": candidate.number, **candidate.extra, "status": res.status, "eval_mean": res.eval_mean,
                "eval_std": res.eval_std, "n_seeds": len(res.seeds), "seeds": list(res.seeds),

@@ -9,7 +9,7 @@ run, e.g. an automatic block's, each get their own sub-directory).  It holds::
                               'study_name'
     trials.jsonl / trials.csv / trials.parquet   the trial table (see arlo_dag.tuners.ledger)
     optuna_journal.log        the Optuna study (both tuners; optuna-dashboard opens it), or optuna.db
-    agents/                   saved agents: trial_00017.pkl (Optuna), gen_003_agent_02_trial_00017.pkl
+    agents/                   saved agents: trial_00017.pkl (Optuna), my_ddpg_Gen_3_Agent_2_trial_00017.pkl
     best_agent.pkl, summary.json, heatmap_hyperparameters.html (and the report, when drawn)
 
 Binding (:func:`bind_run_dir`): a directory made for the same problem is resumed; one made for another

@@ -3,6 +3,13 @@ genetic tuner (its algo_params with 'policy_class', its own networks), a custom 
 against the classic gym API through FQI (as ARLO's Dam scripts, and through GymEnvironment), and a
 genetic SAC tuning on a 2-d LQG.  As in ARLO's scripts, only the imports and the budgets are changed."""
 
+import pathlib
+import runpy
+import shutil
+import sys
+from unittest import mock
+
+import matplotlib
 import numpy as np
 import pytest
 import torch
@@ -123,6 +130,17 @@ def test_ddpg_on_half_cheetah_as_in_arlo_experiments(tmp_path):
         assert params['policy'].current_actual_value is OrnsteinUhlenbeckPolicy  # 'policy_class', as ARLO names it
         assert {'actor_lr', 'critic_lr', 'batch_size', 'initial_replay_size', 'n_steps'} <= set(params)
     assert run.load_best_agent().get_params()['actor_network'].current_actual_value is ActorNetwork
+    # ARLO's plotting script itself, with its imports changed, on the agents folder; it reads the best agent under
+    # the name its user saved it as
+    agents_dir = tmp_path / 'genetic_algo' / 'agents'
+    shutil.copy(tmp_path / 'genetic_algo' / 'best_agent.pkl', agents_dir / 'my_best_agent.pkl')
+    matplotlib.use('Agg')  # plt.show() draws nothing
+    with mock.patch.object(sys, 'argv', ['plotter.py', str(agents_dir)]):
+        plotter = runpy.run_path(str(pathlib.Path(__file__).with_name('arlo_plotter.py')), run_name='__main__')
+    assert len(plotter['agents_pop']) == 2 and plotter['gens_order'] == [0, 0]
+    assert [list(d)[0] for d in plotter['ordered_dataset'][0]] == ['actor_lr', 'critic_lr', 'batch_size',
+                                                                  'initial_replay_size', 'max_replay_size',
+                                                                  'n_epochs', 'n_steps', 'n_steps_per_fit']
 
 
 # -- a custom environment written against the classic gym API, through FQI ----------------------------------
