@@ -415,17 +415,16 @@ def test_iteration_by_iteration_fit_equals_mushroom_rl_in_one_call_and_parses_on
 
 # -- what a point holds: the least that continues bitwise -----------------------------------------------------------
 def _point_state(store, family, value):
-    import cloudpickle
-
     from arlo_dag.engine.continuation import point_key
+    from arlo_dag.engine.point_sink import decode_state
 
     files, manifest = store.get(point_key(family, value))
-    return cloudpickle.loads(files["state.pkl"]), len(files["state.pkl"]), manifest["meta"]
+    return decode_state(files), sum(len(b) for b in files.values()), manifest["meta"]
 
 
 @pytest.mark.parametrize("double", [False, True], ids=["FQI", "DoubleFQI"])
 def test_fqi_points_hold_the_next_targets_not_the_forest(tmp_path, double):
-    from arlo_dag.engine.continuation import Onward
+    from arlo_dag.engine.continuation import Onward, point_key
 
     store = Store(str(tmp_path / "c"))
     out, _ = learn(fqi_pipeline(3, double=double, n_samples=300), store)
@@ -435,6 +434,8 @@ def test_fqi_points_hold_the_next_targets_not_the_forest(tmp_path, double):
     targets = state.state["targets"]
     assert [t.shape for t in targets] == ([(150,), (150,)] if double else [(300,)])  # one float per sample
     assert size < 20_000 and meta["continuation"]["onward"] is True and meta["continuation"]["value"] == 2
+    files = store.manifest(point_key(family, 2))["files"]  # no pickle: JSON, the arrays in .npz, torch's in safetensors
+    assert "state.json" in files and {f["format"] for f in files.values()} <= {"json", "npz", "safetensors"}
     # the targets are the ones iteration 3 fitted: recomputed from the Q-function of 2 (a run of budget 2)
     assert np.all(np.isfinite(np.concatenate(targets)))
     assert os.listdir(store.aux_path("points", family[:2], family)) and all(

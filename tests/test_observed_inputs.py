@@ -9,8 +9,8 @@ version.  Every run is a fresh Python process against one store:
 
 - **stale** cases change the input: the block's stage must miss and give what an uncached run gives;
 - **neutral** cases make a change that cannot alter the output (a comment, a docstring, formatting, an
-  unreached function, a touched file, an unread variable, an unrelated import, the global random
-  seed): every stage must hit.
+  unreached function, a touched file, an unread variable, an unrelated import, a folder that the import
+  system lists gaining a file, the global random seed): every stage must hit.
 
 The file and environment cases also run through a Dask worker.
 """
@@ -245,6 +245,13 @@ NEUTRAL = [
          prelude='LOG = logging.getLogger("observed.catalogue")',
          mutate=_edit(MODULE, 'LOG = logging.getLogger("observed.catalogue")',
                       'LOG = logging.getLogger("observed.catalogue")\nLOG.setLevel(logging.DEBUG)')),
+    Case("folder_on_sys_path_gains_a_file",  # as a run's own output folder appears in the working folder
+         'scratch = os.path.join(HERE, "plugins", "scratch.txt")\nif os.path.exists(scratch):\n    os.remove(scratch)\n'
+         'with open(scratch, "w") as fh:  # the folder changes: the import system lists it again below\n'
+         '    fh.write("x")\nimport tabnanny  # first imported here\nreturn 1.0 + 0 * len(tabnanny.__name__)', "hit",
+         imports="import sys",
+         prelude='sys.path.insert(0, os.path.join(HERE, "plugins"))', files={"plugins/readme.txt": "a"},
+         mutate=_write("plugins/another.txt", "b")),
     Case("global_random_seeded_elsewhere", "return random.random() + np.random.random()", "hit",
          imports="import random\nimport numpy as np", seed_random=1),
 ]

@@ -32,6 +32,7 @@ from arlo_dag import (
 from arlo_dag.app.cli import main
 from arlo_dag.engine import lease, store_cap, store_policy
 from arlo_dag.engine.cache_admin import parse_size
+from arlo_dag.engine.store_signing import sign_manifest
 from arlo_dag.engine.writer import EntriesNotStoredWarning, PendingWrites, not_stored
 
 
@@ -49,14 +50,15 @@ def _put(store, i, size=50_000, stage="ModelGenerationX(fqi)", pipeline="p", poi
 
 
 def _age(store, key, seconds_ago):
-    """Make ``key`` look written and last used ``seconds_ago`` (an unsigned store's manifest, its marker)."""
+    """Make ``key`` look written and last used ``seconds_ago`` (its manifest, signed again, and its marker)."""
     when = time.time() - seconds_ago
     path = os.path.join(store._entry_dir(key), "manifest.json")
     with open(path) as fh:
         manifest = json.load(fh)
     manifest["created"] = when
+    manifest.pop("hmac", None)
     with open(path, "w") as fh:
-        json.dump(manifest, fh)
+        json.dump(sign_manifest(manifest, store._secret), fh)
     marker = store._used_marker(key)
     os.makedirs(os.path.dirname(marker), exist_ok=True)
     open(marker, "ab").close()

@@ -1,4 +1,5 @@
-"""Signed manifests: with a secret configured, an entry that does not verify is never unpickled."""
+"""Signed manifests: an entry that does not verify with the store's key (a configured secret, else the
+per-user key file) is never unpickled."""
 
 import json
 import os
@@ -27,22 +28,32 @@ class _Planted:
 
 
 @pytest.fixture(autouse=True)
-def _no_secret(monkeypatch):
+def _no_secret(monkeypatch, tmp_path):
     monkeypatch.delenv(SECRET_ENV, raising=False)
     monkeypatch.delenv(KEY_FILE_ENV, raising=False)
+    monkeypatch.setenv("XDG_CONFIG_HOME", str(tmp_path / "config"))  # the per-user key file of this test
 
 
 def _plant(root, marker, secret=None):
-    """Write an entry with a valid sha256 manifest whose pickle runs code, as a writer of the cache could."""
-    Store(root, secret=secret).put(KEY, {"artefacts.pkl": pickle.dumps(_Planted(marker))}, meta={"refs": {}})
+    """Write an entry with a valid sha256 manifest whose pickle runs code, as a writer of the cache could
+    (``secret`` None: an unsigned manifest)."""
+    store = Store(root, secret=secret or "planted", trust_unsigned=True)
+    store.put(KEY, {"artefacts.pkl": pickle.dumps(_Planted(marker))}, meta={"refs": {}})
+    if secret is None:
+        path = os.path.join(store._entry_dir(KEY), "manifest.json")
+        with open(path) as fh:
+            manifest = json.load(fh)
+        del manifest["hmac"]
+        with open(path, "w") as fh:
+            json.dump(manifest, fh)
 
 
-def test_without_a_secret_a_planted_pickle_runs(tmp_path):
-    # the threat itself, so that the signed tests below prove something
+def test_trusting_unsigned_entries_a_planted_pickle_runs(tmp_path):
+    # the threat itself, so that the signed tests below prove something: the explicit way out
     marker = tmp_path / "pwned"
     _plant(str(tmp_path / "cache"), marker)
     with pytest.raises(CacheError):  # os.mkdir returned None: not a BlockOutput, but the code ran
-        load_output(Store(str(tmp_path / "cache")), KEY)
+        load_output(Store(str(tmp_path / "cache"), trust_unsigned=True), KEY)
     assert marker.exists()
 
 
@@ -110,9 +121,11 @@ def test_key_file_secret_and_its_errors(tmp_path, monkeypatch):
 
 def test_signed_store_travels_with_its_secret(tmp_path, monkeypatch):
     monkeypatch.setenv(SECRET_ENV, "our-secret")
-    store = Store(str(tmp_path))
+    store = Store(str(tmp_path / "cache"))
     store.put(KEY, {"a": b"1"})
     monkeypatch.delenv(SECRET_ENV)  # a worker without the variable
     copy = pickle.loads(pickle.dumps(store))
     assert copy.signed and copy.get(KEY)[0] == {"a": b"1"}
-    assert not Store(str(tmp_path)).signed and Store(str(tmp_path)).get(KEY)[0] == {"a": b"1"}
+    # without the variable: the per-user key file, another key
+    with pytest.warns(UntrustedEntryWarning, match="signed with another key"):
+        assert Store(str(tmp_path / "cache")).signed and Store(str(tmp_path / "cache")).get(KEY) is None

@@ -13,7 +13,11 @@
   alone lists the pins;
 - ``rm KEY [KEY ...]``: remove entries by key (a prefix of 8 or more digits, as ``ls`` shows them);
 - ``clear``: remove everything, after asking (``--yes`` skips the question; without a terminal on
-  stdin, ``--yes`` is required).
+  stdin, ``--yes`` is required);
+- ``init --shared PATH``: write a key file a team shares (PATH, or ``PATH/arlo_dag_cache.key`` for a
+  folder; outside any store) and print how to point ``ARLO_DAG_CACHE_KEY_FILE`` at it.
+
+``--trust-unsigned-store`` reads entries that are unsigned or signed with another key.
 
 Only the store (and its plan records, for entries written before stages recorded their pipeline)
 is read: no pipeline code is imported.
@@ -26,6 +30,7 @@ from arlo_dag.core.errors import CacheError
 from arlo_dag.engine import cache_admin, store_cap
 from arlo_dag.engine.cache import EntryInfo, Store
 from arlo_dag.engine.cache_admin import parse_duration, parse_size
+from arlo_dag.engine.store_files import format_of
 
 __all__ = ["cache_command", "human_size"]
 
@@ -90,9 +95,9 @@ def _size(store):
 
 
 def _format_of(name, info):
-    """What a stored file is: its format and how it is compressed."""
-    fmt = ("Parquet" if name.endswith(".parquet") else "cloudpickle" if ".pkl" in name else
-           name.rsplit(".", 1)[-1] if "." in name else "bytes")
+    """What a stored file is: its format (as the manifest says, else from its name) and how it is compressed."""
+    fmt = info.get("format") or format_of(name)
+    fmt = "Parquet" if fmt == "parquet" else fmt
     if info.get("codec"):
         return f"{fmt}, {info['codec']} ({info['raw_size'] / max(info['size'], 1):.1f}x, {human_size(info['raw_size'])} raw)"
     if name.endswith(".zlib"):
@@ -226,6 +231,29 @@ def _confirm(store, n, yes):
     return answer.strip().lower() in ("y", "yes")
 
 
+def _init(args):
+    """``cache init --shared PATH``: create (or keep) a shared key file and say how to use it."""
+    import os
+
+    from arlo_dag.engine.store_signing import KEY_FILE_ENV, create_key_file
+
+    if not args.shared:
+        raise CacheError("cache init: give --shared PATH (a key file, or a folder to put one in).")
+    path = os.path.abspath(os.path.expanduser(args.shared))
+    if os.path.isdir(path) or args.shared.endswith(os.sep):
+        path = os.path.join(path, "arlo_dag_cache.key")
+    store_dir = args.cache_dir if "://" not in args.cache_dir else None
+    if store_dir is not None and os.path.commonpath([path, os.path.abspath(store_dir)]) == os.path.abspath(store_dir):
+        raise CacheError(f"cache init: the key file {path!r} would be inside the store {store_dir!r}: whoever can "
+                         "write the store could read or replace it. Put it outside any store.")
+    created = create_key_file(path, shared=True)
+    print(f"{'created' if created else 'kept the existing'} shared cache key file {path} (mode "
+          f"{os.stat(path).st_mode & 0o777:o}: readable by its group; chgrp it to your team's group)")
+    print(f"everyone who shares the store sets, for every run and Dask worker:\n  export {KEY_FILE_ENV}={path}")
+    print("entries written before with another key are refused once and recomputed")
+    return 0
+
+
 def cache_command(args):
     """Run the parsed ``cache`` arguments.
 
@@ -233,8 +261,10 @@ def cache_command(args):
         CacheError: a bad duration or size, a key that matches no entry (or several), ``clear`` without
             ``--yes`` and no terminal.
     """
-    store = Store(args.cache_dir)
     action = args.action
+    if action == "init":
+        return _init(args)
+    store = Store(args.cache_dir, trust_unsigned=getattr(args, "trust_unsigned_store", False) or None)
     if action == "ls":
         return _ls(store)
     if action == "size":

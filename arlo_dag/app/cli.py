@@ -8,7 +8,7 @@
                            [--eval-episodes E] [--study-name NAME] [--storage URL]
                            [--pruner {none,median,halving,hyperband}]
                            [--set NAME=VALUE ...] [--params FILE.yaml]
-    python -m arlo_dag cache {ls,size,show KEY,gc,pin,unpin,rm,clear} [--cache-dir DIR]
+    python -m arlo_dag cache {ls,size,show KEY,gc,pin,unpin,rm,clear,init --shared PATH} [--cache-dir DIR]
                              [--older-than 7d] [--max-size SIZE] [--dry-run] [KEY|PIPELINE ...] [--yes]
     python -m arlo_dag export STAGE_OR_KEY OUT.parquet|OUT.h5 [--cache-dir DIR] [--pipeline NAME]
     python -m arlo_dag --version
@@ -33,6 +33,9 @@ _PRUNERS = ("none", "median", "halving", "hyperband")  # arlo_dag.app.overrides.
 def _cache_dir_option(parser):
     parser.add_argument("--cache-dir", default=os.environ.get("ARLO_DAG_CACHE", _DEFAULT_CACHE_DIR),
                         help="cache directory or fsspec URL (default: $ARLO_DAG_CACHE or .arlo_cache)")
+    parser.add_argument("--trust-unsigned-store", action="store_true",
+                        help="read entries that are unsigned or signed with another key (anyone who can write the "
+                             "store can then run code in this run)")
 
 
 def _run_parser(sub):
@@ -101,6 +104,9 @@ def _cache_parser(sub):
     clear = actions.add_parser("clear", help="remove every entry (asks first)")
     clear.add_argument("--yes", "-y", action="store_true", help="do not ask")
     _cache_dir_option(clear)
+    init = actions.add_parser("init", help="write a key file a team shares, and print how to use it")
+    init.add_argument("--shared", required=True, metavar="PATH", help="the key file, or a folder to put it in")
+    _cache_dir_option(init)
 
 
 def _export_parser(sub):

@@ -79,7 +79,7 @@ def export_command(args):
     suffix = "." + args.out.rsplit(".", 1)[-1].lower() if "." in args.out else ""
     if suffix not in _FORMATS:
         raise DataSetError(f"export: {args.out!r}: the file must end in .parquet, .h5 or .hdf5.")
-    store = Store(args.cache_dir)
+    store = Store(args.cache_dir, trust_unsigned=getattr(args, "trust_unsigned_store", False) or None)
     key = find_entry(store, args.target, args.pipeline)
     loaded = load_output(store, key)
     if loaded is None:

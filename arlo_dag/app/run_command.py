@@ -18,6 +18,8 @@ from arlo_dag.engine.cache_admin import parse_size
 from arlo_dag.engine.dag import force_stages
 from arlo_dag.engine.executor import check_scheduler_address, check_workers, make_executor
 from arlo_dag.engine.store_cap import MAX_SIZE_ENV, enforce
+from arlo_dag.engine.store_signing import TRUST_UNSIGNED_ENV
+from arlo_dag.engine.store_trust import refused
 from arlo_dag.engine.writer import not_stored as writer_not_stored
 from arlo_dag.tuners.learning_curve import learning_curve_html, learning_curve_points
 
@@ -108,13 +110,19 @@ def _learn(name, pipeline, pf, args, store, executor, run_dir, results):
     results["runs"].append(entry)
 
 
-def _enforce_cap(store, results):
-    """The size cap, once the run is over (see :func:`arlo_dag.engine.store_cap.enforce`)."""
+def _enforce_cap(store, results, refused_before=0):
+    """The size cap, once the run is over (see :func:`arlo_dag.engine.store_cap.enforce`), and the store's
+    summary: entries evicted, not stored, and refused (untrusted: ``refused_before`` were before the run)."""
     from arlo_dag.app.cache_command import human_size
 
     evicted = enforce(store, final=True)
     not_stored = [{"key": key, "stage": stage, "reason": reason} for key, stage, reason in writer_not_stored()]
-    results["store"] = {"max_size": store.max_size, "evicted": len(evicted), "not_stored": not_stored}
+    n_refused = refused(store) - refused_before
+    results["store"] = {"max_size": store.max_size, "evicted": len(evicted), "not_stored": not_stored,
+                        "refused": n_refused, "trust_unsigned": store.trust_unsigned}
+    if n_refused:
+        print(f"\nrefused {n_refused} untrusted store entr{'y' if n_refused == 1 else 'ies'} (unsigned or signed with "
+              "another key: not read, recomputed; the warnings name them)")
     if evicted:
         print(f"\nsize cap {human_size(store.max_size)}: evicted {len(evicted)} least recently used entries "
               f"({human_size(sum(e.size for e in evicted))}) from {store.root}")
@@ -138,6 +146,8 @@ def run_command(args):
     if cap is not None:
         parse_size(cap, "--cache-max-size")  # a bad size fails before the file is imported
         os.environ[MAX_SIZE_ENV] = str(cap)  # ... and the same cap (local Dask workers inherit it too)
+    if getattr(args, "trust_unsigned_store", False):
+        os.environ[TRUST_UNSIGNED_ENV] = "1"  # ... and the same trust
     pf = load_default_pipeline() if args.pipeline_file is None else load_pipeline_file(args.pipeline_file)
     for note in apply_overrides(pf, args):
         print(f"override: {note}")
@@ -150,6 +160,7 @@ def run_command(args):
     results = {"pipeline_file": pf.path, "cache_dir": store.root, "seed": args.seed, "workers": args.workers,
                "scheduler": args.scheduler, "run_dir": run_dir,
                "started": datetime.datetime.fromtimestamp(started).isoformat(), "runs": []}
+    refused_before = refused(store)
     try:
         if pf.tuner is not None:
             _tune(pf, args, store, executor, run_dir, results)
@@ -157,7 +168,7 @@ def run_command(args):
             _learn(name, pipeline, pf, args, store, executor, run_dir, results)
     finally:
         executor.close()
-    _enforce_cap(store, results)
+    _enforce_cap(store, results, refused_before)
     results["seconds"] = time.time() - started
     with open(os.path.join(run_dir, "results.json"), "w") as fh:
         json.dump(results, fh, indent=2, default=str)

@@ -1,9 +1,10 @@
 """The store of stage outputs: a local directory or any fsspec URL.
 
 Layout: ``<root>/entries/<key[:2]>/<key>/`` holding the entry's files and a ``manifest.json`` that
-lists each file with its size and sha256.  The manifest is the commit marker on every backend: an
-entry is valid only when its manifest parses and every file matches its checksum (and, with a
-secret configured, the manifest's HMAC verifies: see :mod:`arlo_dag.engine.store_signing`).
+lists each file with its size, sha256 and format.  The manifest is the commit marker on every backend:
+an entry is valid only when its manifest parses, its HMAC verifies with the store's key (signed by
+default: :mod:`arlo_dag.engine.store_signing`, :mod:`arlo_dag.engine.store_trust`) and every file
+matches its checksum.
 
 - On a local disk the entry is written in ``<root>/tmp/`` (files, then the manifest, each fsynced)
   and renamed into place.  A directory already there without a valid entry (a damaged or missing
@@ -40,15 +41,14 @@ import os
 import shutil
 import time
 import uuid
-import warnings
 
 import fsspec
 
 from arlo_dag.core.errors import CacheEntryUnreadableError, CacheError  # noqa: F401 - re-exported
-from arlo_dag.engine import cache_admin, store_cap, store_codec, store_files
+from arlo_dag.engine import cache_admin, store_cap, store_codec, store_files, store_trust
 from arlo_dag.engine.store_files import EntryInfo
 from arlo_dag.engine.store_policy import note_write
-from arlo_dag.engine.store_signing import UntrustedEntryWarning, resolve_secret, sign_manifest, verify_manifest
+from arlo_dag.engine.store_signing import TRUST_UNSIGNED_ENV, UntrustedEntryWarning, resolve_secret, sign_manifest
 from arlo_dag.identity.code_identity import MemoDict
 
 __all__ = ["Store", "EntryInfo", "DEFAULT_CACHE_DIR", "CacheEntryUnreadableError", "UntrustedEntryWarning"]
@@ -67,8 +67,11 @@ class Store:
         storage_options (dict, None): keyword arguments for the fsspec filesystem (for s3fs e.g.
             ``{'endpoint_url': ..., 'key': ..., 'secret': ...}``); None: none.
         secret (str | bytes, None): the key that signs and verifies manifests; None reads
-            ``$ARLO_DAG_CACHE_SECRET`` or the file named by ``$ARLO_DAG_CACHE_KEY_FILE``, and with
-            neither entries are unsigned (see :mod:`arlo_dag.engine.store_signing`).
+            ``$ARLO_DAG_CACHE_SECRET``, the file named by ``$ARLO_DAG_CACHE_KEY_FILE``, else the per-user
+            key file, created on first use (see :mod:`arlo_dag.engine.store_signing`).
+        trust_unsigned (bool, None): True reads entries that are unsigned or signed with another key (the
+            explicit way out of signing: anyone who can write the store can then run code in your runs);
+            None reads ``$ARLO_DAG_TRUST_UNSIGNED_STORE`` (1/true/yes), else False.
         max_size (int | str, None): the size cap, in bytes or as ``'5GiB'``, ``'500M'`` (``0`` or
             ``'none'``: no cap); None reads ``$ARLO_DAG_CACHE_MAX_SIZE``, then ``max_size`` in
             ``<root>/config.toml``, else 5 GiB (see :mod:`arlo_dag.engine.store_cap`).
@@ -79,17 +82,20 @@ class Store:
 
     Raises:
         CacheError: for a root that is not a path or URL, storage options that are not a dict, a
-            configured secret that cannot be read, or a ``max_size`` that is not a size.
+            secret that is empty (``$ARLO_DAG_CACHE_SECRET=""`` too), a key file that cannot be read or
+            created, or a ``max_size`` that is not a size.
 
-    The store is picklable: it travels to Dask workers (with its storage options, secret, size cap
-    and grace) and reopens its filesystem there.
+    The store is picklable: it travels to Dask workers (with its storage options, secret, trust, size
+    cap and grace) and reopens its filesystem there.  A local store folder that others can write is
+    named in an :class:`~arlo_dag.engine.store_trust.UntrustedStoreWarning`.
     """
 
-    def __init__(self, root=DEFAULT_CACHE_DIR, storage_options=None, secret=None, max_size=None):
+    def __init__(self, root=DEFAULT_CACHE_DIR, storage_options=None, secret=None, max_size=None, trust_unsigned=None):
         grace = None
         if isinstance(root, Store):
             storage_options = root.storage_options if storage_options is None else storage_options
             secret = root._secret if secret is None else secret
+            trust_unsigned = root.trust_unsigned if trust_unsigned is None else trust_unsigned
             max_size = root._max_size_arg if max_size is None else max_size
             grace = root.eviction_grace
             root = root.root
@@ -100,9 +106,13 @@ class Store:
         self.root = str(root)
         self.storage_options = dict(storage_options or {})
         self._secret = resolve_secret(secret)
+        if trust_unsigned is None:
+            trust_unsigned = os.environ.get(TRUST_UNSIGNED_ENV, "").strip().lower() in ("1", "true", "yes")
+        self.trust_unsigned = bool(trust_unsigned)
         self._set_max_size(max_size)
         self.eviction_grace = grace
         self._open()
+        store_trust.check_folder(self)
 
     def _set_max_size(self, max_size):
         self._max_size_arg = max_size
@@ -120,12 +130,14 @@ class Store:
         # the cap travels resolved: a worker of a remote cluster has neither the driver's environment nor,
         # necessarily, the same view of the config file
         return {"root": self.root if not self._local else self._base, "storage_options": self.storage_options,
-                "secret": self._secret, "max_size": self.max_size or 0, "eviction_grace": self.eviction_grace}
+                "secret": self._secret, "max_size": self.max_size or 0, "eviction_grace": self.eviction_grace,
+                "trust_unsigned": self.trust_unsigned}
 
     def __setstate__(self, state):
         self.root = state["root"]
         self.storage_options = state.get("storage_options") or {}
         self._secret = resolve_secret(state.get("secret"))
+        self.trust_unsigned = bool(state.get("trust_unsigned"))
         self._set_max_size(state.get("max_size"))
         self.eviction_grace = state.get("eviction_grace")
         self._open()
@@ -135,7 +147,7 @@ class Store:
 
     @property
     def signed(self):
-        """True when manifests are signed and verified with a secret."""
+        """True when manifests are signed and verified with a secret (by default: the per-user key)."""
         return self._secret is not None
 
     @property
@@ -211,7 +223,8 @@ class Store:
         for name, data in files.items():
             blob, codec = store_codec.encode(name, data)
             stored[name] = blob
-            infos[name] = {"size": len(blob), "sha256": hashlib.sha256(blob).hexdigest()}
+            infos[name] = {"size": len(blob), "sha256": hashlib.sha256(blob).hexdigest(),
+                           "format": store_files.format_of(name)}
             if codec is not None:
                 infos[name].update(codec=codec, raw_size=len(data))
             if not self._local:
@@ -258,8 +271,10 @@ class Store:
             raise
 
     # -- reading ----------------------------------------------------------------------------------------
-    def _read_manifest(self, key, warn=False):
-        """The manifest of ``key`` when it parses, names ``key`` and (with a secret) verifies; else None."""
+    def _read_manifest(self, key, warn=False, trusted=True):
+        """The manifest of ``key`` when it parses, names ``key`` and is trusted (signed with the store's key,
+        or the store trusts unsigned entries: :func:`store_trust.admit`, which warns when ``warn``; ``trusted``
+        False skips that check: a listing, which reads no file of the entry); else None."""
         entry = self._entry_dir(key)
         if not self._local:
             self.fs.invalidate_cache(entry)  # another process may have written it since we listed
@@ -270,12 +285,7 @@ class Store:
             return None
         if not store_files.well_formed(manifest) or manifest.get("key") != key:
             return None
-        if not verify_manifest(manifest, key, self._secret):
-            if warn:
-                warnings.warn(f"Cache entry {key} in {self.root!r} is not signed with the configured secret: it is "
-                              "ignored (never unpickled) and will be recomputed.", UntrustedEntryWarning, stacklevel=3)
-            return None
-        return manifest
+        return manifest if not trusted or store_trust.admit(self, key, manifest, warn) else None
 
     def _read_files(self, key, manifest, decode=True):
         """``(files, damaged)``: the entry's files (decompressed unless ``decode`` is False), or None and
@@ -305,11 +315,11 @@ class Store:
     def get(self, key):
         """Return ``(files, manifest)`` for ``key``, or None when absent, truncated, corrupted or untrusted.
 
-        An entry whose files do not match their checksums is removed.  With a secret configured, an
-        entry whose manifest is unsigned or wrongly signed is never unpickled by its caller: None is
-        returned (the entry is left for the next write to replace) and an
-        :class:`UntrustedEntryWarning` names the key.  The entry's use is recorded before its files
-        are read (so that the size cap does not evict it meanwhile).
+        An entry whose files do not match their checksums is removed.  An entry whose manifest is
+        unsigned or signed with another key is never read (unless the store trusts unsigned entries):
+        None is returned (the entry is left for the next write to replace) and an
+        :class:`UntrustedEntryWarning` names the key, why it is refused and who could have written it.
+        The entry's use is recorded before its files are read (so that the size cap does not evict it).
         """
         manifest = self._read_manifest(key, warn=True)
         if manifest is None:
@@ -357,36 +367,15 @@ class Store:
             pass
 
     def entries(self, memo=None):
-        """Every complete, trusted entry, oldest first, as :class:`EntryInfo` (with its stage, pipeline and
-        kind from its manifest, and its last use).
+        """Every complete entry, oldest first, as :class:`EntryInfo` (with its stage, pipeline and kind from its
+        manifest, its last use, and whether it is trusted: an untrusted entry is listed, counted and evicted,
+        never read; see :func:`store_files.list_entries`).
 
         Args:
             memo (dict, None): ``{key: EntryInfo}`` of manifests already read (entries never change once
                 committed): only the keys missing from it are read, and it is updated (the size cap's scans).
         """
-        try:
-            self.fs.invalidate_cache()
-            manifests = self.fs.glob(f"{self._base}/entries/*/*/{store_files.MANIFEST}")
-        except (FileNotFoundError, OSError):
-            return []
-        used = cache_admin.last_uses(self)
-        out = []
-        for path in manifests:
-            key = path.rstrip("/").split("/")[-2]
-            info = memo.get(key) if memo is not None else None
-            if info is None:
-                m = self._read_manifest(key)
-                if m is None:
-                    continue
-                info = store_files.EntryInfo.of(key, m)
-                if memo is not None:
-                    memo[key] = info
-            out.append(store_files.EntryInfo(info.key, info.stage, info.size, info.created, info.files, info.pipeline,
-                                 used.get(key), info.kind, info.raw_size, info.meta))
-        if memo is not None:
-            for gone in set(memo) - {e.key for e in out}:
-                del memo[gone]
-        return sorted(out, key=lambda e: e.created)
+        return store_files.list_entries(self, memo)
 
     def resolve_key(self, prefix):
         """The full key of the one entry whose key starts with ``prefix`` (see :func:`cache_admin.resolve_key`)."""

@@ -63,11 +63,8 @@ import numbers
 import os
 import re
 
-import cloudpickle
-
 from arlo_dag.core.errors import ArloTypeError, ArloValueError
 from arlo_dag.engine.point_index import (
-    STATE_FILE,
     TALLY,
     Budget,
     Itemised,
@@ -82,7 +79,7 @@ from arlo_dag.engine.point_index import (
     point_key,
     stored_values,
 )
-from arlo_dag.engine.point_sink import PointSink, register_point_reducer
+from arlo_dag.engine.point_sink import PointSink, decode_state, register_point_reducer
 from arlo_dag.identity.hashing import hash_value
 from arlo_dag.identity.input_fingerprints import check_inputs
 
@@ -191,7 +188,7 @@ def latest_point(store, budget, limit=None):
         if observed and check_inputs(observed) is not None:
             continue  # a file or variable the run that stored it read has changed since: not this point
         try:
-            state = cloudpickle.loads(files[STATE_FILE])
+            state = decode_state(files)
         except Exception:  # noqa: BLE001 - an entry whose state no longer unpickles (a class gone): try lower
             continue
         is_onward = isinstance(state, Onward)
@@ -221,7 +218,7 @@ def _with_items(store, family, state):
             if got is None:
                 return None, None
             try:
-                items.append(cloudpickle.loads(got[0][STATE_FILE]))
+                items.append(decode_state(got[0]))
             except Exception:  # noqa: BLE001 - an item that no longer unpickles
                 return None, None
         state[name], counts[refs.name] = items, refs.n

@@ -1,24 +1,31 @@
 """How a :class:`BlockOutput` becomes the files of a store entry, and back.
 
 The dataset goes to ``train_data.parquet``; everything else (env spec, policy, evaluation, extras)
-to ``artefacts.pkl`` with cloudpickle (which the store compresses when it is large:
-:mod:`arlo_dag.engine.store_codec`; entries of older versions may hold ``artefacts.pkl.zlib`` instead,
-the same bytes zlib-compressed, and still read).  A dataset passed through unchanged from upstream is
+under the base name ``artefacts`` in the formats of :mod:`arlo_dag.engine.safe_formats`: arrays in
+``artefacts.npz``, scikit-learn estimators (FQI's forests) as ``.skops``, XGBoost and CatBoost models in
+their own model files, torch weights in ``artefacts.safetensors``, and the rest (the policy wrapper, the
+env spec) in a small cloudpickle skeleton ``artefacts.pkl`` that refers to them (the store compresses
+large files: :mod:`arlo_dag.engine.store_codec`).  Entries of older versions (one whole pickle
+``artefacts.pkl``, or ``artefacts.pkl.zlib``, the same bytes zlib-compressed) still read.  A dataset passed through unchanged from upstream is
 not written again: the entry records the key of the entry that holds it (``refs.train_data``).
 """
 
 import io
+import warnings
 import zlib
 
 import cloudpickle
 
 from arlo_dag.core.errors import CacheEntryUnreadableError, CacheError
+from arlo_dag.engine import safe_formats
 from arlo_dag.engine.output import BlockOutput
+from arlo_dag.engine.store_signing import UntrustedEntryWarning
 from arlo_dag.units.dataset import TabularDataSet, read_parquet, write_parquet
 
 __all__ = ["save_output", "load_output", "serialise_output", "ARTEFACTS", "ARTEFACTS_ZLIB"]
 
-ARTEFACTS = "artefacts.pkl"
+ARTEFACTS = "artefacts.pkl"  # the pickle skeleton (or an older entry's whole pickle)
+_BASE = "artefacts"
 ARTEFACTS_ZLIB = "artefacts.pkl.zlib"  # the same pickle, zlib-compressed: what older versions wrote, still read
 
 
@@ -48,7 +55,7 @@ def serialise_output(output, key, data_holder=None):
     rest = output.replace(train_data=None)
     if data is not None and not isinstance(data, TabularDataSet):
         rest.extras = {**rest.extras, "__train_data__": data}
-    files[ARTEFACTS] = cloudpickle.dumps(rest)
+    files.update(safe_formats.encode(rest, _BASE))
     return files, refs, holder
 
 
@@ -66,8 +73,9 @@ def save_output(store, key, output, meta, data_holder=None):
 def load_output(store, key, known_data=None):
     """Read the output under ``key``: ``(BlockOutput, data_holder_key)`` or None when absent/invalid.
 
-    Only an entry that fails its checksums (or, with a secret, its signature: see
-    :meth:`Store.get`), or whose referenced dataset entry is gone, reads as missing.
+    Only an entry that fails its checksums or its signature (see :meth:`Store.get`), holds a file that
+    needs a type outside the trusted list (warned, :class:`UntrustedEntryWarning`), or whose referenced
+    dataset entry is gone, reads as missing.
 
     Args:
         store (Store): the store.
@@ -89,7 +97,11 @@ def load_output(store, key, known_data=None):
         if ARTEFACTS_ZLIB in files:
             output = cloudpickle.loads(zlib.decompress(files[ARTEFACTS_ZLIB]))
         else:
-            output = cloudpickle.loads(files[ARTEFACTS])
+            output = safe_formats.decode(files, _BASE)
+    except safe_formats.UnsafeContentError as exc:
+        warnings.warn(f"Cache entry {key} in {store.root!r} is not read: {exc}; its stage will be recomputed.",
+                      UntrustedEntryWarning, stacklevel=2)
+        return None
     except Exception as exc:  # the bytes are what was written (checksums matched): keep the entry
         raise _unreadable(store, key, exc) from exc
     if not isinstance(output, BlockOutput):

@@ -14,9 +14,10 @@ from arlo_dag.identity.code_identity import MemoDict
 from arlo_dag.identity.hashing import hash_value
 
 __all__ = ["Budget", "ResumePoint", "Onward", "onward", "Itemised", "itemised", "item_key", "point_key",
-           "marker_path", "stored_values", "indexed_values", "STATE_FILE", "TALLY"]
+           "marker_path", "stored_values", "indexed_values", "STATE_FILE", "STATE_BASE", "TALLY"]
 
-STATE_FILE = "state.pkl"  # the one file of a point's entry
+STATE_BASE = "state"  # the base name of a point's files: state.json or state.pkl, state.npz...
+STATE_FILE = "state.pkl"  # the one file of a point's entry in older versions (a whole pickle)
 _ONWARD = ".onward"  # the suffix of an onward point's index marker
 # process state (what benchmarks count), never part of a key
 TALLY = MemoDict(offered=0, by_label={}, written=0)

@@ -3,8 +3,9 @@ worth it.
 
 :class:`PointSink` is what a stage gets as ``params['block_checkpoint']`` (see
 :mod:`arlo_dag.engine.continuation` for the contract).  A point is serialised at once (with the reducers
-registered by :func:`register_point_reducer`), handed to the run's writer, and indexed once its put has
-committed.  Each completed write is timed, per store, so the sink can skip a point whose write would
+registered by :func:`register_point_reducer`) into the formats of :mod:`arlo_dag.engine.safe_formats`
+(:func:`encode_state`: FQI's point, its regression targets and the generators' states, is JSON and
+arrays, no pickle), handed to the run's writer, and indexed once its put has committed.  Each completed write is timed, per store, so the sink can skip a point whose write would
 cost more than refitting it.
 """
 
@@ -15,8 +16,9 @@ import time
 
 import cloudpickle
 
+from arlo_dag.engine import safe_formats
 from arlo_dag.engine.point_index import (
-    STATE_FILE,
+    STATE_BASE,
     TALLY,
     Itemised,
     ItemRefs,
@@ -28,7 +30,7 @@ from arlo_dag.engine.point_index import (
 )
 from arlo_dag.identity.code_identity import MemoDict
 
-__all__ = ["PointSink", "register_point_reducer", "dumps", "write_seconds"]
+__all__ = ["PointSink", "register_point_reducer", "dumps", "encode_state", "decode_state", "write_seconds"]
 
 _WRITE_COST = MemoDict()  # store root -> {"small": s per small point write, "bps": bytes/s of large ones}
 _COST_LOCK = threading.Lock()
@@ -55,9 +57,29 @@ class _PointPickler(cloudpickle.CloudPickler):
 
 
 def dumps(state):
+    """``state`` as one cloudpickle, with the reducers registered for points (what points were before
+    :func:`encode_state`)."""
     buffer = io.BytesIO()
     _PointPickler(buffer, protocol=cloudpickle.DEFAULT_PROTOCOL).dump(state)
     return buffer.getvalue()
+
+
+_CLASSES = (Onward, ItemRefs)  # the dataclasses a point's JSON may hold
+
+
+def encode_state(state):
+    """The files of a point's (or an itemised item's) ``state``: :func:`arlo_dag.engine.safe_formats.encode`
+    under ``'state'``, with the registered reducers."""
+    return safe_formats.encode(state, STATE_BASE, reducers=_REDUCERS, classes=_CLASSES)
+
+
+def decode_state(files):
+    """The state :func:`encode_state` wrote (or an older point's ``state.pkl``).
+
+    Raises:
+        UnsafeContentError, and what unpickling raises (see :func:`arlo_dag.engine.safe_formats.decode`).
+    """
+    return safe_formats.decode(files, STATE_BASE, classes=_CLASSES)
 
 
 def _note_point_write(store, n_bytes, seconds):
@@ -215,8 +237,8 @@ class PointSink:
             is_onward = isinstance(state, Onward)
             t = time.perf_counter()
             inner, new_items = self._split_items(state.state if is_onward else state)
-            files = {STATE_FILE: dumps(Onward(inner) if is_onward else inner)}  # now: the live state changes on
-            self._dump_seconds, self._n_bytes = time.perf_counter() - t, len(files[STATE_FILE])
+            files = encode_state(Onward(inner) if is_onward else inner)  # now: the live state changes on
+            self._dump_seconds, self._n_bytes = time.perf_counter() - t, sum(len(b) for b in files.values())
             if self.every is not None and value % self.every and value < budget.value:
                 self._pending = (value, key, files, is_onward, new_items)  # written if the stage stops here (finish)
                 return
@@ -249,7 +271,7 @@ class PointSink:
         self._items_written = dict(found.items or {})
 
     def _split_items(self, state):
-        """``(state with ItemRefs for its itemised lists, [(name, index, bytes)] of the items not written
+        """``(state with ItemRefs for its itemised lists, [(name, index, files)] of the items not written
         yet)``, serialised now (the items of a list that only grows do not change)."""
         if not isinstance(state, dict) or not any(isinstance(v, Itemised) for v in state.values()):
             return state, []
@@ -257,18 +279,18 @@ class PointSink:
         for name, value in list(state.items()):
             if isinstance(value, Itemised):
                 done = min(self._items_written.get(name, 0), len(value.items))
-                new.extend((name, i, dumps(value.items[i])) for i in range(done, len(value.items)))
+                new.extend((name, i, encode_state(value.items[i])) for i in range(done, len(value.items)))
                 state[name] = ItemRefs(name=name, n=len(value.items))
         return state, new
 
     def _write(self, value, key, files, is_onward, new_items=()):
         self._unstored = 0.0
         family = self.node.budget.family
-        for name, index, blob in new_items:  # committed before the point (one writer, in order)
+        for name, index, item_files in new_items:  # committed before the point (one writer, in order)
             meta = {"stage": f"{self.node.label} @{name}[{index}]", "pipeline": getattr(self.node, "pipeline", ""),
                     "continuation": {"family": family, "budget": self.node.budget.name, "item": name,
                                      "index": index}}
-            self.writes.put(self.store, item_key(family, name, index), {STATE_FILE: blob}, meta, None,
+            self.writes.put(self.store, item_key(family, name, index), item_files, meta, None,
                             durable=False)
             self._items_written[name] = max(self._items_written.get(name, 0), index + 1)
         write = _PointWrite(self.store, family, value, key, is_onward, self._n_bytes or 0)

@@ -8,13 +8,30 @@ holds the file operations it does it with.
 import os
 import shutil
 
-from arlo_dag.engine import cache_admin
+from arlo_dag.engine import cache_admin, store_trust
 
-__all__ = ["EntryInfo", "MANIFEST", "well_formed", "write_synced", "write_plain", "write_object", "touch_marker",
-           "probe", "commit_local_entry"]
+__all__ = ["EntryInfo", "MANIFEST", "format_of", "runs_code", "well_formed", "write_synced", "write_plain", "write_object", "touch_marker",
+           "probe", "commit_local_entry", "list_entries"]
 
 MANIFEST = "manifest.json"
 _CHUNK = 4 * 2**20
+# a stored file's format by its name's ending (:mod:`arlo_dag.engine.safe_formats`); the first match wins
+_FORMATS = ((".parquet", "parquet"), (".npz", "npz"), (".safetensors", "safetensors"), (".skops", "skops"),
+            (".ubj.json", "json"), (".cbm.json", "json"), (".ubj", "xgboost-ubj"), (".cbm", "catboost-cbm"),
+            (".json", "json"), (".pkl", "cloudpickle"), (".pkl.zlib", "cloudpickle"))
+_RUNS_CODE = ("cloudpickle",)
+
+
+def format_of(name):
+    """The format of a stored file named ``name`` (``'parquet'``, ``'npz'``, ``'safetensors'``, ``'skops'``,
+    ``'xgboost-ubj'``, ``'catboost-cbm'``, ``'json'``, ``'cloudpickle'``; ``'bytes'`` for another name):
+    what the store writes into the manifest beside each file."""
+    return next((fmt for end, fmt in _FORMATS if name.endswith(end)), "bytes")
+
+
+def runs_code(fmt):
+    """True for a format whose reading runs code (a pickle)."""
+    return fmt in _RUNS_CODE
 
 
 class EntryInfo:
@@ -26,19 +43,22 @@ class EntryInfo:
         created (float: epoch seconds), last_used (float: the last read, or ``created`` when never read),
         files (list[str]), kind (str: 'datasets', 'models', 'points', 'evaluations' or 'other': see
         :func:`~arlo_dag.engine.cache_admin.entry_kind`), raw_size (int: bytes once decompressed),
-        meta (dict: the manifest's metadata).
+        meta (dict: the manifest's metadata, as it claims when untrusted), trusted (bool: signed with the
+        store's key, or the store trusts unsigned entries; an untrusted entry is never read).
     """
 
-    __slots__ = ("key", "stage", "size", "created", "files", "pipeline", "last_used", "kind", "raw_size", "meta")
+    __slots__ = ("key", "stage", "size", "created", "files", "pipeline", "last_used", "kind", "raw_size", "meta",
+                 "trusted")
 
     def __init__(self, key, stage, size, created, files, pipeline="", last_used=None, kind="other", raw_size=None,
-                 meta=None):
+                 meta=None, trusted=True):
         self.key, self.stage, self.size, self.created, self.files = key, stage, size, created, files
         self.pipeline = pipeline
         self.last_used = created if last_used is None else max(created, last_used)
         self.kind = kind
         self.raw_size = size if raw_size is None else raw_size
         self.meta = meta or {}
+        self.trusted = trusted
 
     @classmethod
     def of(cls, key, manifest, last_used=None):
@@ -150,3 +170,32 @@ def commit_local_entry(tmp, final, files, payload, durable, is_valid):
     finally:
         if os.path.exists(tmp):
             shutil.rmtree(tmp, ignore_errors=True)
+
+
+def list_entries(store, memo=None):
+    """Every complete entry of ``store``, trusted or not, oldest first, as :class:`EntryInfo` (see
+    :meth:`arlo_dag.engine.cache.Store.entries`)."""
+    try:
+        store.fs.invalidate_cache()
+        manifests = store.fs.glob(f"{store._base}/entries/*/*/{MANIFEST}")
+    except (FileNotFoundError, OSError):
+        return []
+    used = cache_admin.last_uses(store)
+    out = []
+    for path in manifests:
+        key = path.rstrip("/").split("/")[-2]
+        info = memo.get(key) if memo is not None else None
+        if info is None:
+            m = store._read_manifest(key, trusted=False)
+            if m is None:
+                continue
+            info = EntryInfo.of(key, m)
+            info.trusted = store_trust.admit(store, key, m)
+            if memo is not None:
+                memo[key] = info
+        out.append(EntryInfo(info.key, info.stage, info.size, info.created, info.files, info.pipeline, used.get(key),
+                             info.kind, info.raw_size, info.meta, info.trusted))
+    if memo is not None:
+        for gone in set(memo) - {e.key for e in out}:
+            del memo[gone]
+    return sorted(out, key=lambda e: e.created)
