@@ -6,7 +6,7 @@
                            [--explain] [--recompute STAGE ...]
                            [--n-trials N] [--sampler {TPE,CMA-ES,RANDOM,GRID}] [--n-seeds K]
                            [--eval-episodes E] [--study-name NAME] [--storage URL]
-                           [--pruner {none,median,halving,hyperband}]
+                           [--pruner {none,median,halving,hyperband}] [--genetic-mode {generational,steady_state}]
                            [--set NAME=VALUE ...] [--params FILE.yaml]
     python -m arlo_dag cache {ls,size,show KEY,gc,pin,unpin,rm,clear,init --shared PATH} [--cache-dir DIR]
                              [--older-than 7d] [--max-size SIZE] [--dry-run] [KEY|PIPELINE ...] [--yes]
@@ -28,6 +28,7 @@ __all__ = ["main", "build_parser"]
 _DEFAULT_CACHE_DIR = ".arlo_cache"  # arlo_dag.engine.cache.DEFAULT_CACHE_DIR (not imported: start-up time)
 _SAMPLERS = ("TPE", "CMA-ES", "RANDOM", "GRID")  # arlo_dag.tuners.optuna_tuner.SAMPLERS
 _PRUNERS = ("none", "median", "halving", "hyperband")  # arlo_dag.app.overrides.PRUNERS
+_GENETIC_MODES = ("generational", "steady_state")  # arlo_dag.tuners.genetic.MODES
 
 
 def _cache_dir_option(parser):
@@ -68,6 +69,9 @@ def _run_parser(sub):
     tune.add_argument("--study-name", default=None, help="the name of a new Optuna study")
     tune.add_argument("--storage", default=None, help="the Optuna tuner's storage: journal, sqlite or a URL")
     tune.add_argument("--pruner", choices=_PRUNERS, default=None, help="the Optuna tuner's pruner")
+    tune.add_argument("--genetic-mode", choices=_GENETIC_MODES, default=None,
+                      help="the genetic tuner's mode: generational (ARLO's) or steady_state (a new agent as soon as a "
+                           "worker frees)")
     hps = run.add_argument_group("hyper-parameters (flat names '<block obj_name>.<hp_name>')")
     hps.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                      help="set a hyper-parameter's value (fqi.n_estimators=30), a numerical one's range "

@@ -3,6 +3,7 @@
 - Tuner flags (``--n-trials``, ``--sampler``, ``--n-seeds``, ``--study-name``, ``--storage``, ``--pruner``)
   set the attribute of the same name on the file's ``tuner``; a file without a tuner, or a tuner
   without that attribute (the genetic tuner has no ``n_trials``), is refused, naming the flag.
+  ``--genetic-mode generational|steady_state`` sets the genetic tuner's ``mode``.
 - ``--eval-episodes E`` sets ``n_episodes`` on the evaluation metric(s): the tuner's, or the
   pipelines' (and their blocks' metrics that have ``n_episodes``).
 - ``--set NAME=VALUE`` gives the hyper-parameter ``NAME`` (its flat name ``<block obj_name>.<hp_name>``,
@@ -24,7 +25,8 @@ from arlo_dag.core.errors import ArloValueError, PipelineFileError
 
 __all__ = ["TUNER_FLAGS", "PRUNERS", "apply_overrides", "parse_assignment", "load_params_file", "make_pruner"]
 
-TUNER_FLAGS = ("n_trials", "sampler", "n_seeds", "study_name", "storage", "pruner")
+TUNER_FLAGS = ("n_trials", "sampler", "n_seeds", "study_name", "storage", "pruner", "genetic_mode")
+GENETIC_MODES = ("generational", "steady_state")  # arlo_dag.tuners.genetic.MODES (not imported: start-up time)
 PRUNERS = ("none", "median", "halving", "hyperband")
 _RANGE = re.compile(r"^\s*([-+]?[0-9.eE+-]+)\s*:\s*([-+]?[0-9.eE+-]+)\s*$")
 
@@ -73,6 +75,13 @@ def _apply_tuner_flags(pf, args, notes):
             raise ArloValueError(f"{_flag(name)} must be >= 1, got {value}.")
         if name == "pruner":
             _apply_pruner(tuner, kind, value, notes)
+            continue
+        if name == "genetic_mode":
+            if not hasattr(tuner, "tuning_mode") or value not in GENETIC_MODES:
+                raise PipelineFileError(f"--genetic-mode: the {kind} is not a genetic tuner, or {value!r} is not one "
+                                        f"of {GENETIC_MODES}.")
+            tuner.mode = value
+            notes.append(f"{kind}: mode = {value!r}")
             continue
         if name == "study_name":
             if not hasattr(tuner, "storage"):

@@ -17,7 +17,14 @@ same generation and hyper-parameters takes its result from there instead of runn
 that does not match (the code changed) drops it and every later row, which are run again.  Raising
 ``n_generations`` therefore goes on from where the last run stopped.
 
-Tuning modes:
+Modes (``mode``):
+    'generational' (the default, ARLO's): each generation is bred once every agent of the previous one has
+        its result, as above.
+    'steady_state': an agent is bred and submitted as soon as a worker frees, from the trials finished so
+        far (a tournament of 3 among the latest ``n_agents`` of them), so no worker waits for a generation's
+        slowest trial; same seed and worker count, same result (see :mod:`arlo_dag.tuners.steady_state`).
+
+Tuning modes (``tuning_mode``):
     'no_elitism': one reserved slot for the mutated best agent of the previous generation, the other
         slots by tournament of 3, all mutated.
     'best_performant_elitism': as above, plus the best agent so far kept as it is (not re-run).
@@ -36,9 +43,10 @@ from arlo_dag.tuners.base import Tuner
 from arlo_dag.tuners.strategy import Candidate, SearchStrategy
 from arlo_dag.tuners.studies import StudyRecord, open_study, optuna_log_level
 
-__all__ = ["TunerGenetic", "GeneticStrategy", "TUNING_MODES"]
+__all__ = ["TunerGenetic", "GeneticStrategy", "TUNING_MODES", "MODES"]
 
 TUNING_MODES = ("no_elitism", "best_performant_elitism", "pool_elitism")
+MODES = ("generational", "steady_state")
 
 # DEAP's classes are created once, at import (creator.create warns when a name is created twice).
 if not hasattr(creator, "ArloFitnessMax"):
@@ -65,13 +73,15 @@ class TunerGenetic(Tuner):
         prob_point_mutation (float, 0.5): probability of mutating each tunable hyper-parameter.
         tuning_mode (str, 'best_performant_elitism'): see the module docstring.
         pool_size (int, None): for 'pool_elitism'; it must divide ``n_agents``.
+        mode (str, 'generational'): 'generational' (ARLO's) or 'steady_state' (a new agent as soon as a
+            worker frees; see the module docstring).
 
     Members:
         trial_number (int): trials run so far; population (list): the last generation;
         hall_of_fame (deap.tools.HallOfFame): the best agent so far; study (optuna.Study): the record.
 
     Raises:
-        ArloValueError: counts < 1, a probability outside [0, 1], an unknown mode, a missing
+        ArloValueError: counts < 1, a probability outside [0, 1], an unknown mode or tuning mode, a missing
             ``pool_size`` or one that does not divide ``n_agents``, 'best_performant_elitism' with
             fewer than 2 agents.
     """
@@ -79,7 +89,7 @@ class TunerGenetic(Tuner):
     def __init__(self, block_to_opt, eval_metric, input_loader, obj_name, seeder=2, output_save_periodicity=25,
                  n_agents=10, n_generations=100, prob_point_mutation=0.5, tuning_mode="best_performant_elitism",
                  pool_size=None, n_seeds=1, n_holdout_seeds=3, run_dir=None, create_heatmap=None, progress=True,
-                 create_explanatory_heatmap=None, storage="journal", **unit_args):
+                 create_explanatory_heatmap=None, storage="journal", mode="generational", **unit_args):
         super().__init__(block_to_opt=block_to_opt, eval_metric=eval_metric, input_loader=input_loader,
                          obj_name=obj_name, seeder=seeder, output_save_periodicity=output_save_periodicity,
                          n_seeds=n_seeds, n_holdout_seeds=n_holdout_seeds, run_dir=run_dir,
@@ -94,6 +104,8 @@ class TunerGenetic(Tuner):
         if tuning_mode not in TUNING_MODES:
             raise ArloValueError(f"TunerGenetic '{obj_name}': 'tuning_mode' must be one of {TUNING_MODES}, got "
                                  f"{tuning_mode!r}.")
+        if mode not in MODES:
+            raise ArloValueError(f"TunerGenetic '{obj_name}': 'mode' must be one of {MODES}, got {mode!r}.")
         if tuning_mode == "pool_elitism":
             if isinstance(pool_size, bool) or not isinstance(pool_size, (int, np.integer)) or pool_size < 1:
                 raise ArloValueError(f"TunerGenetic '{obj_name}': 'pool_elitism' needs 'pool_size', an int >= 1, got "
@@ -107,6 +119,7 @@ class TunerGenetic(Tuner):
         self.n_generations = int(n_generations)
         self.prob_point_mutation = float(prob_point_mutation)
         self.tuning_mode = tuning_mode
+        self.mode = mode
         self.pool_size = None if pool_size is None else int(pool_size)
         self.trial_number = 0
         self.population = None
@@ -120,8 +133,12 @@ class TunerGenetic(Tuner):
         self.toolbox.register("mutate", self._mutate)
 
     def _sampler_settings(self):
-        return {"tuner": type(self).__name__, "n_agents": self.n_agents, "prob_point_mutation": self.prob_point_mutation,
-                "tuning_mode": self.tuning_mode, "pool_size": self.pool_size}
+        settings = {"tuner": type(self).__name__, "n_agents": self.n_agents,
+                    "prob_point_mutation": self.prob_point_mutation, "tuning_mode": self.tuning_mode,
+                    "pool_size": self.pool_size}
+        if self.mode != "generational":  # a generational run's problem stays the one it was before modes
+            settings["mode"] = self.mode
+        return settings
 
     def _expected_trials(self):
         per_gen = self.n_agents - (1 if self.tuning_mode == "best_performant_elitism" else 0)
@@ -216,6 +233,10 @@ class TunerGenetic(Tuner):
                                 self.eval_metric.obj_name)
         self._study_record = StudyRecord(self.study, self.flat_names())
         self._sync_study()
+        if self.mode == "steady_state":
+            from arlo_dag.tuners.steady_state import SteadyStateStrategy
+
+            return SteadyStateStrategy(self, self.trial_pool.n_slots)
         return GeneticStrategy(self)
 
     def _sync_study(self):
