@@ -156,7 +156,7 @@ def test_store_policy_says_when_the_store_will_compress_and_the_entry_reads_back
     b.learn(env=env, store=store)
     assert b.last_run.records[0].stored.startswith("compressed (")
     entry = [e for e in store.entries() if e.raw_size > 2_000_000]
-    assert len(entry) == 1 and entry[0].size < 100_000 and entry[0].files == ["artefacts.pkl"]
+    assert len(entry) == 1 and entry[0].size < 100_000 and entry[0].files == ["artefacts.npz", "artefacts.pkl"]
     again = block(seconds=1.0, payload="zeros")
     out = again.learn(env=env, store=store)
     assert [r.status for r in again.last_run.records] == ["hit", "hit"]

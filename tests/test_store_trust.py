@@ -68,7 +68,7 @@ def test_unsigned_or_wrongly_signed_entry_is_never_unpickled(tmp_path, monkeypat
     with pytest.warns(UntrustedEntryWarning, match=KEY):
         assert load_output(store, KEY) is None
     assert not marker.exists()
-    assert not store.contains(KEY) and store.entries() == []
+    assert not store.contains(KEY) and [e.trusted for e in store.entries()] == [False]  # listed, never read
     # recomputed and overwritten: the next write replaces it with a signed entry
     save_output(store, KEY, BlockOutput(obj_name="real", extras={"v": 3}), meta={"stage": "s"})
     with warnings.catch_warnings():
