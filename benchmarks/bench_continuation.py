@@ -27,6 +27,9 @@ the same pipeline: trials then share a family only when they draw the same ``n_e
 ``--problem cheap`` tunes ``n_iterations`` alone in [1, 100] with cheap fits (5 extra-trees on 500 samples,
 DiscountedReward 3 episodes): an iteration costs about as much as a few point writes, so what the points
 cost shows; the target there is at most 0.5x the seconds.
+``--warm`` plans the pipeline once before the clock starts, so that the tuning's seconds leave out the
+first walk of its code (the same in both modes, paid once per process: about 1 s here, which is most of
+a cheap tuning's fixed cost).
 """
 
 import os
@@ -131,6 +134,10 @@ def one_mode(cfg, tmp):
                         obj_name="cont", sampler="TPE", n_trials=cfg["n_trials"], n_holdout_seeds=0,
                         create_heatmap=False, progress=False, verbosity=0, run_dir=os.path.join(tmp, "run"))
     store = Store(os.path.join(tmp, "store"))
+    if cfg.get("warm") and hasattr(pipe, "list_of_block_objects"):
+        from arlo_dag.engine.run import plan_blocks
+
+        plan_blocks(pipe.list_of_block_objects, env=env, eval_metric=m)  # the first key walk, before the clock
     counted = "/train" if "epoch_range" in cfg else None  # an online block's evaluation node offers points too
     before = continuation.points_offered(counted)
     t, cpu = time.perf_counter(), time.process_time()
@@ -146,7 +153,7 @@ def one_mode(cfg, tmp):
             "params": [c.split(".")[-1] for c in cols], "store_mb": store.size() / 2**20}
 
 
-def run_mode(mode, quick, problem="n_iterations", every="auto"):
+def run_mode(mode, quick, problem="n_iterations", every="auto", warm=False):
     """Run one mode in a fresh Python process and return its figures (``every``: the point spacing,
     'auto' for the engine's own choice)."""
     env = dict(os.environ)
@@ -157,6 +164,7 @@ def run_mode(mode, quick, problem="n_iterations", every="auto"):
     if mode == "without":
         env["ARLO_DAG_NO_CONTINUATION"] = "1"
     cmd = [sys.executable, os.path.abspath(__file__), "--child", "--problem", problem] + (["--quick"] if quick else [])
+    cmd += ["--warm"] if warm else []
     out = subprocess.run(cmd, env=env, check=True, capture_output=True, text=True, cwd=ROOT)
     return json.loads(out.stdout.strip().splitlines()[-1])
 
@@ -171,11 +179,15 @@ def main():
                          "(3 trees, 300 samples)")
     ap.add_argument("--point-every", default="auto", help="comma-separated spacings of the stored points, one "
                     "'with' run each: 'auto' (default: the engine's choice by measured cost) or k (every k-th)")
+    ap.add_argument("--warm", action="store_true", help="walk the pipeline's code once before the clock starts (as "
+                    "in a process that has planned a pipeline before: a notebook, a second tuning), so that the "
+                    "tuning's seconds leave out the first key walk, the same in both modes")
     ap.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
     spacings = [k if k == "auto" else int(k) for k in args.point_every.split(",")]
     size = "quick" if args.quick else "full"
-    cfg = {**SIZES[size], **{"w3": W3, "dqn": DQN, "cheap": CHEAP}.get(args.problem, {}).get(size, {})}
+    cfg = {**SIZES[size], **{"w3": W3, "dqn": DQN, "cheap": CHEAP}.get(args.problem, {}).get(size, {}),
+           "warm": args.warm}
     if args.child:
         with tempfile.TemporaryDirectory() as tmp:
             print(json.dumps(one_mode(cfg, tmp)))
@@ -184,7 +196,7 @@ def main():
     runs = {mode: [] for mode in modes}
     for r in range(args.repeats):
         for mode, every in zip(modes, ["auto", *spacings]):
-            res = run_mode("without" if mode == "without" else "with", args.quick, args.problem, every)
+            res = run_mode("without" if mode == "without" else "with", args.quick, args.problem, every, args.warm)
             runs[mode].append(res)
             print(f"run {r} {mode:>7}: {res['seconds']:.1f} s ({res['cpu_seconds']:.1f} s CPU), {res['iterations']} iterations fitted, best "
                   f"{res['best']:.4f}, store {res['store_mb']:.1f} MiB, trials {res['params']} {res['trials']}, "

@@ -148,18 +148,20 @@ def test_standalone_feature_engineering_identity_learns_on_a_dataset(car_on_hill
     assert fe.learn(env=car_on_hill, store=False).env is not None  # and online on an environment
 
 
-def test_pipeline_type_cannot_be_assigned_and_in_pipeline_binds_a_copy():
-    from arlo_dag.core.errors import ArloTypeError
+def test_pipeline_type_is_assigned_as_in_arlo_scripts_and_in_pipeline_binds_a_copy():
     from stages import FeatureEngineeringIdentity
 
     fe = FeatureEngineeringIdentity(eval_metric=DiscountedReward(obj_name="dr", n_episodes=1), obj_name="fe")
-    with pytest.raises(ArloTypeError, match="in_pipeline"):
-        fe.pipeline_type = "offline"
     bound = fe.in_pipeline("offline")
     assert bound is not fe and bound.pipeline_type == "offline" and fe.pipeline_type == "online"
     assert bound.in_pipeline("offline") is bound
     with pytest.raises(ArloValueError, match="pipeline_type"):
         fe.in_pipeline("batch")
+    fe.pipeline_type = "offline"  # ARLO's Dam script, before a standalone learn()
+    assert fe.pipeline_type == "offline" and fe.bound_pipeline_type == "offline"
+    with pytest.raises(ArloValueError, match="'online' or 'offline'"):
+        fe.pipeline_type = "batch"
+    assert fe.pipeline_type == "offline"
 
 
 def test_a_pipeline_passes_its_type_to_its_blocks(car_on_hill, store):

@@ -38,7 +38,7 @@ class Block(AbstractUnit):
     is_parametrised = True
     generates_data = False
     stage_function = None
-    _pipeline_type = None  # set only by in_pipeline(), on the copy it returns
+    _pipeline_type = None  # set by in_pipeline() on the copy it returns, or by assigning pipeline_type
 
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)
@@ -72,20 +72,27 @@ class Block(AbstractUnit):
     works_on_box_observation_space = property(lambda self: self.capabilities.box_observations)
     works_on_discrete_observation_space = property(lambda self: self.capabilities.discrete_observations)
 
-    # -- pipeline type: passed in by the run, never written from outside ------------------------------------
+    # -- pipeline type: passed in by the run (a run never writes it on the user's block) ---------------------
     @property
     def pipeline_type(self):
         """'online' or 'offline': the type this block is checked and planned for.
 
-        The type a run passed in (see :meth:`in_pipeline`), else :meth:`default_pipeline_type`.
-        It cannot be assigned: a pipeline or a run passes its type in, e.g. ``block.in_pipeline('offline')``.
+        The type a run passed in (see :meth:`in_pipeline`) or the user assigned, else
+        :meth:`default_pipeline_type`.  Assigning it, as ARLO's scripts do before a standalone
+        ``learn()`` (``data_gen.pipeline_type = 'offline'``), binds this block to that type; a pipeline
+        still plans its own bound copies of its blocks and leaves them as they are.
+
+        Raises:
+            ArloValueError: on assignment, a value other than 'online' or 'offline'.
         """
         return self._pipeline_type or self.default_pipeline_type()
 
     @pipeline_type.setter
     def pipeline_type(self, value):
-        raise ArloTypeError(f"Block '{self.obj_name}': 'pipeline_type' is passed in by the run, not assigned; use "
-                            f"block.in_pipeline({value!r}) for a copy bound to that type.")
+        if value not in PIPELINE_TYPES:
+            raise ArloValueError(f"Block '{self.obj_name}': 'pipeline_type' must be 'online' or 'offline', got "
+                                 f"{value!r}.")
+        self._pipeline_type = value
 
     def default_pipeline_type(self):
         """The type of a block no run has bound: 'online' when it works online, else 'offline'."""

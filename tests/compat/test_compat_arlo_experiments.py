@@ -228,6 +228,16 @@ def test_classic_gym_dam_through_fqi_as_in_arlo_experiments():
     again.learn(env=myDam(obj_name='my_dam', verbosity=0), progress=False)
     blocks = {r.name.split(':', 1)[1]: r.status for r in again.last_run.records}
     assert blocks['data_gen'] == blocks['model_gen_fqi'] == 'hit'  # the classic gym environment has a stable key
+    # dam.py's standalone data generation: the type assigned, then pre_learn_check and learn on the environment
+    my_dam = myDam(obj_name='my_dam', verbosity=0)
+    data_gen = DataGenerationRandomUniformPolicy(eval_metric=metric('data_gen'), obj_name='data_gen', verbosity=0,
+                                                 algo_params={'n_samples': Integer(obj_name='n_samples_data_gen',
+                                                                                   hp_name='n_samples',
+                                                                                   current_actual_value=200)})
+    data_gen.pipeline_type = 'offline'
+    data_gen.pre_learn_check(env=my_dam)
+    out_data_gen = data_gen.learn(env=my_dam, progress=False)
+    assert len(out_data_gen.train_data) == 200 and data_gen.pipeline_type == 'offline'
 
 
 def test_classic_gym_environment_with_gym_spaces_through_fqi():
