@@ -1,37 +1,79 @@
 """The block library of arlo_dag: environments and data generation, data preparation, feature
-engineering and model generation blocks, importable by their reference names."""
+engineering and model generation blocks, importable by their reference names.
 
-# The metrics live in arlo_dag.blocks.metrics; issues 2 and 5 name them as importable from ``stages`` too.
-from arlo_dag.blocks.metrics import DiscountedReward, TDError  # noqa: F401
-from arlo_dag.blocks.time_series import TimeSeriesRollingAverageDiscountedReward  # noqa: F401
-from arlo_dag.engine.metric import SomeSpecificMetric  # noqa: F401
+Names load on first use (PEP 562): ``from stages import BaseCarOnHill`` imports ``stages.environments``
+(and MushroomRL) only; ``import stages`` alone imports none of MushroomRL, torch, gymnasium/mujoco,
+scikit-learn, XGBoost or CatBoost.  ``stages.<submodule>`` imports that submodule.  Importing the
+package registers the default tuners of the reference with :mod:`arlo_dag.blocks.registry` (their
+blocks are looked up when a default tuner is built).
+"""
 
-from . import (
-               data_generation,
-               data_preparation,
-               default_tuners,  # noqa: F401  (registers the default tuners of §16 with arlo_dag.blocks.registry)
-               environments,
-               feature_engineering,
-               grid_metrics,
-               mepol,
-               model_generation_offline,
-               model_generation_online,
-               mujoco,
-               networks,
-)
-from .data_generation import *  # noqa: F401,F403
-from .data_preparation import *  # noqa: F401,F403
-from .environments import *  # noqa: F401,F403
-from .feature_engineering import *  # noqa: F401,F403
-from .grid_metrics import *  # noqa: F401,F403
-from .mepol import *  # noqa: F401,F403
-from .model_generation_offline import *  # noqa: F401,F403
-from .model_generation_online import *  # noqa: F401,F403
-from .mujoco import *  # noqa: F401,F403
-from .networks import *  # noqa: F401,F403
+import importlib
 
-_METRICS = ["DiscountedReward", "SomeSpecificMetric", "TDError", "TimeSeriesRollingAverageDiscountedReward"]
+from . import default_tuners  # noqa: F401  (registers the default tuners of §16 with arlo_dag.blocks.registry)
 
-__all__ = [*environments.__all__, *mujoco.__all__, *data_generation.__all__, *mepol.__all__,
-           *data_preparation.__all__, *feature_engineering.__all__, *model_generation_offline.__all__,
-           *model_generation_online.__all__, *networks.__all__, *grid_metrics.__all__, *_METRICS]
+# submodule -> the public names it defines (what ``from stages import *`` gives); tests/test_import_weight.py
+# checks that this table and the submodules' own ``__all__`` agree
+_NAMES = {
+    "environments": ("BaseGridWorld", "BaseCarOnHill", "BaseCartPole", "BaseInvertedPendulum", "LQG"),
+    "mujoco_base": ("BaseMujoco", "to_mushroom_space", "mujoco_init_args", "MUJOCO_ENVIRONMENTS"),
+    "mujoco_envs": ("BaseHalfCheetah", "BaseAnt", "BaseHopper", "BaseHumanoid", "BaseSwimmer", "BaseWalker2d"),
+    "data_generation": ("DataGenerationRandomUniformPolicy", "generate_samples", "observation_row",
+                        "random_uniform_policy_stage"),
+    "mepol": ("DataGenerationMEPOL", "mepol_stage"),
+    "mepol_policy": ("GaussianPolicy", "MEPOLPolicy"),
+    "mepol_algorithm": ("run_mepol", "knn_entropy", "collect_particles"),
+    "data_preparation": ("DataPreparationIdentity", "DataPreparationImputation", "DataPreparation1NNImputation",
+                         "DataPreparationMeanImputation", "identity_data_stage", "knn_imputation_stage",
+                         "mean_imputation_stage", "stack_for_imputation", "unstack_imputed"),
+    "feature_engineering": ("FeatureEngineeringIdentity", "FeatureEngineeringFitted", "FeatureEngineeringRFS",
+                            "FeatureEngineeringFSCMI", "FeatureEngineeringNystroemMap", "rfs_stage", "fscmi_stage",
+                            "nystroem_stage"),
+    "feature_wrappers": ("SelectedStateFeaturesWrapper", "NystroemObservationWrapper"),
+    "offline_base": ("ModelGenerationMushroomOffline", "q_approximator_params", "seed_global_generators"),
+    "offline_fqi": ("ModelGenerationMushroomOfflineFQI", "ModelGenerationMushroomOfflineDoubleFQI", "fqi_stage",
+                    "double_fqi_stage", "check_regressor_class", "check_estimator_keywords", "estimator_arguments"),
+    "offline_lspi": ("ModelGenerationMushroomOfflineLSPI", "lspi_stage"),
+    "online_common": ("ModelGenerationMushroomOnline", "online_evaluation_stage", "plot_dict_of_evals",
+                      "scores_policies"),
+    "online_loop": ("AgentBundle", "EvaluationPoint", "run_online_training", "loop_params", "check_loop_params",
+                    "output_policy", "NonFiniteTransition"),
+    "online_dqn": ("ModelGenerationMushroomOnlineDQN", "dqn_stage", "build_dqn"),
+    "online_ac": ("ModelGenerationMushroomOnlineAC", "ModelGenerationMushroomOnlinePPO",
+                  "ModelGenerationMushroomOnlineSAC", "ModelGenerationMushroomOnlineDDPG", "ppo_stage", "sac_stage",
+                  "ddpg_stage", "build_ppo", "build_sac", "build_ddpg"),
+    "online_gpomdp": ("ModelGenerationMushroomOnlineGPOMDP", "AffineStd", "gpomdp_stage", "build_gpomdp",
+                      "optimizer_keywords", "GPOMDP_OWN_KEYS"),
+    "networks": ("DQNNetwork", "ActorNetwork", "CriticNetwork", "TorchPredictor", "PREDICTOR_OUTPUTS"),
+    "grid_metrics": ("GridStartsDiscountedReward", "grid_of_states"),
+}
+# the metrics live in arlo_dag; the reference names them as importable from ``stages`` too
+_ARLO_NAMES = {"DiscountedReward": "arlo_dag.blocks.metrics", "TDError": "arlo_dag.blocks.metrics",
+               "TimeSeriesRollingAverageDiscountedReward": "arlo_dag.blocks.time_series",
+               "SomeSpecificMetric": "arlo_dag.engine.metric"}
+_WHERE = {name: f"{__name__}.{module}" for module, names in _NAMES.items() for name in names}
+_WHERE.update(_ARLO_NAMES)
+
+__all__ = [*_WHERE]
+
+
+def __getattr__(name):
+    """A public name of the library (its module imported now), or a submodule ``stages.<name>`` (PEP 562).
+
+    Raises:
+        AttributeError: ``name`` is neither.
+    """
+    where = _WHERE.get(name)
+    if where is not None:
+        return getattr(importlib.import_module(where), name)
+    if not name.startswith("_"):
+        try:
+            return importlib.import_module(f"{__name__}.{name}")
+        except ModuleNotFoundError as exc:
+            if exc.name != f"{__name__}.{name}":
+                raise
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted({*globals(), *__all__})

@@ -20,7 +20,7 @@ import numpy as np
 from arlo_dag.engine.continuation import offer_point, onward, point_wanted, register_point_reducer, resume_point
 
 __all__ = ["global_rng_states", "set_global_rng_states", "fit_fitted_q_iterations", "fits_afresh",
-           "compact_replay_memory"]
+           "compact_replay_memory", "register_replay_memory_reducer"]
 
 _MEMORY_FIELDS = ("_states", "_actions", "_rewards", "_next_states", "_absorbing", "_last")
 
@@ -239,10 +239,9 @@ def compact_replay_memory(memory):
     return _rebuild_replay_memory, (type(memory), state, packed, n_filled)
 
 
-def _register():
+def register_replay_memory_reducer():
+    """Register :func:`compact_replay_memory` for MushroomRL's ``ReplayMemory`` (imports MushroomRL: the online
+    blocks' modules call it when imported, so that the offline blocks load no MushroomRL with this module)."""
     from mushroom_rl.utils.replay_memory import ReplayMemory
 
     register_point_reducer(ReplayMemory, compact_replay_memory)
-
-
-_register()

@@ -13,11 +13,9 @@ import copy
 from dataclasses import replace
 
 import numpy as np
-from xgboost import XGBRegressor
 
 from arlo_dag import (
     BlockOutput,
-    Box,
     Capabilities,
     Categorical,
     DataGeneration,
@@ -27,6 +25,7 @@ from arlo_dag import (
     stage,
 )
 from arlo_dag.core.errors import ArloTypeError, ArloValueError
+from arlo_dag.core.spaces import make_box
 from arlo_dag.engine.dag import NodeSpec, graft_specs
 from arlo_dag.engine.run import run_blocks
 from arlo_dag.units.environment import env_info
@@ -94,7 +93,7 @@ def select_states_in_data(data, selected):
     high = np.broadcast_to(space.high, space.shape).ravel()[selected]
     states = data.get_states().reshape(len(data), -1)[:, selected]
     next_states = data.get_next_states().reshape(len(data), -1)[:, selected]
-    return data.copy_with(states=states, next_states=next_states, observation_space=Box(low=low, high=high))
+    return data.copy_with(states=states, next_states=next_states, observation_space=make_box(low, high))
 
 
 def selection_output(params, data, env, selected, extras):
@@ -238,6 +237,8 @@ class FeatureEngineeringRFS(FeatureEngineeringFitted):
     stage_function = staticmethod(rfs_stage)
 
     def default_algo_params(self):
+        from xgboost import XGBRegressor  # imported when the default is built, not with the library
+
         n = self.obj_name
         return {
             "threshold": Real(hp_name="threshold", current_actual_value=0.1, range_of_values=[0.0, 1.0],
@@ -298,6 +299,8 @@ class FeatureEngineeringFSCMI(FeatureEngineeringFitted):
         self.ordered_features = None if order is None else [int(i) for i in order]
 
     def default_algo_params(self):
+        from xgboost import XGBRegressor  # imported when the default is built, not with the library
+
         n = self.obj_name
         return {
             "threshold": Real(hp_name="threshold", current_actual_value=0.1, range_of_values=[-10.0, 10.0],

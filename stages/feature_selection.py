@@ -13,7 +13,6 @@ import copy
 
 import numpy as np
 from scipy.special import digamma
-from sklearn.neighbors import KDTree
 
 __all__ = ["recursive_feature_selection", "mixed_mutual_info_forward_fs", "mixed_mutual_information",
            "mixed_conditional_mutual_information"]
@@ -93,6 +92,8 @@ def _counts_within(points, radius):
     Strictly closer when the radius is positive (as KSG and Frenzel-Pompe count), at distance 0
     when it is 0 (ties of discrete values, as Gao et al. count).
     """
+    from sklearn.neighbors import KDTree  # imported when a selection runs
+
     tree = KDTree(points, metric="chebyshev")
     r = np.where(radius > 0, np.nextafter(radius, 0), 0.0)
     return tree.query_radius(points, r, count_only=True).astype(float)
@@ -102,6 +103,8 @@ def _knn_radius_and_k(joint, k):
     """The max-norm distance to the k-th neighbour and Gao's k~ (ties at distance 0 counted)."""
     n = len(joint)
     k = int(min(k, n - 1))
+    from sklearn.neighbors import KDTree
+
     tree = KDTree(joint, metric="chebyshev")
     dist, _ = tree.query(joint, k=k + 1)
     rho = dist[:, k]

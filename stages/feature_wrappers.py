@@ -4,7 +4,8 @@ transformation fitted by the block's stage."""
 
 import numpy as np
 
-from arlo_dag import BaseObservationWrapper, Box
+from arlo_dag import BaseObservationWrapper
+from arlo_dag.core.spaces import is_discrete, make_box
 from arlo_dag.core.errors import ArloTypeError, ArloValueError
 
 __all__ = ["SelectedStateFeaturesWrapper", "NystroemObservationWrapper", "nystroem_space"]
@@ -28,7 +29,7 @@ class SelectedStateFeaturesWrapper(BaseObservationWrapper):
                  **unit_args):
         super().__init__(env=env, obj_name=obj_name, seeder=seeder, **unit_args)
         space = env.observation_space
-        if not isinstance(space, Box):
+        if is_discrete(space) or not hasattr(space, "low"):  # not a Box (MushroomRL is not imported to ask)
             raise ArloTypeError(f"Wrapper '{obj_name}': needs a Box observation space, got {type(space).__name__}.")
         idx = [int(i) for i in selected_state_features]
         dim = int(np.prod(space.shape))
@@ -37,7 +38,7 @@ class SelectedStateFeaturesWrapper(BaseObservationWrapper):
                                  f"indices in [0, {dim}).")
         self.selected_state_features = idx
         low, high = np.broadcast_to(space.low, space.shape).ravel(), np.broadcast_to(space.high, space.shape).ravel()
-        self.observation_space = Box(low=low[idx].copy(), high=high[idx].copy())
+        self.observation_space = make_box(low[idx].copy(), high[idx].copy())
 
     def observation(self, observation):
         return np.asarray(observation, dtype=float).ravel()[self.selected_state_features]
@@ -74,5 +75,5 @@ def nystroem_space(nystroem):
     n = nystroem.normalization_.shape[0]
     if nystroem.kernel in _BOUNDED_KERNELS:
         bound = np.abs(nystroem.normalization_).sum(axis=1)
-        return Box(low=-bound, high=bound)
-    return Box(low=-np.inf * np.ones(n), high=np.inf * np.ones(n))
+        return make_box(-bound, bound)
+    return make_box(-np.inf * np.ones(n), np.inf * np.ones(n))

@@ -7,10 +7,6 @@ import difflib
 import functools
 import inspect
 
-from mushroom_rl.policy import EpsGreedy
-from mushroom_rl.utils.parameters import Parameter
-from xgboost import XGBRegressor
-
 from arlo_dag import Capabilities, Categorical, Integer, Real, stage
 from arlo_dag.core.errors import ArloTypeError, ArloValueError, StageError
 
@@ -88,6 +84,12 @@ def check_estimator_keywords(approximator, keys, block_name, block_class):
         raise ArloValueError(f"Block '{block_name}' ({block_class}): 'algo_params' key {key!r} is not an argument "
                              f"of the approximator {approximator.__name__}{hint} (its arguments: "
                              f"{sorted(names)}).")
+
+
+def _is_xgb_regressor(cls):
+    """True for XGBoost's ``XGBRegressor`` (told by its name and module, so XGBoost is not imported to ask)."""
+    return (isinstance(cls, type) and cls.__name__ == "XGBRegressor"
+            and getattr(cls, "__module__", "").partition(".")[0] == "xgboost")
 
 
 def _model_params(params, reserved):
@@ -195,10 +197,10 @@ class ModelGenerationMushroomOfflineFQI(ModelGenerationMushroomOffline):
     def defaults_for(self, new_params):
         """A partial ``algo_params`` keeps the defaults it leaves out, except XGBoost's own arguments
         when it picks another ``approximator`` (they would be passed to that regressor)."""
-        chosen = getattr(new_params.get("approximator"), "current_actual_value", XGBRegressor)
-        if chosen is XGBRegressor:
-            return self.default_algo_params()
-        return self._algorithm_defaults()
+        chosen = getattr(new_params.get("approximator"), "current_actual_value", None)
+        if chosen is None or _is_xgb_regressor(chosen):
+            return {**self._algorithm_defaults(given=new_params), **self._estimator_defaults()}
+        return self._algorithm_defaults(given=new_params)
 
     def check_inputs(self, train_data, env):
         """Besides :meth:`ModelGenerationMushroomOffline.check_inputs`: ``approximator`` is a regressor
@@ -215,13 +217,22 @@ class ModelGenerationMushroomOfflineFQI(ModelGenerationMushroomOffline):
         check_estimator_keywords(approximator, [k for k in self.algo_params if k not in self.algorithm_keys],
                                  self.obj_name, type(self).__name__)
 
-    def _algorithm_defaults(self):
+    def _algorithm_defaults(self, given=()):
+        """The algorithm's defaults; those named in ``given`` are left out, so a block given its own
+        ``policy`` and ``approximator`` imports neither MushroomRL's policies nor XGBoost to build them."""
         hp = self._hp
-        return {
-            "policy": hp(Categorical, "policy", EpsGreedy(epsilon=Parameter(value=0))),
-            "approximator": hp(Categorical, "approximator", XGBRegressor),
-            "n_iterations": hp(Integer, "n_iterations", 10, range_of_values=[1, 1000]),
-        }
+        out = {}
+        if "policy" not in given:
+            from mushroom_rl.policy import EpsGreedy
+            from mushroom_rl.utils.parameters import Parameter
+
+            out["policy"] = hp(Categorical, "policy", EpsGreedy(epsilon=Parameter(value=0)))
+        if "approximator" not in given:
+            from xgboost import XGBRegressor
+
+            out["approximator"] = hp(Categorical, "approximator", XGBRegressor)
+        out["n_iterations"] = hp(Integer, "n_iterations", 10, range_of_values=[1, 1000])
+        return out
 
     def _estimator_defaults(self):
         hp = self._hp

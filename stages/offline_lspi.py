@@ -4,8 +4,6 @@ features and MushroomRL's LSPI with a bound on its iterations."""
 import copy
 
 import numpy as np
-from mushroom_rl.policy import EpsGreedy
-from mushroom_rl.utils.parameters import Parameter
 
 from arlo_dag import Capabilities, Categorical, Integer, Real, stage
 from arlo_dag.core.errors import ArloValueError
@@ -156,8 +154,10 @@ class ModelGenerationMushroomOfflineLSPI(ModelGenerationMushroomOffline):
     budget_params = ("max_iterations",)  # a larger cap continues from a stored smaller one (see the docstring)
 
     def default_algo_params(self):
-        hp = self._hp
+        from mushroom_rl.policy import EpsGreedy  # imported when the defaults are built, not with the library
+        from mushroom_rl.utils.parameters import Parameter
 
+        hp = self._hp
         return {
             "policy": hp(Categorical, "policy", EpsGreedy(epsilon=Parameter(value=0))),
             "epsilon": hp(Real, "epsilon", 1e-2, range_of_values=[1e-6, 1.0]),

@@ -51,8 +51,10 @@ from arlo_dag.core.threads import one_torch_thread
 from arlo_dag.engine.continuation import itemised, offer_point, resume_point
 from arlo_dag.tuners.pruning import report_epoch
 
-from .budget_state import global_rng_states, set_global_rng_states
-from .model_generation_offline import seed_global_generators
+from .budget_state import global_rng_states, register_replay_memory_reducer, set_global_rng_states
+from .offline_base import seed_global_generators
+
+register_replay_memory_reducer()  # budget points hold a ReplayMemory's filled slots only
 
 __all__ = ["AgentBundle", "EvaluationPoint", "run_online_training", "loop_params", "check_loop_params", "output_policy",
            "NonFiniteTransition"]

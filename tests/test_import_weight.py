@@ -6,6 +6,7 @@ worker would grow from ~60 MiB to ~470 MiB whatever its stages do.  Each check r
 interpreter, since the test process has imported all of them already.
 """
 
+import os
 import subprocess
 import sys
 
@@ -63,3 +64,96 @@ def _prints_ok(code):
     """Run ``code`` in a fresh interpreter; it must print 'ok' (its asserts fail it otherwise)."""
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.stdout.strip() == "ok", out.stderr
+
+
+# -- whole commands, each in a fresh interpreter ----------------------------------------------------------------
+LIBRARIES = ("torch", "sklearn", "mushroom_rl", "gymnasium", "mujoco", "xgboost", "catboost")
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+# what a command imported, printed at exit (after the command's own output)
+_COMMAND = """
+import atexit, sys
+atexit.register(lambda: print("IMPORTED=" + ",".join(m for m in {libs!r} if m in sys.modules)))
+from arlo_dag.app.cli import main
+rc = main(sys.argv[1:])
+sys.stdout.flush()
+sys.exit(rc)
+"""
+
+SMALL_PIPELINE = '''
+from tests.conftest import make_small_offline_pipeline
+from stages import BaseCarOnHill
+pipeline = make_small_offline_pipeline(n_samples=200, n_iterations=2)
+env = BaseCarOnHill(obj_name="c", verbosity=0)
+'''
+
+
+def _imported_by(code, *argv, cwd):
+    env = {**os.environ, "PYTHONPATH": ROOT}
+    out = subprocess.run([sys.executable, "-c", code, *argv], capture_output=True, text=True, timeout=300, cwd=cwd,
+                         env=env)
+    assert out.returncode == 0, out.stderr[-3000:]
+    line = [x for x in out.stdout.splitlines() if x.startswith("IMPORTED=")][-1]
+    return out.stdout, {m for m in line.partition("=")[2].split(",") if m}
+
+
+@pytest.fixture(scope="module")
+def cached_store(tmp_path_factory):
+    """A folder holding ``p.py`` (a small CarOnHill + FQI pipeline) and ``c``, the store of one run of it."""
+    where = tmp_path_factory.mktemp("weight")
+    (where / "p.py").write_text(SMALL_PIPELINE)
+    stdout, _ = _imported_by(_COMMAND.format(libs=LIBRARIES), "run", "p.py", "--cache-dir", "c", "--run-dir", "r0",
+                             "--no-progress", cwd=where)
+    assert "0/5 stages from the cache" in stdout
+    return where
+
+
+def test_help_and_cache_ls_import_no_library(cached_store):
+    for argv in (("--help",), ("cache", "ls", "--cache-dir", "c"), ("cache", "size", "--cache-dir", "c")):
+        code = _COMMAND.format(libs=LIBRARIES).replace("rc = main", "try:\n    rc = main").replace(
+            "\nsys.stdout.flush()", "\nexcept SystemExit as exc:  # --help exits from argparse\n    rc = exc.code\n"
+                                   "sys.stdout.flush()")
+        stdout, imported = _imported_by(code, *argv, cwd=cached_store)
+        assert imported == set(), (argv, imported)
+        if argv[0] == "cache" and argv[1] == "ls":
+            assert "5 entries" in stdout or "entries" in stdout
+
+
+def test_a_fully_cached_run_imports_only_what_the_pipeline_file_does(cached_store):
+    """The loader, the keys and the cache lookups import no library of their own: a fully cached run imports
+    what the pipeline file's own imports and objects do (here CarOnHill and FQI's policy: MushroomRL, whose
+    package import loads torch, scikit-learn, gymnasium and mujoco), and nothing a stage would import only when
+    it runs (XGBoost, CatBoost)."""
+    file_only = ("import atexit, runpy, sys\n"
+                 f"atexit.register(lambda: print('IMPORTED=' + ','.join(m for m in {LIBRARIES!r} if m in sys.modules)))\n"
+                 "runpy.run_path('p.py')\n")
+    _, by_file = _imported_by(file_only, cwd=cached_store)
+    stdout, by_run = _imported_by(_COMMAND.format(libs=LIBRARIES), "run", "p.py", "--cache-dir", "c", "--run-dir",
+                                  "r1", "--no-progress", cwd=cached_store)
+    assert "5/5 stages from the cache" in stdout
+    assert by_run == by_file, (by_run, by_file)
+    assert not by_run & {"xgboost", "catboost"}
+
+
+def test_the_block_library_imports_its_libraries_per_name():
+    """``import stages`` loads none of the libraries; a name loads its own module (data generation needs none of
+    them), and the lazy table gives the very objects of the submodules."""
+    code = ("import importlib, sys\nimport stages\n"
+            f"libs = {LIBRARIES!r}\n"
+            "assert not [m for m in libs if m in sys.modules], [m for m in libs if m in sys.modules]\n"
+            "from stages import DataGenerationRandomUniformPolicy, DataPreparationIdentity, FeatureEngineeringIdentity\n"
+            "assert not [m for m in libs if m in sys.modules], [m for m in libs if m in sys.modules]\n"
+            "assert stages.DiscountedReward.__module__ == 'arlo_dag.blocks.metrics'\n"
+            "for module, names in stages._NAMES.items():\n"
+            "    mod = importlib.import_module('stages.' + module)\n"
+            "    assert set(names) <= set(dir(mod)), module\n"
+            "    for name in names:\n"
+            "        assert getattr(stages, name) is getattr(mod, name), name\n"
+            "aggregates = ['environments', 'mujoco', 'data_generation', 'mepol', 'data_preparation',\n"
+            "              'feature_engineering', 'model_generation_offline', 'model_generation_online', 'networks',\n"
+            "              'grid_metrics']\n"
+            "public = {n for a in aggregates for n in importlib.import_module('stages.' + a).__all__}\n"
+            "assert public | set(stages._ARLO_NAMES) == set(stages.__all__), public ^ set(stages.__all__)\n"
+            "assert stages.online_dqn is sys.modules['stages.online_dqn']\n"
+            "print('ok')\n")
+    _prints_ok(code)

@@ -84,6 +84,17 @@ def _origin(modname):
         spec = getattr(mod, "__spec__", None)
         origin = getattr(mod, "__file__", None) or getattr(spec, "origin", None)
         return origin, mod
+    top, dot, _ = modname.partition(".")
+    if dot and top not in sys.modules:
+        # find_spec of a submodule imports its parent packages, and a library's package import can be heavy
+        # (MushroomRL's loads torch): a library package's own file says where its submodules lie
+        try:
+            spec = importlib.util.find_spec(top)
+        except (ImportError, ValueError, AttributeError):
+            spec = None
+        origin = getattr(spec, "origin", None)
+        if origin and origin not in ("built-in", "frozen") and is_library_file(origin):
+            return origin, None
     try:
         spec = importlib.util.find_spec(modname)
     except (ImportError, ValueError, AttributeError):

@@ -41,6 +41,7 @@ readers) are not seen: see the cache documentation's known limits.
 :mod:`arlo_dag.identity.input_fingerprints`.
 """
 
+import importlib.metadata
 import os
 import sys
 import threading
@@ -143,7 +144,7 @@ class _Recorder:
                 rec.imports.add(args[0])
         elif event in ("os.listdir", "os.scandir"):
             path = args[0]
-            if isinstance(path, int):
+            if isinstance(path, int) or _listed_to_import():
                 return
             try:
                 path = os.path.abspath(os.fsdecode(path if path is not None else "."))
@@ -170,6 +171,19 @@ class _Recorder:
 
 
 _RECORDER = _Recorder()
+# a distribution's metadata (its entry points, RECORD...) is identified with the distribution, by version
+_METADATA_DIRS = (f".dist-info{os.sep}", f".egg-info{os.sep}")
+_IMPORT_LISTERS = ("<frozen importlib._bootstrap", os.path.dirname(importlib.metadata.__file__) + os.sep)
+
+
+def _listed_to_import():
+    """True when a folder is listed by the import system (a finder filling its cache of a ``sys.path`` folder,
+    as a module first imported inside a stage makes it) or by ``importlib.metadata`` looking for distributions:
+    what is found there is identified by the imported module or the distribution, not by the folder's names."""
+    frame = sys._getframe(2)  # 0: this function, 1: the audit hook, 2: the code that listed
+    return frame is not None and frame.f_code.co_filename.startswith(_IMPORT_LISTERS)
+
+
 _ENVIRON_PLUMBING = frozenset({__file__, os.__file__, getattr(os.getenv, "__code__", None) and os.getenv.__code__.co_filename,
                                Mapping.get.__code__.co_filename})
 _FRAMEWORK_DIR = os.path.dirname(os.path.dirname(os.path.abspath(__file__))) + os.sep
@@ -269,7 +283,7 @@ class Recording:
 
     def _excluded(self, path):
         return (path.startswith(self.excluded) or path.endswith(_SOURCE_SUFFIXES)
-                or f"{os.sep}__pycache__{os.sep}" in path)
+                or f"{os.sep}__pycache__{os.sep}" in path or any(m in path for m in _METADATA_DIRS))
 
     def inputs(self):
         """The recorded inputs as JSON-able dicts, sorted (see :func:`describe_input`).
