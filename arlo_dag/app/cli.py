@@ -1,7 +1,7 @@
 """``python -m arlo_dag``: run pipeline files, manage the cache, export datasets.
 
     python -m arlo_dag run [PIPELINE_FILE] [--cache-dir DIR] [--cache-max-size SIZE] [--workers N]
-                           [--scheduler ADDRESS]
+                           [--scheduler ADDRESS | --cluster MODULE:FACTORY]
                            [--seed S] [--verbosity V] [--run-dir DIR] [--no-progress]
                            [--explain] [--recompute STAGE ...]
                            [--n-trials N] [--sampler {TPE,CMA-ES,RANDOM,GRID}] [--n-seeds K]
@@ -49,6 +49,9 @@ def _run_parser(sub):
                           "used entries are evicted past it, budget points first")
     run.add_argument("--workers", type=int, default=1, help="Dask LocalCluster workers (1: run serially)")
     run.add_argument("--scheduler", default=None, help="address of an existing Dask scheduler (tcp://HOST:PORT)")
+    run.add_argument("--cluster", default=None, metavar="MODULE:FACTORY",
+                     help="run on the distributed cluster object FACTORY() returns (a SLURMCluster, a Kubernetes "
+                          "cluster, a Client...); MODULE is importable from here or a .py file (docs/clusters.md)")
     run.add_argument("--seed", type=int, default=None, help="seed every block and the metric with this value")
     run.add_argument("--verbosity", type=int, default=1, choices=range(5), help="0-4 (default 1), tuners too")
     run.add_argument("--run-dir", default=None,

@@ -11,8 +11,10 @@ import json
 import os
 import time
 
+from arlo_dag.app.cluster_option import load_cluster
 from arlo_dag.app.overrides import apply_overrides
 from arlo_dag.app.pipeline_file import load_default_pipeline, load_pipeline_file
+from arlo_dag.core.errors import ArloValueError
 from arlo_dag.engine.cache import Store
 from arlo_dag.engine.cache_admin import parse_size
 from arlo_dag.engine.dag import force_stages
@@ -134,13 +136,20 @@ def _enforce_cap(store, results, refused_before=0):
 def run_command(args):
     """Run ``args.pipeline_file`` (the default pipeline when None) as the parsed ``run`` arguments say.
 
+    With ``--scheduler`` or ``--cluster`` the executor is connected first, before the pipeline file is
+    imported: an unreachable scheduler, or a cluster factory that fails, is refused before the file's
+    import-time work runs.
+
     Raises:
         PipelineFileError, ArloValueError, SchedulerUnreachableError: before any stage runs.
     """
     started = time.time()
     check_workers(args.workers)  # before the pipeline file is imported (it may learn at import)
+    cluster_spec = getattr(args, "cluster", None)
     if args.scheduler is not None:
         check_scheduler_address(args.scheduler)
+        if cluster_spec is not None:
+            raise ArloValueError("--scheduler and --cluster: give one of them.")
     os.environ["ARLO_DAG_CACHE"] = args.cache_dir  # a pipeline file's own learn() calls use the same store
     cap = getattr(args, "cache_max_size", None)
     if cap is not None:
@@ -148,6 +157,20 @@ def run_command(args):
         os.environ[MAX_SIZE_ENV] = str(cap)  # ... and the same cap (local Dask workers inherit it too)
     if getattr(args, "trust_unsigned_store", False):
         os.environ[TRUST_UNSIGNED_ENV] = "1"  # ... and the same trust
+    executor = None
+    if args.scheduler is not None or cluster_spec is not None:
+        # connected now: an unreachable scheduler is refused before the file's import-time work runs
+        cluster = load_cluster(cluster_spec) if cluster_spec is not None else None
+        executor = make_executor(scheduler=args.scheduler, cluster=cluster, progress=not args.no_progress)
+    try:
+        return _run(args, started, cap, executor)
+    finally:
+        if executor is not None:
+            executor.close()
+
+
+def _run(args, started, cap, executor):
+    """The rest of :func:`run_command`, with the cluster's executor connected already (None: made here)."""
     pf = load_default_pipeline() if args.pipeline_file is None else load_pipeline_file(args.pipeline_file)
     for note in apply_overrides(pf, args):
         print(f"override: {note}")
@@ -156,9 +179,11 @@ def run_command(args):
         return _explain(pf, store, args)
     run_dir = args.run_dir or new_run_dir()
     os.makedirs(run_dir, exist_ok=True)
-    executor = make_executor(workers=args.workers, scheduler=args.scheduler, progress=not args.no_progress)
+    own = executor is None
+    if own:
+        executor = make_executor(workers=args.workers, progress=not args.no_progress)
     results = {"pipeline_file": pf.path, "cache_dir": store.root, "seed": args.seed, "workers": args.workers,
-               "scheduler": args.scheduler, "run_dir": run_dir,
+               "scheduler": args.scheduler, "cluster": getattr(args, "cluster", None), "run_dir": run_dir,
                "started": datetime.datetime.fromtimestamp(started).isoformat(), "runs": []}
     refused_before = refused(store)
     try:
@@ -167,7 +192,8 @@ def run_command(args):
         for name, pipeline in pf.pipelines.items():
             _learn(name, pipeline, pf, args, store, executor, run_dir, results)
     finally:
-        executor.close()
+        if own:
+            executor.close()
     _enforce_cap(store, results, refused_before)
     results["seconds"] = time.time() - started
     with open(os.path.join(run_dir, "results.json"), "w") as fh:

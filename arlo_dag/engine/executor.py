@@ -126,6 +126,9 @@ class DaskExecutor:
             ``distributed.LocalCluster`` with ``n_workers`` processes of one thread each.
         n_workers (int, None): workers of the local cluster (default: the number of cores).
         client (distributed.Client, None): an existing client to use instead.
+        cluster (object, None): a ``distributed`` cluster object to run on (a ``LocalCluster``, a
+            ``dask_jobqueue.SLURMCluster``, a Kubernetes cluster: anything ``distributed.Client(cluster)``
+            takes); the executor connects a client to it and closes both when it is closed.
         timeout (float, 10): seconds to wait for the scheduler.
         retries (int, 2): times a task lost with its worker is retried elsewhere.
         memory_limit (str, int, float, None): the local cluster's memory limit per worker, as
@@ -136,13 +139,19 @@ class DaskExecutor:
 
     Raises:
         SchedulerUnreachableError: the scheduler at ``address`` did not answer (the message names it).
-        ArloValueError: ``memory_limit`` given with ``address`` or ``client`` (it sizes a local cluster).
+        ArloValueError: ``memory_limit`` given with ``address``, ``client`` or ``cluster`` (it sizes a local
+            cluster); more than one of ``address``, ``client`` and ``cluster``.
+        SchedulerUnreachableError: ``cluster``'s scheduler did not answer within ``timeout``.
     """
 
-    def __init__(self, address=None, n_workers=None, client=None, timeout=10, retries=2, memory_limit=None):
-        if memory_limit is not None and (address is not None or client is not None):
+    def __init__(self, address=None, n_workers=None, client=None, timeout=10, retries=2, memory_limit=None,
+                 cluster=None):
+        given = [name for name, v in (("address", address), ("client", client), ("cluster", cluster)) if v is not None]
+        if memory_limit is not None and given:
             raise ArloValueError("DaskExecutor: 'memory_limit' sizes the workers of a local cluster; it cannot "
-                                 "be given with 'address' or 'client' (set it where that cluster's workers start).")
+                                 f"be given with '{given[0]}' (set it where that cluster's workers start).")
+        if len(given) > 1:
+            raise ArloValueError(f"DaskExecutor: give one of 'address', 'client' and 'cluster', not {given}.")
         self.memory_limit = memory_limit
         self.address = address
         self._n_workers = n_workers
@@ -150,8 +159,17 @@ class DaskExecutor:
         self.retries = retries
         self._client = client
         self._cluster = None
-        if address is not None and client is None:
+        if address is not None:
             self._connect()
+        elif cluster is not None:
+            from distributed import Client
+
+            self._cluster = cluster  # closed with the executor
+            try:
+                self._client = Client(cluster, timeout=timeout)
+            except (OSError, TimeoutError) as exc:
+                raise SchedulerUnreachableError(f"Could not connect to the cluster {cluster!r} within {timeout} s: "
+                                                f"{exc}") from exc
 
     def _connect(self):
         """Check the address, ask it for its identity within ``timeout`` seconds, then connect.
@@ -297,13 +315,15 @@ def check_workers(workers):
     return workers
 
 
-def make_executor(workers=None, scheduler=None, progress=True):
-    """The executor the CLI options ask for: Dask when ``scheduler`` or ``workers`` > 1, else serial.
+def make_executor(workers=None, scheduler=None, progress=True, cluster=None):
+    """The executor the CLI options ask for: Dask when ``cluster``, ``scheduler`` or ``workers`` > 1, else serial.
 
     Args:
         workers (int, None): LocalCluster worker processes (None or 1: serial).
         scheduler (str, None): the address of an existing scheduler (wins over ``workers``).
         progress (bool, True): progress bars of the serial executor.
+        cluster (object, None): a ``distributed`` cluster object (or a ``Client``) to run on (wins over
+            ``workers``; see :class:`DaskExecutor`).
 
     Raises:
         ArloValueError: ``workers`` not an int >= 1; a malformed ``scheduler`` address (both
@@ -311,6 +331,12 @@ def make_executor(workers=None, scheduler=None, progress=True):
         SchedulerUnreachableError: no Dask scheduler answers at ``scheduler``.
     """
     check_workers(workers)
+    if cluster is not None:
+        if scheduler is not None:
+            raise ArloValueError("Give a cluster object or a scheduler address, not both.")
+        if hasattr(cluster, "submit") and hasattr(cluster, "nthreads"):  # a distributed.Client already
+            return DaskExecutor(client=cluster)
+        return DaskExecutor(cluster=cluster)
     if scheduler is not None:
         return DaskExecutor(address=scheduler)  # its _connect checks the address before anything starts
     if workers is not None and workers > 1:
