@@ -73,7 +73,7 @@ def _ls(store):
     entries = sorted(inv.entries, key=lambda e: e.last_used)
     if entries:
         from_records = cache_admin.pipelines_from_records(store) if any(not e.pipeline for e in entries) else {}
-        rows = [(e.key[:16] + ("*" if inv.pins.pinned(e) else ""), e.kind, e.stage,
+        rows = [(e.key[:16] + ("*" if inv.pins.pinned(e) else "") + ("" if e.trusted else "!"), e.kind, e.stage,
                  e.pipeline or from_records.get(e.key, "-"), human_size(e.size), _when(e.last_used)) for e in entries]
         for line in _table(("key", "kind", "stage", "pipeline", "size", "last use"), rows, right=(4,)):
             print(line)
@@ -81,6 +81,8 @@ def _ls(store):
         for line in _by_kind(inv):
             print(line)
     pinned = " (*: pinned, never evicted)" if inv.pins and any(inv.pins.pinned(e) for e in entries) else ""
+    if any(not e.trusted for e in entries):
+        pinned += " (!: untrusted: not signed with your key, never read; evicted like the others)"
     print(f"{len(entries)} entries, {human_size(sum(e.size for e in entries))} in {store.root}{pinned}")
     return 0
 

@@ -33,6 +33,7 @@ import io
 import json
 import os
 import pickle
+import re
 import sys
 import tempfile
 import zipfile
@@ -64,6 +65,17 @@ def trusted_type(name):
     """
     module, _, cls = name.rpartition(".")
     return module == "numpy" or name.startswith(_TRUSTED_MODULES) or (module == "builtins" and cls in _TRUSTED_BUILTINS)
+
+
+_SKOPS_TYPE = re.compile(rb'"__class__": "([^"\\]+)",\s*"__module__": "([^"\\]+)"')
+
+
+def _skops_named(blob):
+    """The types a ``.skops`` file names as skops writes them (a fast scan of its schema: a type written
+    otherwise is not found, so it is not trusted, and skops' own audit refuses the file)."""
+    with zipfile.ZipFile(io.BytesIO(blob)) as zf:
+        schema = zf.read("schema.json")
+    return {f"{m.decode()}.{c.decode()}" for c, m in _SKOPS_TYPE.findall(schema)}
 
 
 def _skops_types(blob):
@@ -308,7 +320,7 @@ class _Loaded:
             import skops.io
 
             blob = self._file(ref[1])
-            names = _skops_types(blob)
+            names = _skops_named(blob)
             refused = sorted(n for n in names if not trusted_type(n))
             if refused:
                 raise UnsafeContentError(f"{ref[1]} holds types outside the trusted list: {refused[:5]}")
