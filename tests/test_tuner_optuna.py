@@ -136,7 +136,7 @@ def _complete_in_study(run):
     return study, [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
 
 
-def test_resume_after_sigkill(tmp_path):
+def test_resume_after_sigkill_finishes_the_study_without_repeating_a_configuration(tmp_path):
     run, store = str(tmp_path / "resume"), str(tmp_path / "store")
     script = tmp_path / "tune.py"
     script.write_text(_SCRIPT.format(root=ROOT, run=run, store=store))
@@ -168,3 +168,6 @@ def test_resume_after_sigkill(tmp_path):
     assert all(study.trials[n].value == v for n, v in values_before.items())
     df = pd.read_csv(os.path.join(run, "trials.csv"))
     assert (df.status == "complete").sum() == 6 and df.trial.is_unique
+    # the resumed sampler goes on from its kept state: no finished configuration is proposed again
+    configurations = [tuple(sorted(t.params.items())) for t in after]
+    assert len(set(configurations)) == 6, configurations

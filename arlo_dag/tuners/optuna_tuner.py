@@ -9,16 +9,24 @@ the table's flat names and its objective is named after the metric.  A trial lef
 driver is marked failed (listed in the study's user attribute ``arlo_interrupted_trials``, and not
 counted) and its params are asked again, so its finished stages are cache hits.
 
+The sampler itself is kept too: after each ask its state (its random generators, what it has drawn) is
+written to ``optuna_sampler.pkl`` in the run directory, and a resumed study continues from it.  A seeded
+sampler created afresh would replay its start-up draws, proposing again the configurations already
+finished; the kept one proposes what the uninterrupted tuning would have.
+
 With a ``pruner``, each trial reports its online block's epochs from its worker to the study and the
 pruner may stop it (:mod:`arlo_dag.tuners.pruning`): the study gets it as PRUNED, the table as
 ``status='pruned'`` and ``summary.json`` counts it (``n_pruned``).
 """
 
+import os
+import pickle
 import time
 
 import numpy as np
 
 from arlo_dag.core.errors import ArloValueError
+from arlo_dag.tuners.artefacts import save_pickle
 from arlo_dag.tuners.base import Tuner
 from arlo_dag.tuners.pruning import EpochReporter, make_pruner, pruner_name, reporter_storage
 from arlo_dag.tuners.strategy import Candidate, SearchStrategy
@@ -28,6 +36,7 @@ from arlo_dag.units.hyperparameter import Categorical, Integer, Real
 __all__ = ["TunerOptuna", "OptunaStrategy", "SAMPLERS"]
 
 SAMPLERS = ("TPE", "CMA-ES", "RANDOM", "GRID")
+SAMPLER_FILE = "optuna_sampler.pkl"  # the sampler's state after the last ask, in the run directory
 
 
 def _tell(study, trial, *args, **kwargs):
@@ -47,11 +56,12 @@ class OptunaStrategy(SearchStrategy):
         study (optuna.Study), tuned (dict): ``{key: HyperParameter}``; flat (dict): ``{key: flat name}``;
         n_trials (int): finished trials (complete or failed) the study must reach; n_finished (int): already
         there; max_time_seconds (float): no trial is asked after this long; seeds (list[int]): the tuning
-        seeds (a user attribute of each trial); logger.
+        seeds (a user attribute of each trial); logger; run_dir (str, None): where the sampler's state is
+        written after each ask (:data:`SAMPLER_FILE`; None: nowhere).
     """
 
-    def __init__(self, study, tuned, flat, n_trials, n_finished, max_time_seconds, seeds, logger):
-        self.study, self.tuned, self.flat = study, tuned, flat
+    def __init__(self, study, tuned, flat, n_trials, n_finished, max_time_seconds, seeds, logger, run_dir=None):
+        self.study, self.tuned, self.flat, self.run_dir = study, tuned, flat, run_dir
         self.distributions = {flat[k]: hp.to_optuna_distribution() for k, hp in tuned.items()}
         self.n_trials, self.finished, self.asked = n_trials, n_finished, 0
         self.max_time_seconds, self.seeds, self.logger = max_time_seconds, list(seeds), logger
@@ -77,6 +87,8 @@ class OptunaStrategy(SearchStrategy):
             hps = {k: hp.with_value(hp.value_from_optuna(trial.params[self.flat[k]])) for k, hp in self.tuned.items()}
             self.asked += 1
             out.append(Candidate(number=trial.number, hps=hps, handle=trial))
+        if out and self.run_dir is not None:  # a resumed study continues the sampler from here
+            save_pickle(self.run_dir, SAMPLER_FILE, self.study.sampler)
         return out
 
     def tell(self, candidate, result):
@@ -216,6 +228,7 @@ class TunerOptuna(Tuner):
         self.optuna_object_sampler = self._make_sampler()
         self.study = open_study(self.study_name, self.storage, self.run_dir, self.opt_direction,
                                 self.eval_metric.obj_name, sampler=self.optuna_object_sampler)
+        self._restore_sampler()
         self._recover_interrupted(TrialState)
         self._active_pruner = make_pruner(self.pruner, f"TunerOptuna '{self.obj_name}'")
         self.pruner_label = pruner_name(self.pruner)
@@ -225,7 +238,24 @@ class TunerOptuna(Tuner):
         if finished:
             self.logger.info(f"resuming study '{self.study_name}': {finished} of {self.n_trials} trials already done.")
         return OptunaStrategy(self.study, self.tuned_hyperparameters(), self.flat_names(), self.n_trials, finished,
-                              self.max_time_seconds, self.seeds, self.logger)
+                              self.max_time_seconds, self.seeds, self.logger, run_dir=self.run_dir)
+
+    def _restore_sampler(self):
+        """A study that has trials already (a resumed run) goes on with the sampler as the last ask left it
+        (:data:`SAMPLER_FILE`), when that is a sampler of the same class; else with the new one."""
+        path = os.path.join(self.run_dir, SAMPLER_FILE)
+        if not self.study.get_trials(deepcopy=False) or not os.path.exists(path):
+            return
+        try:
+            with open(path, "rb") as fh:
+                kept = pickle.load(fh)  # the run directory's own file, written by save_pickle after an ask
+        except Exception as exc:  # noqa: BLE001 - an unreadable state costs the replayed draws, not the run
+            self.logger.warning(f"the sampler's state {path} could not be read ({exc}): a new sampler goes on.")
+            return
+        if type(kept) is not type(self.optuna_object_sampler):
+            return
+        self.study.sampler = self.optuna_object_sampler = kept
+        self.logger.info("resuming with the sampler's state after its last ask.")
 
     def epoch_reporter(self, candidate):
         """The :class:`~arlo_dag.tuners.pruning.EpochReporter` of ``candidate``'s trial (None without a pruner
