@@ -21,6 +21,7 @@ import time
 from arlo_dag.core.errors import ArloValueError, HyperParameterError
 from arlo_dag.tuners.artefacts import agent_file_name, save_pickle
 from arlo_dag.tuners.rundir import now
+from arlo_dag.tuners.spreads import iqm_with_ci
 from arlo_dag.tuners.strategy import estimate_costs
 from arlo_dag.tuners.trials import TrialResult, run_trial
 
@@ -138,7 +139,7 @@ class TrialDriver:
             agent_file = agent_file_name(candidate.number, candidate.extra, tuner.block_to_opt.obj_name)
             save_pickle(tuner.run_dir, agent_file, agent)
         row = {"trial": candidate.number, **candidate.extra, "status": res.status, "eval_mean": res.eval_mean,
-               "eval_std": res.eval_std, "n_seeds": len(res.seeds), "seeds": list(res.seeds),
+               "eval_std": res.eval_std, **_spread(res), "n_seeds": len(res.seeds), "seeds": list(res.seeds),
                "per_seed_evals": list(res.evals), "duration_s": time.time() - started,
                "worker_seconds": res.seconds, "stage_seconds": res.stage_seconds, "cache_hits": res.hits,
                "cache_misses": res.misses, "worker": res.worker, "error": res.error,
@@ -156,3 +157,12 @@ class TrialDriver:
         tuner._on_row(row, candidate)
         tuner.progress_bar.tick(None if ledger.best is None else ledger.best["eval_mean"], res.eval_mean)
         self.strategy.tell(candidate, res)
+
+
+def _spread(res):
+    """The trial's IQM over its seeds and the interval's bounds (:func:`~arlo_dag.tuners.spreads.iqm_with_ci`;
+    NaN for a trial that did not complete)."""
+    if res.status != "complete" or not res.evals:
+        return {"eval_iqm": float("nan"), "eval_ci_low": float("nan"), "eval_ci_high": float("nan")}
+    spread = iqm_with_ci(res.evals)
+    return {"eval_iqm": spread["iqm"], "eval_ci_low": spread["ci_low"], "eval_ci_high": spread["ci_high"]}

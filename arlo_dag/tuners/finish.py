@@ -6,6 +6,7 @@ import numpy as np
 
 from arlo_dag.tuners.artefacts import draw_plots, save_pickle, write_summary
 from arlo_dag.tuners.rundir import now
+from arlo_dag.tuners.spreads import iqm_with_ci
 from arlo_dag.tuners.trials import TrialPool, TrialResult, run_trial, seed_agent
 
 __all__ = ["learn_agent", "holdout_evaluation", "finish"]
@@ -24,7 +25,9 @@ def holdout_evaluation(tuner, best, train_data, env):
     """Re-evaluate ``best`` on the tuner's held-out seeds, one task per seed, in parallel.
 
     Returns:
-        dict or None: ``seeds``, ``per_seed_evals``, ``eval_mean``, ``eval_std``, ``n_failed``,
+        dict or None: ``seeds``, ``per_seed_evals``, ``eval_mean``, ``eval_std``, ``eval_iqm`` and
+        ``eval_ci`` (the interquartile mean and its 95 % percentile bootstrap interval:
+        :mod:`arlo_dag.tuners.spreads`), ``ci_confidence``, ``ci_method``, ``n_failed``,
         ``tuning_eval_mean``; None with ``n_holdout_seeds`` 0.
     """
     seeds = tuner._holdout_seeds()
@@ -37,9 +40,12 @@ def holdout_evaluation(tuner, best, train_data, env):
     results = [pool.next_done(failed=lambda tag, exc: TrialResult(number=-1, status="failed", error=str(exc)))[1]
                for _ in seeds]
     evals = [r.eval_mean for r in results if r.status == "complete"]
+    spread = iqm_with_ci(evals)
     return {"seeds": seeds, "per_seed_evals": evals,
             "eval_mean": float(np.mean(evals)) if evals else math.nan,
             "eval_std": float(np.std(evals)) if evals else math.nan,
+            "eval_iqm": spread["iqm"], "eval_ci": [spread["ci_low"], spread["ci_high"]],
+            "ci_confidence": spread["confidence"], "ci_method": spread["method"],
             "n_failed": sum(r.status != "complete" for r in results),
             "tuning_eval_mean": tuner.best_agent_eval}
 
@@ -81,6 +87,7 @@ def finish(tuner, train_data, env):
     tuner.is_tune_successful = True
     holdout = tuner.holdout
     tuner.logger.info(f"best trial {best_row['trial']}: {tuner.best_agent_eval:.6g} (tuning), "
-                      + (f"{holdout['eval_mean']:.6g} +- {holdout['eval_std']:.3g} on {len(holdout['seeds'])} "
+                      + (f"{holdout['eval_mean']:.6g} +- {holdout['eval_std']:.3g} (IQM {holdout['eval_iqm']:.6g}, 95 % "
+                         f"CI [{holdout['eval_ci'][0]:.6g}, {holdout['eval_ci'][1]:.6g}]) on {len(holdout['seeds'])} "
                          "held-out seeds" if holdout else "no held-out seeds"))
     return tuner.best_agent, tuner.best_agent_eval

@@ -1,9 +1,10 @@
-"""A tuning's report: ``report.html`` in its run directory (issue 12), from what the directory holds.
+"""A tuning's report: ``report.html`` in its run directory, from what the directory holds.
 
 :func:`write_report` reads the run directory back (:func:`~arlo_dag.tuners.results.load_tuning`:
 ``trials.*``, ``summary.json``, ``problem.json``, ``best_agent.pkl``) and writes one page with
 
-- a summary (tuner, trials complete / pruned / failed, the best trial, its params and scores);
+- a summary (tuner, trials complete / pruned / failed, the best trial, its params and scores; with several
+  seeds, the interquartile mean and its 95 % bootstrap interval: :mod:`arlo_dag.tuners.spreads`);
 - the optimisation history (every trial, the best so far, the best trial);
 - the parameter importances (Optuna's fANOVA, with at least 5 complete trials; else a note);
 - parallel coordinates of the complete trials;
@@ -28,6 +29,7 @@ from arlo_dag.tuners.param_space import PARAM, space_of_problem
 from arlo_dag.tuners.plotly_page import check_plotly_js, figure_div, note_html, write_page
 from arlo_dag.tuners.plots import history_figure, holdout_figure, importance_figure, parallel_figure, per_seed
 from arlo_dag.tuners.results import load_tuning
+from arlo_dag.tuners.spreads import iqm_with_ci
 
 __all__ = ["REPORT_FILE", "write_report"]
 
@@ -76,10 +78,14 @@ def _summary_table(run, rows, best, direction, metric_name):
                   ("best score (tuning)", f"{_fmt(best.get('eval_mean'))} ± {_fmt(best.get('eval_std'))} over "
                                           f"{len(spread) or best.get('n_seeds')} seed(s)"),
                   ("best params", ", ".join(f"{k}={v!r}" for k, v in params.items()))]
+        if len(spread) > 1:
+            items.append(("best score, IQM over the tuning seeds", _iqm_text(spread)))
     holdout = s.get("holdout")
     if holdout and per_seed(holdout.get("per_seed_evals")):
         items.append(("held-out score", f"{_fmt(holdout.get('eval_mean'))} ± {_fmt(holdout.get('eval_std'))} on "
                                         f"{len(per_seed(holdout['per_seed_evals']))} seed(s)"))
+        if len(per_seed(holdout["per_seed_evals"])) > 1:
+            items.append(("held-out score, IQM", _iqm_text(per_seed(holdout["per_seed_evals"]))))
     for key in ("tuning_seconds", "created", "last_resumed", "finished"):
         if s.get(key) is not None:
             items.append((key.replace("_", " "), _fmt(s[key])))
@@ -87,6 +93,13 @@ def _summary_table(run, rows, best, direction, metric_name):
         items.append(("state", "unfinished (no summary.json yet)"))
     body = "".join(f"<tr><td>{html.escape(str(k))}</td><td>{html.escape(str(v))}</td></tr>" for k, v in items)
     return f'<table class="kv">{body}</table>'
+
+
+def _iqm_text(values):
+    """``'IQM 0.41, 95 % CI [0.38, 0.44] (percentile bootstrap, 5 seeds)'`` of per-seed scores."""
+    spread = iqm_with_ci(values)
+    return (f"IQM {_fmt(spread['iqm'])}, {spread['confidence']:.0%} CI [{_fmt(spread['ci_low'])}, "
+            f"{_fmt(spread['ci_high'])}] ({spread['method']}, {spread['n']} seeds)")
 
 
 def _links(run_dir, path):
