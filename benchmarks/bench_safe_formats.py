@@ -11,7 +11,8 @@ run), then prints:
   manifest records and its stored size, and whether any dataset, array, forest or network is a pickle
   (the only pickles allowed are the small ``artefacts.pkl`` skeletons);
 - **load times**, best of ``--repeat``, single process: the dataset (Parquet, what the store writes,
-  against the same ``TabularDataSet`` cloudpickled), the FQI model's forests (skops against cloudpickle),
+  against the same ``TabularDataSet`` cloudpickled), the FQI model's forests (skops shells with their
+  trees' arrays in ``.npz``, against cloudpickle), the FQI output decoded from its files in memory,
   a budget point (JSON + ``.npz`` against cloudpickle), and each whole entry as a cache hit reads it
   (``load_output``: checksums, zstd, decoding) against the same entry written as before this change
   (one whole cloudpickle ``artefacts.pkl``, zstd-compressed by the same store);
@@ -130,13 +131,12 @@ def main(argv=None):
         output, _ = load_output(store, model_e.key)
         forests = _models(output)
         forest_pickle = cloudpickle.dumps(forests)
-        skops_files = {n: b for n, b in model_files.items() if n.endswith(".skops")}
-        import skops.io
-
-        trusted = sorted({n for b in skops_files.values() for n in safe_formats._skops_types(b)})
-        t["forests_skops"] = _best(lambda: [skops.io.loads(b, trusted=trusted) for b in skops_files.values()],
-                                   args.repeat)
+        forest_files = safe_formats.encode(forests, "forests")  # skops shells, the trees' arrays in .npz
+        t["forests_skops"] = _best(lambda: safe_formats.decode(forest_files, "forests"), args.repeat)
         t["forests_cloudpickle"] = _best(lambda: cloudpickle.loads(forest_pickle), args.repeat)
+        old_files = old.get(model_e.key)[0]
+        t["fqi_decode_new"] = _best(lambda: safe_formats.decode(model_files, "artefacts"), args.repeat)
+        t["fqi_decode_old"] = _best(lambda: cloudpickle.loads(old_files["artefacts.pkl"]), args.repeat)
         point_files = store.get(point_e.key)[0]
         point_pickle = cloudpickle.dumps(decode_state(point_files))
         t["point_json_npz"] = _best(lambda: decode_state(point_files), args.repeat)
@@ -161,6 +161,7 @@ def main(argv=None):
                             (f"FQI forests ({figures['n_forests']} x {figures['n_trees'] // figures['n_forests']} "
                              "trees)", "forests_skops", "forests_cloudpickle"),
                             ("largest budget point", "point_json_npz", "point_cloudpickle"),
+                            ("FQI output decoded (files in memory)", "fqi_decode_new", "fqi_decode_old"),
                             ("dataset entry, as a hit loads it", "dataset_entry_new", "dataset_entry_old"),
                             ("FQI entry, as a hit loads it", "fqi_entry_new", "fqi_entry_old"),
                             ("FQI output serialised (a write)", "fqi_write_new", "fqi_write_old")):

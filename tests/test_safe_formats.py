@@ -51,6 +51,8 @@ def test_models_and_arrays_leave_the_skeleton_and_come_back_equal():
     holder.cat = catboost.CatBoostRegressor(iterations=3, verbose=False, allow_writing_files=False).fit(X, Y)
     holder.net = torch.nn.Linear(3, 2)
     holder.array, holder.objects = np.arange(4), np.array([1, "a"], dtype=object)
+    holder.fortran = np.asfortranarray(np.arange(12.0).reshape(3, 4))
+    holder.records = np.array([(1, 2.5)], dtype=[("i", "<i2"), ("x", "<f8")])
     files = safe_formats.encode(holder, "artefacts")
     assert {format_of(n) for n in files} == {"cloudpickle", "skops", "xgboost-ubj", "catboost-cbm", "json", "npz",
                                             "safetensors"}
@@ -62,6 +64,18 @@ def test_models_and_arrays_leave_the_skeleton_and_come_back_equal():
     assert np.array_equal(back.cat.predict(X), holder.cat.predict(X))
     assert isinstance(back.net.weight, torch.nn.Parameter) and back.net.weight.requires_grad
     assert torch.equal(back.net.weight, holder.net.weight) and back.objects.tolist() == [1, "a"]
+    for name in ("array", "fortran", "records"):
+        got = getattr(back, name)
+        assert np.array_equal(got, getattr(holder, name)) and got.flags.writeable and got.flags.aligned
+    assert back.fortran.flags.f_contiguous and back.records.dtype == holder.records.dtype
+
+
+def test_an_array_that_would_unpickle_is_refused():
+    buf = io.BytesIO()
+    np.savez(buf, a0=np.array([1, "a"], dtype=object))  # np.savez pickles an object array
+    planted = {"artefacts.json": b'{"__t__": "ref", "v": ["npy", "a0"]}', "artefacts.npz": buf.getvalue()}
+    with pytest.raises(safe_formats.UnsafeContentError, match="objects"):
+        safe_formats.decode(planted, "artefacts")
 
 
 def test_an_estimator_holding_untrusted_types_stays_in_the_skeleton_and_a_planted_one_is_refused():
