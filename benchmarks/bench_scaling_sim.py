@@ -1,7 +1,7 @@
 """Scaling past this machine, by simulation (issue 11): trials that sleep, on 4-64 Dask worker processes.
 
-    python benchmarks/bench_scaling_sim.py [--workers 4,8,16,32,64] [--seconds 0.5,5] [--tuners optuna,genetic]
-                                           [--n-trials 500] [--quick]
+    python benchmarks/bench_scaling_sim.py [--workers 4,8,16,32,64] [--seconds 0.5,5]
+                                           [--tuners optuna,genetic,genetic_ss] [--spread 0] [--n-trials 500] [--quick]
 
 Each trial is a real tuner trial on the project's own code path: the tuner asks for it, the TrialPool
 (arlo_dag.tuners.trials) submits ``run_trial`` to a DaskExecutor, the worker learns a trivial block
@@ -15,6 +15,11 @@ a real tuning) is a MushroomRL environment with MushroomRL spaces, whose import 
 - TunerGenetic: ``n_agents`` = the number of workers (a generation fills the cluster), ``no_elitism``,
   every hyper-parameter mutated (prob_point_mutation 1.0: no duplicate agents, so no cache hits),
   generations until ``--n-trials`` trials.
+- ``genetic_ss``: the same TunerGenetic with ``mode='steady_state'`` (an agent as soon as a worker frees).
+
+``--spread S`` makes a trial's sleep depend on its configuration: ``seconds`` times a log-normal factor of
+spread ``S`` and mean 1 (``scaling_sim_blocks.sleep_seconds``), as real trials' durations depend on their
+hyper-parameters; the ideal throughput is then ``n_workers`` over the mean stage time of the trials run.
 
 Throughput is trials per second over the whole ``tune()`` call (from the first ask to the return),
 against the ideal ``n_workers / trial_seconds``.  The cluster is started once per size (workers up,
@@ -42,18 +47,19 @@ TARGETS = {(32, 5.0): 0.90, (32, 0.5): 0.75}  # fraction of ideal throughput, is
 # point is to see what the trials themselves make a worker import.
 
 
-def make_tuner(kind, seconds, n_workers, n_trials, run_dir):
+def make_tuner(kind, seconds, n_workers, n_trials, run_dir, spread=0.0):
     from arlo_dag import LoadSameEnv, TunerGenetic, TunerOptuna
     from benchmarks.scaling_sim_blocks import sleep_block
 
-    block, metric = sleep_block(seconds)
+    block, metric = sleep_block(seconds, spread)
     common = dict(block_to_opt=block, eval_metric=metric, input_loader=LoadSameEnv(obj_name="same", verbosity=0),
                   obj_name=f"sim_{kind}", n_holdout_seeds=0, create_heatmap=False, progress=False, verbosity=0,
                   run_dir=run_dir)
     if kind == "optuna":
         return TunerOptuna(sampler="TPE", n_trials=n_trials, **common)
     return TunerGenetic(n_agents=n_workers, n_generations=max(1, math.ceil(n_trials / n_workers)),
-                        prob_point_mutation=1.0, tuning_mode="no_elitism", **common)
+                        prob_point_mutation=1.0, tuning_mode="no_elitism",
+                        mode="steady_state" if kind == "genetic_ss" else "generational", **common)
 
 
 def _env():
@@ -140,7 +146,8 @@ def run_one(kind, seconds, n_workers, args, tmp, ex, n_trials=None, quiet=False)
     tag = f"{kind}_{n_workers}_{seconds:g}{'_warm' if quiet else ''}"
     from arlo_dag import Store
 
-    tuner = make_tuner(kind, seconds, n_workers, n_trials, os.path.join(tmp, f"run_{tag}"))
+    spread = 0.0 if quiet else getattr(args, "spread", 0.0)
+    tuner = make_tuner(kind, seconds, n_workers, n_trials, os.path.join(tmp, f"run_{tag}"), spread)
     store = Store(os.path.join(tmp, f"store_{tag}"))
     cpu, t = time.process_time(), time.perf_counter()
     tuner.tune(env=_env(), executor=ex, store=store)
@@ -148,16 +155,17 @@ def run_one(kind, seconds, n_workers, args, tmp, ex, n_trials=None, quiet=False)
     df = tuner.trials_dataframe()
     done = len(df)
     throughput = done / wall
-    ideal = n_workers / seconds if seconds else float("inf")
+    mean_trial = float(df["stage_seconds"].mean()) if spread else seconds  # spread: the trials' own durations
+    ideal = n_workers / mean_trial if mean_trial else float("inf")
     busy = float(df["worker_seconds"].sum()) / (n_workers * wall)
-    overhead = float((df["worker_seconds"] - seconds).clip(lower=0).median())
+    overhead = float((df["worker_seconds"] - (df["stage_seconds"] if spread else seconds)).clip(lower=0).median())
     row = {"tuner": kind, "workers": n_workers, "trial_s": seconds, "trials": done, "wall_s": wall,
            "throughput": throughput, "ideal": ideal, "efficiency": throughput / ideal, "busy": busy,
            "worker_overhead_s": overhead, "driver_cpu_ms_per_trial": 1000 * cpu / max(done, 1),
            "hits": int(df["cache_hits"].sum()), "failed": int((df["status"] != "complete").sum())}
     if quiet:
         return row
-    print(f"    {kind:7s} {seconds:>4g} s trials: {done} trials in {wall:7.1f} s = {throughput:6.2f}/s vs ideal "
+    print(f"    {kind:10s} {seconds:>4g} s trials{f' (spread {spread:g}: mean {mean_trial:.2f} s)' if spread else ''}: {done} trials in {wall:7.1f} s = {throughput:6.2f}/s vs ideal "
           f"{ideal:6.2f}/s: {row['efficiency']:6.1%}  (workers busy {busy:.0%}, per-trial overhead on the worker "
           f"{overhead * 1000:.0f} ms, driver CPU {row['driver_cpu_ms_per_trial']:.0f} ms/trial, hits {row['hits']}, "
           f"failed {row['failed']})")
@@ -182,7 +190,9 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--workers", default="4,8,16,32,64")
     ap.add_argument("--seconds", default="0.5,5")
-    ap.add_argument("--tuners", default="optuna,genetic")
+    ap.add_argument("--tuners", default="optuna,genetic", help="comma-separated: optuna, genetic, genetic_ss")
+    ap.add_argument("--spread", type=float, default=0.0,
+                    help="log-normal spread of the trials' durations around --seconds (0: all equal)")
     ap.add_argument("--n-trials", type=int, default=500)
     ap.add_argument("--quick", action="store_true", help="4 and 8 workers, 0.5 s trials, 24 trials: a smoke run")
     ap.add_argument("--max-memory-fraction", type=float, default=0.6,

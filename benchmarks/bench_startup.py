@@ -1,13 +1,19 @@
-"""Start-up of ``python -m arlo_dag`` as whole processes (issue 12), against the targets.
+"""Start-up of ``python -m arlo_dag`` as whole processes, and a Dask worker's memory, against the targets.
 
-    OMP_NUM_THREADS=1 python benchmarks/bench_startup.py [--repeats 5] [--cache-dir DIR]
+    OMP_NUM_THREADS=1 python benchmarks/bench_startup.py [--repeats 5] [--cache-dir DIR] [--no-worker]
 
 Times, as the median of ``--repeats`` runs of a fresh interpreter each: ``--help``, ``--version``,
 ``cache ls`` (of the cache below) and a fully cached default ``run`` (the built-in CarOnHill
 pipeline; the cache is filled by one untimed run first, which takes about a minute cold).  Each
 timed run must report every stage from the cache, else the script says so.  For context it also
-times ``python -c pass`` and ``python -c 'import torch'`` (the default pipeline file imports
-MushroomRL, which imports torch: a cached run cannot avoid that one).
+times ``python -c pass``, ``python -c 'import torch'`` and importing the default pipeline file alone
+(its CarOnHill subclasses MushroomRL's, whose package import loads torch and scikit-learn: a cached
+run of that file cannot avoid them).
+
+Then (unless ``--no-worker``) one Dask worker process (``DaskExecutor(n_workers=1)``): its resident
+memory (RSS) bare, after importing what unpickling a trial imports (``arlo_dag.tuners.trials``), i.e.
+before its first trial, and after receiving a default-pipeline trial's inputs (the CarOnHill
+environment: MushroomRL).
 """
 
 import argparse
@@ -21,7 +27,8 @@ import tempfile
 import time
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-TARGETS = {"--help": 1.0, "cache ls": 1.0, "--version": None, "cached default run": 2.5}
+TARGETS = {"--help": 0.5, "cache ls": 1.0, "--version": None, "cached default run": 1.5}
+WORKER_RSS_TARGET_MIB = 200  # before the first trial
 
 
 def _cpu():
@@ -52,10 +59,50 @@ def _median(argv, repeats, cwd, env, check=None):
     return statistics.median(walls), statistics.median(cpus), min(walls), bad
 
 
+def _rss():
+    import psutil
+
+    return psutil.Process().memory_info().rss
+
+
+def _import_trials():
+    import arlo_dag.tuners.trials  # noqa: F401  (what unpickling a trial imports)
+
+    return sorted(m for m in ("torch", "sklearn", "mushroom_rl", "xgboost", "catboost") if m in sys.modules)
+
+
+def _holds(spec):
+    """A task receiving a trial's environment (unpickled on the worker: the CarOnHill class, MushroomRL)."""
+    return type(spec).__name__
+
+
+def worker_memory():
+    """``{bare, imported, with_env}`` RSS in MiB of one fresh Dask worker, and the heavy modules it had loaded."""
+    sys.path.insert(0, ROOT)
+    from arlo_dag import DaskExecutor, EnvSpec
+
+    ex = DaskExecutor(n_workers=1)
+    try:
+        client = ex.client
+        client.wait_for_workers(1)
+        bare = max(client.run(_rss).values())
+        heavy = next(iter(client.run(_import_trials).values()))
+        imported = max(client.run(_rss).values())
+        from stages import BaseCarOnHill
+
+        client.submit(_holds, EnvSpec.snapshot(BaseCarOnHill(obj_name="car_on_hill", verbosity=0)),
+                      pure=False).result()
+        with_env = max(client.run(_rss).values())
+    finally:
+        ex.close()
+    return {"bare": bare / 2**20, "imported": imported / 2**20, "with_env": with_env / 2**20, "heavy": heavy}
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--cache-dir", default=None, help="default: a fresh temporary directory (filled cold)")
+    parser.add_argument("--no-worker", action="store_true", help="skip the worker memory measure")
     args = parser.parse_args(argv)
     env = {**os.environ, "PYTHONPATH": ROOT + os.pathsep + os.environ.get("PYTHONPATH", ""),
            "OMP_NUM_THREADS": os.environ.get("OMP_NUM_THREADS", "1")}
@@ -87,6 +134,12 @@ def main(argv=None):
                                             f"CPU {'yes' if cpu < target else 'NO'}"
         note = "  (context)" if bad == "context" else (f"  ({bad} runs were not all cache hits!)" if bad else "")
         print(f"  {name:<26} wall {wall:6.3f} s ({best:.3f})  CPU {cpu:6.3f} s{verdict}{note}")
+    if not args.no_worker:
+        mem = worker_memory()
+        print(f"\none Dask worker, RSS: bare {mem['bare']:.0f} MiB; before its first trial (arlo_dag.tuners.trials "
+              f"imported; heavy modules: {mem['heavy'] or 'none'}) {mem['imported']:.0f} MiB  target <= "
+              f"{WORKER_RSS_TARGET_MIB} MiB: {'yes' if mem['imported'] <= WORKER_RSS_TARGET_MIB else 'NO'}; after "
+              f"receiving a CarOnHill trial's environment (MushroomRL) {mem['with_env']:.0f} MiB")
     return 0
 
 

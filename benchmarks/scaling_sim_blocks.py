@@ -4,7 +4,9 @@ A module of its own (imported by reference on the workers, like any block librar
 itself imports no arlo_dag at module level.
 """
 
+import math
 import time
+from statistics import NormalDist
 
 from arlo_dag import (
     BlockOutput,
@@ -16,10 +18,20 @@ from arlo_dag import (
 )
 
 
+def sleep_seconds(params):
+    """``seconds``, times a log-normal factor of spread ``spread`` (mean 1) drawn from ``x``'s quantile: a
+    trial's duration depends on its configuration, as a real trial's does (0: every trial ``seconds``)."""
+    spread = float(params.get("spread", 0.0) or 0.0)
+    if not spread:
+        return float(params["seconds"])
+    x = min(max(float(params["x"]), 1e-3), 1 - 1e-3)
+    return float(params["seconds"]) * math.exp(spread * NormalDist().inv_cdf(x) - spread ** 2 / 2)
+
+
 @stage(version="1")
 def sleep_stage(params, data, env, seed):
-    """Sleep ``params['seconds']`` (no CPU) and pass the inputs through."""
-    time.sleep(float(params["seconds"]))
+    """Sleep :func:`sleep_seconds` (no CPU) and pass the inputs through."""
+    time.sleep(sleep_seconds(params))
     return BlockOutput(obj_name=params["block_obj_name"], train_data=data, env=env)
 
 
@@ -33,7 +45,9 @@ class SleepBlock(ModelGeneration):
         return {"x": Real(hp_name="x", current_actual_value=0.5, range_of_values=[0.0, 1.0], to_mutate=True,
                           obj_name="x"),
                 "seconds": Real(hp_name="seconds", current_actual_value=0.5, range_of_values=[0.0, 60.0],
-                                obj_name="seconds")}
+                                obj_name="seconds"),
+                "spread": Real(hp_name="spread", current_actual_value=0.0, range_of_values=[0.0, 3.0],
+                               obj_name="spread")}
 
 
 class Parabola(Metric):
@@ -47,10 +61,13 @@ class Parabola(Metric):
         return self.eval_mean
 
 
-def sleep_block(seconds):
+def sleep_block(seconds, spread=0.0):
+    """The block sleeping ``seconds`` per trial (times a log-normal factor of ``spread``: see
+    :func:`sleep_seconds`), and its metric."""
     metric = Parabola(obj_name="parabola", verbosity=0)
     block = SleepBlock(eval_metric=metric, obj_name="sleep", verbosity=0)
     params = block.get_params()
     params["seconds"] = params["seconds"].with_value(float(seconds))
+    params["spread"] = params["spread"].with_value(float(spread))
     block.set_params(params)
     return block, metric
