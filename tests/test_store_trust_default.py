@@ -197,6 +197,22 @@ def test_a_folder_others_can_write_is_named(tmp_path):
     with pytest.warns(UntrustedStoreWarning, match=f"{shared}.*writable by its group and others"):
         Store(str(shared))
     assert Store(str(shared), trust_unsigned=True).trust_unsigned  # warned once per process and folder
+    if os.geteuid() == 0:  # a folder owned by another user
+        theirs = tmp_path / "theirs"
+        theirs.mkdir()
+        os.chown(theirs, 65534, 65534)
+        with pytest.warns(UntrustedStoreWarning, match="owned by .*uid 65534"):
+            Store(str(theirs))
+
+
+def test_trust_unsigned_store_on_the_command_line(tmp_path, capsys):
+    root = str(tmp_path / "shared")
+    _plant(root, KEY, {"a.bin": b"1"}, {"stage": "theirs"})
+    assert main(["cache", "ls", "--cache-dir", root]) == 0
+    assert "!" in capsys.readouterr().out  # listed, marked untrusted
+    assert main(["cache", "ls", "--cache-dir", root, "--trust-unsigned-store"]) == 0
+    out = capsys.readouterr().out
+    assert "theirs" in out and "untrusted" not in out
 
 
 def test_the_run_summary_counts_refused_entries(tmp_path, capsys):

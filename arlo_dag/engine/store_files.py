@@ -5,6 +5,7 @@ the entries, and :class:`EntryInfo`, what a listing shows of an entry.
 holds the file operations it does it with.
 """
 
+import hashlib
 import os
 import shutil
 
@@ -172,9 +173,15 @@ def commit_local_entry(tmp, final, files, payload, durable, is_valid):
             shutil.rmtree(tmp, ignore_errors=True)
 
 
+_TRUST_STAMP = "\0trust"  # the memo's note of the key and trust its EntryInfos were judged with
+
+
 def list_entries(store, memo=None):
     """Every complete entry of ``store``, trusted or not, oldest first, as :class:`EntryInfo` (see
-    :meth:`arlo_dag.engine.cache.Store.entries`)."""
+    :meth:`arlo_dag.engine.cache.Store.entries`; a ``memo`` judged with another key or trust is dropped)."""
+    stamp = (hashlib.sha256(store._secret or b"").hexdigest(), store.trust_unsigned)
+    if memo is not None and memo.get(_TRUST_STAMP) != stamp:
+        memo.clear()
     try:
         store.fs.invalidate_cache()
         manifests = store.fs.glob(f"{store._base}/entries/*/*/{MANIFEST}")
@@ -196,6 +203,7 @@ def list_entries(store, memo=None):
         out.append(EntryInfo(info.key, info.stage, info.size, info.created, info.files, info.pipeline, used.get(key),
                              info.kind, info.raw_size, info.meta, info.trusted))
     if memo is not None:
-        for gone in set(memo) - {e.key for e in out}:
+        for gone in set(memo) - {e.key for e in out} - {_TRUST_STAMP}:
             del memo[gone]
+        memo[_TRUST_STAMP] = stamp
     return sorted(out, key=lambda e: e.created)
