@@ -105,6 +105,7 @@ def test_a_signed_manifest_edited_after_signing_is_rejected(tmp_path, monkeypatc
 def test_key_file_secret_and_its_errors(tmp_path, monkeypatch):
     key_file = tmp_path / "key"
     key_file.write_bytes(b"from-a-file\n")
+    key_file.chmod(0o600)
     monkeypatch.setenv(KEY_FILE_ENV, str(key_file))
     root = str(tmp_path / "cache")
     Store(root).put(KEY, {"a": b"1"})

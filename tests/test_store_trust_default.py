@@ -19,7 +19,7 @@ from arlo_dag.engine.cache import Store, UntrustedEntryWarning
 from arlo_dag.engine.continuation import Budget, latest_point, onward, point_key
 from arlo_dag.engine.outputs_io import load_output
 from arlo_dag.engine.point_sink import encode_state
-from arlo_dag.engine.store_signing import KEY_FILE_ENV, SECRET_ENV, default_key_file, resolve_secret
+from arlo_dag.engine.store_signing import KEY_FILE_ENV, SECRET_ENV, KeyFileWarning, default_key_file, resolve_secret
 from arlo_dag.engine.store_trust import UntrustedStoreWarning, refused
 from tests.continuation_helpers import car, fqi_pipeline
 from tests.test_store_s3 import s3, s3_endpoint  # noqa: F401 - the moto_server fixtures
@@ -163,12 +163,16 @@ def test_the_per_user_key_file_and_the_variables(tmp_path, monkeypatch):
     secret = resolve_secret()
     assert os.path.exists(path) and stat.S_IMODE(os.stat(path).st_mode) == 0o600 and len(secret) == 64
     assert resolve_secret() == secret  # created once
+    os.chmod(path, 0o644)
+    with pytest.warns(KeyFileWarning, match="mode 644"):
+        Store(str(tmp_path / "c"))
     monkeypatch.setenv(SECRET_ENV, "")
     with pytest.raises(CacheError, match=r"ARLO_DAG_CACHE_SECRET is set but empty"):
         Store(str(tmp_path / "c"))
     monkeypatch.delenv(SECRET_ENV)
     other = tmp_path / "team.key"
     other.write_text("team-secret\n")
+    other.chmod(0o640)
     monkeypatch.setenv(KEY_FILE_ENV, str(other))
     assert resolve_secret() == b"team-secret"
     monkeypatch.setenv(KEY_FILE_ENV, "")

@@ -23,16 +23,42 @@ import hmac
 import json
 import os
 import secrets
+import stat
+import warnings
 
 from arlo_dag.core.errors import CacheError
 
-__all__ = ["SECRET_ENV", "KEY_FILE_ENV", "TRUST_UNSIGNED_ENV", "UntrustedEntryWarning", "resolve_secret",
+__all__ = ["SECRET_ENV", "KEY_FILE_ENV", "TRUST_UNSIGNED_ENV", "UntrustedEntryWarning", "KeyFileWarning", "resolve_secret",
            "sign_manifest", "verify_manifest", "why_untrusted", "default_key_file", "create_key_file"]
 
 SECRET_ENV = "ARLO_DAG_CACHE_SECRET"
 KEY_FILE_ENV = "ARLO_DAG_CACHE_KEY_FILE"
 TRUST_UNSIGNED_ENV = "ARLO_DAG_TRUST_UNSIGNED_STORE"  # set to 1 by the CLI's --trust-unsigned-store
 _FIELD = "hmac"
+_MODES_CHECKED = set()  # (key file, mode) this process has looked at (process state)
+
+
+class KeyFileWarning(UserWarning):
+    """A key file that others than its owner (and, for a shared one, its group) can read or write."""
+
+
+def _check_mode(path, private):
+    """Warn once per process when the key file ``path`` is open to others: any group or other bit for a
+    private key, group write or any other bit for a shared one (a key file others can read lets them sign
+    entries that you will read)."""
+    if os.name != "posix":
+        return
+    try:
+        mode = stat.S_IMODE(os.stat(path).st_mode)
+    except OSError:
+        return
+    if (path, mode) in _MODES_CHECKED:
+        return
+    _MODES_CHECKED.add((path, mode))
+    if mode & (0o077 if private else 0o027):
+        warnings.warn(f"The cache key file {path!r} has mode {mode:o}: others can read or change it, and so sign "
+                      f"entries your runs will read. `chmod {'600' if private else '640'} {path}`.",
+                      KeyFileWarning, stacklevel=4)
 
 
 def default_key_file():
@@ -107,10 +133,12 @@ def resolve_secret(secret=None):
                 raise CacheError(f"${KEY_FILE_ENV} is set but empty: unset it to use your per-user key file "
                                  f"({default_key_file()}), or name a key file.")
             secret = _read_key_file(path, f"named by ${KEY_FILE_ENV}")
+            _check_mode(path, private=False)
         else:
             path = default_key_file()
             create_key_file(path)
             secret = _read_key_file(path, "(your per-user cache key)")
+            _check_mode(path, private=True)
     if isinstance(secret, str):
         secret = secret.encode()
     if not isinstance(secret, bytes) or not secret:
