@@ -430,15 +430,39 @@ def test_a_file_changed_while_the_stage_runs_is_not_stored(tmp_path, store):
 
     def read_while_someone_writes():
         value = float(other.read_text())
-        with open(str(other) + ".tmp", "w") as fh:  # another process replacing the file meanwhile
-            fh.write("3.0")
-        os.replace(str(other) + ".tmp", other)
+        subprocess.run([sys.executable, "-c", "import os, sys; open(sys.argv[1] + '.tmp', 'w').write('3.0'); "
+                        "os.replace(sys.argv[1] + '.tmp', sys.argv[1])", str(other)], check=True)  # another process
         return value
 
     pipeline = _in_process_pipeline(_shift_block(read_while_someone_writes))
     pipeline.learn(env=BaseCarOnHill(obj_name="car", verbosity=0), store=store, progress=False)
     record = pipeline.last_run.records[-1]
     assert record.status == "uncached" and "changed while the stage ran" in record.reason, record
+
+
+def test_what_a_stage_writes_itself_is_not_an_input(tmp_path, store):
+    """A stage that writes a file atomically (a temporary file moved into place, as a tuning inside an
+    automatic block writes its run directory), reads it back and lists its folder depends on none of them:
+    its entry holds no such input, and a rerun hits although the folder and file have changed since."""
+    from stages import BaseCarOnHill
+
+    out = tmp_path / "out"
+
+    def write_then_read():
+        out.mkdir(exist_ok=True)
+        with open(out / "result.json.tmp", "w") as fh:
+            fh.write(str(len(list(out.iterdir()))))
+        os.replace(out / "result.json.tmp", out / "result.json")
+        return 0.0 * float((out / "result.json").read_text()) + 1.0
+
+    pipeline = _in_process_pipeline(_shift_block(write_then_read))
+    pipeline.learn(env=BaseCarOnHill(obj_name="car", verbosity=0), store=store, progress=False)
+    record = pipeline.last_run.records[-1]
+    assert record.status == "miss" and record.observed == [], record.observed
+    (out / "another.txt").write_text("x")
+    again = _in_process_pipeline(_shift_block(write_then_read))
+    again.learn(env=BaseCarOnHill(obj_name="car", verbosity=0), store=store, progress=False)
+    assert [r.status for r in again.last_run.records] == ["hit", "hit"]
 
 
 def test_a_cached_property_filled_between_runs_is_neutral(store):

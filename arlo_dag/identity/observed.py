@@ -137,14 +137,26 @@ class _Recorder:
                 writing = any(c in mode for c in "wax+")
             else:
                 writing = bool((flags or 0) & _WRITE_FLAGS)
+            if not writing and _done_by_engine():
+                return  # the store reading its own entries and settings: they are identified by their keys
             for rec in active:
                 rec.note_open(path, writing)
+        elif event in ("os.rename", "os.mkdir"):  # a file moved into place (an atomic write), a folder made
+            target = args[1] if event == "os.rename" else args[0]
+            if isinstance(target, int) or target is None:
+                return
+            try:
+                target = os.path.abspath(os.fsdecode(target))
+            except (TypeError, ValueError):
+                return
+            for rec in active:
+                rec.written.add(target)
         elif event == "import":
             for rec in active:
                 rec.imports.add(args[0])
         elif event in ("os.listdir", "os.scandir"):
             path = args[0]
-            if isinstance(path, int) or _listed_to_import():
+            if isinstance(path, int) or _listed_to_import() or _done_by_engine():
                 return
             try:
                 path = os.path.abspath(os.fsdecode(path if path is not None else "."))
@@ -174,6 +186,7 @@ _RECORDER = _Recorder()
 # a distribution's metadata (its entry points, RECORD...) is identified with the distribution, by version
 _METADATA_DIRS = (f".dist-info{os.sep}", f".egg-info{os.sep}")
 _IMPORT_LISTERS = ("<frozen importlib._bootstrap", os.path.dirname(importlib.metadata.__file__) + os.sep)
+_METADATA_BACKPORT = f"{os.sep}importlib_metadata{os.sep}"  # the PyPI backport of importlib.metadata
 
 
 def _listed_to_import():
@@ -181,7 +194,32 @@ def _listed_to_import():
     as a module first imported inside a stage makes it) or by ``importlib.metadata`` looking for distributions:
     what is found there is identified by the imported module or the distribution, not by the folder's names."""
     frame = sys._getframe(2)  # 0: this function, 1: the audit hook, 2: the code that listed
-    return frame is not None and frame.f_code.co_filename.startswith(_IMPORT_LISTERS)
+    if frame is None:
+        return False
+    filename = frame.f_code.co_filename
+    return filename.startswith(_IMPORT_LISTERS) or _METADATA_BACKPORT in filename
+
+
+_ENGINE_DIRS = tuple(os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), part) + os.sep
+                     for part in ("engine", "identity"))
+
+
+def _done_by_engine():
+    """True when the file open or folder listing being audited is the engine's own (the store reading an
+    entry or its settings, the key walk listing distributions), whichever library it goes through
+    (``np.load``, pyarrow): the first code up the stack that is neither a library nor the standard
+    library is then in ``arlo_dag/engine`` or ``arlo_dag/identity``, not in the stage."""
+    frame = sys._getframe(2)  # 0: this function, 1: the audit hook, 2: the code that opened or listed
+    for _ in range(64):
+        if frame is None:
+            return False
+        filename = frame.f_code.co_filename
+        if filename.startswith(_ENGINE_DIRS):
+            return True
+        if filename != __file__ and not is_library_file(filename):
+            return False
+        frame = frame.f_back
+    return False
 
 
 _ENVIRON_PLUMBING = frozenset({__file__, os.__file__, getattr(os.getenv, "__code__", None) and os.getenv.__code__.co_filename,
@@ -303,7 +341,10 @@ class Recording:
             item = file_input(path, now)
             if item is not None:
                 out[_input_id(item)] = item
+        made = {os.path.dirname(p) for p in list(self.written)} | set(self.written)
         for path in list(self.listings):
+            if path in made:  # a folder the stage writes into (its own output), not an input
+                continue
             item = listing_input(path)
             if item is not None:
                 out[_input_id(item)] = item
