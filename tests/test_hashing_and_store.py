@@ -75,3 +75,15 @@ def test_store_over_fsspec_memory_url():
     assert len(store.entries()) == 1
     store.clear()
     assert store.entries() == []
+
+
+def test_a_path_hashes_by_the_path_it_names_not_by_its_filled_caches(tmp_path):
+    import pathlib
+
+    folder = pathlib.Path(tmp_path)
+    before = hash_value(folder)
+    list(folder.iterdir()), str(folder / "x"), hash(folder), folder.parts  # fills pathlib's lazy caches
+    (folder / "x").write_text("1")
+    assert hash_value(folder) == before
+    assert hash_value(pathlib.Path("/a")) != hash_value(pathlib.Path("/b"))
+    assert hash_value(pathlib.PurePosixPath("/a")) != hash_value(pathlib.Path("/a")) != hash_value("/a")

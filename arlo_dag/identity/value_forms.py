@@ -11,6 +11,7 @@ import hashlib
 import json
 import logging
 import math
+import pathlib
 import re
 import struct
 import sys
@@ -126,6 +127,11 @@ def _(value, walk):
 @_register(np.dtype)
 def _(value, walk):
     return {"dtype": value.str}
+
+
+@_register(pathlib.PurePath)
+def _(value, walk):  # by the path it names: its lazily filled caches (_str, _hash, parts) are not state
+    return {"path": str(value), "t": type(value).__name__}
 
 
 @_register(list)
