@@ -10,7 +10,9 @@ driver is marked failed (listed in the study's user attribute ``arlo_interrupted
 counted) and its params are asked again, so its finished stages are cache hits.
 
 The sampler itself is kept too: after each ask its state (its random generators, what it has drawn) is
-written to ``optuna_sampler.pkl`` in the run directory, and a resumed study continues from it.  A seeded
+written to ``optuna_sampler.pkl`` in the run directory with the number of trials asked so far, and a
+resumed study continues from it (a trial asked after that state was written is not asked again as is:
+the kept sampler draws it again in its turn).  A seeded
 sampler created afresh would replay its start-up draws, proposing again the configurations already
 finished; the kept one proposes what the uninterrupted tuning would have.
 
@@ -88,7 +90,7 @@ class OptunaStrategy(SearchStrategy):
             self.asked += 1
             out.append(Candidate(number=trial.number, hps=hps, handle=trial))
         if out and self.run_dir is not None:  # a resumed study continues the sampler from here
-            save_pickle(self.run_dir, SAMPLER_FILE, self.study.sampler)
+            save_pickle(self.run_dir, SAMPLER_FILE, {"n_trials": out[-1].number + 1, "sampler": self.study.sampler})
         return out
 
     def tell(self, candidate, result):
@@ -242,7 +244,9 @@ class TunerOptuna(Tuner):
 
     def _restore_sampler(self):
         """A study that has trials already (a resumed run) goes on with the sampler as the last ask left it
-        (:data:`SAMPLER_FILE`), when that is a sampler of the same class; else with the new one."""
+        (:data:`SAMPLER_FILE`), when that is a sampler of the same class; else with the new one.  Sets
+        ``_sampler_covers``: the trials asked before that state was written (None: not restored)."""
+        self._sampler_covers = None
         path = os.path.join(self.run_dir, SAMPLER_FILE)
         if not self.study.get_trials(deepcopy=False) or not os.path.exists(path):
             return
@@ -252,9 +256,10 @@ class TunerOptuna(Tuner):
         except Exception as exc:  # noqa: BLE001 - an unreadable state costs the replayed draws, not the run
             self.logger.warning(f"the sampler's state {path} could not be read ({exc}): a new sampler goes on.")
             return
-        if type(kept) is not type(self.optuna_object_sampler):
+        if not isinstance(kept, dict) or type(kept.get("sampler")) is not type(self.optuna_object_sampler):
             return
-        self.study.sampler = self.optuna_object_sampler = kept
+        self.study.sampler = self.optuna_object_sampler = kept["sampler"]
+        self._sampler_covers = int(kept["n_trials"])
         self.logger.info("resuming with the sampler's state after its last ask.")
 
     def epoch_reporter(self, candidate):
@@ -299,6 +304,10 @@ class TunerOptuna(Tuner):
             interrupted.add(t.number)
             self.study.set_user_attr("arlo_interrupted_trials", sorted(interrupted))
             self.study.tell(t.number, state=TrialState.FAIL)
+            if self._sampler_covers is not None and t.number >= self._sampler_covers:
+                # asked after the kept sampler state was written: the sampler draws it again, in its turn
+                self.logger.info(f"trial {t.number} was interrupted: the sampler proposes it again.")
+                continue
             if t.params:
                 self.study.enqueue_trial(t.params, skip_if_exists=False)
             self.logger.info(f"trial {t.number} was interrupted: it is asked again.")
