@@ -655,7 +655,7 @@ def test_online_points_hold_the_training_not_every_earlier_policy(tmp_path):
     block.learn(env=make_env(), store=store, progress=False)
     families = [f for d in os.listdir(store.aux_path("points")) for f in os.listdir(store.aux_path("points", d))]
     [(family, state)] = [(f, s) for f in families for s in [_point_state(store, f, 3)[0]] if "run" in s]
-    assert type(state["points"]).__name__ == "_ItemRefs" and state["points"].n == 4  # untrained + 3 epochs
+    assert type(state["points"]).__name__ == "ItemRefs" and state["points"].n == 4  # untrained + 3 epochs
     assert all(store.contains(item_key(family, "points", i)) for i in range(4))
     assert not store.contains(item_key(family, "points", 4))
 
