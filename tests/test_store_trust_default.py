@@ -154,6 +154,7 @@ def test_a_pipeline_recomputes_a_planted_stage_and_keeps_hitting_its_own(tmp_pat
         third = _learn(Store(shared))
     assert not marker.exists()
     assert third["0:gen"].status == "hit" and third["1:fqi"].status == "miss"
+    assert "not trusted" in third["1:fqi"].reason  # in the record, which comes back from a Dask worker too
     assert all(r.status == "hit" for r in _learn(Store(shared)).values())  # recomputed and overwritten
 
 

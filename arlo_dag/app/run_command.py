@@ -21,7 +21,7 @@ from arlo_dag.engine.dag import force_stages
 from arlo_dag.engine.executor import check_scheduler_address, check_workers, make_executor
 from arlo_dag.engine.store_cap import MAX_SIZE_ENV, enforce
 from arlo_dag.engine.store_signing import TRUST_UNSIGNED_ENV
-from arlo_dag.engine.store_trust import refused
+from arlo_dag.engine.store_trust import REFUSED_NOTE, refused
 from arlo_dag.engine.writer import not_stored as writer_not_stored
 from arlo_dag.tuners.learning_curve import learning_curve_html, learning_curve_points
 
@@ -119,7 +119,9 @@ def _enforce_cap(store, results, refused_before=0):
 
     evicted = enforce(store, final=True)
     not_stored = [{"key": key, "stage": stage, "reason": reason} for key, stage, reason in writer_not_stored()]
-    n_refused = refused(store) - refused_before
+    # this process's refusals, or the stages whose record says so (those that ran on Dask workers too)
+    stages = [st for run in results["runs"] for st in run["stages"] if REFUSED_NOTE in (st.get("reason") or "")]
+    n_refused = max(refused(store) - refused_before, len(stages))
     results["store"] = {"max_size": store.max_size, "evicted": len(evicted), "not_stored": not_stored,
                         "refused": n_refused, "trust_unsigned": store.trust_unsigned}
     if n_refused:

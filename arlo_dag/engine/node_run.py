@@ -11,7 +11,7 @@ from dataclasses import asdict, dataclass
 
 from arlo_dag.core.errors import ArloValueError, DataSetError, StageError
 from arlo_dag.core.seeding import seeded_global_generators
-from arlo_dag.engine import continuation, observed_index
+from arlo_dag.engine import continuation, observed_index, store_trust
 from arlo_dag.engine.lease import acquire as acquire_lease
 from arlo_dag.engine.lease import wait_released
 from arlo_dag.engine.output import BlockOutput
@@ -118,6 +118,8 @@ def execute_node(node, upstream, source, store, inputs=None, writes=None):
         hit = _hit(node, store, upstream_output, upstream_holder, start, static_key, upstream_lineages, changes=changes)
         if hit is not None:
             return hit
+        if store_trust.was_refused(store, node.key):  # said in the record, which comes back from a Dask worker
+            changes.insert(0, store_trust.REFUSED_NOTE)
         lease = acquire_lease(store, node.key)
         if lease is None:  # another run is computing this very entry: wait for it
             waited = wait_released(store, node.key)

@@ -20,7 +20,9 @@ import warnings
 from arlo_dag.engine.store_signing import KEY_FILE_ENV, UntrustedEntryWarning, why_untrusted
 from arlo_dag.identity.code_identity import MemoDict
 
-__all__ = ["UntrustedStoreWarning", "admit", "check_folder", "refused", "owner_name"]
+__all__ = ["UntrustedStoreWarning", "admit", "check_folder", "refused", "was_refused", "owner_name", "REFUSED_NOTE"]
+
+REFUSED_NOTE = "its stored entry was not trusted (unsigned or signed with another key), so it was recomputed"
 
 # process state, never part of a key: the keys refused (a set per store root) and the folders checked
 _REFUSED = MemoDict()
@@ -84,6 +86,11 @@ def refused(store=None):
     if store is not None:
         return len(_REFUSED.get(store._base, ()))
     return sum(len(keys) for keys in _REFUSED.values())
+
+
+def was_refused(store, key):
+    """True when this process refused to read the entry of ``key`` from ``store``."""
+    return key in _REFUSED.get(store._base, ())
 
 
 def check_folder(store):
