@@ -131,7 +131,7 @@ def _show(store, prefix):
     manifest = store.manifest(key)
     if manifest is None:
         raise CacheError(f"Cache entry {key} in {store.root!r} has no trusted manifest (damaged, or not signed with "
-                         "the configured secret).")
+                         "your key; --trust-unsigned-store shows it anyway).")
     meta = dict(manifest.get("meta") or {})
     try:
         used = cache_admin._mtime(store.fs.info(store._used_marker(key)))
@@ -147,8 +147,11 @@ def _show(store, prefix):
         print(f"seconds   {seconds:.3f} (to compute)")
     print(f"created   {_when(manifest.get('created', 0.0))}")
     print(f"last use  {_when(entry.last_used) if used else 'never read'}")
-    if manifest.get("hmac"):
-        print("signed    yes (HMAC-SHA256, verified)")
+    from arlo_dag.engine.store_signing import why_untrusted
+
+    why = why_untrusted(manifest, key, store._secret)
+    print("signed    " + ("yes (HMAC-SHA256 with your key, verified)" if why is None else
+                          f"no: {why} (shown because of --trust-unsigned-store)"))
     print("files")
     rows = [(name, human_size(i["size"]), _format_of(name, i), i["sha256"][:16])
             for name, i in sorted(manifest["files"].items())]

@@ -105,7 +105,7 @@ def _read_key_file(path, named_by):
 
 
 class UntrustedEntryWarning(UserWarning):
-    """A store entry was not signed with the configured secret: it is ignored and recomputed."""
+    """A store entry was not signed with the store's key: it is not read, and its stage is recomputed."""
 
 
 def resolve_secret(secret=None):
