@@ -30,14 +30,16 @@ import numpy as np
 from arlo_dag.core.errors import ArloValueError
 from arlo_dag.tuners.artefacts import save_pickle
 from arlo_dag.tuners.base import Tuner
+from arlo_dag.tuners.hyperband import HyperbandStrategy, brackets, budget_key
 from arlo_dag.tuners.pruning import EpochReporter, make_pruner, pruner_name, reporter_storage
 from arlo_dag.tuners.strategy import Candidate, SearchStrategy
 from arlo_dag.tuners.studies import open_study, optuna_log_level, storage_label
 from arlo_dag.units.hyperparameter import Categorical, Integer, Real
 
-__all__ = ["TunerOptuna", "OptunaStrategy", "SAMPLERS"]
+__all__ = ["TunerOptuna", "OptunaStrategy", "SAMPLERS", "STRATEGIES"]
 
 SAMPLERS = ("TPE", "CMA-ES", "RANDOM", "GRID")
+STRATEGIES = ("sampler", "hyperband")
 SAMPLER_FILE = "optuna_sampler.pkl"  # the sampler's state after the last ask, in the run directory
 
 
@@ -128,21 +130,27 @@ class TunerOptuna(Tuner):
             epochs' evaluations (see :mod:`arlo_dag.tuners.pruning`): None / 'none' (no pruning),
             'median', 'halving', 'hyperband' or an Optuna pruner.  It is not part of the tuning problem: a
             resumed study may prune differently (its pruned rows stay pruned).
+        strategy (str, 'sampler'): 'sampler' (``n_trials`` trials drawn by the sampler) or 'hyperband'
+            (Hyperband's brackets over the tuned hyper-parameter that is a block's declared budget, whose
+            promotions continue from the lower rung's budget points: :mod:`arlo_dag.tuners.hyperband`;
+            ``n_trials`` is then the schedule's, and ``pruner`` must be None).
+        eta (int, 3): hyperband's halving rate (>= 2).
 
     Members:
         optuna_object_sampler (optuna.samplers.BaseSampler), opt_direction (str), study (optuna.Study),
         effective_sampler (str): the sampler used (after a CMA-ES fall-back).
 
     Raises:
-        ArloValueError: an unknown sampler, ``n_trials`` / ``max_time_seconds`` / ``grid_points`` < 1, an
-            unknown pruner name, or (at ``tune()``) a pruner with a storage object Dask workers cannot reach.
+        ArloValueError: an unknown sampler or strategy, ``n_trials`` / ``max_time_seconds`` / ``grid_points``
+            < 1, an unknown pruner name, ``eta`` < 2, a pruner with 'hyperband', or (at ``tune()``) a pruner
+            with a storage object Dask workers cannot reach, or 'hyperband' without a tuned budget.
         ArloTypeError: a ``pruner`` that is neither a name nor an Optuna pruner.
     """
 
     def __init__(self, block_to_opt, eval_metric, input_loader, obj_name, seeder=2, output_save_periodicity=25,
                  sampler="TPE", n_trials=100, max_time_seconds=3600, n_seeds=1, n_holdout_seeds=3, run_dir=None,
                  create_heatmap=None, progress=True, storage="journal", grid_points=5,
-                 create_explanatory_heatmap=None, pruner=None, **unit_args):
+                 create_explanatory_heatmap=None, pruner=None, strategy="sampler", eta=3, **unit_args):
         super().__init__(block_to_opt=block_to_opt, eval_metric=eval_metric, input_loader=input_loader,
                          obj_name=obj_name, seeder=seeder, output_save_periodicity=output_save_periodicity,
                          n_seeds=n_seeds, n_holdout_seeds=n_holdout_seeds, run_dir=run_dir,
@@ -150,6 +158,14 @@ class TunerOptuna(Tuner):
                          create_explanatory_heatmap=create_explanatory_heatmap, storage=storage, **unit_args)
         if sampler not in SAMPLERS:
             raise ArloValueError(f"TunerOptuna '{obj_name}': 'sampler' must be one of {SAMPLERS}, got {sampler!r}.")
+        if strategy not in STRATEGIES:
+            raise ArloValueError(f"TunerOptuna '{obj_name}': 'strategy' must be one of {STRATEGIES}, got {strategy!r}.")
+        if strategy == "hyperband":
+            brackets(1, 2, eta)  # eta checked now (an ArloValueError naming it)
+            if pruner is not None:
+                raise ArloValueError(f"TunerOptuna '{obj_name}': 'strategy=\"hyperband\"' schedules the budgets "
+                                     "itself; leave 'pruner' None.")
+        self.strategy, self.eta = strategy, eta
         for name, value in (("n_trials", n_trials), ("max_time_seconds", max_time_seconds),
                             ("grid_points", grid_points)):
             if isinstance(value, bool) or not isinstance(value, (int, float, np.integer)) or value < 1:
@@ -214,6 +230,8 @@ class TunerOptuna(Tuner):
         settings = {"tuner": type(self).__name__, "sampler": self.sampler}
         if self.sampler == "GRID":
             settings["grid_points"] = self.grid_points
+        if self.strategy != "sampler":
+            settings.update(strategy=self.strategy, eta=self.eta)
         return settings
 
     def _extra_problem_parts(self):
@@ -230,12 +248,28 @@ class TunerOptuna(Tuner):
         self.optuna_object_sampler = self._make_sampler()
         self.study = open_study(self.study_name, self.storage, self.run_dir, self.opt_direction,
                                 self.eval_metric.obj_name, sampler=self.optuna_object_sampler)
-        self._restore_sampler()
+        hyperband = self.strategy == "hyperband"
+        if hyperband:  # its schedule runs again from the start (module arlo_dag.tuners.hyperband)
+            self._sampler_covers = -1  # no interrupted trial is enqueued: the schedule asks what it needs
+        else:
+            self._restore_sampler()
         self._recover_interrupted(TrialState)
         self._active_pruner = make_pruner(self.pruner, f"TunerOptuna '{self.obj_name}'")
         self.pruner_label = pruner_name(self.pruner)
         if self._active_pruner is not None:
             self._reporter_storage = reporter_storage(self.storage, self.run_dir, not self.trial_pool.is_dask)
+        if hyperband:
+            tuned, flat = self.tuned_hyperparameters(), self.flat_names()
+            key = budget_key(self.block_to_opt, tuned, flat)
+            if key is None:
+                raise ArloValueError(f"TunerOptuna '{self.obj_name}': 'strategy=\"hyperband\"' needs a tuned "
+                                     "hyper-parameter that is a block's declared budget (budget_params: FQI's "
+                                     "n_iterations, an online block's n_epochs), with a range_of_values.")
+            strategy = HyperbandStrategy(self.study, tuned, flat, key, self.eta, self.seeds, self.opt_direction,
+                                         self.logger)
+            self.logger.info(f"hyperband over {flat[key]}: {len(strategy.schedule)} brackets, "
+                             f"{strategy.expected_trials} evaluations.")
+            return strategy
         finished = self._n_finished(TrialState)
         if finished:
             self.logger.info(f"resuming study '{self.study_name}': {finished} of {self.n_trials} trials already done.")
