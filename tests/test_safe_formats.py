@@ -50,6 +50,7 @@ def test_models_and_arrays_leave_the_skeleton_and_come_back_equal():
     holder.xgb = xgboost.XGBRegressor(n_estimators=3, max_depth=2).fit(X, Y)
     holder.cat = catboost.CatBoostRegressor(iterations=3, verbose=False, allow_writing_files=False).fit(X, Y)
     holder.net = torch.nn.Linear(3, 2)
+    holder.alias = holder.net.weight.detach()  # the same memory: safetensors would refuse both
     holder.array, holder.objects = np.arange(4), np.array([1, "a"], dtype=object)
     holder.fortran = np.asfortranarray(np.arange(12.0).reshape(3, 4))
     holder.records = np.array([(1, 2.5)], dtype=[("i", "<i2"), ("x", "<f8")])

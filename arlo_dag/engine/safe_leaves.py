@@ -91,6 +91,7 @@ class Leaves:
     def __init__(self, base):
         self.base, self.arrays, self.tensors, self.blobs = base, {}, {}, {}
         self.refs, self._alive = {}, []  # id(obj) -> its reference (objects kept alive: ids stay unique)
+        self._storages = set()  # the data pointers of the tensors taken (safetensors refuses shared memory)
 
     def ref(self, obj):
         """The reference of ``obj`` when it is a leaf (written here once), else None."""
@@ -126,8 +127,10 @@ class Leaves:
         ok = (t.layout == sys.modules["torch"].strided and t.device.type == "cpu" and t.is_leaf
               and str(t.dtype).rpartition(".")[2] in _TORCH_DTYPES and t.is_contiguous() and t.storage_offset() == 0
               and t.untyped_storage().nbytes() == t.numel() * t.element_size() and not getattr(t, "__dict__", None))
-        if not ok:
-            return None
+        if not ok or (t.numel() and t.data_ptr() in self._storages):
+            return None  # a second tensor on the same memory stays in the skeleton, as pickle would copy it
+        if t.numel():
+            self._storages.add(t.data_ptr())
         name = f"t{len(self.tensors)}"
         self.tensors[name] = t.detach()
         return ("torch", name, type(t).__name__ == "Parameter", bool(t.requires_grad))
