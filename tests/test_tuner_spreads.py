@@ -71,3 +71,15 @@ def test_a_multi_seed_tuning_shows_the_iqm_and_its_interval(tmp_path):
     with open(os.path.join(run, "report.html")) as fh:
         page = fh.read()
     assert "held-out score, IQM" in page and "95% CI" in page
+    assert "performance profile of the best configuration across seeds" in page
+
+
+def test_the_performance_profile_is_the_fraction_of_runs_above_each_score():
+    from arlo_dag.tuners.plots import performance_profile_figure
+
+    fig, notes = performance_profile_figure({"per_seed_evals": [0.0, 1.0, 2.0, 3.0]})
+    [curve] = fig.data
+    assert curve.y[0] == 0.75 and curve.y[-1] == 0.0  # above the lowest score: 3 of 4; above the highest: none
+    assert "IQM 1.5" in notes[0]
+    fig, notes = performance_profile_figure({"per_seed_evals": [0.5]})
+    assert fig is None and "two seeds" in notes[0]

@@ -197,3 +197,33 @@ def holdout_figure(holdout, best_row=None):
              + (f"; tuning: {holdout['tuning_eval_mean']:.6g}" if _finite(holdout.get("tuning_eval_mean")) else "")
              + "."]
     return fig, notes
+
+
+def performance_profile_figure(holdout, best_row=None):
+    """The best configuration's performance profile across seeds (Agarwal et al. 2021): for each score
+    ``tau``, the fraction of its runs (tuning seeds, and held-out seeds apart) that score above ``tau``,
+    beside each set's IQM; drawn from two seeds up."""
+    import plotly.graph_objects as go
+
+    from arlo_dag.tuners.spreads import iqm_with_ci
+
+    best_row = best_row or {}
+    sets = [(f"tuning seeds (trial {best_row.get('trial')})", per_seed(best_row.get("per_seed_evals"))),
+            ("held-out seeds", per_seed((holdout or {}).get("per_seed_evals")))]
+    sets = [(name, sorted(v)) for name, v in sets if len(v) > 1]
+    if not sets:
+        return None, ["a performance profile needs a configuration evaluated on two seeds or more (n_seeds, "
+                      "n_holdout_seeds)."]
+    scores = sorted({s for _, v in sets for s in v})
+    taus = np.linspace(scores[0], scores[-1], 200) if scores[-1] > scores[0] else np.array(scores)
+    fig, notes = go.Figure(), []
+    for name, values in sets:
+        runs = np.asarray(values)
+        fig.add_trace(go.Scatter(x=taus, y=[float(np.mean(runs > t)) for t in taus], mode="lines", name=name,
+                                 line={"shape": "hv"}))
+        spread = iqm_with_ci(values)
+        notes.append(f"{name}: IQM {spread['iqm']:.6g}, {spread['confidence']:.0%} CI [{spread['ci_low']:.6g}, "
+                     f"{spread['ci_high']:.6g}] over {spread['n']} runs.")
+    fig.update_layout(title={"text": "performance profile of the best configuration across seeds"},
+                      xaxis_title="score τ", yaxis_title="fraction of runs with score > τ", yaxis_range=[0, 1.05])
+    return fig, notes

@@ -11,7 +11,8 @@
 - the hyper-parameter heatmap (a CatBoost surrogate, the trials and the best one drawn over it;
   hyper-parameters that never varied left out, with a note);
 - the best trial's learning curve when the best agent is an online block (its ``dict_of_evals``);
-- the held-out re-evaluation of the best configuration with its spread (``n_holdout_seeds``).
+- the held-out re-evaluation of the best configuration with its spread (``n_holdout_seeds``);
+- the best configuration's performance profile across seeds (the fraction of runs above each score).
 
 Every tuner writes it at the end of ``tune()``; ``write_report(run_dir)`` draws it again for any
 run directory, an old one included.  Plotly comes from one ``plotly.min.js`` in the run directory
@@ -27,7 +28,14 @@ from arlo_dag.tuners.heatmap import complete_rows, heatmap_figure
 from arlo_dag.tuners.learning_curve import find_dict_of_evals, learning_curve_figure
 from arlo_dag.tuners.param_space import PARAM, space_of_problem
 from arlo_dag.tuners.plotly_page import check_plotly_js, figure_div, note_html, write_page
-from arlo_dag.tuners.plots import history_figure, holdout_figure, importance_figure, parallel_figure, per_seed
+from arlo_dag.tuners.plots import (
+    history_figure,
+    holdout_figure,
+    importance_figure,
+    parallel_figure,
+    per_seed,
+    performance_profile_figure,
+)
 from arlo_dag.tuners.results import load_tuning
 from arlo_dag.tuners.spreads import iqm_with_ci
 
@@ -205,4 +213,6 @@ def write_report(run_dir, path=None, plotly_js="file", heatmap=True, grid_points
 
     _section(parts, "Learning curve of the best trial", curve, logger)
     _section(parts, "Held-out re-evaluation", lambda: holdout_figure(run.summary.get("holdout"), best), logger)
+    _section(parts, "Performance profile across seeds",
+             lambda: performance_profile_figure(run.summary.get("holdout"), best), logger)
     return write_page(path, f"tuning report: {name}", parts, plotly_js=plotly_js)
