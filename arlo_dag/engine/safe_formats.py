@@ -107,19 +107,35 @@ def encode(obj, base, reducers=None, classes=()):
             the same ones).
 
     Returns:
-        dict[str, bytes]: the files.
+        dict[str, bytes]: the files (one whole pickle, as before, when a leaf's own format fails: a stage's
+        result is never lost to its format).
+
+    Raises:
+        Exception: what pickling raises for an object that cannot be pickled at all.
     """
     leaves = Leaves(base)
     try:
-        text = json.dumps(_tree(obj, leaves, tuple(classes), set()), separators=(",", ":"))
-        files = {f"{base}.json": text.encode()}
-    except _NotATree:
-        leaves = Leaves(base)
-        buf = io.BytesIO()
-        _Pickler(buf, leaves, reducers or {}).dump(obj)
-        files = {f"{base}.pkl": buf.getvalue()}
-    files.update(leaves.files())
+        try:
+            text = json.dumps(_tree(obj, leaves, tuple(classes), set()), separators=(",", ":"))
+            files = {f"{base}.json": text.encode()}
+        except _NotATree:
+            leaves = Leaves(base)
+            files = {f"{base}.pkl": _pickled(obj, leaves, reducers)}
+        files.update(leaves.files())
+    except Exception:  # noqa: BLE001 - a leaf's format failed (a library's own error): one whole pickle
+        files = {f"{base}.pkl": _pickled(obj, None, reducers)}
     return files
+
+
+class _NoLeaves:
+    def ref(self, obj):
+        return None
+
+
+def _pickled(obj, leaves, reducers):
+    buf = io.BytesIO()
+    _Pickler(buf, leaves or _NoLeaves(), reducers or {}).dump(obj)
+    return buf.getvalue()
 
 
 def holds_pickle(files, base):
