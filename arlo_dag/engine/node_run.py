@@ -16,6 +16,7 @@ from arlo_dag.engine.lease import acquire as acquire_lease
 from arlo_dag.engine.lease import wait_released
 from arlo_dag.engine.output import BlockOutput
 from arlo_dag.engine.outputs_io import load_output, serialise_output
+from arlo_dag.engine.safe_formats import import_seconds
 from arlo_dag.engine.store_policy import DEFAULT_POLICY
 from arlo_dag.engine.writer import PendingWrites
 from arlo_dag.identity.observed import Recording, UnstableInput
@@ -221,10 +222,10 @@ def _store(node, store, output, upstream_output, upstream_holder, seconds, write
     passthrough = upstream_output is not None and output.train_data is upstream_output.train_data
     if node.force:
         store.delete(key)  # replaced only now that the new output exists
-    t = time.perf_counter()
+    t, imports = time.perf_counter(), import_seconds()
     files, refs, holder = serialise_output(output, key, upstream_holder if passthrough else None)
-    policy = getattr(store, "store_policy", None) or DEFAULT_POLICY
-    files, decision = policy.decide(store, files, seconds, time.perf_counter() - t)
+    policy = getattr(store, "store_policy", None) or DEFAULT_POLICY  # a format library's first import left out:
+    files, decision = policy.decide(store, files, seconds, time.perf_counter() - t - (import_seconds() - imports))
     if files is None:
         if lease is not None:
             lease.release()

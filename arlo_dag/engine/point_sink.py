@@ -235,10 +235,11 @@ class PointSink:
                     self.skipped += 1
                 return
             is_onward = isinstance(state, Onward)
-            t = time.perf_counter()
+            t, imports = time.perf_counter(), safe_formats.import_seconds()
             inner, new_items = self._split_items(state.state if is_onward else state)
             files = encode_state(Onward(inner) if is_onward else inner)  # now: the live state changes on
-            self._dump_seconds, self._n_bytes = time.perf_counter() - t, sum(len(b) for b in files.values())
+            self._dump_seconds = time.perf_counter() - t - (safe_formats.import_seconds() - imports)
+            self._n_bytes = sum(len(b) for b in files.values())
             if self.every is not None and value % self.every and value < budget.value:
                 self._pending = (value, key, files, is_onward, new_items)  # written if the stage stops here (finish)
                 return

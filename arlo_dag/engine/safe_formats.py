@@ -36,9 +36,9 @@ import pickle
 
 import cloudpickle
 
-from arlo_dag.engine.safe_leaves import Leaves, Loaded, UnsafeContentError, trusted_type
+from arlo_dag.engine.safe_leaves import Leaves, Loaded, UnsafeContentError, import_seconds, trusted_type
 
-__all__ = ["encode", "decode", "holds_pickle", "trusted_type", "UnsafeContentError"]
+__all__ = ["encode", "decode", "holds_pickle", "trusted_type", "import_seconds", "UnsafeContentError"]
 
 
 class _NotATree(Exception):

@@ -14,17 +14,38 @@ read, and read back.
   their constructor's params in ``<name>.json``; only the classes named here are rebuilt.
 """
 
+import importlib
 import io
 import json
 import os
 import re
 import sys
 import tempfile
+import time
 import zipfile
 
 from arlo_dag.core.errors import CacheError
+from arlo_dag.identity.code_identity import MemoDict
 
-__all__ = ["Leaves", "Loaded", "UnsafeContentError", "trusted_type"]
+__all__ = ["Leaves", "Loaded", "UnsafeContentError", "trusted_type", "import_seconds"]
+
+_IMPORTS = MemoDict(seconds=0.0)  # process state: seconds spent importing the writers' libraries
+
+
+def _lib(name):
+    """The module ``name``, imported now if it was not (that first import timed: :func:`import_seconds`)."""
+    module = sys.modules.get(name)
+    if module is None:
+        t = time.perf_counter()
+        module = importlib.import_module(name)
+        _IMPORTS["seconds"] += time.perf_counter() - t
+    return module
+
+
+def import_seconds():
+    """Seconds this process has spent importing the libraries the formats are written with (skops,
+    safetensors): a one-time cost that timings of an entry's serialisation leave out (the store policy)."""
+    return _IMPORTS["seconds"]
 
 _TRUSTED_MODULES = ("sklearn.", "numpy.", "scipy.sparse.")
 _TRUSTED_BUILTINS = {"dict", "list", "tuple", "str", "int", "float", "bool", "NoneType", "slice", "set", "frozenset",
@@ -136,11 +157,9 @@ class Leaves:
         return ("torch", name, type(t).__name__ == "Parameter", bool(t.requires_grad))
 
     def _skops(self, est):
-        import skops.io
-
         shell, where, trees = _without_trees(est)
         try:
-            blob = skops.io.dumps(shell)
+            blob = _lib("skops.io").dumps(shell)
             if not all(trusted_type(n) for n in _skops_types(blob)):
                 return None
         except Exception:  # noqa: BLE001 - an estimator skops cannot write: it stays in the skeleton
@@ -182,9 +201,7 @@ class Leaves:
             np.savez(buf, **self.arrays)
             out[f"{self.base}.npz"] = buf.getvalue()
         if self.tensors:
-            from safetensors.torch import save
-
-            out[f"{self.base}.safetensors"] = save(self.tensors)
+            out[f"{self.base}.safetensors"] = _lib("safetensors.torch").save(self.tensors)
         out.update(self.blobs)
         return out
 
