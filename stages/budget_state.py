@@ -135,7 +135,7 @@ def _fit(agent, parts, targets, double):
     agent._target = list(targets) if double else targets[0]
 
 
-def fit_fitted_q_iterations(agent, dataset, n_iterations, params):
+def fit_fitted_q_iterations(agent, dataset, n_iterations, params, on_iteration=None):
     """Fit a MushroomRL ``FQI`` / ``DoubleFQI`` agent for ``n_iterations`` (MushroomRL's loop body, one
     iteration at a time on a dataset parsed once), offering the state after each iteration as a budget
     point and resuming from the point the engine gives.
@@ -156,6 +156,8 @@ def fit_fitted_q_iterations(agent, dataset, n_iterations, params):
         dataset (list): MushroomRL's dataset.
         n_iterations (int): the budget.
         params (dict): the stage's params (``block_resume_from`` / ``block_checkpoint`` read here).
+        on_iteration (callable, None): ``on_iteration(done, agent)`` after each iteration (and its point):
+            the FQI stage reports the iteration's policy to the trial's pruner there.
 
     Returns:
         the fitted agent (the given one, or the resumed one when the run continued from a whole agent).
@@ -189,6 +191,8 @@ def fit_fitted_q_iterations(agent, dataset, n_iterations, params):
         else:
             targets = None
             offer_point(params, done, {"agent": agent, "rng": global_rng_states()})
+        if on_iteration is not None:  # after the point: a trial stopped here keeps the iterations it fitted
+            on_iteration(done, agent)
     return agent
 
 

@@ -7,8 +7,9 @@ import difflib
 import functools
 import inspect
 
-from arlo_dag import Capabilities, Categorical, Integer, Real, stage
+from arlo_dag import BasePolicy, Capabilities, Categorical, Integer, Real, stage
 from arlo_dag.core.errors import ArloTypeError, ArloValueError, StageError
+from arlo_dag.tuners.pruning import report_epoch
 
 from .approximators import approximator_spec
 from .budget_state import fit_fitted_q_iterations
@@ -114,7 +115,15 @@ def _fit_fitted_q(agent_cls, algo, params, data, env):
     agent = agent_cls(data.info, policy, approx_cls, n_iterations=int(params["n_iterations"]),
                       approximator_params=dict(approx_params), quiet=True)
     # one iteration at a time, each a budget point (resumed from the largest stored one)
-    agent = fit_fitted_q_iterations(agent, data.dataset, int(params["n_iterations"]), params)
+    n_iterations = int(params["n_iterations"])
+
+    def report(done, fitted):  # each iteration's policy to a tuning's pruner (nothing happens outside one)
+        if env is not None:
+            report_epoch(done, BasePolicy(policy=fitted.policy, regressor_type=params["block_regressor_type"],
+                                          approximator=fitted.approximator, obj_name=f"{name}_policy"),
+                         env, n_epochs=n_iterations)
+
+    agent = fit_fitted_q_iterations(agent, data.dataset, n_iterations, params, on_iteration=report)
     check_finite_q(agent.approximator, data.get_states(), algo, name)
     return q_policy_output(name, params["block_regressor_type"], agent.policy, agent.approximator, data, env)
 

@@ -1,5 +1,6 @@
-"""Hyperband whose promotions continue (arlo_dag.tuners.hyperband): the schedule, the promotions, and the
-iterations a promoted configuration fits (only those between its rungs)."""
+"""Multi-fidelity tuning of offline blocks: Hyperband whose promotions continue (arlo_dag.tuners.hyperband: the
+schedule, the promotions, the iterations a promoted configuration fits), and FQI reporting each iteration to an
+Optuna pruner."""
 
 import pytest
 
@@ -62,3 +63,23 @@ def test_hyperband_needs_a_tuned_budget_and_no_pruner(tmp_path):
     tuner.block_to_opt.list_of_block_objects[1].algo_params["n_iterations"].to_mutate = False
     with pytest.raises(ArloValueError, match="declared budget"):
         tuner.tune(env=car_on_hill_env(), store=str(tmp_path / "store"))
+
+
+def test_fqi_reports_each_iteration_to_the_pruner(tmp_path):
+    import optuna
+
+    metric = car_on_hill_metric(2)
+    pipe = tunable_offline_pipeline(metric, n_samples=300, n_iterations=(3, 2, 4), n_estimators=(3, 2, 5),
+                                    min_samples_split=(2, 2, 8))
+    tuner = TunerOptuna(block_to_opt=pipe, eval_metric=metric, input_loader=LoadSameEnv("e"), obj_name="pr",
+                        n_trials=4, n_holdout_seeds=0, run_dir=str(tmp_path / "run"), verbosity=0, progress=False,
+                        create_heatmap=False, sampler="RANDOM", pruner="median")
+    tuner.tune(env=car_on_hill_env(), store=str(tmp_path / "store"))
+    trials = tuner.study.get_trials(deepcopy=False)
+    assert len(trials) == 4
+    for t in trials:
+        n = t.params["fqi.n_iterations"]
+        if t.state == optuna.trial.TrialState.COMPLETE:
+            assert sorted(t.intermediate_values) == list(range(1, n + 1))  # one report per FQI iteration
+        else:
+            assert t.state == optuna.trial.TrialState.PRUNED and max(t.intermediate_values) < n
