@@ -25,6 +25,7 @@ import math
 
 from arlo_dag.core.errors import ArloValueError
 from arlo_dag.tuners.strategy import Candidate, SearchStrategy
+from arlo_dag.tuners.studies import tell
 from arlo_dag.units.hyperparameter import Integer
 
 __all__ = ["HyperbandStrategy", "brackets", "budget_key"]
@@ -131,15 +132,13 @@ class HyperbandStrategy(SearchStrategy):
     def tell(self, candidate, result):
         from optuna.trial import TrialState
 
-        from arlo_dag.tuners.optuna_tuner import _tell
-
         trial = candidate.handle
         params = {name: v for name, v in trial.params.items() if name != self.flat[self.budget]}
         if result.status == "complete":
-            _tell(self.study, trial, result.eval_mean)
+            tell(self.study, trial, result.eval_mean)
             self.results[candidate.number] = (params, result.eval_mean)
         else:
-            _tell(self.study, trial, state=TrialState.FAIL)
+            tell(self.study, trial, state=TrialState.FAIL)
             self.results[candidate.number] = (params, None)
         self.pending -= 1
         n, _ = self._rung()

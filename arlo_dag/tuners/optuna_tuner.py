@@ -34,6 +34,7 @@ from arlo_dag.tuners.hyperband import HyperbandStrategy, brackets, budget_key
 from arlo_dag.tuners.pruning import EpochReporter, make_pruner, pruner_name, reporter_storage
 from arlo_dag.tuners.strategy import Candidate, SearchStrategy
 from arlo_dag.tuners.studies import open_study, optuna_log_level, storage_label
+from arlo_dag.tuners.studies import tell as _tell
 from arlo_dag.units.hyperparameter import Categorical, Integer, Real
 
 __all__ = ["TunerOptuna", "OptunaStrategy", "SAMPLERS", "STRATEGIES"]
@@ -41,16 +42,6 @@ __all__ = ["TunerOptuna", "OptunaStrategy", "SAMPLERS", "STRATEGIES"]
 SAMPLERS = ("TPE", "CMA-ES", "RANDOM", "GRID")
 STRATEGIES = ("sampler", "hyperband")
 SAMPLER_FILE = "optuna_sampler.pkl"  # the sampler's state after the last ask, in the run directory
-
-
-def _tell(study, trial, *args, **kwargs):
-    """``study.tell``; Optuna's GridSampler calls ``study.stop()`` once the grid is covered, which outside
-    ``optimize()`` raises after the result is stored (in a ``finally``): that is the end of the grid."""
-    try:
-        study.tell(trial, *args, **kwargs)
-    except RuntimeError as exc:
-        if "Study.stop" not in str(exc):
-            raise
 
 
 class OptunaStrategy(SearchStrategy):

@@ -32,7 +32,7 @@ import warnings
 from arlo_dag.tuners.identity import mask_url
 from arlo_dag.units.hyperparameter import Categorical
 
-__all__ = ["optuna_log_level", "make_storage", "storage_label", "free_study_name", "open_study", "to_optuna_value", "StudyRecord",
+__all__ = ["tell", "optuna_log_level", "make_storage", "storage_label", "free_study_name", "open_study", "to_optuna_value", "StudyRecord",
            "SQLITE_TIMEOUT_S", "STORAGES", "UnsyncedJournalFileBackend"]
 
 SQLITE_TIMEOUT_S = 60
@@ -189,3 +189,13 @@ class StudyRecord:
         optuna.delete_study(study_name=name, storage=make_storage(storage, run_dir))
         self.study = open_study(name, storage, run_dir, direction, metric_name)
         self.recorded = set()
+
+
+def tell(study, trial, *args, **kwargs):
+    """``study.tell``; Optuna's GridSampler calls ``study.stop()`` once the grid is covered, which outside
+    ``optimize()`` raises after the result is stored (in a ``finally``): that is the end of the grid."""
+    try:
+        study.tell(trial, *args, **kwargs)
+    except RuntimeError as exc:
+        if "Study.stop" not in str(exc):
+            raise
