@@ -27,6 +27,7 @@ import stat
 import warnings
 
 from arlo_dag.core.errors import CacheError
+from arlo_dag.identity.memo_dict import MemoDict
 
 __all__ = ["SECRET_ENV", "KEY_FILE_ENV", "TRUST_UNSIGNED_ENV", "UntrustedEntryWarning", "KeyFileWarning", "resolve_secret",
            "sign_manifest", "verify_manifest", "why_untrusted", "default_key_file", "create_key_file"]
@@ -35,7 +36,7 @@ SECRET_ENV = "ARLO_DAG_CACHE_SECRET"
 KEY_FILE_ENV = "ARLO_DAG_CACHE_KEY_FILE"
 TRUST_UNSIGNED_ENV = "ARLO_DAG_TRUST_UNSIGNED_STORE"  # set to 1 by the CLI's --trust-unsigned-store
 _FIELD = "hmac"
-_MODES_CHECKED = set()  # (key file, mode) this process has looked at (process state)
+_MODES_CHECKED = MemoDict()  # (key file, mode) this process has looked at: process state the hasher skips
 
 
 class KeyFileWarning(UserWarning):
@@ -54,7 +55,7 @@ def _check_mode(path, private):
         return
     if (path, mode) in _MODES_CHECKED:
         return
-    _MODES_CHECKED.add((path, mode))
+    _MODES_CHECKED[(path, mode)] = True
     if mode & (0o077 if private else 0o027):
         warnings.warn(f"The cache key file {path!r} has mode {mode:o}: others can read or change it, and so sign "
                       f"entries your runs will read. `chmod {'600' if private else '640'} {path}`.",
