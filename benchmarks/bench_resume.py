@@ -4,7 +4,7 @@ uninterrupted tuning's best?
     OMP_NUM_THREADS=1 python benchmarks/bench_resume.py [--trials 10] [--kill-after 4]
 
 Runs, each in a fresh Python process and a fresh store: the tuning uninterrupted (``TunerOptuna``, TPE,
-seeder 2, ``--trials`` trials of FQI on 3,000 random CarOnHill samples, three hyper-parameters tuned), then
+seeder 2, ``--trials`` trials of FQI on 10,000 random CarOnHill samples, three hyper-parameters tuned), then
 the same tuning killed with SIGKILL once its trial table has ``--kill-after`` rows and started again with
 the same command.  Prints, for the resumed one: the trials run by each call, the completed
 configurations that repeat an earlier one (the target: none), whether its configurations are the
@@ -29,7 +29,7 @@ SCRIPT = textwrap.dedent("""
     from arlo_dag import LoadSameEnv, TunerOptuna
     from pipelines.tune_problems import car_on_hill_env, car_on_hill_metric, tunable_offline_pipeline
     metric = car_on_hill_metric(3)
-    pipe = tunable_offline_pipeline(metric, n_samples=3000, n_iterations=(12, 5, 25), n_estimators=(10, 5, 20))
+    pipe = tunable_offline_pipeline(metric, n_samples=10000, n_iterations=(12, 5, 20), n_estimators=(10, 5, 20))
     tuner = TunerOptuna(block_to_opt=pipe, eval_metric=metric, input_loader=LoadSameEnv("e"), obj_name="resume",
                         n_trials={trials}, n_holdout_seeds=0, run_dir={run!r}, verbosity=0, progress=False,
                         create_heatmap=False, seeder=2)
