@@ -20,7 +20,10 @@ Trial ``t`` (numbered in the order they are asked, from 0):
 It runs as many trials as the generational mode with the same arguments.  The table's ``generation``
 column is ``t // n_agents`` and ``agent`` is ``t % n_agents`` (so the saved agents keep ARLO's names).
 A failed trial has the worst fitness, and its offspring start from a fresh first mutation, as in the
-generational mode.  Resume replays the table as that mode does.
+generational mode.  Resume replays the table as that mode does; resumed on another number of workers
+(another lag), the search differs from the first trial bred from the finished ones, and that trial and
+the later ones are run again.  The number of workers is the executor's when the tuning starts (a
+cluster still gaining workers gives a smaller lag).
 """
 
 import numpy as np
