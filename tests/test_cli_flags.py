@@ -107,6 +107,8 @@ def test_tuner_flags_set_the_tuner_and_metric():
     assert any("pruner" in n for n in notes)
     apply_overrides(pf, _args("--pruner", "none"))
     assert t.pruner is None and t.verbosity == 1  # the command line's default verbosity reaches the tuner too
+    notes = apply_overrides(pf, _args("--strategy", "hyperband"))
+    assert t.strategy == "hyperband" and any("strategy = 'hyperband'" in n for n in notes)
 
 
 def test_a_flag_the_file_cannot_take_is_refused(small_pipeline):
@@ -117,6 +119,8 @@ def test_a_flag_the_file_cannot_take_is_refused(small_pipeline):
         apply_overrides(genetic, _args("--n-trials", "3"))
     with pytest.raises(PipelineFileError, match="--pruner.*TunerGenetic"):
         apply_overrides(genetic, _args("--pruner", "median"))
+    with pytest.raises(PipelineFileError, match="--strategy.*not an Optuna tuner"):
+        apply_overrides(genetic, _args("--strategy", "hyperband"))
     with pytest.raises(ArloValueError, match="--n-seeds must be >= 1"):
         apply_overrides(_tuner_file(), _args("--n-seeds", "0"))
 

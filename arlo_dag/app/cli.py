@@ -7,7 +7,7 @@
                            [--n-trials N] [--sampler {TPE,CMA-ES,RANDOM,GRID}] [--n-seeds K]
                            [--eval-episodes E] [--study-name NAME] [--storage URL]
                            [--pruner {none,median,halving,hyperband}] [--genetic-mode {generational,steady_state}]
-                           [--set NAME=VALUE ...] [--params FILE.yaml]
+                           [--strategy {sampler,hyperband}] [--set NAME=VALUE ...] [--params FILE.yaml]
     python -m arlo_dag cache {ls,size,show KEY,gc,pin,unpin,rm,clear,init --shared PATH} [--cache-dir DIR]
                              [--older-than 7d] [--max-size SIZE] [--dry-run] [KEY|PIPELINE ...] [--yes]
     python -m arlo_dag export STAGE_OR_KEY OUT.parquet|OUT.h5 [--cache-dir DIR] [--pipeline NAME]
@@ -29,6 +29,7 @@ _DEFAULT_CACHE_DIR = ".arlo_cache"  # arlo_dag.engine.cache.DEFAULT_CACHE_DIR (n
 _SAMPLERS = ("TPE", "CMA-ES", "RANDOM", "GRID")  # arlo_dag.tuners.optuna_tuner.SAMPLERS
 _PRUNERS = ("none", "median", "halving", "hyperband")  # arlo_dag.app.overrides.PRUNERS
 _GENETIC_MODES = ("generational", "steady_state")  # arlo_dag.tuners.genetic.MODES
+_STRATEGIES = ("sampler", "hyperband")  # arlo_dag.tuners.optuna_tuner.STRATEGIES
 
 
 def _cache_dir_option(parser):
@@ -72,6 +73,9 @@ def _run_parser(sub):
     tune.add_argument("--study-name", default=None, help="the name of a new Optuna study")
     tune.add_argument("--storage", default=None, help="the Optuna tuner's storage: journal, sqlite or a URL")
     tune.add_argument("--pruner", choices=_PRUNERS, default=None, help="the Optuna tuner's pruner")
+    tune.add_argument("--strategy", choices=_STRATEGIES, default=None,
+                      help="the Optuna tuner's strategy: sampler (n_trials draws) or hyperband (brackets over the "
+                           "tuned budget, promotions continued from budget points)")
     tune.add_argument("--genetic-mode", choices=_GENETIC_MODES, default=None,
                       help="the genetic tuner's mode: generational (ARLO's) or steady_state (a new agent as soon as a "
                            "worker frees)")

@@ -3,7 +3,8 @@
 - Tuner flags (``--n-trials``, ``--sampler``, ``--n-seeds``, ``--study-name``, ``--storage``, ``--pruner``)
   set the attribute of the same name on the file's ``tuner``; a file without a tuner, or a tuner
   without that attribute (the genetic tuner has no ``n_trials``), is refused, naming the flag.
-  ``--genetic-mode generational|steady_state`` sets the genetic tuner's ``mode``.
+  ``--genetic-mode generational|steady_state`` sets the genetic tuner's ``mode``; ``--strategy
+  sampler|hyperband`` the Optuna tuner's ``strategy``.
 - ``--eval-episodes E`` sets ``n_episodes`` on the evaluation metric(s): the tuner's, or the
   pipelines' (and their blocks' metrics that have ``n_episodes``).
 - ``--set NAME=VALUE`` gives the hyper-parameter ``NAME`` (its flat name ``<block obj_name>.<hp_name>``,
@@ -25,7 +26,7 @@ from arlo_dag.core.errors import ArloValueError, PipelineFileError
 
 __all__ = ["TUNER_FLAGS", "PRUNERS", "apply_overrides", "parse_assignment", "load_params_file", "make_pruner"]
 
-TUNER_FLAGS = ("n_trials", "sampler", "n_seeds", "study_name", "storage", "pruner", "genetic_mode")
+TUNER_FLAGS = ("n_trials", "sampler", "n_seeds", "study_name", "storage", "pruner", "genetic_mode", "strategy")
 GENETIC_MODES = ("generational", "steady_state")  # arlo_dag.tuners.genetic.MODES (not imported: start-up time)
 PRUNERS = ("none", "median", "halving", "hyperband")
 _RANGE = re.compile(r"^\s*([-+]?[0-9.eE+-]+)\s*:\s*([-+]?[0-9.eE+-]+)\s*$")
@@ -82,6 +83,12 @@ def _apply_tuner_flags(pf, args, notes):
                                         f"of {GENETIC_MODES}.")
             tuner.mode = value
             notes.append(f"{kind}: mode = {value!r}")
+            continue
+        if name == "strategy":
+            if not hasattr(tuner, "eta"):
+                raise PipelineFileError(f"--strategy: the {kind} is not an Optuna tuner.")
+            tuner.strategy = value
+            notes.append(f"{kind}: strategy = {value!r}")
             continue
         if name == "study_name":
             if not hasattr(tuner, "storage"):

@@ -240,6 +240,9 @@ class TunerOptuna(Tuner):
         self.study = open_study(self.study_name, self.storage, self.run_dir, self.opt_direction,
                                 self.eval_metric.obj_name, sampler=self.optuna_object_sampler)
         hyperband = self.strategy == "hyperband"
+        if hyperband and self.pruner is not None:  # set after construction (the CLI's flags)
+            raise ArloValueError(f"TunerOptuna '{self.obj_name}': 'strategy=\"hyperband\"' schedules the budgets "
+                                 "itself; leave 'pruner' None.")
         if hyperband:  # its schedule runs again from the start (module arlo_dag.tuners.hyperband)
             self._sampler_covers = -1  # no interrupted trial is enqueued: the schedule asks what it needs
         else:
