@@ -83,3 +83,24 @@ def test_the_performance_profile_is_the_fraction_of_runs_above_each_score():
     assert "IQM 1.5" in notes[0]
     fig, notes = performance_profile_figure({"per_seed_evals": [0.5]})
     assert fig is None and "two seeds" in notes[0]
+
+
+def test_the_iqm_as_the_objective(tmp_path):
+    from arlo_dag import LoadSameEnv, TunerOptuna
+    from arlo_dag.core.errors import ArloValueError
+    from pipelines.tune_problems import car_on_hill_env, car_on_hill_metric, tunable_offline_pipeline
+
+    metric = car_on_hill_metric(2)
+    pipe = tunable_offline_pipeline(metric, n_samples=200, n_iterations=(2, 1, 3), n_estimators=(3, 2, 4))
+    common = dict(block_to_opt=pipe, eval_metric=metric, input_loader=LoadSameEnv("e"), obj_name="iqm_obj",
+                  n_trials=3, n_seeds=4, n_holdout_seeds=0, verbosity=0, progress=False, create_heatmap=False,
+                  sampler="RANDOM")
+    with pytest.raises(ArloValueError, match="objective"):
+        TunerOptuna(objective="median", run_dir=str(tmp_path / "bad"), **common)
+    tuner = TunerOptuna(objective="iqm", run_dir=str(tmp_path / "run"), **common)
+    _, best_eval = tuner.tune(env=car_on_hill_env(), store=str(tmp_path / "store"))
+    df = tuner.trials_dataframe()
+    told = {t.number: t.value for t in tuner.study.get_trials(deepcopy=False)}
+    for _, row in df.iterrows():
+        assert told[row["trial"]] == iqm(row["per_seed_evals"]) == row["eval_iqm"]
+    assert best_eval == df.eval_iqm.max()

@@ -167,7 +167,7 @@ class Tuner(AbstractUnit, ABC):
 
     def _new_ledger(self):
         return TrialLedger(self.run_dir, self.eval_metric, self.tuned_hyperparameters(), self.flat_names(),
-                           self.obj_name)
+                           self.obj_name, score="eval_iqm" if getattr(self, "objective", "mean") == "iqm" else "eval_mean")
 
     def _check_before_tuning(self):
         if not self.is_metric_consistent_with_input_loader():

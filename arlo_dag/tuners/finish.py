@@ -63,7 +63,7 @@ def finish(tuner, train_data, env):
     best_res = TrialResult(number=best_row["trial"], status="complete", seeds=list(best_row["seeds"]),
                            eval_mean=best_row["eval_mean"])
     tuner.best_agent = learn_agent(tuner, best, best_res, train_data, env)
-    tuner.best_agent_eval = float(best_row["eval_mean"])
+    tuner.best_agent_eval = float(ledger.score_of(best_row))  # the mean, or the IQM with objective='iqm'
     tuner.holdout = holdout_evaluation(tuner, best, train_data, env)
     save_pickle(tuner.run_dir, "best_agent.pkl", tuner.best_agent)
     rows, record = ledger.rows, tuner.problem_record

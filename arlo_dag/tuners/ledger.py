@@ -88,10 +88,13 @@ class TrialLedger:
         tuned (dict): ``{key: HyperParameter}`` of the tuned hyper-parameters.
         flat (dict): ``{key: flat name}`` (see :func:`arlo_dag.tuners.identity.flat_names`).
         owner (str): the tuner's name, for error messages.
+        score (str, 'eval_mean'): the column trials are ranked by: 'eval_mean', or 'eval_iqm' (the
+            interquartile mean over the trial's seeds; a row without it is ranked by its mean).
     """
 
-    def __init__(self, run_dir, metric, tuned, flat, owner):
+    def __init__(self, run_dir, metric, tuned, flat, owner, score="eval_mean"):
         self.run_dir = run_dir
+        self.score = score
         self.metric = metric
         self.tuned = dict(tuned)
         self.flat = dict(flat)
@@ -131,7 +134,7 @@ class TrialLedger:
                 self._like.setdefault(self.row_identity(row), row)
         with open(self.path, "a", encoding="utf-8") as fh:
             fh.write(json.dumps(row, default=str) + "\n")
-        if row["status"] == "complete" and self.better(row["eval_mean"], self.best):
+        if row["status"] == "complete" and self.better(self.score_of(row), self.best):
             self.best = row
             return True
         return False
@@ -149,13 +152,18 @@ class TrialLedger:
     def better(self, value, best_row):
         """True when ``value`` is strictly better than ``best_row``'s evaluation (or there is no best): the
         one tie-break of the tuners."""
-        return self.metric.improves_on(value, None if best_row is None else best_row["eval_mean"])
+        return self.metric.improves_on(value, None if best_row is None else self.score_of(best_row))
+
+    def score_of(self, row):
+        """The value ``row`` is ranked by (its :attr:`score` column, else its mean)."""
+        value = row.get(self.score)
+        return row["eval_mean"] if value is None else value
 
     def update_best(self):
         self._like = None
         self.best = None
         for row in self.rows:
-            if row["status"] == "complete" and self.better(row["eval_mean"], self.best):
+            if row["status"] == "complete" and self.better(self.score_of(row), self.best):
                 self.best = row
 
     def rewrite(self):

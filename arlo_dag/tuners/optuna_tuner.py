@@ -32,15 +32,17 @@ from arlo_dag.tuners.artefacts import save_pickle
 from arlo_dag.tuners.base import Tuner
 from arlo_dag.tuners.hyperband import HyperbandStrategy, brackets, budget_key
 from arlo_dag.tuners.pruning import EpochReporter, make_pruner, pruner_name, reporter_storage
+from arlo_dag.tuners.spreads import iqm
 from arlo_dag.tuners.strategy import Candidate, SearchStrategy
 from arlo_dag.tuners.studies import open_study, optuna_log_level, storage_label
 from arlo_dag.tuners.studies import tell as _tell
 from arlo_dag.units.hyperparameter import Categorical, Integer, Real
 
-__all__ = ["TunerOptuna", "OptunaStrategy", "SAMPLERS", "STRATEGIES"]
+__all__ = ["TunerOptuna", "OptunaStrategy", "SAMPLERS", "STRATEGIES", "OBJECTIVES"]
 
 SAMPLERS = ("TPE", "CMA-ES", "RANDOM", "GRID")
 STRATEGIES = ("sampler", "hyperband")
+OBJECTIVES = ("mean", "iqm")  # what a trial is told and ranked by: the mean over its seeds, or the IQM
 SAMPLER_FILE = "optuna_sampler.pkl"  # the sampler's state after the last ask, in the run directory
 
 
@@ -52,11 +54,13 @@ class OptunaStrategy(SearchStrategy):
         n_trials (int): finished trials (complete or failed) the study must reach; n_finished (int): already
         there; max_time_seconds (float): no trial is asked after this long; seeds (list[int]): the tuning
         seeds (a user attribute of each trial); logger; run_dir (str, None): where the sampler's state is
-        written after each ask (:data:`SAMPLER_FILE`; None: nowhere).
+        written after each ask (:data:`SAMPLER_FILE`; None: nowhere); objective (str, 'mean'): 'iqm' tells
+        the study each trial's interquartile mean over its seeds instead of its mean.
     """
 
-    def __init__(self, study, tuned, flat, n_trials, n_finished, max_time_seconds, seeds, logger, run_dir=None):
-        self.study, self.tuned, self.flat, self.run_dir = study, tuned, flat, run_dir
+    def __init__(self, study, tuned, flat, n_trials, n_finished, max_time_seconds, seeds, logger, run_dir=None,
+                 objective="mean"):
+        self.study, self.tuned, self.flat, self.run_dir, self.objective = study, tuned, flat, run_dir, objective
         self.distributions = {flat[k]: hp.to_optuna_distribution() for k, hp in tuned.items()}
         self.n_trials, self.finished, self.asked = n_trials, n_finished, 0
         self.max_time_seconds, self.seeds, self.logger = max_time_seconds, list(seeds), logger
@@ -93,7 +97,7 @@ class OptunaStrategy(SearchStrategy):
         if result.status == "complete":
             trial.set_user_attr("eval_std", result.eval_std)
             trial.set_user_attr("per_seed_evals", list(result.evals))
-            _tell(self.study, trial, result.eval_mean)
+            _tell(self.study, trial, iqm(result.evals) if self.objective == "iqm" else result.eval_mean)
         elif result.status == "pruned":  # the study holds its reports; Optuna keeps the last as its value
             trial.set_user_attr("pruned_step", result.pruned_step)
             _tell(self.study, trial, state=TrialState.PRUNED)
@@ -126,6 +130,9 @@ class TunerOptuna(Tuner):
             promotions continue from the lower rung's budget points: :mod:`arlo_dag.tuners.hyperband`;
             ``n_trials`` is then the schedule's, and ``pruner`` must be None).
         eta (int, 3): hyperband's halving rate (>= 2).
+        objective (str, 'mean'): what the study is told and the trials are ranked by: 'mean' (over the
+            trial's seeds) or 'iqm' (their interquartile mean, :mod:`arlo_dag.tuners.spreads`; with
+            ``n_seeds`` of 4 or more it drops the best and worst quarter of the seeds).
 
     Members:
         optuna_object_sampler (optuna.samplers.BaseSampler), opt_direction (str), study (optuna.Study),
@@ -141,7 +148,8 @@ class TunerOptuna(Tuner):
     def __init__(self, block_to_opt, eval_metric, input_loader, obj_name, seeder=2, output_save_periodicity=25,
                  sampler="TPE", n_trials=100, max_time_seconds=3600, n_seeds=1, n_holdout_seeds=3, run_dir=None,
                  create_heatmap=None, progress=True, storage="journal", grid_points=5,
-                 create_explanatory_heatmap=None, pruner=None, strategy="sampler", eta=3, **unit_args):
+                 create_explanatory_heatmap=None, pruner=None, strategy="sampler", eta=3, objective="mean",
+                 **unit_args):
         super().__init__(block_to_opt=block_to_opt, eval_metric=eval_metric, input_loader=input_loader,
                          obj_name=obj_name, seeder=seeder, output_save_periodicity=output_save_periodicity,
                          n_seeds=n_seeds, n_holdout_seeds=n_holdout_seeds, run_dir=run_dir,
@@ -156,7 +164,10 @@ class TunerOptuna(Tuner):
             if pruner is not None:
                 raise ArloValueError(f"TunerOptuna '{obj_name}': 'strategy=\"hyperband\"' schedules the budgets "
                                      "itself; leave 'pruner' None.")
-        self.strategy, self.eta = strategy, eta
+        if objective not in OBJECTIVES:
+            raise ArloValueError(f"TunerOptuna '{obj_name}': 'objective' must be one of {OBJECTIVES}, got "
+                                 f"{objective!r}.")
+        self.strategy, self.eta, self.objective = strategy, eta, objective
         for name, value in (("n_trials", n_trials), ("max_time_seconds", max_time_seconds),
                             ("grid_points", grid_points)):
             if isinstance(value, bool) or not isinstance(value, (int, float, np.integer)) or value < 1:
@@ -223,6 +234,8 @@ class TunerOptuna(Tuner):
             settings["grid_points"] = self.grid_points
         if self.strategy != "sampler":
             settings.update(strategy=self.strategy, eta=self.eta)
+        if self.objective != "mean":
+            settings["objective"] = self.objective
         return settings
 
     def _extra_problem_parts(self):
@@ -268,7 +281,8 @@ class TunerOptuna(Tuner):
         if finished:
             self.logger.info(f"resuming study '{self.study_name}': {finished} of {self.n_trials} trials already done.")
         return OptunaStrategy(self.study, self.tuned_hyperparameters(), self.flat_names(), self.n_trials, finished,
-                              self.max_time_seconds, self.seeds, self.logger, run_dir=self.run_dir)
+                              self.max_time_seconds, self.seeds, self.logger, run_dir=self.run_dir,
+                              objective=self.objective)
 
     def _restore_sampler(self):
         """A study that has trials already (a resumed run) goes on with the sampler as the last ask left it
