@@ -74,7 +74,8 @@ def test_default_dictionary_skips_what_does_not_exist_or_fit(capsys):
 def test_default_dictionary_skips_a_missing_block_with_a_log_line(monkeypatch):
     import stages
 
-    monkeypatch.delattr(stages, "ModelGenerationMushroomOnlinePPO")
+    monkeypatch.delitem(stages._WHERE, "ModelGenerationMushroomOnlinePPO")  # stages' names load lazily
+    monkeypatch.delattr(stages, "ModelGenerationMushroomOnlinePPO", raising=False)
     messages = []
 
     class _Log:
