@@ -55,9 +55,10 @@ def test_models_and_arrays_leave_the_skeleton_and_come_back_equal():
     holder.fortran = np.asfortranarray(np.arange(12.0).reshape(3, 4))
     holder.records = np.array([(1, 2.5)], dtype=[("i", "<i2"), ("x", "<f8")])
     files = safe_formats.encode(holder, "artefacts")
-    assert {format_of(n) for n in files} == {"cloudpickle", "skops", "xgboost-ubj", "catboost-cbm", "json", "npz",
+    assert {format_of(n) for n in files} == {"cloudpickle", "xgboost-ubj", "catboost-cbm", "json", "npz",
                                             "safetensors"}
-    assert len(files["artefacts.pkl"]) < 20_000  # only the skeleton: the forest is in its .skops file
+    assert any(n.endswith(".sklearn.json") for n in files)  # the forest's state: JSON and arrays, no skops
+    assert len(files["artefacts.pkl"]) < 20_000  # only the skeleton: the forest is in its .sklearn.json file
     back = safe_formats.decode(files, "artefacts")
     assert back.forest is back.same_forest and np.array_equal(back.forest.predict(X), holder.forest.predict(X))
     assert np.array_equal(back.xgb.predict(X), holder.xgb.predict(X))
@@ -97,3 +98,21 @@ def test_an_estimator_holding_untrusted_types_stays_in_the_skeleton_and_a_plante
         safe_formats.decode(planted, "artefacts")
     with pytest.raises(safe_formats.UnsafeContentError, match="does not hold"):
         safe_formats.decode({"artefacts.json": b'{"__t__": "ref", "v": ["npy", "a0"]}'}, "artefacts")
+
+
+def test_an_estimators_json_state_names_only_scikit_learn_estimators():
+    import json
+
+    from sklearn.linear_model import LinearRegression
+    from sklearn.tree import DecisionTreeRegressor
+
+    for est in (LinearRegression().fit(X, Y), DecisionTreeRegressor(max_depth=3, random_state=0).fit(X, Y)):
+        files = safe_formats.encode({"m": est}, "artefacts")
+        [name] = [n for n in files if n.endswith(".sklearn.json")]
+        back = safe_formats.decode(files, "artefacts")["m"]
+        assert type(back) is type(est) and np.array_equal(back.predict(X), est.predict(X))
+    state = json.loads(files[name])
+    for planted in ("os:system", "subprocess:Popen", "sklearn.utils:Bunch", "sklearn.base:clone"):
+        bad = dict(files, **{name: json.dumps({**state, "sk": planted}).encode()})
+        with pytest.raises(safe_formats.UnsafeContentError, match="scikit-learn estimator"):
+            safe_formats.decode(bad, "artefacts")

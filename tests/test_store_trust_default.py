@@ -1,5 +1,5 @@
 """Trust by default: every manifest is signed with a per-user key file, an entry planted in a shared folder
-or bucket (of any format: pickle, skops, safetensors, a budget point) is never read, and its stage is
+or bucket (of any format: pickle, skops, an estimator's JSON state, safetensors, a budget point) is never read, and its stage is
 recomputed with a warning naming it, while a user's own entries still hit."""
 
 import importlib.util
@@ -51,13 +51,21 @@ def _planted_files(kind, marker):
     """An entry's files of format ``kind``, as a writer of the store could make them."""
     if kind == "pickle":
         return {"artefacts.pkl": pickle.dumps(_Planted(marker))}
-    if kind == "skops":
+    if kind == "skops":  # an estimator whose state holds a generator: written by skops
+        from sklearn.linear_model import SGDRegressor
+
+        model = SGDRegressor(random_state=np.random.RandomState(0), max_iter=5, tol=None).fit(np.eye(3),
+                                                                                           np.arange(3.0))
+        files = safe_formats.encode({"model": model}, "artefacts")
+        assert "artefacts.0.skops" in files
+        return {**files, "artefacts.pkl": pickle.dumps(_Planted(marker))}  # a skeleton that runs code
+    if kind == "sklearn-json":  # an estimator of plain values and arrays: its state as JSON
         from sklearn.linear_model import LinearRegression
 
         model = LinearRegression().fit(np.eye(3), np.arange(3.0))
         files = safe_formats.encode({"model": model}, "artefacts")
-        assert "artefacts.0.skops" in files
-        return {**files, "artefacts.pkl": pickle.dumps(_Planted(marker))}  # a skeleton that runs code
+        assert "artefacts.0.sklearn.json" in files
+        return {**files, "artefacts.pkl": pickle.dumps(_Planted(marker))}
     if kind == "safetensors":
         import torch
 
@@ -90,7 +98,7 @@ def _backend(request, tmp_path, where):
 
 
 @pytest.mark.parametrize("where", ["local", "s3"])
-@pytest.mark.parametrize("kind", ["pickle", "skops", "safetensors"])
+@pytest.mark.parametrize("kind", ["pickle", "skops", "sklearn-json", "safetensors"])
 @pytest.mark.parametrize("signed_with", [None, "mallory"], ids=["unsigned", "other-key"])
 def test_a_planted_entry_of_any_format_is_never_read(request, tmp_path, where, kind, signed_with):
     root, opts = _backend(request, tmp_path, where)
@@ -144,7 +152,7 @@ def test_a_pipeline_recomputes_a_planted_stage_and_keeps_hitting_its_own(tmp_pat
     fqi_key = first["1:fqi"].key
     # the stored files: no pickle for the dataset, the arrays or the forest
     formats = {n: i["format"] for e in Store(shared).entries() for n, i in Store(shared).manifest(e.key)["files"].items()}
-    assert formats["train_data.parquet"] == "parquet" and any(f == "skops" for f in formats.values())
+    assert formats["train_data.parquet"] == "parquet" and any(n.endswith(".sklearn.json") for n in formats)
     assert all(not n.endswith(".pkl") or n == "artefacts.pkl" for n in formats)
     # someone who can write the folder replaces the FQI entry with a pickle that runs code
     marker = tmp_path / "pwned"

@@ -6,7 +6,9 @@ read, and read back.
   unpickling (:func:`_read_npz`: an object dtype is refused) and each array handed out is a writable copy,
   as a pickle gives it;
 - torch tensors (plain, CPU, dense, whole-storage leaves) to ``<base>.safetensors``;
-- scikit-learn estimators to ``<base>.<i>.skops``, read by :mod:`skops.io` with an explicit trusted-type
+- scikit-learn estimators whose state is plain values and arrays (forests, trees, linear models) to
+  ``<base>.<i>.sklearn.json`` (:mod:`arlo_dag.engine.sklearn_state`: no library to import to read them),
+  the others to ``<base>.<i>.skops``, read by :mod:`skops.io` with an explicit trusted-type
   list (:func:`trusted_type`); a tree or a forest of trees is written without its ``Tree`` objects, whose
   arrays go to the ``.npz`` and are rebuilt through scikit-learn's own ``Tree.__setstate__`` (a forest then
   loads faster than from a pickle, where skops' own arrays would load three times slower);
@@ -25,6 +27,7 @@ import time
 import zipfile
 
 from arlo_dag.core.errors import CacheError
+from arlo_dag.engine import sklearn_state
 from arlo_dag.identity.code_identity import MemoDict
 
 __all__ = ["Leaves", "Loaded", "UnsafeContentError", "trusted_type", "import_seconds"]
@@ -137,7 +140,7 @@ class Leaves:
         if (module, cls.__name__) in (("torch", "Tensor"), ("torch.nn.parameter", "Parameter")):
             return self._tensor(obj)
         if module.startswith("sklearn.") and hasattr(obj, "get_params"):
-            return self._skops(obj)
+            return self._sklearn(obj) or self._skops(obj)
         if module.startswith("xgboost.") and cls.__name__ in _XGB | {"Booster"}:
             return self._model(obj, "xgb", ".ubj")
         if module.startswith("catboost") and cls.__name__ in _CATBOOST:
@@ -156,6 +159,37 @@ class Leaves:
         self.tensors[name] = t.detach()
         return ("torch", name, type(t).__name__ == "Parameter", bool(t.requires_grad))
 
+    def _sklearn(self, est):
+        """An estimator whose state is plain values and arrays, as JSON (:mod:`arlo_dag.engine.sklearn_state`:
+        no skops to import); None when its state holds something else (then skops writes it)."""
+        shell, where, trees = _without_trees(est)
+        taken = []
+
+        def add(array):
+            taken.append((f"a{len(self.arrays) + len(taken)}", array))
+            return taken[-1][0]
+
+        try:
+            text = sklearn_state.encode(shell, add)
+        except sklearn_state.NotPlain:
+            return None
+        self.arrays.update(taken)
+        name = f"{self.base}.{len(self.refs)}.sklearn.json"
+        self.blobs[name] = text.encode()
+        return ("sklearn", name, where, json.dumps(self._tree_specs(trees)))
+
+    def _tree_specs(self, trees):
+        """Each tree's arrays put in the .npz; its sizes, as the reference holds them."""
+        specs = []
+        for tree in trees:
+            state, names = tree.__getstate__(), []
+            for array in (state["nodes"], state["values"], tree.n_classes):
+                names.append(f"a{len(self.arrays)}")
+                self.arrays[names[-1]] = array
+            specs.append([*names, int(tree.n_features), int(tree.n_outputs), int(state["max_depth"]),
+                          int(state["node_count"])])
+        return specs
+
     def _skops(self, est):
         shell, where, trees = _without_trees(est)
         try:
@@ -166,15 +200,7 @@ class Leaves:
             return None
         name = f"{self.base}.{len(self.refs)}.skops"
         self.blobs[name] = blob
-        specs = []
-        for tree in trees:  # each tree's arrays in the .npz, its sizes in the reference
-            state, names = tree.__getstate__(), []
-            for array in (state["nodes"], state["values"], tree.n_classes):
-                names.append(f"a{len(self.arrays)}")
-                self.arrays[names[-1]] = array
-            specs.append([*names, int(tree.n_features), int(tree.n_outputs), int(state["max_depth"]),
-                          int(state["node_count"])])
-        return ("skops", name, where, json.dumps(specs))
+        return ("skops", name, where, json.dumps(self._tree_specs(trees)))
 
     def _model(self, model, kind, suffix):
         cls = type(model).__name__
@@ -298,15 +324,8 @@ class Loaded:
                 self._tensors = load(self._file(f"{self.base}.safetensors"))
             tensor = self._tensors[ref[1]]
             return torch.nn.Parameter(tensor, requires_grad=ref[3]) if ref[2] else tensor.requires_grad_(ref[3])
-        if kind == "skops":
-            import skops.io
-
-            blob = self._file(ref[1])
-            names = _skops_named(blob)
-            refused = sorted(n for n in names if not trusted_type(n))
-            if refused:
-                raise UnsafeContentError(f"{ref[1]} holds types outside the trusted list: {refused[:5]}")
-            est = skops.io.loads(blob, trusted=sorted(names))
+        if kind in ("skops", "sklearn"):
+            est = self._skops_estimator(ref[1]) if kind == "skops" else self._sklearn_estimator(ref[1])
             if len(ref) > 2 and ref[2]:
                 trees = [self._tree(spec) for spec in json.loads(ref[3])]
                 for holder, tree in zip([est] if ref[2] == "tree" else est.estimators_, trees, strict=True):
@@ -315,6 +334,22 @@ class Loaded:
         if kind in ("xgb", "cbm"):
             return self._model(kind, ref[1])
         raise UnsafeContentError(f"unknown kind of stored leaf {kind!r:.40}")
+
+    def _skops_estimator(self, name):
+        import skops.io
+
+        blob = self._file(name)
+        names = _skops_named(blob)
+        refused = sorted(n for n in names if not trusted_type(n))
+        if refused:
+            raise UnsafeContentError(f"{name} holds types outside the trusted list: {refused[:5]}")
+        return skops.io.loads(blob, trusted=sorted(names))
+
+    def _sklearn_estimator(self, name):
+        try:
+            return sklearn_state.decode(self._file(name).decode(), lambda a: self._array(a).copy(order="K"))
+        except (ValueError, TypeError, KeyError, AttributeError) as exc:
+            raise UnsafeContentError(f"{name} cannot be read as a scikit-learn estimator: {exc}") from exc
 
     def _array(self, name):
         """The array ``name`` of the entry's ``.npz``, as stored (possibly a read-only view)."""
