@@ -73,3 +73,10 @@ def main():
 
 if __name__ == "__main__":
     main()
+    # the result is printed: leave without the interpreter's shutdown, where a library's native thread still
+    # running has aborted the process ("terminate called without an active exception") after its work was done
+    sys.stdout.flush()
+    sys.stderr.flush()
+    import os
+
+    os._exit(0)
