@@ -299,8 +299,6 @@ class FeatureEngineeringFSCMI(FeatureEngineeringFitted):
         self.ordered_features = None if order is None else [int(i) for i in order]
 
     def default_algo_params(self):
-        from xgboost import XGBRegressor  # imported when the default is built, not with the library
-
         n = self.obj_name
         return {
             "threshold": Real(hp_name="threshold", current_actual_value=0.1, range_of_values=[-10.0, 10.0],

@@ -5,8 +5,8 @@ transformation fitted by the block's stage."""
 import numpy as np
 
 from arlo_dag import BaseObservationWrapper
-from arlo_dag.core.spaces import is_discrete, make_box
 from arlo_dag.core.errors import ArloTypeError, ArloValueError
+from arlo_dag.core.spaces import is_discrete, make_box
 
 __all__ = ["SelectedStateFeaturesWrapper", "NystroemObservationWrapper", "nystroem_space"]
 
