@@ -126,12 +126,8 @@ class _Recorder:
         if not active:
             return
         if event == "open":
-            path, mode, flags = args[0], args[1], args[2]
-            if isinstance(path, int) or path is None:
-                return
-            try:
-                path = os.path.abspath(os.fsdecode(path))
-            except (TypeError, ValueError):
+            path, mode, flags = _audited_path(args[0]), args[1], args[2]
+            if path is None:
                 return
             if isinstance(mode, str):
                 writing = any(c in mode for c in "wax+")
@@ -142,12 +138,8 @@ class _Recorder:
             for rec in active:
                 rec.note_open(path, writing)
         elif event in ("os.rename", "os.mkdir"):  # a file moved into place (an atomic write), a folder made
-            target = args[1] if event == "os.rename" else args[0]
-            if isinstance(target, int) or target is None:
-                return
-            try:
-                target = os.path.abspath(os.fsdecode(target))
-            except (TypeError, ValueError):
+            target = _audited_path(args[1] if event == "os.rename" else args[0])
+            if target is None:
                 return
             for rec in active:
                 rec.written.add(target)
@@ -155,12 +147,8 @@ class _Recorder:
             for rec in active:
                 rec.imports.add(args[0])
         elif event in ("os.listdir", "os.scandir"):
-            path = args[0]
-            if isinstance(path, int) or _listed_to_import() or _done_by_engine():
-                return
-            try:
-                path = os.path.abspath(os.fsdecode(path if path is not None else "."))
-            except (TypeError, ValueError):
+            path = _audited_path("." if args[0] is None else args[0])  # None: the working folder
+            if path is None or _listed_to_import() or _done_by_engine():
                 return
             for rec in active:
                 rec.note_listing(path)
@@ -183,6 +171,16 @@ class _Recorder:
 
 
 _RECORDER = _Recorder()
+
+
+def _audited_path(arg):
+    """The absolute path an audit event names, or None for a file descriptor, no path or an undecodable one."""
+    if isinstance(arg, int) or arg is None:
+        return None
+    try:
+        return os.path.abspath(os.fsdecode(arg))
+    except (TypeError, ValueError):
+        return None
 # a distribution's metadata (its entry points, RECORD...) is identified with the distribution, by version
 _METADATA_DIRS = (f".dist-info{os.sep}", f".egg-info{os.sep}")
 _IMPORT_LISTERS = ("<frozen importlib._bootstrap", os.path.dirname(importlib.metadata.__file__) + os.sep)
