@@ -10,7 +10,7 @@ blocks are looked up when a default tuner is built).
 
 import importlib
 
-from . import default_tuners  # noqa: F401  (registers the default tuners of §16 with arlo_dag.blocks.registry)
+from . import default_tuners  # noqa: F401  (registers the reference's default tuners with arlo_dag.blocks.registry)
 
 # submodule -> the public names it defines (what ``from stages import *`` gives); tests/test_import_weight.py
 # checks that this table and the submodules' own ``__all__`` agree
