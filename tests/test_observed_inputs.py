@@ -157,6 +157,10 @@ MODULE = "case_block_{case}.py"
 STALE = [
     Case("json_file", 'with open(os.path.join(HERE, "cfg.json")) as fh:\n    return json.load(fh)["shift"]', "miss",
          imports="import json", files={"cfg.json": '{{"shift": 1.0}}'}, mutate=_write("cfg.json", '{"shift": 2.5}')),
+    Case("path_constant", "return json.loads(CFG.read_text())['shift']", "miss",  # a pathlib.Path that names it
+         imports="import json\nimport pathlib", prelude='CFG = pathlib.Path(HERE) / "a.json"',
+         files={"a.json": '{{"shift": 1.0}}', "b.json": '{{"shift": 4.0}}'},
+         mutate=_edit(MODULE, '/ "a.json"', '/ "b.json"')),
     Case("yaml_file", 'with open(os.path.join(HERE, "cfg.yaml")) as fh:\n    return yaml.safe_load(fh)["shift"]', "miss",
          imports="import yaml", files={"cfg.yaml": "shift: 1.0\n"}, mutate=_write("cfg.yaml", "shift: 3.0\n")),
     Case("csv_file", 'return pd.read_csv(os.path.join(HERE, "t.csv"))["v"].sum()', "miss", imports="import pandas as pd",
