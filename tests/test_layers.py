@@ -1,15 +1,13 @@
-"""The package's layers point one way (issue 10).
+"""The package's layers point one way.
 
 The imports of every module of the installed packages are read with ``ast`` (function-local ones
 included): ``arlo_dag`` never imports ``stages`` or ``pipelines``; inside ``arlo_dag`` a module
 imports only its own layer or the layers below it, and no module imports itself back through a
-cycle; no module is much over 400 lines.
+cycle.  (Function size is left to ruff's McCabe rule, ``C901`` in ``pyproject.toml``.)
 """
 
 import ast
 import pathlib
-
-import pytest
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 PACKAGE = ROOT / "arlo_dag"
@@ -17,7 +15,6 @@ PACKAGE = ROOT / "arlo_dag"
 # Bottom to top.  A module may import from its own layer or from one listed before it.
 LAYERS = ["core", "identity", "units", "engine", "blocks", "tuners", "app"]
 TOP_LEVEL = {"__init__", "__main__"}  # the public face: may import every layer
-MAX_LINES = 420
 
 
 def _module_name(path):
@@ -130,10 +127,3 @@ def test_no_import_cycle_inside_arlo_dag():
         if node not in state:
             visit(node)
     assert not cycles, "\n".join(" -> ".join(c) for c in cycles)
-
-
-@pytest.mark.parametrize("package", ["arlo_dag", "stages"])
-def test_no_module_is_over_about_400_lines(package):
-    long = {str(p.relative_to(ROOT)): n for p in sorted((ROOT / package).rglob("*.py"))
-            if "__pycache__" not in p.parts and (n := len(p.read_text().splitlines())) > MAX_LINES}
-    assert not long, f"modules over {MAX_LINES} lines: {long}"

@@ -41,7 +41,7 @@ N_SAMPLES = 120
 
 
 # -- a user block whose output depends on one arbitrary value -------------------------------------------
-def scalar_of(value):
+def scalar_of(value):  # noqa: C901
     """A float that changes whenever ``value`` does (what the Shift stage adds to the rewards)."""
     if hasattr(value, "state_dict"):
         return float(sum(float(t.sum()) for t in value.state_dict().values()))

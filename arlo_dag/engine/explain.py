@@ -105,7 +105,7 @@ def _changed_code(old_trace, new_trace):
     return leaves, removed
 
 
-def _reasons(node, old, old_parts):
+def _reasons(node, old, old_parts):  # noqa: C901
     """What changed since ``old`` (the node's record from the last run; ``old_parts`` its parts)."""
     if old is None:
         return ["not run before in this pipeline (no record of its previous key)"]

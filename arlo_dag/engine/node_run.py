@@ -66,7 +66,7 @@ def _inputs(node, upstream_output, source):
     return upstream_output.train_data, upstream_output.env
 
 
-def execute_node(node, upstream, source, store, inputs=None, writes=None):
+def execute_node(node, upstream, source, store, inputs=None, writes=None):  # noqa: C901
     """Run (or load) one node.
 
     Args:

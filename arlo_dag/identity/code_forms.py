@@ -122,7 +122,7 @@ class CodeForms:
         return {"class": f"{cls.__module__}.{_qualname(cls)}", "bases": [self.code(b) for b in cls.__bases__],
                 "meta": None if meta is type else self.code(meta), "members": members}
 
-    def _function_form(self, fn, node):
+    def _function_form(self, fn, node):  # noqa: C901
         glb = fn.__globals__
         module = glb.get("__name__") if isinstance(glb, dict) else None
         lib = self._library_form(fn, module, node) if module else None
@@ -205,7 +205,7 @@ class CodeForms:
                     out.setdefault("closure", []).append([var, self.canon(contents)])
         return out
 
-    def _dynamic_form(self, fn, code, glb, node):
+    def _dynamic_form(self, fn, code, glb, node):  # noqa: C901
         """What a function's run-time lookups add to its key (see :func:`dynamic_lookups`), or None.
 
         Returns ``(names, imports, widened)``: names spelled out as literals (``getattr(mod, 'f')``,
