@@ -14,8 +14,8 @@ from scipy.integrate import odeint
 
 from arlo_dag import BaseEnvironment, Box
 from arlo_dag.core.errors import ArloTypeError, ArloValueError
+from arlo_dag.core.session import current_session
 from arlo_dag.core.unit import unit_args_from
-from arlo_dag.identity.code_identity import MemoDict
 
 __all__ = ["BaseGridWorld", "BaseCarOnHill", "BaseCartPole", "BaseInvertedPendulum", "LQG"]
 
@@ -211,7 +211,7 @@ class BaseInvertedPendulum(_MushroomEnvironment, InvertedPendulum):
         return InvertedPendulum.render(self)
 
 
-_FACTORS = MemoDict()  # a memo: never part of a cache key
+_FACTORS = current_session().memo("stages.environments.factors")  # a memo: never part of a cache key
 
 
 def _covariance_factor(cov):

@@ -356,8 +356,9 @@ def test_default_tuners_come_from_the_registry(monkeypatch):
     from arlo_dag import automatic_model_generation_default
     from arlo_dag.blocks import registry
     from arlo_dag.core.errors import ArloTypeError
+    from arlo_dag.core.session import MemoDict
 
-    monkeypatch.setattr(registry, "_DEFAULT_TUNERS", registry.MemoDict())
+    monkeypatch.setattr(registry, "_DEFAULT_TUNERS", MemoDict())
     messages = []
 
     class _Log:

@@ -19,7 +19,7 @@ again replaces its factory.
 """
 
 from arlo_dag.core.errors import ArloTypeError, ArloValueError
-from arlo_dag.identity.hashing import MemoDict
+from arlo_dag.core.session import current_session
 
 __all__ = ["DEFAULT_TUNER_KINDS", "register_default_tuners", "default_tuner_factory", "default_tuner_kind"]
 
@@ -27,7 +27,7 @@ DEFAULT_TUNER_KINDS = ("offline_env", "offline_dataset", "online")
 
 # Read when a plan is built, never by a stage: the tuners a factory builds enter the cache keys as
 # params, so the hasher skips the registry itself (it fills as libraries are imported).
-_DEFAULT_TUNERS = MemoDict()
+_DEFAULT_TUNERS = current_session().memo("blocks.registry.default_tuners", kind="state")  # a registry, not a cache
 
 
 def _check_kind(kind):

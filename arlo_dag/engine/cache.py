@@ -45,16 +45,16 @@ import uuid
 import fsspec
 
 from arlo_dag.core.errors import CacheEntryUnreadableError, CacheError  # noqa: F401 - re-exported
+from arlo_dag.core.session import current_session
 from arlo_dag.engine import cache_admin, store_cap, store_codec, store_files, store_trust
 from arlo_dag.engine.store_files import EntryInfo
 from arlo_dag.engine.store_policy import note_write
 from arlo_dag.engine.store_signing import TRUST_UNSIGNED_ENV, UntrustedEntryWarning, resolve_secret, sign_manifest
-from arlo_dag.identity.code_identity import MemoDict
 
 __all__ = ["Store", "EntryInfo", "DEFAULT_CACHE_DIR", "CacheEntryUnreadableError", "UntrustedEntryWarning"]
 
 DEFAULT_CACHE_DIR = ".arlo_cache"
-_WRITABLE = MemoDict()  # (protocol, base) -> True for the stores found writable in this process (a memo)
+_WRITABLE = current_session().memo("engine.cache.writable")  # (protocol, base) -> True for the stores found writable in this process (a memo)
 _NO_SPACE = (errno.ENOSPC, errno.EDQUOT)
 
 

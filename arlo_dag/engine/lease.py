@@ -22,15 +22,15 @@ import socket
 import threading
 import time
 
-from arlo_dag.identity.code_identity import MemoDict
+from arlo_dag.core.session import current_session
 
 __all__ = ["Lease", "acquire", "wait_released", "held", "is_held", "STALE_S", "HEARTBEAT_S"]
 
 STALE_S = 60.0
 HEARTBEAT_S = 5.0
 _HOST = socket.gethostname()
-_HELD = MemoDict()  # path -> Lease, for the heartbeat (process state, never part of a cache key)
-_STATE = MemoDict(lock=threading.Lock(), heart=None)
+_HELD = current_session().memo("engine.lease.held", kind="state")  # path -> Lease, for the heartbeat (process state, never part of a cache key)
+_STATE = current_session().memo("engine.lease.state", kind="state", lock=threading.Lock(), heart=None)
 
 
 def _is_local(store):

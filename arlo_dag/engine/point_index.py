@@ -10,7 +10,7 @@ list's items are entries of their own, under :func:`item_key`.  What reads and w
 import os
 from dataclasses import dataclass
 
-from arlo_dag.identity.code_identity import MemoDict
+from arlo_dag.core.session import current_session
 from arlo_dag.identity.hashing import hash_value
 
 __all__ = ["Budget", "ResumePoint", "Onward", "onward", "Itemised", "itemised", "item_key", "point_key",
@@ -20,7 +20,7 @@ STATE_BASE = "state"  # the base name of a point's files: state.json or state.pk
 STATE_FILE = "state.pkl"  # the one file of a point's entry in older versions (a whole pickle)
 _ONWARD = ".onward"  # the suffix of an onward point's index marker
 # process state (what benchmarks count), never part of a key
-TALLY = MemoDict(offered=0, by_label={}, written=0)
+TALLY = current_session().memo("engine.point_index.tally", kind="state", offered=0, by_label={}, written=0)
 
 
 @dataclass(frozen=True)

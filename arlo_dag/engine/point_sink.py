@@ -16,6 +16,7 @@ import time
 
 import cloudpickle
 
+from arlo_dag.core.session import current_session
 from arlo_dag.engine import safe_formats
 from arlo_dag.engine.point_index import (
     STATE_BASE,
@@ -28,14 +29,13 @@ from arlo_dag.engine.point_index import (
     point_key,
     stored_values,
 )
-from arlo_dag.identity.code_identity import MemoDict
 
 __all__ = ["PointSink", "register_point_reducer", "dumps", "encode_state", "decode_state", "write_seconds"]
 
-_WRITE_COST = MemoDict()  # store root -> {"small": s per small point write, "bps": bytes/s of large ones}
+_WRITE_COST = current_session().memo("engine.point_sink.write_cost", kind="state")  # store root -> {"small": s per small point write, "bps": bytes/s of large ones}
 _COST_LOCK = threading.Lock()
 _SMALL = 256 * 1024  # writes below this many bytes measure the per-write overhead, the others the bandwidth
-_REDUCERS = {}  # type -> how its objects are written in a point (register_point_reducer); process state
+_REDUCERS = current_session().memo("engine.point_sink.reducers", kind="state")  # type -> how its objects are written in a point (register_point_reducer); process state
 
 
 def register_point_reducer(cls, reduce):

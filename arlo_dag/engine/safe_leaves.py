@@ -27,12 +27,12 @@ import time
 import zipfile
 
 from arlo_dag.core.errors import CacheError
+from arlo_dag.core.session import current_session
 from arlo_dag.engine import sklearn_state
-from arlo_dag.identity.code_identity import MemoDict
 
 __all__ = ["Leaves", "Loaded", "UnsafeContentError", "trusted_type", "import_seconds"]
 
-_IMPORTS = MemoDict(seconds=0.0)  # process state: seconds spent importing the writers' libraries
+_IMPORTS = current_session().memo("engine.safe_leaves.imports", kind="state", seconds=0.0)  # process state: seconds spent importing the writers' libraries
 
 
 def _lib(name):

@@ -40,8 +40,8 @@ import time
 from collections import defaultdict
 
 from arlo_dag.core.errors import CacheError
+from arlo_dag.core.session import current_session
 from arlo_dag.engine import cache_admin, lease
-from arlo_dag.identity.code_identity import MemoDict
 
 __all__ = ["DEFAULT_MAX_SIZE", "MAX_SIZE_ENV", "CONFIG_FILE", "GRACE_S", "RESCAN_S", "LOW_WATER", "resolve_max_size",
            "read_config", "scan", "Inventory", "evict", "enforce", "make_room", "after_write", "after_run", "forget"]
@@ -54,7 +54,7 @@ RESCAN_S = 30.0
 RUN_RESCAN_S = 5.0
 LOW_WATER = 0.9
 EVICTION_LEASE = "eviction"
-_LEDGERS = MemoDict(lock=threading.Lock(), by_store={})  # store identity -> _Ledger: process state, never hashed
+_LEDGERS = current_session().memo("engine.store_cap.ledgers", kind="state", lock=threading.Lock(), by_store={})  # store identity -> _Ledger: process state, never hashed
 
 
 # -- the cap ---------------------------------------------------------------------------------------------------

@@ -14,13 +14,13 @@ The decision is recorded on the stage's :class:`~arlo_dag.engine.executor.StageR
 writer) or ``'skipped: 91 MiB, 0.40 s to compute vs 1.20 s to store+load'``.
 """
 
+from arlo_dag.core.session import current_session
 from arlo_dag.engine import store_codec
-from arlo_dag.identity.code_identity import MemoDict
 
 __all__ = ["StorePolicy", "DEFAULT_POLICY", "note_write"]
 
 _MiB = 2**20
-_WRITE_BPS = MemoDict()  # store root -> measured write bandwidth (bytes/s), a moving average; never part of a key
+_WRITE_BPS = current_session().memo("engine.store_policy.write_bps", kind="state")  # store root -> measured write bandwidth (bytes/s), a moving average; never part of a key
 
 
 def note_write(store, n_bytes, seconds):

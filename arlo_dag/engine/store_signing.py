@@ -27,7 +27,7 @@ import stat
 import warnings
 
 from arlo_dag.core.errors import CacheError
-from arlo_dag.identity.memo_dict import MemoDict
+from arlo_dag.core.session import current_session
 
 __all__ = ["SECRET_ENV", "KEY_FILE_ENV", "TRUST_UNSIGNED_ENV", "UntrustedEntryWarning", "KeyFileWarning", "resolve_secret",
            "sign_manifest", "verify_manifest", "why_untrusted", "default_key_file", "create_key_file"]
@@ -36,7 +36,7 @@ SECRET_ENV = "ARLO_DAG_CACHE_SECRET"
 KEY_FILE_ENV = "ARLO_DAG_CACHE_KEY_FILE"
 TRUST_UNSIGNED_ENV = "ARLO_DAG_TRUST_UNSIGNED_STORE"  # set to 1 by the CLI's --trust-unsigned-store
 _FIELD = "hmac"
-_MODES_CHECKED = MemoDict()  # (key file, mode) this process has looked at: process state the hasher skips
+_MODES_CHECKED = current_session().memo("engine.store_signing.modes_checked")  # (key file, mode) this process has looked at: process state the hasher skips
 
 
 class KeyFileWarning(UserWarning):

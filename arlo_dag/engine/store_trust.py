@@ -17,16 +17,16 @@ import os
 import stat
 import warnings
 
+from arlo_dag.core.session import current_session
 from arlo_dag.engine.store_signing import KEY_FILE_ENV, UntrustedEntryWarning, why_untrusted
-from arlo_dag.identity.code_identity import MemoDict
 
 __all__ = ["UntrustedStoreWarning", "admit", "check_folder", "refused", "was_refused", "owner_name", "REFUSED_NOTE"]
 
 REFUSED_NOTE = "its stored entry was not trusted (unsigned or signed with another key), so it was recomputed"
 
 # process state, never part of a key: the keys refused (a set per store root) and the folders checked
-_REFUSED = MemoDict()
-_CHECKED = MemoDict()
+_REFUSED = current_session().memo("engine.store_trust.refused", kind="state")
+_CHECKED = current_session().memo("engine.store_trust.checked")
 
 
 class UntrustedStoreWarning(UserWarning):

@@ -22,12 +22,12 @@ import warnings
 from concurrent.futures import ThreadPoolExecutor, wait
 
 from arlo_dag.core.errors import CacheError
+from arlo_dag.core.session import current_session
 from arlo_dag.engine import store_cap
-from arlo_dag.identity.code_identity import MemoDict
 
 __all__ = ["PendingWrites", "EntriesNotStoredWarning", "not_stored"]
 
-_STATE = MemoDict(lock=threading.Lock(), pool=None, not_stored=[])  # process state, never part of a cache key
+_STATE = current_session().memo("engine.writer.state", kind="state", lock=threading.Lock(), pool=None, not_stored=[])  # process state, never part of a cache key
 
 
 class EntriesNotStoredWarning(UserWarning):

@@ -27,6 +27,7 @@ import sys
 import sysconfig
 import types
 
+from arlo_dag.core.session import current_session
 from arlo_dag.identity.distributions import distribution_files_digest, distribution_names, distribution_version
 from arlo_dag.identity.memo_dict import MemoDict
 
@@ -63,8 +64,8 @@ def _stdlib_dirs():
 _LIB_DIRS = _library_dirs()
 _STDLIB_DIRS = _stdlib_dirs()
 _SITE_MARKERS = (os.sep + "site-packages" + os.sep, os.sep + "dist-packages" + os.sep)
-_KIND = MemoDict()  # module name -> None (user code) or "dist==version"
-_LIB_FILES = MemoDict()  # file name -> bool
+_KIND = current_session().memo("identity.code_identity.kind")  # module name -> None (user code) or "dist==version"
+_LIB_FILES = current_session().memo("identity.code_identity.lib_files")  # file name -> bool
 
 
 def _distribution_of(top):
@@ -159,7 +160,7 @@ def runtime_identity():
 
 
 # -- code objects --------------------------------------------------------------------------------------------
-_CODE_DIGESTS = MemoDict()  # (id(code), skip_doc) -> (code, digest, references); the code object is kept so its id is not reused
+_CODE_DIGESTS = current_session().memo("identity.code_identity.code_digests")  # (id(code), skip_doc) -> (code, digest, references); the code object is kept so its id is not reused
 _IMPORT_OPS = {"IMPORT_NAME"}
 _IMPORT_NAME = dis.opmap["IMPORT_NAME"]
 
@@ -234,7 +235,7 @@ _DYNAMIC_CALLS = frozenset({"getattr", "setattr", "hasattr", "delattr", "globals
 _ATTR_CALLS = frozenset({"getattr", "setattr", "hasattr", "delattr"})
 _LOADS = frozenset({"LOAD_GLOBAL", "LOAD_NAME"})
 _CALL_OPS = frozenset({"PRECALL", "CALL", "CALL_FUNCTION", "CALL_FUNCTION_EX", "CALL_METHOD", "KW_NAMES"})
-_DYNAMIC = MemoDict()  # id(code) -> (code, lookups)
+_DYNAMIC = current_session().memo("identity.code_identity.dynamic")  # id(code) -> (code, lookups)
 _MAX_CALL_SCAN = 200
 
 

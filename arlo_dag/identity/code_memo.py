@@ -14,6 +14,7 @@ import types
 
 import numpy as np
 
+from arlo_dag.core.session import current_session
 from arlo_dag.identity.code_identity import MemoDict
 from arlo_dag.identity.value_forms import instance_state
 
@@ -179,4 +180,4 @@ def read_still_gives(read, content_digest):
     return value[0] != "never" and fingerprint_of(holder, content_digest) == value  # "mutable": holder is the value
 
 
-REMEMBERED = MemoDict()  # id(code object) -> _Remembered
+REMEMBERED = current_session().memo("identity.code_memo.remembered")  # id(code object) -> _Remembered

@@ -22,12 +22,12 @@ import os
 import sys
 import tempfile
 
-from arlo_dag.identity.memo_dict import MemoDict
+from arlo_dag.core.session import current_session
 
 __all__ = ["distribution_names", "distribution_version", "distribution_files_digest", "installation_digest"]
 
 _INFO_SUFFIXES = (".dist-info", ".egg-info")
-_STATE = MemoDict()  # "file": path or None, "dists": {top: [names]} or None, "versions": {name: version}
+_STATE = current_session().memo("identity.distributions.state")  # "file": path or None, "dists": {top: [names]} or None, "versions": {name: version}
 
 
 def installation_digest():

@@ -13,8 +13,8 @@ import hashlib
 import os
 import sys
 
+from arlo_dag.core.session import current_session
 from arlo_dag.identity.code_identity import library_of
-from arlo_dag.identity.memo_dict import MemoDict
 
 __all__ = ["check_inputs", "inputs_digest", "describe_input", "source_digest", "file_input", "listing_input",
            "module_input", "text_digest", "stat_of"]
@@ -31,7 +31,7 @@ def stat_of(path):
     return (st.st_size, st.st_mtime_ns, st.st_mode >> 12)
 
 
-_FILE_DIGESTS = MemoDict()  # (path, size, mtime_ns) -> sha256: a file is hashed once while it is unchanged
+_FILE_DIGESTS = current_session().memo("identity.input_fingerprints.file_digests")  # (path, size, mtime_ns) -> sha256: a file is hashed once while it is unchanged
 
 
 def _file_digest(path):
@@ -97,7 +97,7 @@ def module_input(name):
     return {"kind": "module", "name": name, "path": path, "digest": source_digest(path)}
 
 
-_SOURCE_DIGESTS = MemoDict()  # (path, size, mtime_ns) -> digest
+_SOURCE_DIGESTS = current_session().memo("identity.input_fingerprints.source_digests")  # (path, size, mtime_ns) -> digest
 
 
 def source_digest(path):

@@ -17,12 +17,12 @@ import os
 import sys
 import types
 
+from arlo_dag.core.session import current_session
 from arlo_dag.identity.code_identity import library_of
-from arlo_dag.identity.memo_dict import MemoDict
 
 __all__ = ["Patch", "library_patches", "patches_in_source"]
 
-_FOUND = MemoDict()  # (path, size, mtime_ns) -> tuple of (line, dotted target, attribute)
+_FOUND = current_session().memo("identity.patches.found")  # (path, size, mtime_ns) -> tuple of (line, dotted target, attribute)
 _MISSING = object()
 
 

@@ -20,6 +20,7 @@ import types
 
 import numpy as np
 
+from arlo_dag.core.session import current_session
 from arlo_dag.identity.code_identity import MemoDict
 from arlo_dag.identity.code_identity import code_digest as _code_digest
 
@@ -250,7 +251,7 @@ def _cached_names(cls):
     return found
 
 
-_CACHED = MemoDict()
+_CACHED = current_session().memo("identity.value_forms.cached")
 
 
 def instance_state(value):
@@ -286,7 +287,7 @@ def is_pure_python(cls):
     return found
 
 
-_PURE = MemoDict()
+_PURE = current_session().memo("identity.value_forms.pure")
 _PTR = struct.calcsize("P")
 
 

@@ -51,7 +51,7 @@ import threading
 import numpy as np
 
 from arlo_dag.core.errors import ArloTypeError, ArloValueError
-from arlo_dag.identity.code_identity import MemoDict
+from arlo_dag.core.session import current_session
 
 __all__ = ["EpochReporter", "report_epoch", "reporting", "is_pruned", "make_pruner", "pruner_name",
            "reporter_storage", "PRUNER_NAMES"]
@@ -60,7 +60,7 @@ PRUNER_NAMES = ("none", "median", "halving", "hyperband")
 
 # {thread id: EpochReporter}: run-time state (a MemoDict: the cache keys' walk skips its contents, so the
 # training stage's key holds report_epoch's few lines of code and never a reporter)
-_ACTIVE = MemoDict()
+_ACTIVE = current_session().memo("tuners.pruning.active", kind="state")
 
 
 def make_pruner(pruner, owner="TunerOptuna"):

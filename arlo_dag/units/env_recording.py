@@ -11,12 +11,12 @@ import inspect
 
 import numpy as np
 
+from arlo_dag.core.session import current_session
 from arlo_dag.core.unit import UNIT_DEFAULTS
-from arlo_dag.identity.code_identity import MemoDict
 
 __all__ = ["record_init_kwargs", "copy_argument", "generator_state"]
 
-_SIGNATURES = MemoDict()  # a memo: never part of a cache key
+_SIGNATURES = current_session().memo("units.env_recording.signatures")  # a memo: never part of a cache key
 
 #: The name of the ``**`` parameter that carries the unit arguments to AbstractUnit (see arlo_dag.core.unit):
 #: their defaults are recorded like those of named parameters.
