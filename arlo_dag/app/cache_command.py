@@ -68,7 +68,7 @@ def _cap_line(store):
     return "size cap: none" if not cap else f"size cap: {human_size(cap)} ({cap} bytes)"
 
 
-def _ls(store):
+def _ls(store) -> int:
     inv = store_cap.scan(store)
     entries = sorted(inv.entries, key=lambda e: e.last_used)
     if entries:
@@ -87,7 +87,7 @@ def _ls(store):
     return 0
 
 
-def _size(store):
+def _size(store) -> int:
     inv = store_cap.scan(store)
     print(f"{human_size(inv.total)} in {len(inv.entries)} entries ({store.root})")
     for line in _by_kind(inv):
@@ -96,7 +96,7 @@ def _size(store):
     return 0
 
 
-def _format_of(name, info):
+def _format_of(name, info) -> str:
     """What a stored file is: its format (as the manifest says, else from its name) and how it is compressed."""
     fmt = info.get("format") or format_of(name)
     fmt = "Parquet" if fmt == "parquet" else fmt
@@ -126,7 +126,7 @@ def _describe_observed(item):
     return f"{kind}: {rest}"
 
 
-def _show(store, prefix):
+def _show(store, prefix) -> int:
     key = store.resolve_key(prefix)
     manifest = store.manifest(key)
     if manifest is None:
@@ -176,7 +176,7 @@ def _show(store, prefix):
     return 0
 
 
-def _gc(store, args):
+def _gc(store, args) -> int:
     if args.older_than is None and args.max_size is None:
         raise CacheError("cache gc: give --older-than AGE, --max-size SIZE, or both.")
     removed = []
@@ -205,7 +205,7 @@ def _gc(store, args):
     return 0
 
 
-def _pin(store, args):
+def _pin(store, args) -> int:
     if args.unpin:
         for name in args.names:
             kind, target = cache_admin.unpin(store, name)
@@ -226,7 +226,7 @@ def _pin(store, args):
     return 0
 
 
-def _confirm(store, n, yes):
+def _confirm(store, n, yes) -> bool:
     if yes:
         return True
     if not sys.stdin.isatty():
@@ -236,7 +236,7 @@ def _confirm(store, n, yes):
     return answer.strip().lower() in ("y", "yes")
 
 
-def _init(args):
+def _init(args) -> int:
     """``cache init --shared PATH``: create (or keep) a shared key file and say how to use it."""
     import os
 

@@ -32,7 +32,7 @@ _GENETIC_MODES = ("generational", "steady_state")  # arlo_dag.tuners.genetic.MOD
 _STRATEGIES = ("sampler", "hyperband")  # arlo_dag.tuners.optuna_tuner.STRATEGIES
 
 
-def _cache_dir_option(parser):
+def _cache_dir_option(parser) -> None:
     parser.add_argument("--cache-dir", default=os.environ.get("ARLO_DAG_CACHE", _DEFAULT_CACHE_DIR),
                         help="cache directory or fsspec URL (default: $ARLO_DAG_CACHE or .arlo_cache)")
     parser.add_argument("--trust-unsigned-store", action="store_true",
@@ -40,7 +40,7 @@ def _cache_dir_option(parser):
                              "store can then run code in this run)")
 
 
-def _run_parser(sub):
+def _run_parser(sub) -> None:
     run = sub.add_parser("run", help="run a pipeline file (default: the built-in offline pipeline)")
     run.add_argument("pipeline_file", nargs="?", default=None, help="a Python file defining 'pipeline' or 'tuner'")
     _cache_dir_option(run)
@@ -88,7 +88,7 @@ def _run_parser(sub):
                      help="the same from a YAML mapping of names to values (rl-zoo style); --set wins")
 
 
-def _cache_parser(sub):
+def _cache_parser(sub) -> None:
     cache = sub.add_parser("cache", help="inspect or prune the cache")
     actions = cache.add_subparsers(dest="action", required=True)
     for name, what in (("ls", "list each entry: key, kind, stage, pipeline, size, last use; the bytes per kind"),
@@ -120,7 +120,7 @@ def _cache_parser(sub):
     _cache_dir_option(init)
 
 
-def _export_parser(sub):
+def _export_parser(sub) -> None:
     export = sub.add_parser("export", help="write a cached dataset to Parquet or HDF5 (D4RL/Minari keys)")
     export.add_argument("target", metavar="STAGE_OR_KEY",
                         help="a cache key (or unique prefix), or a stage (block obj_name) of a recorded run")

@@ -66,7 +66,7 @@ def find_entry(store, target, pipeline=None):
                      f"(recorded: {stages[:20]}).")
 
 
-def export_command(args):
+def export_command(args) -> int:
     """Write the dataset of ``args.target``'s entry to ``args.out``.
 
     Raises:

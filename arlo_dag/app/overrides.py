@@ -51,7 +51,7 @@ def make_pruner(name):
     return pruners[name]()
 
 
-def _takes(obj, attr):
+def _takes(obj, attr) -> bool:
     import inspect
 
     try:
@@ -286,7 +286,7 @@ def _flat_params(target):
     return {f"{target.obj_name}.{k}": hp for k, hp in (target.get_params() or {}).items()}
 
 
-def _set_hyperparameters(target, settings, notes):
+def _set_hyperparameters(target, settings, notes) -> None:
     """Apply ``{flat name: raw value}`` to a pipeline (or one block); names it lacks are skipped."""
     is_pipeline = hasattr(target, "list_of_block_objects")
     params = _flat_params(target)

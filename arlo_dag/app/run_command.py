@@ -28,12 +28,12 @@ from arlo_dag.tuners.learning_curve import learning_curve_html, learning_curve_p
 __all__ = ["run_command", "format_records", "new_run_dir"]
 
 
-def new_run_dir(root="runs"):
+def new_run_dir(root: str="runs"):
     """``<root>/<YYYYmmdd-HHMMSS-ffffff>``: a fresh run directory name (not created)."""
     return os.path.join(root, datetime.datetime.now().strftime("%Y%m%d-%H%M%S-%f"))
 
 
-def _apply_seed(block, seed):
+def _apply_seed(block, seed) -> None:
     block.set_local_prng(seed)
     block.eval_metric.set_local_prng(seed)
     for inner in getattr(block, "list_of_block_objects", []):
@@ -53,7 +53,7 @@ def format_records(records):
     return "\n".join(out)
 
 
-def _explain(pf, store, args):
+def _explain(pf, store, args) -> int:
     """``run --explain``: compile each pipeline of the file and say what a run would do."""
     from arlo_dag.engine.explain import explain_plan, format_explanation
 
@@ -70,7 +70,7 @@ def _explain(pf, store, args):
     return 0
 
 
-def _tune(pf, args, store, executor, run_dir, results):
+def _tune(pf, args, store, executor, run_dir, results) -> None:
     tuner = pf.tuner
     if args.seed is not None:
         tuner.set_local_prng(args.seed)
@@ -81,7 +81,7 @@ def _tune(pf, args, store, executor, run_dir, results):
     print(json.dumps(summary, indent=2, default=str))
 
 
-def _learn(name, pipeline, pf, args, store, executor, run_dir, results):
+def _learn(name, pipeline, pf, args, store, executor, run_dir, results) -> None:
     import cloudpickle
 
     if args.seed is not None:
@@ -112,7 +112,7 @@ def _learn(name, pipeline, pf, args, store, executor, run_dir, results):
     results["runs"].append(entry)
 
 
-def _enforce_cap(store, results, refused_before=0):
+def _enforce_cap(store, results, refused_before=0) -> None:
     """The size cap, once the run is over (see :func:`arlo_dag.engine.store_cap.enforce`), and the store's
     summary: entries evicted, not stored, and refused (untrusted: ``refused_before`` were before the run)."""
     from arlo_dag.app.cache_command import human_size

@@ -37,7 +37,7 @@ class _BlockKind(Block):
             what to implement (see :meth:`undefined_algorithm`).
     """
 
-    def __init__(self, eval_metric, obj_name, seeder=2, algo_params=None, **unit_args):
+    def __init__(self, eval_metric, obj_name, seeder=2, algo_params=None, **unit_args) -> None:
         super().__init__(eval_metric=eval_metric, obj_name=obj_name, seeder=seeder, **unit_args)
         if algo_params is not None and not isinstance(algo_params, dict):
             raise ArloTypeError(f"Block '{obj_name}' ({type(self).__name__}): 'algo_params' must be None or a flat "
@@ -66,7 +66,7 @@ class _BlockKind(Block):
                 "the hyper-parameter values of default_algo_params() and the block_* settings), or override "
                 "plan_nodes(ctx). CONTRIBUTING.md shows the smallest working block.")
 
-    def _init_params(self, algo_params):
+    def _init_params(self, algo_params) -> None:
         """Set the block's parameters at construction (the automatic blocks, whose parameters are a
         tuner dictionary, set theirs in their own constructor instead)."""
         self.set_params(self.default_algo_params() if algo_params is None else algo_params)
@@ -180,7 +180,7 @@ class _BlockKind(Block):
         flat = self._walk_dict_to_flatten_it(params_structured_dict, {})
         return {k: v.current_actual_value for k, v in flat.items()}
 
-    def pre_learn_check(self, train_data=None, env=None):
+    def pre_learn_check(self, train_data=None, env=None) -> bool:
         """:meth:`Block.pre_learn_check`, then the hyper-parameters and the entering dataset.
 
         Raises (besides Block's):
@@ -275,8 +275,8 @@ class ModelGeneration(_BlockKind):
         ArloValueError: on an unknown ``regressor_type``.
     """
 
-    def __init__(self, eval_metric, obj_name, regressor_type="action_regressor", seeder=2, algo_params=None,
-                 **unit_args):
+    def __init__(self, eval_metric, obj_name, regressor_type: str="action_regressor", seeder=2, algo_params=None,
+                 **unit_args) -> None:
         if regressor_type not in REGRESSOR_TYPES:
             raise ArloValueError(f"ModelGeneration block '{obj_name}': 'regressor_type' must be one of "
                                  f"{REGRESSOR_TYPES}, got {regressor_type!r}.")
@@ -287,7 +287,7 @@ class ModelGeneration(_BlockKind):
         super().__init__(eval_metric=eval_metric, obj_name=obj_name, seeder=seeder, algo_params=algo_params,
                          **unit_args)
 
-    def full_block_instantiation(self, info_MDP):
+    def full_block_instantiation(self, info_MDP) -> bool:
         """The reference's second initialisation step (§14.5, §15.2): record ``info_MDP`` and set the
         hyper-parameters (the defaults when ``algo_params`` is None).
 

@@ -35,7 +35,7 @@ class RLPipeline(Block):
     capabilities = Capabilities()
     pipeline_kind = None
 
-    def __init__(self, list_of_block_objects, eval_metric, obj_name, seeder=2, **unit_args):
+    def __init__(self, list_of_block_objects, eval_metric, obj_name, seeder=2, **unit_args) -> None:
         super().__init__(eval_metric=eval_metric, obj_name=obj_name, seeder=seeder, **unit_args)
         if not isinstance(list_of_block_objects, (list, tuple)):
             raise ArloTypeError(f"Pipeline '{obj_name}': 'list_of_block_objects' must be a list of blocks.")
@@ -43,7 +43,7 @@ class RLPipeline(Block):
         self.list_of_block_objects_upon_instantiation = copy.deepcopy(self.list_of_block_objects)
 
     # -- consistency ----------------------------------------------------------------------------------------
-    def consistency_check(self, train_data=None, env=None):
+    def consistency_check(self, train_data=None, env=None) -> bool:
         """Check the reference's rules (§6); raise :class:`PipelineConsistencyError` naming the rule."""
         blocks = self.list_of_block_objects
         name = self.obj_name
@@ -75,7 +75,7 @@ class RLPipeline(Block):
         """A pipeline's type is its kind ('online' or 'offline'); it passes it to its blocks when it runs."""
         return self.pipeline_kind
 
-    def pre_learn_check(self, train_data=None, env=None):
+    def pre_learn_check(self, train_data=None, env=None) -> bool:
         """The consistency rules (§6); the blocks are checked, as steps of this pipeline's type, in :meth:`learn`."""
         self.consistency_check(train_data=train_data, env=env)
         return True
@@ -92,7 +92,7 @@ class RLPipeline(Block):
                 entire[f"{block.obj_name}.{hp_name}"] = hp
         return entire
 
-    def set_params(self, new_params):
+    def set_params(self, new_params) -> bool:
         """Give each block its hyper-parameters back, routed by ``block_owner_flag``.
 
         Raises:
@@ -119,7 +119,7 @@ class RLPipeline(Block):
     def __arlo_hash__(self):
         return {"class": type(self), "blocks": self.list_of_block_objects, "metric": self.eval_metric}
 
-    def update_verbosity(self, new_verbosity):
+    def update_verbosity(self, new_verbosity) -> None:
         super().update_verbosity(new_verbosity)
         for block in self.list_of_block_objects:
             block.update_verbosity(new_verbosity)
@@ -147,7 +147,7 @@ class RLPipeline(Block):
         return plan_blocks(self.list_of_block_objects, train_data=train_data, env=env, eval_metric=metric, owner=self,
                            pipeline_type=self.pipeline_type)
 
-    def learn(self, train_data=None, env=None, *, store=None, executor=None, progress=True, recompute=()):
+    def learn(self, train_data=None, env=None, *, store=None, executor=None, progress: bool=True, recompute=()):
         """Learn the pipeline through the cache.
 
         Args:
@@ -183,7 +183,7 @@ class OnlineRLPipeline(RLPipeline):
     pipeline_kind = "online"
     capabilities = Capabilities(online=True, offline=False)
 
-    def consistency_check(self, train_data=None, env=None):
+    def consistency_check(self, train_data=None, env=None) -> bool:
         super().consistency_check(train_data=train_data, env=env)
         for block in self.list_of_block_objects:
             if isinstance(block, (DataGeneration, DataPreparation)):
@@ -205,7 +205,7 @@ class OfflineRLPipeline(RLPipeline):
     pipeline_kind = "offline"
     capabilities = Capabilities(online=False, offline=True)
 
-    def consistency_check(self, train_data=None, env=None):
+    def consistency_check(self, train_data=None, env=None) -> bool:
         super().consistency_check(train_data=train_data, env=env)
         has_gen = any(isinstance(b, DataGeneration) for b in self.list_of_block_objects)
         if train_data is None and env is None:

@@ -40,8 +40,8 @@ class BaseDataSet(AbstractUnit):
     """
 
     def __init__(self, observation_space, action_space, discrete_actions, discrete_observations, gamma, horizon,
-                 obj_name, seeder=2, log_mode="console", checkpoint_log_path=None, verbosity=3, n_jobs=1,
-                 job_type="process"):
+                 obj_name, seeder=2, log_mode: str="console", checkpoint_log_path=None, verbosity=3, n_jobs=1,
+                 job_type: str="process") -> None:
         super().__init__(obj_name=obj_name, seeder=seeder, log_mode=log_mode,
                          checkpoint_log_path=checkpoint_log_path, verbosity=verbosity, n_jobs=n_jobs,
                          job_type=job_type)
@@ -92,7 +92,7 @@ class TabularDataSet(BaseDataSet):
     """
 
     def __init__(self, dataset, observation_space, action_space, discrete_actions, discrete_observations, gamma,
-                 horizon, obj_name, seeder=2, **unit_args):
+                 horizon, obj_name, seeder=2, **unit_args) -> None:
         super().__init__(observation_space=observation_space, action_space=action_space,
                          discrete_actions=discrete_actions, discrete_observations=discrete_observations,
                          gamma=gamma, horizon=horizon, obj_name=obj_name, seeder=seeder, **unit_args)
@@ -119,7 +119,7 @@ class TabularDataSet(BaseDataSet):
     @classmethod
     def from_episodes(cls, observations, actions, rewards, terminations=None, truncations=None, *,
                       next_observations=None, observation_space=None, action_space=None, gamma=0.99, horizon=None,
-                      obj_name="episodes", seeder=2, **kwargs):
+                      obj_name: str="episodes", seeder=2, **kwargs):
         """Build a dataset from episodes in the Minari / D4RL layout (:mod:`arlo_dag.units.episodes`).
 
         Args:
@@ -153,7 +153,7 @@ class TabularDataSet(BaseDataSet):
                                discrete_observations=is_discrete(observation_space), gamma=gamma, horizon=horizon,
                                obj_name=obj_name, seeder=seeder, **kwargs)
 
-    def to_episodes(self, flat=False):
+    def to_episodes(self, flat: bool=False):
         """The transitions in the Minari layout (a list of per-episode dicts) or, with ``flat``, the
         D4RL one (a dict of arrays with ``next_observations``); see :mod:`arlo_dag.units.episodes`.
 
@@ -175,7 +175,7 @@ class TabularDataSet(BaseDataSet):
                     discrete_actions=self.discrete_actions, discrete_observations=self.discrete_observations,
                     gamma=self.gamma, horizon=self.horizon, obj_name=self.obj_name, seeder=self.seeder)
 
-    def set_arrays(self, states, actions, rewards, next_states, absorbing, last):
+    def set_arrays(self, states, actions, rewards, next_states, absorbing, last) -> None:
         """Set the six columns (checked against each other and against the observation space).
 
         Raises:
@@ -210,7 +210,7 @@ class TabularDataSet(BaseDataSet):
                                f"shape {arrays['next_states'].shape} differ.")
         self._columns = arrays
 
-    def check_consistency(self):
+    def check_consistency(self) -> bool:
         """Check that the states fit the current ``observation_space``.
 
         Raises:
@@ -237,7 +237,7 @@ class TabularDataSet(BaseDataSet):
                  bool(c["absorbing"][i]), bool(c["last"][i])) for i in range(len(self))]
 
     @dataset.setter
-    def dataset(self, value):
+    def dataset(self, value) -> None:
         """Assign MushroomRL's list of samples; checked against the spaces when next used."""
         self._assign_samples(value)
 
@@ -326,7 +326,7 @@ class TabularDataSet(BaseDataSet):
         """A new dataset with the samples at ``indices``."""
         return self.copy_with(**{k: v[indices] for k, v in self.columns.items()})
 
-    def __len__(self):
+    def __len__(self) -> int:
         return 0 if self._columns is None else len(self._columns["rewards"])
 
     def __eq__(self, other):
@@ -345,7 +345,7 @@ class TabularDataSet(BaseDataSet):
 
     __hash__ = None
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         return (f"TabularDataSet(obj_name={self.obj_name!r}, n_samples={len(self)}, "
                 f"obs={space_to_dict(self.observation_space)['type']}, "
                 f"actions={space_to_dict(self.action_space)['type']}, gamma={self.gamma}, horizon={self.horizon})")
@@ -370,7 +370,7 @@ def _to_table(ds):
     return table.replace_schema_metadata({_PARQUET_META_KEY: json.dumps(meta).encode()})
 
 
-def write_parquet(ds, path_or_file):
+def write_parquet(ds, path_or_file) -> None:
     """Write a :class:`TabularDataSet` to Parquet (a path or a writable binary file object)."""
     pq.write_table(_to_table(ds), path_or_file)
 

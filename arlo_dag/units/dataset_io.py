@@ -121,7 +121,7 @@ def write_minari(ds, dataset_id, **kwargs):
                                               action_space=to_gym_space(ds.action_space), **kwargs)
 
 
-def write_hdf5(ds, path):
+def write_hdf5(ds, path) -> None:
     """Write ``ds`` to the HDF5 file ``path`` with D4RL's flat keys (and the MDP in its attributes)."""
     h5py = _need("h5py")
     flat = ds.to_episodes(flat=True)

@@ -55,8 +55,8 @@ class BaseEnvironment(AbstractUnit, AbstractEnvironment):
         obj._param_overrides = {}
         return obj
 
-    def __init__(self, obj_name, seeder=2, log_mode="console", checkpoint_log_path=None, verbosity=3, n_jobs=1,
-                 job_type="process"):
+    def __init__(self, obj_name, seeder=2, log_mode: str="console", checkpoint_log_path=None, verbosity=3, n_jobs=1,
+                 job_type: str="process") -> None:
         super().__init__(obj_name=obj_name, seeder=seeder, log_mode=log_mode,
                          checkpoint_log_path=checkpoint_log_path, verbosity=verbosity, n_jobs=n_jobs,
                          job_type=job_type)
@@ -106,18 +106,18 @@ class BaseEnvironment(AbstractUnit, AbstractEnvironment):
     def reset(self, state=None):
         """Reset to ``state`` (or a fresh initial state) and return the observation."""
 
-    def render(self, mode="human"):
+    def render(self, mode: str="human") -> None:
         pass
 
-    def close(self):
+    def close(self) -> None:
         pass
 
-    def seed(self, seed=None):
+    def seed(self, seed=None) -> None:
         """Reseed: calls :meth:`set_local_prng` (every source of randomness uses ``local_prng``)."""
         if seed is not None:
             self.set_local_prng(seed)
 
-    def stop(self):
+    def stop(self) -> None:
         pass
 
     def unwrapped(self):

@@ -140,8 +140,8 @@ class GymEnvironment(BaseEnvironment):
 
     unhashed_members = BaseEnvironment.unhashed_members + ("_compat",)
 
-    def __init__(self, obj_name, env, env_kwargs=None, gamma=0.99, horizon=None, api="auto", seeder=2,
-                 log_mode="console", checkpoint_log_path=None, verbosity=3, n_jobs=1, job_type="process"):
+    def __init__(self, obj_name, env, env_kwargs=None, gamma=0.99, horizon=None, api: str="auto", seeder=2,
+                 log_mode: str="console", checkpoint_log_path=None, verbosity=3, n_jobs=1, job_type: str="process") -> None:
         super().__init__(obj_name=obj_name, seeder=seeder, log_mode=log_mode, checkpoint_log_path=checkpoint_log_path,
                          verbosity=verbosity, n_jobs=n_jobs, job_type=job_type)
         owner = f"GymEnvironment '{obj_name}'"
@@ -279,14 +279,14 @@ class GymEnvironment(BaseEnvironment):
                                  "return gymnasium's (observation, info). " + GYM_HOW_TO)
         return self._observation(out[0])
 
-    def render(self, mode="human"):
+    def render(self, mode: str="human"):
         return self._compat_env().render()
 
-    def close(self):
+    def close(self) -> None:
         self._compat_env().close()
 
     # -- seeding -------------------------------------------------------------------------------------------
-    def set_local_prng(self, new_seeder):
+    def set_local_prng(self, new_seeder) -> None:
         """Seed ``local_prng`` and the wrapped environment (see the class)."""
         super().set_local_prng(new_seeder)
         if "gym_env" not in self.__dict__:  # not built yet

@@ -72,7 +72,7 @@ class EnvSpec:
 
     __slots__ = ("factory", "kwargs", "params", "_snapshot", "_fingerprint", "_mdp")
 
-    def __init__(self, factory, kwargs=None, params=None):
+    def __init__(self, factory, kwargs=None, params=None) -> None:
         if not callable(factory):
             raise ArloTypeError(f"EnvSpec: 'factory' must be callable, got {factory!r}.")
         self.factory = factory
@@ -115,7 +115,7 @@ class EnvSpec:
         return spec
 
     @property
-    def is_snapshot(self):
+    def is_snapshot(self) -> bool:
         """True for a snapshot of an instance, False for a recipe."""
         return self._snapshot is not None
 
@@ -229,7 +229,7 @@ class EnvSpec:
             raise self._fingerprint
         return self._fingerprint
 
-    def _unhashable_reason(self, exc):
+    def _unhashable_reason(self, exc) -> str:
         """Why the fingerprint failed, naming the environment and the first member that cannot be hashed."""
         if self._snapshot is not None:
             env, parts = self._snapshot, {**self._snapshot.snapshot_identity(), **self.params}
@@ -266,13 +266,13 @@ class EnvSpec:
     def __getstate__(self):
         return {"factory": self.factory, "kwargs": self.kwargs, "params": self.params, "snapshot": self._snapshot}
 
-    def __setstate__(self, state):
+    def __setstate__(self, state) -> None:
         self.factory, self.kwargs, self.params = state["factory"], state["kwargs"], state["params"]
         self._snapshot = state.get("snapshot")
         self._fingerprint = None
         self._mdp = None
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         name = getattr(self.factory, "__qualname__", repr(self.factory))
         params = f", params={self.params!r}" if self.params else ""
         if self._snapshot is not None:
@@ -281,7 +281,7 @@ class EnvSpec:
         return f"EnvSpec({name}, {shown}{params})"
 
 
-def as_env_spec(env, what="env"):
+def as_env_spec(env, what: str="env"):
     """The EnvSpec of a BaseEnvironment (a snapshot of it as it is now) or an EnvSpec (itself);
     None stays None.
 

@@ -27,7 +27,7 @@ class BaseWrapper(BaseEnvironment):
         ArloTypeError: ``env`` is not a BaseEnvironment.
     """
 
-    def __init__(self, env, obj_name=None, seeder=2, **unit_args):
+    def __init__(self, env, obj_name=None, seeder=2, **unit_args) -> None:
         if not isinstance(env, BaseEnvironment):
             raise ArloTypeError(f"Wrapper '{obj_name or type(self).__name__}': 'env' must be a BaseEnvironment, got "
                                 f"{type(env).__name__}.")
@@ -55,7 +55,7 @@ class BaseWrapper(BaseEnvironment):
     def reset(self, state=None):
         return self.env.reset(state)
 
-    def render(self, mode="human"):
+    def render(self, mode: str="human"):
         return self.env.render(mode)
 
     def close(self):
@@ -65,7 +65,7 @@ class BaseWrapper(BaseEnvironment):
         super().seed(seed)
         return self.env.seed(seed)
 
-    def set_local_prng(self, new_seeder):
+    def set_local_prng(self, new_seeder) -> None:
         super().set_local_prng(new_seeder)
         self.env.set_local_prng(new_seeder)
 

@@ -39,12 +39,12 @@ class HyperParameter:
     #: class name -> class, for :meth:`from_dict` (every subclass registers itself).
     _registry = {}
 
-    def __init_subclass__(cls, **kwargs):
+    def __init_subclass__(cls, **kwargs) -> None:
         super().__init_subclass__(**kwargs)
         HyperParameter._registry[cls.__name__] = cls
 
-    def __init__(self, hp_name, current_actual_value, obj_name, seeder=2, log_mode="console",
-                 checkpoint_log_path=None, verbosity=3, n_jobs=1, job_type="process", to_mutate=False):
+    def __init__(self, hp_name, current_actual_value, obj_name, seeder=2, log_mode: str="console",
+                 checkpoint_log_path=None, verbosity=3, n_jobs=1, job_type: str="process", to_mutate: bool=False) -> None:
         args = check_unit_args(obj_name, seeder=seeder, log_mode=log_mode, checkpoint_log_path=checkpoint_log_path,
                                verbosity=verbosity, n_jobs=n_jobs, job_type=job_type, owner=type(self).__name__)
         if not isinstance(hp_name, str) or not hp_name:
@@ -61,13 +61,13 @@ class HyperParameter:
         self._n_draws = 0  # draws made without an rng: the only randomness state (an int)
 
     # -- randomness ---------------------------------------------------------------------------------------
-    def set_local_prng(self, new_seeder):
+    def set_local_prng(self, new_seeder) -> None:
         """The reference's reseeding (§4.1): set ``seeder`` and restart the draws :meth:`mutate` makes
         without an ``rng`` (a hyper-parameter keeps no generator)."""
         self.seeder = check_seed(new_seeder, f"{self.obj_name}.seeder")
         self._n_draws = 0
 
-    def update_verbosity(self, new_verbosity):
+    def update_verbosity(self, new_verbosity) -> None:
         """Accepted for ARLO scripts (§4.1); a hyper-parameter does not log, so nothing changes."""
 
     def _generator(self, rng):
@@ -120,7 +120,7 @@ class HyperParameter:
         new._validate_value()
         return new
 
-    def _validate_value(self):
+    def _validate_value(self) -> None:
         pass
 
     # -- definition, comparison ----------------------------------------------------------------------------
@@ -145,7 +145,7 @@ class HyperParameter:
     def __hash__(self):
         return hash((type(self).__name__, *(hash_part(v) for v in self._definition().values())))
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         return f"{type(self).__name__}({self.hp_name}={self.current_actual_value!r}, to_mutate={self.to_mutate})"
 
     # -- JSON round trip -------------------------------------------------------------------------------------

@@ -76,7 +76,7 @@ def to_json_value(value):
     raise NotJsonable(f"{value!r:.60} is a {type(value).__qualname__} object")
 
 
-def _import_path(obj):
+def _import_path(obj) -> str:
     module, qualname = getattr(obj, "__module__", None), getattr(obj, "__qualname__", None)
     if not module or not qualname or "<" in qualname or module == "__main__":
         raise NotJsonable(f"{obj!r:.60} cannot be imported by name (module {module!r}, name {qualname!r})")

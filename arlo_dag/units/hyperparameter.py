@@ -64,7 +64,7 @@ class Numerical(HyperParameter):
     _kind = float
 
     def __init__(self, hp_name, current_actual_value, obj_name, range_of_values=None,
-                 type_of_mutation="perturbation", to_mutate=False, seeder=2, **unit_args):
+                 type_of_mutation: str="perturbation", to_mutate: bool=False, seeder=2, **unit_args) -> None:
         super().__init__(hp_name, current_actual_value, obj_name, seeder=seeder, to_mutate=to_mutate, **unit_args)
         if type_of_mutation not in _MUTATION_TYPES:
             raise HyperParameterError(f"HyperParameter '{hp_name}': 'type_of_mutation' must be one of "
@@ -129,7 +129,7 @@ class Real(Numerical):
     _kind = float
 
     def __init__(self, hp_name, current_actual_value, obj_name, range_of_values=None,
-                 type_of_mutation="perturbation", to_mutate=False, seeder=2, log=False, **unit_args):
+                 type_of_mutation: str="perturbation", to_mutate: bool=False, seeder=2, log: bool=False, **unit_args) -> None:
         super().__init__(hp_name, current_actual_value, obj_name, range_of_values, type_of_mutation, to_mutate,
                          seeder, **unit_args)
         if not isinstance(log, (bool, np.bool_)):
@@ -141,7 +141,7 @@ class Real(Numerical):
     def _definition(self):
         return {**super()._definition(), "log": self.log}
 
-    def mutate(self, first_mutation, rng=None):
+    def mutate(self, first_mutation, rng=None) -> None:
         """Draw a new float uniformly in the range, or in ``value * [0.8, 1.2]`` clipped to it (see
         :class:`Numerical`).  ``rng``: see :meth:`HyperParameter.mutate`."""
         self._check_mutable()
@@ -162,7 +162,7 @@ class Integer(Numerical):
 
     _kind = int
 
-    def mutate(self, first_mutation, rng=None):
+    def mutate(self, first_mutation, rng=None) -> None:
         """Draw a new integer in place.  ``rng``: see :meth:`HyperParameter.mutate`.
 
         A perturbation draws uniformly from ``[0.8 v, 1.2 v]`` with the bounds rounded *outward*
@@ -204,8 +204,8 @@ class Categorical(HyperParameter):
         HyperParameterError: an empty list, or a value not in ``possible_values``.
     """
 
-    def __init__(self, hp_name, current_actual_value, obj_name, possible_values=None, to_mutate=False,
-                 seeder=2, **unit_args):
+    def __init__(self, hp_name, current_actual_value, obj_name, possible_values=None, to_mutate: bool=False,
+                 seeder=2, **unit_args) -> None:
         super().__init__(hp_name, current_actual_value, obj_name, seeder=seeder, to_mutate=to_mutate, **unit_args)
         if possible_values is not None:
             if isinstance(possible_values, (str, bytes, dict)) or not hasattr(possible_values, "__iter__"):
@@ -222,7 +222,7 @@ class Categorical(HyperParameter):
     def _definition(self):
         return {**super()._definition(), "possible_values": self.possible_values}
 
-    def index_of(self, value, same_type=False):
+    def index_of(self, value, same_type: bool=False):
         """The index of ``value`` in ``possible_values``: the same object first, then an equal one
         (of the same type too when ``same_type``, so that ``1`` does not match ``True``); None if absent."""
         for i, candidate in enumerate(self.possible_values):
@@ -241,7 +241,7 @@ class Categorical(HyperParameter):
             raise HyperParameterError(f"HyperParameter '{self.hp_name}': value {self.current_actual_value!r} "
                                       f"is not in 'possible_values' {self.possible_values!r}.")
 
-    def mutate(self, first_mutation, rng=None):
+    def mutate(self, first_mutation, rng=None) -> None:
         """Draw a possible value uniformly (``first_mutation`` is not used: §22.5).  ``rng``: see
         :meth:`HyperParameter.mutate`."""
         self._check_mutable()

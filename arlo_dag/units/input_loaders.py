@@ -118,7 +118,7 @@ class LoadUniformSubSampleWithReplacement(InputLoader):
     returns_dataset = True
     returns_env = False
 
-    def __init__(self, obj_name, single_split_length, seeder=2, **unit_args):
+    def __init__(self, obj_name, single_split_length, seeder=2, **unit_args) -> None:
         super().__init__(obj_name=obj_name, seeder=seeder, **unit_args)
         if isinstance(single_split_length, bool) or not isinstance(single_split_length, (int, np.integer)) \
                 or single_split_length < 1:

@@ -45,12 +45,12 @@ class GreedyQPolicy:
         seed (int, 0): seed of the tie-breaking generator (:meth:`set_local_prng` reseeds it).
     """
 
-    def __init__(self, approximator, n_actions, seed=0):
+    def __init__(self, approximator, n_actions, seed=0) -> None:
         self.approximator = approximator
         self.n_actions = int(n_actions)
         self.set_local_prng(seed)
 
-    def set_local_prng(self, seed):
+    def set_local_prng(self, seed) -> None:
         self._rng = np.random.default_rng(int(seed))
 
     def draw_action(self, state):
@@ -65,7 +65,7 @@ class ApproximatorPolicy:
         approximator: anything with ``predict(states)``.
     """
 
-    def __init__(self, approximator):
+    def __init__(self, approximator) -> None:
         self.approximator = approximator
 
     def draw_action(self, state):
@@ -90,7 +90,7 @@ class BasePolicy(AbstractUnit):
             approximator without ``predict``.
     """
 
-    def __init__(self, policy, regressor_type, approximator=None, obj_name="policy", seeder=2, **unit_args):
+    def __init__(self, policy, regressor_type, approximator=None, obj_name: str="policy", seeder=2, **unit_args) -> None:
         super().__init__(obj_name=obj_name, seeder=seeder, **unit_args)
         if regressor_type not in REGRESSOR_TYPES:
             raise ArloValueError(f"BasePolicy '{obj_name}': 'regressor_type' must be one of {REGRESSOR_TYPES}, "
@@ -104,7 +104,7 @@ class BasePolicy(AbstractUnit):
         self.approximator = approximator
 
     @property
-    def is_q_policy(self):
+    def is_q_policy(self) -> bool:
         """True for 'action_regressor' / 'q_regressor' policies with an approximator (a Q-function)."""
         return self.approximator is not None and self.regressor_type in Q_REGRESSOR_TYPES
 
