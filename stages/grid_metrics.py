@@ -12,18 +12,11 @@ All episodes are stepped in lock-step: one ``predict`` on every running episode'
 
 import numpy as np
 
-from arlo_dag import (
-    ArloTypeError,
-    ArloValueError,
-    BlockOutput,
-    Metric,
-    StageError,
-    as_env_spec,
-    batch_actions,
-    build_env,
-)
+from arlo_dag import ArloTypeError, ArloValueError, BlockOutput, Metric, StageError
+from arlo_dag.blocks import batch_actions
 from arlo_dag.blocks.metrics import step_together
 from arlo_dag.core.seeding import spawn_seeds
+from arlo_dag.units import as_env_spec, build_env
 
 __all__ = ["GridStartsDiscountedReward", "grid_of_states"]
 

@@ -45,11 +45,12 @@ from dataclasses import dataclass, field
 import numpy as np
 from mushroom_rl.core import Core
 
-from arlo_dag import BasePolicy, BlockOutput, build_env
+from arlo_dag import BasePolicy, BlockOutput
 from arlo_dag.core.errors import ArloValueError, StageError
 from arlo_dag.core.threads import one_torch_thread
 from arlo_dag.engine.continuation import itemised, offer_point, resume_point
 from arlo_dag.tuners.pruning import report_epoch
+from arlo_dag.units import build_env
 
 from .budget_state import global_rng_states, register_replay_memory_reducer, set_global_rng_states
 from .offline_base import seed_global_generators

@@ -18,10 +18,10 @@ from arlo_dag import (
     Real,
     SerialExecutor,
     TunerOptuna,
-    automatic_model_generation_default,
     stage,
 )
 from arlo_dag.blocks.kinds import ModelGeneration
+from arlo_dag.tuners import automatic_model_generation_default
 from pipelines.tune_problems import car_on_hill_env, car_on_hill_metric, tunable_fqi, tunable_offline_pipeline
 
 

@@ -353,10 +353,10 @@ def test_framework_imports_neither_stages_nor_pipelines():
 
 
 def test_default_tuners_come_from_the_registry(monkeypatch):
-    from arlo_dag import automatic_model_generation_default
     from arlo_dag.blocks import registry
     from arlo_dag.core.errors import ArloTypeError
     from arlo_dag.core.session import MemoDict
+    from arlo_dag.tuners import automatic_model_generation_default
 
     monkeypatch.setattr(registry, "_DEFAULT_TUNERS", MemoDict())
     messages = []

@@ -14,7 +14,6 @@ from arlo_dag import (
     Capabilities,
     Categorical,
     DaskExecutor,
-    MemoDict,
     Metric,
     ModelGeneration,
     Real,
@@ -25,6 +24,7 @@ from arlo_dag.engine import lease, store_policy
 from arlo_dag.engine.outputs_io import save_output
 from arlo_dag.engine.store_policy import StorePolicy
 from arlo_dag.engine.writer import EntriesNotStoredWarning, not_stored
+from arlo_dag.identity import MemoDict
 from arlo_dag.tuners.trials import TrialPool, run_trial
 
 EVENTS = MemoDict()  # what the stages saw, per test (a memo: never part of a cache key)

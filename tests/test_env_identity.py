@@ -13,16 +13,9 @@ import cloudpickle
 import numpy as np
 import pytest
 
-from arlo_dag import (
-    BaseEnvironment,
-    Box,
-    DiscountedReward,
-    EnvSpec,
-    Integer,
-    OfflineRLPipeline,
-    Unhashable,
-    as_env_spec,
-)
+from arlo_dag import BaseEnvironment, Box, DiscountedReward, EnvSpec, Integer, OfflineRLPipeline
+from arlo_dag.identity import Unhashable
+from arlo_dag.units import as_env_spec
 from stages import (
     LQG,
     BaseCarOnHill,
@@ -152,7 +145,7 @@ def test_no_shared_mutable_defaults():
 def test_same_fingerprints_in_fresh_processes_under_different_hash_seeds():
     code = textwrap.dedent("""
         import numpy as np
-        from arlo_dag import as_env_spec
+        from arlo_dag.units import as_env_spec
         from stages import LQG, BaseCarOnHill, BaseHopper
         from stages.feature_engineering import SelectedStateFeaturesWrapper
         lqg = LQG(obj_name="lqg", A=np.eye(2), B=np.eye(2), Q=np.eye(2), R=np.eye(2), env_noise=np.eye(2),

@@ -21,9 +21,8 @@ from arlo_dag import (
     EnvSpec,
     Integer,
     OfflineRLPipeline,
-    as_env_spec,
-    build_env,
 )
+from arlo_dag.units import as_env_spec, build_env
 from stages import (
     LQG,
     BaseCarOnHill,

@@ -3,17 +3,9 @@
 import numpy as np
 import pytest
 
-from arlo_dag import (
-    BaseEnvironment,
-    Box,
-    CapabilityError,
-    Discrete,
-    Integer,
-    OfflineRLPipeline,
-    SomeSpecificMetric,
-    build_env,
-)
+from arlo_dag import BaseEnvironment, Box, CapabilityError, Discrete, Integer, OfflineRLPipeline, SomeSpecificMetric
 from arlo_dag.core.errors import ArloTypeError
+from arlo_dag.units import build_env
 from stages import (
     DataGenerationRandomUniformPolicy,
     DataPreparationIdentity,

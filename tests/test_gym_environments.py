@@ -7,7 +7,8 @@ import sys
 import numpy as np
 import pytest
 
-from arlo_dag import ArloTypeError, ArloValueError, GymEnvironment, as_env_spec, build_env
+from arlo_dag import ArloTypeError, ArloValueError, GymEnvironment
+from arlo_dag.units import as_env_spec, build_env
 from arlo_dag.units.env_gym import GYM_HOW_TO, classic_gym_api
 
 

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 from sklearn.ensemble import ExtraTreesRegressor
 
-from arlo_dag import Store, hash_value
+from arlo_dag import Store
+from arlo_dag.identity import hash_value
 from arlo_dag.identity.hashing import Unhashable
 
 

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 from gymnasium.envs.mujoco.hopper_v5 import HopperEnv
 
-from arlo_dag import ArloTypeError, ArloValueError, Box, build_env
+from arlo_dag import ArloTypeError, ArloValueError, Box
+from arlo_dag.units import build_env
 from stages import BaseAnt, BaseHalfCheetah, BaseHopper, BaseHumanoid, BaseMujoco, BaseSwimmer, BaseWalker2d
 
 CLASSES = [BaseHalfCheetah, BaseAnt, BaseHopper, BaseHumanoid, BaseSwimmer, BaseWalker2d]

@@ -520,7 +520,7 @@ def test_33_class_in_main_hashes_by_its_code(tmp_path):
 def test_43_pandas_values(env, store):
     import pandas as pd
 
-    from arlo_dag import hash_value
+    from arlo_dag.identity import hash_value
 
     a = pd.DataFrame({"x": [1.0, 2.0]})
     b = pd.DataFrame({"x": [1.0, 3.0]})
@@ -768,7 +768,7 @@ def test_46_callers_memo_is_not_reused_after_its_callee_was_digested_again(env, 
     remembered digest embeds the callee's old one and must not be reused (it was, in a long-lived
     process: a wrong hit for a changed helper, or a miss after it changed back)."""
     global CALLEE_FACTOR
-    from arlo_dag import hash_value
+    from arlo_dag.identity import hash_value
 
     try:
         _, before = run(shift_pipeline(_caller), env, store)

@@ -30,7 +30,7 @@ def test_clear_empties_caches_in_place_and_leaves_state():
 
 
 def test_a_key_is_the_same_after_the_caches_are_cleared(tmp_path):
-    from arlo_dag import hash_value
+    from arlo_dag.identity import hash_value
 
     def f(x):
         return np.sum(x) + 1

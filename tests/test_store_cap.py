@@ -17,23 +17,13 @@ import numpy as np
 import pytest
 
 import arlo_dag.engine.store_files as store_files
-from arlo_dag import (
-    BlockOutput,
-    CacheError,
-    Capabilities,
-    Categorical,
-    Integer,
-    MemoDict,
-    Metric,
-    ModelGeneration,
-    Store,
-    stage,
-)
+from arlo_dag import BlockOutput, CacheError, Capabilities, Categorical, Integer, Metric, ModelGeneration, Store, stage
 from arlo_dag.app.cli import main
 from arlo_dag.engine import lease, store_cap, store_policy
 from arlo_dag.engine.cache_admin import parse_size
 from arlo_dag.engine.store_signing import sign_manifest
 from arlo_dag.engine.writer import EntriesNotStoredWarning, PendingWrites, not_stored
+from arlo_dag.identity import MemoDict
 
 
 def _key(i):

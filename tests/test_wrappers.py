@@ -12,15 +12,8 @@ import cloudpickle
 import numpy as np
 import pytest
 
-from arlo_dag import (
-    ArloTypeError,
-    BaseEnvironment,
-    BaseObservationWrapper,
-    DiscountedReward,
-    EnvSpec,
-    Integer,
-    build_env,
-)
+from arlo_dag import ArloTypeError, BaseEnvironment, BaseObservationWrapper, DiscountedReward, EnvSpec, Integer
+from arlo_dag.units import build_env
 from stages import LQG, BaseCarOnHill, BaseHopper, DataGenerationRandomUniformPolicy
 
 USER_WRAPPERS = '''

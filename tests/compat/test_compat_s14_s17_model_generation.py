@@ -35,8 +35,8 @@ from arlo_dag import (
     TDError,
     TunerGenetic,
     TunerOptuna,
-    automatic_model_generation_default,
 )
+from arlo_dag.tuners import automatic_model_generation_default
 from stages import (
     BaseCartPole,
     DQNNetwork,
