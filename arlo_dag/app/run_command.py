@@ -49,7 +49,7 @@ def format_records(records):
     out = [line, "-" * len(line)]
     out += ["  ".join(str(c).ljust(w) for c, w in zip(row, widths)) for row in rows]
     out += [f"not cached: {r.label}: {r.reason}" for r in records if r.status == "uncached" and r.reason]
-    out += [f"{r.reason}: {r.label}" for r in records if r.status == "miss" and r.reason]  # issue 14: continued
+    out += [f"{r.reason}: {r.label}" for r in records if r.status == "miss" and r.reason]  # e.g. continued from a budget point
     return "\n".join(out)
 
 

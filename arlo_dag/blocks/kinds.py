@@ -1,4 +1,4 @@
-"""The four kinds of pipeline block (§10-13): DataGeneration, DataPreparation, FeatureEngineering,
+"""The four kinds of pipeline block of the ARLO reference: DataGeneration, DataPreparation, FeatureEngineering,
 ModelGeneration.  Each fixes which inputs it needs; concrete blocks live in the ``stages`` package."""
 
 import difflib
@@ -147,7 +147,7 @@ class _BlockKind(Block):
         """Set the hyper-parameters; keys missing from ``new_params`` take the block's defaults.
 
         So ``algo_params={'n_iterations': Integer(...)}`` overrides one default and keeps the others,
-        online and offline alike (§14, §15: the block builds what it is not given, e.g. FQI's
+        online and offline alike (the block builds what it is not given, e.g. FQI's
         ε-greedy policy).
 
         A key the block does not take is refused here, before any work (see
@@ -166,7 +166,7 @@ class _BlockKind(Block):
         return super().set_params(new_params)
 
     def _walk_dict_to_flatten_it(self, structured_dict, dict_to_fill):
-        """The reference's helper (§13.1): copy the leaves of a nested dict into ``dict_to_fill``."""
+        """The ARLO reference's helper: copy the leaves of a nested dict into ``dict_to_fill``."""
         for key, value in structured_dict.items():
             if isinstance(value, dict):
                 self._walk_dict_to_flatten_it(value, dict_to_fill)
@@ -175,7 +175,7 @@ class _BlockKind(Block):
         return dict_to_fill
 
     def _select_current_actual_value_from_hp_classes(self, params_structured_dict):
-        """The reference's helper (§12.1, §13.1): ``{name: hp.current_actual_value}`` of a (possibly
+        """The ARLO reference's helper: ``{name: hp.current_actual_value}`` of a (possibly
         nested) dict of hyper-parameters."""
         flat = self._walk_dict_to_flatten_it(params_structured_dict, {})
         return {k: v.current_actual_value for k, v in flat.items()}
@@ -219,7 +219,7 @@ def _check_dataset_usable(block, train_data):
 
 
 class DataGeneration(_BlockKind):
-    """An environment enters, a dataset exits (§10.1).  Offline pipelines only; needs ``env``."""
+    """An environment enters, a dataset exits.  Offline pipelines only; needs ``env``."""
 
     capabilities = Capabilities(online=False, offline=True)
     generates_data = True
@@ -230,7 +230,7 @@ class DataGeneration(_BlockKind):
 
 
 class DataPreparation(_BlockKind):
-    """A dataset enters, a dataset exits (§11.1).  Offline pipelines only; needs ``train_data``."""
+    """A dataset enters, a dataset exits.  Offline pipelines only; needs ``train_data``."""
 
     capabilities = Capabilities(online=False, offline=True)
 
@@ -240,7 +240,7 @@ class DataPreparation(_BlockKind):
 
 
 class FeatureEngineering(_BlockKind):
-    """A dataset and/or an environment enter, modified ones exit (§12.1).
+    """A dataset and/or an environment enter, modified ones exit.
 
     Online it needs ``env``; offline it needs ``train_data``.
     """
@@ -256,7 +256,7 @@ class FeatureEngineering(_BlockKind):
 
 
 class ModelGeneration(_BlockKind):
-    """A dataset and/or an environment enter, a policy exits (§13.1).
+    """A dataset and/or an environment enter, a policy exits.
 
     The MDP information comes from the upstream stage's output, so calling
     :meth:`full_block_instantiation` first is not needed (it is kept for the reference's scripts).
@@ -288,7 +288,7 @@ class ModelGeneration(_BlockKind):
                          **unit_args)
 
     def full_block_instantiation(self, info_MDP) -> bool:
-        """The reference's second initialisation step (§14.5, §15.2): record ``info_MDP`` and set the
+        """The reference's second initialisation step (after the MDP is known): record ``info_MDP`` and set the
         hyper-parameters (the defaults when ``algo_params`` is None).
 
         arlo_dag reads the spaces from the data or environment that reaches the block, so this is
@@ -312,7 +312,7 @@ class ModelGeneration(_BlockKind):
         return True
 
     def construct_policy(self, policy, regressor_type, approximator=None):
-        """The :class:`~arlo_dag.BasePolicy` of ``policy`` and ``approximator`` (§13.1).
+        """The :class:`~arlo_dag.BasePolicy` of ``policy`` and ``approximator``.
 
         Args:
             policy: a MushroomRL policy, or any object with ``draw_action(state)``.
@@ -361,7 +361,7 @@ class ModelGeneration(_BlockKind):
         """Learn on the inputs (see :meth:`arlo_dag.Block.learn`) and evaluate the output with the
         block's metric when the inputs allow it.
 
-        An offline block given only ``train_data`` and a metric that needs an environment (§15.1)
+        An offline block given only ``train_data`` and a metric that needs an environment
         fits and returns the policy, without ``policy_eval``.
         """
         self._standalone_inputs = (train_data is not None, env is not None)

@@ -1,4 +1,4 @@
-"""Metrics (§24): :class:`DiscountedReward` and :class:`TDError` (the rolling time-series metric is in
+"""Metrics: :class:`DiscountedReward` and :class:`TDError` (the rolling time-series metric is in
 :mod:`arlo_dag.blocks.time_series`; the :class:`~arlo_dag.engine.metric.Metric` base, the
 ``SomeSpecificMetric`` placeholder and the evaluation stage in :mod:`arlo_dag.engine.metric`).
 
@@ -29,7 +29,7 @@ class BatchEvaluationWarning(UserWarning):
 
 
 class DiscountedReward(Metric):
-    """The average discounted return of a policy over ``n_episodes`` (§24.3).  Higher is better.
+    """The average discounted return of a policy over ``n_episodes``.  Higher is better.
 
     Args:
         obj_name (str): name of the metric.
@@ -209,7 +209,7 @@ def _rollout(policy, env):
 
 
 class TDError(Metric):
-    """The squared TD error of a Q-function on a dataset (§24.2).  Smaller is better.
+    """The squared TD error of a Q-function on a dataset.  Smaller is better.
 
     For every transition ``delta = r + gamma * (1 - absorbing) * max_a' Q(s', a') - Q(s, a)``; each
     episode (split at the dataset's ``last`` flags, the last transition included) scores the mean

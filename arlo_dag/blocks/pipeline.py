@@ -1,4 +1,4 @@
-"""Pipelines (§6-8): :class:`OnlineRLPipeline` and :class:`OfflineRLPipeline`.
+"""Pipelines: :class:`OnlineRLPipeline` and :class:`OfflineRLPipeline`.
 
 A pipeline checks every consistency rule of the reference before any work, compiles its blocks to a
 :class:`~arlo_dag.engine.dag.Plan` (one node per block, plus an evaluation node when it ends with a model
@@ -20,12 +20,12 @@ __all__ = ["RLPipeline", "OnlineRLPipeline", "OfflineRLPipeline"]
 
 
 class RLPipeline(Block):
-    """Base of pipelines (§6.1): an ordered list of blocks.
+    """Base of pipelines: an ordered list of blocks.
 
     Args:
         list_of_block_objects (list[Block]): DataGeneration, DataPreparation, FeatureEngineering,
             ModelGeneration blocks, in that order.
-        eval_metric (Metric): the pipeline's metric (§28: the same as its last block's).
+        eval_metric (Metric): the pipeline's metric (the ARLO reference asks it to be the same as its last block's).
         obj_name (str): the pipeline's name.
         seeder (int, 2), and the other :class:`AbstractUnit` arguments (``log_mode``,
             ``checkpoint_log_path``, ``verbosity``, ``n_jobs``, ``job_type``) by keyword, passed on as
@@ -44,7 +44,7 @@ class RLPipeline(Block):
 
     # -- consistency ----------------------------------------------------------------------------------------
     def consistency_check(self, train_data=None, env=None) -> bool:
-        """Check the reference's rules (§6); raise :class:`PipelineConsistencyError` naming the rule."""
+        """Check the ARLO reference's consistency rules of a pipeline; raise :class:`PipelineConsistencyError` naming the rule."""
         blocks = self.list_of_block_objects
         name = self.obj_name
         if len(blocks) == 0:
@@ -76,7 +76,7 @@ class RLPipeline(Block):
         return self.pipeline_kind
 
     def pre_learn_check(self, train_data=None, env=None) -> bool:
-        """The consistency rules (§6); the blocks are checked, as steps of this pipeline's type, in :meth:`learn`."""
+        """The consistency rules of a pipeline; the blocks are checked, as steps of this pipeline's type, in :meth:`learn`."""
         self.consistency_check(train_data=train_data, env=env)
         return True
 
@@ -178,7 +178,7 @@ class RLPipeline(Block):
 
 
 class OnlineRLPipeline(RLPipeline):
-    """A pipeline for online RL (§7): no DataGeneration or DataPreparation blocks; needs ``env``."""
+    """A pipeline for online RL: no DataGeneration or DataPreparation blocks; needs ``env``."""
 
     pipeline_kind = "online"
     capabilities = Capabilities(online=True, offline=False)
@@ -196,7 +196,7 @@ class OnlineRLPipeline(RLPipeline):
 
 
 class OfflineRLPipeline(RLPipeline):
-    """A pipeline for offline RL (§8).
+    """A pipeline for offline RL.
 
     Exactly one of: ``train_data`` given and no DataGeneration block, or ``train_data`` None, an
     ``env`` given and a DataGeneration block first.

@@ -1,7 +1,7 @@
 """What a block library registers with the framework: ``arlo_dag`` never imports its library
 (``stages``, or a user's own package); the library fills this registry when it is imported.
 
-Default tuner dictionaries (§16), used by :class:`~arlo_dag.AutoModelGeneration` when it is given
+Default tuner dictionaries, used by :class:`~arlo_dag.AutoModelGeneration` when it is given
 no ``tuner_blocks_dict``::
 
     from arlo_dag.blocks.registry import register_default_tuners

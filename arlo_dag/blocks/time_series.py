@@ -1,4 +1,4 @@
-"""The rolling time-series metric (§24.4): :class:`TimeSeriesRollingAverageDiscountedReward`.
+"""The rolling time-series metric: :class:`TimeSeriesRollingAverageDiscountedReward`.
 
 Inside a plan the metric is real nodes (see :meth:`TimeSeriesRollingAverageDiscountedReward.plan_nodes`):
 for each window ``i``, ``window_i/env`` (the window's training and evaluation environments),
@@ -102,7 +102,7 @@ def rolling_average_stage(params, data, env, seed):
 
 
 class TimeSeriesRollingAverageDiscountedReward(Metric):
-    """The average discounted return over rolling windows of a time series (§24.4).  Higher is better.
+    """The average discounted return over rolling windows of a time series.  Higher is better.
 
     Window ``i`` (``i = 0 .. n_evaluations-1``) learns the block from scratch on the first
     ``n_train_i = n_episodes_train + i * n_episodes_eval`` episodes of the series — the environment's

@@ -1,4 +1,4 @@
-"""Datasets (§19): :class:`BaseDataSet` and :class:`TabularDataSet`, with a lossless Parquet form.
+"""Datasets: :class:`BaseDataSet` and :class:`TabularDataSet`, with a lossless Parquet form.
 
 A :class:`TabularDataSet` holds six column arrays (states, actions, rewards, next_states, absorbing,
 last) with the spaces, gamma and horizon of the MDP.  ``dataset`` gives MushroomRL's list-of-tuples
@@ -30,7 +30,7 @@ _PARQUET_META_KEY = b"arlo_dag.tabular_dataset"
 
 
 class BaseDataSet(AbstractUnit):
-    """Base of every kind of dataset (§19.1).
+    """Base of every kind of dataset.
 
     Args:
         observation_space, action_space (mushroom_rl Box/Discrete): the spaces of the MDP.
@@ -71,7 +71,7 @@ class BaseDataSet(AbstractUnit):
 
 
 class TabularDataSet(BaseDataSet):
-    """A dataset of transitions stored as column arrays (§19.2).
+    """A dataset of transitions stored as column arrays.
 
     Args:
         dataset (list, None): MushroomRL's list of ``(state, action, reward, next_state, absorbing,
@@ -84,7 +84,7 @@ class TabularDataSet(BaseDataSet):
 
     The columns are checked against the spaces when the dataset is built and whenever it is used
     (:meth:`parse_data`, the ``get_*`` methods, :attr:`columns`, a block's ``learn()``), not when
-    ``dataset`` or ``observation_space`` is assigned afterwards: §19 treats them as plain members,
+    ``dataset`` or ``observation_space`` is assigned afterwards: the ARLO reference treats them as plain members,
     so they may be reassigned in either order.
 
     Raises:

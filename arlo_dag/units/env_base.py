@@ -1,4 +1,4 @@
-"""The :class:`BaseEnvironment` (§20.1): the base of every environment, and how it is snapshotted."""
+"""The :class:`BaseEnvironment`: the base of every environment, and how it is snapshotted."""
 
 import copy
 from abc import abstractmethod
@@ -13,7 +13,7 @@ __all__ = ["BaseEnvironment"]
 
 
 class BaseEnvironment(AbstractUnit, AbstractEnvironment):
-    """Base of every environment (§20.1); subclass it for your own.
+    """Base of every environment; subclass it for your own.
 
     A subclass sets ``observation_space`` and ``action_space`` (MushroomRL ``Box`` / ``Discrete``),
     ``gamma`` and ``horizon``, and implements ``step(action)`` returning ``(observation, reward,

@@ -62,7 +62,7 @@ class EnvSpec:
     so ``EnvSpec(Cls, {...})`` and ``Cls(...).recipe_spec()`` have the same fingerprint.
     ``EnvSpec.snapshot(env)`` makes the other kind, a snapshot of an environment instance.
 
-    Read-only members, as an environment has them (§18.1): ``observation_space``, ``action_space``,
+    Read-only members, as an environment has them: ``observation_space``, ``action_space``,
     ``gamma``, ``horizon``, ``info`` (MushroomRL's ``MDPInfo``, computed once per spec) and
     ``get_params(names)``.  A spec cannot be stepped: ``build(seed)`` gives an environment that can.
 

@@ -1,4 +1,4 @@
-"""The base wrappers (§20.2-20.5): :class:`BaseWrapper` delegates to the wrapped environment;
+"""The base wrappers: :class:`BaseWrapper` delegates to the wrapped environment;
 :class:`BaseObservationWrapper`, :class:`BaseActionWrapper` and :class:`BaseRewardWrapper` change one
 part of a step."""
 
@@ -11,7 +11,7 @@ __all__ = ["BaseWrapper", "BaseObservationWrapper", "BaseActionWrapper", "BaseRe
 
 
 class BaseWrapper(BaseEnvironment):
-    """Base of wrappers (§20.2): delegates everything to ``env``.
+    """Base of wrappers: delegates everything to ``env``.
 
     A wrapper travels as a recipe: ``spec.wrapped(MyWrapper, **fitted_state)`` is the spec of
     ``MyWrapper(env=spec.build(seed), **fitted_state)``; its fitted state (arrays, fitted
@@ -71,7 +71,7 @@ class BaseWrapper(BaseEnvironment):
 
 
 class BaseObservationWrapper(BaseWrapper):
-    """Wrap observations (§20.3): implement :meth:`observation` and set ``observation_space``."""
+    """Wrap observations: implement :meth:`observation` and set ``observation_space``."""
 
     def reset(self, state=None):
         return self.observation(self.env.reset(state))
@@ -86,7 +86,7 @@ class BaseObservationWrapper(BaseWrapper):
 
 
 class BaseActionWrapper(BaseWrapper):
-    """Wrap actions (§20.4): implement :meth:`action` and set ``action_space``."""
+    """Wrap actions: implement :meth:`action` and set ``action_space``."""
 
     def step(self, action):
         return self.env.step(self.action(action))
@@ -97,7 +97,7 @@ class BaseActionWrapper(BaseWrapper):
 
 
 class BaseRewardWrapper(BaseWrapper):
-    """Wrap rewards (§20.5): implement :meth:`reward`."""
+    """Wrap rewards: implement :meth:`reward`."""
 
     def step(self, action):
         observation, reward, absorbing, info = self.env.step(action)

@@ -1,4 +1,4 @@
-"""Environments (§20): :class:`EnvSpec`, :class:`BaseEnvironment` and the base wrappers.
+"""Environments: :class:`EnvSpec`, :class:`BaseEnvironment` and the base wrappers.
 
 This module gathers them; each lives in a module of its own: :mod:`~arlo_dag.units.env_spec`
 (``EnvSpec``, ``as_env_spec``, ``build_env``, ``env_info`` and the ``AbstractEnvironment`` interface),

@@ -1,4 +1,4 @@
-"""The :class:`HyperParameter` base (§22.1): validation of the common arguments, the randomness of
+"""The :class:`HyperParameter` base: validation of the common arguments, the randomness of
 :meth:`~HyperParameter.mutate`, comparison and the JSON round trip (see :mod:`arlo_dag.units.hyperparameter`)."""
 
 import copy
@@ -29,7 +29,7 @@ class HyperParameter:
         to_mutate (bool, False): True if tuners may change it.
 
     Members:
-        block_owner_flag (int, None): index of the owning block inside a pipeline (§6).
+        block_owner_flag (int, None): index of the owning block inside a pipeline.
 
     Raises:
         HyperParameterError: an empty or non-str ``hp_name``, a ``to_mutate`` that is not a bool.
@@ -62,13 +62,13 @@ class HyperParameter:
 
     # -- randomness ---------------------------------------------------------------------------------------
     def set_local_prng(self, new_seeder) -> None:
-        """The reference's reseeding (§4.1): set ``seeder`` and restart the draws :meth:`mutate` makes
+        """The ARLO reference's reseeding of a unit: set ``seeder`` and restart the draws :meth:`mutate` makes
         without an ``rng`` (a hyper-parameter keeps no generator)."""
         self.seeder = check_seed(new_seeder, f"{self.obj_name}.seeder")
         self._n_draws = 0
 
     def update_verbosity(self, new_verbosity) -> None:
-        """Accepted for ARLO scripts (§4.1); a hyper-parameter does not log, so nothing changes."""
+        """Accepted for ARLO scripts (every unit has it); a hyper-parameter does not log, so nothing changes."""
 
     def _generator(self, rng):
         """The generator one mutation draws from: ``rng`` itself, a fresh one from an int ``rng``, or

@@ -1,4 +1,4 @@
-"""Hyper-parameters (§22): :class:`Real`, :class:`Integer`, :class:`Categorical`.
+"""Hyper-parameters, as in the ARLO reference: :class:`Real`, :class:`Integer`, :class:`Categorical`.
 
 They are light value objects in the spirit of Optuna's distributions:
 
@@ -51,7 +51,7 @@ class Numerical(HyperParameter):
         (and the :class:`HyperParameter` arguments; ``log_mode``, ``checkpoint_log_path``,
         ``verbosity``, ``n_jobs``, ``job_type`` by keyword, as ``**unit_args``)
 
-    ``current_actual_value`` is a number, or None (§22.1: "it can be anything"; blocks read None
+    ``current_actual_value`` is a number, or None (the ARLO reference: "it can be anything"; blocks read None
     as "unset", e.g. SAC's ``target_entropy`` or an unused ``n_steps``).  A mutation of a None
     value draws from the whole ``range_of_values``.
 
@@ -94,7 +94,7 @@ class Numerical(HyperParameter):
 
     def _validate_value(self):
         v = self.current_actual_value
-        if v is None:  # §22.1: a value can be anything; None means "unset" (SAC's target_entropy, n_steps...)
+        if v is None:  # a value can be anything (the ARLO reference); None means "unset" (SAC's target_entropy, n_steps...)
             return
         if not is_number(v):
             raise HyperParameterError(f"HyperParameter '{self.hp_name}': value must be a finite number, got {v!r}.")
@@ -157,7 +157,7 @@ class Real(Numerical):
 
 class Integer(Numerical):
     """An integer hyper-parameter; :meth:`mutate` draws from a discrete uniform distribution
-    (the perturbation bounds are made integers, as §22.4 says, rounding outward so that a small
+    (the perturbation bounds are made integers, as the ARLO reference says, rounding outward so that a small
     value can still change)."""
 
     _kind = int
@@ -242,7 +242,7 @@ class Categorical(HyperParameter):
                                       f"is not in 'possible_values' {self.possible_values!r}.")
 
     def mutate(self, first_mutation, rng=None) -> None:
-        """Draw a possible value uniformly (``first_mutation`` is not used: §22.5).  ``rng``: see
+        """Draw a possible value uniformly (``first_mutation`` is not used: the ARLO reference draws a categorical uniformly every time).  ``rng``: see
         :meth:`HyperParameter.mutate`."""
         self._check_mutable()
         self.current_actual_value = self.possible_values[int(self._generator(rng).integers(len(self.possible_values)))]

@@ -1,4 +1,4 @@
-"""Input loaders (§23): they make the ``train_data`` and/or ``env`` each trial of a tuner learns on.
+"""Input loaders: they make the ``train_data`` and/or ``env`` each trial of a tuner learns on.
 
 Every loader has ``returns_dataset`` / ``returns_env`` (checked against the metric by
 ``Tuner.is_metric_consistent_with_input_loader()`` before any trial runs) and
@@ -26,11 +26,11 @@ __all__ = ["InputLoader", "LoadSameEnv", "LoadSameTrainData", "LoadUniformSubSam
 
 
 class InputLoader(AbstractUnit, ABC):
-    """Base of the input loaders (§23.1).
+    """Base of the input loaders.
 
     Args:
         obj_name (str): name of the loader; and the :class:`AbstractUnit` arguments (its initialiser,
-            the same as the reference's §23.1).
+            the same as the ARLO reference's).
 
     Members:
         returns_dataset (bool), returns_env (bool): what :meth:`get_input` returns.
@@ -75,7 +75,7 @@ class InputLoader(AbstractUnit, ABC):
 
 
 class LoadSameEnv(InputLoader):
-    """``n_inputs_to_load`` times the same environment recipe (§23.2); no dataset."""
+    """``n_inputs_to_load`` times the same environment recipe; no dataset."""
 
     returns_dataset = False
     returns_env = True
@@ -88,7 +88,7 @@ class LoadSameEnv(InputLoader):
 
 
 class LoadSameTrainData(InputLoader):
-    """``n_inputs_to_load`` times the same dataset (§23.3); no environment.
+    """``n_inputs_to_load`` times the same dataset; no environment.
 
     The dataset is immutable to stages, so it is not copied (and every trial's input has the same
     cache key: nothing upstream of the tuned block is recomputed).
@@ -105,7 +105,7 @@ class LoadSameTrainData(InputLoader):
 
 
 class LoadUniformSubSampleWithReplacement(InputLoader):
-    """Uniform sub-samples with replacement of ``single_split_length`` samples (§23.4); no environment.
+    """Uniform sub-samples with replacement of ``single_split_length`` samples; no environment.
 
     Args:
         single_split_length (int): samples in each sub-sampled dataset (>= 1).
@@ -145,7 +145,7 @@ class _AndEnvMixin:
 
 
 class LoadUniformSubSampleWithReplacementAndEnv(_AndEnvMixin, LoadUniformSubSampleWithReplacement):
-    """:class:`LoadUniformSubSampleWithReplacement` plus the environment (§23.5)."""
+    """:class:`LoadUniformSubSampleWithReplacement` plus the environment."""
 
     returns_dataset = True
     returns_env = True
@@ -169,7 +169,7 @@ def _n_train_samples_of(block, loader_name):
 
 
 class LoadDifferentSizeForEachBlock(InputLoader):
-    """Uniform sub-samples with replacement, each of its block's ``n_train_samples`` (§23.6); no env.
+    """Uniform sub-samples with replacement, each of its block's ``n_train_samples``; no env.
 
     ``blocks`` must hold ``n_inputs_to_load`` blocks (or one, used for every input).
     """
@@ -198,7 +198,7 @@ class LoadDifferentSizeForEachBlock(InputLoader):
 
 
 class LoadDifferentSizeForEachBlockAndEnv(_AndEnvMixin, LoadDifferentSizeForEachBlock):
-    """:class:`LoadDifferentSizeForEachBlock` plus the environment (§23.7)."""
+    """:class:`LoadDifferentSizeForEachBlock` plus the environment."""
 
     returns_dataset = True
     returns_env = True

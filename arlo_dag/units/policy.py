@@ -1,4 +1,4 @@
-"""The :class:`BasePolicy` container (§21) every model generation block outputs, and the small
+"""The :class:`BasePolicy` container every model generation block outputs, and the small
 picklable policies arlo_dag builds on an approximator (:class:`GreedyQPolicy`,
 :class:`ApproximatorPolicy`).
 
