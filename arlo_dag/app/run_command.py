@@ -28,7 +28,7 @@ from arlo_dag.tuners.learning_curve import learning_curve_html, learning_curve_p
 __all__ = ["run_command", "format_records", "new_run_dir"]
 
 
-def new_run_dir(root: str="runs"):
+def new_run_dir(root: str = "runs"):
     """``<root>/<YYYYmmdd-HHMMSS-ffffff>``: a fresh run directory name (not created)."""
     return os.path.join(root, datetime.datetime.now().strftime("%Y%m%d-%H%M%S-%f"))
 

@@ -275,7 +275,7 @@ class ModelGeneration(_BlockKind):
         ArloValueError: on an unknown ``regressor_type``.
     """
 
-    def __init__(self, eval_metric, obj_name, regressor_type: str="action_regressor", seeder=2, algo_params=None,
+    def __init__(self, eval_metric, obj_name, regressor_type: str = "action_regressor", seeder=2, algo_params=None,
                  **unit_args) -> None:
         if regressor_type not in REGRESSOR_TYPES:
             raise ArloValueError(f"ModelGeneration block '{obj_name}': 'regressor_type' must be one of "

@@ -147,7 +147,7 @@ class RLPipeline(Block):
         return plan_blocks(self.list_of_block_objects, train_data=train_data, env=env, eval_metric=metric, owner=self,
                            pipeline_type=self.pipeline_type)
 
-    def learn(self, train_data=None, env=None, *, store=None, executor=None, progress: bool=True, recompute=()):
+    def learn(self, train_data=None, env=None, *, store=None, executor=None, progress: bool = True, recompute=()):
         """Learn the pipeline through the cache.
 
         Args:

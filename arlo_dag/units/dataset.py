@@ -40,8 +40,8 @@ class BaseDataSet(AbstractUnit):
     """
 
     def __init__(self, observation_space, action_space, discrete_actions, discrete_observations, gamma, horizon,
-                 obj_name, seeder=2, log_mode: str="console", checkpoint_log_path=None, verbosity=3, n_jobs=1,
-                 job_type: str="process") -> None:
+                 obj_name, seeder=2, log_mode: str = "console", checkpoint_log_path=None, verbosity=3, n_jobs=1,
+                 job_type: str = "process") -> None:
         super().__init__(obj_name=obj_name, seeder=seeder, log_mode=log_mode,
                          checkpoint_log_path=checkpoint_log_path, verbosity=verbosity, n_jobs=n_jobs,
                          job_type=job_type)
@@ -119,7 +119,7 @@ class TabularDataSet(BaseDataSet):
     @classmethod
     def from_episodes(cls, observations, actions, rewards, terminations=None, truncations=None, *,
                       next_observations=None, observation_space=None, action_space=None, gamma=0.99, horizon=None,
-                      obj_name: str="episodes", seeder=2, **kwargs):
+                      obj_name: str = "episodes", seeder=2, **kwargs):
         """Build a dataset from episodes in the Minari / D4RL layout (:mod:`arlo_dag.units.episodes`).
 
         Args:
@@ -153,7 +153,7 @@ class TabularDataSet(BaseDataSet):
                                discrete_observations=is_discrete(observation_space), gamma=gamma, horizon=horizon,
                                obj_name=obj_name, seeder=seeder, **kwargs)
 
-    def to_episodes(self, flat: bool=False):
+    def to_episodes(self, flat: bool = False):
         """The transitions in the Minari layout (a list of per-episode dicts) or, with ``flat``, the
         D4RL one (a dict of arrays with ``next_observations``); see :mod:`arlo_dag.units.episodes`.
 

@@ -55,8 +55,8 @@ class BaseEnvironment(AbstractUnit, AbstractEnvironment):
         obj._param_overrides = {}
         return obj
 
-    def __init__(self, obj_name, seeder=2, log_mode: str="console", checkpoint_log_path=None, verbosity=3, n_jobs=1,
-                 job_type: str="process") -> None:
+    def __init__(self, obj_name, seeder=2, log_mode: str = "console", checkpoint_log_path=None, verbosity=3, n_jobs=1,
+                 job_type: str = "process") -> None:
         super().__init__(obj_name=obj_name, seeder=seeder, log_mode=log_mode,
                          checkpoint_log_path=checkpoint_log_path, verbosity=verbosity, n_jobs=n_jobs,
                          job_type=job_type)
@@ -106,7 +106,7 @@ class BaseEnvironment(AbstractUnit, AbstractEnvironment):
     def reset(self, state=None):
         """Reset to ``state`` (or a fresh initial state) and return the observation."""
 
-    def render(self, mode: str="human") -> None:
+    def render(self, mode: str = "human") -> None:
         pass
 
     def close(self) -> None:

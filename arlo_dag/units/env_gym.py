@@ -140,8 +140,8 @@ class GymEnvironment(BaseEnvironment):
 
     unhashed_members = BaseEnvironment.unhashed_members + ("_compat",)
 
-    def __init__(self, obj_name, env, env_kwargs=None, gamma=0.99, horizon=None, api: str="auto", seeder=2,
-                 log_mode: str="console", checkpoint_log_path=None, verbosity=3, n_jobs=1, job_type: str="process") -> None:
+    def __init__(self, obj_name, env, env_kwargs=None, gamma=0.99, horizon=None, api: str = "auto", seeder=2,
+                 log_mode: str = "console", checkpoint_log_path=None, verbosity=3, n_jobs=1, job_type: str = "process") -> None:
         super().__init__(obj_name=obj_name, seeder=seeder, log_mode=log_mode, checkpoint_log_path=checkpoint_log_path,
                          verbosity=verbosity, n_jobs=n_jobs, job_type=job_type)
         owner = f"GymEnvironment '{obj_name}'"
@@ -279,7 +279,7 @@ class GymEnvironment(BaseEnvironment):
                                  "return gymnasium's (observation, info). " + GYM_HOW_TO)
         return self._observation(out[0])
 
-    def render(self, mode: str="human"):
+    def render(self, mode: str = "human"):
         return self._compat_env().render()
 
     def close(self) -> None:

@@ -281,7 +281,7 @@ class EnvSpec:
         return f"EnvSpec({name}, {shown}{params})"
 
 
-def as_env_spec(env, what: str="env"):
+def as_env_spec(env, what: str = "env"):
     """The EnvSpec of a BaseEnvironment (a snapshot of it as it is now) or an EnvSpec (itself);
     None stays None.
 

@@ -55,7 +55,7 @@ class BaseWrapper(BaseEnvironment):
     def reset(self, state=None):
         return self.env.reset(state)
 
-    def render(self, mode: str="human"):
+    def render(self, mode: str = "human"):
         return self.env.render(mode)
 
     def close(self):

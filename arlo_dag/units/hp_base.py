@@ -43,8 +43,8 @@ class HyperParameter:
         super().__init_subclass__(**kwargs)
         HyperParameter._registry[cls.__name__] = cls
 
-    def __init__(self, hp_name, current_actual_value, obj_name, seeder=2, log_mode: str="console",
-                 checkpoint_log_path=None, verbosity=3, n_jobs=1, job_type: str="process", to_mutate: bool=False) -> None:
+    def __init__(self, hp_name, current_actual_value, obj_name, seeder=2, log_mode: str = "console",
+                 checkpoint_log_path=None, verbosity=3, n_jobs=1, job_type: str = "process", to_mutate: bool = False) -> None:
         args = check_unit_args(obj_name, seeder=seeder, log_mode=log_mode, checkpoint_log_path=checkpoint_log_path,
                                verbosity=verbosity, n_jobs=n_jobs, job_type=job_type, owner=type(self).__name__)
         if not isinstance(hp_name, str) or not hp_name:

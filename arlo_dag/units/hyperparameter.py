@@ -64,7 +64,7 @@ class Numerical(HyperParameter):
     _kind = float
 
     def __init__(self, hp_name, current_actual_value, obj_name, range_of_values=None,
-                 type_of_mutation: str="perturbation", to_mutate: bool=False, seeder=2, **unit_args) -> None:
+                 type_of_mutation: str = "perturbation", to_mutate: bool = False, seeder=2, **unit_args) -> None:
         super().__init__(hp_name, current_actual_value, obj_name, seeder=seeder, to_mutate=to_mutate, **unit_args)
         if type_of_mutation not in _MUTATION_TYPES:
             raise HyperParameterError(f"HyperParameter '{hp_name}': 'type_of_mutation' must be one of "
@@ -129,7 +129,7 @@ class Real(Numerical):
     _kind = float
 
     def __init__(self, hp_name, current_actual_value, obj_name, range_of_values=None,
-                 type_of_mutation: str="perturbation", to_mutate: bool=False, seeder=2, log: bool=False, **unit_args) -> None:
+                 type_of_mutation: str = "perturbation", to_mutate: bool = False, seeder=2, log: bool = False, **unit_args) -> None:
         super().__init__(hp_name, current_actual_value, obj_name, range_of_values, type_of_mutation, to_mutate,
                          seeder, **unit_args)
         if not isinstance(log, (bool, np.bool_)):
@@ -204,7 +204,7 @@ class Categorical(HyperParameter):
         HyperParameterError: an empty list, or a value not in ``possible_values``.
     """
 
-    def __init__(self, hp_name, current_actual_value, obj_name, possible_values=None, to_mutate: bool=False,
+    def __init__(self, hp_name, current_actual_value, obj_name, possible_values=None, to_mutate: bool = False,
                  seeder=2, **unit_args) -> None:
         super().__init__(hp_name, current_actual_value, obj_name, seeder=seeder, to_mutate=to_mutate, **unit_args)
         if possible_values is not None:
@@ -222,7 +222,7 @@ class Categorical(HyperParameter):
     def _definition(self):
         return {**super()._definition(), "possible_values": self.possible_values}
 
-    def index_of(self, value, same_type: bool=False):
+    def index_of(self, value, same_type: bool = False):
         """The index of ``value`` in ``possible_values``: the same object first, then an equal one
         (of the same type too when ``same_type``, so that ``1`` does not match ``True``); None if absent."""
         for i, candidate in enumerate(self.possible_values):

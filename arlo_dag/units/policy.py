@@ -90,7 +90,7 @@ class BasePolicy(AbstractUnit):
             approximator without ``predict``.
     """
 
-    def __init__(self, policy, regressor_type, approximator=None, obj_name: str="policy", seeder=2, **unit_args) -> None:
+    def __init__(self, policy, regressor_type, approximator=None, obj_name: str = "policy", seeder=2, **unit_args) -> None:
         super().__init__(obj_name=obj_name, seeder=seeder, **unit_args)
         if regressor_type not in REGRESSOR_TYPES:
             raise ArloValueError(f"BasePolicy '{obj_name}': 'regressor_type' must be one of {REGRESSOR_TYPES}, "
