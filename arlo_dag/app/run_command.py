@@ -112,7 +112,7 @@ def _learn(name, pipeline, pf, args, store, executor, run_dir, results) -> None:
     results["runs"].append(entry)
 
 
-def _enforce_cap(store, results, refused_before=0) -> None:
+def _enforce_cap(store, results, refused_before: int = 0) -> None:
     """The size cap, once the run is over (see :func:`arlo_dag.engine.store_cap.enforce`), and the store's
     summary: entries evicted, not stored, and refused (untrusted: ``refused_before`` were before the run)."""
     from arlo_dag.app.cache_command import human_size

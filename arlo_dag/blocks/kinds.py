@@ -37,7 +37,7 @@ class _BlockKind(Block):
             what to implement (see :meth:`undefined_algorithm`).
     """
 
-    def __init__(self, eval_metric, obj_name, seeder=2, algo_params=None, **unit_args) -> None:
+    def __init__(self, eval_metric, obj_name, seeder: int = 2, algo_params=None, **unit_args) -> None:
         super().__init__(eval_metric=eval_metric, obj_name=obj_name, seeder=seeder, **unit_args)
         if algo_params is not None and not isinstance(algo_params, dict):
             raise ArloTypeError(f"Block '{obj_name}' ({type(self).__name__}): 'algo_params' must be None or a flat "
@@ -275,7 +275,7 @@ class ModelGeneration(_BlockKind):
         ArloValueError: on an unknown ``regressor_type``.
     """
 
-    def __init__(self, eval_metric, obj_name, regressor_type: str = "action_regressor", seeder=2, algo_params=None,
+    def __init__(self, eval_metric, obj_name, regressor_type: str = "action_regressor", seeder: int = 2, algo_params=None,
                  **unit_args) -> None:
         if regressor_type not in REGRESSOR_TYPES:
             raise ArloValueError(f"ModelGeneration block '{obj_name}': 'regressor_type' must be one of "

@@ -52,7 +52,7 @@ class DiscountedReward(Metric):
 
     requires_env = True
 
-    def __init__(self, obj_name, n_episodes, env_dict_of_params=None, batch: bool = False, seeder=2, **unit_args) -> None:
+    def __init__(self, obj_name, n_episodes, env_dict_of_params=None, batch: bool = False, seeder: int = 2, **unit_args) -> None:
         super().__init__(obj_name=obj_name, seeder=seeder, **unit_args)
         _check_n(n_episodes, "n_episodes", f"DiscountedReward '{obj_name}'")
         if env_dict_of_params is not None and not isinstance(env_dict_of_params, dict):

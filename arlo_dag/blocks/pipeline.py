@@ -35,7 +35,7 @@ class RLPipeline(Block):
     capabilities = Capabilities()
     pipeline_kind = None
 
-    def __init__(self, list_of_block_objects, eval_metric, obj_name, seeder=2, **unit_args) -> None:
+    def __init__(self, list_of_block_objects, eval_metric, obj_name, seeder: int = 2, **unit_args) -> None:
         super().__init__(eval_metric=eval_metric, obj_name=obj_name, seeder=seeder, **unit_args)
         if not isinstance(list_of_block_objects, (list, tuple)):
             raise ArloTypeError(f"Pipeline '{obj_name}': 'list_of_block_objects' must be a list of blocks.")

@@ -148,7 +148,7 @@ class TimeSeriesRollingAverageDiscountedReward(Metric):
     requires_block = True
 
     def __init__(self, obj_name, n_episodes_train, n_evaluations, n_episodes_eval, n_episodes_per_fit=None,
-                 data_gen_block=None, env_dict_of_params=None, batch: bool = False, seeder=2, **unit_args) -> None:
+                 data_gen_block=None, env_dict_of_params=None, batch: bool = False, seeder: int = 2, **unit_args) -> None:
         super().__init__(obj_name=obj_name, seeder=seeder, **unit_args)
         owner = self._owner_text()
         self.n_episodes_train = _check_n(n_episodes_train, "n_episodes_train", owner)

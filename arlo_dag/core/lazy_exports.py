@@ -14,8 +14,6 @@ The two hooks are plain functions (closures over name tables), so the hasher, wh
 module's ``__getattr__`` when a stage reads a name through it, sees small, hashable code.
 """
 
-from __future__ import annotations
-
 import importlib
 import warnings
 from collections.abc import Callable, Mapping, MutableMapping, Sequence

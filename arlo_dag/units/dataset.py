@@ -13,10 +13,12 @@ floats, for a data-preparation block to refuse; any other value is refused.
 """
 
 import json
+from typing import Any, Literal, overload
 
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
+from numpy.typing import ArrayLike
 
 from arlo_dag.core.errors import ArloTypeError, DataSetError
 from arlo_dag.core.spaces import check_space, is_discrete, make_discrete, space_from_dict, space_to_dict
@@ -39,8 +41,10 @@ class BaseDataSet(AbstractUnit):
         horizon (int): positive horizon.
     """
 
-    def __init__(self, observation_space, action_space, discrete_actions, discrete_observations, gamma, horizon,
-                 obj_name, seeder=2, log_mode: str = "console", checkpoint_log_path=None, verbosity=3, n_jobs=1,
+    def __init__(self, observation_space: Any, action_space: Any, discrete_actions: bool, discrete_observations: bool,
+                 gamma: float, horizon: float,
+                 obj_name: str, seeder: int = 2, log_mode: str = "console", checkpoint_log_path: str | None = None,
+                 verbosity: int = 3, n_jobs: int = 1,
                  job_type: str = "process") -> None:
         super().__init__(obj_name=obj_name, seeder=seeder, log_mode=log_mode,
                          checkpoint_log_path=checkpoint_log_path, verbosity=verbosity, n_jobs=n_jobs,
@@ -63,7 +67,7 @@ class BaseDataSet(AbstractUnit):
         self.horizon = int(horizon)
 
     @property
-    def info(self):
+    def info(self) -> Any:
         """MushroomRL's ``MDPInfo`` for this dataset's MDP."""
         from mushroom_rl.core import MDPInfo  # mushroom_rl.core imports torch: only when asked
 
@@ -91,19 +95,23 @@ class TabularDataSet(BaseDataSet):
         DataSetError: when the columns have different lengths or shapes that do not match the spaces.
     """
 
-    def __init__(self, dataset, observation_space, action_space, discrete_actions, discrete_observations, gamma,
-                 horizon, obj_name, seeder=2, **unit_args) -> None:
+    def __init__(self, dataset: Any, observation_space: Any, action_space: Any, discrete_actions: bool,
+                 discrete_observations: bool, gamma: float,
+                 horizon: float, obj_name: str, seeder: int = 2, **unit_args: Any) -> None:
         super().__init__(observation_space=observation_space, action_space=action_space,
                          discrete_actions=discrete_actions, discrete_observations=discrete_observations,
                          gamma=gamma, horizon=horizon, obj_name=obj_name, seeder=seeder, **unit_args)
-        self._columns = None
+        # the six columns, or None: the methods that read them call _require_data first
+        self._columns: Any = None
         if dataset is not None:
             self._assign_samples(dataset)
             self.check_consistency()
 
     # -- construction -------------------------------------------------------------------------------
     @classmethod
-    def from_arrays(cls, states, actions, rewards, next_states, absorbing, last, *, like=None, **kwargs):
+    def from_arrays(cls, states: ArrayLike, actions: ArrayLike, rewards: ArrayLike, next_states: ArrayLike,
+                    absorbing: ArrayLike, last: ArrayLike, *, like: "TabularDataSet | None" = None,
+                    **kwargs: Any) -> "TabularDataSet":
         """Build a dataset from six arrays.
 
         Args:
@@ -117,9 +125,11 @@ class TabularDataSet(BaseDataSet):
         return out
 
     @classmethod
-    def from_episodes(cls, observations, actions, rewards, terminations=None, truncations=None, *,
-                      next_observations=None, observation_space=None, action_space=None, gamma=0.99, horizon=None,
-                      obj_name: str = "episodes", seeder=2, **kwargs):
+    def from_episodes(cls, observations: ArrayLike, actions: ArrayLike, rewards: ArrayLike,
+                      terminations: ArrayLike | None = None, truncations: ArrayLike | None = None, *,
+                      next_observations: ArrayLike | None = None, observation_space: Any = None,
+                      action_space: Any = None, gamma: float = 0.99, horizon: float | None = None,
+                      obj_name: str = "episodes", seeder: int = 2, **kwargs: Any) -> "TabularDataSet":
         """Build a dataset from episodes in the Minari / D4RL layout (:mod:`arlo_dag.units.episodes`).
 
         Args:
@@ -153,7 +163,13 @@ class TabularDataSet(BaseDataSet):
                                discrete_observations=is_discrete(observation_space), gamma=gamma, horizon=horizon,
                                obj_name=obj_name, seeder=seeder, **kwargs)
 
-    def to_episodes(self, flat: bool = False):
+    @overload
+    def to_episodes(self, flat: Literal[False] = False) -> list[dict[str, np.ndarray]]: ...
+
+    @overload
+    def to_episodes(self, flat: Literal[True]) -> dict[str, np.ndarray]: ...
+
+    def to_episodes(self, flat: bool = False) -> list[dict[str, np.ndarray]] | dict[str, np.ndarray]:
         """The transitions in the Minari layout (a list of per-episode dicts) or, with ``flat``, the
         D4RL one (a dict of arrays with ``next_observations``); see :mod:`arlo_dag.units.episodes`.
 
@@ -169,13 +185,14 @@ class TabularDataSet(BaseDataSet):
             return flat_from_arrays(states, actions, rewards, next_states, absorbing, last)
         return episodes_from_arrays(states, actions, rewards, next_states, absorbing, last)
 
-    def meta_kwargs(self):
+    def meta_kwargs(self) -> dict[str, Any]:
         """The initialiser keyword arguments other than ``dataset``."""
         return dict(observation_space=self.observation_space, action_space=self.action_space,
                     discrete_actions=self.discrete_actions, discrete_observations=self.discrete_observations,
                     gamma=self.gamma, horizon=self.horizon, obj_name=self.obj_name, seeder=self.seeder)
 
-    def set_arrays(self, states, actions, rewards, next_states, absorbing, last) -> None:
+    def set_arrays(self, states: ArrayLike, actions: ArrayLike, rewards: ArrayLike, next_states: ArrayLike,
+                   absorbing: ArrayLike, last: ArrayLike) -> None:
         """Set the six columns (checked against each other and against the observation space).
 
         Raises:
@@ -228,7 +245,7 @@ class TabularDataSet(BaseDataSet):
 
     # -- MushroomRL form ------------------------------------------------------------------------------
     @property
-    def dataset(self):
+    def dataset(self) -> list[tuple[Any, ...]] | None:
         """The list of ``(state, action, reward, next_state, absorbing, last)`` tuples MushroomRL uses."""
         if self._columns is None:
             return None
@@ -237,7 +254,7 @@ class TabularDataSet(BaseDataSet):
                  bool(c["absorbing"][i]), bool(c["last"][i])) for i in range(len(self))]
 
     @dataset.setter
-    def dataset(self, value) -> None:
+    def dataset(self, value: Any) -> None:
         """Assign MushroomRL's list of samples; checked against the spaces when next used."""
         self._assign_samples(value)
 
@@ -254,19 +271,20 @@ class TabularDataSet(BaseDataSet):
             raise DataSetError(f"'{self.obj_name}': sample {bad[0]} has {len(value[bad[0]])} entries, expected 6.")
         self._set_columns(*(np.array([s[k] for s in value], dtype=None) for k in range(6)))
 
-    def tuples_to_lists(self):
+    def tuples_to_lists(self) -> list[list[Any]]:
         """MushroomRL's samples as lists (the reference's mutable form)."""
-        return [list(s) for s in self.dataset]
+        return [list(s) for s in self.dataset]  # type: ignore[union-attr]  # None raises, as in the reference
 
     @staticmethod
-    def arrays_as_data(states, actions, rewards, next_states, absorbings, lasts):
+    def arrays_as_data(states: ArrayLike, actions: ArrayLike, rewards: ArrayLike, next_states: ArrayLike,
+                       absorbings: ArrayLike, lasts: ArrayLike) -> list[tuple[Any, ...]]:
         """MushroomRL's list of samples from six arrays (``mushroom_rl.utils.dataset.arrays_as_dataset``)."""
         from mushroom_rl.utils.dataset import arrays_as_dataset
 
         return arrays_as_dataset(states, actions, rewards, next_states, np.asarray(absorbings),
                                  np.asarray(lasts))
 
-    def parse_data(self):
+    def parse_data(self) -> tuple[np.ndarray, ...]:
         """The six arrays: states, actions, rewards, next_states, absorbing, last."""
         self._require_data()
         return tuple(self._columns[k] for k in COLUMNS)
@@ -276,31 +294,31 @@ class TabularDataSet(BaseDataSet):
             raise DataSetError(f"'{self.obj_name}' holds no data.")
         self.check_consistency()
 
-    def get_states(self):
+    def get_states(self) -> np.ndarray:
         return self.parse_data()[0]
 
-    def get_actions(self):
+    def get_actions(self) -> np.ndarray:
         return self.parse_data()[1]
 
-    def get_rewards(self):
+    def get_rewards(self) -> np.ndarray:
         return self.parse_data()[2]
 
-    def get_next_states(self):
+    def get_next_states(self) -> np.ndarray:
         return self.parse_data()[3]
 
-    def get_absorbing(self):
+    def get_absorbing(self) -> np.ndarray:
         return self.parse_data()[4]
 
-    def get_episode_terminals(self):
+    def get_episode_terminals(self) -> np.ndarray:
         return self.parse_data()[5]
 
     @property
-    def columns(self):
+    def columns(self) -> dict[str, np.ndarray]:
         """A dict of the six column arrays (not copies: do not mutate them)."""
         self._require_data()
         return dict(self._columns)
 
-    def copy_with(self, **columns):
+    def copy_with(self, **columns: ArrayLike) -> "TabularDataSet":
         """A new dataset with some columns (and/or ``observation_space``...) replaced; inputs untouched.
 
         Args:
@@ -322,14 +340,14 @@ class TabularDataSet(BaseDataSet):
         arrays = {**self.columns, **columns}
         return type(self).from_arrays(*(arrays[k] for k in COLUMNS), like=self, **meta)
 
-    def subsample(self, indices):
+    def subsample(self, indices: Any) -> "TabularDataSet":
         """A new dataset with the samples at ``indices``."""
         return self.copy_with(**{k: v[indices] for k, v in self.columns.items()})
 
     def __len__(self) -> int:
         return 0 if self._columns is None else len(self._columns["rewards"])
 
-    def __eq__(self, other):
+    def __eq__(self, other: object) -> bool:
         if not isinstance(other, TabularDataSet) or len(self) != len(other):
             return False
         if space_to_dict(self.observation_space) != space_to_dict(other.observation_space):
@@ -343,7 +361,7 @@ class TabularDataSet(BaseDataSet):
         return all(self._columns[k].dtype == other._columns[k].dtype
                    and np.array_equal(self._columns[k], other._columns[k], equal_nan=True) for k in COLUMNS)
 
-    __hash__ = None
+    __hash__ = None  # type: ignore[assignment]  # mutable: not hashable
 
     def __repr__(self) -> str:
         return (f"TabularDataSet(obj_name={self.obj_name!r}, n_samples={len(self)}, "
@@ -370,12 +388,12 @@ def _to_table(ds):
     return table.replace_schema_metadata({_PARQUET_META_KEY: json.dumps(meta).encode()})
 
 
-def write_parquet(ds, path_or_file) -> None:
+def write_parquet(ds: "TabularDataSet", path_or_file: Any) -> None:
     """Write a :class:`TabularDataSet` to Parquet (a path or a writable binary file object)."""
     pq.write_table(_to_table(ds), path_or_file)
 
 
-def read_parquet(path_or_file):
+def read_parquet(path_or_file: Any) -> "TabularDataSet":
     """Read a :class:`TabularDataSet` written by :func:`write_parquet`.
 
     Raises:

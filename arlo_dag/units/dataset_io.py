@@ -13,6 +13,8 @@ Minari and h5py are imported only when these functions run.
 """
 
 import json
+import os
+from typing import Any
 
 import numpy as np
 
@@ -36,7 +38,7 @@ def _need(module):
             from exc
 
 
-def from_gym_space(space):
+def from_gym_space(space: Any) -> Any:
     """A MushroomRL space from a Gymnasium ``Box`` or ``Discrete`` (with ``start`` 0).
 
     Raises:
@@ -52,7 +54,7 @@ def from_gym_space(space):
     raise DataSetError(f"A {type(space).__name__} space is not tabular: only Box and Discrete are read.")
 
 
-def to_gym_space(space):
+def to_gym_space(space: Any) -> Any:
     """The Gymnasium form of a MushroomRL ``Box`` or ``Discrete``."""
     gym_spaces = _need("gymnasium.spaces")
     if is_discrete(space):
@@ -61,7 +63,8 @@ def to_gym_space(space):
                           dtype=np.float64)
 
 
-def read_minari(dataset, gamma=0.99, horizon=None, obj_name=None):
+def read_minari(dataset: Any, gamma: float = 0.99, horizon: float | None = None,
+                obj_name: str | None = None) -> TabularDataSet:
     """A :class:`TabularDataSet` of a local Minari dataset.
 
     Args:
@@ -96,7 +99,7 @@ def read_minari(dataset, gamma=0.99, horizon=None, obj_name=None):
         obj_name=obj_name or dataset.spec.dataset_id)
 
 
-def write_minari(ds, dataset_id, **kwargs):
+def write_minari(ds: TabularDataSet, dataset_id: str, **kwargs: Any) -> Any:
     """Write ``ds`` as the local Minari dataset ``dataset_id`` (``minari.create_dataset_from_buffers``).
 
     Args:
@@ -121,7 +124,7 @@ def write_minari(ds, dataset_id, **kwargs):
                                               action_space=to_gym_space(ds.action_space), **kwargs)
 
 
-def write_hdf5(ds, path) -> None:
+def write_hdf5(ds: TabularDataSet, path: str | os.PathLike[str]) -> None:
     """Write ``ds`` to the HDF5 file ``path`` with D4RL's flat keys (and the MDP in its attributes)."""
     h5py = _need("h5py")
     flat = ds.to_episodes(flat=True)
@@ -134,7 +137,8 @@ def write_hdf5(ds, path) -> None:
         fh.attrs[_ATTR] = json.dumps(meta)
 
 
-def read_hdf5(path, gamma=None, horizon=None, obj_name=None, observation_space=None, action_space=None):
+def read_hdf5(path: str | os.PathLike[str], gamma: float | None = None, horizon: float | None = None,
+              obj_name: str | None = None, observation_space: Any = None, action_space: Any = None) -> TabularDataSet:
     """A :class:`TabularDataSet` from an HDF5 file with D4RL's flat keys (written by :func:`write_hdf5` or by D4RL).
 
     Args:

@@ -2,6 +2,10 @@
 
 import copy
 from abc import abstractmethod
+from collections.abc import Iterable
+from typing import Any
+
+import numpy as np
 
 from arlo_dag.core.errors import ArloTypeError, ArloValueError
 from arlo_dag.core.spaces import sample_box
@@ -46,16 +50,26 @@ class BaseEnvironment(AbstractUnit, AbstractEnvironment):
     #: Members carried into every copy but left out of the fingerprint: logging-only settings, the
     #: constructor record (the state itself is hashed) and caches.  Extend it in a subclass with
     #: ``unhashed_members = BaseEnvironment.unhashed_members + ("my_cache",)``.
-    unhashed_members = ("logger", "verbosity", "log_mode", "checkpoint_log_path", "obj_name", "_init_kwargs",
+    unhashed_members: tuple[str, ...] = ("logger", "verbosity", "log_mode", "checkpoint_log_path", "obj_name",
+    "_init_kwargs",
                         "_param_overrides", "_box_sampling")
 
-    def __new__(cls, *args, **kwargs):
+    #: Set by a subclass (None until then): MushroomRL ``Box`` / ``Discrete`` spaces, the discount and the horizon.
+    observation_space: Any
+    action_space: Any
+    gamma: float
+    horizon: float
+    _init_kwargs: Any  # the constructor's keyword arguments, a dict (None: it took *args)
+    _param_overrides: dict[str, Any]  # the members set with set_params
+
+    def __new__(cls, *args: Any, **kwargs: Any) -> "BaseEnvironment":
         obj = super().__new__(cls)
         obj._init_kwargs = record_init_kwargs(cls, args, kwargs, uncopied=(AbstractEnvironment, EnvSpec))
         obj._param_overrides = {}
         return obj
 
-    def __init__(self, obj_name, seeder=2, log_mode: str = "console", checkpoint_log_path=None, verbosity=3, n_jobs=1,
+    def __init__(self, obj_name: str, seeder: int = 2, log_mode: str = "console",
+                 checkpoint_log_path: str | None = None, verbosity: int = 3, n_jobs: int = 1,
                  job_type: str = "process") -> None:
         super().__init__(obj_name=obj_name, seeder=seeder, log_mode=log_mode,
                          checkpoint_log_path=checkpoint_log_path, verbosity=verbosity, n_jobs=n_jobs,
@@ -65,11 +79,11 @@ class BaseEnvironment(AbstractUnit, AbstractEnvironment):
                 setattr(self, member, None)
 
     # -- snapshot and recipe ---------------------------------------------------------------------------
-    def to_spec(self):
+    def to_spec(self) -> EnvSpec:
         """The :class:`EnvSpec` of this environment as it is now: a snapshot (see :meth:`EnvSpec.snapshot`)."""
         return EnvSpec.snapshot(self)
 
-    def snapshot_identity(self):
+    def snapshot_identity(self) -> Any:
         """What identifies this environment's behaviour now; hashed, with the class, into the
         fingerprint of its snapshot.
 
@@ -80,10 +94,10 @@ class BaseEnvironment(AbstractUnit, AbstractEnvironment):
         skip = set(type(self).unhashed_members)
         return {k: generator_state(v) for k, v in self.__dict__.items() if k not in skip}
 
-    def __arlo_hash__(self):
+    def __arlo_hash__(self) -> dict[str, Any]:
         return {"class": type(self), "state": self.snapshot_identity()}
 
-    def recipe_spec(self):
+    def recipe_spec(self) -> EnvSpec:
         """The recipe :class:`EnvSpec` of the constructor's arguments and the members set with
         ``set_params``.  Changes made to members in place are not in it: use :meth:`to_spec`.
 
@@ -99,11 +113,11 @@ class BaseEnvironment(AbstractUnit, AbstractEnvironment):
 
     # -- MushroomRL interface --------------------------------------------------------------------------
     @abstractmethod
-    def step(self, action):
+    def step(self, action: Any) -> tuple[Any, float, bool, dict[str, Any]]:
         """Apply ``action``; return ``(observation, reward, absorbing, info)``."""
 
     @abstractmethod
-    def reset(self, state=None):
+    def reset(self, state: Any = None) -> Any:
         """Reset to ``state`` (or a fresh initial state) and return the observation."""
 
     def render(self, mode: str = "human") -> None:
@@ -112,7 +126,7 @@ class BaseEnvironment(AbstractUnit, AbstractEnvironment):
     def close(self) -> None:
         pass
 
-    def seed(self, seed=None) -> None:
+    def seed(self, seed: int | None = None) -> None:
         """Reseed: calls :meth:`set_local_prng` (every source of randomness uses ``local_prng``)."""
         if seed is not None:
             self.set_local_prng(seed)
@@ -120,11 +134,11 @@ class BaseEnvironment(AbstractUnit, AbstractEnvironment):
     def stop(self) -> None:
         pass
 
-    def unwrapped(self):
+    def unwrapped(self) -> "BaseEnvironment":
         return self
 
     @property
-    def info(self):
+    def info(self) -> Any:
         """MushroomRL's ``MDPInfo``: observation space, action space, gamma, horizon."""
         if self.observation_space is None or self.action_space is None:
             raise ArloValueError(f"Environment '{self.obj_name}' has no observation or action space set.")
@@ -150,14 +164,14 @@ class BaseEnvironment(AbstractUnit, AbstractEnvironment):
         cache = self.__dict__.setdefault("_box_sampling", {})  # id(space) -> (space, low, high, all bounded)
         return sample_box(space, self.local_prng, cache, owner=f"Environment '{self.obj_name}'")
 
-    def sample_from_box_action_space(self):
+    def sample_from_box_action_space(self) -> np.ndarray:
         return self._sample_from_box(self.action_space)
 
-    def sample_from_box_observation_space(self):
+    def sample_from_box_observation_space(self) -> np.ndarray:
         return self._sample_from_box(self.observation_space)
 
     # -- parameters ---------------------------------------------------------------------------------------
-    def set_params(self, params_dict):
+    def set_params(self, params_dict: dict[str, Any]) -> None:
         """Set members by name (recorded, so the environment's :meth:`recipe_spec` rebuilds them).
 
         Raises:
@@ -169,7 +183,7 @@ class BaseEnvironment(AbstractUnit, AbstractEnvironment):
             setattr(self, name, value)
             self._param_overrides[name] = value
 
-    def get_params(self, params_names):
+    def get_params(self, params_names: Iterable[str]) -> dict[str, Any]:
         """The current values of the named members.
 
         Raises:

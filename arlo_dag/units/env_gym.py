@@ -14,6 +14,7 @@ Nothing here imports gymnasium, gym or shimmy before an environment is wrapped.
 import importlib
 import inspect
 import sys
+from typing import Any
 
 import numpy as np
 
@@ -56,13 +57,13 @@ def _is_gymnasium_env(env):
     return gymnasium is not None and isinstance(env, gymnasium.Env)
 
 
-def is_gym_like(env):
+def is_gym_like(env: Any) -> bool:
     """True when ``env`` is a gymnasium or a classic gym environment instance (what :func:`as_env_spec`
     wraps in a :class:`GymEnvironment`)."""
     return _is_gymnasium_env(env) or _is_classic_gym_env(env)
 
 
-def classic_gym_api(env):
+def classic_gym_api(env: Any) -> str:
     """'gym-v21' when ``env``'s ``reset`` takes no ``seed`` (the classic API), else 'gym-v26'."""
     try:
         params = inspect.signature(type(env).reset).parameters
@@ -140,8 +141,10 @@ class GymEnvironment(BaseEnvironment):
 
     unhashed_members = BaseEnvironment.unhashed_members + ("_compat",)
 
-    def __init__(self, obj_name, env, env_kwargs=None, gamma=0.99, horizon=None, api: str = "auto", seeder=2,
-                 log_mode: str = "console", checkpoint_log_path=None, verbosity=3, n_jobs=1, job_type: str = "process") -> None:
+    def __init__(self, obj_name: str, env: Any, env_kwargs: dict[str, Any] | None = None, gamma: float = 0.99,
+                 horizon: float | None = None, api: str = "auto", seeder: int = 2,
+                 log_mode: str = "console", checkpoint_log_path: str | None = None, verbosity: int = 3,
+                 n_jobs: int = 1, job_type: str = "process") -> None:
         super().__init__(obj_name=obj_name, seeder=seeder, log_mode=log_mode, checkpoint_log_path=checkpoint_log_path,
                          verbosity=verbosity, n_jobs=n_jobs, job_type=job_type)
         owner = f"GymEnvironment '{obj_name}'"
@@ -150,7 +153,7 @@ class GymEnvironment(BaseEnvironment):
         if env_kwargs is not None and not isinstance(env_kwargs, dict):
             raise ArloTypeError(f"{owner}: 'env_kwargs' must be a dict or None, got {type(env_kwargs).__name__}.")
         self._compat = None
-        self._pending_seed = None
+        self._pending_seed: int | None = None
         self.gym_env, self.api = self._make(env, dict(env_kwargs or {}), api, owner)
         try:
             compat = self._compat_env()
@@ -220,12 +223,12 @@ class GymEnvironment(BaseEnvironment):
                 self._compat = _shimmy_wrapper(self.api, f"GymEnvironment '{self.obj_name}'")(env=self.gym_env)
         return self._compat
 
-    def __getstate__(self):
+    def __getstate__(self) -> dict[str, Any]:
         state = dict(self.__dict__)
         state["_compat"] = None  # shimmy's wrapper forwards every attribute: rebuilt from gym_env instead
         return state
 
-    def snapshot_identity(self):
+    def snapshot_identity(self) -> Any:
         """The members of this wrapper and of the wrapped environment (numpy generators by their state)."""
         from arlo_dag.units.env_recording import generator_state
 
@@ -246,7 +249,7 @@ class GymEnvironment(BaseEnvironment):
             return np.array([int(np.ravel(obs)[0])])
         return np.asarray(obs, dtype=float).reshape(self.observation_space.shape)
 
-    def step(self, action):
+    def step(self, action: Any) -> tuple[Any, float, bool, dict[str, Any]]:
         """One step: ``(observation, reward, absorbing, info)`` (``info['truncated']`` gymnasium's flag).
 
         Raises:
@@ -263,7 +266,7 @@ class GymEnvironment(BaseEnvironment):
         info["truncated"] = bool(truncated)
         return self._observation(obs), float(reward), bool(terminated), info
 
-    def reset(self, state=None):
+    def reset(self, state: Any = None) -> Any:
         """Reset the wrapped environment (with the pending seed, see the class) and return the observation.
 
         Raises:
@@ -279,14 +282,14 @@ class GymEnvironment(BaseEnvironment):
                                  "return gymnasium's (observation, info). " + GYM_HOW_TO)
         return self._observation(out[0])
 
-    def render(self, mode: str = "human"):
+    def render(self, mode: str = "human") -> Any:
         return self._compat_env().render()
 
     def close(self) -> None:
         self._compat_env().close()
 
     # -- seeding -------------------------------------------------------------------------------------------
-    def set_local_prng(self, new_seeder) -> None:
+    def set_local_prng(self, new_seeder: int) -> None:
         """Seed ``local_prng`` and the wrapped environment (see the class)."""
         super().set_local_prng(new_seeder)
         if "gym_env" not in self.__dict__:  # not built yet
@@ -296,7 +299,7 @@ class GymEnvironment(BaseEnvironment):
             self.gym_env.set_local_prng(seed)
         elif self.api == "gym-v21" and callable(getattr(self.gym_env, "seed", None)):
             self.gym_env.seed(seed)
-        space = getattr(self._compat_env(), "action_space", None)
+        space: Any = getattr(self._compat_env(), "action_space", None)
         if hasattr(space, "seed"):
             space.seed(seed)
         self._pending_seed = None if self.api == "gym-v21" else seed

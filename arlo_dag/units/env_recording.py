@@ -8,6 +8,7 @@ draws (for fingerprints).  Used by :class:`~arlo_dag.units.env_spec.EnvSpec` and
 
 import copy
 import inspect
+from typing import Any
 
 import numpy as np
 
@@ -36,7 +37,8 @@ def _init_signature(cls):
     return found[1:]
 
 
-def record_init_kwargs(cls, args, kwargs, uncopied=()):
+def record_init_kwargs(cls, args: tuple[Any, ...], kwargs: dict[str, Any], uncopied: tuple[type,
+                       ...] = ()) -> dict[str, Any] | None:
     """The keyword arguments ``cls(*args, **kwargs)`` is built with, defaults included (None: not possible).
 
     Defaults are recorded so that two environments built the same way, one spelling a default out,
@@ -62,7 +64,7 @@ def record_init_kwargs(cls, args, kwargs, uncopied=()):
     return {k: copy_argument(v, uncopied) for k, v in init_kwargs.items()}
 
 
-def copy_argument(value, uncopied=()):
+def copy_argument(value: Any, uncopied: tuple[type, ...] = ()) -> Any:
     """A private copy of a constructor argument (instances of ``uncopied`` and plain scalars are kept
     as they are), so a caller mutating the array it passed does not change the recipe."""
     if value is None or isinstance(value, (bool, int, float, str)) or (uncopied and isinstance(value, uncopied)):
@@ -73,7 +75,7 @@ def copy_argument(value, uncopied=()):
         return value
 
 
-def generator_state(value):
+def generator_state(value: Any) -> Any:
     """A numpy generator as the state that determines its draws (other values unchanged)."""
     if isinstance(value, np.random.Generator):
         return {"numpy.random.Generator": type(value.bit_generator).__name__, "state": value.bit_generator.state}

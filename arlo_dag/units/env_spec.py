@@ -15,6 +15,8 @@ A spec is one of two forms (see :mod:`arlo_dag.units.environment` for the whole 
 import copy
 import sys
 from abc import ABCMeta, abstractmethod
+from collections.abc import Callable, Iterable
+from typing import TYPE_CHECKING, Any
 
 from arlo_dag.core.errors import ArloTypeError, ArloValueError
 from arlo_dag.identity.hashing import Unhashable, hash_value
@@ -28,16 +30,26 @@ class AbstractEnvironment(metaclass=ABCMeta):
     ``set_local_prng``, ``set_params``, ``get_params``, ``info``, ``obj_name`` and
     :meth:`snapshot_identity`.  Subclass :class:`~arlo_dag.BaseEnvironment`, which implements it."""
 
+    if TYPE_CHECKING:  # what BaseEnvironment and AbstractUnit give every environment (nothing at run time)
+        obj_name: str
+
+        @property
+        def info(self) -> Any: ...
+
+        def seed(self, seed: int | None = None) -> None: ...
+
+        def set_local_prng(self, new_seeder: int) -> None: ...
+
     @abstractmethod
-    def step(self, action):
+    def step(self, action: Any) -> Any:
         """Apply ``action``; return ``(observation, reward, absorbing, info)``."""
 
     @abstractmethod
-    def reset(self, state=None):
+    def reset(self, state: Any = None) -> Any:
         """Reset to ``state`` (or a fresh initial state) and return the observation."""
 
     @abstractmethod
-    def snapshot_identity(self):
+    def snapshot_identity(self) -> Any:
         """Plain values that determine this environment's behaviour now (hashed into a snapshot's fingerprint)."""
 
 
@@ -72,7 +84,8 @@ class EnvSpec:
 
     __slots__ = ("factory", "kwargs", "params", "_snapshot", "_fingerprint", "_mdp")
 
-    def __init__(self, factory, kwargs=None, params=None) -> None:
+    def __init__(self, factory: Callable[..., Any], kwargs: dict[str, Any] | None = None, params: dict[str,
+                 Any] | None = None) -> None:
         if not callable(factory):
             raise ArloTypeError(f"EnvSpec: 'factory' must be callable, got {factory!r}.")
         self.factory = factory
@@ -83,11 +96,11 @@ class EnvSpec:
                 self.kwargs = full
         self.params = dict(params or {})
         self._snapshot = None
-        self._fingerprint = None
+        self._fingerprint: Any = None  # the digest once computed, or the Unhashable to raise again
         self._mdp = None
 
     @classmethod
-    def snapshot(cls, env):
+    def snapshot(cls, env: Any) -> "EnvSpec":
         """The spec of ``env`` as it is now: it keeps a private deep copy (``copy.deepcopy(env)``), and
         builds by deep-copying that copy, so later changes to ``env`` (or to a built environment) never
         reach it.  Its fingerprint hashes the copy's class and :meth:`BaseEnvironment.snapshot_identity`.
@@ -120,7 +133,7 @@ class EnvSpec:
         return self._snapshot is not None
 
     # -- building -------------------------------------------------------------------------------------
-    def build(self, seed=None):
+    def build(self, seed: int | None = None) -> Any:
         """A fresh environment; with ``seed``, reseeded (``seed()`` then ``set_local_prng()``)."""
         if self._snapshot is not None:
             env = copy.deepcopy(self._snapshot)
@@ -135,18 +148,18 @@ class EnvSpec:
             env.set_local_prng(int(seed))
         return env
 
-    def with_params(self, **params):
+    def with_params(self, **params: dict[str, Any]) -> "EnvSpec":
         """A new spec whose built environment also has these members set."""
         if self._snapshot is not None:
             return EnvSpec._of_snapshot(self._snapshot, {**self.params, **params})
         return EnvSpec(self.factory, self.kwargs, {**self.params, **params})
 
-    def wrapped(self, wrapper_cls, **wrapper_kwargs):
+    def wrapped(self, wrapper_cls: type, **wrapper_kwargs: Any) -> "EnvSpec":
         """A new (recipe) spec for ``wrapper_cls(env=<this env>, **wrapper_kwargs)``."""
         return EnvSpec(wrapper_cls, {"env": self, **wrapper_kwargs})
 
     @property
-    def inner(self):
+    def inner(self) -> "EnvSpec | None":
         """The spec of the wrapped environment, or None for an unwrapped one."""
         if self._snapshot is not None:
             inner = getattr(self._snapshot, "env", None)  # a wrapper's environment
@@ -154,7 +167,7 @@ class EnvSpec:
         return self.kwargs.get("env") if isinstance(self.kwargs.get("env"), EnvSpec) else None
 
     # -- what a script reads from an environment ------------------------------------------------------
-    def mdp_info(self):
+    def mdp_info(self) -> Any:
         """MushroomRL's ``MDPInfo`` (spaces, gamma, horizon) of the environment this spec builds.
 
         Computed once per spec (a snapshot without params reads its copy; otherwise the
@@ -168,27 +181,27 @@ class EnvSpec:
         return self._mdp
 
     @property
-    def info(self):
+    def info(self) -> Any:
         """MushroomRL's ``MDPInfo`` of the environment (as ``BaseEnvironment.info``)."""
         return self.mdp_info()
 
     @property
-    def observation_space(self):
+    def observation_space(self) -> Any:
         return self.mdp_info().observation_space
 
     @property
-    def action_space(self):
+    def action_space(self) -> Any:
         return self.mdp_info().action_space
 
     @property
-    def gamma(self):
+    def gamma(self) -> float:
         return self.mdp_info().gamma
 
     @property
-    def horizon(self):
+    def horizon(self) -> float:
         return self.mdp_info().horizon
 
-    def get_params(self, params_names):
+    def get_params(self, params_names: Iterable[str]) -> dict[str, Any]:
         """The values of the named members of the environment this spec builds (copies).
 
         Raises:
@@ -197,7 +210,7 @@ class EnvSpec:
         env = self._snapshot if self._snapshot is not None and not self.params else self.build()
         return env.get_params(params_names)
 
-    def __getattr__(self, name):
+    def __getattr__(self, name: str) -> Any:
         # only called for names the class does not define: explain the ones an environment has
         if not name.startswith("_") and (name in _ENV_ONLY or hasattr(AbstractEnvironment, name)):
             raise AttributeError(f"'EnvSpec' object has no attribute {name!r}: an EnvSpec is an immutable "
@@ -206,7 +219,7 @@ class EnvSpec:
         raise AttributeError(f"'EnvSpec' object has no attribute {name!r}")
 
     # -- identity -------------------------------------------------------------------------------------
-    def fingerprint(self):
+    def fingerprint(self) -> str:
         """A stable sha256 hex digest of what this spec builds.
 
         A snapshot: the environment's class and :meth:`BaseEnvironment.snapshot_identity`, plus the
@@ -244,10 +257,10 @@ class EnvSpec:
                 return f"{where}: member '{name}' cannot be hashed ({inner})"
         return f"{where}: {exc}"
 
-    def __arlo_hash__(self):
+    def __arlo_hash__(self) -> Any:
         return self.fingerprint()
 
-    def __eq__(self, other):
+    def __eq__(self, other: object) -> bool:
         if self is other:
             return True
         if not isinstance(other, EnvSpec):
@@ -257,16 +270,16 @@ class EnvSpec:
         except Unhashable:
             return False
 
-    def __hash__(self):
+    def __hash__(self) -> int:
         try:
             return hash(self.fingerprint())
         except Unhashable:
             return id(self)
 
-    def __getstate__(self):
+    def __getstate__(self) -> dict[str, Any]:
         return {"factory": self.factory, "kwargs": self.kwargs, "params": self.params, "snapshot": self._snapshot}
 
-    def __setstate__(self, state) -> None:
+    def __setstate__(self, state: Any) -> None:
         self.factory, self.kwargs, self.params = state["factory"], state["kwargs"], state["params"]
         self._snapshot = state.get("snapshot")
         self._fingerprint = None
@@ -281,7 +294,7 @@ class EnvSpec:
         return f"EnvSpec({name}, {shown}{params})"
 
 
-def as_env_spec(env, what: str = "env"):
+def as_env_spec(env: Any, what: str = "env") -> "EnvSpec | None":
     """The EnvSpec of a BaseEnvironment (a snapshot of it as it is now) or an EnvSpec (itself);
     None stays None.
 
@@ -305,7 +318,7 @@ def _is_gym_env(env):
                for mod in (sys.modules.get("gymnasium"), sys.modules.get("gym")))
 
 
-def env_info(env):
+def env_info(env: Any) -> Any:
     """The ``MDPInfo`` of an EnvSpec (built once, then remembered) or of a BaseEnvironment."""
     if isinstance(env, EnvSpec):
         return env.mdp_info()
@@ -314,7 +327,7 @@ def env_info(env):
     raise ArloTypeError(f"'env' must be a BaseEnvironment or an EnvSpec, got {type(env).__name__}.")
 
 
-def build_env(env, seed=None):
+def build_env(env: Any, seed: int | None = None) -> Any:
     """An environment instance from an EnvSpec (built fresh) or a BaseEnvironment (deep-copied)."""
     if isinstance(env, EnvSpec):
         return env.build(seed)

@@ -3,6 +3,7 @@
 part of a step."""
 
 from abc import abstractmethod
+from typing import Any
 
 from arlo_dag.core.errors import ArloTypeError
 from arlo_dag.units.env_base import BaseEnvironment
@@ -27,7 +28,7 @@ class BaseWrapper(BaseEnvironment):
         ArloTypeError: ``env`` is not a BaseEnvironment.
     """
 
-    def __init__(self, env, obj_name=None, seeder=2, **unit_args) -> None:
+    def __init__(self, env: Any, obj_name: str | None = None, seeder: int = 2, **unit_args: Any) -> None:
         if not isinstance(env, BaseEnvironment):
             raise ArloTypeError(f"Wrapper '{obj_name or type(self).__name__}': 'env' must be a BaseEnvironment, got "
                                 f"{type(env).__name__}.")
@@ -40,32 +41,32 @@ class BaseWrapper(BaseEnvironment):
         self.gamma = env.gamma
         self.horizon = env.horizon
 
-    def unwrapped(self):
+    def unwrapped(self) -> BaseEnvironment:
         return self.env.unwrapped()
 
     def _info_dt(self):
         return self.env._info_dt()
 
-    def stop(self):
+    def stop(self) -> None:
         return self.env.stop()
 
-    def step(self, action):
+    def step(self, action: Any) -> tuple[Any, float, bool, dict[str, Any]]:
         return self.env.step(action)
 
-    def reset(self, state=None):
+    def reset(self, state: Any = None) -> Any:
         return self.env.reset(state)
 
-    def render(self, mode: str = "human"):
+    def render(self, mode: str = "human") -> Any:
         return self.env.render(mode)
 
-    def close(self):
+    def close(self) -> Any:
         return self.env.close()
 
-    def seed(self, seed=None):
+    def seed(self, seed: int | None = None) -> Any:
         super().seed(seed)
         return self.env.seed(seed)
 
-    def set_local_prng(self, new_seeder) -> None:
+    def set_local_prng(self, new_seeder: int) -> None:
         super().set_local_prng(new_seeder)
         self.env.set_local_prng(new_seeder)
 
@@ -73,36 +74,36 @@ class BaseWrapper(BaseEnvironment):
 class BaseObservationWrapper(BaseWrapper):
     """Wrap observations: implement :meth:`observation` and set ``observation_space``."""
 
-    def reset(self, state=None):
+    def reset(self, state: Any = None) -> Any:
         return self.observation(self.env.reset(state))
 
-    def step(self, action):
+    def step(self, action: Any) -> tuple[Any, float, bool, dict[str, Any]]:
         observation, reward, absorbing, info = self.env.step(action)
         return self.observation(observation), reward, absorbing, info
 
     @abstractmethod
-    def observation(self, observation):
+    def observation(self, observation: Any) -> Any:
         """Return the transformed observation."""
 
 
 class BaseActionWrapper(BaseWrapper):
     """Wrap actions: implement :meth:`action` and set ``action_space``."""
 
-    def step(self, action):
+    def step(self, action: Any) -> tuple[Any, float, bool, dict[str, Any]]:
         return self.env.step(self.action(action))
 
     @abstractmethod
-    def action(self, action):
+    def action(self, action: Any) -> Any:
         """Return the action the wrapped environment receives."""
 
 
 class BaseRewardWrapper(BaseWrapper):
     """Wrap rewards: implement :meth:`reward`."""
 
-    def step(self, action):
+    def step(self, action: Any) -> tuple[Any, float, bool, dict[str, Any]]:
         observation, reward, absorbing, info = self.env.step(action)
         return observation, self.reward(reward), absorbing, info
 
     @abstractmethod
-    def reward(self, reward):
+    def reward(self, reward: float) -> float:
         """Return the transformed reward."""

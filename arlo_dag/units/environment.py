@@ -23,7 +23,7 @@ script reads from an environment (``observation_space``, ``action_space``, ``gam
 ``info``, ``get_params``); to step one, build it.
 """
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from arlo_dag.core import spaces as _spaces
 from arlo_dag.units.env_base import BaseEnvironment
@@ -37,7 +37,7 @@ __all__ = ["EnvSpec", "BaseEnvironment", "BaseWrapper", "BaseObservationWrapper"
            "BaseRewardWrapper", "as_env_spec", "build_env", "env_info", "AbstractEnvironment", "Box", "Discrete"]
 
 
-def __getattr__(name):
+def __getattr__(name: str) -> Any:
     """``Box`` and ``Discrete``: MushroomRL's spaces, imported on first use (see :mod:`arlo_dag.core.spaces`)."""
     if name in ("Box", "Discrete"):
         return getattr(_spaces, name)

@@ -15,6 +15,8 @@ are ``last & ~absorbing``.  A last segment that no flag closes (the data simply 
 truncated.
 """
 
+from typing import Any
+
 import numpy as np
 
 from arlo_dag.core.errors import DataSetError
@@ -44,7 +46,7 @@ def _concat_episodes(observations, actions, rewards, terminations, truncations):
         if not isinstance(value, (list, tuple)) or len(value) != n_ep:
             raise DataSetError(f"from_episodes: per-episode 'observations' ({n_ep} episodes) need '{name}' as a "
                                f"list of as many arrays.")
-    cols = {k: [] for k in FLAT_KEYS}
+    cols: dict[str, list[np.ndarray]] = {k: [] for k in FLAT_KEYS}
     for i in range(n_ep):
         obs = np.asarray(observations[i])
         rew = np.asarray(rewards[i]).reshape(-1)
@@ -92,8 +94,9 @@ def _flat(observations, actions, rewards, terminations, truncations, next_observ
     return dict(zip(FLAT_KEYS, (obs[keep], act[keep], rew[keep], obs[nxt_idx], term[keep], closes & ~term[keep])))
 
 
-def arrays_from_episodes(observations, actions, rewards, terminations=None, truncations=None,
-                         next_observations=None):
+def arrays_from_episodes(observations: Any, actions: Any, rewards: Any,
+                         terminations: Any = None, truncations: Any = None,
+                         next_observations: Any = None) -> tuple[np.ndarray, ...]:
     """The six TabularDataSet columns of episodes given in either layout (see the module docstring).
 
     Args:
@@ -126,7 +129,8 @@ def arrays_from_episodes(observations, actions, rewards, terminations=None, trun
     return (cols["observations"], cols["actions"], cols["rewards"], cols["next_observations"], absorbing, last)
 
 
-def flat_from_arrays(states, actions, rewards, next_states, absorbing, last):
+def flat_from_arrays(states: np.ndarray, actions: np.ndarray, rewards: np.ndarray, next_states: np.ndarray,
+                     absorbing: np.ndarray, last: np.ndarray) -> dict[str, np.ndarray]:
     """The flat (D4RL) layout of six columns: a dict over :data:`FLAT_KEYS`."""
     absorbing = np.asarray(absorbing).astype(bool)
     last = np.asarray(last).astype(bool)
@@ -134,7 +138,8 @@ def flat_from_arrays(states, actions, rewards, next_states, absorbing, last):
             "terminations": absorbing, "truncations": last & ~absorbing}
 
 
-def episodes_from_arrays(states, actions, rewards, next_states, absorbing, last):
+def episodes_from_arrays(states: np.ndarray, actions: np.ndarray, rewards: np.ndarray, next_states: np.ndarray,
+                         absorbing: np.ndarray, last: np.ndarray) -> list[dict[str, np.ndarray]]:
     """Minari's per-episode layout of six columns: a list of dicts (see the module docstring).
 
     Raises:
@@ -146,6 +151,8 @@ def episodes_from_arrays(states, actions, rewards, next_states, absorbing, last)
     n = len(flat["rewards"])
     if not len(ends) or ends[-1] != n - 1:
         ends = np.append(ends, n - 1)
+    episodes: list[dict[str, np.ndarray]]
+    start: Any  # an int, then numpy integers
     episodes, start = [], 0
     for end in ends:
         sl = slice(start, end + 1)
@@ -165,12 +172,12 @@ def episodes_from_arrays(states, actions, rewards, next_states, absorbing, last)
     return episodes
 
 
-def normalise_flat_keys(data):
+def normalise_flat_keys(data: Any) -> dict[str, Any]:
     """A dict of D4RL/Minari flat arrays with D4RL's ``terminals``/``timeouts`` renamed."""
     return {_ALIASES.get(k, k): v for k, v in data.items()}
 
 
-def as_flags(arr, name, owner):
+def as_flags(arr: np.ndarray, name: str, owner: str) -> np.ndarray:
     """Boolean flags from booleans or 0/1 values; float flags holding NaN (missing) are kept as they are."""
     if arr.dtype == bool:
         return arr
@@ -182,7 +189,7 @@ def as_flags(arr, name, owner):
     return arr.astype(bool)
 
 
-def box_around(arr):
+def box_around(arr: np.ndarray) -> Any:
     """A Box spanning the finite values of ``arr`` per dimension."""
     flat = np.asarray(arr, dtype=float).reshape(len(arr), -1)
     low, high = np.nanmin(flat, axis=0), np.nanmax(flat, axis=0)

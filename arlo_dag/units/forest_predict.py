@@ -14,6 +14,7 @@ modules already loaded.
 """
 
 import sys
+from typing import Any
 
 import numpy as np
 
@@ -34,7 +35,7 @@ def _single_job_forest(model, n_features):
         return False
     if type(model).predict is not forest_cls.predict:
         return False
-    trees = getattr(model, "estimators_", None)
+    trees: Any = getattr(model, "estimators_", None)
     return (getattr(model, "n_jobs", None) in (None, 1) and getattr(model, "n_outputs_", None) == 1
             and getattr(model, "n_features_in_", None) == n_features and bool(trees)
             and all(type(t).predict is tree_cls.predict for t in trees))
@@ -48,7 +49,7 @@ def _forest_predict(forest, x32):
     return out
 
 
-def forest_q_values(approximator, states):
+def forest_q_values(approximator: Any, states: np.ndarray) -> np.ndarray | None:
     """``(n_states, n_actions)`` Q-values of ``states`` (a 2-d float array), or None (see the module docstring).
 
     Args:
@@ -57,7 +58,7 @@ def forest_q_values(approximator, states):
     """
     action_regressor = _loaded_class("mushroom_rl.approximators._implementations.action_regressor",
                                      "ActionRegressor")
-    impl = getattr(approximator, "_impl", None)
+    impl: Any = getattr(approximator, "_impl", None)
     if action_regressor is None or type(impl) is not action_regressor:
         return None
     if states.ndim != 2 or not np.isfinite(states).all():

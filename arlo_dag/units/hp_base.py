@@ -4,6 +4,7 @@
 import copy
 import json
 import zlib
+from typing import Any
 
 import numpy as np
 
@@ -37,14 +38,16 @@ class HyperParameter:
     """
 
     #: class name -> class, for :meth:`from_dict` (every subclass registers itself).
-    _registry = {}
+    _registry: dict[str, type["HyperParameter"]] = {}
 
-    def __init_subclass__(cls, **kwargs) -> None:
+    def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)
         HyperParameter._registry[cls.__name__] = cls
 
-    def __init__(self, hp_name, current_actual_value, obj_name, seeder=2, log_mode: str = "console",
-                 checkpoint_log_path=None, verbosity=3, n_jobs=1, job_type: str = "process", to_mutate: bool = False) -> None:
+    def __init__(self, hp_name: str, current_actual_value: Any, obj_name: str, seeder: int = 2,
+                 log_mode: str = "console",
+                 checkpoint_log_path: str | None = None, verbosity: int = 3, n_jobs: int = 1,
+                 job_type: str = "process", to_mutate: bool = False) -> None:
         args = check_unit_args(obj_name, seeder=seeder, log_mode=log_mode, checkpoint_log_path=checkpoint_log_path,
                                verbosity=verbosity, n_jobs=n_jobs, job_type=job_type, owner=type(self).__name__)
         if not isinstance(hp_name, str) or not hp_name:
@@ -61,13 +64,13 @@ class HyperParameter:
         self._n_draws = 0  # draws made without an rng: the only randomness state (an int)
 
     # -- randomness ---------------------------------------------------------------------------------------
-    def set_local_prng(self, new_seeder) -> None:
+    def set_local_prng(self, new_seeder: int) -> None:
         """The ARLO reference's reseeding of a unit: set ``seeder`` and restart the draws :meth:`mutate` makes
         without an ``rng`` (a hyper-parameter keeps no generator)."""
         self.seeder = check_seed(new_seeder, f"{self.obj_name}.seeder")
         self._n_draws = 0
 
-    def update_verbosity(self, new_verbosity) -> None:
+    def update_verbosity(self, new_verbosity: int) -> None:
         """Accepted for ARLO scripts (every unit has it); a hyper-parameter does not log, so nothing changes."""
 
     def _generator(self, rng):
@@ -85,7 +88,7 @@ class HyperParameter:
         if not self.to_mutate:
             raise HyperParameterError(f"HyperParameter '{self.hp_name}' has 'to_mutate' False: it cannot be mutated.")
 
-    def mutate(self, first_mutation, rng=None):
+    def mutate(self, first_mutation: bool, rng: np.random.Generator | None = None) -> None:
         """Draw a new ``current_actual_value`` in place (see subclasses).
 
         Args:
@@ -101,15 +104,15 @@ class HyperParameter:
         raise NotImplementedError
 
     # -- tuners ----------------------------------------------------------------------------------------------
-    def to_optuna_distribution(self):
+    def to_optuna_distribution(self) -> Any:
         """The ``optuna.distributions`` object spanning this parameter's values."""
         raise NotImplementedError
 
-    def value_from_optuna(self, suggested):
+    def value_from_optuna(self, suggested: Any) -> Any:
         """Map a value suggested by Optuna for :meth:`to_optuna_distribution` back to a value."""
         return suggested
 
-    def with_value(self, value):
+    def with_value(self, value: Any) -> "HyperParameter":
         """Return a copy of this hyper-parameter whose ``current_actual_value`` is ``value``.
 
         Raises:
@@ -128,12 +131,12 @@ class HyperParameter:
         """The fields that define the search space (subclasses add theirs)."""
         return {"hp_name": self.hp_name, "to_mutate": self.to_mutate}
 
-    def definition(self):
+    def definition(self) -> tuple[Any, ...]:
         """The definition as a dict: ``hp_name``, ``to_mutate`` and the range / possible values,
         ``type_of_mutation``, ``log`` (what ``==`` compares, with the class and the value)."""
         return self._definition()
 
-    def __eq__(self, other):
+    def __eq__(self, other: object) -> bool:
         if self is other:
             return True
         if type(other) is not type(self):
@@ -142,14 +145,14 @@ class HyperParameter:
         return (mine.keys() == theirs.keys() and all(same_value(mine[k], theirs[k]) for k in mine)
                 and same_value(self.current_actual_value, other.current_actual_value))
 
-    def __hash__(self):
+    def __hash__(self) -> int:
         return hash((type(self).__name__, *(hash_part(v) for v in self._definition().values())))
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}({self.hp_name}={self.current_actual_value!r}, to_mutate={self.to_mutate})"
 
     # -- JSON round trip -------------------------------------------------------------------------------------
-    def to_dict(self):
+    def to_dict(self) -> dict[str, Any]:
         """A JSON-able dict of this hyper-parameter; :meth:`from_dict` rebuilds an equal one.
 
         What round-trips: the class, ``hp_name``, ``obj_name``, ``seeder``, ``to_mutate``, the range or
@@ -188,7 +191,7 @@ class HyperParameter:
                                       "or functions importable by name round-trip; pickle it instead.") from None
 
     @staticmethod
-    def from_dict(data):
+    def from_dict(data: Any) -> "HyperParameter":
         """Rebuild a hyper-parameter from :meth:`to_dict`'s output (validated as when made).
 
         Raises:
@@ -216,13 +219,13 @@ class HyperParameter:
         hp._n_draws = int(data.get("n_draws", 0))
         return hp
 
-    def to_json(self, **json_kwargs):
+    def to_json(self, **json_kwargs: Any) -> str:
         """:meth:`to_dict` as JSON text (strict JSON: no NaN/Infinity literals); ``json_kwargs`` go to
         :func:`json.dumps` (``indent=2``...).  Raises HyperParameterError as :meth:`to_dict`."""
         return json.dumps(self.to_dict(), allow_nan=False, **json_kwargs)
 
     @staticmethod
-    def from_json(text):
+    def from_json(text: str) -> "HyperParameter":
         """Rebuild a hyper-parameter from :meth:`to_json`'s text.  Raises HyperParameterError as
         :meth:`from_dict`, or on text that is not JSON."""
         try:

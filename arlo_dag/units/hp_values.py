@@ -4,6 +4,7 @@ round-trips)."""
 
 import importlib
 import math
+from typing import Any
 
 import numpy as np
 
@@ -13,11 +14,11 @@ __all__ = ["same_value", "hash_part", "to_json_value", "from_json_value", "NotJs
 PLAIN_TYPES = (type(None), bool, int, float, str)
 
 
-def is_number(v):
+def is_number(v: object) -> bool:
     return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool) and np.isfinite(v)
 
 
-def same_value(a, b):
+def same_value(a: Any, b: Any) -> bool:
     """``a`` and ``b`` are the same value: the same object, or of the same type and equal (lists and
     tuples element by element; values whose ``==`` fails or is not a bool, such as arrays, only when
     they are the same object)."""
@@ -38,7 +39,7 @@ def same_value(a, b):
     return eq if isinstance(eq, bool) else False
 
 
-def hash_part(value):
+def hash_part(value: Any) -> Any:
     """A hashable stand-in of a definition field (lists by length and their plain elements)."""
     if isinstance(value, list):
         return ("list", len(value), tuple(v for v in value if isinstance(v, PLAIN_TYPES)))
@@ -52,7 +53,7 @@ class NotJsonable(Exception):
 _TAGS = ("__import__", "__tuple__", "__float__", "__dict__")
 
 
-def to_json_value(value):
+def to_json_value(value: Any) -> Any:
     if value is None or isinstance(value, (bool, str)):
         return value
     if isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_)):
@@ -99,7 +100,7 @@ def _import_object(module, qualname):
     return found
 
 
-def from_json_value(value):
+def from_json_value(value: Any) -> Any:
     if isinstance(value, list):
         return [from_json_value(v) for v in value]
     if isinstance(value, dict):

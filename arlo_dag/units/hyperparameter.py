@@ -29,6 +29,9 @@ The base class is in :mod:`arlo_dag.units.hp_base`, value comparison and JSON fo
 :mod:`arlo_dag.units.hp_values`; this module holds the concrete kinds and re-exports the base.
 """
 
+from collections.abc import Sequence
+from typing import Any
+
 import numpy as np
 
 from arlo_dag.core.errors import HyperParameterError
@@ -61,10 +64,14 @@ class Numerical(HyperParameter):
             each message names the hyper-parameter.
     """
 
-    _kind = float
+    _kind: type[Any] = float
+    #: ``[low, high]`` (of ``_kind``), or None: the mutation paths run only with one set
+    range_of_values: Any
 
-    def __init__(self, hp_name, current_actual_value, obj_name, range_of_values=None,
-                 type_of_mutation: str = "perturbation", to_mutate: bool = False, seeder=2, **unit_args) -> None:
+    def __init__(self, hp_name: str, current_actual_value: Any, obj_name: str,
+                 range_of_values: Sequence[float] | None = None,
+                 type_of_mutation: str = "perturbation", to_mutate: bool = False, seeder: int = 2,
+                 **unit_args: Any) -> None:
         super().__init__(hp_name, current_actual_value, obj_name, seeder=seeder, to_mutate=to_mutate, **unit_args)
         if type_of_mutation not in _MUTATION_TYPES:
             raise HyperParameterError(f"HyperParameter '{hp_name}': 'type_of_mutation' must be one of "
@@ -94,7 +101,7 @@ class Numerical(HyperParameter):
 
     def _validate_value(self):
         v = self.current_actual_value
-        if v is None:  # a value can be anything (the ARLO reference); None means "unset" (SAC's target_entropy, n_steps...)
+        if v is None:  # the ARLO reference: a value can be anything; None means "unset" (SAC's target_entropy...)
             return
         if not is_number(v):
             raise HyperParameterError(f"HyperParameter '{self.hp_name}': value must be a finite number, got {v!r}.")
@@ -126,10 +133,12 @@ class Real(Numerical):
         HyperParameterError: as :class:`Numerical`; ``log`` not a bool, or ``log`` without a range > 0.
     """
 
-    _kind = float
+    _kind: type[Any] = float
 
-    def __init__(self, hp_name, current_actual_value, obj_name, range_of_values=None,
-                 type_of_mutation: str = "perturbation", to_mutate: bool = False, seeder=2, log: bool = False, **unit_args) -> None:
+    def __init__(self, hp_name: str, current_actual_value: Any, obj_name: str,
+                 range_of_values: Sequence[float] | None = None,
+                 type_of_mutation: str = "perturbation", to_mutate: bool = False, seeder: int = 2, log: bool = False,
+                 **unit_args: Any) -> None:
         super().__init__(hp_name, current_actual_value, obj_name, range_of_values, type_of_mutation, to_mutate,
                          seeder, **unit_args)
         if not isinstance(log, (bool, np.bool_)):
@@ -141,14 +150,14 @@ class Real(Numerical):
     def _definition(self):
         return {**super()._definition(), "log": self.log}
 
-    def mutate(self, first_mutation, rng=None) -> None:
+    def mutate(self, first_mutation: bool, rng: np.random.Generator | None = None) -> None:
         """Draw a new float uniformly in the range, or in ``value * [0.8, 1.2]`` clipped to it (see
         :class:`Numerical`).  ``rng``: see :meth:`HyperParameter.mutate`."""
         self._check_mutable()
         low, high = self._mutation_bounds(first_mutation)
         self.current_actual_value = float(self._generator(rng).uniform(low, high))
 
-    def to_optuna_distribution(self):
+    def to_optuna_distribution(self) -> Any:
         import optuna
 
         low, high = self.range_of_values
@@ -160,9 +169,9 @@ class Integer(Numerical):
     (the perturbation bounds are made integers, as the ARLO reference says, rounding outward so that a small
     value can still change)."""
 
-    _kind = int
+    _kind: type[Any] = int
 
-    def mutate(self, first_mutation, rng=None) -> None:
+    def mutate(self, first_mutation: bool, rng: np.random.Generator | None = None) -> None:
         """Draw a new integer in place.  ``rng``: see :meth:`HyperParameter.mutate`.
 
         A perturbation draws uniformly from ``[0.8 v, 1.2 v]`` with the bounds rounded *outward*
@@ -183,7 +192,7 @@ class Integer(Numerical):
             return
         self.current_actual_value = int(self._generator(rng).integers(low, high, endpoint=True))
 
-    def to_optuna_distribution(self):
+    def to_optuna_distribution(self) -> Any:
         import optuna
 
         low, high = self.range_of_values
@@ -204,8 +213,12 @@ class Categorical(HyperParameter):
         HyperParameterError: an empty list, or a value not in ``possible_values``.
     """
 
-    def __init__(self, hp_name, current_actual_value, obj_name, possible_values=None, to_mutate: bool = False,
-                 seeder=2, **unit_args) -> None:
+    #: the list of possible values, or None: the mutation paths run only with one set
+    possible_values: Any
+
+    def __init__(self, hp_name: str, current_actual_value: Any, obj_name: str,
+                 possible_values: Sequence[Any] | None = None, to_mutate: bool = False,
+                 seeder: int = 2, **unit_args: Any) -> None:
         super().__init__(hp_name, current_actual_value, obj_name, seeder=seeder, to_mutate=to_mutate, **unit_args)
         if possible_values is not None:
             if isinstance(possible_values, (str, bytes, dict)) or not hasattr(possible_values, "__iter__"):
@@ -222,7 +235,7 @@ class Categorical(HyperParameter):
     def _definition(self):
         return {**super()._definition(), "possible_values": self.possible_values}
 
-    def index_of(self, value, same_type: bool = False):
+    def index_of(self, value: Any, same_type: bool = False) -> int | None:
         """The index of ``value`` in ``possible_values``: the same object first, then an equal one
         (of the same type too when ``same_type``, so that ``1`` does not match ``True``); None if absent."""
         for i, candidate in enumerate(self.possible_values):
@@ -241,8 +254,9 @@ class Categorical(HyperParameter):
             raise HyperParameterError(f"HyperParameter '{self.hp_name}': value {self.current_actual_value!r} "
                                       f"is not in 'possible_values' {self.possible_values!r}.")
 
-    def mutate(self, first_mutation, rng=None) -> None:
-        """Draw a possible value uniformly (``first_mutation`` is not used: the ARLO reference draws a categorical uniformly every time).  ``rng``: see
+    def mutate(self, first_mutation: bool, rng: np.random.Generator | None = None) -> None:
+        """Draw a possible value uniformly (``first_mutation`` is not used: the ARLO reference draws a
+        categorical uniformly every time).  ``rng``: see
         :meth:`HyperParameter.mutate`."""
         self._check_mutable()
         self.current_actual_value = self.possible_values[int(self._generator(rng).integers(len(self.possible_values)))]
@@ -250,7 +264,7 @@ class Categorical(HyperParameter):
     def _plain(self):
         return all(isinstance(v, PLAIN_TYPES) for v in self.possible_values)
 
-    def to_optuna_distribution(self):
+    def to_optuna_distribution(self) -> Any:
         """Plain values are Optuna's choices; other values (classes, ...) are chosen by index."""
         import optuna
 
@@ -258,5 +272,5 @@ class Categorical(HyperParameter):
             return optuna.distributions.CategoricalDistribution(list(self.possible_values))
         return optuna.distributions.CategoricalDistribution(list(range(len(self.possible_values))))
 
-    def value_from_optuna(self, suggested):
+    def value_from_optuna(self, suggested: Any) -> Any:
         return suggested if self._plain() else self.possible_values[int(suggested)]

@@ -12,6 +12,8 @@ copy" of the reference is the recipe itself, and every stage builds a fresh, see
 """
 
 from abc import ABC, abstractmethod
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -40,7 +42,8 @@ class InputLoader(AbstractUnit, ABC):
     returns_env = False
 
     @abstractmethod
-    def get_input(self, blocks, n_inputs_to_load, train_data=None, env=None, seed=None):
+    def get_input(self, blocks: Any, n_inputs_to_load: int, train_data: BaseDataSet | None = None, env: Any = None,
+                  seed: int | None = None) -> tuple[list[Any] | None, list[Any] | None]:
         """Return ``(datasets, envs)``: lists of ``n_inputs_to_load`` items, or None."""
 
     # -- shared checks -------------------------------------------------------------------------------------
@@ -58,7 +61,7 @@ class InputLoader(AbstractUnit, ABC):
         if not isinstance(train_data, BaseDataSet):
             raise ArloTypeError(f"InputLoader '{self.obj_name}': 'train_data' must be a TabularDataSet, got "
                                 f"{type(train_data).__name__}.")
-        if len(train_data) == 0:
+        if len(train_data) == 0:  # type: ignore[arg-type]  # every dataset kind has a length
             raise ArloValueError(f"InputLoader '{self.obj_name}': 'train_data' is empty.")
 
     def _check_env(self, env):
@@ -80,7 +83,8 @@ class LoadSameEnv(InputLoader):
     returns_dataset = False
     returns_env = True
 
-    def get_input(self, blocks, n_inputs_to_load, train_data=None, env=None, seed=None):
+    def get_input(self, blocks: Any, n_inputs_to_load: int, train_data: BaseDataSet | None = None, env: Any = None,
+                  seed: int | None = None) -> tuple[list[Any] | None, list[Any] | None]:
         """Returns ``(None, [env] * n)``.  Raises ArloValueError when ``env`` is None."""
         n = self._check_n(n_inputs_to_load)
         spec = self._check_env(env)
@@ -97,7 +101,8 @@ class LoadSameTrainData(InputLoader):
     returns_dataset = True
     returns_env = False
 
-    def get_input(self, blocks, n_inputs_to_load, train_data=None, env=None, seed=None):
+    def get_input(self, blocks: Any, n_inputs_to_load: int, train_data: BaseDataSet | None = None, env: Any = None,
+                  seed: int | None = None) -> tuple[list[Any] | None, list[Any] | None]:
         """Returns ``([train_data] * n, None)``.  Raises ArloValueError when ``train_data`` is None."""
         n = self._check_n(n_inputs_to_load)
         self._check_data(train_data)
@@ -118,7 +123,7 @@ class LoadUniformSubSampleWithReplacement(InputLoader):
     returns_dataset = True
     returns_env = False
 
-    def __init__(self, obj_name, single_split_length, seeder=2, **unit_args) -> None:
+    def __init__(self, obj_name: str, single_split_length: int, seeder: int = 2, **unit_args: Any) -> None:
         super().__init__(obj_name=obj_name, seeder=seeder, **unit_args)
         if isinstance(single_split_length, bool) or not isinstance(single_split_length, (int, np.integer)) \
                 or single_split_length < 1:
@@ -126,7 +131,8 @@ class LoadUniformSubSampleWithReplacement(InputLoader):
                                  f"{single_split_length!r}.")
         self.single_split_length = int(single_split_length)
 
-    def get_input(self, blocks, n_inputs_to_load, train_data=None, env=None, seed=None):
+    def get_input(self, blocks: Any, n_inputs_to_load: int, train_data: BaseDataSet | None = None, env: Any = None,
+                  seed: int | None = None) -> tuple[list[Any] | None, list[Any] | None]:
         """Returns ``(datasets, None)``; with ``seed`` the sub-samples are fixed by it."""
         n = self._check_n(n_inputs_to_load)
         self._check_data(train_data)
@@ -137,10 +143,13 @@ class LoadUniformSubSampleWithReplacement(InputLoader):
 class _AndEnvMixin:
     """The "...AndEnv" loaders: their dataset loader's datasets, each paired with the environment."""
 
+    _check_env: Callable[[Any], Any]  # InputLoader's, the class this is mixed into
+
     def get_input(self, blocks, n_inputs_to_load, train_data=None, env=None, seed=None):
         """Returns ``(datasets, envs)``.  Raises ArloValueError when ``train_data`` or ``env`` is None."""
         spec = self._check_env(env)
-        datasets, _ = super().get_input(blocks, n_inputs_to_load, train_data=train_data, seed=seed)
+        datasets, _ = super().get_input(  # type: ignore[misc]  # the dataset loader mixed in after this
+            blocks, n_inputs_to_load, train_data=train_data, seed=seed)
         return datasets, [spec] * len(datasets)
 
 
@@ -177,7 +186,8 @@ class LoadDifferentSizeForEachBlock(InputLoader):
     returns_dataset = True
     returns_env = False
 
-    def get_input(self, blocks, n_inputs_to_load, train_data=None, env=None, seed=None):
+    def get_input(self, blocks: Any, n_inputs_to_load: int, train_data: BaseDataSet | None = None, env: Any = None,
+                  seed: int | None = None) -> tuple[list[Any] | None, list[Any] | None]:
         """Returns ``(datasets, None)``.
 
         Raises:

@@ -6,7 +6,10 @@ Every class here lives at module level, so a policy in a :class:`~arlo_dag.Block
 the cache and travels to Dask workers.
 """
 
+from typing import Any
+
 import numpy as np
+from numpy.typing import ArrayLike
 
 from arlo_dag.core.errors import ArloValueError
 from arlo_dag.core.unit import AbstractUnit
@@ -19,7 +22,7 @@ REGRESSOR_TYPES = ("action_regressor", "q_regressor", "generic_regressor")
 Q_REGRESSOR_TYPES = ("action_regressor", "q_regressor")
 
 
-def greedy_from_q(q, rng):
+def greedy_from_q(q: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     """Row-wise argmax of a ``(n, n_actions)`` array, ties broken uniformly at random with ``rng``.
 
     Returns:
@@ -45,15 +48,15 @@ class GreedyQPolicy:
         seed (int, 0): seed of the tie-breaking generator (:meth:`set_local_prng` reseeds it).
     """
 
-    def __init__(self, approximator, n_actions, seed=0) -> None:
+    def __init__(self, approximator: Any, n_actions: int, seed: int = 0) -> None:
         self.approximator = approximator
         self.n_actions = int(n_actions)
         self.set_local_prng(seed)
 
-    def set_local_prng(self, seed) -> None:
+    def set_local_prng(self, seed: int) -> None:
         self._rng = np.random.default_rng(int(seed))
 
-    def draw_action(self, state):
+    def draw_action(self, state: Any) -> np.ndarray:
         q = np.asarray(self.approximator.predict(np.atleast_2d(np.asarray(state, dtype=float))))
         return np.array([int(greedy_from_q(q.reshape(1, -1), self._rng)[0])])
 
@@ -65,10 +68,10 @@ class ApproximatorPolicy:
         approximator: anything with ``predict(states)``.
     """
 
-    def __init__(self, approximator) -> None:
+    def __init__(self, approximator: Any) -> None:
         self.approximator = approximator
 
-    def draw_action(self, state):
+    def draw_action(self, state: Any) -> np.ndarray:
         out = np.asarray(self.approximator.predict(np.atleast_2d(np.asarray(state, dtype=float))))
         return out.reshape(-1)
 
@@ -90,7 +93,8 @@ class BasePolicy(AbstractUnit):
             approximator without ``predict``.
     """
 
-    def __init__(self, policy, regressor_type, approximator=None, obj_name: str = "policy", seeder=2, **unit_args) -> None:
+    def __init__(self, policy: Any, regressor_type: str, approximator: Any = None, obj_name: str = "policy",
+                 seeder: int = 2, **unit_args: Any) -> None:
         super().__init__(obj_name=obj_name, seeder=seeder, **unit_args)
         if regressor_type not in REGRESSOR_TYPES:
             raise ArloValueError(f"BasePolicy '{obj_name}': 'regressor_type' must be one of {REGRESSOR_TYPES}, "
@@ -108,10 +112,10 @@ class BasePolicy(AbstractUnit):
         """True for 'action_regressor' / 'q_regressor' policies with an approximator (a Q-function)."""
         return self.approximator is not None and self.regressor_type in Q_REGRESSOR_TYPES
 
-    def draw_action(self, state):
+    def draw_action(self, state: Any) -> Any:
         return self.policy.draw_action(state)
 
-    def predict_q(self, states):
+    def predict_q(self, states: ArrayLike) -> np.ndarray:
         """Q-values of every action on many states, shape ``(n_states, n_actions)``.
 
         Raises:
@@ -127,7 +131,7 @@ class BasePolicy(AbstractUnit):
             q = np.asarray(self.approximator.predict(states), dtype=float)
         return q.reshape(len(states), -1)
 
-    def greedy_actions(self, states, rng):
+    def greedy_actions(self, states: ArrayLike, rng: np.random.Generator) -> list[np.ndarray]:
         """The deterministic actions of many states with one ``predict`` (batch evaluation).
 
         Q-regressor policies: argmax of the Q-values, ties broken at random with ``rng``; a list of
@@ -144,7 +148,7 @@ class BasePolicy(AbstractUnit):
         out = np.asarray(self.approximator.predict(states))
         return list(out.reshape(len(states), -1))
 
-    def make_deterministic(self):
+    def make_deterministic(self) -> "BasePolicy":
         """Replace ``policy`` by the deterministic policy of the approximator, in place.
 
         Q-regressor policies become :class:`GreedyQPolicy` (argmax, random tie-breaking seeded from
