@@ -23,8 +23,11 @@ Only the store (and its plan records, for entries written before stages recorded
 is read: no pipeline code is imported.
 """
 
+from __future__ import annotations
+
 import datetime
 import sys
+from typing import TYPE_CHECKING, Any
 
 from arlo_dag.core.errors import CacheError
 from arlo_dag.engine import cache_admin, store_cap
@@ -32,10 +35,14 @@ from arlo_dag.engine.cache import EntryInfo, Store
 from arlo_dag.engine.cache_admin import parse_duration, parse_size
 from arlo_dag.engine.store_files import format_of
 
+if TYPE_CHECKING:
+    import argparse
+    from collections.abc import Callable
+
 __all__ = ["cache_command", "human_size"]
 
 
-def human_size(n):
+def human_size(n: float) -> str:
     """``1536`` -> ``'1.5 KiB'``."""
     for unit in ("B", "KiB", "MiB", "GiB"):
         if n < 1024 or unit == "GiB":
@@ -112,6 +119,7 @@ def _format_of(name, info) -> str:
 def _describe_observed(item):
     if not isinstance(item, dict):
         return repr(item)
+    describe_input: Callable[..., Any] | None
     try:
         from arlo_dag.identity.observed import describe_input
     except ImportError:
@@ -259,7 +267,7 @@ def _init(args) -> int:
     return 0
 
 
-def cache_command(args):
+def cache_command(args: argparse.Namespace) -> int:
     """Run the parsed ``cache`` arguments.
 
     Raises:

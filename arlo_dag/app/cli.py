@@ -17,11 +17,17 @@ This module imports only :mod:`argparse`: each subcommand imports what it needs 
 ``--help``, ``--version`` and ``cache`` never load torch, MushroomRL, Dask or Optuna.
 """
 
+from __future__ import annotations
+
 import argparse
 import os
 import sys
+from typing import TYPE_CHECKING
 
 from arlo_dag.core.version import __version__
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
 
 __all__ = ["main", "build_parser"]
 
@@ -130,7 +136,7 @@ def _export_parser(sub) -> None:
     _cache_dir_option(export)
 
 
-def build_parser():
+def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``python -m arlo_dag`` (imports nothing beyond argparse)."""
 
     parser = argparse.ArgumentParser(prog="python -m arlo_dag", description="arlo_dag: cached AutoRL pipelines.")
@@ -142,7 +148,7 @@ def build_parser():
     return parser
 
 
-def main(argv=None):
+def main(argv: Sequence[str] | None = None) -> int:
     """Parse ``argv`` (default ``sys.argv[1:]``) and run the subcommand; return its exit status
     (2 with the message on stderr for an arlo_dag error)."""
     args = build_parser().parse_args(argv)

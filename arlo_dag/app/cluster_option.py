@@ -7,10 +7,13 @@ itself.  ``MODULE`` is a module name importable from the current directory, or t
 file.  The run closes the cluster (and the client) when it ends.  The guide: ``docs/clusters.md``.
 """
 
+from __future__ import annotations
+
 import importlib
 import importlib.util
 import os
 import sys
+from typing import Any
 
 from arlo_dag.core.errors import ArloTypeError, ArloValueError
 
@@ -23,6 +26,8 @@ def _module(name):
         if not os.path.isfile(path):
             raise ArloValueError(f"--cluster: the file {path!r} does not exist.")
         spec = importlib.util.spec_from_file_location(f"arlo_cluster_{os.path.basename(path)[:-3]}", path)
+        if spec is None or spec.loader is None:
+            raise ArloValueError(f"--cluster: {path!r} is not a Python file.")
         module = importlib.util.module_from_spec(spec)
         spec.loader.exec_module(module)
         return module
@@ -31,7 +36,7 @@ def _module(name):
     return importlib.import_module(name)
 
 
-def load_cluster(spec):
+def load_cluster(spec: str) -> Any:
     """Import ``MODULE``, call its ``FACTORY`` and return what it made.
 
     Args:

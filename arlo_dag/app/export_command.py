@@ -8,11 +8,17 @@ carries is written as ``.parquet`` (:func:`~arlo_dag.units.dataset.write_parquet
 ``.h5``/``.hdf5`` (D4RL's flat keys: :func:`~arlo_dag.units.dataset_io.write_hdf5`).
 """
 
+from __future__ import annotations
+
 import json
 import re
+from typing import TYPE_CHECKING
 
 from arlo_dag.core.errors import CacheError, DataSetError
 from arlo_dag.engine.cache import Store
+
+if TYPE_CHECKING:
+    import argparse
 
 __all__ = ["export_command", "find_entry"]
 
@@ -39,7 +45,7 @@ def _records(store):
     return [(name, record) for _, name, record in sorted(dated, key=lambda t: -t[0])]
 
 
-def find_entry(store, target, pipeline=None):
+def find_entry(store: Store, target: str, pipeline: str | None = None) -> str:
     """The key of the entry ``target`` names (a key, a key prefix, or a stage of a recorded run).
 
     Raises:
@@ -66,7 +72,7 @@ def find_entry(store, target, pipeline=None):
                      f"(recorded: {stages[:20]}).")
 
 
-def export_command(args) -> int:
+def export_command(args: argparse.Namespace) -> int:
     """Write the dataset of ``args.target``'s entry to ``args.out``.
 
     Raises:

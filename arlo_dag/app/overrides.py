@@ -20,9 +20,15 @@
 The overrides change the objects before anything runs, so the cache keys follow them.
 """
 
+from __future__ import annotations
+
 import re
+from typing import TYPE_CHECKING, Any
 
 from arlo_dag.core.errors import ArloValueError, PipelineFileError
+
+if TYPE_CHECKING:
+    import argparse
 
 __all__ = ["TUNER_FLAGS", "PRUNERS", "apply_overrides", "parse_assignment", "load_params_file", "make_pruner"]
 
@@ -36,7 +42,7 @@ def _flag(name):
     return "--" + name.replace("_", "-")
 
 
-def make_pruner(name):
+def make_pruner(name: str) -> Any:
     """The Optuna pruner for ``--pruner NAME`` ('none': ``NopPruner``, 'median', 'halving', 'hyperband').
 
     Raises:
@@ -61,7 +67,7 @@ def _takes(obj, attr) -> bool:
 
 
 def _apply_tuner_flags(pf, args, notes):
-    given = {name: getattr(args, name, None) for name in TUNER_FLAGS}
+    given: dict[str, Any] = {name: getattr(args, name, None) for name in TUNER_FLAGS}
     given = {k: v for k, v in given.items() if v is not None}
     if not given:
         return
@@ -150,7 +156,7 @@ def _apply_eval_episodes(pf, value, notes):
 
 
 # -- hyper-parameters ----------------------------------------------------------------------------------------
-def parse_assignment(text):
+def parse_assignment(text: str) -> tuple[str, str]:
     """``'fqi.n_estimators=30'`` -> ``('fqi.n_estimators', '30')``.
 
     Raises:
@@ -186,7 +192,7 @@ def _parse_text(text):
         return text
 
 
-def load_params_file(path):
+def load_params_file(path: str) -> dict[str, Any]:
     """The ``{flat name: value}`` of a YAML params file (see the module docstring).
 
     Raises:
@@ -219,8 +225,9 @@ def _spec(value):
     """``(value, range, values)`` asked by one setting (each None when not asked)."""
     if isinstance(value, dict):
         return value.get("value"), value.get("range"), value.get("values")
-    if isinstance(value, str) and _RANGE.match(value):
-        low, high = _RANGE.match(value).groups()
+    match = _RANGE.match(value) if isinstance(value, str) else None
+    if match:
+        low, high = match.groups()
         return None, [float(low), float(high)], None
     if isinstance(value, list):
         return None, None, value
@@ -303,14 +310,14 @@ def _set_hyperparameters(target, settings, notes) -> None:
         target.set_params({hp.hp_name: hp for hp in params.values()})
 
 
-def apply_overrides(pf, args):
+def apply_overrides(pf: Any, args: argparse.Namespace) -> list[str]:
     """Apply the command line's overrides to the loaded pipeline file ``pf``; return notes (one per change).
 
     Raises:
         PipelineFileError: a flag the file's objects cannot take (naming the flag).
         ArloValueError: a bad value, an unknown hyper-parameter name (the message lists the names).
     """
-    notes = []
+    notes: list[str] = []
     _apply_tuner_flags(pf, args, notes)
     _apply_eval_episodes(pf, getattr(args, "eval_episodes", None), notes)
     settings = {}

@@ -8,6 +8,8 @@ A pipeline file defines, at module level:
 - optionally ``tuner``: an object with ``tune(...)`` run instead of the pipelines (see the tuners).
 """
 
+from __future__ import annotations
+
 import importlib.util
 import os
 import sys
@@ -53,7 +55,7 @@ def _from_module(module, path):
                         train_data=getattr(module, "train_data", None), tuner=tuner)
 
 
-def load_pipeline_file(path):
+def load_pipeline_file(path: str) -> PipelineFile:
     """Import the pipeline file at ``path`` and return a :class:`PipelineFile`.
 
     The file's folder is put first on ``sys.path`` (as ``python FILE`` does), so the file may import
@@ -68,6 +70,8 @@ def load_pipeline_file(path):
         raise PipelineFileError(f"Pipeline file {path!r} does not exist.")
     name = "arlo_pipeline_" + os.path.splitext(os.path.basename(path))[0].replace("-", "_")
     spec = importlib.util.spec_from_file_location(name, path)
+    if spec is None or spec.loader is None:
+        raise PipelineFileError(f"Pipeline file {path!r} is not a Python file.")
     module = importlib.util.module_from_spec(spec)
     folder = os.path.dirname(path)
     if folder not in sys.path:
@@ -96,13 +100,13 @@ def _modules_beside(folder):
     return out
 
 
-def default_pipeline_path():
+def default_pipeline_path() -> str:
     """The path of the default pipeline file: ``$ARLO_DAG_DEFAULT_PIPELINE``, else ``pipelines/default.py``
     of the checkout this package runs from (arlo_dag itself never imports the example files)."""
     return os.environ.get("ARLO_DAG_DEFAULT_PIPELINE") or os.path.join(_CHECKOUT, "pipelines", "default.py")
 
 
-def load_default_pipeline():
+def load_default_pipeline() -> PipelineFile:
     """Load the default pipeline file (see :func:`default_pipeline_path`).
 
     Raises:

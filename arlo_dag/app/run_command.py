@@ -6,10 +6,13 @@ each pipeline's output and, for a tuning, the tuner's own directory ``<run dir>/
 a tuning; a new run directory starts a new study, whose finished trials are still cache hits.
 """
 
+from __future__ import annotations
+
 import datetime
 import json
 import os
 import time
+from typing import TYPE_CHECKING, Any
 
 from arlo_dag.app.cluster_option import load_cluster
 from arlo_dag.app.overrides import apply_overrides
@@ -25,10 +28,14 @@ from arlo_dag.engine.store_trust import REFUSED_NOTE, refused
 from arlo_dag.engine.writer import not_stored as writer_not_stored
 from arlo_dag.tuners.learning_curve import learning_curve_html, learning_curve_points
 
+if TYPE_CHECKING:
+    import argparse
+    from collections.abc import Sequence
+
 __all__ = ["run_command", "format_records", "new_run_dir"]
 
 
-def new_run_dir(root: str = "runs"):
+def new_run_dir(root: str = "runs") -> str:
     """``<root>/<YYYYmmdd-HHMMSS-ffffff>``: a fresh run directory name (not created)."""
     return os.path.join(root, datetime.datetime.now().strftime("%Y%m%d-%H%M%S-%f"))
 
@@ -40,7 +47,7 @@ def _apply_seed(block, seed) -> None:
         _apply_seed(inner, seed)
 
 
-def format_records(records):
+def format_records(records: Sequence[Any]) -> str:
     """A text table of stage records."""
     rows = [(r.label, r.status, f"{r.seconds:.3f}", (r.key or "-")[:12]) for r in records]
     head = ("stage", "cache", "seconds", "key")
@@ -49,7 +56,7 @@ def format_records(records):
     out = [line, "-" * len(line)]
     out += ["  ".join(str(c).ljust(w) for c, w in zip(row, widths)) for row in rows]
     out += [f"not cached: {r.label}: {r.reason}" for r in records if r.status == "uncached" and r.reason]
-    out += [f"{r.reason}: {r.label}" for r in records if r.status == "miss" and r.reason]  # e.g. continued from a budget point
+    out += [f"{r.reason}: {r.label}" for r in records if r.status == "miss" and r.reason]  # e.g. continued
     return "\n".join(out)
 
 
@@ -75,7 +82,7 @@ def _tune(pf, args, store, executor, run_dir, results) -> None:
     if args.seed is not None:
         tuner.set_local_prng(args.seed)
     tuner.tune(train_data=pf.train_data, env=pf.env, store=store, executor=executor, run_dir=run_dir)
-    summary = getattr(tuner, "summary", lambda: {})()
+    summary: Any = getattr(tuner, "summary", lambda: {})()
     results["tuning"] = summary
     results["tuner_dir"] = getattr(tuner, "run_dir", None)
     print(json.dumps(summary, indent=2, default=str))
@@ -135,7 +142,7 @@ def _enforce_cap(store, results, refused_before: int = 0) -> None:
               + "; ".join(f"{n['stage']} ({n['key'][:12]})" for n in not_stored))
 
 
-def run_command(args):
+def run_command(args: argparse.Namespace) -> int:
     """Run ``args.pipeline_file`` (the default pipeline when None) as the parsed ``run`` arguments say.
 
     With ``--scheduler`` or ``--cluster`` the executor is connected first, before the pipeline file is

@@ -2,12 +2,14 @@
 ModelGeneration.  Each fixes which inputs it needs; concrete blocks live in the ``stages`` package."""
 
 import difflib
+from typing import Any
 
 from arlo_dag.core.errors import ArloTypeError, ArloValueError, CapabilityError, DataSetError
 from arlo_dag.core.spaces import is_discrete
 from arlo_dag.engine.block import Block
+from arlo_dag.engine.metric import Metric
 from arlo_dag.engine.output import Capabilities
-from arlo_dag.units.dataset import TabularDataSet
+from arlo_dag.units.dataset import BaseDataSet, TabularDataSet
 from arlo_dag.units.environment import env_info
 from arlo_dag.units.policy import REGRESSOR_TYPES, BasePolicy
 
@@ -78,7 +80,7 @@ class _BlockKind(Block):
     accepts_extra_params = False
     # Other names ARLO's code takes for some hyper-parameters, {other name: this block's name} (DQN's
     # 'class' for 'optimizer'): set_params() files a value given under such a name under the block's own.
-    param_aliases = {}
+    param_aliases: dict[str, str] = {}
 
     def default_algo_params(self):
         """The block's default hyper-parameters (``{}`` for blocks without any)."""
@@ -224,7 +226,7 @@ class DataGeneration(_BlockKind):
     capabilities = Capabilities(online=False, offline=True)
     generates_data = True
 
-    def check_inputs(self, train_data, env):
+    def check_inputs(self, train_data: BaseDataSet, env: Any) -> None:
         if env is None:
             raise ArloValueError(f"DataGeneration block '{self.obj_name}' needs an 'env' and got None.")
 
@@ -234,7 +236,7 @@ class DataPreparation(_BlockKind):
 
     capabilities = Capabilities(online=False, offline=True)
 
-    def check_inputs(self, train_data, env):
+    def check_inputs(self, train_data: BaseDataSet, env: Any) -> None:
         if train_data is None:
             raise ArloValueError(f"DataPreparation block '{self.obj_name}' needs 'train_data' and got None.")
 
@@ -247,7 +249,7 @@ class FeatureEngineering(_BlockKind):
 
     capabilities = Capabilities(online=True, offline=True)
 
-    def check_inputs(self, train_data, env):
+    def check_inputs(self, train_data: BaseDataSet, env: Any) -> None:
         if self.pipeline_type == "online" and env is None:
             raise ArloValueError(f"FeatureEngineering block '{self.obj_name}' in an online pipeline needs an 'env'.")
         if self.pipeline_type == "offline" and train_data is None:
@@ -275,19 +277,20 @@ class ModelGeneration(_BlockKind):
         ArloValueError: on an unknown ``regressor_type``.
     """
 
-    def __init__(self, eval_metric, obj_name, regressor_type: str = "action_regressor", seeder: int = 2, algo_params=None,
-                 **unit_args) -> None:
+    def __init__(self, eval_metric: Metric, obj_name: str, regressor_type: str = "action_regressor", seeder: int = 2,
+                 algo_params: dict[str, Any] | None = None,
+                 **unit_args: Any) -> None:
         if regressor_type not in REGRESSOR_TYPES:
             raise ArloValueError(f"ModelGeneration block '{obj_name}': 'regressor_type' must be one of "
                                  f"{REGRESSOR_TYPES}, got {regressor_type!r}.")
         self.regressor_type = regressor_type
         self.fully_instantiated = False
         self.info_MDP = None
-        self._standalone_inputs = None
+        self._standalone_inputs: tuple[bool, bool] | None = None
         super().__init__(eval_metric=eval_metric, obj_name=obj_name, seeder=seeder, algo_params=algo_params,
                          **unit_args)
 
-    def full_block_instantiation(self, info_MDP) -> bool:
+    def full_block_instantiation(self, info_MDP: Any) -> bool:
         """The reference's second initialisation step (after the MDP is known): record ``info_MDP`` and set the
         hyper-parameters (the defaults when ``algo_params`` is None).
 
@@ -311,7 +314,7 @@ class ModelGeneration(_BlockKind):
         self.fully_instantiated = True
         return True
 
-    def construct_policy(self, policy, regressor_type, approximator=None):
+    def construct_policy(self, policy: Any, regressor_type: str, approximator: Any = None) -> BasePolicy:
         """The :class:`~arlo_dag.BasePolicy` of ``policy`` and ``approximator``.
 
         Args:
@@ -334,10 +337,10 @@ class ModelGeneration(_BlockKind):
         except ArloValueError as exc:
             raise ArloValueError(f"Block '{self.obj_name}' ({type(self).__name__}): construct_policy(): {exc}") from exc
 
-    def stage_settings(self):
+    def stage_settings(self) -> dict[str, Any]:
         return {**super().stage_settings(), "block_regressor_type": self.regressor_type}
 
-    def check_inputs(self, train_data, env):
+    def check_inputs(self, train_data: BaseDataSet, env: Any) -> None:
         """Offline: ``train_data`` needed; online: ``env`` needed.  When both are given, or an
         ``info_MDP`` was recorded, their spaces must agree (a GridWorld dataset with a CarOnHill env
         is refused here, not after training).
@@ -357,7 +360,7 @@ class ModelGeneration(_BlockKind):
             if given is not None:
                 _check_same_spaces(self, "the input", given, "'info_MDP' (full_block_instantiation)", self.info_MDP)
 
-    def learn(self, train_data=None, env=None, **kwargs):
+    def learn(self, train_data: BaseDataSet | None = None, env: Any = None, **kwargs: Any) -> Any:
         """Learn on the inputs (see :meth:`arlo_dag.Block.learn`) and evaluate the output with the
         block's metric when the inputs allow it.
 
@@ -401,7 +404,7 @@ def _check_same_spaces(block, what_a, a, what_b, b):
 BLOCK_KINDS = (DataGeneration, DataPreparation, FeatureEngineering, ModelGeneration)
 
 
-def kind_of(block):
+def kind_of(block: Any) -> type[Block] | None:
     """The kind class (one of BLOCK_KINDS) a block belongs to, or None."""
     for kind in BLOCK_KINDS:
         if isinstance(block, kind):

@@ -8,6 +8,8 @@ evaluates, and says which of two evaluations is better with :meth:`Metric.which_
 """
 
 import warnings
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 from joblib import Parallel, delayed
@@ -16,7 +18,7 @@ from arlo_dag.core.errors import ArloTypeError, ArloValueError, StageError
 from arlo_dag.core.seeding import spawn_seeds
 from arlo_dag.engine.metric import Metric, _check_n
 from arlo_dag.engine.output import BlockOutput
-from arlo_dag.units.dataset import TabularDataSet
+from arlo_dag.units.dataset import BaseDataSet, TabularDataSet
 from arlo_dag.units.environment import as_env_spec, build_env
 from arlo_dag.units.policy import Q_REGRESSOR_TYPES
 
@@ -52,7 +54,8 @@ class DiscountedReward(Metric):
 
     requires_env = True
 
-    def __init__(self, obj_name, n_episodes, env_dict_of_params=None, batch: bool = False, seeder: int = 2, **unit_args) -> None:
+    def __init__(self, obj_name: str, n_episodes: int, env_dict_of_params: dict[str, Any] | None = None,
+                 batch: bool = False, seeder: int = 2, **unit_args: Any) -> None:
         super().__init__(obj_name=obj_name, seeder=seeder, **unit_args)
         _check_n(n_episodes, "n_episodes", f"DiscountedReward '{obj_name}'")
         if env_dict_of_params is not None and not isinstance(env_dict_of_params, dict):
@@ -61,7 +64,7 @@ class DiscountedReward(Metric):
         self.env_dict_of_params = dict(env_dict_of_params or {})
         self.batch = bool(batch)
 
-    def config(self):
+    def config(self) -> dict[str, Any]:
         return {"n_episodes": self.n_episodes, "env_dict_of_params": self.env_dict_of_params, "batch": self.batch}
 
     # -- environments -------------------------------------------------------------------------------------
@@ -72,7 +75,8 @@ class DiscountedReward(Metric):
         return new
 
     # -- evaluation ---------------------------------------------------------------------------------------
-    def evaluate(self, block_res, block=None, train_data=None, env=None):
+    def evaluate(self, block_res: Any, block: Any = None, train_data: BaseDataSet | None = None,
+                 env: Any = None) -> float:
         """Evaluate the policy in ``block_res`` on ``env`` (default: ``block_res.env``).
 
         Returns:
@@ -94,8 +98,9 @@ class DiscountedReward(Metric):
         self.eval_var = float(np.var(returns))
         return self.eval_mean
 
-    def episode_returns(self, policy, env, batch=None, n_jobs=None):
-        """The discounted return of each of the ``n_episodes`` episodes (an array).
+    def episode_returns(self, policy: Any, env: Any, batch: bool | None = None,
+                        n_jobs: int | None = None) -> np.ndarray:
+        """The discounted return of each of the ``n_episodes`` episodes (a float array).
 
         Args:
             policy (BasePolicy): the policy; batch mode needs ``policy.approximator``.
@@ -156,7 +161,9 @@ class DiscountedReward(Metric):
         return returns.tolist()
 
 
-def step_together(envs, states, act, gamma, horizon, returns, discount, active, dtype=None) -> None:
+def step_together(envs: list[Any], states: list[np.ndarray], act: Callable[[np.ndarray], Sequence[Any]], gamma: float,
+                  horizon: float, returns: np.ndarray, discount: np.ndarray, active: np.ndarray,
+                  dtype: Any = None) -> None:
     """Step many episodes in lockstep until each is absorbed or ``horizon`` steps have passed.
 
     Args:
@@ -180,7 +187,7 @@ def step_together(envs, states, act, gamma, horizon, returns, discount, active, 
                 active[i] = False
 
 
-def batch_actions(policy, states, rng):
+def batch_actions(policy: Any, states: np.ndarray, rng: np.random.Generator) -> list[np.ndarray]:
     """Greedy actions for many states with one ``predict`` call: the policy's
     :meth:`~arlo_dag.BasePolicy.greedy_actions` (argmax of the Q-values with random tie-breaking
     from ``rng`` for Q-regressor policies, the approximator's output for 'generic_regressor' ones).
@@ -227,7 +234,7 @@ class TDError(Metric):
     requires_env = False
     higher_is_better = False
 
-    def check_block(self, block):
+    def check_block(self, block: Any) -> None:
         """Raise before learning when ``block`` will output a policy without a Q-function.
 
         Raises:
@@ -237,7 +244,8 @@ class TDError(Metric):
             raise ArloValueError(f"TDError '{self.obj_name}' needs a Q-function, but block '{block.obj_name}' has "
                                  "regressor_type 'generic_regressor'; use DiscountedReward.")
 
-    def evaluate(self, block_res, block=None, train_data=None, env=None):
+    def evaluate(self, block_res: Any, block: Any = None, train_data: BaseDataSet | None = None,
+                 env: Any = None) -> float:
         """The mean per-episode squared TD error of ``block_res.policy`` on ``train_data``.
 
         Args:

@@ -7,11 +7,14 @@ hyper-parameter tagged with ``block_owner_flag`` (its block's index), keys ``'<o
 """
 
 import copy
+from collections.abc import Iterable, Sequence
+from typing import Any
 
 from arlo_dag.blocks.kinds import BLOCK_KINDS, DataGeneration, DataPreparation, ModelGeneration, kind_of
 from arlo_dag.core.errors import ArloTypeError, PipelineConsistencyError
 from arlo_dag.engine.block import Block
-from arlo_dag.engine.output import Capabilities
+from arlo_dag.engine.metric import Metric
+from arlo_dag.engine.output import BlockOutput, Capabilities
 from arlo_dag.engine.run import plan_blocks, run_blocks
 from arlo_dag.units.dataset import BaseDataSet
 from arlo_dag.units.environment import env_info
@@ -33,9 +36,10 @@ class RLPipeline(Block):
     """
 
     capabilities = Capabilities()
-    pipeline_kind = None
+    pipeline_kind: str | None = None
 
-    def __init__(self, list_of_block_objects, eval_metric, obj_name, seeder: int = 2, **unit_args) -> None:
+    def __init__(self, list_of_block_objects: Sequence[Block], eval_metric: Metric, obj_name: str, seeder: int = 2,
+                 **unit_args: Any) -> None:
         super().__init__(eval_metric=eval_metric, obj_name=obj_name, seeder=seeder, **unit_args)
         if not isinstance(list_of_block_objects, (list, tuple)):
             raise ArloTypeError(f"Pipeline '{obj_name}': 'list_of_block_objects' must be a list of blocks.")
@@ -43,8 +47,9 @@ class RLPipeline(Block):
         self.list_of_block_objects_upon_instantiation = copy.deepcopy(self.list_of_block_objects)
 
     # -- consistency ----------------------------------------------------------------------------------------
-    def consistency_check(self, train_data=None, env=None) -> bool:
-        """Check the ARLO reference's consistency rules of a pipeline; raise :class:`PipelineConsistencyError` naming the rule."""
+    def consistency_check(self, train_data: BaseDataSet | None = None, env: Any = None) -> bool:
+        """Check the ARLO reference's consistency rules of a pipeline; raise :class:`PipelineConsistencyError`
+        naming the rule."""
         blocks = self.list_of_block_objects
         name = self.obj_name
         if len(blocks) == 0:
@@ -71,17 +76,18 @@ class RLPipeline(Block):
             raise PipelineConsistencyError(f"Pipeline '{name}': block names must be unique, {dup} repeat.")
         return True
 
-    def default_pipeline_type(self):
+    def default_pipeline_type(self) -> str | None:
         """A pipeline's type is its kind ('online' or 'offline'); it passes it to its blocks when it runs."""
         return self.pipeline_kind
 
-    def pre_learn_check(self, train_data=None, env=None) -> bool:
-        """The consistency rules of a pipeline; the blocks are checked, as steps of this pipeline's type, in :meth:`learn`."""
+    def pre_learn_check(self, train_data: BaseDataSet | None = None, env: Any = None) -> bool:
+        """The consistency rules of a pipeline; the blocks are checked, as steps of this pipeline's type, in
+        :meth:`learn`."""
         self.consistency_check(train_data=train_data, env=env)
         return True
 
     # -- params -------------------------------------------------------------------------------------------------
-    def get_params(self):
+    def get_params(self) -> dict[str, Any]:
         """Flat dict of the hyper-parameters of every ``is_parametrised`` block, tagged with ``block_owner_flag``."""
         entire = {}
         for k, block in enumerate(self.list_of_block_objects):
@@ -92,7 +98,7 @@ class RLPipeline(Block):
                 entire[f"{block.obj_name}.{hp_name}"] = hp
         return entire
 
-    def set_params(self, new_params) -> bool:
+    def set_params(self, new_params: dict[str, Any]) -> bool:
         """Give each block its hyper-parameters back, routed by ``block_owner_flag``.
 
         Raises:
@@ -100,7 +106,7 @@ class RLPipeline(Block):
         """
         if not isinstance(new_params, dict):
             raise ArloTypeError(f"Pipeline '{self.obj_name}': 'new_params' must be a flat dict.")
-        per_block = {}
+        per_block: dict[Any, dict[str, Any]] = {}
         for key, hp in new_params.items():
             if isinstance(hp, dict):
                 raise ArloTypeError(f"Pipeline '{self.obj_name}': 'new_params' must be flat; '{key}' is a dict.")
@@ -113,22 +119,22 @@ class RLPipeline(Block):
         self.list_of_block_objects_upon_instantiation = copy.deepcopy(self.list_of_block_objects)
         return True
 
-    def stage_params(self):
+    def stage_params(self) -> dict[str, Any]:
         return {"blocks": self.list_of_block_objects}
 
-    def __arlo_hash__(self):
+    def __arlo_hash__(self) -> dict[str, Any]:
         return {"class": type(self), "blocks": self.list_of_block_objects, "metric": self.eval_metric}
 
-    def update_verbosity(self, new_verbosity) -> None:
+    def update_verbosity(self, new_verbosity: int) -> None:
         super().update_verbosity(new_verbosity)
         for block in self.list_of_block_objects:
             block.update_verbosity(new_verbosity)
 
-    def get_info_MDP(self, latest):
+    def get_info_MDP(self, latest: Any) -> Any:
         """MushroomRL's ``MDPInfo`` of an environment or dataset."""
         return latest.info if isinstance(latest, BaseDataSet) else env_info(latest)
 
-    def analyse(self):
+    def analyse(self) -> Metric | None:
         raise NotImplementedError("analyse() is not implemented in the reference either.")
 
     # -- learning ------------------------------------------------------------------------------------------------
@@ -141,13 +147,14 @@ class RLPipeline(Block):
         self.pre_learn_check(train_data=train_data, env=env)
         return self.eval_metric if self._needs_evaluation() else None
 
-    def plan(self, train_data=None, env=None):
+    def plan(self, train_data: BaseDataSet | None = None, env: Any = None) -> Any:
         """The checked, compiled :class:`Plan` a :meth:`learn` on these inputs would run (nothing runs)."""
         metric = self._checked_evaluation_metric(train_data, env)
         return plan_blocks(self.list_of_block_objects, train_data=train_data, env=env, eval_metric=metric, owner=self,
                            pipeline_type=self.pipeline_type)
 
-    def learn(self, train_data=None, env=None, *, store=None, executor=None, progress: bool = True, recompute=()):
+    def learn(self, train_data: BaseDataSet | None = None, env: Any = None, *, store: Any = None,
+              executor: Any = None, progress: bool = True, recompute: Iterable[str] = ()) -> BlockOutput:
         """Learn the pipeline through the cache.
 
         Args:
@@ -183,7 +190,7 @@ class OnlineRLPipeline(RLPipeline):
     pipeline_kind = "online"
     capabilities = Capabilities(online=True, offline=False)
 
-    def consistency_check(self, train_data=None, env=None) -> bool:
+    def consistency_check(self, train_data: BaseDataSet | None = None, env: Any = None) -> bool:
         super().consistency_check(train_data=train_data, env=env)
         for block in self.list_of_block_objects:
             if isinstance(block, (DataGeneration, DataPreparation)):
@@ -205,7 +212,7 @@ class OfflineRLPipeline(RLPipeline):
     pipeline_kind = "offline"
     capabilities = Capabilities(online=False, offline=True)
 
-    def consistency_check(self, train_data=None, env=None) -> bool:
+    def consistency_check(self, train_data: BaseDataSet | None = None, env: Any = None) -> bool:
         super().consistency_check(train_data=train_data, env=env)
         has_gen = any(isinstance(b, DataGeneration) for b in self.list_of_block_objects)
         if train_data is None and env is None:

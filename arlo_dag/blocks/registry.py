@@ -18,6 +18,9 @@ with ``info(msg)``: say there what was skipped) and returns ``{name: Tuner}``.  
 again replaces its factory.
 """
 
+from collections.abc import Callable
+from typing import Any
+
 from arlo_dag.core.errors import ArloTypeError, ArloValueError
 from arlo_dag.core.session import current_session
 
@@ -35,7 +38,7 @@ def _check_kind(kind):
         raise ArloValueError(f"default tuners: 'kind' must be one of {DEFAULT_TUNER_KINDS}, got {kind!r}.")
 
 
-def register_default_tuners(kind, factory):
+def register_default_tuners(kind: str, factory: Callable[..., Any]) -> Callable[..., Any]:
     """Register ``factory(seeder, n_agents, n_generations, logger) -> {name: Tuner}`` as the default
     tuner dictionary of problems of ``kind``.
 
@@ -50,7 +53,7 @@ def register_default_tuners(kind, factory):
     return factory
 
 
-def default_tuner_factory(kind):
+def default_tuner_factory(kind: str) -> Callable[..., Any] | None:
     """The factory registered for ``kind`` (None when none is).
 
     Raises:
@@ -60,7 +63,7 @@ def default_tuner_factory(kind):
     return _DEFAULT_TUNERS.get(kind)
 
 
-def default_tuner_kind(online, has_env):
+def default_tuner_kind(online: bool, has_env: bool) -> str:
     """The kind of a problem: 'online', else 'offline_env' with an environment, else 'offline_dataset'."""
     if online:
         return "online"

@@ -10,6 +10,7 @@ rerun hits them all.
 
 import copy
 from dataclasses import replace
+from typing import Any
 
 import numpy as np
 from joblib import Parallel, delayed
@@ -21,6 +22,7 @@ from arlo_dag.engine.dag import UPSTREAM, NodeSpec, PlanContext, Source, graft_s
 from arlo_dag.engine.executor import SerialExecutor
 from arlo_dag.engine.metric import Metric, SomeSpecificMetric, _check_n
 from arlo_dag.engine.output import BlockOutput, stage
+from arlo_dag.units.dataset import BaseDataSet
 from arlo_dag.units.environment import as_env_spec, build_env
 
 __all__ = ["TimeSeriesRollingAverageDiscountedReward", "window_env_stage", "window_evaluation_stage",
@@ -29,7 +31,7 @@ __all__ = ["TimeSeriesRollingAverageDiscountedReward", "window_env_stage", "wind
 TIME_STEP_MEMBERS = ("min_time_step_for_time_series_evaluation", "max_time_step_for_time_series_evaluation")
 
 
-def check_time_series_env(env, owner):
+def check_time_series_env(env: Any, owner: str) -> tuple[Any, Any, int]:
     """``(lower_bound, upper_bound, horizon)`` of ``env``'s time series.
 
     Raises:
@@ -44,7 +46,8 @@ def check_time_series_env(env, owner):
     return getattr(built, TIME_STEP_MEMBERS[0]), getattr(built, TIME_STEP_MEMBERS[1]), int(built.horizon)
 
 
-def window_bounds(idx, n_episodes_train, n_episodes_eval, lower_bound, horizon):
+def window_bounds(idx: int, n_episodes_train: int, n_episodes_eval: int, lower_bound: int, horizon: int) -> tuple[int,
+                  int, int, int]:
     """``(train_lb, train_ub, eval_lb, eval_ub)`` of rolling window ``idx``."""
     n_train = n_episodes_train + n_episodes_eval * idx
     return (lower_bound, lower_bound + horizon * n_train, 1 + lower_bound + horizon * n_train,
@@ -56,7 +59,7 @@ def _bounded(spec, lower, upper):
 
 
 @stage(version="1")
-def window_env_stage(params, data, env, seed):
+def window_env_stage(params: dict[str, Any], data: Any, env: Any, seed: int) -> BlockOutput:
     """Window ``params['window']``'s training environment (the output's ``env``) and, in ``extras``,
     its bounds and evaluation environment, from the environment entering the evaluation."""
     if env is None:
@@ -69,7 +72,7 @@ def window_env_stage(params, data, env, seed):
 
 
 @stage(version="1")
-def window_evaluation_stage(params, data, env, seed):
+def window_evaluation_stage(params: dict[str, Any], data: Any, env: Any, seed: int) -> BlockOutput:
     """The discounted return of the window's learnt policy (``params['upstream']``) on the window's
     evaluation environment (from its ``window_env_stage`` input), with ``params['metric']``
     (a :class:`DiscountedReward`; in batch when the policy has an approximator)."""
@@ -93,7 +96,7 @@ def _average(windows, owner):
 
 
 @stage(version="1")
-def rolling_average_stage(params, data, env, seed):
+def rolling_average_stage(params: dict[str, Any], data: Any, env: Any, seed: int) -> BlockOutput:
     """The rolling average over the windows' evaluations (``params['inputs']``, in window order)."""
     windows = list(params["inputs"].values())
     return BlockOutput(obj_name=f"{params['owner_name']}_evaluation", policy_eval=_average(windows, params["owner"]),
@@ -147,8 +150,10 @@ class TimeSeriesRollingAverageDiscountedReward(Metric):
     requires_env = True
     requires_block = True
 
-    def __init__(self, obj_name, n_episodes_train, n_evaluations, n_episodes_eval, n_episodes_per_fit=None,
-                 data_gen_block=None, env_dict_of_params=None, batch: bool = False, seeder: int = 2, **unit_args) -> None:
+    def __init__(self, obj_name: str, n_episodes_train: int, n_evaluations: int, n_episodes_eval: int,
+                 n_episodes_per_fit: int | None = None,
+                 data_gen_block: DataGeneration | None = None, env_dict_of_params: dict[str, Any] | None = None,
+                 batch: bool = False, seeder: int = 2, **unit_args: Any) -> None:
         super().__init__(obj_name=obj_name, seeder=seeder, **unit_args)
         owner = self._owner_text()
         self.n_episodes_train = _check_n(n_episodes_train, "n_episodes_train", owner)
@@ -164,19 +169,19 @@ class TimeSeriesRollingAverageDiscountedReward(Metric):
         self.data_gen_block = data_gen_block
         self.env_dict_of_params = dict(env_dict_of_params or {})
         self.batch = bool(batch)
-        self.windows = None
-        self.window_vars = None
+        self.windows: list[tuple[Any, ...]] | None = None
+        self.window_vars: list[Any] | None = None
 
     def _owner_text(self) -> str:
         return f"TimeSeriesRollingAverageDiscountedReward '{self.obj_name}'"
 
-    def config(self):
+    def config(self) -> dict[str, Any]:
         return {"n_episodes_train": self.n_episodes_train, "n_evaluations": self.n_evaluations,
                 "n_episodes_eval": self.n_episodes_eval, "n_episodes_per_fit": self.n_episodes_per_fit,
                 "data_gen_block": self.data_gen_block, "env_dict_of_params": self.env_dict_of_params,
                 "batch": self.batch}
 
-    def check_block(self, block):
+    def check_block(self, block: Any) -> None:
         """Raise before learning when ``block`` cannot be evaluated by this metric.
 
         Raises:
@@ -192,7 +197,7 @@ class TimeSeriesRollingAverageDiscountedReward(Metric):
         if block.pipeline_type == "online" and self.n_episodes_per_fit is None:
             raise ArloValueError(f"{owner}: block '{block.obj_name}' is online: 'n_episodes_per_fit' is needed.")
 
-    def check_env(self, env):
+    def check_env(self, env: Any) -> tuple[Any, Any, int]:
         """Raise when ``env`` lacks the two time-step members; return its original bounds and horizon.
 
         Raises:
@@ -200,7 +205,7 @@ class TimeSeriesRollingAverageDiscountedReward(Metric):
         """
         return check_time_series_env(env, self._owner_text())
 
-    def window_bounds(self, idx, lower_bound, horizon):
+    def window_bounds(self, idx: int, lower_bound: int, horizon: int) -> tuple[int, int, int, int]:
         """``(train_lb, train_ub, eval_lb, eval_ub)`` of rolling window ``idx``."""
         return window_bounds(idx, self.n_episodes_train, self.n_episodes_eval, lower_bound, horizon)
 
@@ -221,7 +226,7 @@ class TimeSeriesRollingAverageDiscountedReward(Metric):
             local.set_params(params)
         return local
 
-    def window_specs(self, idx, block, pipeline_type):
+    def window_specs(self, idx: int, block: Any, pipeline_type: str) -> list[NodeSpec]:
         """The node specs of window ``idx`` (local names ``window_<idx>/...``; the last, ``window_<idx>``,
         is its evaluation)."""
         name = f"window_{idx}"
@@ -231,7 +236,7 @@ class TimeSeriesRollingAverageDiscountedReward(Metric):
             label=f"{type(self).__name__}({self.obj_name}/{name}/env)")]
         learn_from = f"{name}/env"
         if pipeline_type == "offline":
-            gen = self.data_gen_block.in_pipeline("offline")
+            gen = self.data_gen_block.in_pipeline("offline")  # type: ignore[union-attr]  # check_block: set offline
             drawn = graft_specs(gen.plan_nodes(PlanContext("offline", has_env=True)), f"{name}/data", learn_from)
             specs += [replace(s, label=s.label or f"{type(gen).__name__}({gen.obj_name}/{name})") for s in drawn]
             learn_from = f"{name}/data"
@@ -249,7 +254,7 @@ class TimeSeriesRollingAverageDiscountedReward(Metric):
                               inject_upstream=True))
         return specs
 
-    def plan_nodes(self, ctx, block=None):
+    def plan_nodes(self, ctx: PlanContext, block: Any = None) -> list[NodeSpec]:
         """The windows' nodes (:meth:`window_specs`, each reading the environment that enters the
         evaluation) and a last node averaging them into the evaluated output's ``policy_eval``."""
         self.check_block(block)
@@ -261,7 +266,8 @@ class TimeSeriesRollingAverageDiscountedReward(Metric):
         return specs
 
     # -- direct evaluation ----------------------------------------------------------------------------------
-    def evaluate(self, block_res, block=None, train_data=None, env=None):
+    def evaluate(self, block_res: Any, block: Any = None, train_data: BaseDataSet | None = None,
+                 env: Any = None) -> float:
         """Learn ``block`` afresh in each window and return the mean of the windows' returns.
 
         ``block_res`` only supplies the environment when ``env`` is None.  The windows' nodes run
