@@ -18,54 +18,17 @@ package.  The machinery has its own documented faces:
 A name that moved from here to one of those faces still resolves here, with a
 :class:`DeprecationWarning` naming its new home; it is not in :data:`__all__` nor ``dir(arlo_dag)``.
 
-The public names load lazily (PEP 562): ``import arlo_dag`` imports none of its modules (nor torch,
-MushroomRL, Dask or Optuna); ``arlo_dag.X`` or ``from arlo_dag import X`` imports the module that
-defines ``X`` on first use.
+The public names load lazily (PEP 562): ``import arlo_dag`` imports only the faces' name tables (no
+module that defines a name, nor torch, MushroomRL, Dask or Optuna); ``arlo_dag.X`` or
+``from arlo_dag import X`` imports the module that defines ``X`` on first use.
 """
 
+from arlo_dag import blocks as _blocks
+from arlo_dag import engine as _engine
+from arlo_dag import tuners as _tuners
+from arlo_dag import units as _units
 from arlo_dag.core.lazy_exports import lazy_face
 from arlo_dag.core.version import __version__
-
-# module -> the public names it defines
-_EXPORTS = {
-    "arlo_dag.core.errors": [
-        "ArloError", "ArloTypeError", "ArloValueError", "HyperParameterError", "DataSetError",
-        "PipelineConsistencyError", "CapabilityError", "StageError", "CacheError", "CacheEntryUnreadableError",
-        "PipelineFileError", "SchedulerUnreachableError",
-    ],
-    "arlo_dag.core.logger": ["Logger"],
-    "arlo_dag.core.unit": ["AbstractUnit", "load"],
-    "arlo_dag.units.hyperparameter": ["HyperParameter", "Numerical", "Real", "Integer", "Categorical"],
-    "arlo_dag.units.dataset": ["BaseDataSet", "TabularDataSet", "read_parquet", "write_parquet"],
-    "arlo_dag.units.dataset_io": ["read_minari", "write_minari", "read_hdf5", "write_hdf5"],
-    "arlo_dag.units.environment": [
-        "EnvSpec", "BaseEnvironment", "BaseWrapper", "BaseObservationWrapper", "BaseActionWrapper",
-        "BaseRewardWrapper", "Box", "Discrete",
-    ],
-    "arlo_dag.units.env_gym": ["GymEnvironment"],
-    "arlo_dag.units.policy": ["BasePolicy"],
-    "arlo_dag.units.input_loaders": [
-        "InputLoader", "LoadSameEnv", "LoadSameTrainData", "LoadUniformSubSampleWithReplacement",
-        "LoadUniformSubSampleWithReplacementAndEnv", "LoadDifferentSizeForEachBlock",
-        "LoadDifferentSizeForEachBlockAndEnv",
-    ],
-    "arlo_dag.engine.block": ["Block"],
-    "arlo_dag.engine.output": ["BlockOutput", "Capabilities", "stage"],
-    "arlo_dag.engine.metric": ["Metric", "SomeSpecificMetric"],
-    "arlo_dag.engine.cache": ["Store"],
-    "arlo_dag.engine.writer": ["EntriesNotStoredWarning"],
-    "arlo_dag.engine.executor": ["SerialExecutor", "DaskExecutor", "make_executor"],
-    "arlo_dag.blocks.kinds": ["DataGeneration", "DataPreparation", "FeatureEngineering", "ModelGeneration"],
-    "arlo_dag.blocks.metrics": ["DiscountedReward", "TDError", "BatchEvaluationWarning"],
-    "arlo_dag.blocks.time_series": ["TimeSeriesRollingAverageDiscountedReward"],
-    "arlo_dag.blocks.pipeline": ["RLPipeline", "OnlineRLPipeline", "OfflineRLPipeline"],
-    "arlo_dag.tuners.base": ["Tuner"],
-    "arlo_dag.tuners.optuna_tuner": ["TunerOptuna"],
-    "arlo_dag.tuners.genetic": ["TunerGenetic"],
-    "arlo_dag.tuners.heatmap": ["create_explanatory_heatmap"],
-    "arlo_dag.tuners.results": ["load_tuning"],
-    "arlo_dag.tuners.automatic": ["AutoModelGeneration", "AutoFeatureEngineering", "AutoRLPipeline"],
-}
 
 # names offered here before the top level was curated -> the face they are imported from now
 _MOVED = {
@@ -79,6 +42,22 @@ _MOVED = {
                      "tuner_stage", "selection_stage", "automatic_model_generation_default"], "arlo_dag.tuners"),
     **dict.fromkeys(["as_env_spec", "build_env", "env_info"], "arlo_dag.units"),
     **dict.fromkeys(["batch_actions", "register_default_tuners"], "arlo_dag.blocks"),
+}
+
+# names of the faces never offered at the top level
+_FACE_ONLY = {"AbstractEnvironment"}
+
+# module -> the public names it defines: the core's, and those of the package faces minus what moved off the top
+_EXPORTS = {
+    "arlo_dag.core.errors": [
+        "ArloError", "ArloTypeError", "ArloValueError", "HyperParameterError", "DataSetError",
+        "PipelineConsistencyError", "CapabilityError", "StageError", "CacheError", "CacheEntryUnreadableError",
+        "PipelineFileError", "SchedulerUnreachableError",
+    ],
+    "arlo_dag.core.logger": ["Logger"],
+    "arlo_dag.core.unit": ["AbstractUnit", "load"],
+    **{module: [name for name in names if name not in _MOVED and name not in _FACE_ONLY]
+       for face in (_units, _engine, _blocks, _tuners) for module, names in face._EXPORTS.items()},
 }
 
 # submodules offered under a short name (``arlo_dag.metrics``, as before the package was split in layers)

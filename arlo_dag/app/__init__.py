@@ -6,4 +6,7 @@ Loaded on first use (PEP 562), like the other package faces.
 
 from arlo_dag.core.lazy_exports import lazy_face
 
-__all__, __getattr__, __dir__ = lazy_face(globals(), {"arlo_dag.app.cli": ["main"]})
+# module -> the public names it defines
+_EXPORTS = {"arlo_dag.app.cli": ["main"]}
+
+__all__, __getattr__, __dir__ = lazy_face(globals(), _EXPORTS)

@@ -83,18 +83,8 @@ def _apply_tuner_flags(pf, args, notes):
         if name == "pruner":
             _apply_pruner(tuner, kind, value, notes)
             continue
-        if name == "genetic_mode":
-            if not hasattr(tuner, "tuning_mode") or value not in GENETIC_MODES:
-                raise PipelineFileError(f"--genetic-mode: the {kind} is not a genetic tuner, or {value!r} is not one "
-                                        f"of {GENETIC_MODES}.")
-            tuner.mode = value
-            notes.append(f"{kind}: mode = {value!r}")
-            continue
-        if name == "strategy":
-            if not hasattr(tuner, "eta"):
-                raise PipelineFileError(f"--strategy: the {kind} is not an Optuna tuner.")
-            tuner.strategy = value
-            notes.append(f"{kind}: strategy = {value!r}")
+        if name in _MODE_FLAGS:
+            _apply_mode_flag(tuner, kind, name, value, notes)
             continue
         if name == "study_name":
             if not hasattr(tuner, "storage"):
@@ -106,6 +96,27 @@ def _apply_tuner_flags(pf, args, notes):
             raise PipelineFileError(f"{_flag(name)}: the {kind} has no '{name}' to set.")
         setattr(tuner, name, value)
         notes.append(f"{kind}: {name} = {value!r}")
+
+
+# the flags that pick how a tuner searches: flag -> (the member only that kind of tuner has, that kind, the member
+# set, the values it takes or None when argparse already restricts them)
+_MODE_FLAGS = {"genetic_mode": ("tuning_mode", "a genetic tuner", "mode", GENETIC_MODES),
+               "strategy": ("eta", "an Optuna tuner", "strategy", None)}
+
+
+def _apply_mode_flag(tuner, kind, name, value, notes):
+    """``--genetic-mode`` / ``--strategy``: set the tuner's member, after checking the tuner is of the kind the
+    flag is for (and, where listed, that ``value`` is one the member takes).
+
+    Raises:
+        PipelineFileError: the tuner is of another kind, or ``value`` is not one of the listed values.
+    """
+    marker, what, member, choices = _MODE_FLAGS[name]
+    if not hasattr(tuner, marker) or (choices is not None and value not in choices):
+        also = "" if choices is None else f", or {value!r} is not one of {choices}"
+        raise PipelineFileError(f"{_flag(name)}: the {kind} is not {what}{also}.")
+    setattr(tuner, member, value)
+    notes.append(f"{kind}: {member} = {value!r}")
 
 
 def _apply_pruner(tuner, kind, value, notes):

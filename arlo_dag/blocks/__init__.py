@@ -10,10 +10,13 @@ dictionary an automatic block of a kind of problem uses unless given one).  The 
 
 from arlo_dag.core.lazy_exports import lazy_face
 
-__all__, __getattr__, __dir__ = lazy_face(globals(), {
+# module -> the public names it defines (the top level, arlo_dag, offers those a pipeline file is written with)
+_EXPORTS = {
     "arlo_dag.blocks.kinds": ["DataGeneration", "DataPreparation", "FeatureEngineering", "ModelGeneration"],
     "arlo_dag.blocks.pipeline": ["RLPipeline", "OnlineRLPipeline", "OfflineRLPipeline"],
     "arlo_dag.blocks.metrics": ["DiscountedReward", "TDError", "batch_actions", "BatchEvaluationWarning"],
     "arlo_dag.blocks.time_series": ["TimeSeriesRollingAverageDiscountedReward"],
     "arlo_dag.blocks.registry": ["register_default_tuners"],
-})
+}
+
+__all__, __getattr__, __dir__ = lazy_face(globals(), _EXPORTS)

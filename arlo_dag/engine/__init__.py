@@ -16,7 +16,8 @@ Each submodule (``arlo_dag.engine.dag``, ``.executor``, ``.cache``, ...) has its
 
 from arlo_dag.core.lazy_exports import lazy_face
 
-__all__, __getattr__, __dir__ = lazy_face(globals(), {
+# module -> the public names it defines (the top level, arlo_dag, offers those a pipeline file is written with)
+_EXPORTS = {
     "arlo_dag.engine.block": ["Block"],
     "arlo_dag.engine.output": ["BlockOutput", "Capabilities", "stage"],
     "arlo_dag.engine.metric": ["Metric", "SomeSpecificMetric", "evaluation_stage"],
@@ -25,4 +26,6 @@ __all__, __getattr__, __dir__ = lazy_face(globals(), {
     "arlo_dag.engine.executor": ["SerialExecutor", "DaskExecutor", "make_executor", "RunResult", "StageRecord"],
     "arlo_dag.engine.cache": ["Store", "DEFAULT_CACHE_DIR"],
     "arlo_dag.engine.writer": ["EntriesNotStoredWarning"],
-})
+}
+
+__all__, __getattr__, __dir__ = lazy_face(globals(), _EXPORTS)

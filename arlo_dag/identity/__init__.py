@@ -10,6 +10,9 @@ their own ``__all__``.
 
 from arlo_dag.core.lazy_exports import lazy_face
 
-__all__, __getattr__, __dir__ = lazy_face(globals(), {
+# module -> the public names it defines (the top level, arlo_dag, offers those a pipeline file is written with)
+_EXPORTS = {
     "arlo_dag.identity.hashing": ["hash_value", "Unhashable", "register_hasher", "MemoDict", "code_fingerprint"],
-})
+}
+
+__all__, __getattr__, __dir__ = lazy_face(globals(), _EXPORTS)

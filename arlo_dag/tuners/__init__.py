@@ -21,7 +21,8 @@ What it offers (loaded on first use, PEP 562):
 
 from arlo_dag.core.lazy_exports import lazy_face
 
-__all__, __getattr__, __dir__ = lazy_face(globals(), {
+# module -> the public names it defines (the top level, arlo_dag, offers those a pipeline file is written with)
+_EXPORTS = {
     "arlo_dag.tuners.base": ["Tuner", "DEFAULT_RUNS_DIR"],
     "arlo_dag.tuners.optuna_tuner": ["TunerOptuna", "SAMPLERS", "OptunaStrategy"],
     "arlo_dag.tuners.genetic": ["TunerGenetic", "TUNING_MODES", "GeneticStrategy"],
@@ -33,4 +34,6 @@ __all__, __getattr__, __dir__ = lazy_face(globals(), {
     "arlo_dag.tuners.automatic": ["AutoModelGeneration", "AutoFeatureEngineering", "AutoRLPipeline",
                                   "automatic_model_generation_default"],
     "arlo_dag.tuners.auto_nodes": ["tuner_stage", "selection_stage"],
-})
+}
+
+__all__, __getattr__, __dir__ = lazy_face(globals(), _EXPORTS)

@@ -10,14 +10,16 @@ the spaces :class:`Box` and :class:`Discrete`, and the helpers :func:`as_env_spe
 
 from arlo_dag.core.lazy_exports import lazy_face
 
-__all__, __getattr__, __dir__ = lazy_face(globals(), {
+# module -> the public names it defines (the top level, arlo_dag, offers those a pipeline file is written with)
+_EXPORTS = {
     "arlo_dag.units.hyperparameter": ["HyperParameter", "Numerical", "Real", "Integer", "Categorical"],
     "arlo_dag.units.dataset": ["BaseDataSet", "TabularDataSet", "read_parquet", "write_parquet"],
     "arlo_dag.units.dataset_io": ["read_minari", "write_minari", "read_hdf5", "write_hdf5"],
     "arlo_dag.units.environment": [
         "EnvSpec", "BaseEnvironment", "BaseWrapper", "BaseObservationWrapper", "BaseActionWrapper",
-        "BaseRewardWrapper", "AbstractEnvironment", "Box", "Discrete", "as_env_spec", "build_env", "env_info",
+        "BaseRewardWrapper", "Box", "Discrete",
     ],
+    "arlo_dag.units.env_spec": ["AbstractEnvironment", "as_env_spec", "build_env", "env_info"],
     "arlo_dag.units.env_gym": ["GymEnvironment"],
     "arlo_dag.units.policy": ["BasePolicy"],
     "arlo_dag.units.input_loaders": [
@@ -25,4 +27,6 @@ __all__, __getattr__, __dir__ = lazy_face(globals(), {
         "LoadUniformSubSampleWithReplacementAndEnv", "LoadDifferentSizeForEachBlock",
         "LoadDifferentSizeForEachBlockAndEnv",
     ],
-})
+}
+
+__all__, __getattr__, __dir__ = lazy_face(globals(), _EXPORTS)
