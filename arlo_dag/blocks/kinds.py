@@ -224,7 +224,7 @@ class DataGeneration(_BlockKind):
     """An environment enters, a dataset exits.  Offline pipelines only; needs ``env``."""
 
     capabilities = Capabilities(online=False, offline=True)
-    generates_data = True
+    generates_data: bool = True
 
     def check_inputs(self, train_data: BaseDataSet, env: Any) -> None:
         if env is None:

@@ -38,8 +38,8 @@ class InputLoader(AbstractUnit, ABC):
         returns_dataset (bool), returns_env (bool): what :meth:`get_input` returns.
     """
 
-    returns_dataset = False
-    returns_env = False
+    returns_dataset: bool = False
+    returns_env: bool = False
 
     @abstractmethod
     def get_input(self, blocks: Any, n_inputs_to_load: int, train_data: BaseDataSet | None = None, env: Any = None,
