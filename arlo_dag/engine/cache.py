@@ -38,23 +38,24 @@ import errno
 import hashlib
 import json
 import os
-import shutil
 import time
 import uuid
-
-import fsspec
+from collections.abc import Mapping
+from typing import Any
 
 from arlo_dag.core.errors import CacheEntryUnreadableError, CacheError  # noqa: F401 - re-exported
 from arlo_dag.core.session import current_session
 from arlo_dag.engine import cache_admin, store_cap, store_codec, store_files, store_trust
-from arlo_dag.engine.store_files import EntryInfo
+from arlo_dag.engine.store_backend import StoreBackend, open_backend
+from arlo_dag.engine.store_files import EntryInfo, Manifest
 from arlo_dag.engine.store_policy import note_write
 from arlo_dag.engine.store_signing import TRUST_UNSIGNED_ENV, UntrustedEntryWarning, resolve_secret, sign_manifest
 
 __all__ = ["Store", "EntryInfo", "DEFAULT_CACHE_DIR", "CacheEntryUnreadableError", "UntrustedEntryWarning"]
 
 DEFAULT_CACHE_DIR = ".arlo_cache"
-_WRITABLE = current_session().memo("engine.cache.writable")  # (protocol, base) -> True for the stores found writable in this process (a memo)
+# (protocol, base, storage options) of the stores found writable in this process (a memo)
+_WRITABLE = current_session().memo("engine.cache.writable")
 _NO_SPACE = (errno.ENOSPC, errno.EDQUOT)
 
 
@@ -90,7 +91,15 @@ class Store:
     named in an :class:`~arlo_dag.engine.store_trust.UntrustedStoreWarning`.
     """
 
-    def __init__(self, root=DEFAULT_CACHE_DIR, storage_options=None, secret=None, max_size=None, trust_unsigned=None):
+    root: str
+    storage_options: dict[str, Any]
+    trust_unsigned: bool
+    eviction_grace: float | None
+    _secret: bytes | None
+
+    def __init__(self, root: "str | os.PathLike[str] | Store" = DEFAULT_CACHE_DIR,
+                 storage_options: dict[str, Any] | None = None, secret: str | bytes | None = None,
+                 max_size: int | str | None = None, trust_unsigned: bool | None = None) -> None:
         grace = None
         if isinstance(root, Store):
             storage_options = root.storage_options if storage_options is None else storage_options
@@ -114,26 +123,24 @@ class Store:
         self._open()
         store_trust.check_folder(self)
 
-    def _set_max_size(self, max_size):
+    def _set_max_size(self, max_size: int | str | None) -> None:
         self._max_size_arg = max_size
         self._max_size_known = max_size is not None
         self._max_size = None if max_size is None else cache_admin.parse_size(max_size, "Store: 'max_size'")
 
-    def _open(self):
-        self.fs, path = fsspec.core.url_to_fs(self.root, **self.storage_options)
-        protocols = self.fs.protocol if isinstance(self.fs.protocol, tuple) else (self.fs.protocol,)
-        self._local = "file" in protocols or "local" in protocols
-        self._base = os.path.abspath(path) if self._local else path.rstrip("/")
-        self._writable_id = (protocols[0], self._base, json.dumps(self.storage_options, sort_keys=True, default=repr))
+    def _open(self) -> None:
+        self._backend = open_backend(self.root, self.storage_options)
+        self._writable_id = (self._backend.protocol, self.base,
+                             json.dumps(self.storage_options, sort_keys=True, default=repr))
 
-    def __getstate__(self):
+    def __getstate__(self) -> dict[str, Any]:
         # the cap travels resolved: a worker of a remote cluster has neither the driver's environment nor,
         # necessarily, the same view of the config file
-        return {"root": self.root if not self._local else self._base, "storage_options": self.storage_options,
+        return {"root": self.root if not self.is_local else self.base, "storage_options": self.storage_options,
                 "secret": self._secret, "max_size": self.max_size or 0, "eviction_grace": self.eviction_grace,
                 "trust_unsigned": self.trust_unsigned}
 
-    def __setstate__(self, state):
+    def __setstate__(self, state: dict[str, Any]) -> None:
         self.root = state["root"]
         self.storage_options = state.get("storage_options") or {}
         self._secret = resolve_secret(state.get("secret"))
@@ -142,16 +149,47 @@ class Store:
         self.eviction_grace = state.get("eviction_grace")
         self._open()
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         return f"Store({self.root!r})"
 
+    # -- where the files are ----------------------------------------------------------------------------
     @property
-    def signed(self):
+    def backend(self) -> StoreBackend:
+        """The file primitives of the store's place (:mod:`arlo_dag.engine.store_backend`)."""
+        return self._backend
+
+    @property
+    def fs(self) -> Any:
+        """The fsspec filesystem the store's files are on (for listings and the store's own records)."""
+        return self._backend.fs
+
+    @property
+    def base(self) -> str:
+        """The store's root on :attr:`fs`: an absolute folder on a local disk, ``bucket/prefix`` on S3."""
+        return self._backend.base
+
+    @property
+    def is_local(self) -> bool:
+        """True for a store in a local directory (atomic renames, leases, owner checks)."""
+        return self._backend.is_local
+
+    @property
+    def _local(self) -> bool:
+        # the old private name of :attr:`is_local`, still read by modules outside the store
+        return self.is_local
+
+    @property
+    def _base(self) -> str:
+        # the old private name of :attr:`base`, still read by modules outside the store
+        return self.base
+
+    @property
+    def signed(self) -> bool:
         """True when manifests are signed and verified with a secret (by default: the per-user key)."""
         return self._secret is not None
 
     @property
-    def max_size(self):
+    def max_size(self) -> int | None:
         """The size cap in bytes (None: no cap), resolved at first use (see the ``max_size`` argument)."""
         if not self._max_size_known:
             self._max_size = store_cap.resolve_max_size(self)
@@ -159,17 +197,17 @@ class Store:
         return self._max_size
 
     # -- paths ------------------------------------------------------------------------------------------
-    def _entry_dir(self, key):
-        return f"{self._base}/entries/{key[:2]}/{key}"
+    def _entry_dir(self, key: str) -> str:
+        return f"{self.base}/entries/{key[:2]}/{key}"
 
-    def _used_marker(self, key):
-        return f"{self._base}/used/{key[:2]}/{key}"
+    def _used_marker(self, key: str) -> str:
+        return f"{self.base}/used/{key[:2]}/{key}"
 
-    def _touch_used(self, key):
+    def _touch_used(self, key: str) -> None:
         """Record a use of ``key`` (best effort: a store that cannot take it only loses the date)."""
-        store_files.touch_marker(self.fs, self._local, self._used_marker(key))
+        self._backend.touch(self._used_marker(key))
 
-    def check_writable(self):
+    def check_writable(self) -> None:
         """Make sure entries can be written here, before any stage runs (memoised per process).
 
         Creates and removes a probe file under ``<root>/tmp/``.  A full disk passes: the run goes on and
@@ -184,7 +222,7 @@ class Store:
         if self._writable_id in _WRITABLE:
             return
         try:
-            store_files.probe(self.fs, self._local, f"{self._base}/tmp/probe.{uuid.uuid4().hex}")
+            self._backend.probe(f"{self.base}/tmp/probe.{uuid.uuid4().hex}")
         except OSError as exc:
             if exc.errno not in _NO_SPACE:
                 raise CacheError(f"The cache store {self.root!r} is not writable: {exc}") from exc
@@ -192,16 +230,17 @@ class Store:
             raise CacheError(f"The cache store {self.root!r} is not writable: {exc}") from exc
         _WRITABLE[self._writable_id] = True
 
-    def aux_path(self, *parts):
+    def aux_path(self, *parts: str) -> str:
         """A path on :attr:`fs`, beside the entries, for the store's own small files (plan records).
 
         Args:
             *parts (str): the path's components below the root, e.g. ``('plans', 'pipe.json')``.
         """
-        return "/".join([self._base, *parts])
+        return "/".join([self.base, *parts])
 
     # -- writing ----------------------------------------------------------------------------------------
-    def put(self, key, files, meta=None, durable=True):
+    def put(self, key: str, files: Mapping[str, bytes], meta: Mapping[str, Any] | None = None,
+            durable: bool = True) -> None:
         """Store ``files`` under ``key``, atomically; a valid existing entry is kept, a broken one replaced.
 
         Large files are compressed (see the module docstring); :meth:`get` returns them as given.
@@ -209,7 +248,7 @@ class Store:
         Args:
             key (str): the cache key (hex).
             files (dict[str, bytes]): the entry's files, by name.
-            meta (dict, None): JSON-able facts kept in the manifest (stage name, seconds...).
+            meta (dict, None): JSON-able facts kept in the manifest (stage name, seconds...); None: none.
             durable (bool, True): False skips the fsyncs of a local write (budget points): the rename still
                 protects against a killed process, and after an OS crash a file not yet on disk fails
                 its checksum, so the entry reads as missing, never as a wrong one.
@@ -219,83 +258,67 @@ class Store:
                 what the size cap may evict, read-only...); nothing of the failed write is left behind.
         """
         token = uuid.uuid4().hex
-        stored, infos = {}, {}
-        for name, data in files.items():
-            blob, codec = store_codec.encode(name, data)
-            stored[name] = blob
-            infos[name] = {"size": len(blob), "sha256": hashlib.sha256(blob).hexdigest(),
-                           "format": store_files.format_of(name)}
-            if codec is not None:
-                infos[name].update(codec=codec, raw_size=len(data))
-            if not self._local:
-                infos[name]["object"] = f"{name}.{token[:16]}"
-        manifest = {"key": key, "created": time.time(), "meta": meta or {}, "files": infos}
+        objects, infos = self._encode(files, token)
+        manifest = {"key": key, "created": time.time(), "meta": dict(meta or {}), "files": infos}
         payload = json.dumps(sign_manifest(manifest, self._secret), sort_keys=True).encode()
-        write = self._put_local if self._local else self._put_remote
+        n_bytes = sum(len(b) for b in objects.values())
         try:
             try:
                 t = time.perf_counter()
-                write(key, stored, manifest, payload, token, durable)
+                self._commit(key, objects, payload, token, durable)
                 if durable:  # the bandwidth the store policy weighs (unsynced writes are not what it is about)
-                    note_write(self, sum(len(b) for b in stored.values()), time.perf_counter() - t)
+                    note_write(self, n_bytes, time.perf_counter() - t)
             except OSError as exc:
-                needed = sum(len(b) for b in stored.values()) + len(payload)
-                if exc.errno not in _NO_SPACE or not store_cap.make_room(self, needed):
+                if exc.errno not in _NO_SPACE or not store_cap.make_room(self, n_bytes + len(payload)):
                     raise
-                write(key, stored, manifest, payload, uuid.uuid4().hex, durable)  # once more, with room made
+                self._commit(key, objects, payload, uuid.uuid4().hex, durable)  # once more, with room made
         except OSError as exc:
             raise CacheError(f"Could not write cache entry {key[:12]} in the store {self.root!r}: {exc}") from exc
 
-    def _put_local(self, key, files, manifest, payload, token, durable=True):
-        store_files.commit_local_entry(f"{self._base}/tmp/{key}.{token}", self._entry_dir(key), files, payload,
-                                       durable, lambda: self._valid_entry(key))
+    def _encode(self, files: Mapping[str, bytes], token: str) -> tuple[dict[str, bytes], dict[str, dict[str, Any]]]:
+        """``(stored bytes by object name, manifest file records by file name)`` of an entry's ``files``."""
+        objects, infos = {}, {}
+        for name, data in files.items():
+            blob, codec = store_codec.encode(name, data)
+            info: dict[str, Any] = {"size": len(blob), "sha256": hashlib.sha256(blob).hexdigest(),
+                                    "format": store_files.format_of(name)}
+            if codec is not None:
+                info.update(codec=codec, raw_size=len(data))
+            obj = self._backend.object_name(name, token)
+            if obj is not None:
+                info["object"] = obj
+            objects[obj or name] = blob
+            infos[name] = info
+        return objects, infos
 
-    def _put_remote(self, key, files, manifest, payload, token=None, durable=True):
-        final = self._entry_dir(key)
-        if self._valid_entry(key):
-            return  # a concurrent writer stored this key first: keep theirs
-        written = []
-        try:
-            self.fs.makedirs(final, exist_ok=True)
-            for name, data in files.items():
-                path = f"{final}/{manifest['files'][name]['object']}"
-                written.append(path)
-                store_files.write_object(self.fs, path, data)
-            store_files.write_object(self.fs, f"{final}/{store_files.MANIFEST}", payload)  # the commit
-        except BaseException:
-            for path in written:
-                try:
-                    self.fs.rm(path)
-                except Exception:  # noqa: BLE001 - best effort: unnamed objects are invisible anyway
-                    pass
-            raise
+    def _commit(self, key: str, objects: Mapping[str, bytes], payload: bytes, token: str, durable: bool) -> None:
+        self._backend.commit_entry(self._entry_dir(key), objects, payload, token, durable,
+                                   lambda: self._valid_entry(key))
 
     # -- reading ----------------------------------------------------------------------------------------
-    def _read_manifest(self, key, warn=False, trusted=True):
+    def _read_manifest(self, key: str, warn: bool = False, trusted: bool = True) -> Manifest | None:
         """The manifest of ``key`` when it parses, names ``key`` and is trusted (signed with the store's key,
         or the store trusts unsigned entries: :func:`store_trust.admit`, which warns when ``warn``; ``trusted``
         False skips that check: a listing, which reads no file of the entry); else None."""
         entry = self._entry_dir(key)
-        if not self._local:
-            self.fs.invalidate_cache(entry)  # another process may have written it since we listed
+        self._backend.refresh(entry)  # another process may have written it since we listed
         try:
-            with self.fs.open(f"{entry}/{store_files.MANIFEST}", "rb") as fh:
-                manifest = json.loads(fh.read())
+            manifest = json.loads(self._backend.read_bytes(f"{entry}/{store_files.MANIFEST}"))
         except (FileNotFoundError, OSError, ValueError):
             return None
         if not store_files.well_formed(manifest) or manifest.get("key") != key:
             return None
         return manifest if not trusted or store_trust.admit(self, key, manifest, warn) else None
 
-    def _read_files(self, key, manifest, decode=True):
+    def _read_files(self, key: str, manifest: Manifest,
+                    decode: bool = True) -> tuple[dict[str, bytes] | None, bool]:
         """``(files, damaged)``: the entry's files (decompressed unless ``decode`` is False), or None and
         whether the entry is damaged (a file fails its checksum) rather than gone (a file is missing:
         removed meanwhile)."""
         files = {}
         for name, info in manifest["files"].items():
             try:
-                with self.fs.open(f"{self._entry_dir(key)}/{info.get('object', name)}", "rb") as fh:
-                    data = fh.read()
+                data = self._backend.read_bytes(f"{self._entry_dir(key)}/{info.get('object', name)}")
             except (FileNotFoundError, OSError):
                 return None, False
             if len(data) != info["size"] or hashlib.sha256(data).hexdigest() != info["sha256"]:
@@ -308,11 +331,11 @@ class Store:
             files[name] = data
         return files, False
 
-    def _valid_entry(self, key):
+    def _valid_entry(self, key: str) -> bool:
         manifest = self._read_manifest(key)
         return manifest is not None and self._read_files(key, manifest, decode=False)[0] is not None
 
-    def get(self, key):
+    def get(self, key: str) -> tuple[dict[str, bytes], Manifest] | None:
         """Return ``(files, manifest)`` for ``key``, or None when absent, truncated, corrupted or untrusted.
 
         An entry whose files do not match their checksums is removed.  An entry whose manifest is
@@ -320,6 +343,9 @@ class Store:
         None is returned (the entry is left for the next write to replace) and an
         :class:`UntrustedEntryWarning` names the key, why it is refused and who could have written it.
         The entry's use is recorded before its files are read (so that the size cap does not evict it).
+
+        Args:
+            key (str): the cache key.
         """
         manifest = self._read_manifest(key, warn=True)
         if manifest is None:
@@ -332,41 +358,21 @@ class Store:
             return None
         return files, manifest
 
-    def contains(self, key):
+    def contains(self, key: str) -> bool:
         """True when a complete, trusted manifest exists for ``key`` (checksums are checked by :meth:`get`)."""
         return self._read_manifest(key) is not None
 
-    def manifest(self, key):
+    def manifest(self, key: str) -> Manifest | None:
         """The trusted manifest of ``key`` (its files unread), or None."""
         return self._read_manifest(key)
 
     # -- housekeeping -----------------------------------------------------------------------------------
-    def delete(self, key):
+    def delete(self, key: str) -> None:
         """Remove the entry of ``key`` (nothing happens when it is absent); readers see it vanish at once."""
-        entry = self._entry_dir(key)
-        if self._local:
-            trash = f"{self._base}/tmp/{key}.{uuid.uuid4().hex}.removed"
-            try:
-                os.makedirs(os.path.dirname(trash), exist_ok=True)
-                os.rename(entry, trash)
-            except FileNotFoundError:
-                pass
-            except OSError:  # no room for the trash folder, say: remove it in place
-                shutil.rmtree(entry, ignore_errors=True)
-            else:
-                shutil.rmtree(trash, ignore_errors=True)
-        else:
-            for path in (f"{entry}/{store_files.MANIFEST}", entry):  # the commit marker first
-                try:
-                    self.fs.rm(path, recursive=path == entry)
-                except (FileNotFoundError, OSError):
-                    pass
-        try:
-            self.fs.rm(self._used_marker(key))
-        except (FileNotFoundError, OSError):
-            pass
+        self._backend.remove_entry(self._entry_dir(key))
+        self._backend.discard(self._used_marker(key))
 
-    def entries(self, memo=None):
+    def entries(self, memo: dict[str, Any] | None = None) -> list[EntryInfo]:
         """Every complete entry, oldest first, as :class:`EntryInfo` (with its stage, pipeline and kind from its
         manifest, its last use, and whether it is trusted: an untrusted entry is listed, counted and evicted,
         never read; see :func:`store_files.list_entries`).
@@ -377,24 +383,29 @@ class Store:
         """
         return store_files.list_entries(self, memo)
 
-    def resolve_key(self, prefix):
-        """The full key of the one entry whose key starts with ``prefix`` (see :func:`cache_admin.resolve_key`)."""
+    def resolve_key(self, prefix: str) -> str:
+        """The full key of the one entry whose key starts with ``prefix`` (see :func:`cache_admin.resolve_key`).
+
+        Raises:
+            CacheError: no entry, or several, start with ``prefix``.
+        """
         return cache_admin.resolve_key(self, prefix)
 
-    def gc(self, older_than, now=None, dry_run=False):
-        """Remove the entries unused for ``older_than`` seconds (see :func:`cache_admin.gc`)."""
+    def gc(self, older_than: float, now: float | None = None, dry_run: bool = False) -> list[EntryInfo]:
+        """Remove the entries unused for ``older_than`` seconds (see :func:`cache_admin.gc`).
+
+        Raises:
+            CacheError: a negative or non-numeric ``older_than``.
+        """
         return cache_admin.gc(self, older_than, now=now, dry_run=dry_run)
 
-    def size(self):
+    def size(self) -> int:
         """Total bytes of the complete entries (as stored)."""
         return sum(e.size for e in self.entries())
 
-    def clear(self):
+    def clear(self) -> None:
         """Remove every entry, their budget point and observed-input indexes, and leftovers of interrupted
         writes (pins, plan records and ``config.toml`` stay)."""
         for sub in ("entries", "tmp", "used", "points", "observed"):
-            try:
-                self.fs.rm(f"{self._base}/{sub}", recursive=True)
-            except (FileNotFoundError, OSError):
-                pass
+            self._backend.discard(f"{self.base}/{sub}", recursive=True)
         store_cap.forget(self)

@@ -18,9 +18,7 @@ or another stage's entry that holds a Parquet file), ``models`` (a ModelGenerati
 ``cache rm`` still remove them.
 """
 
-import os
 import re
-import shutil
 import time
 import urllib.parse
 
@@ -87,7 +85,7 @@ def last_uses(store):
     out = {}
     try:
         store.fs.invalidate_cache()
-        listing = store.fs.find(f"{store._base}/used", detail=True)
+        listing = store.fs.find(f"{store.base}/used", detail=True)
     except (FileNotFoundError, OSError):
         return out
     for path, info in listing.items():
@@ -145,7 +143,7 @@ def resolve_key(store, prefix):
         raise CacheError(f"A cache key must be a non-empty str, got {prefix!r}.")
     try:
         store.fs.invalidate_cache()
-        found = store.fs.glob(f"{store._base}/entries/{prefix[:2]}*/{prefix}*/{_MANIFEST}")
+        found = store.fs.glob(f"{store.base}/entries/{prefix[:2]}*/{prefix}*/{_MANIFEST}")
     except (FileNotFoundError, OSError):
         found = []
     keys = sorted({p.rstrip("/").split("/")[-2] for p in found})
@@ -180,15 +178,7 @@ def gc(store, older_than, now=None, dry_run=False):
         return removed
     for e in removed:
         store.delete(e.key)
-    if store._local:
-        tmp = f"{store._base}/tmp"
-        for name in os.listdir(tmp) if os.path.isdir(tmp) else []:
-            path = os.path.join(tmp, name)
-            try:
-                if os.path.getmtime(path) < limit:
-                    shutil.rmtree(path) if os.path.isdir(path) else os.remove(path)
-            except OSError:
-                pass
+    store.backend.sweep_tmp(limit)
     return removed
 
 

@@ -14,7 +14,6 @@ This module only reads and compares; the record is written by :func:`record_plan
 
 import json
 import re
-import uuid
 
 from arlo_dag.engine import continuation, observed_index
 from arlo_dag.identity.observed import describe_input
@@ -74,14 +73,9 @@ def record_plan(store, plan_name, plan):
     that cannot take it only loses the explanation, never the run)."""
     code = {}
     record = {"plan": plan_name, "nodes": {n.name: _node_record(n, code) for n in plan.nodes}, "code": code}
-    fs, fpath = store.fs, _record_path(store, plan_name)
     payload = json.dumps(record, separators=(",", ":")).encode()
-    try:
-        fs.makedirs(fpath.rsplit("/", 1)[0], exist_ok=True)
-        tmp = f"{fpath}.{uuid.uuid4().hex}.tmp"  # unique: trials on several workers record the same plan
-        with fs.open(tmp, "wb") as fh:
-            fh.write(payload)
-        fs.mv(tmp, fpath)
+    try:  # under a unique temporary name first: trials on several workers record the same plan
+        store.backend.write_atomic(_record_path(store, plan_name), payload)
     except OSError:
         return False
     return True
@@ -90,8 +84,7 @@ def record_plan(store, plan_name, plan):
 def load_plan_record(store, plan_name):
     """The record of the last run of ``plan_name`` (None when there is none)."""
     try:
-        with store.fs.open(_record_path(store, plan_name), "r") as fh:
-            return json.load(fh)
+        return json.loads(store.backend.read_bytes(_record_path(store, plan_name)))
     except (OSError, ValueError):
         return None
 

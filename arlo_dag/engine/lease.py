@@ -33,9 +33,8 @@ _HELD = current_session().memo("engine.lease.held", kind="state")  # path -> Lea
 _STATE = current_session().memo("engine.lease.state", kind="state", lock=threading.Lock(), heart=None)
 
 
-def _is_local(store):
-    protocols = store.fs.protocol if isinstance(store.fs.protocol, tuple) else (store.fs.protocol,)
-    return "file" in protocols or "local" in protocols
+def _is_local(store: "Store") -> bool:
+    return store.is_local
 
 
 def _path(store, key):

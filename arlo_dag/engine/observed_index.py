@@ -16,7 +16,6 @@ never a wrong hit.
 
 import hashlib
 import json
-import uuid
 from dataclasses import replace
 
 from arlo_dag.identity.observed import check_inputs, inputs_digest
@@ -44,10 +43,7 @@ def read_variants(store, base):
     """
     path = index_path(store, base)
     try:
-        if not getattr(store, "_local", True):
-            store.fs.invalidate_cache(path)
-        with store.fs.open(path, "rb") as fh:
-            record = json.loads(fh.read())
+        record = json.loads(store.backend.read_bytes(path, fresh=True))
     except (FileNotFoundError, OSError, ValueError):
         return []
     variants = record.get("variants") if isinstance(record, dict) else None
@@ -67,17 +63,9 @@ def add_variant(store, base, key, inputs):
     variants.insert(0, {"key": key, "inputs": inputs})
     payload = json.dumps({"base": base, "variants": variants[:MAX_VARIANTS]}, separators=(",", ":")).encode()
     path = index_path(store, base)
-    tmp = f"{path}.{uuid.uuid4().hex}.tmp"
     try:
-        store.fs.makedirs(path.rsplit("/", 1)[0], exist_ok=True)
-        with store.fs.open(tmp, "wb") as fh:
-            fh.write(payload)
-        store.fs.mv(tmp, path)
+        store.backend.write_atomic(path, payload)
     except OSError:
-        try:
-            store.fs.rm(tmp)
-        except OSError:
-            pass
         return False
     return True
 

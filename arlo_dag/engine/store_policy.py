@@ -60,10 +60,8 @@ class StorePolicy:
 
     def bandwidths(self, store):
         """``(write, read)`` bytes/s for ``store``: the measured write bandwidth when there is one."""
-        protocols = store.fs.protocol if isinstance(store.fs.protocol, tuple) else (store.fs.protocol,)
-        local = "file" in protocols or "local" in protocols
-        write = self.local_write_bps if local else self.remote_write_bps
-        read = self.local_read_bps if local else self.remote_read_bps
+        write = self.local_write_bps if store.is_local else self.remote_write_bps
+        read = self.local_read_bps if store.is_local else self.remote_read_bps
         measured = _WRITE_BPS.get(store.root)
         if measured is not None:
             write = measured

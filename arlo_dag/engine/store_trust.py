@@ -45,7 +45,7 @@ def owner_name(uid):
 
 def _writer(store, key):
     """Who could have written the entry of ``key``."""
-    if not getattr(store, "_local", False):
+    if not store.is_local:
         return f"anyone with write access to {store.root!r}"
     try:
         uid = os.stat(f"{store._entry_dir(key)}/manifest.json").st_uid
@@ -68,7 +68,7 @@ def admit(store, key, manifest, warn=False):
     if reason is None or (store.trust_unsigned and reason != "it names another key"):
         return True
     if warn:
-        seen = _REFUSED.setdefault(store._base, set())
+        seen = _REFUSED.setdefault(store.base, set())
         if key not in seen:
             seen.add(key)
             stage = str((manifest.get("meta") or {}).get("stage", "?"))[:80]
@@ -84,24 +84,24 @@ def admit(store, key, manifest, warn=False):
 def refused(store=None):
     """How many distinct entries this process refused to read (from ``store``, a Store; None: from any)."""
     if store is not None:
-        return len(_REFUSED.get(store._base, ()))
+        return len(_REFUSED.get(store.base, ()))
     return sum(len(keys) for keys in _REFUSED.values())
 
 
 def was_refused(store, key):
     """True when this process refused to read the entry of ``key`` from ``store``."""
-    return key in _REFUSED.get(store._base, ())
+    return key in _REFUSED.get(store.base, ())
 
 
 def check_folder(store):
     """Warn (once per process and folder) when the folder of a local ``store`` can be written by others:
     group- or world-writable (without the sticky bit of a shared ``/tmp``), or owned by another user.
     A folder that does not exist yet, or a store elsewhere (S3...), is not checked."""
-    if not getattr(store, "_local", False) or store._base in _CHECKED or not hasattr(os, "geteuid"):
+    if not store.is_local or store.base in _CHECKED or not hasattr(os, "geteuid"):
         return
-    _CHECKED[store._base] = True
+    _CHECKED[store.base] = True
     try:
-        st = os.stat(store._base)
+        st = os.stat(store.base)
     except OSError:
         return
     problems = []
@@ -115,5 +115,5 @@ def check_folder(store):
         return
     what = ("entries others write there are read anyway (trust_unsigned)" if store.trust_unsigned else
             "entries not signed with your key are refused and recomputed")
-    warnings.warn(f"The cache store folder {store._base!r}: {' and '.join(problems)}, so others can plant entries "
+    warnings.warn(f"The cache store folder {store.base!r}: {' and '.join(problems)}, so others can plant entries "
                   f"in it; {what}.", UntrustedStoreWarning, stacklevel=4)
