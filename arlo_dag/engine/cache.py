@@ -41,15 +41,18 @@ import os
 import time
 import uuid
 from collections.abc import Mapping
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from arlo_dag.core.errors import CacheEntryUnreadableError, CacheError  # noqa: F401 - re-exported
 from arlo_dag.core.session import current_session
 from arlo_dag.engine import cache_admin, store_cap, store_codec, store_files, store_trust
 from arlo_dag.engine.store_backend import StoreBackend, open_backend
-from arlo_dag.engine.store_files import EntryInfo, Manifest
+from arlo_dag.engine.store_files import EntryInfo
 from arlo_dag.engine.store_policy import note_write
 from arlo_dag.engine.store_signing import TRUST_UNSIGNED_ENV, UntrustedEntryWarning, resolve_secret, sign_manifest
+
+if TYPE_CHECKING:
+    from arlo_dag.engine.store_files import Manifest
 
 __all__ = ["Store", "EntryInfo", "DEFAULT_CACHE_DIR", "CacheEntryUnreadableError", "UntrustedEntryWarning"]
 
@@ -296,7 +299,7 @@ class Store:
                                    lambda: self._valid_entry(key))
 
     # -- reading ----------------------------------------------------------------------------------------
-    def _read_manifest(self, key: str, warn: bool = False, trusted: bool = True) -> Manifest | None:
+    def _read_manifest(self, key: str, warn: bool = False, trusted: bool = True) -> "Manifest | None":
         """The manifest of ``key`` when it parses, names ``key`` and is trusted (signed with the store's key,
         or the store trusts unsigned entries: :func:`store_trust.admit`, which warns when ``warn``; ``trusted``
         False skips that check: a listing, which reads no file of the entry); else None."""
@@ -310,7 +313,7 @@ class Store:
             return None
         return manifest if not trusted or store_trust.admit(self, key, manifest, warn) else None
 
-    def _read_files(self, key: str, manifest: Manifest,
+    def _read_files(self, key: str, manifest: "Manifest",
                     decode: bool = True) -> tuple[dict[str, bytes] | None, bool]:
         """``(files, damaged)``: the entry's files (decompressed unless ``decode`` is False), or None and
         whether the entry is damaged (a file fails its checksum) rather than gone (a file is missing:
@@ -335,7 +338,7 @@ class Store:
         manifest = self._read_manifest(key)
         return manifest is not None and self._read_files(key, manifest, decode=False)[0] is not None
 
-    def get(self, key: str) -> tuple[dict[str, bytes], Manifest] | None:
+    def get(self, key: str) -> "tuple[dict[str, bytes], Manifest] | None":
         """Return ``(files, manifest)`` for ``key``, or None when absent, truncated, corrupted or untrusted.
 
         An entry whose files do not match their checksums is removed.  An entry whose manifest is
@@ -362,7 +365,7 @@ class Store:
         """True when a complete, trusted manifest exists for ``key`` (checksums are checked by :meth:`get`)."""
         return self._read_manifest(key) is not None
 
-    def manifest(self, key: str) -> Manifest | None:
+    def manifest(self, key: str) -> "Manifest | None":
         """The trusted manifest of ``key`` (its files unread), or None."""
         return self._read_manifest(key)
 

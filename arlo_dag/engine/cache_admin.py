@@ -21,8 +21,14 @@ or another stage's entry that holds a Parquet file), ``models`` (a ModelGenerati
 import re
 import time
 import urllib.parse
+from collections.abc import Iterable, Mapping
+from typing import TYPE_CHECKING, Any
 
 from arlo_dag.core.errors import CacheError
+
+if TYPE_CHECKING:
+    from arlo_dag.engine.cache import Store
+    from arlo_dag.engine.store_files import EntryInfo
 
 __all__ = ["last_uses", "resolve_key", "gc", "parse_duration", "parse_size", "entry_kind", "KINDS", "AUX_KINDS",
            "aux_sizes", "Pins", "pins", "pin", "unpin", "pipelines_from_records"]
@@ -38,7 +44,7 @@ _SIZE = re.compile(r"^\s*(\d+(?:\.\d*)?|\.\d+)\s*([kmgt]?)(i?)b?\s*$", re.IGNORE
 _POWERS = {"": 0, "k": 1, "m": 2, "g": 3, "t": 4}
 
 
-def parse_duration(text):
+def parse_duration(text: str | float) -> float:
     """Seconds in a duration such as ``'90s'``, ``'30m'``, ``'12h'``, ``'7d'``, ``'2w'`` (a bare number: seconds).
 
     Raises:
@@ -56,7 +62,7 @@ def parse_duration(text):
     return value * _UNITS[unit]
 
 
-def parse_size(text, what="size"):
+def parse_size(text: str | float, what: str = "size") -> int | None:
     """Bytes in a size as ccache writes them: ``'5G'``/``'5GB'`` (10^9), ``'5Gi'``/``'5GiB'`` (2^30), ``k``, ``M``,
     ``T`` likewise, a bare number in bytes; ``0``, ``'none'``, ``'off'`` or ``'unlimited'``: no limit (None).
 
@@ -80,29 +86,34 @@ def parse_size(text, what="size"):
     return int(float(number) * base ** _POWERS[prefix.lower()]) or None
 
 
-def last_uses(store):
-    """``{key: epoch seconds}`` of every recorded use."""
-    out = {}
+def last_uses(store: "Store") -> dict[str, float]:
+    """``{key: epoch seconds}`` of every recorded use in ``store`` (its ``used/`` markers)."""
+    out: dict[str, float] = {}
     try:
         store.fs.invalidate_cache()
         listing = store.fs.find(f"{store.base}/used", detail=True)
     except (FileNotFoundError, OSError):
         return out
     for path, info in listing.items():
-        when = _mtime(info)
+        when = mtime(info)
         if when is not None:
             out[path.rstrip("/").rsplit("/", 1)[-1]] = when
     return out
 
 
-def _mtime(info):
+def mtime(info: Mapping[str, Any]) -> float | None:
+    """The modification time (epoch seconds) in an fsspec ``info`` record, whatever the backend calls it;
+    None when it has none."""
     when = info.get("mtime", info.get("LastModified", info.get("created")))
     if hasattr(when, "timestamp"):
         when = when.timestamp()
     return float(when) if isinstance(when, (int, float)) else None
 
 
-def aux_sizes(store):
+_mtime = mtime  # the old name, still read by the CLI's cache command
+
+
+def aux_sizes(store: "Store") -> dict[str, int]:
     """``{'plan records': bytes, 'observed index': bytes}``: the store's own records beside the entries."""
     out = {}
     for kind, folder in AUX_KINDS.items():
@@ -114,11 +125,11 @@ def aux_sizes(store):
     return out
 
 
-def entry_kind(manifest):
+def entry_kind(manifest: Mapping[str, Any]) -> str:
     """The kind of the entry of ``manifest``: one of :data:`KINDS` (see the module docstring)."""
     meta = manifest.get("meta") or {}
     if isinstance(meta.get("kind"), str) and meta["kind"]:
-        return meta["kind"]
+        return str(meta["kind"])
     if "continuation" in meta:
         return "points"
     cls = str(meta.get("stage", "")).split("(", 1)[0].strip()
@@ -133,7 +144,7 @@ def entry_kind(manifest):
     return "other"
 
 
-def resolve_key(store, prefix):
+def resolve_key(store: "Store", prefix: str) -> str:
     """The full key of the one entry whose key starts with ``prefix`` (as ``cache ls`` shows 16 digits).
 
     Raises:
@@ -155,11 +166,12 @@ def resolve_key(store, prefix):
     return keys[0]
 
 
-def gc(store, older_than, now=None, dry_run=False):
+def gc(store: "Store", older_than: float, now: float | None = None, dry_run: bool = False) -> list["EntryInfo"]:
     """Remove the entries not used (read or written) for ``older_than`` seconds, and leftovers of
     interrupted writes as old.
 
     Args:
+        store (Store): the store.
         older_than (float): seconds; must be >= 0.
         now (float, None): the current epoch time (tests); None: ``time.time()``.
         dry_run (bool, False): only say which entries would be removed.
@@ -182,11 +194,11 @@ def gc(store, older_than, now=None, dry_run=False):
     return removed
 
 
-def pipelines_from_records(store):
+def pipelines_from_records(store: "Store") -> dict[str, str]:
     """``{key: pipeline}`` from the plan records under ``<store>/plans/`` (older entries lack the name)."""
     import json
 
-    out = {}
+    out: dict[str, str] = {}
     try:
         paths = store.fs.glob(store.aux_path("plans", "*.json"))
     except (FileNotFoundError, OSError):
@@ -209,14 +221,17 @@ class Pins:
 
     __slots__ = ("pipelines", "keys", "_from_records", "_store")
 
-    def __init__(self, pipelines=(), keys=(), store=None):
+    def __init__(self, pipelines: Iterable[str] = (), keys: Iterable[str] = (), store: "Store | None" = None) -> None:
         self.pipelines, self.keys = set(pipelines), set(keys)
-        self._from_records, self._store = None, store
+        self._from_records: dict[str, str] | None = None
+        self._store = store
 
-    def __bool__(self):
+    def __bool__(self) -> bool:
         return bool(self.pipelines or self.keys)
 
-    def pinned(self, entry):
+    def pinned(self, entry: "EntryInfo") -> bool:
+        """True when ``entry``'s key, or the pipeline that wrote it (from the plan records for an older
+        entry), is pinned."""
         if entry.key in self.keys:
             return True
         if not self.pipelines:
@@ -229,13 +244,13 @@ class Pins:
         return pipeline in self.pipelines
 
 
-def _pin_path(store, kind, name):
+def _pin_path(store: "Store", kind: str, name: str) -> str:
     return store.aux_path("pins", kind, urllib.parse.quote(name, safe=""))
 
 
-def pins(store):
+def pins(store: "Store") -> Pins:
     """The store's :class:`Pins` (none when it has no ``pins/`` folder)."""
-    found = {"pipelines": set(), "keys": set()}
+    found: dict[str, set[str]] = {"pipelines": set(), "keys": set()}
     try:
         store.fs.invalidate_cache()
         paths = store.fs.find(store.aux_path("pins"))
@@ -248,7 +263,7 @@ def pins(store):
     return Pins(found["pipelines"], found["keys"], store=store)
 
 
-def _target(store, name):
+def _target(store: "Store", name: str) -> tuple[str, str]:
     """``('pipelines', name)`` when some entry or plan record names that pipeline, else ``('keys', key)``
     for a key prefix that names one entry."""
     known = {e.pipeline for e in store.entries()} | set(pipelines_from_records(store).values())
@@ -262,7 +277,7 @@ def _target(store, name):
                          "the key (or unique prefix) of an entry.") from None
 
 
-def pin(store, name):
+def pin(store: "Store", name: str) -> tuple[str, str]:
     """Pin the pipeline ``name`` (every entry it wrote and writes) or the entry whose key starts with ``name``.
 
     Returns:
@@ -281,7 +296,7 @@ def pin(store, name):
     return kind, target
 
 
-def unpin(store, name):
+def unpin(store: "Store", name: str) -> tuple[str, str]:
     """Remove the pin of the pipeline or key ``name`` (a key prefix too); returns what was unpinned.
 
     Raises:

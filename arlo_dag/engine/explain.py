@@ -14,9 +14,16 @@ This module only reads and compares; the record is written by :func:`record_plan
 
 import json
 import re
+from collections.abc import Iterable, Sequence
+from typing import TYPE_CHECKING, Any
 
 from arlo_dag.engine import continuation, observed_index
 from arlo_dag.identity.observed import describe_input
+
+if TYPE_CHECKING:
+    Record = dict[str, Any]  # a plan record, or one node's part of it (JSON)
+    from arlo_dag.engine.cache import Store
+    from arlo_dag.engine.dag import Plan, StageNode
 
 __all__ = ["record_plan", "load_plan_record", "explain_plan", "format_explanation", "StageExplanation"]
 
@@ -36,23 +43,25 @@ class StageExplanation:
 
     __slots__ = ("name", "label", "key", "status", "reasons", "observed", "widened")
 
-    def __init__(self, name, label, key, status, reasons, observed=(), widened=()):
+    def __init__(self, name: str, label: str, key: str | None, status: str, reasons: Iterable[str],
+                 observed: Iterable[dict[str, Any]] = (), widened: Iterable[dict[str, Any]] = ()) -> None:
         self.name, self.label, self.key, self.status, self.reasons = name, label, key, status, list(reasons)
         self.observed = list(observed)  # the run-time inputs of the entry a hit would load
         self.widened = list(widened)  # the run-time lookups the key was widened for, with what was done
 
-    def as_dict(self):
+    def as_dict(self) -> dict[str, Any]:
+        """The attributes as a dict (what ``--explain --json`` prints)."""
         return {s: getattr(self, s) for s in self.__slots__}
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         return f"StageExplanation({self.name}, {self.status}, {self.reasons})"
 
 
-def _record_path(store, plan_name):
+def _record_path(store: "Store", plan_name: str) -> str:
     return store.aux_path("plans", f"{_SAFE.sub('_', plan_name) or 'pipeline'}.json")
 
 
-def _node_record(node, code):
+def _node_record(node: "StageNode", code: dict[str, Any]) -> "Record":
     """A node's key and parts; its code trace goes to the plan's shared ``code`` table (by name)."""
     parts = dict(node.key_parts)
     trace = parts.pop("code_trace", None) or {}
@@ -61,17 +70,17 @@ def _node_record(node, code):
     return {"label": node.label, "key": node.key, "parts": parts, "code": sorted(trace)}
 
 
-def _node_parts(record, code):
+def _node_parts(record: "Record", code: dict[str, Any]) -> dict[str, Any]:
     """A recorded node's parts with its code trace put back."""
     parts = dict(record.get("parts") or {})
     parts["code_trace"] = {name: code[name] for name in record.get("code", ()) if name in code}
     return parts
 
 
-def record_plan(store, plan_name, plan):
+def record_plan(store: "Store", plan_name: str, plan: "Plan") -> bool:
     """Write ``plan``'s keys and their parts as the last run of ``plan_name`` (best effort: a store
-    that cannot take it only loses the explanation, never the run)."""
-    code = {}
+    that cannot take it only loses the explanation, never the run); True when it was written."""
+    code: dict[str, Any] = {}
     record = {"plan": plan_name, "nodes": {n.name: _node_record(n, code) for n in plan.nodes}, "code": code}
     payload = json.dumps(record, separators=(",", ":")).encode()
     try:  # under a unique temporary name first: trials on several workers record the same plan
@@ -81,15 +90,17 @@ def record_plan(store, plan_name, plan):
     return True
 
 
-def load_plan_record(store, plan_name):
+def load_plan_record(store: "Store", plan_name: str) -> "Record | None":
     """The record of the last run of ``plan_name`` (None when there is none)."""
     try:
-        return json.loads(store.backend.read_bytes(_record_path(store, plan_name)))
+        record = json.loads(store.backend.read_bytes(_record_path(store, plan_name)))
     except (OSError, ValueError):
         return None
+    return record if isinstance(record, dict) else None
 
 
-def _changed_code(old_trace, new_trace):
+def _changed_code(old_trace: dict[str, Any] | None,
+                  new_trace: dict[str, Any] | None) -> tuple[list[str], list[str]]:
     """Names of the user functions and classes that changed themselves (not only through a callee)."""
     old_trace, new_trace = old_trace or {}, new_trace or {}
     changed = {n for n, v in new_trace.items() if n not in old_trace or old_trace[n]["digest"] != v["digest"]}
@@ -98,7 +109,7 @@ def _changed_code(old_trace, new_trace):
     return leaves, removed
 
 
-def _reasons(node, old, old_parts):  # noqa: C901
+def _reasons(node: "StageNode", old: "Record | None", old_parts: dict[str, Any] | None) -> list[str]:
     """What changed since ``old`` (the node's record from the last run; ``old_parts`` its parts)."""
     if old is None:
         return ["not run before in this pipeline (no record of its previous key)"]
@@ -106,7 +117,13 @@ def _reasons(node, old, old_parts):  # noqa: C901
         return ["its entry is no longer in the store (removed, or damaged and dropped)"]
     if old["key"] is None:
         return ["it was not cached last time"]
-    a, b = old_parts, node.key_parts
+    a, b = old_parts or {}, node.key_parts
+    out = [*_code_reasons(a, b), *_param_reasons(a, b), *_context_reasons(a, b)]
+    return out or ["its key changed"]
+
+
+def _code_reasons(a: dict[str, Any], b: dict[str, Any]) -> list[str]:
+    """What changed of the Python version and the code between the key parts ``a`` (old) and ``b`` (new)."""
     out = []
     if a.get("python") != b.get("python"):
         out.append(f"the Python version changed ({a.get('python')} -> {b.get('python')})")
@@ -121,6 +138,12 @@ def _reasons(node, old, old_parts):  # noqa: C901
         if libs:
             what.append(f"library versions changed: {libs}")
         out.extend(what or ["code changed: the declared stage version"])
+    return out
+
+
+def _param_reasons(a: dict[str, Any], b: dict[str, Any]) -> list[str]:
+    """Which params were added, removed or changed between the key parts ``a`` (old) and ``b`` (new)."""
+    out = []
     pa, pb = a.get("params") or {}, b.get("params") or {}
     for name in sorted(set(pa) | set(pb)):
         if name not in pa:
@@ -131,23 +154,29 @@ def _reasons(node, old, old_parts):  # noqa: C901
             libs = _libraries_changed((a.get("param_libraries") or {}).get(name),
                                       (b.get("param_libraries") or {}).get(name))
             out.append(f"param {name!r} changed" + (f" (library versions changed: {libs})" if libs else ""))
+    return out
+
+
+def _context_reasons(a: dict[str, Any], b: dict[str, Any]) -> list[str]:
+    """What changed of the environment, the upstream keys and the seed between the key parts ``a`` and ``b``."""
+    out = []
     if a.get("env") != b.get("env"):
         out.append("the environment changed")
     if a.get("upstream") != b.get("upstream"):
         out.append("an upstream stage's key changed")
     if a.get("seed") != b.get("seed"):
         out.append(f"the seed changed ({a.get('seed')} -> {b.get('seed')})")
-    return out or ["its key changed"]
+    return out
 
 
-def _libraries_changed(old, new):
+def _libraries_changed(old: Iterable[str] | None, new: Iterable[str] | None) -> str:
     """``'scikit-learn==1.9.1 -> scikit-learn==1.9.2'``-style text for the distributions that changed."""
-    old, new = set(old or ()), set(new or ())
-    gone, came = sorted(old - new), sorted(new - old)
+    before, after = set(old or ()), set(new or ())
+    gone, came = sorted(before - after), sorted(after - before)
     return ", ".join(gone) + (" -> " if gone and came else "") + ", ".join(came) if (gone or came) else ""
 
 
-def explain_plan(plan, store, plan_name):
+def explain_plan(plan: "Plan", store: "Store | None", plan_name: str) -> list[StageExplanation]:
     """Say, per stage of ``plan``, whether it would hit the store and, for a miss, why.
 
     Args:
@@ -161,8 +190,9 @@ def explain_plan(plan, store, plan_name):
     """
     record = load_plan_record(store, plan_name) if store is not None else None
     old_nodes, old_code = (record or {}).get("nodes", {}), (record or {}).get("code", {})
-    out, missed = [], set()
-    found = {}  # node name -> the lineage of the run-time inputs its stored output depends on
+    out: list[StageExplanation] = []
+    missed: set[str] = set()
+    found: dict[str, str] = {}  # node name -> the lineage of the run-time inputs its stored output depends on
     for node in plan.nodes:
         widened = (node.observe or {}).get("dynamic", [])
         if node.key is None or store is None:
@@ -207,8 +237,8 @@ def explain_plan(plan, store, plan_name):
     return out
 
 
-def format_explanation(explanations, title=""):
-    """A text table of :func:`explain_plan`'s answer."""
+def format_explanation(explanations: Sequence[StageExplanation], title: str = "") -> str:
+    """A text table of :func:`explain_plan`'s answer, headed by ``title`` (default ``""``: no heading)."""
     lines = [f"== {title}: plan (nothing run)"] if title else []
     width = max((len(e.label) for e in explanations), default=5)
     for e in explanations:

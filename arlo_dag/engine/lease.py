@@ -1,4 +1,4 @@
-"""Leases in a local store: identical work computed once across concurrent runs (issue 11).
+"""Leases in a local store: identical work computed once across concurrent runs.
 
 Before a stage runs on a miss, its runner takes the lease ``<root>/leases/<key[:2]>/<key>`` (a file
 created with ``O_EXCL``, holding ``host pid``).  Another run that misses the same key meanwhile finds
@@ -21,8 +21,12 @@ import os
 import socket
 import threading
 import time
+from typing import TYPE_CHECKING
 
 from arlo_dag.core.session import current_session
+
+if TYPE_CHECKING:
+    from arlo_dag.engine.cache import Store
 
 __all__ = ["Lease", "acquire", "wait_released", "held", "is_held", "STALE_S", "HEARTBEAT_S"]
 
@@ -37,17 +41,23 @@ def _is_local(store: "Store") -> bool:
     return store.is_local
 
 
-def _path(store, key):
+def _path(store: "Store", key: str) -> str:
     return store.aux_path("leases", key[:2], key)
 
 
 class Lease:
-    """A held lease (or, for a non-local store, a stand-in that holds nothing); :meth:`release` is idempotent."""
+    """A held lease (or, for a non-local store, a stand-in that holds nothing); :meth:`release` is idempotent.
 
-    def __init__(self, path):
+
+    Args:
+        path (str | None): the lease file (None: the stand-in).
+    """
+
+    def __init__(self, path: str | None) -> None:
         self.path = path
 
-    def release(self):
+    def release(self) -> None:
+        """Remove the lease file (once; a file already gone is no error) and stop its heartbeat."""
         if self.path is None:
             return
         with _STATE["lock"]:
@@ -59,7 +69,7 @@ class Lease:
         self.path = None
 
 
-def _heartbeat():
+def _heartbeat() -> None:
     while True:
         time.sleep(HEARTBEAT_S)
         with _STATE["lock"]:
@@ -71,7 +81,7 @@ def _heartbeat():
                 pass
 
 
-def _start_heartbeat():
+def _start_heartbeat() -> None:
     with _STATE["lock"]:
         heart = _STATE["heart"]
         if heart is None or not heart.is_alive():
@@ -79,8 +89,9 @@ def _start_heartbeat():
             _STATE["heart"].start()
 
 
-def acquire(store, key):
-    """Take the lease of ``key``: a :class:`Lease`, or None when another run holds it (and it is not stale)."""
+def acquire(store: "Store", key: str) -> Lease | None:
+    """Take the lease of ``key`` (a cache key, or a name such as ``'eviction'``) in ``store``: a :class:`Lease`,
+    or None when another run holds it (and it is not stale)."""
     if not _is_local(store):
         return Lease(None)
     path = _path(store, key)
@@ -111,7 +122,7 @@ def acquire(store, key):
     return None
 
 
-def _holder_dead(path):
+def _holder_dead(path: str) -> bool:
     try:
         with open(path) as fh:
             host, pid = fh.read().split()
@@ -125,7 +136,7 @@ def _holder_dead(path):
         return False  # unreadable or being written: judge by age
 
 
-def _break_if_stale(path):
+def _break_if_stale(path: str) -> bool:
     """Remove the lease at ``path`` when its holder is gone; True when it was removed (or already gone)."""
     try:
         age = time.time() - os.stat(path).st_mtime
@@ -140,7 +151,7 @@ def _break_if_stale(path):
     return False
 
 
-def _live(path):
+def _live(path: str) -> bool:
     """True when the lease file at ``path`` exists and is neither stale nor held by a dead process."""
     try:
         age = time.time() - os.stat(path).st_mtime
@@ -149,17 +160,17 @@ def _live(path):
     return age <= STALE_S and not _holder_dead(path)
 
 
-def is_held(store, key):
+def is_held(store: "Store", key: str) -> bool:
     """True when a live lease of ``key`` exists (always False on a store that takes no leases)."""
     return _is_local(store) and _live(_path(store, key))
 
 
-def held(store):
+def held(store: "Store") -> set[str]:
     """The keys whose lease is held now (the empty set on a store that takes no leases)."""
     if not _is_local(store):
         return set()
     root = store.aux_path("leases")
-    out = set()
+    out: set[str] = set()
     try:
         subdirs = os.listdir(root)
     except OSError:
@@ -173,8 +184,15 @@ def held(store):
     return out
 
 
-def wait_released(store, key, poll=0.02, max_poll=0.5):
-    """Wait until the lease of ``key`` is released or found stale (and broken); returns the seconds waited."""
+def wait_released(store: "Store", key: str, poll: float = 0.02, max_poll: float = 0.5) -> float:
+    """Wait until the lease of ``key`` is released or found stale (and broken); returns the seconds waited.
+
+    Args:
+        store (Store): the store.
+        key (str): the lease's key.
+        poll (float, 0.02): the first pause between looks, in seconds, growing by half each look...
+        max_poll (float, 0.5): ...up to this.
+    """
     if not _is_local(store):
         return 0.0
     path = _path(store, key)

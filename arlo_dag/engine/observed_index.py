@@ -16,9 +16,16 @@ never a wrong hit.
 
 import hashlib
 import json
+from collections.abc import Sequence
 from dataclasses import replace
+from typing import TYPE_CHECKING, Any
 
 from arlo_dag.identity.observed import check_inputs, inputs_digest
+
+if TYPE_CHECKING:
+    Inputs = list[dict[str, Any]]  # the run-time inputs a stage read, as recorded (:mod:`arlo_dag.identity.observed`)
+    from arlo_dag.engine.cache import Store
+    from arlo_dag.engine.dag import StageNode
 
 __all__ = ["variant_key", "read_variants", "add_variant", "matching_variant", "rebased", "lineage", "MAX_VARIANTS",
            "index_path"]
@@ -26,17 +33,17 @@ __all__ = ["variant_key", "read_variants", "add_variant", "matching_variant", "r
 MAX_VARIANTS = 16
 
 
-def variant_key(base, inputs):
+def variant_key(base: str, inputs: "Inputs") -> str:
     """The store key of the entry of static key ``base`` whose run read ``inputs``."""
     return hashlib.sha256(f"observed:{base}:{inputs_digest(inputs)}".encode()).hexdigest()
 
 
-def index_path(store, base):
+def index_path(store: "Store", base: str) -> str:
     """Where the index of ``base``'s variants lives in ``store``."""
     return store.aux_path("observed", base[:2], f"{base}.json")
 
 
-def read_variants(store, base):
+def read_variants(store: "Store", base: str) -> list[dict[str, Any]]:
     """The variants indexed for ``base``, newest first: ``[{'key', 'inputs'}]`` (``[]`` when none).
 
     Variants whose key does not match their inputs are dropped.
@@ -56,9 +63,9 @@ def read_variants(store, base):
     return out
 
 
-def add_variant(store, base, key, inputs):
+def add_variant(store: "Store", base: str, key: str, inputs: "Inputs") -> bool:
     """Put the variant ``key`` (with its ``inputs``) first in ``base``'s index (best effort: an index that
-    cannot be written costs a later recomputation, never the run)."""
+    cannot be written costs a later recomputation, never the run); True when it was written."""
     variants = [v for v in read_variants(store, base) if v["key"] != key]
     variants.insert(0, {"key": key, "inputs": inputs})
     payload = json.dumps({"base": base, "variants": variants[:MAX_VARIANTS]}, separators=(",", ":")).encode()
@@ -70,10 +77,10 @@ def add_variant(store, base, key, inputs):
     return True
 
 
-def matching_variant(store, base):
+def matching_variant(store: "Store", base: str) -> "tuple[str | None, Inputs | None, list[str]]":
     """``(key, inputs, changes)``: the newest variant of ``base`` whose inputs all hold now (``key`` None
     when none does) and, for each variant passed over, the sentence saying what changed."""
-    changes = []
+    changes: list[str] = []
     for v in read_variants(store, base):
         why = check_inputs(v["inputs"])
         if why is None:
@@ -82,7 +89,7 @@ def matching_variant(store, base):
     return None, None, changes
 
 
-def lineage(observed, upstream_lineages):
+def lineage(observed: "Inputs", upstream_lineages: Sequence[str]) -> str:
     """The digest of every run-time input an output depends on: the inputs its own stage read
     (``observed``) and its upstreams' lineages; ``""`` when there are none (the common case).
 
@@ -95,7 +102,7 @@ def lineage(observed, upstream_lineages):
     return hashlib.sha256(f"lineage:{own}:{list(upstream_lineages)}".encode()).hexdigest()
 
 
-def rebased(node, upstream_lineages):
+def rebased(node: "StageNode", upstream_lineages: Sequence[str]) -> "StageNode":
     """``node`` keyed on what its upstreams read at run time, when one of them read anything.
 
     Args:

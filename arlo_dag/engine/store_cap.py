@@ -38,10 +38,15 @@ over.
 import threading
 import time
 from collections import defaultdict
+from typing import TYPE_CHECKING, Any
 
 from arlo_dag.core.errors import CacheError
 from arlo_dag.core.session import current_session
 from arlo_dag.engine import cache_admin, lease
+
+if TYPE_CHECKING:
+    from arlo_dag.engine.cache import Store
+    from arlo_dag.engine.store_files import EntryInfo
 
 __all__ = ["DEFAULT_MAX_SIZE", "MAX_SIZE_ENV", "CONFIG_FILE", "GRACE_S", "RESCAN_S", "LOW_WATER", "resolve_max_size",
            "read_config", "scan", "Inventory", "evict", "enforce", "make_room", "after_write", "after_run", "forget"]
@@ -58,11 +63,16 @@ _LEDGERS = current_session().memo("engine.store_cap.ledgers", kind="state", lock
 
 
 # -- the cap ---------------------------------------------------------------------------------------------------
-def _parse_toml(text):
+def _parse_toml(text: str) -> dict[str, Any]:
+    """The settings in the TOML ``text`` (on Python 3.10, without tomllib: its flat ``key = value`` lines).
+
+    Raises:
+        ValueError: text that is not TOML.
+    """
     try:
         import tomllib
     except ImportError:  # Python 3.10: the flat ``key = value`` lines this file holds
-        out = {}
+        out: dict[str, Any] = {}
         for line in text.splitlines():
             line = line.split("#", 1)[0].strip()
             if "=" in line and not line.startswith("["):
@@ -73,7 +83,7 @@ def _parse_toml(text):
     return tomllib.loads(text)
 
 
-def read_config(store):
+def read_config(store: "Store") -> dict[str, Any]:
     """The settings in ``<root>/config.toml`` (``{}`` when there is none).
 
     Raises:
@@ -92,7 +102,7 @@ def read_config(store):
     return config if isinstance(config, dict) else {}
 
 
-def resolve_max_size(store):
+def resolve_max_size(store: "Store") -> int | None:
     """The cap of ``store`` in bytes, or None for no cap (see the module docstring for where it comes from).
 
     Raises:
@@ -109,7 +119,7 @@ def resolve_max_size(store):
     return DEFAULT_MAX_SIZE
 
 
-def _grace(store):
+def _grace(store: "Store") -> float:
     grace = getattr(store, "eviction_grace", None)
     return GRACE_S if grace is None else float(grace)
 
@@ -119,22 +129,22 @@ class _Ledger:
     """What one process knows of a store's size: the total at its last scan plus its own writes since,
     and the manifests it has read (entries never change once committed)."""
 
-    def __init__(self):
+    def __init__(self) -> None:
         self.lock = threading.RLock()
-        self.estimate = None
+        self.estimate: int | None = None
         self.scanned = float("-inf")  # time.monotonic() of the last scan
-        self.memo = {}
+        self.memo: dict[str, Any] = {}
 
 
-def _ledger(store):
+def _ledger(store: "Store") -> _Ledger:
     with _LEDGERS["lock"]:
-        led = _LEDGERS["by_store"].get(store._writable_id)
+        led: _Ledger | None = _LEDGERS["by_store"].get(store._writable_id)
         if led is None:
             led = _LEDGERS["by_store"][store._writable_id] = _Ledger()
         return led
 
 
-def forget(store):
+def forget(store: "Store") -> None:
     """Drop what this process knows of ``store`` (after it was cleared)."""
     with _LEDGERS["lock"]:
         _LEDGERS["by_store"].pop(store._writable_id, None)
@@ -147,20 +157,22 @@ class Inventory:
 
     __slots__ = ("entries", "aux", "pins", "leased")
 
-    def __init__(self, entries, aux, pins, leased):
+    def __init__(self, entries: list["EntryInfo"], aux: dict[str, int], pins: cache_admin.Pins,
+                 leased: set[str]) -> None:
         self.entries, self.aux, self.pins, self.leased = entries, aux, pins, leased
 
     @property
-    def total(self):
+    def total(self) -> int:
         """The bytes the cap counts: the entries' files as stored and the store's own records."""
         return sum(e.size for e in self.entries) + sum(self.aux.values())
 
-    def by_kind(self):
-        """``{kind: (entries, bytes)}`` for the entry kinds present, then the store's own records."""
-        out = {}
+    def by_kind(self) -> dict[str, tuple[int | None, int]]:
+        """``{kind: (entries, bytes)}`` for the entry kinds present, then the store's own records (whose
+        count is None)."""
+        out: dict[str, tuple[int | None, int]] = {}
         for e in self.entries:
             n, size = out.get(e.kind, (0, 0))
-            out[e.kind] = (n + 1, size + e.size)
+            out[e.kind] = ((n or 0) + 1, size + e.size)
         order = {k: i for i, k in enumerate(cache_admin.KINDS)}
         ranked = dict(sorted(out.items(), key=lambda kv: (order.get(kv[0], len(order)), kv[0])))
         for kind, size in self.aux.items():
@@ -169,7 +181,7 @@ class Inventory:
         return ranked
 
 
-def scan(store):
+def scan(store: "Store") -> Inventory:
     """Look at ``store`` now (an :class:`Inventory`); this process's estimate of its size is updated."""
     led = _ledger(store)
     with led.lock:
@@ -180,30 +192,28 @@ def scan(store):
 
 
 # -- eviction --------------------------------------------------------------------------------------------------
-def _marker_age(store, key, now):
+def _marker_age(store: "Store", key: str, now: float) -> float:
     """Seconds since ``key``'s used marker was touched (inf when it has none)."""
     try:
         info = store.fs.info(store._used_marker(key))
     except (FileNotFoundError, OSError):
         return float("inf")
-    when = cache_admin._mtime(info)
+    when = cache_admin.mtime(info)
     return float("inf") if when is None else now - when
 
 
-def _drop_point_index(store, entry):
+def _drop_point_index(store: "Store", entry: "EntryInfo") -> None:
     """Remove a budget point's index marker (``<root>/points/<family[:2]>/<family>/<value>``, see
     :mod:`arlo_dag.engine.continuation`) with its entry."""
     point = entry.meta.get("continuation")
     if not isinstance(point, dict) or not isinstance(point.get("family"), str):
         return
     family = point["family"]
-    try:
-        store.fs.rm(store.aux_path("points", family[:2], family, str(point.get("value"))))
-    except (FileNotFoundError, OSError):
-        pass
+    store.backend.discard(store.aux_path("points", family[:2], family, str(point.get("value"))))
 
 
-def evict(store, inv, target, dry_run=False, now=None):
+def evict(store: "Store", inv: Inventory, target: int, dry_run: bool = False,
+          now: float | None = None) -> list["EntryInfo"]:
     """Remove entries of ``inv`` until the store holds at most ``target`` bytes (or nothing more may go).
 
     Args:
@@ -218,21 +228,23 @@ def evict(store, inv, target, dry_run=False, now=None):
     """
     now = time.time() if now is None else now
     grace = _grace(store)
-    referrers = defaultdict(list)
+    referrers: defaultdict[str, list[EntryInfo]] = defaultdict(list)
     for e in inv.entries:
         holder = (e.meta.get("refs") or {}).get("train_data")
         if isinstance(holder, str) and holder != e.key:
             referrers[holder].append(e)
 
-    def last(e):
+    def last(e: "EntryInfo") -> float:
         return max([e.last_used, *(r.last_used for r in referrers[e.key])])
 
-    def kept(e):
+    def kept(e: "EntryInfo") -> bool:
         return inv.pins.pinned(e) or e.key in inv.leased
 
     order = sorted((e for e in inv.entries if not kept(e) and now - last(e) >= grace),
                    key=lambda e: (e.kind != "points", last(e)))
-    total, gone, removed = inv.total, set(), []
+    total = inv.total
+    gone: set[str] = set()
+    removed: list[EntryInfo] = []
     for e in order:
         if total <= target:
             break
@@ -255,7 +267,7 @@ def evict(store, inv, target, dry_run=False, now=None):
     return removed
 
 
-def _fresh_wait(store, inv, now):
+def _fresh_wait(store: "Store", inv: Inventory, now: float) -> float | None:
     """Seconds until the first entry kept only by the grace period may go (None: there is none)."""
     grace = _grace(store)
     ages = [now - e.last_used for e in inv.entries
@@ -263,7 +275,7 @@ def _fresh_wait(store, inv, now):
     return None if not ages else grace - max(ages)
 
 
-def enforce(store, final=False, target=None):
+def enforce(store: "Store", final: bool = False, target: int | None = None) -> list["EntryInfo"]:
     """Evict down to :data:`LOW_WATER` of the cap (or to ``target`` bytes) when the store is over its cap.
 
     Args:
@@ -282,7 +294,7 @@ def enforce(store, final=False, target=None):
     held = lease.acquire(store, EVICTION_LEASE)
     if held is None:
         return []
-    removed = []
+    removed: list[EntryInfo] = []
     try:
         deadline = time.monotonic() + _grace(store) + 1.0
         while True:
@@ -302,7 +314,7 @@ def enforce(store, final=False, target=None):
     return removed
 
 
-def make_room(store, n_bytes):
+def make_room(store: "Store", n_bytes: int) -> bool:
     """Evict (as the cap would: unpinned, not leased, not fresh, least recently used first) until
     ``n_bytes`` more fit under what the store holds now; True when something was evicted.  Only with a
     cap set: a store without one is never evicted from."""
@@ -313,7 +325,7 @@ def make_room(store, n_bytes):
     return bool(evict(store, inv, max(0, inv.total - n_bytes - margin)))
 
 
-def after_run(store):
+def after_run(store: "Store") -> list["EntryInfo"]:
     """At the end of a run that wrote: enforce the cap from a fresh look at the store (what the run's plan
     record and observed index added is not in the per-write estimate), at most every :data:`RUN_RESCAN_S`
     seconds per process (a tuning's trials each end a run; an object store's listing is not free)."""
@@ -325,7 +337,7 @@ def after_run(store):
     return enforce(store) if due else []
 
 
-def after_write(store, n_bytes):
+def after_write(store: "Store", n_bytes: int) -> list["EntryInfo"]:
     """Count a committed entry of ``n_bytes`` and enforce the cap when this process's estimate says so."""
     cap = store.max_size
     if not cap:

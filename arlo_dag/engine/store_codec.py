@@ -18,6 +18,9 @@ FQI pipeline, ~91 MiB of pickled forests each) it stores 2.8-2.9x smaller, lz4 2
 bytes are what counts.
 """
 
+from collections.abc import Mapping
+from typing import Any
+
 __all__ = ["CODEC", "LEVEL", "MIN_BYTES", "encode", "decode", "estimate", "worth_compressing"]
 
 CODEC = "zstd"
@@ -28,23 +31,23 @@ _KEEP_BELOW = 0.9  # compressed / raw: kept only when it saves at least a tenth
 _OWN_CODEC = (".parquet",)  # formats compressed by their own codec
 
 
-def _zstd():
+def _zstd() -> Any:
     import zstandard
 
     return zstandard
 
 
-def _candidate(name, data):
+def _candidate(name: str, data: bytes) -> bool:
     return len(data) >= MIN_BYTES and not name.endswith(_OWN_CODEC)
 
 
-def _sample_ratio(data):
+def _sample_ratio(data: bytes) -> float:
     """Compressed / raw size of the first MiB of ``data``."""
     sample = bytes(memoryview(data)[:_SAMPLE])
     return len(_zstd().ZstdCompressor(level=LEVEL).compress(sample)) / max(len(sample), 1)
 
 
-def worth_compressing(name, data):
+def worth_compressing(name: str, data: bytes) -> bool:
     """True when ``name``'s ``data`` is large, not a format with its own codec, and (judged on a 1 MiB
     sample when it is larger than two) shrinks by at least a tenth."""
     if not _candidate(name, data):
@@ -52,17 +55,17 @@ def worth_compressing(name, data):
     return len(data) <= 2 * _SAMPLE or _sample_ratio(data) < _KEEP_BELOW  # a small one is tried whole
 
 
-def encode(name, data):
+def encode(name: str, data: bytes) -> tuple[bytes, str | None]:
     """``(stored bytes, codec or None)`` for a file ``name`` holding ``data``."""
     if not worth_compressing(name, data):
         return data, None
-    packed = _zstd().ZstdCompressor(level=LEVEL).compress(data)
+    packed: bytes = _zstd().ZstdCompressor(level=LEVEL).compress(data)
     if len(packed) >= _KEEP_BELOW * len(data):
         return data, None
     return packed, CODEC
 
 
-def decode(codec, data, raw_size=None):
+def decode(codec: str | None, data: bytes, raw_size: int | None = None) -> bytes:
     """The original bytes of a stored file (``codec`` None: ``data`` itself).
 
     Raises:
@@ -74,7 +77,7 @@ def decode(codec, data, raw_size=None):
         raise ValueError(f"unknown codec {codec!r}")
     zstd = _zstd()
     try:
-        out = zstd.ZstdDecompressor().decompress(data)
+        out: bytes = zstd.ZstdDecompressor().decompress(data)
     except zstd.ZstdError as exc:
         raise ValueError(f"zstd: {exc}") from exc
     if raw_size is not None and len(out) != raw_size:
@@ -82,7 +85,7 @@ def decode(codec, data, raw_size=None):
     return out
 
 
-def estimate(files):
+def estimate(files: Mapping[str, bytes]) -> tuple[int, int]:
     """``(stored bytes, raw bytes compressed)`` that :func:`encode` would give ``files``, estimated from a
     1 MiB sample of each large file (what the store policy weighs before the write; a few ms)."""
     stored = packed = 0

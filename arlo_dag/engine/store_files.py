@@ -13,12 +13,12 @@ from typing import TYPE_CHECKING, Any
 from arlo_dag.engine import cache_admin, store_trust
 
 if TYPE_CHECKING:
+    Manifest = dict[str, Any]  # an entry's manifest.json: key, created, meta, files (name -> size, sha256, format...)
     from arlo_dag.engine.cache import Store
 
-__all__ = ["EntryInfo", "Manifest", "MANIFEST", "format_of", "runs_code", "well_formed", "write_synced", "write_plain",
+__all__ = ["EntryInfo", "MANIFEST", "format_of", "runs_code", "well_formed", "write_synced", "write_plain",
            "write_object", "list_entries"]
 
-Manifest = dict[str, Any]  # an entry's manifest.json: key, created, meta, files (name -> size, sha256, format...)
 
 MANIFEST = "manifest.json"
 _CHUNK = 4 * 2**20
@@ -69,7 +69,7 @@ class EntryInfo:
         self.trusted = trusted
 
     @classmethod
-    def of(cls, key: str, manifest: Manifest, last_used: float | None = None) -> "EntryInfo":
+    def of(cls, key: str, manifest: "Manifest", last_used: float | None = None) -> "EntryInfo":
         """The EntryInfo of the (well-formed) ``manifest`` of ``key``, last used at ``last_used`` (epoch
         seconds; None: when it was created)."""
         files = manifest["files"]

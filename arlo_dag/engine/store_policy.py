@@ -14,8 +14,14 @@ The decision is recorded on the stage's :class:`~arlo_dag.engine.executor.StageR
 writer) or ``'skipped: 91 MiB, 0.40 s to compute vs 1.20 s to store+load'``.
 """
 
+from collections.abc import Mapping
+from typing import TYPE_CHECKING
+
 from arlo_dag.core.session import current_session
 from arlo_dag.engine import store_codec
+
+if TYPE_CHECKING:
+    from arlo_dag.engine.cache import Store
 
 __all__ = ["StorePolicy", "DEFAULT_POLICY", "note_write"]
 
@@ -23,8 +29,8 @@ _MiB = 2**20
 _WRITE_BPS = current_session().memo("engine.store_policy.write_bps", kind="state")  # store root -> measured write bandwidth (bytes/s), a moving average; never part of a key
 
 
-def note_write(store, n_bytes, seconds):
-    """Record a completed write of ``n_bytes`` in ``seconds`` to ``store`` (large writes only count)."""
+def note_write(store: "Store", n_bytes: int, seconds: float) -> None:
+    """Record a completed write of ``n_bytes`` in ``seconds`` to ``store`` (writes of 256 KiB or more only count)."""
     if n_bytes < 256 * 1024 or seconds <= 0:
         return
     bps = n_bytes / seconds
@@ -46,19 +52,20 @@ class StorePolicy:
         enabled (bool, True): False stores everything (never skips).
     """
 
-    def __init__(self, min_bytes=_MiB, local_write_bps=200e6, local_read_bps=800e6, remote_write_bps=30e6,
-                 remote_read_bps=60e6, codec_bps=150e6, enabled=True):
+    def __init__(self, min_bytes: int = _MiB, local_write_bps: float = 200e6, local_read_bps: float = 800e6,
+                 remote_write_bps: float = 30e6, remote_read_bps: float = 60e6, codec_bps: float = 150e6,
+                 enabled: bool = True) -> None:
         self.min_bytes = int(min_bytes)
         self.local_write_bps, self.local_read_bps = float(local_write_bps), float(local_read_bps)
         self.remote_write_bps, self.remote_read_bps = float(remote_write_bps), float(remote_read_bps)
         self.codec_bps = float(codec_bps)
         self.enabled = bool(enabled)
 
-    def __arlo_hash__(self):
+    def __arlo_hash__(self) -> str:
         # how outputs are stored never changes what a stage computes: the thresholds are not part of any key
         return "StorePolicy"
 
-    def bandwidths(self, store):
+    def bandwidths(self, store: "Store") -> tuple[float, float]:
         """``(write, read)`` bytes/s for ``store``: the measured write bandwidth when there is one."""
         write = self.local_write_bps if store.is_local else self.remote_write_bps
         read = self.local_read_bps if store.is_local else self.remote_read_bps
@@ -68,7 +75,8 @@ class StorePolicy:
             read = max(read, measured)
         return write, read
 
-    def decide(self, store, files, compute_seconds, serialise_seconds):
+    def decide(self, store: "Store", files: Mapping[str, bytes], compute_seconds: float,
+               serialise_seconds: float) -> tuple[Mapping[str, bytes] | None, str]:
         """``(files_to_write or None, decision)`` for an entry of ``files`` (see the module docstring).
 
         Args:

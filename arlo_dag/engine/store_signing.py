@@ -25,6 +25,7 @@ import os
 import secrets
 import stat
 import warnings
+from typing import Any
 
 from arlo_dag.core.errors import CacheError
 from arlo_dag.core.session import current_session
@@ -43,7 +44,7 @@ class KeyFileWarning(UserWarning):
     """A key file that others than its owner (and, for a shared one, its group) can read or write."""
 
 
-def _check_mode(path, private):
+def _check_mode(path: str, private: bool) -> None:
     """Warn once per process when the key file ``path`` is open to others: any group or other bit for a
     private key, group write or any other bit for a shared one (a key file others can read lets them sign
     entries that you will read)."""
@@ -62,13 +63,13 @@ def _check_mode(path, private):
                       KeyFileWarning, stacklevel=4)
 
 
-def default_key_file():
+def default_key_file() -> str:
     """The per-user key file: ``$XDG_CONFIG_HOME/arlo_dag/cache.key`` (default ``~/.config/...``)."""
     config = os.environ.get("XDG_CONFIG_HOME") or os.path.join(os.path.expanduser("~"), ".config")
     return os.path.join(config, "arlo_dag", "cache.key")
 
 
-def create_key_file(path, shared=False):
+def create_key_file(path: str, shared: bool = False) -> bool:
     """Create the key file ``path`` with a new random key, unless it exists; return whether it was created.
 
     Args:
@@ -94,7 +95,7 @@ def create_key_file(path, shared=False):
     return True
 
 
-def _read_key_file(path, named_by):
+def _read_key_file(path: str, named_by: str) -> bytes:
     try:
         with open(path, "rb") as fh:
             secret = fh.read().rstrip()
@@ -109,7 +110,7 @@ class UntrustedEntryWarning(UserWarning):
     """A store entry was not signed with the store's key: it is not read, and its stage is recomputed."""
 
 
-def resolve_secret(secret=None):
+def resolve_secret(secret: str | bytes | None = None) -> bytes:
     """The signing secret as bytes (see the module docstring for where it comes from).
 
     Args:
@@ -147,20 +148,20 @@ def resolve_secret(secret=None):
     return secret
 
 
-def _digest(manifest, secret):
+def _digest(manifest: dict[str, Any], secret: bytes) -> str:
     body = {k: v for k, v in manifest.items() if k != _FIELD}
     payload = json.dumps(body, sort_keys=True, separators=(",", ":")).encode()
     return hmac.new(secret, payload, hashlib.sha256).hexdigest()
 
 
-def sign_manifest(manifest, secret):
-    """Return ``manifest`` with its HMAC added (a copy); unchanged when ``secret`` is None."""
+def sign_manifest(manifest: dict[str, Any], secret: bytes | None) -> dict[str, Any]:
+    """Return ``manifest`` with its HMAC under ``secret`` added (a copy); unchanged when ``secret`` is None."""
     if secret is None:
         return manifest
     return {**manifest, _FIELD: _digest(manifest, secret)}
 
 
-def why_untrusted(manifest, key, secret):
+def why_untrusted(manifest: dict[str, Any], key: str, secret: bytes | None) -> str | None:
     """None when ``manifest`` may be trusted for ``key``, else why not: ``'it names another key'``,
     ``'it is unsigned'`` or ``'it is signed with another key'`` (HMACs compared in constant time).
     ``secret`` None trusts every manifest that names ``key``."""
@@ -174,6 +175,6 @@ def why_untrusted(manifest, key, secret):
     return None if hmac.compare_digest(mac, _digest(manifest, secret)) else "it is signed with another key"
 
 
-def verify_manifest(manifest, key, secret):
+def verify_manifest(manifest: dict[str, Any], key: str, secret: bytes | None) -> bool:
     """True when ``manifest`` may be trusted for ``key`` (:func:`why_untrusted` finds nothing)."""
     return why_untrusted(manifest, key, secret) is None

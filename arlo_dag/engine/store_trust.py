@@ -16,9 +16,13 @@ or world-writable, or owned by another user): a place where entries can be plant
 import os
 import stat
 import warnings
+from typing import TYPE_CHECKING, Any
 
 from arlo_dag.core.session import current_session
 from arlo_dag.engine.store_signing import KEY_FILE_ENV, UntrustedEntryWarning, why_untrusted
+
+if TYPE_CHECKING:
+    from arlo_dag.engine.cache import Store
 
 __all__ = ["UntrustedStoreWarning", "admit", "check_folder", "refused", "was_refused", "owner_name", "REFUSED_NOTE"]
 
@@ -33,7 +37,7 @@ class UntrustedStoreWarning(UserWarning):
     """A store folder that others can write: entries may be planted in it."""
 
 
-def owner_name(uid):
+def owner_name(uid: int) -> str:
     """``'name (uid N)'`` of a user id (the id alone where it has no name here)."""
     try:
         import pwd
@@ -43,7 +47,7 @@ def owner_name(uid):
         return f"uid {uid}"
 
 
-def _writer(store, key):
+def _writer(store: "Store", key: str) -> str:
     """Who could have written the entry of ``key``."""
     if not store.is_local:
         return f"anyone with write access to {store.root!r}"
@@ -55,7 +59,7 @@ def _writer(store, key):
     return f"its manifest file is owned by {owner_name(uid)}{mine}"
 
 
-def admit(store, key, manifest, warn=False):
+def admit(store: "Store", key: str, manifest: dict[str, Any], warn: bool = False) -> bool:
     """True when the store may read the entry of ``key`` whose (well-formed) ``manifest`` was read.
 
     Args:
@@ -81,19 +85,19 @@ def admit(store, key, manifest, warn=False):
     return False
 
 
-def refused(store=None):
+def refused(store: "Store | None" = None) -> int:
     """How many distinct entries this process refused to read (from ``store``, a Store; None: from any)."""
     if store is not None:
         return len(_REFUSED.get(store.base, ()))
     return sum(len(keys) for keys in _REFUSED.values())
 
 
-def was_refused(store, key):
+def was_refused(store: "Store", key: str) -> bool:
     """True when this process refused to read the entry of ``key`` from ``store``."""
     return key in _REFUSED.get(store.base, ())
 
 
-def check_folder(store):
+def check_folder(store: "Store") -> None:
     """Warn (once per process and folder) when the folder of a local ``store`` can be written by others:
     group- or world-writable (without the sticky bit of a shared ``/tmp``), or owned by another user.
     A folder that does not exist yet, or a store elsewhere (S3...), is not checked."""
