@@ -1,6 +1,7 @@
-"""The :class:`Block` base (§5): parameters, checks and ``learn()`` on the engine."""
+"""The :class:`Block` base: parameters, checks and ``learn()`` on the engine."""
 
 import copy
+from typing import TYPE_CHECKING, Any
 
 from arlo_dag.core.errors import ArloTypeError, ArloValueError, CapabilityError
 from arlo_dag.core.unit import AbstractUnit
@@ -12,11 +13,16 @@ from arlo_dag.units.dataset import BaseDataSet
 from arlo_dag.units.environment import EnvSpec, as_env_spec, env_info
 from arlo_dag.units.hyperparameter import HyperParameter
 
+if TYPE_CHECKING:
+    from arlo_dag.engine.cache import Store
+    from arlo_dag.engine.dag import PlanContext
+    from arlo_dag.engine.output import BlockOutput
+
 __all__ = ["Block"]
 
 
 class Block(AbstractUnit):
-    """Base of every block (§5).
+    """Base of every block.
 
     Subclasses declare ``capabilities`` (a :class:`Capabilities`), ``is_parametrised`` and
     ``stage_function`` (a pure stage, see the module docstring, its version given with
@@ -28,7 +34,8 @@ class Block(AbstractUnit):
     Args:
         eval_metric (Metric): the metric that ranks this block.
         obj_name (str): name of the block (unique inside a pipeline).
-        (and the :class:`AbstractUnit` arguments)
+        seeder (int, 2), log_mode (str, 'console'), checkpoint_log_path (str, None), verbosity (int, 3),
+            n_jobs (int, 1), job_type (str, 'process'): the :class:`AbstractUnit` arguments.
 
     Raises:
         ArloTypeError: when ``eval_metric`` is not a :class:`Metric`.
@@ -37,10 +44,10 @@ class Block(AbstractUnit):
     capabilities = Capabilities()
     is_parametrised = True
     generates_data = False
-    stage_function = None
-    _pipeline_type = None  # set by in_pipeline() on the copy it returns, or by assigning pipeline_type
+    stage_function: Any = None
+    _pipeline_type: str | None = None  # set by in_pipeline() on the copy it returns, or by assigning pipeline_type
 
-    def __init_subclass__(cls, **kwargs):
+    def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)
         if "stage_version" in cls.__dict__:
             raise ArloTypeError(f"Block class {cls.__qualname__} declares 'stage_version': the one version knob is "
@@ -50,8 +57,9 @@ class Block(AbstractUnit):
             raise ArloTypeError(f"Block class {cls.__qualname__}: 'stage_function' must be wrapped in staticmethod(), "
                                 f"e.g. stage_function = staticmethod({getattr(fn, '__name__', 'my_stage')}).")
 
-    def __init__(self, eval_metric, obj_name, seeder=2, log_mode="console", checkpoint_log_path=None, verbosity=3,
-                 n_jobs=1, job_type="process"):
+    def __init__(self, eval_metric: Metric, obj_name: str, seeder: int = 2, log_mode: str = "console",
+                 checkpoint_log_path: str | None = None, verbosity: int = 3, n_jobs: int = 1,
+                 job_type: str = "process") -> None:
         super().__init__(obj_name=obj_name, seeder=seeder, log_mode=log_mode,
                          checkpoint_log_path=checkpoint_log_path, verbosity=verbosity, n_jobs=n_jobs,
                          job_type=job_type)
@@ -60,9 +68,9 @@ class Block(AbstractUnit):
             raise ArloTypeError(f"Block '{obj_name}': 'eval_metric' must be a Metric, got {type(eval_metric).__name__}.")
         self.eval_metric = eval_metric
         self.is_learn_successful = False
-        self.block_eval = None
-        self.algo_params = {}
-        self.last_run = None
+        self.block_eval: Any = None
+        self.algo_params: dict[str, HyperParameter] = {}
+        self.last_run: Any = None
 
     # -- reference members derived from the declared capabilities ------------------------------------
     works_on_online_rl = property(lambda self: self.capabilities.online)
@@ -74,7 +82,7 @@ class Block(AbstractUnit):
 
     # -- pipeline type: passed in by the run (a run never writes it on the user's block) ---------------------
     @property
-    def pipeline_type(self):
+    def pipeline_type(self) -> str:
         """'online' or 'offline': the type this block is checked and planned for.
 
         The type a run passed in (see :meth:`in_pipeline`) or the user assigned, else
@@ -88,22 +96,22 @@ class Block(AbstractUnit):
         return self._pipeline_type or self.default_pipeline_type()
 
     @pipeline_type.setter
-    def pipeline_type(self, value):
+    def pipeline_type(self, value: str) -> None:
         if value not in PIPELINE_TYPES:
             raise ArloValueError(f"Block '{self.obj_name}': 'pipeline_type' must be 'online' or 'offline', got "
                                  f"{value!r}.")
         self._pipeline_type = value
 
-    def default_pipeline_type(self):
+    def default_pipeline_type(self) -> str:
         """The type of a block no run has bound: 'online' when it works online, else 'offline'."""
         return "online" if self.capabilities.online else "offline"
 
     @property
-    def bound_pipeline_type(self):
+    def bound_pipeline_type(self) -> str | None:
         """The type passed in with :meth:`in_pipeline` (None when none was)."""
         return self._pipeline_type
 
-    def in_pipeline(self, pipeline_type):
+    def in_pipeline(self, pipeline_type: str) -> "Block":
         """This block as a step of a ``pipeline_type`` run: a shallow copy bound to that type (``self``
         when already bound to it).  ``self`` is not changed.
 
@@ -119,33 +127,40 @@ class Block(AbstractUnit):
         bound._pipeline_type = pipeline_type
         return bound
 
-    def infer_pipeline_type(self, train_data=None, env=None):
-        """The type a standalone run on these inputs has: the bound one; else the one type the block
-        works on; else 'offline' when a dataset is given, 'online' otherwise."""
+    def infer_pipeline_type(self, train_data: BaseDataSet | None = None, env: Any = None) -> str:
+        """The type a standalone run on ``train_data`` (default None) and ``env`` (default None, unused) has:
+        the bound one; else the one type the block works on; else 'offline' when a dataset is given,
+        'online' otherwise."""
         return infer_pipeline_type([self], train_data)
 
     # -- metric ---------------------------------------------------------------------------------------------
-    def get_metric(self):
+    def get_metric(self) -> Metric:
+        """The metric that ranks this block."""
         return self.eval_metric
 
-    def set_metric(self, new_metric):
+    def set_metric(self, new_metric: Metric) -> bool:
+        """Rank this block with ``new_metric``; returns True.
 
+        Raises:
+            ArloTypeError: ``new_metric`` is not a :class:`Metric`.
+        """
         if not isinstance(new_metric, Metric):
             raise ArloTypeError(f"Block '{self.obj_name}': 'new_metric' must be a Metric.")
         self.eval_metric = new_metric
         return True
 
-    def update_verbosity(self, new_verbosity):
+    def update_verbosity(self, new_verbosity: int) -> None:
+        """Set the verbosity of the block and of its metric to ``new_verbosity``."""
         super().update_verbosity(new_verbosity)
         self.eval_metric.update_verbosity(new_verbosity)
 
     # -- parameters -----------------------------------------------------------------------------------------
-    def get_params(self):
+    def get_params(self) -> dict[str, HyperParameter]:
         """A deep copy of the flat dict of :class:`HyperParameter` objects (``{}`` when there are none)."""
         return copy.deepcopy(self.algo_params)
 
-    def set_params(self, new_params):
-        """Replace ``algo_params`` with ``new_params`` (a flat dict of HyperParameter objects).
+    def set_params(self, new_params: dict[str, HyperParameter]) -> bool:
+        """Replace ``algo_params`` with ``new_params`` (a flat dict of HyperParameter objects); returns True.
 
         Raises:
             ArloTypeError: when ``new_params`` is not such a dict.
@@ -154,7 +169,7 @@ class Block(AbstractUnit):
         self.algo_params = copy.deepcopy(new_params)
         return True
 
-    def stage_settings(self):
+    def stage_settings(self) -> dict[str, Any]:
         """Plain values the stage needs beyond the hyper-parameters (override to add some).
 
         Their names start with ``block_`` so that they never clash with hyper-parameter names.
@@ -163,8 +178,12 @@ class Block(AbstractUnit):
         return {"block_n_jobs": self.n_jobs, "block_job_type": self.job_type, "block_verbosity": self.verbosity,
                 "block_obj_name": self.obj_name}
 
-    def stage_params(self):
-        """The plain-valued dict the stage function receives: hyper-parameter values and settings."""
+    def stage_params(self) -> dict[str, Any]:
+        """The plain-valued dict the stage function receives: hyper-parameter values and settings.
+
+        Raises:
+            ArloValueError: a hyper-parameter name clashes with a setting's.
+        """
         values = {name: hp.current_actual_value for name, hp in self.algo_params.items()}
         clash = set(values) & set(self.stage_settings())
         if clash:
@@ -172,7 +191,7 @@ class Block(AbstractUnit):
                                  "block settings.")
         return {**values, **self.stage_settings()}
 
-    def plan_nodes(self, ctx):
+    def plan_nodes(self, ctx: "PlanContext") -> list[NodeSpec]:
         """The nodes this block contributes to a plan (the node-expansion protocol of
         :mod:`arlo_dag.engine.dag`): by default one node running :attr:`stage_function` on
         :meth:`stage_params`, reading what enters the block.  A composite block overrides this and
@@ -186,11 +205,16 @@ class Block(AbstractUnit):
                          owner=type(self))]
 
     # -- checks ---------------------------------------------------------------------------------------------
-    def pre_learn_check(self, train_data=None, env=None):
-        """Check that this block fits the problem, before any work.
+    def pre_learn_check(self, train_data: BaseDataSet | None = None, env: Any = None) -> bool:
+        """Check that this block fits the problem, before any work; returns True.
+
+        Args:
+            train_data (BaseDataSet, None): the dataset the block would learn from.
+            env (BaseEnvironment | EnvSpec, None): the environment.
 
         Raises:
             ArloTypeError: ``train_data`` / ``env`` of the wrong type.
+            ArloValueError: both are None.
             CapabilityError: the block does not work on this pipeline type or these spaces.
         """
 
@@ -213,17 +237,19 @@ class Block(AbstractUnit):
         self.check_inputs(train_data, env)
         return True
 
-    def check_inputs(self, train_data, env):
-        """Kind-specific checks of the inputs (which of train_data / env are required)."""
+    def check_inputs(self, train_data: BaseDataSet | None, env: EnvSpec | None) -> None:
+        """Kind-specific checks of the inputs ``train_data`` and ``env`` (which of them are required); the
+        default checks nothing."""
 
     # -- identity for hashing -------------------------------------------------------------------------------
-    def __arlo_hash__(self):
+    def __arlo_hash__(self) -> dict[str, Any]:
         params = {k: v for k, v in self.stage_params().items() if k not in UNHASHED_SETTINGS}
         return {"class": type(self), "stage": self.stage_function, "params": params, "seeder": self.seeder,
                 "metric": self.eval_metric, "pipeline_type": self.pipeline_type}
 
     # -- running --------------------------------------------------------------------------------------------
-    def learn(self, train_data=None, env=None, *, store=None, executor=None, progress=False, recompute=()):
+    def learn(self, train_data: BaseDataSet | None = None, env: Any = None, *, store: "Store | str | bool | None" = None,
+              executor: Any = None, progress: bool = False, recompute: Any = ()) -> "BlockOutput":
         """Run this block's stage on the inputs (through the cache) and return its :class:`BlockOutput`.
 
         Args:
@@ -239,9 +265,10 @@ class Block(AbstractUnit):
 
         result = run_blocks([self], train_data=train_data, env=env, eval_metric=self._evaluation_metric(),
                             store=store, executor=executor, progress=progress, owner=self, recompute=recompute)
-        return result.output
+        output: BlockOutput = result.output
+        return output
 
-    def take_output(self, output):
+    def take_output(self, output: "BlockOutput") -> None:
         """Keep on the block what ARLO keeps after learning (its own ``learn()`` or a pipeline's).
 
         Called with the block's :class:`BlockOutput` after every run that contains it; the default
@@ -249,12 +276,13 @@ class Block(AbstractUnit):
         FSCMI keeps ``ordered_features`` here.
         """
 
-    def _evaluation_metric(self):
+    def _evaluation_metric(self) -> Metric | None:
         """The metric a standalone :meth:`learn` evaluates the output with (None: no evaluation)."""
         return None
 
 
-def _spaces_of(train_data, env):
+def _spaces_of(train_data: BaseDataSet | None, env: EnvSpec | None) -> tuple[Any, Any]:
+    """``(action space, observation space)`` of the dataset, else of the environment (None, None: neither)."""
     if train_data is not None:
         return train_data.action_space, train_data.observation_space
     if env is not None:
@@ -263,7 +291,9 @@ def _spaces_of(train_data, env):
     return None, None
 
 
-def _check_flat_hp_dict(params, owner):
+def _check_flat_hp_dict(params: object, owner: str) -> None:
+    """Raise ArloTypeError unless ``params`` is a flat dict of HyperParameter objects (``owner``: the block's
+    name, for the message)."""
     if not isinstance(params, dict):
         raise ArloTypeError(f"Block '{owner}': parameters must be a dict, got {type(params).__name__}.")
     for name, hp in params.items():

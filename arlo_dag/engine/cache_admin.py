@@ -157,7 +157,7 @@ def resolve_key(store: "Store", prefix: str) -> str:
         found = store.fs.glob(f"{store.base}/entries/{prefix[:2]}*/{prefix}*/{_MANIFEST}")
     except (FileNotFoundError, OSError):
         found = []
-    keys = sorted({p.rstrip("/").split("/")[-2] for p in found})
+    keys: list[str] = sorted({p.rstrip("/").split("/")[-2] for p in found})
     if not keys:
         raise CacheError(f"No cache entry in {store.root!r} has a key starting with {prefix!r}.")
     if len(keys) > 1:

@@ -222,8 +222,8 @@ def explain_plan(plan: "Plan", store: "Store | None", plan_name: str) -> list[St
             continue
         key, observed, changes = observed_index.matching_variant(store, looked_up.key)
         if key is not None and store.contains(key):
-            found[node.name] = observed_index.lineage(observed, ups)
-            out.append(StageExplanation(node.name, node.label, key, "hit", [], observed=observed, widened=widened))
+            found[node.name] = observed_index.lineage(observed or [], ups)
+            out.append(StageExplanation(node.name, node.label, key, "hit", [], observed=observed or (), widened=widened))
             continue
         old = old_nodes.get(node.name)
         reasons = [f"an input it read at run time changed: {c}" for c in changes[:3]]

@@ -1,7 +1,8 @@
-"""The :class:`Metric` base (§24), the :class:`SomeSpecificMetric` placeholder and the evaluation
+"""The :class:`Metric` base, the :class:`SomeSpecificMetric` placeholder and the evaluation
 stage that runs a metric on a block's output inside the DAG."""
 
 import copy
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -10,10 +11,19 @@ from arlo_dag.core.unit import AbstractUnit
 from arlo_dag.engine.dag import NodeSpec
 from arlo_dag.engine.output import BlockOutput, stage
 
+if TYPE_CHECKING:
+    from arlo_dag.engine.block import Block
+    from arlo_dag.engine.dag import PlanContext
+
 __all__ = ["Metric", "SomeSpecificMetric", "evaluation_stage"]
 
 
-def _check_n(value, what, owner, minimum=1):
+def _check_n(value: object, what: str, owner: str, minimum: int = 1) -> int:
+    """``value`` as an int, checked to be an int (not a bool) >= ``minimum`` (default 1).
+
+    Raises:
+        ArloValueError: naming ``owner`` and ``what``, when it is not.
+    """
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
         raise ArloValueError(f"{owner}: '{what}' must be an int >= {minimum}, got {value!r}.")
     return int(value)
@@ -28,6 +38,11 @@ class Metric(AbstractUnit):
         can_evaluate (bool, True): False for a placeholder (:class:`SomeSpecificMetric`): blocks and
             pipelines then fit without an evaluation node.
         eval_mean, eval_var (float, None): the last evaluation.
+
+    Args:
+        obj_name (str): the metric's name.
+        seeder (int, 2), log_mode (str, 'console'), checkpoint_log_path (str, None), verbosity (int, 3),
+            n_jobs (int, 1), job_type (str, 'process'): the :class:`AbstractUnit` arguments.
     """
 
     requires_dataset = False
@@ -35,26 +50,36 @@ class Metric(AbstractUnit):
     higher_is_better = True
     can_evaluate = True
 
-    def __init__(self, obj_name, seeder=2, log_mode="console", checkpoint_log_path=None, verbosity=3, n_jobs=1,
-                 job_type="process"):
+    def __init__(self, obj_name: str, seeder: int = 2, log_mode: str = "console", checkpoint_log_path: str | None = None,
+                 verbosity: int = 3, n_jobs: int = 1, job_type: str = "process") -> None:
         super().__init__(obj_name=obj_name, seeder=seeder, log_mode=log_mode,
                          checkpoint_log_path=checkpoint_log_path, verbosity=verbosity, n_jobs=n_jobs,
                          job_type=job_type)
-        self.eval_mean = None
-        self.eval_var = None
-        self.single_episode_evals = None
+        self.eval_mean: float | None = None
+        self.eval_var: float | None = None
+        self.single_episode_evals: list[float] | None = None
 
-    def evaluate(self, block_res, block=None, train_data=None, env=None):
-        """Evaluate ``block_res``; set ``eval_mean``/``eval_var`` and return ``eval_mean``."""
+    def evaluate(self, block_res: BlockOutput, block: "Block | None" = None, train_data: Any = None,
+                 env: Any = None) -> float | None:
+        """Evaluate ``block_res``; set ``eval_mean``/``eval_var`` and return ``eval_mean``.
+
+        Args:
+            block_res (BlockOutput): the output evaluated.
+            block (Block, None): the block that made it.
+            train_data (TabularDataSet, None), env (EnvSpec, None): the evaluation's inputs.
+
+        Raises:
+            NotImplementedError: in the base class.
+        """
         raise NotImplementedError
 
-    def which_one_is_better(self, block_1_eval, block_2_eval):
-        """0 if the first evaluation is better (ties go to the first), else 1."""
+    def which_one_is_better(self, block_1_eval: float, block_2_eval: float) -> int:
+        """0 if the evaluation ``block_1_eval`` is better than ``block_2_eval`` (ties go to the first), else 1."""
         if self.higher_is_better:
             return 0 if block_1_eval >= block_2_eval else 1
         return 0 if block_1_eval <= block_2_eval else 1
 
-    def improves_on(self, value, best):
+    def improves_on(self, value: float, best: float | None) -> bool:
         """True when ``value`` is strictly better than ``best`` (or there is no ``best``: None).
 
         The tie-break of every "keep the best" loop: a tie keeps the earlier best.
@@ -62,15 +87,15 @@ class Metric(AbstractUnit):
         return best is None or (self.which_one_is_better(value, best) == 0 and value != best)
 
     @property
-    def direction(self):
+    def direction(self) -> str:
         """'maximize' or 'minimize' (Optuna's words)."""
         return "maximize" if self.higher_is_better else "minimize"
 
-    def config(self):
+    def config(self) -> dict[str, Any]:
         """The settings that determine this metric's result (part of cache keys)."""
         return {}
 
-    def plan_nodes(self, ctx, block=None):
+    def plan_nodes(self, ctx: "PlanContext", block: "Block | None" = None) -> list[NodeSpec]:
         """The nodes that evaluate ``block``'s output (see :mod:`arlo_dag.engine.dag`): by default one
         :func:`evaluation_stage` node reading that output; the last spec's output is the run's.
 
@@ -82,19 +107,19 @@ class Metric(AbstractUnit):
                          owner=type(self), label=f"{type(self).__name__}({self.obj_name})", inject_upstream=True,
                          merge_into_upstream=True)]
 
-    def check_block(self, block):
+    def check_block(self, block: "Block") -> None:
         """Raise before any learning when ``block`` (the model generation block whose output this metric
         will evaluate) cannot be evaluated by it.  The base accepts every block."""
 
-    def __arlo_hash__(self):
+    def __arlo_hash__(self) -> dict[str, Any]:
         return {"class": type(self), "seeder": self.seeder, "config": self.config()}
 
-    def check_inputs(self, has_dataset, has_env, what="metric"):
+    def check_inputs(self, has_dataset: bool, has_env: bool, what: str = "metric") -> None:
         """Raise before work when the inputs this metric needs are missing.
 
         Args:
             has_dataset (bool), has_env (bool): whether the evaluated output will have them.
-            what (str): what is being checked, for the message.
+            what (str, 'metric'): what is being checked, for the message.
 
         Raises:
             ArloValueError: a required input is missing.
@@ -108,17 +133,23 @@ class Metric(AbstractUnit):
 
 
 class SomeSpecificMetric(Metric):
-    """A placeholder metric for blocks that need none (§24.5); evaluating with it is an error
+    """A placeholder metric for blocks that need none; evaluating with it is an error
     (``can_evaluate`` is False: nothing plans an evaluation with it)."""
 
     can_evaluate = False
 
-    def evaluate(self, block_res, block=None, train_data=None, env=None):
+    def evaluate(self, block_res: BlockOutput, block: "Block | None" = None, train_data: Any = None,
+                 env: Any = None) -> float | None:
+        """Never: a placeholder evaluates nothing.
+
+        Raises:
+            ArloValueError: always.
+        """
         raise ArloValueError(f"'{self.obj_name}' is a SomeSpecificMetric placeholder: it cannot evaluate anything.")
 
 
 @stage(version="1")
-def evaluation_stage(params, data, env, seed):
+def evaluation_stage(params: dict[str, Any], data: Any, env: Any, seed: int) -> BlockOutput:
     """Evaluate the upstream block output with ``params['metric']`` (the DAG's evaluation node).
 
     ``params['upstream']`` is the output being evaluated; ``params['block']`` the block that made it

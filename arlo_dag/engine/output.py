@@ -14,12 +14,17 @@ reads, an external program it runs): bump it then.
 """
 
 import copy
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, TypeVar
 
 from arlo_dag.core.errors import ArloValueError
 from arlo_dag.core.spaces import is_discrete
 from arlo_dag.core.unit import AbstractUnit
 from arlo_dag.units.environment import as_env_spec
+
+if TYPE_CHECKING:
+    F = TypeVar("F", bound=Callable[..., Any])
 
 __all__ = ["Capabilities", "BlockOutput", "stage", "PIPELINE_TYPES", "UNHASHED_SETTINGS"]
 
@@ -29,7 +34,7 @@ PIPELINE_TYPES = ("online", "offline")
 UNHASHED_SETTINGS = ("block_verbosity",)
 
 
-def stage(version="1"):
+def stage(version: str = "1") -> "Callable[[F], F]":
     """Record that a function is a stage, and its version.  It does nothing else.
 
     Args:
@@ -37,8 +42,8 @@ def stage(version="1"):
             see (code and library changes are seen); it is part of the stage's cache key.
     """
 
-    def record(fn):
-        fn.__arlo_stage_version__ = str(version)
+    def record(fn: "F") -> "F":
+        setattr(fn, "__arlo_stage_version__", str(version))  # noqa: B010 - a mark on a function of any type
         return fn
 
     return record
@@ -55,8 +60,9 @@ class Capabilities:
     box_observations: bool = True
     discrete_observations: bool = True
 
-    def problems(self, pipeline_type, action_space, observation_space):
-        """The list of reasons this block cannot work on that problem (empty when it can)."""
+    def problems(self, pipeline_type: str, action_space: Any, observation_space: Any) -> list[str]:
+        """The reasons this block cannot work on a ``pipeline_type`` run with these spaces (None: unknown):
+        empty when it can."""
         out = []
         if pipeline_type == "online" and not self.online:
             out.append("it does not work on online RL")
@@ -76,17 +82,21 @@ class Capabilities:
 
 
 class BlockOutput(AbstractUnit):
-    """What a block returns (§18).
+    """What a block returns.
 
     Args:
         obj_name (str): name of the output.
         train_data (TabularDataSet, None), env (EnvSpec, None), policy (BasePolicy, None),
         policy_eval (dict, None): ``{'eval_mean', 'eval_var', 'per_episode'}``.
         extras (dict, None): further named artefacts (learning curve, selected features...).
+        seeder (int, 2), log_mode (str, 'console'), checkpoint_log_path (str, None), verbosity (int, 3),
+            n_jobs (int, 1), job_type (str, 'process'): the :class:`AbstractUnit` arguments.
     """
 
-    def __init__(self, obj_name, seeder=2, log_mode="console", checkpoint_log_path=None, verbosity=3, n_jobs=1,
-                 job_type="process", train_data=None, env=None, policy=None, policy_eval=None, extras=None):
+    def __init__(self, obj_name: str, seeder: int = 2, log_mode: str = "console", checkpoint_log_path: str | None = None,
+                 verbosity: int = 3, n_jobs: int = 1, job_type: str = "process", train_data: Any = None,
+                 env: Any = None, policy: Any = None, policy_eval: dict[str, Any] | None = None,
+                 extras: dict[str, Any] | None = None) -> None:
         super().__init__(obj_name=obj_name, seeder=seeder, log_mode=log_mode,
                          checkpoint_log_path=checkpoint_log_path, verbosity=verbosity, n_jobs=n_jobs,
                          job_type=job_type)
@@ -97,10 +107,11 @@ class BlockOutput(AbstractUnit):
         self.extras = dict(extras or {})
 
     @property
-    def n_outputs(self):
+    def n_outputs(self) -> int:
+        """How many of dataset, environment, policy and evaluation the output holds."""
         return sum(x is not None for x in (self.train_data, self.env, self.policy, self.policy_eval))
 
-    def make_policy_deterministic(self):
+    def make_policy_deterministic(self) -> "BlockOutput":
         """Turn the policy deterministic, in place (see :meth:`BasePolicy.make_deterministic`).
 
         Q-regressor policies become the greedy policy of their Q-function (random tie-breaking),
@@ -124,15 +135,16 @@ class BlockOutput(AbstractUnit):
             self.policy.policy = DeterministicPolicy(self.policy.approximator)
         return self
 
-    def replace(self, **changes):
-        """A shallow copy with some members replaced (stages use this to pass inputs through)."""
+    def replace(self, **changes: Any) -> "BlockOutput":
+        """A shallow copy with the members named in ``changes`` replaced (stages use this to pass inputs
+        through); an ``env`` is made an EnvSpec."""
         new = copy.copy(self)
         new.extras = dict(self.extras)
         for k, v in changes.items():
             setattr(new, k, as_env_spec(v) if k == "env" else v)
         return new
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         parts = [f"{k}={type(getattr(self, k)).__name__}" for k in ("train_data", "env", "policy")
                  if getattr(self, k) is not None]
         if self.policy_eval is not None:

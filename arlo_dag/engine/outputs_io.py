@@ -13,6 +13,8 @@ not written again: the entry records the key of the entry that holds it (``refs.
 import io
 import warnings
 import zlib
+from collections.abc import Mapping
+from typing import TYPE_CHECKING, Any
 
 import cloudpickle
 
@@ -22,6 +24,9 @@ from arlo_dag.engine.output import BlockOutput
 from arlo_dag.engine.store_signing import UntrustedEntryWarning
 from arlo_dag.units.dataset import TabularDataSet, read_parquet, write_parquet
 
+if TYPE_CHECKING:
+    from arlo_dag.engine.cache import Store
+
 __all__ = ["save_output", "load_output", "serialise_output", "ARTEFACTS", "ARTEFACTS_ZLIB"]
 
 ARTEFACTS = "artefacts.pkl"  # the pickle skeleton (or an older entry's whole pickle)
@@ -29,7 +34,8 @@ _BASE = "artefacts"
 ARTEFACTS_ZLIB = "artefacts.pkl.zlib"  # the same pickle, zlib-compressed: what older versions wrote, still read
 
 
-def serialise_output(output, key, data_holder=None):
+def serialise_output(output: BlockOutput, key: str,
+                     data_holder: str | None = None) -> tuple[dict[str, bytes], dict[str, str], str | None]:
     """The files of ``output``'s entry: ``(files, refs, holder)``.
 
     Args:
@@ -41,7 +47,8 @@ def serialise_output(output, key, data_holder=None):
     Returns:
         tuple: ``(files: {name: bytes}, refs: dict, holder: key of the entry holding the dataset, or None)``.
     """
-    files, refs = {}, {}
+    files: dict[str, bytes] = {}
+    refs: dict[str, str] = {}
     data = output.train_data
     holder = None
     if data is not None:
@@ -59,8 +66,13 @@ def serialise_output(output, key, data_holder=None):
     return files, refs, holder
 
 
-def save_output(store, key, output, meta, data_holder=None):
-    """Write ``output`` under ``key`` now (see :func:`serialise_output`).
+def save_output(store: "Store", key: str, output: BlockOutput, meta: Mapping[str, Any],
+                data_holder: str | None = None) -> str | None:
+    """Write ``output`` under ``key`` in ``store`` now, with ``meta`` in its manifest (see :func:`serialise_output`
+    for ``data_holder``).
+
+    Raises:
+        CacheError: the entry cannot be written (see :meth:`Store.put`).
 
     Returns:
         str or None: the key of the entry that holds this output's dataset.
@@ -70,7 +82,8 @@ def save_output(store, key, output, meta, data_holder=None):
     return holder
 
 
-def load_output(store, key, known_data=None):
+def load_output(store: "Store", key: str,
+                known_data: tuple[str, Any] | None = None) -> tuple[BlockOutput, str | None] | None:
     """Read the output under ``key``: ``(BlockOutput, data_holder_key)`` or None when absent/invalid.
 
     Only an entry that fails its checksums or its signature (see :meth:`Store.get`), holds a file that
@@ -107,7 +120,7 @@ def load_output(store, key, known_data=None):
     if not isinstance(output, BlockOutput):
         raise CacheError(f"Cache entry {key[:12]} does not hold a BlockOutput.")
     refs = manifest.get("meta", {}).get("refs", {})
-    holder = None
+    holder: str | None = None
     if "train_data.parquet" in files:
         output.train_data = read_parquet(io.BytesIO(files["train_data.parquet"]))
         holder = key
@@ -125,7 +138,8 @@ def load_output(store, key, known_data=None):
     return output, holder
 
 
-def _unreadable(store, key, exc):
+def _unreadable(store: "Store", key: str, exc: Exception) -> CacheEntryUnreadableError:
+    """The error that says why the valid entry of ``key`` cannot be loaded here, and what to do."""
     if isinstance(exc, ImportError):
         what = f"module {exc.name!r} cannot be imported here" if exc.name else f"an import failed ({exc})"
         hint = "install it (on every Dask worker) or make it importable"

@@ -33,6 +33,8 @@ import dataclasses
 import io
 import json
 import pickle
+from collections.abc import Callable, Iterable, Mapping
+from typing import IO, Any
 
 import cloudpickle
 
@@ -42,10 +44,10 @@ __all__ = ["encode", "decode", "holds_pickle", "trusted_type", "import_seconds",
 
 
 class _NotATree(Exception):
-    pass
+    """A value that is not a JSON tree (it goes into a pickle skeleton)."""
 
 
-def _tree(v, leaves, classes, seen):
+def _tree(v: Any, leaves: Leaves, classes: tuple[type, ...], seen: set[int]) -> Any:
     """``v`` as JSON-able values (tags ``{'__t__': ...}`` for tuples, dicts with other keys, dataclasses and
     leaves); raises _NotATree for anything else, or a list or dict reached twice (pickle keeps identity)."""
     cls = type(v)
@@ -70,31 +72,35 @@ def _tree(v, leaves, classes, seen):
             and not v.dtype.hasobject:  # a numpy scalar: a 0-d array, read back as the scalar
         import numpy as np
 
-        return {"__t__": "scalar", "v": list(leaves.ref(np.asarray(v)))}
+        scalar = leaves.ref(np.asarray(v))  # an array without objects: always a leaf
+        if scalar is None:
+            raise _NotATree
+        return {"__t__": "scalar", "v": list(scalar)}
     ref = leaves.ref(v)
     if ref is None:
         raise _NotATree
     return {"__t__": "ref", "v": list(ref)}
 
 
-class _Pickler(cloudpickle.CloudPickler):
+class _Pickler(cloudpickle.CloudPickler):  # type: ignore[misc]  # cloudpickle is read as Any
     """cloudpickle whose leaves are references (and with the caller's reducers)."""
 
-    def __init__(self, file, leaves, reducers):
+    def __init__(self, file: IO[bytes], leaves: "Leaves | _NoLeaves", reducers: Mapping[type, Callable[[Any], Any]]) -> None:
         super().__init__(file, protocol=cloudpickle.DEFAULT_PROTOCOL)
         self._leaves, self._reducers = leaves, reducers
 
-    def persistent_id(self, obj):
+    def persistent_id(self, obj: Any) -> Any:
         return self._leaves.ref(obj)
 
-    def reducer_override(self, obj):
+    def reducer_override(self, obj: Any) -> Any:
         reduce = self._reducers.get(type(obj))
         if reduce is not None:
             return reduce(obj)
         return super().reducer_override(obj)
 
 
-def encode(obj, base, reducers=None, classes=()):
+def encode(obj: Any, base: str, reducers: Mapping[type, Callable[[Any], Any]] | None = None,
+           classes: Iterable[type] = ()) -> dict[str, bytes]:
     """The files of ``obj`` under ``base`` (see the module docstring).
 
     Args:
@@ -128,22 +134,25 @@ def encode(obj, base, reducers=None, classes=()):
 
 
 class _NoLeaves:
-    def ref(self, obj):
+    """Leaves that take nothing: a whole pickle."""
+
+    def ref(self, obj: Any) -> None:
+        """None: ``obj`` is pickled in place."""
         return None
 
 
-def _pickled(obj, leaves, reducers):
+def _pickled(obj: Any, leaves: Leaves | None, reducers: Mapping[type, Callable[[Any], Any]] | None) -> bytes:
     buf = io.BytesIO()
     _Pickler(buf, leaves or _NoLeaves(), reducers or {}).dump(obj)
     return buf.getvalue()
 
 
-def holds_pickle(files, base):
+def holds_pickle(files: Mapping[str, bytes], base: str) -> bool:
     """True when the encoding of ``base`` in ``files`` has a pickle (which runs code when read)."""
     return f"{base}.pkl" in files
 
 
-def _untree(v, loaded, classes):
+def _untree(v: Any, loaded: Loaded, classes: Mapping[str, type]) -> Any:
     if type(v) is list:
         return [_untree(x, loaded, classes) for x in v]
     if type(v) is not dict:
@@ -156,7 +165,7 @@ def _untree(v, loaded, classes):
     if tag == "items":
         return {_untree(k, loaded, classes): _untree(x, loaded, classes) for k, x in v["v"]}
     if tag == "class":
-        cls = classes.get(v.get("name"))
+        cls = classes.get(str(v.get("name")))
         if cls is None:
             raise UnsafeContentError(f"the entry names a class outside the trusted list: {v.get('name')!r:.60}")
         return cls(**{k: _untree(x, loaded, classes) for k, x in v["v"].items()})
@@ -168,15 +177,17 @@ def _untree(v, loaded, classes):
 
 
 class _Unpickler(pickle.Unpickler):
-    def __init__(self, file, loaded):
+    """An unpickler whose persistent ids are the entry's leaves."""
+
+    def __init__(self, file: IO[bytes], loaded: Loaded) -> None:
         super().__init__(file)
         self._loaded = loaded
 
-    def persistent_load(self, pid):
+    def persistent_load(self, pid: Any) -> Any:
         return self._loaded.get(pid)
 
 
-def decode(files, base, classes=()):
+def decode(files: Mapping[str, bytes], base: str, classes: Iterable[type] = ()) -> Any:
     """The object :func:`encode` wrote under ``base`` in ``files`` (or an older entry's whole pickle).
 
     Args:

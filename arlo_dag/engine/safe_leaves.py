@@ -25,6 +25,9 @@ import sys
 import tempfile
 import time
 import zipfile
+from collections.abc import Mapping, Sequence
+from types import ModuleType
+from typing import Any
 
 from arlo_dag.core.errors import CacheError
 from arlo_dag.core.session import current_session
@@ -35,7 +38,7 @@ __all__ = ["Leaves", "Loaded", "UnsafeContentError", "trusted_type", "import_sec
 _IMPORTS = current_session().memo("engine.safe_leaves.imports", kind="state", seconds=0.0)  # process state: seconds spent importing the writers' libraries
 
 
-def _lib(name):
+def _lib(name: str) -> ModuleType:
     """The module ``name``, imported now if it was not (that first import timed: :func:`import_seconds`)."""
     module = sys.modules.get(name)
     if module is None:
@@ -45,10 +48,10 @@ def _lib(name):
     return module
 
 
-def import_seconds():
+def import_seconds() -> float:
     """Seconds this process has spent importing the libraries the formats are written with (skops,
     safetensors): a one-time cost that timings of an entry's serialisation leave out (the store policy)."""
-    return _IMPORTS["seconds"]
+    return float(_IMPORTS["seconds"])
 
 _TRUSTED_MODULES = ("sklearn.", "numpy.", "scipy.sparse.")
 _TRUSTED_BUILTINS = {"dict", "list", "tuple", "str", "int", "float", "bool", "NoneType", "slice", "set", "frozenset",
@@ -62,7 +65,7 @@ class UnsafeContentError(CacheError):
     """An entry's file would need a type outside the trusted list (or an unknown class) to be read."""
 
 
-def trusted_type(name):
+def trusted_type(name: str) -> bool:
     """True for a type that a ``.skops`` file may hold: ``sklearn.*``, ``numpy.*``, ``scipy.sparse.*``
     and the plain builtins (dict, list, str, numbers...).
 
@@ -76,7 +79,7 @@ def trusted_type(name):
 _SKOPS_TYPE = re.compile(rb'"__class__": "([^"\\]+)",\s*"__module__": "([^"\\]+)"')
 
 
-def _skops_named(blob):
+def _skops_named(blob: bytes) -> set[str]:
     """The types a ``.skops`` file names as skops writes them (a fast scan of its schema: a type written
     otherwise is not found, so it is not trusted, and skops' own audit refuses the file)."""
     with zipfile.ZipFile(io.BytesIO(blob)) as zf:
@@ -84,11 +87,12 @@ def _skops_named(blob):
     return {f"{m.decode()}.{c.decode()}" for c, m in _SKOPS_TYPE.findall(schema)}
 
 
-def _skops_types(blob):
+def _skops_types(blob: bytes) -> set[str]:
     """The fully qualified names of the types and functions a ``.skops`` file refers to (from its schema)."""
     with zipfile.ZipFile(io.BytesIO(blob)) as zf:
         schema = json.loads(zf.read("schema.json"))
-    names, todo = set(), [schema]
+    names: set[str] = set()
+    todo = [schema]
     while todo:
         node = todo.pop()
         if isinstance(node, dict):
@@ -100,7 +104,7 @@ def _skops_types(blob):
     return names
 
 
-def _saved_model(obj, suffix):
+def _saved_model(obj: Any, suffix: str) -> bytes:
     """The bytes of ``obj.save_model(path)`` (XGBoost and CatBoost write model files, not bytes)."""
     with tempfile.TemporaryDirectory() as folder:
         path = os.path.join(folder, f"model{suffix}")
@@ -109,15 +113,26 @@ def _saved_model(obj, suffix):
             return fh.read()
 
 
+
+
+
 class Leaves:
-    """The leaves taken out of an object as it is encoded, and the files they go to."""
+    """The leaves taken out of an object as it is encoded, and the files they go to.
 
-    def __init__(self, base):
-        self.base, self.arrays, self.tensors, self.blobs = base, {}, {}, {}
-        self.refs, self._alive = {}, []  # id(obj) -> its reference (objects kept alive: ids stay unique)
-        self._storages = set()  # the data pointers of the tensors taken (safetensors refuses shared memory)
+    Args:
+        base (str): the files' base name (``'artefacts'``).
+    """
 
-    def ref(self, obj):
+    def __init__(self, base: str) -> None:
+        self.base = base
+        self.arrays: dict[str, Any] = {}
+        self.tensors: dict[str, Any] = {}
+        self.blobs: dict[str, bytes] = {}
+        self.refs: dict[int, tuple[Any, ...]] = {}  # id(obj) -> its reference
+        self._alive: list[Any] = []  # the objects taken, kept alive so that their ids stay unique
+        self._storages: set[int] = set()  # the data pointers of the tensors taken (safetensors refuses shared memory)
+
+    def ref(self, obj: Any) -> tuple[Any, ...] | None:
         """The reference of ``obj`` when it is a leaf (written here once), else None."""
         found = self.refs.get(id(obj))
         if found is not None:
@@ -128,7 +143,9 @@ class Leaves:
             self._alive.append(obj)
         return found
 
-    def _take(self, obj):
+    def _take(self, obj: Any) -> tuple[Any, ...] | None:
+        """The reference of ``obj`` when it is a kind of leaf this class writes (an array, a tensor, an
+        estimator, a boosted model), now taken; else None."""
         cls = type(obj)
         module = cls.__module__
         if module == "numpy" and cls.__name__ == "ndarray":
@@ -147,7 +164,8 @@ class Leaves:
             return self._model(obj, "cbm", ".cbm")
         return None
 
-    def _tensor(self, t):
+    def _tensor(self, t: Any) -> tuple[Any, ...] | None:
+        """A CPU tensor that safetensors can write as it is (else None: it stays in the skeleton)."""
         ok = (t.layout == sys.modules["torch"].strided and t.device.type == "cpu" and t.is_leaf
               and str(t.dtype).rpartition(".")[2] in _TORCH_DTYPES and t.is_contiguous() and t.storage_offset() == 0
               and t.untyped_storage().nbytes() == t.numel() * t.element_size() and not getattr(t, "__dict__", None))
@@ -159,13 +177,13 @@ class Leaves:
         self.tensors[name] = t.detach()
         return ("torch", name, type(t).__name__ == "Parameter", bool(t.requires_grad))
 
-    def _sklearn(self, est):
+    def _sklearn(self, est: Any) -> tuple[Any, ...] | None:
         """An estimator whose state is plain values and arrays, as JSON (:mod:`arlo_dag.engine.sklearn_state`:
         no skops to import); None when its state holds something else (then skops writes it)."""
         shell, where, trees = _without_trees(est)
-        taken = []
+        taken: list[tuple[str, Any]] = []
 
-        def add(array):
+        def add(array: Any) -> str:
             taken.append((f"a{len(self.arrays) + len(taken)}", array))
             return taken[-1][0]
 
@@ -178,11 +196,12 @@ class Leaves:
         self.blobs[name] = text.encode()
         return ("sklearn", name, where, json.dumps(self._tree_specs(trees)))
 
-    def _tree_specs(self, trees):
+    def _tree_specs(self, trees: Sequence[Any]) -> list[list[Any]]:
         """Each tree's arrays put in the .npz; its sizes, as the reference holds them."""
         specs = []
         for tree in trees:
-            state, names = tree.__getstate__(), []
+            state = tree.__getstate__()
+            names: list[str] = []
             for array in (state["nodes"], state["values"], tree.n_classes):
                 names.append(f"a{len(self.arrays)}")
                 self.arrays[names[-1]] = array
@@ -190,7 +209,8 @@ class Leaves:
                           int(state["node_count"])])
         return specs
 
-    def _skops(self, est):
+    def _skops(self, est: Any) -> tuple[Any, ...] | None:
+        """An estimator that skops writes with trusted types only (else None: it stays in the skeleton)."""
         shell, where, trees = _without_trees(est)
         try:
             blob = _lib("skops.io").dumps(shell)
@@ -202,11 +222,14 @@ class Leaves:
         self.blobs[name] = blob
         return ("skops", name, where, json.dumps(self._tree_specs(trees)))
 
-    def _model(self, model, kind, suffix):
+    def _model(self, model: Any, kind: str, suffix: str) -> tuple[Any, ...] | None:
+        """An XGBoost or CatBoost model in its own file format (``kind`` 'xgb' or 'cbm', file ending
+        ``suffix``), with its class and params beside it; None when it cannot be written so."""
         cls = type(model).__name__
+        params: dict[str, Any] = {}
         try:
             if cls == "Booster":
-                blob, params = bytes(model.save_raw("ubj")), {}
+                blob = bytes(model.save_raw("ubj"))
             else:
                 params = model.get_params()
                 json.dumps(params)  # a model whose params are not plain values stays in the skeleton
@@ -218,8 +241,10 @@ class Leaves:
         self.blobs[f"{name}.json"] = json.dumps({"class": cls, "params": params}).encode()
         return (kind, name)
 
-    def files(self):
-        out = {}
+    def files(self) -> dict[str, bytes]:
+        """The files the leaves taken go to: the ``.npz`` of arrays, the ``.safetensors`` of tensors, the
+        estimators' and models' own files."""
+        out: dict[str, bytes] = {}
         if self.arrays:
             import numpy as np
 
@@ -232,7 +257,7 @@ class Leaves:
         return out
 
 
-def _without_trees(est):
+def _without_trees(est: Any) -> tuple[Any, str, list[Any]]:
     """``(shell, where, trees)``: for a scikit-learn tree (``where`` 'tree') or a forest of them ('forest'), a
     shallow copy without its ``Tree`` objects (None in their place; skops writes it in a few kB) and the
     trees, written as arrays (read back as fast as a pickle); ``(est, '', [])`` for another estimator."""
@@ -240,7 +265,7 @@ def _without_trees(est):
     if tree_cls is None:
         return est, "", []
 
-    def bare(obj):
+    def bare(obj: Any) -> Any:
         shell = object.__new__(type(obj))
         shell.__dict__.update(obj.__dict__)
         shell.tree_ = None
@@ -257,13 +282,14 @@ def _without_trees(est):
     return est, "", []
 
 
-def _read_npz(blob):
+def _read_npz(blob: bytes) -> dict[str, Any]:
     """``{name: array}`` of an ``.npz`` file, never unpickling (an object dtype is refused).  The members
     that ``np.savez`` stores uncompressed are read-only views of ``blob`` (no copy: the caller copies what
     it hands out); others are read with ``np.lib.format.read_array(..., allow_pickle=False)``."""
     import numpy as np
 
-    fmt, out = np.lib.format, {}
+    fmt = np.lib.format
+    out: dict[str, Any] = {}
     with zipfile.ZipFile(io.BytesIO(blob)) as zf:
         for info in zf.infolist():
             name = info.filename[:-4] if info.filename.endswith(".npy") else info.filename
@@ -295,23 +321,37 @@ def _read_npz(blob):
 
 
 class Loaded:
-    """The leaves of an encoding, each read once, on demand."""
+    """The leaves of an encoding, each read once, on demand.
 
-    def __init__(self, files, base):
-        self.files, self.base, self.done, self._npz, self._tensors = files, base, {}, None, None
+    Args:
+        files (dict[str, bytes]): the entry's files.
+        base (str): their base name.
+    """
 
-    def get(self, ref):
-        ref = tuple(ref)
-        if ref not in self.done:
-            self.done[ref] = self._load(ref)
-        return self.done[ref]
+    def __init__(self, files: Mapping[str, bytes], base: str) -> None:
+        self.files, self.base = files, base
+        self.done: dict[tuple[Any, ...], Any] = {}
+        self._npz: dict[str, Any] | None = None
+        self._tensors: dict[str, Any] | None = None
 
-    def _file(self, name):
+    def get(self, ref: Sequence[Any]) -> Any:
+        """The leaf of the reference ``ref`` (read on first use).
+
+        Raises:
+            UnsafeContentError: it names a file or array the entry does not hold, or a kind or class
+                outside the trusted list.
+        """
+        key = tuple(ref)
+        if key not in self.done:
+            self.done[key] = self._load(key)
+        return self.done[key]
+
+    def _file(self, name: object) -> bytes:
         if not isinstance(name, str) or name not in self.files:
             raise UnsafeContentError(f"the entry refers to a file {name!r:.80} it does not hold")
         return self.files[name]
 
-    def _load(self, ref):
+    def _load(self, ref: tuple[Any, ...]) -> Any:
         kind = ref[0]
         if kind == "npy":
             return self._array(ref[1]).copy(order="K")  # writable and aligned, as a pickle gives it
@@ -335,7 +375,7 @@ class Loaded:
             return self._model(kind, ref[1])
         raise UnsafeContentError(f"unknown kind of stored leaf {kind!r:.40}")
 
-    def _skops_estimator(self, name):
+    def _skops_estimator(self, name: str) -> Any:
         import skops.io
 
         blob = self._file(name)
@@ -345,13 +385,13 @@ class Loaded:
             raise UnsafeContentError(f"{name} holds types outside the trusted list: {refused[:5]}")
         return skops.io.loads(blob, trusted=sorted(names))
 
-    def _sklearn_estimator(self, name):
+    def _sklearn_estimator(self, name: str) -> Any:
         try:
             return sklearn_state.decode(self._file(name).decode(), lambda a: self._array(a).copy(order="K"))
         except (ValueError, TypeError, KeyError, AttributeError) as exc:
             raise UnsafeContentError(f"{name} cannot be read as a scikit-learn estimator: {exc}") from exc
 
-    def _array(self, name):
+    def _array(self, name: str) -> Any:
         """The array ``name`` of the entry's ``.npz``, as stored (possibly a read-only view)."""
         if self._npz is None:
             self._npz = _read_npz(self._file(f"{self.base}.npz"))
@@ -359,7 +399,7 @@ class Loaded:
             raise UnsafeContentError(f"the entry refers to an array {name!r:.40} it does not hold")
         return self._npz[name]
 
-    def _tree(self, spec):
+    def _tree(self, spec: Sequence[Any]) -> Any:
         """A scikit-learn ``Tree`` from its arrays (``[nodes, values, n_classes, n_features, n_outputs,
         max_depth, node_count]``), checked by scikit-learn's own ``__setstate__``."""
         import numpy as np
@@ -370,7 +410,7 @@ class Loaded:
         tree.__setstate__({"max_depth": int(spec[5]), "node_count": int(spec[6]), "nodes": nodes, "values": values})
         return tree
 
-    def _model(self, kind, name):
+    def _model(self, kind: str, name: str) -> Any:
         spec = json.loads(self._file(f"{name}.json"))
         cls, blob = spec.get("class"), self._file(name)
         if kind == "xgb" and cls in _XGB | {"Booster"}:

@@ -15,6 +15,8 @@ writes it as arrays (see :mod:`arlo_dag.engine.safe_leaves`).
 
 import importlib
 import json
+from collections.abc import Callable
+from typing import Any
 
 __all__ = ["NotPlain", "encode", "decode"]
 
@@ -23,7 +25,7 @@ class NotPlain(Exception):
     """A value of the estimator's state that has no plain form here."""
 
 
-def encode(est, add_array):
+def encode(est: Any, add_array: Callable[[Any], str]) -> str:
     """The JSON text of estimator ``est``; ``add_array(array) -> name`` stores each array.
 
     Raises:
@@ -32,7 +34,7 @@ def encode(est, add_array):
     return json.dumps(_node(est, add_array), separators=(",", ":"))
 
 
-def decode(text, get_array):
+def decode(text: str, get_array: Callable[[str], Any]) -> Any:
     """The estimator of :func:`encode`'s ``text``; ``get_array(name)`` gives each stored array.
 
     Raises:
@@ -41,7 +43,12 @@ def decode(text, get_array):
     return _value(json.loads(text), get_array)
 
 
-def _node(value, add_array):
+def _node(value: Any, add_array: Callable[[Any], str]) -> Any:
+    """``value`` as JSON-able nodes (arrays stored with ``add_array``).
+
+    Raises:
+        NotPlain: a value with no plain form.
+    """
     if value is None or isinstance(value, (bool, str)):
         return value
     if type(value) in (int, float):
@@ -77,7 +84,12 @@ def _node(value, add_array):
     raise NotPlain(f"a {module}.{cls.__qualname__}")
 
 
-def _value(node, get_array):
+def _value(node: Any, get_array: Callable[[str], Any]) -> Any:
+    """The value of a node of :func:`_node` (arrays from ``get_array``).
+
+    Raises:
+        ValueError: a malformed node, or one naming a dtype or class that is not allowed.
+    """
     if node is None or isinstance(node, (bool, str, int, float)):
         return node
     if isinstance(node, list):
@@ -96,7 +108,8 @@ def _value(node, get_array):
         dtype = np.dtype(node["n"])
         if dtype.kind not in "biufc":
             raise ValueError(f"a scalar of dtype {node['n']!r:.20}")
-        return dtype.type(complex(*node["c"]) if "c" in node else node["v"])
+        scalar: Any = complex(*node["c"]) if "c" in node else node["v"]
+        return dtype.type(scalar)
     if "dt" in node:
         import numpy as np
 
@@ -109,7 +122,12 @@ def _value(node, get_array):
     raise ValueError("malformed estimator state")
 
 
-def _estimator(name, state):
+def _estimator(name: str, state: dict[str, Any]) -> Any:
+    """The scikit-learn estimator ``'module:qualname'`` ``name`` with ``state`` set.
+
+    Raises:
+        ValueError: a name outside scikit-learn's estimators.
+    """
     from sklearn.base import BaseEstimator
 
     module, _, qualname = str(name).partition(":")
@@ -118,6 +136,7 @@ def _estimator(name, state):
     cls = getattr(importlib.import_module(module), qualname, None)
     if not (isinstance(cls, type) and issubclass(cls, BaseEstimator)):
         raise ValueError(f"not a scikit-learn estimator: {name!r:.80}")
-    est = cls.__new__(cls)
+    maker: Any = cls  # a scikit-learn estimator class (read as Any)
+    est = maker.__new__(maker)
     est.__setstate__(state)
     return est
