@@ -28,6 +28,7 @@ validation:
   absolute_links: warn
   unrecognized_links: warn
   not_found: warn
+  anchors: warn
 
 markdown_extensions:
   - admonition
@@ -62,6 +63,9 @@ plugins:
         python:
           paths: [.]
           options:
+            # Sphinx roles in docstrings (:class:`~x.Y`) shown as inline code (see the file)
+            extensions:
+              - docs_hooks/rst_roles.py:RstRolesAsCode
             docstring_style: google
             # Tolerant on purpose: the docstrings say "name (type, default): ..." and are being edited in
             # parallel with this site; griffe's warnings about a documented parameter it cannot match to
@@ -104,6 +108,7 @@ nav:
       - Tune on a cluster: clusters.md
       - Move a script from ARLO: howto/from-arlo.md
   - Command line: cli.md
+  - Contributing: contributing.md
   - API reference:
       - reference/index.md
       - The package arlo_dag: reference/package.md
