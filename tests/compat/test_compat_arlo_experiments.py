@@ -16,7 +16,6 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 import torch.optim as optim
-from arlo_style import finite
 from mushroom_rl.policy import OrnsteinUhlenbeckPolicy
 from mushroom_rl.utils.spaces import Box, Discrete
 from sklearn.ensemble import ExtraTreesRegressor
@@ -43,6 +42,7 @@ from stages import (
     ModelGenerationMushroomOnlineDDPG,
     ModelGenerationMushroomOnlineSAC,
 )
+from tests.compat.arlo_style import finite
 
 
 class CriticNetwork(nn.Module):  # ARLO's HalfCheetah and LQG scripts define these (128 units there, 16 here)

@@ -5,7 +5,6 @@ feature engineering with a custom wrapper, and a custom BaseEnvironment subclass
 import numpy as np
 import pandas as pd
 import pytest
-from arlo_style import car_on_hill, car_on_hill_data, data_gen, discounted_reward, finite, fqi
 from mushroom_rl.utils.spaces import Box, Discrete
 
 from arlo_dag import (
@@ -31,6 +30,7 @@ from arlo_dag import (
     stage,
 )
 from stages import BaseCartPole, FeatureEngineeringIdentity, ModelGenerationMushroomOnlineDQN
+from tests.compat.arlo_style import car_on_hill, car_on_hill_data, data_gen, discounted_reward, finite, fqi
 
 LOADERS = ['LoadSameEnv', 'LoadSameTrainData', 'LoadUniformSubSampleWithReplacement',
            'LoadUniformSubSampleWithReplacementAndEnv', 'LoadDifferentSizeForEachBlock',
