@@ -1,4 +1,4 @@
-"""Issue 12, cache and runs: entries record their stage and pipeline, reads record the last use,
+"""The cache and its runs: entries record their stage and pipeline, reads record the last use,
 ``cache ls|gc|rm|clear`` on the command line."""
 
 import os

@@ -1,4 +1,4 @@
-"""Issue 12, command line: overrides of a pipeline file's tuner, metric and hyper-parameters; lazy start-up."""
+"""The command line: overrides of a pipeline file's tuner, metric and hyper-parameters; lazy start-up."""
 
 import os
 import subprocess

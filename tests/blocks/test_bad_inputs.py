@@ -1,4 +1,4 @@
-"""Issue 9, "Bad input": each raises an ArloError subclass naming the block and the argument,
+"""Bad input: each raises an ArloError subclass naming the block and the argument,
 before any expensive work (tiny data; stages that must not run are made to fail loudly)."""
 
 import socket

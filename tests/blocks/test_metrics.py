@@ -1,4 +1,4 @@
-"""Metrics (§24): DiscountedReward batch vs non-batch, TDError, TimeSeriesRollingAverageDiscountedReward,
+"""Metrics: DiscountedReward batch vs non-batch, TDError, TimeSeriesRollingAverageDiscountedReward,
 and their errors."""
 
 import numpy as np

@@ -1,4 +1,4 @@
-"""Consistency rules (§6-8) and bad input, refused before any work."""
+"""The pipelines' consistency rules and bad input, refused before any work."""
 
 import numpy as np
 import pytest

@@ -24,8 +24,8 @@ def car_data():
     return gen.learn(env=car_on_hill_env(), store=False, executor=SerialExecutor(progress=False)).train_data
 
 
-# -- item 11: unknown algo_params keys -----------------------------------------------------------------------------
-def test_item11_unknown_keys_are_refused_at_construction_with_close_names():
+# -- unknown algo_params keys -----------------------------------------------------------------------------
+def test_unknown_algo_params_keys_are_refused_at_construction_with_close_names():
     from stages import ModelGenerationMushroomOnlineDQN, ModelGenerationMushroomOnlineSAC
 
     metric = car_on_hill_metric(1)
@@ -45,7 +45,7 @@ def test_item11_unknown_keys_are_refused_at_construction_with_close_names():
         dqn.set_params(params)
 
 
-def test_item11_a_typo_is_refused_before_data_generation(tmp_path):
+def test_an_algo_params_typo_is_refused_before_data_generation(tmp_path):
     from stages import DataGenerationRandomUniformPolicy
 
     metric = car_on_hill_metric(1)
@@ -54,7 +54,7 @@ def test_item11_a_typo_is_refused_before_data_generation(tmp_path):
             "n_sample": Integer(hp_name="n_sample", current_actual_value=10, obj_name="n")})
 
 
-def test_item11_pass_through_and_declared_extra_keys_still_work(car_data):
+def test_pass_through_and_declared_extra_keys_still_work(car_data):
     from sklearn.ensemble import ExtraTreesRegressor
 
     from stages import FeatureEngineeringNystroemMap, ModelGenerationMushroomOfflineFQI

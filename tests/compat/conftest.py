@@ -1,4 +1,4 @@
-"""The compat suite: every code example of ARLO_REFERENCE.md (sections 4-25) and scripts in ARLO's style,
+"""The compat suite: every code example of the ARLO reference and scripts in ARLO's style,
 unchanged except for imports and (tiny) budgets.  Each test runs in its own tmp dir with its own store."""
 
 import os

@@ -122,7 +122,7 @@ def test_auto_model_generation_inside_an_online_pipeline():
 
 # -- feature engineering with a custom wrapper ------------------------------------------------------------------
 class ScaledObservation(BaseObservationWrapper):
-    """A user's observation wrapper, as §20.3 says: call super().__init__(env), change the space, override
+    """A user's observation wrapper, as the ARLO reference says: call super().__init__(env), change the space, override
     observation()."""
 
     def __init__(self, env, scale=1.0):
@@ -197,7 +197,7 @@ class Corridor(BaseEnvironment):
         self.position = 0.0
 
     def step(self, action):
-        action = action[0]  # 'extract the number at the top of the method step()' (§28, On environments)
+        action = action[0]  # 'extract the number at the top of the method step()' (the ARLO reference, 'On environments')
         move = 1.0 if action == 1 else -1.0
         if self.local_prng.uniform() < 0.1:
             move = -move

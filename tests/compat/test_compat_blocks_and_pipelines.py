@@ -1,4 +1,4 @@
-"""§5 Block, §6 RLPipeline, §7 OnlineRLPipeline, §8 OfflineRLPipeline, §9 AutoRLPipeline."""
+"""The ARLO reference's Block, RLPipeline, OnlineRLPipeline, OfflineRLPipeline and AutoRLPipeline examples."""
 
 import pytest
 from mushroom_rl.core import MDPInfo
@@ -20,8 +20,8 @@ from stages import BaseCartPole, DataPreparationIdentity, FeatureEngineeringIden
 from tests.compat.arlo_style import car_on_hill, car_on_hill_data, data_gen, discounted_reward, finite, fqi
 
 
-# -- §5 Block -------------------------------------------------------------------------------------------------
-def test_s05_block_members_and_metric_methods():
+# -- Block -----------------------------------------------------------------------------------------------------
+def test_block_members_and_metric_methods():
     metric = discounted_reward()
     # every block keeps Block's initialiser: (eval_metric, obj_name, seeder=2, log_mode='console', ...)
     block = FeatureEngineeringIdentity(eval_metric=metric, obj_name='fe', seeder=2, log_mode='console',
@@ -39,7 +39,7 @@ def test_s05_block_members_and_metric_methods():
     assert block.verbosity == 1 and other.verbosity == 1
 
 
-def test_s05_pre_learn_check():
+def test_block_pre_learn_check():
     metric = discounted_reward()
     fe = FeatureEngineeringIdentity(eval_metric=metric, obj_name='fe')
     assert fe.pre_learn_check(train_data=None, env=car_on_hill()) is True
@@ -50,7 +50,7 @@ def test_s05_pre_learn_check():
         dqn.pre_learn_check(train_data=None, env=LQG(obj_name='lqg'))  # Box actions: DQN does not fit
 
 
-# -- §6 / §8 OfflineRLPipeline ------------------------------------------------------------------------------
+# -- RLPipeline / OfflineRLPipeline ----------------------------------------------------------------------------
 def _offline_pipeline(metric):
     return OfflineRLPipeline(list_of_block_objects=[data_gen(metric), DataPreparationIdentity(eval_metric=metric,
                              obj_name='dp'), FeatureEngineeringIdentity(eval_metric=metric, obj_name='fe'),
@@ -58,7 +58,7 @@ def _offline_pipeline(metric):
                              log_mode='console', checkpoint_log_path=None, verbosity=0, n_jobs=1, job_type='process')
 
 
-def test_s08_offline_pipeline_learn_returns_block_output():
+def test_offline_pipeline_learn_returns_block_output():
     metric = discounted_reward()
     pipeline = _offline_pipeline(metric)
     env = car_on_hill()
@@ -68,12 +68,12 @@ def test_s08_offline_pipeline_learn_returns_block_output():
     assert out.train_data is not None and len(out.train_data.dataset) == 300
     assert out.policy is not None and out.env is not None
     assert finite(out.policy_eval['eval_mean']) and finite(out.policy_eval['eval_var'])
-    # the metric keeps eval_mean / eval_var (§7, §8: used to build policy_eval)
+    # the metric keeps eval_mean / eval_var (the online and offline pipelines use them to build policy_eval)
     assert metric.eval_mean == out.policy_eval['eval_mean']
     assert len(pipeline.list_of_block_objects_upon_instantiation) == 4
 
 
-def test_s08_offline_pipeline_on_train_data_and_consistency_rules():
+def test_offline_pipeline_on_train_data_and_consistency_rules():
     metric = discounted_reward()
     data = car_on_hill_data(300)
     pipe = OfflineRLPipeline(list_of_block_objects=[DataPreparationIdentity(eval_metric=metric, obj_name='dp'),
@@ -91,7 +91,7 @@ def test_s08_offline_pipeline_on_train_data_and_consistency_rules():
         OfflineRLPipeline(list_of_block_objects=[], eval_metric=metric, obj_name='e').consistency_check(env=car_on_hill())
 
 
-def test_s06_get_params_set_params_block_owner_flag_and_get_info_mdp():
+def test_get_params_set_params_block_owner_flag_and_get_info_mdp():
     metric = discounted_reward()
     pipeline = _offline_pipeline(metric)
     entire_dict = pipeline.get_params()
@@ -109,7 +109,7 @@ def test_s06_get_params_set_params_block_owner_flag_and_get_info_mdp():
     assert all(b.verbosity == 0 for b in pipeline.list_of_block_objects)
 
 
-# -- §7 OnlineRLPipeline -------------------------------------------------------------------------------------
+# -- OnlineRLPipeline --------------------------------------------------------------------------------------
 def _tiny_dqn(metric):
     block = ModelGenerationMushroomOnlineDQN(eval_metric=metric, obj_name='dqn', verbosity=0, algo_params={
         'initial_replay_size': Integer(hp_name='initial_replay_size', current_actual_value=50, obj_name='irs'),
@@ -120,7 +120,7 @@ def _tiny_dqn(metric):
     return block
 
 
-def test_s07_online_pipeline_learn_and_consistency():
+def test_online_pipeline_learn_and_consistency():
     metric = discounted_reward(n_episodes=2)
     env = BaseCartPole(obj_name='cartpole', horizon=30, verbosity=0)
     pipeline = OnlineRLPipeline(list_of_block_objects=[FeatureEngineeringIdentity(eval_metric=metric, obj_name='fe'),
@@ -137,8 +137,8 @@ def test_s07_online_pipeline_learn_and_consistency():
         bad.consistency_check(env=env)
 
 
-# -- §9 AutoRLPipeline ---------------------------------------------------------------------------------------
-def test_s09_auto_rl_pipeline_picks_the_best_pipeline():
+# -- AutoRLPipeline ----------------------------------------------------------------------------------------
+def test_auto_rl_pipeline_picks_the_best_pipeline():
     metric = discounted_reward()
 
     def pipe(name, n_samples):

@@ -1,4 +1,4 @@
-"""§10 DataGeneration, §11 DataPreparation, §12 FeatureEngineering, §13 ModelGeneration."""
+"""The ARLO reference's DataGeneration, DataPreparation, FeatureEngineering and ModelGeneration examples."""
 
 import numpy as np
 import pytest
@@ -20,8 +20,8 @@ from stages import (
 from tests.compat.arlo_style import car_on_hill, car_on_hill_data, data_gen, discounted_reward, finite, small_lqg
 
 
-# -- §10 -------------------------------------------------------------------------------------------------------
-def test_s10_2_random_uniform_policy_defaults_and_learn():
+# -- DataGeneration -----------------------------------------------------------------------------------------------------
+def test_random_uniform_policy_defaults_and_learn():
     metric = discounted_reward()
     # __init__(eval_metric, obj_name, seeder=2, algo_params=None, log_mode='console', checkpoint_log_path=None, ...)
     default = DataGenerationRandomUniformPolicy(eval_metric=metric, obj_name='dg', seeder=2, algo_params=None,
@@ -41,7 +41,7 @@ def test_s10_2_random_uniform_policy_defaults_and_learn():
     assert block.set_params(new_params=new) is True and block.get_params()['n_samples'].current_actual_value == 20
 
 
-def test_s10_3_mepol_defaults_and_tiny_learn():
+def test_mepol_defaults_and_tiny_learn():
     metric = discounted_reward()
     default = DataGenerationMEPOL(eval_metric=metric, obj_name='mepol_default', seeder=2, algo_params=None)
     values = {k: hp.current_actual_value for k, hp in default.get_params().items()}
@@ -61,14 +61,14 @@ def test_s10_3_mepol_defaults_and_tiny_learn():
     assert len(res.train_data.dataset) == 100 and finite(res.train_data.get_states())
 
 
-# -- §11 -------------------------------------------------------------------------------------------------------
+# -- DataPreparation -----------------------------------------------------------------------------------------------------
 def _with_missing_states(data):
     states = data.get_states().astype(float).copy()
     states[::7, 0] = np.nan
     return data.copy_with(states=states)
 
 
-def test_s11_2_identity():
+def test_data_preparation_identity():
     data = car_on_hill_data(100)
     block = DataPreparationIdentity(eval_metric=discounted_reward(), obj_name='dp', seeder=2, log_mode='console',
                                     checkpoint_log_path=None, verbosity=0, n_jobs=1, job_type='process')
@@ -78,7 +78,7 @@ def test_s11_2_identity():
     assert not block.is_parametrised
 
 
-def test_s11_4_1nn_imputation():
+def test_1nn_imputation():
     data = _with_missing_states(car_on_hill_data(100))
     block = DataPreparation1NNImputation(eval_metric=discounted_reward(), obj_name='knn', seeder=2, verbosity=0)
     res = block.learn(train_data=data)
@@ -86,7 +86,7 @@ def test_s11_4_1nn_imputation():
     assert len(res.train_data.dataset) == 100
 
 
-def test_s11_5_mean_imputation_on_box_spaces():
+def test_mean_imputation_on_box_spaces():
     metric = discounted_reward()
     lqg_data = data_gen(metric, n_samples=60).learn(env=small_lqg()).train_data
     data = _with_missing_states(lqg_data)
@@ -97,8 +97,8 @@ def test_s11_5_mean_imputation_on_box_spaces():
     assert states[0, 0] == pytest.approx(np.nanmean(data.get_states()[:, 0]))
 
 
-# -- §12 -------------------------------------------------------------------------------------------------------
-def test_s12_2_identity_on_env_and_data():
+# -- FeatureEngineering -----------------------------------------------------------------------------------------------------
+def test_feature_engineering_identity_on_env_and_data():
     data, env = car_on_hill_data(50), car_on_hill()
     block = FeatureEngineeringIdentity(eval_metric=discounted_reward(), obj_name='fe', verbosity=0)
     res = block.learn(train_data=data, env=env)
@@ -106,7 +106,7 @@ def test_s12_2_identity_on_env_and_data():
     assert res.env is not None and res.env.observation_space.shape == (2,)
 
 
-def test_s12_3_rfs_defaults_and_learn_on_data():
+def test_rfs_defaults_and_learn_on_data():
     metric = discounted_reward()
     default = FeatureEngineeringRFS(eval_metric=metric, obj_name='rfs_default', seeder=2, algo_params=None,
                                     data_gen_block_for_env_wrap=None)
@@ -124,7 +124,7 @@ def test_s12_3_rfs_defaults_and_learn_on_data():
     assert 1 <= new_dim <= 2 and res.train_data.get_states().shape[1] == new_dim
 
 
-def test_s12_4_fscmi_defaults_and_ordered_features():
+def test_fscmi_defaults_and_ordered_features():
     metric = discounted_reward()
     default = FeatureEngineeringFSCMI(eval_metric=metric, obj_name='fscmi_default', seeder=2, algo_params=None,
                                       data_gen_block_for_env_wrap=None)
@@ -136,11 +136,11 @@ def test_s12_4_fscmi_defaults_and_ordered_features():
         data_gen_block_for_env_wrap=data_gen(metric, n_samples=300, obj_name='dg_wrap'))
     res = fscmi.learn(env=car_on_hill())  # env only: fitted on a dataset drawn by data_gen_block_for_env_wrap
     assert res.env is not None
-    # ARLO's member holding the selection order (issue 9 item 4)
+    # ARLO's member holding the selection order
     assert sorted(fscmi.ordered_features) == [0, 1]
 
 
-def test_s12_5_nystroem_defaults_and_env_wrap():
+def test_nystroem_defaults_and_env_wrap():
     metric = discounted_reward()
     default = FeatureEngineeringNystroemMap(eval_metric=metric, obj_name='nys_default', seeder=4, algo_params=None,
                                             data_gen_block_for_env_wrap=None, n_jobs=1)
@@ -159,8 +159,8 @@ def test_s12_5_nystroem_defaults_and_env_wrap():
     assert res.train_data.get_states().shape == (80, 6) and res.train_data.get_next_states().shape == (80, 6)
 
 
-# -- §13 -------------------------------------------------------------------------------------------------------
-def test_s13_model_generation_get_params_is_flat_deep_copy_and_walk_dict():
+# -- ModelGeneration -----------------------------------------------------------------------------------------------------
+def test_model_generation_get_params_is_flat_deep_copy_and_walk_dict():
     metric = discounted_reward()
     block = ModelGenerationMushroomOfflineFQI(eval_metric=metric, obj_name='fqi', seeder=2, verbosity=0)
     structured = {'a': {'b': Integer(hp_name='b', current_actual_value=1, obj_name='b')},
@@ -172,7 +172,7 @@ def test_s13_model_generation_get_params_is_flat_deep_copy_and_walk_dict():
     assert params is not block.get_params()
 
 
-def test_s13_construct_policy():
+def test_construct_policy():
     from mushroom_rl.policy import EpsGreedy
     from mushroom_rl.utils.parameters import Parameter
 

@@ -1,8 +1,8 @@
-"""COMPATIBILITY.md names every unit of the reference (issue 9: 'no unit of the reference missing')."""
+"""COMPATIBILITY.md names every unit of the reference (none missing)."""
 
 import pathlib
 
-# Every Class and module-level function of ARLO_REFERENCE.md (§3-§27).
+# Every class and module-level function of the ARLO reference.
 REFERENCE_UNITS = """Logger AbstractUnit load Block RLPipeline OnlineRLPipeline OfflineRLPipeline AutoRLPipeline
 DataGeneration DataGenerationRandomUniformPolicy DataGenerationMEPOL DataPreparation DataPreparationIdentity
 DataPreparationImputation DataPreparation1NNImputation DataPreparationMeanImputation FeatureEngineering

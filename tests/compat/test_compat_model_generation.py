@@ -1,5 +1,5 @@
-"""§14 online model generation, §15 offline model generation, §16 the default tuner dictionary,
-§17 AutoModelGeneration."""
+"""The ARLO reference's online model generation, offline model generation, the default tuner dictionary
+and AutoModelGeneration."""
 
 import os
 
@@ -60,7 +60,7 @@ def _values(block):
 
 
 def _budget(n_steps=60, n_steps_per_fit=20, n_epochs=1, **extra):
-    """The loop keys of §14 as ARLO scripts write them (None where the reference's defaults hold None)."""
+    """The online blocks' loop keys as ARLO scripts write them (None where the reference's defaults hold None)."""
     out = {
         'n_epochs': Integer(hp_name='n_epochs', current_actual_value=n_epochs, obj_name='n_epochs'),
         'n_steps': Integer(hp_name='n_steps', current_actual_value=n_steps, obj_name='n_steps'),
@@ -83,8 +83,8 @@ def _check_online_output(block, out, tmp_path):
     assert os.path.getsize(path) > 0
 
 
-# -- §14.2 DQN --------------------------------------------------------------------------------------------------
-def test_s14_2_dqn_defaults_via_full_block_instantiation():
+# -- DQN ------------------------------------------------------------------------------------------------------
+def test_dqn_defaults_via_full_block_instantiation():
     env = _cartpole()
     block = ModelGenerationMushroomOnlineDQN(eval_metric=discounted_reward(), obj_name='dqn',
                                              regressor_type='q_regressor', seeder=2, algo_params=None,
@@ -104,8 +104,8 @@ def test_s14_2_dqn_defaults_via_full_block_instantiation():
         10, None, None, 500, 50)
 
 
-def test_s14_2_dqn_learns_with_arlo_algo_params(tmp_path):
-    # the full flat dict of §14.2, as ARLO scripts pass it, with a tiny budget
+def test_dqn_learns_with_arlo_algo_params(tmp_path):
+    # the reference's full flat DQN dict, as ARLO scripts pass it, with a tiny budget
     algo_params = {
         'epsilon': Categorical(hp_name='epsilon', obj_name='epsilon',
                                current_actual_value=LinearParameter(value=1, threshold_value=0.01, n=100)),
@@ -130,8 +130,8 @@ def test_s14_2_dqn_learns_with_arlo_algo_params(tmp_path):
     _check_online_output(block, out, tmp_path)
 
 
-# -- §14.4 PPO, §14.5 SAC, §14.6 DDPG, §14.7 GPOMDP ----------------------------------------------------------
-def test_s14_4_ppo_defaults_and_learn_discrete(tmp_path):
+# -- PPO, SAC, DDPG, GPOMDP ----------------------------------------------------------------------------------
+def test_ppo_defaults_and_learn_discrete(tmp_path):
     block = ModelGenerationMushroomOnlinePPO(eval_metric=discounted_reward(), obj_name='ppo',
                                              regressor_type='generic_regressor', seeder=2, algo_params=None,
                                              deterministic_output_policy=True, verbosity=0)
@@ -145,7 +145,7 @@ def test_s14_4_ppo_defaults_and_learn_discrete(tmp_path):
     _check_online_output(block, block.learn(env=_cartpole()), tmp_path)
 
 
-def test_s14_5_sac_defaults_hold_none_and_learn(tmp_path):
+def test_sac_defaults_hold_none_and_learn(tmp_path):
     block = ModelGenerationMushroomOnlineSAC(eval_metric=discounted_reward(), obj_name='sac', algo_params=None,
                                              verbosity=0)
     assert block.full_block_instantiation(info_MDP=small_lqg().info) is True
@@ -153,7 +153,7 @@ def test_s14_5_sac_defaults_hold_none_and_learn(tmp_path):
     assert (v['batch_size'], v['initial_replay_size'], v['max_replay_size'], v['warmup_transitions'], v['tau'],
             v['lr_alpha'], v['log_std_min'], v['log_std_max'], v['target_entropy']) == (
         256, 50000, 1000000, 100, 0.005, 0.0003, -20, 2, None)
-    # 'target_entropy': None as a Real hyper-parameter, as ARLO scripts write it (§22.1: a value can be anything)
+    # 'target_entropy': None as a Real hyper-parameter, as ARLO scripts write it (a hyper-parameter's value can be anything)
     params = _budget(n_steps=40, n_steps_per_fit=1, initial_replay_size=20, batch_size=8, warmup_transitions=10)
     params['target_entropy'] = Real(hp_name='target_entropy', current_actual_value=None, obj_name='target_entropy')
     block = ModelGenerationMushroomOnlineSAC(eval_metric=discounted_reward(), obj_name='sac', algo_params=params,
@@ -161,7 +161,7 @@ def test_s14_5_sac_defaults_hold_none_and_learn(tmp_path):
     _check_online_output(block, block.learn(env=small_lqg()), tmp_path)
 
 
-def test_s14_6_ddpg_defaults_and_learn(tmp_path):
+def test_ddpg_defaults_and_learn(tmp_path):
     block = ModelGenerationMushroomOnlineDDPG(eval_metric=discounted_reward(), obj_name='ddpg', algo_params=None,
                                               verbosity=0)
     assert block.full_block_instantiation(info_MDP=small_lqg().info) is True
@@ -173,7 +173,7 @@ def test_s14_6_ddpg_defaults_and_learn(tmp_path):
     _check_online_output(block, block.learn(env=small_lqg()), tmp_path)
 
 
-def test_s14_7_gpomdp_defaults_and_learn(tmp_path):
+def test_gpomdp_defaults_and_learn(tmp_path):
     from mushroom_rl.approximators.parametric import LinearApproximator
     from mushroom_rl.policy import StateStdGaussianPolicy
 
@@ -193,8 +193,8 @@ def test_s14_7_gpomdp_defaults_and_learn(tmp_path):
     _check_online_output(block, block.learn(env=small_lqg()), tmp_path)
 
 
-# -- §15 offline -------------------------------------------------------------------------------------------------
-def test_s15_2_fqi_defaults_and_n_train_samples():
+# -- offline blocks -----------------------------------------------------------------------------------------------
+def test_fqi_defaults_and_n_train_samples():
     data = car_on_hill_data(50)
     block = ModelGenerationMushroomOfflineFQI(eval_metric=discounted_reward(), obj_name='fqi',
                                               regressor_type='action_regressor', n_train_samples=None, seeder=2,
@@ -211,15 +211,15 @@ def test_s15_2_fqi_defaults_and_n_train_samples():
         'colsample_bylevel': 0.7, 'learning_rate': 0.08, 'verbosity': 0, 'random_state': 3, 'n_jobs': 1}
 
 
-def test_s15_1_fqi_learn_on_train_data_alone():
-    # §15.1: learn() fits the algorithm on the train_data and returns the policy (no env given)
+def test_fqi_learn_on_train_data_alone():
+    # learn() fits the algorithm on the train_data and returns the policy (no env given)
     block = fqi(discounted_reward())
     out = block.learn(train_data=car_on_hill_data(200))
     assert out.policy is not None
 
 
-def test_s15_1_fqi_builds_its_policy_from_partial_algo_params():
-    # §15.1: the block builds its epsilon-greedy policy; only the approximator settings are given here
+def test_fqi_builds_its_policy_from_partial_algo_params():
+    # the block builds its epsilon-greedy policy; only the approximator settings are given here
     params = {k: hp for k, hp in fqi_algo_params().items() if k != 'policy'}
     metric = discounted_reward()
     block = ModelGenerationMushroomOfflineFQI(eval_metric=metric, obj_name='fqi_no_policy', algo_params=params,
@@ -230,7 +230,7 @@ def test_s15_1_fqi_builds_its_policy_from_partial_algo_params():
     assert out.policy is not None and finite(out.policy_eval['eval_mean'])
 
 
-def test_s15_3_double_fqi_in_pipeline():
+def test_double_fqi_in_pipeline():
     metric = discounted_reward()
     params = fqi_algo_params()
     block = ModelGenerationMushroomOfflineDoubleFQI(eval_metric=metric, obj_name='double_fqi', algo_params=params,
@@ -241,7 +241,7 @@ def test_s15_3_double_fqi_in_pipeline():
     assert out.policy is not None and finite(out.policy_eval['eval_mean'])
 
 
-def test_s15_4_lspi_defaults_in_pipeline():
+def test_lspi_defaults_in_pipeline():
     metric = discounted_reward()
     block = ModelGenerationMushroomOfflineLSPI(eval_metric=metric, obj_name='lspi', regressor_type='action_regressor',
                                                n_train_samples=None, seeder=2, algo_params=None, verbosity=0)
@@ -254,8 +254,8 @@ def test_s15_4_lspi_defaults_in_pipeline():
         assert isinstance(v['policy'], EpsGreedy) and v['epsilon'] == 1e-2
 
 
-# -- §16 ---------------------------------------------------------------------------------------------------------
-def test_s16_automatic_model_generation_default():
+# -- the default tuner dictionary -------------------------------------------------------------------------------------------------------
+def test_automatic_model_generation_default():
     data, env = car_on_hill_data(50), car_on_hill()
     with_env = automatic_model_generation_default(train_data=data, env=env, online=False)
     tuner = next(t for t in with_env.values() if isinstance(t.block_to_opt, ModelGenerationMushroomOfflineFQI))
@@ -271,8 +271,8 @@ def test_s16_automatic_model_generation_default():
     assert isinstance(tuner, TunerGenetic) and isinstance(tuner.input_loader, LoadSameEnv)
 
 
-# -- §17 ---------------------------------------------------------------------------------------------------------
-def test_s17_auto_model_generation_in_offline_pipeline():
+# -- AutoModelGeneration -------------------------------------------------------------------------------------------------------
+def test_auto_model_generation_in_offline_pipeline():
     metric = discounted_reward()
     tuner_blocks_dict = {
         'fqi_genetic': TunerGenetic(block_to_opt=fqi(metric, obj_name='fqi_a'), eval_metric=metric,

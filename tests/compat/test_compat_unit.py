@@ -1,4 +1,4 @@
-"""§3 Logger, §4 AbstractUnit and load() — the reference's examples, imports changed."""
+"""Logger, AbstractUnit and load() — the reference's examples, imports changed."""
 
 import glob
 import os
@@ -9,7 +9,7 @@ import pytest
 from arlo_dag import AbstractUnit, ArloError, Logger, load
 
 
-def test_s03_logger_initialiser_and_message_format(capsys, tmp_path):
+def test_logger_initialiser_and_message_format(capsys, tmp_path):
     # __init__(name_obj_logging, verbosity=3, mode='console', log_path=None)
     logger = Logger(name_obj_logging='OnlinePipeline', verbosity=3, mode='console', log_path=None)
     logger.info(msg='Learning the online RL pipeline...')
@@ -27,7 +27,7 @@ def test_s03_logger_initialiser_and_message_format(capsys, tmp_path):
     assert '[WARNING, x]: w' in text and '[ERROR, x]: e' in text and '[EXCEPTION, x]: boom' in text
 
 
-def test_s04_1_abstract_unit_initialiser_and_members():
+def test_abstract_unit_initialiser_and_members():
     unit = AbstractUnit(obj_name='unit', seeder=2, log_mode='console', checkpoint_log_path=None, verbosity=3,
                         n_jobs=1, job_type='process')
     assert isinstance(unit.local_prng, np.random.Generator)
@@ -36,10 +36,10 @@ def test_s04_1_abstract_unit_initialiser_and_members():
     threads = AbstractUnit(obj_name='t', job_type='thread')
     assert (threads.backend, threads.prefer) == ('threading', 'threads')
     with pytest.raises(ArloError):
-        AbstractUnit(obj_name='bad', n_jobs=-1)  # -1 is not supported (§4.1)
+        AbstractUnit(obj_name='bad', n_jobs=-1)  # -1 is not supported (the ARLO reference says so)
 
 
-def test_s04_1_set_local_prng_and_update_verbosity():
+def test_set_local_prng_and_update_verbosity():
     a = AbstractUnit(obj_name='a', seeder=2)
     b = AbstractUnit(obj_name='b', seeder=7)
     b.set_local_prng(new_seeder=2)
@@ -49,7 +49,7 @@ def test_s04_1_set_local_prng_and_update_verbosity():
     assert a.verbosity == 1 and a.logger.verbosity == 1
 
 
-def test_s04_1_save_and_s04_2_load(tmp_path):
+def test_save_and_load(tmp_path):
     unit = AbstractUnit(obj_name='saved_unit', checkpoint_log_path=str(tmp_path / 'ckpt'))
     unit.save()
     files = glob.glob(str(tmp_path / 'ckpt' / 'saved_unit*'))

@@ -1,5 +1,5 @@
-"""§18 BlockOutput, §19 datasets, §20 environments, §21 BasePolicy, §22 hyper-parameters, §23 input loaders,
-§24 metrics, §25 Tuner."""
+"""The ARLO reference's BlockOutput, datasets, environments, BasePolicy, hyper-parameters, input loaders,
+metrics and Tuner examples."""
 
 import glob
 import os
@@ -46,22 +46,22 @@ from stages import (
 from tests.compat.arlo_style import car_on_hill, car_on_hill_data, data_gen, discounted_reward, finite, fqi
 
 
-# -- §18 ---------------------------------------------------------------------------------------------------------
-def test_s18_block_output_members_and_env_is_an_environment():
+# -- BlockOutput -------------------------------------------------------------------------------------------------------
+def test_block_output_members_and_env_is_an_environment():
     data, env = car_on_hill_data(100), car_on_hill()
     empty = BlockOutput(obj_name='empty', seeder=2, log_mode='console', checkpoint_log_path=None, verbosity=3,
                         n_jobs=1, job_type='process', train_data=None, env=None, policy=None, policy_eval=None)
     assert empty.n_outputs == 0
     out = fqi(discounted_reward()).learn(train_data=data, env=env)
     assert out.policy is not None and out.n_outputs >= 2
-    # §18.1: env is an environment (issue 9 item 8)
+    # BlockOutput.env is an environment
     assert out.env.observation_space.shape == (2,) and out.env.action_space.n == 2
     assert out.env.gamma == 0.95 and out.env.horizon == 50 and isinstance(out.env.info, MDPInfo)
     out.make_policy_deterministic()
     assert np.ravel(out.policy.draw_action(data.get_states()[0]))[0] in (0, 1)
 
 
-# -- §19 ---------------------------------------------------------------------------------------------------------
+# -- datasets -------------------------------------------------------------------------------------------------------
 def _tabular(n=6, obs=None):
     rng = np.random.default_rng(0)
     states = rng.uniform(-1, 1, size=(n, 2))
@@ -75,7 +75,7 @@ def _tabular(n=6, obs=None):
                           verbosity=3, n_jobs=1, job_type='process'), states
 
 
-def test_s19_tabular_dataset_methods():
+def test_tabular_dataset_methods():
     ds, states = _tabular()
     assert len(ds.dataset) == 6 and len(ds.dataset[0]) == 6  # s, a, r, s', absorbing, last
     parsed = ds.parse_data()
@@ -88,8 +88,8 @@ def test_s19_tabular_dataset_methods():
     assert ds.discrete_actions and not ds.discrete_observations
 
 
-def test_s19_dataset_and_observation_space_are_plain_members():
-    # §19 treats them as members: assigning the new space first, then the new data, must work (issue 9 item 5)
+def test_dataset_and_observation_space_are_plain_members():
+    # the reference treats them as members: assigning the new space first, then the new data, must work
     ds, _ = _tabular()
     new_states = np.ones((6, 3)) * 0.5
     new_dataset = TabularDataSet.arrays_as_data(states=new_states, actions=ds.get_actions(),
@@ -104,9 +104,9 @@ def test_s19_dataset_and_observation_space_are_plain_members():
     assert other.get_next_states().shape == (6, 3)
 
 
-# -- §20 ---------------------------------------------------------------------------------------------------------
+# -- environments -------------------------------------------------------------------------------------------------------
 class TwoStatesEnv(BaseEnvironment):
-    """A custom environment written as §20.1 and §28 'On environments' say."""
+    """A custom environment written as the ARLO reference says (its environment base class and 'On environments')."""
 
     def __init__(self, obj_name, seeder=2, log_mode='console', checkpoint_log_path=None, verbosity=3, n_jobs=1,
                  job_type='process'):
@@ -134,7 +134,7 @@ class TwoStatesEnv(BaseEnvironment):
         self.set_local_prng(new_seeder=seed)
 
 
-def test_s20_1_base_environment_methods():
+def test_base_environment_methods():
     env = TwoStatesEnv(obj_name='two_states')
     assert env.reset(state=None).shape == (1,)
     obs, rew, done, info = env.step(np.array([1]))
@@ -167,7 +167,7 @@ class Bonus(BaseRewardWrapper):
         return reward + 10.0
 
 
-def test_s20_2_to_20_5_wrappers():
+def test_observation_action_and_reward_wrappers():
     env = Bonus(Flipped(Doubled(TwoStatesEnv(obj_name='inner'))))
     assert env.observation_space.high[0] == 2.0 and env.gamma == 0.9 and env.horizon == 5
     obs, rew, _, _ = env.step(np.array([0]))  # flipped to 1, doubled, +10
@@ -176,7 +176,7 @@ def test_s20_2_to_20_5_wrappers():
     assert env.reset()[0] == 0.0
 
 
-def test_s20_6_to_20_9_mushroom_environments():
+def test_mushroom_environments():
     grid = BaseGridWorld(height=3, width=3, goal=(2, 2), obj_name='grid', seeder=2, log_mode='console',
                          checkpoint_log_path=None, verbosity=3, n_jobs=1, job_type='process', start=(0, 0))
     assert grid.reset() is not None and grid.action_space.n == 4
@@ -191,7 +191,7 @@ def test_s20_6_to_20_9_mushroom_environments():
     assert finite(obs) and finite(rew)
 
 
-def test_s20_10_lqg_reference_example_and_optimal_gain():
+def test_lqg_reference_example_and_optimal_gain():
     env = LQG(obj_name='lqg', A=np.eye(1), B=np.eye(1), Q=np.eye(1), R=np.eye(1), max_pos=1.0, max_action=1.0,
               env_noise=np.eye(1), controller_noise=np.eye(1), horizon=10, gamma=0.9, seeder=2,
               log_mode='console', checkpoint_log_path=None, verbosity=3, n_jobs=1, job_type='process')
@@ -209,7 +209,7 @@ def test_s20_10_lqg_reference_example_and_optimal_gain():
 
 
 @pytest.mark.parametrize('is_scale,expected_std', [(False, np.sqrt(0.25)), (True, 0.25)])
-def test_s20_10_lqg_env_noise_reading(is_scale, expected_std):
+def test_lqg_env_noise_reading(is_scale, expected_std):
     # env_noise is a covariance (reference) by default; env_noise_is_scale=True is ARLO's code: env_noise @ N(0, 1)
     env = LQG(obj_name='lqg', A=np.zeros((1, 1)), B=np.zeros((1, 1)), env_noise=0.25 * np.eye(1), max_pos=100.0,
               verbosity=0, env_noise_is_scale=is_scale)
@@ -218,7 +218,7 @@ def test_s20_10_lqg_env_noise_reading(is_scale, expected_std):
     assert np.std(draws) == pytest.approx(expected_std, rel=0.06)
 
 
-def test_s20_12_and_20_16_mujoco_reference_examples():
+def test_mujoco_reference_examples():
     cheetah = BaseHalfCheetah(obj_name='cheetah', seeder=2, log_mode='console', checkpoint_log_path=None, verbosity=0,
                               n_jobs=1, job_type='process', gamma=0.99, horizon=3, xml_file='half_cheetah.xml',
                               forward_reward_weight=1.0, ctrl_cost_weight=0.1, reset_noise_scale=0.1,
@@ -230,21 +230,21 @@ def test_s20_12_and_20_16_mujoco_reference_examples():
     obs = cheetah.reset()
     assert obs.shape == cheetah.observation_space.shape == (17,)
     infos = [cheetah.step(cheetah.sample_from_box_action_space())[3] for _ in range(3)]
-    # §20.11 sets done at the horizon; we report it in info (a deliberate difference, see COMPATIBILITY.md:
+    # the reference sets done at the horizon; we report it in info (a deliberate difference, see COMPATIBILITY.md:
     # MushroomRL reads done as 'absorbing', which would stop bootstrapping at a time limit)
     assert infos[-1].get('horizon_reached') is True and not infos[0].get('horizon_reached')
     assert cheetah.n_steps == 3
 
 
-# -- §21 ---------------------------------------------------------------------------------------------------------
-def test_s21_base_policy():
+# -- BasePolicy -------------------------------------------------------------------------------------------------------
+def test_base_policy():
     eps = EpsGreedy(epsilon=Parameter(value=0.))
     policy = BasePolicy(policy=eps, regressor_type='action_regressor', approximator=None)
     assert policy.policy is eps and policy.regressor_type == 'action_regressor' and policy.approximator is None
 
 
-# -- §22 ---------------------------------------------------------------------------------------------------------
-def test_s22_real_mutation_rules():
+# -- hyper-parameters -------------------------------------------------------------------------------------------------------
+def test_real_mutation_rules():
     real = Real(hp_name='lr', current_actual_value=0.5, obj_name='lr', seeder=2, log_mode='console',
                 checkpoint_log_path=None, verbosity=3, n_jobs=1, job_type='process', to_mutate=True,
                 range_of_values=[0.1, 1.0], type_of_mutation='perturbation')
@@ -265,7 +265,7 @@ def test_s22_real_mutation_rules():
     assert True in seen  # 'mutation' samples the whole range
 
 
-def test_s22_integer_and_categorical_mutation():
+def test_integer_and_categorical_mutation():
     integer = Integer(hp_name='n', current_actual_value=100, obj_name='n', to_mutate=True, range_of_values=[1, 1000])
     for _ in range(20):
         before = integer.current_actual_value
@@ -277,7 +277,7 @@ def test_s22_integer_and_categorical_mutation():
     for _ in range(30):
         small.mutate(first_mutation=False)
         values.add(small.current_actual_value)
-    assert len(values) > 1  # §22.4 casts the window [0.8 v, 1.2 v] to int: a small value can still move
+    assert len(values) > 1  # the reference casts the window [0.8 v, 1.2 v] to int: a small value can still move
     cat = Categorical(hp_name='c', current_actual_value='a', obj_name='c', possible_values=['a', 'b', 'c'],
                       to_mutate=True)
     drawn = set()
@@ -287,14 +287,14 @@ def test_s22_integer_and_categorical_mutation():
     assert drawn <= {'a', 'b', 'c'} and len(drawn) > 1
 
 
-def test_s22_1_current_actual_value_can_be_anything():
+def test_current_actual_value_can_be_anything():
     assert Real(hp_name='target_entropy', current_actual_value=None, obj_name='te').current_actual_value is None
     assert Integer(hp_name='n_steps', current_actual_value=None, obj_name='ns').current_actual_value is None
     assert Categorical(hp_name='p', current_actual_value=EpsGreedy, obj_name='p').current_actual_value is EpsGreedy
 
 
-# -- §23 ---------------------------------------------------------------------------------------------------------
-def test_s23_input_loaders():
+# -- input loaders -------------------------------------------------------------------------------------------------------
+def test_input_loaders():
     data, env = car_on_hill_data(120), car_on_hill()
     block = fqi(discounted_reward())
     block.n_train_samples = Integer(hp_name='n_train_samples', current_actual_value=70, obj_name='nts',
@@ -321,8 +321,8 @@ def test_s23_input_loaders():
             assert envs is None
 
 
-# -- §24 ---------------------------------------------------------------------------------------------------------
-def test_s24_discounted_reward_batch_and_non_batch_and_which_one_is_better():
+# -- metrics -------------------------------------------------------------------------------------------------------
+def test_discounted_reward_batch_and_non_batch_and_which_one_is_better():
     data, env = car_on_hill_data(200), car_on_hill()
     out = fqi(discounted_reward()).learn(train_data=data, env=env)
     non_batch = DiscountedReward(obj_name='dr', n_episodes=3, env_dict_of_params=None, batch=False, seeder=2,
@@ -337,7 +337,7 @@ def test_s24_discounted_reward_batch_and_non_batch_and_which_one_is_better():
     assert non_batch.which_one_is_better(block_1_eval=1.0, block_2_eval=2.0) == 1
 
 
-def test_s24_discounted_reward_env_dict_of_params_on_lqg():
+def test_discounted_reward_env_dict_of_params_on_lqg():
     class Gain:
         def draw_action(self, state):
             return -0.5 * np.asarray(state)
@@ -350,7 +350,7 @@ def test_s24_discounted_reward_env_dict_of_params_on_lqg():
     assert finite(quiet) and finite(noisy) and noisy != quiet  # the controller noise acts only in evaluation
 
 
-def test_s24_td_error():
+def test_td_error():
     data = car_on_hill_data(200)
     out = fqi(discounted_reward()).learn(train_data=data)
     td = TDError(obj_name='td', seeder=2, log_mode='console', checkpoint_log_path=None, verbosity=0, n_jobs=1,
@@ -362,7 +362,7 @@ def test_s24_td_error():
 
 
 class SeriesEnv(BaseEnvironment):
-    """An environment with the two members §24.4 asks for."""
+    """An environment with the two members the reference's time-series metric asks for."""
 
     def __init__(self, obj_name, seeder=2, verbosity=0):
         super().__init__(obj_name=obj_name, seeder=seeder, verbosity=verbosity)
@@ -388,7 +388,7 @@ class SeriesEnv(BaseEnvironment):
         return self._obs(), reward, False, {}
 
 
-def test_s24_4_time_series_rolling_average_and_s24_5_some_specific_metric():
+def test_time_series_rolling_average_and_some_specific_metric():
     metric = discounted_reward()
     ts = TimeSeriesRollingAverageDiscountedReward(obj_name='ts', n_episodes_train=20, n_evaluations=2,
                                                   n_episodes_eval=2, n_episodes_per_fit=None,
@@ -403,8 +403,8 @@ def test_s24_4_time_series_rolling_average_and_s24_5_some_specific_metric():
     assert some.obj_name == 'placeholder'
 
 
-# -- §25 ---------------------------------------------------------------------------------------------------------
-def test_s25_tuner_consistency_not_parametrised_and_heatmap(tmp_path):
+# -- Tuner -------------------------------------------------------------------------------------------------------
+def test_tuner_consistency_not_parametrised_and_heatmap(tmp_path):
     data, env = car_on_hill_data(200), car_on_hill()
     td = TDError(obj_name='td', verbosity=0)
     inconsistent = TunerOptuna(block_to_opt=fqi(td), eval_metric=td, input_loader=LoadSameEnv(obj_name='env_only'),
@@ -415,7 +415,7 @@ def test_s25_tuner_consistency_not_parametrised_and_heatmap(tmp_path):
     # a block with is_parametrised False is learnt once over the inputs: (agent, eval) come back
     metric = discounted_reward()
     fixed = fqi(metric, obj_name='fixed_fqi')
-    fixed.is_parametrised = False  # 'one can also create a block with is_parametrised equal to False' (§5.1)
+    fixed.is_parametrised = False  # 'one can also create a block with is_parametrised equal to False' (the reference, on blocks)
     once = TunerOptuna(block_to_opt=fixed, eval_metric=metric, obj_name='once', n_trials=1, verbosity=0,
                        input_loader=LoadUniformSubSampleWithReplacementAndEnv(obj_name='l', single_split_length=150),
                        n_holdout_seeds=0, create_heatmap=False, progress=False)

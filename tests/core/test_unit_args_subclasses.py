@@ -1,4 +1,4 @@
-"""Issue 10: the subclasses that take ``seeder`` and ``**unit_args`` still accept the reference's unit
+"""The subclasses that take ``seeder`` and ``**unit_args`` still accept the reference's unit
 arguments by keyword (as ARLO scripts pass them), keep them, and refuse a misspelt one."""
 
 import numpy as np

@@ -1,4 +1,4 @@
-"""Composite blocks as real nodes (issue 10): the node-expansion protocol of arlo_dag.engine.dag, and the
+"""Composite blocks as real nodes: the node-expansion protocol of arlo_dag.engine.dag, and the
 blocks that use it (feature engineering with an env-wrap data generation, the rolling time-series metric,
 automatic blocks)."""
 
@@ -134,7 +134,7 @@ def test_graft_specs_reroots_another_blocks_nodes():
         PlanContext(pipeline_type="sideways")
 
 
-# -- item 5: the pipeline type is passed in, never written from outside ----------------------------------------
+# -- the pipeline type is passed in, never written from outside ----------------------------------------
 def test_standalone_feature_engineering_identity_learns_on_a_dataset(car_on_hill, store):
     from stages import FeatureEngineeringIdentity
 
@@ -176,7 +176,7 @@ def test_a_pipeline_passes_its_type_to_its_blocks(car_on_hill, store):
     assert fe.pipeline_type == "online" and fe.is_learn_successful  # the block itself is untouched
 
 
-# -- item 1: feature engineering that wraps an environment is a data-generation node + a feature node -----------
+# -- feature engineering that wraps an environment is a data-generation node + a feature node -----------
 def test_env_wrap_feature_block_has_a_data_generation_node_reused_by_another_pipeline(store):
     from arlo_dag import OnlineRLPipeline
     from stages import NystroemObservationWrapper, SelectedStateFeaturesWrapper
@@ -225,7 +225,7 @@ def test_feature_stage_called_outside_a_plan_says_so(car_on_hill):
         nystroem_stage({"block_obj_name": "fe", "n_components": 3}, None, car_on_hill.to_spec(), 0)
 
 
-# -- item 2: the rolling time-series metric is one learn node and one evaluation node per window -----------------
+# -- the rolling time-series metric is one learn node and one evaluation node per window -----------------
 def _rolling_pipeline(n_evaluations=2, n_estimators_note=3):
     from arlo_dag import OfflineRLPipeline, TimeSeriesRollingAverageDiscountedReward
     from tests.blocks.test_metrics import fqi, gen
@@ -274,7 +274,7 @@ def test_rolling_metric_windows_are_nodes_and_a_rerun_hits_them_all(store):
     assert status["2:evaluate/window_2/learn"] == "miss" and status["2:evaluate"] == "miss"
 
 
-# -- item 3: an automatic block is its tuners' nodes plus a selection node ---------------------------------------
+# -- an automatic block is its tuners' nodes plus a selection node ---------------------------------------
 def _auto_pipeline(tmp_path, n_trials=2, names=("small", "big")):
     from arlo_dag import AutoModelGeneration, LoadUniformSubSampleWithReplacementAndEnv, OfflineRLPipeline, TunerOptuna
     from pipelines.tune_problems import car_on_hill_metric, tunable_fqi, tunable_offline_pipeline
@@ -330,7 +330,7 @@ def test_selection_keeps_the_earlier_of_tied_tuners_and_says_why_none_succeeded(
                          "pipeline_type": "offline", "block_obj_name": "auto"}, None, None, 0)
 
 
-# -- item 4: the framework never imports its library; the library registers its defaults -----------------------
+# -- the framework never imports its library; the library registers its defaults -----------------------
 def test_framework_imports_neither_stages_nor_pipelines():
     import ast
     import pathlib

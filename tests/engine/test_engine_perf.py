@@ -1,4 +1,4 @@
-"""Engine performance behaviours (issue 11): background writes, the store policy, leases, shared work
+"""Engine performance behaviours: background writes, the store policy, leases, shared work
 across concurrent trials on a real LocalCluster."""
 
 import os

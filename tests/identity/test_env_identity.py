@@ -1,4 +1,4 @@
-"""Environment identity (issue 8, "Environment identity"; issue 9 item 8): ``learn()`` takes a snapshot
+"""Environment identity: ``learn()`` takes a snapshot
 of the environment's state, that snapshot is what the run uses, and its fingerprint is the hash of
 that state; no environment shares mutable defaults; ``BlockOutput.env`` reads like an environment."""
 

@@ -1,4 +1,4 @@
-"""The mutation catalogue (issue 8): one change at a time, and what the cache must do about it.
+"""The mutation catalogue: one change at a time, and what the cache must do about it.
 
 Each case runs a small pipeline, applies one change, and runs again:
 

@@ -1,4 +1,4 @@
-"""Importing the engine and the tuners loads none of torch, scikit-learn, MushroomRL (issue 11).
+"""Importing the engine and the tuners loads none of torch, scikit-learn, MushroomRL.
 
 A Dask worker that unpickles a trial imports ``arlo_dag.tuners`` and ``arlo_dag.engine``; were they to
 import MushroomRL (whose package import loads torch, scikit-learn, gymnasium, mujoco and OpenCV), each

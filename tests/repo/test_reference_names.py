@@ -1,11 +1,11 @@
-"""Every reference name the open issues list is importable from where the issue says."""
+"""Every ARLO reference name is importable from the package the ARLO reference puts it in (stages or arlo_dag)."""
 
 import pytest
 
 import arlo_dag
 import stages
 
-# Issue 2 item 5, issue 4 "importable from stages", issue 5 "importable from stages / arlo_dag".
+# the environments, blocks and metrics ARLO scripts import from stages
 STAGES_NAMES = """LQG BaseCarOnHill DataGenerationRandomUniformPolicy DataPreparationIdentity FeatureEngineeringIdentity
 ModelGenerationMushroomOfflineFQI DiscountedReward SomeSpecificMetric
 BaseGridWorld BaseCartPole BaseInvertedPendulum BaseMujoco BaseHalfCheetah BaseAnt BaseHopper BaseHumanoid
@@ -15,7 +15,7 @@ ModelGenerationMushroomOnlineDQN ModelGenerationMushroomOnlinePPO ModelGeneratio
 ModelGenerationMushroomOnlineDDPG ModelGenerationMushroomOnlineGPOMDP ModelGenerationMushroomOfflineDoubleFQI
 ModelGenerationMushroomOfflineLSPI TDError TimeSeriesRollingAverageDiscountedReward""".split()
 
-# Issue 2 item 3, issue 3 items 1-3 and 6, issue 5 items 3-4.
+# the units, tuners, loaders and helpers ARLO scripts import from arlo_dag
 ARLO_NAMES = """Logger Real Integer Categorical BlockOutput TabularDataSet EnvSpec BaseEnvironment BaseWrapper
 BaseObservationWrapper BaseActionWrapper BaseRewardWrapper DataGeneration DataPreparation FeatureEngineering
 ModelGeneration Metric OnlineRLPipeline OfflineRLPipeline ArloError LoadSameEnv LoadSameTrainData

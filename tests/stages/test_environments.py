@@ -1,4 +1,4 @@
-"""The MushroomRL-backed environments and the LQG (§20.6-20.10), BaseEnvironment's contract, and a
+"""The MushroomRL-backed environments and the LQG, BaseEnvironment's contract, and a
 user's own environment, defined in their own file, through an offline pipeline."""
 
 import copy

@@ -34,7 +34,7 @@ def small_trees(n_iterations=2):
             "n_estimators": Integer(hp_name="n_estimators", current_actual_value=5, obj_name="ne")}
 
 
-# -- 1: Real / Integer holding None (§22.1) ------------------------------------------------------------------
+# -- Real / Integer holding None, as in the ARLO reference ----------------------------------------------------------
 
 def test_real_and_integer_accept_none_and_mutate_from_the_whole_range():
     assert Real(hp_name="target_entropy", current_actual_value=None, obj_name="te").current_actual_value is None
@@ -65,7 +65,7 @@ def test_sac_and_ddpg_learn_with_reference_style_none_defaults(cls):
     assert block.algo_params["n_episodes"].current_actual_value == 2
 
 
-# -- 2: partial algo_params merge into the defaults; FQI builds its eps-greedy policy (§15.1) ---------------
+# -- partial algo_params merge into the defaults; FQI builds its eps-greedy policy ---------------------------
 
 @pytest.mark.parametrize("cls", [stages.ModelGenerationMushroomOfflineFQI, stages.ModelGenerationMushroomOfflineDoubleFQI])
 def test_fqi_without_policy_builds_eps_greedy_and_learns(cls):
@@ -96,7 +96,7 @@ def test_partial_algo_params_keep_the_other_defaults_offline():
     assert fqi.algo_params["n_iterations"].current_actual_value == 7 and "policy" in fqi.algo_params
 
 
-# -- 6: full_block_instantiation(info_MDP) (§14.5, §15.2) ---------------------------------------------------
+# -- full_block_instantiation(info_MDP) of online and offline blocks ------------------------------------------
 
 @pytest.mark.parametrize("cls", [stages.ModelGenerationMushroomOfflineFQI, stages.ModelGenerationMushroomOnlineSAC])
 def test_full_block_instantiation(cls):
@@ -118,7 +118,7 @@ def test_full_block_instantiation_refuses_data_of_another_mdp():
         fqi.learn(train_data=data, store=False)
 
 
-# -- 7: an offline block's own learn(train_data=...) fits and returns the policy (§15.1) --------------------
+# -- an offline block's own learn(train_data=...) fits and returns the policy --------------------------------
 
 def test_offline_block_learn_on_data_alone_returns_the_policy():
     data, env = car_data()

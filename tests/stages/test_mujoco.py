@@ -1,4 +1,4 @@
-"""The MuJoCo environments (§20.11-20.17) on gymnasium's v5 environments."""
+"""The MuJoCo environments of the ARLO reference on gymnasium's v5 environments."""
 
 import copy
 

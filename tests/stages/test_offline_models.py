@@ -1,4 +1,4 @@
-"""Offline model generation blocks (§15): DoubleFQI and LSPI learn on CarOnHill, regressor types,
+"""Offline model generation blocks: DoubleFQI and LSPI learn on CarOnHill, regressor types,
 deterministic policies, pickling, and the errors raised before learning."""
 
 import pickle
@@ -197,7 +197,7 @@ def test_nan_rewards_raise_stage_error_before_learning(car):
     _, data = car
     rewards = data.get_rewards().copy()
     rewards[3] = np.nan
-    bad = data.copy_with(rewards=rewards)  # missing values are NaN in a dataset (issue 4), so this is allowed
+    bad = data.copy_with(rewards=rewards)  # missing values are NaN in a dataset, so this is allowed
     with pytest.raises(StageError, match="NaN"):
         ModelGenerationMushroomOfflineLSPI(eval_metric=none(), obj_name="lspi", verbosity=0).learn(
             train_data=bad, store=False)

@@ -1,4 +1,4 @@
-"""Automatic blocks: AutoModelGeneration (and the §16 defaults), AutoFeatureEngineering, AutoRLPipeline."""
+"""Automatic blocks: AutoModelGeneration (and its default tuner dictionary), AutoFeatureEngineering, AutoRLPipeline."""
 
 import pytest
 

@@ -11,7 +11,7 @@ from arlo_dag import (
 from pipelines.tune_problems import car_on_hill_env, car_on_hill_metric, tunable_fqi, tunable_offline_pipeline
 
 
-# -- item 13: AutoModelGeneration is cached in a pipeline ----------------------------------------------------------
+# -- AutoModelGeneration is cached in a pipeline ----------------------------------------------------------
 def _auto_pipeline(tmp_path, n_trials=2):
     metric = car_on_hill_metric(2)
     gen = tunable_offline_pipeline(metric, n_samples=200).list_of_block_objects[0]
@@ -23,7 +23,7 @@ def _auto_pipeline(tmp_path, n_trials=2):
     return OfflineRLPipeline(list_of_block_objects=[gen, auto], eval_metric=metric, obj_name="p", verbosity=0)
 
 
-def test_item13_auto_model_generation_in_a_pipeline_is_cached(tmp_path):
+def test_auto_model_generation_in_a_pipeline_is_cached(tmp_path):
     store = str(tmp_path / "store")
     first = _auto_pipeline(tmp_path)
     out1 = first.learn(env=car_on_hill_env(), store=store, progress=False)

@@ -1,4 +1,4 @@
-"""Pruning (issue 12): online trials report each epoch from the Dask workers and an Optuna pruner stops
+"""Pruning: online trials report each epoch from the Dask workers and an Optuna pruner stops
 the unpromising ones; pruned trials are recorded as pruned (table, study, summary) and their finished
 epochs stay in the store; the reporter changes no result and no cache key."""
 

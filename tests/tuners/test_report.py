@@ -1,4 +1,4 @@
-"""Issue 12, "a report per run": report.html next to the trial table, plotly.js shared, the learning curve
+"""A report per run: report.html next to the trial table, plotly.js shared, the learning curve
 of an online run, and the pages checked in a real headless browser (Debian's chromium)."""
 
 import json

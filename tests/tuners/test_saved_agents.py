@@ -25,8 +25,8 @@ def _score_tuner(cls, tmp_path, name="t", **kw):
                input_loader=LoadSameEnv("e"), obj_name=name, run_dir=str(tmp_path / name), **kw)
 
 
-# -- item 14: saved agents, dates, load_tuning ---------------------------------------------------------------------
-def test_item14_genetic_agents_are_named_by_block_generation_agent_and_trial(tmp_path):
+# -- saved agents, dates, load_tuning ---------------------------------------------------------------------
+def test_genetic_agents_are_named_by_block_generation_agent_and_trial(tmp_path):
     tuner = _score_tuner(TunerGenetic, tmp_path, name="gen", n_agents=3, n_generations=2,
                          output_save_periodicity=1)
     best, best_eval = tuner.tune(env=car_on_hill_env(), store=False)
@@ -46,7 +46,7 @@ def test_item14_genetic_agents_are_named_by_block_generation_agent_and_trial(tmp
     assert summary["created"] == problem["created"] and summary["finished"] >= summary["created"]
 
     run = load_tuning(run_dir)
-    # one naming for every tuner: param:<flat name>, '<block obj_name>.<key>' (issue 12)
+    # one naming for every tuner: param:<flat name>, '<block obj_name>.<key>'
     assert len(run) == 5 and {"trial", "generation", "agent", "eval_mean", "param:score_block.k",
                               "param:score_block.c"} <= set(run.trials)
     assert run.trials["agent_path"].notna().all()
@@ -67,7 +67,7 @@ def test_item14_genetic_agents_are_named_by_block_generation_agent_and_trial(tmp
     assert problem2["created"] == problem["created"] and problem2["last_resumed"] is not None
 
 
-def test_item14_optuna_agents_and_load_tuning(tmp_path):
+def test_optuna_agents_and_load_tuning(tmp_path):
     tuner = _score_tuner(TunerOptuna, tmp_path, name="opt", n_trials=4, sampler="RANDOM", output_save_periodicity=2)
     tuner.tune(env=car_on_hill_env(), store=False)
     run = load_tuning(tuner.run_dir)

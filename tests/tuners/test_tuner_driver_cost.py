@@ -1,4 +1,4 @@
-"""The driver's per-trial cost (issue 11): the trial tables written at most every few seconds, the
+"""The driver's per-trial cost: the trial tables written at most every few seconds, the
 Optuna journal appended without fsync, and the report's fitted sections only with ``create_heatmap``."""
 
 import json

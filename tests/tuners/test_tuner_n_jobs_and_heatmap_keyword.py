@@ -34,7 +34,7 @@ def car_data():
     return gen.learn(env=car_on_hill_env(), store=False, executor=SerialExecutor(progress=False)).train_data
 
 
-# -- item 9: n_jobs -----------------------------------------------------------------------------------------------
+# -- n_jobs -----------------------------------------------------------------------------------------------
 def _fqi_optuna(tmp_path, name, **kw):
     metric = car_on_hill_metric(2)
     return TunerOptuna(block_to_opt=tunable_fqi(metric, name="fqi", n_iterations=(2, 1, 3)), eval_metric=metric,
@@ -43,7 +43,7 @@ def _fqi_optuna(tmp_path, name, **kw):
                        verbosity=0, progress=False, create_heatmap=False, **kw)
 
 
-def test_item9_n_jobs_runs_trials_on_that_many_worker_processes(tmp_path, car_data):
+def test_n_jobs_runs_trials_on_that_many_worker_processes(tmp_path, car_data):
     tuner = _fqi_optuna(tmp_path, "par", n_trials=4, n_jobs=2)
     best, best_eval = tuner.tune(train_data=car_data, env=car_on_hill_env(), store=str(tmp_path / "store"))
     assert best is not None and np.isfinite(best_eval)
@@ -56,15 +56,15 @@ def test_item9_n_jobs_runs_trials_on_that_many_worker_processes(tmp_path, car_da
     assert isinstance(tuner.executor, SerialExecutor)  # the LocalCluster was closed and dropped
 
 
-def test_item9_n_jobs_1_runs_in_this_process(tmp_path):
+def test_n_jobs_1_runs_in_this_process(tmp_path):
     tuner = _score_tuner(TunerOptuna, tmp_path, n_trials=2, sampler="RANDOM")
     tuner.tune(env=car_on_hill_env(), store=False)
     assert set(tuner.trials_dataframe().worker) == {f"{socket.gethostname()}:{os.getpid()}"}
 
 
-# -- item 10: create_explanatory_heatmap ---------------------------------------------------------------------------
+# -- create_explanatory_heatmap ---------------------------------------------------------------------------
 @pytest.mark.parametrize("cls", [TunerOptuna, TunerGenetic])
-def test_item10_arlo_heatmap_keyword_is_an_alias(tmp_path, cls):
+def test_arlo_heatmap_keyword_is_an_alias(tmp_path, cls):
     metric = _ScoreMetric(obj_name="score")
     block = _ScoreBlock(eval_metric=metric, obj_name="b")
 
@@ -86,7 +86,7 @@ def test_item10_arlo_heatmap_keyword_is_an_alias(tmp_path, cls):
         off.create_explanatory_heatmap_hyperparameters()  # before tune(): nothing to draw from
 
 
-def test_item10_alias_false_draws_no_heatmap(tmp_path):
+def test_heatmap_alias_false_draws_no_heatmap(tmp_path):
     tuner = _score_tuner(TunerOptuna, tmp_path, n_trials=4, sampler="RANDOM", create_heatmap=None,
                          create_explanatory_heatmap=False)
     tuner.tune(env=car_on_hill_env(), store=False)

@@ -1,4 +1,4 @@
-"""The tuner split by job (issues 10-12): the strategy protocol, the driver's scheduling (one trial per
+"""The tuner split by job: the strategy protocol, the driver's scheduling (one trial per
 worker, longest first, duplicates once), the ledger's table (trial order, list columns, one naming),
 the studies of both tuners, the run directory, progress and verbosity.
 

@@ -1,4 +1,4 @@
-"""Tuning identity (issue 8): a tuning's run directory and study are bound to a fingerprint of the problem.
+"""Tuning identity: a tuning's run directory and study are bound to a fingerprint of the problem.
 
 The same problem resumes (and raising ``n_trials`` / ``n_generations`` goes on); a changed problem
 (metric, search range, the data block's ``n_samples``, the sampler...) starts a new study in a fresh

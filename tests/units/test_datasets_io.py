@@ -1,4 +1,4 @@
-"""Issue 12, datasets in and out: the Minari / D4RL layout, Minari and HDF5 files, ``export``, boolean flags."""
+"""Datasets in and out: the Minari / D4RL layout, Minari and HDF5 files, ``export``, boolean flags."""
 
 import io
 import warnings

@@ -77,7 +77,7 @@ def test_optuna_distributions():
     assert dist.choices == (0, 1) and c.value_from_optuna(1) is list
 
 
-# -- value objects (issue 10): no Logger or PRNG, comparable, JSON round trip ---------------------------------
+# -- value objects: no Logger or PRNG, comparable, JSON round trip ---------------------------------
 def test_no_logger_or_generator_of_their_own():
     hp = Real(hp_name="lr", current_actual_value=0.1, obj_name="x", range_of_values=[0.0, 1.0], to_mutate=True,
               seeder=5, log_mode="both", checkpoint_log_path=None, verbosity=0, n_jobs=2, job_type="thread")

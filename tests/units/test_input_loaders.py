@@ -1,4 +1,4 @@
-"""Input loaders (§23) and the tuner's metric / input loader consistency check."""
+"""Input loaders and the tuner's metric / input loader consistency check."""
 
 import os
 

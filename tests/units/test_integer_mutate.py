@@ -9,8 +9,8 @@ from arlo_dag import (
 )
 
 
-# -- item 12: Integer.mutate -------------------------------------------------------------------------------------
-def test_item12_small_integers_can_change():
+# -- Integer.mutate -------------------------------------------------------------------------------------
+def test_small_integers_can_mutate():
     small = Integer(hp_name="k", current_actual_value=3, obj_name="k", to_mutate=True, range_of_values=[1, 10])
     seen = set()
     rng = np.random.default_rng(0)
@@ -37,7 +37,7 @@ def test_item12_small_integers_can_change():
     (-3, -10, 0, {-4, -3, -2}),
     (5, 5, 5, {5}),             # a one-value range: nothing else to draw
 ])
-def test_item12_window_rounds_outward_and_stays_in_range(value, low, high, allowed):
+def test_integer_mutation_window_rounds_outward_and_stays_in_range(value, low, high, allowed):
     hp = Integer(hp_name="n", current_actual_value=value, obj_name="n", to_mutate=True, range_of_values=[low, high])
     rng = np.random.default_rng(1)
     drawn = set()

@@ -1,4 +1,4 @@
-"""Wrappers as EnvSpec recipes (§20.2-20.5): a wrapped environment rebuilds identically from its
+"""Wrappers as EnvSpec recipes: a wrapped environment rebuilds identically from its
 spec, fitted state included, in this process and in a fresh one."""
 
 import copy
