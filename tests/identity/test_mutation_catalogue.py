@@ -41,8 +41,17 @@ N_SAMPLES = 120
 
 
 # -- a user block whose output depends on one arbitrary value -------------------------------------------
-def scalar_of(value):  # noqa: C901
+def scalar_of(value):
     """A float that changes whenever ``value`` does (what the Shift stage adds to the rewards)."""
+    for convert in (_scalar_of_model_or_generator, _scalar_of_container, _scalar_of_object):
+        scalar = convert(value)
+        if scalar is not None:
+            return scalar
+    return float(value)
+
+
+def _scalar_of_model_or_generator(value):
+    """A torch module's weights, a callable's values on 0, 1, 2, a generator's next draw; else None."""
     if hasattr(value, "state_dict"):
         return float(sum(float(t.sum()) for t in value.state_dict().values()))
     if callable(value) and not isinstance(value, type):
@@ -51,6 +60,11 @@ def scalar_of(value):  # noqa: C901
         return float(copy.deepcopy(value).random())
     if isinstance(value, np.random.RandomState):
         return float(copy.deepcopy(value).random_sample())
+    return None
+
+
+def _scalar_of_container(value):
+    """The sum of a collection, dict, array or bytes; a pattern's length and flags; a complex's parts; else None."""
     if isinstance(value, (set, frozenset, list, tuple)):
         return float(sum(value))
     if isinstance(value, dict):
@@ -63,6 +77,12 @@ def scalar_of(value):  # noqa: C901
         return float(sum(value))
     if isinstance(value, complex):
         return value.real + value.imag
+    return None
+
+
+def _scalar_of_object(value):
+    """The sum of a pandas or tensor-like value, a dataclass's or slotted object's fields; a class's
+    ``amount()``; else None."""
     if hasattr(value, "to_numpy"):  # pandas
         return float(value.to_numpy().sum())
     if hasattr(value, "numpy"):
@@ -73,7 +93,7 @@ def scalar_of(value):  # noqa: C901
         return float(sum(getattr(value, s) for s in value.__slots__))
     if isinstance(value, type):
         return float(value().amount())
-    return float(value)
+    return None
 
 
 @stage(version="1")
