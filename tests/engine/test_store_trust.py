@@ -13,32 +13,17 @@ from arlo_dag.engine.cache import Store, UntrustedEntryWarning
 from arlo_dag.engine.output import BlockOutput
 from arlo_dag.engine.outputs_io import load_output, save_output
 from arlo_dag.engine.store_signing import KEY_FILE_ENV, SECRET_ENV
+from tests.helpers.planted import Planted
 
 KEY = "7a" * 32
-
-
-class _Planted:
-    """A pickle that, when read, creates a marker directory: stands for an attacker's code."""
-
-    def __init__(self, marker):
-        self.marker = str(marker)
-
-    def __reduce__(self):
-        return (os.mkdir, (self.marker,))
-
-
-@pytest.fixture(autouse=True)
-def _no_secret(monkeypatch, tmp_path):
-    monkeypatch.delenv(SECRET_ENV, raising=False)
-    monkeypatch.delenv(KEY_FILE_ENV, raising=False)
-    monkeypatch.setenv("XDG_CONFIG_HOME", str(tmp_path / "config"))  # the per-user key file of this test
+pytestmark = pytest.mark.usefixtures("store_user")  # a per-user key file, no secret
 
 
 def _plant(root, marker, secret=None):
     """Write an entry with a valid sha256 manifest whose pickle runs code, as a writer of the cache could
     (``secret`` None: an unsigned manifest)."""
     store = Store(root, secret=secret or "planted", trust_unsigned=True)
-    store.put(KEY, {"artefacts.pkl": pickle.dumps(_Planted(marker))}, meta={"refs": {}})
+    store.put(KEY, {"artefacts.pkl": pickle.dumps(Planted(marker))}, meta={"refs": {}})
     if secret is None:
         path = os.path.join(store._entry_dir(KEY), "manifest.json")
         with open(path) as fh:
@@ -87,7 +72,7 @@ def test_a_signed_manifest_edited_after_signing_is_rejected(tmp_path, monkeypatc
     assert store.get(KEY)[0] == {"artefacts.pkl": b"good"}
     # swap the file and fix its checksum in the manifest, keeping the old hmac
     path = os.path.join(root, "entries", KEY[:2], KEY)
-    bad = pickle.dumps(_Planted(tmp_path / "pwned"))
+    bad = pickle.dumps(Planted(tmp_path / "pwned"))
     with open(os.path.join(path, "artefacts.pkl"), "wb") as fh:
         fh.write(bad)
     with open(os.path.join(path, "manifest.json")) as fh:

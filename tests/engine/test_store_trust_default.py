@@ -23,34 +23,17 @@ from arlo_dag.engine.store_signing import KEY_FILE_ENV, SECRET_ENV, KeyFileWarni
 from arlo_dag.engine.store_trust import UntrustedStoreWarning, refused
 from tests.engine.test_store_s3 import s3, s3_endpoint  # noqa: F401 - the moto_server fixtures
 from tests.helpers.continuation_helpers import car, fqi_pipeline
+from tests.helpers.planted import Planted
 
 KEY = "3c" * 32
+pytestmark = pytest.mark.usefixtures("store_user")  # a per-user key file, no secret
 HAS_S3 = importlib.util.find_spec("moto") is not None and importlib.util.find_spec("s3fs") is not None
-
-
-class _Planted:
-    """A pickle that, when read, creates a marker directory: stands for an attacker's code."""
-
-    def __init__(self, marker):
-        self.marker = str(marker)
-
-    def __reduce__(self):
-        return (os.mkdir, (self.marker,))
-
-
-@pytest.fixture(autouse=True)
-def _user(monkeypatch, tmp_path):
-    """This test's user: a per-user key file under its own config folder, no configured secret."""
-    monkeypatch.delenv(SECRET_ENV, raising=False)
-    monkeypatch.delenv(KEY_FILE_ENV, raising=False)
-    monkeypatch.delenv("ARLO_DAG_TRUST_UNSIGNED_STORE", raising=False)
-    monkeypatch.setenv("XDG_CONFIG_HOME", str(tmp_path / "alice-config"))
 
 
 def _planted_files(kind, marker):
     """An entry's files of format ``kind``, as a writer of the store could make them."""
     if kind == "pickle":
-        return {"artefacts.pkl": pickle.dumps(_Planted(marker))}
+        return {"artefacts.pkl": pickle.dumps(Planted(marker))}
     if kind == "skops":  # an estimator whose state holds a generator: written by skops
         from sklearn.linear_model import SGDRegressor
 
@@ -58,20 +41,20 @@ def _planted_files(kind, marker):
                                                                                            np.arange(3.0))
         files = safe_formats.encode({"model": model}, "artefacts")
         assert "artefacts.0.skops" in files
-        return {**files, "artefacts.pkl": pickle.dumps(_Planted(marker))}  # a skeleton that runs code
+        return {**files, "artefacts.pkl": pickle.dumps(Planted(marker))}  # a skeleton that runs code
     if kind == "sklearn-json":  # an estimator of plain values and arrays: its state as JSON
         from sklearn.linear_model import LinearRegression
 
         model = LinearRegression().fit(np.eye(3), np.arange(3.0))
         files = safe_formats.encode({"model": model}, "artefacts")
         assert "artefacts.0.sklearn.json" in files
-        return {**files, "artefacts.pkl": pickle.dumps(_Planted(marker))}
+        return {**files, "artefacts.pkl": pickle.dumps(Planted(marker))}
     if kind == "safetensors":
         import torch
 
         files = safe_formats.encode([torch.ones(3)], "artefacts")
         assert "artefacts.safetensors" in files
-        return {**files, "artefacts.pkl": pickle.dumps(_Planted(marker))}
+        return {**files, "artefacts.pkl": pickle.dumps(Planted(marker))}
     raise AssertionError(kind)
 
 
@@ -122,7 +105,7 @@ def test_a_planted_budget_point_is_passed_over_for_the_users_own(request, tmp_pa
     mine = encode_state(onward({"targets": [np.arange(4.0)], "rng": {"numpy": np.random.get_state()}}))
     assert sorted(mine) == ["state.json", "state.npz"]  # no pickle in an FQI point
     marker = tmp_path / "pwned"
-    for value, files, planted in ((3, mine, False), (5, {"state.pkl": pickle.dumps(_Planted(marker))}, True)):
+    for value, files, planted in ((3, mine, False), (5, {"state.pkl": pickle.dumps(Planted(marker))}, True)):
         meta = {"stage": f"fqi @n_iterations={value}",
                 "continuation": {"family": budget.family, "value": value, "onward": True}}
         (_plant(root, point_key(budget.family, value), files, meta, None, opts) if planted else
@@ -157,7 +140,7 @@ def test_a_pipeline_recomputes_a_planted_stage_and_keeps_hitting_its_own(tmp_pat
     # someone who can write the folder replaces the FQI entry with a pickle that runs code
     marker = tmp_path / "pwned"
     Store(shared).delete(fqi_key)
-    _plant(shared, fqi_key, {"artefacts.pkl": pickle.dumps(_Planted(marker))}, {"stage": "1:fqi", "refs": {}})
+    _plant(shared, fqi_key, {"artefacts.pkl": pickle.dumps(Planted(marker))}, {"stage": "1:fqi", "refs": {}})
     with pytest.warns(UntrustedEntryWarning, match=fqi_key):
         third = _learn(Store(shared))
     assert not marker.exists()
@@ -236,7 +219,7 @@ def test_the_run_summary_counts_refused_entries(tmp_path, capsys):
     assert main([*run, "--run-dir", str(tmp_path / "r1")]) == 0
     fqi_key = next(e.key for e in Store(shared).entries() if e.stage.endswith("(fqi)") and e.kind == "models")
     Store(shared).delete(fqi_key)
-    _plant(shared, fqi_key, {"artefacts.pkl": pickle.dumps(_Planted(tmp_path / "pwned"))}, {"stage": "fqi"})
+    _plant(shared, fqi_key, {"artefacts.pkl": pickle.dumps(Planted(tmp_path / "pwned"))}, {"stage": "fqi"})
     capsys.readouterr()
     with pytest.warns(UntrustedEntryWarning):
         assert main([*run, "--run-dir", str(tmp_path / "r2")]) == 0

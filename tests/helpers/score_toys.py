@@ -34,3 +34,24 @@ class ScoreMetric(Metric):
     def evaluate(self, block_res, block=None, train_data=None, env=None):
         self.eval_mean = block_res.extras["score"]
         return self.eval_mean
+
+
+def score_tuner(cls, tmp_path, name="t", **kw):
+    """A quiet tuner of class ``cls`` over a ScoreBlock, its run directory under ``tmp_path/name``.
+
+    Args:
+        cls: the tuner class (TunerOptuna or TunerGenetic).
+        tmp_path: the folder that holds the run directory.
+        name: the tuner's obj_name and its run directory's name.
+        **kw: more tuner arguments; they override the quiet defaults (no progress, verbosity 0, no held-out
+            seeds, no heatmap).
+
+    Returns:
+        The tuner, not yet run.
+    """
+    from arlo_dag import LoadSameEnv
+
+    metric = ScoreMetric(obj_name="score")
+    kw = {"progress": False, "verbosity": 0, "n_holdout_seeds": 0, "create_heatmap": False, **kw}
+    return cls(block_to_opt=ScoreBlock(eval_metric=metric, obj_name="score_block"), eval_metric=metric,
+               input_loader=LoadSameEnv("e"), obj_name=name, run_dir=str(tmp_path / name), **kw)

@@ -155,6 +155,48 @@ def car():
     return BaseCarOnHill(obj_name="car", horizon=5, verbosity=0)
 
 
+# the optimiser and loss keys the actor-critic blocks share (PPO, SAC, DDPG), and the replay keys of SAC and DDPG
+ACTOR_CRITIC = {
+    "actor_class": (torch.optim.SGD, "actor_optimizer.class"),
+    "actor_lr": (0.0123, "actor_optimizer.params.lr"),
+    "critic_class": (torch.optim.RMSprop, "critic_params.optimizer.class"),
+    "critic_lr": (0.0456, "critic_params.optimizer.params.lr"),
+    "loss": (F.l1_loss, "critic_params.loss"),
+}
+REPLAY = {
+    "batch_size": (9, "batch_size"),
+    "initial_replay_size": (17, "initial_replay_size"),
+    "max_replay_size": (999, "max_replay_size"),
+    "tau": (0.01, "tau"),
+}
+
+
+def _built_agent_args(monkeypatch, block_cls, agent_cls, build, table, env):
+    """Build a ``block_cls`` whose algo_params are ``table``'s values, then its agent for ``env``.
+
+    Every key of ``table`` that names a place must reach it in the agent's constructor arguments, and the
+    loop keys must reach the training loop.
+
+    Args:
+        monkeypatch: the test's monkeypatch (``agent_cls.__init__`` is spied on).
+        block_cls: the model generation block.
+        agent_cls: the MushroomRL agent class its stage builds.
+        build: the stage's agent builder, called as ``build(stage_params, mdp_info, name)``.
+        table: ARLO's key -> (a value unlike the default, where it must arrive or None).
+        env: the environment whose MDP info the agent is built for.
+
+    Returns:
+        The block and the bound arguments of the agent's constructor.
+    """
+    name = agent_cls.__name__
+    block = block_cls(eval_metric=metric(), obj_name=name.lower(), algo_params=_algo_params(table), verbosity=0)
+    calls = _spy_init(monkeypatch, agent_cls)
+    build(block.stage_params(), env.info, name.lower())
+    _check_reached(table, calls[-1], name)
+    _check_loop(block, table)
+    return block, calls[-1]
+
+
 # -- online blocks --------------------------------------------------------------------------------------
 def test_dqn_takes_arlo_keys_and_they_reach_the_agent(monkeypatch):
     from mushroom_rl.algorithms.value import DQN
@@ -174,16 +216,10 @@ def test_dqn_takes_arlo_keys_and_they_reach_the_agent(monkeypatch):
         "epsilon": (Parameter(value=0.3), None),
         **LOOP,
     }
-    block = ModelGenerationMushroomOnlineDQN(eval_metric=metric(), obj_name="dqn", algo_params=_algo_params(table),
-                                             verbosity=0)
+    block, args = _built_agent_args(monkeypatch, ModelGenerationMushroomOnlineDQN, DQN, build_dqn, table, car())
     assert "class" not in block.get_params() and block.get_params()["optimizer"].current_actual_value is torch.optim.SGD
-    calls = _spy_init(monkeypatch, DQN)
-    build_dqn(block.stage_params(), car().info, "dqn")
-    args = calls[-1]
-    _check_reached(table, args, "DQN")
     assert isinstance(args["replay_memory"], MyMemory)
     assert args["policy"]._epsilon.get_value() == pytest.approx(0.3)
-    _check_loop(block, table)
 
 
 def test_ppo_takes_arlo_keys_and_they_reach_the_agent(monkeypatch):
@@ -192,11 +228,7 @@ def test_ppo_takes_arlo_keys_and_they_reach_the_agent(monkeypatch):
 
     table = {
         "network": (MyActor, "critic_params.network"),
-        "actor_class": (torch.optim.SGD, "actor_optimizer.class"),
-        "actor_lr": (0.0123, "actor_optimizer.params.lr"),
-        "critic_class": (torch.optim.RMSprop, "critic_params.optimizer.class"),
-        "critic_lr": (0.0456, "critic_params.optimizer.params.lr"),
-        "loss": (F.l1_loss, "critic_params.loss"),
+        **ACTOR_CRITIC,
         "n_epochs_policy": (3, "n_epochs_policy"),
         "batch_size": (9, "batch_size"),
         "eps_ppo": (0.3, "eps_ppo"),
@@ -206,17 +238,12 @@ def test_ppo_takes_arlo_keys_and_they_reach_the_agent(monkeypatch):
         "beta": (0.7, None),  # the Boltzmann policy's beta (Discrete actions)
         **LOOP,
     }
-    block = ModelGenerationMushroomOnlinePPO(eval_metric=metric(), obj_name="ppo", algo_params=_algo_params(table),
-                                             verbosity=0)
-    calls = _spy_init(monkeypatch, PPO)
     gauss = _spy_init(monkeypatch, GaussianTorchPolicy)
     boltz = _spy_init(monkeypatch, BoltzmannTorchPolicy)
-    build_ppo(block.stage_params(), lqg().info, "ppo")
-    _check_reached(table, calls[-1], "PPO")
+    block, _ = _built_agent_args(monkeypatch, ModelGenerationMushroomOnlinePPO, PPO, build_ppo, table, lqg())
     assert gauss[-1]["network"] is MyActor and gauss[-1]["std_0"] == pytest.approx(2.5)
     build_ppo(block.stage_params(), car().info, "ppo")
     assert boltz[-1]["network"] is MyActor and boltz[-1]["beta"] == pytest.approx(0.7)
-    _check_loop(block, table)
 
 
 def test_sac_takes_arlo_keys_and_they_reach_the_agent(monkeypatch):
@@ -225,29 +252,17 @@ def test_sac_takes_arlo_keys_and_they_reach_the_agent(monkeypatch):
     table = {
         "actor_network_mu": (MyActor, "actor_mu_params.network"),
         "actor_network_sigma": (MySigmaActor, "actor_sigma_params.network"),
-        "actor_class": (torch.optim.SGD, "actor_optimizer.class"),
-        "actor_lr": (0.0123, "actor_optimizer.params.lr"),
         "critic_network": (MyCritic, "critic_params.network"),
-        "critic_class": (torch.optim.RMSprop, "critic_params.optimizer.class"),
-        "critic_lr": (0.0456, "critic_params.optimizer.params.lr"),
-        "loss": (F.l1_loss, "critic_params.loss"),
-        "batch_size": (9, "batch_size"),
-        "initial_replay_size": (17, "initial_replay_size"),
-        "max_replay_size": (999, "max_replay_size"),
+        **ACTOR_CRITIC,
+        **REPLAY,
         "warmup_transitions": (5, "warmup_transitions"),
-        "tau": (0.01, "tau"),
         "lr_alpha": (0.002, "lr_alpha"),
         "log_std_min": (-10.0, "log_std_min"),
         "log_std_max": (1.0, "log_std_max"),
         "target_entropy": (-2.0, "target_entropy"),
         **LOOP,
     }
-    block = ModelGenerationMushroomOnlineSAC(eval_metric=metric(), obj_name="sac", algo_params=_algo_params(table),
-                                             verbosity=0)
-    calls = _spy_init(monkeypatch, SAC)
-    build_sac(block.stage_params(), lqg().info, "sac")
-    _check_reached(table, calls[-1], "SAC")
-    _check_loop(block, table)
+    _built_agent_args(monkeypatch, ModelGenerationMushroomOnlineSAC, SAC, build_sac, table, lqg())
 
 
 def test_ddpg_takes_arlo_keys_and_they_reach_the_agent(monkeypatch):
@@ -260,28 +275,15 @@ def test_ddpg_takes_arlo_keys_and_they_reach_the_agent(monkeypatch):
         "theta": (0.2, "policy_params.theta"),
         "dt": (0.05, "policy_params.dt"),
         "actor_network": (MyActor, "actor_params.network"),
-        "actor_class": (torch.optim.SGD, "actor_optimizer.class"),
-        "actor_lr": (0.0123, "actor_optimizer.params.lr"),
         "critic_network": (MyCritic, "critic_params.network"),
-        "critic_class": (torch.optim.RMSprop, "critic_params.optimizer.class"),
-        "critic_lr": (0.0456, "critic_params.optimizer.params.lr"),
-        "loss": (F.l1_loss, "critic_params.loss"),
-        "batch_size": (9, "batch_size"),
-        "initial_replay_size": (17, "initial_replay_size"),
-        "max_replay_size": (999, "max_replay_size"),
-        "tau": (0.01, "tau"),
+        **ACTOR_CRITIC,
+        **REPLAY,
         "policy_delay": (2, "policy_delay"),
         **LOOP,
     }
-    block = ModelGenerationMushroomOnlineDDPG(eval_metric=metric(), obj_name="ddpg", algo_params=_algo_params(table),
-                                              verbosity=0)
+    block, args = _built_agent_args(monkeypatch, ModelGenerationMushroomOnlineDDPG, DDPG, build_ddpg, table, lqg())
     assert block.get_params()["policy"].current_actual_value is MyOU
-    calls = _spy_init(monkeypatch, DDPG)
-    build_ddpg(block.stage_params(), lqg().info, "ddpg")
-    args = calls[-1]
-    _check_reached(table, args, "DDPG")
     assert args["policy_params"]["x0"] == pytest.approx([0.5])
-    _check_loop(block, table)
 
 
 def test_ddpg_policy_params_may_not_contradict_sigma_theta_dt():

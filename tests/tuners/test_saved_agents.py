@@ -8,21 +8,12 @@ import pytest
 
 from arlo_dag import (
     ArloValueError,
-    LoadSameEnv,
     TunerGenetic,
     TunerOptuna,
     load_tuning,
 )
 from pipelines.tune_problems import car_on_hill_env
-from tests.helpers.score_toys import ScoreBlock as _ScoreBlock  # noqa: E402
-from tests.helpers.score_toys import ScoreMetric as _ScoreMetric  # noqa: E402
-
-
-def _score_tuner(cls, tmp_path, name="t", **kw):
-    metric = _ScoreMetric(obj_name="score")
-    kw = {"progress": False, "verbosity": 0, "n_holdout_seeds": 0, "create_heatmap": False, **kw}
-    return cls(block_to_opt=_ScoreBlock(eval_metric=metric, obj_name="score_block"), eval_metric=metric,
-               input_loader=LoadSameEnv("e"), obj_name=name, run_dir=str(tmp_path / name), **kw)
+from tests.helpers.score_toys import score_tuner as _score_tuner
 
 
 # -- saved agents, dates, load_tuning ---------------------------------------------------------------------
