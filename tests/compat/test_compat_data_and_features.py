@@ -20,7 +20,7 @@ from stages import (
 from tests.compat.arlo_style import car_on_hill, car_on_hill_data, data_gen, discounted_reward, finite, small_lqg
 
 
-# -- DataGeneration -----------------------------------------------------------------------------------------------------
+# -- DataGeneration ----------------------------------------------------------------------------------------------------
 def test_random_uniform_policy_defaults_and_learn():
     metric = discounted_reward()
     # __init__(eval_metric, obj_name, seeder=2, algo_params=None, log_mode='console', checkpoint_log_path=None, ...)
@@ -61,7 +61,7 @@ def test_mepol_defaults_and_tiny_learn():
     assert len(res.train_data.dataset) == 100 and finite(res.train_data.get_states())
 
 
-# -- DataPreparation -----------------------------------------------------------------------------------------------------
+# -- DataPreparation ---------------------------------------------------------------------------------------------------
 def _with_missing_states(data):
     states = data.get_states().astype(float).copy()
     states[::7, 0] = np.nan
@@ -97,7 +97,7 @@ def test_mean_imputation_on_box_spaces():
     assert states[0, 0] == pytest.approx(np.nanmean(data.get_states()[:, 0]))
 
 
-# -- FeatureEngineering -----------------------------------------------------------------------------------------------------
+# -- FeatureEngineering ------------------------------------------------------------------------------------------------
 def test_feature_engineering_identity_on_env_and_data():
     data, env = car_on_hill_data(50), car_on_hill()
     block = FeatureEngineeringIdentity(eval_metric=discounted_reward(), obj_name='fe', verbosity=0)
@@ -159,7 +159,7 @@ def test_nystroem_defaults_and_env_wrap():
     assert res.train_data.get_states().shape == (80, 6) and res.train_data.get_next_states().shape == (80, 6)
 
 
-# -- ModelGeneration -----------------------------------------------------------------------------------------------------
+# -- ModelGeneration ---------------------------------------------------------------------------------------------------
 def test_model_generation_get_params_is_flat_deep_copy_and_walk_dict():
     metric = discounted_reward()
     block = ModelGenerationMushroomOfflineFQI(eval_metric=metric, obj_name='fqi', seeder=2, verbosity=0)

@@ -83,6 +83,27 @@ def _check_online_output(block, out, tmp_path):
     assert os.path.getsize(path) > 0
 
 
+def _default_values(block_cls, name, env, **unit_args):
+    """The values of a ``block_cls`` built with ``algo_params=None`` and fully instantiated for ``env``."""
+    block = block_cls(eval_metric=discounted_reward(), obj_name=name, algo_params=None, verbosity=0, **unit_args)
+    assert block.full_block_instantiation(info_MDP=env.info) is True
+    return _values(block)
+
+
+def _check_learns(block_cls, name, algo_params, env, tmp_path):
+    """A ``block_cls`` with ``algo_params`` learns on ``env``: a policy, finite evaluations, a plot."""
+    block = block_cls(eval_metric=discounted_reward(), obj_name=name, algo_params=algo_params, verbosity=0)
+    _check_online_output(block, block.learn(env=env), tmp_path)
+
+
+def _learns_in_pipeline(metric, block, name):
+    """An offline pipeline of 200 random CarOnHill samples and ``block`` learns a policy with a finite evaluation."""
+    pipe = OfflineRLPipeline(list_of_block_objects=[data_gen(metric, 200), block], eval_metric=metric,
+                             obj_name=name, verbosity=0)
+    out = pipe.learn(env=car_on_hill())
+    assert out.policy is not None and finite(out.policy_eval['eval_mean'])
+
+
 # -- DQN ------------------------------------------------------------------------------------------------------
 def test_dqn_defaults_via_full_block_instantiation():
     env = _cartpole()
@@ -132,55 +153,37 @@ def test_dqn_learns_with_arlo_algo_params(tmp_path):
 
 # -- PPO, SAC, DDPG, GPOMDP ----------------------------------------------------------------------------------
 def test_ppo_defaults_and_learn_discrete(tmp_path):
-    block = ModelGenerationMushroomOnlinePPO(eval_metric=discounted_reward(), obj_name='ppo',
-                                             regressor_type='generic_regressor', seeder=2, algo_params=None,
-                                             deterministic_output_policy=True, verbosity=0)
-    assert block.full_block_instantiation(info_MDP=_cartpole().info) is True
-    v = _values(block)
+    v = _default_values(ModelGenerationMushroomOnlinePPO, 'ppo', _cartpole(), regressor_type='generic_regressor',
+                        seeder=2, deterministic_output_policy=True)
     assert (v['actor_lr'], v['critic_lr'], v['n_epochs_policy'], v['batch_size'], v['eps_ppo'], v['lam'],
             v['ent_coeff']) == (0.0003, 0.0003, 10, 64, 0.2, 0.95, 0)
     assert v['actor_class'] is torch.optim.Adam and v['loss'] is F.mse_loss
-    block = ModelGenerationMushroomOnlinePPO(eval_metric=discounted_reward(), obj_name='ppo', verbosity=0,
-                                             algo_params=_budget(n_steps=60, n_steps_per_fit=30))
-    _check_online_output(block, block.learn(env=_cartpole()), tmp_path)
+    _check_learns(ModelGenerationMushroomOnlinePPO, 'ppo', _budget(n_steps=60, n_steps_per_fit=30), _cartpole(), tmp_path)
 
 
 def test_sac_defaults_hold_none_and_learn(tmp_path):
-    block = ModelGenerationMushroomOnlineSAC(eval_metric=discounted_reward(), obj_name='sac', algo_params=None,
-                                             verbosity=0)
-    assert block.full_block_instantiation(info_MDP=small_lqg().info) is True
-    v = _values(block)
+    v = _default_values(ModelGenerationMushroomOnlineSAC, 'sac', small_lqg())
     assert (v['batch_size'], v['initial_replay_size'], v['max_replay_size'], v['warmup_transitions'], v['tau'],
             v['lr_alpha'], v['log_std_min'], v['log_std_max'], v['target_entropy']) == (
         256, 50000, 1000000, 100, 0.005, 0.0003, -20, 2, None)
     # 'target_entropy': None as a Real hyper-parameter, as ARLO scripts write it (a hyper-parameter's value can be anything)
     params = _budget(n_steps=40, n_steps_per_fit=1, initial_replay_size=20, batch_size=8, warmup_transitions=10)
     params['target_entropy'] = Real(hp_name='target_entropy', current_actual_value=None, obj_name='target_entropy')
-    block = ModelGenerationMushroomOnlineSAC(eval_metric=discounted_reward(), obj_name='sac', algo_params=params,
-                                             verbosity=0)
-    _check_online_output(block, block.learn(env=small_lqg()), tmp_path)
+    _check_learns(ModelGenerationMushroomOnlineSAC, 'sac', params, small_lqg(), tmp_path)
 
 
 def test_ddpg_defaults_and_learn(tmp_path):
-    block = ModelGenerationMushroomOnlineDDPG(eval_metric=discounted_reward(), obj_name='ddpg', algo_params=None,
-                                              verbosity=0)
-    assert block.full_block_instantiation(info_MDP=small_lqg().info) is True
-    v = _values(block)
+    v = _default_values(ModelGenerationMushroomOnlineDDPG, 'ddpg', small_lqg())
     assert (v['actor_lr'], v['critic_lr'], v['batch_size'], v['tau'], v['policy_delay']) == (0.001, 0.001, 100, 0.005, 1)
-    block = ModelGenerationMushroomOnlineDDPG(eval_metric=discounted_reward(), obj_name='ddpg', verbosity=0,
-                                              algo_params=_budget(n_steps=40, n_steps_per_fit=1,
-                                                                  initial_replay_size=20, batch_size=8))
-    _check_online_output(block, block.learn(env=small_lqg()), tmp_path)
+    _check_learns(ModelGenerationMushroomOnlineDDPG, 'ddpg',
+                  _budget(n_steps=40, n_steps_per_fit=1, initial_replay_size=20, batch_size=8), small_lqg(), tmp_path)
 
 
 def test_gpomdp_defaults_and_learn(tmp_path):
     from mushroom_rl.approximators.parametric import LinearApproximator
     from mushroom_rl.policy import StateStdGaussianPolicy
 
-    block = ModelGenerationMushroomOnlineGPOMDP(eval_metric=discounted_reward(), obj_name='gpomdp', algo_params=None,
-                                                verbosity=0)
-    assert block.full_block_instantiation(info_MDP=small_lqg().info) is True
-    v = _values(block)
+    v = _default_values(ModelGenerationMushroomOnlineGPOMDP, 'gpomdp', small_lqg())
     assert v['policy'] is StateStdGaussianPolicy and v['approximator'] is LinearApproximator and v['eps'] == 1e-2
     params = {
         'n_epochs': Integer(hp_name='n_epochs', current_actual_value=1, obj_name='n_epochs'),
@@ -188,9 +191,7 @@ def test_gpomdp_defaults_and_learn(tmp_path):
         'n_steps_per_fit': Integer(hp_name='n_steps_per_fit', current_actual_value=None, obj_name='n_steps_per_fit'),
         'n_episodes': Integer(hp_name='n_episodes', current_actual_value=4, obj_name='n_episodes'),
         'n_episodes_per_fit': Integer(hp_name='n_episodes_per_fit', current_actual_value=2, obj_name='nepf')}
-    block = ModelGenerationMushroomOnlineGPOMDP(eval_metric=discounted_reward(), obj_name='gpomdp', algo_params=params,
-                                                verbosity=0)
-    _check_online_output(block, block.learn(env=small_lqg()), tmp_path)
+    _check_learns(ModelGenerationMushroomOnlineGPOMDP, 'gpomdp', params, small_lqg(), tmp_path)
 
 
 # -- offline blocks -----------------------------------------------------------------------------------------------
@@ -224,10 +225,7 @@ def test_fqi_builds_its_policy_from_partial_algo_params():
     metric = discounted_reward()
     block = ModelGenerationMushroomOfflineFQI(eval_metric=metric, obj_name='fqi_no_policy', algo_params=params,
                                               verbosity=0)
-    pipe = OfflineRLPipeline(list_of_block_objects=[data_gen(metric, 200), block], eval_metric=metric,
-                             obj_name='p', verbosity=0)
-    out = pipe.learn(env=car_on_hill())
-    assert out.policy is not None and finite(out.policy_eval['eval_mean'])
+    _learns_in_pipeline(metric, block, 'p')
 
 
 def test_double_fqi_in_pipeline():
@@ -235,26 +233,20 @@ def test_double_fqi_in_pipeline():
     params = fqi_algo_params()
     block = ModelGenerationMushroomOfflineDoubleFQI(eval_metric=metric, obj_name='double_fqi', algo_params=params,
                                                     regressor_type='action_regressor', verbosity=0)
-    pipe = OfflineRLPipeline(list_of_block_objects=[data_gen(metric, 200), block], eval_metric=metric,
-                             obj_name='dfqi_pipe', verbosity=0)
-    out = pipe.learn(env=car_on_hill())
-    assert out.policy is not None and finite(out.policy_eval['eval_mean'])
+    _learns_in_pipeline(metric, block, 'dfqi_pipe')
 
 
 def test_lspi_defaults_in_pipeline():
     metric = discounted_reward()
     block = ModelGenerationMushroomOfflineLSPI(eval_metric=metric, obj_name='lspi', regressor_type='action_regressor',
                                                n_train_samples=None, seeder=2, algo_params=None, verbosity=0)
-    pipe = OfflineRLPipeline(list_of_block_objects=[data_gen(metric, 200), block], eval_metric=metric,
-                             obj_name='lspi_pipe', verbosity=0)
-    out = pipe.learn(env=car_on_hill())
-    assert out.policy is not None and finite(out.policy_eval['eval_mean'])
+    _learns_in_pipeline(metric, block, 'lspi_pipe')
     v = _values(block) if block.algo_params else {}
     if v:
         assert isinstance(v['policy'], EpsGreedy) and v['epsilon'] == 1e-2
 
 
-# -- the default tuner dictionary -------------------------------------------------------------------------------------------------------
+# -- the default tuner dictionary --------------------------------------------------------------------------------------
 def test_automatic_model_generation_default():
     data, env = car_on_hill_data(50), car_on_hill()
     with_env = automatic_model_generation_default(train_data=data, env=env, online=False)
@@ -271,7 +263,7 @@ def test_automatic_model_generation_default():
     assert isinstance(tuner, TunerGenetic) and isinstance(tuner.input_loader, LoadSameEnv)
 
 
-# -- AutoModelGeneration -------------------------------------------------------------------------------------------------------
+# -- AutoModelGeneration -----------------------------------------------------------------------------------------------
 def test_auto_model_generation_in_offline_pipeline():
     metric = discounted_reward()
     tuner_blocks_dict = {
@@ -290,8 +282,5 @@ def test_auto_model_generation_in_offline_pipeline():
     assert auto.is_parametrised is False and auto.works_on_online_rl and auto.works_on_offline_rl
     assert auto.full_block_instantiation(info_MDP=car_on_hill().info) is True
     assert auto.pre_learn_check(env=car_on_hill()) is True
-    pipe = OfflineRLPipeline(list_of_block_objects=[data_gen(metric, 200), auto], eval_metric=metric,
-                             obj_name='auto_pipe', verbosity=0)
-    out = pipe.learn(env=car_on_hill())
-    assert out.policy is not None and finite(out.policy_eval['eval_mean'])
+    _learns_in_pipeline(metric, auto, 'auto_pipe')
     assert set(auto.get_params()) == {'fqi_genetic', 'dfqi_optuna'}

@@ -104,7 +104,7 @@ def test_dataset_and_observation_space_are_plain_members():
     assert other.get_next_states().shape == (6, 3)
 
 
-# -- environments -------------------------------------------------------------------------------------------------------
+# -- environments ------------------------------------------------------------------------------------------------------
 class TwoStatesEnv(BaseEnvironment):
     """A custom environment written as the ARLO reference says (its environment base class and 'On environments')."""
 
@@ -243,7 +243,7 @@ def test_base_policy():
     assert policy.policy is eps and policy.regressor_type == 'action_regressor' and policy.approximator is None
 
 
-# -- hyper-parameters -------------------------------------------------------------------------------------------------------
+# -- hyper-parameters --------------------------------------------------------------------------------------------------
 def test_real_mutation_rules():
     real = Real(hp_name='lr', current_actual_value=0.5, obj_name='lr', seeder=2, log_mode='console',
                 checkpoint_log_path=None, verbosity=3, n_jobs=1, job_type='process', to_mutate=True,
@@ -293,7 +293,7 @@ def test_current_actual_value_can_be_anything():
     assert Categorical(hp_name='p', current_actual_value=EpsGreedy, obj_name='p').current_actual_value is EpsGreedy
 
 
-# -- input loaders -------------------------------------------------------------------------------------------------------
+# -- input loaders -----------------------------------------------------------------------------------------------------
 def test_input_loaders():
     data, env = car_on_hill_data(120), car_on_hill()
     block = fqi(discounted_reward())

@@ -11,7 +11,7 @@ from arlo_dag import (
 from pipelines.tune_problems import car_on_hill_metric, tunable_fqi
 
 
-# -- construct_policy of a model generation block --------------------------------------------------------------------------------
+# -- construct_policy of a model generation block ----------------------------------------------------------------------
 def test_construct_policy_builds_a_base_policy():
     from mushroom_rl.policy import EpsGreedy
     from mushroom_rl.utils.parameters import Parameter
