@@ -2,6 +2,7 @@
 writers, unloadable entries, and the writability check before the first stage."""
 
 import errno
+import importlib
 import json
 import multiprocessing
 import os
@@ -166,18 +167,22 @@ def test_writer_killed_mid_write_leaves_a_missing_entry_and_a_rerun_writes_it(tm
     assert _tmp_leftovers(tmp_path) == []  # the killed writer's leftovers go with clear()
 
 
-def test_entry_whose_module_is_missing_raises_and_is_kept(tmp_path, monkeypatch):
-    mod = tmp_path / "mods" / "my_user_module_xyz.py"
+def _user_module(tmp_path, monkeypatch, name):
+    """Write and import a user's module ``name`` that defines ``class Thing``; returns (module, its folder)."""
+    mod = tmp_path / "mods" / f"{name}.py"
     mod.parent.mkdir()
     mod.write_text("class Thing:\n    pass\n")
     monkeypatch.syspath_prepend(str(mod.parent))
-    import my_user_module_xyz
+    return importlib.import_module(name), mod.parent
 
+
+def test_entry_whose_module_is_missing_raises_and_is_kept(tmp_path, monkeypatch):
+    my_user_module_xyz, mod_folder = _user_module(tmp_path, monkeypatch, "my_user_module_xyz")
     store = Store(str(tmp_path / "cache"))
     save_output(store, KEY, BlockOutput(obj_name="out", extras={"thing": my_user_module_xyz.Thing()}), meta={"stage": "s"})
     assert isinstance(load_output(store, KEY)[0].extras["thing"], my_user_module_xyz.Thing)
     monkeypatch.delitem(sys.modules, "my_user_module_xyz")
-    sys.path.remove(str(mod.parent))  # as on a Dask worker that lacks the user's module
+    sys.path.remove(str(mod_folder))  # as on a Dask worker that lacks the user's module
     with pytest.raises(CacheEntryUnreadableError, match="my_user_module_xyz") as info:
         load_output(store, KEY)
     assert KEY in str(info.value) and isinstance(info.value, CacheError)
@@ -185,12 +190,7 @@ def test_entry_whose_module_is_missing_raises_and_is_kept(tmp_path, monkeypatch)
 
 
 def test_entry_whose_class_is_missing_raises_and_is_kept(tmp_path, monkeypatch):
-    mod = tmp_path / "mods" / "my_user_module_abc.py"
-    mod.parent.mkdir()
-    mod.write_text("class Thing:\n    pass\n")
-    monkeypatch.syspath_prepend(str(mod.parent))
-    import my_user_module_abc
-
+    my_user_module_abc, _ = _user_module(tmp_path, monkeypatch, "my_user_module_abc")
     store = Store(str(tmp_path / "cache"))
     save_output(store, KEY, BlockOutput(obj_name="out", extras={"thing": my_user_module_abc.Thing()}), meta={})
     monkeypatch.delattr(my_user_module_abc, "Thing")  # the module exists here, in a version without it

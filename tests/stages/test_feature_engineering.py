@@ -126,20 +126,21 @@ def small_rfs(name="rfs", **kw):
     return block
 
 
-def fscmi(name="fscmi", threshold=0.05, **kw):
-    block = FeatureEngineeringFSCMI(eval_metric=METRIC, obj_name=name, **kw)
+def _with_value(block, key, value):
+    """``block`` with its hyper-parameter ``key`` set to ``value``."""
     params = block.get_params()
-    params["threshold"] = params["threshold"].with_value(threshold)
+    params[key] = params[key].with_value(value)
     block.set_params(params)
     return block
+
+
+def fscmi(name="fscmi", threshold=0.05, **kw):
+    return _with_value(FeatureEngineeringFSCMI(eval_metric=METRIC, obj_name=name, **kw), "threshold", threshold)
 
 
 def nystroem(name="ny", n_components=20, **kw):
-    block = FeatureEngineeringNystroemMap(eval_metric=METRIC, obj_name=name, **kw)
-    params = block.get_params()
-    params["n_components"] = params["n_components"].with_value(n_components)
-    block.set_params(params)
-    return block
+    return _with_value(FeatureEngineeringNystroemMap(eval_metric=METRIC, obj_name=name, **kw), "n_components",
+                       n_components)
 
 
 def statuses(unit):
