@@ -64,7 +64,7 @@ def bench_mepol(epochs):
 
     from arlo_dag import Integer, SomeSpecificMetric
     from stages import LQG, DataGenerationMEPOL
-    from stages.mepol import run_mepol
+    from stages.data.mepol import run_mepol
 
     torch.set_num_threads(1)
     env = LQG(obj_name="lqg2", A=np.eye(2), B=np.eye(2), Q=np.eye(2), R=np.eye(2), env_noise=0.01 * np.eye(2),

@@ -73,7 +73,7 @@ def _listing(store):
 
 def _models(output):
     """The scikit-learn estimators inside the FQI output's policy (its action regressor's forests)."""
-    from stages.budget_state import _models
+    from stages.common.budget_state import _models
 
     return list(_models(output.policy.approximator))
 

@@ -1,7 +1,7 @@
 """The block library of arlo_dag: environments and data generation, data preparation, feature
 engineering and model generation blocks, importable by their reference names.
 
-Names load on first use (PEP 562): ``from stages import BaseCarOnHill`` imports ``stages.environments``
+Names load on first use (PEP 562): ``from stages import BaseCarOnHill`` imports ``stages.environments.classic``
 (and MushroomRL) only; ``import stages`` alone imports none of MushroomRL, torch, gymnasium/mujoco,
 scikit-learn, XGBoost or CatBoost.  ``stages.<submodule>`` imports that submodule.  Importing the
 package registers the default tuners of the reference with :mod:`arlo_dag.blocks.registry` (their
@@ -15,37 +15,37 @@ from . import default_tuners  # noqa: F401  (registers the reference's default t
 # submodule -> the public names it defines (what ``from stages import *`` gives); tests/test_import_weight.py
 # checks that this table and the submodules' own ``__all__`` agree
 _NAMES = {
-    "environments": ("BaseGridWorld", "BaseCarOnHill", "BaseCartPole", "BaseInvertedPendulum", "LQG"),
-    "mujoco_base": ("BaseMujoco", "to_mushroom_space", "mujoco_init_args", "MUJOCO_ENVIRONMENTS"),
-    "mujoco_envs": ("BaseHalfCheetah", "BaseAnt", "BaseHopper", "BaseHumanoid", "BaseSwimmer", "BaseWalker2d"),
-    "data_generation": ("DataGenerationRandomUniformPolicy", "generate_samples", "observation_row",
+    "environments.classic": ("BaseGridWorld", "BaseCarOnHill", "BaseCartPole", "BaseInvertedPendulum", "LQG"),
+    "environments.mujoco_base": ("BaseMujoco", "to_mushroom_space", "mujoco_init_args", "MUJOCO_ENVIRONMENTS"),
+    "environments.mujoco_envs": ("BaseHalfCheetah", "BaseAnt", "BaseHopper", "BaseHumanoid", "BaseSwimmer", "BaseWalker2d"),
+    "data.generation": ("DataGenerationRandomUniformPolicy", "generate_samples", "observation_row",
                         "random_uniform_policy_stage"),
-    "mepol": ("DataGenerationMEPOL", "mepol_stage"),
-    "mepol_policy": ("GaussianPolicy", "MEPOLPolicy"),
-    "mepol_algorithm": ("run_mepol", "knn_entropy", "collect_particles"),
-    "data_preparation": ("DataPreparationIdentity", "DataPreparationImputation", "DataPreparation1NNImputation",
+    "data.mepol": ("DataGenerationMEPOL", "mepol_stage"),
+    "data.mepol_policy": ("GaussianPolicy", "MEPOLPolicy"),
+    "data.mepol_algorithm": ("run_mepol", "knn_entropy", "collect_particles"),
+    "data.preparation": ("DataPreparationIdentity", "DataPreparationImputation", "DataPreparation1NNImputation",
                          "DataPreparationMeanImputation", "identity_data_stage", "knn_imputation_stage",
                          "mean_imputation_stage", "stack_for_imputation", "unstack_imputed"),
-    "feature_engineering": ("FeatureEngineeringIdentity", "FeatureEngineeringFitted", "FeatureEngineeringRFS",
+    "features.engineering": ("FeatureEngineeringIdentity", "FeatureEngineeringFitted", "FeatureEngineeringRFS",
                             "FeatureEngineeringFSCMI", "FeatureEngineeringNystroemMap", "rfs_stage", "fscmi_stage",
                             "nystroem_stage"),
-    "feature_wrappers": ("SelectedStateFeaturesWrapper", "NystroemObservationWrapper"),
-    "offline_base": ("ModelGenerationMushroomOffline", "q_approximator_params", "seed_global_generators"),
-    "offline_fqi": ("ModelGenerationMushroomOfflineFQI", "ModelGenerationMushroomOfflineDoubleFQI", "fqi_stage",
+    "features.wrappers": ("SelectedStateFeaturesWrapper", "NystroemObservationWrapper"),
+    "offline.base": ("ModelGenerationMushroomOffline", "q_approximator_params", "seed_global_generators"),
+    "offline.fqi": ("ModelGenerationMushroomOfflineFQI", "ModelGenerationMushroomOfflineDoubleFQI", "fqi_stage",
                     "double_fqi_stage", "check_regressor_class", "check_estimator_keywords", "estimator_arguments"),
-    "offline_lspi": ("ModelGenerationMushroomOfflineLSPI", "lspi_stage"),
-    "online_common": ("ModelGenerationMushroomOnline", "online_evaluation_stage", "plot_dict_of_evals",
+    "offline.lspi": ("ModelGenerationMushroomOfflineLSPI", "lspi_stage"),
+    "online.base": ("ModelGenerationMushroomOnline", "online_evaluation_stage", "plot_dict_of_evals",
                       "scores_policies"),
-    "online_loop": ("AgentBundle", "EvaluationPoint", "run_online_training", "loop_params", "check_loop_params",
+    "online.loop": ("AgentBundle", "EvaluationPoint", "run_online_training", "loop_params", "check_loop_params",
                     "output_policy", "NonFiniteTransition"),
-    "online_dqn": ("ModelGenerationMushroomOnlineDQN", "dqn_stage", "build_dqn"),
-    "online_ac": ("ModelGenerationMushroomOnlineAC", "ModelGenerationMushroomOnlinePPO",
+    "online.dqn": ("ModelGenerationMushroomOnlineDQN", "dqn_stage", "build_dqn"),
+    "online.ac": ("ModelGenerationMushroomOnlineAC", "ModelGenerationMushroomOnlinePPO",
                   "ModelGenerationMushroomOnlineSAC", "ModelGenerationMushroomOnlineDDPG", "ppo_stage", "sac_stage",
                   "ddpg_stage", "build_ppo", "build_sac", "build_ddpg"),
-    "online_gpomdp": ("ModelGenerationMushroomOnlineGPOMDP", "AffineStd", "gpomdp_stage", "build_gpomdp",
+    "online.gpomdp": ("ModelGenerationMushroomOnlineGPOMDP", "AffineStd", "gpomdp_stage", "build_gpomdp",
                       "optimizer_keywords", "GPOMDP_OWN_KEYS"),
-    "networks": ("DQNNetwork", "ActorNetwork", "CriticNetwork", "TorchPredictor", "PREDICTOR_OUTPUTS"),
-    "grid_metrics": ("GridStartsDiscountedReward", "grid_of_states"),
+    "common.networks": ("DQNNetwork", "ActorNetwork", "CriticNetwork", "TorchPredictor", "PREDICTOR_OUTPUTS"),
+    "metrics": ("GridStartsDiscountedReward", "grid_of_states"),
 }
 # the metrics live in arlo_dag; the reference names them as importable from ``stages`` too
 _ARLO_NAMES = {"DiscountedReward": "arlo_dag.blocks.metrics", "TDError": "arlo_dag.blocks.metrics",

@@ -38,11 +38,11 @@ from stages import (
     ModelGenerationMushroomOnlinePPO,
     ModelGenerationMushroomOnlineSAC,
 )
-from stages.networks import ActorNetwork, CriticNetwork, DQNNetwork
-from stages.online_ac import build_ddpg, build_ppo, build_sac
-from stages.online_dqn import build_dqn
-from stages.online_gpomdp import build_gpomdp
-from stages.online_loop import LOOP_KEYS, loop_params
+from stages.common.networks import ActorNetwork, CriticNetwork, DQNNetwork
+from stages.online.ac import build_ddpg, build_ppo, build_sac
+from stages.online.dqn import build_dqn
+from stages.online.gpomdp import build_gpomdp
+from stages.online.loop import LOOP_KEYS, loop_params
 
 
 # -- distinct values: classes unlike the defaults -----------------------------------------------------

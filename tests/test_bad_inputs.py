@@ -70,7 +70,7 @@ def no_learning(monkeypatch):
         raise AssertionError("expensive work started before the bad input was refused")
 
     monkeypatch.setattr(FQI, "fit", boom)
-    monkeypatch.setattr(stages.data_generation, "generate_samples", boom)
+    monkeypatch.setattr(stages.data.generation, "generate_samples", boom)
 
 
 # -- model generation hyper-parameters ----------------------------------------------------------------------

@@ -269,7 +269,7 @@ def test_optuna_trials_over_the_budget_share_prefixes(tmp_path, monkeypatch):
 
 
 def test_a_resumed_online_run_reports_every_epoch_to_the_pruning_hook(tmp_path, monkeypatch):
-    import stages.online_loop as loop
+    import stages.online.loop as loop
     from arlo_dag import DiscountedReward
 
     reported = []
@@ -382,7 +382,7 @@ def test_iteration_by_iteration_fit_equals_mushroom_rl_in_one_call_and_parses_on
     from mushroom_rl.utils.parameters import Parameter
     from sklearn.ensemble import ExtraTreesRegressor
 
-    from stages.budget_state import fit_fitted_q_iterations
+    from stages.common.budget_state import fit_fitted_q_iterations
 
     mdp = car().info
     rng = np.random.default_rng(1)
@@ -467,8 +467,8 @@ def test_which_regressors_fit_afresh():
     from sklearn.neural_network import MLPRegressor
     from xgboost import XGBRegressor
 
-    from stages.approximators import MultiOutputQRegressor, ShapeFreeRegressor
-    from stages.budget_state import fits_afresh
+    from stages.common.approximators import MultiOutputQRegressor, ShapeFreeRegressor
+    from stages.common.budget_state import fits_afresh
 
     def q(cls, n_models=None, **params):
         return Regressor(cls, input_shape=(2,), n_actions=2, output_shape=(1,), n_models=n_models, **params)
@@ -565,7 +565,7 @@ def test_a_point_that_cannot_be_written_does_not_fail_the_run(tmp_path, monkeypa
 
 
 def test_the_targets_after_the_last_iteration_are_computed_only_for_a_point_to_store(tmp_path, monkeypatch):
-    import stages.budget_state as budget_state
+    import stages.common.budget_state as budget_state
 
     calls = []
     real = budget_state._next_targets
@@ -587,7 +587,7 @@ def test_a_replay_memory_is_written_without_its_empty_slots_and_samples_the_same
     import cloudpickle
     from mushroom_rl.utils.replay_memory import ReplayMemory
 
-    import stages.budget_state  # noqa: F401 - registers the replay memory's point reducer (as the online stages do)
+    import stages.common.budget_state  # noqa: F401 - registers the replay memory's point reducer (as the online stages do)
 
     rng = np.random.default_rng(0)
     memory = ReplayMemory(10, 100_000)

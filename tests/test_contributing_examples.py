@@ -50,7 +50,7 @@ def test_empty_subclass_names_what_to_implement():
 def test_online_subclass_without_loop_settings_names_them():
     from arlo_dag import Real
     from stages import ModelGenerationMushroomOnline
-    from stages.online_gpomdp import gpomdp_stage
+    from stages.online.gpomdp import gpomdp_stage
 
     class NoLoop(ModelGenerationMushroomOnline):
         stage_function = staticmethod(gpomdp_stage)

@@ -154,7 +154,7 @@ def test_same_fingerprints_in_fresh_processes_under_different_hash_seeds():
         import numpy as np
         from arlo_dag import as_env_spec
         from stages import LQG, BaseCarOnHill, BaseHopper
-        from stages.feature_engineering import SelectedStateFeaturesWrapper
+        from stages.features.engineering import SelectedStateFeaturesWrapper
         lqg = LQG(obj_name="lqg", A=np.eye(2), B=np.eye(2), Q=np.eye(2), R=np.eye(2), env_noise=np.eye(2),
                   controller_noise=np.eye(2), horizon=10, verbosity=0)
         lqg.env_noise[:] *= 0.01

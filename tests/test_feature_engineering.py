@@ -22,8 +22,8 @@ from stages import (
     FeatureEngineeringNystroemMap,
     FeatureEngineeringRFS,
 )
-from stages.feature_engineering import NystroemObservationWrapper, SelectedStateFeaturesWrapper
-from stages.feature_selection import mixed_mutual_information
+from stages.features.engineering import NystroemObservationWrapper, SelectedStateFeaturesWrapper
+from stages.features.selection import mixed_mutual_information
 
 RELEVANT = [0, 1, 2, 3, 4]
 N_NOISE = 5

@@ -149,11 +149,11 @@ def test_the_block_library_imports_its_libraries_per_name():
             "    assert set(names) <= set(dir(mod)), module\n"
             "    for name in names:\n"
             "        assert getattr(stages, name) is getattr(mod, name), name\n"
-            "aggregates = ['environments', 'mujoco', 'data_generation', 'mepol', 'data_preparation',\n"
-            "              'feature_engineering', 'model_generation_offline', 'model_generation_online', 'networks',\n"
-            "              'grid_metrics']\n"
+            "aggregates = ['environments.classic', 'environments.mujoco', 'data.generation', 'data.mepol',\n"
+            "              'data.preparation', 'features.engineering', 'offline.model_generation_offline',\n"
+            "              'online.model_generation_online', 'common.networks', 'metrics']\n"
             "public = {n for a in aggregates for n in importlib.import_module('stages.' + a).__all__}\n"
             "assert public | set(stages._ARLO_NAMES) == set(stages.__all__), public ^ set(stages.__all__)\n"
-            "assert stages.online_dqn is sys.modules['stages.online_dqn']\n"
+            "assert stages.online.dqn is sys.modules['stages.online.dqn']\n"
             "print('ok')\n")
     _prints_ok(code)

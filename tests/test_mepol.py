@@ -21,7 +21,7 @@ from stages import (
     DataPreparationIdentity,
     FeatureEngineeringIdentity,
 )
-from stages.mepol import knn_entropy
+from stages.data.mepol import knn_entropy
 
 METRIC = SomeSpecificMetric(obj_name="none")
 

@@ -173,7 +173,7 @@ def test_wrapped_mujoco_spec_runs_on_a_dask_worker(tmp_path):
     """The data generation stage runs in a Dask worker process, which rebuilds the env from its spec."""
     from arlo_dag import BaseObservationWrapper, DaskExecutor, DiscountedReward, Integer
     from stages import DataGenerationRandomUniformPolicy
-    from stages.feature_engineering import SelectedStateFeaturesWrapper
+    from stages.features.engineering import SelectedStateFeaturesWrapper
 
     spec = BaseHopper(obj_name="h", horizon=HORIZON, verbosity=0).to_spec().wrapped(
         SelectedStateFeaturesWrapper, selected_state_features=[0, 3, 5])

@@ -154,7 +154,7 @@ def test_default_networks_are_module_level_classes():
         assert nets
         for net in nets:
             assert issubclass(net, torch.nn.Module) and "<locals>" not in net.__qualname__
-            assert net.__module__ == "stages.networks"
+            assert net.__module__ == "stages.common.networks"
 
 
 def test_learnt_policy_loads_and_acts_in_a_fresh_process(tmp_path):

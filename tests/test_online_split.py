@@ -9,7 +9,7 @@ from mushroom_rl.utils.parameters import Parameter
 import stages
 from arlo_dag import BlockOutput, DiscountedReward, Metric, OnlineRLPipeline, StageError
 from arlo_dag.engine.run import plan_blocks
-from stages.online_loop import AgentBundle, EvaluationPoint, run_online_training
+from stages.online.loop import AgentBundle, EvaluationPoint, run_online_training
 from tests.test_online_contract import cartpole, lqg, metric, tiny
 
 
@@ -153,7 +153,7 @@ def _fake_builder(mode):
 
 
 def test_a_failure_is_a_stage_error_only_when_the_weights_went_non_finite(monkeypatch):
-    import stages.online_loop as loop
+    import stages.online.loop as loop
 
     monkeypatch.setattr(loop, "output_policy", lambda *a: None)
     params = dict(block_obj_name="fake", block_regressor_type="generic_regressor", n_epochs=1, n_steps=5,

@@ -51,7 +51,7 @@ class _CurveBlock(ModelGeneration):
                 "c": Categorical(hp_name="c", current_actual_value="a", possible_values=["a", "b"], to_mutate=True,
                                  obj_name="c")}
 
-    def take_output(self, output):  # as an online block does (stages/online_common.py)
+    def take_output(self, output):  # as an online block does (stages/online/base.py)
         self.dict_of_evals = dict(output.extras["dict_of_evals"])
 
 

@@ -30,7 +30,7 @@ from stages import (
     NystroemObservationWrapper,
     SelectedStateFeaturesWrapper,
 )
-from stages.data_preparation import identity_data_stage
+from stages.data.preparation import identity_data_stage
 
 TAIL = {"seeder": 5, "log_mode": "console", "checkpoint_log_path": "ckpt", "verbosity": 0, "n_jobs": 2,
         "job_type": "thread"}

@@ -110,11 +110,11 @@ _OLD_NAMES = {
     "arlo_dag.units.environment": ["EnvSpec", "BaseEnvironment", "BaseWrapper", "BaseObservationWrapper",
                                    "BaseActionWrapper", "BaseRewardWrapper", "as_env_spec", "build_env", "env_info",
                                    "Box", "Discrete"],
-    "stages.mujoco": ["BaseMujoco", "BaseHalfCheetah", "BaseAnt", "BaseHopper", "BaseHumanoid", "BaseSwimmer",
+    "stages.environments.mujoco": ["BaseMujoco", "BaseHalfCheetah", "BaseAnt", "BaseHopper", "BaseHumanoid", "BaseSwimmer",
                       "BaseWalker2d", "MUJOCO_ENVIRONMENTS", "to_mushroom_space"],
-    "stages.mepol": ["DataGenerationMEPOL", "GaussianPolicy", "MEPOLPolicy", "mepol_stage", "run_mepol",
+    "stages.data.mepol": ["DataGenerationMEPOL", "GaussianPolicy", "MEPOLPolicy", "mepol_stage", "run_mepol",
                      "knn_entropy", "collect_particles"],
-    "stages.model_generation_offline": [
+    "stages.offline.model_generation_offline": [
         "ModelGenerationMushroomOffline", "ModelGenerationMushroomOfflineFQI", "ModelGenerationMushroomOfflineDoubleFQI",
         "ModelGenerationMushroomOfflineLSPI", "fqi_stage", "double_fqi_stage", "lspi_stage", "q_approximator_params",
         "seed_global_generators", "check_regressor_class", "check_estimator_keywords", "estimator_arguments"],
@@ -137,7 +137,7 @@ def test_split_modules_keep_their_public_names(module):
 
 
 def test_mujoco_step_goes_through_the_reference_counter():
-    from stages.mujoco import BaseHopper
+    from stages.environments.mujoco import BaseHopper
 
     class Counted(BaseHopper):
         calls = 0

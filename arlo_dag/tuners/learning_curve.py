@@ -1,7 +1,7 @@
 """An online block's learning curve (``dict_of_evals``) as points and as a page (issue 12).
 
 ``dict_of_evals`` is ``{environment steps: [per-episode evaluations]}`` (one entry before learning
-and one after each epoch, see ``stages/online_common.py``); keys read back from JSON are strings and
+and one after each epoch, see ``stages/online/base.py``); keys read back from JSON are strings and
 are taken as integers.  The page loads plotly.js from the shared ``plotly.min.js`` of its directory
 (or a CDN), see :mod:`arlo_dag.tuners.plotly_page`.
 """

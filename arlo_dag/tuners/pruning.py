@@ -8,9 +8,9 @@ key** and never changes what a stage computes (the training stage's key covers t
   study's name, a storage the workers can reach, the trial's id, the pruner);
 - :func:`~arlo_dag.tuners.trials.run_trial`, on the Dask worker, installs it for the trial
   (:func:`reporting`, for the thread that runs the trial: its stages run there);
-- the online training loop (``stages/online_loop.py``) calls :func:`report_epoch` after each epoch,
+- the online training loop (``stages/online/loop.py``) calls :func:`report_epoch` after each epoch,
   once that epoch's state has been offered as a budget point, and FQI / DoubleFQI after each iteration
-  (``stages/offline_fqi.py``: the iteration is the step).  With no reporter installed
+  (``stages/offline/fqi.py``: the iteration is the step).  With no reporter installed
   (a plain ``learn()``, the genetic tuner, the held-out re-evaluation) it does nothing;
 - the reporter evaluates the epoch's policy with the trial's metric (a fresh copy, seeded as the
   trial's final evaluation: the value at the last epoch is the trial's own evaluation), with numpy's,

@@ -33,7 +33,7 @@ class BaseEnvironment(AbstractUnit, AbstractEnvironment):
     - copying: ``__deepcopy__`` / ``__reduce_ex__`` (Python's own protocol) rebuilding those members,
       e.g. from the constructor's arguments (:meth:`recipe_spec`), then restoring the Python members;
     - identity: override :meth:`snapshot_identity` to return plain values that determine them
-      (``stages.mujoco.BaseMujoco`` does both).
+      (``stages.environments.mujoco.BaseMujoco`` does both).
 
     A member that cannot be hashed and is not declared makes the fingerprint raise
     :class:`~arlo_dag.identity.hashing.Unhashable`: the stages then run uncached, never on a guessed key.

@@ -95,7 +95,7 @@ class EnvSpec:
         Raises:
             ArloTypeError: ``env`` is not a BaseEnvironment.
             ArloValueError: ``env`` cannot be deep-copied (give its class ``__deepcopy__`` or
-                ``__reduce_ex__``, as :class:`stages.mujoco.BaseMujoco` does).
+                ``__reduce_ex__``, as :class:`stages.environments.mujoco.BaseMujoco` does).
         """
         if not isinstance(env, AbstractEnvironment):
             raise ArloTypeError(f"EnvSpec.snapshot: expected a BaseEnvironment, got {type(env).__name__}.")

@@ -30,7 +30,7 @@ from fqi_plain_mushroom import make_agent, seed_everything  # noqa: E402
 
 from arlo_dag.core.seeding import spawn_seeds  # noqa: E402
 from stages import BaseCarOnHill  # noqa: E402
-from stages.data_generation import generate_samples  # noqa: E402
+from stages.data.generation import generate_samples  # noqa: E402
 
 
 def replay(n=5000, seed=0):

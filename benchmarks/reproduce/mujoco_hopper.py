@@ -10,7 +10,7 @@ PPO: actor and critic lr 3e-4, networks of two hidden layers of 32 ReLU units, s
 SAC: actor lr 1e-4, critic lr 3e-4, networks of two hidden layers of 256 units, batch 256,
 initial replay 5,000, max replay 500,000, warm-up 10,000 transitions, tau 5e-3, lr_alpha 3e-4,
 a fit every step.  The networks are ``two_hidden.TwoHiddenActor`` / ``TwoHiddenCritic`` (our
-``stages.networks`` have one hidden layer).  After each epoch of ``--epoch-steps`` steps the
+``stages.common.networks`` have one hidden layer).  After each epoch of ``--epoch-steps`` steps the
 policy is scored by ``DiscountedReward`` with ``gamma`` set to 1 for evaluation (the undiscounted
 return the benchmark reports as R) over 10 episodes; our output policy is deterministic (the
 mean action), the benchmark scores its stochastic policy.

@@ -1,8 +1,8 @@
 """Networks with two hidden ReLU layers, the shape mushroom-rl-benchmark uses on MuJoCo (issue 13, row d).
 
-``stages.networks`` has one hidden layer (the reference's default); mushroom-rl-benchmark's PPO
+``stages.common.networks`` has one hidden layer (the reference's default); mushroom-rl-benchmark's PPO
 networks (``TRPONetwork``) and SAC actor/critic networks have two hidden layers of ``n_features``
-units.  Same constructor convention as ``stages.networks`` (``input_shape, output_shape,
+units.  Same constructor convention as ``stages.common.networks`` (``input_shape, output_shape,
 n_features, **kwargs``; ``init_kwargs`` so that ``TorchPredictor`` pickles them by class).
 """
 

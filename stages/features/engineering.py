@@ -30,10 +30,10 @@ from arlo_dag.engine.dag import NodeSpec, graft_specs
 from arlo_dag.engine.run import run_blocks
 from arlo_dag.units.environment import env_info
 
-from .data_generation import DataGenerationRandomUniformPolicy
-from .data_preparation import identity_data_stage
-from .feature_selection import mixed_mutual_info_forward_fs, recursive_feature_selection
-from .feature_wrappers import NystroemObservationWrapper, SelectedStateFeaturesWrapper, nystroem_space
+from ..data.generation import DataGenerationRandomUniformPolicy
+from ..data.preparation import identity_data_stage
+from .selection import mixed_mutual_info_forward_fs, recursive_feature_selection
+from .wrappers import NystroemObservationWrapper, SelectedStateFeaturesWrapper, nystroem_space
 
 __all__ = ["FeatureEngineeringIdentity", "FeatureEngineeringFitted", "FeatureEngineeringRFS",
            "FeatureEngineeringFSCMI", "FeatureEngineeringNystroemMap", "SelectedStateFeaturesWrapper",
@@ -47,7 +47,7 @@ class FeatureEngineeringIdentity(FeatureEngineering):
         eval_metric (Metric), obj_name (str), seeder (int, 2), and the other unit arguments by keyword:
             see :class:`arlo_dag.FeatureEngineering` (its initialiser is this block's).
 
-    Its stage is :func:`stages.data_preparation.identity_data_stage`, the one identity stage; a node's
+    Its stage is :func:`stages.data.preparation.identity_data_stage`, the one identity stage; a node's
     key names the block's class too, so its entries are never another block's.
     """
 

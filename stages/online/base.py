@@ -4,7 +4,7 @@ plot.
 
 An online block contributes two nodes to a plan (:meth:`ModelGenerationMushroomOnline.plan_nodes`):
 
-- ``<i>:<name>/train`` runs the block's stage (:func:`stages.online_loop.run_online_training`):
+- ``<i>:<name>/train`` runs the block's stage (:func:`stages.online.loop.run_online_training`):
   its params are the hyper-parameters and settings, never the metric; it stores the policy at each
   point where ARLO evaluates (untrained, after the replay fill, after each epoch);
 - ``<i>:<name>`` (the block's output) runs :func:`online_evaluation_stage`: its params are the
@@ -24,8 +24,8 @@ from arlo_dag.core.errors import ArloTypeError, ArloValueError, StageError
 from arlo_dag.engine.continuation import offer_point, resume_point
 from arlo_dag.engine.dag import NodeSpec
 
-from .budget_state import global_rng_states, set_global_rng_states
-from .online_loop import LOOP_KEYS, check_loop_params
+from ..common.budget_state import global_rng_states, set_global_rng_states
+from .loop import LOOP_KEYS, check_loop_params
 
 __all__ = ["ModelGenerationMushroomOnline", "online_evaluation_stage", "plot_dict_of_evals", "scores_policies"]
 
@@ -167,13 +167,13 @@ class ModelGenerationMushroomOnline(ModelGeneration):
     Budget points (``n_epochs`` is the budget): after each epoch the training node stores the least
     that continues bitwise, the whole training state: the agent (its networks and target networks, the
     optimisers' moments, the replay memory, exploration schedules and counters), the environment with
-    its generator, the step counter and the global generators (:mod:`stages.online_loop`); the replay
+    its generator, the step counter and the global generators (:mod:`stages.online.loop`); the replay
     memory is written without its empty slots and the evaluation points so far each once, as their own
     entries.  The evaluation node stores the evaluations so far and the generators.  Each block's
     docstring names what its agent adds.
 
     A block of your own subclasses this with a ``stage_function`` (its training: usually
-    ``run_online_training(params, env, seed, builder)`` of :mod:`stages.online_loop`) and a
+    ``run_online_training(params, env, seed, builder)`` of :mod:`stages.online.loop`) and a
     ``default_algo_params()`` holding the loop settings (:func:`default_loop_params`); CONTRIBUTING.md
     shows the smallest one.
 
@@ -215,15 +215,15 @@ class ModelGenerationMushroomOnline(ModelGeneration):
             return ("its class defines no algorithm. A ModelGenerationMushroomOnline subclass sets the "
                     "class attribute 'stage_function = staticmethod(my_stage)', where my_stage(params, data, env, "
                     "seed) trains on env and returns a BlockOutput (for a MushroomRL agent: 'return "
-                    "run_online_training(params, env, seed, build_my_agent)' from stages.online_loop, "
+                    "run_online_training(params, env, seed, build_my_agent)' from stages.online.loop, "
                     "build_my_agent(params, mdp_info, name) returning an AgentBundle), and defines "
                     "default_algo_params() returning its hyper-parameters with the loop settings "
-                    f"{list(LOOP_KEYS)} (stages.online_common.default_loop_params(obj_name) gives them). "
+                    f"{list(LOOP_KEYS)} (stages.online.base.default_loop_params(obj_name) gives them). "
                     "CONTRIBUTING.md shows the smallest working online block.")
         missing = [k for k in LOOP_KEYS if k not in self.default_algo_params()]
         if missing:
             return (f"its default_algo_params() lacks the loop setting(s) {missing}, which every online block's "
-                    "training reads: add **stages.online_common.default_loop_params(self.obj_name) (or your own "
+                    "training reads: add **stages.online.base.default_loop_params(self.obj_name) (or your own "
                     "Integer hyper-parameters under those names) to the dict it returns.")
         return None
 

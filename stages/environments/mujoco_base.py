@@ -1,6 +1,6 @@
 """:class:`BaseMujoco` (§20.11): any gymnasium v5 MuJoCo environment, by name, as a BaseEnvironment.
 
-(The named environments are in :mod:`stages.mujoco_envs`; :mod:`stages.mujoco` gathers both.)
+(The named environments are in :mod:`stages.environments.mujoco_envs`; :mod:`stages.environments.mujoco` gathers both.)
 
 Conventions:
 

@@ -14,14 +14,14 @@ read its current policy).  The loop:
    storing the policy after each.
 
 These are the points where ARLO evaluates (§14.1); the evaluation node
-(:func:`stages.online_common.online_evaluation_stage`) turns them into ``dict_of_evals`` with the
+(:func:`stages.online.base.online_evaluation_stage`) turns them into ``dict_of_evals`` with the
 block's metric, so a new metric re-runs only that node.  Training never sees the metric: ARLO's
 interleaved evaluation could change what is learnt (a non-batch ``DiscountedReward`` reseeds numpy's
 global generator, which MushroomRL explores with); here it cannot.
 
 Each point is an :class:`EvaluationPoint`: the environment steps so far, the epochs completed and
 the policy as the block outputs it (made deterministic when the block says so): a copy, small
-(networks are pickled as state dicts, see :class:`stages.networks.TorchPredictor`) and exact.
+(networks are pickled as state dicts, see :class:`stages.common.networks.TorchPredictor`) and exact.
 
 The loop is a sequence of epochs over one :class:`_Training` state.  Every ``Core.learn`` call
 starts a new episode, so the state at an epoch's end is the agent (networks, optimisers, replay
@@ -30,7 +30,7 @@ generators and the step counter: what a budget point holds to resume ``epoch()``
 result as an uninterrupted run.  Nothing less continues bitwise: the next epoch samples the replay
 memory, steps the optimisers from their moments, explores with the schedules and the generators.  It is
 written compactly: a replay memory without its empty slots and with its transitions stacked
-(:func:`stages.budget_state.compact_replay_memory`), and the evaluation points so far, which the output
+(:func:`stages.common.budget_state.compact_replay_memory`), and the evaluation points so far, which the output
 needs but training does not, each once as its own entry (:func:`arlo_dag.engine.continuation.itemised`),
 not again in every later point (which would grow as the square of the epochs).
 
@@ -51,8 +51,8 @@ from arlo_dag.core.threads import one_torch_thread
 from arlo_dag.engine.continuation import itemised, offer_point, resume_point
 from arlo_dag.tuners.pruning import report_epoch
 
-from .budget_state import global_rng_states, register_replay_memory_reducer, set_global_rng_states
-from .offline_base import seed_global_generators
+from ..common.budget_state import global_rng_states, register_replay_memory_reducer, set_global_rng_states
+from ..offline.base import seed_global_generators
 
 register_replay_memory_reducer()  # budget points hold a ReplayMemory's filled slots only
 
@@ -73,7 +73,7 @@ class AgentBundle:
     Attributes:
         agent: the MushroomRL agent.
         make_policy (callable): ``make_policy()`` -> (policy, approximator) of the agent's current
-            state; the approximator must be a copy (a :class:`~stages.networks.TorchPredictor` or a
+            state; the approximator must be a copy (a :class:`~stages.common.networks.TorchPredictor` or a
             deep-copied numpy regressor) and fit :meth:`arlo_dag.BasePolicy.greedy_actions`; the
             policy may be the live one (it is copied when it is kept).
         initial_replay_size (int): steps of the initial replay fill (0: no replay buffer).

@@ -16,7 +16,7 @@ backtracking the learning rate is divided by ``backtrack_coeff`` and the step re
 Then a dataset of ``n_samples`` transitions is collected with the learnt (stochastic) policy, in
 parallel over ``n_jobs`` environments.  Box observation and action spaces only.
 
-The pieces live in :mod:`stages.mepol_policy` (the Gaussian policy) and :mod:`stages.mepol_algorithm`
+The pieces live in :mod:`stages.data.mepol_policy` (the Gaussian policy) and :mod:`stages.data.mepol_algorithm`
 (:func:`run_mepol`); this module holds the stage and the block, and re-exports the public names.
 """
 
@@ -29,7 +29,7 @@ from arlo_dag.core.seeding import spawn_seeds
 from arlo_dag.core.threads import one_torch_thread, use_one_torch_thread
 from arlo_dag.units.environment import build_env
 
-from .data_generation import dataset_from_env, generate_samples
+from .generation import dataset_from_env, generate_samples
 from .mepol_algorithm import collect_particles, knn_entropy, run_mepol
 from .mepol_policy import GaussianPolicy, MEPOLPolicy, torch_module
 

@@ -11,9 +11,9 @@ from arlo_dag import BasePolicy, Capabilities, Categorical, Integer, Real, stage
 from arlo_dag.core.errors import ArloTypeError, ArloValueError, StageError
 from arlo_dag.tuners.pruning import report_epoch
 
-from .approximators import approximator_spec
-from .budget_state import fit_fitted_q_iterations
-from .offline_base import (
+from ..common.approximators import approximator_spec
+from ..common.budget_state import fit_fitted_q_iterations
+from .base import (
     ModelGenerationMushroomOffline,
     check_finite_data,
     check_finite_q,
@@ -174,12 +174,12 @@ class ModelGenerationMushroomOfflineFQI(ModelGenerationMushroomOffline):
             with its own parameters as the other entries.
         regressor_type (str, 'action_regressor'): one regressor per action; or 'q_regressor' (one
             multi-output regressor for every action, see
-            :class:`stages.approximators.MultiOutputQRegressor`).
+            :class:`stages.common.approximators.MultiOutputQRegressor`).
 
     Budget points (``n_iterations`` is the budget: a longer run continues from a stored shorter one):
     iteration ``k + 1`` reads only the regression targets computed from the Q-function of iteration
     ``k`` and the global random generators, so with a regressor whose ``fit`` starts afresh
-    (scikit-learn's, XGBoost: :func:`stages.budget_state.fits_afresh`) the point after iteration ``k``
+    (scikit-learn's, XGBoost: :func:`stages.common.budget_state.fits_afresh`) the point after iteration ``k``
     holds those targets (one float per sample, ~0.4 MB for 50,000 samples) and the generators' states,
     not the forest; it continues runs with more iterations, and the fitted Q-function is stored once, as
     the output of the node at its own budget (a shorter run refits its last iteration from the point

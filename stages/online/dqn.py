@@ -12,9 +12,9 @@ from mushroom_rl.utils.replay_memory import ReplayMemory
 from arlo_dag import Capabilities, Categorical, Integer, Real, stage
 from arlo_dag.core.errors import ArloValueError
 
-from .networks import DQNNetwork, TorchPredictor
-from .online_common import ModelGenerationMushroomOnline, default_loop_params, hp
-from .online_loop import AgentBundle, run_online_training
+from ..common.networks import DQNNetwork, TorchPredictor
+from .base import ModelGenerationMushroomOnline, default_loop_params, hp
+from .loop import AgentBundle, run_online_training
 
 __all__ = ["ModelGenerationMushroomOnlineDQN", "dqn_stage", "build_dqn"]
 
@@ -61,7 +61,7 @@ def build_dqn(params, mdp_info, name):
 
 @stage(version="1")
 def dqn_stage(params, data, env, seed):
-    """DQN on ``env`` (see :func:`stages.online_loop.run_online_training`); ``data`` is unused."""
+    """DQN on ``env`` (see :func:`stages.online.loop.run_online_training`); ``data`` is unused."""
     return run_online_training(params, env, seed, build_dqn)
 
 
@@ -74,7 +74,7 @@ class ModelGenerationMushroomOnlineDQN(ModelGenerationMushroomOnline):
     Args:
         algo_params (dict, None): flat dict of hyper-parameters; defaults (the reference's):
             ``epsilon`` LinearParameter(value=1, threshold_value=0.01, n=1000000), ``policy`` EpsGreedy,
-            ``approximator`` TorchApproximator, ``network`` :class:`~stages.networks.DQNNetwork`
+            ``approximator`` TorchApproximator, ``network`` :class:`~stages.common.networks.DQNNetwork`
             (one hidden layer, ``n_features`` 16 ReLU units), ``optimizer`` torch.optim.Adam, ``lr`` 1e-4,
             ``critic_loss`` smooth_l1_loss, ``batch_size`` 32, ``target_update_frequency`` 250,
             ``replay_memory`` ReplayMemory, ``initial_replay_size`` 50000, ``max_replay_size`` 1000000,
@@ -82,10 +82,10 @@ class ModelGenerationMushroomOnlineDQN(ModelGenerationMushroomOnline):
             ``n_episodes`` 500, ``n_episodes_per_fit`` 50.  ARLO's code names the optimizer
             ``'class'`` and the loss ``'loss'``: those keys are taken for ``optimizer`` and
             ``critic_loss``.
-        (and the :class:`~stages.online_common.ModelGenerationMushroomOnline` arguments; the unit
+        (and the :class:`~stages.online.base.ModelGenerationMushroomOnline` arguments; the unit
         arguments after ``seeder`` by keyword, passed on as ``**unit_args``)
 
-    Budget points (see :class:`~stages.online_common.ModelGenerationMushroomOnline`): the Q-network and
+    Budget points (see :class:`~stages.online.base.ModelGenerationMushroomOnline`): the Q-network and
     its target network (they differ between target updates), the optimiser's state, the replay memory
     (filled slots only), the epsilon schedule and the update counter, beside the environment, step
     counter and generators; the epoch's greedy policy once, as an evaluation point.

@@ -6,7 +6,7 @@
 (gym's v3 defaults, which gymnasium's v5 keeps).
 
 The conventions (spaces, ``step()``, horizon, reseeding, copies and snapshot fingerprints) are
-written once, in :mod:`stages.mujoco_base`.
+written once, in :mod:`stages.environments.mujoco_base`.
 """
 
 from .mujoco_base import MUJOCO_ENVIRONMENTS, BaseMujoco, mujoco_init_args, to_mushroom_space

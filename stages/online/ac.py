@@ -1,8 +1,8 @@
 """Actor-critic online blocks (§14.3-14.6): PPO, SAC, DDPG (MushroomRL's deep actor-critic agents).
 
-Every network is a module-level class of :mod:`stages.networks` (one hidden layer of
+Every network is a module-level class of :mod:`stages.common.networks` (one hidden layer of
 ``n_features`` = 16 ReLU units by default), so learnt policies pickle and load in any process.
-The output approximator is a :class:`~stages.networks.TorchPredictor` giving the deterministic
+The output approximator is a :class:`~stages.common.networks.TorchPredictor` giving the deterministic
 action (PPO: the Gaussian mean or the arg-max of the logits; SAC: the tanh-squashed mean; DDPG: the
 actor's output).
 """
@@ -17,9 +17,9 @@ from mushroom_rl.policy import BoltzmannTorchPolicy, GaussianTorchPolicy, Ornste
 from arlo_dag import Capabilities, Categorical, Integer, Real, stage
 from arlo_dag.core.errors import ArloValueError
 
-from .networks import ActorNetwork, CriticNetwork, TorchPredictor
-from .online_common import ModelGenerationMushroomOnline, default_loop_params, hp
-from .online_loop import AgentBundle, run_online_training
+from ..common.networks import ActorNetwork, CriticNetwork, TorchPredictor
+from .base import ModelGenerationMushroomOnline, default_loop_params, hp
+from .loop import AgentBundle, run_online_training
 
 __all__ = ["ModelGenerationMushroomOnlineAC", "ModelGenerationMushroomOnlinePPO", "ModelGenerationMushroomOnlineSAC",
            "ModelGenerationMushroomOnlineDDPG", "ppo_stage", "sac_stage", "ddpg_stage", "build_ppo", "build_sac",
@@ -143,26 +143,26 @@ def build_ddpg(params, mdp_info, name):
 
 @stage(version="1")
 def ppo_stage(params, data, env, seed):
-    """PPO on ``env`` (see :func:`stages.online_loop.run_online_training`)."""
+    """PPO on ``env`` (see :func:`stages.online.loop.run_online_training`)."""
     return run_online_training(params, env, seed, build_ppo)
 
 
 @stage(version="1")
 def sac_stage(params, data, env, seed):
-    """SAC on ``env`` (see :func:`stages.online_loop.run_online_training`)."""
+    """SAC on ``env`` (see :func:`stages.online.loop.run_online_training`)."""
     return run_online_training(params, env, seed, build_sac)
 
 
 @stage(version="1")
 def ddpg_stage(params, data, env, seed):
-    """DDPG on ``env`` (see :func:`stages.online_loop.run_online_training`)."""
+    """DDPG on ``env`` (see :func:`stages.online.loop.run_online_training`)."""
     return run_online_training(params, env, seed, build_ddpg)
 
 
 class ModelGenerationMushroomOnlineAC(ModelGenerationMushroomOnline):
     """Base of the actor-critic blocks (§14.3); ``regressor_type`` must be 'generic_regressor'.
 
-    Args: those of :class:`~stages.online_common.ModelGenerationMushroomOnline`; the unit arguments after
+    Args: those of :class:`~stages.online.base.ModelGenerationMushroomOnline`; the unit arguments after
     ``seeder`` by keyword, passed on as ``**unit_args``.
     """
 
@@ -198,14 +198,14 @@ class ModelGenerationMushroomOnlinePPO(ModelGenerationMushroomOnlineAC):
     Args:
         algo_params (dict, None): defaults (the reference's): ``policy`` None (GaussianTorchPolicy with
             ``std_0`` 1 on Box actions, BoltzmannTorchPolicy with ``beta`` 0.001 on Discrete ones),
-            ``network`` :class:`~stages.networks.ActorNetwork` (``n_features`` 16), ``actor_class`` Adam,
+            ``network`` :class:`~stages.common.networks.ActorNetwork` (``n_features`` 16), ``actor_class`` Adam,
             ``actor_lr`` 3e-4, ``critic_class`` Adam, ``critic_lr`` 3e-4, ``loss`` mse_loss,
             ``n_epochs_policy`` 10, ``batch_size`` 64, ``eps_ppo`` 0.2, ``lam`` 0.95, ``ent_coeff`` 0,
             ``n_epochs`` 10, ``n_steps`` None, ``n_steps_per_fit`` None, ``n_episodes`` 500,
             ``n_episodes_per_fit`` 50.  ARLO's code names the Gaussian policy's initial standard
             deviation ``'std'``: that key is taken for ``std_0``.
 
-    Budget points (see :class:`~stages.online_common.ModelGenerationMushroomOnline`): the policy and
+    Budget points (see :class:`~stages.online.base.ModelGenerationMushroomOnline`): the policy and
     value networks with their optimisers' state and the iteration counter (PPO has no replay memory: each
     fit uses only its own epoch's transitions), beside the environment, step counter and generators.
     """
@@ -241,15 +241,15 @@ class ModelGenerationMushroomOnlineSAC(ModelGenerationMushroomOnlineAC):
 
     Args:
         algo_params (dict, None): defaults (the reference's): ``actor_network_mu``,
-            ``actor_network_sigma`` :class:`~stages.networks.ActorNetwork`, ``critic_network``
-            :class:`~stages.networks.CriticNetwork` (``n_features`` 16), ``actor_class`` Adam,
+            ``actor_network_sigma`` :class:`~stages.common.networks.ActorNetwork`, ``critic_network``
+            :class:`~stages.common.networks.CriticNetwork` (``n_features`` 16), ``actor_class`` Adam,
             ``actor_lr`` 3e-4, ``critic_class`` Adam, ``critic_lr`` 3e-4, ``loss`` mse_loss,
             ``batch_size`` 256, ``initial_replay_size`` 50000, ``max_replay_size`` 1000000,
             ``warmup_transitions`` 100, ``tau`` 0.005, ``lr_alpha`` 3e-4, ``log_std_min`` -20,
             ``log_std_max`` 2, ``target_entropy`` None, ``n_epochs`` 10, ``n_steps`` None,
             ``n_steps_per_fit`` None, ``n_episodes`` 500, ``n_episodes_per_fit`` 50.
 
-    Budget points (see :class:`~stages.online_common.ModelGenerationMushroomOnline`): the actor, the
+    Budget points (see :class:`~stages.online.base.ModelGenerationMushroomOnline`): the actor, the
     twin critics and their target networks, the optimisers' state, the entropy temperature
     (``log_alpha``) with its optimiser, and the replay memory (filled slots only), beside the
     environment, step counter and generators.
@@ -289,8 +289,8 @@ class ModelGenerationMushroomOnlineDDPG(ModelGenerationMushroomOnlineAC):
     Args:
         algo_params (dict, None): defaults (the reference's): ``policy`` OrnsteinUhlenbeckPolicy with
             ``sigma`` 0.2 (on every action dimension), ``theta`` 0.15, ``dt`` 1e-2; ``actor_network``
-            :class:`~stages.networks.ActorNetwork`, ``critic_network``
-            :class:`~stages.networks.CriticNetwork` (``n_features`` 16), ``actor_class`` Adam,
+            :class:`~stages.common.networks.ActorNetwork`, ``critic_network``
+            :class:`~stages.common.networks.CriticNetwork` (``n_features`` 16), ``actor_class`` Adam,
             ``actor_lr`` 1e-3, ``critic_class`` Adam, ``critic_lr`` 1e-3, ``loss`` mse_loss,
             ``batch_size`` 100, ``initial_replay_size`` 50000, ``max_replay_size`` 1000000,
             ``tau`` 0.005, ``policy_delay`` 1, ``n_epochs`` 10, ``n_steps`` None,
@@ -300,7 +300,7 @@ class ModelGenerationMushroomOnlineDDPG(ModelGenerationMushroomOnlineAC):
             the policy class (e.g. ``x0``), to which ``sigma``, ``theta`` and ``dt`` are added, as
             ARLO builds them.
 
-    Budget points (see :class:`~stages.online_common.ModelGenerationMushroomOnline`): the actor and
+    Budget points (see :class:`~stages.online.base.ModelGenerationMushroomOnline`): the actor and
     critic with their target networks, the optimisers' state, the fit counter (for ``policy_delay``),
     the exploration policy with its Ornstein-Uhlenbeck noise state, and the replay memory (filled slots
     only), beside the environment, step counter and generators.

@@ -1,8 +1,8 @@
 """The named MuJoCo environments (§20.12-20.17): :class:`BaseHalfCheetah`, :class:`BaseAnt`,
 :class:`BaseHopper`, :class:`BaseHumanoid`, :class:`BaseSwimmer` and :class:`BaseWalker2d` fix the
-gymnasium v5 environment of :class:`~stages.mujoco_base.BaseMujoco` and expose the reference's keyword
+gymnasium v5 environment of :class:`~stages.environments.mujoco_base.BaseMujoco` and expose the reference's keyword
 arguments and defaults (gym's v3 defaults, which gymnasium's v5 keeps), in the reference's order.
-Each passes its arguments on with :func:`~stages.mujoco_base.mujoco_init_args`: the unit arguments,
+Each passes its arguments on with :func:`~stages.environments.mujoco_base.mujoco_init_args`: the unit arguments,
 ``gamma`` and ``horizon`` to BaseMujoco, the others to gymnasium."""
 
 import numpy as np

@@ -1,4 +1,4 @@
-"""The MEPOL algorithm (Mutti, Pratissoli, Restelli, arXiv 2007.04640; see :mod:`stages.mepol`):
+"""The MEPOL algorithm (Mutti, Pratissoli, Restelli, arXiv 2007.04640; see :mod:`stages.data.mepol`):
 collecting particles, the importance-weighted k-NN entropy and KL estimates, the zero-mean start and
 the trust-region loop of :func:`run_mepol`."""
 

@@ -1,12 +1,12 @@
 """Offline model generation blocks (§15) wrapping MushroomRL's batch algorithms.
 
-Each lives in a module of its own: :mod:`stages.offline_base` (the common base class and the helpers
-of every offline stage), :mod:`stages.offline_fqi` (FQI, DoubleFQI), :mod:`stages.offline_lspi`
+Each lives in a module of its own: :mod:`stages.offline.base` (the common base class and the helpers
+of every offline stage), :mod:`stages.offline.fqi` (FQI, DoubleFQI), :mod:`stages.offline.lspi`
 (LSPI).  This module gathers their public names.
 """
 
-from .offline_base import ModelGenerationMushroomOffline, q_approximator_params, seed_global_generators
-from .offline_fqi import (
+from .base import ModelGenerationMushroomOffline, q_approximator_params, seed_global_generators
+from .fqi import (
     ModelGenerationMushroomOfflineDoubleFQI,
     ModelGenerationMushroomOfflineFQI,
     check_estimator_keywords,
@@ -15,7 +15,7 @@ from .offline_fqi import (
     estimator_arguments,
     fqi_stage,
 )
-from .offline_lspi import ModelGenerationMushroomOfflineLSPI, lspi_stage
+from .lspi import ModelGenerationMushroomOfflineLSPI, lspi_stage
 
 __all__ = ["ModelGenerationMushroomOffline", "ModelGenerationMushroomOfflineFQI",
            "ModelGenerationMushroomOfflineDoubleFQI", "ModelGenerationMushroomOfflineLSPI", "fqi_stage",

@@ -1,5 +1,5 @@
 """The MEPOL policy (after Mutti et al.'s code): :func:`GaussianPolicy`, the torch network trained by
-:func:`stages.mepol_algorithm.run_mepol`, and :class:`MEPOLPolicy`, the learnt policy as an object
+:func:`stages.data.mepol_algorithm.run_mepol`, and :class:`MEPOLPolicy`, the learnt policy as an object
 with ``draw_action(state)`` that data extraction uses.  Torch is imported on first use only."""
 
 import numpy as np

@@ -87,7 +87,7 @@ def fits_afresh(approximator):
     """Whether every regressor in a MushroomRL ``approximator`` learns each ``fit`` from that call's data
     alone (and the global generators): scikit-learn-style estimators (``get_params``, scikit-learn's
     contract that ``fit`` starts over) without ``warm_start`` (XGBoost, CatBoost and the like included).
-    Not torch models (trained on from their weights) nor :class:`~stages.approximators.MultiOutputQRegressor`
+    Not torch models (trained on from their weights) nor :class:`~stages.common.approximators.MultiOutputQRegressor`
     (its targets are its own previous predictions)."""
     return all(_fits_afresh(m) for m in _models(approximator))
 

@@ -18,8 +18,8 @@ from mushroom_rl.utils.optimizers import AdaptiveOptimizer
 from arlo_dag import Capabilities, Categorical, Real, stage
 from arlo_dag.core.errors import ArloValueError
 
-from .online_common import ModelGenerationMushroomOnline, default_loop_params, hp
-from .online_loop import LOOP_KEYS, AgentBundle, run_online_training
+from .base import ModelGenerationMushroomOnline, default_loop_params, hp
+from .loop import LOOP_KEYS, AgentBundle, run_online_training
 
 __all__ = ["ModelGenerationMushroomOnlineGPOMDP", "AffineStd", "gpomdp_stage", "build_gpomdp", "optimizer_keywords",
            "GPOMDP_OWN_KEYS"]
@@ -122,7 +122,7 @@ def optimizer_keywords(params):
 
 @stage(version="1")
 def gpomdp_stage(params, data, env, seed):
-    """GPOMDP on ``env`` (see :func:`stages.online_loop.run_online_training`)."""
+    """GPOMDP on ``env`` (see :func:`stages.online.loop.run_online_training`)."""
     return run_online_training(params, env, seed, build_gpomdp)
 
 
@@ -136,10 +136,10 @@ class ModelGenerationMushroomOnlineGPOMDP(ModelGenerationMushroomOnline):
             ``n_steps`` None, ``n_steps_per_fit`` None, ``n_episodes`` 500, ``n_episodes_per_fit`` 50.
             As in ARLO's code, ``eps`` and any other key that is a keyword argument of the
             ``optimizer`` class (AdaptiveOptimizer's ``maximize``) go to the optimizer.
-        (and the :class:`~stages.online_common.ModelGenerationMushroomOnline` arguments; the unit
+        (and the :class:`~stages.online.base.ModelGenerationMushroomOnline` arguments; the unit
         arguments after ``seeder`` by keyword, passed on as ``**unit_args``)
 
-    Budget points (see :class:`~stages.online_common.ModelGenerationMushroomOnline`): the policy's
+    Budget points (see :class:`~stages.online.base.ModelGenerationMushroomOnline`): the policy's
     weights, the optimiser's state and the gradient estimate's running sums and baselines (an epoch
     whose episodes are not a multiple of ``n_episodes_per_fit`` leaves a partial batch for the next),
     beside the environment, step counter and generators: a few kilobytes, no replay memory.

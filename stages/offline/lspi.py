@@ -8,8 +8,8 @@ import numpy as np
 from arlo_dag import Capabilities, Categorical, Integer, Real, stage
 from arlo_dag.core.errors import ArloValueError
 
-from .approximators import BASIS_TYPES, FeaturesApproximator, build_features
-from .offline_base import (
+from ..common.approximators import BASIS_TYPES, FeaturesApproximator, build_features
+from .base import (
     OFFLINE_REGRESSOR_TYPES,
     ModelGenerationMushroomOffline,
     check_finite_data,
@@ -23,7 +23,7 @@ __all__ = ["ModelGenerationMushroomOfflineLSPI", "lspi_stage", "lspi_features", 
 
 
 def lspi_features(params, data):
-    """The LSPI features for ``data``'s states (see :func:`stages.approximators.build_features`).
+    """The LSPI features for ``data``'s states (see :func:`stages.common.approximators.build_features`).
 
     Box observations: the bounds are the smallest box holding every state and next state of the
     dataset (observation spaces are often unbounded); Discrete observations: one-hot features.
@@ -95,7 +95,7 @@ def lspi_stage(params, data, env, seed):
 
     ``params``: 'policy', 'epsilon' (termination threshold on the weights' change),
     'max_iterations', 'basis', 'n_basis_per_dim'.  The policy and approximator of the output act on raw states (a
-    :class:`~stages.approximators.FeaturesApproximator` carries the features).
+    :class:`~stages.common.approximators.FeaturesApproximator` carries the features).
 
     Raises:
         StageError: NaN/inf in the data or in the learnt Q-function.
