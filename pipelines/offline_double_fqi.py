@@ -1,4 +1,4 @@
-"""Offline example (§15.3): CarOnHill → 3000 random transitions → DoubleFQI (extra trees) → DiscountedReward.
+"""Offline example: CarOnHill → 3000 random transitions → DoubleFQI (extra trees) → DiscountedReward.
 
 Run it with ``python pipelines/offline_double_fqi.py`` (about half a minute on 2 cores), or load
 it as a pipeline file: it defines ``pipeline`` (an OfflineRLPipeline), ``env`` and ``train_data``

@@ -1,4 +1,4 @@
-"""Online DQN on MushroomRL's CartPole (§14.2, §20.8).
+"""Online DQN on MushroomRL's CartPole.
 
 DQN with the reference's network (one hidden layer of 16 ReLU units) but a budget that fits a few
 minutes on 2 cores: 1,000 steps of initial replay fill (counted in the learning curve), then 5

@@ -1,4 +1,4 @@
-"""Online GPOMDP on ARLO's LQG experiment (§14.7, §20.10).
+"""Online GPOMDP on ARLO's LQG experiment.
 
 A = I2, B = [[1, 0, 0], [0, 0, 1]], Q = 0.7 I2, R = 0.3 I3, max_pos = max_action = 3.5,
 env_noise = 0.1 I2, horizon 15, gamma 0.9.  GPOMDP with the reference's linear Gaussian policy
@@ -15,7 +15,7 @@ from stages import LQG, ModelGenerationMushroomOnlineGPOMDP
 
 
 def arlo_lqg(obj_name="lqg"):
-    """The LQG of ARLO's experiment (§20.10)."""
+    """The LQG of ARLO's experiment."""
     return LQG(obj_name=obj_name, A=np.eye(2), B=np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]), Q=0.7 * np.eye(2),
                R=0.3 * np.eye(3), max_pos=3.5, max_action=3.5, env_noise=0.1 * np.eye(2),
                controller_noise=0.1 * np.eye(3), horizon=15, gamma=0.9)

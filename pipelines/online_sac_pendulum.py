@@ -1,4 +1,4 @@
-"""Online SAC on MushroomRL's InvertedPendulum (§14.5, §20.9): swing-up from the horizontal, reward cos(angle).
+"""Online SAC on MushroomRL's InvertedPendulum: swing-up from the horizontal, reward cos(angle).
 
 The environment keeps the reference's physics (m=1, l=1, g=9.8, mu=1e-2, max_u=5, dt=0.01, start at
 pi/2, gamma=0.99) with a 300-step (3 s) horizon for the example.  Settings that make SAC learn in a

@@ -11,6 +11,7 @@ blocks are looked up when a default tuner is built).
 import importlib
 
 from . import default_tuners  # noqa: F401  (registers the reference's default tuners with arlo_dag.blocks.registry)
+from ._submodules import submodule_getattr
 
 # submodule -> the public names it defines (what ``from stages import *`` gives); tests/test_import_weight.py
 # checks that this table and the submodules' own ``__all__`` agree
@@ -55,6 +56,7 @@ _WHERE = {name: f"{__name__}.{module}" for module, names in _NAMES.items() for n
 _WHERE.update(_ARLO_NAMES)
 
 __all__ = [*_WHERE]
+_submodule = submodule_getattr(__name__)
 
 
 def __getattr__(name):
@@ -66,13 +68,7 @@ def __getattr__(name):
     where = _WHERE.get(name)
     if where is not None:
         return getattr(importlib.import_module(where), name)
-    if not name.startswith("_"):
-        try:
-            return importlib.import_module(f"{__name__}.{name}")
-        except ModuleNotFoundError as exc:
-            if exc.name != f"{__name__}.{name}":
-                raise
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    return _submodule(name)
 
 
 def __dir__():

@@ -1,4 +1,4 @@
-"""The default tuner dictionaries of §16, registered with :mod:`arlo_dag.blocks.registry` when
+"""The default tuner dictionaries of the ARLO reference, registered with :mod:`arlo_dag.blocks.registry` when
 ``stages`` is imported (``arlo_dag`` itself never imports this library).
 
 - offline with an env: ``ModelGenerationMushroomOfflineFQI`` / ``DiscountedReward`` (10 episodes, batch) /

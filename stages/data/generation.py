@@ -1,4 +1,4 @@
-"""Data generation blocks (§10): an environment enters, a dataset exits."""
+"""Data generation blocks: an environment enters, a dataset exits."""
 
 import numpy as np
 from joblib import Parallel, delayed
@@ -112,7 +112,7 @@ def random_uniform_policy_stage(params, data, env, seed):
 
 
 class DataGenerationRandomUniformPolicy(DataGeneration):
-    """Probe the environment with a uniform random policy (§10.2).
+    """Probe the environment with a uniform random policy.
 
     Args:
         eval_metric (Metric), obj_name (str), seeder (int, 2),

@@ -1,4 +1,4 @@
-"""MEPOL data generation (§10.3): task-agnostic exploration by policy gradient on a k-NN estimate of
+"""MEPOL data generation: task-agnostic exploration by policy gradient on a k-NN estimate of
 the state-visitation entropy (Mutti, Pratissoli, Restelli, arXiv 2007.04640), after the authors' code.
 
 Each epoch collects ``num_traj`` trajectories of ``traj_len`` steps with the behavioural policy, fits
@@ -71,7 +71,7 @@ def _extract(env, n, seed, policy):
 
 
 class DataGenerationMEPOL(DataGeneration):
-    """Task-agnostic exploration data (§10.3; arXiv 2007.04640).  Box observation and action spaces only.
+    """Task-agnostic exploration data (arXiv 2007.04640).  Box observation and action spaces only.
 
     Args:
         eval_metric (Metric), obj_name (str), seeder (int, 2),

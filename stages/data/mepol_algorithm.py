@@ -81,7 +81,17 @@ def collect_particles(envs, policy, traj_len, low, high, generator):
 class Particles:
     """One epoch's batch: flattened states/actions of every step, the trajectory layout, the k-NN
     distances and indices of the visited next states, and the behavioural log-probabilities
-    (fixed within an epoch, computed once)."""
+    (fixed within an epoch, computed once).
+
+    Args:
+        behavioral (GaussianPolicy): the policy that drew the trajectories.
+        states (np.ndarray): ``(n_trajectories, at least traj_len, state dim)``, per trajectory.
+        actions (np.ndarray): ``(n_trajectories, traj_len, action dim)``.
+        lengths (sequence of int): each trajectory's number of steps.
+        next_states (np.ndarray): the visited next states, one row each.
+        state_filter (sequence of int, None): the state dimensions the entropy is estimated on (None: all).
+        k (int): the number of nearest neighbours of the k-NN estimate.
+    """
 
     def __init__(self, behavioral, states, actions, lengths, next_states, state_filter, k):
         from sklearn.neighbors import NearestNeighbors

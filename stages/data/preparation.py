@@ -1,4 +1,4 @@
-"""Data preparation blocks (§11): a dataset enters, a dataset exits.
+"""Data preparation blocks: a dataset enters, a dataset exits.
 
 Missing values are ``NaN`` in the float columns of a :class:`arlo_dag.TabularDataSet` (and in its
 Parquet form).  The imputation blocks fill the NaN of states, actions, rewards and next states; the
@@ -27,7 +27,11 @@ def identity_data_stage(params, data, env, seed):
 
 
 class DataPreparationIdentity(DataPreparation):
-    """Leave the dataset as it is (§11.2); useful when jointly optimising pipelines.  No parameters."""
+    """Leave the dataset as it is; useful when jointly optimising pipelines.  No parameters.
+
+    Args:
+        eval_metric (Metric), obj_name (str), seeder (int, 2), and the AbstractUnit arguments.
+    """
 
     capabilities = Capabilities(online=False, offline=True)
     is_parametrised = False
@@ -145,7 +149,7 @@ def mean_imputation_stage(params, data, env, seed):
 
 
 class DataPreparationImputation(DataPreparation):
-    """Common parts of the imputation blocks (§11.3).  No parameters.
+    """Common parts of the imputation blocks.  No parameters.
 
     Args:
         eval_metric (Metric), obj_name (str), seeder (int, 2), and the AbstractUnit arguments.
@@ -169,9 +173,13 @@ class DataPreparationImputation(DataPreparation):
 
 
 class DataPreparation1NNImputation(DataPreparationImputation):
-    """Impute missing values with the nearest neighbour (§11.4; scikit-learn ``KNNImputer(n_neighbors=1)``).
+    """Impute missing values with the nearest neighbour (scikit-learn ``KNNImputer(n_neighbors=1)``).
 
     Works on every space; only the float columns can hold NaN (integer Discrete actions cannot).
+
+    Args:
+        eval_metric (Metric), obj_name (str), seeder (int, 2), and the AbstractUnit arguments (see
+            :class:`DataPreparationImputation`).
     """
 
     capabilities = Capabilities(online=False, offline=True)
@@ -184,7 +192,11 @@ class DataPreparation1NNImputation(DataPreparationImputation):
 
 
 class DataPreparationMeanImputation(DataPreparationImputation):
-    """Impute missing values with the mean of their feature (§11.5).  Box spaces only.
+    """Impute missing values with the mean of their feature.  Box spaces only.
+
+    Args:
+        eval_metric (Metric), obj_name (str), seeder (int, 2), and the AbstractUnit arguments (see
+            :class:`DataPreparationImputation`).
 
     Raises:
         CapabilityError: a Discrete action or observation space.

@@ -1,4 +1,4 @@
-"""Environments of the reference (§20): MushroomRL's classic ones and the LQG.
+"""Environments of the reference: MushroomRL's classic ones and the LQG.
 
 Each is a :class:`arlo_dag.BaseEnvironment`: ``learn()`` takes a snapshot of it (an
 :class:`arlo_dag.EnvSpec` holding a deep copy, fingerprinted by its state), so members changed in place
@@ -57,7 +57,7 @@ def _check_cell(name, cell, height, width, obj_name):
 
 
 class BaseGridWorld(_MushroomEnvironment, GridWorld):
-    """MushroomRL's GridWorld (§20.6): Discrete(height*width) observations, 4 discrete actions
+    """MushroomRL's GridWorld: Discrete(height*width) observations, 4 discrete actions
     (up, down, left, right); reward 10 and absorbing at ``goal``, else 0; gamma 0.9, horizon 100.
 
     Args:
@@ -96,7 +96,7 @@ class BaseGridWorld(_MushroomEnvironment, GridWorld):
 
 
 class BaseCarOnHill(BaseEnvironment, CarOnHill):
-    """MushroomRL's CarOnHill (§20.7): 2-d Box observations, 2 discrete actions.
+    """MushroomRL's CarOnHill: 2-d Box observations, 2 discrete actions.
 
     Args:
         obj_name (str), horizon (int, 100), gamma (float, 0.95), and the AbstractUnit arguments.
@@ -131,7 +131,7 @@ class BaseCarOnHill(BaseEnvironment, CarOnHill):
 
 
 class BaseCartPole(_MushroomEnvironment, CartPole):
-    """MushroomRL's CartPole (§20.8): state (angle, angular velocity), 3 discrete actions
+    """MushroomRL's CartPole: state (angle, angular velocity), 3 discrete actions
     (-max_u, 0, +max_u) plus uniform noise in [-noise_u, noise_u]; reward -1 and absorbing when the
     pole falls past 90 degrees.  The initial angle and the noise are drawn from ``local_prng``.
 
@@ -176,7 +176,7 @@ class BaseCartPole(_MushroomEnvironment, CartPole):
 
 
 class BaseInvertedPendulum(_MushroomEnvironment, InvertedPendulum):
-    """MushroomRL's InvertedPendulum (§20.9): state (angle, angular velocity), one Box action
+    """MushroomRL's InvertedPendulum: state (angle, angular velocity), one Box action
     (torque in [-max_u, max_u]), reward cos(angle), dt 0.01.
 
     Args:
@@ -261,7 +261,7 @@ def _check_cost_matrix(mat, name, obj_name):
 
 
 class LQG(BaseEnvironment):
-    """A Linear-Quadratic Gaussian control problem (§20.10), after potion's ``lq.py``.
+    """A Linear-Quadratic Gaussian control problem, after potion's ``lq.py``.
 
     ``s' = clip(A s + B a + w, -max_pos, max_pos)`` with ``w ~ N(0, env_noise)``, ``a`` clipped to
     ``[-max_action, max_action]``, reward ``-(s'Qs + a'Ra)`` on the current state.  The initial state

@@ -1,4 +1,4 @@
-"""MuJoCo environments (§20.11-20.17) on gymnasium's v5 environments and the ``mujoco`` package.
+"""MuJoCo environments on gymnasium's v5 environments and the ``mujoco`` package.
 
 :class:`BaseMujoco` wraps any gymnasium v5 MuJoCo environment by name; :class:`BaseHalfCheetah`,
 :class:`BaseAnt`, :class:`BaseHopper`, :class:`BaseHumanoid`, :class:`BaseSwimmer` and

@@ -1,4 +1,4 @@
-""":class:`BaseMujoco` (§20.11): any gymnasium v5 MuJoCo environment, by name, as a BaseEnvironment.
+""":class:`BaseMujoco`: any gymnasium v5 MuJoCo environment, by name, as a BaseEnvironment.
 
 (The named environments are in :mod:`stages.environments.mujoco_envs`; :mod:`stages.environments.mujoco` gathers both.)
 
@@ -129,7 +129,7 @@ def _rebuild(spec, state):
 
 
 class BaseMujoco(BaseEnvironment):
-    """A gymnasium v5 MuJoCo environment as a :class:`BaseEnvironment` (§20.11).
+    """A gymnasium v5 MuJoCo environment as a :class:`BaseEnvironment`.
 
     Args:
         obj_name (str): the name.
@@ -204,7 +204,7 @@ class BaseMujoco(BaseEnvironment):
         return self._update_counter(self.mujoco_env.step(action))
 
     def _update_counter(self, out_step):
-        """The reference's counter (§20.11) on a gymnasium ``step()`` output ``(obs, reward, terminated,
+        """The reference's counter on a gymnasium ``step()`` output ``(obs, reward, terminated,
         truncated, info)``: counts the step, marks ``info['horizon_reached']`` at the horizon and returns
         ``(obs, reward, absorbing, info)``."""
         obs, reward, terminated, _, info = out_step

@@ -1,4 +1,4 @@
-"""The named MuJoCo environments (§20.12-20.17): :class:`BaseHalfCheetah`, :class:`BaseAnt`,
+"""The named MuJoCo environments: :class:`BaseHalfCheetah`, :class:`BaseAnt`,
 :class:`BaseHopper`, :class:`BaseHumanoid`, :class:`BaseSwimmer` and :class:`BaseWalker2d` fix the
 gymnasium v5 environment of :class:`~stages.environments.mujoco_base.BaseMujoco` and expose the reference's keyword
 arguments and defaults (gym's v3 defaults, which gymnasium's v5 keeps), in the reference's order.
@@ -14,7 +14,7 @@ __all__ = ["BaseHalfCheetah", "BaseAnt", "BaseHopper", "BaseHumanoid", "BaseSwim
 
 def _subclass_init(env_name, defaults_doc):
     """Docstring helper for the named subclasses."""
-    return (f"Gymnasium's ``{env_name}-v5`` (§20).\n\n    Args:\n        obj_name (str), the AbstractUnit arguments, "
+    return (f"Gymnasium's ``{env_name}-v5``.\n\n    Args:\n        obj_name (str), the AbstractUnit arguments, "
             f"gamma (float, 0.99), horizon (int, 1000),\n        {defaults_doc}\n\n    Raises:\n        ArloValueError: "
             "an XML file that does not exist, a bad gamma or horizon.\n    ")
 

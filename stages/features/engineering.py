@@ -1,4 +1,4 @@
-"""Feature engineering blocks (§12): a dataset and/or an environment enter, modified ones exit.
+"""Feature engineering blocks: a dataset and/or an environment enter, modified ones exit.
 
 :class:`FeatureEngineeringRFS`, :class:`FeatureEngineeringFSCMI` and
 :class:`FeatureEngineeringNystroemMap` fit their transformation once, on the entering dataset or,
@@ -41,7 +41,7 @@ __all__ = ["FeatureEngineeringIdentity", "FeatureEngineeringFitted", "FeatureEng
 
 
 class FeatureEngineeringIdentity(FeatureEngineering):
-    """Return the dataset and the environment as they are (§12.2).  No parameters.
+    """Return the dataset and the environment as they are.  No parameters.
 
     Args:
         eval_metric (Metric), obj_name (str), seeder (int, 2), and the other unit arguments by keyword:
@@ -113,7 +113,7 @@ def selection_output(params, data, env, selected, extras):
 
 
 class FeatureEngineeringFitted(FeatureEngineering):
-    """Common parts of the feature engineering blocks that fit a transformation (§12.1, the Remark).
+    """Common parts of the feature engineering blocks that fit a transformation.
 
     It works on a dataset, on an environment, or on both.  With a dataset it fits on that dataset;
     with only an environment, ``data_gen_block_for_env_wrap`` draws one first, as a node of its own
@@ -222,7 +222,7 @@ def rfs_stage(params, data, env, seed):
 
 
 class FeatureEngineeringRFS(FeatureEngineeringFitted):
-    """Recursive feature selection (§12.3): reward first, then the next values of the selected states.
+    """Recursive feature selection: reward first, then the next values of the selected states.
 
     Args:
         algo_params (dict, None): ``threshold`` Real(0.1), ``n_recursions`` Integer(100),
@@ -271,7 +271,7 @@ def fscmi_stage(params, data, env, seed):
 
 
 class FeatureEngineeringFSCMI(FeatureEngineeringFitted):
-    """Forward feature selection by conditional mutual information (§12.4; arXiv 1907.07384).
+    """Forward feature selection by conditional mutual information (arXiv 1907.07384).
 
     Args:
         algo_params (dict, None): ``threshold`` Real(0.1, nats), ``k`` Integer(5).
@@ -334,7 +334,7 @@ def nystroem_stage(params, data, env, seed):
 
 
 class FeatureEngineeringNystroemMap(FeatureEngineeringFitted):
-    """An approximate kernel feature map of the state built on a subset of the data (§12.5).
+    """An approximate kernel feature map of the state built on a subset of the data.
 
     Args:
         algo_params (dict, None): ``kernel`` Categorical('rbf'), ``gamma`` Real(0.1),

@@ -1,4 +1,4 @@
-"""Feature selection algorithms behind the feature engineering blocks (§12.3, §12.4).
+"""Feature selection algorithms behind the feature engineering blocks.
 
 - :func:`recursive_feature_selection`: RFS, recursive selection with a regressor's
   ``feature_importances_`` (reward first, then the next-state variables of the selected states).

@@ -1,4 +1,4 @@
-"""Common parts of the offline model generation blocks (§15.1): :class:`ModelGenerationMushroomOffline`
+"""Common parts of the offline model generation blocks: :class:`ModelGenerationMushroomOffline`
 and the helpers every offline stage uses (seeding, Q-approximator shapes, NaN checks, the output)."""
 
 import copy
@@ -67,7 +67,7 @@ def q_policy_output(name, regressor_type, policy, approximator, data, env):
 
 
 class ModelGenerationMushroomOffline(ModelGeneration):
-    """Common parts of the offline MushroomRL blocks (§15.1).
+    """Common parts of the offline MushroomRL blocks.
 
     Args:
         eval_metric (Metric), obj_name (str), regressor_type (str, 'action_regressor'), seeder (int, 2),

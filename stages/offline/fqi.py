@@ -1,4 +1,4 @@
-"""Fitted Q-Iteration blocks (§15.2, §15.3): :class:`ModelGenerationMushroomOfflineFQI` and
+"""Fitted Q-Iteration blocks: :class:`ModelGenerationMushroomOfflineFQI` and
 :class:`ModelGenerationMushroomOfflineDoubleFQI` (MushroomRL's ``FQI`` / ``DoubleFQI`` with any
 regressor class, XGBoost by default), their stages and the checks of the regressor's arguments."""
 
@@ -164,7 +164,7 @@ def double_fqi_stage(params, data, env, seed):
 
 
 class ModelGenerationMushroomOfflineFQI(ModelGenerationMushroomOffline):
-    """Fitted Q-Iteration (§15.2) with an XGBoost regressor by default.
+    """Fitted Q-Iteration with an XGBoost regressor by default.
 
     Args:
         algo_params (dict, None): flat dict of hyper-parameters; default ``policy`` EpsGreedy(0),
@@ -258,7 +258,7 @@ class ModelGenerationMushroomOfflineFQI(ModelGenerationMushroomOffline):
 
 
 class ModelGenerationMushroomOfflineDoubleFQI(ModelGenerationMushroomOfflineFQI):
-    """Double Fitted Q-Iteration (§15.3): two Q-functions, each fitted on one half of the data.
+    """Double Fitted Q-Iteration: two Q-functions, each fitted on one half of the data.
 
     Args:
         algo_params (dict, None): the defaults of :class:`ModelGenerationMushroomOfflineFQI`

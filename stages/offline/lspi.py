@@ -1,4 +1,4 @@
-"""Least-Squares Policy Iteration (§15.4): :class:`ModelGenerationMushroomOfflineLSPI`, its stage, its
+"""Least-Squares Policy Iteration: :class:`ModelGenerationMushroomOfflineLSPI`, its stage, its
 features and MushroomRL's LSPI with a bound on its iterations."""
 
 import copy
@@ -122,7 +122,7 @@ def lspi_stage(params, data, env, seed):
 
 
 class ModelGenerationMushroomOfflineLSPI(ModelGenerationMushroomOffline):
-    """Least-Squares Policy Iteration (§15.4) on linear features of the state.
+    """Least-Squares Policy Iteration on linear features of the state.
 
     Args:
         algo_params (dict, None): flat dict of hyper-parameters; default ``policy`` EpsGreedy(0),

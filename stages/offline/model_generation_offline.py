@@ -1,4 +1,4 @@
-"""Offline model generation blocks (§15) wrapping MushroomRL's batch algorithms.
+"""Offline model generation blocks wrapping MushroomRL's batch algorithms.
 
 Each lives in a module of its own: :mod:`stages.offline.base` (the common base class and the helpers
 of every offline stage), :mod:`stages.offline.fqi` (FQI, DoubleFQI), :mod:`stages.offline.lspi`

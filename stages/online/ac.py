@@ -1,4 +1,4 @@
-"""Actor-critic online blocks (§14.3-14.6): PPO, SAC, DDPG (MushroomRL's deep actor-critic agents).
+"""Actor-critic online blocks: PPO, SAC, DDPG (MushroomRL's deep actor-critic agents).
 
 Every network is a module-level class of :mod:`stages.common.networks` (one hidden layer of
 ``n_features`` = 16 ReLU units by default), so learnt policies pickle and load in any process.
@@ -160,7 +160,7 @@ def ddpg_stage(params, data, env, seed):
 
 
 class ModelGenerationMushroomOnlineAC(ModelGenerationMushroomOnline):
-    """Base of the actor-critic blocks (§14.3); ``regressor_type`` must be 'generic_regressor'.
+    """Base of the actor-critic blocks; ``regressor_type`` must be 'generic_regressor'.
 
     Args: those of :class:`~stages.online.base.ModelGenerationMushroomOnline`; the unit arguments after
     ``seeder`` by keyword, passed on as ``**unit_args``.
@@ -193,7 +193,7 @@ class ModelGenerationMushroomOnlineAC(ModelGenerationMushroomOnline):
 
 
 class ModelGenerationMushroomOnlinePPO(ModelGenerationMushroomOnlineAC):
-    """PPO (§14.4): Box or Discrete actions.
+    """PPO: Box or Discrete actions.
 
     Args:
         algo_params (dict, None): defaults (the reference's): ``policy`` None (GaussianTorchPolicy with
@@ -237,7 +237,7 @@ class ModelGenerationMushroomOnlinePPO(ModelGenerationMushroomOnlineAC):
 
 
 class ModelGenerationMushroomOnlineSAC(ModelGenerationMushroomOnlineAC):
-    """SAC (§14.5): Box actions only (Discrete ones raise :class:`arlo_dag.CapabilityError` before learning).
+    """SAC: Box actions only (Discrete ones raise :class:`arlo_dag.CapabilityError` before learning).
 
     Args:
         algo_params (dict, None): defaults (the reference's): ``actor_network_mu``,
@@ -284,7 +284,7 @@ class ModelGenerationMushroomOnlineSAC(ModelGenerationMushroomOnlineAC):
 
 
 class ModelGenerationMushroomOnlineDDPG(ModelGenerationMushroomOnlineAC):
-    """DDPG (§14.6): Box actions only (Discrete ones raise :class:`arlo_dag.CapabilityError` before learning).
+    """DDPG: Box actions only (Discrete ones raise :class:`arlo_dag.CapabilityError` before learning).
 
     Args:
         algo_params (dict, None): defaults (the reference's): ``policy`` OrnsteinUhlenbeckPolicy with

@@ -1,4 +1,4 @@
-"""Common parts of the online model generation blocks (§14.1): the block base class, the evaluation
+"""Common parts of the online model generation blocks: the block base class, the evaluation
 node that turns the training's stored policies into the learning curve (``dict_of_evals``), and its
 plot.
 
@@ -76,7 +76,7 @@ def online_evaluation_stage(params, data, env, seed):
     extras = dict(upstream.extras)
     points = extras.pop("evaluation_points")
     dict_of_evals, done = {}, -1
-    resumed = resume_point(params)  # issue 14: the evaluations up to an epoch, from a run with fewer epochs
+    resumed = resume_point(params)  # continuing a shorter run: the evaluations up to an epoch, from a run with fewer epochs
     if resumed is not None:
         dict_of_evals, done = dict(resumed.state["evals"]), resumed.value
         set_global_rng_states(resumed.state["rng"])
@@ -145,7 +145,7 @@ def default_loop_params(owner, n_epochs=10, n_steps=None, n_steps_per_fit=None, 
 
 
 class ModelGenerationMushroomOnline(ModelGeneration):
-    """Base of the online MushroomRL blocks (§14.1).
+    """Base of the online MushroomRL blocks.
 
     Args:
         eval_metric (Metric): ranks the block and evaluates it at each evaluation point

@@ -1,4 +1,4 @@
-"""ModelGenerationMushroomOnlineDQN (§14.2): MushroomRL's DQN behind the pure-stage contract."""
+"""ModelGenerationMushroomOnlineDQN: MushroomRL's DQN behind the pure-stage contract."""
 
 import copy
 
@@ -66,7 +66,7 @@ def dqn_stage(params, data, env, seed):
 
 
 class ModelGenerationMushroomOnlineDQN(ModelGenerationMushroomOnline):
-    """DQN (§14.2), MushroomRL's ``DQN`` on ``Core``.
+    """DQN, MushroomRL's ``DQN`` on ``Core``.
 
     Works on Discrete action spaces only (a Box one raises :class:`arlo_dag.CapabilityError` before
     learning).  ``regressor_type`` must be 'q_regressor' (the default).

@@ -1,4 +1,4 @@
-"""ModelGenerationMushroomOnlineGPOMDP (§14.7): MushroomRL's GPOMDP policy gradient.
+"""ModelGenerationMushroomOnlineGPOMDP: MushroomRL's GPOMDP policy gradient.
 
 The default policy is a ``StateStdGaussianPolicy`` whose mean is a ``LinearApproximator`` of the
 state (as the reference) and whose standard deviation is :class:`AffineStd` (``|W s + b|``
@@ -127,7 +127,7 @@ def gpomdp_stage(params, data, env, seed):
 
 
 class ModelGenerationMushroomOnlineGPOMDP(ModelGenerationMushroomOnline):
-    """GPOMDP (§14.7): Box actions only; ``regressor_type`` 'generic_regressor'.
+    """GPOMDP: Box actions only; ``regressor_type`` 'generic_regressor'.
 
     Args:
         algo_params (dict, None): defaults (the reference's): ``policy`` StateStdGaussianPolicy,

@@ -1,4 +1,4 @@
-"""The training half of an online block (§14.1): MushroomRL's ``Core`` loop, with the policy stored
+"""The training half of an online block: MushroomRL's ``Core`` loop, with the policy stored
 at every evaluation point and no metric anywhere.
 
 The stage of every online block is ``run_online_training(params, env, seed, builder)`` where
@@ -13,7 +13,7 @@ read its current policy).  The loop:
 4. runs ``n_epochs`` of ``core.learn(n_steps | n_episodes, n_steps_per_fit | n_episodes_per_fit)``,
    storing the policy after each.
 
-These are the points where ARLO evaluates (§14.1); the evaluation node
+These are the points where ARLO evaluates; the evaluation node
 (:func:`stages.online.base.online_evaluation_stage`) turns them into ``dict_of_evals`` with the
 block's metric, so a new metric re-runs only that node.  Training never sees the metric: ARLO's
 interleaved evaluation could change what is learnt (a non-batch ``DiscountedReward`` reseeds numpy's
@@ -229,7 +229,7 @@ def run_online_training(params, env, seed, builder):
     """
     with one_torch_thread():
         run, points = _start(params, env, seed, builder)
-        for point in points:  # issue 12 x 14: a resumed run reports the epochs it takes from the store
+        for point in points:  # a pruner sees every epoch: a resumed run reports the epochs it takes from the store
             if point.epochs >= 1:
                 report_epoch(point.epochs, point.policy, env, n_epochs=run.loop["n_epochs"])
         while run.epochs < run.loop["n_epochs"]:
@@ -238,7 +238,7 @@ def run_online_training(params, env, seed, builder):
             # the state at this epoch's end is a budget point (see the module docstring); each evaluation
             # point is written once (itemised), not again in every later point
             offer_point(params, run.epochs, {"run": run, "points": itemised(points), "rng": global_rng_states()})
-            # issue 12: a tuner's pruner may stop the trial here (a run-time hook, no part of the key)
+            # a tuner's pruner may stop the trial here (a run-time hook, no part of the key)
             report_epoch(run.epochs, points[-1].policy, env, n_epochs=run.loop["n_epochs"])
         return BlockOutput(obj_name=run.name, env=env, policy=run.policy(),
                            extras={"evaluation_points": points, "n_steps_total": run.counter.steps,
@@ -246,7 +246,7 @@ def run_online_training(params, env, seed, builder):
 
 
 def _start(params, env, seed, builder):
-    """``(training, points so far)``: resumed from the engine's budget point (issue 14) when it gives
+    """``(training, points so far)``: resumed from the engine's budget point (a shorter run's state) when it gives
     one, else fresh: the untrained policy's point and, for a replay buffer, the point after its fill.
 
     A resumed training is the one stored at the end of an epoch (agent, core with its environment, step

@@ -1,4 +1,4 @@
-"""Online model generation blocks (§14) on MushroomRL's ``Core``: DQN, PPO, SAC, DDPG, GPOMDP.
+"""Online model generation blocks on MushroomRL's ``Core``: DQN, PPO, SAC, DDPG, GPOMDP.
 
 The classes live in small modules (``base``: the base class, the evaluation node and the
 learning-curve plot; ``loop``: the training loop; ``dqn``; ``ac``: PPO, SAC, DDPG; ``gpomdp``) and
