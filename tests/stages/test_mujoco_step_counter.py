@@ -2,7 +2,7 @@
 
 
 def test_mujoco_step_goes_through_the_reference_counter():
-    from stages.mujoco import BaseHopper
+    from stages.environments.mujoco import BaseHopper
 
     class Counted(BaseHopper):
         calls = 0

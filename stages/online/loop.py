@@ -1,4 +1,4 @@
-"""The training half of an online block (§14.1): MushroomRL's ``Core`` loop, with the policy stored
+"""The training half of an online block: MushroomRL's ``Core`` loop, with the policy stored
 at every evaluation point and no metric anywhere.
 
 The stage of every online block is ``run_online_training(params, env, seed, builder)`` where
@@ -13,15 +13,15 @@ read its current policy).  The loop:
 4. runs ``n_epochs`` of ``core.learn(n_steps | n_episodes, n_steps_per_fit | n_episodes_per_fit)``,
    storing the policy after each.
 
-These are the points where ARLO evaluates (§14.1); the evaluation node
-(:func:`stages.online_common.online_evaluation_stage`) turns them into ``dict_of_evals`` with the
+These are the points where ARLO evaluates; the evaluation node
+(:func:`stages.online.base.online_evaluation_stage`) turns them into ``dict_of_evals`` with the
 block's metric, so a new metric re-runs only that node.  Training never sees the metric: ARLO's
 interleaved evaluation could change what is learnt (a non-batch ``DiscountedReward`` reseeds numpy's
 global generator, which MushroomRL explores with); here it cannot.
 
 Each point is an :class:`EvaluationPoint`: the environment steps so far, the epochs completed and
 the policy as the block outputs it (made deterministic when the block says so): a copy, small
-(networks are pickled as state dicts, see :class:`stages.networks.TorchPredictor`) and exact.
+(networks are pickled as state dicts, see :class:`stages.common.networks.TorchPredictor`) and exact.
 
 The loop is a sequence of epochs over one :class:`_Training` state.  Every ``Core.learn`` call
 starts a new episode, so the state at an epoch's end is the agent (networks, optimisers, replay
@@ -30,7 +30,7 @@ generators and the step counter: what a budget point holds to resume ``epoch()``
 result as an uninterrupted run.  Nothing less continues bitwise: the next epoch samples the replay
 memory, steps the optimisers from their moments, explores with the schedules and the generators.  It is
 written compactly: a replay memory without its empty slots and with its transitions stacked
-(:func:`stages.budget_state.compact_replay_memory`), and the evaluation points so far, which the output
+(:func:`stages.common.budget_state.compact_replay_memory`), and the evaluation points so far, which the output
 needs but training does not, each once as its own entry (:func:`arlo_dag.engine.continuation.itemised`),
 not again in every later point (which would grow as the square of the epochs).
 
@@ -51,8 +51,8 @@ from arlo_dag.core.threads import one_torch_thread
 from arlo_dag.engine.continuation import itemised, offer_point, resume_point
 from arlo_dag.tuners.pruning import report_epoch
 
-from .budget_state import global_rng_states, register_replay_memory_reducer, set_global_rng_states
-from .offline_base import seed_global_generators
+from ..common.budget_state import global_rng_states, register_replay_memory_reducer, set_global_rng_states
+from ..offline.base import seed_global_generators
 
 register_replay_memory_reducer()  # budget points hold a ReplayMemory's filled slots only
 
@@ -73,7 +73,7 @@ class AgentBundle:
     Attributes:
         agent: the MushroomRL agent.
         make_policy (callable): ``make_policy()`` -> (policy, approximator) of the agent's current
-            state; the approximator must be a copy (a :class:`~stages.networks.TorchPredictor` or a
+            state; the approximator must be a copy (a :class:`~stages.common.networks.TorchPredictor` or a
             deep-copied numpy regressor) and fit :meth:`arlo_dag.BasePolicy.greedy_actions`; the
             policy may be the live one (it is copied when it is kept).
         initial_replay_size (int): steps of the initial replay fill (0: no replay buffer).
@@ -229,7 +229,7 @@ def run_online_training(params, env, seed, builder):
     """
     with one_torch_thread():
         run, points = _start(params, env, seed, builder)
-        for point in points:  # issue 12 x 14: a resumed run reports the epochs it takes from the store
+        for point in points:  # a pruner sees every epoch: a resumed run reports the epochs it takes from the store
             if point.epochs >= 1:
                 report_epoch(point.epochs, point.policy, env, n_epochs=run.loop["n_epochs"])
         while run.epochs < run.loop["n_epochs"]:
@@ -238,7 +238,7 @@ def run_online_training(params, env, seed, builder):
             # the state at this epoch's end is a budget point (see the module docstring); each evaluation
             # point is written once (itemised), not again in every later point
             offer_point(params, run.epochs, {"run": run, "points": itemised(points), "rng": global_rng_states()})
-            # issue 12: a tuner's pruner may stop the trial here (a run-time hook, no part of the key)
+            # a tuner's pruner may stop the trial here (a run-time hook, no part of the key)
             report_epoch(run.epochs, points[-1].policy, env, n_epochs=run.loop["n_epochs"])
         return BlockOutput(obj_name=run.name, env=env, policy=run.policy(),
                            extras={"evaluation_points": points, "n_steps_total": run.counter.steps,
@@ -246,7 +246,7 @@ def run_online_training(params, env, seed, builder):
 
 
 def _start(params, env, seed, builder):
-    """``(training, points so far)``: resumed from the engine's budget point (issue 14) when it gives
+    """``(training, points so far)``: resumed from the engine's budget point (a shorter run's state) when it gives
     one, else fresh: the untrained policy's point and, for a replay buffer, the point after its fill.
 
     A resumed training is the one stored at the end of an epoch (agent, core with its environment, step
