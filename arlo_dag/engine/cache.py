@@ -1,5 +1,10 @@
 """The store of stage outputs: a local directory or any fsspec URL.
 
+The store decides what an entry is (files, manifest, signature, compression) and where it goes; the
+file operations whose safety differs between a disk and an object store are its backend's
+(:class:`~arlo_dag.engine.store_backend.StoreBackend`: :mod:`arlo_dag.engine.store_local` for a
+directory, :mod:`arlo_dag.engine.store_fsspec` for any other fsspec URL).
+
 Layout: ``<root>/entries/<key[:2]>/<key>/`` holding the entry's files and a ``manifest.json`` that
 lists each file with its size, sha256 and format.  The manifest is the commit marker on every backend:
 an entry is valid only when its manifest parses, its HMAC verifies with the store's key (signed by

@@ -1,4 +1,4 @@
-"""Blocks (§5), their declared capabilities, their outputs (§18) and the stage contract.
+"""Blocks, their declared capabilities, their outputs and the stage contract.
 
 A block's work is one **pure stage function**::
 

@@ -3,7 +3,7 @@
 The imports of every module of the installed packages are read with ``ast`` (function-local ones
 included): ``arlo_dag`` never imports ``stages`` or ``pipelines``; inside ``arlo_dag`` a module
 imports only its own layer or the layers below it, and no module imports itself back through a
-cycle.  (Function size is left to ruff's McCabe rule, ``C901`` in ``pyproject.toml``.)
+cycle at run time (imports under ``if TYPE_CHECKING:``, for annotations only, are no edge of a cycle).  (Function size is left to ruff's McCabe rule, ``C901`` in ``pyproject.toml``.)
 """
 
 import ast
@@ -24,13 +24,26 @@ def _module_name(path):
     return ".".join(parts)
 
 
-def _imports(path):
-    """Every module ``path`` imports (absolute names), with the line of each import."""
+def _type_checking_only(tree):
+    """The ids of the import nodes under ``if TYPE_CHECKING:`` (never run)."""
+    out = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.If) and getattr(node.test, "id", getattr(node.test, "attr", None)) == "TYPE_CHECKING":
+            out.update(id(n) for stmt in node.body for n in ast.walk(stmt))
+    return out
+
+
+def _imports(path, runtime_only=False):
+    """Every module ``path`` imports (absolute names), with the line of each import (``runtime_only``: not
+    those under ``if TYPE_CHECKING:``)."""
     tree = ast.parse(path.read_text())
+    skip = _type_checking_only(tree) if runtime_only else set()
     mod = _module_name(path)
     package = mod.split(".") if path.name == "__init__.py" else mod.split(".")[:-1]
     out = []
     for node in ast.walk(tree):
+        if id(node) in skip:
+            continue
         if isinstance(node, ast.Import):
             out.extend((a.name, node.lineno) for a in node.names)
         elif isinstance(node, ast.ImportFrom):
@@ -107,7 +120,7 @@ def test_no_import_cycle_inside_arlo_dag():
         mod = _module_name(path)
         if path.parent == PACKAGE:
             continue
-        deps = {_existing(name, known) for name, _ in _imports(path)}
+        deps = {_existing(name, known) for name, _ in _imports(path, runtime_only=True)}
         # a package's __init__ is imported on the way to its submodules: not an edge of the cycle check
         graph[mod] = {d for d in deps if d and d != mod and d != "arlo_dag" and not mod.startswith(d + ".")}
     state, stack, cycles = {}, [], []
