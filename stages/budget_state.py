@@ -135,7 +135,7 @@ def _fit(agent, parts, targets, double):
     agent._target = list(targets) if double else targets[0]
 
 
-def fit_fitted_q_iterations(agent, dataset, n_iterations, params, on_iteration=None):
+def fit_fitted_q_iterations(agent, dataset, n_iterations, context, on_iteration=None):
     """Fit a MushroomRL ``FQI`` / ``DoubleFQI`` agent for ``n_iterations`` (MushroomRL's loop body, one
     iteration at a time on a dataset parsed once), offering the state after each iteration as a budget
     point and resuming from the point the engine gives.
@@ -155,7 +155,8 @@ def fit_fitted_q_iterations(agent, dataset, n_iterations, params, on_iteration=N
         agent: a fresh MushroomRL FQI or DoubleFQI agent (built after seeding, as from scratch).
         dataset (list): MushroomRL's dataset.
         n_iterations (int): the budget.
-        params (dict): the stage's params (``block_resume_from`` / ``block_checkpoint`` read here).
+        context (StageContext, None): the stage's context (the point it resumes from, where its points go;
+            None: no continuation).
         on_iteration (callable, None): ``on_iteration(done, agent)`` after each iteration (and its point):
             the FQI stage reports the iteration's policy to the trial's pruner there.
 
@@ -168,7 +169,7 @@ def fit_fitted_q_iterations(agent, dataset, n_iterations, params, on_iteration=N
     parts = _parsed(dataset, double)
     lean = fits_afresh(agent.approximator)
     start, targets = 0, None
-    point = resume_point(params)
+    point = resume_point(context)
     if point is not None and point.value <= n_iterations:
         if lean and point.onward and point.value < n_iterations and "targets" in point.state:
             start, targets = point.value, list(point.state["targets"])
@@ -183,14 +184,14 @@ def fit_fitted_q_iterations(agent, dataset, n_iterations, params, on_iteration=N
         if targets is None:  # the first iteration fits the rewards; a resumed whole agent its own next targets
             targets = [part[2] for part in parts] if done == 1 else _next_targets(agent, parts, double)
         _fit(agent, parts, targets, double)
-        if lean and done == n_iterations and not point_wanted(params, done):
-            offer_point(params, done, None)  # the targets after the last iteration serve only a point
+        if lean and done == n_iterations and not point_wanted(context, done):
+            offer_point(context, done, None)  # the targets after the last iteration serve only a point
         elif lean:
             targets = _next_targets(agent, parts, double)
-            offer_point(params, done, onward({"targets": targets, "rng": global_rng_states()}))
+            offer_point(context, done, onward({"targets": targets, "rng": global_rng_states()}))
         else:
             targets = None
-            offer_point(params, done, {"agent": agent, "rng": global_rng_states()})
+            offer_point(context, done, {"agent": agent, "rng": global_rng_states()})
         if on_iteration is not None:  # after the point: a trial stopped here keeps the iterations it fitted
             on_iteration(done, agent)
     return agent

@@ -97,7 +97,7 @@ def _model_params(params, reserved):
     return {k: v for k, v in params.items() if k not in reserved and not k.startswith("block_")}
 
 
-def _fit_fitted_q(agent_cls, algo, params, data, env):
+def _fit_fitted_q(agent_cls, algo, params, data, env, context=None):
     """Fit MushroomRL's ``agent_cls`` (``FQI`` or ``DoubleFQI``, named ``algo`` in errors) on ``data``.
 
     The shared body of :func:`fqi_stage` and :func:`double_fqi_stage` (after seeding).
@@ -123,17 +123,18 @@ def _fit_fitted_q(agent_cls, algo, params, data, env):
                                           approximator=fitted.approximator, obj_name=f"{name}_policy"),
                          env, n_epochs=n_iterations)
 
-    agent = fit_fitted_q_iterations(agent, data.dataset, n_iterations, params, on_iteration=report)
+    agent = fit_fitted_q_iterations(agent, data.dataset, n_iterations, context, on_iteration=report)
     check_finite_q(agent.approximator, data.get_states(), algo, name)
     return q_policy_output(name, params["block_regressor_type"], agent.policy, agent.approximator, data, env)
 
 
 @stage(version="4")
-def fqi_stage(params, data, env, seed):
+def fqi_stage(params, data, env, seed, context=None):
     """Fitted Q-Iteration (MushroomRL's ``FQI``) on ``data``; returns the greedy policy.
 
     ``params`` holds the hyper-parameter values: 'policy', 'approximator', 'n_iterations' and the
-    approximator's own parameters (every other key not starting with ``block_``).
+    approximator's own parameters (every other key not starting with ``block_``); ``context`` (a
+    StageContext, None) its budget continuation.
 
     Raises:
         StageError: NaN/inf in the data or in the learnt Q-function.
@@ -141,11 +142,11 @@ def fqi_stage(params, data, env, seed):
     from mushroom_rl.algorithms.value import FQI
 
     seed_global_generators(seed)
-    return _fit_fitted_q(FQI, "FQI", params, data, env)
+    return _fit_fitted_q(FQI, "FQI", params, data, env, context)
 
 
 @stage(version="3")
-def double_fqi_stage(params, data, env, seed):
+def double_fqi_stage(params, data, env, seed, context=None):
     """Double Fitted Q-Iteration (MushroomRL's ``DoubleFQI``) on ``data``; returns the greedy policy.
 
     Same ``params`` as :func:`fqi_stage`.  DoubleFQI fits two Q-functions, each on one half of the
@@ -160,7 +161,7 @@ def double_fqi_stage(params, data, env, seed):
     name = params["block_obj_name"]
     if len(data) < 2:
         raise StageError(f"DoubleFQI block '{name}' needs at least 2 samples (one half per Q-function).")
-    return _fit_fitted_q(DoubleFQI, "DoubleFQI", params, data, env)
+    return _fit_fitted_q(DoubleFQI, "DoubleFQI", params, data, env, context)
 
 
 class ModelGenerationMushroomOfflineFQI(ModelGenerationMushroomOffline):

@@ -36,7 +36,7 @@ def lspi_features(params, data):
     return build_features(params["basis"], params["n_basis_per_dim"], states.min(axis=0), states.max(axis=0))
 
 
-def make_bounded_lspi(max_iterations, params=None):
+def make_bounded_lspi(max_iterations, context=None):
     """MushroomRL's ``LSPI`` with at most ``max_iterations`` policy iterations.
 
     MushroomRL's LSPI iterates until the weights change by less than ``epsilon``; with function
@@ -45,7 +45,7 @@ def make_bounded_lspi(max_iterations, params=None):
     MushroomRL, absorbing next states contribute no future value, as LSTD-Q requires) and
     stops after ``max_iterations`` as well.  The features are computed once, in batch.
 
-    With the stage's ``params``, each iteration's weights are a budget point of ``max_iterations``: the
+    With the stage's ``context``, each iteration's weights are a budget point of ``max_iterations``: the
     fit resumes from the point the engine gives and offers its own.
     """
     from mushroom_rl.algorithms.value import LSPI
@@ -62,7 +62,7 @@ def make_bounded_lspi(max_iterations, params=None):
             phi_state_action = get_action_features(phi_state, action, n_actions)
             self.n_fit_iterations = 0
             norm = np.inf
-            point = resume_point(params or {})  # the weights after point.value iterations
+            point = resume_point(context)  # the weights after point.value iterations
             if point is not None:
                 self.approximator.set_weights(point.state["w"])
                 norm, self.n_fit_iterations = point.state["norm"], point.value
@@ -84,13 +84,13 @@ def make_bounded_lspi(max_iterations, params=None):
                 self.approximator.set_weights(w)
                 norm = np.linalg.norm(w - old_w)
                 self.n_fit_iterations += 1
-                offer_point(params or {}, self.n_fit_iterations, {"w": w, "norm": norm})
+                offer_point(context, self.n_fit_iterations, {"w": w, "norm": norm})
 
     return BoundedLSPI
 
 
 @stage(version="1")
-def lspi_stage(params, data, env, seed):
+def lspi_stage(params, data, env, seed, context=None):
     """Least-Squares Policy Iteration (MushroomRL's ``LSPI``) on features of ``data``'s states.
 
     ``params``: 'policy', 'epsilon' (termination threshold on the weights' change),
@@ -103,7 +103,7 @@ def lspi_stage(params, data, env, seed):
     seed_global_generators(seed)
     name = params["block_obj_name"]
     check_finite_data(data, "LSPI", name)
-    LSPI = make_bounded_lspi(int(params["max_iterations"]), params)
+    LSPI = make_bounded_lspi(int(params["max_iterations"]), context)
     features, size = lspi_features(params, data)
     n_actions = int(data.action_space.n)
     out_shape = (1,) if params["block_regressor_type"] == "action_regressor" else (n_actions,)

@@ -142,21 +142,21 @@ def build_ddpg(params, mdp_info, name):
 
 
 @stage(version="1")
-def ppo_stage(params, data, env, seed):
+def ppo_stage(params, data, env, seed, context=None):
     """PPO on ``env`` (see :func:`stages.online_loop.run_online_training`)."""
-    return run_online_training(params, env, seed, build_ppo)
+    return run_online_training(params, env, seed, build_ppo, context)
 
 
 @stage(version="1")
-def sac_stage(params, data, env, seed):
+def sac_stage(params, data, env, seed, context=None):
     """SAC on ``env`` (see :func:`stages.online_loop.run_online_training`)."""
-    return run_online_training(params, env, seed, build_sac)
+    return run_online_training(params, env, seed, build_sac, context)
 
 
 @stage(version="1")
-def ddpg_stage(params, data, env, seed):
+def ddpg_stage(params, data, env, seed, context=None):
     """DDPG on ``env`` (see :func:`stages.online_loop.run_online_training`)."""
-    return run_online_training(params, env, seed, build_ddpg)
+    return run_online_training(params, env, seed, build_ddpg, context)
 
 
 class ModelGenerationMushroomOnlineAC(ModelGenerationMushroomOnline):

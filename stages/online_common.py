@@ -55,7 +55,7 @@ def _evaluate(metric, policy, env, name):
 
 
 @stage(version="1")
-def online_evaluation_stage(params, data, env, seed):
+def online_evaluation_stage(params, data, env, seed, context=None):
     """An online block's evaluation node: ``dict_of_evals`` from the training node's stored policies.
 
     Args:
@@ -63,6 +63,7 @@ def online_evaluation_stage(params, data, env, seed):
             (the training node's BlockOutput, injected by the engine).
         data: unused; env (EnvSpec): the environment the policies are evaluated on; seed: unused
             (every metric seeds its episodes from its own ``seeder``).
+        context (StageContext, None): its budget continuation (the evaluations of a run with fewer epochs).
 
     Returns:
         BlockOutput: ``env``, the final ``policy``, ``extras['dict_of_evals']`` (``{steps:
@@ -76,7 +77,7 @@ def online_evaluation_stage(params, data, env, seed):
     extras = dict(upstream.extras)
     points = extras.pop("evaluation_points")
     dict_of_evals, done = {}, -1
-    resumed = resume_point(params)  # issue 14: the evaluations up to an epoch, from a run with fewer epochs
+    resumed = resume_point(context)  # the evaluations up to an epoch, from a run with fewer epochs
     if resumed is not None:
         dict_of_evals, done = dict(resumed.state["evals"]), resumed.value
         set_global_rng_states(resumed.state["rng"])
@@ -86,7 +87,7 @@ def online_evaluation_stage(params, data, env, seed):
                 continue
             dict_of_evals[point.steps] = _evaluate(metric, point.policy, env, name)
             if point.epochs >= 1:  # one point per epoch after the first: each a budget point
-                offer_point(params, point.epochs, {"evals": dict_of_evals, "rng": global_rng_states()})
+                offer_point(context, point.epochs, {"evals": dict_of_evals, "rng": global_rng_states()})
     return BlockOutput(obj_name=name, env=env, policy=upstream.policy,
                        extras={"dict_of_evals": dict_of_evals, **extras})
 

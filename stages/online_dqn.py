@@ -60,9 +60,9 @@ def build_dqn(params, mdp_info, name):
 
 
 @stage(version="1")
-def dqn_stage(params, data, env, seed):
+def dqn_stage(params, data, env, seed, context=None):
     """DQN on ``env`` (see :func:`stages.online_loop.run_online_training`); ``data`` is unused."""
-    return run_online_training(params, env, seed, build_dqn)
+    return run_online_training(params, env, seed, build_dqn, context)
 
 
 class ModelGenerationMushroomOnlineDQN(ModelGenerationMushroomOnline):

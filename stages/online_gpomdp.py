@@ -121,9 +121,9 @@ def optimizer_keywords(params):
 
 
 @stage(version="1")
-def gpomdp_stage(params, data, env, seed):
+def gpomdp_stage(params, data, env, seed, context=None):
     """GPOMDP on ``env`` (see :func:`stages.online_loop.run_online_training`)."""
-    return run_online_training(params, env, seed, build_gpomdp)
+    return run_online_training(params, env, seed, build_gpomdp, context)
 
 
 class ModelGenerationMushroomOnlineGPOMDP(ModelGenerationMushroomOnline):

@@ -208,7 +208,7 @@ class _Training:
         self.epochs += 1
 
 
-def run_online_training(params, env, seed, builder):
+def run_online_training(params, env, seed, builder, context=None):
     """The shared online training stage (see the module docstring).
 
     Args:
@@ -217,6 +217,9 @@ def run_online_training(params, env, seed, builder):
         env (EnvSpec): the environment.
         seed (int): the stage's seed.
         builder (callable): ``builder(params, mdp_info, name) -> AgentBundle``.
+        context (StageContext, None): the stage's context (its budget continuation: the point the run
+            resumes from, where its epochs' points go); None: no continuation.  A stage passes on the
+            ``context`` it declares: ``def my_stage(params, data, env, seed, context=None)``.
 
     Returns:
         BlockOutput: ``env`` passed through, ``policy`` (the final BasePolicy),
@@ -228,8 +231,8 @@ def run_online_training(params, env, seed, builder):
         StageError: learning met or produced NaN or inf.
     """
     with one_torch_thread():
-        run, points = _start(params, env, seed, builder)
-        for point in points:  # issue 12 x 14: a resumed run reports the epochs it takes from the store
+        run, points = _start(params, env, seed, builder, context)
+        for point in points:  # a resumed run reports to a trial's pruner the epochs it takes from the store
             if point.epochs >= 1:
                 report_epoch(point.epochs, point.policy, env, n_epochs=run.loop["n_epochs"])
         while run.epochs < run.loop["n_epochs"]:
@@ -237,22 +240,22 @@ def run_online_training(params, env, seed, builder):
             points.append(run.point())
             # the state at this epoch's end is a budget point (see the module docstring); each evaluation
             # point is written once (itemised), not again in every later point
-            offer_point(params, run.epochs, {"run": run, "points": itemised(points), "rng": global_rng_states()})
-            # issue 12: a tuner's pruner may stop the trial here (a run-time hook, no part of the key)
+            offer_point(context, run.epochs, {"run": run, "points": itemised(points), "rng": global_rng_states()})
+            # a tuner's pruner may stop the trial here (a run-time hook, no part of the key)
             report_epoch(run.epochs, points[-1].policy, env, n_epochs=run.loop["n_epochs"])
         return BlockOutput(obj_name=run.name, env=env, policy=run.policy(),
                            extras={"evaluation_points": points, "n_steps_total": run.counter.steps,
                                    **run.bundle.extras})
 
 
-def _start(params, env, seed, builder):
-    """``(training, points so far)``: resumed from the engine's budget point (issue 14) when it gives
+def _start(params, env, seed, builder, context=None):
+    """``(training, points so far)``: resumed from the engine's budget point (``context``) when it gives
     one, else fresh: the untrained policy's point and, for a replay buffer, the point after its fill.
 
     A resumed training is the one stored at the end of an epoch (agent, core with its environment, step
     counter, evaluation points) with the global generators set back as they were then; its loop
     settings are this run's (the family key fixes all of them but ``n_epochs``)."""
-    resumed = resume_point(params)
+    resumed = resume_point(context)
     loop = check_loop_params(params, params["block_obj_name"])
     if resumed is not None and resumed.value <= loop["n_epochs"]:
         run, points = resumed.state["run"], list(resumed.state["points"])

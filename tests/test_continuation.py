@@ -18,6 +18,7 @@ from arlo_dag import Store
 from arlo_dag.engine import point_sink
 from arlo_dag.engine.continuation import continued_from, stored_values
 from arlo_dag.engine.explain import explain_plan
+from arlo_dag.engine.stage_context import StageContext
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
@@ -405,7 +406,7 @@ def test_iteration_by_iteration_fit_equals_mushroom_rl_in_one_call_and_parses_on
     original = mushroom_dataset.parse_dataset
     monkeypatch.setattr(mushroom_dataset, "parse_dataset", lambda *a, **k: calls.append(1) or original(*a, **k))
     np.random.seed(3)
-    stepped = fit_fitted_q_iterations(agent(), dataset, 6, {})
+    stepped = fit_fitted_q_iterations(agent(), dataset, 6, None)
     kw = [{"idx": i} for i in range(2)] if double else [{}]
     for k in kw:
         assert np.array_equal(whole.approximator.predict(STATES, **k), stepped.approximator.predict(STATES, **k))
@@ -527,13 +528,14 @@ def test_points_are_written_off_a_synchronous_runs_thread_and_waited_for(tmp_pat
                                                            time.sleep(0.2), real_put(self, *a, **k))[-1])
     budget = continuation.Budget(name="n_iterations", value=2, family="f" * 64)
     node = SimpleNamespace(budget=budget, key="k" * 64, force=False, label="fqi", pipeline="p")
-    params = {}
-    assert continuation.prepare(node, store, params, writes=PendingWrites(background=False)) == ""
+    prepared = continuation.prepare(node, store, writes=PendingWrites(background=False))
+    assert prepared.note == "" and prepared.resume_from is None
+    context = StageContext(store=store, checkpoint=prepared.checkpoint)
     t = time.perf_counter()
-    continuation.offer_point(params, 1, {"x": 1})
-    continuation.offer_point(params, 2, continuation.onward({"x": 2}))
+    continuation.offer_point(context, 1, {"x": 1})
+    continuation.offer_point(context, 2, continuation.onward({"x": 2}))
     assert time.perf_counter() - t < 0.15  # the stage did not wait for the writes
-    continuation.finish(params)
+    continuation.finish(context)
     assert threads and all(n.startswith("arlo-store-writer") for n in threads)
     assert stored_values(store, budget.family) == [1, 2]
     later = continuation.Budget(name="n_iterations", value=2, family=budget.family)
@@ -625,12 +627,12 @@ def test_an_itemised_list_is_written_once_item_by_item(tmp_path, monkeypatch):
     def run(budget, offers):
         node = SimpleNamespace(budget=continuation.Budget("n_epochs", budget, family), key="k" * 64, force=False,
                                label="online/train", pipeline="p")
-        params = {}
-        continuation.prepare(node, store, params)
-        found = continuation.resume_point(params)
+        prepared = continuation.prepare(node, store)
+        context = StageContext(store=store, checkpoint=prepared.checkpoint, resume_from=prepared.resume_from)
+        found = continuation.resume_point(context)
         for value, items in offers:
-            continuation.offer_point(params, value, {"points": continuation.itemised(items), "n": value})
-        continuation.finish(params)
+            continuation.offer_point(context, value, {"points": continuation.itemised(items), "n": value})
+        continuation.finish(context)
         return found
 
     assert run(2, [(1, ["p0", "p1"]), (2, ["p0", "p1", "p2"])]) is None

@@ -288,7 +288,7 @@ def test_trial_pool_places_one_trial_per_free_worker_and_asks_the_cluster_once_p
 def test_dask_stage_tasks_are_keyed_by_cache_key_and_store_unless_forced_or_uncached(tmp_path):
     from types import SimpleNamespace
 
-    from arlo_dag.engine.executor import _task_key
+    from arlo_dag.engine.executor_dask import _task_key
 
     node = SimpleNamespace(name="0:gen", key="f" * 64, force=False)
     store_a, store_b = Store(str(tmp_path / "a")), Store(str(tmp_path / "b"))

@@ -574,13 +574,13 @@ def test_a_budget_point_is_not_continued_from_once_a_file_it_read_changed(tmp_pa
     path.write_text("1.0")
 
     @stage(version="1")
-    def accumulate(params, data, env, seed):
-        start = resume_point(params)
+    def accumulate(params, data, env, seed, context=None):
+        start = resume_point(context)
         k0, total = (start.value, start.state) if start is not None else (0, 0.0)
         scale = float(path.read_text())
         for k in range(k0 + 1, params["n_iterations"] + 1):
             total += scale
-            offer_point(params, k, total)
+            offer_point(context, k, total)
         return BlockOutput(obj_name=params["block_obj_name"], env=env,
                            train_data=data.copy_with(rewards=data.get_rewards() * 0 + total))
 

@@ -65,7 +65,7 @@ def _explain(pf, store, args):
             _apply_seed(pipeline, args.seed)
         plan = pipeline.plan(train_data=pf.train_data, env=pf.env)
         if args.recompute:
-            force_stages(plan, args.recompute)
+            plan = force_stages(plan, args.recompute)
         print(format_explanation(explain_plan(plan, store, pipeline.obj_name), title=name))
     return 0
 

@@ -14,8 +14,10 @@ Then, for a node of that block whose params hold the budget (an int):
   ``point_key(family, value)`` (signed and checksummed like every entry) and indexes it with an empty
   marker ``<root>/points/<family[:2]>/<family>/<value>`` (``<value>.onward`` for an :func:`onward` point);
 - on a miss, the engine looks for the largest stored point ``<= B`` of the node's family (``< B`` for
-  an onward point) and gives it to the stage as ``params['block_resume_from']`` (a :class:`ResumePoint`;
-  read it with :func:`resume_point`).  It is not part of the key: **the stage's result must be the one a
+  an onward point) and gives it to the stage in its
+  :class:`~arlo_dag.engine.stage_context.StageContext` (``context.resume_from``, a :class:`ResumePoint`;
+  read it with :func:`resume_point`, or ``context.resume_point()``).  A stage asks for its context by
+  declaring a ``context`` parameter: ``fn(params, data, env, seed, context=None)``.  It is not part of the key: **the stage's result must be the one a
   run from scratch with budget B gives** (bitwise), which is the stage's contract when its class
   declares a budget.  So a state stored at ``k`` must not depend on the budget of the run that stored it
   (no schedule spread over ``B``), and it must hold every random generator the rest of the run reads.
@@ -29,8 +31,8 @@ list of the state that only grows (an online run's evaluation points) is marked 
 item is written once, as its own entry, not again in every later point.  A type may say how it is
 written in points (:func:`register_point_reducer`: MushroomRL's replay memory without its empty slots).
 
-Stages stay pure: they only read ``block_resume_from`` and call ``block_checkpoint`` (what
-:func:`offer_point` does); the engine, not the stage, writes.  A point is serialised when offered (a
+Stages stay pure: they only read their context's ``resume_from`` and hand their state to its
+``checkpoint`` (what :func:`offer_point` does); the engine, not the stage, writes.  A point is serialised when offered (a
 later mutation of the live state does not change it) and written in the background, beside the stage
 (with the run's other entries, or on a writer of its own that :func:`finish` waits for when the run
 writes synchronously, as a Dask task does), without fsync (``Store.put(durable=False)``: the rename into
@@ -59,11 +61,12 @@ Setting ``$ARLO_DAG_NO_CONTINUATION=1`` turns the mechanism off (points neither 
 counted by :func:`points_offered`: benchmarks compare with it); results and keys are the same either way.
 """
 
-import numbers
 import os
 import re
+from typing import TYPE_CHECKING, Any, NamedTuple
 
-from arlo_dag.core.errors import ArloTypeError, ArloValueError
+from arlo_dag.core.errors import ArloValueError
+from arlo_dag.engine.budget import node_budget
 from arlo_dag.engine.point_index import (
     TALLY,
     Budget,
@@ -80,16 +83,20 @@ from arlo_dag.engine.point_index import (
     stored_values,
 )
 from arlo_dag.engine.point_sink import PointSink, decode_state, register_point_reducer
-from arlo_dag.identity.hashing import hash_value
 from arlo_dag.identity.input_fingerprints import check_inputs
 
-__all__ = ["Budget", "ResumePoint", "Onward", "onward", "Itemised", "itemised", "item_key", "node_budget", "point_key",
-           "marker_path", "stored_values", "latest_point", "prepare", "resume_point", "offer_point", "point_wanted",
-           "explain_note", "continued_from", "points_offered", "points_written", "register_point_reducer", "enabled", "RESUME_PARAM",
-           "CHECKPOINT_PARAM", "DISABLE_ENV", "point_every", "finish", "POINT_EVERY_ENV"]
+if TYPE_CHECKING:
+    from arlo_dag.engine.cache import Store
+    from arlo_dag.engine.dag import StageNode
+    from arlo_dag.engine.stage_context import StageContext
+    from arlo_dag.engine.writer import PendingWrites
+    from arlo_dag.identity.observed import Recording
 
-RESUME_PARAM = "block_resume_from"
-CHECKPOINT_PARAM = "block_checkpoint"
+__all__ = ["Budget", "ResumePoint", "Onward", "onward", "Itemised", "itemised", "item_key", "node_budget", "point_key",
+           "marker_path", "stored_values", "latest_point", "prepare", "Prepared", "resume_point", "offer_point",
+           "point_wanted", "explain_note", "continued_from", "points_offered", "points_written",
+           "register_point_reducer", "enabled", "DISABLE_ENV", "point_every", "finish", "POINT_EVERY_ENV"]
+
 DISABLE_ENV = "ARLO_DAG_NO_CONTINUATION"
 POINT_EVERY_ENV = "ARLO_DAG_POINT_EVERY"
 
@@ -97,12 +104,12 @@ POINT_EVERY_ENV = "ARLO_DAG_POINT_EVERY"
 _NOTE = re.compile(r"continued from (?P<name>\w+)=(?P<value>\d+)")
 
 
-def enabled():
+def enabled() -> bool:
     """False when ``$ARLO_DAG_NO_CONTINUATION`` is set to a true value (1, true, yes)."""
     return os.environ.get(DISABLE_ENV, "").strip().lower() not in ("1", "true", "yes")
 
 
-def point_every():
+def point_every() -> int | None:
     """The spacing of the stored points set by ``$ARLO_DAG_POINT_EVERY`` (an int >= 1), or None when it is
     unset: then the engine stores the points worth their write (see the module docstring).
 
@@ -118,56 +125,7 @@ def point_every():
     return int(raw)
 
 
-def _declared(owner_cls):
-    names = getattr(owner_cls, "budget_params", ())
-    if isinstance(names, str) or not isinstance(names, (tuple, list)) or not all(isinstance(n, str) for n in names):
-        raise ArloTypeError(f"{owner_cls.__qualname__}.budget_params must be a tuple of hyper-parameter names, got "
-                            f"{names!r:.80}.")
-    if len(names) > 1:
-        raise ArloTypeError(f"{owner_cls.__qualname__}.budget_params names {list(names)}: a block has one budget "
-                            "(the counter its points are ordered by); the others belong in the family key.")
-    return tuple(names)
-
-
-def node_budget(owner_cls, params, key_parts, upstream_budget=None):
-    """The :class:`Budget` of a node whose class declares ``budget_params``, or None.
-
-    A node has a budget when its params hold the declared one (a plain int >= 0), or when it does not
-    but its upstream has that budget (the evaluation node of an online block follows its training
-    node: it has the training's budget value).  In the family key an upstream with the same budget
-    (name and value) is represented by its family: the upstream's output at any budget is a function
-    of its family and that budget, so the node's points at ``k`` are too.
-
-    Args:
-        owner_cls (type): the class named in the node's identity.
-        params (dict): the node's params.
-        key_parts (dict): the node's key digests (``{}`` when it has no key: no budget then).
-        upstream_budget (Budget, None): the budget of the node's upstream, if any.
-
-    Raises:
-        ArloTypeError: ``budget_params`` is not a tuple of at most one name.
-    """
-    names = _declared(owner_cls)
-    if not names or not key_parts:
-        return None
-    name = names[0]
-    follows = upstream_budget is not None and upstream_budget.name == name
-    if name in params:
-        value = params[name]
-        if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 0:
-            return None
-    elif follows:
-        value = upstream_budget.value
-    else:
-        return None
-    family_parts = {k: key_parts.get(k) for k in ("code", "upstream", "env", "seed", "python")}
-    family_parts["params"] = {k: v for k, v in (key_parts.get("params") or {}).items() if k != name}
-    if follows and upstream_budget.value == int(value) and family_parts["upstream"]:
-        family_parts["upstream"] = [{"family": upstream_budget.family}, *family_parts["upstream"][1:]]
-    return Budget(name=name, value=int(value), family=hash_value({"budget_family": name, **family_parts}))
-
-
-def _candidates(store, budget, limit=None):
+def _candidates(store: "Store", budget: Budget, limit: int | None = None) -> list[int]:
     """The indexed values a run of ``budget`` could resume from, largest first: ``<= limit`` (default: the
     budget's value), an onward point only below it."""
     limit = budget.value if limit is None else limit
@@ -175,10 +133,20 @@ def _candidates(store, budget, limit=None):
     return [v for v in sorted(indexed, reverse=True) if v < limit or (v == limit and not indexed[v])]
 
 
-def latest_point(store, budget, limit=None):
-    """The :class:`ResumePoint` of the largest stored point ``<= limit`` (default: the budget's value; an
-    :func:`onward` point only ``< limit``) of ``budget``'s family, or None.  Points whose entry is gone or
-    unreadable are passed over."""
+def latest_point(store: "Store", budget: Budget, limit: int | None = None) -> ResumePoint | None:
+    """The :class:`ResumePoint` of the largest stored point ``<= limit`` of ``budget``'s family, or None.
+
+    Points whose entry is gone or unreadable are passed over.
+
+    Args:
+        store (Store): the store.
+        budget (Budget): the node's budget.
+        limit (int, None): the largest value (default: the budget's value; an :func:`onward` point only
+            ``< limit``).
+
+    Returns:
+        ResumePoint, None: the point, or None when there is none.
+    """
     for value in _candidates(store, budget, limit):
         got = store.get(point_key(budget.family, value))
         if got is None:
@@ -203,7 +171,7 @@ def latest_point(store, budget, limit=None):
     return None
 
 
-def _with_items(store, family, state):
+def _with_items(store: "Store", family: str, state: Any) -> tuple[Any, dict[str, int] | None]:
     """``(state, {name: length})`` with its itemised lists read back, or ``(None, None)`` when one item is
     missing or unreadable."""
     if not isinstance(state, dict) or not any(isinstance(v, ItemRefs) for v in state.values()):
@@ -225,16 +193,32 @@ def _with_items(store, family, state):
     return state, counts
 
 
-def prepare(node, store, params, writes=None, recording=None):
-    """Give a node about to run its continuation params; return the record's note ('' when none).
+class Prepared(NamedTuple):
+    """What :func:`prepare` gives a node about to run: the context's continuation members and the note.
 
-    Adds ``params['block_checkpoint']`` (stores the points the stage offers) and, when the store holds
-    a point of the node's family at or below its budget and the node is not forced,
-    ``params['block_resume_from']`` (a :class:`ResumePoint`).  Nothing happens for a node without a
-    budget, without a store, or with continuation turned off.
+    Attributes:
+        checkpoint (PointSink, None): stores the points the stage offers.
+        resume_from (ResumePoint, None): the point the stage resumes from.
+        note (str): ``'continued from <name>=<value>'`` or ''.
+    """
+
+    checkpoint: PointSink | None = None
+    resume_from: ResumePoint | None = None
+    note: str = ""
+
+
+def prepare(node: "StageNode", store: "Store | None", writes: "PendingWrites | None" = None,
+            recording: "Recording | None" = None) -> Prepared:
+    """The continuation of a node about to run: its checkpoint and the point it resumes from.
+
+    The checkpoint (a :class:`PointSink`) stores the points the stage offers; when the store holds a point
+    of the node's family at or below its budget and the node is not forced, the stage resumes from it.
+    Nothing is prepared for a node without a budget, without a store, or with continuation turned off (the
+    checkpoint then only counts the offers).
 
     Args:
-        node (StageNode), store (Store, None), params (dict: the copy the stage gets, changed in place),
+        node (StageNode): the node.
+        store (Store, None): the store (None: the node runs uncached).
         writes (PendingWrites, None): the run's writes, where the points go when they are written in the
             background (None, or synchronous writes: on a writer of the node's own, which :func:`finish`
             waits for).
@@ -244,61 +228,90 @@ def prepare(node, store, params, writes=None, recording=None):
             again).
 
     Returns:
-        str: ``'continued from <name>=<value>'`` or ''.
+        Prepared: ``(checkpoint, resume_from, note)``; the note is ``'continued from <name>=<value>'`` or ''.
     """
-    budget = getattr(node, "budget", None)
+    budget = node.budget
     if budget is None or store is None or node.key is None:
-        return ""
-    sink = params[CHECKPOINT_PARAM] = PointSink(node, store, writes, keep=enabled(), every=point_every())
+        return Prepared()
+    sink = PointSink(node, store, writes, keep=enabled(), every=point_every())
     sink.recording = recording
     if node.force or not enabled():
-        return ""
+        return Prepared(checkpoint=sink)
     found = latest_point(store, budget)
     sink.started()  # reading the point is not the stage's work
     if found is None:
-        return ""
+        return Prepared(checkpoint=sink)
     if recording is not None:
         recording.seed_inputs.extend(found.observed)
     sink.resumed(found)
-    params[RESUME_PARAM] = found
-    return f"continued from {budget.name}={found.value}"
+    return Prepared(checkpoint=sink, resume_from=found, note=f"continued from {budget.name}={found.value}")
 
 
-def finish(params):
-    """After the stage of a node :func:`prepare` gave params to returned or raised: write the last point
-    it offered when the spacing held it back (a pruned or failed run keeps the state it reached), and wait
+def finish(context: "StageContext | None") -> None:
+    """After a stage whose continuation :func:`prepare` made returned or raised: write the last point it
+    offered when the spacing held it back (a pruned or failed run keeps the state it reached), and wait
     for the node's own point writer when it has one (a synchronous run: its points are committed when the
-    node's output is)."""
-    sink = params.get(CHECKPOINT_PARAM)
-    if sink is not None:
-        sink.finish()
+    node's output is).
+
+    Args:
+        context (StageContext, None): the stage's context (nothing happens without a checkpoint).
+    """
+    if context is not None and context.checkpoint is not None:
+        context.checkpoint.finish()
 
 
-def resume_point(params):
-    """The :class:`ResumePoint` a stage resumes from, or None (start from scratch)."""
-    return params.get(RESUME_PARAM)
+def resume_point(context: "StageContext | None") -> ResumePoint | None:
+    """The :class:`ResumePoint` a stage resumes from, or None (start from scratch).
+
+    Args:
+        context (StageContext, None): the stage's context (None: a stage called outside a run).
+
+    Returns:
+        ResumePoint, None: ``context.resume_point()``.
+    """
+    return None if context is None else context.resume_point()
 
 
-def point_wanted(params, value):
-    """Whether the engine would store a point offered at ``value`` now (False without a store, with
-    continuation turned off, when the store holds it already or when it is not worth its write).  A stage
-    may ask before building a state that only the point needs (FQI's targets after its last iteration),
-    and then offer ``None`` instead: the offer is still counted."""
-    sink = params.get(CHECKPOINT_PARAM)
-    return sink is not None and sink.wants(value)
+def point_wanted(context: "StageContext | None", value: int) -> bool:
+    """Whether the engine would store a point offered at ``value`` now (see
+    :meth:`~arlo_dag.engine.stage_context.StageContext.point_wanted`).
+
+    Args:
+        context (StageContext, None): the stage's context (None: False).
+        value (int): the budget value.
+
+    Returns:
+        bool: a point offered at ``value`` now would be serialised.
+    """
+    return context is not None and context.point_wanted(value)
 
 
-def offer_point(params, value, state):
-    """Hand the engine the stage's ``state`` at budget ``value`` (a no-op without a store).  The state
-    is serialised at once; it must be what :func:`resume_point` gives back to continue from ``value``."""
-    sink = params.get(CHECKPOINT_PARAM)
-    if sink is not None:
-        sink(value, state)
+def offer_point(context: "StageContext | None", value: int, state: Any) -> None:
+    """Hand the engine the stage's ``state`` at budget ``value`` (a no-op without a context or a checkpoint).
+
+    The state is serialised at once; it must be what :func:`resume_point` gives back to continue from
+    ``value``.
+
+    Args:
+        context (StageContext, None): the stage's context.
+        value (int): the budget value the state is at.
+        state: the state (see :meth:`~arlo_dag.engine.stage_context.StageContext.offer_point`).
+    """
+    if context is not None:
+        context.offer_point(value, state)
 
 
-def explain_note(node, store):
-    """What ``--explain`` says of a miss that would continue: ``'would continue from n_iterations=15'``."""
-    budget = getattr(node, "budget", None)
+def explain_note(node: "StageNode", store: "Store | None") -> str:
+    """What ``--explain`` says of a miss that would continue: ``'would continue from n_iterations=15'``.
+
+    Args:
+        node (StageNode): the node.
+        store (Store, None): the store.
+
+    Returns:
+        str: the note, or '' when the node would not continue.
+    """
+    budget = node.budget
     if budget is None or store is None or node.key is None or node.force or not enabled():
         return ""
     for value in _candidates(store, budget):
@@ -307,25 +320,35 @@ def explain_note(node, store):
     return ""
 
 
-def points_offered(label_part=None):
+def points_offered(label_part: str | None = None) -> int:
     """How many budget points the stages of this process offered (one per FQI iteration or online epoch
     run, stored or not): what benchmarks count as the work done.
 
     Args:
         label_part (str, None): count only the nodes whose label holds it (e.g. ``'/train'``: an online
             block's training node, not its evaluation node); None: every node.
+
+    Returns:
+        int: the count.
     """
     if label_part is None:
-        return TALLY["offered"]
-    return sum(n for label, n in TALLY["by_label"].items() if label_part in label)
+        return int(TALLY["offered"])
+    return sum(int(n) for label, n in TALLY["by_label"].items() if label_part in label)
 
 
-def points_written():
+def points_written() -> int:
     """How many budget points this process has written to a store (committed and indexed)."""
-    return TALLY["written"]
+    return int(TALLY["written"])
 
 
-def continued_from(record):
-    """The budget value a :class:`StageRecord` continued from (None: it did not continue)."""
+def continued_from(record: Any) -> int | None:
+    """The budget value a :class:`~arlo_dag.engine.node_run.StageRecord` continued from.
+
+    Args:
+        record (StageRecord): the record.
+
+    Returns:
+        int, None: the value (None: it did not continue).
+    """
     match = _NOTE.search(getattr(record, "reason", "") or "")
     return None if match is None else int(match["value"])

@@ -24,36 +24,57 @@ the environment's fingerprint and its seed; a node one of whose upstreams is unc
 uncacheable too.
 """
 
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from dataclasses import replace as _replace
+from typing import Any
 
 from arlo_dag.core.errors import ArloTypeError, ArloValueError
 from arlo_dag.core.spaces import space_to_dict
-from arlo_dag.engine.continuation import node_budget
+from arlo_dag.engine.budget import Budget, node_budget
 from arlo_dag.engine.output import PIPELINE_TYPES, UNHASHED_SETTINGS
 from arlo_dag.identity.hashing import KeyBuilder, Unhashable, hash_value
 
 __all__ = ["StageNode", "Source", "Plan", "NodeSpec", "PlanContext", "UPSTREAM", "compile_plan", "force_stages",
-           "graft_specs", "plan_of_specs"]
+           "graft_specs", "plan_of_specs", "StageFunction"]
 
 UPSTREAM = "<upstream>"
 """The ``upstream`` (or an ``inputs`` entry) of a :class:`NodeSpec` that means: what enters the block
 (the previous block's output, or the plan's source for the first block)."""
 
+StageFunction = Callable[..., Any]
+"""A stage: ``fn(params, data, env, seed) -> BlockOutput``, or ``fn(params, data, env, seed, context)`` when it
+declares a ``context`` parameter (see :mod:`arlo_dag.engine.stage_context`)."""
 
-@dataclass
+
+@dataclass(frozen=True)
 class Source:
-    """The inputs a plan starts from: a dataset and/or an environment spec."""
+    """The inputs a plan starts from: a dataset and/or an environment spec.
 
-    train_data: object = None
-    env: object = None
-    key: object = ""
+    Attributes:
+        train_data (BaseDataSet, None): the dataset.
+        env (EnvSpec, None): the environment spec.
+        key (str, None): the digest of both; None when one cannot be hashed (every stage then runs uncached).
+        unhashable_reason (str): why ``key`` is None.
+    """
+
+    train_data: Any = None
+    env: Any = None
+    key: str | None = ""
     unhashable_reason: str = ""
 
     @classmethod
-    def of(cls, train_data, env):
-        """The source of these inputs; its key is None (every stage then runs uncached, saying why)
-        when the dataset or the environment cannot be hashed."""
+    def of(cls, train_data: Any, env: Any) -> "Source":
+        """The source of these inputs.
+
+        Args:
+            train_data (BaseDataSet, None): the dataset.
+            env (EnvSpec, None): the environment spec.
+
+        Returns:
+            Source: its key is None (every stage then runs uncached, saying why) when the dataset or the
+            environment cannot be hashed.
+        """
         try:
             parts = {"train_data": None if train_data is None else _dataset_fingerprint(train_data),
                      "env": None if env is None else env.fingerprint()}
@@ -71,6 +92,9 @@ class PlanContext:
         has_data (bool): a dataset reaches the block (given, or made by an upstream data generation).
         has_env (bool): an environment reaches the block.
         index (int): the block's position in the chain.
+
+    Raises:
+        ArloValueError: ``pipeline_type`` is not one of the pipeline types.
     """
 
     pipeline_type: str
@@ -78,13 +102,20 @@ class PlanContext:
     has_env: bool = False
     index: int = 0
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if self.pipeline_type not in PIPELINE_TYPES:
             raise ArloValueError(f"PlanContext: 'pipeline_type' must be one of {PIPELINE_TYPES}, got "
                                  f"{self.pipeline_type!r}.")
 
-    def replace(self, **changes):
-        """A copy with some members changed."""
+    def replace(self, **changes: Any) -> "PlanContext":
+        """A copy with some members changed.
+
+        Args:
+            **changes: the members to change, by name.
+
+        Returns:
+            PlanContext: the copy.
+        """
         return _replace(self, **changes)
 
 
@@ -94,7 +125,8 @@ class NodeSpec:
 
     Attributes:
         name (str): local name, unique among the block's specs ('' is fine for the last, output spec).
-        fn (callable): the stage ``fn(params, data, env, seed) -> BlockOutput``.
+        fn (callable): the stage ``fn(params, data, env, seed) -> BlockOutput`` (it may declare a ``context``
+            parameter: :mod:`arlo_dag.engine.stage_context`).
         params (dict): plain values passed to ``fn`` (``block_verbosity`` is not hashed).
         seed (int): the stage's seed.
         upstream (str): :data:`UPSTREAM` or the local name of an earlier spec: where ``data``/``env`` come from.
@@ -106,28 +138,36 @@ class NodeSpec:
         merge_into_upstream (bool): the output only adds ``policy_eval`` to the upstream's output.
     """
 
+    # the field types are as they were: a stage's key covers this class (a block's ``plan_nodes`` builds it)
     name: str
     fn: object
-    params: dict
+    params: dict  # type: ignore[type-arg]
     seed: object
     upstream: str = UPSTREAM
-    inputs: tuple = ()
+    inputs: tuple = ()  # type: ignore[type-arg]
     owner: object = None
     label: str = ""
     inject_upstream: bool = False
     merge_into_upstream: bool = False
 
 
-def graft_specs(specs, prefix, upstream=UPSTREAM):
+def graft_specs(specs: Iterable[NodeSpec], prefix: str, upstream: str = UPSTREAM) -> list[NodeSpec]:
     """Specs of another block re-rooted inside a composite block's specs.
 
     Local names get ``prefix + '/'`` (the last spec, the grafted block's output, is named ``prefix``)
-    and what entered the grafted block (:data:`UPSTREAM`) becomes ``upstream``: a local name of the
-    composite, or :data:`UPSTREAM`.
+    and what entered the grafted block (:data:`UPSTREAM`) becomes ``upstream``.
+
+    Args:
+        specs (list[NodeSpec]): the grafted block's specs.
+        prefix (str): the local name they are grafted under.
+        upstream (str, UPSTREAM): a local name of the composite, or :data:`UPSTREAM`.
+
+    Returns:
+        list[NodeSpec]: the re-rooted specs.
     """
     specs = list(specs)
 
-    def rename(ref):
+    def rename(ref: str) -> str:
         return upstream if ref == UPSTREAM else f"{prefix}/{ref}"
 
     out = []
@@ -138,111 +178,166 @@ def graft_specs(specs, prefix, upstream=UPSTREAM):
     return out
 
 
-@dataclass
+@dataclass(frozen=True)
 class StageNode:
     """One stage run: a function, its params, where its inputs come from, and its cache key.
+
+    A node is immutable once compiled: what changes it (``--recompute``, the run's name, a rebased key)
+    builds a new one with :func:`dataclasses.replace`.
 
     Attributes:
         name (str): unique within the plan, e.g. ``'1:fqi'`` or ``'1:rfs/data_gen'``.
         label (str): what progress bars and tables show (block class and name).
-        fn (callable): the stage function ``fn(params, data, env, seed) -> BlockOutput``.
-        params (dict): plain values passed to ``fn``.
+        fn (callable): the stage function ``fn(params, data, env, seed) -> BlockOutput`` (or with ``context``).
+        params (dict): plain values passed to ``fn`` (never a runtime service: those are the stage's
+            :class:`~arlo_dag.engine.stage_context.StageContext`).
         upstream (str, None): the node whose output feeds this one (None: the plan's source).
         seed (int): the stage's seed.
         key (str, None): the cache key, or None when the params could not be hashed.
-        inputs (dict): ``{local_name: node_name}`` of further nodes whose outputs the stage gets as
-            ``params['inputs']`` (``{local_name: BlockOutput}``).
-        group (str): the block (``obj_name``) or ``'evaluate'`` this node belongs to.
-        pipeline (str): the name of the plan's owner (set by the run, recorded in the entry's metadata).
+        unhashable_reason (str): why ``key`` is None.
         inject_upstream (bool): pass the upstream BlockOutput as ``params['upstream']``
             (evaluation nodes need the policy, not only data and env).
         merge_into_upstream (bool): the node's output only adds ``policy_eval`` to the upstream's.
+        stage_identity (dict): the stage's identity (see :func:`stage_identity`).
         key_parts (dict): the digests the key is made of (see :func:`arlo_dag.identity.hashing.stage_key_parts`).
         force (bool): run the stage even when the store holds its output (``--recompute``).
+        inputs (dict): ``{local_name: node_name}`` of further nodes whose outputs the stage gets as
+            ``params['inputs']`` (``{local_name: BlockOutput}``).
+        group (str): the block (``obj_name``) or ``'evaluate'`` this node belongs to.
+        pipeline (str): the name of the plan's owner (set by the run, recorded in the entry's metadata,
+            not in its key).
+        budget (Budget, None): its budget continuation (budget param, value, family key), see
+            :mod:`arlo_dag.engine.continuation`.
+        observe (dict): what recording its run needs (see :meth:`arlo_dag.identity.hashing.KeyBuilder.parts`).
     """
 
     name: str
     label: str
-    fn: object
-    params: dict
-    upstream: object
-    seed: int
-    key: object = None
+    fn: "StageFunction"  # generic annotations as strings: the hasher reads a dataclass's field types
+    params: "dict[str, Any]"
+    upstream: str | None
+    seed: Any
+    key: str | None = None
     unhashable_reason: str = ""
     inject_upstream: bool = False
     merge_into_upstream: bool = False
-    stage_identity: dict = field(default_factory=dict)
-    key_parts: dict = field(default_factory=dict)
+    stage_identity: "dict[str, Any]" = field(default_factory=dict)
+    key_parts: "dict[str, Any]" = field(default_factory=dict)
     force: bool = False
-    inputs: dict = field(default_factory=dict)
+    inputs: "dict[str, str]" = field(default_factory=dict)
     group: str = ""
-    pipeline: str = ""  # the pipeline (or block) run; kept in the entry's metadata, not in its key
-    budget: object = None  # its continuation.Budget (budget param, value, family key) or None
-    observe: dict = field(default_factory=dict)  # what recording its run needs (see hashing.KeyBuilder.parts)
+    pipeline: str = ""
+    budget: Budget | None = None
+    observe: "dict[str, Any]" = field(default_factory=dict)
 
     @property
-    def block_name(self):
+    def block_name(self) -> str:
         """The name of the block (or ``'evaluate'``) this node belongs to."""
         return self.group or self.name.split(":", 1)[-1]
 
     @property
-    def upstreams(self):
+    def upstreams(self) -> list[str | None]:
         """The names of every node this one reads (its upstream first; None: the source)."""
         return [self.upstream, *self.inputs.values()]
 
 
-@dataclass
+@dataclass(frozen=True)
 class Plan:
-    """A topologically ordered list of nodes and the source they start from.
+    """A topologically ordered tuple of nodes and the source they start from (immutable: see
+    :meth:`with_nodes`).
 
     Attributes:
+        source (Source): the plan's inputs.
+        nodes (tuple[StageNode]): in topological order.
         output (str): the name of the node whose output is the run's.
-        block_outputs (list[str]): for each block of the chain, the node that is its output.
+        block_outputs (tuple[str]): for each block of the chain, the node that is its output.
     """
 
     source: Source
-    nodes: list
-    output: str = ""
-    block_outputs: list = field(default_factory=list)
+    nodes: "tuple[StageNode, ...]"
+    output: str | None = ""
+    block_outputs: "tuple[str, ...]" = ()
 
-    def node(self, name):
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "nodes", tuple(self.nodes))
+        object.__setattr__(self, "block_outputs", tuple(self.block_outputs))
+
+    def node(self, name: str) -> StageNode:
+        """The node called ``name``.
+
+        Raises:
+            KeyError: no node has that name.
+        """
         for n in self.nodes:
             if n.name == name:
                 return n
         raise KeyError(name)
 
-    def group(self, block_name):
+    def group(self, block_name: str) -> list[StageNode]:
         """The nodes a block (by ``obj_name``, or ``'evaluate'``) contributed, in plan order."""
         return [n for n in self.nodes if n.block_name == block_name]
 
+    def with_nodes(self, change: Callable[[StageNode], StageNode]) -> "Plan":
+        """A copy of the plan whose nodes are ``change(node)`` (names and order must stay).
+
+        Args:
+            change (callable): ``change(node) -> StageNode``, e.g. ``lambda n: replace(n, pipeline='x')``.
+
+        Returns:
+            Plan: the new plan (this one is unchanged).
+        """
+        return _replace(self, nodes=tuple(change(n) for n in self.nodes))
+
     @property
-    def keys(self):
+    def keys(self) -> list[str | None]:
+        """The nodes' keys, in plan order."""
         return [n.key for n in self.nodes]
 
 
-def _dataset_fingerprint(ds):
-
+def _dataset_fingerprint(ds: Any) -> str:
     cols = ds.columns
     return hash_value({"class": type(ds), "columns": cols, "discrete": [ds.discrete_actions, ds.discrete_observations],
                        "obs": space_to_dict(ds.observation_space),
                        "act": space_to_dict(ds.action_space), "gamma": ds.gamma, "horizon": ds.horizon})
 
 
-def stage_identity(owner_cls, fn):
+def stage_identity(owner_cls: type, fn: StageFunction) -> dict[str, Any]:
     """What a stage is: its block class's name, the stage function (hashed, when the key is built,
-    with all the code it reaches) and the version declared with ``@stage(version=...)``."""
+    with all the code it reaches) and the version declared with ``@stage(version=...)``.
+
+    Args:
+        owner_cls (type): the class named in the identity.
+        fn (callable): the stage function.
+
+    Returns:
+        dict: ``{'block', 'function', 'version'}``.
+    """
     return {"block": f"{owner_cls.__module__}.{owner_cls.__qualname__}", "function": fn,
             "version": getattr(fn, "__arlo_stage_version__", "0")}
 
 
-def make_node(name, label, identity, fn, params, upstream, upstream_key, env_fingerprint, seed, keys=None,
-              upstream_reason="an upstream stage is not cached", input_keys=(), **flags):
+def make_node(name: str, label: str, identity: dict[str, Any], fn: StageFunction, params: dict[str, Any],
+              upstream: str | None, upstream_key: str | None, env_fingerprint: str | None, seed: Any,
+              keys: KeyBuilder | None = None, upstream_reason: str = "an upstream stage is not cached",
+              input_keys: Sequence[str | None] = (), **flags: Any) -> StageNode:
     """A node with its cache key (None when its params, or one of its upstreams, cannot be hashed).
 
     Args:
+        name, label (str): the node's name and label.
+        identity (dict): the stage's identity (:func:`stage_identity`).
+        fn (callable): the stage function.
+        params (dict): its params (``UNHASHED_SETTINGS`` left out of the key).
+        upstream (str, None): the upstream node's name (None: the source).
+        upstream_key (str, None): its key.
+        env_fingerprint (str, None): the environment's fingerprint.
+        seed (int): the stage's seed.
         keys (KeyBuilder, None): the plan's key builder (shared so common code is walked once).
         upstream_reason (str): what the node says when an upstream key is None.
         input_keys (tuple): the keys of the node's further inputs (after ``upstream_key``).
+        **flags: further :class:`StageNode` members.
+
+    Returns:
+        StageNode: the keyed node.
     """
     keys = keys or KeyBuilder()
     hashed = {k: v for k, v in params.items() if k not in UNHASHED_SETTINGS}
@@ -264,49 +359,43 @@ def make_node(name, label, identity, fn, params, upstream, upstream_key, env_fin
 class _Builder:
     """Turns each block's specs into keyed nodes, appended in topological order."""
 
-    def __init__(self, source):
+    def __init__(self, source: Source) -> None:
         self.source = source
         self.keys = KeyBuilder()
-        self.env_fp = None if source.env is None or source.key is None else source.env.fingerprint()
+        self.env_fp: str | None = None if source.env is None or source.key is None else source.env.fingerprint()
         self.reason = source.unhashable_reason or "an upstream stage is not cached"
-        self.nodes = []
-        self.key_of = {None: source.key}
-        self.budget_of = {}  # node name -> its continuation.Budget (issue 14)
+        self.nodes: list[StageNode] = []
+        self.key_of: dict[str | None, str | None] = {None: source.key}
+        self.budget_of: dict[str, Budget | None] = {}  # node name -> its budget continuation
 
-    def add_group(self, index, base, owner, specs, upstream):
-        """Add one block's specs; return the name of its output node."""
+    def add_group(self, index: int, base: str, owner: Any, specs: Any, upstream: str | None) -> str:
+        """Add one block's specs; return the name of its output node.
+
+        Raises:
+            ArloTypeError: ``specs`` is not a non-empty list of NodeSpec.
+            ArloValueError: a spec's name is empty or repeated, it reads an unknown spec, lists the source
+                among its inputs, or has no seed.
+        """
         what = f"'{base}' ({type(owner).__name__})"
         if not isinstance(specs, (list, tuple)) or not specs or not all(isinstance(s, NodeSpec) for s in specs):
             raise ArloTypeError(f"{what}: plan_nodes() must return a non-empty list of NodeSpec, got {specs!r:.100}.")
-        local = {UPSTREAM: upstream}
+        local: dict[str, str | None] = {UPSTREAM: upstream}
         for pos, spec in enumerate(specs):
             last = pos == len(specs) - 1
-            if spec.name in local or (not spec.name and not last):
-                raise ArloValueError(f"{what}: node spec name {spec.name!r} is empty or repeated; each spec but the "
-                                     "last needs a unique local name.")
-            refs = [spec.upstream, *spec.inputs]
-            unknown = [r for r in refs if r not in local]
-            if unknown:
-                raise ArloValueError(f"{what}: node spec {spec.name!r} reads {unknown}, which is neither UPSTREAM nor "
-                                     f"an earlier spec (earlier: {[k for k in local if k != UPSTREAM]}).")
-            if any(local[r] is None for r in spec.inputs):
-                raise ArloValueError(f"{what}: node spec {spec.name!r} lists the plan's source among its 'inputs'; "
-                                     "read it as 'upstream' instead.")
-            if spec.seed is None:
-                raise ArloValueError(f"{what}: node spec {spec.name!r} has no seed.")
+            _check_spec(what, spec, last, local)
             name = f"{index}:{base}" if last else f"{index}:{base}/{spec.name}"
             cls = spec.owner or type(owner)
             label = spec.label or (f"{type(owner).__name__}({base})" if last else
                                    f"{type(owner).__name__}({base}/{spec.name})")
             up = local[spec.upstream]
-            inputs = {r: local[r] for r in spec.inputs}
+            inputs = {r: str(local[r]) for r in spec.inputs}
             node = make_node(name, label, stage_identity(cls, spec.fn), spec.fn, spec.params, up, self.key_of[up],
                              self.env_fp, spec.seed, keys=self.keys, upstream_reason=self.reason,
                              input_keys=tuple(self.key_of[n] for n in inputs.values()),
                              inject_upstream=spec.inject_upstream, merge_into_upstream=spec.merge_into_upstream,
                              inputs=inputs, group=base)
-            node.budget = node_budget(cls, spec.params, node.key_parts,  # issue 14: budget continuation
-                                      self.budget_of.get(up))
+            budget = node_budget(cls, spec.params, node.key_parts, None if up is None else self.budget_of.get(up))
+            node = _replace(node, budget=budget)
             self.nodes.append(node)
             self.key_of[name] = node.key
             self.budget_of[name] = node.budget
@@ -314,8 +403,28 @@ class _Builder:
         return self.nodes[-1].name
 
 
-def compile_plan(blocks, source, eval_metric=None, pipeline_type=None):
+def _check_spec(what: str, spec: NodeSpec, last: bool, local: dict[str, str | None]) -> None:
+    """Raise ArloValueError when ``spec`` cannot join the group (``local``: the names seen so far)."""
+    if spec.name in local or (not spec.name and not last):
+        raise ArloValueError(f"{what}: node spec name {spec.name!r} is empty or repeated; each spec but the "
+                             "last needs a unique local name.")
+    refs = [spec.upstream, *spec.inputs]
+    unknown = [r for r in refs if r not in local]
+    if unknown:
+        raise ArloValueError(f"{what}: node spec {spec.name!r} reads {unknown}, which is neither UPSTREAM nor "
+                             f"an earlier spec (earlier: {[k for k in local if k != UPSTREAM]}).")
+    if any(local[r] is None for r in spec.inputs):
+        raise ArloValueError(f"{what}: node spec {spec.name!r} lists the plan's source among its 'inputs'; "
+                             "read it as 'upstream' instead.")
+    if spec.seed is None:
+        raise ArloValueError(f"{what}: node spec {spec.name!r} has no seed.")
+
+
+def compile_plan(blocks: Sequence[Any], source: Source, eval_metric: Any = None,
+                 pipeline_type: str | None = None) -> Plan:
     """Compile a chain of blocks (and an optional evaluation) into a :class:`Plan`.
+
+    A node whose upstream is uncacheable is uncacheable too.
 
     Args:
         blocks (list[Block]): in pipeline order, already checked; each contributes the nodes of its
@@ -326,7 +435,8 @@ def compile_plan(blocks, source, eval_metric=None, pipeline_type=None):
         pipeline_type (str, None): 'online' or 'offline', given to every block in its
             :class:`PlanContext`; None: each block's own ``pipeline_type``.
 
-    A node whose upstream is uncacheable is uncacheable too.
+    Returns:
+        Plan: the compiled (immutable) plan.
 
     Raises:
         ArloTypeError / ArloValueError: a block's ``plan_nodes`` returns malformed specs.
@@ -338,7 +448,7 @@ def compile_plan(blocks, source, eval_metric=None, pipeline_type=None):
     last_type = pipeline_type
     for i, block in enumerate(blocks):
         last_type = pipeline_type or block.pipeline_type
-        ctx = PlanContext(pipeline_type=last_type, has_data=has_data, has_env=has_env, index=i)
+        ctx = PlanContext(pipeline_type=str(last_type), has_data=has_data, has_env=has_env, index=i)
         upstream = builder.add_group(i, block.obj_name, block, block.plan_nodes(ctx), upstream)
         block_outputs.append(upstream)
         has_data = has_data or bool(block.generates_data)
@@ -348,24 +458,41 @@ def compile_plan(blocks, source, eval_metric=None, pipeline_type=None):
                           index=len(blocks))
         upstream = builder.add_group(len(blocks), "evaluate", eval_metric, eval_metric.plan_nodes(ctx, last),
                                      upstream)
-    return Plan(source=source, nodes=builder.nodes, output=upstream, block_outputs=block_outputs)
+    return Plan(source=source, nodes=tuple(builder.nodes), output=upstream, block_outputs=tuple(block_outputs))
 
 
-def plan_of_specs(owner, base, specs, source):
+def plan_of_specs(owner: Any, base: str, specs: Sequence[NodeSpec], source: Source) -> Plan:
     """A :class:`Plan` of one group of specs (a metric's or a block's own nodes, run on ``source``):
-    how a unit runs its nodes outside a pipeline (e.g. a metric's direct ``evaluate()``)."""
-    builder = _Builder(source)
-    output = builder.add_group(0, base, owner, specs, None)
-    return Plan(source=source, nodes=builder.nodes, output=output)
+    how a unit runs its nodes outside a pipeline (e.g. a metric's direct ``evaluate()``).
 
-
-def force_stages(plan, names):
-    """Mark the nodes named in ``names`` (node names like ``'1:fqi'`` or block names like ``'fqi'``,
-    which mark every node of that block) and every node downstream of them to run even when the
-    store holds their output.
+    Args:
+        owner: the unit the specs are of (its class names the stages).
+        base (str): the group's name.
+        specs (list[NodeSpec]): the specs.
+        source (Source): the plan's inputs.
 
     Returns:
-        list[str]: the names of the nodes marked.
+        Plan: the one-group plan.
+
+    Raises:
+        ArloTypeError / ArloValueError: malformed specs.
+    """
+    builder = _Builder(source)
+    output = builder.add_group(0, base, owner, specs, None)
+    return Plan(source=source, nodes=tuple(builder.nodes), output=output)
+
+
+def force_stages(plan: Plan, names: Iterable[str]) -> Plan:
+    """The plan with the nodes named in ``names`` (node names like ``'1:fqi'`` or block names like
+    ``'fqi'``, which mark every node of that block) and every node downstream of them marked to run even
+    when the store holds their output (``StageNode.force``).
+
+    Args:
+        plan (Plan): the plan (unchanged).
+        names (list[str]): the stages to recompute.
+
+    Returns:
+        Plan: a new plan; ``[n.name for n in new.nodes if n.force]`` are the nodes marked.
 
     Raises:
         ArloValueError: a name that matches no node (the message lists the stages there are).
@@ -375,9 +502,8 @@ def force_stages(plan, names):
     if missing:
         raise ArloValueError(f"--recompute: no stage named {missing} in this plan; its stages are "
                              f"{list(dict.fromkeys(n.block_name for n in plan.nodes))}")
-    forced = set()
+    forced: set[str] = set()
     for node in plan.nodes:  # topological order: an upstream is always seen first
         if any(u in forced for u in node.upstreams) or {node.name, node.block_name} & wanted:
-            node.force = True
             forced.add(node.name)
-    return [n.name for n in plan.nodes if n.name in forced]
+    return plan.with_nodes(lambda n: _replace(n, force=True) if n.name in forced else n)
