@@ -89,7 +89,7 @@ def test_protocol_keys_cover_every_upstream(store, car_on_hill):
     out = plan.node("0:toy")
     assert out.upstream == "0:toy/double" and out.inputs == {"triple": "0:toy/triple"}
     assert out.key_parts["upstream"] == [plan.node("0:toy/double").key, plan.node("0:toy/triple").key]
-    assert plan.block_outputs == ["0:toy"]
+    assert plan.block_outputs == ("0:toy",)
     assert [n.block_name for n in plan.nodes] == ["toy"] * 3
 
 
