@@ -296,9 +296,9 @@ class Plan:
 
 def _dataset_fingerprint(ds: Any) -> str:
     cols = ds.columns
-    return hash_value({"class": type(ds), "columns": cols, "discrete": [ds.discrete_actions, ds.discrete_observations],
+    return str(hash_value({"class": type(ds), "columns": cols, "discrete": [ds.discrete_actions, ds.discrete_observations],
                        "obs": space_to_dict(ds.observation_space),
-                       "act": space_to_dict(ds.action_space), "gamma": ds.gamma, "horizon": ds.horizon})
+                       "act": space_to_dict(ds.action_space), "gamma": ds.gamma, "horizon": ds.horizon}))
 
 
 def stage_identity(owner_cls: type, fn: StageFunction) -> dict[str, Any]:

@@ -8,7 +8,9 @@ list's items are entries of their own, under :func:`item_key`.  What reads and w
 """
 
 import os
+from collections.abc import Iterable
 from dataclasses import dataclass
+from typing import Any
 
 from arlo_dag.core.session import current_session
 from arlo_dag.identity.hashing import hash_value
@@ -41,7 +43,7 @@ class ResumePoint:
     state: object
     onward: bool = False
     items: object = None  # {name: length} of its itemised lists (what the resumed run need not write again)
-    observed: tuple = ()  # the run-time inputs the run that stored it had read (they still hold)
+    observed: "tuple[Any, ...]" = ()  # the run-time inputs the run that stored it had read (they still hold)
 
 
 @dataclass(frozen=True)
@@ -56,7 +58,7 @@ class Onward:
 class Itemised:
     """A list in a point's state that only grows from one point to the next (see :func:`itemised`)."""
 
-    items: list
+    items: "list[Any]"  # a string: the hasher reads a dataclass's field types
 
 
 @dataclass(frozen=True)
@@ -67,11 +69,11 @@ class ItemRefs:
     n: int
 
 
-def itemised(items):
+def itemised(items: Iterable[Any]) -> Itemised:
     """Mark a list of an offered dict state (a value of its top level) as one that only grows by appending:
     each item is written once, as its own entry, and a point holds only how many there are.
 
-    ``offer_point(params, k, {"run": run, "points": itemised(points)})``: without it the point at ``k``
+    ``offer_point(context, k, {"run": run, "points": itemised(points)})``: without it the point at ``k``
     would hold every item again (the online loop's evaluation points: ``k`` policies at epoch ``k``, so the
     points of a run would grow as ``k**2``).  :func:`resume_point` gives the list back (a point whose items
     are not all in the store is passed over).  Items must not change once offered.
@@ -79,35 +81,35 @@ def itemised(items):
     return Itemised(list(items))
 
 
-def item_key(family, name, index):
+def item_key(family: str, name: str, index: int) -> str:
     """The store key of item ``index`` of the :func:`itemised` list ``name`` of ``family``'s points."""
-    return hash_value({"budget_item": family, "name": name, "index": int(index)})
+    return str(hash_value({"budget_item": family, "name": name, "index": int(index)}))
 
 
-def onward(state):
+def onward(state: Any) -> Onward:
     """Mark an offered ``state`` as enough to continue past its value but not to return the result at it.
 
-    ``offer_point(params, k, onward(state))``: the point at ``k`` is then only given to runs whose budget is
+    ``offer_point(context, k, onward(state))``: the point at ``k`` is then only given to runs whose budget is
     larger than ``k`` (:func:`resume_point` returns ``state`` itself).  FQI offers its next regression
     targets this way instead of the forest it fitted at ``k``.
     """
     return Onward(state)
 
 
-def point_key(family, value):
+def point_key(family: str, value: int) -> str:
     """The store key of the point at ``value`` of ``family``."""
-    return hash_value({"budget_point": family, "value": int(value)})
+    return str(hash_value({"budget_point": family, "value": int(value)}))
 
 
-def _index_dir(store, family):
-    return store.aux_path("points", family[:2], family)
+def _index_dir(store: Any, family: str) -> str:
+    return str(store.aux_path("points", family[:2], family))
 
 
-def _marker_name(value, is_onward):
+def _marker_name(value: int, is_onward: bool) -> str:
     return f"{int(value)}{_ONWARD if is_onward else ''}"
 
 
-def indexed_values(store, family):
+def indexed_values(store: Any, family: str) -> dict[int, bool]:
     """``{value: onward}`` of the points indexed for ``family`` (a value indexed both ways counts as whole)."""
     path = _index_dir(store, family)
     try:
@@ -118,7 +120,7 @@ def indexed_values(store, family):
             names = [p.rstrip("/").rsplit("/", 1)[-1] for p in store.fs.ls(path, detail=False)]
     except (FileNotFoundError, NotADirectoryError, OSError):
         return {}
-    out = {}
+    out: dict[int, bool] = {}
     for name in names:
         base = name[: -len(_ONWARD)] if name.endswith(_ONWARD) else name
         if base.isdigit():
@@ -126,7 +128,7 @@ def indexed_values(store, family):
     return out
 
 
-def marker_path(store, meta):
+def marker_path(store: Any, meta: Any) -> str | None:
     """The index marker of the point whose entry's manifest ``meta['continuation']`` is ``meta`` (what an
     eviction removes with the entry), or None for an entry that has no marker (an :func:`itemised` item)."""
     if not isinstance(meta, dict) or not isinstance(meta.get("family"), str) or meta.get("value") is None:
@@ -135,6 +137,6 @@ def marker_path(store, meta):
     return f"{_index_dir(store, family)}/{_marker_name(meta['value'], bool(meta.get('onward')))}"
 
 
-def stored_values(store, family):
+def stored_values(store: Any, family: str) -> list[int]:
     """The budget values indexed for ``family`` (sorted; an entry may still have left the store)."""
     return sorted(indexed_values(store, family))

@@ -1,7 +1,7 @@
 """How budget points are written: serialised when offered, written in the background, and only when
 worth it.
 
-:class:`PointSink` is what a stage gets as ``params['block_checkpoint']`` (see
+:class:`PointSink` is a stage's ``context.checkpoint`` (see
 :mod:`arlo_dag.engine.continuation` for the contract).  A point is serialised at once (with the reducers
 registered by :func:`register_point_reducer`) into the formats of :mod:`arlo_dag.engine.safe_formats`
 (:func:`encode_state`: FQI's point, its regression targets and the generators' states, is JSON and
@@ -13,6 +13,8 @@ import io
 import os
 import threading
 import time
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING, Any, Protocol
 
 import cloudpickle
 
@@ -30,6 +32,11 @@ from arlo_dag.engine.point_index import (
     stored_values,
 )
 
+if TYPE_CHECKING:
+    from arlo_dag.engine.point_index import Budget, ResumePoint
+    from arlo_dag.engine.writer import PendingWrites
+    from arlo_dag.identity.observed import Recording
+
 __all__ = ["PointSink", "register_point_reducer", "dumps", "encode_state", "decode_state", "write_seconds"]
 
 _WRITE_COST = current_session().memo("engine.point_sink.write_cost", kind="state")  # store root -> {"small": s per small point write, "bps": bytes/s of large ones}
@@ -38,7 +45,7 @@ _SMALL = 256 * 1024  # writes below this many bytes measure the per-write overhe
 _REDUCERS = current_session().memo("engine.point_sink.reducers", kind="state")  # type -> how its objects are written in a point (register_point_reducer); process state
 
 
-def register_point_reducer(cls, reduce):
+def register_point_reducer(cls: type, reduce: Callable[[Any], Any]) -> None:
     """Write the objects of exactly ``cls`` in budget points as ``reduce(obj)`` says (a ``__reduce__``
     tuple ``(rebuild, args)``; ``rebuild`` importable), e.g. a replay memory without its empty slots.
     Only points use it: stage outputs and keys are not concerned.  ``rebuild(*args)`` must give back an
@@ -46,17 +53,17 @@ def register_point_reducer(cls, reduce):
     _REDUCERS[cls] = reduce
 
 
-class _PointPickler(cloudpickle.CloudPickler):
+class _PointPickler(cloudpickle.CloudPickler):  # type: ignore[misc]  # cloudpickle is read as Any
     """cloudpickle, with the reducers registered for points."""
 
-    def reducer_override(self, obj):
+    def reducer_override(self, obj: Any) -> Any:
         reduce = _REDUCERS.get(type(obj))
         if reduce is not None:
             return reduce(obj)
         return super().reducer_override(obj)
 
 
-def dumps(state):
+def dumps(state: Any) -> bytes:
     """``state`` as one cloudpickle, with the reducers registered for points (what points were before
     :func:`encode_state`)."""
     buffer = io.BytesIO()
@@ -67,13 +74,14 @@ def dumps(state):
 _CLASSES = (Onward, ItemRefs)  # the dataclasses a point's JSON may hold
 
 
-def encode_state(state):
+def encode_state(state: Any) -> dict[str, bytes]:
     """The files of a point's (or an itemised item's) ``state``: :func:`arlo_dag.engine.safe_formats.encode`
     under ``'state'``, with the registered reducers."""
-    return safe_formats.encode(state, STATE_BASE, reducers=_REDUCERS, classes=_CLASSES)
+    files: dict[str, bytes] = safe_formats.encode(state, STATE_BASE, reducers=_REDUCERS, classes=_CLASSES)
+    return files
 
 
-def decode_state(files):
+def decode_state(files: dict[str, bytes]) -> Any:
     """The state :func:`encode_state` wrote (or an older point's ``state.pkl``).
 
     Raises:
@@ -82,7 +90,7 @@ def decode_state(files):
     return safe_formats.decode(files, STATE_BASE, classes=_CLASSES)
 
 
-def _note_point_write(store, n_bytes, seconds):
+def _note_point_write(store: Any, n_bytes: int, seconds: float) -> None:
     """Record a completed point write of ``n_bytes`` in ``seconds`` (its put and its index marker)."""
     with _COST_LOCK:
         cost = _WRITE_COST.setdefault(store.root, {})
@@ -94,7 +102,7 @@ def _note_point_write(store, n_bytes, seconds):
             cost["bps"] = bps if old is None else 0.7 * old + 0.3 * bps
 
 
-def write_seconds(store, n_bytes):
+def write_seconds(store: Any, n_bytes: int) -> float | None:
     """The measured seconds of a point write of ``n_bytes`` to ``store``, or None before it is known."""
     with _COST_LOCK:
         cost = dict(_WRITE_COST.get(store.root) or {})
@@ -111,13 +119,14 @@ class _PointWrite:
     commit, it indexes the point (only when the put succeeded, so an index never names a failed write) and
     records the write's seconds, its put and index marker together, as the store's point write cost."""
 
-    def __init__(self, store, family, value, key, is_onward, n_bytes):
+    def __init__(self, store: Any, family: str, value: int, key: str, is_onward: bool, n_bytes: int) -> None:
         self.family, self.value, self.key, self.is_onward, self.n_bytes = family, value, key, is_onward, n_bytes
         self.real = store
         self.store = _TimedPut(store, self)
-        self.ok, self.start = False, None
+        self.ok = False
+        self.start: float | None = None
 
-    def release(self):
+    def release(self) -> None:
         if not self.ok:
             return
         path = marker_path(self.real, {"family": self.family, "value": self.value, "onward": self.is_onward})
@@ -138,16 +147,29 @@ class _PointWrite:
 class _TimedPut:
     """A store whose ``put`` notes when it started and whether it succeeded (everything else is the store's)."""
 
-    def __init__(self, store, write):
+    def __init__(self, store: Any, write: _PointWrite) -> None:
         self._real, self._write = store, write
 
-    def __getattr__(self, name):
+    def __getattr__(self, name: str) -> Any:
         return getattr(self._real, name)
 
-    def put(self, key, files, meta=None, durable=True):
+    def put(self, key: str, files: dict[str, bytes], meta: dict[str, Any] | None = None, durable: bool = True) -> None:
         self._write.start = time.perf_counter()
         self._real.put(key, files, meta=meta, durable=durable)
         self._write.ok = True
+
+
+class _BudgetNode(Protocol):
+    """What a sink reads of its node (a :class:`~arlo_dag.engine.dag.StageNode`)."""
+
+    @property
+    def label(self) -> str: ...
+
+    @property
+    def pipeline(self) -> str: ...
+
+    @property
+    def budget(self) -> "Budget | None": ...
 
 
 class PointSink:
@@ -155,7 +177,8 @@ class PointSink:
     them); ``every=None``: those worth their write, else every ``every``-th one and the run's last (see the
     module docstring)."""
 
-    def __init__(self, node, store, writes, keep=True, every=None):
+    def __init__(self, node: _BudgetNode, store: Any, writes: "PendingWrites | None", keep: bool = True,
+                 every: int | None = None) -> None:
         self.node, self.store, self.keep, self.every = node, store, keep, every
         # a synchronous run (a Dask task) gets a writer of its own, waited for by finish()
         self._own = writes is None or not getattr(writes, "background", True)
@@ -164,36 +187,42 @@ class PointSink:
 
             writes = PendingWrites(background=True)
         self.writes = writes
-        self._indexed = None  # the family's indexed values, listed at the first offer
-        self._pending = None  # (value, key, files, onward) of the last point offered and not written (every > 1)
+        self._indexed: set[int] | None = None  # the family's indexed values, listed at the first offer
+        self._pending: tuple[Any, ...] | None = None  # (value, key, files, onward) of the last point offered and not written (every > 1)
         self._last = time.perf_counter()  # when the stage last offered (or started)
         self._unstored = 0.0  # the stage's seconds since its last stored point: what skipping this one costs
-        self._dump_seconds, self._n_bytes = None, None  # this node's last serialisation
-        self._decision = None  # (value, decision) made by wants() for the next offer
-        self._items_written = {}  # {name: n}: the items of the itemised lists already written (or read)
+        self._dump_seconds: float | None = None  # this node's last serialisation
+        self._n_bytes: int | None = None
+        self._decision: tuple[int, str] | None = None  # (value, decision) made by wants() for the next offer
+        self._items_written: dict[str, int] = {}  # {name: n}: the items of the itemised lists already written (or read)
         self.skipped = 0
-        self.recording = None  # the stage's Recording of its run-time inputs (set by prepare)
+        self.recording: "Recording | None" = None  # the stage's Recording of its run-time inputs (set by prepare)
 
-    def started(self):
+    def started(self) -> None:
         """The stage starts now (its seconds count from here)."""
         self._last = time.perf_counter()
 
-    def _stored(self, value, key):
-        if self._indexed is None:
-            self._indexed = set(stored_values(self.store, self.node.budget.family))
-        return value in self._indexed and self.store.contains(key)  # indexed, and still there
+    def _budget(self) -> "Budget":
+        budget = self.node.budget
+        assert budget is not None, "a PointSink's node has a budget"
+        return budget
 
-    def _worth_writing(self):
+    def _stored(self, value: int, key: str) -> bool:
+        if self._indexed is None:
+            self._indexed = set(stored_values(self.store, self._budget().family))
+        return value in self._indexed and bool(self.store.contains(key))  # indexed, and still there
+
+    def _worth_writing(self) -> bool:
         """Whether the next point's write (serialisation and put, as last measured) costs less than the
         refit it saves (the stage's seconds since its last stored point).  Unmeasured: yes."""
         if self._dump_seconds is None:
             return True
-        put = write_seconds(self.store, self._n_bytes)
+        put = write_seconds(self.store, self._n_bytes or 0)
         if put is None:
             return True
         return self._unstored >= self._dump_seconds + put
 
-    def _decide(self, value, key):
+    def _decide(self, value: int, key: str) -> str:
         """``'stored'`` (already in the store), ``'skip'`` (not kept, or not worth its write) or ``'write'``,
         made once per value (:meth:`wants` may ask before the stage builds the state)."""
         if self._decision is not None and self._decision[0] == value:
@@ -212,14 +241,14 @@ class PointSink:
         self._last = time.perf_counter()  # the sink's own time is not the stage's
         return decision
 
-    def wants(self, value):
+    def wants(self, value: int) -> bool:
         """Whether a point offered at ``value`` now would be serialised (to be written, or held for
         :meth:`finish`)."""
         value = int(value)
-        return self._decide(value, point_key(self.node.budget.family, value)) == "write"
+        return self._decide(value, point_key(self._budget().family, value)) == "write"
 
-    def __call__(self, value, state):
-        budget = self.node.budget
+    def __call__(self, value: int, state: Any) -> None:
+        budget = self._budget()
         value = int(value)
         key = point_key(budget.family, value)
         decision = self._decide(value, key)
@@ -247,7 +276,7 @@ class PointSink:
         finally:
             self._last = time.perf_counter()  # the sink's own time is not the stage's
 
-    def finish(self):
+    def finish(self) -> None:
         """Write the last offered point when it was held back (the stage stopped before its budget), and
         wait for this node's own writer (when it has one)."""
         pending, self._pending = self._pending, None
@@ -256,10 +285,10 @@ class PointSink:
         if self._own:
             self.writes.wait(raise_errors=False)
 
-    def _meta(self, value, is_onward):
+    def _meta(self, value: int, is_onward: bool) -> dict[str, Any]:
         """The point entry's manifest facts (a dict other checks may add to)."""
-        budget = self.node.budget
-        meta = {"stage": f"{self.node.label} @{budget.name}={value}", "pipeline": getattr(self.node, "pipeline", ""),
+        budget = self._budget()
+        meta: dict[str, Any] = {"stage": f"{self.node.label} @{budget.name}={value}", "pipeline": self.node.pipeline,
                 "continuation": {"family": budget.family, "budget": budget.name, "value": value,
                                  "onward": is_onward}}
         if self.recording is not None:  # what the run had read by now: a later run continues only if it holds
@@ -267,16 +296,17 @@ class PointSink:
             meta["observed"] = observed if observed is not None else [{"kind": "changed while the stage ran"}]
         return meta
 
-    def resumed(self, found):
+    def resumed(self, found: "ResumePoint") -> None:
         """The run resumes from ``found``: its itemised lists' items are in the store already."""
-        self._items_written = dict(found.items or {})
+        self._items_written = dict(found.items or {})  # type: ignore[call-overload]
 
-    def _split_items(self, state):
+    def _split_items(self, state: Any) -> tuple[Any, list[tuple[str, int, dict[str, bytes]]]]:
         """``(state with ItemRefs for its itemised lists, [(name, index, files)] of the items not written
         yet)``, serialised now (the items of a list that only grows do not change)."""
         if not isinstance(state, dict) or not any(isinstance(v, Itemised) for v in state.values()):
             return state, []
-        state, new = dict(state), []
+        state = dict(state)
+        new: list[tuple[str, int, dict[str, bytes]]] = []
         for name, value in list(state.items()):
             if isinstance(value, Itemised):
                 done = min(self._items_written.get(name, 0), len(value.items))
@@ -284,12 +314,14 @@ class PointSink:
                 state[name] = ItemRefs(name=name, n=len(value.items))
         return state, new
 
-    def _write(self, value, key, files, is_onward, new_items=()):
+    def _write(self, value: int, key: str, files: dict[str, bytes], is_onward: bool,
+               new_items: Sequence[tuple[str, int, dict[str, bytes]]] = ()) -> None:
         self._unstored = 0.0
-        family = self.node.budget.family
+        budget = self._budget()
+        family = budget.family
         for name, index, item_files in new_items:  # committed before the point (one writer, in order)
-            meta = {"stage": f"{self.node.label} @{name}[{index}]", "pipeline": getattr(self.node, "pipeline", ""),
-                    "continuation": {"family": family, "budget": self.node.budget.name, "item": name,
+            meta = {"stage": f"{self.node.label} @{name}[{index}]", "pipeline": self.node.pipeline,
+                    "continuation": {"family": family, "budget": budget.name, "item": name,
                                      "index": index}}
             self.writes.put(self.store, item_key(family, name, index), item_files, meta, None,
                             durable=False)
