@@ -173,7 +173,7 @@ class _BudgetNode(Protocol):
 
 
 class PointSink:
-    """``params['block_checkpoint']``: stores the points the stage offers (``keep=False``: only counts
+    """A stage's ``context.checkpoint``: stores the points the stage offers (``keep=False``: only counts
     them); ``every=None``: those worth their write, else every ``every``-th one and the run's last (see the
     module docstring)."""
 
