@@ -106,11 +106,13 @@ def write_seconds(store: Any, n_bytes: int) -> float | None:
     """The measured seconds of a point write of ``n_bytes`` to ``store``, or None before it is known."""
     with _COST_LOCK:
         cost = dict(_WRITE_COST.get(store.root) or {})
+    small: float | None = cost.get("small")
+    bps: float | None = cost.get("bps")
     if n_bytes < _SMALL:
-        return cost.get("small")
-    if cost.get("bps") is None:
+        return small
+    if bps is None:
         return None
-    return (cost.get("small") or 0.0) + n_bytes / cost["bps"]
+    return (small or 0.0) + n_bytes / bps
 
 
 class _PointWrite:
@@ -130,6 +132,8 @@ class _PointWrite:
         if not self.ok:
             return
         path = marker_path(self.real, {"family": self.family, "value": self.value, "onward": self.is_onward})
+        if path is None:
+            return
         try:
             if getattr(self.real, "_local", False):
                 os.makedirs(os.path.dirname(path), exist_ok=True)
@@ -186,7 +190,8 @@ class PointSink:
             from arlo_dag.engine.writer import PendingWrites
 
             writes = PendingWrites(background=True)
-        self.writes = writes
+        assert writes is not None
+        self.writes: PendingWrites = writes
         self._indexed: set[int] | None = None  # the family's indexed values, listed at the first offer
         self._pending: tuple[Any, ...] | None = None  # (value, key, files, onward) of the last point offered and not written (every > 1)
         self._last = time.perf_counter()  # when the stage last offered (or started)
