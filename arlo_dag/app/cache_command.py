@@ -134,7 +134,7 @@ def _show(store, prefix):
                          "your key; --trust-unsigned-store shows it anyway).")
     meta = dict(manifest.get("meta") or {})
     try:
-        used = cache_admin._mtime(store.fs.info(store._used_marker(key)))
+        used = cache_admin.mtime(store.fs.info(store._used_marker(key)))
     except (FileNotFoundError, OSError):
         used = None
     entry = EntryInfo.of(key, manifest, last_used=used)

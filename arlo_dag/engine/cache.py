@@ -182,16 +182,6 @@ class Store:
         return self._backend.is_local
 
     @property
-    def _local(self) -> bool:
-        # the old private name of :attr:`is_local`, still read by modules outside the store
-        return self.is_local
-
-    @property
-    def _base(self) -> str:
-        # the old private name of :attr:`base`, still read by modules outside the store
-        return self.base
-
-    @property
     def signed(self) -> bool:
         """True when manifests are signed and verified with a secret (by default: the per-user key)."""
         return self._secret is not None

@@ -110,7 +110,6 @@ def mtime(info: Mapping[str, Any]) -> float | None:
     return float(when) if isinstance(when, (int, float)) else None
 
 
-_mtime = mtime  # the old name, still read by the CLI's cache command
 
 
 def aux_sizes(store: "Store") -> dict[str, int]:

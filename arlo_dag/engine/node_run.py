@@ -232,7 +232,7 @@ class _NodeRun:
 def _recording(node: "StageNode", store: Any) -> Recording:
     """The :class:`Recording` of a node's run: the store's folder and what the static key covers left out."""
     observe = node.observe or {}
-    local = getattr(store, "_base", None) if getattr(store, "_local", False) else None
+    local = store.base if store is not None and store.is_local else None
     return Recording(exclude=(local,) if local else (), static_modules=observe.get("modules", ()),
                      static_libraries=observe.get("libraries", ()),
                      all_user_modules=bool(observe.get("all_user_modules")))

@@ -113,7 +113,7 @@ def indexed_values(store: Any, family: str) -> dict[int, bool]:
     """``{value: onward}`` of the points indexed for ``family`` (a value indexed both ways counts as whole)."""
     path = _index_dir(store, family)
     try:
-        if getattr(store, "_local", False):
+        if store.is_local:
             names = os.listdir(path)
         else:
             store.fs.invalidate_cache(path)

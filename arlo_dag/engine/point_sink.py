@@ -135,7 +135,7 @@ class _PointWrite:
         if path is None:
             return
         try:
-            if getattr(self.real, "_local", False):
+            if self.real.is_local:
                 os.makedirs(os.path.dirname(path), exist_ok=True)
                 with open(path, "ab"):
                     pass
