@@ -226,7 +226,7 @@ class DataGeneration(_BlockKind):
     capabilities = Capabilities(online=False, offline=True)
     generates_data: bool = True
 
-    def check_inputs(self, train_data: BaseDataSet, env: Any) -> None:
+    def check_inputs(self, train_data: BaseDataSet | None, env: Any) -> None:
         if env is None:
             raise ArloValueError(f"DataGeneration block '{self.obj_name}' needs an 'env' and got None.")
 
@@ -236,7 +236,7 @@ class DataPreparation(_BlockKind):
 
     capabilities = Capabilities(online=False, offline=True)
 
-    def check_inputs(self, train_data: BaseDataSet, env: Any) -> None:
+    def check_inputs(self, train_data: BaseDataSet | None, env: Any) -> None:
         if train_data is None:
             raise ArloValueError(f"DataPreparation block '{self.obj_name}' needs 'train_data' and got None.")
 
@@ -249,7 +249,7 @@ class FeatureEngineering(_BlockKind):
 
     capabilities = Capabilities(online=True, offline=True)
 
-    def check_inputs(self, train_data: BaseDataSet, env: Any) -> None:
+    def check_inputs(self, train_data: BaseDataSet | None, env: Any) -> None:
         if self.pipeline_type == "online" and env is None:
             raise ArloValueError(f"FeatureEngineering block '{self.obj_name}' in an online pipeline needs an 'env'.")
         if self.pipeline_type == "offline" and train_data is None:
@@ -340,7 +340,7 @@ class ModelGeneration(_BlockKind):
     def stage_settings(self) -> dict[str, Any]:
         return {**super().stage_settings(), "block_regressor_type": self.regressor_type}
 
-    def check_inputs(self, train_data: BaseDataSet, env: Any) -> None:
+    def check_inputs(self, train_data: BaseDataSet | None, env: Any) -> None:
         """Offline: ``train_data`` needed; online: ``env`` needed.  When both are given, or an
         ``info_MDP`` was recorded, their spaces must agree (a GridWorld dataset with a CarOnHill env
         is refused here, not after training).

@@ -76,9 +76,9 @@ class RLPipeline(Block):
             raise PipelineConsistencyError(f"Pipeline '{name}': block names must be unique, {dup} repeat.")
         return True
 
-    def default_pipeline_type(self) -> str | None:
+    def default_pipeline_type(self) -> str:
         """A pipeline's type is its kind ('online' or 'offline'); it passes it to its blocks when it runs."""
-        return self.pipeline_kind
+        return self.pipeline_kind  # type: ignore[return-value]  # None only on the base class, never run
 
     def pre_learn_check(self, train_data: BaseDataSet | None = None, env: Any = None) -> bool:
         """The consistency rules of a pipeline; the blocks are checked, as steps of this pipeline's type, in
