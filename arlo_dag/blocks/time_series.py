@@ -46,8 +46,8 @@ def check_time_series_env(env: Any, owner: str) -> tuple[Any, Any, int]:
     return getattr(built, TIME_STEP_MEMBERS[0]), getattr(built, TIME_STEP_MEMBERS[1]), int(built.horizon)
 
 
-def window_bounds(idx: int, n_episodes_train: int, n_episodes_eval: int, lower_bound: int, horizon: int) -> tuple[int,
-                  int, int, int]:
+def window_bounds(idx: int, n_episodes_train: int, n_episodes_eval: int, lower_bound: int,
+                  horizon: int) -> tuple[int, int, int, int]:
     """``(train_lb, train_ub, eval_lb, eval_ub)`` of rolling window ``idx``."""
     n_train = n_episodes_train + n_episodes_eval * idx
     return (lower_bound, lower_bound + horizon * n_train, 1 + lower_bound + horizon * n_train,

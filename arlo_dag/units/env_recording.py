@@ -37,8 +37,8 @@ def _init_signature(cls):
     return found[1:]
 
 
-def record_init_kwargs(cls, args: tuple[Any, ...], kwargs: dict[str, Any], uncopied: tuple[type,
-                       ...] = ()) -> dict[str, Any] | None:
+def record_init_kwargs(cls, args: tuple[Any, ...], kwargs: dict[str, Any],
+                       uncopied: tuple[type, ...] = ()) -> dict[str, Any] | None:
     """The keyword arguments ``cls(*args, **kwargs)`` is built with, defaults included (None: not possible).
 
     Defaults are recorded so that two environments built the same way, one spelling a default out,

@@ -84,8 +84,8 @@ class EnvSpec:
 
     __slots__ = ("factory", "kwargs", "params", "_snapshot", "_fingerprint", "_mdp")
 
-    def __init__(self, factory: Callable[..., Any], kwargs: dict[str, Any] | None = None, params: dict[str,
-                 Any] | None = None) -> None:
+    def __init__(self, factory: Callable[..., Any], kwargs: dict[str, Any] | None = None,
+                 params: dict[str, Any] | None = None) -> None:
         if not callable(factory):
             raise ArloTypeError(f"EnvSpec: 'factory' must be callable, got {factory!r}.")
         self.factory = factory
@@ -148,7 +148,7 @@ class EnvSpec:
             env.set_local_prng(int(seed))
         return env
 
-    def with_params(self, **params: dict[str, Any]) -> "EnvSpec":
+    def with_params(self, **params: Any) -> "EnvSpec":
         """A new spec whose built environment also has these members set."""
         if self._snapshot is not None:
             return EnvSpec._of_snapshot(self._snapshot, {**self.params, **params})
