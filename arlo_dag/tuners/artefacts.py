@@ -14,6 +14,7 @@
 import json
 import os
 import re
+from typing import TYPE_CHECKING, Any
 
 import cloudpickle
 import numpy as np
@@ -22,13 +23,20 @@ from arlo_dag.core.errors import ArloTypeError, ArloValueError
 from arlo_dag.tuners.heatmap import create_explanatory_heatmap
 from arlo_dag.tuners.report import write_report
 
+if TYPE_CHECKING:
+    from arlo_dag.tuners.base import Tuner
+
 __all__ = ["AGENTS_DIR", "heatmap_flag", "draw_heatmap", "save_pickle", "agent_file_name", "write_summary", "draw_plots", "TuningProgress"]
 
 AGENTS_DIR = "agents"
 
 
-def save_pickle(run_dir, name, obj):
-    """cloudpickle ``obj`` to ``run_dir/name`` atomically; return the path."""
+def save_pickle(run_dir: str, name: str, obj: Any) -> str:
+    """cloudpickle ``obj`` to ``run_dir/name`` atomically; return the path.
+
+    Raises:
+        OSError: the file cannot be written; pickling errors of ``obj``.
+    """
     path = os.path.join(run_dir, name)
     tmp = path + ".tmp"
     with open(tmp, "wb") as fh:
@@ -37,7 +45,7 @@ def save_pickle(run_dir, name, obj):
     return path
 
 
-def agent_file_name(number, extra, block_name=""):
+def agent_file_name(number: int, extra: dict[str, Any], block_name: str = "") -> str:
     """The path (under the run directory) of trial ``number``'s saved agent: ``agents/trial_00017.pkl``, or,
     for a trial with a generation and an agent index, ARLO's name for it with the trial number added:
     ``agents/my_ddpg_Gen_3_Agent_2_trial_00017.pkl`` (``block_name``: the tuned block's ``obj_name``, its
@@ -51,21 +59,21 @@ def agent_file_name(number, extra, block_name=""):
     return f"{AGENTS_DIR}/{name}"
 
 
-def write_summary(run_dir, summary):
-    """Write ``summary.json`` atomically."""
+def write_summary(run_dir: str, summary: dict[str, Any]) -> None:
+    """Write ``summary`` to ``run_dir/summary.json`` atomically (values JSON cannot hold as their text)."""
     path = os.path.join(run_dir, "summary.json")
     with open(path + ".tmp", "w", encoding="utf-8") as fh:
         json.dump(summary, fh, indent=2, default=str)
     os.replace(path + ".tmp", path)
 
 
-def draw_plots(tuner):
+def draw_plots(tuner: "Tuner") -> dict[str, str]:
     """Draw the end-of-tuning plots of ``tuner`` in its run directory; never raises (they are extras).
 
     Returns:
         dict: ``{name: path}`` of the files written (``'heatmap'``).
     """
-    files = {}
+    files: dict[str, str] = {}
     if tuner.create_heatmap:
         try:
             path = tuner.create_explanatory_heatmap_hyperparameters()
@@ -82,7 +90,7 @@ def draw_plots(tuner):
     return files
 
 
-def draw_heatmap(tuner, grid_points=20):
+def draw_heatmap(tuner: "Tuner", grid_points: int = 20) -> str | None:
     """Draw ``heatmap_hyperparameters.html`` in ``tuner``'s run directory (see :mod:`arlo_dag.tuners.heatmap`):
     the table's flat names, the best trial's values; returns the file, or None when nothing could be drawn.
 
@@ -101,10 +109,15 @@ def draw_heatmap(tuner, grid_points=20):
                                       plotly_js=tuner.plotly_js)
 
 
-def heatmap_flag(obj_name, create_heatmap, create_explanatory_heatmap):
+def heatmap_flag(obj_name: str, create_heatmap: bool | None, create_explanatory_heatmap: bool | None) -> bool:
     """``create_heatmap`` or its ARLO alias ``create_explanatory_heatmap`` (default True).
 
+    Args:
+        obj_name (str): the tuner's name, in messages.
+        create_heatmap (bool, None), create_explanatory_heatmap (bool, None): the two flags (None: not given).
+
     Raises:
+        ArloTypeError: a flag that is not a bool.
         ArloValueError: both given, with different values.
     """
     given = {name: value for name, value in (("create_heatmap", create_heatmap),
@@ -128,21 +141,21 @@ class TuningProgress:
         desc (str): the bar's label.
     """
 
-    def __init__(self, enabled, total, initial, desc):
+    def __init__(self, enabled: bool, total: int | None, initial: int, desc: str) -> None:
         self.enabled = bool(enabled)
-        self.bar = None
+        self.bar: Any = None
         if self.enabled:
             from tqdm.auto import tqdm
 
             initial = min(initial, total) if total is not None else initial
             self.bar = tqdm(total=total, initial=initial, unit="trial", desc=desc, dynamic_ncols=True)
 
-    def tick(self, best=None, last=None):
-        """One more trial; ``best`` / ``last`` evaluations go to the bar's postfix."""
+    def tick(self, best: float | None = None, last: float | None = None) -> None:
+        """One more trial; ``best`` / ``last`` evaluations (None: not shown) go to the bar's postfix."""
         if self.bar is None:
             return
         self.bar.update(1)
-        post = {}
+        post: dict[str, str] = {}
         if best is not None:
             post["best"] = f"{best:.4g}"
         if last is not None:
@@ -150,7 +163,8 @@ class TuningProgress:
         if post:
             self.bar.set_postfix(post)
 
-    def close(self):
+    def close(self) -> None:
+        """Close the bar (once; nothing happens after)."""
         if self.bar is not None:
             self.bar.close()
             self.bar = None

@@ -1,4 +1,4 @@
-"""The :class:`Tuner` base (§25): checks, run directory, inputs and seeds, the end of a tuning.
+"""The :class:`Tuner` base: checks, run directory, inputs and seeds, the end of a tuning.
 
 A tuner is three jobs, each in its own module:
 
@@ -23,6 +23,7 @@ import copy
 import os
 import time
 from abc import ABC, abstractmethod
+from typing import Any
 
 import numpy as np
 
@@ -39,8 +40,10 @@ from arlo_dag.tuners.finish import finish, learn_agent
 from arlo_dag.tuners.identity import flat_names, problem_identity
 from arlo_dag.tuners.ledger import PARAM, PARAM_INDEX, TrialLedger
 from arlo_dag.tuners.rundir import bind_run_dir
+from arlo_dag.tuners.strategy import Candidate, SearchStrategy
 from arlo_dag.tuners.studies import free_study_name
-from arlo_dag.tuners.trials import TrialPool, run_trial
+from arlo_dag.tuners.trials import TrialPool, TrialResult, run_trial
+from arlo_dag.units.hyperparameter import HyperParameter
 from arlo_dag.units.input_loaders import InputLoader
 
 __all__ = ["Tuner", "DEFAULT_RUNS_DIR", "AGENTS_DIR", "PARAM", "PARAM_INDEX"]
@@ -48,14 +51,15 @@ __all__ = ["Tuner", "DEFAULT_RUNS_DIR", "AGENTS_DIR", "PARAM", "PARAM_INDEX"]
 DEFAULT_RUNS_DIR = "arlo_runs"
 
 
-def _derived_seeds(seeder, stream, n):
+def _derived_seeds(seeder: int, stream: int, n: int) -> list[int]:
     """``n`` seeds (< 2**31) from the stream ``stream`` of ``seeder``: disjoint streams for tuning/held-out."""
     state = np.random.SeedSequence([int(seeder), int(stream)]).generate_state(max(n, 1), dtype=np.uint32)
     return [int(s) % (2**31 - 1) for s in state[:n]]
 
 
 class Tuner(AbstractUnit, ABC):
-    """Base of the tuners (§25.1).
+    """Base of the tuners: :class:`~arlo_dag.tuners.optuna_tuner.TunerOptuna` and
+    :class:`~arlo_dag.tuners.genetic.TunerGenetic` differ only in their search strategy.
 
     Args:
         block_to_opt (Block): a FeatureEngineering or ModelGeneration block, or an RLPipeline.
@@ -84,9 +88,10 @@ class Tuner(AbstractUnit, ABC):
             ``LocalCluster`` started by ``tune()`` and closed when it returns).  ``job_type='thread'``
             runs them on worker processes too: stages seed process-wide generators (numpy's, torch's),
             so trials sharing a process would not be reproducible.
-        seeder (int, 2), and the other :class:`AbstractUnit` arguments (``log_mode``,
-            ``checkpoint_log_path``, ``verbosity``, ``n_jobs``, ``job_type``) by keyword, passed on as
-            ``**unit_args``.
+        seeder (int, 2): the tuner's seed: the tuning and held-out seeds are drawn from it, and the
+            search strategies are seeded with it.
+        **unit_args: the other :class:`AbstractUnit` arguments (``log_mode``, ``checkpoint_log_path``,
+            ``verbosity``, ``n_jobs``, ``job_type``) by keyword.
 
     Members:
         trial_rows (list[dict]): the trial table, in trial order; best_trial (dict or None): its best row;
@@ -95,12 +100,27 @@ class Tuner(AbstractUnit, ABC):
         (``<obj_name>-<problem fingerprint[:12]>``, or ``requested_study_name`` when set before a new study).
 
     Raises:
-        ArloTypeError / ArloValueError: a bad argument, naming it.
+        ArloTypeError: ``block_to_opt`` is not a FeatureEngineering / ModelGeneration block or an
+            RLPipeline, ``eval_metric`` not a Metric, ``input_loader`` not an InputLoader, or a heatmap
+            flag not a bool.
+        ArloValueError: ``output_save_periodicity`` or ``n_seeds`` < 1, ``n_holdout_seeds`` < 0 (or not
+            ints), an empty ``storage``, or the two heatmap flags disagree.
     """
 
-    def __init__(self, block_to_opt, eval_metric, input_loader, obj_name, seeder=2, output_save_periodicity=25,
-                 n_seeds=1, n_holdout_seeds=3, run_dir=None, create_heatmap=None, progress=True,
-                 create_explanatory_heatmap=None, storage="journal", **unit_args):
+    # set by tune() (declared here for the type checker): the tuning seeds, one (train_data, env) per seed and
+    # their copy shared with the cluster; the store, the executor and the trial pool of the running tuning
+    seeds: list[int]
+    inputs: list[tuple[Any, Any]]
+    shared_inputs: Any
+    store: Any
+    executor: Any
+    trial_pool: TrialPool | None
+
+    def __init__(self, block_to_opt: Any, eval_metric: Metric, input_loader: InputLoader, obj_name: str,
+                 seeder: int = 2, output_save_periodicity: int = 25, n_seeds: int = 1, n_holdout_seeds: int = 3,
+                 run_dir: str | None = None, create_heatmap: bool | None = None, progress: bool = True,
+                 create_explanatory_heatmap: bool | None = None, storage: Any = "journal",
+                 **unit_args: Any) -> None:
         super().__init__(obj_name=obj_name, seeder=seeder, **unit_args)
 
         if not isinstance(block_to_opt, (FeatureEngineering, ModelGeneration, RLPipeline)):
@@ -123,32 +143,32 @@ class Tuner(AbstractUnit, ABC):
         self.output_save_periodicity = int(output_save_periodicity)
         self.n_seeds = int(n_seeds)
         self.n_holdout_seeds = int(n_holdout_seeds)
-        self.run_dir = run_dir or os.path.join(self.checkpoint_log_path or DEFAULT_RUNS_DIR, obj_name)
+        self.run_dir: str = run_dir or os.path.join(self.checkpoint_log_path or DEFAULT_RUNS_DIR, obj_name)
         self.create_heatmap = heatmap_flag(obj_name, create_heatmap, create_explanatory_heatmap)
         self.progress = bool(progress)
-        self.storage = storage
+        self.storage: Any = storage
         self.plotly_js = "file"  # how the pages load Plotly: 'file' (one shared plotly.min.js) or 'cdn'
         self.is_tune_successful = False
-        self.best_agent = None
-        self.best_agent_eval = None
-        self.holdout = None
-        self.heatmap_path = None
+        self.best_agent: Any = None
+        self.best_agent_eval: float | None = None
+        self.holdout: dict[str, Any] | None = None
+        self.heatmap_path: str | None = None
         self.n_trials_run = 0
         self.n_evaluations_run = 0
-        self.tuning_seconds = None
-        self.problem_fingerprint = None
-        self.problem_record = {}
+        self.tuning_seconds: float | None = None
+        self.problem_fingerprint: str | None = None
+        self.problem_record: dict[str, Any] = {}
         self.resumed_problem = False
-        self.study_name = None
-        self.requested_study_name = None  # the CLI's --study-name: the name of a new study (a resumed one keeps its)
+        self.study_name: str | None = None
+        self.requested_study_name: str | None = None  # the CLI's --study-name: the name of a new study (a resumed one keeps its)
         self.seeds, self.inputs, self.shared_inputs = [], [], None
         self.store, self.executor, self.trial_pool = None, SerialExecutor(progress=False), None
         self.progress_bar = TuningProgress(False, None, 0, obj_name)
-        self._summary = {}
+        self._summary: dict[str, Any] = {}
         self.ledger = self._new_ledger()
 
-    # -- checks (§25) ----------------------------------------------------------------------------------------
-    def is_metric_consistent_with_input_loader(self):
+    # -- checks ----------------------------------------------------------------------------------------------
+    def is_metric_consistent_with_input_loader(self) -> bool:
         """True when the input loader returns what the metric needs (dataset and/or env)."""
         if self.eval_metric.requires_dataset and not self.input_loader.returns_dataset:
             return False
@@ -156,20 +176,20 @@ class Tuner(AbstractUnit, ABC):
             return False
         return True
 
-    def tuned_hyperparameters(self):
+    def tuned_hyperparameters(self) -> dict[str, HyperParameter]:
         """``{key: HyperParameter}`` of the ``to_mutate`` hyper-parameters of ``block_to_opt``."""
         return {k: hp for k, hp in (self.block_to_opt.get_params() or {}).items() if hp.to_mutate}
 
-    def flat_names(self):
+    def flat_names(self) -> dict[str, str]:
         """``{key: flat name}`` of the tuned hyper-parameters: the table's ``param:<flat name>`` columns and the
         studies' parameter names, the same for every tuner (``<block obj_name>.<hp key>``)."""
         return flat_names(self.block_to_opt, self.tuned_hyperparameters())
 
-    def _new_ledger(self):
+    def _new_ledger(self) -> TrialLedger:
         return TrialLedger(self.run_dir, self.eval_metric, self.tuned_hyperparameters(), self.flat_names(),
                            self.obj_name, score="eval_iqm" if getattr(self, "objective", "mean") == "iqm" else "eval_mean")
 
-    def _check_before_tuning(self):
+    def _check_before_tuning(self) -> None:
         if not self.is_metric_consistent_with_input_loader():
             need = [w for w, f in (("a dataset", self.eval_metric.requires_dataset),
                                    ("an environment", self.eval_metric.requires_env)) if f]
@@ -184,16 +204,18 @@ class Tuner(AbstractUnit, ABC):
                                       "hyper-parameter with 'to_mutate' True: there is nothing to tune.")
         self._check_specific()
 
-    def _check_specific(self):
+    def _check_specific(self) -> None:
         """Tuner-specific checks before any trial (override)."""
 
-    def update_verbosity(self, new_verbosity):
+    def update_verbosity(self, new_verbosity: int) -> None:
+        """Set the verbosity of the tuner, its block and its input loader."""
         super().update_verbosity(new_verbosity)
         self.block_to_opt.update_verbosity(new_verbosity)
         self.input_loader.update_verbosity(new_verbosity)
 
     # -- entry point -----------------------------------------------------------------------------------------
-    def tune(self, train_data=None, env=None, *, executor=None, store=None, resume=True, run_dir=None):
+    def tune(self, train_data: Any = None, env: Any = None, *, executor: Any = None, store: Any = None,
+             resume: bool = True, run_dir: str | None = None) -> tuple[Any, float | None]:
         """Tune ``block_to_opt`` on inputs made by the input loader from ``train_data`` / ``env``.
 
         Args:
@@ -233,7 +255,7 @@ class Tuner(AbstractUnit, ABC):
                 own.close()
                 self.executor = SerialExecutor(progress=False)
 
-    def _own_executor(self):
+    def _own_executor(self) -> DaskExecutor:
         """The executor of ``n_jobs`` parallel workers that :meth:`tune` starts (and closes) itself."""
 
         if self.job_type == "thread":
@@ -244,7 +266,7 @@ class Tuner(AbstractUnit, ABC):
                          f"{self.n_jobs} worker processes for the trials.")
         return DaskExecutor(n_workers=self.n_jobs)
 
-    def _tune(self, train_data, env, resume):
+    def _tune(self, train_data: Any, env: Any, resume: bool) -> tuple[Any, float | None]:
         self.is_tune_successful = False
         self.n_trials_run = self.n_evaluations_run = 0
         if not self.block_to_opt.is_parametrised:
@@ -289,21 +311,21 @@ class Tuner(AbstractUnit, ABC):
 
     # -- the strategy ----------------------------------------------------------------------------------------
     @abstractmethod
-    def _make_strategy(self):
+    def _make_strategy(self) -> SearchStrategy:
         """The :class:`~arlo_dag.tuners.strategy.SearchStrategy` of this tuning (called in ``tune()``, after
         the ledger is loaded: ``self.ledger.rows`` holds the resumed table)."""
 
-    def _on_row(self, row, candidate):
+    def _on_row(self, row: dict[str, Any], candidate: Candidate) -> None:
         """Called after each row is written (override: the genetic tuner records it in its study)."""
 
     # -- inputs and seeds ------------------------------------------------------------------------------------
-    def _tuning_seeds(self):
+    def _tuning_seeds(self) -> list[int]:
         return _derived_seeds(self.seeder, 1, self.n_seeds)
 
-    def _holdout_seeds(self):
+    def _holdout_seeds(self) -> list[int]:
         return _derived_seeds(self.seeder, 2, self.n_holdout_seeds)
 
-    def _inputs(self, seeds, train_data, env):
+    def _inputs(self, seeds: list[int], train_data: Any, env: Any) -> list[tuple[Any, Any]]:
         """One ``(train_data, env)`` per seed, from the input loader (the same for every trial)."""
         out = []
         for seed in seeds:
@@ -312,7 +334,7 @@ class Tuner(AbstractUnit, ABC):
             out.append((datasets[0] if datasets else None, envs[0] if envs else None))
         return out
 
-    def make_agent(self, hps):
+    def make_agent(self, hps: dict[str, HyperParameter]) -> Any:
         """A deep copy of ``block_to_opt`` with the hyper-parameters ``hps`` (``{key: HyperParameter}``)."""
         agent = copy.deepcopy(self.block_to_opt)
         params = agent.get_params()
@@ -322,70 +344,73 @@ class Tuner(AbstractUnit, ABC):
         return agent
 
     # -- the problem -----------------------------------------------------------------------------------------
-    def _sampler_settings(self):
+    def _sampler_settings(self) -> dict[str, Any]:
         """The tuner's search settings that are part of the problem (override; JSON-able values)."""
         return {"tuner": type(self).__name__}
 
-    def _extra_problem_parts(self):
+    def _extra_problem_parts(self) -> dict[str, tuple[Any, Any]]:
         """More parts of the problem, ``{name: (identity, description)}`` (override)."""
         return {}
 
-    def problem(self, train_data=None, env=None):
+    def problem(self, train_data: Any = None, env: Any = None) -> dict[str, Any]:
         """The fingerprint of this tuning problem and its parts (see :mod:`arlo_dag.tuners.identity`)."""
         return problem_identity(self, train_data, env, self._sampler_settings(), self._extra_problem_parts())
 
-    def _problem_extras(self, old):
+    def _problem_extras(self, old: dict[str, Any] | None) -> dict[str, Any]:
         """Extra fields of ``problem.json``: the study name (kept from ``old``, the resumed problem, if any)."""
         if old is not None and old.get("study_name"):
             self.study_name = old["study_name"]
         else:
             self.study_name = free_study_name(self.requested_study_name
-                                              or f"{self.obj_name}-{self.problem_fingerprint[:12]}",
+                                              or f"{self.obj_name}-{str(self.problem_fingerprint)[:12]}",
                                               self.storage, self.run_dir, self.logger, self.obj_name)
         return {"study_name": self.study_name}
 
     # -- the table -------------------------------------------------------------------------------------------
     @property
-    def trial_rows(self):
+    def trial_rows(self) -> list[dict[str, Any]]:
         """The trial table (a list of row dicts, in trial order)."""
         return self.ledger.rows
 
     @property
-    def best_trial(self):
+    def best_trial(self) -> dict[str, Any] | None:
         """The best row of the table (None before a complete trial)."""
         return self.ledger.best
 
-    def trials_dataframe(self):
+    def trials_dataframe(self) -> Any:
         """The trial table as a pandas DataFrame (one row per finished trial, in trial order)."""
         return self.ledger.dataframe()
 
-    def _best_hps_from_row(self, row):
+    def _best_hps_from_row(self, row: dict[str, Any]) -> dict[str, HyperParameter]:
         """The tuned hyper-parameters of a table row (see :meth:`TrialLedger.hps_of_row`)."""
         return self.ledger.hps_of_row(row)
 
     # -- the end ---------------------------------------------------------------------------------------------
-    def _learn_agent(self, agent, res, train_data, env):
+    def _learn_agent(self, agent: Any, res: TrialResult, train_data: Any, env: Any) -> Any:
         """Learn ``agent`` on the first tuning seed's input (cache hits) and set its ``block_eval``."""
         return learn_agent(self, agent, res, train_data, env)
 
-    def _finish(self, train_data, env):
+    def _finish(self, train_data: Any, env: Any) -> tuple[Any, float | None]:
         return finish(self, train_data, env)
 
     @property
-    def create_explanatory_heatmap(self):
+    def create_explanatory_heatmap(self) -> bool:
         """ARLO's name for :attr:`create_heatmap`."""
         return self.create_heatmap
 
     @create_explanatory_heatmap.setter
-    def create_explanatory_heatmap(self, value):
+    def create_explanatory_heatmap(self, value: bool) -> None:
         self.create_heatmap = bool(value)
 
-    def summary(self):
+    def summary(self) -> dict[str, Any]:
         """What the last :meth:`tune` found (also in ``summary.json``): best trial, params, held-out check."""
         return dict(self._summary)
 
-    def create_explanatory_heatmap_hyperparameters(self, grid_points=20):
+    def create_explanatory_heatmap_hyperparameters(self, grid_points: int = 20) -> str | None:
         """Draw ``heatmap_hyperparameters.html`` in the run directory (see :func:`artefacts.draw_heatmap`).
+
+        Args:
+            grid_points (int, 20): the grid's points per axis.
 
         Returns:
             str or None: the file written, or None when too few numeric tuned hyper-parameters varied or

@@ -1,7 +1,7 @@
 """The driver of a tuning: asks a :class:`~arlo_dag.tuners.strategy.SearchStrategy` for candidates, runs
 them on the executor's workers and records each result in the ledger before telling the strategy.
 
-Scheduling (issue 11):
+Scheduling:
 
 - **one trial per worker in flight**: at most ``TrialPool.n_slots`` (the executor's worker threads)
   trials are submitted at a time; a worker that frees up gets the next candidate at once, and when the
@@ -17,37 +17,51 @@ Scheduling (issue 11):
 
 import dataclasses
 import time
+from typing import TYPE_CHECKING, Any
 
 from arlo_dag.core.errors import ArloValueError, HyperParameterError
 from arlo_dag.tuners.artefacts import agent_file_name, save_pickle
 from arlo_dag.tuners.rundir import now
 from arlo_dag.tuners.spreads import iqm_with_ci
-from arlo_dag.tuners.strategy import estimate_costs
-from arlo_dag.tuners.trials import TrialResult, run_trial
+from arlo_dag.tuners.strategy import Candidate, SearchStrategy, estimate_costs
+from arlo_dag.tuners.trials import TrialPool, TrialResult, run_trial
+from arlo_dag.units.hyperparameter import HyperParameter
+
+if TYPE_CHECKING:
+    from arlo_dag.tuners.base import Tuner
 
 __all__ = ["TrialDriver"]
 
 
 class TrialDriver:
-    """Run ``strategy``'s candidates for ``tuner`` (a :class:`~arlo_dag.tuners.base.Tuner` in its ``tune()``:
-    its ``trial_pool``, ``ledger``, ``progress``, seeds and shared inputs are set).
+    """Run ``strategy``'s candidates for ``tuner``.
+
+    Args:
+        tuner (Tuner): a tuner in its ``tune()``: its ``trial_pool``, ``ledger``, ``progress_bar``, seeds and
+            shared inputs are set.
+        strategy (SearchStrategy): what to run.
+
+    Raises:
+        ArloValueError: the tuner has no trial pool (it is not in its ``tune()``).
 
     Members:
         n_evaluations (int): trials actually run on a worker (duplicates excluded).
     """
 
-    def __init__(self, tuner, strategy):
+    def __init__(self, tuner: "Tuner", strategy: SearchStrategy) -> None:
         self.tuner = tuner
         self.strategy = strategy
         self.ledger = tuner.ledger
-        self.pool = tuner.trial_pool
-        self.queue = []          # (candidate, identity) waiting for a worker, longest first
-        self.in_flight = {}      # number -> (candidate, agent, identity, started)
-        self.evaluating = {}     # identity -> number of the candidate queued or in flight
-        self.twins = {}          # number -> [candidates waiting for its result]
+        if tuner.trial_pool is None:
+            raise ArloValueError(f"Tuner '{tuner.obj_name}': a TrialDriver runs inside tune() (no trial pool yet).")
+        self.pool: TrialPool = tuner.trial_pool
+        self.queue: list[tuple[Candidate, tuple[Any, ...]]] = []  # waiting for a worker, longest first
+        self.in_flight: dict[int, tuple[Candidate, Any, tuple[Any, ...], float]] = {}  # number -> (candidate, agent, identity, started)
+        self.evaluating: dict[tuple[Any, ...], int] = {}  # identity -> number of the candidate queued or in flight
+        self.twins: dict[int, list[Candidate]] = {}  # number -> [candidates waiting for its result]
         self.n_evaluations = 0
         self._since_save = 0
-        self.history = []        # (hps, seconds) of the trials that ran
+        self.history: list[tuple[dict[str, HyperParameter], float]] = []  # (hps, seconds) of the trials that ran
         for row in self.ledger.rows:
             if row.get("duplicate_of") is None and row["status"] == "complete" and row.get("worker_seconds"):
                 try:
@@ -56,7 +70,7 @@ class TrialDriver:
                     continue
 
     # -- the loop --------------------------------------------------------------------------------------------
-    def run(self):
+    def run(self) -> None:
         """Ask, run and tell until the strategy is done and nothing is in flight."""
         while True:
             self._fill()
@@ -74,7 +88,7 @@ class TrialDriver:
                                             misses=0, records=[], worker="")
                 self._record(twin, None, copy_, started, duplicate_of=number)
 
-    def _fill(self):
+    def _fill(self) -> None:
         """Submit queued candidates to free workers; ask the strategy for more while workers are free."""
         while True:
             while self.queue and len(self.in_flight) < self.pool.n_slots:
@@ -87,7 +101,7 @@ class TrialDriver:
                 return
             self._place(batch)
 
-    def _place(self, batch):
+    def _place(self, batch: list[Candidate]) -> None:
         """Collapse duplicates of ``batch`` and queue the rest longest-first."""
         fresh = []
         for candidate in batch:
@@ -107,7 +121,7 @@ class TrialDriver:
         order = sorted(range(len(fresh)), key=lambda i: -costs[i])  # stable: equal costs keep their order
         self.queue.extend(fresh[i] for i in order)
 
-    def _submit(self, candidate, identity):
+    def _submit(self, candidate: Candidate, identity: tuple[Any, ...]) -> None:
         tuner = self.tuner
         agent = tuner.make_agent(candidate.hps)
         self.in_flight[candidate.number] = (candidate, agent, identity, time.time())
@@ -116,12 +130,13 @@ class TrialDriver:
         self.pool.submit(candidate.number, run_trial, candidate.number, agent, tuner.shared_inputs, tuner.seeds,
                          tuner.eval_metric, tuner.store, reporter)
 
-    def _lost_trial(self, number, exc):
+    def _lost_trial(self, number: int, exc: BaseException) -> TrialResult:
         return TrialResult(number=number, status="failed", seeds=list(self.tuner.seeds),
                            error=f"{type(exc).__name__}: {exc} (the task could not be run on the cluster)")
 
     # -- recording -------------------------------------------------------------------------------------------
-    def _record(self, candidate, agent, res, started, duplicate_of=None):
+    def _record(self, candidate: Candidate, agent: Any, res: TrialResult, started: float,
+                duplicate_of: int | None = None) -> None:
         """Write ``res``'s row (saving its agent first when due), then tell the strategy."""
         tuner, ledger = self.tuner, self.ledger
         tuner.n_trials_run += 1
@@ -159,7 +174,7 @@ class TrialDriver:
         self.strategy.tell(candidate, res)
 
 
-def _spread(res):
+def _spread(res: TrialResult) -> dict[str, float]:
     """The trial's IQM over its seeds and the interval's bounds (:func:`~arlo_dag.tuners.spreads.iqm_with_ci`;
     NaN for a trial that did not complete)."""
     if res.status != "complete" or not res.evals:

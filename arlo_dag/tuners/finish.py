@@ -1,6 +1,7 @@
 """The end of a tuning: the best agent learnt, its held-out re-evaluation, ``summary.json`` and the plots."""
 
 import math
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -9,11 +10,21 @@ from arlo_dag.tuners.rundir import now
 from arlo_dag.tuners.spreads import iqm_with_ci
 from arlo_dag.tuners.trials import TrialPool, TrialResult, run_trial, seed_agent
 
+if TYPE_CHECKING:
+    from arlo_dag.tuners.base import Tuner
+
 __all__ = ["learn_agent", "holdout_evaluation", "finish"]
 
 
-def learn_agent(tuner, agent, res, train_data, env):
-    """Learn ``agent`` on the first tuning seed's input (cache hits) and set its ``block_eval``."""
+def learn_agent(tuner: "Tuner", agent: Any, res: TrialResult, train_data: Any, env: Any) -> Any:
+    """Learn ``agent`` on the first tuning seed's input (cache hits) and set its ``block_eval``.
+
+    Args:
+        tuner (Tuner): the tuner (its input loader, metric and store).
+        agent (Block): the block to learn (changed in place and returned).
+        res (TrialResult): the trial whose first seed and ``eval_mean`` the agent takes.
+        train_data, env: what ``tune()`` was given.
+    """
     data, env_ = tuner._inputs(tuner._tuning_seeds()[:1], train_data, env)[0]
     seed_agent(agent, res.seeds[0], tuner.eval_metric)
     agent.learn(train_data=data, env=env_, store=tuner.store, executor=None, progress=False)
@@ -21,7 +32,7 @@ def learn_agent(tuner, agent, res, train_data, env):
     return agent
 
 
-def holdout_evaluation(tuner, best, train_data, env):
+def holdout_evaluation(tuner: "Tuner", best: Any, train_data: Any, env: Any) -> dict[str, Any] | None:
     """Re-evaluate ``best`` on the tuner's held-out seeds, one task per seed, in parallel.
 
     Returns:
@@ -50,7 +61,7 @@ def holdout_evaluation(tuner, best, train_data, env):
             "tuning_eval_mean": tuner.best_agent_eval}
 
 
-def finish(tuner, train_data, env):
+def finish(tuner: "Tuner", train_data: Any, env: Any) -> tuple[Any, float | None]:
     """Learn the best configuration, re-evaluate it on the held-out seeds, write ``best_agent.pkl`` and
     ``summary.json``, draw the plots; return ``(best_agent, best_agent_eval)`` (``(None, None)`` when no
     trial succeeded)."""

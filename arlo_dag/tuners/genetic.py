@@ -1,4 +1,4 @@
-""":class:`TunerGenetic` (§27): a genetic algorithm on DEAP whose generations run on the executor.
+""":class:`TunerGenetic`: a genetic algorithm on DEAP whose generations run on the executor.
 
 An individual is the flat dict of ``block_to_opt``'s hyper-parameters (a DEAP ``creator`` class with
 a fitness); mutation calls each ``to_mutate`` hyper-parameter's own ``mutate()`` with probability
@@ -34,14 +34,20 @@ Tuning modes (``tuning_mode``):
 
 import copy
 import math
+from collections.abc import Iterator
+from typing import Any, cast
 
 import numpy as np
 from deap import base, creator, tools
 
 from arlo_dag.core.errors import ArloValueError, HyperParameterError
+from arlo_dag.engine.metric import Metric
 from arlo_dag.tuners.base import Tuner
 from arlo_dag.tuners.strategy import Candidate, SearchStrategy
 from arlo_dag.tuners.studies import StudyRecord, open_study, optuna_log_level
+from arlo_dag.tuners.trials import TrialResult
+from arlo_dag.units.hyperparameter import HyperParameter
+from arlo_dag.units.input_loaders import InputLoader
 
 __all__ = ["TunerGenetic", "GeneticStrategy", "TUNING_MODES", "MODES"]
 
@@ -60,13 +66,19 @@ if not hasattr(creator, "ArloAgentMin"):
 
 
 class TunerGenetic(Tuner):
-    """A genetic algorithm tuner (§27.1).
+    """A genetic algorithm tuner (DEAP): generations of mutated agents, with elitism (see the module docstring).
 
     Args:
-        block_to_opt, eval_metric, input_loader, obj_name, output_save_periodicity, n_seeds,
-        n_holdout_seeds, run_dir, create_heatmap (alias create_explanatory_heatmap), progress, seeder,
-        and the unit arguments by keyword (``log_mode``, ``checkpoint_log_path``, ``verbosity``, ``n_jobs``,
-        ``job_type``, passed on as ``**unit_args``): see :class:`Tuner`.
+        block_to_opt (Block): a FeatureEngineering or ModelGeneration block, or an RLPipeline.
+        eval_metric (Metric): the fitness (its ``higher_is_better`` says which way).
+        input_loader (InputLoader): makes each trial's ``train_data`` / ``env``.
+        obj_name (str): the tuner's name (and its run directory's).
+        seeder (int, 2): seeds the search (the same seeder replays the same search) and the trials.
+        output_save_periodicity (int, 25), n_seeds (int, 1), n_holdout_seeds (int, 3), run_dir (str, None),
+            create_heatmap (bool, None: True; alias create_explanatory_heatmap), progress (bool, True): see
+            :class:`Tuner`.
+        **unit_args: the unit arguments by keyword (``log_mode``, ``checkpoint_log_path``, ``verbosity``,
+            ``n_jobs``, ``job_type``): see :class:`Tuner`.
         storage (str, 'journal'): where the Optuna study that records the trials lives (see :class:`Tuner`).
         n_agents (int, 10): agents per generation.
         n_generations (int, 100): generations (the first is made of first mutations).
@@ -81,15 +93,22 @@ class TunerGenetic(Tuner):
         hall_of_fame (deap.tools.HallOfFame): the best agent so far; study (optuna.Study): the record.
 
     Raises:
-        ArloValueError: counts < 1, a probability outside [0, 1], an unknown mode or tuning mode, a missing
+        ArloTypeError: any of :class:`Tuner`'s.
+        ArloValueError: any of :class:`Tuner`'s, counts < 1, a probability outside [0, 1], an unknown mode or tuning mode, a missing
             ``pool_size`` or one that does not divide ``n_agents``, 'best_performant_elitism' with
             fewer than 2 agents.
     """
 
-    def __init__(self, block_to_opt, eval_metric, input_loader, obj_name, seeder=2, output_save_periodicity=25,
-                 n_agents=10, n_generations=100, prob_point_mutation=0.5, tuning_mode="best_performant_elitism",
-                 pool_size=None, n_seeds=1, n_holdout_seeds=3, run_dir=None, create_heatmap=None, progress=True,
-                 create_explanatory_heatmap=None, storage="journal", mode="generational", **unit_args):
+    # set by the search (declared for the type checker): the generator of the search, reset at each tune()
+    local_prng: np.random.Generator
+
+    def __init__(self, block_to_opt: Any, eval_metric: Metric, input_loader: InputLoader, obj_name: str,
+                 seeder: int = 2, output_save_periodicity: int = 25, n_agents: int = 10, n_generations: int = 100,
+                 prob_point_mutation: float = 0.5, tuning_mode: str = "best_performant_elitism",
+                 pool_size: int | None = None, n_seeds: int = 1, n_holdout_seeds: int = 3, run_dir: str | None = None,
+                 create_heatmap: bool | None = None, progress: bool = True,
+                 create_explanatory_heatmap: bool | None = None, storage: Any = "journal", mode: str = "generational",
+                 **unit_args: Any) -> None:
         super().__init__(block_to_opt=block_to_opt, eval_metric=eval_metric, input_loader=input_loader,
                          obj_name=obj_name, seeder=seeder, output_save_periodicity=output_save_periodicity,
                          n_seeds=n_seeds, n_holdout_seeds=n_holdout_seeds, run_dir=run_dir,
@@ -122,38 +141,38 @@ class TunerGenetic(Tuner):
         self.mode = mode
         self.pool_size = None if pool_size is None else int(pool_size)
         self.trial_number = 0
-        self.population = None
-        self.hall_of_fame = None
-        self.pool = []
+        self.population: list[Any] | None = None
+        self.hall_of_fame: Any = None  # a deap.tools.HallOfFame once the search starts
+        self.pool: list[Any] = []
         self._individual = creator.ArloAgentMax if eval_metric.higher_is_better else creator.ArloAgentMin
         self.toolbox = base.Toolbox()
-        self.study = None
-        self._study_record = None
-        self._replay = {}
+        self.study: Any = None  # the optuna.Study once tune() opened it
+        self._study_record: Any = None  # a StudyRecord once tune() opened the study
+        self._replay: dict[int, dict[str, Any]] = {}
         self.toolbox.register("mutate", self._mutate)
 
-    def _sampler_settings(self):
-        settings = {"tuner": type(self).__name__, "n_agents": self.n_agents,
+    def _sampler_settings(self) -> dict[str, Any]:
+        settings: dict[str, Any] = {"tuner": type(self).__name__, "n_agents": self.n_agents,
                     "prob_point_mutation": self.prob_point_mutation, "tuning_mode": self.tuning_mode,
                     "pool_size": self.pool_size}
         if self.mode != "generational":  # a generational run's problem stays the one it was before modes
             settings["mode"] = self.mode
         return settings
 
-    def _expected_trials(self):
+    def _expected_trials(self) -> int:
         per_gen = self.n_agents - (1 if self.tuning_mode == "best_performant_elitism" else 0)
         return self.n_agents + (self.n_generations - 1) * per_gen
 
     # -- genomes ---------------------------------------------------------------------------------------------
-    def _genome(self):
+    def _genome(self) -> Any:
         return self._individual(self.block_to_opt.get_params())
 
-    def _clone(self, ind):
+    def _clone(self, ind: Any) -> Any:
         new = self._individual({k: copy.deepcopy(hp) for k, hp in ind.items()})
         new.failed = ind.failed
         return new
 
-    def _mutate(self, ind, first_mutation=False):
+    def _mutate(self, ind: Any, first_mutation: bool = False) -> Any:
         """Mutate ``ind`` in place (each tunable hp with probability ``prob_point_mutation``).
 
         A failed parent instead gets a fresh first mutation of every tunable hyper-parameter.
@@ -167,11 +186,11 @@ class TunerGenetic(Tuner):
         ind.trial = None
         return ind
 
-    def _worst(self):
+    def _worst(self) -> float:
         return -math.inf if self.eval_metric.higher_is_better else math.inf
 
     # -- the generations, as a generator of batches -------------------------------------------------------
-    def _evaluate(self, generation, individuals, offset=0):
+    def _evaluate(self, generation: int, individuals: list[Any], offset: int = 0) -> Iterator[list[Candidate]]:
         """Yield the candidates of ``individuals`` without a fitness (at most once); an agent whose row the
         table already holds for this generation and configuration takes its result from there.
 
@@ -179,7 +198,7 @@ class TunerGenetic(Tuner):
         position among the individuals to evaluate); it names the saved agent
         (``agents/gen_<generation>_agent_<agent>_trial_<trial>.pkl``)."""
         todo = [ind for ind in individuals if not ind.fitness.valid]
-        batch = []
+        batch: list[Candidate] = []
         for position, ind in enumerate(todo):
             number = self.trial_number
             self.trial_number += 1
@@ -195,12 +214,13 @@ class TunerGenetic(Tuner):
             yield batch
         self.hall_of_fame.update(individuals)
 
-    def _set_fitness(self, ind, complete, value):
+    def _set_fitness(self, ind: Any, complete: bool, value: float) -> None:
         ind.failed = not complete
         ind.fitness.values = (value if complete else self._worst(),)
 
     # -- resume: replaying the table ------------------------------------------------------------------------
-    def _replayable_row(self, number, generation, hps):
+    def _replayable_row(self, number: int, generation: int,
+                        hps: dict[str, HyperParameter]) -> dict[str, Any] | None:
         """The table row of trial ``number`` when it holds this generation and configuration, else None
         (a row that does not match drops itself and every later row: the search went another way)."""
         row = self._replay.get(number)
@@ -218,14 +238,14 @@ class TunerGenetic(Tuner):
         self._sync_study()
         return None
 
-    def _select(self, population):
+    def _select(self, population: list[Any]) -> Any:
         """Tournament of 3 (fewer when the population is smaller)."""
         k = min(3, len(population))
         idx = self.local_prng.choice(len(population), size=k, replace=False)
         return max((population[i] for i in idx), key=lambda ind: ind.fitness)
 
     # -- the search ------------------------------------------------------------------------------------------
-    def _make_strategy(self):
+    def _make_strategy(self) -> SearchStrategy:
         import optuna
 
         optuna.logging.set_verbosity(optuna_log_level(self.verbosity))
@@ -236,10 +256,10 @@ class TunerGenetic(Tuner):
         if self.mode == "steady_state":
             from arlo_dag.tuners.steady_state import SteadyStateStrategy
 
-            return SteadyStateStrategy(self, self.trial_pool.n_slots)
+            return SteadyStateStrategy(self, 1 if self.trial_pool is None else self.trial_pool.n_slots)
         return GeneticStrategy(self)
 
-    def _sync_study(self):
+    def _sync_study(self) -> None:
         """Record in the study the rows of the table it does not hold yet (a resumed or cut table)."""
         for row in self.ledger.rows:
             try:
@@ -248,10 +268,10 @@ class TunerGenetic(Tuner):
                 continue
             self._study_record.record(row, hps)
 
-    def _on_row(self, row, candidate):
+    def _on_row(self, row: dict[str, Any], candidate: Candidate) -> None:
         self._study_record.record(row, candidate.hps)
 
-    def _generations(self):
+    def _generations(self) -> Iterator[list[Candidate]]:
         """The genetic algorithm, yielding each generation's candidates (see :class:`GeneticStrategy`)."""
         # the same problem gives the same search: replay what the table already holds
         self.local_prng = np.random.default_rng(self.seeder)
@@ -261,11 +281,12 @@ class TunerGenetic(Tuner):
         base_genome = self._genome()
         population = [self._mutate(self._clone(base_genome), first_mutation=True) for _ in range(self.n_agents)]
         yield from self._evaluate(0, population)
-        pool = []
+        pool: list[Any] = []
         for gen in range(1, self.n_generations):
             if self.tuning_mode == "pool_elitism":
                 pool = tools.selBest(pool + population, self.pool_size)
-                offspring = [self._mutate(self._clone(p)) for p in pool for _ in range(self.n_agents // self.pool_size)]
+                per_parent = self.n_agents // cast(int, self.pool_size)  # pool_size is set for 'pool_elitism'
+                offspring = [self._mutate(self._clone(p)) for p in pool for _ in range(per_parent)]
                 yield from self._evaluate(gen, offspring)
                 population = offspring
                 continue
@@ -295,17 +316,19 @@ class GeneticStrategy(SearchStrategy):
         tuner (TunerGenetic): its ``_generations()`` breeds the generations.
     """
 
-    def __init__(self, tuner):
+    def __init__(self, tuner: TunerGenetic) -> None:
         self.tuner = tuner
         self.expected_trials = tuner._expected_trials()
         self._generations = tuner._generations()
         self._outstanding = 0
         self._done = False
 
-    def is_done(self):
+    def is_done(self) -> bool:
+        """True once the last generation was asked."""
         return self._done
 
-    def ask(self, n_free):
+    def ask(self, n_free: int) -> list[Candidate]:
+        """The next generation's candidates (all at once, whatever ``n_free``); [] while some are out."""
         if self._done or self._outstanding:
             return []
         try:
@@ -316,6 +339,7 @@ class GeneticStrategy(SearchStrategy):
         self._outstanding = len(batch)
         return batch
 
-    def tell(self, candidate, result):
+    def tell(self, candidate: Candidate, result: TrialResult) -> None:
+        """Set the candidate's fitness (the worst for a failed trial)."""
         self.tuner._set_fitness(candidate.handle, result.status == "complete", result.eval_mean)
         self._outstanding -= 1

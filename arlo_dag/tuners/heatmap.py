@@ -1,4 +1,4 @@
-"""The explanatory heatmap of the hyper-parameters (§25): a CatBoost surrogate of the trials.
+"""The explanatory heatmap of the hyper-parameters (drawn at the end of a tuning): a CatBoost surrogate of the trials.
 
 A ``CatBoostRegressor`` is fitted on the complete trials (features: the tuned hyper-parameters that
 took more than one value, categorical ones as CatBoost categorical features; target: the
@@ -11,6 +11,7 @@ directory (or a CDN), see :mod:`arlo_dag.tuners.plotly_page`.
 """
 
 import itertools
+from typing import Any
 
 import numpy as np
 
@@ -22,7 +23,7 @@ __all__ = ["create_explanatory_heatmap", "heatmap_figure", "complete_rows"]
 MIN_TRIALS = 3
 
 
-def complete_rows(rows):
+def complete_rows(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """The rows of complete trials with a finite ``eval_mean``."""
     out = []
     for r in rows:
@@ -32,7 +33,7 @@ def complete_rows(rows):
     return out
 
 
-def _frame(rows_or_grid, numeric, categorical):
+def _frame(rows_or_grid: dict[str, Any], numeric: list[str], categorical: list[str]) -> Any:
     import pandas as pd
 
     x = pd.DataFrame({k: rows_or_grid[k] for k in numeric + categorical})
@@ -43,7 +44,8 @@ def _frame(rows_or_grid, numeric, categorical):
     return x
 
 
-def heatmap_figure(rows, space, best_params, title="", grid_points=20, seed=0):
+def heatmap_figure(rows: list[dict[str, Any]], space: dict[str, Any], best_params: dict[str, Any], title: str = "",
+                   grid_points: int = 20, seed: int = 0) -> tuple[Any, list[str]]:
     """The heatmap figure of the trials ``rows`` over ``space`` and the notes that go with it.
 
     Args:
@@ -97,7 +99,7 @@ def heatmap_figure(rows, space, best_params, title="", grid_points=20, seed=0):
                                  name="best trial", marker={"color": "red", "size": 16, "symbol": "star",
                                                             "line": {"color": "black", "width": 1}},
                                  hovertemplate=f"best<br>{a}=%{{x}}<br>{b}=%{{y}}<extra></extra>"))
-    buttons = []
+    buttons: list[dict[str, Any]] = []
     for i, (a, b) in enumerate(pairs):
         visible = [j // 3 == i for j in range(3 * len(pairs))]
         buttons.append({"label": f"{a} vs {b}", "method": "update",
@@ -117,8 +119,9 @@ def heatmap_figure(rows, space, best_params, title="", grid_points=20, seed=0):
     return fig, notes
 
 
-def create_explanatory_heatmap(rows, tuned, best_params, path, title="", grid_points=20, seed=0, logger=None,
-                               plotly_js="file"):
+def create_explanatory_heatmap(rows: list[dict[str, Any]], tuned: dict[str, Any], best_params: dict[str, Any], path: str,
+                               title: str = "", grid_points: int = 20, seed: int = 0, logger: Any = None,
+                               plotly_js: str = "file") -> str | None:
     """Fit the surrogate on ``rows`` and write the heatmap page to ``path``.
 
     Args:

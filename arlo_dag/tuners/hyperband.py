@@ -22,16 +22,18 @@ and cost nothing.
 """
 
 import math
+from typing import Any
 
 from arlo_dag.core.errors import ArloValueError
 from arlo_dag.tuners.strategy import Candidate, SearchStrategy
 from arlo_dag.tuners.studies import tell
-from arlo_dag.units.hyperparameter import Integer
+from arlo_dag.tuners.trials import TrialResult
+from arlo_dag.units.hyperparameter import HyperParameter, Integer
 
 __all__ = ["HyperbandStrategy", "brackets", "budget_key"]
 
 
-def brackets(r_min, r_max, eta):
+def brackets(r_min: int, r_max: int, eta: int) -> list[list[tuple[int, int]]]:
     """Hyperband's schedule: a list of brackets, each a list of rungs ``(n_configurations, budget)``.
 
     Bracket ``s`` (``s_max`` down to 0, ``s_max = floor(log_eta(r_max / r_min))``) starts
@@ -47,7 +49,7 @@ def brackets(r_min, r_max, eta):
     if not (1 <= r_min < r_max):
         raise ArloValueError(f"hyperband: the budget's range must be 1 <= low < high, got [{r_min}, {r_max}].")
     s_max = int(math.floor(math.log(r_max / r_min, eta) + 1e-9))
-    out = []
+    out: list[list[tuple[int, int]]] = []
     for s in range(s_max, -1, -1):
         n = int(math.ceil((s_max + 1) / (s + 1) * eta ** s))
         rungs = []
@@ -59,7 +61,7 @@ def brackets(r_min, r_max, eta):
     return out
 
 
-def budget_key(block_to_opt, tuned, flat):
+def budget_key(block_to_opt: Any, tuned: dict[str, HyperParameter], flat: dict[str, str]) -> str | None:
     """The key of the tuned hyper-parameter that is a block's declared budget (None when there is none).
 
     Raises:
@@ -83,32 +85,45 @@ class HyperbandStrategy(SearchStrategy):
     """Ask/tell of Hyperband's brackets on an Optuna study (see the module docstring).
 
     Args:
-        study (optuna.Study), tuned (dict): ``{key: HyperParameter}``; flat (dict): ``{key: flat name}``;
-        budget (str): the key of the budget hyper-parameter in ``tuned``; eta (int): the halving rate;
-        seeds (list[int]): the tuning seeds; direction (str): 'maximize' or 'minimize'; logger.
+        study (optuna.Study): the study asked and told.
+        tuned (dict): ``{key: HyperParameter}`` of the tuned hyper-parameters.
+        flat (dict): ``{key: flat name}`` (the study's parameter names).
+        budget (str): the key of the budget hyper-parameter in ``tuned`` (an Integer with a range).
+        eta (int): the halving rate (>= 2).
+        seeds (list[int]): the tuning seeds (a user attribute of each trial).
+        direction (str): 'maximize' or 'minimize'.
+        logger (Logger): kept for messages.
+
+    Raises:
+        ArloValueError: ``eta`` < 2 or a budget range that is not ``1 <= low < high`` (see :func:`brackets`).
     """
 
-    def __init__(self, study, tuned, flat, budget, eta, seeds, direction, logger):
+    expected_trials: int  # the evaluations of the whole schedule
+
+    def __init__(self, study: Any, tuned: dict[str, HyperParameter], flat: dict[str, str], budget: str, eta: int,
+                 seeds: list[int], direction: str, logger: Any) -> None:
         self.study, self.tuned, self.flat, self.budget, self.eta = study, tuned, flat, budget, eta
         self.seeds, self.direction, self.logger = list(seeds), direction, logger
         self.distributions = {flat[k]: hp.to_optuna_distribution() for k, hp in tuned.items()}
-        low, high = (int(v) for v in tuned[budget].range_of_values)
+        low, high = (int(v) for v in tuned[budget].range_of_values)  # type: ignore[attr-defined]  # an Integer
         self.schedule = brackets(low, high, eta)
         self.expected_trials = sum(n for rungs in self.schedule for n, _ in rungs)
         self.bracket, self.rung = 0, 0
-        self.to_ask = None  # the rung's configurations not asked yet: None (draw new ones) or [params]
+        self.to_ask: list[dict[str, Any]] | None = None  # the rung's configurations not asked yet: None (draw new ones) or [params]
         self.drawn = 0  # new configurations asked in this rung
-        self.results = {}  # trial number -> (params without the budget, value) of this rung
+        self.results: dict[int, tuple[dict[str, Any], float | None]] = {}  # trial number -> (params without the budget, value) of this rung
         self.pending = 0  # asked in this rung, not told yet
 
-    def _rung(self):
+    def _rung(self) -> tuple[int, int]:
         return self.schedule[self.bracket][self.rung]
 
-    def is_done(self):
+    def is_done(self) -> bool:
+        """True once the last bracket is done."""
         return self.bracket >= len(self.schedule)
 
-    def ask(self, n_free):
-        out = []
+    def ask(self, n_free: int) -> list[Candidate]:
+        """Up to ``n_free`` trials of the current rung (new configurations, or the promoted ones)."""
+        out: list[Candidate] = []
         while len(out) < n_free and not self.is_done():
             n, budget = self._rung()
             if self.to_ask is None:  # the bracket's first rung: new configurations
@@ -129,7 +144,8 @@ class HyperbandStrategy(SearchStrategy):
                                  extra={"bracket": self.bracket, "rung": self.rung, "budget": budget}))
         return out
 
-    def tell(self, candidate, result):
+    def tell(self, candidate: Candidate, result: TrialResult) -> None:
+        """Tell the study; once the rung is all told, promote its best to the next rung."""
         from optuna.trial import TrialState
 
         trial = candidate.handle
@@ -146,7 +162,7 @@ class HyperbandStrategy(SearchStrategy):
         if asked_all and self.pending == 0:
             self._next_rung()
 
-    def _next_rung(self):
+    def _next_rung(self) -> None:
         """Promote the best ``1/eta`` of the rung (failed trials last) or go on to the next bracket."""
         rungs = self.schedule[self.bracket]
         if self.rung + 1 < len(rungs):

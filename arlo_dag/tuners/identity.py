@@ -31,13 +31,18 @@ import math
 import os
 import re
 import uuid
+from collections.abc import Iterable
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from arlo_dag.blocks.pipeline import RLPipeline
 from arlo_dag.identity.hashing import Unhashable, hash_value
 from arlo_dag.units.environment import as_env_spec
-from arlo_dag.units.hyperparameter import Categorical
+from arlo_dag.units.hyperparameter import Categorical, HyperParameter
+
+if TYPE_CHECKING:
+    from arlo_dag.tuners.base import Tuner
 
 __all__ = ["PROBLEM_FILE", "FORMAT", "flat_names", "readable", "readable_choice", "choice_index", "problem_identity",
            "read_problem", "write_problem", "explain_changes", "mask_url"]
@@ -51,18 +56,23 @@ _PLUMBING = {"logger", "local_prng", "verbosity", "log_mode", "checkpoint_log_pa
              "prefer", "obj_name"}
 
 
-def flat_names(block, keys):
+def flat_names(block: Any, keys: Iterable[str]) -> dict[str, str]:
     """``{key: flat name}`` of hyper-parameter keys of ``block``: a pipeline's keys (``'<block>.<hp>'``) as they
     are, a block's as ``'<obj_name>.<key>'``: the one naming of the problem, the trial table and the studies."""
     return {k: k if isinstance(block, RLPipeline) else f"{block.obj_name}.{k}" for k in keys}
 
 
-def _qualname(value):
+def _qualname(value: Any) -> str:
     return getattr(value, "__qualname__", None) or getattr(value, "__name__", None) or type(value).__qualname__
 
 
-def readable(value, depth=0):
-    """A JSON-able, readable form of ``value`` (for ``problem.json`` and log messages; not an identity)."""
+def readable(value: Any, depth: int = 0) -> Any:
+    """A JSON-able, readable form of ``value`` (for ``problem.json`` and log messages; not an identity).
+
+    Args:
+        value: anything.
+        depth (int, 0): the nesting level reached (containers deeper than 6 levels read ``'...'``).
+    """
     if value is None or isinstance(value, (bool, str)):
         return value
     if isinstance(value, (int, np.integer)):
@@ -92,7 +102,7 @@ def readable(value, depth=0):
         return type(value).__qualname__
 
 
-def readable_choice(value):
+def readable_choice(value: Any) -> Any:
     """The readable form of a categorical value in the trial table: numbers, strings, bools and None
     as they are, lists / tuples / dicts as JSON text, classes and functions by name, others by repr
     (or class and short fingerprint)."""
@@ -107,16 +117,16 @@ def readable_choice(value):
     return readable(value)
 
 
-def choice_index(hp, value):
+def choice_index(hp: Categorical, value: Any) -> int | None:
     """The index of ``value`` in the Categorical ``hp``'s ``possible_values`` (same type), None if absent."""
     return hp.index_of(value, same_type=True)
 
 
 # -- the parts ------------------------------------------------------------------------------------------------
-def _hp_part(hp):
+def _hp_part(hp: HyperParameter) -> tuple[dict[str, Any], dict[str, Any]]:
 
-    ident = {"type": type(hp), "value": hp.current_actual_value, "to_mutate": bool(hp.to_mutate)}
-    desc = {"type": type(hp).__name__, "value": readable(hp.current_actual_value), "to_mutate": bool(hp.to_mutate)}
+    ident: dict[str, Any] = {"type": type(hp), "value": hp.current_actual_value, "to_mutate": bool(hp.to_mutate)}
+    desc: dict[str, Any] = {"type": type(hp).__name__, "value": readable(hp.current_actual_value), "to_mutate": bool(hp.to_mutate)}
     if isinstance(hp, Categorical):
         ident["possible_values"] = hp.possible_values
         desc["possible_values"] = None if hp.possible_values is None else [readable(v) for v in hp.possible_values]
@@ -130,7 +140,7 @@ def _hp_part(hp):
     return ident, desc
 
 
-def _block_part(block):
+def _block_part(block: Any) -> tuple[dict[str, Any], dict[str, Any]]:
     """Identity and description of a block (or pipeline) apart from its hyper-parameters."""
     blocks = getattr(block, "list_of_block_objects", None)
     metric = getattr(block, "eval_metric", None)
@@ -141,9 +151,9 @@ def _block_part(block):
     settings = {}
     if hasattr(block, "stage_settings"):
         settings = {k: v for k, v in block.stage_settings().items() if k != "block_verbosity"}
-    ident = {"class": type(block), "stage_version": getattr(block, "stage_version", None),
+    ident: dict[str, Any] = {"class": type(block), "stage_version": getattr(block, "stage_version", None),
              "seeder": getattr(block, "seeder", None), "metric": metric, "settings": settings}
-    desc = {"class": type(block).__name__, "obj_name": block.obj_name, "seeder": getattr(block, "seeder", None),
+    desc: dict[str, Any] = {"class": type(block).__name__, "obj_name": block.obj_name, "seeder": getattr(block, "seeder", None),
             "metric": None if metric is None else f"{type(metric).__name__} '{metric.obj_name}'"}
     if not getattr(block, "is_parametrised", True):  # its hyper-parameters are not in get_params(): fixed values
         values = {k: hp.current_actual_value for k, hp in (getattr(block, "algo_params", None) or {}).items()}
@@ -152,11 +162,12 @@ def _block_part(block):
     return ident, desc
 
 
-def _loader_settings(loader):
+def _loader_settings(loader: Any) -> dict[str, Any]:
     return {k: v for k, v in sorted(vars(loader).items()) if k not in _PLUMBING and not k.startswith("_")}
 
 
-def problem_identity(tuner, train_data, env, sampler_settings, extra_parts=None):
+def problem_identity(tuner: "Tuner", train_data: Any, env: Any, sampler_settings: dict[str, Any],
+                     extra_parts: dict[str, tuple[Any, Any]] | None = None) -> dict[str, Any]:
     """The parts of ``tuner``'s problem: ``{"fingerprint", "parts": {name: {"fingerprint", "description"}},
     "unhashable": {name: reason}}``.
 
@@ -165,10 +176,13 @@ def problem_identity(tuner, train_data, env, sampler_settings, extra_parts=None)
         train_data, env: what ``tune()`` was given.
         sampler_settings (dict): the tuner's search settings (JSON-able values).
         extra_parts (dict, None): ``{name: (identity, description)}`` of more parts (Optuna: ``storage``).
+
+    A part that cannot be hashed is not an error: it gets a random fingerprint and its reason goes to
+    ``unhashable``.
     """
 
     metric, loader = tuner.eval_metric, tuner.input_loader
-    raw = {}
+    raw: dict[str, tuple[Any, Any]] = {}
     block_ident, block_desc = _block_part(tuner.block_to_opt)
     raw["block"] = (block_ident, block_desc)
     params = tuner.block_to_opt.get_params() or {}
@@ -202,7 +216,7 @@ def problem_identity(tuner, train_data, env, sampler_settings, extra_parts=None)
 
 
 # -- problem.json ---------------------------------------------------------------------------------------------
-def read_problem(run_dir):
+def read_problem(run_dir: str) -> dict[str, Any] | None:
     """The ``problem.json`` of ``run_dir``, or None when there is none (or it cannot be read)."""
     path = os.path.join(run_dir, PROBLEM_FILE)
     try:
@@ -213,8 +227,13 @@ def read_problem(run_dir):
     return data if isinstance(data, dict) and "fingerprint" in data else None
 
 
-def write_problem(run_dir, problem, **extra):
-    """Write ``problem.json`` (atomically) into ``run_dir``."""
+def write_problem(run_dir: str, problem: dict[str, Any], **extra: Any) -> dict[str, Any]:
+    """Write ``problem.json`` (atomically) into ``run_dir``: ``problem``, the ``extra`` fields and the time
+    it was written; return what was written.
+
+    Raises:
+        OSError: the file cannot be written.
+    """
     data = {**problem, **extra, "written": datetime.datetime.now().isoformat(timespec="seconds")}
     path = os.path.join(run_dir, PROBLEM_FILE)
     tmp = path + ".tmp"
@@ -229,22 +248,20 @@ _HP_WORDS = {"range_of_values": "the search range", "possible_values": "the poss
              "type": "the type", "log": "the log scale"}
 
 
-def _short(value):
+def _short(value: Any) -> str:
     text = json.dumps(value, default=str)
     return text if len(text) <= 120 else text[:117] + "..."
 
 
-def _diff_desc(old, new):
+def _diff_desc(old: Any, new: Any) -> list[tuple[Any, Any, Any]]:
     """``[(field, old, new)]`` of the top-level fields of two descriptions that differ."""
     if not isinstance(old, dict) or not isinstance(new, dict):
         return [] if old == new else [(None, old, new)]
     return [(k, old.get(k), new.get(k)) for k in sorted(set(old) | set(new), key=str) if old.get(k) != new.get(k)]
 
 
-def explain_changes(old, new):
-    """Sentences saying which parts of the problem changed from ``old`` to ``new`` (two problem dicts)."""
-    if old is None:
-        return ["the run directory has no readable problem.json (it was made by an earlier version, or damaged)"]
+def _whole_problem_reasons(old: dict[str, Any], new: dict[str, Any]) -> list[str]:
+    """What keeps ``old`` from being resumed as a whole: another format, or a problem that cannot be fingerprinted."""
     reasons = []
     if old.get("format") != new.get("format"):
         reasons.append(f"the run directory was made by an earlier version of the tuners (format {old.get('format')}, "
@@ -255,36 +272,55 @@ def explain_changes(old, new):
     if new.get("unhashable"):
         reasons.append("this problem cannot be fingerprinted (" + "; ".join(
             f"{k}: {v}" for k, v in new["unhashable"].items()) + "), so it is never resumed")
+    return reasons
+
+
+def _part_reasons(name: str, o: dict[str, Any] | None, n: dict[str, Any] | None) -> list[str]:
+    """Sentences saying how the part ``name`` changed from ``o`` to ``n`` (either None: added or removed);
+    none when its fingerprint is the same."""
+    if o is not None and n is not None and o.get("fingerprint") == n.get("fingerprint"):
+        return []
+    is_param = name.startswith("param:")
+    label = f"hyper-parameter {name[len('param:'):]}" if is_param else f"the {name.replace('_', ' ')}"
+    if o is None:
+        return [f"{label} was added"]
+    if n is None:
+        return [f"{label} was removed"]
+    diffs = _diff_desc(o.get("description"), n.get("description"))
+    reasons = [] if diffs else [f"{label} changed (in its code or in a value its description does not show)"]
+    if is_param:
+        for field, a, b in diffs:
+            what = _HP_WORDS.get(field, field)
+            reasons.append(f"{what} of {name[len('param:'):]} changed from {_short(a)} to {_short(b)}")
+    elif diffs and diffs[0][0] is None:
+        reasons.append(f"{label} changed from {_short(diffs[0][1])} to {_short(diffs[0][2])}")
+    elif diffs:
+        reasons.append(f"{label} changed (" + ", ".join(f"{field}: {_short(a)} -> {_short(b)}"
+                                                     for field, a, b in diffs) + ")")
+    return reasons
+
+
+def explain_changes(old: dict[str, Any] | None, new: dict[str, Any]) -> list[str]:
+    """Sentences saying which parts of the problem changed from ``old`` to ``new``.
+
+    Args:
+        old (dict, None): the ``problem.json`` found (None: none could be read).
+        new (dict): this problem (:func:`problem_identity`'s result).
+
+    Returns:
+        list[str]: at least one sentence (parts that cannot be fingerprinted are named once, not compared).
+    """
+    if old is None:
+        return ["the run directory has no readable problem.json (it was made by an earlier version, or damaged)"]
+    reasons = _whole_problem_reasons(old, new)
     old_parts, new_parts = old.get("parts", {}), new.get("parts", {})
     for name in sorted(set(old_parts) | set(new_parts)):
         if name in old.get("unhashable", {}) or name in new.get("unhashable", {}):
             continue
-        o, n = old_parts.get(name), new_parts.get(name)
-        if o is not None and n is not None and o.get("fingerprint") == n.get("fingerprint"):
-            continue
-        is_param = name.startswith("param:")
-        label = f"hyper-parameter {name[len('param:'):]}" if is_param else f"the {name.replace('_', ' ')}"
-        if o is None:
-            reasons.append(f"{label} was added")
-            continue
-        if n is None:
-            reasons.append(f"{label} was removed")
-            continue
-        diffs = _diff_desc(o.get("description"), n.get("description"))
-        if not diffs:
-            reasons.append(f"{label} changed (in its code or in a value its description does not show)")
-        if is_param:
-            for field, a, b in diffs:
-                what = _HP_WORDS.get(field, field)
-                reasons.append(f"{what} of {name[len('param:'):]} changed from {_short(a)} to {_short(b)}")
-        elif diffs and diffs[0][0] is None:
-            reasons.append(f"{label} changed from {_short(diffs[0][1])} to {_short(diffs[0][2])}")
-        elif diffs:
-            reasons.append(f"{label} changed (" + ", ".join(f"{field}: {_short(a)} -> {_short(b)}"
-                                                         for field, a, b in diffs) + ")")
+        reasons += _part_reasons(name, old_parts.get(name), new_parts.get(name))
     return reasons or ["the problem's fingerprint changed"]
 
 
-def mask_url(url):
+def mask_url(url: Any) -> str:
     """A storage URL with any password replaced by ``***``."""
     return re.sub(r"(://[^:/@]+:)[^@/]+@", r"\1***@", str(url))

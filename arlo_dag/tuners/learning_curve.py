@@ -1,4 +1,4 @@
-"""An online block's learning curve (``dict_of_evals``) as points and as a page (issue 12).
+"""An online block's learning curve (``dict_of_evals``) as points and as a page.
 
 ``dict_of_evals`` is ``{environment steps: [per-episode evaluations]}`` (one entry before learning
 and one after each epoch, see ``stages/online_common.py``); keys read back from JSON are strings and
@@ -7,6 +7,7 @@ are taken as integers.  The page loads plotly.js from the shared ``plotly.min.js
 """
 
 import math
+from typing import Any
 
 import numpy as np
 
@@ -16,7 +17,7 @@ from arlo_dag.tuners.plotly_page import check_plotly_js, figure_div, write_page
 __all__ = ["learning_curve_points", "learning_curve_figure", "learning_curve_html", "find_dict_of_evals"]
 
 
-def learning_curve_points(dict_of_evals):
+def learning_curve_points(dict_of_evals: dict[Any, Any]) -> list[dict[str, Any]]:
     """The learning curve as JSON-able points, in step order.
 
     Args:
@@ -32,7 +33,7 @@ def learning_curve_points(dict_of_evals):
     if not isinstance(dict_of_evals, dict):
         raise ArloTypeError(f"learning_curve_points(): 'dict_of_evals' must be a dict {{steps: [evaluations]}}, "
                             f"not {type(dict_of_evals).__name__}.")
-    points = []
+    points: list[dict[str, Any]] = []
     for key, evals in dict_of_evals.items():
         try:
             steps = int(key)
@@ -47,11 +48,19 @@ def learning_curve_points(dict_of_evals):
     return sorted(points, key=lambda p: p["steps"])
 
 
-def learning_curve_figure(dict_of_evals, title="Learning curve"):
+def learning_curve_figure(dict_of_evals: dict[Any, Any], title: str = "Learning curve") -> Any:
     """A Plotly figure of the curve: the mean, a mean ± std band, and every episode's evaluation.
+
+    Args:
+        dict_of_evals (dict): ``{steps: [per-episode evaluations]}``.
+        title (str, 'Learning curve'): the figure's title.
+
+    Returns:
+        plotly.graph_objects.Figure: the figure.
 
     Raises:
         ArloValueError: ``dict_of_evals`` holds no evaluation.
+        ArloTypeError: ``dict_of_evals`` is not ``{steps: evaluations}``.
     """
     import plotly.graph_objects as go
 
@@ -73,7 +82,8 @@ def learning_curve_figure(dict_of_evals, title="Learning curve"):
     return fig
 
 
-def learning_curve_html(dict_of_evals, path, title="Learning curve", plotly_js="file"):
+def learning_curve_html(dict_of_evals: dict[Any, Any], path: str, title: str = "Learning curve",
+                        plotly_js: str = "file") -> str:
     """Write the learning curve page to ``path`` (``plotly.min.js`` beside it for ``plotly_js='file'``).
 
     Args:
@@ -94,7 +104,7 @@ def learning_curve_html(dict_of_evals, path, title="Learning curve", plotly_js="
     return write_page(path, title, [figure_div(fig, "learning-curve")], plotly_js=plotly_js)
 
 
-def find_dict_of_evals(agent):
+def find_dict_of_evals(agent: Any) -> dict[Any, Any] | None:
     """The learning curve an agent holds: its ``dict_of_evals`` (an online block's, after ``learn()``), else
     the last non-empty one among a pipeline's blocks; None when there is none."""
     evals = getattr(agent, "dict_of_evals", None)

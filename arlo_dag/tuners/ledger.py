@@ -30,12 +30,18 @@ import bisect
 import json
 import os
 import time
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from arlo_dag.core.errors import ArloValueError
 from arlo_dag.tuners.identity import choice_index, readable_choice
-from arlo_dag.units.hyperparameter import Categorical
+from arlo_dag.units.hyperparameter import Categorical, HyperParameter
+
+if TYPE_CHECKING:
+    import pandas as pd
+
+    from arlo_dag.engine.metric import Metric
 
 __all__ = ["TrialLedger", "PARAM", "PARAM_INDEX", "LIST_COLUMNS", "read_jsonl_rows", "TABLE_WRITE_INTERVAL_S"]
 
@@ -46,7 +52,7 @@ TABLE = "trials.jsonl"
 TABLE_WRITE_INTERVAL_S = 10.0  # trials.csv / trials.parquet during a tuning: at most this often
 
 
-def _as_list(value):
+def _as_list(value: Any) -> list[Any]:
     """A list column's value: lists stay, JSON text (tables of earlier versions) is parsed."""
     if isinstance(value, str):
         try:
@@ -58,9 +64,16 @@ def _as_list(value):
     return [] if value is None else [value]
 
 
-def read_jsonl_rows(path):
-    """The rows of a ``trials.jsonl`` in trial order (the last line of a number wins; cut lines skipped)."""
-    by_number = {}
+def read_jsonl_rows(path: str) -> list[dict[str, Any]]:
+    """The rows of a ``trials.jsonl`` in trial order (the last line of a number wins; cut lines skipped).
+
+    Args:
+        path (str): the file.
+
+    Raises:
+        OSError: the file cannot be read.
+    """
+    by_number: dict[Any, dict[str, Any]] = {}
     with open(path, encoding="utf-8") as fh:
         for line in fh:
             line = line.strip()
@@ -92,24 +105,26 @@ class TrialLedger:
             interquartile mean over the trial's seeds; a row without it is ranked by its mean).
     """
 
-    def __init__(self, run_dir, metric, tuned, flat, owner, score="eval_mean"):
+    def __init__(self, run_dir: str, metric: "Metric", tuned: dict[str, HyperParameter], flat: dict[str, str],
+                 owner: str, score: str = "eval_mean") -> None:
         self.run_dir = run_dir
         self.score = score
         self.metric = metric
         self.tuned = dict(tuned)
         self.flat = dict(flat)
         self.owner = owner
-        self.rows = []
-        self.best = None
-        self._like = None  # {identity: first complete row}, built on first use
-        self._tables_written = None  # time.monotonic() of the last write_tables (None: not yet)
+        self.rows: list[dict[str, Any]] = []
+        self.best: dict[str, Any] | None = None
+        self._like: dict[tuple[Any, ...], dict[str, Any]] | None = None  # {identity: first complete row}, built on first use
+        self._tables_written: float | None = None  # time.monotonic() of the last write_tables (None: not yet)
 
     # -- rows ------------------------------------------------------------------------------------------------
     @property
-    def path(self):
+    def path(self) -> str:
+        """``trials.jsonl`` in the run directory."""
         return os.path.join(self.run_dir, TABLE)
 
-    def load(self, resume):
+    def load(self, resume: bool) -> list[dict[str, Any]]:
         """Read ``trials.jsonl`` back when ``resume``; else delete it.  Returns the rows."""
         self.rows, self.best = [], None
         if resume and os.path.exists(self.path):
@@ -120,7 +135,7 @@ class TrialLedger:
         self.update_best()
         return self.rows
 
-    def put(self, row):
+    def put(self, row: dict[str, Any]) -> bool:
         """Add ``row`` in trial order (replacing a row of the same number), append it to ``trials.jsonl``;
         return True when it is the new best."""
         numbers = [r["trial"] for r in self.rows]
@@ -139,34 +154,35 @@ class TrialLedger:
             return True
         return False
 
-    def drop_from(self, number):
+    def drop_from(self, number: int) -> None:
         """Drop the rows of trial ``number`` and every later trial (rewriting the files)."""
         self.rows = [r for r in self.rows if r["trial"] < number]
         self.rewrite()
         self.update_best()
 
-    def row(self, number):
+    def row(self, number: int) -> dict[str, Any] | None:
         """The row of trial ``number``, or None."""
         return next((r for r in self.rows if r["trial"] == number), None)
 
-    def better(self, value, best_row):
+    def better(self, value: float, best_row: dict[str, Any] | None) -> bool:
         """True when ``value`` is strictly better than ``best_row``'s evaluation (or there is no best): the
         one tie-break of the tuners."""
         return self.metric.improves_on(value, None if best_row is None else self.score_of(best_row))
 
-    def score_of(self, row):
+    def score_of(self, row: dict[str, Any]) -> float:
         """The value ``row`` is ranked by (its :attr:`score` column, else its mean)."""
         value = row.get(self.score)
         return row["eval_mean"] if value is None else value
 
-    def update_best(self):
+    def update_best(self) -> None:
+        """Find the best row again (after the rows changed)."""
         self._like = None
         self.best = None
         for row in self.rows:
             if row["status"] == "complete" and self.better(self.score_of(row), self.best):
                 self.best = row
 
-    def rewrite(self):
+    def rewrite(self) -> None:
         """Write ``trials.jsonl`` again from the rows in memory (atomically)."""
         if not os.path.isdir(self.run_dir):
             return
@@ -176,14 +192,14 @@ class TrialLedger:
         os.replace(self.path + ".tmp", self.path)
 
     # -- hyper-parameters <-> columns ------------------------------------------------------------------------
-    def param_columns(self, hps):
+    def param_columns(self, hps: dict[str, HyperParameter]) -> dict[str, Any]:
         """The columns of the hyper-parameters ``hps`` (``{key: HyperParameter}``): ``param:<flat>`` and, for a
         categorical, ``param_index:<flat>``.
 
         Raises:
             ArloValueError: a categorical value not in its ``possible_values``.
         """
-        out = {}
+        out: dict[str, Any] = {}
         for key, hp in hps.items():
             name, value = self.flat.get(key, key), hp.current_actual_value
             out[f"{PARAM}{name}"] = readable_choice(value)
@@ -195,15 +211,15 @@ class TrialLedger:
                 out[f"{PARAM_INDEX}{name}"] = index
         return out
 
-    def identity(self, hps, seeds):
+    def identity(self, hps: dict[str, HyperParameter], seeds: list[int]) -> tuple[Any, ...]:
         """A hashable identity of a configuration and its seeds: trials with equal identities compute the same."""
         return self._identity(self.param_columns(hps), seeds)
 
-    def row_identity(self, row):
+    def row_identity(self, row: dict[str, Any]) -> tuple[Any, ...]:
         """The :meth:`identity` of a table row (from its columns; a missing column counts as None)."""
         return self._identity(row, row.get("seeds") or [])
 
-    def _identity(self, columns, seeds):
+    def _identity(self, columns: dict[str, Any], seeds: list[int]) -> tuple[Any, ...]:
         """The identifying columns (``param_index:`` of categoricals, ``param:`` of the others) and the seeds."""
         out = []
         for key, hp in sorted(self.tuned.items()):
@@ -212,7 +228,7 @@ class TrialLedger:
             out.append((col, columns.get(col)))
         return tuple(out) + (("seeds", tuple(int(s) for s in seeds)),)
 
-    def complete_row_like(self, identity):
+    def complete_row_like(self, identity: tuple[Any, ...]) -> dict[str, Any] | None:
         """The first complete row with this identity, or None."""
         if self._like is None:
             self._like = {}
@@ -221,7 +237,7 @@ class TrialLedger:
                     self._like.setdefault(self.row_identity(row), row)
         return self._like.get(identity)
 
-    def hps_of_row(self, row):
+    def hps_of_row(self, row: dict[str, Any]) -> dict[str, HyperParameter]:
         """``{key: HyperParameter}`` of a row: categoricals by ``param_index:`` into ``possible_values`` (lists and
         objects are rebuilt exactly), numbers by ``param:``.
 
@@ -246,17 +262,17 @@ class TrialLedger:
         return out
 
     @staticmethod
-    def params_of_row(row):
+    def params_of_row(row: dict[str, Any]) -> dict[str, Any]:
         """``{flat name: readable value}`` of a row."""
         return {k[len(PARAM):]: v for k, v in row.items() if k.startswith(PARAM)}
 
     @staticmethod
-    def indices_of_row(row):
+    def indices_of_row(row: dict[str, Any]) -> dict[str, Any]:
         """``{flat name: index}`` of a row's categoricals."""
         return {k[len(PARAM_INDEX):]: v for k, v in row.items() if k.startswith(PARAM_INDEX)}
 
     # -- tables ----------------------------------------------------------------------------------------------
-    def dataframe(self):
+    def dataframe(self) -> "pd.DataFrame":
         """The table as a pandas DataFrame in trial order: list columns hold lists; a column mixing numbers
         with other values holds their text."""
         import pandas as pd
@@ -271,7 +287,7 @@ class TrialLedger:
                     df[col] = df[col].map(lambda v: None if v is None else str(v))
         return df
 
-    def write_tables_if_due(self, interval_s=None):
+    def write_tables_if_due(self, interval_s: float | None = None) -> bool:
         """:meth:`write_tables` (both tables) unless they were written in the last ``interval_s`` seconds
         (default :data:`TABLE_WRITE_INTERVAL_S`).  Returns whether it wrote."""
         interval_s = TABLE_WRITE_INTERVAL_S if interval_s is None else interval_s
@@ -280,7 +296,7 @@ class TrialLedger:
         self.write_tables(parquet=True)
         return True
 
-    def write_tables(self, parquet=True):
+    def write_tables(self, parquet: bool = True) -> None:
         """Write ``trials.csv`` (lists as JSON text) and, when ``parquet``, ``trials.parquet`` (list columns)."""
         self._tables_written = time.monotonic()
         if not self.rows or not os.path.isdir(self.run_dir):

@@ -1,4 +1,4 @@
-""":class:`TunerOptuna` (§26): Optuna's samplers as a search strategy, with ask/tell and a resumable study.
+""":class:`TunerOptuna`: Optuna's samplers as a search strategy, with ask/tell and a resumable study.
 
 :class:`OptunaStrategy` asks the study for one trial per free worker (the driver keeps one trial per
 worker in flight) and tells it each result as soon as it is back; TPE uses ``constant_liar`` so that
@@ -24,10 +24,12 @@ pruner may stop it (:mod:`arlo_dag.tuners.pruning`): the study gets it as PRUNED
 import os
 import pickle
 import time
+from typing import Any
 
 import numpy as np
 
 from arlo_dag.core.errors import ArloValueError
+from arlo_dag.engine.metric import Metric
 from arlo_dag.tuners.artefacts import save_pickle
 from arlo_dag.tuners.base import Tuner
 from arlo_dag.tuners.hyperband import HyperbandStrategy, brackets, budget_key
@@ -36,7 +38,9 @@ from arlo_dag.tuners.spreads import iqm
 from arlo_dag.tuners.strategy import Candidate, SearchStrategy
 from arlo_dag.tuners.studies import open_study, optuna_log_level, storage_label
 from arlo_dag.tuners.studies import tell as _tell
-from arlo_dag.units.hyperparameter import Categorical, Integer, Real
+from arlo_dag.tuners.trials import TrialResult
+from arlo_dag.units.hyperparameter import Categorical, HyperParameter, Integer, Real
+from arlo_dag.units.input_loaders import InputLoader
 
 __all__ = ["TunerOptuna", "OptunaStrategy", "SAMPLERS", "STRATEGIES", "OBJECTIVES"]
 
@@ -50,16 +54,23 @@ class OptunaStrategy(SearchStrategy):
     """Ask/tell on an Optuna study (see :mod:`arlo_dag.tuners.strategy`).
 
     Args:
-        study (optuna.Study), tuned (dict): ``{key: HyperParameter}``; flat (dict): ``{key: flat name}``;
-        n_trials (int): finished trials (complete or failed) the study must reach; n_finished (int): already
-        there; max_time_seconds (float): no trial is asked after this long; seeds (list[int]): the tuning
-        seeds (a user attribute of each trial); logger; run_dir (str, None): where the sampler's state is
-        written after each ask (:data:`SAMPLER_FILE`; None: nowhere); objective (str, 'mean'): 'iqm' tells
-        the study each trial's interquartile mean over its seeds instead of its mean.
+        study (optuna.Study): the study asked and told.
+        tuned (dict): ``{key: HyperParameter}`` of the tuned hyper-parameters.
+        flat (dict): ``{key: flat name}`` (the study's parameter names).
+        n_trials (int): finished trials (complete or failed) the study must reach.
+        n_finished (int): finished trials already there.
+        max_time_seconds (float): no trial is asked after this long.
+        seeds (list[int]): the tuning seeds (a user attribute of each trial).
+        logger (Logger): says when the time is up.
+        run_dir (str, None): where the sampler's state is written after each ask (:data:`SAMPLER_FILE`;
+            None: nowhere).
+        objective (str, 'mean'): 'iqm' tells the study each trial's interquartile mean over its seeds instead
+            of its mean.
     """
 
-    def __init__(self, study, tuned, flat, n_trials, n_finished, max_time_seconds, seeds, logger, run_dir=None,
-                 objective="mean"):
+    def __init__(self, study: Any, tuned: dict[str, HyperParameter], flat: dict[str, str], n_trials: int,
+                 n_finished: int, max_time_seconds: float, seeds: list[int], logger: Any,
+                 run_dir: str | None = None, objective: str = "mean") -> None:
         self.study, self.tuned, self.flat, self.run_dir, self.objective = study, tuned, flat, run_dir, objective
         self.distributions = {flat[k]: hp.to_optuna_distribution() for k, hp in tuned.items()}
         self.n_trials, self.finished, self.asked = n_trials, n_finished, 0
@@ -68,18 +79,20 @@ class OptunaStrategy(SearchStrategy):
         self.expected_trials = n_trials
         self._said_time = False
 
-    def _out_of_time(self):
+    def _out_of_time(self) -> bool:
         out = time.perf_counter() - self.start >= self.max_time_seconds
         if out and not self._said_time:
             self._said_time = True
             self.logger.info(f"'max_time_seconds' ({self.max_time_seconds}) reached after {self.finished} trials.")
         return out
 
-    def is_done(self):
+    def is_done(self) -> bool:
+        """True once ``n_trials`` trials are finished or asked, or the time is up."""
         return self.finished + self.asked >= self.n_trials or self._out_of_time()
 
-    def ask(self, n_free):
-        out = []
+    def ask(self, n_free: int) -> list[Candidate]:
+        """Up to ``n_free`` new trials of the study (the sampler's state is saved after the ask)."""
+        out: list[Candidate] = []
         while len(out) < n_free and not self.is_done():
             trial = self.study.ask(fixed_distributions=self.distributions)
             trial.set_user_attr("seeds", self.seeds)
@@ -90,7 +103,8 @@ class OptunaStrategy(SearchStrategy):
             save_pickle(self.run_dir, SAMPLER_FILE, {"n_trials": out[-1].number + 1, "sampler": self.study.sampler})
         return out
 
-    def tell(self, candidate, result):
+    def tell(self, candidate: Candidate, result: TrialResult) -> None:
+        """Tell the study the trial's value (the mean or the IQM), or that it was pruned or failed."""
         from optuna.trial import TrialState
 
         trial = candidate.handle
@@ -109,13 +123,18 @@ class OptunaStrategy(SearchStrategy):
 
 
 class TunerOptuna(Tuner):
-    """Tune with an Optuna sampler (§26.1).
+    """Tune with an Optuna sampler, asking one trial per free worker and telling each result when it is back.
 
     Args:
-        block_to_opt, eval_metric, input_loader, obj_name, output_save_periodicity, n_seeds,
-        n_holdout_seeds, run_dir, create_heatmap (alias create_explanatory_heatmap), progress, storage,
-        seeder, and the unit arguments by keyword (``log_mode``, ``checkpoint_log_path``, ``verbosity``,
-        ``n_jobs``, ``job_type``, passed on as ``**unit_args``): see :class:`Tuner`.
+        block_to_opt (Block): a FeatureEngineering or ModelGeneration block, or an RLPipeline.
+        eval_metric (Metric): ranks the trials (its ``direction`` is the study's).
+        input_loader (InputLoader): makes each trial's ``train_data`` / ``env``.
+        obj_name (str): the tuner's name (and its run directory's).
+        seeder (int, 2), output_save_periodicity (int, 25), n_seeds (int, 1), n_holdout_seeds (int, 3),
+            run_dir (str, None), create_heatmap (bool, None: True; alias create_explanatory_heatmap),
+            progress (bool, True), storage (str or optuna storage, 'journal'): see :class:`Tuner`.
+        **unit_args: the unit arguments by keyword (``log_mode``, ``checkpoint_log_path``, ``verbosity``,
+            ``n_jobs``, ``job_type``): see :class:`Tuner`.
         sampler (str, 'TPE'): 'TPE', 'CMA-ES', 'RANDOM' or 'GRID'.  'CMA-ES' on a space with only
             categorical hyper-parameters warns and uses TPE.
         n_trials (int, 100): finished trials (complete, pruned or failed) the study must reach.
@@ -139,17 +158,25 @@ class TunerOptuna(Tuner):
         effective_sampler (str): the sampler used (after a CMA-ES fall-back).
 
     Raises:
-        ArloValueError: an unknown sampler or strategy, ``n_trials`` / ``max_time_seconds`` / ``grid_points``
+        ArloValueError: any of :class:`Tuner`'s, an unknown sampler, strategy or objective, ``n_trials`` / ``max_time_seconds`` / ``grid_points``
             < 1, an unknown pruner name, ``eta`` < 2, a pruner with 'hyperband', or (at ``tune()``) a pruner
             with a storage object Dask workers cannot reach, or 'hyperband' without a tuned budget.
-        ArloTypeError: a ``pruner`` that is neither a name nor an Optuna pruner.
+        ArloTypeError: any of :class:`Tuner`'s, or a ``pruner`` that is neither a name nor an Optuna pruner.
     """
 
-    def __init__(self, block_to_opt, eval_metric, input_loader, obj_name, seeder=2, output_save_periodicity=25,
-                 sampler="TPE", n_trials=100, max_time_seconds=3600, n_seeds=1, n_holdout_seeds=3, run_dir=None,
-                 create_heatmap=None, progress=True, storage="journal", grid_points=5,
-                 create_explanatory_heatmap=None, pruner=None, strategy="sampler", eta=3, objective="mean",
-                 **unit_args):
+    # set when tune() starts the search (declared for the type checker): the trials asked before the kept
+    # sampler state was written (None: not restored; -1 under 'hyperband')
+    _sampler_covers: int | None
+    _active_pruner: Any  # the Optuna pruner made at tune() (None: no pruning)
+    _reporter_storage: Any  # the storage the trials' reporters open the study with
+
+    def __init__(self, block_to_opt: Any, eval_metric: Metric, input_loader: InputLoader, obj_name: str,
+                 seeder: int = 2, output_save_periodicity: int = 25, sampler: str = "TPE", n_trials: int = 100,
+                 max_time_seconds: float = 3600, n_seeds: int = 1, n_holdout_seeds: int = 3,
+                 run_dir: str | None = None, create_heatmap: bool | None = None, progress: bool = True,
+                 storage: Any = "journal", grid_points: int = 5, create_explanatory_heatmap: bool | None = None,
+                 pruner: Any = None, strategy: str = "sampler", eta: int = 3, objective: str = "mean",
+                 **unit_args: Any) -> None:
         super().__init__(block_to_opt=block_to_opt, eval_metric=eval_metric, input_loader=input_loader,
                          obj_name=obj_name, seeder=seeder, output_save_periodicity=output_save_periodicity,
                          n_seeds=n_seeds, n_holdout_seeds=n_holdout_seeds, run_dir=run_dir,
@@ -182,18 +209,18 @@ class TunerOptuna(Tuner):
         self.pruner_label = pruner_name(pruner)
         self._active_pruner, self._reporter_storage = None, None
         self.opt_direction = eval_metric.direction
-        self.optuna_object_sampler = None
-        self.effective_sampler = None
-        self.study = None
+        self.optuna_object_sampler: Any = None
+        self.effective_sampler: str | None = None
+        self.study: Any = None  # the optuna.Study once tune() opened it
 
     # -- sampler ---------------------------------------------------------------------------------------------
-    def _grid_space(self):
+    def _grid_space(self) -> dict[str, list[Any]]:
         space, flat = {}, self.flat_names()
         for key, hp in self.tuned_hyperparameters().items():
             if isinstance(hp, Categorical):
                 space[flat[key]] = list(hp.to_optuna_distribution().choices)
             else:
-                low, high = hp.range_of_values
+                low, high = hp.range_of_values  # type: ignore[attr-defined]  # an Integer or a Real
                 if isinstance(hp, Integer):
                     n = min(self.grid_points, int(high - low) + 1)
                     space[flat[key]] = sorted({int(v) for v in np.round(np.linspace(low, high, n))})
@@ -203,7 +230,7 @@ class TunerOptuna(Tuner):
                     space[flat[key]] = [float(v) for v in np.linspace(low, high, self.grid_points)]
         return space
 
-    def _make_sampler(self):
+    def _make_sampler(self) -> Any:
         import optuna
 
         seed = int(self.seeder)
@@ -228,8 +255,8 @@ class TunerOptuna(Tuner):
         return optuna.samplers.GridSampler(space, seed=seed)
 
     # -- the problem ----------------------------------------------------------------------------------------
-    def _sampler_settings(self):
-        settings = {"tuner": type(self).__name__, "sampler": self.sampler}
+    def _sampler_settings(self) -> dict[str, Any]:
+        settings: dict[str, Any] = {"tuner": type(self).__name__, "sampler": self.sampler}
         if self.sampler == "GRID":
             settings["grid_points"] = self.grid_points
         if self.strategy != "sampler":
@@ -238,13 +265,13 @@ class TunerOptuna(Tuner):
             settings["objective"] = self.objective
         return settings
 
-    def _extra_problem_parts(self):
+    def _extra_problem_parts(self) -> dict[str, tuple[Any, Any]]:
         # where the study lives: the trial table of a run directory belongs to one study in one storage
         label = storage_label(self.storage)
         return {"storage": (label, label)}
 
     # -- the search ------------------------------------------------------------------------------------------
-    def _make_strategy(self):
+    def _make_strategy(self) -> SearchStrategy:
         import optuna
         from optuna.trial import TrialState
 
@@ -264,7 +291,8 @@ class TunerOptuna(Tuner):
         self._active_pruner = make_pruner(self.pruner, f"TunerOptuna '{self.obj_name}'")
         self.pruner_label = pruner_name(self.pruner)
         if self._active_pruner is not None:
-            self._reporter_storage = reporter_storage(self.storage, self.run_dir, not self.trial_pool.is_dask)
+            self._reporter_storage = reporter_storage(self.storage, self.run_dir,
+                                                     self.trial_pool is None or not self.trial_pool.is_dask)
         if hyperband:
             tuned, flat = self.tuned_hyperparameters(), self.flat_names()
             key = budget_key(self.block_to_opt, tuned, flat)
@@ -284,7 +312,7 @@ class TunerOptuna(Tuner):
                               self.max_time_seconds, self.seeds, self.logger, run_dir=self.run_dir,
                               objective=self.objective)
 
-    def _restore_sampler(self):
+    def _restore_sampler(self) -> None:
         """A study that has trials already (a resumed run) goes on with the sampler as the last ask left it
         (:data:`SAMPLER_FILE`), when that is a sampler of the same class; else with the new one.  Sets
         ``_sampler_covers``: the trials asked before that state was written (None: not restored)."""
@@ -304,7 +332,7 @@ class TunerOptuna(Tuner):
         self._sampler_covers = int(kept["n_trials"])
         self.logger.info("resuming with the sampler's state after its last ask.")
 
-    def epoch_reporter(self, candidate):
+    def epoch_reporter(self, candidate: Candidate) -> EpochReporter | None:
         """The :class:`~arlo_dag.tuners.pruning.EpochReporter` of ``candidate``'s trial (None without a pruner
         or for a candidate the study did not ask)."""
         import optuna
@@ -314,20 +342,20 @@ class TunerOptuna(Tuner):
         return EpochReporter(self.study_name, self._reporter_storage, self.run_dir, candidate.handle._trial_id,
                              candidate.number, self._active_pruner)
 
-    def _on_row(self, row, candidate):
+    def _on_row(self, row: dict[str, Any], candidate: Candidate) -> None:
         import optuna
 
         # a repeat of an earlier configuration says so in the study too (before it is told: it still runs)
         if row["duplicate_of"] is not None and isinstance(candidate.handle, optuna.trial.Trial):
             candidate.handle.set_user_attr("duplicate_of", int(row["duplicate_of"]))
 
-    def _n_finished(self, TrialState):
+    def _n_finished(self, TrialState: Any) -> int:
         interrupted = set(self.study.user_attrs.get("arlo_interrupted_trials", []))
         return sum(1 for t in self.study.get_trials(deepcopy=False)
                    if t.state in (TrialState.COMPLETE, TrialState.PRUNED)
                    or (t.state == TrialState.FAIL and t.number not in interrupted))
 
-    def _recover_interrupted(self, TrialState):
+    def _recover_interrupted(self, TrialState: Any) -> None:
         """Trials left RUNNING by a killed driver: one whose result reached the trial table is told it;
         the others are failed, listed in the study's user attribute ``arlo_interrupted_trials`` (they do
         not count towards ``n_trials``) and their params are asked again."""

@@ -1,17 +1,19 @@
-"""The tuned search space in the plain form the plots need (issue 12): :class:`ParamSpec`.
+"""The tuned search space in the plain form the plots need: :class:`ParamSpec`.
 
 Built either from the tuner's hyper-parameters (:func:`space_of_hyperparameters`) or from a run
 directory's ``problem.json`` (:func:`space_of_problem`, each ``param:<key>`` part's description), so
 that a report can be drawn again for an old run directory without the tuner.
 """
 
+from collections.abc import Iterable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from arlo_dag.core.errors import ArloTypeError
 from arlo_dag.tuners.identity import readable_choice
-from arlo_dag.units.hyperparameter import Categorical, Integer, Real
+from arlo_dag.units.hyperparameter import Categorical, HyperParameter, Integer, Real
 
 __all__ = ["ParamSpec", "space_of", "space_of_hyperparameters", "space_of_problem", "varying_keys"]
 
@@ -24,28 +26,39 @@ class ParamSpec:
     ``log`` (a log scale), ``choices`` (categorical: the readable possible values, or None)."""
 
     kind: str
-    low: float = None
-    high: float = None
+    low: float | None = None
+    high: float | None = None
     log: bool = False
-    choices: tuple = None
+    choices: tuple[Any, ...] | None = None
 
     @property
-    def numeric(self):
+    def numeric(self) -> bool:
+        """True for 'int' and 'real'."""
         return self.kind in ("int", "real")
 
-    def grid(self, n):
-        """``n`` points over the range (integers: at most one per integer)."""
+    def grid(self, n: int) -> np.ndarray:
+        """``n`` points over the range (integers: at most one per integer; a log scale: geometric).
+
+        Raises:
+            TypeError: a spec without ``low`` / ``high`` (a categorical).
+        """
+        low, high = self.low, self.high
+        if low is None or high is None:
+            raise TypeError(f"ParamSpec.grid(): a '{self.kind}' spec has no range (low={low!r}, high={high!r}).")
         if self.kind == "int":
-            return np.unique(np.round(np.linspace(self.low, self.high, min(n, int(self.high - self.low) + 1)))
-                             .astype(int))
-        if self.log and self.low > 0:
-            return np.geomspace(self.low, self.high, n)
-        return np.linspace(self.low, self.high, n)
+            return np.unique(np.round(np.linspace(low, high, min(n, int(high - low) + 1))).astype(int))
+        if self.log and low > 0:
+            return np.geomspace(low, high, n)
+        return np.linspace(low, high, n)
 
 
-def space_of_hyperparameters(tuned):
-    """``{key: ParamSpec}`` of ``{key: HyperParameter}`` (Integer, Real, Categorical)."""
-    out = {}
+def space_of_hyperparameters(tuned: dict[str, HyperParameter]) -> dict[str, ParamSpec]:
+    """``{key: ParamSpec}`` of ``{key: HyperParameter}`` (Integer, Real, Categorical).
+
+    Raises:
+        ArloTypeError: a hyper-parameter of another type.
+    """
+    out: dict[str, ParamSpec] = {}
     for key, hp in tuned.items():
         if isinstance(hp, Categorical):
             values = None if hp.possible_values is None else tuple(readable_choice(v) for v in hp.possible_values)
@@ -60,7 +73,7 @@ def space_of_hyperparameters(tuned):
     return out
 
 
-def space_of_problem(problem, rows=()):
+def space_of_problem(problem: dict[str, Any] | None, rows: Iterable[dict[str, Any]] = ()) -> dict[str, ParamSpec]:
     """``{key: ParamSpec}`` of the tuned (``to_mutate``) hyper-parameters described in ``problem.json``.
 
     Args:
@@ -69,11 +82,11 @@ def space_of_problem(problem, rows=()):
             from the values the trials took.
     """
     parts = (problem or {}).get("parts") or {}
-    out = {}
+    out: dict[str, ParamSpec] = {}
     for name, part in parts.items():
         if not name.startswith(PARAM):
             continue
-        desc = part.get("description") or {}
+        desc: Any = part.get("description") or {}  # JSON read back
         if not desc.get("to_mutate", True):
             continue
         key = name[len(PARAM):]
@@ -90,7 +103,7 @@ def space_of_problem(problem, rows=()):
     return _matched_to_table(out, rows)
 
 
-def _matched_to_table(space, rows):
+def _matched_to_table(space: dict[str, ParamSpec], rows: Iterable[dict[str, Any]]) -> dict[str, ParamSpec]:
     """``space`` with its keys renamed to the trial table's ``param:<key>`` columns (a table may name a key
     ``fqi.x`` where ``problem.json`` says ``x``, or the other way round); a column no key matches gets a
     spec from the values the trials took."""
@@ -110,7 +123,7 @@ def _matched_to_table(space, rows):
     return out
 
 
-def _spec_from_values(key, rows, kind=None):
+def _spec_from_values(key: str, rows: Iterable[dict[str, Any]], kind: str | None = None) -> ParamSpec:
     values = [r.get(PARAM + key) for r in rows if r.get(PARAM + key) is not None]
     numbers = [v for v in values if isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)]
     if values and len(numbers) == len(values) and kind != "categorical":
@@ -120,8 +133,17 @@ def _spec_from_values(key, rows, kind=None):
     return ParamSpec("categorical", choices=tuple(dict.fromkeys(values)))
 
 
-def space_of(tuned=None, problem=None, rows=()):
-    """The space of ``tuned`` ({key: HyperParameter or ParamSpec}) when given, else of ``problem``."""
+def space_of(tuned: dict[str, Any] | None = None, problem: dict[str, Any] | None = None,
+             rows: Iterable[dict[str, Any]] = ()) -> dict[str, ParamSpec]:
+    """The space of ``tuned`` ({key: HyperParameter or ParamSpec}) when given, else of ``problem``.
+
+    Args:
+        tuned (dict, None): ``{key: HyperParameter}`` or ``{key: ParamSpec}``.
+        problem (dict, None), rows (list[dict], ()): see :func:`space_of_problem`.
+
+    Raises:
+        ArloTypeError: a hyper-parameter that is not an Integer, Real or Categorical.
+    """
     if tuned:
         if all(isinstance(v, ParamSpec) for v in tuned.values()):
             return dict(tuned)
@@ -129,12 +151,13 @@ def space_of(tuned=None, problem=None, rows=()):
     return space_of_problem(problem, rows)
 
 
-def varying_keys(space, rows):
+def varying_keys(space: Iterable[str], rows: Iterable[dict[str, Any]]) -> tuple[list[str], dict[str, Any]]:
     """``(varying, constant)``: the keys of ``space`` whose value differs between ``rows``, and the others
     as ``{key: the one value}`` (None when no row has it)."""
-    varying, constant = [], {}
+    varying: list[str] = []
+    constant: dict[str, Any] = {}
     for key in space:
-        seen = []
+        seen: list[Any] = []
         for r in rows:
             v = r.get(PARAM + key)
             if v is not None and not (isinstance(v, float) and np.isnan(v)) and v not in seen:

@@ -1,4 +1,4 @@
-"""HTML pages of Plotly figures that share one copy of plotly.js (issue 12).
+"""HTML pages of Plotly figures that share one copy of plotly.js.
 
 Every page written here loads Plotly either from ``plotly.min.js`` next to it (written once per
 directory from the installed ``plotly`` package: ``plotly_js='file'``, the default, opens offline) or
@@ -13,6 +13,7 @@ the page ran cleanly (see ``tests/test_report.py``).
 
 import html
 import os
+from typing import Any
 
 from arlo_dag.core.errors import ArloValueError
 
@@ -56,15 +57,23 @@ p.note { color: #555; font-style: italic; }
 </style>"""
 
 
-def check_plotly_js(plotly_js, owner="write_report"):
-    """Raise :class:`ArloValueError` unless ``plotly_js`` is ``'file'`` or ``'cdn'``."""
+def check_plotly_js(plotly_js: str, owner: str = "write_report") -> str:
+    """Return ``plotly_js`` when it is ``'file'`` or ``'cdn'``.
+
+    Args:
+        plotly_js (str): the mode to check.
+        owner (str, 'write_report'): the function named in the error.
+
+    Raises:
+        ArloValueError: any other value.
+    """
     if plotly_js not in PLOTLY_JS_MODES:
         raise ArloValueError(f"{owner}(): 'plotly_js' must be one of {list(PLOTLY_JS_MODES)} ('file': one shared "
                              f"{PLOTLY_JS_FILE} next to the page; 'cdn': Plotly's CDN), not {plotly_js!r}.")
     return plotly_js
 
 
-def ensure_plotly_js(directory):
+def ensure_plotly_js(directory: str) -> str:
     """Write ``plotly.min.js`` (the installed plotly package's) into ``directory`` unless it is already
     there with the same content; atomically. Returns its path."""
     import plotly.offline
@@ -83,9 +92,13 @@ def ensure_plotly_js(directory):
     return path
 
 
-def plotly_script_tag(directory, plotly_js="file"):
+def plotly_script_tag(directory: str, plotly_js: str = "file") -> str:
     """The ``<script>`` that loads Plotly for a page in ``directory`` (writing ``plotly.min.js`` there
-    for ``plotly_js='file'``)."""
+    for ``plotly_js='file'``, the default; ``'cdn'``: from cdn.plot.ly).
+
+    Raises:
+        ArloValueError: a bad ``plotly_js``.
+    """
     check_plotly_js(plotly_js, "plotly_script_tag")
     if plotly_js == "file":
         ensure_plotly_js(directory)
@@ -96,17 +109,17 @@ def plotly_script_tag(directory, plotly_js="file"):
     return f'<script src="https://cdn.plot.ly/plotly-{version}.min.js" charset="utf-8"></script>'
 
 
-def figure_div(fig, div_id):
+def figure_div(fig: Any, div_id: str) -> str:
     """The ``<div>`` and the drawing script of one figure (no plotly.js)."""
     return fig.to_html(full_html=False, include_plotlyjs=False, div_id=div_id, config={"responsive": True})
 
 
-def note_html(text):
+def note_html(text: Any) -> str:
     """A note paragraph (escaped)."""
     return f'<p class="note">{html.escape(str(text))}</p>'
 
 
-def write_page(path, title, body_parts, plotly_js="file"):
+def write_page(path: str, title: str, body_parts: list[str], plotly_js: str = "file") -> str:
     """Write an HTML page of ``body_parts`` (HTML strings) that loads Plotly once (see the module).
 
     Args:

@@ -1,4 +1,4 @@
-"""The figures of a tuning report (issue 12), each drawn from the trial table alone.
+"""The figures of a tuning report, each drawn from the trial table alone.
 
 Every function takes trial rows (dicts with ``trial``, ``status``, ``eval_mean``, ``param:<key>``,
 and ``generation`` for the genetic tuner) and returns ``(figure or None, [notes])``: a figure that
@@ -7,11 +7,15 @@ cannot be drawn comes back as None with a note saying why.
 
 import json
 import math
+from typing import Any
 
 import numpy as np
 
 from arlo_dag.tuners.heatmap import complete_rows
-from arlo_dag.tuners.param_space import PARAM, varying_keys
+from arlo_dag.tuners.param_space import PARAM, ParamSpec, varying_keys
+
+# a figure (a plotly Figure, or None when it cannot be drawn) and the notes that go with it
+FigureAndNotes = tuple[Any, list[str]]
 
 __all__ = ["MIN_IMPORTANCE_TRIALS", "per_seed", "history_figure", "importance_figure", "parallel_figure",
            "holdout_figure"]
@@ -19,12 +23,12 @@ __all__ = ["MIN_IMPORTANCE_TRIALS", "per_seed", "history_figure", "importance_fi
 MIN_IMPORTANCE_TRIALS = 5
 
 
-def _finite(value):
+def _finite(value: Any) -> bool:
     return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool) \
         and math.isfinite(value)
 
 
-def per_seed(value):
+def per_seed(value: Any) -> list[float]:
     """A row's per-seed evaluations (a list, or the JSON text older tables store) as a list of floats."""
     if isinstance(value, str):
         try:
@@ -36,20 +40,28 @@ def per_seed(value):
     return [float(v) for v in np.ravel(np.asarray(value, dtype=float))]
 
 
-def history_figure(rows, direction="maximize", metric_name="evaluation", best_trial=None):
+def history_figure(rows: list[dict[str, Any]], direction: str = "maximize", metric_name: str = "evaluation",
+                   best_trial: int | None = None) -> FigureAndNotes:
     """Each trial's score against its number, the best so far as a step line, the best trial as a star;
-    pruned trials (with a score) as grey crosses, failed trials named in a note."""
+    pruned trials (with a score) as grey crosses, failed trials named in a note.
+
+    Args:
+        rows (list[dict]): the trial rows.
+        direction (str, 'maximize'): or 'minimize': what the best so far is.
+        metric_name (str, 'evaluation'): the y axis' title.
+        best_trial (int, None): the trial drawn as the best one.
+    """
     import plotly.graph_objects as go
 
     rows = sorted(rows, key=lambda r: int(r.get("trial", 0)))
     done = complete_rows(rows)
-    notes = []
+    notes: list[str] = []
     if not done:
         return None, ["no optimisation history: no trial completed."]
     fig = go.Figure()
     generation = [r.get("generation") for r in done]
     genetic = all(_finite(g) for g in generation)
-    marker = {"size": 8}
+    marker: dict[str, Any] = {"size": 8}
     if genetic:
         marker.update(color=generation, colorscale="Viridis", showscale=True, colorbar={"title": {"text": "generation"}})
     fig.add_trace(go.Scatter(x=[r["trial"] for r in done], y=[r["eval_mean"] for r in done], mode="markers",
@@ -85,13 +97,13 @@ def history_figure(rows, direction="maximize", metric_name="evaluation", best_tr
     return fig, notes
 
 
-def _distributions(space, keys, done):
+def _distributions(space: dict[str, ParamSpec], keys: list[str], done: list[dict[str, Any]]) -> dict[str, Any]:
     import optuna
 
     out = {}
     for key in keys:
         spec = space[key]
-        seen = [r.get(PARAM + key) for r in done]
+        seen: list[Any] = [r.get(PARAM + key) for r in done]
         if spec.numeric:
             low = min([spec.low, *map(float, seen)]) if spec.low is not None else min(map(float, seen))
             high = max([spec.high, *map(float, seen)]) if spec.high is not None else max(map(float, seen))
@@ -106,17 +118,19 @@ def _distributions(space, keys, done):
     return out
 
 
-def _choice(value):
+def _choice(value: Any) -> Any:
     return value if value is None or isinstance(value, (bool, int, float, str)) else str(value)
 
 
-def importance_figure(rows, space, direction="maximize", min_trials=MIN_IMPORTANCE_TRIALS, seed=0):
+def importance_figure(rows: list[dict[str, Any]], space: dict[str, ParamSpec], direction: str = "maximize",
+                      min_trials: int = MIN_IMPORTANCE_TRIALS, seed: int = 0) -> FigureAndNotes:
     """Optuna's fANOVA importances (``optuna.importance``) of the tuned hyper-parameters that varied,
-    from the complete trials (at least ``min_trials`` of them, default 5)."""
+    from the complete trials (at least ``min_trials`` of them, default 5; ``seed``, default 0, seeds the
+    fANOVA forest; ``direction``, default 'maximize', is the study's)."""
     import optuna
     import plotly.graph_objects as go
 
-    done = complete_rows(rows)
+    done: list[Any] = complete_rows(rows)  # rows of JSON values: their cells are Any
     varying, _ = varying_keys(space, done)
     if len(done) < min_trials or not varying:
         return None, [f"no parameter importances: they need {min_trials} complete trials ({len(done)} here) and a "
@@ -143,17 +157,19 @@ def importance_figure(rows, space, direction="maximize", min_trials=MIN_IMPORTAN
     return fig, []
 
 
-def parallel_figure(rows, space, metric_name="evaluation"):
+def parallel_figure(rows: list[dict[str, Any]], space: dict[str, ParamSpec],
+                    metric_name: str = "evaluation") -> FigureAndNotes:
     """Parallel coordinates of the complete trials: one axis per tuned hyper-parameter that varied (log10
-    of a log-scale one; categoricals by their values), and the score, coloured by the score."""
+    of a log-scale one; categoricals by their values), and the score (``metric_name``, default
+    'evaluation'), coloured by the score."""
     import plotly.graph_objects as go
 
-    done = complete_rows(rows)
+    done: list[Any] = complete_rows(rows)  # rows of JSON values: their cells are Any
     varying, _ = varying_keys(space, done)
     if len(done) < 2 or not varying:
         return None, [f"no parallel coordinates: they need 2 complete trials ({len(done)} here) and a tuned "
                       f"hyper-parameter that varied ({len(varying)} here)."]
-    dims = []
+    dims: list[dict[str, Any]] = []
     for key in varying:
         spec, values = space[key], [r.get(PARAM + key) for r in done]
         if spec.numeric:
@@ -174,9 +190,9 @@ def parallel_figure(rows, space, metric_name="evaluation"):
     return fig, []
 
 
-def holdout_figure(holdout, best_row=None):
-    """The best configuration's scores on its tuning seeds beside its re-evaluation on the held-out seeds
-    (``summary.json``'s ``holdout``), as box plots with every seed's score."""
+def holdout_figure(holdout: dict[str, Any] | None, best_row: dict[str, Any] | None = None) -> FigureAndNotes:
+    """The best configuration's scores on its tuning seeds (``best_row``'s, default none) beside its
+    re-evaluation on the held-out seeds (``summary.json``'s ``holdout``), as box plots with every seed's score."""
     import plotly.graph_objects as go
 
     if not holdout or not per_seed(holdout.get("per_seed_evals")):
@@ -186,7 +202,7 @@ def holdout_figure(holdout, best_row=None):
     fig = go.Figure()
     tuning = per_seed(best_row.get("per_seed_evals")) if best_row else []
     if tuning:
-        fig.add_trace(go.Box(y=tuning, name=f"tuning seeds (trial {best_row.get('trial')})", boxpoints="all",
+        fig.add_trace(go.Box(y=tuning, name=f"tuning seeds (trial {(best_row or {}).get('trial')})", boxpoints="all",
                              jitter=0.3, boxmean="sd"))
     fig.add_trace(go.Box(y=held, name="held-out seeds", boxpoints="all", jitter=0.3, boxmean="sd"))
     fig.update_layout(title={"text": "the best configuration re-evaluated on held-out seeds"}, yaxis_title="evaluation",
@@ -199,7 +215,8 @@ def holdout_figure(holdout, best_row=None):
     return fig, notes
 
 
-def performance_profile_figure(holdout, best_row=None):
+def performance_profile_figure(holdout: dict[str, Any] | None,
+                               best_row: dict[str, Any] | None = None) -> FigureAndNotes:
     """The best configuration's performance profile across seeds (Agarwal et al. 2021): for each score
     ``tau``, the fraction of its runs (tuning seeds, and held-out seeds apart) that score above ``tau``,
     beside each set's IQM; drawn from two seeds up."""

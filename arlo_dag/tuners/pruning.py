@@ -23,7 +23,7 @@ key** and never changes what a stage computes (the training stage's key covers t
 ``n_epochs`` is step ``k * n_epochs + e`` (the epochs the trial has trained so far; with one seed the
 step is the epoch, 1 for the first).  The trial's very last epoch is reported but never pruned: its
 work is done, and stopping it there would only throw the finished training away.  A training
-continued from a stored point (issue 14) reports the epochs it takes from the store first (their
+continued from a stored point (a budget point, see :mod:`arlo_dag.engine.continuation`) reports the epochs it takes from the store first (their
 policies are in the point), then its new ones; a training that is a cache hit reports nothing (it is
 never pruned).  A metric that cannot score one policy (a :class:`~arlo_dag.SomeSpecificMetric`, the rolling
 time-series one) or an evaluation that fails or is not finite reports nothing for that epoch.
@@ -47,6 +47,8 @@ import os
 import random
 import sys
 import threading
+from collections.abc import Iterator
+from typing import Any
 
 import numpy as np
 
@@ -63,14 +65,17 @@ PRUNER_NAMES = ("none", "median", "halving", "hyperband")
 _ACTIVE = current_session().memo("tuners.pruning.active", kind="state")
 
 
-def make_pruner(pruner, owner="TunerOptuna"):
+def make_pruner(pruner: Any, owner: str = "TunerOptuna") -> Any:
     """The Optuna pruner for the ``pruner`` argument of :class:`TunerOptuna`, or None for no pruning.
 
     Args:
         pruner (None, str or optuna.pruners.BasePruner): None or 'none': no pruning; 'median'
             (``MedianPruner(n_startup_trials=5)``), 'halving' (``SuccessiveHalvingPruner()``),
             'hyperband' (``HyperbandPruner()``); a pruner object is used as it is (``NopPruner``: none).
-        owner (str): named in the error.
+        owner (str, 'TunerOptuna'): named in the error.
+
+    Returns:
+        optuna.pruners.BasePruner or None: the pruner.
 
     Raises:
         ArloValueError: an unknown name; ArloTypeError: neither a name nor an Optuna pruner.
@@ -92,14 +97,14 @@ def make_pruner(pruner, owner="TunerOptuna"):
     return None if isinstance(pruner, optuna.pruners.NopPruner) else pruner
 
 
-def pruner_name(pruner):
+def pruner_name(pruner: Any) -> str:
     """A readable name of a pruner argument ('none' for no pruning)."""
     if pruner is None or isinstance(pruner, str):
         return pruner or "none"
     return type(pruner).__name__
 
 
-def reporter_storage(storage, run_dir, in_process):
+def reporter_storage(storage: Any, run_dir: str, in_process: bool) -> Any:
     """What an :class:`EpochReporter` opens the study with: ``storage`` itself when it is a name or URL
     (opened on the worker with :func:`arlo_dag.tuners.studies.make_storage`), an RDB storage's URL, or,
     for trials run in this process, the storage object.
@@ -120,7 +125,7 @@ def reporter_storage(storage, run_dir, in_process):
                          f"URL, not a {type(storage).__name__} object.")
 
 
-def is_pruned(exc):
+def is_pruned(exc: BaseException | None) -> bool:
     """True when ``exc`` (or an exception it was raised from) is ``optuna.TrialPruned``."""
     optuna = sys.modules.get("optuna")
     if optuna is None:
@@ -134,7 +139,7 @@ def is_pruned(exc):
 
 
 @contextlib.contextmanager
-def reporting(reporter):
+def reporting(reporter: "EpochReporter | None") -> Iterator["EpochReporter | None"]:
     """Install ``reporter`` (an :class:`EpochReporter` or None) for the code this thread runs inside the block
     (stages run in the thread that calls ``learn()``)."""
     ident = threading.get_ident()
@@ -149,7 +154,7 @@ def reporting(reporter):
             _ACTIVE[ident] = previous
 
 
-def report_epoch(epoch, policy, env, n_epochs=None):
+def report_epoch(epoch: int, policy: Any, env: Any, n_epochs: int | None = None) -> None:
     """The training loop's hook, called after each epoch: report the policy to the trial's reporter
     (none installed: nothing happens).
 
@@ -167,12 +172,12 @@ def report_epoch(epoch, policy, env, n_epochs=None):
         reporter.report(epoch, policy, env, n_epochs)
 
 
-def _global_rng_states():
+def _global_rng_states() -> tuple[Any, Any, Any]:
     torch = sys.modules.get("torch")
     return (np.random.get_state(), random.getstate(), None if torch is None else torch.get_rng_state())
 
 
-def _set_global_rng_states(states):
+def _set_global_rng_states(states: tuple[Any, Any, Any]) -> None:
     np.random.set_state(states[0])
     random.setstate(states[1])
     if states[2] is not None:
@@ -194,31 +199,32 @@ class EpochReporter:
     never pickled.
     """
 
-    def __init__(self, study_name, storage, run_dir, trial_id, trial_number, pruner):
+    def __init__(self, study_name: str | None, storage: Any, run_dir: str, trial_id: int, trial_number: int,
+                 pruner: Any) -> None:
         self.study_name = study_name
         self.storage = storage
         self.run_dir = os.path.abspath(run_dir)
         self.trial_id = int(trial_id)
         self.trial_number = int(trial_number)
         self.pruner = pruner
-        self.metric = None
+        self.metric: Any = None
         self.seed_index, self.n_seeds = 0, 1
-        self.last_step = None
+        self.last_step: int | None = None
         self.last_value = math.nan
-        self.reports = []
-        self._trial = None
+        self.reports: list[tuple[int, float]] = []
+        self._trial: Any = None
 
-    def __getstate__(self):
+    def __getstate__(self) -> dict[str, Any]:
         state = dict(self.__dict__)
         state["_trial"] = None
         return state
 
-    def for_seed(self, seed_index, metric, n_seeds=1):
+    def for_seed(self, seed_index: int, metric: Any, n_seeds: int = 1) -> "EpochReporter":
         """Set the seed now training (its index in the trial's ``n_seeds`` seeds) and its metric; return self."""
         self.seed_index, self.metric, self.n_seeds = int(seed_index), metric, int(n_seeds)
         return self
 
-    def _open_trial(self):
+    def _open_trial(self) -> Any:
         if self._trial is None:
             import optuna
 
@@ -230,7 +236,7 @@ class EpochReporter:
             self._trial = optuna.trial.Trial(study, self.trial_id)
         return self._trial
 
-    def evaluate(self, policy, env):
+    def evaluate(self, policy: Any, env: Any) -> float | None:
         """The metric's value of ``policy`` on ``env``, or None when it cannot be had (see the module
         docstring); the global generators and ``policy`` are left as they were."""
         metric = self.metric
@@ -249,9 +255,15 @@ class EpochReporter:
             _set_global_rng_states(states)
         return value if math.isfinite(value) else None
 
-    def report(self, epoch, policy, env, n_epochs=None):
-        """Evaluate, report at the step (see the module docstring), raise ``optuna.TrialPruned`` when the
-        pruner says so."""
+    def report(self, epoch: int, policy: Any, env: Any, n_epochs: int | None = None) -> None:
+        """Evaluate, report at the step (see the module docstring).
+
+        Args:
+            epoch, policy, env, n_epochs: as :func:`report_epoch` takes them.
+
+        Raises:
+            optuna.TrialPruned: the pruner stops the trial.
+        """
         value = self.evaluate(policy, env)
         if value is None:
             return

@@ -22,6 +22,8 @@ run directory, an old one included.  Plotly comes from one ``plotly.min.js`` in 
 import html
 import math
 import os
+from collections.abc import Callable
+from typing import Any
 
 from arlo_dag.core.errors import ArloValueError
 from arlo_dag.tuners.heatmap import complete_rows, heatmap_figure
@@ -36,7 +38,7 @@ from arlo_dag.tuners.plots import (
     per_seed,
     performance_profile_figure,
 )
-from arlo_dag.tuners.results import load_tuning
+from arlo_dag.tuners.results import TuningRun, load_tuning
 from arlo_dag.tuners.spreads import iqm_with_ci
 
 __all__ = ["REPORT_FILE", "write_report"]
@@ -44,16 +46,16 @@ __all__ = ["REPORT_FILE", "write_report"]
 REPORT_FILE = "report.html"
 
 
-def _desc(problem, part, field, default=None):
+def _desc(problem: dict[str, Any], part: str, field: str, default: Any = None) -> Any:
     return (((problem.get("parts") or {}).get(part) or {}).get("description") or {}).get(field, default)
 
 
-def _clean(row):
+def _clean(row: dict[str, Any]) -> dict[str, Any]:
     """A table row with pandas' NaN for a missing value turned into None."""
     return {k: (None if isinstance(v, float) and math.isnan(v) and k != "eval_mean" else v) for k, v in row.items()}
 
 
-def _best_row(rows, summary, direction):
+def _best_row(rows: list[dict[str, Any]], summary: dict[str, Any], direction: str) -> dict[str, Any] | None:
     number = summary.get("best_trial")
     for r in rows:
         if number is not None and r.get("trial") == number:
@@ -65,13 +67,14 @@ def _best_row(rows, summary, direction):
     return pick(done, key=lambda r: r["eval_mean"])
 
 
-def _fmt(value):
+def _fmt(value: Any) -> str:
     if isinstance(value, float):
         return f"{value:.6g}"
     return str(value)
 
 
-def _summary_table(run, rows, best, direction, metric_name):
+def _summary_table(run: TuningRun, rows: list[dict[str, Any]], best: dict[str, Any] | None, direction: str,
+                   metric_name: str) -> str:
     s = run.summary
     counts = {k: sum(r.get("status") == k for r in rows) for k in ("complete", "pruned")}
     items = [("tuner", s.get("tuner") or (run.problem.get("parts", {}).get("sampler", {}).get("description") or {})
@@ -103,14 +106,14 @@ def _summary_table(run, rows, best, direction, metric_name):
     return f'<table class="kv">{body}</table>'
 
 
-def _iqm_text(values):
+def _iqm_text(values: list[float]) -> str:
     """``'IQM 0.41, 95 % CI [0.38, 0.44] (percentile bootstrap, 5 seeds)'`` of per-seed scores."""
     spread = iqm_with_ci(values)
     return (f"IQM {_fmt(spread['iqm'])}, {spread['confidence']:.0%} CI [{_fmt(spread['ci_low'])}, "
             f"{_fmt(spread['ci_high'])}] ({spread['method']}, {spread['n']} seeds)")
 
 
-def _links(run_dir, path):
+def _links(run_dir: str, path: str) -> str:
     names = [n for n in ("heatmap_hyperparameters.html", "trials.csv", "trials.parquet", "summary.json",
                          "problem.json", "optuna_journal.log", "best_agent.pkl") if os.path.exists(os.path.join(run_dir, n))]
     rel = os.path.relpath(run_dir, os.path.dirname(os.path.abspath(path)))
@@ -118,7 +121,7 @@ def _links(run_dir, path):
     return f"<p>files: {links}</p>" if links else ""
 
 
-def _best_learning_curve(run, best):
+def _best_learning_curve(run: TuningRun, best: dict[str, Any] | None) -> tuple[dict[Any, Any] | None, str | None]:
     """``(dict_of_evals or None, note)`` of the best configuration: ``summary.json``'s, else the best
     agent's (``best_agent.pkl``, else the best trial's saved agent)."""
     stored = run.summary.get("best_learning_curve")
@@ -142,7 +145,7 @@ def _best_learning_curve(run, best):
     return evals, None
 
 
-def _section(parts, title, build, logger):
+def _section(parts: list[str], title: str, build: Callable[[], tuple[Any, list[str]]], logger: Any) -> bool:
     parts.append(f"<h2>{html.escape(title)}</h2>")
     try:
         fig, notes = build()
@@ -156,8 +159,8 @@ def _section(parts, title, build, logger):
     return fig is not None
 
 
-def write_report(run_dir, path=None, plotly_js="file", heatmap=True, grid_points=20, seed=None, logger=None,
-                 importances=True):
+def write_report(run_dir: str, path: str | os.PathLike[str] | None = None, plotly_js: str = "file", heatmap: bool = True,
+                 grid_points: int = 20, seed: int | None = None, logger: Any = None, importances: bool = True) -> str:
     """Write the report page of the tuning in ``run_dir`` (see the module).
 
     Args:

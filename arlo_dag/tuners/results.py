@@ -14,6 +14,7 @@ plotting script reads a whole tuning in a few lines::
 import json
 import os
 import re
+from typing import Any
 
 from arlo_dag.core.errors import ArloValueError
 from arlo_dag.core.unit import load
@@ -24,7 +25,7 @@ __all__ = ["TuningRun", "load_tuning"]
 _TRIAL_FILE = re.compile(r"(?:^|_)trial_(\d+)\.pkl$")
 
 
-def _read_json(path):
+def _read_json(path: str) -> Any:
     try:
         with open(path, encoding="utf-8") as fh:
             return json.load(fh)
@@ -32,7 +33,7 @@ def _read_json(path):
         return None
 
 
-def _read_rows(run_dir):
+def _read_rows(run_dir: str) -> list[dict[str, Any]]:
     """The trial rows of ``trials.jsonl`` (see :func:`~arlo_dag.tuners.ledger.read_jsonl_rows`), else of
     ``trials.parquet`` / ``trials.csv`` (list columns as lists)."""
     path = os.path.join(run_dir, "trials.jsonl")
@@ -56,6 +57,9 @@ def _read_rows(run_dir):
 class TuningRun:
     """A tuning read back from its run directory (see :func:`load_tuning`).
 
+    Args:
+        run_dir (str): the run directory (made absolute).
+
     Members:
         run_dir (str): the directory.
         trials (pandas.DataFrame): one row per finished trial: ``trial``, ``generation`` and ``agent``
@@ -70,12 +74,12 @@ class TuningRun:
         best_agent_path (str or None): ``best_agent.pkl``.
     """
 
-    def __init__(self, run_dir):
+    def __init__(self, run_dir: str) -> None:
         import pandas as pd
 
         self.run_dir = os.path.abspath(run_dir)
-        self.problem = _read_json(os.path.join(self.run_dir, "problem.json")) or {}
-        self.summary = _read_json(os.path.join(self.run_dir, "summary.json")) or {}
+        self.problem: dict[str, Any] = _read_json(os.path.join(self.run_dir, "problem.json")) or {}
+        self.summary: dict[str, Any] = _read_json(os.path.join(self.run_dir, "summary.json")) or {}
         rows = _read_rows(self.run_dir)
         saved = self._saved_agent_files()
         for row in rows:
@@ -90,9 +94,9 @@ class TuningRun:
         best = os.path.join(self.run_dir, "best_agent.pkl")
         self.best_agent_path = best if os.path.exists(best) else None
 
-    def _saved_agent_files(self):
+    def _saved_agent_files(self) -> dict[int, str]:
         folder = os.path.join(self.run_dir, "agents")
-        out = {}
+        out: dict[int, str] = {}
         if os.path.isdir(folder):
             for name in sorted(os.listdir(folder)):
                 m = _TRIAL_FILE.search(name)
@@ -100,25 +104,25 @@ class TuningRun:
                     out[int(m.group(1))] = f"agents/{name}"
         return out
 
-    def __len__(self):
+    def __len__(self) -> int:
         return len(self.trials)
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         return (f"TuningRun({self.run_dir!r}, {len(self)} trials, "
                 f"{int(self.trials['agent_path'].notna().sum()) if len(self) else 0} saved agents)")
 
-    def records(self):
+    def records(self) -> list[dict[str, Any]]:
         """The trials as a list of dicts (one per trial)."""
         return self.trials.to_dict("records")
 
-    def agent_paths(self):
+    def agent_paths(self) -> dict[int, str]:
         """``{trial: absolute path}`` of the trials whose agent was saved."""
         if not len(self):
             return {}
         saved = self.trials[self.trials["agent_path"].notna()]
         return {int(t): p for t, p in zip(saved["trial"], saved["agent_path"])}
 
-    def load_agent(self, trial):
+    def load_agent(self, trial: int) -> Any:
         """The saved agent of trial number ``trial`` (the block with that trial's hyper-parameters and
         its ``block_eval``; learn it again, through the same store, to get its output as cache hits).
 
@@ -135,11 +139,11 @@ class TuningRun:
                                  f"{sorted(paths)}).")
         return load(paths[int(trial)])
 
-    def agents(self):
+    def agents(self) -> dict[int, Any]:
         """``{trial: agent}`` of every saved agent (loaded now)."""
         return {t: self.load_agent(t) for t in self.agent_paths()}
 
-    def load_best_agent(self):
+    def load_best_agent(self) -> Any:
         """``best_agent.pkl``: the best configuration, learnt.
 
         Raises:
@@ -152,7 +156,7 @@ class TuningRun:
         return load(self.best_agent_path)
 
 
-def load_tuning(run_dir):
+def load_tuning(run_dir: str | os.PathLike[str]) -> TuningRun:
     """Read a tuner's run directory: its trials with their params and scores, and their saved agents.
 
     Args:

@@ -19,18 +19,20 @@ and a new one starts, or the directory an earlier run of this same problem was m
 
 import datetime
 import os
+from collections.abc import Callable
+from typing import Any
 
 from arlo_dag.tuners.identity import explain_changes, read_problem, write_problem
 
 __all__ = ["bind_run_dir", "now"]
 
 
-def now():
+def now() -> str:
     """The local time, ISO format, to the second."""
     return datetime.datetime.now().isoformat(timespec="seconds")
 
 
-def _move_aside(run_dir, old):
+def _move_aside(run_dir: str, old: dict[str, Any] | None) -> str:
     stem = f"{run_dir}.{old['fingerprint'][:8]}" if old is not None else f"{run_dir}.unversioned"
     target, k = stem, 2
     while os.path.exists(target):
@@ -39,19 +41,23 @@ def _move_aside(run_dir, old):
     return target
 
 
-def bind_run_dir(run_dir, problem, resume, logger, owner, extras):
+def bind_run_dir(run_dir: str, problem: dict[str, Any], resume: bool, logger: Any, owner: str,
+                 extras: Callable[[dict[str, Any] | None], dict[str, Any]]) -> tuple[bool, dict[str, Any]]:
     """Make ``run_dir`` hold ``problem``'s run directory.
 
     Args:
         run_dir (str): the directory.
         problem (dict): :func:`~arlo_dag.tuners.identity.problem_identity`'s result.
         resume (bool): False moves the same problem's directory aside too and starts afresh.
-        logger (Logger): says what happened.
+        logger (Logger): says what happened (``info`` / ``warning``).
         owner (str): the tuner's name (in messages; ``obj_name`` of a new ``problem.json``).
         extras (callable): ``extras(old_problem_or_None) -> dict`` of more ``problem.json`` fields.
 
     Returns:
         tuple: ``(resumed, record)``: whether an earlier run is continued, and the ``problem.json`` written.
+
+    Raises:
+        OSError: the directory cannot be made, moved or written.
     """
     run_dir = os.path.normpath(run_dir)
     old = read_problem(run_dir) if os.path.isdir(run_dir) else None

@@ -13,6 +13,8 @@ re-evaluation in ``summary.json`` and the report show.
 """
 
 import math
+from collections.abc import Iterable
+from typing import Any
 
 import numpy as np
 
@@ -23,12 +25,15 @@ N_RESAMPLES = 2000
 _SEED = 0
 
 
-def iqm(values):
+def iqm(values: Iterable[float]) -> float:
     """The interquartile mean of ``values``: the mean of the middle 50 % (``scipy.stats.trim_mean`` cutting a
     quarter at each end, as rliable's ``aggregate_iqm``); NaN for no value.
 
     Args:
         values (sequence of float): scores, one per seed; NaNs are left out.
+
+    Returns:
+        float: the IQM, NaN when no value is left.
     """
     from scipy.stats import trim_mean
 
@@ -36,7 +41,8 @@ def iqm(values):
     return float(trim_mean(x, 0.25)) if x.size else math.nan
 
 
-def iqm_with_ci(values, confidence=CONFIDENCE, n_resamples=N_RESAMPLES, seed=_SEED):
+def iqm_with_ci(values: Iterable[float], confidence: float = CONFIDENCE, n_resamples: int = N_RESAMPLES,
+                seed: int = _SEED) -> dict[str, Any]:
     """The IQM of ``values`` and its percentile bootstrap confidence interval.
 
     Args:
@@ -64,12 +70,12 @@ def iqm_with_ci(values, confidence=CONFIDENCE, n_resamples=N_RESAMPLES, seed=_SE
     return {**out, "ci_low": float(low), "ci_high": float(high), "method": "percentile bootstrap"}
 
 
-def _finite(values):
+def _finite(values: Iterable[float]) -> np.ndarray:
     x = np.asarray(list(values) if not isinstance(values, np.ndarray) else values, dtype=float).ravel()
     return x[~np.isnan(x)]
 
 
-def _percentile_bootstrap(x, confidence, n_resamples, seed):
+def _percentile_bootstrap(x: np.ndarray, confidence: float, n_resamples: int, seed: int) -> tuple[float, float]:
     """The percentile bootstrap interval of the IQM of ``x`` (``scipy.stats.bootstrap``)."""
     from scipy.stats import bootstrap, trim_mean
 

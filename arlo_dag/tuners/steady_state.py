@@ -26,21 +26,31 @@ the later ones are run again.  The number of workers is the executor's when the 
 cluster still gaining workers gives a smaller lag).
 """
 
+from typing import TYPE_CHECKING, Any
+
 import numpy as np
 from deap import tools
 
 from arlo_dag.tuners.strategy import Candidate, SearchStrategy
+from arlo_dag.tuners.trials import TrialResult
+
+if TYPE_CHECKING:
+    from arlo_dag.tuners.genetic import TunerGenetic
 
 __all__ = ["SteadyStateStrategy", "steady_state_lag"]
 
 LAG_PER_WORKER = 2
 
 
-def steady_state_lag(n_workers):
+def steady_state_lag(n_workers: int) -> int:
     """The lag (in trials) between a trial and the youngest of its possible parents: ``2 * n_workers``.
 
     Args:
-        n_workers (int): trials in flight at once (the executor's workers; 1 for a serial run).
+        n_workers (int): trials in flight at once (the executor's workers; 1 for a serial run); below 1
+            counts as 1.
+
+    Returns:
+        int: the lag.
     """
     return LAG_PER_WORKER * max(int(n_workers), 1)
 
@@ -53,7 +63,9 @@ class SteadyStateStrategy(SearchStrategy):
         n_workers (int): trials in flight at once; sets the lag (:func:`steady_state_lag`).
     """
 
-    def __init__(self, tuner, n_workers):
+    expected_trials: int  # always known: the generational mode's count
+
+    def __init__(self, tuner: "TunerGenetic", n_workers: int) -> None:
         self.tuner = tuner
         self.lag = steady_state_lag(n_workers)
         self.expected_trials = tuner._expected_trials()
@@ -63,16 +75,17 @@ class SteadyStateStrategy(SearchStrategy):
         tuner._replay = {row["trial"]: row for row in tuner.ledger.rows}
         tuner.hall_of_fame = tools.HallOfFame(1, similar=lambda a, b: a is b)
         self._base = tuner._genome()
-        self._agents = []          # trial number -> individual (its fitness set once told)
+        self._agents: list[Any] = []  # trial number -> individual (its fitness set once told)
         self._n_told = 0           # trials 0 .. _n_told - 1 all have their result
 
-    def is_done(self):
+    def is_done(self) -> bool:
+        """True once every trial of the search was asked."""
         return len(self._agents) >= self.expected_trials
 
-    def ask(self, n_free):
+    def ask(self, n_free: int) -> list[Candidate]:
         """Up to ``n_free`` new trials, in trial order; fewer (or none) while the next one's parents are
         not all complete."""
-        out = []
+        out: list[Candidate] = []
         while len(out) < max(int(n_free), 1) and not self.is_done():
             t = len(self._agents)
             if t >= self.n_random and self._n_told <= t - self.lag:
@@ -91,17 +104,18 @@ class SteadyStateStrategy(SearchStrategy):
             out.append(Candidate(number=t, hps=hps, handle=ind, extra={"generation": generation, "agent": agent}))
         return out
 
-    def tell(self, candidate, result):
+    def tell(self, candidate: Candidate, result: TrialResult) -> None:
+        """Set the candidate's fitness and move the complete prefix on."""
         self._told(candidate.handle, result.status == "complete", result.eval_mean)
 
     # -- breeding ----------------------------------------------------------------------------------------------
-    def _breed(self, t):
+    def _breed(self, t: int) -> Any:
         tuner = self.tuner
         if t < self.n_random:
             return tuner._mutate(tuner._clone(self._base), first_mutation=True)
         return tuner._mutate(tuner._clone(tuner._select(self._window(t))))
 
-    def _window(self, t):
+    def _window(self, t: int) -> list[Any]:
         """The trials trial ``t`` may descend from (see the module docstring)."""
         tuner = self.tuner
         last = t - self.lag  # every trial up to it is complete
@@ -114,7 +128,7 @@ class SteadyStateStrategy(SearchStrategy):
                 window = [*window, best]
         return window
 
-    def _told(self, ind, complete, value):
+    def _told(self, ind: Any, complete: bool, value: float) -> None:
         self.tuner._set_fitness(ind, complete, value)
         self.tuner.hall_of_fame.update([ind])
         while self._n_told < len(self._agents) and self._agents[self._n_told].fitness.valid:

@@ -23,10 +23,14 @@ subclass a ``_make_strategy()`` that returns it (see ``TunerOptuna`` and ``Tuner
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from arlo_dag.units.hyperparameter import Integer, Numerical
+from arlo_dag.units.hyperparameter import HyperParameter, Integer, Numerical
+
+if TYPE_CHECKING:
+    from arlo_dag.tuners.trials import TrialResult
 
 __all__ = ["Candidate", "SearchStrategy", "estimate_costs"]
 
@@ -43,37 +47,44 @@ class Candidate:
     """
 
     number: int
-    hps: dict
-    extra: dict = field(default_factory=dict)
-    handle: object = None
+    hps: dict[str, HyperParameter]
+    extra: dict[str, Any] = field(default_factory=dict)
+    handle: Any = None
 
 
 class SearchStrategy(ABC):
     """The protocol above.  ``expected_trials`` (int or None): the table's length when the search ends
     (the progress bar's total)."""
 
-    expected_trials = None
+    expected_trials: int | None = None
 
     @abstractmethod
-    def ask(self, n_free):
-        """Candidates to evaluate now (a list, possibly empty)."""
+    def ask(self, n_free: int) -> list[Candidate]:
+        """Candidates to evaluate now.
+
+        Args:
+            n_free (int): workers free now (a hint: a strategy may return fewer or more).
+
+        Returns:
+            list[Candidate]: possibly empty (the strategy waits for results).
+        """
 
     @abstractmethod
-    def tell(self, candidate, result):
-        """The :class:`~arlo_dag.tuners.trials.TrialResult` of ``candidate``."""
+    def tell(self, candidate: Candidate, result: "TrialResult") -> None:
+        """Take the :class:`~arlo_dag.tuners.trials.TrialResult` ``result`` of ``candidate`` (told once each)."""
 
     @abstractmethod
-    def is_done(self):
+    def is_done(self) -> bool:
         """True once no candidate will be asked any more."""
 
 
-def _features(hps):
+def _features(hps: dict[str, HyperParameter]) -> dict[str, float]:
     """``{key: log(1 + |value|)}`` of the numeric hyper-parameters."""
     return {k: math.log1p(abs(float(hp.current_actual_value))) for k, hp in hps.items()
             if isinstance(hp, Numerical) and hp.current_actual_value is not None}
 
 
-def _budget(hps):
+def _budget(hps: dict[str, HyperParameter]) -> float:
     """The product of the Integer hyper-parameters >= 1 (counts: estimators, iterations, epochs)."""
     out = 1.0
     for hp in hps.values():
@@ -82,7 +93,8 @@ def _budget(hps):
     return out
 
 
-def estimate_costs(candidates, history):
+def estimate_costs(candidates: list[Candidate],
+                   history: list[tuple[dict[str, HyperParameter], float]]) -> list[float]:
     """A relative cost of each candidate (larger: longer), to submit the longest first.
 
     Args:

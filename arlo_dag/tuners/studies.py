@@ -28,9 +28,10 @@ with the user attributes ``arlo_trial``, ``generation``, ``agent`` (and ``duplic
 import json
 import os
 import warnings
+from typing import Any
 
 from arlo_dag.tuners.identity import mask_url
-from arlo_dag.units.hyperparameter import Categorical
+from arlo_dag.units.hyperparameter import Categorical, HyperParameter
 
 __all__ = ["tell", "optuna_log_level", "make_storage", "storage_label", "free_study_name", "open_study", "to_optuna_value", "StudyRecord",
            "SQLITE_TIMEOUT_S", "STORAGES", "UnsyncedJournalFileBackend"]
@@ -39,7 +40,7 @@ SQLITE_TIMEOUT_S = 60
 STORAGES = ("journal", "sqlite")
 
 
-def optuna_log_level(verbosity):
+def optuna_log_level(verbosity: int) -> int:
     """Optuna's logging level for a tuner's ``verbosity``: errors only at 0, warnings up to 3, infos at 4."""
     import optuna
 
@@ -57,18 +58,18 @@ class UnsyncedJournalFileBackend:
         grace_period (int, 30): seconds after which a lock that was never released is broken.
     """
 
-    def __init__(self, path, grace_period=30):
+    def __init__(self, path: str, grace_period: int = 30) -> None:
         from optuna.storages.journal import JournalFileBackend, JournalFileOpenLock
 
         self.path = path
         self._lock = JournalFileOpenLock(path, grace_period=grace_period)
         self._file = JournalFileBackend(path, lock_obj=self._lock)
 
-    def read_logs(self, log_number_from):
+    def read_logs(self, log_number_from: int) -> Any:
         """The records from number ``log_number_from`` on (Optuna's reader)."""
         return self._file.read_logs(log_number_from)
 
-    def append_logs(self, logs):
+    def append_logs(self, logs: list[dict[str, Any]]) -> None:
         """Append ``logs`` under the lock, as one write, without fsync."""
         text = "".join(json.dumps(log, separators=(",", ":")) + "\n" for log in logs)
         self._lock.acquire()
@@ -79,8 +80,13 @@ class UnsyncedJournalFileBackend:
             self._lock.release()
 
 
-def make_storage(storage, run_dir):
-    """The Optuna storage for the ``storage`` argument (see the module docstring)."""
+def make_storage(storage: Any, run_dir: str) -> Any:
+    """The Optuna storage for the ``storage`` argument (see the module docstring).
+
+    Args:
+        storage (str or optuna storage): 'journal', 'sqlite', a storage URL or a storage object (returned as is).
+        run_dir (str): where 'journal' and 'sqlite' keep their file.
+    """
     from optuna.storages import JournalStorage, RDBStorage
 
     if storage == "journal":
@@ -92,7 +98,7 @@ def make_storage(storage, run_dir):
     return storage
 
 
-def storage_label(storage):
+def storage_label(storage: Any) -> str:
     """A readable, password-free name of the ``storage`` argument (part of the Optuna problem)."""
     if not isinstance(storage, str):  # an Optuna storage object: its URL (RDB) or its class
         from optuna.storages import RDBStorage
@@ -101,9 +107,15 @@ def storage_label(storage):
     return storage if storage in STORAGES else mask_url(storage)
 
 
-def free_study_name(name, storage, run_dir, logger, owner):
+def free_study_name(name: str, storage: Any, run_dir: str, logger: Any, owner: str) -> str:
     """``name``, or ``name-2``, ``name-3``... when a user-given storage already holds a study of that name
-    (one without this run directory's table is not resumed)."""
+    (one without this run directory's table is not resumed).
+
+    Args:
+        name (str): the wanted name; storage, run_dir: as :func:`make_storage` takes them.
+        logger (Logger): told about a renaming or an unreachable storage (which is not an error here).
+        owner (str): the tuner's name, in messages.
+    """
     if storage in STORAGES:
         return name  # the storage lives in the (new) run directory
     import optuna
@@ -122,8 +134,19 @@ def free_study_name(name, storage, run_dir, logger, owner):
     return candidate
 
 
-def open_study(name, storage, run_dir, direction, metric_name, sampler=None):
-    """Create or load the study ``name`` and name its objective ``metric_name``."""
+def open_study(name: str | None, storage: Any, run_dir: str, direction: str, metric_name: str, sampler: Any = None) -> Any:
+    """Create or load the study ``name`` and name its objective ``metric_name``.
+
+    Args:
+        name (str, None): the study (None: a name Optuna makes up); storage, run_dir: as
+            :func:`make_storage` takes them.
+        direction (str): 'maximize' or 'minimize'.
+        metric_name (str): the objective's name.
+        sampler (optuna.samplers.BaseSampler, None): the study's sampler (None: Optuna's default).
+
+    Returns:
+        optuna.Study: the study.
+    """
     import optuna
 
     study = optuna.create_study(study_name=name, storage=make_storage(storage, run_dir), sampler=sampler,
@@ -135,7 +158,7 @@ def open_study(name, storage, run_dir, direction, metric_name, sampler=None):
     return study
 
 
-def to_optuna_value(hp):
+def to_optuna_value(hp: HyperParameter) -> Any:
     """The value of ``hp`` as its :meth:`to_optuna_distribution` holds it (a non-plain categorical: its index)."""
     value = hp.current_actual_value
     if isinstance(hp, Categorical):
@@ -153,12 +176,12 @@ class StudyRecord:
         flat (dict): ``{key: flat name}``: the study's parameter names are the table's flat names.
     """
 
-    def __init__(self, study, flat):
+    def __init__(self, study: Any, flat: dict[str, str]) -> None:
         self.study = study
         self.flat = dict(flat)
         self.recorded = {t.user_attrs.get("arlo_trial") for t in study.get_trials(deepcopy=False)}
 
-    def record(self, row, hps):
+    def record(self, row: dict[str, Any], hps: dict[str, HyperParameter]) -> None:
         """Add the table row ``row`` (its tuned hyper-parameters ``hps``) unless it is already there."""
         import optuna
         from optuna.trial import TrialState
@@ -166,7 +189,7 @@ class StudyRecord:
         if row["trial"] in self.recorded:
             return
         complete = row["status"] == "complete"
-        attrs = {"arlo_trial": int(row["trial"]), "eval_std": row.get("eval_std"),
+        attrs: dict[str, Any] = {"arlo_trial": int(row["trial"]), "eval_std": row.get("eval_std"),
                  "per_seed_evals": list(row.get("per_seed_evals") or []), "seeds": list(row.get("seeds") or [])}
         for col in ("generation", "agent", "duplicate_of"):
             if row.get(col) is not None:
@@ -181,7 +204,7 @@ class StudyRecord:
         self.study.add_trial(trial)
         self.recorded.add(row["trial"])
 
-    def restart(self, storage, run_dir, direction, metric_name):
+    def restart(self, storage: Any, run_dir: str, direction: str, metric_name: str) -> None:
         """Delete the study and open it empty (the table was cut: the record must not keep dropped trials)."""
         import optuna
 
@@ -191,9 +214,13 @@ class StudyRecord:
         self.recorded = set()
 
 
-def tell(study, trial, *args, **kwargs):
+def tell(study: Any, trial: Any, *args: Any, **kwargs: Any) -> None:
     """``study.tell``; Optuna's GridSampler calls ``study.stop()`` once the grid is covered, which outside
-    ``optimize()`` raises after the result is stored (in a ``finally``): that is the end of the grid."""
+    ``optimize()`` raises after the result is stored (in a ``finally``): that is the end of the grid.
+
+    Raises:
+        RuntimeError: any other error of ``study.tell``.
+    """
     try:
         study.tell(trial, *args, **kwargs)
     except RuntimeError as exc:

@@ -15,13 +15,19 @@ import socket
 import time
 import traceback
 from collections import deque
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from arlo_dag.core.threads import use_one_torch_thread
 from arlo_dag.engine.executor import SerialExecutor
 from arlo_dag.tuners.pruning import is_pruned, reporting
+
+if TYPE_CHECKING:
+    from arlo_dag.engine.metric import Metric
+    from arlo_dag.tuners.pruning import EpochReporter
 
 __all__ = ["TrialResult", "run_trial", "TrialPool", "seed_agent", "tuned_block_indices"]
 
@@ -43,24 +49,25 @@ class TrialResult:
 
     number: int
     status: str
-    evals: list = field(default_factory=list)
+    evals: list[float] = field(default_factory=list)
     eval_mean: float = float("nan")
     eval_std: float = float("nan")
-    seeds: list = field(default_factory=list)
+    seeds: list[int] = field(default_factory=list)
     seconds: float = 0.0
     stage_seconds: float = 0.0
     hits: int = 0
     misses: int = 0
-    records: list = field(default_factory=list)
+    records: list[list[dict[str, Any]]] = field(default_factory=list)
     error: str = ""
     worker: str = ""
-    pruned_step: int = None
+    pruned_step: int | None = None
 
-    def as_dict(self):
+    def as_dict(self) -> dict[str, Any]:
+        """The fields as a plain dict (``dataclasses.asdict``)."""
         return asdict(self)
 
 
-def tuned_block_indices(block):
+def tuned_block_indices(block: Any) -> list[int]:
     """Indices (in a pipeline) of the blocks that own a ``to_mutate`` hyper-parameter; [0] for a block."""
     blocks = getattr(block, "list_of_block_objects", None)
     if blocks is None:
@@ -72,10 +79,18 @@ def tuned_block_indices(block):
     return out
 
 
-def seed_agent(agent, seed, metric):
+def seed_agent(agent: Any, seed: int, metric: "Metric") -> Any:
     """Seed the tuned blocks of ``agent`` (all of a single block) and give it ``metric`` seeded too.
 
     Untuned upstream blocks keep their seed, so their stages stay cache hits across trials.
+
+    Args:
+        agent (Block): a block or a pipeline (changed in place).
+        seed (int): the seed.
+        metric (Metric): copied, seeded with ``seed`` and set as ``agent.eval_metric``.
+
+    Returns:
+        Block: ``agent``.
     """
     m = copy.deepcopy(metric)
     m.set_local_prng(int(seed))
@@ -92,7 +107,7 @@ def seed_agent(agent, seed, metric):
 
 
 
-def _evaluation_of(out, agent, data, env, metric):
+def _evaluation_of(out: Any, agent: Any, data: Any, env: Any, metric: "Metric") -> float:
     if out is not None and out.policy_eval is not None:
         return float(out.policy_eval["eval_mean"])
     m = copy.deepcopy(agent.eval_metric)
@@ -101,7 +116,8 @@ def _evaluation_of(out, agent, data, env, metric):
     return float(value)
 
 
-def run_trial(number, agent, inputs, seeds, metric, store, reporter=None):
+def run_trial(number: int, agent: Any, inputs: list[tuple[Any, Any]], seeds: list[int], metric: "Metric", store: Any,
+              reporter: "EpochReporter | None" = None) -> TrialResult:
     """Learn and evaluate ``agent`` on each ``(train_data, env)`` of ``inputs`` with the matching seed.
 
     Args:
@@ -154,7 +170,7 @@ def run_trial(number, agent, inputs, seeds, metric, store, reporter=None):
     return res
 
 
-def _identity(obj):
+def _identity(obj: Any) -> Any:
     return obj
 
 
@@ -162,8 +178,8 @@ class TrialPool:
     """Keep up to ``n_slots`` trials in flight on an executor, one per worker thread.
 
     Args:
-        executor: a DaskExecutor (trials become Dask tasks) or anything else (trials run at once, in
-            this process, one after another).
+        executor (DaskExecutor or SerialExecutor): a DaskExecutor (trials become Dask tasks) or anything
+            else (trials run at once, in this process, one after another).
 
     The cluster's workers (``client.nthreads()``: one light call, not the scheduler's full worker
     report) are looked up at most every ``WORKERS_TTL`` seconds, so that asking ``n_slots`` and
@@ -172,16 +188,16 @@ class TrialPool:
 
     WORKERS_TTL = 2.0
 
-    def __init__(self, executor):
+    def __init__(self, executor: Any) -> None:
         self.executor = executor
-        self.is_dask = hasattr(executor, "submit") and hasattr(executor, "client")
-        self._pending = {}
-        self._placed = {}
-        self._ready = deque()
-        self._workers_seen = None
+        self.is_dask: bool = hasattr(executor, "submit") and hasattr(executor, "client")
+        self._pending: dict[Any, Any] = {}
+        self._placed: dict[Any, str | None] = {}
+        self._ready: deque[tuple[Any, Any]] = deque()
+        self._workers_seen: dict[str, int] | None = None
         self._workers_at = 0.0
 
-    def _workers(self):
+    def _workers(self) -> dict[str, int]:
         """``{address: threads}`` of the cluster's workers (refreshed every ``WORKERS_TTL`` seconds)."""
         now = time.monotonic()
         if self._workers_seen is None or now - self._workers_at > self.WORKERS_TTL:
@@ -190,10 +206,11 @@ class TrialPool:
         return self._workers_seen
 
     @property
-    def n_slots(self):
+    def n_slots(self) -> int:
+        """Trials that may be in flight at once: the cluster's worker threads (1 without Dask)."""
         return max(1, sum(int(n) for n in self._workers().values())) if self.is_dask else 1
 
-    def share(self, obj):
+    def share(self, obj: Any) -> Any:
         """Send ``obj`` to the cluster once, as a task that returns it; elsewhere return it unchanged.
 
         A task (not ``scatter``) so that the data is recomputed when the worker holding it dies.
@@ -202,7 +219,7 @@ class TrialPool:
             return obj
         return self.executor.submit(_identity, obj, key=f"trial-inputs-{time.time_ns()}")
 
-    def _least_busy_worker(self):
+    def _least_busy_worker(self) -> str | None:
         """The worker address with the most free threads for our trials (None when none is known).
 
         Trials are placed explicitly: left to itself, Dask's data locality sends every trial to the one
@@ -217,7 +234,8 @@ class TrialPool:
                 busy[w] += 1
         return min(sorted(workers), key=lambda w: busy[w] - int(workers[w]))
 
-    def submit(self, tag, fn, *args):
+    def submit(self, tag: Any, fn: Callable[..., Any], *args: Any) -> None:
+        """Run ``fn(*args)`` as the trial ``tag``: a Dask task on the least busy worker, or at once here."""
         if self.is_dask:
             worker = self._least_busy_worker()
             placement = {} if worker is None else {"workers": [worker], "allow_other_workers": True}
@@ -227,13 +245,18 @@ class TrialPool:
         else:
             self._ready.append((tag, fn(*args)))
 
-    def __len__(self):
+    def __len__(self) -> int:
         return len(self._pending) + len(self._ready)
 
-    def next_done(self, failed=None):
+    def next_done(self, failed: Callable[[Any, BaseException], Any] | None = None) -> tuple[Any, Any]:
         """Block until a trial finishes; return ``(tag, result)``.
 
-        A task that Dask itself could not finish (its workers kept dying) yields ``failed(tag, exc)``.
+        Args:
+            failed (callable, None): ``failed(tag, exc)`` gives the result of a task that Dask itself could
+                not finish (its workers kept dying); None: the error is raised.
+
+        Raises:
+            Exception: the task's error, when ``failed`` is None.
         """
         if self._ready:
             return self._ready.popleft()
