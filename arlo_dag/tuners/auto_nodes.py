@@ -12,26 +12,31 @@ to a plan (see
 """
 
 import copy
+from collections.abc import Callable, Iterable
+from typing import Any
 
 from arlo_dag.blocks.kinds import FeatureEngineering
 from arlo_dag.blocks.pipeline import RLPipeline
 from arlo_dag.blocks.registry import default_tuner_factory, default_tuner_kind
 from arlo_dag.core.errors import ArloError, ArloTypeError, StageError
 from arlo_dag.engine.executor import SerialExecutor
+from arlo_dag.engine.metric import Metric
 from arlo_dag.engine.output import BlockOutput, stage
 from arlo_dag.engine.run import run_blocks
 from arlo_dag.tuners.base import Tuner
 
-__all__ = ["automatic_model_generation_default", "default_tuners", "TunerOutcome", "check_tuned_block", "run_tuner", "select_best", "feature_block_of", "relearn",
-           "tuner_stage", "selection_stage"]
+__all__ = ["automatic_model_generation_default", "default_tuners", "TunerOutcome", "check_tuned_block", "run_tuner",
+           "select_best", "log_outcomes", "feature_block_of", "relearn", "tuner_stage", "selection_stage",
+           "MODEL_GENERATION", "FEATURE_ENGINEERING"]
 
 MODEL_GENERATION = "model_generation"
 FEATURE_ENGINEERING = "feature_engineering"
 
 
-def automatic_model_generation_default(train_data=None, env=None, online=None, seeder=2, logger=None,
-                                       n_agents=10, n_generations=10):
-    """The default tuner dictionary of §16 for the problem at hand, built by the factory the block
+def automatic_model_generation_default(train_data: Any = None, env: Any = None, online: bool | None = None,
+                                       seeder: int = 2, logger: Any = None, n_agents: int = 10,
+                                       n_generations: int = 10) -> dict[str, Tuner]:
+    """The default tuner dictionary of the automatic model generation (as in the ARLO reference) for the problem at hand, built by the factory the block
     library registered for its kind (:mod:`arlo_dag.blocks.registry`; ``stages`` registers
     FQI / DiscountedReward or TDError / PPO with genetic tuners): 'online', 'offline_env' (offline
     with an ``env``) or 'offline_dataset'.
@@ -55,8 +60,17 @@ def automatic_model_generation_default(train_data=None, env=None, online=None, s
                           n_generations=n_generations)
 
 
-def default_tuners(online, has_env, seeder=2, logger=None, n_agents=10, n_generations=10):
-    """:func:`automatic_model_generation_default` for a problem described by two flags."""
+def default_tuners(online: bool, has_env: bool, seeder: int = 2, logger: Any = None, n_agents: int = 10,
+                   n_generations: int = 10) -> dict[str, Tuner]:
+    """:func:`automatic_model_generation_default` for a problem described by two flags.
+
+    Args:
+        online (bool): the problem is online; has_env (bool): an environment is given.
+        seeder, logger, n_agents, n_generations: as :func:`automatic_model_generation_default` takes them.
+
+    Raises:
+        ArloTypeError: the registered factory returned something other than a dict of Tuners.
+    """
     kind = default_tuner_kind(online, has_env)
     factory = default_tuner_factory(kind)
     if factory is None:
@@ -73,23 +87,31 @@ def default_tuners(online, has_env, seeder=2, logger=None, n_agents=10, n_genera
 
 class TunerOutcome:
     """What tuning one tuner gave: ``agent`` and ``agent_eval`` (None when it did not succeed), else
-    ``skipped`` (why the tuner does not fit the problem) or ``failed`` (the error while tuning)."""
+    ``skipped`` (why the tuner does not fit the problem) or ``failed`` (the error while tuning).
 
-    def __init__(self, name, agent=None, agent_eval=None, skipped="", failed=""):
+    Args:
+        name (str): the tuner's name in the dictionary.
+        agent (Block, None), agent_eval (float, None): the best agent and its tuning score.
+        skipped (str, ''), failed (str, ''): why there is none.
+    """
+
+    def __init__(self, name: str, agent: Any = None, agent_eval: float | None = None, skipped: str = "",
+                 failed: str = "") -> None:
         self.name, self.agent, self.agent_eval, self.skipped, self.failed = name, agent, agent_eval, skipped, failed
 
     @property
-    def succeeded(self):
+    def succeeded(self) -> bool:
+        """True when the tuning gave an agent."""
         return self.agent is not None
 
-    def explain(self):
+    def explain(self) -> str:
         """One line: the score, or why there is none."""
         if self.succeeded:
             return f"tuner '{self.name}': {self.agent_eval:.6g}"
         return f"tuner '{self.name}' " + (f"skipped: {self.skipped}" if self.skipped else f"failed: {self.failed}")
 
 
-def check_tuned_block(block, train_data, env, pipeline_type):
+def check_tuned_block(block: Any, train_data: Any, env: Any, pipeline_type: str) -> None:
     """Check a tuner's block on the problem as a step of a ``pipeline_type`` run (a pipeline checks its own rules).
 
     Raises:
@@ -101,12 +123,15 @@ def check_tuned_block(block, train_data, env, pipeline_type):
         block.in_pipeline(pipeline_type).pre_learn_check(train_data=train_data, env=env)
 
 
-def run_tuner(name, tuner, train_data, env, check, store=None, executor=None):
+def run_tuner(name: str, tuner: Tuner, train_data: Any, env: Any, check: Callable[[Tuner], Any], store: Any = None,
+              executor: Any = None) -> TunerOutcome:
     """Tune ``tuner`` on the problem unless it does not fit it.
 
     Args:
+        name (str): the tuner's name in the dictionary; tuner (Tuner): the tuner;
+        train_data, env: the problem's inputs.
         check (callable): ``check(tuner)`` raises ArloError when the tuner's block does not fit.
-        store, executor: where the trials cache and run.
+        store (Store, str, None, False), executor (None): where the trials cache and run.
 
     Returns:
         TunerOutcome: a failure of the tuning (an ArloError) is recorded there, not raised.
@@ -126,7 +151,7 @@ def run_tuner(name, tuner, train_data, env, check, store=None, executor=None):
     return TunerOutcome(name, agent=agent, agent_eval=agent_eval)
 
 
-def select_best(metric, outcomes):
+def select_best(metric: Metric, outcomes: Iterable[TunerOutcome]) -> TunerOutcome | None:
     """The best successful :class:`TunerOutcome` by ``metric`` (None when none succeeded); a tie keeps the earlier."""
     best = None
     for outcome in outcomes:
@@ -135,7 +160,7 @@ def select_best(metric, outcomes):
     return best
 
 
-def log_outcomes(logger, owner, outcomes):
+def log_outcomes(logger: Any, owner: str, outcomes: Iterable[TunerOutcome]) -> None:
     """Say what each tuner gave: skips at info, failures at error level."""
     for outcome in outcomes:
         if outcome.failed:
@@ -144,7 +169,7 @@ def log_outcomes(logger, owner, outcomes):
             logger.info(f"{owner}: {outcome.explain()}")
 
 
-def feature_block_of(block):
+def feature_block_of(block: Any) -> FeatureEngineering | None:
     """The FeatureEngineering block a tuner of an AutoFeatureEngineering tunes: the block itself, or the
     first block of a pipeline (None when there is none)."""
     if isinstance(block, FeatureEngineering):
@@ -155,13 +180,16 @@ def feature_block_of(block):
     return None
 
 
-def relearn(kind, agent, metric, train_data, env, store=False, pipeline_type=None, evaluate=True):
+def relearn(kind: str, agent: Any, metric: Metric, train_data: Any, env: Any, store: Any = False,
+            pipeline_type: str | None = None, evaluate: bool = True) -> BlockOutput:
     """Learn the best agent again on the original input (for a feature engineering: its FE block).
 
     Args:
         kind (str): 'model_generation' or 'feature_engineering'.
+        agent (Block): the best agent (a pipeline, for a feature engineering tuned through one).
         metric (Metric): the automatic block's: a relearnt model generation block's metric.
-        store (Store, str, None, False): the cache of the relearning.
+        train_data, env: the original input.
+        store (Store, str, None, False): the cache of the relearning (default False: none).
         pipeline_type (str, None): the run's type (inside a plan; standalone: from the inputs).
         evaluate (bool, True): learn as the block's own ``learn()`` does (a model generation is then
             evaluated with ``metric`` when the inputs allow); False: only learn (a plan evaluates).
@@ -170,7 +198,7 @@ def relearn(kind, agent, metric, train_data, env, store=False, pipeline_type=Non
         BlockOutput: the relearnt block's output.
     """
     if kind == FEATURE_ENGINEERING:
-        block = copy.deepcopy(feature_block_of(agent))
+        block: Any = copy.deepcopy(feature_block_of(agent))  # a tuner of this kind always has one
     else:
         block = copy.deepcopy(agent)
         block.set_metric(copy.deepcopy(metric))
@@ -181,7 +209,7 @@ def relearn(kind, agent, metric, train_data, env, store=False, pipeline_type=Non
 
 
 @stage(version="1")
-def tuner_stage(params, data, env, seed):
+def tuner_stage(params: dict[str, Any], data: Any, env: Any, seed: int) -> BlockOutput:
     """Tune ``params['tuner']`` (a copy) on ``data`` / ``env``; the output's extras hold its outcome:
     ``tuner_name``, ``agent``, ``agent_eval``, ``skipped``, ``failed``."""
     tuner = copy.deepcopy(params["tuner"])
@@ -195,7 +223,7 @@ def tuner_stage(params, data, env, seed):
 
 
 @stage(version="1")
-def selection_stage(params, data, env, seed):
+def selection_stage(params: dict[str, Any], data: Any, env: Any, seed: int) -> BlockOutput:
     """Keep the best agent of the tuner nodes (``params['inputs']``, in tuner order) by ``params['metric']``
     and relearn it on ``data`` / ``env``; the output's extras add ``best_tuner_name``,
     ``best_tuned_block``, ``best_tuned_eval``.

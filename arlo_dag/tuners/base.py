@@ -137,7 +137,7 @@ class Tuner(AbstractUnit, ABC):
                 raise ArloValueError(f"Tuner '{obj_name}': '{name}' must be an int >= {low}, got {value!r}.")
         if isinstance(storage, str) and not storage:
             raise ArloValueError(f"Tuner '{obj_name}': 'storage' must be 'journal', 'sqlite' or a storage URL.")
-        self.block_to_opt = block_to_opt
+        self.block_to_opt: Any = block_to_opt  # the checked union above; its attributes differ by kind
         self.eval_metric = eval_metric
         self.input_loader = input_loader
         self.output_save_periodicity = int(output_save_periodicity)

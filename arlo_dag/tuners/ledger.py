@@ -39,8 +39,6 @@ from arlo_dag.tuners.identity import choice_index, readable_choice
 from arlo_dag.units.hyperparameter import Categorical, HyperParameter
 
 if TYPE_CHECKING:
-    import pandas as pd
-
     from arlo_dag.engine.metric import Metric
 
 __all__ = ["TrialLedger", "PARAM", "PARAM_INDEX", "LIST_COLUMNS", "read_jsonl_rows", "TABLE_WRITE_INTERVAL_S"]
@@ -272,7 +270,7 @@ class TrialLedger:
         return {k[len(PARAM_INDEX):]: v for k, v in row.items() if k.startswith(PARAM_INDEX)}
 
     # -- tables ----------------------------------------------------------------------------------------------
-    def dataframe(self) -> "pd.DataFrame":
+    def dataframe(self) -> Any:
         """The table as a pandas DataFrame in trial order: list columns hold lists; a column mixing numbers
         with other values holds their text."""
         import pandas as pd

@@ -154,8 +154,7 @@ def space_of(tuned: dict[str, Any] | None = None, problem: dict[str, Any] | None
 def varying_keys(space: Iterable[str], rows: Iterable[dict[str, Any]]) -> tuple[list[str], dict[str, Any]]:
     """``(varying, constant)``: the keys of ``space`` whose value differs between ``rows``, and the others
     as ``{key: the one value}`` (None when no row has it)."""
-    varying: list[str] = []
-    constant: dict[str, Any] = {}
+    varying, constant = [], {}  # type: list[str], dict[str, Any]
     for key in space:
         seen: list[Any] = []
         for r in rows:
