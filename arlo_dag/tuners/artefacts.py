@@ -14,7 +14,7 @@
 import json
 import os
 import re
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import cloudpickle
 import numpy as np
@@ -23,9 +23,7 @@ from arlo_dag.core.errors import ArloTypeError, ArloValueError
 from arlo_dag.tuners.heatmap import create_explanatory_heatmap
 from arlo_dag.tuners.report import write_report
 
-if TYPE_CHECKING:
-    from arlo_dag.tuners.base import Tuner
-
+# ``tuner`` is a Tuner, typed Any: naming its class here would close an import cycle (it imports this module)
 __all__ = ["AGENTS_DIR", "heatmap_flag", "draw_heatmap", "save_pickle", "agent_file_name", "write_summary", "draw_plots", "TuningProgress"]
 
 AGENTS_DIR = "agents"
@@ -67,7 +65,7 @@ def write_summary(run_dir: str, summary: dict[str, Any]) -> None:
     os.replace(path + ".tmp", path)
 
 
-def draw_plots(tuner: "Tuner") -> dict[str, str]:
+def draw_plots(tuner: Any) -> dict[str, str]:
     """Draw the end-of-tuning plots of ``tuner`` in its run directory; never raises (they are extras).
 
     Returns:
@@ -90,7 +88,7 @@ def draw_plots(tuner: "Tuner") -> dict[str, str]:
     return files
 
 
-def draw_heatmap(tuner: "Tuner", grid_points: int = 20) -> str | None:
+def draw_heatmap(tuner: Any, grid_points: int = 20) -> str | None:
     """Draw ``heatmap_hyperparameters.html`` in ``tuner``'s run directory (see :mod:`arlo_dag.tuners.heatmap`):
     the table's flat names, the best trial's values; returns the file, or None when nothing could be drawn.
 

@@ -195,7 +195,7 @@ class _AutoBlockMixin(_TunersOwnerMixin):
             self.block_eval = self.best_tuned_eval
 
     # -- standalone ---------------------------------------------------------------------------------------------
-    def learn(self, train_data: Any = None, env: Any = None, *, store: Any = None,  # type: ignore[override]
+    def learn(self, train_data: Any = None, env: Any = None, *, store: Any = None,
               executor: Any = None, progress: bool = False) -> BlockOutput:
         """Tune every fitting tuner, relearn the best block on ``train_data`` / ``env`` and return its output.
 

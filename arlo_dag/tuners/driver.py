@@ -17,7 +17,7 @@ Scheduling:
 
 import dataclasses
 import time
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from arlo_dag.core.errors import ArloValueError, HyperParameterError
 from arlo_dag.tuners.artefacts import agent_file_name, save_pickle
@@ -27,9 +27,7 @@ from arlo_dag.tuners.strategy import Candidate, SearchStrategy, estimate_costs
 from arlo_dag.tuners.trials import TrialPool, TrialResult, run_trial
 from arlo_dag.units.hyperparameter import HyperParameter
 
-if TYPE_CHECKING:
-    from arlo_dag.tuners.base import Tuner
-
+# ``tuner`` is a Tuner, typed Any: naming its class here would close an import cycle (it imports this module)
 __all__ = ["TrialDriver"]
 
 
@@ -48,7 +46,7 @@ class TrialDriver:
         n_evaluations (int): trials actually run on a worker (duplicates excluded).
     """
 
-    def __init__(self, tuner: "Tuner", strategy: SearchStrategy) -> None:
+    def __init__(self, tuner: Any, strategy: SearchStrategy) -> None:
         self.tuner = tuner
         self.strategy = strategy
         self.ledger = tuner.ledger

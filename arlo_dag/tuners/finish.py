@@ -1,7 +1,7 @@
 """The end of a tuning: the best agent learnt, its held-out re-evaluation, ``summary.json`` and the plots."""
 
 import math
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
@@ -10,13 +10,11 @@ from arlo_dag.tuners.rundir import now
 from arlo_dag.tuners.spreads import iqm_with_ci
 from arlo_dag.tuners.trials import TrialPool, TrialResult, run_trial, seed_agent
 
-if TYPE_CHECKING:
-    from arlo_dag.tuners.base import Tuner
-
+# ``tuner`` is a Tuner, typed Any: naming its class here would close an import cycle (it imports this module)
 __all__ = ["learn_agent", "holdout_evaluation", "finish"]
 
 
-def learn_agent(tuner: "Tuner", agent: Any, res: TrialResult, train_data: Any, env: Any) -> Any:
+def learn_agent(tuner: Any, agent: Any, res: TrialResult, train_data: Any, env: Any) -> Any:
     """Learn ``agent`` on the first tuning seed's input (cache hits) and set its ``block_eval``.
 
     Args:
@@ -32,7 +30,7 @@ def learn_agent(tuner: "Tuner", agent: Any, res: TrialResult, train_data: Any, e
     return agent
 
 
-def holdout_evaluation(tuner: "Tuner", best: Any, train_data: Any, env: Any) -> dict[str, Any] | None:
+def holdout_evaluation(tuner: Any, best: Any, train_data: Any, env: Any) -> dict[str, Any] | None:
     """Re-evaluate ``best`` on the tuner's held-out seeds, one task per seed, in parallel.
 
     Returns:
@@ -61,7 +59,7 @@ def holdout_evaluation(tuner: "Tuner", best: Any, train_data: Any, env: Any) -> 
             "tuning_eval_mean": tuner.best_agent_eval}
 
 
-def finish(tuner: "Tuner", train_data: Any, env: Any) -> tuple[Any, float | None]:
+def finish(tuner: Any, train_data: Any, env: Any) -> tuple[Any, float | None]:
     """Learn the best configuration, re-evaluate it on the held-out seeds, write ``best_agent.pkl`` and
     ``summary.json``, draw the plots; return ``(best_agent, best_agent_eval)`` (``(None, None)`` when no
     trial succeeded)."""

@@ -32,7 +32,7 @@ import os
 import re
 import uuid
 from collections.abc import Iterable
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
@@ -41,9 +41,7 @@ from arlo_dag.identity.hashing import Unhashable, hash_value
 from arlo_dag.units.environment import as_env_spec
 from arlo_dag.units.hyperparameter import Categorical, HyperParameter
 
-if TYPE_CHECKING:
-    from arlo_dag.tuners.base import Tuner
-
+# ``tuner`` is a Tuner, typed Any: naming its class here would close an import cycle (it imports this module)
 __all__ = ["PROBLEM_FILE", "FORMAT", "flat_names", "readable", "readable_choice", "choice_index", "problem_identity",
            "read_problem", "write_problem", "explain_changes", "mask_url"]
 
@@ -166,7 +164,7 @@ def _loader_settings(loader: Any) -> dict[str, Any]:
     return {k: v for k, v in sorted(vars(loader).items()) if k not in _PLUMBING and not k.startswith("_")}
 
 
-def problem_identity(tuner: "Tuner", train_data: Any, env: Any, sampler_settings: dict[str, Any],
+def problem_identity(tuner: Any, train_data: Any, env: Any, sampler_settings: dict[str, Any],
                      extra_parts: dict[str, tuple[Any, Any]] | None = None) -> dict[str, Any]:
     """The parts of ``tuner``'s problem: ``{"fingerprint", "parts": {name: {"fingerprint", "description"}},
     "unhashable": {name: reason}}``.

@@ -26,7 +26,7 @@ the later ones are run again.  The number of workers is the executor's when the 
 cluster still gaining workers gives a smaller lag).
 """
 
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 from deap import tools
@@ -34,9 +34,7 @@ from deap import tools
 from arlo_dag.tuners.strategy import Candidate, SearchStrategy
 from arlo_dag.tuners.trials import TrialResult
 
-if TYPE_CHECKING:
-    from arlo_dag.tuners.genetic import TunerGenetic
-
+# ``tuner`` is a TunerGenetic, typed Any: naming its class here would close an import cycle (it imports this module)
 __all__ = ["SteadyStateStrategy", "steady_state_lag"]
 
 LAG_PER_WORKER = 2
@@ -65,7 +63,7 @@ class SteadyStateStrategy(SearchStrategy):
 
     expected_trials: int  # always known: the generational mode's count
 
-    def __init__(self, tuner: "TunerGenetic", n_workers: int) -> None:
+    def __init__(self, tuner: Any, n_workers: int) -> None:
         self.tuner = tuner
         self.lag = steady_state_lag(n_workers)
         self.expected_trials = tuner._expected_trials()
