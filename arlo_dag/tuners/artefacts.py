@@ -23,7 +23,7 @@ from arlo_dag.core.errors import ArloTypeError, ArloValueError
 from arlo_dag.tuners.heatmap import create_explanatory_heatmap
 from arlo_dag.tuners.report import write_report
 
-# ``tuner`` is a Tuner, typed Any: naming its class here would close an import cycle (it imports this module)
+# ``tuner`` is a Tuner, typed Any: importing its class here would make an import cycle
 __all__ = ["AGENTS_DIR", "heatmap_flag", "draw_heatmap", "save_pickle", "agent_file_name", "write_summary", "draw_plots", "TuningProgress"]
 
 AGENTS_DIR = "agents"

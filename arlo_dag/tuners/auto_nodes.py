@@ -36,10 +36,10 @@ FEATURE_ENGINEERING = "feature_engineering"
 def automatic_model_generation_default(train_data: Any = None, env: Any = None, online: bool | None = None,
                                        seeder: int = 2, logger: Any = None, n_agents: int = 10,
                                        n_generations: int = 10) -> dict[str, Tuner]:
-    """The default tuner dictionary of the automatic model generation (as in the ARLO reference) for the problem at hand, built by the factory the block
-    library registered for its kind (:mod:`arlo_dag.blocks.registry`; ``stages`` registers
-    FQI / DiscountedReward or TDError / PPO with genetic tuners): 'online', 'offline_env' (offline
-    with an ``env``) or 'offline_dataset'.
+    """The default tuner dictionary of the automatic model generation (as in the ARLO reference) for the
+    problem at hand, built by the factory the block library registered for its kind
+    (:mod:`arlo_dag.blocks.registry`; ``stages`` registers FQI / DiscountedReward or TDError / PPO with
+    genetic tuners): 'online', 'offline_env' (offline with an ``env``) or 'offline_dataset'.
 
     Args:
         train_data, env: the problem's inputs (only whether they are given matters).

@@ -58,8 +58,8 @@ def _derived_seeds(seeder: int, stream: int, n: int) -> list[int]:
 
 
 class Tuner(AbstractUnit, ABC):
-    """Base of the tuners: :class:`~arlo_dag.tuners.optuna_tuner.TunerOptuna` and
-    :class:`~arlo_dag.tuners.genetic.TunerGenetic` differ only in their search strategy.
+    """Base of the tuners (:class:`~arlo_dag.tuners.optuna_tuner.TunerOptuna`,
+    :class:`~arlo_dag.tuners.genetic.TunerGenetic`): all they share apart from their search strategy.
 
     Args:
         block_to_opt (Block): a FeatureEngineering or ModelGeneration block, or an RLPipeline.

@@ -27,7 +27,7 @@ from arlo_dag.tuners.strategy import Candidate, SearchStrategy, estimate_costs
 from arlo_dag.tuners.trials import TrialPool, TrialResult, run_trial
 from arlo_dag.units.hyperparameter import HyperParameter
 
-# ``tuner`` is a Tuner, typed Any: naming its class here would close an import cycle (it imports this module)
+# ``tuner`` is a Tuner, typed Any: importing its class here would make an import cycle
 __all__ = ["TrialDriver"]
 
 
@@ -54,7 +54,8 @@ class TrialDriver:
             raise ArloValueError(f"Tuner '{tuner.obj_name}': a TrialDriver runs inside tune() (no trial pool yet).")
         self.pool: TrialPool = tuner.trial_pool
         self.queue: list[tuple[Candidate, tuple[Any, ...]]] = []  # waiting for a worker, longest first
-        self.in_flight: dict[int, tuple[Candidate, Any, tuple[Any, ...], float]] = {}  # number -> (candidate, agent, identity, started)
+        # number -> (candidate, agent, identity, started)
+        self.in_flight: dict[int, tuple[Candidate, Any, tuple[Any, ...], float]] = {}
         self.evaluating: dict[tuple[Any, ...], int] = {}  # identity -> number of the candidate queued or in flight
         self.twins: dict[int, list[Candidate]] = {}  # number -> [candidates waiting for its result]
         self.n_evaluations = 0

@@ -10,7 +10,7 @@ from arlo_dag.tuners.rundir import now
 from arlo_dag.tuners.spreads import iqm_with_ci
 from arlo_dag.tuners.trials import TrialPool, TrialResult, run_trial, seed_agent
 
-# ``tuner`` is a Tuner, typed Any: naming its class here would close an import cycle (it imports this module)
+# ``tuner`` is a Tuner, typed Any: importing its class here would make an import cycle
 __all__ = ["learn_agent", "holdout_evaluation", "finish"]
 
 

@@ -94,13 +94,10 @@ class TunerGenetic(Tuner):
 
     Raises:
         ArloTypeError: any of :class:`Tuner`'s.
-        ArloValueError: any of :class:`Tuner`'s, counts < 1, a probability outside [0, 1], an unknown mode or tuning mode, a missing
-            ``pool_size`` or one that does not divide ``n_agents``, 'best_performant_elitism' with
-            fewer than 2 agents.
+        ArloValueError: any of :class:`Tuner`'s, counts < 1, a probability outside [0, 1], an unknown mode or
+            tuning mode, a missing ``pool_size`` or one that does not divide ``n_agents``,
+            'best_performant_elitism' with fewer than 2 agents.
     """
-
-    # set by the search (declared for the type checker): the generator of the search, reset at each tune()
-    local_prng: np.random.Generator
 
     def __init__(self, block_to_opt: Any, eval_metric: Metric, input_loader: InputLoader, obj_name: str,
                  seeder: int = 2, output_save_periodicity: int = 25, n_agents: int = 10, n_generations: int = 100,

@@ -109,9 +109,11 @@ class HyperbandStrategy(SearchStrategy):
         self.schedule = brackets(low, high, eta)
         self.expected_trials = sum(n for rungs in self.schedule for n, _ in rungs)
         self.bracket, self.rung = 0, 0
-        self.to_ask: list[dict[str, Any]] | None = None  # the rung's configurations not asked yet: None (draw new ones) or [params]
+        # the rung's configurations not asked yet: None (draw new ones) or [params]
+        self.to_ask: list[dict[str, Any]] | None = None
         self.drawn = 0  # new configurations asked in this rung
-        self.results: dict[int, tuple[dict[str, Any], float | None]] = {}  # trial number -> (params without the budget, value) of this rung
+        # trial number -> (params without the budget, value) of this rung
+        self.results: dict[int, tuple[dict[str, Any], float | None]] = {}
         self.pending = 0  # asked in this rung, not told yet
 
     def _rung(self) -> tuple[int, int]:

@@ -41,7 +41,7 @@ from arlo_dag.identity.hashing import Unhashable, hash_value
 from arlo_dag.units.environment import as_env_spec
 from arlo_dag.units.hyperparameter import Categorical, HyperParameter
 
-# ``tuner`` is a Tuner, typed Any: naming its class here would close an import cycle (it imports this module)
+# ``tuner`` is a Tuner, typed Any: importing its class here would make an import cycle
 __all__ = ["PROBLEM_FILE", "FORMAT", "flat_names", "readable", "readable_choice", "choice_index", "problem_identity",
            "read_problem", "write_problem", "explain_changes", "mask_url"]
 

@@ -113,7 +113,7 @@ class TrialLedger:
         self.owner = owner
         self.rows: list[dict[str, Any]] = []
         self.best: dict[str, Any] | None = None
-        self._like: dict[tuple[Any, ...], dict[str, Any]] | None = None  # {identity: first complete row}, built on first use
+        self._like: dict[tuple[Any, ...], dict[str, Any]] | None = None  # {identity: first complete row}, on first use
         self._tables_written: float | None = None  # time.monotonic() of the last write_tables (None: not yet)
 
     # -- rows ------------------------------------------------------------------------------------------------

@@ -158,9 +158,10 @@ class TunerOptuna(Tuner):
         effective_sampler (str): the sampler used (after a CMA-ES fall-back).
 
     Raises:
-        ArloValueError: any of :class:`Tuner`'s, an unknown sampler, strategy or objective, ``n_trials`` / ``max_time_seconds`` / ``grid_points``
-            < 1, an unknown pruner name, ``eta`` < 2, a pruner with 'hyperband', or (at ``tune()``) a pruner
-            with a storage object Dask workers cannot reach, or 'hyperband' without a tuned budget.
+        ArloValueError: any of :class:`Tuner`'s, an unknown sampler, strategy or objective, ``n_trials`` /
+            ``max_time_seconds`` / ``grid_points`` < 1, an unknown pruner name, ``eta`` < 2, a pruner with
+            'hyperband', or (at ``tune()``) a pruner with a storage object Dask workers cannot reach, or
+            'hyperband' without a tuned budget.
         ArloTypeError: any of :class:`Tuner`'s, or a ``pruner`` that is neither a name nor an Optuna pruner.
     """
 

@@ -23,8 +23,8 @@ key** and never changes what a stage computes (the training stage's key covers t
 ``n_epochs`` is step ``k * n_epochs + e`` (the epochs the trial has trained so far; with one seed the
 step is the epoch, 1 for the first).  The trial's very last epoch is reported but never pruned: its
 work is done, and stopping it there would only throw the finished training away.  A training
-continued from a stored point (a budget point, see :mod:`arlo_dag.engine.continuation`) reports the epochs it takes from the store first (their
-policies are in the point), then its new ones; a training that is a cache hit reports nothing (it is
+continued from a stored budget point (see :mod:`arlo_dag.engine.continuation`) reports the epochs it takes
+from the store first (their policies are in the point), then its new ones; a training that is a cache hit reports nothing (it is
 never pruned).  A metric that cannot score one policy (a :class:`~arlo_dag.SomeSpecificMetric`, the rolling
 time-series one) or an evaluation that fails or is not finite reports nothing for that epoch.
 

@@ -34,7 +34,7 @@ from deap import tools
 from arlo_dag.tuners.strategy import Candidate, SearchStrategy
 from arlo_dag.tuners.trials import TrialResult
 
-# ``tuner`` is a TunerGenetic, typed Any: naming its class here would close an import cycle (it imports this module)
+# ``tuner`` is a TunerGenetic, typed Any: importing its class here would make an import cycle
 __all__ = ["SteadyStateStrategy", "steady_state_lag"]
 
 LAG_PER_WORKER = 2
