@@ -25,11 +25,12 @@ class ParamSpec:
     """One tuned hyper-parameter: ``kind`` ('int', 'real' or 'categorical'), ``low``/``high`` (numbers),
     ``log`` (a log scale), ``choices`` (categorical: the readable possible values, or None)."""
 
+    # the optional field types are strings, as the hasher reads a dataclass's field types
     kind: str
-    low: float | None = None
-    high: float | None = None
+    low: "float | None" = None
+    high: "float | None" = None
     log: bool = False
-    choices: tuple[Any, ...] | None = None
+    choices: "tuple[Any, ...] | None" = None
 
     @property
     def numeric(self) -> bool:

@@ -46,9 +46,10 @@ class Candidate:
         handle (object): the strategy's own object for it (an Optuna trial, a DEAP individual).
     """
 
+    # generic field types are strings: the hasher reads a dataclass's field types, and cannot hash dict[str, Any]
     number: int
-    hps: dict[str, HyperParameter]
-    extra: dict[str, Any] = field(default_factory=dict)
+    hps: "dict[str, HyperParameter]"
+    extra: "dict[str, Any]" = field(default_factory=dict)
     handle: Any = None
 
 

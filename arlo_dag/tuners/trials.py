@@ -47,20 +47,21 @@ class TrialResult:
         pruned_step (int, None): for a pruned trial, the step of its last report.
     """
 
+    # generic field types are strings: the hasher reads a dataclass's field types, and cannot hash list[float]
     number: int
     status: str
-    evals: list[float] = field(default_factory=list)
+    evals: "list[float]" = field(default_factory=list)
     eval_mean: float = float("nan")
     eval_std: float = float("nan")
-    seeds: list[int] = field(default_factory=list)
+    seeds: "list[int]" = field(default_factory=list)
     seconds: float = 0.0
     stage_seconds: float = 0.0
     hits: int = 0
     misses: int = 0
-    records: list[list[dict[str, Any]]] = field(default_factory=list)
+    records: "list[list[dict[str, Any]]]" = field(default_factory=list)
     error: str = ""
     worker: str = ""
-    pruned_step: int | None = None
+    pruned_step: "int | None" = None
 
     def as_dict(self) -> dict[str, Any]:
         """The fields as a plain dict (``dataclasses.asdict``)."""
