@@ -155,7 +155,9 @@ def select_best(metric: Metric, outcomes: Iterable[TunerOutcome]) -> TunerOutcom
     """The best successful :class:`TunerOutcome` by ``metric`` (None when none succeeded); a tie keeps the earlier."""
     best = None
     for outcome in outcomes:
-        if outcome.succeeded and metric.improves_on(outcome.agent_eval, None if best is None else best.agent_eval):
+        # a succeeded outcome has a score (agent_eval is a float)
+        if outcome.succeeded and metric.improves_on(outcome.agent_eval,  # type: ignore[arg-type]
+                                                    None if best is None else best.agent_eval):
             best = outcome
     return best
 

@@ -401,7 +401,7 @@ class AutoRLPipeline(_TunersOwnerMixin, Block):
         self.tuner_blocks_dict = copy.deepcopy(self.tuner_blocks_dict_upon_instantiation)
         return True
 
-    def get_params(self) -> dict[str, Tuner]:
+    def get_params(self) -> dict[str, Tuner]:  # type: ignore[override]  # its parameters are its tuners
         """A deep copy of ``tuner_blocks_dict``."""
         return copy.deepcopy(self.tuner_blocks_dict)
 
