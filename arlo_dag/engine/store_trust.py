@@ -16,9 +16,13 @@ or world-writable, or owned by another user): a place where entries can be plant
 import os
 import stat
 import warnings
+from typing import TYPE_CHECKING, Any
 
 from arlo_dag.core.session import current_session
 from arlo_dag.engine.store_signing import KEY_FILE_ENV, UntrustedEntryWarning, why_untrusted
+
+if TYPE_CHECKING:
+    from arlo_dag.engine.cache import Store
 
 __all__ = ["UntrustedStoreWarning", "admit", "check_folder", "refused", "was_refused", "owner_name", "REFUSED_NOTE"]
 
@@ -33,7 +37,7 @@ class UntrustedStoreWarning(UserWarning):
     """A store folder that others can write: entries may be planted in it."""
 
 
-def owner_name(uid):
+def owner_name(uid: int) -> str:
     """``'name (uid N)'`` of a user id (the id alone where it has no name here)."""
     try:
         import pwd
@@ -43,9 +47,9 @@ def owner_name(uid):
         return f"uid {uid}"
 
 
-def _writer(store, key):
+def _writer(store: "Store", key: str) -> str:
     """Who could have written the entry of ``key``."""
-    if not getattr(store, "_local", False):
+    if not store.is_local:
         return f"anyone with write access to {store.root!r}"
     try:
         uid = os.stat(f"{store._entry_dir(key)}/manifest.json").st_uid
@@ -55,7 +59,7 @@ def _writer(store, key):
     return f"its manifest file is owned by {owner_name(uid)}{mine}"
 
 
-def admit(store, key, manifest, warn=False):
+def admit(store: "Store", key: str, manifest: dict[str, Any], warn: bool = False) -> bool:
     """True when the store may read the entry of ``key`` whose (well-formed) ``manifest`` was read.
 
     Args:
@@ -68,7 +72,7 @@ def admit(store, key, manifest, warn=False):
     if reason is None or (store.trust_unsigned and reason != "it names another key"):
         return True
     if warn:
-        seen = _REFUSED.setdefault(store._base, set())
+        seen = _REFUSED.setdefault(store.base, set())
         if key not in seen:
             seen.add(key)
             stage = str((manifest.get("meta") or {}).get("stage", "?"))[:80]
@@ -81,27 +85,27 @@ def admit(store, key, manifest, warn=False):
     return False
 
 
-def refused(store=None):
+def refused(store: "Store | None" = None) -> int:
     """How many distinct entries this process refused to read (from ``store``, a Store; None: from any)."""
     if store is not None:
-        return len(_REFUSED.get(store._base, ()))
+        return len(_REFUSED.get(store.base, ()))
     return sum(len(keys) for keys in _REFUSED.values())
 
 
-def was_refused(store, key):
+def was_refused(store: "Store", key: str) -> bool:
     """True when this process refused to read the entry of ``key`` from ``store``."""
-    return key in _REFUSED.get(store._base, ())
+    return key in _REFUSED.get(store.base, ())
 
 
-def check_folder(store):
+def check_folder(store: "Store") -> None:
     """Warn (once per process and folder) when the folder of a local ``store`` can be written by others:
     group- or world-writable (without the sticky bit of a shared ``/tmp``), or owned by another user.
     A folder that does not exist yet, or a store elsewhere (S3...), is not checked."""
-    if not getattr(store, "_local", False) or store._base in _CHECKED or not hasattr(os, "geteuid"):
+    if not store.is_local or store.base in _CHECKED or not hasattr(os, "geteuid"):
         return
-    _CHECKED[store._base] = True
+    _CHECKED[store.base] = True
     try:
-        st = os.stat(store._base)
+        st = os.stat(store.base)
     except OSError:
         return
     problems = []
@@ -115,5 +119,5 @@ def check_folder(store):
         return
     what = ("entries others write there are read anyway (trust_unsigned)" if store.trust_unsigned else
             "entries not signed with your key are refused and recomputed")
-    warnings.warn(f"The cache store folder {store._base!r}: {' and '.join(problems)}, so others can plant entries "
+    warnings.warn(f"The cache store folder {store.base!r}: {' and '.join(problems)}, so others can plant entries "
                   f"in it; {what}.", UntrustedStoreWarning, stacklevel=4)
