@@ -1,16 +1,25 @@
 """Seeds: independent child seeds spawned from one seed (NumPy's ``SeedSequence``)."""
 
+from collections.abc import Sequence
+from typing import Any, Literal
+
 import numpy as np
 
 __all__ = ["spawn_seeds", "seeded_global_generators"]
 
 
-def spawn_seeds(seed, n):
+def spawn_seeds(seed: int | Sequence[int], n: int) -> list[int]:
     """``n`` independent 32-bit seeds derived from ``seed`` (the same ``seed`` gives the same list).
 
     Args:
         seed (int or sequence of int): the parent seed.
         n (int): how many child seeds.
+
+    Returns:
+        list[int]: the ``n`` child seeds, each in 0..2**32-1.
+
+    Raises:
+        ValueError / TypeError: from NumPy, for a negative or non-integer ``seed``.
     """
     return [int(s.generate_state(1)[0]) for s in np.random.SeedSequence(seed).spawn(int(n))]
 
@@ -26,13 +35,16 @@ class seeded_global_generators:  # noqa: N801 - used like a function: ``with see
 
     Args:
         seed (int, None): the stage's seed (reduced modulo 2**32); None leaves the generators as they are.
+
+    Raises:
+        TypeError / ValueError: ``seed`` cannot be read as an int.
     """
 
-    def __init__(self, seed):
+    def __init__(self, seed: int | None) -> None:
         self.seed = None if seed is None else int(seed) % 2**32
-        self._saved = None
+        self._saved: tuple[Any, Any, Any] | None = None
 
-    def __enter__(self):
+    def __enter__(self) -> "seeded_global_generators":
         if self.seed is None:
             return self
         import random
@@ -47,7 +59,7 @@ class seeded_global_generators:  # noqa: N801 - used like a function: ``with see
             torch.random.manual_seed(self.seed)
         return self
 
-    def __exit__(self, *exc):
+    def __exit__(self, *exc: object) -> Literal[False]:
         if self._saved is not None:
             import random
             import sys

@@ -5,11 +5,14 @@ import contextlib
 import importlib.abc
 import importlib.machinery
 import sys
+import types
+from collections.abc import Iterator, Sequence
+from typing import Any
 
 __all__ = ["use_one_torch_thread", "one_torch_thread"]
 
 
-def _set_one_thread(torch):
+def _set_one_thread(torch: Any) -> None:
     torch.set_num_threads(1)
 
 
@@ -17,7 +20,8 @@ class _OneThreadOnImport(importlib.abc.MetaPathFinder):
     """Finds nothing itself: when ``torch`` is first imported, wraps its loader so that the module,
     once executed, is set to one thread (so asking for one thread does not import torch)."""
 
-    def find_spec(self, name, path=None, target=None):
+    def find_spec(self, name: str, path: Sequence[str] | None = None,
+                  target: types.ModuleType | None = None) -> importlib.machinery.ModuleSpec | None:
         if name != "torch":
             return None
         sys.meta_path.remove(self)  # once: torch is being imported now
@@ -26,18 +30,18 @@ class _OneThreadOnImport(importlib.abc.MetaPathFinder):
             return spec
         loader_exec = spec.loader.exec_module
 
-        def exec_module(module):
+        def exec_module(module: types.ModuleType) -> None:
             loader_exec(module)
             _set_one_thread(module)
 
-        spec.loader.exec_module = exec_module
+        spec.loader.exec_module = exec_module  # type: ignore[method-assign]
         return spec
 
 
 _HOOK = _OneThreadOnImport()
 
 
-def use_one_torch_thread():
+def use_one_torch_thread() -> None:
     """Set torch to one intra-op thread for the rest of this process (a worker's setting).
 
     Torch is not imported for it: when it is loaded already it is set now, otherwise when (and if) it
@@ -51,7 +55,7 @@ def use_one_torch_thread():
 
 
 @contextlib.contextmanager
-def one_torch_thread():
+def one_torch_thread() -> Iterator[None]:
     """Run a block of code with one torch thread, restoring the previous count after it.
 
     Does nothing when torch has not been imported (nothing in the block can then use it).

@@ -1,4 +1,4 @@
-""":class:`AbstractUnit` (§4): name, seeding, logging, parallel settings, save/load with cloudpickle.
+""":class:`AbstractUnit`, the base of the ARLO reference's units: name, seeding, logging, parallel settings, save/load with cloudpickle.
 
 **The unit arguments in one place.**  Every unit takes the same six-argument tail (``seeder``,
 ``log_mode``, ``checkpoint_log_path``, ``verbosity``, ``n_jobs``, ``job_type``, defaults in
@@ -12,6 +12,8 @@ is the one validation of the tail (hyper-parameters, which keep no logger, use i
 
 import datetime
 import os
+from collections.abc import Mapping
+from typing import Any
 
 import cloudpickle
 import numpy as np
@@ -21,22 +23,31 @@ from arlo_dag.core.logger import Logger, check_log_mode, check_verbosity
 
 __all__ = ["AbstractUnit", "load", "UNIT_DEFAULTS", "check_unit_args", "check_seed", "unit_args_from"]
 
-_JOB_TYPES = {"process": ("loky", "processes"), "thread": ("threading", "threads")}
+_JOB_TYPES: dict[str, tuple[str, str]] = {"process": ("loky", "processes"), "thread": ("threading", "threads")}
 
-#: The unit arguments every unit takes after ``obj_name``, with the reference's defaults (§4.1).
-UNIT_DEFAULTS = {"seeder": 2, "log_mode": "console", "checkpoint_log_path": None, "verbosity": 3, "n_jobs": 1,
+#: The unit arguments every unit takes after ``obj_name``, with the ARLO reference's defaults.
+UNIT_DEFAULTS: dict[str, Any] = {"seeder": 2, "log_mode": "console", "checkpoint_log_path": None, "verbosity": 3, "n_jobs": 1,
                  "job_type": "process"}
 
 
-def check_seed(seed, what="seeder"):
-    """Return ``seed`` if it is a non-negative int, else raise ArloValueError naming ``what``."""
+def check_seed(seed: object, what: str = "seeder") -> int:
+    """Return ``seed`` as a plain int if it is a non-negative int (Python's or NumPy's; not a bool).
+
+    Args:
+        seed: the value to check.
+        what (str, 'seeder'): its name, named in the error.
+
+    Raises:
+        ArloValueError: ``seed`` is not an int, or is negative.
+    """
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ArloValueError(f"'{what}' must be a non-negative int, got {seed!r}.")
     return int(seed)
 
 
-def check_unit_args(obj_name, seeder=2, log_mode="console", checkpoint_log_path=None, verbosity=3, n_jobs=1,
-                    job_type="process", owner=None):
+def check_unit_args(obj_name: object, seeder: object = 2, log_mode: object = "console",
+                    checkpoint_log_path: object = None, verbosity: object = 3, n_jobs: object = 1,
+                    job_type: object = "process", owner: str | None = None) -> dict[str, Any]:
     """Validate the unit arguments; return them as a dict (``seeder`` and ``n_jobs`` as plain ints).
 
     Args:
@@ -65,11 +76,14 @@ def check_unit_args(obj_name, seeder=2, log_mode="console", checkpoint_log_path=
             "verbosity": verbosity, "n_jobs": int(n_jobs), "job_type": job_type}
 
 
-def unit_args_from(namespace):
+def unit_args_from(namespace: Mapping[str, Any]) -> dict[str, Any]:
     """``obj_name`` and the six unit arguments picked by name out of ``namespace`` (a dict, typically an
     ``__init__``'s ``locals()``): how a unit whose documented signature spells the arguments out (the
-    environments of §20, with their own arguments after the tail) passes them on without restating
-    them: ``BaseEnvironment.__init__(self, **unit_args_from(locals()))``.
+    environments of the ARLO reference, with their own arguments after the tail) passes them on without
+    restating them: ``BaseEnvironment.__init__(self, **unit_args_from(locals()))``.
+
+    Args:
+        namespace (dict): where the seven names are looked up.
 
     Raises:
         ArloTypeError: a name missing from ``namespace``.
@@ -96,8 +110,9 @@ class AbstractUnit:
         ArloTypeError / ArloValueError: on a bad argument, naming it (see :func:`check_unit_args`).
     """
 
-    def __init__(self, obj_name, seeder=2, log_mode="console", checkpoint_log_path=None, verbosity=3,
-                 n_jobs=1, job_type="process"):
+    def __init__(self, obj_name: str, seeder: int = 2, log_mode: str = "console",
+                 checkpoint_log_path: str | None = None, verbosity: int = 3, n_jobs: int = 1,
+                 job_type: str = "process") -> None:
         args = check_unit_args(obj_name, seeder=seeder, log_mode=log_mode, checkpoint_log_path=checkpoint_log_path,
                                verbosity=verbosity, n_jobs=n_jobs, job_type=job_type, owner=type(self).__name__)
         self.obj_name = obj_name
@@ -112,31 +127,52 @@ class AbstractUnit:
         self.logger = Logger(name_obj_logging=obj_name, verbosity=verbosity, mode=log_mode,
                              log_path=checkpoint_log_path)
 
-    def unit_args(self, **overrides):
+    def unit_args(self, **overrides: Any) -> dict[str, Any]:
         """This unit's six unit arguments as a dict (``overrides`` replace some), for building another
-        unit with the same settings: ``BasePolicy(..., obj_name=..., **self.unit_args())``."""
+        unit with the same settings: ``BasePolicy(..., obj_name=..., **self.unit_args())``.
+
+        Args:
+            **overrides: new values for some of the six.
+
+        Raises:
+            ArloTypeError: an override that is not a unit argument.
+        """
         args = {name: getattr(self, name) for name in UNIT_DEFAULTS}
         unknown = set(overrides) - set(UNIT_DEFAULTS)
         if unknown:
             raise ArloTypeError(f"{type(self).__name__}.unit_args(): not unit arguments: {sorted(unknown)}.")
         return {**args, **overrides}
 
-    def set_local_prng(self, new_seeder):
-        """Set ``seeder`` to ``new_seeder`` and create a new local PRNG from it."""
+    def set_local_prng(self, new_seeder: int) -> None:
+        """Set ``seeder`` to ``new_seeder`` and create a new local PRNG from it.
+
+        Args:
+            new_seeder (int): the new non-negative seed.
+
+        Raises:
+            ArloValueError: ``new_seeder`` is not a non-negative int.
+        """
         self.seeder = check_seed(new_seeder, f"{self.obj_name}.seeder")
         self.local_prng = np.random.default_rng(self.seeder)
 
-    def update_verbosity(self, new_verbosity):
-        """Change the verbosity of this object and of its logger."""
+    def update_verbosity(self, new_verbosity: int) -> None:
+        """Change the verbosity of this object and of its logger.
+
+        Args:
+            new_verbosity (int): 0..4, see :class:`Logger`.
+
+        Raises:
+            ArloValueError: ``new_verbosity`` outside 0..4.
+        """
         self.logger = Logger(name_obj_logging=self.obj_name, verbosity=new_verbosity, mode=self.log_mode,
                              log_path=self.checkpoint_log_path)
         self.verbosity = new_verbosity
 
-    def _save_copy(self):
+    def _save_copy(self) -> object:
         """The object that :meth:`save` pickles; subclasses drop heavy members here."""
         return self
 
-    def save(self):
+    def save(self) -> str | None:
         """Pickle this object (cloudpickle) to ``checkpoint_log_path/<obj_name>_<time>.pkl``.
 
         Returns:
@@ -155,12 +191,15 @@ class AbstractUnit:
         os.replace(tmp, path)
         return path
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         return f"{type(self).__name__}(obj_name={self.obj_name!r})"
 
 
-def load(pickled_file_path):
+def load(pickled_file_path: str | os.PathLike[str]) -> Any:
     """Load and return an object written by :meth:`AbstractUnit.save`.
+
+    Args:
+        pickled_file_path (str): the file :meth:`AbstractUnit.save` returned.
 
     Raises:
         FileNotFoundError: when the file does not exist.
