@@ -26,20 +26,21 @@ import site
 import sys
 import sysconfig
 import types
+from typing import Any
 
 from arlo_dag.core.session import current_session
 from arlo_dag.identity.distributions import distribution_files_digest, distribution_names, distribution_version
 from arlo_dag.identity.memo_dict import MemoDict
 
 __all__ = ["library_of", "is_library_file", "code_digest", "code_references", "runtime_identity", "MemoDict",
-           "dynamic_lookups", "DynamicLookup",
-           "PYTHON"]
+           "dynamic_lookups", "DynamicLookup", "PYTHON"]
 
 PYTHON = f"{sys.implementation.name}-{sys.version_info.major}.{sys.version_info.minor}.{sys.version_info.micro}"
 
 
-def _library_dirs():
-    dirs = set()
+def _library_dirs() -> tuple[str, ...]:
+    """The standard library's and the site-packages folders (real paths, each ending with a separator)."""
+    dirs: set[str] = set()
     for scheme_vars in ({}, {"base": sys.base_prefix, "platbase": sys.base_prefix}):
         paths = sysconfig.get_paths(vars=scheme_vars) if scheme_vars else sysconfig.get_paths()
         for k in ("stdlib", "platstdlib", "purelib", "platlib"):
@@ -55,7 +56,8 @@ def _library_dirs():
     return tuple(sorted({os.path.realpath(d) + os.sep for d in dirs}))
 
 
-def _stdlib_dirs():
+def _stdlib_dirs() -> tuple[str, ...]:
+    """The standard library's folders (real paths, each ending with a separator)."""
     paths = {sysconfig.get_paths(vars={"base": sys.base_prefix, "platbase": sys.base_prefix})[k]
              for k in ("stdlib", "platstdlib")}
     return tuple(sorted({os.path.realpath(p) + os.sep for p in paths}))
@@ -68,7 +70,7 @@ _KIND = current_session().memo("identity.code_identity.kind")  # module name -> 
 _LIB_FILES = current_session().memo("identity.code_identity.lib_files")  # file name -> bool
 
 
-def _distribution_of(top):
+def _distribution_of(top: str) -> str:
     """``name==version`` of each distribution providing ``top``, with a digest of its installed files
     (``name==version#digest``) so that a reinstall with other code under the same version is seen."""
     names = distribution_names(top) or [top]
@@ -79,7 +81,8 @@ def _distribution_of(top):
     return ",".join(out)
 
 
-def _origin(modname):
+def _origin(modname: str) -> tuple[str | None, types.ModuleType | None]:
+    """Where a module's code lies (its file, ``'built-in'``, ``'frozen'`` or None) and the module if it is loaded."""
     mod = sys.modules.get(modname)
     if mod is not None:
         spec = getattr(mod, "__spec__", None)
@@ -103,11 +106,11 @@ def _origin(modname):
     return (spec.origin if spec is not None else None), None
 
 
-def library_of(modname):
+def library_of(modname: str | None) -> str | None:
     """``'python-3.11.7'``, ``'numpy==2.4.6'``... for library code; None for project or user code.
 
     Args:
-        modname (str, None): a module's ``__name__``.
+        modname (str, None): a module's ``__name__``; None or ``''`` is user code.
 
     A module is library code when it is built in or frozen, or its file lies under the standard
     library or a site-packages directory.  Anything else — no file at all (``__main__`` of
@@ -118,7 +121,8 @@ def library_of(modname):
         return None
     found = _KIND.get(modname, False)
     if found is not False:
-        return found
+        remembered: str | None = found
+        return remembered
     if modname in sys.builtin_module_names or modname == "builtins":
         kind = PYTHON
     else:
@@ -139,9 +143,14 @@ def library_of(modname):
     return kind
 
 
-def is_library_file(path):
-    """True when ``path`` (a module file or a code object's ``co_filename``) lies in a library directory."""
-    found = _LIB_FILES.get(path)
+def is_library_file(path: str | None) -> bool:
+    """True when ``path`` (a module file or a code object's ``co_filename``) lies in a library directory.
+
+    Args:
+        path (str, None): the file name; one that is not absolute (``<string>``) is not a library's,
+            except the ``<frozen ...>`` names of modules frozen into the interpreter.
+    """
+    found: bool | None = _LIB_FILES.get(path)
     if found is None:
         if path and path.startswith("<frozen "):  # a module frozen into the interpreter (_collections_abc...)
             found = True
@@ -154,7 +163,7 @@ def is_library_file(path):
     return found
 
 
-def runtime_identity():
+def runtime_identity() -> str:
     """The interpreter every key depends on (its bytecode and standard library)."""
     return PYTHON
 
@@ -162,10 +171,14 @@ def runtime_identity():
 # -- code objects --------------------------------------------------------------------------------------------
 _CODE_DIGESTS = current_session().memo("identity.code_identity.code_digests")  # (id(code), skip_doc) -> (code, digest, references); the code object is kept so its id is not reused
 _IMPORT_OPS = {"IMPORT_NAME"}
+#: ``(names, imports)`` of a code object: see :func:`code_references`.
+References = tuple[frozenset[str], tuple[tuple[str, int], ...]]
+#: What :func:`_analyse` remembers of a code object: the object itself, its digest and its references.
+_Analysis = tuple[types.CodeType, str, References]
 _IMPORT_NAME = dis.opmap["IMPORT_NAME"]
 
 
-def _const_form(const):
+def _const_form(const: object) -> tuple[str, object]:
     if isinstance(const, types.CodeType):
         return ("code", code_digest(const))
     if isinstance(const, (tuple, list)):
@@ -175,16 +188,16 @@ def _const_form(const):
     return (type(const).__name__, repr(const))
 
 
-def _analyse(code, skip_doc=False):
-    entry = _CODE_DIGESTS.get((id(code), skip_doc))
+def _analyse(code: types.CodeType, skip_doc: bool = False) -> _Analysis:
+    entry: _Analysis | None = _CODE_DIGESTS.get((id(code), skip_doc))
     if entry is not None and entry[0] is code:
         return entry
     consts = list(code.co_consts)
     if skip_doc and consts and isinstance(consts[0], str):
         consts[0] = "<docstring>"
     names = set(code.co_names)
-    imports = []
-    last_consts = []
+    imports: list[tuple[str, int]] = []
+    last_consts: list[object] = []
     # the instructions are read only for the imports: code without an IMPORT_NAME opcode (at the even
     # offsets of its word code) has none, and is not disassembled
     for ins in (dis.get_instructions(code) if _IMPORT_NAME in code.co_code[::2] else ()):
@@ -210,7 +223,7 @@ def _analyse(code, skip_doc=False):
     return entry
 
 
-def code_digest(code, skip_doc=False):
+def code_digest(code: types.CodeType, skip_doc: bool = False) -> str:
     """The sha256 of what a code object does (see the module docstring).
 
     Args:
@@ -220,7 +233,7 @@ def code_digest(code, skip_doc=False):
     return _analyse(code, skip_doc)[1]
 
 
-def code_references(code):
+def code_references(code: types.CodeType) -> References:
     """``(names, imports)`` of a code object and the code nested in it.
 
     ``names`` is every global or attribute name it reads; ``imports`` the ``(module, level)`` pairs
@@ -239,7 +252,7 @@ _DYNAMIC = current_session().memo("identity.code_identity.dynamic")  # id(code) 
 _MAX_CALL_SCAN = 200
 
 
-class DynamicLookup(tuple):
+class DynamicLookup(tuple[str, "tuple[str, ...] | None", Any, "int | None"]):
     """One call that looks a name or module up at run time: ``(kind, target, name, line)``.
 
     ``kind`` is the builtin called (``'getattr'``, ``'globals'``, ``'import_module'``, ``'eval'``...);
@@ -251,20 +264,35 @@ class DynamicLookup(tuple):
 
     __slots__ = ()
 
-    kind = property(lambda self: self[0])
-    target = property(lambda self: self[1])
-    name = property(lambda self: self[2])
-    line = property(lambda self: self[3])
+    @property
+    def kind(self) -> str:
+        """The builtin called."""
+        return self[0]
+
+    @property
+    def target(self) -> tuple[str, ...] | None:
+        """The dotted global it is called on, or None."""
+        return self[1]
+
+    @property
+    def name(self) -> Any:
+        """The literal name (a str), a ``('global', NAME)`` pair, or None."""
+        return self[2]
+
+    @property
+    def line(self) -> int | None:
+        """The source line."""
+        return self[3]
 
 
-def _stack_effect(ins):
+def _stack_effect(ins: dis.Instruction) -> int | None:
     try:
         return dis.stack_effect(ins.opcode, ins.arg if ins.opcode >= dis.HAVE_ARGUMENT else None, jump=False)
     except ValueError:
         return None
 
 
-def _call_arguments(instrs, after):
+def _call_arguments(instrs: list[dis.Instruction], after: int) -> tuple[list[list[dis.Instruction]], int] | None:
     """The instructions of each positional argument of the call whose callable was loaded just before
     ``instrs[after]``, and the index of the instruction after the call; None when the shape is not a
     plain call (a jump inside, starred arguments, too long).
@@ -272,7 +300,8 @@ def _call_arguments(instrs, after):
     The call is the first ``PRECALL``/``CALL`` met at a stack depth equal to its argument count (a
     call nested in an argument sits deeper); argument ``j`` ends at the last instruction after which
     the depth is ``j + 1`` and never falls below it again before the call."""
-    depths, body = [], []
+    depths: list[int] = []
+    body: list[dis.Instruction] = []
     depth = 0
     for k in range(after, min(len(instrs), after + _MAX_CALL_SCAN)):
         ins = instrs[k]
@@ -295,7 +324,7 @@ def _call_arguments(instrs, after):
     return None
 
 
-def _split_arguments(body, depths, n):
+def _split_arguments(body: list[dis.Instruction], depths: list[int], n: int) -> list[list[dis.Instruction]] | None:
     args, start = [], 0
     for j in range(n):
         end = None
@@ -309,14 +338,14 @@ def _split_arguments(body, depths, n):
     return args
 
 
-def _target_of(arg):
+def _target_of(arg: list[dis.Instruction]) -> tuple[str, ...] | None:
     """``('mod', 'attr', ...)`` when an argument is a global followed by attribute loads, else None."""
     if not arg or arg[0].opname not in _LOADS or any(i.opname not in ("LOAD_ATTR", "LOAD_METHOD") for i in arg[1:]):
         return None
     return tuple(i.argval for i in arg)
 
 
-def _name_of_arg(arg):
+def _name_of_arg(arg: list[dis.Instruction]) -> str | tuple[str, str] | None:
     if len(arg) == 1 and arg[0].opname == "LOAD_CONST" and isinstance(arg[0].argval, str):
         return arg[0].argval
     if len(arg) == 1 and arg[0].opname in _LOADS:
@@ -324,18 +353,21 @@ def _name_of_arg(arg):
     return None
 
 
-def _subscript_name(instrs, end):
+def _subscript_name(instrs: list[dis.Instruction], end: int) -> str | None:
     """The literal key of ``<call>()[KEY]`` or ``<call>().get(KEY...)`` right after a call, else None."""
-    if end + 1 < len(instrs) and instrs[end].opname == "LOAD_CONST" and isinstance(instrs[end].argval, str) \
-            and instrs[end + 1].opname == "BINARY_SUBSCR":
-        return instrs[end].argval
-    if end + 1 < len(instrs) and instrs[end].opname in ("LOAD_METHOD", "LOAD_ATTR") and instrs[end].argval == "get" \
-            and instrs[end + 1].opname == "LOAD_CONST" and isinstance(instrs[end + 1].argval, str):
-        return instrs[end + 1].argval
+    if end + 1 >= len(instrs):
+        return None
+    first, second = instrs[end], instrs[end + 1]
+    if first.opname == "LOAD_CONST" and isinstance(first.argval, str) and second.opname == "BINARY_SUBSCR":
+        return first.argval
+    if first.opname in ("LOAD_METHOD", "LOAD_ATTR") and first.argval == "get" and second.opname == "LOAD_CONST" \
+            and isinstance(second.argval, str):
+        return second.argval
     return None
 
 
-def _scan_dynamic(code):
+def _scan_dynamic(code: types.CodeType) -> list[DynamicLookup]:
+    """The :class:`DynamicLookup` calls of one code object (not of the code nested in it)."""
     out = []
     instrs = list(dis.get_instructions(code))
     for i, ins in enumerate(instrs):
@@ -366,18 +398,18 @@ def _scan_dynamic(code):
     return out
 
 
-def dynamic_lookups(code):
+def dynamic_lookups(code: types.CodeType) -> tuple[DynamicLookup, ...]:
     """The :class:`DynamicLookup` calls of a code object and the code nested in it (memoised)."""
     entry = _DYNAMIC.get(id(code))
     if entry is not None and entry[0] is code:
-        return entry[1]
+        lookups: tuple[DynamicLookup, ...] = entry[1]
+        return lookups
     names = set(code.co_names)
-    found = []
+    found: list[DynamicLookup] = []
     if names & _DYNAMIC_CALLS:
         found.extend(_scan_dynamic(code))
     for const in code.co_consts:
         if isinstance(const, types.CodeType):
             found.extend(dynamic_lookups(const))
-    found = tuple(found)
-    _DYNAMIC[id(code)] = (code, found)
-    return found
+    _DYNAMIC[id(code)] = (code, tuple(found))
+    return tuple(found)

@@ -11,6 +11,8 @@ object again and every mutable value has the same fingerprint.
 import functools
 import hashlib
 import types
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any, TypeAlias, cast
 
 import numpy as np
 
@@ -18,40 +20,60 @@ from arlo_dag.core.session import current_session
 from arlo_dag.identity.code_identity import MemoDict
 from arlo_dag.identity.value_forms import instance_state
 
+if TYPE_CHECKING:  # the walk's nodes are what is remembered; the walk imports this module
+    from arlo_dag.identity.code_walk import _Node
+
 __all__ = ["ABSENT", "CODE_TYPES", "REMEMBERED", "Remembered", "ComponentChecks", "is_frozen", "fingerprint_of",
            "read_still_gives"]
 
+#: One read a digest was built from: ``(kind, holder, name, value)`` (see the module docstring).
+Read: TypeAlias = tuple[str, Any, Any, Any]
+#: ``content_digest(value)``: the digest of a value's content, None when it cannot be hashed.
+ContentDigest: TypeAlias = Callable[[object], "str | None"]
+
+#: What a read gives when the name is missing (never a value of the program).
 ABSENT = object()
-CODE_TYPES = (type, types.FunctionType, types.BuiltinFunctionType, types.MethodType, types.BuiltinMethodType,
+#: The types of code objects (walked as code; they never change in place).
+CODE_TYPES: tuple[type, ...] = (type, types.FunctionType, types.BuiltinFunctionType, types.MethodType, types.BuiltinMethodType,
               types.MethodWrapperType, types.WrapperDescriptorType, types.MethodDescriptorType,
               types.ClassMethodDescriptorType, staticmethod, classmethod, property, functools._lru_cache_wrapper,
               np.ufunc)
-FROZEN_TYPES = (type(None), bool, int, float, complex, str, bytes, type(Ellipsis), types.CodeType, np.dtype,
+FROZEN_TYPES: tuple[type, ...] = (type(None), bool, int, float, complex, str, bytes, type(Ellipsis), types.CodeType, np.dtype,
                  types.MemberDescriptorType, types.GetSetDescriptorType, types.ModuleType, MemoDict)
 
 
-def is_frozen(value):
-    """True for values that cannot change in place (code is checked through its own reads)."""
+def is_frozen(value: object) -> bool:
+    """True for values that cannot change in place (code is checked through its own reads).
+
+    Args:
+        value: any value; a tuple or frozenset is frozen when all its elements are.
+    """
     if isinstance(value, FROZEN_TYPES) or value is ABSENT or isinstance(value, CODE_TYPES):
         return True
     if type(value) in (tuple, frozenset):
-        return all(is_frozen(v) for v in value)
+        return all(is_frozen(v) for v in cast("tuple[object, ...] | frozenset[object]", value))
     return False
 
 
 class _TooBig(Exception):
-    pass
+    """A value is too big to be remembered by its shape."""
 
 
 _SCALARS = frozenset({bool, int, float, str, bytes, type(None)})
 _CONTENT_LIBRARIES = frozenset({"torch", "pandas"})
 
 
-def _shape(value, budget=None):
+def _shape(value: object, budget: list[int] | None = None) -> object:
     """What a mutable value holds, element by element (by identity), to tell later if it changed.
 
+    Args:
+        value: the value.
+        budget (list[int], None): how many elements may still be read (shared down the recursion);
+            None starts at 2,000.
+
     Raises:
-        _TooBig: past 2,000 elements (the caller then keeps a content digest instead).
+        _TooBig: past 2,000 elements, or a torch or pandas value (the caller then keeps a content
+            digest instead).
     """
     budget = budget if budget is not None else [2000]
     budget[0] -= 1
@@ -79,9 +101,17 @@ def _shape(value, budget=None):
     return ("opaque", id(value))  # a C object: the walk itself decides whether it is hashable
 
 
-def fingerprint_of(value, content_digest):
+def fingerprint_of(value: object, content_digest: ContentDigest) -> tuple[str, object]:
     """How a read mutable value is remembered: its shape, or for a big one ``content_digest(value)``
-    (None when it cannot be hashed: then the digest never holds again)."""
+    (None when it cannot be hashed: then the digest never holds again).
+
+    Args:
+        value: the value read.
+        content_digest (callable): ``content_digest(value) -> str or None``.
+
+    Returns:
+        tuple: ``('shape', shape)``, ``('content', digest)`` or ``('never', None)``.
+    """
     try:
         return ("shape", _shape(value))
     except _TooBig:
@@ -94,15 +124,25 @@ class Remembered:
 
     ``checks`` (a :class:`ComponentChecks`, shared by the members of one component) is set once the
     whole component is remembered.
+
+    Args:
+        node (_Node): the walk's node, digested.
+        trace (dict, None): what ``--explain`` shows of it (None for library code).
+        component (tuple): the objects digested together with it.
     """
 
     __slots__ = ("obj", "digest", "name", "reads", "children", "libs", "trace", "component", "checks")
 
-    def __init__(self, node, trace, component):
-        self.obj, self.digest, self.name = node.obj, node.digest, node.name
-        self.reads, self.children, self.libs, self.trace = node.reads, node.children, node.libs, trace
+    def __init__(self, node: "_Node", trace: dict[str, Any] | None, component: tuple[object, ...]) -> None:
+        self.obj: object = node.obj
+        self.digest: str | None = node.digest
+        self.name: str = node.name
+        self.reads: list[Read] = node.reads
+        self.children: list[object] = node.children
+        self.libs: set[str] = node.libs
+        self.trace = trace
         self.component = component  # the objects digested together with this one (a tuple shared by them)
-        self.checks = None
+        self.checks: ComponentChecks | None = None
 
 
 class ComponentChecks:
@@ -119,14 +159,21 @@ class ComponentChecks:
             reach, with the digest the component was digested with: a child digested again since (by a
             walk that reached it first, after a read of it changed) must still give that digest, or the
             component's own digests embed a stale one.
+
+    Args:
+        entries (list[Remembered]): the component's members.
+        digest_of_child (callable): ``digest_of_child(obj) -> digest`` of a code object the walk digested.
     """
 
     __slots__ = ("members", "items", "attrs", "keys", "mutables", "children")
 
-    def __init__(self, entries, digest_of_child):
+    def __init__(self, entries: list[Remembered], digest_of_child: Callable[[object], "str | None"]) -> None:
         inside = {id(e.obj) for e in entries}
-        self.members = tuple((id(e.obj), e) for e in entries)
-        items, attrs, keys, mutables = [], [], [], []
+        self.members: tuple[tuple[int, Remembered], ...] = tuple((id(e.obj), e) for e in entries)
+        items: list[tuple[Any, Any, Any]] = []
+        attrs: list[tuple[Any, str, Any]] = []
+        keys: list[tuple[Any, Any]] = []
+        mutables: list[tuple[Any, Any]] = []
         for e in entries:
             for kind, holder, name, value in e.reads:
                 if kind == "item":
@@ -146,9 +193,13 @@ class ComponentChecks:
                     children.append((child, digest_of_child(child)))
         self.children = tuple(children)
 
-    def own_reads_hold(self, content_digest):
+    def own_reads_hold(self, content_digest: ContentDigest) -> bool:
         """True when every member is still the remembered one and every read still gives what it gave
-        (the same test as :func:`read_still_gives` on each read); the children are the caller's."""
+        (the same test as :func:`read_still_gives` on each read); the children are the caller's.
+
+        Args:
+            content_digest (callable): see :func:`fingerprint_of`.
+        """
         get = REMEMBERED.get
         for oid, entry in self.members:
             if get(oid) is not entry:
@@ -168,16 +219,21 @@ class ComponentChecks:
         return True
 
 
-def read_still_gives(read, content_digest):
-    """True when ``read`` (see the module docstring) still gives what it gave."""
+def read_still_gives(read: Read, content_digest: ContentDigest) -> bool:
+    """True when ``read`` (see the module docstring) still gives what it gave.
+
+    Args:
+        read (tuple): ``(kind, holder, name, value)``.
+        content_digest (callable): see :func:`fingerprint_of`.
+    """
     kind, holder, name, value = read
     if kind == "item":
         return holder.get(name, ABSENT) is value
     if kind == "attr":
         return getattr(holder, name, ABSENT) is value
     if kind == "keys":
-        return tuple(holder.__dict__) == value
-    return value[0] != "never" and fingerprint_of(holder, content_digest) == value  # "mutable": holder is the value
+        return bool(tuple(holder.__dict__) == value)
+    return bool(value[0] != "never" and fingerprint_of(holder, content_digest) == value)  # "mutable": holder is the value
 
 
-REMEMBERED = current_session().memo("identity.code_memo.remembered")  # id(code object) -> _Remembered
+REMEMBERED = current_session().memo("identity.code_memo.remembered")  # id(code object) -> Remembered

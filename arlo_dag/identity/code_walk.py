@@ -19,18 +19,22 @@ few identity checks.
 
 import hashlib
 import json
+from collections.abc import Iterable
+from typing import Any
 
 from arlo_dag.identity.code_forms import CodeForms, _name_of
 from arlo_dag.identity.code_memo import (
     CODE_TYPES,
     REMEMBERED,
     ComponentChecks,
+    Read,
     Remembered,
     fingerprint_of,
     is_frozen,
 )
 from arlo_dag.identity.value_forms import (
     LAZY_LIBRARIES,
+    Form,
     Unhashable,
     canonical,
     instance_state,
@@ -48,12 +52,15 @@ class _Node:
 
     __slots__ = ("obj", "name", "form", "digest", "index", "low", "on_stack", "reads", "children", "libs", "dynamic")
 
-    def __init__(self, obj, name, index):
+    def __init__(self, obj: object, name: str, index: int) -> None:
         self.obj, self.name, self.index, self.low = obj, name, index, index
-        self.form = self.digest = None
+        self.form: Form = None
+        self.digest: str | None = None
         self.on_stack = True
-        self.reads, self.children, self.libs = [], [], set()
-        self.dynamic = []  # the run-time lookups its code makes and what the walk did about each
+        self.reads: list[Read] = []
+        self.children: list[object] = []
+        self.libs: set[str] = set()
+        self.dynamic: list[dict[str, Any]] = []  # the run-time lookups its code makes and what the walk did about each
 
 
 class _Ref:
@@ -61,18 +68,24 @@ class _Ref:
 
     __slots__ = ("node",)
 
-    def __init__(self, node):
+    def __init__(self, node: _Node) -> None:
         self.node = node
 
     @property
-    def name(self):
+    def name(self) -> str:
+        """The referenced node's name (``module.qualname``)."""
         return self.node.name
 
 
-def _dumps(form, inside=None):
-    """JSON of a form: references by digest, or by name for members of the component ``inside``."""
+def _dumps(form: Form, inside: set[int] | None = None) -> str:
+    """JSON of a form: references by digest, or by name for members of the component ``inside``.
 
-    def resolve(ref):
+    Args:
+        form: a canonical form.
+        inside (set[int], None): the ids of the nodes of the component being digested.
+    """
+
+    def resolve(ref: _Ref) -> object:
         node = ref.node
         if inside is not None and id(node) in inside:
             return {"scc": node.name}
@@ -81,12 +94,17 @@ def _dumps(form, inside=None):
     return json.dumps(form, sort_keys=True, separators=(",", ":"), default=resolve)
 
 
-def digest_of(form):
-    """The sha256 of a canonical form (all its code digested)."""
+def digest_of(form: Form) -> str:
+    """The sha256 of a canonical form (all its code digested).
+
+    Args:
+        form: a canonical form (as :meth:`Walk.canon` returns it).
+    """
     return hashlib.sha256(_dumps(form).encode()).hexdigest()
 
 
-def _content_digest(value):
+def _content_digest(value: object) -> str | None:
+    """The digest of ``value`` by a walk of its own, None when it cannot be hashed."""
     try:
         return digest_of(Walk().canon(value))
     except (Unhashable, RecursionError):
@@ -102,28 +120,31 @@ class Walk(CodeForms):
             calls (``--explain`` compares them between runs).
     """
 
-    def __init__(self, trace=False):
+    def __init__(self, trace: bool = False) -> None:
         register_lazy_types()
         self.depth = 0
-        self.nodes = {}  # id(obj) -> _Node, for every code object of this walk
-        self.keep = []  # objects whose ids are keys here stay alive for the pass
-        self.trace = {} if trace else None
-        self._stack = []  # Tarjan's stack of nodes
-        self._open = []  # nodes being walked (the call path)
-        self._objects = [[]]  # ids of plain objects being walked (to cut their cycles), per code node
+        self.nodes: dict[int, _Node] = {}  # id(obj) -> _Node, for every code object of this walk
+        self.keep: list[object] = []  # objects whose ids are keys here stay alive for the pass
+        self.trace: dict[str, dict[str, Any]] | None = {} if trace else None
+        self._stack: list[_Node] = []  # Tarjan's stack of nodes
+        self._open: list[_Node] = []  # nodes being walked (the call path)
+        self._objects: list[list[int]] = [[]]  # ids of plain objects being walked (to cut their cycles), per code node
         self._counter = 0
-        self.validated = {}  # id(component) -> bool, remembered components checked in this pass
-        self.top = []  # nodes referenced from outside any code (see :meth:`reached`)
-        self._closures = {}  # id(top node's object) -> {id(obj): node} of all it reaches, this walk
+        self.validated: dict[int, bool] = {}  # id(component) -> bool, remembered components checked in this pass
+        self.top: list[_Node] = []  # nodes referenced from outside any code (see :meth:`reached`)
+        self._closures: dict[int, dict[int, _Node]] = {}  # id(top node's object) -> {id(obj): node} of all it reaches
 
-    def reached(self, roots):
+    def reached(self, roots: Iterable[_Node]) -> list[_Node]:
         """The nodes reachable from ``roots`` (nodes), each once.
 
         The closure of each root is computed once per walk and remembered (``roots`` are top-level
         nodes, fully walked when they are returned, so their closures no longer change): the stages
         of one plan share most of their code, and each asks for its own roots' closure.
+
+        Args:
+            roots (list[_Node]): nodes of this walk.
         """
-        out = {}
+        out: dict[int, _Node] = {}
         closures = self._closures
         for root in roots:
             closure = closures.get(id(root.obj))
@@ -132,8 +153,10 @@ class Walk(CodeForms):
             out.update(closure)
         return list(out.values())
 
-    def _closure_of(self, root):
-        out, todo, nodes = {}, [root], self.nodes
+    def _closure_of(self, root: _Node) -> dict[int, _Node]:
+        """``{id(obj): node}`` of every node ``root`` reaches (itself included)."""
+        out: dict[int, _Node] = {}
+        todo, nodes = [root], self.nodes
         while todo:
             node = todo.pop()
             key = id(node.obj)
@@ -144,7 +167,12 @@ class Walk(CodeForms):
         return out
 
     # -- values -----------------------------------------------------------------------------------------
-    def canon(self, value):
+    def canon(self, value: object) -> Form:
+        """The canonical form of ``value`` (see :func:`~arlo_dag.identity.value_forms.canonical`).
+
+        Raises:
+            Unhashable: when part of it has no stable hash, or it is nested more than 200 levels deep.
+        """
         self.depth += 1
         try:
             if self.depth > _MAX_DEPTH:
@@ -153,7 +181,13 @@ class Walk(CodeForms):
         finally:
             self.depth -= 1
 
-    def generic(self, value):
+    def generic(self, value: object) -> Form:
+        """The form of a value no registered handler knows: code by its node, an object with
+        ``__arlo_hash__`` by what that returns, a pure-Python object by its class and state.
+
+        Raises:
+            Unhashable: for an object whose state lives outside Python.
+        """
         if type(value) in CODE_TYPES or isinstance(value, CODE_TYPES):
             return {"code": self.code(value)}
         cls = type(value)
@@ -179,8 +213,12 @@ class Walk(CodeForms):
             path.pop()
 
     # -- code -------------------------------------------------------------------------------------------
-    def code(self, obj):
-        """A reference to the node of a function, class, method or other callable (digested later)."""
+    def code(self, obj: object) -> _Ref:
+        """A reference to the node of a function, class, method or other callable (digested later).
+
+        Raises:
+            Unhashable: when the code reads a value that cannot be hashed.
+        """
         key = id(obj)
         node = self.nodes.get(key)
         parent = self._open[-1] if self._open else None
@@ -194,7 +232,8 @@ class Walk(CodeForms):
             self.top.append(node)
         return _Ref(node)
 
-    def _walk_node(self, obj):
+    def _walk_node(self, obj: object) -> _Node:
+        """A new node for ``obj``, its form built (and its component digested once it is closed)."""
         key = id(obj)
         node = _Node(obj, _name_of(obj), self._counter)
         self._counter += 1
@@ -212,8 +251,9 @@ class Walk(CodeForms):
             self._close_component(node)
         return node
 
-    def _close_component(self, root):
-        members = []
+    def _close_component(self, root: _Node) -> None:
+        """Digest the component whose root is ``root`` (Tarjan) and remember its members' digests."""
+        members: list[_Node] = []
         while True:
             n = self._stack.pop()
             n.on_stack = False
@@ -222,7 +262,7 @@ class Walk(CodeForms):
                 break
         inside = {id(m) for m in members}
         if len(members) == 1 and not any(c is root.obj for c in root.children):
-            root.digest = hashlib.sha256(_dumps(root.form).encode()).hexdigest()
+            root.digest = digest_of(root.form)
         else:
             local = sorted(((m.name, _dumps(m.form, inside), m) for m in members), key=lambda t: t[:2])
             whole = hashlib.sha256(json.dumps([[n, f] for n, f, _ in local]).encode()).hexdigest()
@@ -230,9 +270,9 @@ class Walk(CodeForms):
                 m.digest = hashlib.sha256(f"{whole}:{name}:{hashlib.sha256(form.encode()).hexdigest()}".encode()
                                           ).hexdigest()
         component = tuple(m.obj for m in members)
-        entries = []
+        entries: list[Remembered] = []
         for m in members:
-            entry = None
+            entry: dict[str, Any] | None = None
             if "lib" not in m.form:
                 entry = {"digest": m.digest, "calls": sorted({_name_of(c) for c in m.children}),
                          "libs": sorted(m.libs), "module": getattr(m.obj, "__module__", None)}
@@ -247,12 +287,12 @@ class Walk(CodeForms):
             e.checks = checks
             REMEMBERED[id(e.obj)] = e
 
-    def _remembered_holds(self, obj):
+    def _remembered_holds(self, obj: object) -> bool:
         """True when the digest remembered for ``obj`` (if any) still holds; see :meth:`_still_valid`."""
-        remembered = REMEMBERED.get(id(obj))
+        remembered: Remembered | None = REMEMBERED.get(id(obj))
         return remembered is not None and remembered.obj is obj and self._still_valid(remembered)
 
-    def _still_valid(self, remembered):
+    def _still_valid(self, remembered: Remembered) -> bool:
         """True when ``remembered``, the component it was digested with, and all the code they reach
         still hold; the nodes of this walk are then filled from them.  Components form a DAG, so the
         check recurses over it without cycles."""
@@ -262,20 +302,24 @@ class Walk(CodeForms):
         if done is not None:
             return done
         checks = remembered.checks
-        ok = checks is not None and checks.own_reads_hold(_content_digest)
-        if ok:
-            holds, remembered_now = self._remembered_holds, REMEMBERED.get
-            for child, digest in checks.children:
-                if not holds(child) or remembered_now(id(child)).digest != digest:
-                    ok = False
-                    break
+        ok = checks is not None and checks.own_reads_hold(_content_digest) and self._children_hold(checks)
         self.validated[key] = ok
-        if ok:
+        if ok and checks is not None:
             for _, e in checks.members:
                 self._adopt(e)
         return ok
 
-    def _adopt(self, remembered):
+    def _children_hold(self, checks: ComponentChecks) -> bool:
+        """True when every code object a remembered component reaches outside itself still holds, with the
+        digest the component was digested with."""
+        holds = self._remembered_holds
+        for child, digest in checks.children:
+            if not holds(child) or REMEMBERED[id(child)].digest != digest:
+                return False
+        return True
+
+    def _adopt(self, remembered: Remembered) -> None:
+        """A node of this walk filled from a remembered digest that still holds."""
         key = id(remembered.obj)
         if key in self.nodes:
             return
@@ -287,7 +331,8 @@ class Walk(CodeForms):
         if self.trace is not None and remembered.trace is not None:
             self.trace[remembered.name] = remembered.trace
 
-    def _read(self, node, kind, holder, name, value):
+    def _read(self, node: _Node, kind: str, holder: object, name: object, value: object) -> None:
+        """Note on ``node`` that its form read ``value`` (and, for a mutable value, its fingerprint)."""
         node.reads.append((kind, holder, name, value))
         if not is_frozen(value):
             node.reads.append(("mutable", value, None, fingerprint_of(value, _content_digest)))

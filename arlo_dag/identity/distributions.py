@@ -21,20 +21,26 @@ import json
 import os
 import sys
 import tempfile
+from collections.abc import Callable
 
-from arlo_dag.core.session import current_session
+from arlo_dag.core.session import MemoDict, current_session
 
-__all__ = ["distribution_names", "distribution_version", "distribution_files_digest", "installation_digest"]
+__all__ = ["distribution_names", "distribution_version", "distribution_files_digest", "installation_digest",
+           "user_cache_home"]
 
 _INFO_SUFFIXES = (".dist-info", ".egg-info")
 _STATE = current_session().memo("identity.distributions.state")  # "file": path or None, "dists": {top: [names]} or None, "versions": {name: version}
 
 
-def installation_digest():
+def installation_digest() -> str:
     """A digest of what ``importlib.metadata`` can see: the interpreter and, in the order of ``sys.path``,
     each entry that holds distribution metadata (``*.dist-info``, ``*.egg-info``, with their mtimes) or is a
     file (a zip archive).  Entries without metadata (a script's folder) are left out: they add no
-    distribution."""
+    distribution.
+
+    Returns:
+        str: a sha256 hex digest.
+    """
     parts = [sys.executable, sys.version]
     for entry in sys.path:
         try:
@@ -53,17 +59,23 @@ def installation_digest():
     return hashlib.sha256("\0".join(parts).encode()).hexdigest()
 
 
-def _cache_file():
+def user_cache_home() -> str:
+    """The user's cache folder: ``$XDG_CACHE_HOME``, or ``~/.cache`` when that is unset or empty."""
+    return os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+
+
+def _cache_file() -> str | None:
+    """The file the answers are kept in (None when ``$ARLO_DAG_DIST_CACHE`` is ``off``)."""
     where = os.environ.get("ARLO_DAG_DIST_CACHE")
     if where == "off":
         return None
     if not where:
-        base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-        where = os.path.join(base, "arlo_dag")
+        where = os.path.join(user_cache_home(), "arlo_dag")
     return os.path.join(where, f"distributions-{installation_digest()[:24]}.json")
 
 
-def _state():
+def _state() -> MemoDict:
+    """The answers of this process, read from the cache file on first use."""
     if not _STATE:
         path = _cache_file()
         saved = {}
@@ -78,8 +90,12 @@ def _state():
     return _STATE
 
 
-def _save(state):
-    """Write the answers found so far (called when one was added)."""
+def _save(state: MemoDict) -> None:
+    """Write the answers found so far (called when one was added); a file that cannot be written is passed over.
+
+    Args:
+        state (MemoDict): what :func:`_state` returned.
+    """
     if state["file"] is None:
         return
     folder = os.path.dirname(state["file"])
@@ -93,9 +109,13 @@ def _save(state):
         pass
 
 
-def distribution_names(top):
+def distribution_names(top: str) -> list[str]:
     """The sorted names of the distributions that provide the top-level module ``top`` (``[]`` when none
-    does, e.g. a module of the standard library), as ``importlib.metadata.packages_distributions()`` says."""
+    does, e.g. a module of the standard library), as ``importlib.metadata.packages_distributions()`` says.
+
+    Args:
+        top (str): a top-level module name (``'numpy'``).
+    """
     state = _state()
     if state["dists"] is None:
         try:
@@ -106,27 +126,46 @@ def distribution_names(top):
     return list(state["dists"].get(top, ()))
 
 
-def distribution_version(name):
-    """``importlib.metadata.version(name)``, or ``'?'`` when the distribution has no metadata."""
+def _remembered(table: str, name: str, find: Callable[[str], str]) -> str:
+    """``find(name)``, remembered under ``name`` in the answers' ``table`` (and saved when it is new)."""
     state = _state()
-    if name not in state["versions"]:
-        try:
-            state["versions"][name] = importlib.metadata.version(name)
-        except Exception:  # noqa: BLE001 - no metadata: the name alone
-            state["versions"][name] = "?"
+    answers = state[table]
+    if name not in answers:
+        answers[name] = find(name)
         _save(state)
-    return state["versions"][name]
+    answer: str = answers[name]
+    return answer
 
 
-def distribution_files_digest(name):
+def _version(name: str) -> str:
+    try:
+        return importlib.metadata.version(name)
+    except Exception:  # noqa: BLE001 - no metadata: the name alone
+        return "?"
+
+
+def _record_digest(name: str) -> str:
+    try:
+        record = importlib.metadata.distribution(name).read_text("RECORD") or ""
+    except Exception:  # noqa: BLE001 - no metadata: the version alone
+        record = ""
+    return hashlib.sha256(record.encode()).hexdigest()[:12] if record else ""
+
+
+def distribution_version(name: str) -> str:
+    """``importlib.metadata.version(name)``, or ``'?'`` when the distribution has no metadata.
+
+    Args:
+        name (str): a distribution name (``'numpy'``).
+    """
+    return _remembered("versions", name, _version)
+
+
+def distribution_files_digest(name: str) -> str:
     """A short digest of the distribution's ``RECORD`` (the list of its files with their hashes), ``''``
-    when it has none: a package reinstalled with other code under the same version has another one."""
-    state = _state()
-    if name not in state["records"]:
-        try:
-            record = importlib.metadata.distribution(name).read_text("RECORD") or ""
-        except Exception:  # noqa: BLE001 - no metadata: the version alone
-            record = ""
-        state["records"][name] = hashlib.sha256(record.encode()).hexdigest()[:12] if record else ""
-        _save(state)
-    return state["records"][name]
+    when it has none: a package reinstalled with other code under the same version has another one.
+
+    Args:
+        name (str): a distribution name.
+    """
+    return _remembered("records", name, _record_digest)

@@ -17,12 +17,17 @@ import struct
 import sys
 import threading
 import types
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any, TypeAlias, TypeVar, overload
 
 import numpy as np
 
 from arlo_dag.core.session import current_session
 from arlo_dag.identity.code_identity import MemoDict
 from arlo_dag.identity.code_identity import code_digest as _code_digest
+
+if TYPE_CHECKING:  # the walk hands itself to every handler; it imports this module
+    from arlo_dag.identity.code_walk import Walk
 
 __all__ = ["Unhashable", "register_hasher", "canonical", "instance_state", "is_pure_python", "register_lazy_types",
            "sort_key", "LAZY_LIBRARIES"]
@@ -32,14 +37,38 @@ class Unhashable(Exception):
     """A value has no stable content hash (the message says which part and why)."""
 
 
+#: A canonical form: plain JSON-able data (None, bool, str, lists, dicts with str keys), in which code
+#: appears as references to the walk's nodes (digested when the form is dumped).
+Form: TypeAlias = Any
+#: A handler of :func:`canonical`: ``handler(value, walk) -> form``.
+Handler: TypeAlias = Callable[[Any, "Walk"], Form]
+_F = TypeVar("_F", bound=Callable[..., Any])
+
+
 # -- the registry -----------------------------------------------------------------------------------------
 @functools.singledispatch
-def canonical(value, walk):
-    """The canonical form of ``value`` (dispatched on its type)."""
+def canonical(value: object, walk: "Walk") -> Form:
+    """The canonical form of ``value`` (dispatched on its type).
+
+    Args:
+        value: any value.
+        walk (Walk): the walk the form is built in (containers hand their elements back to it).
+
+    Raises:
+        Unhashable: when part of the value has no stable hash.
+    """
     return walk.generic(value)
 
 
-def register_hasher(cls, fn=None):
+@overload
+def register_hasher(cls: type, fn: None = None) -> Callable[[_F], _F]: ...
+
+
+@overload
+def register_hasher(cls: type, fn: _F) -> _F: ...
+
+
+def register_hasher(cls: type, fn: _F | None = None) -> _F | Callable[[_F], _F]:
     """Teach the hasher a type: ``fn(value)`` returns plain data (hashed in turn) that identifies it.
 
     Args:
@@ -47,7 +76,7 @@ def register_hasher(cls, fn=None):
         fn (callable, None): ``fn(value) -> data``; without it, use as a decorator.
 
     Returns:
-        callable: ``fn``.
+        callable: ``fn`` (or, without it, a decorator that registers the function it decorates).
 
     Example::
 
@@ -56,69 +85,78 @@ def register_hasher(cls, fn=None):
             return {"cells": grid.cells_array(), "size": grid.size}
     """
     if fn is None:
-        return lambda f: register_hasher(cls, f)
+        def decorate(f: _F) -> _F:
+            return register_hasher(cls, f)
 
-    def canon(value, walk):
-        return {"registered": walk.code(type(value)), "value": walk.canon(fn(value))}
+        return decorate
+    registered = fn
+
+    def canon(value: object, walk: "Walk") -> Form:
+        return {"registered": walk.code(type(value)), "value": walk.canon(registered(value))}
 
     canonical.register(cls)(canon)
     return fn
 
 
-def _register(cls):
+def _register(cls: type) -> Callable[[Handler], Handler]:
+    """A decorator that registers a handler of :func:`canonical` for ``cls`` (and its subclasses)."""
     return canonical.register(cls)
 
 
-def sort_key(form):
-    """A stable order for canonical forms (set elements, dict keys): their JSON, code by name."""
+def sort_key(form: Form) -> str:
+    """A stable order for canonical forms (set elements, dict keys): their JSON, code by name.
+
+    Args:
+        form: a canonical form.
+    """
     return json.dumps(form, sort_keys=True, default=lambda ref: {"ref": ref.name})
 
 
 @_register(type(Ellipsis))
 @_register(type(NotImplemented))
-def _(value, walk):
+def _(value: Any, walk: "Walk") -> Form:
     return {"const": repr(value)}
 
 
 @_register(type(None))
 @_register(bool)
 @_register(str)
-def _(value, walk):
+def _(value: Any, walk: "Walk") -> Form:
     return value
 
 
 @_register(np.bool_)
-def _(value, walk):
+def _(value: Any, walk: "Walk") -> Form:
     return {"np.bool": bool(value)}
 
 
 @_register(int)
 @_register(np.integer)
-def _(value, walk):
+def _(value: Any, walk: "Walk") -> Form:
     return {"int": str(int(value))}
 
 
 @_register(float)
 @_register(np.floating)
-def _(value, walk):
+def _(value: Any, walk: "Walk") -> Form:
     f = float(value)
     return {"float": "nan" if math.isnan(f) else repr(f), "t": type(value).__name__}
 
 
 @_register(complex)
 @_register(np.complexfloating)
-def _(value, walk):
+def _(value: Any, walk: "Walk") -> Form:
     return {"complex": repr(complex(value))}
 
 
 @_register(bytes)
 @_register(bytearray)
-def _(value, walk):
+def _(value: Any, walk: "Walk") -> Form:
     return {type(value).__name__: hashlib.sha256(bytes(value)).hexdigest()}
 
 
 @_register(np.ndarray)
-def _(value, walk):
+def _(value: Any, walk: "Walk") -> Form:
     if value.dtype == object:
         return {"objarray": [walk.canon(v) for v in value.ravel().tolist()], "shape": list(value.shape)}
     arr = np.ascontiguousarray(value)
@@ -126,18 +164,18 @@ def _(value, walk):
 
 
 @_register(np.dtype)
-def _(value, walk):
+def _(value: Any, walk: "Walk") -> Form:
     return {"dtype": value.str}
 
 
 @_register(pathlib.PurePath)
-def _(value, walk):  # by the path it names: its lazily filled caches (_str, _hash, parts) are not state
+def _(value: Any, walk: "Walk") -> Form:  # by the path it names: its lazily filled caches (_str, _hash, parts) are not state
     return {"path": str(value), "t": type(value).__name__}
 
 
 @_register(list)
 @_register(tuple)
-def _(value, walk):
+def _(value: Any, walk: "Walk") -> Form:
     body = [walk.canon(v) for v in value]
     if type(value) not in (list, tuple):  # a namedtuple or list subclass: its class matters too
         return {"seq": walk.code(type(value)), "items": body, "state": walk.canon(instance_state(value))}
@@ -146,23 +184,23 @@ def _(value, walk):
 
 @_register(set)
 @_register(frozenset)
-def _(value, walk):
+def _(value: Any, walk: "Walk") -> Form:
     return {"set": sorted((walk.canon(v) for v in value), key=sort_key)}
 
 
-class StateDict(dict):
+class StateDict(dict[str, Any]):
     """An object's attributes (what :func:`instance_state` returns): hashed in sorted order, since the
     order in which attributes were set does not change what the object does."""
 
 
 @_register(StateDict)
-def _(value, walk):
+def _(value: Any, walk: "Walk") -> Form:
     keyed = sorted(((walk.canon(k), k) for k in value), key=lambda kv: sort_key(kv[0]))
     return {"state": [[ck, walk.canon(value[k])] for ck, k in keyed]}
 
 
 @_register(dict)
-def _(value, walk):
+def _(value: Any, walk: "Walk") -> Form:
     """Dicts in insertion order: a stage that iterates one (``list(d)[0]``, a sum of floats in order)
     gives what that order gives."""
     if isinstance(value, MemoDict):
@@ -175,55 +213,55 @@ def _(value, walk):
 
 
 @_register(types.MappingProxyType)
-def _(value, walk):
+def _(value: Any, walk: "Walk") -> Form:
     return {"mappingproxy": walk.canon(dict(value))}
 
 
 @_register(types.ModuleType)
-def _(value, walk):
+def _(value: Any, walk: "Walk") -> Form:
     return walk.module(value, frozenset())
 
 
 @_register(functools.partial)
-def _(value, walk):
+def _(value: Any, walk: "Walk") -> Form:
     return {"partial": walk.canon(value.func), "args": walk.canon(list(value.args)),
             "keywords": walk.canon(dict(value.keywords)), "state": walk.canon(dict(getattr(value, "__dict__", {})))}
 
 
 @_register(types.CodeType)
-def _(value, walk):
+def _(value: Any, walk: "Walk") -> Form:
     return {"code_object": _code_digest(value)}
 
 
 @_register(np.random.Generator)
-def _(value, walk):
+def _(value: Any, walk: "Walk") -> Form:
     return {"generator": walk.canon(value.bit_generator.state)}
 
 
 @_register(np.random.RandomState)
-def _(value, walk):
+def _(value: Any, walk: "Walk") -> Form:
     return {"random_state": walk.canon(value.get_state(legacy=False))}
 
 
 @_register(re.Pattern)
-def _(value, walk):
+def _(value: Any, walk: "Walk") -> Form:
     return {"regex": value.pattern if isinstance(value.pattern, str) else repr(value.pattern), "flags": value.flags}
 
 
 @_register(range)
 @_register(slice)
-def _(value, walk):
+def _(value: Any, walk: "Walk") -> Form:
     return {type(value).__name__: [walk.canon(value.start), walk.canon(value.stop), walk.canon(value.step)]}
 
 
 @_register(functools.cached_property)
-def _(value, walk):
+def _(value: Any, walk: "Walk") -> Form:
     return {"cached_property": walk.canon(value.func), "name": value.attrname}
 
 
 @_register(logging.Logger)
 @_register(logging.LoggerAdapter)
-def _(value, walk):
+def _(value: Any, walk: "Walk") -> Form:
     """A logger by its name: what it writes never changes a result (its handlers hold locks)."""
     logger = value.logger if isinstance(value, logging.LoggerAdapter) else value
     return {"logger": logger.name}
@@ -231,19 +269,20 @@ def _(value, walk):
 
 @_register(type(threading.Lock()))
 @_register(type(threading.RLock()))
-def _(value, walk):
+def _(value: Any, walk: "Walk") -> Form:
     """A lock by its kind: whether it is held at the moment never changes a result."""
     return {"lock": type(value).__name__}
 
 
 @_register(np.ma.MaskedArray)
-def _(value, walk):
+def _(value: Any, walk: "Walk") -> Form:
     return {"masked": walk.canon(np.ma.getdata(value)), "mask": walk.canon(np.ma.getmaskarray(value)),
             "fill_value": walk.canon(value.fill_value), "class": walk.code(type(value))}
 
 
-def _cached_names(cls):
-    found = _CACHED.get(cls)
+def _cached_names(cls: type) -> frozenset[str]:
+    """The names under which ``cls``'s ``functools.cached_property`` members cache their values."""
+    found: frozenset[str] | None = _CACHED.get(cls)
     if found is None:
         found = frozenset(v.attrname for base in cls.__mro__ for v in base.__dict__.values()
                           if isinstance(v, functools.cached_property) and v.attrname)
@@ -254,9 +293,13 @@ def _cached_names(cls):
 _CACHED = current_session().memo("identity.value_forms.cached")
 
 
-def instance_state(value):
+def instance_state(value: object) -> StateDict:
     """An object's attributes and slots, without the values ``functools.cached_property`` cached (they are
-    derived from the rest), as a :class:`StateDict`."""
+    derived from the rest), as a :class:`StateDict` (slots under ``'slot:NAME'``).
+
+    Args:
+        value: any object (one without attributes gives an empty StateDict).
+    """
     state = StateDict(getattr(value, "__dict__", {}) or {})
     for name in _cached_names(type(value)):
         state.pop(name, None)
@@ -268,14 +311,17 @@ def instance_state(value):
     return state
 
 
-def is_pure_python(cls):
+def is_pure_python(cls: type) -> bool:
     """True when instances keep all their state in ``__dict__`` and ``__slots__`` (no C fields).
 
     The instance layout tells: a class made only of Python classes is as big as ``object`` plus one
     pointer per slot, plus its ``__dict__`` and ``__weakref__`` pointers; a C base (a lock, a
     tensor, an exception) makes it bigger.
+
+    Args:
+        cls (type): the class (the answer is remembered per class).
     """
-    found = _PURE.get(cls)
+    found: bool | None = _PURE.get(cls)
     if found is None:
         n_slots = 0
         for base in cls.__mro__:
@@ -292,18 +338,22 @@ _PTR = struct.calcsize("P")
 
 
 LAZY_LIBRARIES = ("torch", "pandas")
+_LAZY_DONE = current_session().memo("identity.value_forms.lazy_done", kind="state")  # library -> True once registered
 
 
-def register_lazy_types():
-    """Handlers for libraries that are imported only if the user imported them (torch, pandas)."""
+def register_lazy_types() -> None:
+    """Handlers for libraries that are imported only if the user imported them (torch, pandas).
+
+    Each library's handlers are registered once, the first time this is called after it was imported.
+    """
     pd = sys.modules.get("pandas")
-    if pd is not None and not getattr(register_lazy_types, "pandas_done", False):
-        register_lazy_types.pandas_done = True
+    if pd is not None and not _LAZY_DONE.get("pandas"):
+        _LAZY_DONE["pandas"] = True
 
         @_register(pd.DataFrame)
         @_register(pd.Series)
         @_register(pd.Index)
-        def _(value, walk):
+        def _(value: Any, walk: "Walk") -> Form:
             rows = pd.util.hash_pandas_object(value, index=not isinstance(value, pd.Index)).to_numpy()
             extra = {"columns": walk.canon([str(c) for c in value.columns]),
                      "dtypes": [str(d) for d in value.dtypes]} if isinstance(value, pd.DataFrame) else {
@@ -312,11 +362,11 @@ def register_lazy_types():
                     "shape": list(value.shape), **extra}
 
     torch = sys.modules.get("torch")
-    if torch is not None and not getattr(register_lazy_types, "torch_done", False):
-        register_lazy_types.torch_done = True
+    if torch is not None and not _LAZY_DONE.get("torch"):
+        _LAZY_DONE["torch"] = True
 
         @_register(torch.Tensor)
-        def _(value, walk):
+        def _(value: Any, walk: "Walk") -> Form:
             t = value.detach().cpu().contiguous()
             try:
                 data = t.numpy().tobytes() if t.dtype != torch.bfloat16 else t.view(torch.int16).numpy().tobytes()
@@ -327,5 +377,5 @@ def register_lazy_types():
 
         @_register(torch.dtype)
         @_register(torch.device)
-        def _(value, walk):
+        def _(value: Any, walk: "Walk") -> Form:
             return {"torch": str(value)}
