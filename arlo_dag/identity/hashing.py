@@ -1,4 +1,4 @@
-"""Content hashing for cache keys (DESIGN.md "Cache key").
+"""Content hashing for cache keys (the cache's identity model is described in ``docs/cache.md``).
 
 :func:`hash_value` gives a stable sha256 of a value built from what it *is* — never from its pickle
 bytes, never from ``hash()`` or ``id()`` — so that two processes (any ``PYTHONHASHSEED``) agree:
@@ -29,17 +29,23 @@ The registry of value forms is :mod:`arlo_dag.identity.value_forms`; the walk ov
 digests across walks, is :mod:`arlo_dag.identity.code_walk`.
 """
 
+from collections.abc import Iterable, Mapping
+from typing import Any
+
 from arlo_dag.identity.code_identity import MemoDict, runtime_identity
 from arlo_dag.identity.code_walk import Walk, digest_of
-from arlo_dag.identity.patches import library_patches
+from arlo_dag.identity.patches import Patch, library_patches
 from arlo_dag.identity.value_forms import Unhashable, register_hasher
 
 __all__ = ["hash_value", "stage_key", "stage_key_parts", "KeyBuilder", "Unhashable", "register_hasher",
            "MemoDict", "code_fingerprint"]
 
 
-def hash_value(value):
+def hash_value(value: Any) -> str:
     """The sha256 hex digest of ``value``'s canonical form (see the module docstring).
+
+    Args:
+        value: any value.
 
     Raises:
         Unhashable: when part of the value has no stable hash; the message names it.
@@ -51,8 +57,11 @@ def hash_value(value):
         raise Unhashable("value nested too deeply") from None
 
 
-def code_fingerprint(obj):
+def code_fingerprint(obj: object) -> str:
     """The digest of a function or class and every piece of code it reaches (see :func:`hash_value`).
+
+    Args:
+        obj: a function, class, method or other callable.
 
     Raises:
         Unhashable: when some of that code reads a value that cannot be hashed.
@@ -68,15 +77,17 @@ class KeyBuilder:
     digest is the one a walk from that object alone gives.
     """
 
-    def __init__(self):
+    def __init__(self) -> None:
         self._walk = Walk(trace=True)
-        self._patches = None
+        self._patches: list[Patch] | None = None
 
-    def parts(self, identity, params, upstream_keys, env_fingerprint, seed):
-        """``(key, parts)`` of one stage; see :func:`stage_key_parts`."""
+    def parts(self, identity: Mapping[str, Any], params: Mapping[str, Any], upstream_keys: Iterable[str],
+              env_fingerprint: str | None, seed: object) -> tuple[str, dict[str, Any]]:
+        """``(key, parts)`` of one stage; see :func:`stage_key_parts` (same arguments and errors)."""
         try:
             code, trace, libraries = self._traced(identity)
-            param_digests, param_libraries = {}, {}
+            param_digests: dict[str, str] = {}
+            param_libraries: dict[str, list[str]] = {}
             param_traces = [trace]
             for name in sorted(params):
                 try:
@@ -89,7 +100,7 @@ class KeyBuilder:
             patches = self._patch_digest()
         except RecursionError:
             raise Unhashable("value nested too deeply") from None
-        parts = {"code": code, "params": param_digests, "upstream": list(upstream_keys), "env": env_fingerprint,
+        parts: dict[str, Any] = {"code": code, "params": param_digests, "upstream": list(upstream_keys), "env": env_fingerprint,
                  "seed": str(seed), "python": runtime_identity()}
         if patches is not None:
             parts["patches"] = patches
@@ -97,7 +108,7 @@ class KeyBuilder:
                                 "param_libraries": param_libraries, "observe": _observe_info(param_traces,
                                                                                             libraries, param_libraries)}
 
-    def _patch_digest(self):
+    def _patch_digest(self) -> str | None:
         """The digest of the library attributes user modules replace at import time (None when none do)."""
         if self._patches is None:
             self._patches = library_patches()
@@ -112,22 +123,25 @@ class KeyBuilder:
                                  f"be hashed: {exc}") from None
         return digest_of(forms)
 
-    def _traced(self, value):
+    def _traced(self, value: object) -> tuple[str, dict[str, dict[str, Any]], list[str]]:
         """``(digest, user code reached with its digests and calls, distributions used)`` of one value."""
         walk = self._walk
         walk.top = []
         digest = digest_of(walk.canon(value))
         reached = walk.reached(walk.top)
-        trace = {n.name: walk.trace[n.name] for n in reached if n.name in walk.trace}
+        traces = walk.trace if walk.trace is not None else {}
+        trace = {n.name: traces[n.name] for n in reached if n.name in traces}
         libraries = sorted({lib for n in reached for lib in n.libs if lib})
         return digest, trace, libraries
 
 
-def _observe_info(traces, libraries, param_libraries):
+def _observe_info(traces: Iterable[Mapping[str, Mapping[str, Any]]], libraries: Iterable[str],
+                  param_libraries: Mapping[str, Iterable[str]]) -> dict[str, Any]:
     """What the engine's recording of a stage's run needs from its static key: the user modules and the
     distributions the key already covers, the run-time lookups the walk widened or could not resolve, and
     whether those ask for every loaded user module to be recorded."""
-    modules, dynamic = set(), []
+    modules: set[str] = set()
+    dynamic: list[dict[str, Any]] = []
     for trace in traces:
         for entry in trace.values():
             if entry.get("module"):
@@ -140,7 +154,8 @@ def _observe_info(traces, libraries, param_libraries):
             "all_user_modules": any(d.get("observe") for d in dynamic)}
 
 
-def stage_key_parts(identity, params, upstream_keys, env_fingerprint, seed):
+def stage_key_parts(identity: Mapping[str, Any], params: Mapping[str, Any], upstream_keys: Iterable[str],
+                    env_fingerprint: str | None, seed: object) -> tuple[str, dict[str, Any]]:
     """The cache key of one stage run and the digests it is made of.
 
     Args:
@@ -148,7 +163,9 @@ def stage_key_parts(identity, params, upstream_keys, env_fingerprint, seed):
             ``'function'``, its declared version and its block class's name.
         params (dict): the plain values the stage receives (settings that change only logging
             already removed).
-        upstream_keys (list[str]), env_fingerprint (str, None), seed (int).
+        upstream_keys (list[str]): the keys of the stages it reads from, in order.
+        env_fingerprint (str, None): the environment's digest (None without one).
+        seed (int): the stage's seed (hashed as its ``str``).
 
     Returns:
         tuple: ``(key, parts)``; ``parts`` holds one digest per component (``code``, each param,
@@ -162,9 +179,10 @@ def stage_key_parts(identity, params, upstream_keys, env_fingerprint, seed):
     return KeyBuilder().parts(identity, params, upstream_keys, env_fingerprint, seed)
 
 
-def stage_key(identity, params, upstream_keys, env_fingerprint, seed):
-    """The cache key of one stage run (DESIGN.md): sha256 of all that determines its output.
+def stage_key(identity: Mapping[str, Any], params: Mapping[str, Any], upstream_keys: Iterable[str],
+              env_fingerprint: str | None, seed: object) -> str:
+    """The cache key of one stage run: sha256 of all that determines its output (see ``docs/cache.md``).
 
-    See :func:`stage_key_parts`.
+    Takes the arguments of :func:`stage_key_parts` and raises what it raises.
     """
     return stage_key_parts(identity, params, upstream_keys, env_fingerprint, seed)[0]

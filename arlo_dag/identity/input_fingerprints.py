@@ -12,6 +12,8 @@ import ast
 import hashlib
 import os
 import sys
+from collections.abc import Iterable, Mapping
+from typing import Any, TypeAlias
 
 from arlo_dag.core.session import current_session
 from arlo_dag.identity.code_identity import library_of
@@ -20,10 +22,19 @@ __all__ = ["check_inputs", "inputs_digest", "describe_input", "source_digest", "
            "module_input", "text_digest", "stat_of"]
 
 _HASH_CHUNK = 1 << 20
+#: One recorded input: a JSON-able dict with a ``'kind'`` (``file``, ``listing``, ``env``, ``module``,
+#: ``library``) and what it names.
+Input: TypeAlias = dict[str, Any]
+#: ``(size, mtime_ns, file type)`` of a path (see :func:`stat_of`).
+Stat: TypeAlias = tuple[int, int, int]
 
 
-def stat_of(path):
-    """``(size, mtime_ns, file type)`` of ``path`` (links followed), or None when it does not exist."""
+def stat_of(path: str) -> Stat | None:
+    """``(size, mtime_ns, file type)`` of ``path`` (links followed), or None when it does not exist.
+
+    Args:
+        path (str): the path.
+    """
     try:
         st = os.stat(path)
     except OSError:
@@ -34,10 +45,15 @@ def stat_of(path):
 _FILE_DIGESTS = current_session().memo("identity.input_fingerprints.file_digests")  # (path, size, mtime_ns) -> sha256: a file is hashed once while it is unchanged
 
 
-def _file_digest(path):
+def _file_digest(path: str) -> str:
+    """The sha256 of a file's bytes, remembered while its size and mtime hold.
+
+    Raises:
+        OSError: the file cannot be read.
+    """
     stat = stat_of(path)
     memo_key = (path, stat[0], stat[1]) if stat is not None else None
-    found = _FILE_DIGESTS.get(memo_key) if memo_key is not None else None
+    found: str | None = _FILE_DIGESTS.get(memo_key) if memo_key is not None else None
     if found is not None:
         return found
     h = hashlib.sha256()
@@ -53,14 +69,22 @@ def _file_digest(path):
     return digest
 
 
-def text_digest(value):
-    """The sha256 of a text (an environment variable's value), None for None (unset)."""
+def text_digest(value: str | None) -> str | None:
+    """The sha256 of a text (an environment variable's value), None for None (unset).
+
+    Args:
+        value (str, None): the text (undecodable characters kept as surrogate escapes).
+    """
     return None if value is None else hashlib.sha256(value.encode("utf-8", "surrogateescape")).hexdigest()
 
 
-def file_input(path, stat):
-    """The fingerprint of a file read (``stat``: its :func:`stat_of`; None: it did not exist), or None for
-    what is not a regular file."""
+def file_input(path: str, stat: Stat | None) -> Input | None:
+    """The fingerprint of a file read, or None for what is not a regular file (or cannot be read).
+
+    Args:
+        path (str): the absolute path.
+        stat (tuple, None): its :func:`stat_of`; None: it did not exist.
+    """
     if stat is None:
         return {"kind": "file", "path": path, "absent": True}
     size, mtime_ns, fmt = stat
@@ -73,8 +97,12 @@ def file_input(path, stat):
     return {"kind": "file", "path": path, "size": size, "mtime_ns": mtime_ns, "sha256": digest}
 
 
-def listing_input(path):
-    """The fingerprint of a folder listed: a digest of its sorted names."""
+def listing_input(path: str) -> Input:
+    """The fingerprint of a folder listed: a digest of its sorted names (``absent`` when it cannot be listed).
+
+    Args:
+        path (str): the absolute path.
+    """
     try:
         names = sorted(os.listdir(path))
     except OSError:
@@ -83,14 +111,19 @@ def listing_input(path):
         "utf-8", "surrogateescape")).hexdigest()}
 
 
-def _module_file(name):
+def _module_file(name: str) -> str | None:
+    """The absolute file of a loaded module, None when it is not loaded or has no file."""
     mod = sys.modules.get(name)
     path = getattr(mod, "__file__", None) if mod is not None else None
     return os.path.abspath(path) if isinstance(path, str) else None
 
 
-def module_input(name):
-    """The fingerprint of a loaded user module, by its file (None for a module without one)."""
+def module_input(name: str) -> Input | None:
+    """The fingerprint of a loaded user module, by its file (None for a module without one).
+
+    Args:
+        name (str): the module's name.
+    """
     path = _module_file(name)
     if path is None:
         return None  # no file (a namespace package, code made by exec): the static walk covers what it reaches
@@ -100,15 +133,19 @@ def module_input(name):
 _SOURCE_DIGESTS = current_session().memo("identity.input_fingerprints.source_digests")  # (path, size, mtime_ns) -> digest
 
 
-def source_digest(path):
+def source_digest(path: str) -> str | None:
     """A digest of a module file: for Python source, of its syntax tree without docstrings (a comment,
     a blank line or a docstring does not change it); for anything else (a C extension), of its bytes;
-    None when it cannot be read."""
+    None when it cannot be read.
+
+    Args:
+        path (str): the file.
+    """
     stat = stat_of(path)
     if stat is None:
         return None
     memo_key = (path, stat[0], stat[1])
-    found = _SOURCE_DIGESTS.get(memo_key)
+    found: str | None = _SOURCE_DIGESTS.get(memo_key)
     if found is not None:
         return found
     try:
@@ -124,7 +161,8 @@ def source_digest(path):
     return digest
 
 
-def _without_docstrings(tree):
+def _without_docstrings(tree: ast.Module) -> ast.Module:
+    """``tree`` with the docstring of the module and of each function and class removed (in place)."""
     for node in ast.walk(tree):
         if isinstance(node, (ast.Module, ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
             body = node.body
@@ -135,15 +173,19 @@ def _without_docstrings(tree):
 
 
 # -- checking --------------------------------------------------------------------------------------------------
-def inputs_digest(inputs):
-    """The digest of a list of recorded inputs (what tells two entries of one stage apart)."""
+def inputs_digest(inputs: Iterable[Mapping[str, Any]]) -> str:
+    """The digest of a list of recorded inputs (what tells two entries of one stage apart).
+
+    Args:
+        inputs (list[dict]): the recorded inputs (their ``size`` and ``mtime_ns`` are left out).
+    """
     parts = []
     for item in inputs:
         parts.append({k: v for k, v in sorted(item.items()) if k not in ("size", "mtime_ns")})
     return hashlib.sha256(repr(parts).encode()).hexdigest()
 
 
-def _still(item):
+def _still(item: Mapping[str, Any]) -> str | None:
     """``None`` when ``item`` holds now, else a sentence saying what changed."""
     kind = item.get("kind")
     if kind == "file":
@@ -180,8 +222,12 @@ def _still(item):
     return f"an input of an unknown kind ({kind!r})"
 
 
-def check_inputs(inputs):
-    """``None`` when every recorded input still holds, else a sentence naming the first that changed."""
+def check_inputs(inputs: Iterable[Mapping[str, Any]]) -> str | None:
+    """``None`` when every recorded input still holds, else a sentence naming the first that changed.
+
+    Args:
+        inputs (list[dict]): the recorded inputs (see :func:`describe_input`).
+    """
     for item in inputs:
         why = _still(item)
         if why is not None:
@@ -189,8 +235,12 @@ def check_inputs(inputs):
     return None
 
 
-def describe_input(item):
-    """One line for ``--explain`` and ``cache show``: the kind and what it names."""
+def describe_input(item: Mapping[str, Any]) -> str:
+    """One line for ``--explain`` and ``cache show``: the kind and what it names.
+
+    Args:
+        item (dict): one recorded input.
+    """
     kind = item.get("kind")
     if kind in ("file", "listing"):
         what = "absent" if item.get("absent") else (f"{item.get('size')} B, sha256 {item['sha256'][:12]}"

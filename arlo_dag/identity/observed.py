@@ -45,10 +45,15 @@ import importlib.metadata
 import os
 import sys
 import threading
-from collections.abc import Mapping
+import types
+from collections.abc import Iterable, Iterator, Mapping
+from typing import Any, Literal
 
 from arlo_dag.identity.code_identity import _LIB_DIRS, is_library_file, library_of
+from arlo_dag.identity.distributions import user_cache_home
 from arlo_dag.identity.input_fingerprints import (
+    Input,
+    Stat,
     check_inputs,
     describe_input,
     file_input,
@@ -73,13 +78,10 @@ class UnstableInput(Exception):
     """A file the stage read changed while the stage ran: its output matches no state of the file."""
 
 
-def _user_cache_dir():
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return os.path.realpath(base) + os.sep
-
-
-def _excluded_prefixes(extra=()):
-    return tuple(sorted({*_LIB_DIRS, "/proc/", "/sys/", "/dev/", _user_cache_dir(),
+def _excluded_prefixes(extra: Iterable[str] = ()) -> tuple[str, ...]:
+    """The folders whose files are never inputs: libraries, ``/proc``, ``/sys``, ``/dev``, the user's cache
+    folder, the interpreter's prefixes and the ``extra`` ones (each ending with a separator)."""
+    return tuple(sorted({*_LIB_DIRS, "/proc/", "/sys/", "/dev/", os.path.realpath(user_cache_home()) + os.sep,
                          os.path.realpath(sys.prefix) + os.sep, os.path.realpath(sys.base_prefix) + os.sep,
                          *(os.path.realpath(p) + os.sep for p in extra if p)}))
 
@@ -92,17 +94,18 @@ class _Recorder:
     added on first use and does nothing while no recording is active.
     """
 
-    def __arlo_hash__(self):
+    def __arlo_hash__(self) -> str:
         """What the hasher sees of the recorder: nothing (its state never changes a result)."""
         return "observed-inputs-recorder"
 
-    def __init__(self):
-        self.active = []
+    def __init__(self) -> None:
+        self.active: list[Recording] = []
         self.lock = threading.Lock()
         self.hooked = False
-        self.environ_class = None
+        self.environ_class: type | None = None
 
-    def start(self, recording):
+    def start(self, recording: "Recording") -> None:
+        """Make ``recording`` active (adding the audit hook on first use, swapping ``os.environ``'s class)."""
         with self.lock:
             if not self.hooked:
                 sys.addaudithook(self.audit)
@@ -113,7 +116,8 @@ class _Recorder:
                     os.environ.__class__ = _recording_environ_class(self.environ_class)
             self.active.append(recording)
 
-    def stop(self, recording):
+    def stop(self, recording: "Recording") -> None:
+        """Make ``recording`` inactive (putting ``os.environ``'s class back when it was the last one)."""
         with self.lock:
             if recording in self.active:
                 self.active.remove(recording)
@@ -121,7 +125,8 @@ class _Recorder:
                 os.environ.__class__ = self.environ_class
                 self.environ_class = None
 
-    def audit(self, event, args):
+    def audit(self, event: str, args: tuple[Any, ...]) -> None:
+        """The audit hook: hand the opens, moves, imports and listings it sees to the active recordings."""
         active = self.active
         if not active:
             return
@@ -153,17 +158,20 @@ class _Recorder:
             for rec in active:
                 rec.note_listing(path)
 
-    def note_env(self, name, value):
+    def note_env(self, name: object, value: str | None) -> None:
+        """Note that user code read the environment variable ``name`` (``value`` None: it was unset)."""
         if isinstance(name, str) and not name.startswith(_ENGINE_ENV_PREFIX) and _read_by_user_code():
             for rec in self.active:
                 if name not in rec.env and name not in rec.env_written:
                     rec.env[name] = value
 
-    def note_env_written(self, name):
+    def note_env_written(self, name: str) -> None:
+        """Note that the environment variable ``name`` was set or removed (it is then not an input)."""
         for rec in self.active:
             rec.env_written.add(name)
 
-    def note_env_iterated(self):
+    def note_env_iterated(self) -> None:
+        """Note that user code iterated the whole environment (every variable is then an input)."""
         if not _read_by_user_code():
             return
         for rec in self.active:
@@ -173,12 +181,12 @@ class _Recorder:
 _RECORDER = _Recorder()
 
 
-def _audited_path(arg):
+def _audited_path(arg: object) -> str | None:
     """The absolute path an audit event names, or None for a file descriptor, no path or an undecodable one."""
     if isinstance(arg, int) or arg is None:
         return None
     try:
-        return os.path.abspath(os.fsdecode(arg))
+        return os.path.abspath(os.fsdecode(arg))  # type: ignore[arg-type]  # a TypeError says it is no path
     except (TypeError, ValueError):
         return None
 # a distribution's metadata (its entry points, RECORD...) is identified with the distribution, by version
@@ -187,11 +195,11 @@ _IMPORT_LISTERS = ("<frozen importlib._bootstrap", os.path.dirname(importlib.met
 _METADATA_BACKPORT = f"{os.sep}importlib_metadata{os.sep}"  # the PyPI backport of importlib.metadata
 
 
-def _listed_to_import():
+def _listed_to_import() -> bool:
     """True when a folder is listed by the import system (a finder filling its cache of a ``sys.path`` folder,
     as a module first imported inside a stage makes it) or by ``importlib.metadata`` looking for distributions:
     what is found there is identified by the imported module or the distribution, not by the folder's names."""
-    frame = sys._getframe(2)  # 0: this function, 1: the audit hook, 2: the code that listed
+    frame: types.FrameType | None = sys._getframe(2)  # 0: this function, 1: the audit hook, 2: the code that listed
     if frame is None:
         return False
     filename = frame.f_code.co_filename
@@ -202,12 +210,12 @@ _ENGINE_DIRS = tuple(os.path.join(os.path.dirname(os.path.dirname(os.path.abspat
                      for part in ("engine", "identity"))
 
 
-def _done_by_engine():
+def _done_by_engine() -> bool:
     """True when the file open or folder listing being audited is the engine's own (the store reading an
     entry or its settings, the key walk listing distributions), whichever library it goes through
     (``np.load``, pyarrow): the first code up the stack that is neither a library nor the standard
     library is then in ``arlo_dag/engine`` or ``arlo_dag/identity``, not in the stage."""
-    frame = sys._getframe(2)  # 0: this function, 1: the audit hook, 2: the code that opened or listed
+    frame: types.FrameType | None = sys._getframe(2)  # 0: this function, 1: the audit hook, 2: the code that opened or listed
     for _ in range(64):
         if frame is None:
             return False
@@ -225,10 +233,10 @@ _ENVIRON_PLUMBING = frozenset({__file__, os.__file__, getattr(os.getenv, "__code
 _FRAMEWORK_DIR = os.path.dirname(os.path.dirname(os.path.abspath(__file__))) + os.sep
 
 
-def _read_by_user_code():
+def _read_by_user_code() -> bool:
     """True when the code reading ``os.environ`` (past ``os.getenv`` and ``Mapping.get``) is user code: a
     library's or the engine's reads of its own settings are identified with that code (by version)."""
-    frame = sys._getframe(2)
+    frame: types.FrameType | None = sys._getframe(2)
     while frame is not None and frame.f_code.co_filename in _ENVIRON_PLUMBING:
         frame = frame.f_back
     if frame is None:
@@ -237,10 +245,10 @@ def _read_by_user_code():
     return not (is_library_file(filename) or filename.startswith(_FRAMEWORK_DIR))
 
 
-class _RecordingEnviron(os._Environ):
+class _RecordingEnviron(os._Environ[str]):
     """``os.environ`` while a stage runs: reads are noted (see the module docstring)."""
 
-    def __getitem__(self, key):
+    def __getitem__(self, key: str) -> str:
         try:
             value = super().__getitem__(key)
         except KeyError:
@@ -249,20 +257,20 @@ class _RecordingEnviron(os._Environ):
         _RECORDER.note_env(key, value)
         return value
 
-    def __setitem__(self, key, value):
+    def __setitem__(self, key: str, value: str) -> None:
         _RECORDER.note_env_written(key)
         super().__setitem__(key, value)
 
-    def __delitem__(self, key):
+    def __delitem__(self, key: str) -> None:
         _RECORDER.note_env_written(key)
         super().__delitem__(key)
 
-    def __iter__(self):
+    def __iter__(self) -> Iterator[str]:
         _RECORDER.note_env_iterated()
         return super().__iter__()
 
 
-def _recording_environ_class(base):
+def _recording_environ_class(base: type) -> type:
     """The recording class for ``os.environ`` (whose class is ``os._Environ`` unless a tool replaced it)."""
     if base is os._Environ:
         return _RecordingEnviron
@@ -283,29 +291,32 @@ class Recording:
             point the stage continues from), kept in :meth:`inputs`.
     """
 
-    def __init__(self, exclude=(), static_modules=(), static_libraries=(), all_user_modules=False, seed_inputs=()):
+    def __init__(self, exclude: Iterable[str] = (), static_modules: Iterable[str] = (),
+                 static_libraries: Iterable[str] = (), all_user_modules: bool = False,
+                 seed_inputs: Iterable[Input] = ()) -> None:
         self.excluded = _excluded_prefixes(exclude)
         self.static_modules = set(static_modules)
         self.static_libraries = set(static_libraries)
         self.all_user_modules = all_user_modules
         self.seed_inputs = list(seed_inputs)
-        self.files = {}  # path -> (size, mtime_ns) at its first read, or None when it did not exist
-        self.written = set()
-        self.listings = set()
-        self.env = {}
-        self.env_written = set()
+        self.files: dict[str, Stat | None] = {}  # path -> its stat at its first read, or None when it did not exist
+        self.written: set[str] = set()
+        self.listings: set[str] = set()
+        self.env: dict[str, str | None] = {}
+        self.env_written: set[str] = set()
         self.env_iterated = False
-        self.imports = set()
+        self.imports: set[str] = set()
 
-    def __enter__(self):
+    def __enter__(self) -> "Recording":
         _RECORDER.start(self)
         return self
 
-    def __exit__(self, *exc):
+    def __exit__(self, *exc: object) -> Literal[False]:
         _RECORDER.stop(self)
         return False
 
-    def note_open(self, path, writing):
+    def note_open(self, path: str, writing: bool) -> None:
+        """Note a file opened (for writing: it is then the stage's own, never an input)."""
         if writing:
             self.written.add(path)
             return
@@ -313,23 +324,24 @@ class Recording:
             return
         self.files[path] = stat_of(path)
 
-    def note_listing(self, path):
+    def note_listing(self, path: str) -> None:
+        """Note a folder listed (unless it is excluded)."""
         if not self._excluded(path + os.sep):
             self.listings.add(path)
 
-    def _excluded(self, path):
+    def _excluded(self, path: str) -> bool:
         return (path.startswith(self.excluded) or path.endswith(_SOURCE_SUFFIXES)
                 or f"{os.sep}__pycache__{os.sep}" in path or any(m in path for m in _METADATA_DIRS))
 
-    def inputs(self):
+    def inputs(self) -> list[Input]:
         """The recorded inputs as JSON-able dicts, sorted (see :func:`describe_input`).
 
         Raises:
             UnstableInput: a file read by the stage changed while it ran.
         """
-        out = {}
-        for item in self.seed_inputs:
-            out[_input_id(item)] = item
+        out: dict[str, Input] = {}
+        for seed in self.seed_inputs:
+            out[_input_id(seed)] = seed
         for path, first in list(self.files.items()):  # a copy: the hook may add to it from another thread
             if path in self.written:
                 continue
@@ -357,7 +369,7 @@ class Recording:
             out[_input_id(item)] = item
         return [out[k] for k in sorted(out)]
 
-    def inputs_so_far(self):
+    def inputs_so_far(self) -> list[Input] | None:
         """:meth:`inputs` while the stage still runs (what a budget point offered now depends on), or None
         when a file read has changed since."""
         try:
@@ -365,11 +377,13 @@ class Recording:
         except UnstableInput:
             return None
 
-    def _module_inputs(self):
+    def _module_inputs(self) -> list[Input]:
+        """The user modules imported while the stage ran (and the libraries the static key lacks)."""
         names = set(list(self.imports))
         if self.all_user_modules:
             names.update(n for n, m in list(sys.modules.items()) if m is not None and library_of(n) is None)
-        libraries, items = {}, []
+        libraries: dict[str, str] = {}
+        items: list[Input] = []
         for name in sorted(names):
             top = name.partition(".")[0]
             if name in self.static_modules or name in _MAIN_NAMES or top == _FRAMEWORK:
@@ -386,7 +400,7 @@ class Recording:
         return items
 
 
-def _input_id(item):
+def _input_id(item: Mapping[str, Any]) -> str:
     return f"{item['kind']}:{item.get('path') or item.get('name')}"
 
 

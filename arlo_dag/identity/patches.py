@@ -16,6 +16,7 @@ import ast
 import os
 import sys
 import types
+from collections.abc import Iterable, Iterator
 
 from arlo_dag.core.session import current_session
 from arlo_dag.identity.code_identity import library_of
@@ -31,21 +32,26 @@ class Patch:
 
     Attributes:
         where (str): ``module:line`` of the assignment; target (str): the dotted attribute replaced.
+
+    Args:
+        where (str), target (str): as above.
+        holder (object): the library module or class whose attribute is replaced.
+        attr (str): the attribute's name.
     """
 
     __slots__ = ("where", "target", "_holder", "_attr")
 
-    def __init__(self, where, target, holder, attr):
+    def __init__(self, where: str, target: str, holder: object, attr: str) -> None:
         self.where, self.target, self._holder, self._attr = where, target, holder, attr
 
-    def value(self):
+    def value(self) -> object:
         """What the attribute holds now (None when it was removed)."""
         return getattr(self._holder, self._attr, None)
 
 
-def _bindings(tree):
+def _bindings(tree: ast.Module) -> set[str]:
     """The top-level names an ``import`` statement binds (``import a.b`` binds ``a``)."""
-    names = set()
+    names: set[str] = set()
     for node in _top_level(tree.body):
         if isinstance(node, ast.Import):
             for alias in node.names:
@@ -57,7 +63,8 @@ def _bindings(tree):
     return names
 
 
-def _top_level(body):
+def _top_level(body: Iterable[ast.stmt]) -> Iterator[ast.stmt]:
+    """The statements of a module's top level, also those inside ``if`` / ``try`` / ``with`` blocks there."""
     for node in body:
         yield node
         if isinstance(node, (ast.If, ast.Try, ast.With)):
@@ -67,8 +74,9 @@ def _top_level(body):
                 yield from _top_level(handler.body)
 
 
-def _dotted(expr):
-    parts = []
+def _dotted(expr: ast.expr) -> tuple[str, ...] | None:
+    """``('a', 'b', 'c')`` for the expression ``a.b.c``, None for anything else."""
+    parts: list[str] = []
     while isinstance(expr, ast.Attribute):
         parts.append(expr.attr)
         expr = expr.value
@@ -78,14 +86,21 @@ def _dotted(expr):
     return None
 
 
-def patches_in_source(source):
+def patches_in_source(source: str | bytes) -> tuple[tuple[int, tuple[str, ...], str], ...]:
     """``(line, dotted holder, attribute)`` of each import-time assignment to an attribute of an imported
-    name found in ``source`` (Python text)."""
+    name found in ``source``.
+
+    Args:
+        source (str or bytes): Python source.
+
+    Raises:
+        SyntaxError / ValueError: ``source`` does not parse.
+    """
     tree = ast.parse(source)
     bound = _bindings(tree)
-    found = []
+    found: list[tuple[int, tuple[str, ...], str]] = []
     for node in _top_level(tree.body):
-        targets = []
+        targets: list[ast.expr] = []
         if isinstance(node, ast.Assign):
             targets = node.targets
         elif isinstance(node, (ast.AugAssign, ast.AnnAssign)):
@@ -105,13 +120,14 @@ def patches_in_source(source):
     return tuple(found)
 
 
-def _patches_in_file(path):
+def _patches_in_file(path: str) -> tuple[tuple[int, tuple[str, ...], str], ...]:
+    """:func:`patches_in_source` of a file, remembered while its size and mtime hold (``()`` when unreadable)."""
     try:
         st = os.stat(path)
     except OSError:
         return ()
     memo_key = (path, st.st_size, st.st_mtime_ns)
-    found = _FOUND.get(memo_key)
+    found: tuple[tuple[int, tuple[str, ...], str], ...] | None = _FOUND.get(memo_key)
     if found is None:
         try:
             with open(path, "rb") as fh:
@@ -122,7 +138,7 @@ def _patches_in_file(path):
     return found
 
 
-def _is_library_object(obj):
+def _is_library_object(obj: object) -> bool:
     if isinstance(obj, types.ModuleType):
         return library_of(obj.__name__) is not None
     if isinstance(obj, type):
@@ -130,7 +146,7 @@ def _is_library_object(obj):
     return False
 
 
-def library_patches():
+def library_patches() -> list[Patch]:
     """The :class:`Patch` of every library attribute replaced at import time by a loaded user module."""
     out = []
     for name, mod in sorted(list(sys.modules.items()), key=lambda kv: kv[0]):
