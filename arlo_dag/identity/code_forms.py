@@ -26,10 +26,8 @@ from arlo_dag.identity.code_identity import (
 )
 from arlo_dag.identity.code_identity import code_digest as _code_digest
 from arlo_dag.identity.code_memo import ABSENT
-from arlo_dag.identity.value_forms import Form, Unhashable
-
-if TYPE_CHECKING:  # the walk mixes this class in; it imports this module
-    from arlo_dag.identity.code_walk import _Node, _Ref
+from arlo_dag.identity.code_nodes import Form, Node, Ref
+from arlo_dag.identity.value_forms import Unhashable
 
 __all__ = ["CodeForms"]
 
@@ -56,11 +54,11 @@ class CodeForms:
     if TYPE_CHECKING:  # supplied by the walk
         def canon(self, value: object) -> Form: ...
 
-        def code(self, obj: object) -> "_Ref": ...
+        def code(self, obj: object) -> Ref: ...
 
-        def _read(self, node: "_Node", kind: str, holder: object, name: object, value: object) -> None: ...
+        def _read(self, node: Node, kind: str, holder: object, name: object, value: object) -> None: ...
 
-    def _code_form(self, obj: object, node: "_Node") -> Form:
+    def _code_form(self, obj: object, node: Node) -> Form:
         """The form of one code object (a class, a function, a method, a builtin...).
 
         Raises:
@@ -98,14 +96,14 @@ class CodeForms:
         node.libs.add(lib)
         return {"builtin": f"{module}.{name}", "lib": lib}
 
-    def _library(self, node: "_Node | None", modname: str | None) -> str | None:
+    def _library(self, node: Node | None, modname: str | None) -> str | None:
         """:func:`library_of`, noted as a read on ``node`` (a test may stand in another version)."""
         lib = library_of(modname)
         if node is not None:
             node.reads.append(("item", _LIBRARY_KINDS, modname, lib))
         return lib
 
-    def _library_form(self, obj: object, module: str | None, node: "_Node | None" = None) -> dict[str, str] | None:
+    def _library_form(self, obj: object, module: str | None, node: Node | None = None) -> dict[str, str] | None:
         """``{lib, name}`` when ``obj`` is library code, else None (then it is walked).
 
         Library code is code of a library module whose own code lives in library files: a class or
@@ -127,7 +125,7 @@ class CodeForms:
                 return None
         return {"lib": lib, "name": f"{module}.{_qualname(obj)}"}
 
-    def _class_form(self, cls: type, node: "_Node") -> Form:
+    def _class_form(self, cls: type, node: Node) -> Form:
         """A class by its bases, metaclass and members (a library class by its distribution)."""
         lib = self._library_form(cls, cls.__module__, node)
         if lib is not None:
@@ -152,7 +150,7 @@ class CodeForms:
         return {"class": f"{cls.__module__}.{_qualname(cls)}", "bases": [self.code(b) for b in cls.__bases__],
                 "meta": None if meta is type else self.code(meta), "members": members}
 
-    def _function_form(self, fn: types.FunctionType, node: "_Node") -> Form:
+    def _function_form(self, fn: types.FunctionType, node: Node) -> Form:
         """A function by its code, what its run-time lookups add, its attributes, defaults and closure, the
         module-level values it reads and the modules it imports (a library function by its distribution,
         with the user code it carries).
@@ -186,7 +184,7 @@ class CodeForms:
             form["imports"] = [self._import_form(mod, level, glb, names, node) for mod, level in imports]
         return form
 
-    def _function_values(self, fn: types.FunctionType, node: "_Node") -> dict[str, Form]:
+    def _function_values(self, fn: types.FunctionType, node: Node) -> dict[str, Form]:
         """The values a function carries: its attributes, defaults, keyword defaults and closure cells.
 
         Raises:
@@ -206,7 +204,7 @@ class CodeForms:
             form["closure"] = self._closure_form(fn, node)
         return form
 
-    def _closure_form(self, fn: types.FunctionType, node: "_Node") -> list[list[Form]]:
+    def _closure_form(self, fn: types.FunctionType, node: Node) -> list[list[Form]]:
         """``[name, form]`` of each closure cell of ``fn`` (``'<empty>'`` for a cell not assigned yet)."""
         cells: list[list[Form]] = []
         for var, cell in zip(fn.__code__.co_freevars, fn.__closure__ or ()):
@@ -221,7 +219,7 @@ class CodeForms:
         return cells
 
     def _globals_read(self, fn: types.FunctionType, glb: Mapping[str, Any], names: Iterable[str],
-                      node: "_Node") -> dict[str, Form]:
+                      node: Node) -> dict[str, Form]:
         """The forms of the module-level values a function reads (by name; a module by what is read of it).
 
         Raises:
@@ -242,7 +240,7 @@ class CodeForms:
                 raise Unhashable(f"{_qualname(fn)} reads the module-level value {name!r}: {exc}") from None
         return reads
 
-    def _carried(self, fn: types.FunctionType, node: "_Node") -> dict[str, Form]:
+    def _carried(self, fn: types.FunctionType, node: Node) -> dict[str, Form]:
         """The user code a library function holds: a decorator's wrapper (``functools.wraps``' ``__wrapped__``,
         torch's ``no_grad``, ``contextlib.contextmanager``), a dispatch registry (``singledispatch``), a
         closure cell or an attribute holding user functions or classes.  Library state beside them (locks,
@@ -266,7 +264,7 @@ class CodeForms:
         return out
 
     def _dynamic_form(self, fn: types.FunctionType, code: types.CodeType, glb: dict[str, Any],
-                      node: "_Node") -> _Widened | None:
+                      node: Node) -> _Widened | None:
         """What a function's run-time lookups add to its key (see :func:`dynamic_lookups`), or None.
 
         Returns a :class:`_Widened` ``(names, imports, widened)``: names spelled out as literals
@@ -279,7 +277,7 @@ class CodeForms:
 
         Args:
             fn (function): the function; code (types.CodeType): its code; glb (dict): its globals;
-            node (_Node): its node.
+            node (Node): its node.
 
         Raises:
             Unhashable: a module hashed whole holds a value that cannot be hashed.
@@ -304,7 +302,7 @@ class CodeForms:
                 self._eval_lookup(d, where, fn, glb, node, found)
         return found
 
-    def _attr_lookup(self, d: DynamicLookup, where: str, glb: dict[str, Any], node: "_Node",
+    def _attr_lookup(self, d: DynamicLookup, where: str, glb: dict[str, Any], node: Node,
                      found: _Widened) -> None:
         """``getattr(target, name)`` and its kin: a literal name is read; a computed name on a user module
         hashes that whole module."""
@@ -320,7 +318,7 @@ class CodeForms:
                                          "action": f"the whole module {target.__name__} is in the key"})
 
     def _globals_lookup(self, d: DynamicLookup, where: str, fn: types.FunctionType, glb: dict[str, Any],
-                        node: "_Node", found: _Widened) -> None:
+                        node: Node, found: _Widened) -> None:
         """``globals()[name]``: a literal name is read; a computed one hashes every module-level value."""
         if isinstance(d.name, str):
             found.names.add(d.name)
@@ -329,7 +327,7 @@ class CodeForms:
             node.dynamic.append({"where": where, "what": "globals()[<computed name>]",
                                  "action": "every module-level value of its module is in the key"})
 
-    def _import_lookup(self, d: DynamicLookup, where: str, glb: dict[str, Any], node: "_Node",
+    def _import_lookup(self, d: DynamicLookup, where: str, glb: dict[str, Any], node: Node,
                        found: _Widened) -> None:
         """``importlib.import_module(name)``, ``__import__(name)``: a literal (or module-level constant)
         absolute name joins the imports; otherwise every user module loaded is recorded."""
@@ -346,7 +344,7 @@ class CodeForms:
                                  "observe": True})
 
     def _eval_lookup(self, d: DynamicLookup, where: str, fn: types.FunctionType, glb: dict[str, Any],
-                     node: "_Node", found: _Widened) -> None:
+                     node: Node, found: _Widened) -> None:
         """``eval`` / ``exec``: a literal source adds the names and imports of its code; a computed one
         hashes every module-level value and records every user module loaded."""
         compiled = _compiled(d) if isinstance(d.name, str) else None
@@ -361,7 +359,7 @@ class CodeForms:
                              "action": "its module's values are in the key and every user module loaded "
                                        "when the stage ends is recorded", "observe": True})
 
-    def module_whole(self, mod: types.ModuleType, node: "_Node") -> Form:
+    def module_whole(self, mod: types.ModuleType, node: Node) -> Form:
         """A user module by every one of its module-level values (for code that looks names up in it by a
         computed name); a library module by its distribution.
 
@@ -375,7 +373,7 @@ class CodeForms:
         node.reads.append(("keys", mod, None, tuple(mod.__dict__)))
         return {"module": mod.__name__, "whole": self._values_of(mod.__dict__, node, f"module {mod.__name__}")}
 
-    def _whole_globals(self, fn: types.FunctionType, glb: dict[str, Any], node: "_Node") -> dict[str, Form]:
+    def _whole_globals(self, fn: types.FunctionType, glb: dict[str, Any], node: Node) -> dict[str, Form]:
         """Every module-level value of a function's globals (for code that looks names up in them)."""
         mod = sys.modules.get(glb.get("__name__") or "")
         if mod is not None and getattr(mod, "__dict__", None) is glb:
@@ -384,7 +382,7 @@ class CodeForms:
             node.reads.append(("mutable", glb, None, ("shape", ("keys", tuple(glb)))))
         return self._values_of(glb, node, f"the globals of {_qualname(fn)}")
 
-    def _values_of(self, namespace: Mapping[str, Any], node: "_Node", what: str) -> dict[str, Form]:
+    def _values_of(self, namespace: Mapping[str, Any], node: Node, what: str) -> dict[str, Form]:
         """The forms of a namespace's values (dunder names left out), ``what`` named in the error.
 
         Raises:
@@ -404,7 +402,7 @@ class CodeForms:
         return out
 
     def _import_form(self, modname: str, level: int, glb: Mapping[str, Any], names: Iterable[str],
-                     node: "_Node") -> Form:
+                     node: Node) -> Form:
         """An ``import`` inside a function: a library by its distribution, a user module by what the code
         reads of it.
 
@@ -429,7 +427,7 @@ class CodeForms:
                 raise Unhashable(f"cannot import {modname!r} to hash it: {exc}") from None
         return {"import": modname, "module": self.module(mod, names, node)}
 
-    def module(self, mod: types.ModuleType, names: Iterable[str], node: "_Node | None" = None,
+    def module(self, mod: types.ModuleType, names: Iterable[str], node: Node | None = None,
                seen: tuple[str, ...] = ()) -> Form:
         """A module: libraries by distribution; user modules by the attributes the code reads of them.
 

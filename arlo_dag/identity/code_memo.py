@@ -12,22 +12,18 @@ import functools
 import hashlib
 import types
 from collections.abc import Callable
-from typing import TYPE_CHECKING, Any, TypeAlias, cast
+from typing import Any, TypeAlias, cast
 
 import numpy as np
 
 from arlo_dag.core.session import current_session
 from arlo_dag.identity.code_identity import MemoDict
+from arlo_dag.identity.code_nodes import Node, Read
 from arlo_dag.identity.value_forms import instance_state
 
-if TYPE_CHECKING:  # the walk's nodes are what is remembered; the walk imports this module
-    from arlo_dag.identity.code_walk import _Node
-
 __all__ = ["ABSENT", "CODE_TYPES", "REMEMBERED", "Remembered", "ComponentChecks", "is_frozen", "fingerprint_of",
-           "read_still_gives"]
+           "read_still_gives", "Read"]
 
-#: One read a digest was built from: ``(kind, holder, name, value)`` (see the module docstring).
-Read: TypeAlias = tuple[str, Any, Any, Any]
 #: ``content_digest(value)``: the digest of a value's content, None when it cannot be hashed.
 ContentDigest: TypeAlias = Callable[[object], "str | None"]
 
@@ -126,14 +122,14 @@ class Remembered:
     whole component is remembered.
 
     Args:
-        node (_Node): the walk's node, digested.
+        node (Node): the walk's node, digested.
         trace (dict, None): what ``--explain`` shows of it (None for library code).
         component (tuple): the objects digested together with it.
     """
 
     __slots__ = ("obj", "digest", "name", "reads", "children", "libs", "trace", "component", "checks")
 
-    def __init__(self, node: "_Node", trace: dict[str, Any] | None, component: tuple[object, ...]) -> None:
+    def __init__(self, node: Node, trace: dict[str, Any] | None, component: tuple[object, ...]) -> None:
         self.obj: object = node.obj
         self.digest: str | None = node.digest
         self.name: str = node.name

@@ -27,14 +27,13 @@ from arlo_dag.identity.code_memo import (
     CODE_TYPES,
     REMEMBERED,
     ComponentChecks,
-    Read,
     Remembered,
     fingerprint_of,
     is_frozen,
 )
+from arlo_dag.identity.code_nodes import Form, Node, Ref
 from arlo_dag.identity.value_forms import (
     LAZY_LIBRARIES,
-    Form,
     Unhashable,
     canonical,
     instance_state,
@@ -47,36 +46,6 @@ __all__ = ["Walk", "digest_of", "CODE_TYPES"]
 _MAX_DEPTH = 200
 
 
-class _Node:
-    """One code object of a walk: its form (with references to other nodes) and, once known, its digest."""
-
-    __slots__ = ("obj", "name", "form", "digest", "index", "low", "on_stack", "reads", "children", "libs", "dynamic")
-
-    def __init__(self, obj: object, name: str, index: int) -> None:
-        self.obj, self.name, self.index, self.low = obj, name, index, index
-        self.form: Form = None
-        self.digest: str | None = None
-        self.on_stack = True
-        self.reads: list[Read] = []
-        self.children: list[object] = []
-        self.libs: set[str] = set()
-        self.dynamic: list[dict[str, Any]] = []  # the run-time lookups its code makes and what the walk did about each
-
-
-class _Ref:
-    """A reference, inside a form, to a node whose digest may not be known yet."""
-
-    __slots__ = ("node",)
-
-    def __init__(self, node: _Node) -> None:
-        self.node = node
-
-    @property
-    def name(self) -> str:
-        """The referenced node's name (``module.qualname``)."""
-        return self.node.name
-
-
 def _dumps(form: Form, inside: set[int] | None = None) -> str:
     """JSON of a form: references by digest, or by name for members of the component ``inside``.
 
@@ -85,7 +54,7 @@ def _dumps(form: Form, inside: set[int] | None = None) -> str:
         inside (set[int], None): the ids of the nodes of the component being digested.
     """
 
-    def resolve(ref: _Ref) -> object:
+    def resolve(ref: Ref) -> object:
         node = ref.node
         if inside is not None and id(node) in inside:
             return {"scc": node.name}
@@ -123,18 +92,18 @@ class Walk(CodeForms):
     def __init__(self, trace: bool = False) -> None:
         register_lazy_types()
         self.depth = 0
-        self.nodes: dict[int, _Node] = {}  # id(obj) -> _Node, for every code object of this walk
+        self.nodes: dict[int, Node] = {}  # id(obj) -> Node, for every code object of this walk
         self.keep: list[object] = []  # objects whose ids are keys here stay alive for the pass
         self.trace: dict[str, dict[str, Any]] | None = {} if trace else None
-        self._stack: list[_Node] = []  # Tarjan's stack of nodes
-        self._open: list[_Node] = []  # nodes being walked (the call path)
+        self._stack: list[Node] = []  # Tarjan's stack of nodes
+        self._open: list[Node] = []  # nodes being walked (the call path)
         self._objects: list[list[int]] = [[]]  # ids of plain objects being walked (to cut their cycles), per code node
         self._counter = 0
         self.validated: dict[int, bool] = {}  # id(component) -> bool, remembered components checked in this pass
-        self.top: list[_Node] = []  # nodes referenced from outside any code (see :meth:`reached`)
-        self._closures: dict[int, dict[int, _Node]] = {}  # id(top node's object) -> {id(obj): node} of all it reaches
+        self.top: list[Node] = []  # nodes referenced from outside any code (see :meth:`reached`)
+        self._closures: dict[int, dict[int, Node]] = {}  # id(top node's object) -> {id(obj): node} of all it reaches
 
-    def reached(self, roots: Iterable[_Node]) -> list[_Node]:
+    def reached(self, roots: Iterable[Node]) -> list[Node]:
         """The nodes reachable from ``roots`` (nodes), each once.
 
         The closure of each root is computed once per walk and remembered (``roots`` are top-level
@@ -142,9 +111,9 @@ class Walk(CodeForms):
         of one plan share most of their code, and each asks for its own roots' closure.
 
         Args:
-            roots (list[_Node]): nodes of this walk.
+            roots (list[Node]): nodes of this walk.
         """
-        out: dict[int, _Node] = {}
+        out: dict[int, Node] = {}
         closures = self._closures
         for root in roots:
             closure = closures.get(id(root.obj))
@@ -153,9 +122,9 @@ class Walk(CodeForms):
             out.update(closure)
         return list(out.values())
 
-    def _closure_of(self, root: _Node) -> dict[int, _Node]:
+    def _closure_of(self, root: Node) -> dict[int, Node]:
         """``{id(obj): node}`` of every node ``root`` reaches (itself included)."""
-        out: dict[int, _Node] = {}
+        out: dict[int, Node] = {}
         todo, nodes = [root], self.nodes
         while todo:
             node = todo.pop()
@@ -213,7 +182,7 @@ class Walk(CodeForms):
             path.pop()
 
     # -- code -------------------------------------------------------------------------------------------
-    def code(self, obj: object) -> _Ref:
+    def code(self, obj: object) -> Ref:
         """A reference to the node of a function, class, method or other callable (digested later).
 
         Raises:
@@ -230,12 +199,12 @@ class Walk(CodeForms):
                 parent.low = min(parent.low, node.low)
         else:
             self.top.append(node)
-        return _Ref(node)
+        return Ref(node)
 
-    def _walk_node(self, obj: object) -> _Node:
+    def _walk_node(self, obj: object) -> Node:
         """A new node for ``obj``, its form built (and its component digested once it is closed)."""
         key = id(obj)
-        node = _Node(obj, _name_of(obj), self._counter)
+        node = Node(obj, _name_of(obj), self._counter)
         self._counter += 1
         self.nodes[key] = node
         self.keep.append(obj)
@@ -251,9 +220,9 @@ class Walk(CodeForms):
             self._close_component(node)
         return node
 
-    def _close_component(self, root: _Node) -> None:
+    def _close_component(self, root: Node) -> None:
         """Digest the component whose root is ``root`` (Tarjan) and remember its members' digests."""
-        members: list[_Node] = []
+        members: list[Node] = []
         while True:
             n = self._stack.pop()
             n.on_stack = False
@@ -323,7 +292,7 @@ class Walk(CodeForms):
         key = id(remembered.obj)
         if key in self.nodes:
             return
-        node = _Node(remembered.obj, remembered.name, -1)
+        node = Node(remembered.obj, remembered.name, -1)
         node.on_stack = False
         node.digest, node.children, node.libs = remembered.digest, remembered.children, remembered.libs
         self.nodes[key] = node
@@ -331,7 +300,7 @@ class Walk(CodeForms):
         if self.trace is not None and remembered.trace is not None:
             self.trace[remembered.name] = remembered.trace
 
-    def _read(self, node: _Node, kind: str, holder: object, name: object, value: object) -> None:
+    def _read(self, node: Node, kind: str, holder: object, name: object, value: object) -> None:
         """Note on ``node`` that its form read ``value`` (and, for a mutable value, its fingerprint)."""
         node.reads.append((kind, holder, name, value))
         if not is_frozen(value):

@@ -18,16 +18,14 @@ import sys
 import threading
 import types
 from collections.abc import Callable
-from typing import TYPE_CHECKING, Any, TypeAlias, TypeVar, overload
+from typing import Any, TypeAlias, TypeVar, overload
 
 import numpy as np
 
 from arlo_dag.core.session import current_session
 from arlo_dag.identity.code_identity import MemoDict
 from arlo_dag.identity.code_identity import code_digest as _code_digest
-
-if TYPE_CHECKING:  # the walk hands itself to every handler; it imports this module
-    from arlo_dag.identity.code_walk import Walk
+from arlo_dag.identity.code_nodes import Form, WalkLike
 
 __all__ = ["Unhashable", "register_hasher", "canonical", "instance_state", "is_pure_python", "register_lazy_types",
            "sort_key", "LAZY_LIBRARIES"]
@@ -37,22 +35,19 @@ class Unhashable(Exception):
     """A value has no stable content hash (the message says which part and why)."""
 
 
-#: A canonical form: plain JSON-able data (None, bool, str, lists, dicts with str keys), in which code
-#: appears as references to the walk's nodes (digested when the form is dumped).
-Form: TypeAlias = Any
 #: A handler of :func:`canonical`: ``handler(value, walk) -> form``.
-Handler: TypeAlias = Callable[[Any, "Walk"], Form]
+Handler: TypeAlias = Callable[[Any, WalkLike], Form]
 _F = TypeVar("_F", bound=Callable[..., Any])
 
 
 # -- the registry -----------------------------------------------------------------------------------------
 @functools.singledispatch
-def canonical(value: object, walk: "Walk") -> Form:
+def canonical(value: object, walk: WalkLike) -> Form:
     """The canonical form of ``value`` (dispatched on its type).
 
     Args:
         value: any value.
-        walk (Walk): the walk the form is built in (containers hand their elements back to it).
+        walk (WalkLike): the walk the form is built in (containers hand their elements back to it).
 
     Raises:
         Unhashable: when part of the value has no stable hash.
@@ -91,7 +86,7 @@ def register_hasher(cls: type, fn: _F | None = None) -> _F | Callable[[_F], _F]:
         return decorate
     registered = fn
 
-    def canon(value: object, walk: "Walk") -> Form:
+    def canon(value: object, walk: WalkLike) -> Form:
         return {"registered": walk.code(type(value)), "value": walk.canon(registered(value))}
 
     canonical.register(cls)(canon)
@@ -114,49 +109,49 @@ def sort_key(form: Form) -> str:
 
 @_register(type(Ellipsis))
 @_register(type(NotImplemented))
-def _(value: Any, walk: "Walk") -> Form:
+def _(value: Any, walk: WalkLike) -> Form:
     return {"const": repr(value)}
 
 
 @_register(type(None))
 @_register(bool)
 @_register(str)
-def _(value: Any, walk: "Walk") -> Form:
+def _(value: Any, walk: WalkLike) -> Form:
     return value
 
 
 @_register(np.bool_)
-def _(value: Any, walk: "Walk") -> Form:
+def _(value: Any, walk: WalkLike) -> Form:
     return {"np.bool": bool(value)}
 
 
 @_register(int)
 @_register(np.integer)
-def _(value: Any, walk: "Walk") -> Form:
+def _(value: Any, walk: WalkLike) -> Form:
     return {"int": str(int(value))}
 
 
 @_register(float)
 @_register(np.floating)
-def _(value: Any, walk: "Walk") -> Form:
+def _(value: Any, walk: WalkLike) -> Form:
     f = float(value)
     return {"float": "nan" if math.isnan(f) else repr(f), "t": type(value).__name__}
 
 
 @_register(complex)
 @_register(np.complexfloating)
-def _(value: Any, walk: "Walk") -> Form:
+def _(value: Any, walk: WalkLike) -> Form:
     return {"complex": repr(complex(value))}
 
 
 @_register(bytes)
 @_register(bytearray)
-def _(value: Any, walk: "Walk") -> Form:
+def _(value: Any, walk: WalkLike) -> Form:
     return {type(value).__name__: hashlib.sha256(bytes(value)).hexdigest()}
 
 
 @_register(np.ndarray)
-def _(value: Any, walk: "Walk") -> Form:
+def _(value: Any, walk: WalkLike) -> Form:
     if value.dtype == object:
         return {"objarray": [walk.canon(v) for v in value.ravel().tolist()], "shape": list(value.shape)}
     arr = np.ascontiguousarray(value)
@@ -164,18 +159,18 @@ def _(value: Any, walk: "Walk") -> Form:
 
 
 @_register(np.dtype)
-def _(value: Any, walk: "Walk") -> Form:
+def _(value: Any, walk: WalkLike) -> Form:
     return {"dtype": value.str}
 
 
 @_register(pathlib.PurePath)
-def _(value: Any, walk: "Walk") -> Form:  # by the path it names: its lazily filled caches (_str, _hash, parts) are not state
+def _(value: Any, walk: WalkLike) -> Form:  # by the path it names: its lazily filled caches (_str, _hash, parts) are not state
     return {"path": str(value), "t": type(value).__name__}
 
 
 @_register(list)
 @_register(tuple)
-def _(value: Any, walk: "Walk") -> Form:
+def _(value: Any, walk: WalkLike) -> Form:
     body = [walk.canon(v) for v in value]
     if type(value) not in (list, tuple):  # a namedtuple or list subclass: its class matters too
         return {"seq": walk.code(type(value)), "items": body, "state": walk.canon(instance_state(value))}
@@ -184,7 +179,7 @@ def _(value: Any, walk: "Walk") -> Form:
 
 @_register(set)
 @_register(frozenset)
-def _(value: Any, walk: "Walk") -> Form:
+def _(value: Any, walk: WalkLike) -> Form:
     return {"set": sorted((walk.canon(v) for v in value), key=sort_key)}
 
 
@@ -194,13 +189,13 @@ class StateDict(dict[str, Any]):
 
 
 @_register(StateDict)
-def _(value: Any, walk: "Walk") -> Form:
+def _(value: Any, walk: WalkLike) -> Form:
     keyed = sorted(((walk.canon(k), k) for k in value), key=lambda kv: sort_key(kv[0]))
     return {"state": [[ck, walk.canon(value[k])] for ck, k in keyed]}
 
 
 @_register(dict)
-def _(value: Any, walk: "Walk") -> Form:
+def _(value: Any, walk: WalkLike) -> Form:
     """Dicts in insertion order: a stage that iterates one (``list(d)[0]``, a sum of floats in order)
     gives what that order gives."""
     if isinstance(value, MemoDict):
@@ -213,55 +208,55 @@ def _(value: Any, walk: "Walk") -> Form:
 
 
 @_register(types.MappingProxyType)
-def _(value: Any, walk: "Walk") -> Form:
+def _(value: Any, walk: WalkLike) -> Form:
     return {"mappingproxy": walk.canon(dict(value))}
 
 
 @_register(types.ModuleType)
-def _(value: Any, walk: "Walk") -> Form:
+def _(value: Any, walk: WalkLike) -> Form:
     return walk.module(value, frozenset())
 
 
 @_register(functools.partial)
-def _(value: Any, walk: "Walk") -> Form:
+def _(value: Any, walk: WalkLike) -> Form:
     return {"partial": walk.canon(value.func), "args": walk.canon(list(value.args)),
             "keywords": walk.canon(dict(value.keywords)), "state": walk.canon(dict(getattr(value, "__dict__", {})))}
 
 
 @_register(types.CodeType)
-def _(value: Any, walk: "Walk") -> Form:
+def _(value: Any, walk: WalkLike) -> Form:
     return {"code_object": _code_digest(value)}
 
 
 @_register(np.random.Generator)
-def _(value: Any, walk: "Walk") -> Form:
+def _(value: Any, walk: WalkLike) -> Form:
     return {"generator": walk.canon(value.bit_generator.state)}
 
 
 @_register(np.random.RandomState)
-def _(value: Any, walk: "Walk") -> Form:
+def _(value: Any, walk: WalkLike) -> Form:
     return {"random_state": walk.canon(value.get_state(legacy=False))}
 
 
 @_register(re.Pattern)
-def _(value: Any, walk: "Walk") -> Form:
+def _(value: Any, walk: WalkLike) -> Form:
     return {"regex": value.pattern if isinstance(value.pattern, str) else repr(value.pattern), "flags": value.flags}
 
 
 @_register(range)
 @_register(slice)
-def _(value: Any, walk: "Walk") -> Form:
+def _(value: Any, walk: WalkLike) -> Form:
     return {type(value).__name__: [walk.canon(value.start), walk.canon(value.stop), walk.canon(value.step)]}
 
 
 @_register(functools.cached_property)
-def _(value: Any, walk: "Walk") -> Form:
+def _(value: Any, walk: WalkLike) -> Form:
     return {"cached_property": walk.canon(value.func), "name": value.attrname}
 
 
 @_register(logging.Logger)
 @_register(logging.LoggerAdapter)
-def _(value: Any, walk: "Walk") -> Form:
+def _(value: Any, walk: WalkLike) -> Form:
     """A logger by its name: what it writes never changes a result (its handlers hold locks)."""
     logger = value.logger if isinstance(value, logging.LoggerAdapter) else value
     return {"logger": logger.name}
@@ -269,13 +264,13 @@ def _(value: Any, walk: "Walk") -> Form:
 
 @_register(type(threading.Lock()))
 @_register(type(threading.RLock()))
-def _(value: Any, walk: "Walk") -> Form:
+def _(value: Any, walk: WalkLike) -> Form:
     """A lock by its kind: whether it is held at the moment never changes a result."""
     return {"lock": type(value).__name__}
 
 
 @_register(np.ma.MaskedArray)
-def _(value: Any, walk: "Walk") -> Form:
+def _(value: Any, walk: WalkLike) -> Form:
     return {"masked": walk.canon(np.ma.getdata(value)), "mask": walk.canon(np.ma.getmaskarray(value)),
             "fill_value": walk.canon(value.fill_value), "class": walk.code(type(value))}
 
@@ -353,7 +348,7 @@ def register_lazy_types() -> None:
         @_register(pd.DataFrame)
         @_register(pd.Series)
         @_register(pd.Index)
-        def _(value: Any, walk: "Walk") -> Form:
+        def _(value: Any, walk: WalkLike) -> Form:
             rows = pd.util.hash_pandas_object(value, index=not isinstance(value, pd.Index)).to_numpy()
             extra = {"columns": walk.canon([str(c) for c in value.columns]),
                      "dtypes": [str(d) for d in value.dtypes]} if isinstance(value, pd.DataFrame) else {
@@ -366,7 +361,7 @@ def register_lazy_types() -> None:
         _LAZY_DONE["torch"] = True
 
         @_register(torch.Tensor)
-        def _(value: Any, walk: "Walk") -> Form:
+        def _(value: Any, walk: WalkLike) -> Form:
             t = value.detach().cpu().contiguous()
             try:
                 data = t.numpy().tobytes() if t.dtype != torch.bfloat16 else t.view(torch.int16).numpy().tobytes()
@@ -377,5 +372,5 @@ def register_lazy_types() -> None:
 
         @_register(torch.dtype)
         @_register(torch.device)
-        def _(value: Any, walk: "Walk") -> Form:
+        def _(value: Any, walk: WalkLike) -> Form:
             return {"torch": str(value)}
