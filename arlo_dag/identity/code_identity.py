@@ -129,16 +129,12 @@ def library_of(modname: str | None) -> str | None:
         origin, _ = _origin(modname)
         if origin in ("built-in", "frozen"):
             kind = PYTHON
-        elif not origin or not os.path.isabs(origin):
+        elif not origin or not os.path.isabs(origin) or not is_library_file(origin):
             kind = None
         else:
             real = os.path.realpath(origin)
-            in_site = any(m in real for m in _SITE_MARKERS)
-            if in_site or real.startswith(_LIB_DIRS):
-                kind = PYTHON if (not in_site and real.startswith(_STDLIB_DIRS)) else _distribution_of(
-                    modname.partition(".")[0])
-            else:
-                kind = None
+            in_stdlib = not any(m in real for m in _SITE_MARKERS) and real.startswith(_STDLIB_DIRS)
+            kind = PYTHON if in_stdlib else _distribution_of(modname.partition(".")[0])
     _KIND[modname] = kind
     return kind
 

@@ -275,6 +275,13 @@ def _(value: Any, walk: WalkLike) -> Form:
             "fill_value": walk.canon(value.fill_value), "class": walk.code(type(value))}
 
 
+def _own_slots(cls: type) -> list[str]:
+    """The slot names ``cls`` itself declares (``__slots__``, a str or a sequence), less ``__dict__`` and
+    ``__weakref__``."""
+    slots = cls.__dict__.get("__slots__", ())
+    return [s for s in ([slots] if isinstance(slots, str) else slots) if s not in ("__dict__", "__weakref__")]
+
+
 def _cached_names(cls: type) -> frozenset[str]:
     """The names under which ``cls``'s ``functools.cached_property`` members cache their values."""
     found: frozenset[str] | None = _CACHED.get(cls)
@@ -299,9 +306,8 @@ def instance_state(value: object) -> StateDict:
     for name in _cached_names(type(value)):
         state.pop(name, None)
     for cls in type(value).__mro__:
-        slots = cls.__dict__.get("__slots__", ())
-        for s in ([slots] if isinstance(slots, str) else slots):
-            if s not in ("__dict__", "__weakref__") and hasattr(value, s):
+        for s in _own_slots(cls):
+            if hasattr(value, s):
                 state[f"slot:{s}"] = getattr(value, s)
     return state
 
@@ -318,11 +324,7 @@ def is_pure_python(cls: type) -> bool:
     """
     found: bool | None = _PURE.get(cls)
     if found is None:
-        n_slots = 0
-        for base in cls.__mro__:
-            slots = base.__dict__.get("__slots__", ())
-            n_slots += sum(1 for s in ([slots] if isinstance(slots, str) else slots)
-                           if s not in ("__dict__", "__weakref__"))
+        n_slots = sum(len(_own_slots(base)) for base in cls.__mro__)
         found = cls.__itemsize__ == 0 and cls.__basicsize__ <= object.__basicsize__ + _PTR * (n_slots + 2)
         _PURE[cls] = found
     return found
