@@ -63,8 +63,11 @@ def _stdlib_dirs() -> tuple[str, ...]:
     return tuple(sorted({os.path.realpath(p) + os.sep for p in paths}))
 
 
-_LIB_DIRS = _library_dirs()
-_STDLIB_DIRS = _stdlib_dirs()
+# Where this process's interpreter and libraries live: facts of the installation, not inputs of a stage
+# (a library is identified by its version), so they sit in a session memo, which the key walk skips: the same
+# code gets the same key wherever it is installed (another checkout, a worker's own virtualenv).
+_PLACES = current_session().memo("identity.code_identity.places", kind="state", lib_dirs=_library_dirs(),
+                                 stdlib_dirs=_stdlib_dirs())
 _SITE_MARKERS = (os.sep + "site-packages" + os.sep, os.sep + "dist-packages" + os.sep)
 _KIND = current_session().memo("identity.code_identity.kind")  # module name -> None (user code) or "dist==version"
 _LIB_FILES = current_session().memo("identity.code_identity.lib_files")  # file name -> bool
@@ -133,7 +136,7 @@ def library_of(modname: str | None) -> str | None:
             kind = None
         else:
             real = os.path.realpath(origin)
-            in_stdlib = not any(m in real for m in _SITE_MARKERS) and real.startswith(_STDLIB_DIRS)
+            in_stdlib = not any(m in real for m in _SITE_MARKERS) and real.startswith(_PLACES["stdlib_dirs"])
             kind = PYTHON if in_stdlib else _distribution_of(modname.partition(".")[0])
     _KIND[modname] = kind
     return kind
@@ -154,7 +157,7 @@ def is_library_file(path: str | None) -> bool:
             found = False
         else:
             real = os.path.realpath(path)
-            found = any(m in real for m in _SITE_MARKERS) or real.startswith(_LIB_DIRS)
+            found = any(m in real for m in _SITE_MARKERS) or real.startswith(_PLACES["lib_dirs"])
         _LIB_FILES[path] = found
     return found
 

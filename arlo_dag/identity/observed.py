@@ -49,7 +49,9 @@ import types
 from collections.abc import Iterable, Iterator, Mapping
 from typing import Any, Literal
 
-from arlo_dag.identity.code_identity import _LIB_DIRS, is_library_file, library_of
+from arlo_dag.core.session import current_session
+from arlo_dag.identity.code_identity import _PLACES as _LIBRARY_PLACES
+from arlo_dag.identity.code_identity import is_library_file, library_of
 from arlo_dag.identity.distributions import user_cache_home
 from arlo_dag.identity.input_fingerprints import (
     Input,
@@ -81,7 +83,7 @@ class UnstableInput(Exception):
 def _excluded_prefixes(extra: Iterable[str] = ()) -> tuple[str, ...]:
     """The folders whose files are never inputs: libraries, ``/proc``, ``/sys``, ``/dev``, the user's cache
     folder, the interpreter's prefixes and the ``extra`` ones (each ending with a separator)."""
-    return tuple(sorted({*_LIB_DIRS, "/proc/", "/sys/", "/dev/", os.path.realpath(user_cache_home()) + os.sep,
+    return tuple(sorted({*_LIBRARY_PLACES["lib_dirs"], "/proc/", "/sys/", "/dev/", os.path.realpath(user_cache_home()) + os.sep,
                          os.path.realpath(sys.prefix) + os.sep, os.path.realpath(sys.base_prefix) + os.sep,
                          *(os.path.realpath(p) + os.sep for p in extra if p)}))
 
@@ -191,8 +193,19 @@ def _audited_path(arg: object) -> str | None:
         return None
 # a distribution's metadata (its entry points, RECORD...) is identified with the distribution, by version
 _METADATA_DIRS = (f".dist-info{os.sep}", f".egg-info{os.sep}")
-_IMPORT_LISTERS = ("<frozen importlib._bootstrap", os.path.dirname(importlib.metadata.__file__) + os.sep)
 _METADATA_BACKPORT = f"{os.sep}importlib_metadata{os.sep}"  # the PyPI backport of importlib.metadata
+_FRAMEWORK_DIR = os.path.dirname(os.path.dirname(os.path.abspath(__file__))) + os.sep
+# Where the import system, the engine and the framework live: facts of the installation that only decide
+# whose reads are recorded, so they sit in a session memo, which the key walk skips (the same code gets the
+# same key wherever it is installed).
+_PLACES = current_session().memo(
+    "identity.observed.places", kind="state",
+    import_listers=("<frozen importlib._bootstrap", os.path.dirname(importlib.metadata.__file__) + os.sep),
+    engine_dirs=tuple(_FRAMEWORK_DIR + part + os.sep for part in ("engine", "identity")),
+    environ_plumbing=frozenset({__file__, os.__file__, getattr(os.getenv, "__code__", None) and os.getenv.__code__.co_filename,
+                                Mapping.get.__code__.co_filename}),
+    framework_dir=_FRAMEWORK_DIR)
+del _FRAMEWORK_DIR
 
 
 def _listed_to_import() -> bool:
@@ -203,11 +216,9 @@ def _listed_to_import() -> bool:
     if frame is None:
         return False
     filename = frame.f_code.co_filename
-    return filename.startswith(_IMPORT_LISTERS) or _METADATA_BACKPORT in filename
+    return filename.startswith(_PLACES["import_listers"]) or _METADATA_BACKPORT in filename
 
 
-_ENGINE_DIRS = tuple(os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), part) + os.sep
-                     for part in ("engine", "identity"))
 
 
 def _done_by_engine() -> bool:
@@ -220,7 +231,7 @@ def _done_by_engine() -> bool:
         if frame is None:
             return False
         filename = frame.f_code.co_filename
-        if filename.startswith(_ENGINE_DIRS):
+        if filename.startswith(_PLACES["engine_dirs"]):
             return True
         if filename != __file__ and not is_library_file(filename):
             return False
@@ -228,21 +239,18 @@ def _done_by_engine() -> bool:
     return False
 
 
-_ENVIRON_PLUMBING = frozenset({__file__, os.__file__, getattr(os.getenv, "__code__", None) and os.getenv.__code__.co_filename,
-                               Mapping.get.__code__.co_filename})
-_FRAMEWORK_DIR = os.path.dirname(os.path.dirname(os.path.abspath(__file__))) + os.sep
 
 
 def _read_by_user_code() -> bool:
     """True when the code reading ``os.environ`` (past ``os.getenv`` and ``Mapping.get``) is user code: a
     library's or the engine's reads of its own settings are identified with that code (by version)."""
     frame: types.FrameType | None = sys._getframe(2)
-    while frame is not None and frame.f_code.co_filename in _ENVIRON_PLUMBING:
+    while frame is not None and frame.f_code.co_filename in _PLACES["environ_plumbing"]:
         frame = frame.f_back
     if frame is None:
         return True
     filename = frame.f_code.co_filename
-    return not (is_library_file(filename) or filename.startswith(_FRAMEWORK_DIR))
+    return not (is_library_file(filename) or filename.startswith(_PLACES["framework_dir"]))
 
 
 class _RecordingEnviron(os._Environ[str]):
