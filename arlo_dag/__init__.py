@@ -45,7 +45,7 @@ _MOVED = {
 }
 
 # names of the faces never offered at the top level
-_FACE_ONLY = {"AbstractEnvironment", "TuningRun", "write_report"}
+_FACE_ONLY = {"AbstractEnvironment"}
 
 # module -> the public names it defines: the core's, and those of the package faces minus what moved off the top
 _EXPORTS = {
