@@ -23,6 +23,7 @@ tuner = TunerOptuna(block_to_opt=tunable_offline_pipeline(metric, n_samples=400,
 '''
 
 
+@pytest.mark.dask
 def test_cli_runs_trials_on_the_existing_cluster(tmp_path, cluster):  # noqa: F811
     address, procs = cluster
     (tmp_path / "tune.py").write_text(TUNER_FILE)
@@ -69,6 +70,7 @@ def _cli(tmp_path, *argv, extra_env=None):
                           capture_output=True, text=True, cwd=tmp_path, env=env, timeout=400)
 
 
+@pytest.mark.dask
 def test_cli_runs_trials_on_a_cluster_object_from_a_factory(tmp_path, cluster):  # noqa: F811
     address, procs = cluster
     (tmp_path / "tune.py").write_text(TUNER_FILE)

@@ -70,6 +70,7 @@ def metric(name, n_episodes=2, batch=False):
     return DiscountedReward(obj_name=name, n_episodes=n_episodes, batch=batch, verbosity=0)
 
 
+@pytest.mark.mujoco
 def test_ddpg_on_half_cheetah_as_in_arlo_experiments(tmp_path):
     my_env = BaseHalfCheetah(obj_name='my_env', gamma=1, horizon=20, verbosity=0)
     my_env.seed(2)

@@ -218,6 +218,7 @@ def test_lqg_env_noise_reading(is_scale, expected_std):
     assert np.std(draws) == pytest.approx(expected_std, rel=0.06)
 
 
+@pytest.mark.mujoco
 def test_mujoco_reference_examples():
     cheetah = BaseHalfCheetah(obj_name='cheetah', seeder=2, log_mode='console', checkpoint_log_path=None, verbosity=0,
                               n_jobs=1, job_type='process', gamma=0.99, horizon=3, xml_file='half_cheetah.xml',

@@ -104,6 +104,7 @@ def test_recompute_by_block_name_forces_every_node_of_the_block(store, car_on_hi
     assert statuses(one) == ["hit", "forced", "forced"]
 
 
+@pytest.mark.dask
 def test_protocol_on_dask(store, car_on_hill):
     data = _dataset(car_on_hill)
     with DaskExecutor(n_workers=1) as ex:

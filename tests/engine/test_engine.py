@@ -109,6 +109,7 @@ def test_sigkill_mid_run_leaves_only_readable_entries(tmp_path):
     assert statuses(resumed) == ["hit", "hit", "hit", "miss", "miss"]
 
 
+@pytest.mark.dask
 def test_dask_executor_runs_the_same_plan(store, car_on_hill):
     serial = make_small_offline_pipeline()
     expected = serial.learn(env=car_on_hill, store=False, progress=False)

@@ -241,6 +241,7 @@ def test_a_waiting_run_loads_what_the_lease_holder_stored(tmp_path, env):
     assert out.extras == {"by": "other"} and "started" not in EVENTS  # its stage never ran
 
 
+@pytest.mark.dask
 @pytest.mark.timeout(600)
 def test_two_concurrent_trials_on_two_workers_run_a_shared_stage_once(tmp_path, env):
     log = str(tmp_path / "runs.log")
@@ -262,6 +263,7 @@ def test_two_concurrent_trials_on_two_workers_run_a_shared_stage_once(tmp_path, 
     assert statuses == ["hit", "miss"]
 
 
+@pytest.mark.dask
 def test_trial_pool_places_one_trial_per_free_worker_and_asks_the_cluster_once_per_ttl():
     class Client:
         calls = 0

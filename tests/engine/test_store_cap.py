@@ -361,6 +361,7 @@ def test_two_processes_writing_one_capped_store(tmp_path):
         assert store.get(e.key)[0]["a.bin"] == random.Random(int(e.key[:2], 16)).randbytes(60_000)
 
 
+@pytest.mark.dask
 @pytest.mark.timeout(600)
 def test_a_dask_cluster_of_two_workers_under_a_cap(tmp_path, env, always_store):
     from arlo_dag import DaskExecutor

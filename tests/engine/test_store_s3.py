@@ -23,8 +23,9 @@ from tests.engine.test_store_local import LIGHT_IMPORT
 KEY = "5e" * 32
 BLOCK = 5 * 2**20  # S3's smallest multipart part: big files are uploaded in parts
 
-pytestmark = pytest.mark.skipif(importlib.util.find_spec("moto") is None or importlib.util.find_spec("s3fs") is None,
-                                reason="needs the test extra: moto[server] and s3fs")
+pytestmark = [pytest.mark.s3,
+              pytest.mark.skipif(importlib.util.find_spec("moto") is None or importlib.util.find_spec("s3fs") is None,
+                                 reason="needs the test extra: moto[server] and s3fs")]
 
 
 def _free_port():

@@ -80,7 +80,7 @@ def _backend(request, tmp_path, where):
     return root, opts
 
 
-@pytest.mark.parametrize("where", ["local", "s3"])
+@pytest.mark.parametrize("where", ["local", pytest.param("s3", marks=pytest.mark.s3)])
 @pytest.mark.parametrize("kind", ["pickle", "skops", "sklearn-json", "safetensors"])
 @pytest.mark.parametrize("signed_with", [None, "mallory"], ids=["unsigned", "other-key"])
 def test_a_planted_entry_of_any_format_is_never_read(request, tmp_path, where, kind, signed_with):
@@ -97,7 +97,7 @@ def test_a_planted_entry_of_any_format_is_never_read(request, tmp_path, where, k
     assert listed.key == KEY and not listed.trusted
 
 
-@pytest.mark.parametrize("where", ["local", "s3"])
+@pytest.mark.parametrize("where", ["local", pytest.param("s3", marks=pytest.mark.s3)])
 def test_a_planted_budget_point_is_passed_over_for_the_users_own(request, tmp_path, where):
     root, opts = _backend(request, tmp_path, where)
     store = Store(root, storage_options=opts)

@@ -149,6 +149,7 @@ def test_no_shared_mutable_defaults():
     assert c.Q[0, 0] == 1.0
 
 
+@pytest.mark.mujoco
 def test_same_fingerprints_in_fresh_processes_under_different_hash_seeds():
     code = textwrap.dedent("""
         import numpy as np
@@ -180,6 +181,7 @@ def test_same_fingerprints_in_fresh_processes_under_different_hash_seeds():
     assert here["result"].split() == outs[0]
 
 
+@pytest.mark.mujoco
 def test_mujoco_snapshot():
     env = BaseHopper(obj_name="h", horizon=20, verbosity=0)
     spec = as_env_spec(env)

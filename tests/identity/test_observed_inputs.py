@@ -317,6 +317,7 @@ def test_neutral_changes_still_hit(tmp_path):
         assert after[case.name]["result"] == before[case.name]["result"] == uncached[case.name]["result"], case.name
 
 
+@pytest.mark.dask
 def test_file_and_environment_cases_through_a_dask_worker(tmp_path):
     cases = [c for c in STALE if c.name in ("json_file", "env_getitem")] + \
             [c for c in NEUTRAL if c.name in ("file_touched", "unread_variable_changed")]

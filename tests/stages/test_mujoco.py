@@ -10,6 +10,8 @@ from gymnasium.envs.mujoco.hopper_v5 import HopperEnv
 from arlo_dag import ArloTypeError, ArloValueError, Box, build_env
 from stages import BaseAnt, BaseHalfCheetah, BaseHopper, BaseHumanoid, BaseMujoco, BaseSwimmer, BaseWalker2d
 
+pytestmark = [pytest.mark.mujoco]
+
 CLASSES = [BaseHalfCheetah, BaseAnt, BaseHopper, BaseHumanoid, BaseSwimmer, BaseWalker2d]
 HORIZON = 20
 
@@ -169,6 +171,7 @@ def test_random_data_from_a_mujoco_env(tmp_path):
                                       store=False).train_data.get_states(), data.get_states())
 
 
+@pytest.mark.dask
 def test_wrapped_mujoco_spec_runs_on_a_dask_worker(tmp_path):
     """The data generation stage runs in a Dask worker process, which rebuilds the env from its spec."""
     from arlo_dag import BaseObservationWrapper, DaskExecutor, DiscountedReward, Integer

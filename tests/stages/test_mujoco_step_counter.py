@@ -1,6 +1,9 @@
 """A MuJoCo environment's step goes through the reference's step counter (_update_counter)."""
 
+import pytest
 
+
+@pytest.mark.mujoco
 def test_mujoco_step_goes_through_the_reference_counter():
     from stages.mujoco import BaseHopper
 

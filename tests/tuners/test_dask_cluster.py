@@ -23,6 +23,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)
 DASK = shutil.which("dask") or os.path.join(os.path.dirname(sys.executable), "dask")
 
 
+@pytest.mark.dask
 def test_local_cluster_memory_limit_per_worker():
     """A local cluster's per-worker memory limit is ours to set (Dask's default, the machine's memory over the
     workers, is below a MushroomRL worker's size on a small machine with many workers)."""
@@ -66,6 +67,7 @@ def cluster(tmp_path):
         p.wait()
 
 
+@pytest.mark.dask
 def test_worker_killed_mid_trial(tmp_path, cluster):
     address, procs = cluster
     executor = DaskExecutor(address=address, timeout=30, retries=2)

@@ -48,6 +48,7 @@ def two_workers():
         yield ex
 
 
+@pytest.mark.dask
 def test_median_pruner_on_two_dask_workers(tmp_path, two_workers):
     store = str(tmp_path / "store")
     t = tuner(tmp_path, "pruned", optuna.pruners.MedianPruner(n_startup_trials=2, n_warmup_steps=0))
@@ -90,6 +91,7 @@ def test_median_pruner_on_two_dask_workers(tmp_path, two_workers):
         (train.status, train.reason)
 
 
+@pytest.mark.dask
 def test_a_storage_the_workers_cannot_reach_is_refused(tmp_path, two_workers):
     t = tuner(tmp_path, "mem", "median", storage=optuna.storages.InMemoryStorage())
     with pytest.raises(ArloValueError, match="storage they can reach"):

@@ -238,6 +238,7 @@ def _check_rendered(path, tmp_path, n_plots):
     return dom
 
 
+@pytest.mark.browser
 @needs_chromium
 def test_the_pages_load_without_script_errors_and_show_their_plots(optuna_run, tmp_path):
     _check_rendered(os.path.join(optuna_run, "report.html"), tmp_path, len(SECTIONS))
@@ -246,6 +247,7 @@ def test_the_pages_load_without_script_errors_and_show_their_plots(optuna_run, t
     _check_rendered(curve, tmp_path, 1)
 
 
+@pytest.mark.browser
 @needs_chromium
 def test_the_browser_check_fails_on_a_script_error_or_a_missing_plotly(optuna_run, tmp_path):
     page = tmp_path / "broken.html"

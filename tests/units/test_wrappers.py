@@ -205,6 +205,7 @@ def test_spec_and_fingerprint_in_a_fresh_process(wrappers, tmp_path):
     assert np.array_equal(np.load(tmp_path / "out.npy"), expected)
 
 
+@pytest.mark.mujoco
 def test_wrapped_mujoco_env_copies_and_rebuilds(wrappers):
     spec = BaseHopper(obj_name="h", horizon=20, verbosity=0).to_spec().wrapped(
         wrappers.SelectObservations, indices=np.arange(5)).wrapped(wrappers.ScaleReward, scale=2.0)
