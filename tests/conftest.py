@@ -64,3 +64,13 @@ def car_on_hill():
     from stages import BaseCarOnHill
 
     return BaseCarOnHill(obj_name="car_on_hill", verbosity=0)
+
+
+@pytest.fixture(scope="module")
+def car_data():
+    """200 CarOnHill transitions from the tunable offline pipeline's random data generation (once per module)."""
+    from arlo_dag import SerialExecutor
+    from pipelines.tune_problems import car_on_hill_env, car_on_hill_metric, tunable_offline_pipeline
+
+    gen = tunable_offline_pipeline(car_on_hill_metric(2), n_samples=200).list_of_block_objects[0]
+    return gen.learn(env=car_on_hill_env(), store=False, executor=SerialExecutor(progress=False)).train_data

@@ -1,7 +1,6 @@
 """Unknown algo_params keys are refused at construction with the close names, before data generation;
 pass-through and declared extra keys still work."""
 
-
 import pytest
 
 from arlo_dag import (
@@ -10,18 +9,11 @@ from arlo_dag import (
     Categorical,
     Integer,
     Real,
-    SerialExecutor,
 )
 from arlo_dag.blocks.kinds import ModelGeneration
-from pipelines.tune_problems import car_on_hill_env, car_on_hill_metric, tunable_fqi, tunable_offline_pipeline
-from tests.helpers.score_toys import ScoreBlock as _ScoreBlock  # noqa: E402
-from tests.helpers.score_toys import score_stage as _score_stage  # noqa: E402
-
-
-@pytest.fixture(scope="module")
-def car_data():
-    gen = tunable_offline_pipeline(car_on_hill_metric(2), n_samples=200).list_of_block_objects[0]
-    return gen.learn(env=car_on_hill_env(), store=False, executor=SerialExecutor(progress=False)).train_data
+from pipelines.tune_problems import car_on_hill_metric, tunable_fqi
+from tests.helpers.score_toys import ScoreBlock as _ScoreBlock
+from tests.helpers.score_toys import score_stage as _score_stage
 
 
 # -- unknown algo_params keys -----------------------------------------------------------------------------

@@ -16,16 +16,10 @@ from arlo_dag import (
     TunerGenetic,
     TunerOptuna,
 )
-from pipelines.tune_problems import car_on_hill_env, car_on_hill_metric, tunable_fqi, tunable_offline_pipeline
+from pipelines.tune_problems import car_on_hill_env, car_on_hill_metric, tunable_fqi
 from tests.helpers.score_toys import ScoreBlock as _ScoreBlock
 from tests.helpers.score_toys import ScoreMetric as _ScoreMetric
 from tests.helpers.score_toys import score_tuner as _score_tuner
-
-
-@pytest.fixture(scope="module")
-def car_data():
-    gen = tunable_offline_pipeline(car_on_hill_metric(2), n_samples=200).list_of_block_objects[0]
-    return gen.learn(env=car_on_hill_env(), store=False, executor=SerialExecutor(progress=False)).train_data
 
 
 # -- n_jobs -----------------------------------------------------------------------------------------------

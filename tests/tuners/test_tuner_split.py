@@ -20,8 +20,8 @@ from arlo_dag import Integer, LoadSameEnv, TunerGenetic, TunerOptuna, load_tunin
 from arlo_dag.tuners.strategy import Candidate, SearchStrategy, estimate_costs
 from arlo_dag.tuners.studies import make_storage
 from pipelines.tune_problems import car_on_hill_env
-from tests.helpers.score_toys import ScoreBlock as _ScoreBlock  # noqa: E402
-from tests.helpers.score_toys import ScoreMetric as _ScoreMetric  # noqa: E402
+from tests.helpers.score_toys import ScoreBlock as _ScoreBlock
+from tests.helpers.score_toys import ScoreMetric as _ScoreMetric
 
 
 def _block(k_range=(1, 9)):

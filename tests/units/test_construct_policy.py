@@ -1,6 +1,5 @@
 """A block's construct_policy builds a BasePolicy, as in the ARLO reference."""
 
-
 import numpy as np
 import pytest
 

@@ -1,6 +1,5 @@
 """Integer.mutate on small values: small integers can change, the window rounds outward and stays in range."""
 
-
 import numpy as np
 import pytest
 
