@@ -5,7 +5,7 @@ import pytest
 
 @pytest.mark.mujoco
 def test_mujoco_step_goes_through_the_reference_counter():
-    from stages.mujoco import BaseHopper
+    from stages.environments.mujoco import BaseHopper
 
     class Counted(BaseHopper):
         calls = 0
