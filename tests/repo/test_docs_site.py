@@ -9,7 +9,7 @@ import sys
 
 import pytest
 
-ROOT = pathlib.Path(__file__).resolve().parents[1]
+ROOT = pathlib.Path(__file__).resolve().parents[2]
 
 # the pages a newcomer needs, as the built site names them
 MAIN_PAGES = ["index.html", "getting-started/index.html", "concepts/blocks/index.html", "concepts/keys/index.html",
