@@ -1,5 +1,5 @@
 # The documentation site: `mkdocs serve` (live preview at http://127.0.0.1:8000), `mkdocs build --strict`
-# (what tests/test_docs_site.py runs).  Tools: `pip install -c constraints.txt -e '.[docs]'`.
+# (what tests/repo/test_docs_site.py runs).  Tools: `pip install -c constraints.txt -e '.[docs]'`.
 site_name: arlo_dag
 site_description: Automated reinforcement learning as a cached DAG of pure stages
 docs_dir: docs

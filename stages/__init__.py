@@ -13,7 +13,7 @@ import importlib
 from . import default_tuners  # noqa: F401  (registers the reference's default tuners with arlo_dag.blocks.registry)
 from ._submodules import submodule_getattr
 
-# submodule -> the public names it defines (what ``from stages import *`` gives); tests/test_import_weight.py
+# submodule -> the public names it defines (what ``from stages import *`` gives); tests/repo/test_import_weight.py
 # checks that this table and the submodules' own ``__all__`` agree
 _NAMES = {
     "environments.classic": ("BaseGridWorld", "BaseCarOnHill", "BaseCartPole", "BaseInvertedPendulum", "LQG"),

@@ -8,7 +8,7 @@ embedded in a page (it is 4.8 MB).
 A page also carries a few lines of script that catch its own errors (a script that throws, or
 ``plotly.min.js`` that cannot be loaded): they are shown in a red box at the top of the page and
 counted in ``<html data-script-errors="N">``, so that a headless browser's dumped DOM says whether
-the page ran cleanly (see ``tests/test_report.py``).
+the page ran cleanly (see ``tests/tuners/test_report.py``).
 """
 
 import html
