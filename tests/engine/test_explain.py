@@ -38,7 +38,7 @@ def test_explain_names_the_param_and_the_upstream(env, store):
 
 
 def test_explain_names_the_changed_code_and_seed(env, store, monkeypatch):
-    import test_mutation_catalogue as cat
+    import tests.identity.test_mutation_catalogue as cat
 
     shift_pipeline(1.0).learn(env=env, store=store, progress=False)
     original = cat.scalar_of
