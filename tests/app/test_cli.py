@@ -22,6 +22,7 @@ def run_cli(*args, cwd):
                           env=env, timeout=300)
 
 
+@pytest.mark.slow
 def test_run_twice_second_is_all_hits(tmp_path):
     (tmp_path / "p.py").write_text(PIPELINE)
     first = run_cli("run", "p.py", "--cache-dir", "c", "--run-dir", "r1", "--no-progress", cwd=tmp_path)
@@ -50,6 +51,7 @@ def test_bad_pipeline_file(tmp_path, content, message):
     assert out.returncode == 2 and message in out.stderr
 
 
+@pytest.mark.slow
 def test_seed_option_changes_the_keys(tmp_path):
     (tmp_path / "p.py").write_text(PIPELINE)
     run_cli("run", "p.py", "--cache-dir", "c", "--run-dir", "r1", "--no-progress", cwd=tmp_path)
@@ -58,6 +60,7 @@ def test_seed_option_changes_the_keys(tmp_path):
     assert "0/5 stages from the cache" in out.stdout
 
 
+@pytest.mark.slow
 def test_unreachable_scheduler_fails_fast(tmp_path):
     (tmp_path / "p.py").write_text(PIPELINE)
     out = run_cli("run", "p.py", "--scheduler", "tcp://127.0.0.1:1", "--cache-dir", "c", cwd=tmp_path)

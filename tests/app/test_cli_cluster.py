@@ -23,6 +23,7 @@ tuner = TunerOptuna(block_to_opt=tunable_offline_pipeline(metric, n_samples=400,
 '''
 
 
+@pytest.mark.slow
 @pytest.mark.dask
 def test_cli_runs_trials_on_the_existing_cluster(tmp_path, cluster):  # noqa: F811
     address, procs = cluster
@@ -70,6 +71,7 @@ def _cli(tmp_path, *argv, extra_env=None):
                           capture_output=True, text=True, cwd=tmp_path, env=env, timeout=400)
 
 
+@pytest.mark.slow
 @pytest.mark.dask
 def test_cli_runs_trials_on_a_cluster_object_from_a_factory(tmp_path, cluster):  # noqa: F811
     address, procs = cluster
@@ -83,6 +85,7 @@ def test_cli_runs_trials_on_a_cluster_object_from_a_factory(tmp_path, cluster): 
     assert procs["scheduler"].poll() is None  # the run closed its client, not the cluster it did not start
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("argv, message", [
     (("--scheduler", "tcp://127.0.0.1:1"), "tcp://127.0.0.1:1"),
     (("--cluster", "clusters.py:broken"), "no cluster today"),

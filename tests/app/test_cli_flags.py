@@ -22,6 +22,7 @@ def _run(*argv, cwd=ROOT, timeout=300):
 
 
 # -- lazy names and start-up ------------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_every_public_name_imports_and_the_package_loads_nothing_heavy():
     code = ("import sys, arlo_dag\n"
             f"heavy = [m for m in {HEAVY!r} if m in sys.modules]\n"
@@ -166,6 +167,7 @@ tuner = TunerOptuna(block_to_opt=tunable_offline_pipeline(metric, n_samples=200,
 '''
 
 
+@pytest.mark.slow
 def test_run_with_flags_writes_the_tuning_inside_the_run_directory(tmp_path):
     (tmp_path / "tune.py").write_text(TUNER_FILE)
     out = _run("-m", "arlo_dag", "run", "tune.py", "--cache-dir", "c", "--run-dir", "r", "--no-progress",

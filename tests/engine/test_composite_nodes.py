@@ -65,6 +65,7 @@ def _toy(k=2):
     return block
 
 
+@pytest.mark.slow
 def test_protocol_every_node_runs_is_recorded_and_hits(store, car_on_hill):
     data = _dataset(car_on_hill)
     block = _toy()
@@ -104,6 +105,7 @@ def test_recompute_by_block_name_forces_every_node_of_the_block(store, car_on_hi
     assert statuses(one) == ["hit", "forced", "forced"]
 
 
+@pytest.mark.slow
 @pytest.mark.dask
 def test_protocol_on_dask(store, car_on_hill):
     data = _dataset(car_on_hill)
@@ -236,6 +238,7 @@ def _rolling_pipeline(n_evaluations=2, n_estimators_note=3):
     return OfflineRLPipeline([gen(100), fqi(n_estimators_note, ts)], eval_metric=ts, obj_name="p", verbosity=0), ts
 
 
+@pytest.mark.slow
 def test_rolling_metric_windows_are_nodes_and_a_rerun_hits_them_all(store):
     from tests.blocks.test_metrics import SeriesEnv, fqi
 
@@ -292,6 +295,7 @@ def _auto_pipeline(tmp_path, n_trials=2, names=("small", "big")):
     return OfflineRLPipeline(list_of_block_objects=[gen, auto], eval_metric=metric, obj_name="p", verbosity=0), auto
 
 
+@pytest.mark.slow
 def test_automatic_block_is_tuner_nodes_and_a_selection_node(tmp_path):
     from pipelines.tune_problems import car_on_hill_env
 

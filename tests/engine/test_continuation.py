@@ -45,6 +45,7 @@ def q_values(out):
     return np.asarray(out.policy.approximator.predict(STATES))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("double", [False, True], ids=["FQI", "DoubleFQI"])
 @pytest.mark.parametrize("random_state", [0, None], ids=["seeded-trees", "global-rng-trees"])
 def test_longer_budget_continues_and_equals_scratch(tmp_path, double, random_state):
@@ -61,6 +62,7 @@ def test_longer_budget_continues_and_equals_scratch(tmp_path, double, random_sta
         == [1, 2, 3, 4, 5]
 
 
+@pytest.mark.slow
 def test_xgboost_default_regressor_continues_bitwise(tmp_path):
     from xgboost import XGBRegressor
 
@@ -72,6 +74,7 @@ def test_xgboost_default_regressor_continues_bitwise(tmp_path):
     assert np.array_equal(q_values(longer), q_values(scratch))
 
 
+@pytest.mark.slow
 def test_shorter_budget_from_longer_run_and_explain(tmp_path):
     store = Store(str(tmp_path / "c"))
     learn(fqi_pipeline(4), store)
@@ -88,6 +91,7 @@ def test_shorter_budget_from_longer_run_and_explain(tmp_path):
     assert np.array_equal(q_values(shorter), q_values(scratch))
 
 
+@pytest.mark.slow
 def test_non_budget_params_make_new_families(tmp_path):
     base = fqi_node(fqi_pipeline(5)).budget
     assert base.name == "n_iterations" and base.value == 5
@@ -102,6 +106,7 @@ def test_non_budget_params_make_new_families(tmp_path):
     assert rec["1:fqi"].reason == ""  # another family: from scratch
 
 
+@pytest.mark.slow
 def test_a_point_gone_from_the_store_is_passed_over_and_stored_again(tmp_path):
     from arlo_dag.engine.continuation import point_key
 
@@ -116,6 +121,7 @@ def test_a_point_gone_from_the_store_is_passed_over_and_stored_again(tmp_path):
     assert np.array_equal(q_values(out), q_values(scratch))
 
 
+@pytest.mark.slow
 def test_evaluation_node_and_uncached_runs_have_no_budget(tmp_path):
     nodes = fqi_pipeline(3).plan(env=car()).nodes
     assert [n.name for n in nodes if n.budget is not None] == ["1:fqi"]
@@ -132,6 +138,7 @@ def test_turned_off_stores_and_reads_no_points(tmp_path, monkeypatch):
     assert rec["1:fqi"].reason == "" and stored_values(store, fqi_node(fqi_pipeline(3)).budget.family) == []
 
 
+@pytest.mark.slow
 def test_killed_continuation_resumes_from_its_last_point(tmp_path, monkeypatch):
     root = str(tmp_path / "c")
     budget = 8
@@ -162,6 +169,7 @@ def test_killed_continuation_resumes_from_its_last_point(tmp_path, monkeypatch):
     assert np.array_equal(q_values(out), q_values(scratch))
 
 
+@pytest.mark.slow
 def test_lspi_larger_cap_continues_and_equals_scratch(tmp_path):
     store = Store(str(tmp_path / "c"))
     learn(lspi_pipeline(2), store)
@@ -200,6 +208,7 @@ def _online_cases():
     }
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("algo", ["DQN", "PPO", "SAC", "DDPG", "GPOMDP"])
 def test_online_more_epochs_continue_and_equal_scratch(tmp_path, algo):
     from arlo_dag import DiscountedReward
@@ -237,6 +246,7 @@ def test_online_more_epochs_continue_and_equal_scratch(tmp_path, algo):
 
 
 # -- tuners: trials differing only in the budget share their prefixes --------------------------------------------
+@pytest.mark.slow
 def test_optuna_trials_over_the_budget_share_prefixes(tmp_path, monkeypatch):
     import pandas as pd
 
@@ -295,6 +305,7 @@ def test_continuation_on_an_object_store_layout():
 
 
 # -- which points are stored: every k-th, the run's last, the last before an early stop; no fsync ----------------
+@pytest.mark.slow
 def test_sparser_points_store_every_kth_and_the_last_and_equal_scratch(tmp_path, monkeypatch):
     monkeypatch.setenv("ARLO_DAG_POINT_EVERY", "3")
     store = Store(str(tmp_path / "c"))
@@ -358,6 +369,7 @@ def test_a_run_stopped_early_keeps_the_last_point_it_reached(tmp_path, monkeypat
     assert resumed.dict_of_evals == scratch.dict_of_evals
 
 
+@pytest.mark.slow
 def test_points_are_written_without_fsync(tmp_path, monkeypatch):
     from arlo_dag.engine import store_files as cache
 
@@ -422,6 +434,7 @@ def _point_state(store, family, value):
     return decode_state(files), sum(len(b) for b in files.values()), manifest["meta"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("double", [False, True], ids=["FQI", "DoubleFQI"])
 def test_fqi_points_hold_the_next_targets_not_the_forest(tmp_path, double):
     from arlo_dag.engine.continuation import Onward, point_key
@@ -442,6 +455,7 @@ def test_fqi_points_hold_the_next_targets_not_the_forest(tmp_path, double):
         n.endswith(".onward") for n in os.listdir(store.aux_path("points", family[:2], family)))
 
 
+@pytest.mark.slow
 def test_a_stateful_regressor_keeps_the_whole_agent_and_continues_bitwise(tmp_path):
     """'q_regressor' fits one multi-output forest on its own previous predictions: its point holds the agent."""
     store = Store(str(tmp_path / "c"))
@@ -484,6 +498,7 @@ def test_which_regressors_fit_afresh():
 
 
 # -- which points are written: those worth their write (measured), off the stage's thread ---------------------------
+@pytest.mark.slow
 def test_by_default_a_point_costlier_to_write_than_to_refit_is_skipped(tmp_path, monkeypatch):
 
     monkeypatch.delenv("ARLO_DAG_POINT_EVERY")
@@ -541,6 +556,7 @@ def test_points_are_written_off_a_synchronous_runs_thread_and_waited_for(tmp_pat
     assert continuation.latest_point(store, continuation.Budget("n_iterations", 3, budget.family)).state == {"x": 2}
 
 
+@pytest.mark.slow
 def test_a_point_that_cannot_be_written_does_not_fail_the_run(tmp_path, monkeypatch):
     import warnings
 
@@ -564,6 +580,7 @@ def test_a_point_that_cannot_be_written_does_not_fail_the_run(tmp_path, monkeypa
     assert np.array_equal(q_values(out), q_values(scratch))
 
 
+@pytest.mark.slow
 def test_the_targets_after_the_last_iteration_are_computed_only_for_a_point_to_store(tmp_path, monkeypatch):
     import stages.common.budget_state as budget_state
 

@@ -29,6 +29,7 @@ def test_rerun_is_all_hits_and_same_result(store, car_on_hill):
     assert second.train_data == first.train_data
 
 
+@pytest.mark.slow
 def test_swap_of_last_block_reuses_upstream(store, car_on_hill):
     make_small_offline_pipeline().learn(env=car_on_hill, store=store, progress=False)
     swapped = make_small_offline_pipeline()
@@ -70,6 +71,7 @@ def test_failed_stage_keeps_finished_stages(store, car_on_hill):
     assert statuses(good) == ["hit", "hit", "hit", "miss", "miss"]
 
 
+@pytest.mark.slow
 def test_sigkill_mid_run_leaves_only_readable_entries(tmp_path):
     cache = tmp_path / "cache"
     script = tmp_path / "run.py"
@@ -109,6 +111,7 @@ def test_sigkill_mid_run_leaves_only_readable_entries(tmp_path):
     assert statuses(resumed) == ["hit", "hit", "hit", "miss", "miss"]
 
 
+@pytest.mark.slow
 @pytest.mark.dask
 def test_dask_executor_runs_the_same_plan(store, car_on_hill):
     serial = make_small_offline_pipeline()

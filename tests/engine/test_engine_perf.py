@@ -241,6 +241,7 @@ def test_a_waiting_run_loads_what_the_lease_holder_stored(tmp_path, env):
     assert out.extras == {"by": "other"} and "started" not in EVENTS  # its stage never ran
 
 
+@pytest.mark.slow
 @pytest.mark.dask
 @pytest.mark.timeout(600)
 def test_two_concurrent_trials_on_two_workers_run_a_shared_stage_once(tmp_path, env):

@@ -80,6 +80,7 @@ def test_an_array_that_would_unpickle_is_refused():
         safe_formats.decode(planted, "artefacts")
 
 
+@pytest.mark.slow
 def test_an_estimator_holding_untrusted_types_stays_in_the_skeleton_and_a_planted_one_is_refused():
     from sklearn.preprocessing import FunctionTransformer
 

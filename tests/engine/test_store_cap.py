@@ -236,6 +236,7 @@ def _noting_evict(store, inv, target, **kw):
     return _REAL_EVICT(store, inv, target, **kw)
 
 
+@pytest.mark.slow
 def test_eviction_during_a_run_keeps_the_store_under_its_cap_and_the_run_whole(tmp_path, monkeypatch, small_pipeline,
                                                                                 car_on_hill):
     root = str(tmp_path / "c")
@@ -361,6 +362,7 @@ def test_two_processes_writing_one_capped_store(tmp_path):
         assert store.get(e.key)[0]["a.bin"] == random.Random(int(e.key[:2], 16)).randbytes(60_000)
 
 
+@pytest.mark.slow
 @pytest.mark.dask
 @pytest.mark.timeout(600)
 def test_a_dask_cluster_of_two_workers_under_a_cap(tmp_path, env, always_store):
@@ -415,6 +417,7 @@ def _runs(env, store, names, size):
     return outs
 
 
+@pytest.mark.slow
 def test_a_full_disk_never_fails_a_run_and_leaves_nothing_half_written(tmp_path, env, always_store, monkeypatch):
     root = str(tmp_path / "c")
     disk = _SmallDisk(root, 3_000_000, monkeypatch)
@@ -431,6 +434,7 @@ def test_a_full_disk_never_fails_a_run_and_leaves_nothing_half_written(tmp_path,
     assert [len(o.extras["payload"]) for o in again] == [1_000_000] * 6
 
 
+@pytest.mark.slow
 def test_a_full_disk_with_a_cap_set_makes_room_by_eviction_first(tmp_path, env, always_store, monkeypatch):
     root = str(tmp_path / "c")
     disk = _SmallDisk(root, 3_000_000, monkeypatch)
@@ -460,6 +464,7 @@ def tmpfs_30mb(tmp_path):
         subprocess.run(["umount", "-l", str(mount)], capture_output=True)
 
 
+@pytest.mark.slow
 def test_a_run_needing_62_mb_on_a_real_30_mb_filesystem(tmpfs_30mb, env, always_store):
     names = [f"t{uuid.uuid4().hex[:6]}_{i}" for i in range(31)]  # 31 x 2 MB, incompressible
     store = Store(os.path.join(tmpfs_30mb, "cache"), max_size=0)

@@ -74,6 +74,7 @@ def _entry(root, key=KEY):
     return f"{root[len('s3://'):]}/entries/{key[:2]}/{key}"
 
 
+@pytest.mark.slow
 def test_round_trip_listing_and_pickling(s3):
     root, opts, fs = s3
     store = Store(root, storage_options=opts)
@@ -163,6 +164,7 @@ _KILLED_WRITER = LIGHT_IMPORT + textwrap.dedent("""
 """)
 
 
+@pytest.mark.slow
 def test_worker_killed_mid_write_leaves_a_missing_entry_and_a_rerun_writes_it(s3):
     import json
 
@@ -193,6 +195,7 @@ def test_worker_killed_mid_write_leaves_a_missing_entry_and_a_rerun_writes_it(s3
     assert files["big.bin"] == big and files["small.bin"] == b"s" * 10
 
 
+@pytest.mark.slow
 def test_compression_and_eviction_on_s3(s3):
     from arlo_dag.engine import cache_admin, store_cap
 

@@ -80,6 +80,7 @@ def _backend(request, tmp_path, where):
     return root, opts
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("where", ["local", pytest.param("s3", marks=pytest.mark.s3)])
 @pytest.mark.parametrize("kind", ["pickle", "skops", "sklearn-json", "safetensors"])
 @pytest.mark.parametrize("signed_with", [None, "mallory"], ids=["unsigned", "other-key"])
@@ -124,6 +125,7 @@ def _learn(store):
     return {r.name: r for r in pipe.last_run.records}
 
 
+@pytest.mark.slow
 def test_a_pipeline_recomputes_a_planted_stage_and_keeps_hitting_its_own(tmp_path):
     shared = str(tmp_path / "shared")
     first = _learn(Store(shared))
