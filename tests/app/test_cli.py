@@ -1,3 +1,6 @@
+"""`python -m arlo_dag run FILE`: a second run is all hits, a bad pipeline file is refused with the reason,
+``--seed`` changes the keys, an unreachable scheduler fails fast."""
+
 import json
 import os
 import re

@@ -1,3 +1,6 @@
+"""The base unit: the Logger's format, levels and file; save() and load(); a per-unit, reseedable local
+PRNG; the LQG controller's noise only in the evaluation phase."""
+
 import re
 
 import numpy as np

@@ -1,3 +1,6 @@
+"""Content hashing (equal values hash equal, across runs too; an unhashable value is reported) and the store's
+basic integrity: truncated, corrupted and half-written entries, an fsspec memory URL."""
+
 import os
 import subprocess
 import sys

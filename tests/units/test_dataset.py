@@ -1,3 +1,6 @@
+"""TabularDataSet: lossless Parquet round trips (NaN included, to a file object), columns of different
+lengths refused, the MushroomRL dataset round trip, space flags that must match."""
+
 import io
 
 import numpy as np

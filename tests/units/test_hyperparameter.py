@@ -1,3 +1,6 @@
+"""Hyper-parameters (Real, Integer, Categorical): validation naming the parameter, mutation, value objects
+(comparable, JSON round trip, pickling) and their Optuna suggestions."""
+
 import json
 import pickle
 
