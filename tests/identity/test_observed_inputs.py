@@ -28,7 +28,8 @@ import numpy as np
 import pytest
 
 TESTS = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-DRIVER = os.path.join(TESTS, "helpers", "observed_driver.py")
+HELPERS = os.path.join(TESTS, "helpers")  # on the driver's path, not tests/ itself: tests/stages would hide stages
+DRIVER = os.path.join(HELPERS, "observed_driver.py")
 
 BLOCK = '''\
 import os
@@ -263,7 +264,7 @@ NEUTRAL = [
 
 def _run(store, root, cases, *, env_key, uncached=False, dask=False, extra_env=None):
     env = {**os.environ, "PYTHONDONTWRITEBYTECODE": "1",
-           "PYTHONPATH": os.pathsep.join([TESTS, os.path.dirname(TESTS), os.environ.get("PYTHONPATH", "")])}
+           "PYTHONPATH": os.pathsep.join([HELPERS, os.path.dirname(TESTS), os.environ.get("PYTHONPATH", "")])}
     for name in [k for k in env if k.startswith("ARLOTEST_")]:
         del env[name]
     for case in cases:
@@ -371,7 +372,7 @@ def test_a_package_reinstalled_with_other_code_under_the_same_version(tmp_path):
     case = Case("reinstalled", "return fakepkg_obs.value()", "miss", imports="import fakepkg_obs")
     root, store = tmp_path / "cases", tmp_path / "store"
     case.write(str(root))
-    extra = {"PYTHONPATH": os.pathsep.join([str(site), TESTS, os.path.dirname(TESTS)]),
+    extra = {"PYTHONPATH": os.pathsep.join([str(site), HELPERS, os.path.dirname(TESTS)]),
              "ARLO_DAG_DIST_CACHE": str(tmp_path / "dist-cache")}
     first = _run(store, root, [case], env_key="env_before", extra_env=extra)["reinstalled"]
     again = _run(store, root, [case], env_key="env_before", extra_env=extra)["reinstalled"]
