@@ -86,6 +86,7 @@ def test_ls_rm_gc_on_the_command_line(tmp_path, capsys):
     assert "removed 0 entries" in capsys.readouterr().out
 
 
+@pytest.mark.slow
 def test_ls_names_the_pipeline_from_plan_records(tmp_path, small_pipeline, capsys):
     from stages import BaseCarOnHill
 
@@ -104,6 +105,7 @@ def _cli(*args):
                           stdin=subprocess.DEVNULL, timeout=120)
 
 
+@pytest.mark.slow
 def test_clear_asks_and_refuses_without_a_terminal(tmp_path):
     store = _filled(tmp_path)
     out = _cli("cache", "clear", "--cache-dir", store.root)

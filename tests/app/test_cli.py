@@ -47,6 +47,7 @@ def test_run_twice_second_is_all_hits(tmp_path):
     assert "0 entries" in run_cli("cache", "size", "--cache-dir", "c", cwd=tmp_path).stdout
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("content, message", [("x = 1\n", "defines no 'pipeline'"), ("import nope\n", "failed to import")])
 def test_bad_pipeline_file(tmp_path, content, message):
     (tmp_path / "bad.py").write_text(content)

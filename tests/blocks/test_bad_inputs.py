@@ -108,6 +108,7 @@ def test_algo_params_not_a_dict():
         stages.DataGenerationRandomUniformPolicy(metric(), "gen", algo_params=[1, 2])
 
 
+@pytest.mark.slow
 def test_dataset_of_another_environment():
     grid = stages.BaseGridWorld(height=3, width=3, goal=(2, 2), obj_name="grid", verbosity=0)
     grid_data = generated(grid)
@@ -154,6 +155,7 @@ def test_workers_below_one(tmp_path, capsys, workers):
         make_executor(workers=workers)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("address, message", [("foo", "HOST:PORT"), ("http://127.0.0.1:8787", "dashboard"),
                                               ("tcp://host:port", "HOST:PORT")])
 def test_malformed_scheduler_address(tmp_path, capsys, address, message):
@@ -167,6 +169,7 @@ def test_malformed_scheduler_address(tmp_path, capsys, address, message):
         DaskExecutor(address=address)
 
 
+@pytest.mark.slow
 def test_an_address_that_is_not_a_dask_scheduler_fails_within_a_bounded_time():
     listener = socket.socket()
     listener.bind(("127.0.0.1", 0))

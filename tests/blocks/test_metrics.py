@@ -119,6 +119,7 @@ def fitted(car):
 
 
 # -- DiscountedReward ----------------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_batch_and_non_batch_agree_on_a_deterministic_q_policy(car, fitted):
     env, _ = car
     out = fitted.replace(policy=fitted.policy)
@@ -245,6 +246,7 @@ def test_time_series_rolling_windows_offline():
     assert value > 2.0
 
 
+@pytest.mark.slow
 def test_time_series_parallel_windows_match_serial_and_pipeline_passes_block():
     env = SeriesEnv("series")
     kw = dict(n_episodes_train=10, n_evaluations=2, n_episodes_eval=3, data_gen_block=gen(100), verbosity=0)
@@ -277,6 +279,7 @@ def test_time_series_errors(car):
             TimeSeriesRollingAverageDiscountedReward("ts", **kw)
 
 
+@pytest.mark.slow
 def test_time_series_rolling_windows_online_block():
     """The online branch: each window relearns a PPO block on the window's episodes, then evaluates it."""
     import stages

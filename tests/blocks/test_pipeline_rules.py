@@ -58,6 +58,7 @@ def test_offline_rules(blocks, match, tmp_path):
     assert not (tmp_path / "entries").exists()  # nothing ran
 
 
+@pytest.mark.slow
 def test_data_generation_iff_no_train_data(tmp_path):
     data = gen().learn(env=coh(), store=str(tmp_path)).train_data
     with pytest.raises(PipelineConsistencyError, match="nothing to generate"):

@@ -70,6 +70,7 @@ def metric(name, n_episodes=2, batch=False):
     return DiscountedReward(obj_name=name, n_episodes=n_episodes, batch=batch, verbosity=0)
 
 
+@pytest.mark.slow
 @pytest.mark.mujoco
 def test_ddpg_on_half_cheetah_as_in_arlo_experiments(tmp_path):
     my_env = BaseHalfCheetah(obj_name='my_env', gamma=1, horizon=20, verbosity=0)
@@ -219,6 +220,7 @@ def _fqi_pipeline():
                              verbosity=0)
 
 
+@pytest.mark.slow
 def test_classic_gym_dam_through_fqi_as_in_arlo_experiments():
     gym = pytest.importorskip('gym')
     _, myDam = _dam_classes(gym)  # noqa: N806
@@ -269,6 +271,7 @@ def test_classic_gym_environment_with_gym_spaces_through_fqi():
 
 
 # -- a genetic SAC tuning on LQG ----------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_genetic_sac_tuning_on_lqg_as_in_arlo_experiments():
     A, B = np.array([[1, 0], [0, 1]]), np.array([[1, 0, 0], [0, 0, 1]])
     my_lqg = LQG(obj_name='lqg', A=A, B=B, Q=0.7 * np.eye(2), R=0.3 * np.eye(3), max_pos=3.5, max_action=3.5,

@@ -64,6 +64,7 @@ def _problem(loader_name):
     return block, metric, loader, {'train_data': data, **({'env': env} if with_env else {})}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize('loader_name', LOADERS)
 def test_tuner_optuna_with_each_input_loader(loader_name, tmp_path):
     block, metric, loader, inputs = _problem(loader_name)
@@ -80,6 +81,7 @@ def test_tuner_optuna_with_each_input_loader(loader_name, tmp_path):
         assert best_agent.n_train_samples.current_actual_value in range(100, 251)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize('loader_name', LOADERS)
 def test_tuner_genetic_with_each_input_loader(loader_name, tmp_path):
     block, metric, loader, inputs = _problem(loader_name)
@@ -96,6 +98,7 @@ def test_tuner_genetic_with_each_input_loader(loader_name, tmp_path):
     assert best_agent_eval == pytest.approx(better)
 
 
+@pytest.mark.slow
 def test_auto_model_generation_inside_an_online_pipeline():
     metric = discounted_reward(n_episodes=2)
     env = BaseCartPole(obj_name='cartpole', horizon=30, verbosity=0)
@@ -154,6 +157,7 @@ class FeatureEngineeringScale(FeatureEngineering):
                               obj_name=f'scale_{self.obj_name}')}
 
 
+@pytest.mark.slow
 def test_feature_engineering_with_a_custom_wrapper_in_online_and_offline_pipelines():
     metric = discounted_reward(n_episodes=2)
     env = BaseCartPole(obj_name='cartpole', horizon=30, verbosity=0)
@@ -216,6 +220,7 @@ class Corridor(BaseEnvironment):
         self.set_local_prng(new_seeder=seed)
 
 
+@pytest.mark.slow
 def test_custom_base_environment_in_offline_pipeline_tuner_and_online_block():
     metric = discounted_reward(n_episodes=3)
     env = Corridor(obj_name='corridor', verbosity=0)

@@ -58,6 +58,7 @@ def _offline_pipeline(metric):
                              log_mode='console', checkpoint_log_path=None, verbosity=0, n_jobs=1, job_type='process')
 
 
+@pytest.mark.slow
 def test_offline_pipeline_learn_returns_block_output():
     metric = discounted_reward()
     pipeline = _offline_pipeline(metric)
@@ -73,6 +74,7 @@ def test_offline_pipeline_learn_returns_block_output():
     assert len(pipeline.list_of_block_objects_upon_instantiation) == 4
 
 
+@pytest.mark.slow
 def test_offline_pipeline_on_train_data_and_consistency_rules():
     metric = discounted_reward()
     data = car_on_hill_data(300)
@@ -120,6 +122,7 @@ def _tiny_dqn(metric):
     return block
 
 
+@pytest.mark.slow
 def test_online_pipeline_learn_and_consistency():
     metric = discounted_reward(n_episodes=2)
     env = BaseCartPole(obj_name='cartpole', horizon=30, verbosity=0)
@@ -138,6 +141,7 @@ def test_online_pipeline_learn_and_consistency():
 
 
 # -- AutoRLPipeline ----------------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_auto_rl_pipeline_picks_the_best_pipeline():
     metric = discounted_reward()
 

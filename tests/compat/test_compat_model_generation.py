@@ -3,6 +3,7 @@ and AutoModelGeneration."""
 
 import os
 
+import pytest
 import torch
 import torch.nn.functional as F
 from mushroom_rl.approximators.parametric import TorchApproximator
@@ -125,6 +126,7 @@ def test_dqn_defaults_via_full_block_instantiation():
         10, None, None, 500, 50)
 
 
+@pytest.mark.slow
 def test_dqn_learns_with_arlo_algo_params(tmp_path):
     # the reference's full flat DQN dict, as ARLO scripts pass it, with a tiny budget
     algo_params = {
@@ -152,6 +154,7 @@ def test_dqn_learns_with_arlo_algo_params(tmp_path):
 
 
 # -- PPO, SAC, DDPG, GPOMDP ----------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_ppo_defaults_and_learn_discrete(tmp_path):
     v = _default_values(ModelGenerationMushroomOnlinePPO, 'ppo', _cartpole(), regressor_type='generic_regressor',
                         seeder=2, deterministic_output_policy=True)
@@ -161,6 +164,7 @@ def test_ppo_defaults_and_learn_discrete(tmp_path):
     _check_learns(ModelGenerationMushroomOnlinePPO, 'ppo', _budget(n_steps=60, n_steps_per_fit=30), _cartpole(), tmp_path)
 
 
+@pytest.mark.slow
 def test_sac_defaults_hold_none_and_learn(tmp_path):
     v = _default_values(ModelGenerationMushroomOnlineSAC, 'sac', small_lqg())
     assert (v['batch_size'], v['initial_replay_size'], v['max_replay_size'], v['warmup_transitions'], v['tau'],
@@ -172,6 +176,7 @@ def test_sac_defaults_hold_none_and_learn(tmp_path):
     _check_learns(ModelGenerationMushroomOnlineSAC, 'sac', params, small_lqg(), tmp_path)
 
 
+@pytest.mark.slow
 def test_ddpg_defaults_and_learn(tmp_path):
     v = _default_values(ModelGenerationMushroomOnlineDDPG, 'ddpg', small_lqg())
     assert (v['actor_lr'], v['critic_lr'], v['batch_size'], v['tau'], v['policy_delay']) == (0.001, 0.001, 100, 0.005, 1)
@@ -219,6 +224,7 @@ def test_fqi_learn_on_train_data_alone():
     assert out.policy is not None
 
 
+@pytest.mark.slow
 def test_fqi_builds_its_policy_from_partial_algo_params():
     # the block builds its epsilon-greedy policy; only the approximator settings are given here
     params = {k: hp for k, hp in fqi_algo_params().items() if k != 'policy'}
@@ -228,6 +234,7 @@ def test_fqi_builds_its_policy_from_partial_algo_params():
     _learns_in_pipeline(metric, block, 'p')
 
 
+@pytest.mark.slow
 def test_double_fqi_in_pipeline():
     metric = discounted_reward()
     params = fqi_algo_params()
@@ -236,6 +243,7 @@ def test_double_fqi_in_pipeline():
     _learns_in_pipeline(metric, block, 'dfqi_pipe')
 
 
+@pytest.mark.slow
 def test_lspi_defaults_in_pipeline():
     metric = discounted_reward()
     block = ModelGenerationMushroomOfflineLSPI(eval_metric=metric, obj_name='lspi', regressor_type='action_regressor',
@@ -264,6 +272,7 @@ def test_automatic_model_generation_default():
 
 
 # -- AutoModelGeneration -----------------------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_auto_model_generation_in_offline_pipeline():
     metric = discounted_reward()
     tuner_blocks_dict = {

@@ -47,6 +47,7 @@ from tests.compat.arlo_style import car_on_hill, car_on_hill_data, data_gen, dis
 
 
 # -- BlockOutput -------------------------------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_block_output_members_and_env_is_an_environment():
     data, env = car_on_hill_data(100), car_on_hill()
     empty = BlockOutput(obj_name='empty', seeder=2, log_mode='console', checkpoint_log_path=None, verbosity=3,
@@ -323,6 +324,7 @@ def test_input_loaders():
 
 
 # -- metrics -------------------------------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_discounted_reward_batch_and_non_batch_and_which_one_is_better():
     data, env = car_on_hill_data(200), car_on_hill()
     out = fqi(discounted_reward()).learn(train_data=data, env=env)
@@ -405,6 +407,7 @@ def test_time_series_rolling_average_and_some_specific_metric():
 
 
 # -- Tuner -------------------------------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_tuner_consistency_not_parametrised_and_heatmap(tmp_path):
     data, env = car_on_hill_data(200), car_on_hill()
     td = TDError(obj_name='td', verbosity=0)

@@ -180,6 +180,7 @@ def test_a_pipeline_passes_its_type_to_its_blocks(car_on_hill, store):
 
 
 # -- feature engineering that wraps an environment is a data-generation node + a feature node -----------
+@pytest.mark.slow
 def test_env_wrap_feature_block_has_a_data_generation_node_reused_by_another_pipeline(store):
     from arlo_dag import OnlineRLPipeline
     from stages import NystroemObservationWrapper, SelectedStateFeaturesWrapper
@@ -336,6 +337,7 @@ def test_selection_keeps_the_earlier_of_tied_tuners_and_says_why_none_succeeded(
 
 
 # -- the framework never imports its library; the library registers its defaults -----------------------
+@pytest.mark.slow
 def test_framework_imports_neither_stages_nor_pipelines():
     import ast
     import pathlib

@@ -130,6 +130,7 @@ def test_evaluation_node_and_uncached_runs_have_no_budget(tmp_path):
     assert np.array_equal(q_values(out), q_values(scratch))
 
 
+@pytest.mark.slow
 def test_turned_off_stores_and_reads_no_points(tmp_path, monkeypatch):
     monkeypatch.setenv("ARLO_DAG_NO_CONTINUATION", "1")
     store = Store(str(tmp_path / "c"))
@@ -278,6 +279,7 @@ def test_optuna_trials_over_the_budget_share_prefixes(tmp_path, monkeypatch):
     assert fitted_off == sum(set(budgets))  # a repeated budget is a plain cache hit
 
 
+@pytest.mark.slow
 def test_a_resumed_online_run_reports_every_epoch_to_the_pruning_hook(tmp_path, monkeypatch):
     import stages.online.loop as loop
     from arlo_dag import DiscountedReward
@@ -294,6 +296,7 @@ def test_a_resumed_online_run_reports_every_epoch_to_the_pruning_hook(tmp_path, 
     assert reported == [1, 2, 3, 4]  # epochs 1-2 from the store, 3-4 trained
 
 
+@pytest.mark.slow
 def test_continuation_on_an_object_store_layout():
     import uuid
 
@@ -344,6 +347,7 @@ class _StopAtEpoch3:
             raise RuntimeError("stopped after epoch 3 (a pruner's stop, in this test)")
 
 
+@pytest.mark.slow
 def test_a_run_stopped_early_keeps_the_last_point_it_reached(tmp_path, monkeypatch):
     from arlo_dag import DiscountedReward
     from arlo_dag.tuners.pruning import reporting
@@ -384,6 +388,7 @@ def test_points_are_written_without_fsync(tmp_path, monkeypatch):
     assert with_points == len(synced) > 0  # the 3 points add no fsync; the stage entries are still synced
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("double", [False, True], ids=["FQI", "DoubleFQI"])
 def test_iteration_by_iteration_fit_equals_mushroom_rl_in_one_call_and_parses_once(monkeypatch, double):
     """fit_fitted_q_iterations (one FQI.fit per iteration, the dataset parsed once for all of them) gives
@@ -515,6 +520,7 @@ def test_by_default_a_point_costlier_to_write_than_to_refit_is_skipped(tmp_path,
     assert np.array_equal(q_values(longer), q_values(scratch))
 
 
+@pytest.mark.slow
 def test_the_write_cost_is_measured_per_store(tmp_path, monkeypatch):
 
     monkeypatch.delenv("ARLO_DAG_POINT_EVERY")
@@ -661,6 +667,7 @@ def test_an_itemised_list_is_written_once_item_by_item(tmp_path, monkeypatch):
     assert gone is None  # every point refers to item 1: none can be rebuilt
 
 
+@pytest.mark.slow
 def test_online_points_hold_the_training_not_every_earlier_policy(tmp_path):
     from arlo_dag import DiscountedReward
     from arlo_dag.engine.continuation import item_key
@@ -677,6 +684,7 @@ def test_online_points_hold_the_training_not_every_earlier_policy(tmp_path):
     assert not store.contains(item_key(family, "points", 4))
 
 
+@pytest.mark.slow
 def test_marker_path_names_a_points_index_marker_from_its_entry(tmp_path):
     from arlo_dag.engine.continuation import marker_path, point_key
 

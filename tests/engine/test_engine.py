@@ -18,6 +18,7 @@ def statuses(pipeline):
     return [r.status for r in pipeline.last_run.records]
 
 
+@pytest.mark.slow
 def test_rerun_is_all_hits_and_same_result(store, car_on_hill):
     pipe = make_small_offline_pipeline()
     first = pipe.learn(env=car_on_hill, store=store, progress=False)
@@ -41,6 +42,7 @@ def test_swap_of_last_block_reuses_upstream(store, car_on_hill):
     assert statuses(swapped) == ["hit", "hit", "hit", "miss", "miss"]
 
 
+@pytest.mark.slow
 def test_seed_change_recomputes_everything(store, car_on_hill):
     make_small_offline_pipeline().learn(env=car_on_hill, store=store, progress=False)
     other = make_small_offline_pipeline()
@@ -49,12 +51,14 @@ def test_seed_change_recomputes_everything(store, car_on_hill):
     assert statuses(other)[0] == "miss"
 
 
+@pytest.mark.slow
 def test_passthrough_dataset_is_stored_once(store, car_on_hill):
     make_small_offline_pipeline().learn(env=car_on_hill, store=store, progress=False)
     with_parquet = [e for e in store.entries() if "train_data.parquet" in e.files]
     assert len(with_parquet) == 1
 
 
+@pytest.mark.slow
 def test_failed_stage_keeps_finished_stages(store, car_on_hill):
     pipe = make_small_offline_pipeline()
 

@@ -105,6 +105,7 @@ class FailingStore(Store):
         raise CacheError(f"disk full (test) writing {key[:8]}")  # what Store.put raises for ENOSPC
 
 
+@pytest.mark.slow
 def test_the_next_stage_runs_while_the_entry_is_written_and_learn_waits_for_it(tmp_path, env):
     store = SlowStore(str(tmp_path / "cache"))
     b = block()
@@ -135,6 +136,7 @@ def test_store_policy_stores_small_outputs_and_records_it(tmp_path, env):
     assert [r.stored for r in b.last_run.records] == ["stored", "stored"]
 
 
+@pytest.mark.slow
 def test_store_policy_skips_an_output_dearer_to_store_than_to_recompute(tmp_path, env, monkeypatch):
     monkeypatch.setattr(store_policy.DEFAULT_POLICY, "local_write_bps", 1e6)  # 2.4 MB: over 2 s to write
     store = Store(str(tmp_path / "cache"))
@@ -149,6 +151,7 @@ def test_store_policy_skips_an_output_dearer_to_store_than_to_recompute(tmp_path
     assert np.array_equal(out.extras["blob"], again_out.extras["blob"])
 
 
+@pytest.mark.slow
 def test_store_policy_says_when_the_store_will_compress_and_the_entry_reads_back(tmp_path, env, monkeypatch):
     monkeypatch.setattr(store_policy.DEFAULT_POLICY, "local_write_bps", 5e6)
     store = Store(str(tmp_path / "cache"))

@@ -16,6 +16,7 @@ def env():
     return BaseCarOnHill(obj_name="car", verbosity=0)
 
 
+@pytest.mark.slow
 def test_explain_before_and_after_a_run(env, store):
     plan = shift_pipeline(1.0).plan(env=env)
     first = explain_plan(plan, store, "catalogue")
@@ -55,6 +56,7 @@ def test_explain_names_the_changed_code_and_seed(env, store, monkeypatch):
     assert "the seed changed (2 -> 9)" in expl[0].reasons
 
 
+@pytest.mark.slow
 def test_explain_names_a_library_version(env, store, monkeypatch):
     import arlo_dag.identity.code_identity as ci
 
@@ -79,6 +81,7 @@ def _pipeline_file(tmp_path, extra):
     return str(path)
 
 
+@pytest.mark.slow
 def test_cli_explain_runs_nothing_and_recompute_forces(tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)
     cache = str(tmp_path / "cache")

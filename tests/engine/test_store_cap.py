@@ -343,6 +343,7 @@ def _writer(root, offset, n, errors):
         errors.put(repr(exc))
 
 
+@pytest.mark.slow
 def test_two_processes_writing_one_capped_store(tmp_path):
     root = str(tmp_path / "c")
     ctx = multiprocessing.get_context("fork")

@@ -147,6 +147,7 @@ _KILLED_WRITER = LIGHT_IMPORT + textwrap.dedent("""
 """)
 
 
+@pytest.mark.slow
 def test_writer_killed_mid_write_leaves_a_missing_entry_and_a_rerun_writes_it(tmp_path):
     proc = subprocess.Popen([sys.executable, "-c", _KILLED_WRITER, str(tmp_path), KEY], stdin=subprocess.PIPE,
                             stdout=subprocess.PIPE, text=True)

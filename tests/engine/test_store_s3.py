@@ -117,6 +117,7 @@ def test_checksum_mismatch_drops_the_entry(s3):
     assert store.get(KEY) is None and not fs.exists(f"{_entry(root)}/manifest.json")
 
 
+@pytest.mark.slow
 def test_failed_write_removes_its_objects_and_names_the_store(s3, monkeypatch):
     import arlo_dag.engine.store_files as cache
 
@@ -224,6 +225,7 @@ def test_compression_and_eviction_on_s3(s3):
         == left - {"00" * 32}  # the pinned pipeline's entry stays
 
 
+@pytest.mark.slow
 def test_a_reader_losing_the_race_with_eviction_on_s3_reads_a_miss(s3):
     from arlo_dag.engine import store_cap
 

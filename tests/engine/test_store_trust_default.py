@@ -98,6 +98,7 @@ def test_a_planted_entry_of_any_format_is_never_read(request, tmp_path, where, k
     assert listed.key == KEY and not listed.trusted
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("where", ["local", pytest.param("s3", marks=pytest.mark.s3)])
 def test_a_planted_budget_point_is_passed_over_for_the_users_own(request, tmp_path, where):
     root, opts = _backend(request, tmp_path, where)
@@ -213,6 +214,7 @@ def test_trust_unsigned_store_on_the_command_line(tmp_path, capsys):
     assert "theirs" in out and "untrusted" not in out
 
 
+@pytest.mark.slow
 def test_the_run_summary_counts_refused_entries(tmp_path, capsys):
     shared, pipeline_file = str(tmp_path / "shared"), tmp_path / "pipe.py"
     pipeline_file.write_text("from tests.helpers.continuation_helpers import car, fqi_pipeline\n"

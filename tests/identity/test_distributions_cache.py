@@ -8,6 +8,8 @@ import subprocess
 import sys
 import textwrap
 
+import pytest
+
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 _PROBE = textwrap.dedent("""
@@ -46,6 +48,7 @@ def _probe(tmp_path, site, cache):
     return json.loads(res.stdout.strip().splitlines()[-1])
 
 
+@pytest.mark.slow
 def test_answers_equal_importlib_metadata():
     from arlo_dag.identity.distributions import distribution_names, distribution_version
 
@@ -57,6 +60,7 @@ def test_answers_equal_importlib_metadata():
     assert distribution_names("no_such_top_level_module") == []
 
 
+@pytest.mark.slow
 def test_an_upgrade_is_seen_by_the_next_process(tmp_path):
     """The file of answers is named after the installation: an upgraded distribution (its dist-info
     renamed, as pip does) is read afresh, never served the remembered version."""
@@ -73,6 +77,7 @@ def test_an_upgrade_is_seen_by_the_next_process(tmp_path):
     assert second[1] == first[1]
 
 
+@pytest.mark.slow
 def test_an_unwritable_cache_is_passed_over(tmp_path):
     site = tmp_path / "site-packages"
     site.mkdir()

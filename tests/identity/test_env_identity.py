@@ -61,6 +61,7 @@ def _same_data(a, b):
             and np.array_equal(a.get_next_states(), b.get_next_states()))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("change", ["gamma", "env_noise"])
 def test_in_place_change_misses_every_stage_and_the_run_uses_it(change, tmp_path):
     store = str(tmp_path / "store")
@@ -92,6 +93,7 @@ def test_in_place_change_misses_every_stage_and_the_run_uses_it(change, tmp_path
     assert set(_statuses(pipe)) == {"hit"}
 
 
+@pytest.mark.slow
 def test_in_place_gamma_change_misses_the_model_and_the_evaluation(tmp_path):
     store = str(tmp_path / "store")
     env = BaseCarOnHill(obj_name="car", verbosity=0)
@@ -149,6 +151,7 @@ def test_no_shared_mutable_defaults():
     assert c.Q[0, 0] == 1.0
 
 
+@pytest.mark.slow
 @pytest.mark.mujoco
 def test_same_fingerprints_in_fresh_processes_under_different_hash_seeds():
     code = textwrap.dedent("""

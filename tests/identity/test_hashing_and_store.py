@@ -24,6 +24,7 @@ def test_hash_is_content_based():
     assert hash_value(1) != hash_value(1.0)
 
 
+@pytest.mark.slow
 def test_class_defined_in_main_hashes_the_same_across_runs(tmp_path):
     script = tmp_path / "s.py"
     script.write_text(

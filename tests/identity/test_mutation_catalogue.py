@@ -216,6 +216,7 @@ def assert_neutral(make_before, make_after, env, store):
 
 
 # -- values -----------------------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_01_stale_partial_is_not_served(env, store):
     from sklearn.ensemble import ExtraTreesRegressor
 
@@ -264,6 +265,7 @@ def test_08_numpy_generator_state(env, store):
                    env, store, 1)
 
 
+@pytest.mark.slow
 def test_09_dataclass_field(env, store):
     assert_changed(lambda: shift_pipeline(Config(1.0, 2.0)), lambda: shift_pipeline(Config(1.0, 7.0)), env, store, 1)
 
@@ -277,15 +279,18 @@ def test_11_set_value(env, store):
     assert_changed(lambda: shift_pipeline({1.0, 2.0}), lambda: shift_pipeline({1.0, 5.0}), env, store, 1)
 
 
+@pytest.mark.slow
 def test_12_upstream_param_changes_everything_downstream(env, store):
     assert_changed(lambda: shift_pipeline(1.0, n_samples=N_SAMPLES), lambda: shift_pipeline(1.0, n_samples=N_SAMPLES + 7),
                    env, store, 0)
 
 
+@pytest.mark.slow
 def test_13_model_param_keeps_the_data(env, store):
     assert_changed(lambda: fqi_pipeline(n_estimators=2), lambda: fqi_pipeline(n_estimators=3), env, store, 1)
 
 
+@pytest.mark.slow
 def test_14_metric_setting_reruns_only_the_evaluation(env, store):
     assert_changed(lambda: fqi_pipeline(n_episodes=1), lambda: fqi_pipeline(n_episodes=2), env, store, 2)
 
@@ -440,6 +445,7 @@ def test_22_helper_edit(user_code, env, store):
     _code_case(user_code, env, store, helper_offset=1.5)
 
 
+@pytest.mark.slow
 def test_23_module_constant(user_code, env, store):
     _code_case(user_code, env, store, hidden=64)
 
@@ -512,6 +518,7 @@ def test_32_two_classes_with_one_name_in_one_file(env, store):
     assert_changed(lambda: shift_pipeline(first), lambda: shift_pipeline(Amount), env, store, 1)
 
 
+@pytest.mark.slow
 def test_33_class_in_main_hashes_by_its_code(tmp_path):
     import subprocess
 
@@ -549,6 +556,7 @@ def test_43_pandas_values(env, store):
 
 
 # -- environment, libraries, interpreter --------------------------------------------------------------------
+@pytest.mark.slow
 def test_34_library_version_change(env, store, monkeypatch):
     import arlo_dag.identity.code_identity as ci
 
@@ -597,6 +605,7 @@ def test_37_unhashable_value_runs_uncached_and_says_why(env, store):
     assert "BytesIO" in reason and "extra" in reason
 
 
+@pytest.mark.slow
 def test_38_keys_equal_across_processes_and_hash_seeds(tmp_path):
     import subprocess
 
@@ -665,6 +674,7 @@ def test_40_envspec_from_a_partial_or_closure_factory(store):
         assert out.train_data.gamma == 0.99
 
 
+@pytest.mark.slow
 def test_41_list_valued_categorical(env, store):
     assert_changed(lambda: shift_pipeline([64.0, 64.0]), lambda: shift_pipeline([300.0, 300.0]), env, store, 1)
 
@@ -699,6 +709,7 @@ class Transforms(Shift):
     stage_function = staticmethod(transforms_stage)
 
 
+@pytest.mark.slow
 def test_44_function_replaced_inside_a_module_level_list(env, store):
     original = TRANSFORMS[0]
     try:
@@ -764,6 +775,7 @@ def _value_pairs():
     }
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", sorted(_value_pairs()))
 def test_45_more_value_kinds(kind, env, store):
     before, after = _value_pairs()[kind]
@@ -782,6 +794,7 @@ def _caller(r):
     return _callee(r) + 0.0
 
 
+@pytest.mark.slow
 def test_46_callers_memo_is_not_reused_after_its_callee_was_digested_again(env, store):
     """The constant ``_callee`` reads changes, and a walk that reaches ``_callee`` first (here: keying
     ``_callee`` itself) digests it again before the pipeline's walk reaches ``_caller``: the caller's

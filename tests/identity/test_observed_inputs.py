@@ -300,6 +300,7 @@ def _catalogue(tmp_path, cases, dask=False):
     return before, after, uncached
 
 
+@pytest.mark.slow
 def test_stale_inputs_are_never_served_and_equal_an_uncached_run(tmp_path, monkeypatch):
     before, after, uncached = _catalogue(tmp_path, STALE)
     served_stale = [c.name for c in STALE
@@ -310,6 +311,7 @@ def test_stale_inputs_are_never_served_and_equal_an_uncached_run(tmp_path, monke
         assert after[case.name]["result"] != before[case.name]["result"], case.name  # the change mattered
 
 
+@pytest.mark.slow
 def test_neutral_changes_still_hit(tmp_path):
     before, after, uncached = _catalogue(tmp_path, NEUTRAL)
     needless = [c.name for c in NEUTRAL if after[c.name]["statuses"] != ["hit", "hit"]]
@@ -318,6 +320,7 @@ def test_neutral_changes_still_hit(tmp_path):
         assert after[case.name]["result"] == before[case.name]["result"] == uncached[case.name]["result"], case.name
 
 
+@pytest.mark.slow
 @pytest.mark.dask
 def test_file_and_environment_cases_through_a_dask_worker(tmp_path):
     cases = [c for c in STALE if c.name in ("json_file", "env_getitem")] + \
@@ -331,6 +334,7 @@ def test_file_and_environment_cases_through_a_dask_worker(tmp_path):
     assert [o["kind"] for o in observed] == ["file"] and observed[0]["path"].endswith("cfg.json")
 
 
+@pytest.mark.slow
 def test_a_file_edited_back_finds_its_first_entry_again(tmp_path):
     case = Case("edited_back", 'with open(os.path.join(HERE, "v.txt")) as fh:\n    return float(fh.read())', "miss",
                 files={"v.txt": "1.0"})
@@ -366,6 +370,7 @@ def _fake_distribution(site, version_code):
                                  "fakepkg_obs-1.0.dist-info/METADATA,,\nfakepkg_obs-1.0.dist-info/RECORD,,\n")
 
 
+@pytest.mark.slow
 def test_a_package_reinstalled_with_other_code_under_the_same_version(tmp_path):
     site = tmp_path / "lib" / "site-packages"
     _fake_distribution(site, "1.0")

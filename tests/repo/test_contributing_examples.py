@@ -18,6 +18,7 @@ def _example(name):
     return re.search(rf"```python\n(# {name}.*?)```", text, re.S).group(1)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["my_online_block.py", "my_offline_block.py"])
 def test_contributing_example_runs(tmp_path, name):
     path = tmp_path / name
@@ -30,6 +31,7 @@ def test_contributing_example_runs(tmp_path, name):
     float(res.stdout.strip().splitlines()[-1].split()[0])  # the printed evaluation
 
 
+@pytest.mark.slow
 def test_empty_subclass_names_what_to_implement():
     from stages import ModelGenerationMushroomOffline, ModelGenerationMushroomOnline
 

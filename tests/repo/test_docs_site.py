@@ -28,6 +28,7 @@ def _documents():
     return docs + [ROOT / name for name in ("README.md", "COMPATIBILITY.md", "CONTRIBUTING.md", "benchmarks/README.md")]
 
 
+@pytest.mark.slow
 def test_site_builds_strict(tmp_path):
     pytest.importorskip("mkdocs")
     pytest.importorskip("mkdocstrings_handlers.python")

@@ -28,6 +28,7 @@ def _heavy_after_import(*modules):
     return out.stdout.strip()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("modules", [
     ("arlo_dag.engine",),
     ("arlo_dag.tuners",),
@@ -38,6 +39,7 @@ def test_engine_and_tuners_import_no_torch_sklearn_mushroom(modules):
     assert _heavy_after_import(*modules) == ""
 
 
+@pytest.mark.slow
 def test_the_spaces_import_mushroom_rl_when_first_built():
     code = ("import sys\nfrom arlo_dag.core import spaces\n"
             "assert not spaces.is_discrete(3) and 'mushroom_rl' not in sys.modules\n"
@@ -49,6 +51,7 @@ def test_the_spaces_import_mushroom_rl_when_first_built():
     _prints_ok(code)
 
 
+@pytest.mark.slow
 def test_one_torch_thread_is_asked_for_without_importing_torch():
     """A worker asks for one torch thread before each trial: that alone imports no torch (it was 450 MiB per
     worker), and torch imported later, by a stage, starts with one thread; loaded already, it is set at once."""
@@ -108,6 +111,7 @@ def cached_store(tmp_path_factory):
     return where
 
 
+@pytest.mark.slow
 def test_help_and_cache_ls_import_no_library(cached_store):
     for argv in (("--help",), ("cache", "ls", "--cache-dir", "c"), ("cache", "size", "--cache-dir", "c")):
         code = _COMMAND.format(libs=LIBRARIES).replace("rc = main", "try:\n    rc = main").replace(
@@ -119,6 +123,7 @@ def test_help_and_cache_ls_import_no_library(cached_store):
             assert "5 entries" in stdout or "entries" in stdout
 
 
+@pytest.mark.slow
 def test_a_fully_cached_run_imports_only_what_the_pipeline_file_does(cached_store):
     """The loader, the keys and the cache lookups import no library of their own: a fully cached run imports
     what the pipeline file's own imports and objects do (here CarOnHill and FQI's policy: MushroomRL, whose
@@ -135,6 +140,7 @@ def test_a_fully_cached_run_imports_only_what_the_pipeline_file_does(cached_stor
     assert not by_run & {"xgboost", "catboost"}
 
 
+@pytest.mark.slow
 def test_the_block_library_imports_its_libraries_per_name():
     """``import stages`` loads none of the libraries; a name loads its own module (data generation needs none of
     them), and the lazy table gives the very objects of the submodules."""

@@ -9,6 +9,8 @@ cycle.  (Function size is left to ruff's McCabe rule, ``C901`` in ``pyproject.to
 import ast
 import pathlib
 
+import pytest
+
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 PACKAGE = ROOT / "arlo_dag"
 
@@ -66,6 +68,7 @@ def _layer(module):
     return parts[1] if parts[1] in LAYERS else parts[1]
 
 
+@pytest.mark.slow
 def test_arlo_dag_imports_neither_stages_nor_pipelines():
     bad = [f"{_module_name(p)}:{line} imports {name}" for p in _modules() for name, line in _imports(p)
            if name.split(".")[0] in ("stages", "pipelines")]
@@ -80,6 +83,7 @@ def test_every_module_sits_in_a_layer():
     assert not unknown, f"subpackages that are not a declared layer: {unknown}"
 
 
+@pytest.mark.slow
 def test_imports_point_only_downward():
     known = {_module_name(p) for p in _modules()}
     bad = []
@@ -100,6 +104,7 @@ def test_imports_point_only_downward():
     assert not bad, "\n".join(bad)
 
 
+@pytest.mark.slow
 def test_no_import_cycle_inside_arlo_dag():
     known = {_module_name(p) for p in _modules()}
     graph = {}

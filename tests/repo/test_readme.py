@@ -3,9 +3,12 @@
 import os
 import re
 
+import pytest
+
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 
+@pytest.mark.slow
 def test_readme_example_defines_a_consistent_pipeline(tmp_path):
     from arlo_dag.app.pipeline_file import load_pipeline_file
 

@@ -198,6 +198,7 @@ def _built_agent_args(monkeypatch, block_cls, agent_cls, build, table, env):
 
 
 # -- online blocks --------------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_dqn_takes_arlo_keys_and_they_reach_the_agent(monkeypatch):
     from mushroom_rl.algorithms.value import DQN
 
@@ -384,6 +385,7 @@ def test_lspi_takes_arlo_keys_and_they_reach_the_agent(monkeypatch):
 
 
 # -- data generation and feature engineering ------------------------------------------------------------------
+@pytest.mark.slow
 def test_random_uniform_policy_takes_n_samples():
     block = DataGenerationRandomUniformPolicy(eval_metric=metric(), obj_name="dg", verbosity=0,
                                               algo_params={"n_samples": _hp("n_samples", 7)})

@@ -184,6 +184,7 @@ def test_recorded_kwargs_include_defaults_and_copies():
         as_env_spec(object())
 
 
+@pytest.mark.slow
 @pytest.mark.mujoco
 def test_spec_rebuilds_in_a_fresh_process(tmp_path):
     from stages import BaseHopper

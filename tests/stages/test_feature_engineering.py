@@ -160,6 +160,7 @@ def test_rfs_keeps_relevant_and_drops_noise(data_1500):
     assert out.extras["selected_action_features"] == [0]
 
 
+@pytest.mark.slow
 def test_fscmi_keeps_relevant_and_drops_noise(data_1500):
     out = fscmi().learn(train_data=data_1500, store=False)
     kept = out.extras["selected_state_features"]
@@ -255,6 +256,7 @@ def test_default_data_gen_block_is_random_uniform_100000():
 
 
 # -- store round trip and swaps ----------------------------------------------------------------------------------
+@pytest.mark.slow
 @pytest.mark.parametrize("make", [small_rfs, fscmi, nystroem])
 def test_output_round_trips_through_store(make, store):
     data = dataset(400)
@@ -266,6 +268,7 @@ def test_output_round_trips_through_store(make, store):
     assert second.extras.keys() == first.extras.keys()
 
 
+@pytest.mark.slow
 def test_swap_of_feature_block_reuses_upstream(store):
     from stages import ModelGenerationMushroomOfflineFQI  # noqa: F401  (pipelines end where they like)
 

@@ -76,6 +76,7 @@ def test_the_grid_is_ernsts_289_starts_in_mushroom_order():
     np.testing.assert_allclose(starts, expected, atol=1e-12)
 
 
+@pytest.mark.slow
 def test_fqi_scores_differently_from_random_and_every_start_is_scored(env, fitted):
     m = GridStartsDiscountedReward("grid", verbosity=0)
     fqi_score = m.evaluate(fitted, env=env)
@@ -87,6 +88,7 @@ def test_fqi_scores_differently_from_random_and_every_start_is_scored(env, fitte
     assert all(-1.0 <= r <= 1.0 for r in m.single_episode_evals)
 
 
+@pytest.mark.slow
 def test_batch_returns_equal_plain_rollouts_of_the_greedy_policy(env, fitted):
     out = fitted.replace(policy=fitted.policy)
     out.make_policy_deterministic()
@@ -104,6 +106,7 @@ def test_a_coarser_grid_and_its_config(env, fitted):
     assert m.config() == {"low": [-1.0, -3.0], "high": [1.0, 3.0], "n_points": [3, 2]}
 
 
+@pytest.mark.slow
 def test_in_a_pipeline_it_is_the_evaluation_and_a_rerun_is_served_from_the_store(env, store):
     metric = GridStartsDiscountedReward("grid", verbosity=0)
     pipe = OfflineRLPipeline(list_of_block_objects=[data_block(1500), fqi_block(metric)], eval_metric=metric,

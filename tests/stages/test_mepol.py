@@ -143,6 +143,7 @@ def test_bad_state_filter_is_refused():
 
 
 # -- store ---------------------------------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_round_trip_and_swap_reuse(store):
     first = mepol_block(num_epochs=1, n_samples=100)
     out = first.learn(env=PointMass(), store=store)

@@ -120,6 +120,7 @@ def test_full_block_instantiation_refuses_data_of_another_mdp():
 
 # -- an offline block's own learn(train_data=...) fits and returns the policy --------------------------------
 
+@pytest.mark.slow
 def test_offline_block_learn_on_data_alone_returns_the_policy():
     data, env = car_data()
     fqi = stages.ModelGenerationMushroomOfflineFQI(metric(), "fqi", algo_params=small_trees(), verbosity=0)

@@ -171,6 +171,7 @@ def test_random_data_from_a_mujoco_env(tmp_path):
                                       store=False).train_data.get_states(), data.get_states())
 
 
+@pytest.mark.slow
 @pytest.mark.dask
 def test_wrapped_mujoco_spec_runs_on_a_dask_worker(tmp_path):
     """The data generation stage runs in a Dask worker process, which rebuilds the env from its spec."""

@@ -99,6 +99,7 @@ def random_return(car):
     return returns(BlockOutput("random", policy=BasePolicy(RandomPolicy(2), "generic_regressor")), env)
 
 
+@pytest.mark.slow
 def test_double_fqi_improves_over_untrained_and_random(car, random_return):
     env, data = car
     untrained = tree_block(ModelGenerationMushroomOfflineDoubleFQI, 1).learn(train_data=data, store=False)
@@ -110,6 +111,7 @@ def test_double_fqi_improves_over_untrained_and_random(car, random_return):
     assert len(trained.policy.approximator.model) == 2
 
 
+@pytest.mark.slow
 def test_lspi_improves_over_random(car, random_return):
     env, data = car
     out = ModelGenerationMushroomOfflineLSPI(eval_metric=none(), obj_name="lspi", verbosity=0).learn(
@@ -118,6 +120,7 @@ def test_lspi_improves_over_random(car, random_return):
     assert returns(out, env, batch=True) > random_return + 0.1
 
 
+@pytest.mark.slow
 def test_lspi_regressor_types_fit_the_same_q(car):
     _, data = car
     outs = {}
@@ -152,6 +155,7 @@ def test_n_train_samples_is_a_tunable_integer():
         assert "n_train_samples" not in block.algo_params
 
 
+@pytest.mark.slow
 def test_make_policy_deterministic_and_pickle(car):
     env, data = car
     for block in (tree_block(ModelGenerationMushroomOfflineDoubleFQI, 5),
@@ -213,6 +217,7 @@ def test_lspi_unknown_basis_refused(car):
         block.learn(train_data=data, store=False)
 
 
+@pytest.mark.slow
 def test_offline_pipeline_example_runs():
     import importlib.util
     from pathlib import Path

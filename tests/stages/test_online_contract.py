@@ -157,6 +157,7 @@ def test_default_networks_are_module_level_classes():
             assert net.__module__ == "stages.common.networks"
 
 
+@pytest.mark.slow
 def test_learnt_policy_loads_and_acts_in_a_fresh_process(tmp_path):
     block = tiny(stages.ModelGenerationMushroomOnlineSAC(metric(), "sac", verbosity=0))
     out = block.learn(env=lqg(), store=False)
@@ -179,6 +180,7 @@ def test_learnt_policy_loads_and_acts_in_a_fresh_process(tmp_path):
     np.testing.assert_allclose(np.load(tmp_path / "actions.npy"), expected, rtol=1e-6)
 
 
+@pytest.mark.slow
 def test_pickle_holds_a_state_dict_not_the_replay_buffer():
     block = tiny(stages.ModelGenerationMushroomOnlineDQN(metric(), "dqn", verbosity=0), n_steps=300)
     out = block.learn(env=cartpole(), store=False)
@@ -220,6 +222,7 @@ def test_dict_of_evals_plot_and_save(tmp_path):
     assert saved.dict_of_evals == block.dict_of_evals
 
 
+@pytest.mark.slow
 def test_metric_placeholder_gives_an_empty_curve():
     block = tiny(stages.ModelGenerationMushroomOnlineDDPG(SomeSpecificMetric("none"), "ddpg", verbosity=0))
     out = block.learn(env=lqg(), store=False)

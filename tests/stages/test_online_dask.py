@@ -13,6 +13,7 @@ def _pipeline():
     return OnlineRLPipeline([block], eval_metric=metric(), obj_name="dqn_pipe", verbosity=0)
 
 
+@pytest.mark.slow
 @pytest.mark.dask
 def test_dqn_policy_on_a_dask_worker_matches_the_serial_run(store):
     serial = _pipeline().learn(env=cartpole(), store=False, progress=False)

@@ -29,6 +29,7 @@ def curve(block):
     return steps, [float(np.mean(block.dict_of_evals[s])) for s in steps]
 
 
+@pytest.mark.slow
 def test_dqn_learns_cartpole():
     block = stages.ModelGenerationMushroomOnlineDQN(metric(), "dqn", verbosity=0)
     block.set_param_values(initial_replay_size=500, n_episodes=None, n_episodes_per_fit=None, n_steps=1500,
@@ -42,6 +43,7 @@ def test_dqn_learns_cartpole():
     assert out.policy_eval["eval_mean"] == pytest.approx(means[-1])
 
 
+@pytest.mark.slow
 def test_ppo_learns_discrete_cartpole():
     block = stages.ModelGenerationMushroomOnlinePPO(metric(), "ppo", verbosity=0)
     block.set_param_values(n_episodes=None, n_episodes_per_fit=None, n_steps=1000, n_steps_per_fit=200, n_epochs=3,
@@ -51,6 +53,7 @@ def test_ppo_learns_discrete_cartpole():
     assert means[-1] > means[0] + 0.2
 
 
+@pytest.mark.slow
 def test_ppo_learns_continuous_lqg():
     block = stages.ModelGenerationMushroomOnlinePPO(metric(20), "ppo", verbosity=0)
     block.set_param_values(n_episodes=None, n_episodes_per_fit=None, n_steps=400, n_steps_per_fit=100, n_epochs=3)
@@ -59,6 +62,7 @@ def test_ppo_learns_continuous_lqg():
     assert means[-1] > means[0] + 0.1 * abs(means[0])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("cls", [stages.ModelGenerationMushroomOnlineSAC, stages.ModelGenerationMushroomOnlineDDPG])
 def test_sac_and_ddpg_learn_small_lqg(cls):
     # seeder 3: with seeder 2 DDPG's untrained actor happens to be near the optimal gain already
@@ -71,6 +75,7 @@ def test_sac_and_ddpg_learn_small_lqg(cls):
     assert means[-1] > means[0] + 0.1 * abs(means[0])
 
 
+@pytest.mark.slow
 def test_gpomdp_learns_1d_lqg():
     env = small_lqg()
     block = stages.ModelGenerationMushroomOnlineGPOMDP(metric(20), "gpomdp", verbosity=0)

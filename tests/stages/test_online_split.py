@@ -35,6 +35,7 @@ def curve(out):
 # pinned numpy/torch/MushroomRL: a batch DiscountedReward has no effect on the global generators, so
 # training saw the same random stream then as it does now.
 
+@pytest.mark.slow
 def test_dqn_curve_equals_the_single_stage():
     out = dqn(DiscountedReward("dr", n_episodes=3, batch=True, verbosity=0)).learn(env=cartpole(), store=False)
     untrained = [-0.8145062499999999, -0.8573749999999999, -0.6983372960937497]
@@ -53,6 +54,7 @@ def test_gpomdp_curve_equals_the_single_stage():
                           80: [-3.463501514356352, -3.1013891733266403, -2.6914820927938576]}
 
 
+@pytest.mark.slow
 def test_training_no_longer_depends_on_the_metric():
     # The single stage evaluated between epochs; a non-batch DiscountedReward reseeds numpy's global
     # generator per episode, so GPOMDP's exploration (numpy draws) after epoch 1 differed with the
@@ -80,6 +82,7 @@ def test_training_params_hold_no_metric_and_its_key_ignores_it():
     assert a.node("0:gpomdp").upstream == "0:gpomdp/train"
 
 
+@pytest.mark.slow
 def test_swapping_the_metric_recomputes_only_evaluation_nodes(store):
     block = tiny(stages.ModelGenerationMushroomOnlineDQN(DiscountedReward("dr", n_episodes=2, batch=True,
                                                                           verbosity=0), "dqn", verbosity=0))
@@ -105,6 +108,7 @@ def test_swapping_the_metric_recomputes_only_evaluation_nodes(store):
 
 # -- the stored points -----------------------------------------------------------------------------------------
 
+@pytest.mark.slow
 def test_training_stores_a_copy_of_the_policy_at_each_evaluation_point():
     block = dqn(metric())
     out = run_online_training(block.stage_params(), cartpole().to_spec(), block.seeder, stages.build_dqn)

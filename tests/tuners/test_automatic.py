@@ -38,6 +38,7 @@ def data():
     return gen.learn(env=car_on_hill_env(), store=False, executor=SerialExecutor(progress=False)).train_data
 
 
+@pytest.mark.slow
 def test_auto_model_generation_picks_the_best_and_skips_misfits(tmp_path, data):
     metric = car_on_hill_metric(3)
     loader = LoadUniformSubSampleWithReplacementAndEnv("sub", single_split_length=250)
@@ -108,6 +109,7 @@ class _TunableIdentityFE(FeatureEngineering):
                               obj_name=f"scale_{self.obj_name}")}
 
 
+@pytest.mark.slow
 def test_auto_feature_engineering(tmp_path, data):
     from arlo_dag import OfflineRLPipeline
 
@@ -126,6 +128,7 @@ def test_auto_feature_engineering(tmp_path, data):
                                                             tmp_path)})
 
 
+@pytest.mark.slow
 def test_auto_rl_pipeline(tmp_path):
     metric = car_on_hill_metric(2)
     pipes = [tunable_offline_pipeline(metric, n_samples=300, name=n, n_iterations=it)

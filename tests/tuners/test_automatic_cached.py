@@ -2,6 +2,8 @@
 
 
 
+import pytest
+
 from arlo_dag import (
     AutoModelGeneration,
     LoadUniformSubSampleWithReplacementAndEnv,
@@ -23,6 +25,7 @@ def _auto_pipeline(tmp_path, n_trials=2):
     return OfflineRLPipeline(list_of_block_objects=[gen, auto], eval_metric=metric, obj_name="p", verbosity=0)
 
 
+@pytest.mark.slow
 def test_auto_model_generation_in_a_pipeline_is_cached(tmp_path):
     store = str(tmp_path / "store")
     first = _auto_pipeline(tmp_path)

@@ -23,6 +23,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)
 DASK = shutil.which("dask") or os.path.join(os.path.dirname(sys.executable), "dask")
 
 
+@pytest.mark.slow
 @pytest.mark.dask
 def test_local_cluster_memory_limit_per_worker():
     """A local cluster's per-worker memory limit is ours to set (Dask's default, the machine's memory over the
@@ -36,6 +37,7 @@ def test_local_cluster_memory_limit_per_worker():
         DaskExecutor(address="tcp://127.0.0.1:1", memory_limit="1GiB")
 
 
+@pytest.mark.slow
 def test_unreachable_scheduler_fails_fast_with_the_address():
     start = time.perf_counter()
     with pytest.raises(SchedulerUnreachableError, match="tcp://127.0.0.1:9"):
@@ -67,6 +69,7 @@ def cluster(tmp_path):
         p.wait()
 
 
+@pytest.mark.slow
 @pytest.mark.dask
 def test_worker_killed_mid_trial(tmp_path, cluster):
     address, procs = cluster

@@ -48,6 +48,7 @@ def two_workers():
         yield ex
 
 
+@pytest.mark.slow
 @pytest.mark.dask
 def test_median_pruner_on_two_dask_workers(tmp_path, two_workers):
     store = str(tmp_path / "store")
@@ -99,6 +100,7 @@ def test_a_storage_the_workers_cannot_reach_is_refused(tmp_path, two_workers):
     assert t.trial_rows == []
 
 
+@pytest.mark.slow
 def test_the_reporter_changes_no_result_and_no_key(tmp_path):
     """A pruner that never prunes evaluates every epoch (non-batch metric: it draws episodes with numpy's
     global generator, which GPOMDP explores with): the trials equal a run without a pruner, and a run
@@ -151,6 +153,7 @@ class _FixedValue(EpochReporter):
         return -float(self.seed_index)
 
 
+@pytest.mark.slow
 def test_steps_across_seeds_and_the_last_epoch_is_never_pruned(tmp_path):
     reporter = _FixedValue("s", "journal", str(tmp_path), 0, 7, optuna.pruners.MedianPruner())
     reporter._trial = _StubTrial(prune=False)

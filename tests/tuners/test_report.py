@@ -81,6 +81,7 @@ def _plot_ids(page):
 
 
 # -- the report a tuning writes ---------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_a_tuning_writes_its_report_next_to_its_table(optuna_run):
     report = os.path.join(optuna_run, "report.html")
     assert os.path.exists(os.path.join(optuna_run, "trials.parquet")) and os.path.exists(report)
@@ -97,6 +98,7 @@ def test_a_tuning_writes_its_report_next_to_its_table(optuna_run):
     assert f"on {len(summary['holdout']['per_seed_evals'])} seed(s)" in page  # held-out spread
 
 
+@pytest.mark.slow
 def test_write_report_draws_an_old_run_directory_again(optuna_run, tmp_path):
     old = str(tmp_path / "old")
     shutil.copytree(optuna_run, old)
@@ -141,6 +143,7 @@ class _FixedEstimatorsBlock(_CurveBlock):
                                         to_mutate=True, obj_name="n_estimators")}
 
 
+@pytest.mark.slow
 def test_a_genetic_run_notes_the_axis_that_never_varied(tmp_path):
     metric = _ScoreMetric(obj_name="score")
     tuner = TunerGenetic(block_to_opt=_FixedEstimatorsBlock(eval_metric=metric, obj_name="curve"), eval_metric=metric,
@@ -238,6 +241,7 @@ def _check_rendered(path, tmp_path, n_plots):
     return dom
 
 
+@pytest.mark.slow
 @pytest.mark.browser
 @needs_chromium
 def test_the_pages_load_without_script_errors_and_show_their_plots(optuna_run, tmp_path):
@@ -247,6 +251,7 @@ def test_the_pages_load_without_script_errors_and_show_their_plots(optuna_run, t
     _check_rendered(curve, tmp_path, 1)
 
 
+@pytest.mark.slow
 @pytest.mark.browser
 @needs_chromium
 def test_the_browser_check_fails_on_a_script_error_or_a_missing_plotly(optuna_run, tmp_path):

@@ -17,6 +17,7 @@ from tests.helpers.score_toys import score_tuner as _score_tuner
 
 
 # -- saved agents, dates, load_tuning ---------------------------------------------------------------------
+@pytest.mark.slow
 def test_genetic_agents_are_named_by_block_generation_agent_and_trial(tmp_path):
     tuner = _score_tuner(TunerGenetic, tmp_path, name="gen", n_agents=3, n_generations=2,
                          output_save_periodicity=1)
@@ -58,6 +59,7 @@ def test_genetic_agents_are_named_by_block_generation_agent_and_trial(tmp_path):
     assert problem2["created"] == problem["created"] and problem2["last_resumed"] is not None
 
 
+@pytest.mark.slow
 def test_optuna_agents_and_load_tuning(tmp_path):
     tuner = _score_tuner(TunerOptuna, tmp_path, name="opt", n_trials=4, sampler="RANDOM", output_save_periodicity=2)
     tuner.tune(env=car_on_hill_env(), store=False)

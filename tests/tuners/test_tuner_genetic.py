@@ -20,6 +20,7 @@ def _tuner(tmp_path, name, **kw):
                         create_heatmap=False, **kw)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("mode,expected", [("no_elitism", 8), ("best_performant_elitism", 7), ("pool_elitism", 8)])
 def test_modes(tmp_path, mode, expected):
     kw = {"pool_size": 2} if mode == "pool_elitism" else {}
@@ -37,6 +38,7 @@ def test_modes(tmp_path, mode, expected):
         assert pool_values == sorted(df.eval_mean.nlargest(2))
 
 
+@pytest.mark.slow
 def test_failed_trials_get_worst_fitness_and_a_fresh_first_mutation(tmp_path):
     # min_samples_split 1 is refused by scikit-learn: those trials fail and the tuning goes on
     tuner = _tuner(tmp_path, "fail", tuning_mode="no_elitism", prob_point_mutation=1.0, n_agents=4,

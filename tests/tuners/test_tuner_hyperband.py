@@ -29,6 +29,7 @@ def _tuner(tmp_path, **kw):
                        create_heatmap=False, sampler="RANDOM", **kw)
 
 
+@pytest.mark.slow
 def test_promotions_continue_from_the_lower_rung(tmp_path, monkeypatch):
     from arlo_dag.engine import continuation
 
@@ -65,6 +66,7 @@ def test_hyperband_needs_a_tuned_budget_and_no_pruner(tmp_path):
         tuner.tune(env=car_on_hill_env(), store=str(tmp_path / "store"))
 
 
+@pytest.mark.slow
 def test_fqi_reports_each_iteration_to_the_pruner(tmp_path):
     import optuna
 

@@ -31,6 +31,7 @@ def _fqi_optuna(tmp_path, name, **kw):
                        verbosity=0, progress=False, create_heatmap=False, **kw)
 
 
+@pytest.mark.slow
 @pytest.mark.dask
 def test_n_jobs_runs_trials_on_that_many_worker_processes(tmp_path, car_data):
     tuner = _fqi_optuna(tmp_path, "par", n_trials=4, n_jobs=2)

@@ -27,6 +27,7 @@ def _tuner(tmp_path, name="opt", **kw):
                        run_dir=str(tmp_path / name), verbosity=0, progress=False, **kw)
 
 
+@pytest.mark.slow
 def test_tpe_table_cache_holdout_and_rerun(tmp_path):
     store = str(tmp_path / "store")
     tuner = _tuner(tmp_path, n_seeds=2, output_save_periodicity=2)
@@ -53,6 +54,7 @@ def test_tpe_table_cache_holdout_and_rerun(tmp_path):
     assert again.n_trials_run == 0 and again_eval == best_eval
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sampler", ["RANDOM", "GRID", "CMA-ES"])
 def test_other_samplers(tmp_path, sampler):
     tuner = _tuner(tmp_path, name=sampler.lower(), sampler=sampler, n_trials=3, n_holdout_seeds=0,
@@ -66,6 +68,7 @@ def test_other_samplers(tmp_path, sampler):
             assert set(df[col]) <= {1, 8, 2, 12}
 
 
+@pytest.mark.slow
 def test_cma_es_on_categorical_only_space_falls_back(tmp_path, capsys):
     from sklearn.ensemble import ExtraTreesRegressor, RandomForestRegressor
 
@@ -136,6 +139,7 @@ def _complete_in_study(run):
     return study, [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
 
 
+@pytest.mark.slow
 def test_resume_after_sigkill_finishes_the_study_without_repeating_a_configuration(tmp_path):
     run, store = str(tmp_path / "resume"), str(tmp_path / "store")
     script = tmp_path / "tune.py"

@@ -119,6 +119,7 @@ class _ListTuner(TunerOptuna):
         return self.strategy
 
 
+@pytest.mark.slow
 def test_a_custom_strategy_duplicates_are_evaluated_once(tmp_path, simulated):
     pools = simulated(3)
     tuner = _tuner(_ListTuner, tmp_path)
@@ -135,6 +136,7 @@ def test_a_custom_strategy_duplicates_are_evaluated_once(tmp_path, simulated):
 
 
 # -- scheduling ------------------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_genetic_keeps_every_worker_busy_longest_first(tmp_path, simulated):
     pools = simulated(2)
     tuner = _tuner(TunerGenetic, tmp_path, block=_block((1, 9)), n_agents=6, n_generations=3,
@@ -170,6 +172,7 @@ def test_longest_first_estimates():
     assert np.argsort(estimate_costs(batch, history)).tolist() == [1, 2, 0]
 
 
+@pytest.mark.slow
 def test_optuna_keeps_one_trial_per_worker_in_flight(tmp_path, simulated):
     pools = simulated(3)
     tuner = _tuner(TunerOptuna, tmp_path, block=_block((1, 2)), n_trials=7, sampler="TPE")
@@ -185,6 +188,7 @@ def test_optuna_keeps_one_trial_per_worker_in_flight(tmp_path, simulated):
 
 
 # -- the table and the studies ---------------------------------------------------------------------------
+@pytest.mark.slow
 def test_one_table_layout_for_both_tuners(tmp_path):
     opt = _tuner(TunerOptuna, tmp_path, name="opt", n_trials=4, sampler="RANDOM", n_seeds=2)
     gen = _tuner(TunerGenetic, tmp_path, name="gen", n_agents=3, n_generations=2, n_seeds=2)
@@ -209,6 +213,7 @@ def test_one_table_layout_for_both_tuners(tmp_path):
     assert run.trials.seeds.map(len).eq(2).all() and set(run.params[0]) == {"sb.k", "sb.c"}
 
 
+@pytest.mark.slow
 def test_the_genetic_trials_are_an_optuna_study_named_after_the_metric(tmp_path):
     import optuna
 
@@ -233,6 +238,7 @@ def test_the_genetic_trials_are_an_optuna_study_named_after_the_metric(tmp_path)
     assert opt.study.metric_names == ["score"] and set(opt.study.trials[0].params) == {"sb.k", "sb.c"}
 
 
+@pytest.mark.slow
 def test_sqlite_storage_has_a_busy_timeout_and_resumes(tmp_path):
     from optuna.storages import RDBStorage
 
@@ -259,6 +265,7 @@ def test_tune_run_dir_holds_the_tuner_files(tmp_path, monkeypatch):
     assert tuner.summary()["run_dir"] == tuner.run_dir
 
 
+@pytest.mark.slow
 def test_progress_and_verbosity_are_honoured(tmp_path, capsys):
     quiet = _tuner(TunerGenetic, tmp_path, name="q", n_agents=2, n_generations=2, progress=True, verbosity=3)
     quiet.progress = False        # as the CLI's --no-progress sets it

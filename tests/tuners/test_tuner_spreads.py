@@ -48,6 +48,7 @@ def test_one_seed_or_equal_scores_give_the_value_itself_and_bad_settings_are_nam
         iqm_with_ci([1.0, 2.0], n_resamples=0)
 
 
+@pytest.mark.slow
 def test_a_multi_seed_tuning_shows_the_iqm_and_its_interval(tmp_path):
     from arlo_dag import LoadSameEnv, TunerOptuna
     from pipelines.tune_problems import car_on_hill_env, car_on_hill_metric, tunable_offline_pipeline
@@ -85,6 +86,7 @@ def test_the_performance_profile_is_the_fraction_of_runs_above_each_score():
     assert fig is None and "two seeds" in notes[0]
 
 
+@pytest.mark.slow
 def test_the_iqm_as_the_objective(tmp_path):
     from arlo_dag import LoadSameEnv, TunerOptuna
     from arlo_dag.core.errors import ArloValueError

@@ -67,6 +67,7 @@ def test_a_free_worker_gets_a_new_trial_at_once_while_the_old_ones_are_done(tmp_
     assert waits <= len(strategy_trials) // 4  # far fewer than a generation barrier's (every generation)
 
 
+@pytest.mark.slow
 def test_steady_state_tune_resume_and_table(tmp_path):
     tuner = _tuner(tmp_path)
     best, best_eval = tuner.tune(env=car_on_hill_env(), store=False)

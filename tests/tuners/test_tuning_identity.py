@@ -124,6 +124,7 @@ def _problem(run):
 
 
 # -- the same problem resumes --------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_same_problem_resumes_and_more_trials_go_on(tmp_path, capsys):
     first = _optuna(tmp_path, n_trials=2)
     _tune(first)
@@ -145,6 +146,7 @@ def test_same_problem_resumes_and_more_trials_go_on(tmp_path, capsys):
     assert sorted(os.listdir(tmp_path)) == ["tid"]  # nothing moved aside
 
 
+@pytest.mark.slow
 def test_genetic_same_problem_replays_and_more_generations_go_on(tmp_path):
     first = _genetic(tmp_path)
     _tune(first)
@@ -160,6 +162,7 @@ def test_genetic_same_problem_replays_and_more_generations_go_on(tmp_path):
 
 
 # -- a changed problem starts afresh, says why, keeps the old run --------------------------------------------
+@pytest.mark.slow
 @pytest.mark.parametrize("tuner_kind", ["optuna", "genetic"])
 @pytest.mark.parametrize("change,reason", [
     ("metric", "the metric changed (config: {\"weight\": 1.0} -> {\"weight\": 2.0})"),
@@ -208,6 +211,7 @@ def test_changed_problem_starts_a_new_study_and_says_why(tmp_path, capsys, tuner
     assert _problem(run)["fingerprint"] == old_fp and os.path.isdir(tmp_path / f"tid.{new.problem_fingerprint[:8]}")
 
 
+@pytest.mark.slow
 def test_resume_false_moves_the_run_aside(tmp_path):
     first = _optuna(tmp_path, n_trials=2)
     _tune(first)
@@ -218,6 +222,7 @@ def test_resume_false_moves_the_run_aside(tmp_path):
     assert _snapshot(tmp_path / f"tid.{first.problem_fingerprint[:8]}") == before
 
 
+@pytest.mark.slow
 def test_shared_storage_url_never_mixes_problems(tmp_path):
     url = f"sqlite:///{tmp_path / 'shared.db'}"
     a = _optuna(tmp_path, n_trials=2, storage=url)
@@ -235,6 +240,7 @@ def test_shared_storage_url_never_mixes_problems(tmp_path):
     assert all(2 <= t.params["score_block.k"] <= 7 for t in optuna.load_study(study_name=b.study_name, storage=url).trials)
 
 
+@pytest.mark.slow
 def test_unhashable_problem_is_never_resumed_and_says_why(tmp_path, capsys, monkeypatch):
     import arlo_dag.tuners.identity as identity
     from arlo_dag.identity.hashing import Unhashable
@@ -271,6 +277,7 @@ def _check_best_rebuilt(tuner, best):
     assert best.block_eval == pytest.approx(expected) == pytest.approx(row["eval_mean"])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("tuner_kind", ["optuna", "genetic"])
 def test_list_and_object_categoricals_rebuild_the_best_agent_exactly(tmp_path, tuner_kind):
     def make():
@@ -311,6 +318,7 @@ def test_a_table_without_index_is_refused_not_guessed(tmp_path):
         tuner._best_hps_from_row(row)
 
 
+@pytest.mark.slow
 def test_a_run_directory_without_problem_json_is_moved_aside(tmp_path, capsys):
     legacy = tmp_path / "tid"
     legacy.mkdir()
@@ -322,6 +330,7 @@ def test_a_run_directory_without_problem_json_is_moved_aside(tmp_path, capsys):
     assert (tmp_path / "tid.unversioned" / "trials.jsonl").read_text().startswith('{"trial": 0')
 
 
+@pytest.mark.slow
 def test_genetic_resumes_a_cut_table_and_reruns_from_a_row_that_does_not_match(tmp_path):
     full = _genetic(tmp_path)
     _tune(full)
@@ -343,6 +352,7 @@ def test_genetic_resumes_a_cut_table_and_reruns_from_a_row_that_does_not_match(t
     assert [r["param:score_block.k"] for r in again.trial_rows] == [r["param:score_block.k"] for r in rows]
 
 
+@pytest.mark.slow
 def test_a_run_directory_of_an_earlier_table_format_is_moved_aside_and_says_why(tmp_path, capsys):
     first = _optuna(tmp_path, n_trials=1)
     _tune(first)

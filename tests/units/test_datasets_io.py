@@ -144,6 +144,7 @@ def test_minari_round_trip_in_a_local_folder(tmp_path, monkeypatch):
         read_minari("arlo/test/absent-v0")
 
 
+@pytest.mark.slow
 def test_export_by_stage_name_and_by_key(tmp_path, small_pipeline, capsys):
     from stages import BaseCarOnHill
 

@@ -156,6 +156,7 @@ def test_rebuilds_identically_fitted_state_included(wrappers):
         assert all(np.array_equal(e[0], g[0]) and e[1] == g[1] for e, g in zip(expected, got))
 
 
+@pytest.mark.slow
 def test_fitted_state_is_part_of_the_fingerprint(wrappers):
     spec = _chain(wrappers)
     assert spec.fingerprint() == _chain(wrappers).fingerprint()
@@ -168,6 +169,7 @@ def test_fitted_state_is_part_of_the_fingerprint(wrappers):
     assert spec.inner.factory is wrappers.TransformObservations and spec.inner.inner.factory is wrappers.UnitActions
 
 
+@pytest.mark.slow
 def test_spec_and_fingerprint_in_a_fresh_process(wrappers, tmp_path):
     spec = _chain(wrappers)
     (tmp_path / "spec.pkl").write_bytes(cloudpickle.dumps(spec))
