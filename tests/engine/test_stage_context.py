@@ -46,6 +46,7 @@ def _default_pipeline():
     return module.pipeline, module.env
 
 
+@pytest.mark.slow
 def test_no_node_param_of_the_default_pipeline_is_a_runtime_service():
     pipeline, env = _default_pipeline()
     plan = pipeline.plan(env=env)
@@ -60,6 +61,7 @@ def _keys(records):
     return [r.static_key for r in records]
 
 
+@pytest.mark.slow
 def test_node_keys_do_not_depend_on_the_store_or_the_executor(tmp_path, car_on_hill):
     from distributed import LocalCluster
 
