@@ -194,6 +194,7 @@ def test_store_policy_thresholds_are_not_part_of_keys(tmp_path, env, monkeypatch
 def test_policy_decisions_from_measured_figures():
     class FakeStore:
         root = "/nowhere"
+        is_local = True  # what Store.is_local says of a local folder
 
         class fs:
             protocol = ("file", "local")
