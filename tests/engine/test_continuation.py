@@ -46,6 +46,7 @@ def q_values(out):
     return np.asarray(out.policy.approximator.predict(STATES))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("double", [False, True], ids=["FQI", "DoubleFQI"])
 @pytest.mark.parametrize("random_state", [0, None], ids=["seeded-trees", "global-rng-trees"])
 def test_longer_budget_continues_and_equals_scratch(tmp_path, double, random_state):
@@ -62,6 +63,7 @@ def test_longer_budget_continues_and_equals_scratch(tmp_path, double, random_sta
         == [1, 2, 3, 4, 5]
 
 
+@pytest.mark.slow
 def test_xgboost_default_regressor_continues_bitwise(tmp_path):
     from xgboost import XGBRegressor
 
@@ -73,6 +75,7 @@ def test_xgboost_default_regressor_continues_bitwise(tmp_path):
     assert np.array_equal(q_values(longer), q_values(scratch))
 
 
+@pytest.mark.slow
 def test_shorter_budget_from_longer_run_and_explain(tmp_path):
     store = Store(str(tmp_path / "c"))
     learn(fqi_pipeline(4), store)
@@ -89,6 +92,7 @@ def test_shorter_budget_from_longer_run_and_explain(tmp_path):
     assert np.array_equal(q_values(shorter), q_values(scratch))
 
 
+@pytest.mark.slow
 def test_non_budget_params_make_new_families(tmp_path):
     base = fqi_node(fqi_pipeline(5)).budget
     assert base.name == "n_iterations" and base.value == 5
@@ -103,6 +107,7 @@ def test_non_budget_params_make_new_families(tmp_path):
     assert rec["1:fqi"].reason == ""  # another family: from scratch
 
 
+@pytest.mark.slow
 def test_a_point_gone_from_the_store_is_passed_over_and_stored_again(tmp_path):
     from arlo_dag.engine.continuation import point_key
 
@@ -117,6 +122,7 @@ def test_a_point_gone_from_the_store_is_passed_over_and_stored_again(tmp_path):
     assert np.array_equal(q_values(out), q_values(scratch))
 
 
+@pytest.mark.slow
 def test_evaluation_node_and_uncached_runs_have_no_budget(tmp_path):
     nodes = fqi_pipeline(3).plan(env=car()).nodes
     assert [n.name for n in nodes if n.budget is not None] == ["1:fqi"]
@@ -125,6 +131,7 @@ def test_evaluation_node_and_uncached_runs_have_no_budget(tmp_path):
     assert np.array_equal(q_values(out), q_values(scratch))
 
 
+@pytest.mark.slow
 def test_turned_off_stores_and_reads_no_points(tmp_path, monkeypatch):
     monkeypatch.setenv("ARLO_DAG_NO_CONTINUATION", "1")
     store = Store(str(tmp_path / "c"))
@@ -133,6 +140,7 @@ def test_turned_off_stores_and_reads_no_points(tmp_path, monkeypatch):
     assert rec["1:fqi"].reason == "" and stored_values(store, fqi_node(fqi_pipeline(3)).budget.family) == []
 
 
+@pytest.mark.slow
 def test_killed_continuation_resumes_from_its_last_point(tmp_path, monkeypatch):
     root = str(tmp_path / "c")
     budget = 8
@@ -163,6 +171,7 @@ def test_killed_continuation_resumes_from_its_last_point(tmp_path, monkeypatch):
     assert np.array_equal(q_values(out), q_values(scratch))
 
 
+@pytest.mark.slow
 def test_lspi_larger_cap_continues_and_equals_scratch(tmp_path):
     store = Store(str(tmp_path / "c"))
     learn(lspi_pipeline(2), store)
@@ -201,6 +210,7 @@ def _online_cases():
     }
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("algo", ["DQN", "PPO", "SAC", "DDPG", "GPOMDP"])
 def test_online_more_epochs_continue_and_equal_scratch(tmp_path, algo):
     from arlo_dag import DiscountedReward
@@ -238,6 +248,7 @@ def test_online_more_epochs_continue_and_equal_scratch(tmp_path, algo):
 
 
 # -- tuners: trials differing only in the budget share their prefixes --------------------------------------------
+@pytest.mark.slow
 def test_optuna_trials_over_the_budget_share_prefixes(tmp_path, monkeypatch):
     import pandas as pd
 
@@ -269,6 +280,7 @@ def test_optuna_trials_over_the_budget_share_prefixes(tmp_path, monkeypatch):
     assert fitted_off == sum(set(budgets))  # a repeated budget is a plain cache hit
 
 
+@pytest.mark.slow
 def test_a_resumed_online_run_reports_every_epoch_to_the_pruning_hook(tmp_path, monkeypatch):
     import stages.online.loop as loop
     from arlo_dag import DiscountedReward
@@ -285,6 +297,7 @@ def test_a_resumed_online_run_reports_every_epoch_to_the_pruning_hook(tmp_path, 
     assert reported == [1, 2, 3, 4]  # epochs 1-2 from the store, 3-4 trained
 
 
+@pytest.mark.slow
 def test_continuation_on_an_object_store_layout():
     import uuid
 
@@ -296,6 +309,7 @@ def test_continuation_on_an_object_store_layout():
 
 
 # -- which points are stored: every k-th, the run's last, the last before an early stop; no fsync ----------------
+@pytest.mark.slow
 def test_sparser_points_store_every_kth_and_the_last_and_equal_scratch(tmp_path, monkeypatch):
     monkeypatch.setenv("ARLO_DAG_POINT_EVERY", "3")
     store = Store(str(tmp_path / "c"))
@@ -334,6 +348,7 @@ class _StopAtEpoch3:
             raise RuntimeError("stopped after epoch 3 (a pruner's stop, in this test)")
 
 
+@pytest.mark.slow
 def test_a_run_stopped_early_keeps_the_last_point_it_reached(tmp_path, monkeypatch):
     from arlo_dag import DiscountedReward
     from arlo_dag.tuners.pruning import reporting
@@ -359,6 +374,7 @@ def test_a_run_stopped_early_keeps_the_last_point_it_reached(tmp_path, monkeypat
     assert resumed.dict_of_evals == scratch.dict_of_evals
 
 
+@pytest.mark.slow
 def test_points_are_written_without_fsync(tmp_path, monkeypatch):
     from arlo_dag.engine import store_files as cache
 
@@ -373,6 +389,7 @@ def test_points_are_written_without_fsync(tmp_path, monkeypatch):
     assert with_points == len(synced) > 0  # the 3 points add no fsync; the stage entries are still synced
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("double", [False, True], ids=["FQI", "DoubleFQI"])
 def test_iteration_by_iteration_fit_equals_mushroom_rl_in_one_call_and_parses_once(monkeypatch, double):
     """fit_fitted_q_iterations (one FQI.fit per iteration, the dataset parsed once for all of them) gives
@@ -423,6 +440,7 @@ def _point_state(store, family, value):
     return decode_state(files), sum(len(b) for b in files.values()), manifest["meta"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("double", [False, True], ids=["FQI", "DoubleFQI"])
 def test_fqi_points_hold_the_next_targets_not_the_forest(tmp_path, double):
     from arlo_dag.engine.continuation import Onward, point_key
@@ -443,6 +461,7 @@ def test_fqi_points_hold_the_next_targets_not_the_forest(tmp_path, double):
         n.endswith(".onward") for n in os.listdir(store.aux_path("points", family[:2], family)))
 
 
+@pytest.mark.slow
 def test_a_stateful_regressor_keeps_the_whole_agent_and_continues_bitwise(tmp_path):
     """'q_regressor' fits one multi-output forest on its own previous predictions: its point holds the agent."""
     store = Store(str(tmp_path / "c"))
@@ -485,6 +504,7 @@ def test_which_regressors_fit_afresh():
 
 
 # -- which points are written: those worth their write (measured), off the stage's thread ---------------------------
+@pytest.mark.slow
 def test_by_default_a_point_costlier_to_write_than_to_refit_is_skipped(tmp_path, monkeypatch):
 
     monkeypatch.delenv("ARLO_DAG_POINT_EVERY")
@@ -501,6 +521,7 @@ def test_by_default_a_point_costlier_to_write_than_to_refit_is_skipped(tmp_path,
     assert np.array_equal(q_values(longer), q_values(scratch))
 
 
+@pytest.mark.slow
 def test_the_write_cost_is_measured_per_store(tmp_path, monkeypatch):
 
     monkeypatch.delenv("ARLO_DAG_POINT_EVERY")
@@ -543,6 +564,7 @@ def test_points_are_written_off_a_synchronous_runs_thread_and_waited_for(tmp_pat
     assert continuation.latest_point(store, continuation.Budget("n_iterations", 3, budget.family)).state == {"x": 2}
 
 
+@pytest.mark.slow
 def test_a_point_that_cannot_be_written_does_not_fail_the_run(tmp_path, monkeypatch):
     import warnings
 
@@ -566,6 +588,7 @@ def test_a_point_that_cannot_be_written_does_not_fail_the_run(tmp_path, monkeypa
     assert np.array_equal(q_values(out), q_values(scratch))
 
 
+@pytest.mark.slow
 def test_the_targets_after_the_last_iteration_are_computed_only_for_a_point_to_store(tmp_path, monkeypatch):
     import stages.common.budget_state as budget_state
 
@@ -646,6 +669,7 @@ def test_an_itemised_list_is_written_once_item_by_item(tmp_path, monkeypatch):
     assert gone is None  # every point refers to item 1: none can be rebuilt
 
 
+@pytest.mark.slow
 def test_online_points_hold_the_training_not_every_earlier_policy(tmp_path):
     from arlo_dag import DiscountedReward
     from arlo_dag.engine.continuation import item_key
@@ -662,6 +686,7 @@ def test_online_points_hold_the_training_not_every_earlier_policy(tmp_path):
     assert not store.contains(item_key(family, "points", 4))
 
 
+@pytest.mark.slow
 def test_marker_path_names_a_points_index_marker_from_its_entry(tmp_path):
     from arlo_dag.engine.continuation import marker_path, point_key
 

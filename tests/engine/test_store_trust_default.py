@@ -80,7 +80,8 @@ def _backend(request, tmp_path, where):
     return root, opts
 
 
-@pytest.mark.parametrize("where", ["local", "s3"])
+@pytest.mark.slow
+@pytest.mark.parametrize("where", ["local", pytest.param("s3", marks=pytest.mark.s3)])
 @pytest.mark.parametrize("kind", ["pickle", "skops", "sklearn-json", "safetensors"])
 @pytest.mark.parametrize("signed_with", [None, "mallory"], ids=["unsigned", "other-key"])
 def test_a_planted_entry_of_any_format_is_never_read(request, tmp_path, where, kind, signed_with):
@@ -97,7 +98,8 @@ def test_a_planted_entry_of_any_format_is_never_read(request, tmp_path, where, k
     assert listed.key == KEY and not listed.trusted
 
 
-@pytest.mark.parametrize("where", ["local", "s3"])
+@pytest.mark.slow
+@pytest.mark.parametrize("where", ["local", pytest.param("s3", marks=pytest.mark.s3)])
 def test_a_planted_budget_point_is_passed_over_for_the_users_own(request, tmp_path, where):
     root, opts = _backend(request, tmp_path, where)
     store = Store(root, storage_options=opts)
@@ -124,6 +126,7 @@ def _learn(store):
     return {r.name: r for r in pipe.last_run.records}
 
 
+@pytest.mark.slow
 def test_a_pipeline_recomputes_a_planted_stage_and_keeps_hitting_its_own(tmp_path):
     shared = str(tmp_path / "shared")
     first = _learn(Store(shared))
@@ -211,6 +214,7 @@ def test_trust_unsigned_store_on_the_command_line(tmp_path, capsys):
     assert "theirs" in out and "untrusted" not in out
 
 
+@pytest.mark.slow
 def test_the_run_summary_counts_refused_entries(tmp_path, capsys):
     shared, pipeline_file = str(tmp_path / "shared"), tmp_path / "pipe.py"
     pipeline_file.write_text("from tests.helpers.continuation_helpers import car, fqi_pipeline\n"

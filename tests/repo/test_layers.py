@@ -9,6 +9,8 @@ cycle at run time (imports under ``if TYPE_CHECKING:``, for annotations only, ar
 import ast
 import pathlib
 
+import pytest
+
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 PACKAGE = ROOT / "arlo_dag"
 
@@ -79,6 +81,7 @@ def _layer(module):
     return parts[1] if parts[1] in LAYERS else parts[1]
 
 
+@pytest.mark.slow
 def test_arlo_dag_imports_neither_stages_nor_pipelines():
     bad = [f"{_module_name(p)}:{line} imports {name}" for p in _modules() for name, line in _imports(p)
            if name.split(".")[0] in ("stages", "pipelines")]
@@ -93,6 +96,7 @@ def test_every_module_sits_in_a_layer():
     assert not unknown, f"subpackages that are not a declared layer: {unknown}"
 
 
+@pytest.mark.slow
 def test_imports_point_only_downward():
     known = {_module_name(p) for p in _modules()}
     bad = []
@@ -113,6 +117,7 @@ def test_imports_point_only_downward():
     assert not bad, "\n".join(bad)
 
 
+@pytest.mark.slow
 def test_no_import_cycle_inside_arlo_dag():
     known = {_module_name(p) for p in _modules()}
     graph = {}

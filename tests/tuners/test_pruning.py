@@ -48,6 +48,8 @@ def two_workers():
         yield ex
 
 
+@pytest.mark.slow
+@pytest.mark.dask
 def test_median_pruner_on_two_dask_workers(tmp_path, two_workers):
     store = str(tmp_path / "store")
     t = tuner(tmp_path, "pruned", optuna.pruners.MedianPruner(n_startup_trials=2, n_warmup_steps=0))
@@ -90,6 +92,7 @@ def test_median_pruner_on_two_dask_workers(tmp_path, two_workers):
         (train.status, train.reason)
 
 
+@pytest.mark.dask
 def test_a_storage_the_workers_cannot_reach_is_refused(tmp_path, two_workers):
     t = tuner(tmp_path, "mem", "median", storage=optuna.storages.InMemoryStorage())
     with pytest.raises(ArloValueError, match="storage they can reach"):
@@ -97,6 +100,7 @@ def test_a_storage_the_workers_cannot_reach_is_refused(tmp_path, two_workers):
     assert t.trial_rows == []
 
 
+@pytest.mark.slow
 def test_the_reporter_changes_no_result_and_no_key(tmp_path):
     """A pruner that never prunes evaluates every epoch (non-batch metric: it draws episodes with numpy's
     global generator, which GPOMDP explores with): the trials equal a run without a pruner, and a run
@@ -149,6 +153,7 @@ class _FixedValue(EpochReporter):
         return -float(self.seed_index)
 
 
+@pytest.mark.slow
 def test_steps_across_seeds_and_the_last_epoch_is_never_pruned(tmp_path):
     reporter = _FixedValue("s", "journal", str(tmp_path), 0, 7, optuna.pruners.MedianPruner())
     reporter._trial = _StubTrial(prune=False)
