@@ -341,13 +341,15 @@ def make_node(name: str, label: str, identity: dict[str, Any], fn: StageFunction
     """
     keys = keys or KeyBuilder()
     hashed = {k: v for k, v in params.items() if k not in UNHASHED_SETTINGS}
-    key, parts = None, {}
+    key: str | None = None
+    parts: dict[str, Any] = {}
     upstream_keys = [upstream_key, *input_keys]
     if any(k is None for k in upstream_keys):
         reason = upstream_reason
     else:
         try:
-            key, parts = keys.parts(identity, hashed, upstream_keys, env_fingerprint, seed)
+            key, parts = keys.parts(identity, hashed, [k for k in upstream_keys if k is not None], env_fingerprint,
+                                    seed)
             reason = ""
         except Unhashable as exc:
             reason = str(exc)

@@ -206,6 +206,7 @@ def explain_plan(plan: "Plan", store: "Store | None", plan_name: str) -> list[St
             continue
         ups = [found[u] for u in node.upstreams if u in found]
         looked_up = observed_index.rebased(node, ups)
+        looked_up_key = looked_up.key or node.key  # a rebased key of a keyed node is a key too
         upstream_missed = [u for u in node.upstreams if u in missed]
         if upstream_missed:  # its upstream's new output, and so its key, is known only once that runs
             old = old_nodes.get(node.name)
@@ -216,11 +217,11 @@ def explain_plan(plan: "Plan", store: "Store | None", plan_name: str) -> list[St
                                         own or [f"its upstream {upstream_missed[0]} misses"], widened=widened))
             missed.add(node.name)
             continue
-        if store.contains(looked_up.key):
+        if store.contains(looked_up_key):
             found[node.name] = observed_index.lineage([], ups)
             out.append(StageExplanation(node.name, node.label, looked_up.key, "hit", [], widened=widened))
             continue
-        key, observed, changes = observed_index.matching_variant(store, looked_up.key)
+        key, observed, changes = observed_index.matching_variant(store, looked_up_key)
         if key is not None and store.contains(key):
             found[node.name] = observed_index.lineage(observed or [], ups)
             out.append(StageExplanation(node.name, node.label, key, "hit", [], observed=observed or (), widened=widened))

@@ -110,6 +110,13 @@ class _NodeRun:
         rebased: StageNode = observed_index.rebased(node, self.lineages)
         return rebased
 
+    @property
+    def _keyed(self) -> tuple["Store", str]:
+        """The store and the key of a cacheable node (asked only on the cached path)."""
+        store, key = self.store, self.node.key
+        assert store is not None and key is not None, "the store of an uncached node"
+        return store, key
+
     def run(self) -> NodeResult:
         if self.cacheable and not self.node.force:
             hit = self._lookup()
@@ -126,16 +133,16 @@ class _NodeRun:
         hit = self._hit(changes=self.changes)
         if hit is not None:
             return hit
-        key = self.node.key
-        if store_trust.was_refused(self.store, key):  # said in the record, which comes back from a Dask worker
+        store, key = self._keyed
+        if store_trust.was_refused(store, key):  # said in the record, which comes back from a Dask worker
             self.changes.insert(0, store_trust.REFUSED_NOTE)
-        self.lease = acquire_lease(self.store, key)
+        self.lease = acquire_lease(store, key)
         if self.lease is None:  # another run is computing this very entry: wait for it
-            waited = wait_released(self.store, key)
+            waited = wait_released(store, key)
             hit = self._hit(reason=f"computed meanwhile by another run (waited {waited:.2f} s)")
             if hit is not None:
                 return hit
-            self.lease = acquire_lease(self.store, key)  # None again: a third run started it; compute anyway
+            self.lease = acquire_lease(store, key)  # None again: a third run started it; compute anyway
         return None
 
     def _hit(self, reason: str = "", changes: list[str] | None = None) -> NodeResult | None:
@@ -144,13 +151,16 @@ class _NodeRun:
         The entry under the node's key comes first; then the newest variant whose recorded inputs hold
         (``changes`` receives, for each variant passed over, what changed).
         """
-        node, store = self.node, self.store
+        node = self.node
+        store, static = self._keyed
         known = (self.upstream_holder, self.upstream_output.train_data) \
             if self.upstream_holder is not None and self.upstream_output is not None else None
-        key, observed = node.key, []
-        loaded = load_output(store, key, known_data=known)
+        key: str | None = static
+        observed: list[dict[str, Any]] = []
+        loaded = load_output(store, static, known_data=known)
         if loaded is None:
-            key, observed, passed = observed_index.matching_variant(store, node.key)
+            key, found, passed = observed_index.matching_variant(store, static)
+            observed = found or []
             if changes is not None:
                 changes.extend(f"an input changed since it was stored: {c}" for c in passed)
             loaded = load_output(store, key, known_data=known) if key is not None else None
@@ -204,13 +214,14 @@ class _NodeRun:
     def _store(self, output: BlockOutput, observed: list[dict[str, Any]],
                seconds: float) -> tuple[Any, str, str | None]:
         """Store ``output`` under its entry key (the variant key of the inputs it read, if any)."""
-        node, store = self.node, self.store
-        entry_key = observed_index.variant_key(node.key, observed) if observed else node.key
+        node = self.node
+        store, key = self._keyed
+        entry_key = observed_index.variant_key(key, observed) if observed else key
         holder, stored = _store(node, store, output, self.upstream_output, self.upstream_holder, seconds,
                                 self.writes, self.lease, entry_key, observed)
         self.lease = None  # the write releases it
         if observed and not stored.startswith("skipped"):
-            observed_index.add_variant(store, node.key, entry_key, observed)
+            observed_index.add_variant(store, key, entry_key, observed)
         return holder, stored, entry_key
 
     def _record(self, output: BlockOutput, holder: Any, entry_key: str | None, stored: str,
@@ -239,7 +250,7 @@ def _recording(node: "StageNode", store: Any) -> Recording:
 
 
 def _store(node: "StageNode", store: Any, output: BlockOutput, upstream_output: BlockOutput | None,
-           upstream_holder: Any, seconds: float, writes: PendingWrites | None, lease: Any, key: str | None,
+           upstream_holder: Any, seconds: float, writes: PendingWrites | None, lease: Any, key: str,
            observed: list[dict[str, Any]]) -> tuple[Any, str]:
     """Serialise ``output``, decide how (or whether) to store it, and hand it to ``writes`` under ``key``
     (with the run-time inputs it depends on, ``observed``, in its manifest).
@@ -254,15 +265,15 @@ def _store(node: "StageNode", store: Any, output: BlockOutput, upstream_output: 
     t, imports = time.perf_counter(), import_seconds()
     files, refs, holder = serialise_output(output, key, upstream_holder if passthrough else None)
     policy = getattr(store, "store_policy", None) or DEFAULT_POLICY  # a format library's first import left out:
-    files, decision = policy.decide(store, files, seconds, time.perf_counter() - t - (import_seconds() - imports))
-    if files is None:
+    kept, decision = policy.decide(store, files, seconds, time.perf_counter() - t - (import_seconds() - imports))
+    if kept is None:
         if lease is not None:
             lease.release()
         return (upstream_holder if passthrough else None), str(decision)
     meta = {"stage": node.label, "seconds": seconds, "pipeline": node.pipeline, "refs": refs, "stored": decision}
     if observed:
         meta.update(base=node.key, observed=observed)
-    (writes if writes is not None else PendingWrites(background=False)).put(store, key, files, meta, lease)
+    (writes if writes is not None else PendingWrites(background=False)).put(store, key, dict(kept), meta, lease)
     return holder, str(decision)
 
 

@@ -14,7 +14,7 @@ import os
 import threading
 import time
 from collections.abc import Callable, Sequence
-from typing import TYPE_CHECKING, Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol, cast
 
 import cloudpickle
 
@@ -33,6 +33,7 @@ from arlo_dag.engine.point_index import (
 )
 
 if TYPE_CHECKING:
+    from arlo_dag.engine.cache import Store
     from arlo_dag.engine.point_index import Budget, ResumePoint
     from arlo_dag.engine.writer import PendingWrites
     from arlo_dag.identity.observed import Recording
@@ -332,4 +333,5 @@ class PointSink:
                             durable=False)
             self._items_written[name] = max(self._items_written.get(name, 0), index + 1)
         write = _PointWrite(self.store, family, value, key, is_onward, self._n_bytes or 0)
-        self.writes.put(write.store, key, files, self._meta(value, is_onward), write, durable=False)
+        # the store itself, seen through _TimedPut (a look-alike that times the write)
+        self.writes.put(cast("Store", write.store), key, files, self._meta(value, is_onward), write, durable=False)
