@@ -1,4 +1,4 @@
-"""Budget continuation (issue 14) x pruning (issue 12): an online tuning over ``n_epochs`` with Optuna's
+"""Budget continuation x pruning: an online tuning over ``n_epochs`` with Optuna's
 median pruner, with and without continuation.
 
     OMP_NUM_THREADS=1 nice -n 10 python benchmarks/bench_continuation_online.py [--quick] [--repeats 1] [--workers 2]

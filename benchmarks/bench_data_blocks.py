@@ -1,5 +1,5 @@
 """Timings of the data blocks: FSCMI and RFS on 10k samples of a 10-dimensional problem, and MEPOL
-seconds per epoch at the reference's default sizes.
+seconds per epoch at ARLO's default sizes.
 
 Usage::
 
@@ -51,7 +51,7 @@ def bench_selection(n):
     metric = SomeSpecificMetric(obj_name="none")
     data = synthetic_dataset(n)
     for cls in (FeatureEngineeringRFS, FeatureEngineeringFSCMI):
-        block = cls(eval_metric=metric, obj_name=cls.__name__, verbosity=0)  # reference defaults
+        block = cls(eval_metric=metric, obj_name=cls.__name__, verbosity=0)  # ARLO's defaults
         start = time.perf_counter()
         out = block.learn(train_data=data, store=False)
         seconds = time.perf_counter() - start

@@ -1,4 +1,4 @@
-"""Engine benchmarks (issue 2): cold run, warm rerun, swap of the last block, per-stage overhead.
+"""Engine benchmarks: cold run, warm rerun, swap of the last block, per-stage overhead.
 
     python benchmarks/bench_engine.py [--quick]
 

@@ -1,9 +1,9 @@
-"""Cache-key cost (issue 8): building the keys of a real pipeline, cold and memoised, and the warm
+"""Cache-key cost: building the keys of a real pipeline, cold and memoised, and the warm
 rerun of the 5k-sample CarOnHill pipeline against its cold run.
 
     OMP_NUM_THREADS=1 python benchmarks/bench_keys.py [--repeats 20]
 
-The pipeline is W1 of the performance issue: 5,000 random CarOnHill samples -> identity ->
+The pipeline is workload W1 of ``bench_workloads.py``: 5,000 random CarOnHill samples -> identity ->
 identity -> FQI (scikit-learn extra-trees, 20 trees, 10 iterations, greedy policy) ->
 DiscountedReward (10 episodes, batch), learnt in process (no interpreter start-up).
 

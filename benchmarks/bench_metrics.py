@@ -1,8 +1,8 @@
-"""Batch vs non-batch DiscountedReward on 100 LQG episodes (§24.3).
+"""Batch vs non-batch DiscountedReward on 100 LQG episodes.
 
 Usage: python benchmarks/bench_metrics.py [--episodes 100] [--repeats 3]
 
-The environment is ARLO's LQG experiment (§20.10: A = I2, B = [[1,0,0],[0,0,1]], Q = 0.7 I2,
+The environment is ARLO's LQG experiment (as the ARLO reference defines it: A = I2, B = [[1,0,0],[0,0,1]], Q = 0.7 I2,
 R = 0.3 I3, max_pos = max_action = 3.5, env_noise = 0.1 I2, horizon 15, gamma 0.9).  The policies
 are deterministic and approximator-based, so both modes return the same episodes (checked):
 

@@ -8,7 +8,7 @@ default network and batch sizes (16 ReLU units; batch 32 / 64 / 256 / 100), no e
 learning (SomeSpecificMetric).  Replay-based agents: 1,000 steps of initial replay fill + 9,000
 steps with one fit per step; PPO: 10,000 steps, one fit per 1,000 steps (10 policy epochs).
 
-``lqg``: GPOMDP, PPO, SAC and DDPG on the LQG of §20.10 (A = I2, B = [[1,0,0],[0,0,1]],
+``lqg``: GPOMDP, PPO, SAC and DDPG on ARLO's LQG experiment (A = I2, B = [[1,0,0],[0,0,1]],
 Q = 0.7 I2, R = 0.3 I3, max_pos = max_action = 3.5, env_noise = 0.1 I2, horizon 15, gamma 0.9),
 each given about ``budget`` seconds (default 100, so the four fit in 7 minutes here): epochs are
 added until the budget is spent.  Every epoch is evaluated by DiscountedReward over 100 batch

@@ -1,4 +1,4 @@
-"""Pruning (issue 12): an online tuning on two Dask workers, with and without Optuna's median pruner.
+"""Pruning: an online tuning on two Dask workers, with and without Optuna's median pruner.
 
     OMP_NUM_THREADS=1 nice -n 10 python benchmarks/bench_pruning.py [--quick] [--sampler RANDOM] [--repeats 1]
 

@@ -1,4 +1,4 @@
-"""Scaling past this machine, by simulation (issue 11): trials that sleep, on 4-64 Dask worker processes.
+"""Scaling past this machine, by simulation: trials that sleep, on 4-64 Dask worker processes.
 
     python benchmarks/bench_scaling_sim.py [--workers 4,8,16,32,64] [--seconds 0.5,5]
                                            [--tuners optuna,genetic,genetic_ss] [--spread 0] [--n-trials 500] [--quick]
@@ -8,7 +8,7 @@ Each trial is a real tuner trial on the project's own code path: the tuner asks 
 through the shared store (key, miss, write) and evaluates it; only the block's stage does no work: it
 sleeps ``--seconds``.  The script reports what the workers import (``torch`` in their modules, their
 resident memory) after arlo_dag's own import chain (``arlo_dag.tuners.trials``: no torch, scikit-learn
-or MushroomRL since issue 11) and after a first trial: its environment (``stages.BaseCarOnHill``, as in
+or MushroomRL at import) and after a first trial: its environment (``stages.BaseCarOnHill``, as in
 a real tuning) is a MushroomRL environment with MushroomRL spaces, whose import loads torch.
 
 - TunerOptuna: TPE (constant liar), ``--n-trials`` trials, the journal storage in the run directory.
@@ -41,7 +41,7 @@ import time
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
 
-TARGETS = {(32, 5.0): 0.90, (32, 0.5): 0.75}  # fraction of ideal throughput, issue 11
+TARGETS = {(32, 5.0): 0.90, (32, 0.5): 0.75}  # fraction of ideal throughput, the scaling target
 
 # arlo_dag is imported only inside functions: Dask spawns its workers by re-importing this script, and the
 # point is to see what the trials themselves make a worker import.
@@ -202,7 +202,7 @@ def main(argv=None):
                          "Dask's, the machine's memory over the workers: too little for 64 MushroomRL workers here)")
     ap.add_argument("--max-run-seconds", type=float, default=0,
                     help="cap a run's trials at what the ideal throughput finishes in this time (0: no cap; the "
-                         "issue's 500 trials of 5 s on 4 workers are 625 s per tuner)")
+                         "default 500 trials of 5 s on 4 workers are 625 s per tuner)")
     args = ap.parse_args(argv)
     if args.quick:
         args.workers, args.seconds, args.n_trials = "4,8", "0.5", min(args.n_trials, 24)

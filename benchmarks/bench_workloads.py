@@ -1,4 +1,4 @@
-"""Issue 11's workloads W1-W4 on arlo_dag, each beside the same work written on MushroomRL + scikit-learn.
+"""The performance workloads W1-W4 on arlo_dag, each beside the same work written on MushroomRL + scikit-learn.
 
     OMP_NUM_THREADS=1 python benchmarks/bench_workloads.py [--quick] [--only W1,W3] [--repeats 3]
 

@@ -1,4 +1,4 @@
-"""The summary table of bench_workloads.py: each figure beside issue 11's target and whether it is met."""
+"""The summary table of bench_workloads.py: each figure beside its performance target and whether it is met."""
 
 __all__ = ["report", "TARGETS"]
 
@@ -44,7 +44,7 @@ def _tuner_rows(rows, name, res, key_serial, key_scaling):
 
 def report(results, quick=False, repeats=3):
     """A markdown table of the figures in ``results`` (what bench_workloads.main collected)."""
-    sizes = "--quick sizes, not the issue's workloads" if quick else "issue 11 sizes"
+    sizes = "--quick sizes, not the full workloads" if quick else "full sizes"
     rows = [f"Workloads vs plain MushroomRL ({sizes}; medians of {repeats})", "",
             "| measure | arlo_dag | baseline | ratio | target | met |", "| --- | --- | --- | --- | --- | --- |"]
     if "W1" in results:

@@ -1,4 +1,4 @@
-"""Shared helpers of the reproduction scripts (issue 13): statistics over seeds, the printed
+"""Shared helpers of the reproduction scripts: statistics over seeds, the printed
 comparison with a published figure, learning-curve HTML and the result files.
 
 Every script writes under ``benchmarks/reproduce/out/`` (ignored by git): ``<row>.json`` (the

@@ -1,4 +1,4 @@
-"""``FixedStartLQG``: our ``LQG`` with MushroomRL LQR's fixed initial state (issue 13, row b).
+"""``FixedStartLQG``: our ``LQG`` with MushroomRL LQR's fixed initial state (reproduction (b), GPOMDP on LQR).
 
 ``LQR.generate(dimensions=3, max_pos=1, max_action=1)`` (mushroom-rl-benchmark's LQR) has no noise
 and starts every episode at ``0.9 * max_pos`` in each dimension; our ``LQG`` draws its initial

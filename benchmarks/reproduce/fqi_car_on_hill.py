@@ -1,4 +1,4 @@
-"""Row (a) of issue 13: FQI on CarOnHill, evaluated from Ernst et al.'s 289 starting states.
+"""Reproduction (a): FQI on CarOnHill, evaluated from Ernst et al.'s 289 starting states.
 
     nice -n 15 python benchmarks/reproduce/fqi_car_on_hill.py --seeds 5
 

@@ -1,4 +1,5 @@
-"""Diagnostic for row (a) of issue 13: MushroomRL's own CarOnHill FQI example, run directly (no arlo_dag).
+"""Diagnostic for reproduction (a), FQI on CarOnHill: MushroomRL's own CarOnHill FQI example, run
+directly (no arlo_dag).
 
     nice -n 15 python benchmarks/reproduce/fqi_car_on_hill_direct.py --seeds 2
 

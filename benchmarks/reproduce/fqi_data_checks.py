@@ -1,4 +1,4 @@
-"""Diagnostic for row (a) of issue 13: is our data block's CarOnHill data MushroomRL's, in law?
+"""Diagnostic for reproduction (a), FQI on CarOnHill: is our data block's CarOnHill data MushroomRL's, in law?
 
     OMP_NUM_THREADS=1 nice -n 10 python benchmarks/reproduce/fqi_data_checks.py --seeds 4
 

@@ -1,4 +1,5 @@
-"""Diagnostic for row (a) of issue 13: MushroomRL's ``examples/car_on_hill_fqi.py`` run on plain MushroomRL.
+"""Diagnostic for reproduction (a), FQI on CarOnHill: MushroomRL's ``examples/car_on_hill_fqi.py`` run on
+plain MushroomRL.
 
     OMP_NUM_THREADS=1 nice -n 10 python benchmarks/reproduce/fqi_plain_mushroom.py --seeds 10
     OMP_NUM_THREADS=1 nice -n 10 python benchmarks/reproduce/fqi_plain_mushroom.py --seeds 10 --data ours

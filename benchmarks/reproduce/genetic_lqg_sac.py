@@ -1,10 +1,11 @@
-"""Row (c) of issue 13: the genetic tuner on ARLO's LQG SAC experiment, scaled down, against the
+"""Reproduction (c): the genetic tuner on ARLO's LQG SAC experiment, scaled down, against the
 Riccati optimum.
 
     nice -n 15 python benchmarks/reproduce/genetic_lqg_sac.py --seeds 2
 
-ARLO's LQG (§20.10, as ``benchmarks/bench_online.py lqg``): A = I2, B = [[1, 0, 0], [0, 0, 1]],
-Q = 0.7 I2, R = 0.3 I3, max_pos = max_action = 3.5, env_noise = 0.1 I2, horizon 15, gamma 0.9.
+ARLO's LQG (as the ARLO reference defines it, and as ``benchmarks/bench_online.py lqg``): A = I2,
+B = [[1, 0, 0], [0, 0, 1]], Q = 0.7 I2, R = 0.3 I3, max_pos = max_action = 3.5, env_noise = 0.1 I2,
+horizon 15, gamma 0.9.
 ``TunerGenetic`` tunes ``ModelGenerationMushroomOnlineSAC``'s ``actor_lr`` and ``critic_lr``
 (log-uniform first mutations in [1e-4, 1e-2]) and ``n_features`` ([8, 64]); scaled down to
 ``--agents`` agents (default 4) x ``--generations`` (default 3), 'best_performant_elitism', each

@@ -1,4 +1,4 @@
-"""Row (b) of issue 13: GPOMDP on an LQR-like LQG, against mushroom-rl-benchmark's LQR figure.
+"""Reproduction (b): GPOMDP on an LQR-like LQG, against mushroom-rl-benchmark's LQR figure.
 
     nice -n 15 python benchmarks/reproduce/gpomdp_lqr.py --seeds 5
 

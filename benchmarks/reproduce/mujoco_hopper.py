@@ -1,4 +1,4 @@
-"""Row (d) of issue 13: PPO and SAC on BaseHopper (gymnasium Hopper-v5), against mushroom-rl-benchmark.
+"""Reproduction (d): PPO and SAC on BaseHopper (gymnasium Hopper-v5), against mushroom-rl-benchmark.
 
     nice -n 15 python benchmarks/reproduce/mujoco_hopper.py --algos ppo,sac --steps 300000 --seeds 5
 
@@ -18,7 +18,7 @@ mean action), the benchmark scores its stochastic policy.
 Resume: each (algorithm, seed) is its own ``OnlineRLPipeline`` learnt through the store, so a
 killed run, rerun, serves every finished (algorithm, seed) from the store, and the one that was
 running continues from its last finished epoch: PPO and SAC declare ``n_epochs`` as their budget
-(issue 14), so the training stage stores its whole state (networks, optimisers, replay memory,
+(budget continuation), so the training stage stores its whole state (networks, optimisers, replay memory,
 generators) after each epoch and a rerun resumes from the largest stored one.  Writes
 ``out/mujoco_hopper_<algos>.json`` and ``out/mujoco_hopper_<algo>_curves.html``.
 """

@@ -1,4 +1,5 @@
-"""Row (d) of issue 13, diagnosis: plain MushroomRL PPO on Hopper, with and without state standardisation.
+"""Reproduction (d), PPO / SAC on Hopper, diagnosis: plain MushroomRL PPO on Hopper, with and without state
+standardisation.
 
     nice -n 5 python benchmarks/reproduce/ppo_plain_mushroom.py --preprocess standardize --seeds 3
     nice -n 5 python benchmarks/reproduce/ppo_plain_mushroom.py --preprocess none --seeds 3

@@ -1,6 +1,7 @@
-"""Networks with two hidden ReLU layers, the shape mushroom-rl-benchmark uses on MuJoCo (issue 13, row d).
+"""Networks with two hidden ReLU layers, the shape mushroom-rl-benchmark uses on MuJoCo (reproduction (d),
+PPO / SAC on Hopper).
 
-``stages.common.networks`` has one hidden layer (the reference's default); mushroom-rl-benchmark's PPO
+``stages.common.networks`` has one hidden layer (ARLO's default); mushroom-rl-benchmark's PPO
 networks (``TRPONetwork``) and SAC actor/critic networks have two hidden layers of ``n_features``
 units.  Same constructor convention as ``stages.common.networks`` (``input_shape, output_shape,
 n_features, **kwargs``; ``init_kwargs`` so that ``TorchPredictor`` pickles them by class).
