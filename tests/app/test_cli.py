@@ -1,3 +1,6 @@
+"""`python -m arlo_dag run FILE`: a second run is all hits, a bad pipeline file is refused with the reason,
+``--seed`` changes the keys, an unreachable scheduler fails fast."""
+
 import json
 import os
 import re
@@ -22,6 +25,7 @@ def run_cli(*args, cwd):
                           env=env, timeout=300)
 
 
+@pytest.mark.slow
 def test_run_twice_second_is_all_hits(tmp_path):
     (tmp_path / "p.py").write_text(PIPELINE)
     first = run_cli("run", "p.py", "--cache-dir", "c", "--run-dir", "r1", "--no-progress", cwd=tmp_path)
@@ -43,6 +47,7 @@ def test_run_twice_second_is_all_hits(tmp_path):
     assert "0 entries" in run_cli("cache", "size", "--cache-dir", "c", cwd=tmp_path).stdout
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("content, message", [("x = 1\n", "defines no 'pipeline'"), ("import nope\n", "failed to import")])
 def test_bad_pipeline_file(tmp_path, content, message):
     (tmp_path / "bad.py").write_text(content)
@@ -50,6 +55,7 @@ def test_bad_pipeline_file(tmp_path, content, message):
     assert out.returncode == 2 and message in out.stderr
 
 
+@pytest.mark.slow
 def test_seed_option_changes_the_keys(tmp_path):
     (tmp_path / "p.py").write_text(PIPELINE)
     run_cli("run", "p.py", "--cache-dir", "c", "--run-dir", "r1", "--no-progress", cwd=tmp_path)
@@ -58,6 +64,7 @@ def test_seed_option_changes_the_keys(tmp_path):
     assert "0/5 stages from the cache" in out.stdout
 
 
+@pytest.mark.slow
 def test_unreachable_scheduler_fails_fast(tmp_path):
     (tmp_path / "p.py").write_text(PIPELINE)
     out = run_cli("run", "p.py", "--scheduler", "tcp://127.0.0.1:1", "--cache-dir", "c", cwd=tmp_path)

@@ -23,8 +23,9 @@ from tests.engine.test_store_local import LIGHT_IMPORT
 KEY = "5e" * 32
 BLOCK = 5 * 2**20  # S3's smallest multipart part: big files are uploaded in parts
 
-pytestmark = pytest.mark.skipif(importlib.util.find_spec("moto") is None or importlib.util.find_spec("s3fs") is None,
-                                reason="needs the test extra: moto[server] and s3fs")
+pytestmark = [pytest.mark.s3,
+              pytest.mark.skipif(importlib.util.find_spec("moto") is None or importlib.util.find_spec("s3fs") is None,
+                                 reason="needs the test extra: moto[server] and s3fs")]
 
 
 def _free_port():
@@ -73,6 +74,7 @@ def _entry(root, key=KEY):
     return f"{root[len('s3://'):]}/entries/{key[:2]}/{key}"
 
 
+@pytest.mark.slow
 def test_round_trip_listing_and_pickling(s3):
     root, opts, fs = s3
     store = Store(root, storage_options=opts)
@@ -115,6 +117,7 @@ def test_checksum_mismatch_drops_the_entry(s3):
     assert store.get(KEY) is None and not fs.exists(f"{_entry(root)}/manifest.json")
 
 
+@pytest.mark.slow
 def test_failed_write_removes_its_objects_and_names_the_store(s3, monkeypatch):
     import arlo_dag.engine.store_files as cache
 
@@ -162,6 +165,7 @@ _KILLED_WRITER = LIGHT_IMPORT + textwrap.dedent("""
 """)
 
 
+@pytest.mark.slow
 def test_worker_killed_mid_write_leaves_a_missing_entry_and_a_rerun_writes_it(s3):
     import json
 
@@ -192,6 +196,7 @@ def test_worker_killed_mid_write_leaves_a_missing_entry_and_a_rerun_writes_it(s3
     assert files["big.bin"] == big and files["small.bin"] == b"s" * 10
 
 
+@pytest.mark.slow
 def test_compression_and_eviction_on_s3(s3):
     from arlo_dag.engine import cache_admin, store_cap
 
@@ -220,6 +225,7 @@ def test_compression_and_eviction_on_s3(s3):
         == left - {"00" * 32}  # the pinned pipeline's entry stays
 
 
+@pytest.mark.slow
 def test_a_reader_losing_the_race_with_eviction_on_s3_reads_a_miss(s3):
     from arlo_dag.engine import store_cap
 
