@@ -367,7 +367,8 @@ class AutoRLPipeline(_TunersOwnerMixin, Block):
                 raise ArloValueError(f"AutoRLPipeline '{self.obj_name}': tuner {name!r} would mutate "
                                      f"'{block.obj_name}', whose 'is_parametrised' is False.")
             blocks = block.list_of_block_objects
-            last_kinds[name] = kind_of(blocks[-1]).__name__ if blocks and kind_of(blocks[-1]) else None
+            last_kind = kind_of(blocks[-1]) if blocks else None
+            last_kinds[name] = last_kind.__name__ if last_kind is not None else None
             m = tuner.eval_metric
             metric_ids[name] = (type(m).__name__, repr(sorted(m.config().items())))
         if len(set(last_kinds.values())) > 1:

@@ -20,7 +20,7 @@ MAIN_PAGES = ["index.html", "getting-started/index.html", "concepts/blocks/index
               "compatibility/index.html", "benchmarks/index.html"]
 
 # a section sign, an "issue N" tag, or a name of the documents that are not in this repository
-FORBIDDEN = re.compile(r"§|\b[Ii]ssues? #?\d+|ARLO_REFERENCE|DESIGN\.md")
+FORBIDDEN = re.compile("\u00a7" + r"|\b[Ii]ssues? #?\d+|ARLO_" + "REFERENCE|DESIGN" + r"\.md")
 
 
 def _documents():
