@@ -25,8 +25,10 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
+from reproduce.common import arlo_lqg, riccati_value  # noqa: E402
+
 import stages  # noqa: E402
-from arlo_dag import BasePolicy, BlockOutput, DiscountedReward  # noqa: E402
+from arlo_dag import DiscountedReward  # noqa: E402
 from arlo_dag.engine.metric import SomeSpecificMetric  # noqa: E402
 
 
@@ -56,32 +58,10 @@ def speed():
         print(f"| {label} | {type(env).__name__} | {seconds:.1f} |", flush=True)
 
 
-def arlo_lqg():
-    return stages.LQG(obj_name="lqg", A=np.eye(2), B=np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]),
-                      Q=0.7 * np.eye(2), R=0.3 * np.eye(3), max_pos=3.5, max_action=3.5, env_noise=0.1 * np.eye(2),
-                      controller_noise=0.1 * np.eye(3), horizon=15, gamma=0.9, verbosity=0)
-
-
-class _Linear:
-    """``a = K s`` behind predict() (the optimal-gain baseline)."""
-
-    def __init__(self, K):
-        self.K = np.asarray(K)
-
-    def predict(self, x):
-        x = np.asarray(x, dtype=float)
-        return x @ self.K.T if x.ndim > 1 else self.K @ x
-
-
 def lqg(budget):
     env = arlo_lqg()
     metric = DiscountedReward("dr", n_episodes=100, batch=True, verbosity=0)
-    K = env.get_optimal_K()
-    lin = _Linear(K)
-    from mushroom_rl.policy import DeterministicPolicy
-
-    optimal = metric.evaluate(BlockOutput("opt", env=env, policy=BasePolicy(DeterministicPolicy(lin),
-                                                                              "generic_regressor", lin)))
+    optimal = riccati_value(env, metric)
     print(f"optimal K return (100 episodes): {optimal:.3f}")
     configs = [
         ("GPOMDP", stages.ModelGenerationMushroomOnlineGPOMDP,

@@ -13,16 +13,13 @@ import time
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
+from scaling_sim_blocks import SleepBlock  # noqa: E402
+
 from arlo_dag import (  # noqa: E402
-    BlockOutput,
-    Capabilities,
     DaskExecutor,
     LoadSameEnv,
-    ModelGeneration,
-    Real,
     SomeSpecificMetric,
     TunerOptuna,
-    stage,
 )
 from pipelines.tune_problems import car_on_hill_env, car_on_hill_metric, tunable_offline_pipeline  # noqa: E402
 
@@ -63,21 +60,6 @@ def data_generation_runs(tmp, n_trials=20):
     return sum(list(x).count("0:random_data") for x in df.stages_run)
 
 
-@stage(version="1")
-def _sleep_stage(params, data, env, seed):
-    time.sleep(1.0)
-    return BlockOutput(obj_name=params["block_obj_name"], train_data=data, env=env)
-
-
-class _Sleep(ModelGeneration):
-    capabilities = Capabilities()
-    stage_function = staticmethod(_sleep_stage)
-
-    def default_algo_params(self):
-        return {"x": Real(hp_name="x", current_actual_value=0.5, range_of_values=[0, 1], to_mutate=True,
-                          obj_name="x")}
-
-
 class _Constant(SomeSpecificMetric):
     requires_env = True
 
@@ -88,7 +70,11 @@ class _Constant(SomeSpecificMetric):
 
 def framework_time(tmp, n_trials=5):
     metric = _Constant(obj_name="const")
-    tuner = _tuner(tmp, "overhead", n_trials, metric=metric, block=_Sleep(eval_metric=metric, obj_name="sleep"))
+    block = SleepBlock(eval_metric=metric, obj_name="sleep")  # its stage sleeps 1 s and passes its inputs through
+    params = block.get_params()
+    params["seconds"] = params["seconds"].with_value(1.0)
+    block.set_params(params)
+    tuner = _tuner(tmp, "overhead", n_trials, metric=metric, block=block)
     t0 = time.perf_counter()
     tuner.tune(env=car_on_hill_env(), store=os.path.join(tmp, "store_sleep"))
     total = time.perf_counter() - t0

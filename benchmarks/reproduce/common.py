@@ -16,10 +16,19 @@ import time
 import numpy as np
 from scipy import stats
 
-__all__ = ["OUT_DIR", "Summary", "summarise", "print_comparison", "write_curves", "write_result", "base_parser",
-           "command_line", "seconds_since"]
+__all__ = ["OUT_DIR", "Summary", "summarise", "print_comparison", "compare", "write_curves", "write_result",
+           "finish", "out_path", "base_parser", "seed_range", "stage_status", "epoch_curve", "command_line",
+           "seconds_since", "arlo_lqg", "riccati_value"]
 
 OUT_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "out")
+
+# the repository root, so that a script importing this module (from its own folder) finds arlo_dag and stages
+sys.path.insert(1, os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))))
+
+
+def out_path(name):
+    """``out/<name>``."""
+    return os.path.join(OUT_DIR, name)
 
 
 class Summary(dict):
@@ -71,6 +80,13 @@ def print_comparison(label, summary, reference, reference_text, unit=""):
     return gap
 
 
+def compare(label, per_seed, reference, reference_text, unit=""):
+    """:func:`summarise` ``per_seed`` (``{seed: figure}``, in seed order) and :func:`print_comparison` it;
+    returns ``(summary, difference in SE)``."""
+    summary = summarise([per_seed[s] for s in sorted(per_seed)])
+    return summary, print_comparison(label, summary, reference, reference_text, unit)
+
+
 def write_curves(path, title, curves, y_title="evaluation", x_title="environment steps", reference=None,
                  reference_text=None):
     """One HTML file of learning curves: one line per seed, the mean over seeds, the reference.
@@ -112,6 +128,13 @@ def write_result(row, payload):
     return path
 
 
+def finish(row, payload, *also):
+    """:func:`write_result` and print ``wrote <json> [and <also>...]``; returns the JSON's path."""
+    path = write_result(row, payload)
+    print("wrote " + " and ".join((path, *also)))
+    return path
+
+
 def base_parser(description, seeds=3):
     """An argparse parser with ``--seeds N`` (seeds 0..N-1; ``--first-seed F``: F..F+N-1) and ``--store DIR``."""
     import argparse
@@ -124,6 +147,21 @@ def base_parser(description, seeds=3):
     return parser
 
 
+def seed_range(args):
+    """The seeds that :func:`base_parser`'s ``--seeds`` and ``--first-seed`` ask for."""
+    return range(args.first_seed, args.first_seed + args.seeds)
+
+
+def stage_status(pipe):
+    """The status of each stage of ``pipe``'s last run, ``/``-joined (``ran/served``...)."""
+    return "/".join(r.status for r in pipe.last_run.records)
+
+
+def epoch_curve(out):
+    """``{step: mean evaluation}`` from an online training output's ``extras["dict_of_evals"]``."""
+    return {int(s): float(np.mean(v)) for s, v in out.extras["dict_of_evals"].items()}
+
+
 def command_line():
     """The command that is running (for the result file and the README table)."""
     return "python " + " ".join(shlex.quote(a) for a in sys.argv)
@@ -131,6 +169,16 @@ def command_line():
 
 def seconds_since(start):
     return round(time.perf_counter() - start, 1)
+
+
+def arlo_lqg():
+    """ARLO's LQG experiment: A = I2, B = [[1, 0, 0], [0, 0, 1]], Q = 0.7 I2, R = 0.3 I3, max_pos = max_action
+    = 3.5, env_noise = controller_noise = 0.1 I, horizon 15, gamma 0.9."""
+    from stages import LQG
+
+    return LQG(obj_name="lqg", A=np.eye(2), B=np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]), Q=0.7 * np.eye(2),
+               R=0.3 * np.eye(3), max_pos=3.5, max_action=3.5, env_noise=0.1 * np.eye(2),
+               controller_noise=0.1 * np.eye(3), horizon=15, gamma=0.9, verbosity=0)
 
 
 class _Gain:

@@ -24,18 +24,9 @@ import time
 
 import numpy as np
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))))
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))  # common (which puts the repository on the path)
 
-from common import (  # noqa: E402
-    OUT_DIR,
-    base_parser,
-    command_line,
-    print_comparison,
-    seconds_since,
-    summarise,
-    write_result,
-)
+from common import base_parser, command_line, compare, finish, out_path, seconds_since, seed_range, stage_status  # noqa: E402
 from mushroom_rl.policy import EpsGreedy  # noqa: E402
 from mushroom_rl.utils.parameters import Parameter  # noqa: E402
 from sklearn.ensemble import ExtraTreesRegressor  # noqa: E402
@@ -101,23 +92,20 @@ def main():
     env = BaseCarOnHill(obj_name="car_on_hill", verbosity=0)
     metric = GridStartsDiscountedReward("ernst_289_starts", verbosity=0)
     scores, returns, wall = {}, [], {}
-    for seed in range(args.first_seed, args.first_seed + args.seeds):
+    for seed in seed_range(args):
         start = time.perf_counter()
         pipe = make_pipeline(seed, metric, n_samples=args.n_samples)
         out = pipe.learn(env=env, store=args.store, progress=False)
         scores[seed] = out.policy_eval["eval_mean"]
         returns.append(out.policy_eval["per_episode"])
         wall[seed] = seconds_since(start)
-        status = "/".join(r.status for r in pipe.last_run.records)
-        print(f"seed {seed}: {scores[seed]:.4f} ({wall[seed]} s, stages {status})", flush=True)
-    summary = summarise([scores[s] for s in sorted(scores)])
-    gap = print_comparison("FQI CarOnHill (289 starts)", summary, REFERENCE, REFERENCE_TEXT)
-    html = write_grid_html(os.path.join(OUT_DIR, "fqi_car_on_hill_grid.html"), metric, returns, scores)
-    path = write_result("fqi_car_on_hill", {"row": "FQI on BaseCarOnHill, 289-start metric", "summary": summary,
-                                            "reference": REFERENCE, "reference_text": REFERENCE_TEXT,
-                                            "difference_se": gap, "n_samples": args.n_samples, "seconds": wall,
-                                            "command": command_line(), "html": html})
-    print(f"wrote {path} and {html}")
+        print(f"seed {seed}: {scores[seed]:.4f} ({wall[seed]} s, stages {stage_status(pipe)})", flush=True)
+    summary, gap = compare("FQI CarOnHill (289 starts)", scores, REFERENCE, REFERENCE_TEXT)
+    html = write_grid_html(out_path("fqi_car_on_hill_grid.html"), metric, returns, scores)
+    finish("fqi_car_on_hill", {"row": "FQI on BaseCarOnHill, 289-start metric", "summary": summary,
+                               "reference": REFERENCE, "reference_text": REFERENCE_TEXT, "difference_se": gap,
+                               "n_samples": args.n_samples, "seconds": wall, "command": command_line(),
+                               "html": html}, html)
 
 
 if __name__ == "__main__":

@@ -27,19 +27,19 @@ import time
 
 import numpy as np
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))))
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))  # common (which puts the repository on the path)
 
 from common import (  # noqa: E402
-    OUT_DIR,
+    arlo_lqg,
     base_parser,
     command_line,
-    print_comparison,
+    compare,
+    finish,
+    out_path,
     riccati_value,
     seconds_since,
-    summarise,
+    seed_range,
     write_curves,
-    write_result,
 )
 
 from arlo_dag import (  # noqa: E402
@@ -50,13 +50,7 @@ from arlo_dag import (  # noqa: E402
     TunerGenetic,
     load_tuning,
 )
-from stages import LQG, ModelGenerationMushroomOnlineSAC  # noqa: E402
-
-
-def arlo_lqg():
-    return LQG(obj_name="lqg", A=np.eye(2), B=np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]), Q=0.7 * np.eye(2),
-               R=0.3 * np.eye(3), max_pos=3.5, max_action=3.5, env_noise=0.1 * np.eye(2),
-               controller_noise=0.1 * np.eye(3), horizon=15, gamma=0.9, verbosity=0)
+from stages import ModelGenerationMushroomOnlineSAC  # noqa: E402
 
 
 def tunable_sac(metric, steps):
@@ -84,7 +78,7 @@ def main():
     optimum = riccati_value(env, metric)
     print(f"Riccati optimum (100 episodes): {optimum:.4f}", flush=True)
     holdout, tuning_best, curves, wall, best_params = {}, {}, {}, {}, {}
-    for seed in range(args.first_seed, args.first_seed + args.seeds):
+    for seed in seed_range(args):
         start = time.perf_counter()
         tuner = TunerGenetic(block_to_opt=tunable_sac(metric, args.steps), eval_metric=metric,
                              input_loader=LoadSameEnv(obj_name="same_env", verbosity=0),
@@ -92,7 +86,7 @@ def main():
                              n_generations=args.generations, prob_point_mutation=0.5,
                              tuning_mode="best_performant_elitism", n_seeds=1, n_holdout_seeds=3,
                              output_save_periodicity=100, create_heatmap=False, progress=False, verbosity=0)
-        tuner.tune(env=env, store=args.store, run_dir=os.path.join(OUT_DIR, "tunings"))
+        tuner.tune(env=env, store=args.store, run_dir=out_path("tunings"))
         summary = tuner.summary()
         holdout[seed] = summary["holdout"]["eval_mean"]
         tuning_best[seed] = summary["best_eval_mean"]
@@ -104,19 +98,15 @@ def main():
         print(f"tuning seed {seed}: best trial {summary['best_eval_mean']:.4f} (tuning), "
               f"{holdout[seed]:.4f} on held-out seeds, params {best_params[seed]} ({wall[seed]} s, "
               f"{summary['n_trials_run_this_call']} trials run)", flush=True)
-    stats = summarise([holdout[s] for s in sorted(holdout)])
-    gap = print_comparison("genetic SAC LQG (best agent, held-out)", stats, optimum,
-                           f"Riccati optimum {optimum:.4f}")
-    html = write_curves(os.path.join(OUT_DIR, "genetic_lqg_sac_curves.html"),
+    stats, gap = compare("genetic SAC LQG (best agent, held-out)", holdout, optimum, f"Riccati optimum {optimum:.4f}")
+    html = write_curves(out_path("genetic_lqg_sac_curves.html"),
                         "TunerGenetic on SAC, ARLO's LQG: best score so far", curves, x_title="trials",
                         y_title="DiscountedReward (100 episodes)", reference=optimum, reference_text="Riccati optimum")
-    path = write_result("genetic_lqg_sac", {"row": "TunerGenetic on SAC, ARLO's LQG, scaled down", "summary": stats,
-                                            "reference": optimum, "reference_text": "Riccati optimum",
-                                            "difference_se": gap, "tuning_best": tuning_best,
-                                            "best_params": best_params, "agents": args.agents,
-                                            "generations": args.generations, "steps_per_trial": args.steps,
-                                            "seconds": wall, "command": command_line(), "html": html})
-    print(f"wrote {path} and {html}")
+    finish("genetic_lqg_sac", {"row": "TunerGenetic on SAC, ARLO's LQG, scaled down", "summary": stats,
+                               "reference": optimum, "reference_text": "Riccati optimum", "difference_se": gap,
+                               "tuning_best": tuning_best, "best_params": best_params, "agents": args.agents,
+                               "generations": args.generations, "steps_per_trial": args.steps, "seconds": wall,
+                               "command": command_line(), "html": html}, html)
 
 
 if __name__ == "__main__":

@@ -27,19 +27,20 @@ import time
 
 import numpy as np
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))))
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))  # common (which puts the repository on the path)
 
 from common import (  # noqa: E402
-    OUT_DIR,
     base_parser,
     command_line,
-    print_comparison,
+    compare,
+    epoch_curve,
+    finish,
+    out_path,
     riccati_value,
     seconds_since,
-    summarise,
+    seed_range,
+    stage_status,
     write_curves,
-    write_result,
 )
 from fixed_start_lqg import FixedStartLQG, lqr_generate_matrices  # noqa: E402
 from mushroom_rl.approximators import Regressor  # noqa: E402
@@ -93,27 +94,22 @@ def main():
     optimum = riccati_value(env, metric)
     print(f"Riccati optimum from (0.9, 0.9, 0.9): {optimum:.4f}", flush=True)
     curves, finals, wall = {}, {}, {}
-    for seed in range(args.first_seed, args.first_seed + args.seeds):
+    for seed in seed_range(args):
         start = time.perf_counter()
         pipe = make_pipeline(seed, metric, args.epochs, args.episodes)
         out = pipe.learn(env=env, store=args.store, progress=False)
-        dict_of_evals = out.extras["dict_of_evals"]
-        curves[seed] = {int(s): float(np.mean(v)) for s, v in dict_of_evals.items()}
+        curves[seed] = epoch_curve(out)
         finals[seed] = curves[seed][max(curves[seed])]
         wall[seed] = seconds_since(start)
-        status = "/".join(r.status for r in pipe.last_run.records)
         print(f"seed {seed}: final J {finals[seed]:.4f}, best {max(curves[seed].values()):.4f} ({wall[seed]} s, "
-              f"stages {status})", flush=True)
-    summary = summarise([finals[s] for s in sorted(finals)])
-    gap = print_comparison(f"GPOMDP LQR (J after {args.epochs} epochs)", summary, REFERENCE, REFERENCE_TEXT)
-    html = write_curves(os.path.join(OUT_DIR, "gpomdp_lqr_curves.html"), "GPOMDP on the LQR-like LQG (J per epoch)",
+              f"stages {stage_status(pipe)})", flush=True)
+    summary, gap = compare(f"GPOMDP LQR (J after {args.epochs} epochs)", finals, REFERENCE, REFERENCE_TEXT)
+    html = write_curves(out_path("gpomdp_lqr_curves.html"), "GPOMDP on the LQR-like LQG (J per epoch)",
                         curves, y_title="J (10 episodes)", reference=REFERENCE, reference_text="benchmark ~ -1.5")
-    path = write_result("gpomdp_lqr", {"row": "GPOMDP on LQR-like LQG", "summary": summary, "reference": REFERENCE,
-                                       "reference_text": REFERENCE_TEXT, "difference_se": gap,
-                                       "riccati_optimum": optimum, "epochs": args.epochs,
-                                       "episodes_per_epoch": args.episodes, "seconds": wall,
-                                       "command": command_line(), "html": html, "curves": curves})
-    print(f"wrote {path} and {html}")
+    finish("gpomdp_lqr", {"row": "GPOMDP on LQR-like LQG", "summary": summary, "reference": REFERENCE,
+                          "reference_text": REFERENCE_TEXT, "difference_se": gap, "riccati_optimum": optimum,
+                          "epochs": args.epochs, "episodes_per_epoch": args.episodes, "seconds": wall,
+                          "command": command_line(), "html": html, "curves": curves}, html)
 
 
 if __name__ == "__main__":

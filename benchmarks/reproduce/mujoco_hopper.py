@@ -27,20 +27,19 @@ import os
 import sys
 import time
 
-import numpy as np
-
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))))
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))  # common (which puts the repository on the path)
 
 from common import (  # noqa: E402
-    OUT_DIR,
     base_parser,
     command_line,
-    print_comparison,
+    compare,
+    epoch_curve,
+    finish,
+    out_path,
     seconds_since,
-    summarise,
+    seed_range,
+    stage_status,
     write_curves,
-    write_result,
 )
 from two_hidden import TwoHiddenActor, TwoHiddenCritic  # noqa: E402
 
@@ -89,31 +88,28 @@ def main():
     results = {}
     for algo in algos:
         curves, finals, wall = {}, {}, {}
-        for seed in range(args.first_seed, args.first_seed + args.seeds):
+        for seed in seed_range(args):
             start = time.perf_counter()
             block = configure(algo, metric, seed, args.epoch_steps, n_epochs)
             pipe = OnlineRLPipeline(list_of_block_objects=[block], eval_metric=metric,
                                     obj_name=f"hopper_{algo}_seed{seed}", seeder=seed, verbosity=0)
             out = pipe.learn(env=env, store=args.store, progress=False)
-            curves[seed] = {int(s): float(np.mean(v)) for s, v in out.extras["dict_of_evals"].items()}
+            curves[seed] = epoch_curve(out)
             finals[seed] = curves[seed][max(curves[seed])]
             wall[seed] = seconds_since(start)
-            status = "/".join(r.status for r in pipe.last_run.records)
             print(f"{algo} seed {seed}: return {finals[seed]:.1f} after {out.extras['n_steps_total']} steps "
-                  f"({wall[seed]} s, stages {status})", flush=True)
+                  f"({wall[seed]} s, stages {stage_status(pipe)})", flush=True)
         ref, text = REFERENCES[algo]
-        summary = summarise([finals[s] for s in sorted(finals)])
-        gap = print_comparison(f"{algo.upper()} Hopper-v5 at {args.steps} steps", summary, ref, text)
+        summary, gap = compare(f"{algo.upper()} Hopper-v5 at {args.steps} steps", finals, ref, text)
         suffix = f"_from_seed{args.first_seed}" if args.first_seed else ""
-        html = write_curves(os.path.join(OUT_DIR, f"mujoco_hopper_{algo}{suffix}_curves.html"),
+        html = write_curves(out_path(f"mujoco_hopper_{algo}{suffix}_curves.html"),
                             f"{algo.upper()} on BaseHopper (v5): undiscounted return, 10 episodes", curves,
                             y_title="return", reference=ref, reference_text="benchmark at 300k steps")
         results[algo] = {"summary": summary, "reference": ref, "reference_text": text, "difference_se": gap,
                          "seconds": wall, "html": html, "curves": curves}
-    path = write_result("mujoco_hopper_" + "_".join(algos) + suffix, {"row": "PPO/SAC on BaseHopper v5", "steps": args.steps,
-                                          "epoch_steps": args.epoch_steps, "results": results,
-                                          "command": command_line()})
-    print(f"wrote {path}")
+    finish("mujoco_hopper_" + "_".join(algos) + suffix, {"row": "PPO/SAC on BaseHopper v5", "steps": args.steps,
+                                                         "epoch_steps": args.epoch_steps, "results": results,
+                                                         "command": command_line()})
 
 
 if __name__ == "__main__":
