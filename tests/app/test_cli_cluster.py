@@ -8,19 +8,11 @@ import sys
 import pandas as pd
 import pytest
 
+from tests.helpers.tuner_files import tuner_file
 from tests.tuners.test_dask_cluster import ROOT, cluster  # noqa: F401  (the fixture)
 
-TUNER_FILE = '''
-from arlo_dag import LoadSameEnv, TunerOptuna
-from pipelines.tune_problems import car_on_hill_env, car_on_hill_metric, tunable_offline_pipeline
-
-metric = car_on_hill_metric(3)
-env = car_on_hill_env()
-tuner = TunerOptuna(block_to_opt=tunable_offline_pipeline(metric, n_samples=400, n_iterations=(4, 3, 6),
-                                                          n_estimators=(5, 4, 8)),
-                    eval_metric=metric, input_loader=LoadSameEnv("e"), obj_name="cli_cluster", n_trials=4,
-                    n_holdout_seeds=0, verbosity=0, progress=False, create_heatmap=False)
-'''
+TUNER_FILE = tuner_file("cli_cluster", n_episodes=3, n_samples=400, n_iterations=(4, 3, 6), n_estimators=(5, 4, 8),
+                        n_trials=4, quiet=True)
 
 
 @pytest.mark.slow

@@ -11,6 +11,7 @@ from arlo_dag.app.cli import build_parser
 from arlo_dag.app.overrides import apply_overrides, load_params_file
 from arlo_dag.app.pipeline_file import PipelineFile
 from arlo_dag.core.errors import ArloValueError, PipelineFileError
+from tests.helpers.tuner_files import tuner_file
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 HEAVY = ("torch", "mushroom_rl", "dask", "distributed", "optuna", "plotly", "matplotlib", "sklearn")
@@ -154,17 +155,8 @@ def test_params_yaml_flat_and_nested_ranges_stay_text(tmp_path, small_pipeline):
 
 
 # -- one run end to end: flags reach the tuner, its files land in the run directory --------------------------------
-TUNER_FILE = '''
-from arlo_dag import LoadSameEnv, TunerOptuna
-from pipelines.tune_problems import car_on_hill_env, car_on_hill_metric, tunable_offline_pipeline
-
-metric = car_on_hill_metric(2)
-env = car_on_hill_env()
-tuner = TunerOptuna(block_to_opt=tunable_offline_pipeline(metric, n_samples=200, n_iterations=(3, 2, 4),
-                                                          n_estimators=(3, 2, 5)),
-                    eval_metric=metric, input_loader=LoadSameEnv("e"), obj_name="cli_flags", n_trials=20,
-                    n_holdout_seeds=0, create_heatmap=False)
-'''
+TUNER_FILE = tuner_file("cli_flags", n_episodes=2, n_samples=200, n_iterations=(3, 2, 4), n_estimators=(3, 2, 5),
+                        n_trials=20)
 
 
 @pytest.mark.slow

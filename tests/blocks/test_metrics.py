@@ -7,13 +7,10 @@ from sklearn.ensemble import ExtraTreesRegressor
 
 from arlo_dag import (
     ArloValueError,
-    BaseEnvironment,
     BasePolicy,
     BlockOutput,
-    Box,
     Categorical,
     DiscountedReward,
-    Discrete,
     Integer,
     ModelGeneration,
     OfflineRLPipeline,
@@ -22,50 +19,8 @@ from arlo_dag import (
     TimeSeriesRollingAverageDiscountedReward,
 )
 from arlo_dag.blocks.metrics import BatchEvaluationWarning
-from stages import LQG, BaseCarOnHill, DataGenerationRandomUniformPolicy, ModelGenerationMushroomOfflineFQI
-
-
-class RandomStartCarOnHill(BaseCarOnHill):
-    def reset(self, state=None):
-        if state is None:
-            state = np.array([self.local_prng.uniform(-1, 1), self.local_prng.uniform(-3, 3)])
-        return BaseCarOnHill.reset(self, state)
-
-
-class SeriesEnv(BaseEnvironment):
-    """A toy time series: observe the phase of a sine wave, guess whether it rises (+1) or not (-1).
-
-    ``reset()`` starts at an integer time step in ``[min_time_step..., max_time_step... - horizon]``
-    and records every start it used in ``starts`` (class-level, for the test).
-    """
-
-    starts = []
-
-    def __init__(self, obj_name, horizon=5, gamma=0.9, seeder=2, verbosity=0):
-        super().__init__(obj_name=obj_name, seeder=seeder, verbosity=verbosity)
-        self.horizon, self.gamma = horizon, gamma
-        self.observation_space = Box(low=-np.ones(2), high=np.ones(2))
-        self.action_space = Discrete(2)
-        self.min_time_step_for_time_series_evaluation = 0
-        self.max_time_step_for_time_series_evaluation = 10000
-        self._t = 0
-
-    def _obs(self):
-        phase = 2 * np.pi * self._t / 12.0
-        return np.array([np.sin(phase), np.cos(phase)])
-
-    def reset(self, state=None):
-        lo = int(self.min_time_step_for_time_series_evaluation)
-        hi = max(lo, int(self.max_time_step_for_time_series_evaluation) - self.horizon)
-        self._t = int(self.local_prng.integers(lo, hi + 1))
-        SeriesEnv.starts.append((lo, hi + self.horizon, self._t))
-        return self._obs()
-
-    def step(self, action):
-        rises = np.sin(2 * np.pi * (self._t + 1) / 12.0) > np.sin(2 * np.pi * self._t / 12.0)
-        reward = 1.0 if (int(np.ravel(action)[0]) == 1) == rises else -1.0
-        self._t += 1
-        return self._obs(), reward, False, {}
+from stages import LQG, DataGenerationRandomUniformPolicy, ModelGenerationMushroomOfflineFQI
+from tests.helpers.toys import RandomStartCarOnHill, SeriesEnv
 
 
 class RandomPolicy:

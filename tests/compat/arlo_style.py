@@ -6,7 +6,13 @@ from mushroom_rl.utils.parameters import Parameter
 from sklearn.ensemble import ExtraTreesRegressor
 
 from arlo_dag import Categorical, DiscountedReward, Integer
-from stages import LQG, BaseCarOnHill, DataGenerationRandomUniformPolicy, ModelGenerationMushroomOfflineFQI
+from stages import (
+    LQG,
+    BaseCarOnHill,
+    DataGenerationRandomUniformPolicy,
+    ModelGenerationMushroomOfflineFQI,
+    ModelGenerationMushroomOnlineDQN,
+)
 
 
 def car_on_hill(horizon=50):
@@ -49,6 +55,17 @@ def fqi_algo_params(n_estimators=4, n_iterations=3, tunable=True):
 def fqi(metric, obj_name='fqi', **kw):
     return ModelGenerationMushroomOfflineFQI(eval_metric=metric, obj_name=obj_name, verbosity=0,
                                              algo_params=fqi_algo_params(**kw))
+
+
+def tiny_dqn(metric, n_steps=100, initial_replay_size=50, batch_size=16):
+    """A DQN block with a tiny budget: one epoch of ``n_steps`` steps, a fit per step."""
+    return ModelGenerationMushroomOnlineDQN(eval_metric=metric, obj_name='dqn', verbosity=0, algo_params={
+        'initial_replay_size': Integer(hp_name='initial_replay_size', current_actual_value=initial_replay_size,
+                                       obj_name='irs'),
+        'batch_size': Integer(hp_name='batch_size', current_actual_value=batch_size, obj_name='bs'),
+        'n_epochs': Integer(hp_name='n_epochs', current_actual_value=1, obj_name='ne'),
+        'n_steps': Integer(hp_name='n_steps', current_actual_value=n_steps, obj_name='ns'),
+        'n_steps_per_fit': Integer(hp_name='n_steps_per_fit', current_actual_value=1, obj_name='nspf')})
 
 
 def car_on_hill_data(n_samples=400):

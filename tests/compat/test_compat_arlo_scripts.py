@@ -30,7 +30,7 @@ from arlo_dag import (
     stage,
 )
 from stages import BaseCartPole, FeatureEngineeringIdentity, ModelGenerationMushroomOnlineDQN
-from tests.compat.arlo_style import car_on_hill, car_on_hill_data, data_gen, discounted_reward, finite, fqi
+from tests.compat.arlo_style import car_on_hill, car_on_hill_data, data_gen, discounted_reward, finite, fqi, tiny_dqn
 
 LOADERS = ['LoadSameEnv', 'LoadSameTrainData', 'LoadUniformSubSampleWithReplacement',
            'LoadUniformSubSampleWithReplacementAndEnv', 'LoadDifferentSizeForEachBlock',
@@ -64,14 +64,21 @@ def _problem(loader_name):
     return block, metric, loader, {'train_data': data, **({'env': env} if with_env else {})}
 
 
+def _tuner(cls, loader_name, tmp_path, obj_name, **kw):
+    """(tuner, eval_metric, tune kwargs): a quiet tuner of class ``cls`` on one input loader's problem, logging
+    under ``tmp_path/logs``; ``kw`` are the tuner's own arguments."""
+    block, metric, loader, inputs = _problem(loader_name)
+    tuner = cls(block_to_opt=block, eval_metric=metric, input_loader=loader, obj_name=obj_name, seeder=2,
+                log_mode='console', checkpoint_log_path=str(tmp_path / 'logs'), verbosity=0, n_jobs=1,
+                job_type='process', n_holdout_seeds=0, create_heatmap=False, progress=False, **kw)
+    return tuner, metric, inputs
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize('loader_name', LOADERS)
 def test_tuner_optuna_with_each_input_loader(loader_name, tmp_path):
-    block, metric, loader, inputs = _problem(loader_name)
-    tuner = TunerOptuna(block_to_opt=block, eval_metric=metric, input_loader=loader, obj_name='tuner_optuna',
-                        seeder=2, log_mode='console', checkpoint_log_path=str(tmp_path / 'logs'), verbosity=0,
-                        n_jobs=1, job_type='process', output_save_periodicity=1, sampler='TPE', n_trials=2,
-                        max_time_seconds=120, n_holdout_seeds=0, create_heatmap=False, progress=False)
+    tuner, metric, inputs = _tuner(TunerOptuna, loader_name, tmp_path, 'tuner_optuna', output_save_periodicity=1,
+                                   sampler='TPE', n_trials=2, max_time_seconds=120)
     assert tuner.is_metric_consistent_with_input_loader() is True
     best_agent, best_agent_eval = tuner.tune(**inputs)
     assert best_agent is not None and finite(best_agent_eval) and tuner.is_tune_successful
@@ -84,12 +91,9 @@ def test_tuner_optuna_with_each_input_loader(loader_name, tmp_path):
 @pytest.mark.slow
 @pytest.mark.parametrize('loader_name', LOADERS)
 def test_tuner_genetic_with_each_input_loader(loader_name, tmp_path):
-    block, metric, loader, inputs = _problem(loader_name)
-    tuner = TunerGenetic(block_to_opt=block, eval_metric=metric, input_loader=loader, obj_name='tuner_genetic',
-                         seeder=2, log_mode='console', checkpoint_log_path=str(tmp_path / 'logs'), verbosity=0,
-                         n_jobs=1, job_type='process', output_save_periodicity=2, n_agents=2, n_generations=2,
-                         prob_point_mutation=0.5, tuning_mode='best_performant_elitism', pool_size=None,
-                         n_holdout_seeds=0, create_heatmap=False, progress=False)
+    tuner, metric, inputs = _tuner(TunerGenetic, loader_name, tmp_path, 'tuner_genetic', output_save_periodicity=2,
+                                   n_agents=2, n_generations=2, prob_point_mutation=0.5,
+                                   tuning_mode='best_performant_elitism', pool_size=None)
     best_agent, best_agent_eval = tuner.tune(**inputs)
     assert best_agent is not None and finite(best_agent_eval) and tuner.is_tune_successful
     assert tuner.trial_number >= 3  # the first generation plus the mutated agents of the second
@@ -161,12 +165,7 @@ class FeatureEngineeringScale(FeatureEngineering):
 def test_feature_engineering_with_a_custom_wrapper_in_online_and_offline_pipelines():
     metric = discounted_reward(n_episodes=2)
     env = BaseCartPole(obj_name='cartpole', horizon=30, verbosity=0)
-    dqn = ModelGenerationMushroomOnlineDQN(eval_metric=metric, obj_name='dqn', verbosity=0, algo_params={
-        'initial_replay_size': Integer(hp_name='initial_replay_size', current_actual_value=50, obj_name='irs'),
-        'batch_size': Integer(hp_name='batch_size', current_actual_value=16, obj_name='bs'),
-        'n_epochs': Integer(hp_name='n_epochs', current_actual_value=1, obj_name='ne'),
-        'n_steps': Integer(hp_name='n_steps', current_actual_value=60, obj_name='ns'),
-        'n_steps_per_fit': Integer(hp_name='n_steps_per_fit', current_actual_value=1, obj_name='nspf')})
+    dqn = tiny_dqn(metric, n_steps=60)
     online = OnlineRLPipeline(list_of_block_objects=[FeatureEngineeringScale(eval_metric=metric, obj_name='scale'),
                                                      dqn], eval_metric=metric, obj_name='scaled_online', verbosity=0)
     out = online.learn(env=env)
@@ -234,11 +233,6 @@ def test_custom_base_environment_in_offline_pipeline_tuner_and_online_block():
                          create_heatmap=False, progress=False, verbosity=0)
     best, best_eval = tuner.tune(env=env)
     assert best is not None and finite(best_eval)
-    dqn = ModelGenerationMushroomOnlineDQN(eval_metric=metric, obj_name='dqn', verbosity=0, algo_params={
-        'initial_replay_size': Integer(hp_name='initial_replay_size', current_actual_value=30, obj_name='irs'),
-        'batch_size': Integer(hp_name='batch_size', current_actual_value=8, obj_name='bs'),
-        'n_epochs': Integer(hp_name='n_epochs', current_actual_value=1, obj_name='ne'),
-        'n_steps': Integer(hp_name='n_steps', current_actual_value=40, obj_name='ns'),
-        'n_steps_per_fit': Integer(hp_name='n_steps_per_fit', current_actual_value=1, obj_name='nspf')})
+    dqn = tiny_dqn(metric, n_steps=40, initial_replay_size=30, batch_size=8)
     res = dqn.learn(env=env)
     assert res.policy is not None and finite(res.policy_eval['eval_mean'])

@@ -17,7 +17,7 @@ from arlo_dag import (
     TunerOptuna,
 )
 from stages import BaseCartPole, DataPreparationIdentity, FeatureEngineeringIdentity, ModelGenerationMushroomOnlineDQN
-from tests.compat.arlo_style import car_on_hill, car_on_hill_data, data_gen, discounted_reward, finite, fqi
+from tests.compat.arlo_style import car_on_hill, car_on_hill_data, data_gen, discounted_reward, finite, fqi, tiny_dqn
 
 
 # -- Block -----------------------------------------------------------------------------------------------------
@@ -112,29 +112,19 @@ def test_get_params_set_params_block_owner_flag_and_get_info_mdp():
 
 
 # -- OnlineRLPipeline --------------------------------------------------------------------------------------
-def _tiny_dqn(metric):
-    block = ModelGenerationMushroomOnlineDQN(eval_metric=metric, obj_name='dqn', verbosity=0, algo_params={
-        'initial_replay_size': Integer(hp_name='initial_replay_size', current_actual_value=50, obj_name='irs'),
-        'batch_size': Integer(hp_name='batch_size', current_actual_value=16, obj_name='bs'),
-        'n_epochs': Integer(hp_name='n_epochs', current_actual_value=1, obj_name='ne'),
-        'n_steps': Integer(hp_name='n_steps', current_actual_value=100, obj_name='ns'),
-        'n_steps_per_fit': Integer(hp_name='n_steps_per_fit', current_actual_value=1, obj_name='nspf')})
-    return block
-
-
 @pytest.mark.slow
 def test_online_pipeline_learn_and_consistency():
     metric = discounted_reward(n_episodes=2)
     env = BaseCartPole(obj_name='cartpole', horizon=30, verbosity=0)
     pipeline = OnlineRLPipeline(list_of_block_objects=[FeatureEngineeringIdentity(eval_metric=metric, obj_name='fe'),
-                                                       _tiny_dqn(metric)], eval_metric=metric,
+                                                       tiny_dqn(metric)], eval_metric=metric,
                                 obj_name='online_pipeline', seeder=2, log_mode='console', checkpoint_log_path=None,
                                 verbosity=0, n_jobs=1, job_type='process')
     out = pipeline.learn(env=env)
     assert out.policy is not None and finite(out.policy_eval['eval_mean'])
     assert pipeline.get_info_MDP(env).action_space.n == 3
     # DataGeneration / DataPreparation blocks make an online pipeline inconsistent
-    bad = OnlineRLPipeline(list_of_block_objects=[data_gen(metric), _tiny_dqn(metric)], eval_metric=metric,
+    bad = OnlineRLPipeline(list_of_block_objects=[data_gen(metric), tiny_dqn(metric)], eval_metric=metric,
                            obj_name='bad_online')
     with pytest.raises(PipelineConsistencyError):
         bad.consistency_check(env=env)

@@ -44,6 +44,7 @@ from stages import (
     BaseSwimmer,
 )
 from tests.compat.arlo_style import car_on_hill, car_on_hill_data, data_gen, discounted_reward, finite, fqi
+from tests.helpers.toys import SeriesEnv  # a sine wave's phase, the two members the time-series metric asks for
 
 
 # -- BlockOutput -------------------------------------------------------------------------------------------------------
@@ -364,33 +365,6 @@ def test_td_error():
     assert td.which_one_is_better(block_1_eval=1.0, block_2_eval=2.0) == 0  # smaller is better
 
 
-class SeriesEnv(BaseEnvironment):
-    """An environment with the two members the reference's time-series metric asks for."""
-
-    def __init__(self, obj_name, seeder=2, verbosity=0):
-        super().__init__(obj_name=obj_name, seeder=seeder, verbosity=verbosity)
-        self.horizon, self.gamma = 5, 0.9
-        self.observation_space = Box(low=-np.ones(2), high=np.ones(2))
-        self.action_space = Discrete(2)
-        self.min_time_step_for_time_series_evaluation = 0
-        self.max_time_step_for_time_series_evaluation = 200
-        self._t = 0
-
-    def _obs(self):
-        return np.array([np.sin(self._t / 2.0), np.cos(self._t / 2.0)])
-
-    def reset(self, state=None):
-        lo = int(self.min_time_step_for_time_series_evaluation)
-        hi = max(lo, int(self.max_time_step_for_time_series_evaluation) - self.horizon)
-        self._t = int(self.local_prng.integers(lo, hi + 1))
-        return self._obs()
-
-    def step(self, action):
-        reward = 1.0 if int(np.ravel(action)[0]) == int(np.sin((self._t + 1) / 2.0) > np.sin(self._t / 2.0)) else -1.0
-        self._t += 1
-        return self._obs(), reward, False, {}
-
-
 def test_time_series_rolling_average_and_some_specific_metric():
     metric = discounted_reward()
     ts = TimeSeriesRollingAverageDiscountedReward(obj_name='ts', n_episodes_train=20, n_evaluations=2,
@@ -398,7 +372,7 @@ def test_time_series_rolling_average_and_some_specific_metric():
                                                   data_gen_block=data_gen(metric, 100, obj_name='ts_gen'),
                                                   env_dict_of_params=None, batch=False, seeder=2, verbosity=0)
     block = fqi(metric)
-    value = ts.evaluate(block_res=None, block=block, train_data=None, env=SeriesEnv(obj_name='series'))
+    value = ts.evaluate(block_res=None, block=block, train_data=None, env=SeriesEnv(obj_name='series', max_time_step=200, period=4 * np.pi))
     assert finite(value) and finite(ts.eval_var)
     assert (ts.requires_dataset, ts.requires_env) == (False, True)
     some = SomeSpecificMetric(obj_name='placeholder', seeder=2, log_mode='console', checkpoint_log_path=None,

@@ -10,7 +10,7 @@ import pathlib
 import numpy as np
 import pytest
 
-from arlo_dag import BlockOutput, Capabilities, DataPreparation, Integer, Store, stage
+from arlo_dag import BlockOutput, Store, stage
 from arlo_dag.core.logger import Logger
 from arlo_dag.core.session import current_session
 from arlo_dag.engine.dag import force_stages
@@ -20,6 +20,7 @@ from arlo_dag.engine.point_sink import PointSink
 from arlo_dag.engine.stage_context import StageContext, accepts_context
 from arlo_dag.engine.writer import PendingWrites
 from tests.conftest import make_small_offline_pipeline
+from tests.helpers.offline_blocks import after_random_data, n_iterations, offline_block
 
 ROOT = next(p for p in pathlib.Path(__file__).resolve().parents if (p / "pipelines").is_dir())
 SERVICES = (Store, SerialExecutor, DaskExecutor, PointSink, Logger, logging.Logger, ResumePoint, StageContext,
@@ -103,27 +104,13 @@ def _accumulate(params, data, env, seed, context=None):
                        train_data=data.copy_with(rewards=data.get_rewards() * 0 + total))
 
 
-class _Accumulate(DataPreparation):
-    capabilities = Capabilities(online=False, offline=True)
-    stage_function = staticmethod(_accumulate)
-    budget_params = ("n_iterations",)
-
-    def default_algo_params(self):
-        return {"n_iterations": Integer(hp_name="n_iterations", current_actual_value=3, obj_name="it")}
+_Accumulate = offline_block(_accumulate, budget=True)
 
 
 def _budget_run(n, store, env):
-    from arlo_dag import DiscountedReward, OfflineRLPipeline
-    from stages import DataGenerationRandomUniformPolicy
-
-    metric = DiscountedReward(obj_name="dr", n_episodes=1, batch=True, verbosity=0)
-    gen = DataGenerationRandomUniformPolicy(  # an old four-argument stage, beside the one with a context
-        eval_metric=metric, obj_name="gen", seeder=2, verbosity=0,
-        algo_params={"n_samples": Integer(hp_name="n_samples", current_actual_value=120, obj_name="ns")})
-    block = _Accumulate(eval_metric=metric, obj_name="acc", verbosity=0, algo_params={
-        "n_iterations": Integer(hp_name="n_iterations", current_actual_value=n, obj_name="it")})
-    pipeline = OfflineRLPipeline(list_of_block_objects=[gen, block], eval_metric=metric, obj_name="budget",
-                                 verbosity=0)
+    # an old four-argument stage (the random data generation) beside the one with a context
+    pipeline = after_random_data(lambda metric: _Accumulate(eval_metric=metric, obj_name="acc", verbosity=0,
+                                                            algo_params={"n_iterations": n_iterations(n)}), "budget")
     executor = SerialExecutor(progress=False)
     out = pipeline.learn(env=env, store=store, executor=executor, progress=False)
     return out.train_data.get_rewards()[0], pipeline.last_run.records[1], executor

@@ -89,23 +89,20 @@ def test_round_trip_listing_and_pickling(s3):
     assert store.entries() == [] and store.get(KEY) is None
 
 
-def test_files_without_a_manifest_are_not_an_entry_and_a_write_commits_it(s3):
+@pytest.mark.parametrize("before, damaged, new", [
+    (None, {"artefacts.pkl": b"half written"}, {"artefacts.pkl": b"complete"}),  # files without a manifest
+    ({"a.bin": b"old"}, {"manifest.json": b'{"key": "trunc'}, {"a.bin": b"new"}),  # a damaged manifest
+], ids=["files without a manifest", "damaged manifest"])
+def test_an_entry_without_a_sound_manifest_is_not_one_and_a_write_commits_it(s3, before, damaged, new):
     root, opts, fs = s3
     store = Store(root, storage_options=opts)
-    fs.pipe_file(f"{_entry(root)}/artefacts.pkl", b"half written")
+    if before is not None:
+        store.put(KEY, before)
+    ((name, content),) = damaged.items()
+    fs.pipe_file(f"{_entry(root)}/{name}", content)
     assert store.get(KEY) is None and not store.contains(KEY) and store.entries() == []
-    store.put(KEY, {"artefacts.pkl": b"complete"})
-    assert store.get(KEY)[0] == {"artefacts.pkl": b"complete"}
-
-
-def test_damaged_manifest_is_replaced(s3):
-    root, opts, fs = s3
-    store = Store(root, storage_options=opts)
-    store.put(KEY, {"a.bin": b"old"})
-    fs.pipe_file(f"{_entry(root)}/manifest.json", b'{"key": "trunc')
-    assert store.get(KEY) is None
-    store.put(KEY, {"a.bin": b"new"})
-    assert store.get(KEY)[0] == {"a.bin": b"new"}
+    store.put(KEY, new)
+    assert store.get(KEY)[0] == new
 
 
 def test_checksum_mismatch_drops_the_entry(s3):

@@ -27,6 +27,8 @@ import textwrap
 import numpy as np
 import pytest
 
+from tests.helpers.offline_blocks import after_random_data, n_iterations, offline_block
+
 TESTS = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 HELPERS = os.path.join(TESTS, "helpers")  # on the driver's path, not tests/ itself: tests/stages would hide stages
 DRIVER = os.path.join(HELPERS, "observed_driver.py")
@@ -390,33 +392,18 @@ def test_a_package_reinstalled_with_other_code_under_the_same_version(tmp_path):
 
 # -- in one process ----------------------------------------------------------------------------------------------
 def _in_process_pipeline(block_cls):
-    from arlo_dag import DiscountedReward, Integer, OfflineRLPipeline
-    from stages import DataGenerationRandomUniformPolicy
-
-    metric = DiscountedReward(obj_name="dr", n_episodes=1, batch=True, verbosity=0)
-    gen = DataGenerationRandomUniformPolicy(
-        eval_metric=metric, obj_name="gen", seeder=2, verbosity=0,
-        algo_params={"n_samples": Integer(hp_name="n_samples", current_actual_value=120, obj_name="ns")})
-    return OfflineRLPipeline(list_of_block_objects=[gen, block_cls(eval_metric=metric, obj_name="blk", verbosity=0)],
-                             eval_metric=metric, obj_name="in_process", verbosity=0)
+    return after_random_data(lambda metric: block_cls(eval_metric=metric, obj_name="blk", verbosity=0), "in_process")
 
 
 def _shift_block(fn):
-    from arlo_dag import BlockOutput, Capabilities, DataPreparation, stage
+    from arlo_dag import BlockOutput, stage
 
     @stage(version="1")
     def shift(params, data, env, seed):
         return BlockOutput(obj_name=params["block_obj_name"], env=env,
                            train_data=data.copy_with(rewards=data.get_rewards() + float(fn())))
 
-    class Block(DataPreparation):
-        capabilities = Capabilities(online=False, offline=True)
-        stage_function = staticmethod(shift)
-
-        def default_algo_params(self):
-            return {}
-
-    return Block
+    return offline_block(shift)
 
 
 def test_a_file_changed_while_the_stage_runs_is_not_stored(tmp_path, store):
@@ -572,7 +559,7 @@ def test_explain_names_the_line_of_a_computed_lookup(store):
 
 
 def test_a_budget_point_is_not_continued_from_once_a_file_it_read_changed(tmp_path, store, monkeypatch):
-    from arlo_dag import BlockOutput, Capabilities, DataPreparation, Integer, stage
+    from arlo_dag import BlockOutput, stage
     from arlo_dag.engine.continuation import offer_point, resume_point
     from stages import BaseCarOnHill
 
@@ -591,28 +578,12 @@ def test_a_budget_point_is_not_continued_from_once_a_file_it_read_changed(tmp_pa
         return BlockOutput(obj_name=params["block_obj_name"], env=env,
                            train_data=data.copy_with(rewards=data.get_rewards() * 0 + total))
 
-    class Accumulate(DataPreparation):
-        capabilities = Capabilities(online=False, offline=True)
-        stage_function = staticmethod(accumulate)
-        budget_params = ("n_iterations",)
-
-        def default_algo_params(self):
-            return {"n_iterations": Integer(hp_name="n_iterations", current_actual_value=3, obj_name="it")}
-
+    Accumulate = offline_block(accumulate, budget=True)
     env = BaseCarOnHill(obj_name="car", verbosity=0)
 
     def run(n):
-        from arlo_dag import DiscountedReward, OfflineRLPipeline
-        from stages import DataGenerationRandomUniformPolicy
-
-        metric = DiscountedReward(obj_name="dr", n_episodes=1, batch=True, verbosity=0)
-        gen = DataGenerationRandomUniformPolicy(
-            eval_metric=metric, obj_name="gen", seeder=2, verbosity=0,
-            algo_params={"n_samples": Integer(hp_name="n_samples", current_actual_value=120, obj_name="ns")})
-        block = Accumulate(eval_metric=metric, obj_name="acc", verbosity=0, algo_params={
-            "n_iterations": Integer(hp_name="n_iterations", current_actual_value=n, obj_name="it")})
-        pipeline = OfflineRLPipeline(list_of_block_objects=[gen, block], eval_metric=metric, obj_name="budget",
-                                     verbosity=0)
+        pipeline = after_random_data(lambda metric: Accumulate(eval_metric=metric, obj_name="acc", verbosity=0,
+                                                               algo_params={"n_iterations": n_iterations(n)}), "budget")
         out = pipeline.learn(env=env, store=store, progress=False)
         return float(out.train_data.get_rewards()[0]), pipeline.last_run.records[-1]
 

@@ -5,19 +5,8 @@ import numpy as np
 import pytest
 
 import stages
-from arlo_dag import (
-    BaseEnvironment,
-    Box,
-    DataSetError,
-    DiscountedReward,
-    Discrete,
-    Integer,
-)
-
-
-def metric(n=3):
-    return DiscountedReward(obj_name="dr", n_episodes=n, batch=True, verbosity=0)
-
+from arlo_dag import BaseEnvironment, Box, DataSetError, Discrete, Integer
+from tests.helpers.toys import metric
 
 # -- 3: an observation that does not fit the observation space is never broadcast --------------------------
 

@@ -3,20 +3,8 @@
 import numpy as np
 
 import stages
-from arlo_dag import (
-    Box,
-    DiscountedReward,
-    Discrete,
-    Integer,
-    OfflineRLPipeline,
-    Real,
-    TabularDataSet,
-)
-
-
-def metric(n=3):
-    return DiscountedReward(obj_name="dr", n_episodes=n, batch=True, verbosity=0)
-
+from arlo_dag import Box, Discrete, Integer, OfflineRLPipeline, Real, TabularDataSet
+from tests.helpers.toys import metric
 
 # -- 4: FSCMI's ordered_features ----------------------------------------------------------------------------
 

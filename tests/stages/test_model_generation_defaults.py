@@ -7,18 +7,9 @@ import pytest
 from sklearn.ensemble import ExtraTreesRegressor
 
 import stages
-from arlo_dag import (
-    Categorical,
-    DiscountedReward,
-    Integer,
-    OfflineRLPipeline,
-    Real,
-)
+from arlo_dag import Categorical, Integer, OfflineRLPipeline, Real
 from arlo_dag.core.errors import ArloError
-
-
-def metric(n=3):
-    return DiscountedReward(obj_name="dr", n_episodes=n, batch=True, verbosity=0)
+from tests.helpers.toys import metric
 
 
 def car_data(n=200, seed=0):

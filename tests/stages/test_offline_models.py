@@ -21,21 +21,12 @@ from arlo_dag import (
 from arlo_dag.units.policy import GreedyQPolicy
 from stages import (
     LQG,
-    BaseCarOnHill,
     DataGenerationRandomUniformPolicy,
     ModelGenerationMushroomOfflineDoubleFQI,
     ModelGenerationMushroomOfflineFQI,
     ModelGenerationMushroomOfflineLSPI,
 )
-
-
-class RandomStartCarOnHill(BaseCarOnHill):
-    """CarOnHill whose episodes start anywhere (so random data sees the goal)."""
-
-    def reset(self, state=None):
-        if state is None:
-            state = np.array([self.local_prng.uniform(-1, 1), self.local_prng.uniform(-3, 3)])
-        return BaseCarOnHill.reset(self, state)
+from tests.helpers.toys import RandomStartCarOnHill
 
 
 class RandomPolicy:

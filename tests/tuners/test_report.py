@@ -274,8 +274,8 @@ def test_the_browser_check_fails_on_a_script_error_or_a_missing_plotly(optuna_ru
 _ONLINE_FILE = '''
 from arlo_dag import BlockOutput, Capabilities, OnlineRLPipeline, stage
 from arlo_dag.blocks.kinds import ModelGeneration
-from arlo_dag.engine.metric import Metric
 from pipelines.tune_problems import car_on_hill_env
+from tests.helpers.score_toys import ScoreMetric
 
 
 @stage(version="1")
@@ -292,16 +292,7 @@ class Curve(ModelGeneration):
         return {}
 
 
-class Score(Metric):
-    def config(self):
-        return {}
-
-    def evaluate(self, block_res, block=None, train_data=None, env=None):
-        self.eval_mean = block_res.extras["score"]
-        return self.eval_mean
-
-
-metric = Score(obj_name="score")
+metric = ScoreMetric(obj_name="score")  # reads extras["score"]
 pipeline = OnlineRLPipeline(list_of_block_objects=[Curve(eval_metric=metric, obj_name="curve")], eval_metric=metric,
                             obj_name="online")
 env = car_on_hill_env()

@@ -6,19 +6,8 @@ import pytest
 from sklearn.ensemble import ExtraTreesRegressor
 
 import stages
-from arlo_dag import (
-    Box,
-    Categorical,
-    DataSetError,
-    DiscountedReward,
-    Discrete,
-    Integer,
-    TabularDataSet,
-)
-
-
-def metric(n=3):
-    return DiscountedReward(obj_name="dr", n_episodes=n, batch=True, verbosity=0)
+from arlo_dag import Box, Categorical, DataSetError, Discrete, Integer, TabularDataSet
+from tests.helpers.toys import metric
 
 
 def small_trees(n_iterations=2):
