@@ -17,11 +17,17 @@ This module imports only :mod:`argparse`: each subcommand imports what it needs 
 ``--help``, ``--version`` and ``cache`` never load torch, MushroomRL, Dask or Optuna.
 """
 
+from __future__ import annotations
+
 import argparse
 import os
 import sys
+from typing import TYPE_CHECKING
 
 from arlo_dag.core.version import __version__
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
 
 __all__ = ["main", "build_parser"]
 
@@ -32,7 +38,7 @@ _GENETIC_MODES = ("generational", "steady_state")  # arlo_dag.tuners.genetic.MOD
 _STRATEGIES = ("sampler", "hyperband")  # arlo_dag.tuners.optuna_tuner.STRATEGIES
 
 
-def _cache_dir_option(parser):
+def _cache_dir_option(parser) -> None:
     parser.add_argument("--cache-dir", default=os.environ.get("ARLO_DAG_CACHE", _DEFAULT_CACHE_DIR),
                         help="cache directory or fsspec URL (default: $ARLO_DAG_CACHE or .arlo_cache)")
     parser.add_argument("--trust-unsigned-store", action="store_true",
@@ -40,7 +46,7 @@ def _cache_dir_option(parser):
                              "store can then run code in this run)")
 
 
-def _run_parser(sub):
+def _run_parser(sub) -> None:
     run = sub.add_parser("run", help="run a pipeline file (default: the built-in offline pipeline)")
     run.add_argument("pipeline_file", nargs="?", default=None, help="a Python file defining 'pipeline' or 'tuner'")
     _cache_dir_option(run)
@@ -88,7 +94,7 @@ def _run_parser(sub):
                      help="the same from a YAML mapping of names to values (rl-zoo style); --set wins")
 
 
-def _cache_parser(sub):
+def _cache_parser(sub) -> None:
     cache = sub.add_parser("cache", help="inspect or prune the cache")
     actions = cache.add_subparsers(dest="action", required=True)
     for name, what in (("ls", "list each entry: key, kind, stage, pipeline, size, last use; the bytes per kind"),
@@ -120,7 +126,7 @@ def _cache_parser(sub):
     _cache_dir_option(init)
 
 
-def _export_parser(sub):
+def _export_parser(sub) -> None:
     export = sub.add_parser("export", help="write a cached dataset to Parquet or HDF5 (D4RL/Minari keys)")
     export.add_argument("target", metavar="STAGE_OR_KEY",
                         help="a cache key (or unique prefix), or a stage (block obj_name) of a recorded run")
@@ -130,7 +136,7 @@ def _export_parser(sub):
     _cache_dir_option(export)
 
 
-def build_parser():
+def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``python -m arlo_dag`` (imports nothing beyond argparse)."""
 
     parser = argparse.ArgumentParser(prog="python -m arlo_dag", description="arlo_dag: cached AutoRL pipelines.")
@@ -142,7 +148,7 @@ def build_parser():
     return parser
 
 
-def main(argv=None):
+def main(argv: Sequence[str] | None = None) -> int:
     """Parse ``argv`` (default ``sys.argv[1:]``) and run the subcommand; return its exit status
     (2 with the message on stderr for an arlo_dag error)."""
     args = build_parser().parse_args(argv)

@@ -20,9 +20,15 @@
 The overrides change the objects before anything runs, so the cache keys follow them.
 """
 
+from __future__ import annotations
+
 import re
+from typing import TYPE_CHECKING, Any
 
 from arlo_dag.core.errors import ArloValueError, PipelineFileError
+
+if TYPE_CHECKING:
+    import argparse
 
 __all__ = ["TUNER_FLAGS", "PRUNERS", "apply_overrides", "parse_assignment", "load_params_file", "make_pruner"]
 
@@ -36,7 +42,7 @@ def _flag(name):
     return "--" + name.replace("_", "-")
 
 
-def make_pruner(name):
+def make_pruner(name: str) -> Any:
     """The Optuna pruner for ``--pruner NAME`` ('none': ``NopPruner``, 'median', 'halving', 'hyperband').
 
     Raises:
@@ -51,7 +57,7 @@ def make_pruner(name):
     return pruners[name]()
 
 
-def _takes(obj, attr):
+def _takes(obj, attr) -> bool:
     import inspect
 
     try:
@@ -61,7 +67,7 @@ def _takes(obj, attr):
 
 
 def _apply_tuner_flags(pf, args, notes):
-    given = {name: getattr(args, name, None) for name in TUNER_FLAGS}
+    given: dict[str, Any] = {name: getattr(args, name, None) for name in TUNER_FLAGS}
     given = {k: v for k, v in given.items() if v is not None}
     if not given:
         return
@@ -77,18 +83,8 @@ def _apply_tuner_flags(pf, args, notes):
         if name == "pruner":
             _apply_pruner(tuner, kind, value, notes)
             continue
-        if name == "genetic_mode":
-            if not hasattr(tuner, "tuning_mode") or value not in GENETIC_MODES:
-                raise PipelineFileError(f"--genetic-mode: the {kind} is not a genetic tuner, or {value!r} is not one "
-                                        f"of {GENETIC_MODES}.")
-            tuner.mode = value
-            notes.append(f"{kind}: mode = {value!r}")
-            continue
-        if name == "strategy":
-            if not hasattr(tuner, "eta"):
-                raise PipelineFileError(f"--strategy: the {kind} is not an Optuna tuner.")
-            tuner.strategy = value
-            notes.append(f"{kind}: strategy = {value!r}")
+        if name in _MODE_FLAGS:
+            _apply_mode_flag(tuner, kind, name, value, notes)
             continue
         if name == "study_name":
             if not hasattr(tuner, "storage"):
@@ -100,6 +96,27 @@ def _apply_tuner_flags(pf, args, notes):
             raise PipelineFileError(f"{_flag(name)}: the {kind} has no '{name}' to set.")
         setattr(tuner, name, value)
         notes.append(f"{kind}: {name} = {value!r}")
+
+
+# the flags that pick how a tuner searches: flag -> (the member only that kind of tuner has, that kind, the member
+# set, the values it takes or None when argparse already restricts them)
+_MODE_FLAGS = {"genetic_mode": ("tuning_mode", "a genetic tuner", "mode", GENETIC_MODES),
+               "strategy": ("eta", "an Optuna tuner", "strategy", None)}
+
+
+def _apply_mode_flag(tuner, kind, name, value, notes):
+    """``--genetic-mode`` / ``--strategy``: set the tuner's member, after checking the tuner is of the kind the
+    flag is for (and, where listed, that ``value`` is one the member takes).
+
+    Raises:
+        PipelineFileError: the tuner is of another kind, or ``value`` is not one of the listed values.
+    """
+    marker, what, member, choices = _MODE_FLAGS[name]
+    if not hasattr(tuner, marker) or (choices is not None and value not in choices):
+        also = "" if choices is None else f", or {value!r} is not one of {choices}"
+        raise PipelineFileError(f"{_flag(name)}: the {kind} is not {what}{also}.")
+    setattr(tuner, member, value)
+    notes.append(f"{kind}: {member} = {value!r}")
 
 
 def _apply_pruner(tuner, kind, value, notes):
@@ -150,7 +167,7 @@ def _apply_eval_episodes(pf, value, notes):
 
 
 # -- hyper-parameters ----------------------------------------------------------------------------------------
-def parse_assignment(text):
+def parse_assignment(text: str) -> tuple[str, str]:
     """``'fqi.n_estimators=30'`` -> ``('fqi.n_estimators', '30')``.
 
     Raises:
@@ -186,7 +203,7 @@ def _parse_text(text):
         return text
 
 
-def load_params_file(path):
+def load_params_file(path: str) -> dict[str, Any]:
     """The ``{flat name: value}`` of a YAML params file (see the module docstring).
 
     Raises:
@@ -219,8 +236,9 @@ def _spec(value):
     """``(value, range, values)`` asked by one setting (each None when not asked)."""
     if isinstance(value, dict):
         return value.get("value"), value.get("range"), value.get("values")
-    if isinstance(value, str) and _RANGE.match(value):
-        low, high = _RANGE.match(value).groups()
+    match = _RANGE.match(value) if isinstance(value, str) else None
+    if match:
+        low, high = match.groups()
         return None, [float(low), float(high)], None
     if isinstance(value, list):
         return None, None, value
@@ -286,7 +304,7 @@ def _flat_params(target):
     return {f"{target.obj_name}.{k}": hp for k, hp in (target.get_params() or {}).items()}
 
 
-def _set_hyperparameters(target, settings, notes):
+def _set_hyperparameters(target, settings, notes) -> None:
     """Apply ``{flat name: raw value}`` to a pipeline (or one block); names it lacks are skipped."""
     is_pipeline = hasattr(target, "list_of_block_objects")
     params = _flat_params(target)
@@ -303,14 +321,14 @@ def _set_hyperparameters(target, settings, notes):
         target.set_params({hp.hp_name: hp for hp in params.values()})
 
 
-def apply_overrides(pf, args):
+def apply_overrides(pf: Any, args: argparse.Namespace) -> list[str]:
     """Apply the command line's overrides to the loaded pipeline file ``pf``; return notes (one per change).
 
     Raises:
         PipelineFileError: a flag the file's objects cannot take (naming the flag).
         ArloValueError: a bad value, an unknown hyper-parameter name (the message lists the names).
     """
-    notes = []
+    notes: list[str] = []
     _apply_tuner_flags(pf, args, notes)
     _apply_eval_episodes(pf, getattr(args, "eval_episodes", None), notes)
     settings = {}

@@ -1,13 +1,15 @@
-"""The four kinds of pipeline block (§10-13): DataGeneration, DataPreparation, FeatureEngineering,
+"""The four kinds of pipeline block of the ARLO reference: DataGeneration, DataPreparation, FeatureEngineering,
 ModelGeneration.  Each fixes which inputs it needs; concrete blocks live in the ``stages`` package."""
 
 import difflib
+from typing import Any
 
 from arlo_dag.core.errors import ArloTypeError, ArloValueError, CapabilityError, DataSetError
 from arlo_dag.core.spaces import is_discrete
 from arlo_dag.engine.block import Block
+from arlo_dag.engine.metric import Metric
 from arlo_dag.engine.output import Capabilities
-from arlo_dag.units.dataset import TabularDataSet
+from arlo_dag.units.dataset import BaseDataSet, TabularDataSet
 from arlo_dag.units.environment import env_info
 from arlo_dag.units.policy import REGRESSOR_TYPES, BasePolicy
 
@@ -37,7 +39,7 @@ class _BlockKind(Block):
             what to implement (see :meth:`undefined_algorithm`).
     """
 
-    def __init__(self, eval_metric, obj_name, seeder=2, algo_params=None, **unit_args):
+    def __init__(self, eval_metric, obj_name, seeder: int = 2, algo_params=None, **unit_args) -> None:
         super().__init__(eval_metric=eval_metric, obj_name=obj_name, seeder=seeder, **unit_args)
         if algo_params is not None and not isinstance(algo_params, dict):
             raise ArloTypeError(f"Block '{obj_name}' ({type(self).__name__}): 'algo_params' must be None or a flat "
@@ -66,7 +68,7 @@ class _BlockKind(Block):
                 "the hyper-parameter values of default_algo_params() and the block_* settings), or override "
                 "plan_nodes(ctx). CONTRIBUTING.md shows the smallest working block.")
 
-    def _init_params(self, algo_params):
+    def _init_params(self, algo_params) -> None:
         """Set the block's parameters at construction (the automatic blocks, whose parameters are a
         tuner dictionary, set theirs in their own constructor instead)."""
         self.set_params(self.default_algo_params() if algo_params is None else algo_params)
@@ -78,7 +80,7 @@ class _BlockKind(Block):
     accepts_extra_params = False
     # Other names ARLO's code takes for some hyper-parameters, {other name: this block's name} (DQN's
     # 'class' for 'optimizer'): set_params() files a value given under such a name under the block's own.
-    param_aliases = {}
+    param_aliases: dict[str, str] = {}
 
     def default_algo_params(self):
         """The block's default hyper-parameters (``{}`` for blocks without any)."""
@@ -147,7 +149,7 @@ class _BlockKind(Block):
         """Set the hyper-parameters; keys missing from ``new_params`` take the block's defaults.
 
         So ``algo_params={'n_iterations': Integer(...)}`` overrides one default and keeps the others,
-        online and offline alike (§14, §15: the block builds what it is not given, e.g. FQI's
+        online and offline alike (the block builds what it is not given, e.g. FQI's
         ε-greedy policy).
 
         A key the block does not take is refused here, before any work (see
@@ -166,7 +168,7 @@ class _BlockKind(Block):
         return super().set_params(new_params)
 
     def _walk_dict_to_flatten_it(self, structured_dict, dict_to_fill):
-        """The reference's helper (§13.1): copy the leaves of a nested dict into ``dict_to_fill``."""
+        """The ARLO reference's helper: copy the leaves of a nested dict into ``dict_to_fill``."""
         for key, value in structured_dict.items():
             if isinstance(value, dict):
                 self._walk_dict_to_flatten_it(value, dict_to_fill)
@@ -175,12 +177,12 @@ class _BlockKind(Block):
         return dict_to_fill
 
     def _select_current_actual_value_from_hp_classes(self, params_structured_dict):
-        """The reference's helper (§12.1, §13.1): ``{name: hp.current_actual_value}`` of a (possibly
+        """The ARLO reference's helper: ``{name: hp.current_actual_value}`` of a (possibly
         nested) dict of hyper-parameters."""
         flat = self._walk_dict_to_flatten_it(params_structured_dict, {})
         return {k: v.current_actual_value for k, v in flat.items()}
 
-    def pre_learn_check(self, train_data=None, env=None):
+    def pre_learn_check(self, train_data=None, env=None) -> bool:
         """:meth:`Block.pre_learn_check`, then the hyper-parameters and the entering dataset.
 
         Raises (besides Block's):
@@ -219,35 +221,35 @@ def _check_dataset_usable(block, train_data):
 
 
 class DataGeneration(_BlockKind):
-    """An environment enters, a dataset exits (§10.1).  Offline pipelines only; needs ``env``."""
+    """An environment enters, a dataset exits.  Offline pipelines only; needs ``env``."""
 
     capabilities = Capabilities(online=False, offline=True)
-    generates_data = True
+    generates_data: bool = True
 
-    def check_inputs(self, train_data, env):
+    def check_inputs(self, train_data: BaseDataSet | None, env: Any) -> None:
         if env is None:
             raise ArloValueError(f"DataGeneration block '{self.obj_name}' needs an 'env' and got None.")
 
 
 class DataPreparation(_BlockKind):
-    """A dataset enters, a dataset exits (§11.1).  Offline pipelines only; needs ``train_data``."""
+    """A dataset enters, a dataset exits.  Offline pipelines only; needs ``train_data``."""
 
     capabilities = Capabilities(online=False, offline=True)
 
-    def check_inputs(self, train_data, env):
+    def check_inputs(self, train_data: BaseDataSet | None, env: Any) -> None:
         if train_data is None:
             raise ArloValueError(f"DataPreparation block '{self.obj_name}' needs 'train_data' and got None.")
 
 
 class FeatureEngineering(_BlockKind):
-    """A dataset and/or an environment enter, modified ones exit (§12.1).
+    """A dataset and/or an environment enter, modified ones exit.
 
     Online it needs ``env``; offline it needs ``train_data``.
     """
 
     capabilities = Capabilities(online=True, offline=True)
 
-    def check_inputs(self, train_data, env):
+    def check_inputs(self, train_data: BaseDataSet | None, env: Any) -> None:
         if self.pipeline_type == "online" and env is None:
             raise ArloValueError(f"FeatureEngineering block '{self.obj_name}' in an online pipeline needs an 'env'.")
         if self.pipeline_type == "offline" and train_data is None:
@@ -256,7 +258,7 @@ class FeatureEngineering(_BlockKind):
 
 
 class ModelGeneration(_BlockKind):
-    """A dataset and/or an environment enter, a policy exits (§13.1).
+    """A dataset and/or an environment enter, a policy exits.
 
     The MDP information comes from the upstream stage's output, so calling
     :meth:`full_block_instantiation` first is not needed (it is kept for the reference's scripts).
@@ -275,20 +277,21 @@ class ModelGeneration(_BlockKind):
         ArloValueError: on an unknown ``regressor_type``.
     """
 
-    def __init__(self, eval_metric, obj_name, regressor_type="action_regressor", seeder=2, algo_params=None,
-                 **unit_args):
+    def __init__(self, eval_metric: Metric, obj_name: str, regressor_type: str = "action_regressor", seeder: int = 2,
+                 algo_params: dict[str, Any] | None = None,
+                 **unit_args: Any) -> None:
         if regressor_type not in REGRESSOR_TYPES:
             raise ArloValueError(f"ModelGeneration block '{obj_name}': 'regressor_type' must be one of "
                                  f"{REGRESSOR_TYPES}, got {regressor_type!r}.")
         self.regressor_type = regressor_type
         self.fully_instantiated = False
         self.info_MDP = None
-        self._standalone_inputs = None
+        self._standalone_inputs: tuple[bool, bool] | None = None
         super().__init__(eval_metric=eval_metric, obj_name=obj_name, seeder=seeder, algo_params=algo_params,
                          **unit_args)
 
-    def full_block_instantiation(self, info_MDP):
-        """The reference's second initialisation step (§14.5, §15.2): record ``info_MDP`` and set the
+    def full_block_instantiation(self, info_MDP: Any) -> bool:
+        """The reference's second initialisation step (after the MDP is known): record ``info_MDP`` and set the
         hyper-parameters (the defaults when ``algo_params`` is None).
 
         arlo_dag reads the spaces from the data or environment that reaches the block, so this is
@@ -311,8 +314,8 @@ class ModelGeneration(_BlockKind):
         self.fully_instantiated = True
         return True
 
-    def construct_policy(self, policy, regressor_type, approximator=None):
-        """The :class:`~arlo_dag.BasePolicy` of ``policy`` and ``approximator`` (§13.1).
+    def construct_policy(self, policy: Any, regressor_type: str, approximator: Any = None) -> BasePolicy:
+        """The :class:`~arlo_dag.BasePolicy` of ``policy`` and ``approximator``.
 
         Args:
             policy: a MushroomRL policy, or any object with ``draw_action(state)``.
@@ -334,10 +337,10 @@ class ModelGeneration(_BlockKind):
         except ArloValueError as exc:
             raise ArloValueError(f"Block '{self.obj_name}' ({type(self).__name__}): construct_policy(): {exc}") from exc
 
-    def stage_settings(self):
+    def stage_settings(self) -> dict[str, Any]:
         return {**super().stage_settings(), "block_regressor_type": self.regressor_type}
 
-    def check_inputs(self, train_data, env):
+    def check_inputs(self, train_data: BaseDataSet | None, env: Any) -> None:
         """Offline: ``train_data`` needed; online: ``env`` needed.  When both are given, or an
         ``info_MDP`` was recorded, their spaces must agree (a GridWorld dataset with a CarOnHill env
         is refused here, not after training).
@@ -357,11 +360,11 @@ class ModelGeneration(_BlockKind):
             if given is not None:
                 _check_same_spaces(self, "the input", given, "'info_MDP' (full_block_instantiation)", self.info_MDP)
 
-    def learn(self, train_data=None, env=None, **kwargs):
+    def learn(self, train_data: BaseDataSet | None = None, env: Any = None, **kwargs: Any) -> Any:
         """Learn on the inputs (see :meth:`arlo_dag.Block.learn`) and evaluate the output with the
         block's metric when the inputs allow it.
 
-        An offline block given only ``train_data`` and a metric that needs an environment (§15.1)
+        An offline block given only ``train_data`` and a metric that needs an environment
         fits and returns the policy, without ``policy_eval``.
         """
         self._standalone_inputs = (train_data is not None, env is not None)
@@ -401,7 +404,7 @@ def _check_same_spaces(block, what_a, a, what_b, b):
 BLOCK_KINDS = (DataGeneration, DataPreparation, FeatureEngineering, ModelGeneration)
 
 
-def kind_of(block):
+def kind_of(block: Any) -> type[Block] | None:
     """The kind class (one of BLOCK_KINDS) a block belongs to, or None."""
     for kind in BLOCK_KINDS:
         if isinstance(block, kind):

@@ -15,39 +15,38 @@ What the package offers:
 - the parts a new search strategy is made of: :class:`SearchStrategy` (``ask`` / ``tell`` /
   ``is_done``) and its :class:`Candidate`, the two strategies :class:`OptunaStrategy` and
   :class:`GeneticStrategy`, the trial table :class:`TrialLedger`, and :func:`run_trial` /
-  :class:`TrialPool` / :class:`TrialResult`, which run one trial on the executor.
+  :class:`TrialPool` / :class:`TrialResult`, which run one trial on the executor, and the stages an
+  automatic block plans (:func:`tuner_stage`, :func:`selection_stage`).
 
 A tuner is a search strategy (:mod:`arlo_dag.tuners.strategy`), a trial ledger
 (:mod:`arlo_dag.tuners.ledger`) and its artefacts (:mod:`arlo_dag.tuners.artefacts`), joined by the
 driver (:mod:`arlo_dag.tuners.driver`).  Trials are tasks on the executor (Dask when given a
 :class:`~arlo_dag.engine.executor.DaskExecutor`); each learns through the shared store, so stages a
 trial did not change are cache hits (running the trials on a cluster: ``docs/clusters.md``).
+
+The names load on first use (PEP 562): importing the package imports none of its modules.
 """
 
-from arlo_dag.tuners.automatic import (
-    AutoFeatureEngineering,
-    AutoModelGeneration,
-    AutoRLPipeline,
-    automatic_model_generation_default,
-)
-from arlo_dag.tuners.base import DEFAULT_RUNS_DIR, Tuner
-from arlo_dag.tuners.genetic import TUNING_MODES, GeneticStrategy, TunerGenetic
-from arlo_dag.tuners.heatmap import create_explanatory_heatmap
-from arlo_dag.tuners.ledger import TrialLedger
-from arlo_dag.tuners.optuna_tuner import SAMPLERS, OptunaStrategy, TunerOptuna
-from arlo_dag.tuners.report import write_report
-from arlo_dag.tuners.results import TuningRun, load_tuning
-from arlo_dag.tuners.strategy import Candidate, SearchStrategy
-from arlo_dag.tuners.trials import TrialPool, TrialResult, run_trial
+from arlo_dag.core.lazy_exports import lazy_face
 
-__all__ = [
+# module -> the public names it defines (the top level, arlo_dag, offers those a pipeline file is written with)
+_EXPORTS = {
     # the tuners
-    "Tuner", "TunerOptuna", "TunerGenetic", "SAMPLERS", "TUNING_MODES", "DEFAULT_RUNS_DIR",
+    "arlo_dag.tuners.base": ["Tuner", "DEFAULT_RUNS_DIR"],
+    "arlo_dag.tuners.optuna_tuner": ["TunerOptuna", "SAMPLERS", "OptunaStrategy"],
+    "arlo_dag.tuners.genetic": ["TunerGenetic", "TUNING_MODES", "GeneticStrategy"],
     # a tuning read back
-    "load_tuning", "TuningRun", "write_report", "create_explanatory_heatmap",
-    # automatic blocks
-    "AutoModelGeneration", "AutoFeatureEngineering", "AutoRLPipeline", "automatic_model_generation_default",
+    "arlo_dag.tuners.results": ["load_tuning", "TuningRun"],
+    "arlo_dag.tuners.report": ["write_report"],
+    "arlo_dag.tuners.heatmap": ["create_explanatory_heatmap"],
+    # automatic blocks and the stages they plan
+    "arlo_dag.tuners.automatic": ["AutoModelGeneration", "AutoFeatureEngineering", "AutoRLPipeline",
+                                  "automatic_model_generation_default"],
+    "arlo_dag.tuners.auto_nodes": ["tuner_stage", "selection_stage"],
     # building blocks of a search
-    "SearchStrategy", "Candidate", "OptunaStrategy", "GeneticStrategy", "TrialLedger",
-    "TrialResult", "TrialPool", "run_trial",
-]
+    "arlo_dag.tuners.strategy": ["SearchStrategy", "Candidate"],
+    "arlo_dag.tuners.ledger": ["TrialLedger"],
+    "arlo_dag.tuners.trials": ["TrialPool", "TrialResult", "run_trial"],
+}
+
+__all__, __getattr__, __dir__ = lazy_face(globals(), _EXPORTS)

@@ -1,4 +1,4 @@
-"""Input loaders (§23): they make the ``train_data`` and/or ``env`` each trial of a tuner learns on.
+"""Input loaders: they make the ``train_data`` and/or ``env`` each trial of a tuner learns on.
 
 Every loader has ``returns_dataset`` / ``returns_env`` (checked against the metric by
 ``Tuner.is_metric_consistent_with_input_loader()`` before any trial runs) and
@@ -12,6 +12,8 @@ copy" of the reference is the recipe itself, and every stage builds a fresh, see
 """
 
 from abc import ABC, abstractmethod
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -26,21 +28,22 @@ __all__ = ["InputLoader", "LoadSameEnv", "LoadSameTrainData", "LoadUniformSubSam
 
 
 class InputLoader(AbstractUnit, ABC):
-    """Base of the input loaders (§23.1).
+    """Base of the input loaders.
 
     Args:
         obj_name (str): name of the loader; and the :class:`AbstractUnit` arguments (its initialiser,
-            the same as the reference's §23.1).
+            the same as the ARLO reference's).
 
     Members:
         returns_dataset (bool), returns_env (bool): what :meth:`get_input` returns.
     """
 
-    returns_dataset = False
-    returns_env = False
+    returns_dataset: bool = False
+    returns_env: bool = False
 
     @abstractmethod
-    def get_input(self, blocks, n_inputs_to_load, train_data=None, env=None, seed=None):
+    def get_input(self, blocks: Any, n_inputs_to_load: int, train_data: BaseDataSet | None = None, env: Any = None,
+                  seed: int | None = None) -> tuple[list[Any] | None, list[Any] | None]:
         """Return ``(datasets, envs)``: lists of ``n_inputs_to_load`` items, or None."""
 
     # -- shared checks -------------------------------------------------------------------------------------
@@ -58,7 +61,7 @@ class InputLoader(AbstractUnit, ABC):
         if not isinstance(train_data, BaseDataSet):
             raise ArloTypeError(f"InputLoader '{self.obj_name}': 'train_data' must be a TabularDataSet, got "
                                 f"{type(train_data).__name__}.")
-        if len(train_data) == 0:
+        if len(train_data) == 0:  # type: ignore[arg-type]  # every dataset kind has a length
             raise ArloValueError(f"InputLoader '{self.obj_name}': 'train_data' is empty.")
 
     def _check_env(self, env):
@@ -75,12 +78,13 @@ class InputLoader(AbstractUnit, ABC):
 
 
 class LoadSameEnv(InputLoader):
-    """``n_inputs_to_load`` times the same environment recipe (§23.2); no dataset."""
+    """``n_inputs_to_load`` times the same environment recipe; no dataset."""
 
     returns_dataset = False
     returns_env = True
 
-    def get_input(self, blocks, n_inputs_to_load, train_data=None, env=None, seed=None):
+    def get_input(self, blocks: Any, n_inputs_to_load: int, train_data: BaseDataSet | None = None, env: Any = None,
+                  seed: int | None = None) -> tuple[list[Any] | None, list[Any] | None]:
         """Returns ``(None, [env] * n)``.  Raises ArloValueError when ``env`` is None."""
         n = self._check_n(n_inputs_to_load)
         spec = self._check_env(env)
@@ -88,7 +92,7 @@ class LoadSameEnv(InputLoader):
 
 
 class LoadSameTrainData(InputLoader):
-    """``n_inputs_to_load`` times the same dataset (§23.3); no environment.
+    """``n_inputs_to_load`` times the same dataset; no environment.
 
     The dataset is immutable to stages, so it is not copied (and every trial's input has the same
     cache key: nothing upstream of the tuned block is recomputed).
@@ -97,7 +101,8 @@ class LoadSameTrainData(InputLoader):
     returns_dataset = True
     returns_env = False
 
-    def get_input(self, blocks, n_inputs_to_load, train_data=None, env=None, seed=None):
+    def get_input(self, blocks: Any, n_inputs_to_load: int, train_data: BaseDataSet | None = None, env: Any = None,
+                  seed: int | None = None) -> tuple[list[Any] | None, list[Any] | None]:
         """Returns ``([train_data] * n, None)``.  Raises ArloValueError when ``train_data`` is None."""
         n = self._check_n(n_inputs_to_load)
         self._check_data(train_data)
@@ -105,7 +110,7 @@ class LoadSameTrainData(InputLoader):
 
 
 class LoadUniformSubSampleWithReplacement(InputLoader):
-    """Uniform sub-samples with replacement of ``single_split_length`` samples (§23.4); no environment.
+    """Uniform sub-samples with replacement of ``single_split_length`` samples; no environment.
 
     Args:
         single_split_length (int): samples in each sub-sampled dataset (>= 1).
@@ -118,7 +123,7 @@ class LoadUniformSubSampleWithReplacement(InputLoader):
     returns_dataset = True
     returns_env = False
 
-    def __init__(self, obj_name, single_split_length, seeder=2, **unit_args):
+    def __init__(self, obj_name: str, single_split_length: int, seeder: int = 2, **unit_args: Any) -> None:
         super().__init__(obj_name=obj_name, seeder=seeder, **unit_args)
         if isinstance(single_split_length, bool) or not isinstance(single_split_length, (int, np.integer)) \
                 or single_split_length < 1:
@@ -126,7 +131,8 @@ class LoadUniformSubSampleWithReplacement(InputLoader):
                                  f"{single_split_length!r}.")
         self.single_split_length = int(single_split_length)
 
-    def get_input(self, blocks, n_inputs_to_load, train_data=None, env=None, seed=None):
+    def get_input(self, blocks: Any, n_inputs_to_load: int, train_data: BaseDataSet | None = None, env: Any = None,
+                  seed: int | None = None) -> tuple[list[Any] | None, list[Any] | None]:
         """Returns ``(datasets, None)``; with ``seed`` the sub-samples are fixed by it."""
         n = self._check_n(n_inputs_to_load)
         self._check_data(train_data)
@@ -137,15 +143,18 @@ class LoadUniformSubSampleWithReplacement(InputLoader):
 class _AndEnvMixin:
     """The "...AndEnv" loaders: their dataset loader's datasets, each paired with the environment."""
 
+    _check_env: Callable[[Any], Any]  # InputLoader's, the class this is mixed into
+
     def get_input(self, blocks, n_inputs_to_load, train_data=None, env=None, seed=None):
         """Returns ``(datasets, envs)``.  Raises ArloValueError when ``train_data`` or ``env`` is None."""
         spec = self._check_env(env)
-        datasets, _ = super().get_input(blocks, n_inputs_to_load, train_data=train_data, seed=seed)
+        datasets, _ = super().get_input(  # type: ignore[misc]  # the dataset loader mixed in after this
+            blocks, n_inputs_to_load, train_data=train_data, seed=seed)
         return datasets, [spec] * len(datasets)
 
 
 class LoadUniformSubSampleWithReplacementAndEnv(_AndEnvMixin, LoadUniformSubSampleWithReplacement):
-    """:class:`LoadUniformSubSampleWithReplacement` plus the environment (§23.5)."""
+    """:class:`LoadUniformSubSampleWithReplacement` plus the environment."""
 
     returns_dataset = True
     returns_env = True
@@ -169,7 +178,7 @@ def _n_train_samples_of(block, loader_name):
 
 
 class LoadDifferentSizeForEachBlock(InputLoader):
-    """Uniform sub-samples with replacement, each of its block's ``n_train_samples`` (§23.6); no env.
+    """Uniform sub-samples with replacement, each of its block's ``n_train_samples``; no env.
 
     ``blocks`` must hold ``n_inputs_to_load`` blocks (or one, used for every input).
     """
@@ -177,7 +186,8 @@ class LoadDifferentSizeForEachBlock(InputLoader):
     returns_dataset = True
     returns_env = False
 
-    def get_input(self, blocks, n_inputs_to_load, train_data=None, env=None, seed=None):
+    def get_input(self, blocks: Any, n_inputs_to_load: int, train_data: BaseDataSet | None = None, env: Any = None,
+                  seed: int | None = None) -> tuple[list[Any] | None, list[Any] | None]:
         """Returns ``(datasets, None)``.
 
         Raises:
@@ -198,7 +208,7 @@ class LoadDifferentSizeForEachBlock(InputLoader):
 
 
 class LoadDifferentSizeForEachBlockAndEnv(_AndEnvMixin, LoadDifferentSizeForEachBlock):
-    """:class:`LoadDifferentSizeForEachBlock` plus the environment (§23.7)."""
+    """:class:`LoadDifferentSizeForEachBlock` plus the environment."""
 
     returns_dataset = True
     returns_env = True
