@@ -5,6 +5,7 @@ from mushroom_rl.policy import EpsGreedy
 from mushroom_rl.utils.parameters import Parameter
 from sklearn.ensemble import ExtraTreesRegressor
 
+import arlo_dag
 from arlo_dag import Categorical, DiscountedReward, Integer
 from stages import (
     LQG,
@@ -13,6 +14,17 @@ from stages import (
     ModelGenerationMushroomOfflineFQI,
     ModelGenerationMushroomOnlineDQN,
 )
+
+#: ARLO's six input loaders, by class name, in the order its documentation lists them.
+INPUT_LOADERS = ('LoadSameEnv', 'LoadSameTrainData', 'LoadUniformSubSampleWithReplacement',
+                 'LoadUniformSubSampleWithReplacementAndEnv', 'LoadDifferentSizeForEachBlock',
+                 'LoadDifferentSizeForEachBlockAndEnv')
+
+
+def input_loader(name, **kw):
+    """The input loader of class ``name`` (one of :data:`INPUT_LOADERS`), taken from the top level as an ARLO
+    script imports it, built with the keyword arguments ``kw``."""
+    return getattr(arlo_dag, name)(**kw)
 
 
 def car_on_hill(horizon=50):

@@ -15,12 +15,7 @@ from arlo_dag import (
     Capabilities,
     FeatureEngineering,
     Integer,
-    LoadDifferentSizeForEachBlock,
-    LoadDifferentSizeForEachBlockAndEnv,
     LoadSameEnv,
-    LoadSameTrainData,
-    LoadUniformSubSampleWithReplacement,
-    LoadUniformSubSampleWithReplacementAndEnv,
     OfflineRLPipeline,
     OnlineRLPipeline,
     Real,
@@ -30,11 +25,8 @@ from arlo_dag import (
     stage,
 )
 from stages import BaseCartPole, FeatureEngineeringIdentity, ModelGenerationMushroomOnlineDQN
+from tests.compat import arlo_style
 from tests.compat.arlo_style import car_on_hill, car_on_hill_data, data_gen, discounted_reward, finite, fqi, tiny_dqn
-
-LOADERS = ['LoadSameEnv', 'LoadSameTrainData', 'LoadUniformSubSampleWithReplacement',
-           'LoadUniformSubSampleWithReplacementAndEnv', 'LoadDifferentSizeForEachBlock',
-           'LoadDifferentSizeForEachBlockAndEnv']
 
 
 def _problem(loader_name):
@@ -52,15 +44,13 @@ def _problem(loader_name):
     if loader_name.startswith('LoadDifferentSize'):
         block.n_train_samples = Integer(hp_name='n_train_samples', current_actual_value=150, obj_name='n_train_samples',
                                         range_of_values=[100, 250], to_mutate=True)
-    loader = {
-        'LoadSameTrainData': lambda: LoadSameTrainData(obj_name='same_data'),
-        'LoadUniformSubSampleWithReplacement': lambda: LoadUniformSubSampleWithReplacement(
-            obj_name='subsample', single_split_length=200),
-        'LoadUniformSubSampleWithReplacementAndEnv': lambda: LoadUniformSubSampleWithReplacementAndEnv(
-            obj_name='subsample_env', single_split_length=200),
-        'LoadDifferentSizeForEachBlock': lambda: LoadDifferentSizeForEachBlock(obj_name='diff_size'),
-        'LoadDifferentSizeForEachBlockAndEnv': lambda: LoadDifferentSizeForEachBlockAndEnv(obj_name='diff_size_env'),
-    }[loader_name]()
+    loader = arlo_style.input_loader(loader_name, **{
+        'LoadSameTrainData': {'obj_name': 'same_data'},
+        'LoadUniformSubSampleWithReplacement': {'obj_name': 'subsample', 'single_split_length': 200},
+        'LoadUniformSubSampleWithReplacementAndEnv': {'obj_name': 'subsample_env', 'single_split_length': 200},
+        'LoadDifferentSizeForEachBlock': {'obj_name': 'diff_size'},
+        'LoadDifferentSizeForEachBlockAndEnv': {'obj_name': 'diff_size_env'},
+    }[loader_name])
     return block, metric, loader, {'train_data': data, **({'env': env} if with_env else {})}
 
 
@@ -75,7 +65,7 @@ def _tuner(cls, loader_name, tmp_path, obj_name, **kw):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize('loader_name', LOADERS)
+@pytest.mark.parametrize('loader_name', arlo_style.INPUT_LOADERS)
 def test_tuner_optuna_with_each_input_loader(loader_name, tmp_path):
     tuner, metric, inputs = _tuner(TunerOptuna, loader_name, tmp_path, 'tuner_optuna', output_save_periodicity=1,
                                    sampler='TPE', n_trials=2, max_time_seconds=120)
@@ -89,7 +79,7 @@ def test_tuner_optuna_with_each_input_loader(loader_name, tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize('loader_name', LOADERS)
+@pytest.mark.parametrize('loader_name', arlo_style.INPUT_LOADERS)
 def test_tuner_genetic_with_each_input_loader(loader_name, tmp_path):
     tuner, metric, inputs = _tuner(TunerGenetic, loader_name, tmp_path, 'tuner_genetic', output_save_periodicity=2,
                                    n_agents=2, n_generations=2, prob_point_mutation=0.5,

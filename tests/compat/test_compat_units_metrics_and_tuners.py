@@ -21,11 +21,7 @@ from arlo_dag import (
     Categorical,
     DiscountedReward,
     Integer,
-    LoadDifferentSizeForEachBlock,
-    LoadDifferentSizeForEachBlockAndEnv,
     LoadSameEnv,
-    LoadSameTrainData,
-    LoadUniformSubSampleWithReplacement,
     LoadUniformSubSampleWithReplacementAndEnv,
     Real,
     SomeSpecificMetric,
@@ -43,6 +39,7 @@ from stages import (
     BaseInvertedPendulum,
     BaseSwimmer,
 )
+from tests.compat import arlo_style
 from tests.compat.arlo_style import car_on_hill, car_on_hill_data, data_gen, discounted_reward, finite, fqi
 from tests.helpers.toys import SeriesEnv  # a sine wave's phase, the two members the time-series metric asks for
 
@@ -302,20 +299,22 @@ def test_input_loaders():
     block = fqi(discounted_reward())
     block.n_train_samples = Integer(hp_name='n_train_samples', current_actual_value=70, obj_name='nts',
                                     range_of_values=[10, 100], to_mutate=True)
-    cases = [
-        (LoadSameEnv(obj_name='l', seeder=2, log_mode='console', checkpoint_log_path=None, verbosity=3, n_jobs=1,
-                     job_type='process'), False, True, None),
-        (LoadSameTrainData(obj_name='l'), True, False, 120),
-        (LoadUniformSubSampleWithReplacement(obj_name='l', single_split_length=50), True, False, 50),
-        (LoadUniformSubSampleWithReplacementAndEnv(obj_name='l', single_split_length=40), True, True, 40),
-        (LoadDifferentSizeForEachBlock(obj_name='l'), True, False, 70),
-        (LoadDifferentSizeForEachBlockAndEnv(obj_name='l'), True, True, 70),
-    ]
-    for loader, returns_dataset, returns_env, size in cases:
-        assert (loader.returns_dataset, loader.returns_env) == (returns_dataset, returns_env), type(loader).__name__
+    cases = {  # the loader's keyword arguments besides obj_name, returns_dataset, returns_env, the datasets' size
+        'LoadSameEnv': ({'seeder': 2, 'log_mode': 'console', 'checkpoint_log_path': None, 'verbosity': 3, 'n_jobs': 1,
+                         'job_type': 'process'}, False, True, None),
+        'LoadSameTrainData': ({}, True, False, 120),
+        'LoadUniformSubSampleWithReplacement': ({'single_split_length': 50}, True, False, 50),
+        'LoadUniformSubSampleWithReplacementAndEnv': ({'single_split_length': 40}, True, True, 40),
+        'LoadDifferentSizeForEachBlock': ({}, True, False, 70),
+        'LoadDifferentSizeForEachBlockAndEnv': ({}, True, True, 70),
+    }
+    assert tuple(cases) == arlo_style.INPUT_LOADERS  # each of ARLO's input loaders, once
+    for name, (kw, returns_dataset, returns_env, size) in cases.items():
+        loader = arlo_style.input_loader(name, obj_name='l', **kw)
+        assert (loader.returns_dataset, loader.returns_env) == (returns_dataset, returns_env), name
         datasets, envs = loader.get_input(blocks=[block], n_inputs_to_load=3, train_data=data, env=env)
         if returns_dataset:
-            assert len(datasets) == 3 and all(len(d.dataset) == size for d in datasets), type(loader).__name__
+            assert len(datasets) == 3 and all(len(d.dataset) == size for d in datasets), name
         else:
             assert datasets is None
         if returns_env:
