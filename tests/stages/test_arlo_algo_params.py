@@ -29,19 +29,20 @@ from stages import (
     FeatureEngineeringFSCMI,
     FeatureEngineeringNystroemMap,
     FeatureEngineeringRFS,
-    ModelGenerationMushroomOfflineDoubleFQI,
-    ModelGenerationMushroomOfflineFQI,
-    ModelGenerationMushroomOfflineLSPI,
-    ModelGenerationMushroomOnlineDDPG,
-    ModelGenerationMushroomOnlineDQN,
-    ModelGenerationMushroomOnlineGPOMDP,
-    ModelGenerationMushroomOnlinePPO,
-    ModelGenerationMushroomOnlineSAC,
 )
 from stages.common.networks import ActorNetwork, CriticNetwork, DQNNetwork
-from stages.online.ac import build_ddpg, build_ppo, build_sac
-from stages.online.dqn import build_dqn
-from stages.online.gpomdp import build_gpomdp
+from stages.offline.fqi import ModelGenerationMushroomOfflineDoubleFQI, ModelGenerationMushroomOfflineFQI
+from stages.offline.lspi import ModelGenerationMushroomOfflineLSPI
+from stages.online.ac import (
+    ModelGenerationMushroomOnlineDDPG,
+    ModelGenerationMushroomOnlinePPO,
+    ModelGenerationMushroomOnlineSAC,
+    build_ddpg,
+    build_ppo,
+    build_sac,
+)
+from stages.online.dqn import ModelGenerationMushroomOnlineDQN, build_dqn
+from stages.online.gpomdp import ModelGenerationMushroomOnlineGPOMDP, build_gpomdp
 from stages.online.loop import LOOP_KEYS, loop_params
 
 
