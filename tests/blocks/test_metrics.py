@@ -3,13 +3,11 @@ and their errors."""
 
 import numpy as np
 import pytest
-from sklearn.ensemble import ExtraTreesRegressor
 
 from arlo_dag import (
     ArloValueError,
     BasePolicy,
     BlockOutput,
-    Categorical,
     DiscountedReward,
     Integer,
     ModelGeneration,
@@ -20,7 +18,7 @@ from arlo_dag import (
 )
 from arlo_dag.blocks.metrics import BatchEvaluationWarning
 from stages import LQG, DataGenerationRandomUniformPolicy, ModelGenerationMushroomOfflineFQI
-from tests.helpers.toys import RandomStartCarOnHill, SeriesEnv
+from tests.helpers.toys import RandomStartCarOnHill, SeriesEnv, hp, on_extra_trees
 
 
 class RandomPolicy:
@@ -38,22 +36,13 @@ class GainApproximator:
         return np.atleast_2d(states) @ self.K.T
 
 
-def hp(cls, name, value):
-    return cls(hp_name=name, current_actual_value=value, obj_name=name)
-
-
 def none():
     return SomeSpecificMetric("none", verbosity=0)
 
 
 def fqi(n_iterations, metric=None):
     block = ModelGenerationMushroomOfflineFQI(eval_metric=metric or none(), obj_name="fqi", verbosity=0)
-    params = block.get_params()
-    block.set_params({"policy": params["policy"], "approximator": hp(Categorical, "approximator", ExtraTreesRegressor),
-                      "n_iterations": hp(Integer, "n_iterations", n_iterations),
-                      "n_estimators": hp(Integer, "n_estimators", 10), "min_samples_leaf": hp(Integer, "min_samples_leaf", 2),
-                      "random_state": hp(Integer, "random_state", 0)})
-    return block
+    return on_extra_trees(block, n_iterations, n_estimators=10)
 
 
 def gen(n):

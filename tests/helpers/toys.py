@@ -1,15 +1,34 @@
 """Small pieces several test modules build the same way: the batch DiscountedReward most block tests score with,
-a CarOnHill whose episodes start anywhere, and a toy time series for the time-series metric."""
+a hyper-parameter named after itself, an FQI-family block on small extra trees, a CarOnHill whose episodes start
+anywhere, and a toy time series for the time-series metric."""
 
 import numpy as np
+from sklearn.ensemble import ExtraTreesRegressor
 
-from arlo_dag import BaseEnvironment, Box, DiscountedReward, Discrete
+from arlo_dag import BaseEnvironment, Box, Categorical, DiscountedReward, Discrete, Integer
 from stages import BaseCarOnHill
 
 
 def metric(n=3):
     """A quiet batch DiscountedReward over ``n`` episodes."""
     return DiscountedReward(obj_name="dr", n_episodes=n, batch=True, verbosity=0)
+
+
+def hp(cls, name, value, **kw):
+    """A hyper-parameter of class ``cls`` whose hp_name and obj_name are both ``name``."""
+    return cls(hp_name=name, current_actual_value=value, obj_name=name, **kw)
+
+
+def on_extra_trees(block, n_iterations, n_estimators, approximator=ExtraTreesRegressor):
+    """``block`` (an FQI-family block) with its own policy kept and ``n_iterations`` fits of ``approximator``:
+    ``n_estimators`` trees, at least 2 samples a leaf, random_state 0."""
+    params = block.get_params()
+    block.set_params({"policy": params["policy"], "approximator": hp(Categorical, "approximator", approximator),
+                      "n_iterations": hp(Integer, "n_iterations", n_iterations),
+                      "n_estimators": hp(Integer, "n_estimators", n_estimators),
+                      "min_samples_leaf": hp(Integer, "min_samples_leaf", 2),
+                      "random_state": hp(Integer, "random_state", 0)})
+    return block
 
 
 class RandomStartCarOnHill(BaseCarOnHill):

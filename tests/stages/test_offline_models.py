@@ -26,7 +26,7 @@ from stages import (
     ModelGenerationMushroomOfflineFQI,
     ModelGenerationMushroomOfflineLSPI,
 )
-from tests.helpers.toys import RandomStartCarOnHill
+from tests.helpers.toys import RandomStartCarOnHill, hp, on_extra_trees
 
 
 class RandomPolicy:
@@ -50,10 +50,6 @@ class NaNRegressor:
         return np.full(len(x), np.nan)
 
 
-def hp(cls, name, value, **kw):
-    return cls(hp_name=name, current_actual_value=value, obj_name=name, **kw)
-
-
 def none():
     return SomeSpecificMetric("none", verbosity=0)
 
@@ -66,12 +62,7 @@ def gen_data(env, n, seed=2):
 
 def tree_block(cls, n_iterations, regressor_type="action_regressor", approximator=ExtraTreesRegressor):
     block = cls(eval_metric=none(), obj_name=cls.__name__, regressor_type=regressor_type, verbosity=0)
-    params = block.get_params()
-    block.set_params({"policy": params["policy"], "approximator": hp(Categorical, "approximator", approximator),
-                      "n_iterations": hp(Integer, "n_iterations", n_iterations),
-                      "n_estimators": hp(Integer, "n_estimators", 15), "min_samples_leaf": hp(Integer, "min_samples_leaf", 2),
-                      "random_state": hp(Integer, "random_state", 0)})
-    return block
+    return on_extra_trees(block, n_iterations, n_estimators=15, approximator=approximator)
 
 
 @pytest.fixture(scope="module")
