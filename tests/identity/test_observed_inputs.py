@@ -157,6 +157,12 @@ def _torch_bytes(value):
 
 MODULE = "case_block_{case}.py"
 
+
+def _decorated(name, body, imports, prelude, old="    return 1.0", new="    return 2.0"):
+    """A stale case whose block calls a decorated helper: ``prelude`` defines it, and the change edits its body in
+    the block's module (``old`` becomes ``new``)."""
+    return Case(name, body, "miss", imports=imports, prelude=prelude, mutate=_edit(MODULE, old, new))
+
 STALE = [
     Case("json_file", 'with open(os.path.join(HERE, "cfg.json")) as fh:\n    return json.load(fh)["shift"]', "miss",
          imports="import json", files={"cfg.json": '{{"shift": 1.0}}'}, mutate=_write("cfg.json", '{"shift": 2.5}')),
@@ -204,20 +210,17 @@ STALE = [
     Case("import_module_computed", 'return importlib.import_module("".join(["plugin_", "{case}"])).VALUE', "miss",
          imports="import importlib", files={"plugin_{case}.py": "VALUE = 1.0\n"},
          mutate=_edit("plugin_{case}.py", "VALUE = 1.0", "VALUE = 2.0")),
-    Case("decorated_lru_cache", "return helper()", "miss", imports="import functools",
-         prelude="@functools.lru_cache(maxsize=None)\ndef helper():\n    return 1.0",
-         mutate=_edit(MODULE, "    return 1.0", "    return 2.0")),
-    Case("decorated_wraps", "return helper()", "miss", imports="import functools",
-         prelude="def deco(f):\n    @functools.wraps(f)\n    def wrapper(*a):\n        return f(*a)\n    return wrapper\n\n\n"
-                 "@deco\ndef helper():\n    return 1.0",
-         mutate=_edit(MODULE, "    return 1.0", "    return 2.0")),
-    Case("decorated_torch_no_grad", "return float(helper())", "miss", imports="import torch",
-         prelude="@torch.no_grad()\ndef helper():\n    return torch.tensor(1.0) * 2",
-         mutate=_edit(MODULE, "torch.tensor(1.0) * 2", "torch.tensor(1.0) * 3")),
-    Case("decorated_singledispatch", 'return convert("a")', "miss", imports="import functools",
-         prelude="@functools.singledispatch\ndef convert(x):\n    return float(x)\n\n\n"
-                 "@convert.register(str)\ndef _(x):\n    return 1.0",
-         mutate=_edit(MODULE, "    return 1.0", "    return 2.0")),
+    _decorated("decorated_lru_cache", "return helper()", "import functools",
+               "@functools.lru_cache(maxsize=None)\ndef helper():\n    return 1.0"),
+    _decorated("decorated_wraps", "return helper()", "import functools",
+               "def deco(f):\n    @functools.wraps(f)\n    def wrapper(*a):\n        return f(*a)\n    return wrapper\n\n\n"
+               "@deco\ndef helper():\n    return 1.0"),
+    _decorated("decorated_torch_no_grad", "return float(helper())", "import torch",
+               "@torch.no_grad()\ndef helper():\n    return torch.tensor(1.0) * 2",
+               old="torch.tensor(1.0) * 2", new="torch.tensor(1.0) * 3"),
+    _decorated("decorated_singledispatch", 'return convert("a")', "import functools",
+               "@functools.singledispatch\ndef convert(x):\n    return float(x)\n\n\n@convert.register(str)\n"
+               "def _(x):\n    return 1.0"),
     Case("library_patched_at_import", "return statistics.fmean([0.5])", "miss",
          imports="import statistics\nimport patcher_{case}  # noqa: F401",
          files={"patcher_{case}.py": "import statistics\n\n\ndef my_fmean(xs):\n    return 1.0 + sum(xs)\n\n\n"
