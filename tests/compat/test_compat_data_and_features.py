@@ -98,6 +98,14 @@ def test_mean_imputation_on_box_spaces():
 
 
 # -- FeatureEngineering ------------------------------------------------------------------------------------------------
+def _defaults(cls, metric, obj_name, seeder=2, **kw):
+    """(block, its params): a feature engineering block built with its defaults as ARLO's examples build it, no
+    algo_params and no data generation block for the env wrap; ``kw`` are its other keyword arguments."""
+    block = cls(eval_metric=metric, obj_name=obj_name, seeder=seeder, algo_params=None,
+                data_gen_block_for_env_wrap=None, **kw)
+    return block, block.get_params()
+
+
 def test_feature_engineering_identity_on_env_and_data():
     data, env = car_on_hill_data(50), car_on_hill()
     block = FeatureEngineeringIdentity(eval_metric=discounted_reward(), obj_name='fe', verbosity=0)
@@ -108,9 +116,7 @@ def test_feature_engineering_identity_on_env_and_data():
 
 def test_rfs_defaults_and_learn_on_data():
     metric = discounted_reward()
-    default = FeatureEngineeringRFS(eval_metric=metric, obj_name='rfs_default', seeder=2, algo_params=None,
-                                    data_gen_block_for_env_wrap=None)
-    params = default.get_params()
+    default, params = _defaults(FeatureEngineeringRFS, metric, 'rfs_default')
     assert params['threshold'].current_actual_value == 0.1 and params['n_recursions'].current_actual_value == 100
     assert isinstance(params['feature_selector'].current_actual_value, XGBRegressor)
     assert default.data_gen_block_for_env_wrap.get_params()['n_samples'].current_actual_value == 100000
@@ -126,9 +132,7 @@ def test_rfs_defaults_and_learn_on_data():
 
 def test_fscmi_defaults_and_ordered_features():
     metric = discounted_reward()
-    default = FeatureEngineeringFSCMI(eval_metric=metric, obj_name='fscmi_default', seeder=2, algo_params=None,
-                                      data_gen_block_for_env_wrap=None)
-    params = default.get_params()
+    _, params = _defaults(FeatureEngineeringFSCMI, metric, 'fscmi_default')
     assert params['threshold'].current_actual_value == 0.1 and params['k'].current_actual_value == 5
     fscmi = FeatureEngineeringFSCMI(eval_metric=metric, obj_name='fscmi', verbosity=0, algo_params={
         'threshold': Real(hp_name='threshold', current_actual_value=-10.0, obj_name='thr'),
@@ -142,9 +146,8 @@ def test_fscmi_defaults_and_ordered_features():
 
 def test_nystroem_defaults_and_env_wrap():
     metric = discounted_reward()
-    default = FeatureEngineeringNystroemMap(eval_metric=metric, obj_name='nys_default', seeder=4, algo_params=None,
-                                            data_gen_block_for_env_wrap=None, n_jobs=1)
-    values = {k: hp.current_actual_value for k, hp in default.get_params().items()}
+    _, params = _defaults(FeatureEngineeringNystroemMap, metric, 'nys_default', seeder=4, n_jobs=1)
+    values = {k: hp.current_actual_value for k, hp in params.items()}
     assert values == {'kernel': 'rbf', 'gamma': 0.1, 'n_components': 100, 'random_state': 4, 'n_jobs': 1}
     nys = FeatureEngineeringNystroemMap(eval_metric=metric, obj_name='nys', verbosity=0, algo_params={
         'kernel': Categorical(hp_name='kernel', current_actual_value='rbf', obj_name='kern'),
