@@ -50,7 +50,7 @@ class _BlockKind(Block):
             raise ArloTypeError(f"Block '{obj_name}' ({type(self).__name__}) cannot be built: {missing}")
         self._init_params(algo_params)
 
-    def undefined_algorithm(self):
+    def undefined_algorithm(self) -> str | None:
         """What this block's class still has to implement before it can do any work, as a sentence
         naming it, or None when nothing is missing.
 
@@ -82,11 +82,11 @@ class _BlockKind(Block):
     # 'class' for 'optimizer'): set_params() files a value given under such a name under the block's own.
     param_aliases: dict[str, str] = {}
 
-    def default_algo_params(self):
+    def default_algo_params(self) -> dict[str, Any]:
         """The block's default hyper-parameters (``{}`` for blocks without any)."""
         return {}
 
-    def valid_param_names(self):
+    def valid_param_names(self) -> set[str] | None:
         """The ``algo_params`` keys this block takes: its defaults' names and :attr:`extra_params`, or
         None when any key is taken (:attr:`accepts_extra_params`, or a block that declares no defaults
         and reads what it is given)."""
@@ -97,7 +97,7 @@ class _BlockKind(Block):
             return None
         return names | set(self.extra_params)
 
-    def valid_param_names_for(self, new_params):
+    def valid_param_names_for(self, new_params: dict[str, Any]) -> set[str] | None:
         """The keys this block takes in ``new_params`` (default :meth:`valid_param_names`); a block
         whose valid keys depend on a value given (GPOMDP: its optimizer's keyword arguments) overrides
         this."""
@@ -140,12 +140,12 @@ class _BlockKind(Block):
         raise ArloValueError(f"Block '{self.obj_name}' ({type(self).__name__}): unknown 'algo_params' key(s) "
                              f"{', '.join(parts)}; it takes {sorted(valid)}.")
 
-    def defaults_for(self, new_params):
+    def defaults_for(self, new_params: dict[str, Any]) -> dict[str, Any]:
         """The defaults that :meth:`set_params` merges ``new_params`` into (override to drop some:
         FQI drops XGBoost's own defaults when ``new_params`` picks another regressor)."""
         return self.default_algo_params()
 
-    def set_params(self, new_params):
+    def set_params(self, new_params: dict[str, Any]) -> bool:
         """Set the hyper-parameters; keys missing from ``new_params`` take the block's defaults.
 
         So ``algo_params={'n_iterations': Integer(...)}`` overrides one default and keeps the others,

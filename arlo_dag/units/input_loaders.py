@@ -145,7 +145,8 @@ class _AndEnvMixin:
 
     _check_env: Callable[[Any], Any]  # InputLoader's, the class this is mixed into
 
-    def get_input(self, blocks, n_inputs_to_load, train_data=None, env=None, seed=None):
+    def get_input(self, blocks: Any, n_inputs_to_load: int, train_data: BaseDataSet | None = None, env: Any = None,
+                  seed: int | None = None) -> tuple[list[Any] | None, list[Any] | None]:
         """Returns ``(datasets, envs)``.  Raises ArloValueError when ``train_data`` or ``env`` is None."""
         spec = self._check_env(env)
         datasets, _ = super().get_input(  # type: ignore[misc]  # the dataset loader mixed in after this
