@@ -18,7 +18,7 @@ from scipy import stats
 
 __all__ = ["OUT_DIR", "Summary", "summarise", "print_comparison", "compare", "write_curves", "write_result",
            "finish", "out_path", "base_parser", "seed_range", "stage_status", "epoch_curve", "command_line",
-           "seconds_since", "arlo_lqg", "riccati_value"]
+           "seconds_since", "learn_curve", "arlo_lqg", "riccati_value", "riccati_start"]
 
 OUT_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "out")
 
@@ -135,8 +135,9 @@ def finish(row, payload, *also):
     return path
 
 
-def base_parser(description, seeds=3):
-    """An argparse parser with ``--seeds N`` (seeds 0..N-1; ``--first-seed F``: F..F+N-1) and ``--store DIR``."""
+def base_parser(description, seeds=3, options=()):
+    """An argparse parser with ``--seeds N`` (seeds 0..N-1; ``--first-seed F``: F..F+N-1), ``--store DIR`` and
+    ``options``, the script's own arguments, each ``(flag, {argparse keywords})``."""
     import argparse
 
     parser = argparse.ArgumentParser(description=description)
@@ -144,6 +145,8 @@ def base_parser(description, seeds=3):
     parser.add_argument("--first-seed", type=int, default=0, help="run seeds FIRST..FIRST+N-1 instead (default 0)")
     parser.add_argument("--store", default=os.path.join(OUT_DIR, "store"),
                         help="the arlo_dag store: finished seeds are served from it on a rerun")
+    for flag, keywords in options:
+        parser.add_argument(flag, **keywords)
     return parser
 
 
@@ -160,6 +163,15 @@ def stage_status(pipe):
 def epoch_curve(out):
     """``{step: mean evaluation}`` from an online training output's ``extras["dict_of_evals"]``."""
     return {int(s): float(np.mean(v)) for s, v in out.extras["dict_of_evals"].items()}
+
+
+def learn_curve(pipe, env, store):
+    """Learn the online pipeline ``pipe`` on ``env`` through ``store``; returns its output, its learning curve
+    (:func:`epoch_curve`), the curve's last evaluation and the seconds it took."""
+    start = time.perf_counter()
+    out = pipe.learn(env=env, store=store, progress=False)
+    curve = epoch_curve(out)
+    return out, curve, curve[max(curve)], seconds_since(start)
 
 
 def command_line():
@@ -201,3 +213,18 @@ def riccati_value(env, metric):
     gain = _Gain(env.get_optimal_K())
     out = BlockOutput("riccati", env=env, policy=BasePolicy(DeterministicPolicy(gain), "generic_regressor", gain))
     return metric.evaluate(out)
+
+
+def riccati_start(description, seeds, options, make_env, metric, where):
+    """The start of a script measured against the Riccati optimum: its arguments (:func:`base_parser`'s with
+    ``options``, parsed), its environment ``make_env()`` and ``metric``'s evaluation of that environment's
+    Riccati controller (:func:`riccati_value`), printed as ``Riccati optimum <where>: <value>``.
+
+    Returns:
+        tuple: ``(args, env, optimum)``.
+    """
+    args = base_parser(description, seeds, options).parse_args()
+    env = make_env()
+    optimum = riccati_value(env, metric)
+    print(f"Riccati optimum {where}: {optimum:.4f}", flush=True)
+    return args, env, optimum

@@ -29,18 +29,7 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))  # common (which puts the repository on the path)
 
-from common import (  # noqa: E402
-    arlo_lqg,
-    base_parser,
-    command_line,
-    compare,
-    finish,
-    out_path,
-    riccati_value,
-    seconds_since,
-    seed_range,
-    write_curves,
-)
+import common  # noqa: E402
 
 from arlo_dag import (  # noqa: E402
     DiscountedReward,
@@ -67,18 +56,16 @@ def tunable_sac(metric, steps):
     return block
 
 
+OPTIONS = (("--agents", {"type": int, "default": 4}), ("--generations", {"type": int, "default": 3}),
+           ("--steps", {"type": int, "default": 1500, "help": "SAC steps per trial after the replay fill"}))
+
+
 def main():
-    parser = base_parser(__doc__.splitlines()[0], seeds=2)
-    parser.add_argument("--agents", type=int, default=4)
-    parser.add_argument("--generations", type=int, default=3)
-    parser.add_argument("--steps", type=int, default=1500, help="SAC steps per trial after the replay fill")
-    args = parser.parse_args()
-    env = arlo_lqg()
     metric = DiscountedReward("dr100", n_episodes=100, batch=True, verbosity=0)
-    optimum = riccati_value(env, metric)
-    print(f"Riccati optimum (100 episodes): {optimum:.4f}", flush=True)
+    args, env, optimum = common.riccati_start(__doc__.splitlines()[0], 2, OPTIONS, common.arlo_lqg, metric,
+                                              "(100 episodes)")
     holdout, tuning_best, curves, wall, best_params = {}, {}, {}, {}, {}
-    for seed in seed_range(args):
+    for seed in common.seed_range(args):
         start = time.perf_counter()
         tuner = TunerGenetic(block_to_opt=tunable_sac(metric, args.steps), eval_metric=metric,
                              input_loader=LoadSameEnv(obj_name="same_env", verbosity=0),
@@ -86,7 +73,7 @@ def main():
                              n_generations=args.generations, prob_point_mutation=0.5,
                              tuning_mode="best_performant_elitism", n_seeds=1, n_holdout_seeds=3,
                              output_save_periodicity=100, create_heatmap=False, progress=False, verbosity=0)
-        tuner.tune(env=env, store=args.store, run_dir=out_path("tunings"))
+        tuner.tune(env=env, store=args.store, run_dir=common.out_path("tunings"))
         summary = tuner.summary()
         holdout[seed] = summary["holdout"]["eval_mean"]
         tuning_best[seed] = summary["best_eval_mean"]
@@ -94,19 +81,21 @@ def main():
         trials = load_tuning(tuner.run_dir).trials.sort_values("trial")
         scores = trials["eval_mean"].to_numpy(dtype=float)
         curves[seed] = {int(t) + 1: float(b) for t, b in zip(trials["trial"], np.fmax.accumulate(scores))}
-        wall[seed] = seconds_since(start)
+        wall[seed] = common.seconds_since(start)
         print(f"tuning seed {seed}: best trial {summary['best_eval_mean']:.4f} (tuning), "
               f"{holdout[seed]:.4f} on held-out seeds, params {best_params[seed]} ({wall[seed]} s, "
               f"{summary['n_trials_run_this_call']} trials run)", flush=True)
-    stats, gap = compare("genetic SAC LQG (best agent, held-out)", holdout, optimum, f"Riccati optimum {optimum:.4f}")
-    html = write_curves(out_path("genetic_lqg_sac_curves.html"),
-                        "TunerGenetic on SAC, ARLO's LQG: best score so far", curves, x_title="trials",
-                        y_title="DiscountedReward (100 episodes)", reference=optimum, reference_text="Riccati optimum")
-    finish("genetic_lqg_sac", {"row": "TunerGenetic on SAC, ARLO's LQG, scaled down", "summary": stats,
-                               "reference": optimum, "reference_text": "Riccati optimum", "difference_se": gap,
-                               "tuning_best": tuning_best, "best_params": best_params, "agents": args.agents,
-                               "generations": args.generations, "steps_per_trial": args.steps, "seconds": wall,
-                               "command": command_line(), "html": html}, html)
+    stats, gap = common.compare("genetic SAC LQG (best agent, held-out)", holdout, optimum,
+                                f"Riccati optimum {optimum:.4f}")
+    html = common.write_curves(common.out_path("genetic_lqg_sac_curves.html"),
+                               "TunerGenetic on SAC, ARLO's LQG: best score so far", curves, x_title="trials",
+                               y_title="DiscountedReward (100 episodes)", reference=optimum,
+                               reference_text="Riccati optimum")
+    common.finish("genetic_lqg_sac", {"row": "TunerGenetic on SAC, ARLO's LQG, scaled down", "summary": stats,
+                                      "reference": optimum, "reference_text": "Riccati optimum", "difference_se": gap,
+                                      "tuning_best": tuning_best, "best_params": best_params, "agents": args.agents,
+                                      "generations": args.generations, "steps_per_trial": args.steps,
+                                      "seconds": wall, "command": common.command_line(), "html": html}, html)
 
 
 if __name__ == "__main__":

@@ -23,25 +23,12 @@ Each seed is its own pipeline run through the store: a rerun serves finished see
 
 import os
 import sys
-import time
 
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))  # common (which puts the repository on the path)
 
-from common import (  # noqa: E402
-    base_parser,
-    command_line,
-    compare,
-    epoch_curve,
-    finish,
-    out_path,
-    riccati_value,
-    seconds_since,
-    seed_range,
-    stage_status,
-    write_curves,
-)
+import common  # noqa: E402
 from fixed_start_lqg import FixedStartLQG, lqr_generate_matrices  # noqa: E402
 from mushroom_rl.approximators import Regressor  # noqa: E402
 from mushroom_rl.approximators.parametric import LinearApproximator  # noqa: E402
@@ -84,32 +71,28 @@ def make_pipeline(seed, metric, n_epochs, n_episodes):
                             seeder=seed, verbosity=0)
 
 
+OPTIONS = (("--epochs", {"type": int, "default": 100}),
+           ("--episodes", {"type": int, "default": 100, "help": "episodes per epoch (default 100)"}))
+
+
 def main():
-    parser = base_parser(__doc__.splitlines()[0], seeds=5)
-    parser.add_argument("--epochs", type=int, default=100)
-    parser.add_argument("--episodes", type=int, default=100, help="episodes per epoch (default 100)")
-    args = parser.parse_args()
-    env = make_env()
     metric = DiscountedReward("J", n_episodes=10, batch=False, verbosity=0)
-    optimum = riccati_value(env, metric)
-    print(f"Riccati optimum from (0.9, 0.9, 0.9): {optimum:.4f}", flush=True)
+    args, env, optimum = common.riccati_start(__doc__.splitlines()[0], 5, OPTIONS, make_env, metric,
+                                              "from (0.9, 0.9, 0.9)")
     curves, finals, wall = {}, {}, {}
-    for seed in seed_range(args):
-        start = time.perf_counter()
+    for seed in common.seed_range(args):
         pipe = make_pipeline(seed, metric, args.epochs, args.episodes)
-        out = pipe.learn(env=env, store=args.store, progress=False)
-        curves[seed] = epoch_curve(out)
-        finals[seed] = curves[seed][max(curves[seed])]
-        wall[seed] = seconds_since(start)
+        _, curves[seed], finals[seed], wall[seed] = common.learn_curve(pipe, env, args.store)
         print(f"seed {seed}: final J {finals[seed]:.4f}, best {max(curves[seed].values()):.4f} ({wall[seed]} s, "
-              f"stages {stage_status(pipe)})", flush=True)
-    summary, gap = compare(f"GPOMDP LQR (J after {args.epochs} epochs)", finals, REFERENCE, REFERENCE_TEXT)
-    html = write_curves(out_path("gpomdp_lqr_curves.html"), "GPOMDP on the LQR-like LQG (J per epoch)",
-                        curves, y_title="J (10 episodes)", reference=REFERENCE, reference_text="benchmark ~ -1.5")
-    finish("gpomdp_lqr", {"row": "GPOMDP on LQR-like LQG", "summary": summary, "reference": REFERENCE,
-                          "reference_text": REFERENCE_TEXT, "difference_se": gap, "riccati_optimum": optimum,
-                          "epochs": args.epochs, "episodes_per_epoch": args.episodes, "seconds": wall,
-                          "command": command_line(), "html": html, "curves": curves}, html)
+              f"stages {common.stage_status(pipe)})", flush=True)
+    summary, gap = common.compare(f"GPOMDP LQR (J after {args.epochs} epochs)", finals, REFERENCE, REFERENCE_TEXT)
+    html = common.write_curves(common.out_path("gpomdp_lqr_curves.html"), "GPOMDP on the LQR-like LQG (J per epoch)",
+                               curves, y_title="J (10 episodes)", reference=REFERENCE,
+                               reference_text="benchmark ~ -1.5")
+    common.finish("gpomdp_lqr", {"row": "GPOMDP on LQR-like LQG", "summary": summary, "reference": REFERENCE,
+                                 "reference_text": REFERENCE_TEXT, "difference_se": gap, "riccati_optimum": optimum,
+                                 "epochs": args.epochs, "episodes_per_epoch": args.episodes, "seconds": wall,
+                                 "command": common.command_line(), "html": html, "curves": curves}, html)
 
 
 if __name__ == "__main__":

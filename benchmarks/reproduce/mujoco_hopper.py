@@ -25,22 +25,10 @@ generators) after each epoch and a rerun resumes from the largest stored one.  W
 
 import os
 import sys
-import time
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))  # common (which puts the repository on the path)
 
-from common import (  # noqa: E402
-    base_parser,
-    command_line,
-    compare,
-    epoch_curve,
-    finish,
-    out_path,
-    seconds_since,
-    seed_range,
-    stage_status,
-    write_curves,
-)
+import common  # noqa: E402
 from two_hidden import TwoHiddenActor, TwoHiddenCritic  # noqa: E402
 
 from arlo_dag import ArloValueError, DiscountedReward, OnlineRLPipeline  # noqa: E402
@@ -70,7 +58,7 @@ def configure(algo, metric, seed, epoch_steps, n_epochs):
 
 
 def main():
-    parser = base_parser(__doc__.splitlines()[0], seeds=2)
+    parser = common.base_parser(__doc__.splitlines()[0], seeds=2)
     parser.add_argument("--algos", default="ppo,sac", help="comma-separated: ppo, sac")
     parser.add_argument("--steps", type=int, default=300_000, help="steps per run after SAC's replay fill (300k)")
     parser.add_argument("--epoch-steps", type=int, default=30_000, help="steps between evaluations (30k)")
@@ -88,28 +76,24 @@ def main():
     results = {}
     for algo in algos:
         curves, finals, wall = {}, {}, {}
-        for seed in seed_range(args):
-            start = time.perf_counter()
+        for seed in common.seed_range(args):
             block = configure(algo, metric, seed, args.epoch_steps, n_epochs)
             pipe = OnlineRLPipeline(list_of_block_objects=[block], eval_metric=metric,
                                     obj_name=f"hopper_{algo}_seed{seed}", seeder=seed, verbosity=0)
-            out = pipe.learn(env=env, store=args.store, progress=False)
-            curves[seed] = epoch_curve(out)
-            finals[seed] = curves[seed][max(curves[seed])]
-            wall[seed] = seconds_since(start)
+            out, curves[seed], finals[seed], wall[seed] = common.learn_curve(pipe, env, args.store)
             print(f"{algo} seed {seed}: return {finals[seed]:.1f} after {out.extras['n_steps_total']} steps "
-                  f"({wall[seed]} s, stages {stage_status(pipe)})", flush=True)
+                  f"({wall[seed]} s, stages {common.stage_status(pipe)})", flush=True)
         ref, text = REFERENCES[algo]
-        summary, gap = compare(f"{algo.upper()} Hopper-v5 at {args.steps} steps", finals, ref, text)
+        summary, gap = common.compare(f"{algo.upper()} Hopper-v5 at {args.steps} steps", finals, ref, text)
         suffix = f"_from_seed{args.first_seed}" if args.first_seed else ""
-        html = write_curves(out_path(f"mujoco_hopper_{algo}{suffix}_curves.html"),
-                            f"{algo.upper()} on BaseHopper (v5): undiscounted return, 10 episodes", curves,
-                            y_title="return", reference=ref, reference_text="benchmark at 300k steps")
+        html = common.write_curves(common.out_path(f"mujoco_hopper_{algo}{suffix}_curves.html"),
+                                   f"{algo.upper()} on BaseHopper (v5): undiscounted return, 10 episodes", curves,
+                                   y_title="return", reference=ref, reference_text="benchmark at 300k steps")
         results[algo] = {"summary": summary, "reference": ref, "reference_text": text, "difference_se": gap,
                          "seconds": wall, "html": html, "curves": curves}
-    finish("mujoco_hopper_" + "_".join(algos) + suffix, {"row": "PPO/SAC on BaseHopper v5", "steps": args.steps,
-                                                         "epoch_steps": args.epoch_steps, "results": results,
-                                                         "command": command_line()})
+    common.finish("mujoco_hopper_" + "_".join(algos) + suffix,
+                  {"row": "PPO/SAC on BaseHopper v5", "steps": args.steps, "epoch_steps": args.epoch_steps,
+                   "results": results, "command": common.command_line()})
 
 
 if __name__ == "__main__":
