@@ -9,7 +9,7 @@ from arlo_dag import BasePolicy, BlockOutput, Capabilities, Integer, ModelGenera
 from arlo_dag.core.errors import ArloTypeError, ArloValueError, StageError
 
 __all__ = ["ModelGenerationMushroomOffline", "OFFLINE_REGRESSOR_TYPES", "seed_global_generators",
-           "q_approximator_params", "check_finite_q", "check_finite_data", "q_policy_output"]
+           "q_approximator_params", "check_finite_q", "check_finite_data", "start_q_stage", "q_policy_output"]
 
 # The regressor types MushroomRL's batch TD algorithms (FQI, DoubleFQI, LSPI) work with: they need
 # the Q-value of every action; a 'generic_regressor' cannot give it.
@@ -58,8 +58,27 @@ def check_finite_data(data, algo, name):
                              "NaN.")
 
 
-def q_policy_output(name, regressor_type, policy, approximator, data, env):
-    """The output of a Q-learning stage: a BasePolicy of ``policy`` and ``approximator``."""
+def start_q_stage(params, data, seed, algo):
+    """The start of a Q-learning stage: seed the global generators (:func:`seed_global_generators`) and
+    check the dataset (:func:`check_finite_data`); returns the block's name (``params['block_obj_name']``).
+
+    Raises:
+        StageError: NaN or inf in the dataset (``algo`` and the name in the message).
+    """
+    seed_global_generators(seed)
+    name = params["block_obj_name"]
+    check_finite_data(data, algo, name)
+    return name
+
+
+def q_policy_output(name, algo, regressor_type, policy, approximator, data, env):
+    """The output of a Q-learning stage: a BasePolicy of ``policy`` and ``approximator``, once
+    :func:`check_finite_q` has found the learnt Q-function finite on ``data``'s states.
+
+    Raises:
+        StageError: the Q-function predicts NaN or inf (``algo`` and ``name`` in the message).
+    """
+    check_finite_q(approximator, data.get_states(), algo, name)
     out_policy = BasePolicy(policy=policy, regressor_type=regressor_type, approximator=approximator,
                             obj_name=f"{name}_policy")
     return BlockOutput(obj_name=name, train_data=data, env=env, policy=out_policy)

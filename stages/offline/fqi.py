@@ -13,14 +13,7 @@ from arlo_dag.tuners.pruning import report_epoch
 
 from ..common.approximators import approximator_spec
 from ..common.budget_state import fit_fitted_q_iterations
-from .base import (
-    ModelGenerationMushroomOffline,
-    check_finite_data,
-    check_finite_q,
-    q_approximator_params,
-    q_policy_output,
-    seed_global_generators,
-)
+from .base import ModelGenerationMushroomOffline, q_approximator_params, q_policy_output, start_q_stage
 
 __all__ = ["ModelGenerationMushroomOfflineFQI", "ModelGenerationMushroomOfflineDoubleFQI", "fqi_stage",
            "double_fqi_stage", "check_regressor_class", "check_estimator_keywords", "estimator_arguments",
@@ -97,16 +90,15 @@ def _model_params(params, reserved):
     return {k: v for k, v in params.items() if k not in reserved and not k.startswith("block_")}
 
 
-def _fit_fitted_q(agent_cls, algo, params, data, env, context=None):
+def _fit_fitted_q(agent_cls, algo, params, data, env, seed, context=None):
     """Fit MushroomRL's ``agent_cls`` (``FQI`` or ``DoubleFQI``, named ``algo`` in errors) on ``data``.
 
-    The shared body of :func:`fqi_stage` and :func:`double_fqi_stage` (after seeding).
+    The shared body of :func:`fqi_stage` and :func:`double_fqi_stage`, from the seeding on.
 
     Raises:
         StageError: NaN/inf in the data or in the learnt Q-function.
     """
-    name = params["block_obj_name"]
-    check_finite_data(data, algo, name)
+    name = start_q_stage(params, data, seed, algo)
     model_params = _model_params(params, {*FQI_ALGORITHM_KEYS, "n_train_samples"})
     approx_cls, approx_params = approximator_spec(params["approximator"], model_params,
                                                  params["block_regressor_type"])
@@ -124,8 +116,7 @@ def _fit_fitted_q(agent_cls, algo, params, data, env, context=None):
                          env, n_epochs=n_iterations)
 
     agent = fit_fitted_q_iterations(agent, data.dataset, n_iterations, context, on_iteration=report)
-    check_finite_q(agent.approximator, data.get_states(), algo, name)
-    return q_policy_output(name, params["block_regressor_type"], agent.policy, agent.approximator, data, env)
+    return q_policy_output(name, algo, params["block_regressor_type"], agent.policy, agent.approximator, data, env)
 
 
 @stage(version="4")
@@ -141,8 +132,7 @@ def fqi_stage(params, data, env, seed, context=None):
     """
     from mushroom_rl.algorithms.value import FQI
 
-    seed_global_generators(seed)
-    return _fit_fitted_q(FQI, "FQI", params, data, env, context)
+    return _fit_fitted_q(FQI, "FQI", params, data, env, seed, context)
 
 
 @stage(version="3")
@@ -157,11 +147,10 @@ def double_fqi_stage(params, data, env, seed, context=None):
     """
     from mushroom_rl.algorithms.value import DoubleFQI
 
-    seed_global_generators(seed)
-    name = params["block_obj_name"]
     if len(data) < 2:
-        raise StageError(f"DoubleFQI block '{name}' needs at least 2 samples (one half per Q-function).")
-    return _fit_fitted_q(DoubleFQI, "DoubleFQI", params, data, env, context)
+        raise StageError(f"DoubleFQI block '{params['block_obj_name']}' needs at least 2 samples (one half per "
+                         "Q-function).")
+    return _fit_fitted_q(DoubleFQI, "DoubleFQI", params, data, env, seed, context)
 
 
 class ModelGenerationMushroomOfflineFQI(ModelGenerationMushroomOffline):

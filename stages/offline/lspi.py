@@ -12,11 +12,9 @@ from ..common.approximators import BASIS_TYPES, FeaturesApproximator, build_feat
 from .base import (
     OFFLINE_REGRESSOR_TYPES,
     ModelGenerationMushroomOffline,
-    check_finite_data,
-    check_finite_q,
     q_approximator_params,
     q_policy_output,
-    seed_global_generators,
+    start_q_stage,
 )
 
 __all__ = ["ModelGenerationMushroomOfflineLSPI", "lspi_stage", "lspi_features", "make_bounded_lspi"]
@@ -100,9 +98,7 @@ def lspi_stage(params, data, env, seed, context=None):
     Raises:
         StageError: NaN/inf in the data or in the learnt Q-function.
     """
-    seed_global_generators(seed)
-    name = params["block_obj_name"]
-    check_finite_data(data, "LSPI", name)
+    name = start_q_stage(params, data, seed, "LSPI")
     LSPI = make_bounded_lspi(int(params["max_iterations"]), context)
     features, size = lspi_features(params, data)
     n_actions = int(data.action_space.n)
@@ -115,10 +111,9 @@ def lspi_stage(params, data, env, seed, context=None):
     with np.errstate(all="ignore"):
         agent.fit(data.dataset)
     q_function = FeaturesApproximator(features, agent.approximator)
-    check_finite_q(q_function, data.get_states(), "LSPI", name)
     policy = copy.deepcopy(params["policy"])
     policy.set_q(q_function)
-    return q_policy_output(name, params["block_regressor_type"], policy, q_function, data, env)
+    return q_policy_output(name, "LSPI", params["block_regressor_type"], policy, q_function, data, env)
 
 
 class ModelGenerationMushroomOfflineLSPI(ModelGenerationMushroomOffline):
