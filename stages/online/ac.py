@@ -18,7 +18,7 @@ from arlo_dag import Capabilities, Categorical, Integer, Real, stage
 from arlo_dag.core.errors import ArloValueError
 
 from ..common.networks import ActorNetwork, CriticNetwork, TorchPredictor
-from .base import ModelGenerationMushroomOnline, default_loop_params, hp
+from .base import ModelGenerationMushroomOnline, online_defaults
 from .loop import AgentBundle, run_online_training
 
 __all__ = ["ModelGenerationMushroomOnlineAC", "ModelGenerationMushroomOnlinePPO", "ModelGenerationMushroomOnlineSAC",
@@ -168,27 +168,17 @@ class ModelGenerationMushroomOnlineAC(ModelGenerationMushroomOnline):
 
     supported_regressor_types = ("generic_regressor",)
 
-    def __init__(self, eval_metric, obj_name, regressor_type="generic_regressor", seeder=2, algo_params=None,
-                 deterministic_output_policy=True, **unit_args):
-        self.model = self._model_class()
-        super().__init__(eval_metric=eval_metric, obj_name=obj_name, regressor_type=regressor_type, seeder=seeder,
-                         algo_params=algo_params, deterministic_output_policy=deterministic_output_policy,
-                         **unit_args)
-
     @staticmethod
-    def _model_class():
-        return None
-
-    def _common(self, actor_lr, critic_lr, batch_size):
-        n = self.obj_name
+    def _common(actor_lr, critic_lr, batch_size):
+        """The rows (see :func:`~stages.online.base.hp_table`) every actor-critic block has."""
         return {
-            "n_features": hp(Integer, "n_features", 16, n, range_of_values=[2, 512]),
-            "actor_class": hp(Categorical, "actor_class", torch.optim.Adam, n),
-            "actor_lr": hp(Real, "actor_lr", actor_lr, n, range_of_values=[1e-6, 1.0]),
-            "critic_class": hp(Categorical, "critic_class", torch.optim.Adam, n),
-            "critic_lr": hp(Real, "critic_lr", critic_lr, n, range_of_values=[1e-6, 1.0]),
-            "loss": hp(Categorical, "loss", F.mse_loss, n),
-            "batch_size": hp(Integer, "batch_size", batch_size, n, range_of_values=[1, 4096]),
+            "n_features": (Integer, 16, [2, 512]),
+            "actor_class": (Categorical, torch.optim.Adam),
+            "actor_lr": (Real, actor_lr, [1e-6, 1.0]),
+            "critic_class": (Categorical, torch.optim.Adam),
+            "critic_lr": (Real, critic_lr, [1e-6, 1.0]),
+            "loss": (Categorical, F.mse_loss),
+            "batch_size": (Integer, batch_size, [1, 4096]),
         }
 
 
@@ -212,28 +202,21 @@ class ModelGenerationMushroomOnlinePPO(ModelGenerationMushroomOnlineAC):
 
     capabilities = Capabilities(online=True, offline=False)
     stage_function = staticmethod(ppo_stage)
+    model_path = "mushroom_rl.algorithms.actor_critic.PPO"
     param_aliases = {"std": "std_0"}  # the name ARLO's code maps
 
-    @staticmethod
-    def _model_class():
-        from mushroom_rl.algorithms.actor_critic import PPO
-
-        return PPO
-
     def default_algo_params(self):
-        n = self.obj_name
-        return {
-            "policy": hp(Categorical, "policy", None, n),
-            "std_0": hp(Real, "std_0", 1.0, n, range_of_values=[1e-3, 100.0]),
-            "beta": hp(Real, "beta", 0.001, n, range_of_values=[1e-4, 100.0]),
-            "network": hp(Categorical, "network", ActorNetwork, n),
+        return online_defaults(self.obj_name, {
+            "policy": (Categorical, None),
+            "std_0": (Real, 1.0, [1e-3, 100.0]),
+            "beta": (Real, 0.001, [1e-4, 100.0]),
+            "network": (Categorical, ActorNetwork),
             **self._common(0.0003, 0.0003, 64),
-            "n_epochs_policy": hp(Integer, "n_epochs_policy", 10, n, range_of_values=[1, 100]),
-            "eps_ppo": hp(Real, "eps_ppo", 0.2, n, range_of_values=[0.01, 1.0]),
-            "lam": hp(Real, "lam", 0.95, n, range_of_values=[0.0, 1.0]),
-            "ent_coeff": hp(Real, "ent_coeff", 0.0, n, range_of_values=[0.0, 1.0]),
-            **default_loop_params(n),
-        }
+            "n_epochs_policy": (Integer, 10, [1, 100]),
+            "eps_ppo": (Real, 0.2, [0.01, 1.0]),
+            "lam": (Real, 0.95, [0.0, 1.0]),
+            "ent_coeff": (Real, 0.0, [0.0, 1.0]),
+        })
 
 
 class ModelGenerationMushroomOnlineSAC(ModelGenerationMushroomOnlineAC):
@@ -257,30 +240,23 @@ class ModelGenerationMushroomOnlineSAC(ModelGenerationMushroomOnlineAC):
 
     capabilities = Capabilities(online=True, offline=False, discrete_actions=False)
     stage_function = staticmethod(sac_stage)
-
-    @staticmethod
-    def _model_class():
-        from mushroom_rl.algorithms.actor_critic import SAC
-
-        return SAC
+    model_path = "mushroom_rl.algorithms.actor_critic.SAC"
 
     def default_algo_params(self):
-        n = self.obj_name
-        return {
-            "actor_network_mu": hp(Categorical, "actor_network_mu", ActorNetwork, n),
-            "actor_network_sigma": hp(Categorical, "actor_network_sigma", ActorNetwork, n),
-            "critic_network": hp(Categorical, "critic_network", CriticNetwork, n),
+        return online_defaults(self.obj_name, {
+            "actor_network_mu": (Categorical, ActorNetwork),
+            "actor_network_sigma": (Categorical, ActorNetwork),
+            "critic_network": (Categorical, CriticNetwork),
             **self._common(0.0003, 0.0003, 256),
-            "initial_replay_size": hp(Integer, "initial_replay_size", 50000, n, range_of_values=[1, 10**7]),
-            "max_replay_size": hp(Integer, "max_replay_size", 1000000, n, range_of_values=[1, 10**8]),
-            "warmup_transitions": hp(Integer, "warmup_transitions", 100, n, range_of_values=[0, 10**7]),
-            "tau": hp(Real, "tau", 0.005, n, range_of_values=[1e-4, 1.0]),
-            "lr_alpha": hp(Real, "lr_alpha", 0.0003, n, range_of_values=[1e-6, 1.0]),
-            "log_std_min": hp(Real, "log_std_min", -20.0, n, range_of_values=[-50.0, 0.0]),
-            "log_std_max": hp(Real, "log_std_max", 2.0, n, range_of_values=[-5.0, 10.0]),
-            "target_entropy": hp(Categorical, "target_entropy", None, n),
-            **default_loop_params(n),
-        }
+            "initial_replay_size": (Integer, 50000, [1, 10**7]),
+            "max_replay_size": (Integer, 1000000, [1, 10**8]),
+            "warmup_transitions": (Integer, 100, [0, 10**7]),
+            "tau": (Real, 0.005, [1e-4, 1.0]),
+            "lr_alpha": (Real, 0.0003, [1e-6, 1.0]),
+            "log_std_min": (Real, -20.0, [-50.0, 0.0]),
+            "log_std_max": (Real, 2.0, [-5.0, 10.0]),
+            "target_entropy": (Categorical, None),
+        })
 
 
 class ModelGenerationMushroomOnlineDDPG(ModelGenerationMushroomOnlineAC):
@@ -313,6 +289,7 @@ class ModelGenerationMushroomOnlineDDPG(ModelGenerationMushroomOnlineAC):
 
     capabilities = Capabilities(online=True, offline=False, discrete_actions=False)
     stage_function = staticmethod(ddpg_stage)
+    model_path = "mushroom_rl.algorithms.actor_critic.DDPG"
     param_aliases = {"policy_class": "policy"}  # the name ARLO's code (and MushroomRL's DDPG) uses
     extra_params = ("policy_params",)
 
@@ -338,25 +315,17 @@ class ModelGenerationMushroomOnlineDDPG(ModelGenerationMushroomOnlineAC):
                                      f"but the block builds the policy's {key!r} from its {key!r} hyper-parameter "
                                      f"({own!r}), as ARLO does: set algo_params[{key!r}] instead.")
 
-    @staticmethod
-    def _model_class():
-        from mushroom_rl.algorithms.actor_critic import DDPG
-
-        return DDPG
-
     def default_algo_params(self):
-        n = self.obj_name
-        return {
-            "policy": hp(Categorical, "policy", OrnsteinUhlenbeckPolicy, n),
-            "sigma": hp(Real, "sigma", 0.2, n, range_of_values=[0.0, 10.0]),
-            "theta": hp(Real, "theta", 0.15, n, range_of_values=[0.0, 10.0]),
-            "dt": hp(Real, "dt", 1e-2, n, range_of_values=[1e-4, 1.0]),
-            "actor_network": hp(Categorical, "actor_network", ActorNetwork, n),
-            "critic_network": hp(Categorical, "critic_network", CriticNetwork, n),
+        return online_defaults(self.obj_name, {
+            "policy": (Categorical, OrnsteinUhlenbeckPolicy),
+            "sigma": (Real, 0.2, [0.0, 10.0]),
+            "theta": (Real, 0.15, [0.0, 10.0]),
+            "dt": (Real, 1e-2, [1e-4, 1.0]),
+            "actor_network": (Categorical, ActorNetwork),
+            "critic_network": (Categorical, CriticNetwork),
             **self._common(0.001, 0.001, 100),
-            "initial_replay_size": hp(Integer, "initial_replay_size", 50000, n, range_of_values=[1, 10**7]),
-            "max_replay_size": hp(Integer, "max_replay_size", 1000000, n, range_of_values=[1, 10**8]),
-            "tau": hp(Real, "tau", 0.005, n, range_of_values=[1e-4, 1.0]),
-            "policy_delay": hp(Integer, "policy_delay", 1, n, range_of_values=[1, 100]),
-            **default_loop_params(n),
-        }
+            "initial_replay_size": (Integer, 50000, [1, 10**7]),
+            "max_replay_size": (Integer, 1000000, [1, 10**8]),
+            "tau": (Real, 0.005, [1e-4, 1.0]),
+            "policy_delay": (Integer, 1, [1, 100]),
+        })

@@ -15,6 +15,7 @@ So swapping the metric re-runs only the evaluation, and the training is a store 
 """
 
 import copy
+import importlib
 import os
 
 import numpy as np
@@ -132,17 +133,38 @@ def hp(cls, name, value, owner, **kw):
     return cls(hp_name=name, current_actual_value=value, obj_name=f"{name}_{owner}", **kw)
 
 
+def hp_table(owner, rows):
+    """The hyper-parameters of block ``owner`` that ``rows`` lists, in its order.
+
+    Args:
+        owner (str): the block's name (each hyper-parameter's ``obj_name`` is ``<name>_<owner>``).
+        rows (dict): ``{name: (cls, value)}`` or ``{name: (cls, value, values)}``, ``values`` being the
+            ``range_of_values`` of an Integer or Real and the ``possible_values`` of a Categorical; each row
+            is built by :func:`hp` (a None value gives a Categorical).
+    """
+    table = {}
+    for name, (cls, value, *values) in rows.items():
+        kw = {("possible_values" if cls is Categorical else "range_of_values"): values[0]} if values else {}
+        table[name] = hp(cls, name, value, owner, **kw)
+    return table
+
+
 def default_loop_params(owner, n_epochs=10, n_steps=None, n_steps_per_fit=None, n_episodes=500,
                         n_episodes_per_fit=50):
     """The reference's loop defaults as hyper-parameters."""
-    return {
-        "n_epochs": hp(Integer, "n_epochs", n_epochs, owner, range_of_values=[1, 1000]),
-        "n_steps": hp(Integer, "n_steps", n_steps, owner, range_of_values=[1, 10**8]),
-        "n_steps_per_fit": hp(Integer, "n_steps_per_fit", n_steps_per_fit, owner, range_of_values=[1, 10**6]),
-        "n_episodes": hp(Integer, "n_episodes", n_episodes, owner, range_of_values=[1, 10**6]),
-        "n_episodes_per_fit": hp(Integer, "n_episodes_per_fit", n_episodes_per_fit, owner,
-                                 range_of_values=[1, 10**5]),
-    }
+    return hp_table(owner, {
+        "n_epochs": (Integer, n_epochs, [1, 1000]),
+        "n_steps": (Integer, n_steps, [1, 10**8]),
+        "n_steps_per_fit": (Integer, n_steps_per_fit, [1, 10**6]),
+        "n_episodes": (Integer, n_episodes, [1, 10**6]),
+        "n_episodes_per_fit": (Integer, n_episodes_per_fit, [1, 10**5]),
+    })
+
+
+def online_defaults(owner, rows):
+    """The default hyper-parameters of an online block: those of ``rows`` (see :func:`hp_table`), then the
+    loop settings (:func:`default_loop_params`)."""
+    return {**hp_table(owner, rows), **default_loop_params(owner)}
 
 
 class ModelGenerationMushroomOnline(ModelGeneration):
@@ -163,7 +185,9 @@ class ModelGenerationMushroomOnline(ModelGeneration):
             block (its :meth:`learn` or a pipeline's).
         core, algo_object (None): kept for the reference's interface; the agent and core live only
             inside the training stage, so :meth:`save` never stores a replay buffer or a core.
-        model: the MushroomRL algorithm class.
+        model: the MushroomRL algorithm class, which the class attribute ``model_path``
+            (``'module.Class'``) names; it is imported by the constructor (without a ``model_path``, the
+            class attribute ``model``, None by default).
 
     Budget points (``n_epochs`` is the budget): after each epoch the training node stores the least
     that continues bitwise, the whole training state: the agent (its networks and target networks, the
@@ -193,12 +217,14 @@ class ModelGenerationMushroomOnline(ModelGeneration):
     # sets budget_params = () and COMPATIBILITY.md says why
     budget_params = ("n_epochs",)
     model = None
+    model_path = None  # the MushroomRL algorithm class, "module.Class": the constructor imports it as ``model``
 
     def __init__(self, eval_metric, obj_name, regressor_type="generic_regressor", seeder=2, algo_params=None,
                  deterministic_output_policy=True, **unit_args):
         if not isinstance(deterministic_output_policy, bool):
             raise ArloTypeError(f"Block '{obj_name}': 'deterministic_output_policy' must be a bool.")
         self.deterministic_output_policy = deterministic_output_policy
+        self.model = self._model_class()
         self.core = None
         self.algo_object = None
         self.dict_of_evals = {}
@@ -207,6 +233,14 @@ class ModelGenerationMushroomOnline(ModelGeneration):
         if regressor_type not in self.supported_regressor_types:
             raise ArloValueError(f"Block '{obj_name}' ({type(self).__name__}): 'regressor_type' must be one of "
                                  f"{self.supported_regressor_types}, got {regressor_type!r}.")
+
+    @classmethod
+    def _model_class(cls):
+        """The class ``model_path`` names, imported only when a block is made (without one: the class's ``model``)."""
+        if cls.model_path is None:
+            return cls.model
+        module, _, name = cls.model_path.rpartition(".")
+        return getattr(importlib.import_module(module), name)
 
     def undefined_algorithm(self):
         """What an online block's class still has to implement (see

@@ -13,7 +13,7 @@ from arlo_dag import Capabilities, Categorical, Integer, Real, stage
 from arlo_dag.core.errors import ArloValueError
 
 from ..common.networks import DQNNetwork, TorchPredictor
-from .base import ModelGenerationMushroomOnline, default_loop_params, hp
+from .base import ModelGenerationMushroomOnline, online_defaults
 from .loop import AgentBundle, run_online_training
 
 __all__ = ["ModelGenerationMushroomOnlineDQN", "dqn_stage", "build_dqn"]
@@ -94,33 +94,28 @@ class ModelGenerationMushroomOnlineDQN(ModelGenerationMushroomOnline):
     capabilities = Capabilities(online=True, offline=False, box_actions=False)
     supported_regressor_types = ("q_regressor",)
     stage_function = staticmethod(dqn_stage)
+    model_path = "mushroom_rl.algorithms.value.DQN"
     param_aliases = {"class": "optimizer", "loss": "critic_loss"}  # the names ARLO's code maps
 
     def __init__(self, eval_metric, obj_name, regressor_type="q_regressor", seeder=2, algo_params=None,
-                 deterministic_output_policy=True, **unit_args):
-        from mushroom_rl.algorithms.value import DQN
-
-        self.model = DQN
-        super().__init__(eval_metric=eval_metric, obj_name=obj_name, regressor_type=regressor_type, seeder=seeder,
-                         algo_params=algo_params, deterministic_output_policy=deterministic_output_policy,
+                 deterministic_output_policy=True, **unit_args):  # the base's, with DQN's default regressor_type
+        super().__init__(eval_metric, obj_name, regressor_type, seeder, algo_params, deterministic_output_policy,
                          **unit_args)
 
     def default_algo_params(self):
-        n = self.obj_name
-        return {
-            "epsilon": hp(Categorical, "epsilon", LinearParameter(value=1, threshold_value=0.01, n=1000000), n),
-            "policy": hp(Categorical, "policy", EpsGreedy, n),
-            "approximator": hp(Categorical, "approximator", TorchApproximator, n),
-            "network": hp(Categorical, "network", DQNNetwork, n),
-            "n_features": hp(Integer, "n_features", 16, n, range_of_values=[2, 512]),
-            "optimizer": hp(Categorical, "optimizer", torch.optim.Adam, n),
-            "lr": hp(Real, "lr", 0.0001, n, range_of_values=[1e-6, 1.0]),
-            "critic_loss": hp(Categorical, "critic_loss", F.smooth_l1_loss, n),
-            "batch_size": hp(Integer, "batch_size", 32, n, range_of_values=[1, 4096]),
-            "target_update_frequency": hp(Integer, "target_update_frequency", 250, n, range_of_values=[1, 10**6]),
-            "replay_memory": hp(Categorical, "replay_memory", ReplayMemory, n),
-            "initial_replay_size": hp(Integer, "initial_replay_size", 50000, n, range_of_values=[1, 10**7]),
-            "max_replay_size": hp(Integer, "max_replay_size", 1000000, n, range_of_values=[1, 10**8]),
-            "clip_reward": hp(Categorical, "clip_reward", False, n, possible_values=[True, False]),
-            **default_loop_params(n),
-        }
+        return online_defaults(self.obj_name, {
+            "epsilon": (Categorical, LinearParameter(value=1, threshold_value=0.01, n=1000000)),
+            "policy": (Categorical, EpsGreedy),
+            "approximator": (Categorical, TorchApproximator),
+            "network": (Categorical, DQNNetwork),
+            "n_features": (Integer, 16, [2, 512]),
+            "optimizer": (Categorical, torch.optim.Adam),
+            "lr": (Real, 0.0001, [1e-6, 1.0]),
+            "critic_loss": (Categorical, F.smooth_l1_loss),
+            "batch_size": (Integer, 32, [1, 4096]),
+            "target_update_frequency": (Integer, 250, [1, 10**6]),
+            "replay_memory": (Categorical, ReplayMemory),
+            "initial_replay_size": (Integer, 50000, [1, 10**7]),
+            "max_replay_size": (Integer, 1000000, [1, 10**8]),
+            "clip_reward": (Categorical, False, [True, False]),
+        })

@@ -18,7 +18,7 @@ from mushroom_rl.utils.optimizers import AdaptiveOptimizer
 from arlo_dag import Capabilities, Categorical, Real, stage
 from arlo_dag.core.errors import ArloValueError
 
-from .base import ModelGenerationMushroomOnline, default_loop_params, hp
+from .base import ModelGenerationMushroomOnline, online_defaults
 from .loop import LOOP_KEYS, AgentBundle, run_online_training
 
 __all__ = ["ModelGenerationMushroomOnlineGPOMDP", "AffineStd", "gpomdp_stage", "build_gpomdp", "optimizer_keywords",
@@ -152,6 +152,7 @@ class ModelGenerationMushroomOnlineGPOMDP(ModelGenerationMushroomOnline):
     capabilities = Capabilities(online=True, offline=False, discrete_actions=False)
     supported_regressor_types = ("generic_regressor",)
     stage_function = staticmethod(gpomdp_stage)
+    model_path = "mushroom_rl.algorithms.policy_search.GPOMDP"
 
     def valid_param_names_for(self, new_params):
         """The defaults' names plus the keyword arguments of the optimizer class given (or the
@@ -169,22 +170,11 @@ class ModelGenerationMushroomOnlineGPOMDP(ModelGenerationMushroomOnline):
             names |= {p.name for p in sig.parameters.values() if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)}
         return names
 
-    def __init__(self, eval_metric, obj_name, regressor_type="generic_regressor", seeder=2, algo_params=None,
-                 deterministic_output_policy=True, **unit_args):
-        from mushroom_rl.algorithms.policy_search import GPOMDP
-
-        self.model = GPOMDP
-        super().__init__(eval_metric=eval_metric, obj_name=obj_name, regressor_type=regressor_type, seeder=seeder,
-                         algo_params=algo_params, deterministic_output_policy=deterministic_output_policy,
-                         **unit_args)
-
     def default_algo_params(self):
-        n = self.obj_name
-        return {
-            "policy": hp(Categorical, "policy", StateStdGaussianPolicy, n),
-            "approximator": hp(Categorical, "approximator", LinearApproximator, n),
-            "optimizer": hp(Categorical, "optimizer", AdaptiveOptimizer, n),
-            "eps": hp(Real, "eps", 1e-2, n, range_of_values=[1e-5, 1.0]),
-            "std_0": hp(Real, "std_0", 1.0, n, range_of_values=[1e-3, 100.0]),
-            **default_loop_params(n),
-        }
+        return online_defaults(self.obj_name, {
+            "policy": (Categorical, StateStdGaussianPolicy),
+            "approximator": (Categorical, LinearApproximator),
+            "optimizer": (Categorical, AdaptiveOptimizer),
+            "eps": (Real, 1e-2, [1e-5, 1.0]),
+            "std_0": (Real, 1.0, [1e-3, 100.0]),
+        })
