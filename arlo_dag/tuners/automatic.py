@@ -89,6 +89,22 @@ class _TunersOwnerMixin:
     block_eval: Any
     is_learn_successful: bool
 
+    def pre_learn_check(self, train_data: Any = None, env: Any = None) -> bool:
+        """Always True (as in the ARLO reference): the tuners whose block does not fit the problem (for
+        AutoRLPipeline: whose pipeline is of the other task type) are skipped in ``learn()``.  Restores
+        ``tuner_blocks_dict`` to its copy upon instantiation (when there is one).
+
+        Raises:
+            ArloValueError: ``train_data`` and ``env`` both None.
+        """
+        if train_data is None and env is None:
+            raise ArloValueError(f"{type(self).__name__} '{self.obj_name}': 'train_data' and 'env' cannot both be "
+                                 "None.")
+        saved = getattr(self, "tuner_blocks_dict_upon_instantiation", None)
+        if saved is not None:
+            self.tuner_blocks_dict = copy.deepcopy(saved)
+        return True
+
     def update_verbosity(self, new_verbosity: int) -> None:
         """Set the verbosity of the block and of every tuner of its ``tuner_blocks_dict``."""
         super().update_verbosity(new_verbosity)  # type: ignore[misc]  # the block class's
@@ -148,18 +164,6 @@ class _AutoBlockMixin(_TunersOwnerMixin):
         """
         self.tuner_blocks_dict = _check_tuner_dict(self, new_params, allow_none=False)
         self.tuner_blocks_dict_upon_instantiation = copy.deepcopy(self.tuner_blocks_dict)
-        return True
-
-    def pre_learn_check(self, train_data: Any = None, env: Any = None) -> bool:
-        """Always True (as in the ARLO reference): blocks that do not fit the problem are skipped in :meth:`learn`.
-
-        Raises:
-            ArloValueError: ``train_data`` and ``env`` both None.
-        """
-        if train_data is None and env is None:
-            raise ArloValueError(f"Block '{self.obj_name}': 'train_data' and 'env' cannot both be None.")
-        if getattr(self, "tuner_blocks_dict_upon_instantiation", None) is not None:
-            self.tuner_blocks_dict = copy.deepcopy(self.tuner_blocks_dict_upon_instantiation)
         return True
 
     def stage_settings(self) -> dict[str, Any]:
@@ -389,17 +393,6 @@ class AutoRLPipeline(_TunersOwnerMixin, Block):
             block = tuner.block_to_opt
             if block.pipeline_kind == self.pipeline_type:
                 block.consistency_check(train_data=train_data, env=env)
-        return True
-
-    def pre_learn_check(self, train_data: Any = None, env: Any = None) -> bool:
-        """Always True (as in the ARLO reference): pipelines of the other task type are skipped in :meth:`learn`.
-
-        Raises:
-            ArloValueError: ``train_data`` and ``env`` both None.
-        """
-        if train_data is None and env is None:
-            raise ArloValueError(f"AutoRLPipeline '{self.obj_name}': 'train_data' and 'env' cannot both be None.")
-        self.tuner_blocks_dict = copy.deepcopy(self.tuner_blocks_dict_upon_instantiation)
         return True
 
     def get_params(self) -> dict[str, Tuner]:  # type: ignore[override]  # its parameters are its tuners
