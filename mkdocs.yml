@@ -100,6 +100,7 @@ nav:
       - Budgets and continuation points: concepts/budgets.md
       - Tuners: concepts/tuners.md
       - Automatic blocks: concepts/automatic.md
+      - How the engine is built: concepts/architecture.md
   - The cache's identity model and its limits: cache.md
   - The store format: store-format.md
   - How-tos:
