@@ -9,15 +9,23 @@ import pandas as pd
 import pytest
 
 from tests.helpers.tuner_files import tuner_file
-from tests.tuners.test_dask_cluster import ROOT, cluster  # noqa: F401  (the fixture)
+from tests.tuners.test_dask_cluster import ROOT, running_cluster
 
 TUNER_FILE = tuner_file("cli_cluster", n_episodes=3, n_samples=400, n_iterations=(4, 3, 6), n_estimators=(5, 4, 8),
                         n_trials=4, quiet=True)
 
 
+@pytest.fixture(scope="module")
+def cluster(tmp_path_factory):
+    """One scheduler and two workers for both runs below: neither stops or changes them (the second checks that
+    the scheduler outlives its run), and each run has its own store and run folder."""
+    with running_cluster(tmp_path_factory.mktemp("cluster")) as running:
+        yield running
+
+
 @pytest.mark.slow
 @pytest.mark.dask
-def test_cli_runs_trials_on_the_existing_cluster(tmp_path, cluster):  # noqa: F811
+def test_cli_runs_trials_on_the_existing_cluster(tmp_path, cluster):
     address, procs = cluster
     (tmp_path / "tune.py").write_text(TUNER_FILE)
     env = {**os.environ, "PYTHONPATH": ROOT, "OMP_NUM_THREADS": "1"}
@@ -65,7 +73,7 @@ def _cli(tmp_path, *argv, extra_env=None):
 
 @pytest.mark.slow
 @pytest.mark.dask
-def test_cli_runs_trials_on_a_cluster_object_from_a_factory(tmp_path, cluster):  # noqa: F811
+def test_cli_runs_trials_on_a_cluster_object_from_a_factory(tmp_path, cluster):
     address, procs = cluster
     (tmp_path / "tune.py").write_text(TUNER_FILE)
     (tmp_path / "clusters.py").write_text(CLUSTERS_FILE)
