@@ -167,6 +167,7 @@ def test_killed_continuation_resumes_from_its_last_point(tmp_path, monkeypatch):
     monkeypatch.setenv("ARLO_TEST_FIT_SLEEP", "0.4")
     out, rec = learn(fqi_pipeline(budget, approximator=SlowExtraTrees), Store(root))
     assert 3 <= continued_from(rec["1:fqi"]) < budget
+    monkeypatch.setenv("ARLO_TEST_FIT_SLEEP", "0")  # the reference from scratch, in its own store: no need to wait
     scratch, _ = learn(fqi_pipeline(budget, approximator=SlowExtraTrees), Store(str(tmp_path / "s")))
     assert np.array_equal(q_values(out), q_values(scratch))
 
