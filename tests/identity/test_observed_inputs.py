@@ -289,7 +289,14 @@ def _run(store, root, cases, *, env_key, uncached=False, dask=False, extra_env=N
     return json.loads(line[len("RESULT "):])
 
 
-def _catalogue(tmp_path, cases, dask=False):
+# a file changed, then edited back (a third run and a fourth, in the test below, find the first two entries again)
+EDITED_BACK = Case("edited_back", 'with open(os.path.join(HERE, "v.txt")) as fh:\n    return float(fh.read())', "miss",
+                   files={"v.txt": "1.0"}, mutate=_write("v.txt", "2.0"))
+
+
+def _catalogue(tmp_path, cases, dask=False, uncached=True):
+    """Write the cases, run them (a fresh process), change them, run them again (another), and, with ``uncached``,
+    once more without the store (a third): the three runs' results."""
     root = tmp_path / "cases"
     for case in cases:
         folder = case.write(str(root))
@@ -301,13 +308,31 @@ def _catalogue(tmp_path, cases, dask=False):
         assert before[case.name]["statuses"][-1] == "miss", (case.name, before[case.name])
         case.mutate(str(root))
     after = _run(store, root, cases, env_key="env_after", dask=dask)
-    uncached = _run(store, root, cases, env_key="env_after", uncached=True)
-    return before, after, uncached
+    served = _run(store, root, cases, env_key="env_after", uncached=True) if uncached else None
+    return before, after, served
+
+
+@pytest.fixture(scope="module")
+def stale_catalogue(tmp_path_factory):
+    """The stale cases' three runs (before, after, uncached), made once for this module's tests."""
+    return _catalogue(tmp_path_factory.mktemp("stale"), STALE)
+
+
+@pytest.fixture(scope="module")
+def neutral_catalogue(tmp_path_factory):
+    """The neutral cases' three runs with the file edited back among them (the cases a run holds can change a
+    stage's key: a library patched, a folder put on the path); the folder is the edited-back test's to use after.
+
+    Returns:
+        (folder, before, after, uncached): the folder holding ``cases`` and ``store``, and the three runs' results.
+    """
+    folder = tmp_path_factory.mktemp("neutral")
+    return (folder, *_catalogue(folder, NEUTRAL + [EDITED_BACK]))
 
 
 @pytest.mark.slow
-def test_stale_inputs_are_never_served_and_equal_an_uncached_run(tmp_path, monkeypatch):
-    before, after, uncached = _catalogue(tmp_path, STALE)
+def test_stale_inputs_are_never_served_and_equal_an_uncached_run(stale_catalogue):
+    before, after, uncached = stale_catalogue
     served_stale = [c.name for c in STALE
                     if after[c.name]["statuses"] != (["miss", "miss"] if c.global_change else ["hit", "miss"])]
     assert not served_stale, {n: after[n] for n in served_stale}
@@ -317,8 +342,8 @@ def test_stale_inputs_are_never_served_and_equal_an_uncached_run(tmp_path, monke
 
 
 @pytest.mark.slow
-def test_neutral_changes_still_hit(tmp_path):
-    before, after, uncached = _catalogue(tmp_path, NEUTRAL)
+def test_neutral_changes_still_hit(neutral_catalogue):
+    _, before, after, uncached = neutral_catalogue
     needless = [c.name for c in NEUTRAL if after[c.name]["statuses"] != ["hit", "hit"]]
     assert not needless, {n: after[n] for n in needless}
     for case in NEUTRAL:
@@ -327,10 +352,13 @@ def test_neutral_changes_still_hit(tmp_path):
 
 @pytest.mark.slow
 @pytest.mark.dask
-def test_file_and_environment_cases_through_a_dask_worker(tmp_path):
+def test_file_and_environment_cases_through_a_dask_worker(tmp_path, stale_catalogue, neutral_catalogue):
+    """Two stale and two neutral cases through a Dask worker: their results equal the catalogues' uncached runs
+    (the same files, changed alike, and the same variables)."""
     cases = [c for c in STALE if c.name in ("json_file", "env_getitem")] + \
             [c for c in NEUTRAL if c.name in ("file_touched", "unread_variable_changed")]
-    before, after, uncached = _catalogue(tmp_path, cases, dask=True)
+    uncached = {**stale_catalogue[2], **neutral_catalogue[3]}
+    before, after, _ = _catalogue(tmp_path, cases, dask=True, uncached=False)
     for case in cases:
         want = ["hit", "miss"] if case.expect == "miss" else ["hit", "hit"]
         assert after[case.name]["statuses"] == want, (case.name, after[case.name])
@@ -340,18 +368,16 @@ def test_file_and_environment_cases_through_a_dask_worker(tmp_path):
 
 
 @pytest.mark.slow
-def test_a_file_edited_back_finds_its_first_entry_again(tmp_path):
-    case = Case("edited_back", 'with open(os.path.join(HERE, "v.txt")) as fh:\n    return float(fh.read())', "miss",
-                files={"v.txt": "1.0"})
-    root, store = tmp_path / "cases", tmp_path / "store"
-    folder = case.write(str(root))
-    first = _run(store, root, [case], env_key="env_before")["edited_back"]
-    _write("v.txt", "2.0")(folder, case)
-    second = _run(store, root, [case], env_key="env_before")["edited_back"]
-    _write("v.txt", "1.0")(folder, case)
-    third = _run(store, root, [case], env_key="env_before")["edited_back"]
-    _write("v.txt", "2.0")(folder, case)
-    fourth = _run(store, root, [case], env_key="env_before")["edited_back"]
+def test_a_file_edited_back_finds_its_first_entry_again(neutral_catalogue):
+    """The neutral catalogue's two runs read v.txt as 1.0, then 2.0; two more fresh processes, holding the same
+    cases, read it edited back to 1.0, then to 2.0 again."""
+    folder, before, after, _ = neutral_catalogue
+    cases, root, store = NEUTRAL + [EDITED_BACK], folder / "cases", folder / "store"
+    first, second = before["edited_back"], after["edited_back"]
+    _write("v.txt", "1.0")(str(root / "edited_back"), EDITED_BACK)
+    third = _run(store, root, cases, env_key="env_after")["edited_back"]
+    _write("v.txt", "2.0")(str(root / "edited_back"), EDITED_BACK)
+    fourth = _run(store, root, cases, env_key="env_after")["edited_back"]
     assert [first["statuses"][-1], second["statuses"][-1], third["statuses"][-1], fourth["statuses"][-1]] == \
         ["miss", "miss", "hit", "hit"]
     assert first["result"] == third["result"] != second["result"] == fourth["result"]
