@@ -6,6 +6,7 @@ import dataclasses
 import importlib.util
 import logging
 import pathlib
+import uuid
 
 import numpy as np
 import pytest
@@ -73,7 +74,7 @@ def test_node_keys_do_not_depend_on_the_store_or_the_executor(tmp_path, car_on_h
     make_small_offline_pipeline().learn(env=car_on_hill, store=Store(str(tmp_path / "warm")), progress=False)
     runs = {}
     for name, store in (("store a", Store(str(tmp_path / "a"))), ("store b", Store(str(tmp_path / "b"))),
-                        ("no store", False)):
+                        ("fsspec store", Store(f"memory://stage-context-{uuid.uuid4().hex}")), ("no store", False)):
         pipe = make_small_offline_pipeline()
         pipe.learn(env=car_on_hill, store=store, executor=SerialExecutor(progress=False), progress=False)
         runs[name] = pipe.last_run.records
@@ -84,7 +85,8 @@ def test_node_keys_do_not_depend_on_the_store_or_the_executor(tmp_path, car_on_h
         runs["dask"] = pipe.last_run.records
     for name, records in runs.items():
         assert _keys(records) == planned, name
-    assert [r.key for r in runs["store a"]] == [r.key for r in runs["store b"]] == [r.key for r in runs["dask"]]
+    assert ([r.key for r in runs["store a"]] == [r.key for r in runs["store b"]] == [r.key for r in runs["fsspec store"]]
+            == [r.key for r in runs["dask"]])
     assert [r.status for r in runs["no store"]] == ["uncached"] * len(planned)
 
 
