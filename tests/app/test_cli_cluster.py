@@ -8,8 +8,8 @@ import sys
 import pandas as pd
 import pytest
 
+from tests.helpers.dask_processes import ROOT, running_cluster
 from tests.helpers.tuner_files import tuner_file
-from tests.tuners.test_dask_cluster import ROOT, running_cluster
 
 TUNER_FILE = tuner_file("cli_cluster", n_episodes=3, n_samples=400, n_iterations=(4, 3, 6), n_estimators=(5, 4, 8),
                         n_trials=4, quiet=True)

@@ -4,13 +4,7 @@ One worker is killed (SIGKILL) while it runs a trial: the trial is retried on th
 the tuning finishes with every trial recorded.
 """
 
-import contextlib
-import json
-import os
-import shutil
 import signal
-import subprocess
-import sys
 import threading
 import time
 
@@ -19,9 +13,7 @@ import pytest
 
 from arlo_dag import DaskExecutor, LoadSameEnv, SchedulerUnreachableError, TunerOptuna
 from pipelines.tune_problems import car_on_hill_env, car_on_hill_metric, tunable_offline_pipeline
-
-ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-DASK = shutil.which("dask") or os.path.join(os.path.dirname(sys.executable), "dask")
+from tests.helpers.dask_processes import running_cluster
 
 
 @pytest.mark.slow
@@ -44,37 +36,6 @@ def test_unreachable_scheduler_fails_fast_with_the_address():
     with pytest.raises(SchedulerUnreachableError, match="tcp://127.0.0.1:9"):
         DaskExecutor(address="tcp://127.0.0.1:9", timeout=2)
     assert time.perf_counter() - start < 30
-
-
-@contextlib.contextmanager
-def running_cluster(folder):
-    """`dask scheduler` and two one-thread `dask worker` processes (w1, w2) on 127.0.0.1, killed on exit.
-
-    Yields:
-        (address, procs): the scheduler's address and the processes by name ("scheduler", "w1", "w2").
-    """
-    env = {**os.environ, "PYTHONPATH": ROOT + os.pathsep + os.environ.get("PYTHONPATH", ""), "OMP_NUM_THREADS": "1"}
-    sched_file = str(folder / "scheduler.json")
-    procs = {"scheduler": subprocess.Popen([DASK, "scheduler", "--host", "127.0.0.1", "--port", "0",
-                                            "--no-dashboard", "--scheduler-file", sched_file], env=env, cwd=ROOT,
-                                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)}
-    try:
-        address, deadline = None, time.time() + 60
-        while address is None and time.time() < deadline:
-            try:
-                address = json.load(open(sched_file))["address"]
-            except (OSError, ValueError, KeyError):
-                time.sleep(0.1)
-        for name in ("w1", "w2"):
-            procs[name] = subprocess.Popen([DASK, "worker", "--scheduler-file", sched_file, "--nthreads", "1",
-                                            "--no-nanny", "--name", name, "--no-dashboard", "--host", "127.0.0.1"],
-                                           env=env, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        yield address, procs
-    finally:
-        for p in procs.values():
-            if p.poll() is None:
-                p.send_signal(signal.SIGKILL)
-            p.wait()
 
 
 @pytest.fixture
