@@ -294,9 +294,9 @@ EDITED_BACK = Case("edited_back", 'with open(os.path.join(HERE, "v.txt")) as fh:
                    files={"v.txt": "1.0"}, mutate=_write("v.txt", "2.0"))
 
 
-def _catalogue(tmp_path, cases, dask=False, uncached=True):
-    """Write the cases, run them (a fresh process), change them, run them again (another), and, with ``uncached``,
-    once more without the store (a third): the three runs' results."""
+def _catalogue(tmp_path, cases, dask=False, with_uncached=True):
+    """Write the cases, run them (a fresh process), change them, run them again (another), and, with
+    ``with_uncached``, once more without the store (a third): the three runs' results (the third None without)."""
     root = tmp_path / "cases"
     for case in cases:
         folder = case.write(str(root))
@@ -308,8 +308,8 @@ def _catalogue(tmp_path, cases, dask=False, uncached=True):
         assert before[case.name]["statuses"][-1] == "miss", (case.name, before[case.name])
         case.mutate(str(root))
     after = _run(store, root, cases, env_key="env_after", dask=dask)
-    served = _run(store, root, cases, env_key="env_after", uncached=True) if uncached else None
-    return before, after, served
+    uncached = _run(store, root, cases, env_key="env_after", uncached=True) if with_uncached else None
+    return before, after, uncached
 
 
 @pytest.fixture(scope="module")
@@ -358,7 +358,7 @@ def test_file_and_environment_cases_through_a_dask_worker(tmp_path, stale_catalo
     cases = [c for c in STALE if c.name in ("json_file", "env_getitem")] + \
             [c for c in NEUTRAL if c.name in ("file_touched", "unread_variable_changed")]
     uncached = {**stale_catalogue[2], **neutral_catalogue[3]}
-    before, after, _ = _catalogue(tmp_path, cases, dask=True, uncached=False)
+    before, after, _ = _catalogue(tmp_path, cases, dask=True, with_uncached=False)
     for case in cases:
         want = ["hit", "miss"] if case.expect == "miss" else ["hit", "hit"]
         assert after[case.name]["statuses"] == want, (case.name, after[case.name])
