@@ -25,10 +25,13 @@ from collections.abc import Callable
 
 from arlo_dag.core.session import MemoDict, current_session
 
-__all__ = ["distribution_names", "distribution_version", "distribution_files_digest", "installation_digest",
-           "user_cache_home"]
+__all__ = ["distribution_names", "distribution_version", "distribution_files_digest", "record_digest",
+           "installation_digest", "user_cache_home"]
 
 _INFO_SUFFIXES = (".dist-info", ".egg-info")
+# in the cache file's name: a file written while the answers meant something else is not read (2: the RECORD
+# digest leaves out the lines that say where a distribution was installed)
+_FILE_FORMAT = "2"
 _STATE = current_session().memo("identity.distributions.state")  # "file": path or None, "dists": {top: [names]} or None, "versions": {name: version}
 
 
@@ -71,7 +74,7 @@ def _cache_file() -> str | None:
         return None
     if not where:
         where = os.path.join(user_cache_home(), "arlo_dag")
-    return os.path.join(where, f"distributions-{installation_digest()[:24]}.json")
+    return os.path.join(where, f"distributions-{_FILE_FORMAT}-{installation_digest()[:24]}.json")
 
 
 def _state() -> MemoDict:
@@ -144,12 +147,34 @@ def _version(name: str) -> str:
         return "?"
 
 
+def _names_where_not_what(path: str) -> bool:
+    """Whether a ``RECORD`` line's ``path`` says where the distribution was installed rather than what it is.
+
+    A file outside the distribution's own folders (``../../../bin/f2py``, a console script, whose first line
+    names the interpreter of the environment it was installed into) and ``direct_url.json`` (the place it was
+    installed from) differ between two installs of the same files in two environments.
+    """
+    return path.startswith("../") or path.endswith(".dist-info/direct_url.json")
+
+
+def record_digest(record: str) -> str:
+    """A short digest of the text of a ``RECORD`` file, ``''`` for an empty one: its lines, less those that
+    only say where it was installed (:func:`_names_where_not_what`), so that one wheel installed in two
+    environments (a checkout's virtualenv, a Dask worker's own) has one digest.
+
+    Args:
+        record (str): the file's text (``path,hash,size`` lines).
+    """
+    lines = [line for line in record.splitlines() if line and not _names_where_not_what(line.split(",", 1)[0])]
+    return hashlib.sha256("\n".join(lines).encode()).hexdigest()[:12] if lines else ""
+
+
 def _record_digest(name: str) -> str:
     try:
         record = importlib.metadata.distribution(name).read_text("RECORD") or ""
     except Exception:  # noqa: BLE001 - no metadata: the version alone
         record = ""
-    return hashlib.sha256(record.encode()).hexdigest()[:12] if record else ""
+    return record_digest(record)
 
 
 def distribution_version(name: str) -> str:
@@ -162,8 +187,9 @@ def distribution_version(name: str) -> str:
 
 
 def distribution_files_digest(name: str) -> str:
-    """A short digest of the distribution's ``RECORD`` (the list of its files with their hashes), ``''``
-    when it has none: a package reinstalled with other code under the same version has another one.
+    """A short digest of the distribution's ``RECORD`` (the list of its files with their hashes, see
+    :func:`record_digest`), ``''`` when it has none: a package reinstalled with other code under the same
+    version has another one; the same files installed in another environment have the same one.
 
     Args:
         name (str): a distribution name.
